@@ -1,0 +1,1 @@
+"""hecmap's benchmark suite: ``python -m benchmarks [--quick] [--json OUT] [--data DIR]``."""
