@@ -92,13 +92,18 @@ def peak_memory(fn: Callable[[], Any]) -> tuple[Any, int]:
 def emit(tables: Sequence[Table], json_out: Path | None = None) -> None:
     """Print tables as markdown with the machine line, and optionally write them as JSON."""
     info = machine()
-    print(f"_{info['date']} · Python {info['python']} · numpy {info['numpy']} · "
-          f"{info['cores']} cores · {info['system']}_\n")
+    print(
+        f"_{info['date']} · Python {info['python']} · numpy {info['numpy']} · "
+        f"{info['cores']} cores · {info['system']}_\n"
+    )
     for t in tables:
         print(t.markdown())
     if json_out is not None:
-        json_out.write_text(json.dumps({"machine": info, "tables": [asdict(t) for t in tables]},
-                                       indent=2, default=str))
+        json_out.write_text(
+            json.dumps(
+                {"machine": info, "tables": [asdict(t) for t in tables]}, indent=2, default=str
+            )
+        )
 
 
 def main_for(run: Callable[[bool, Path], list[Table]], argv: Sequence[str] | None = None) -> None:

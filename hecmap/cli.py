@@ -71,6 +71,7 @@ def _register(add: Callable[[argparse._SubParsersAction], None]) -> None:
 
 # --- entry point --------------------------------------------------------------------------------
 
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hecmap",

@@ -6,7 +6,7 @@ from pathlib import Path
 
 
 class HecmapError(ValueError):
-    """Base of hecmap's input errors: the message names the file, the line or field, and the fault."""
+    """Base of hecmap's input errors: the message names the file, line or field, and the fault."""
 
 
 class LogFormatError(HecmapError):

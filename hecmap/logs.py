@@ -8,7 +8,6 @@ scans are stored the same way (one reading per beam), so every consumer sees one
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
