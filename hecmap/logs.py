@@ -3,21 +3,82 @@
 A log is a flat table of *readings*: one range measured by one transducer at one time, with the
 robot pose at that time and the transducer's mount (bearing and offset) in the robot frame. Laser
 scans are stored the same way (one reading per beam), so every consumer sees one shape of data.
+
+:func:`load_log` picks the loader from the file: the gzip magic (then the decompressed bytes), the
+ROS bag magic, the extension (``.bag``; ``.log``/``.clf``; ``.txt``/``.csv``/``.xy``/``.pts``),
+then the content (the native header line, a CARMEN message name, or two numbers per line).
+
+Native log format (``save_log`` / ``load_log``)
+-----------------------------------------------
+Plain UTF-8 text, one reading per line, numbers written in Python's shortest round-trip form
+(``repr(float)``) so a load gives back exactly the arrays that were saved::
+
+    # hecmap-log 1
+    # kind sonar
+    # source "room"
+    # max_range 6.0
+    # min_range 0.05
+    # beam_width 0.4363323129985824
+    # columns time scan transducer x y theta range bearing offset_x offset_y
+    0.0 0 0 1.0 1.5 0.0 2.31 0.0 0.2 0.0
+    0.0 0 1 1.0 1.5 0.0 6.0 0.39269908169744 0.18477590650225736 0.07653668647301796
+
+* Line 1 is the magic ``# hecmap-log 1`` (format version 1).
+* Then the header ``# key value`` lines, all required, any order: ``kind`` (``sonar``, ``laser``
+  or ``points``), ``source`` (a JSON string), ``max_range``, ``min_range`` and ``beam_width``
+  (metres, metres, radians; ``inf``/``-inf`` allowed for the ranges), and last ``columns`` naming
+  the ten columns exactly as above.
+* Then one reading per line, ten whitespace-separated numbers: time (s), scan index, transducer
+  index (integers), robot pose x y theta (m, m, rad, world frame), range (m), transducer bearing
+  (rad, robot frame) and mount offset x y (m, robot frame). Every value must be finite except the
+  range, which may be ``inf`` (a "no return" sentinel, dropped by :meth:`SonarLog.points`).
+  Readings at or beyond ``max_range`` are the sensor's no-return readings and are kept in the file.
+* Blank lines and further ``#`` comment lines after the header are ignored.
 """
 
 from __future__ import annotations
 
+import gzip
+import json
+import math
+import os
+import tempfile
+import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
 from hecmap.errors import LogFormatError
 
-__all__ = ["LogFormatError", "SonarLog", "reading_points"]
+__all__ = [
+    "LogFormatError",
+    "Scan",
+    "SonarLog",
+    "bundled",
+    "bundled_plan",
+    "emulate_sonar",
+    "load_log",
+    "load_points",
+    "load_scan",
+    "points_log",
+    "reading_points",
+    "resolve_log",
+    "save_log",
+    "scan_from_log",
+    "static_data_dir",
+]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+
+#: First line of every native log.
+NATIVE_MAGIC = "# hecmap-log 1"
+_NATIVE_COLUMNS = "time scan transducer x y theta range bearing offset_x offset_y"
+_NATIVE_KEYS = ("kind", "source", "max_range", "min_range", "beam_width")
+_KINDS = ("sonar", "laser", "points")
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,3 +190,525 @@ def reading_points(
     return np.column_stack(
         (pose[:, 0] + c * local_x - s * local_y, pose[:, 1] + s * local_x + c * local_y)
     )
+
+
+# --- bundled environments ------------------------------------------------------------------------
+
+
+def static_data_dir() -> Path:
+    """Folder of the bundled environments: ``$HECMAP_STATIC_DATA`` or ``<repo>/static_data``."""
+    env = os.environ.get("HECMAP_STATIC_DATA")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parent.parent / "static_data"
+
+
+def bundled() -> dict[str, Path]:
+    """Bundled environment name -> path of its native sonar log (``<name>/sonar.log``), sorted."""
+    root = static_data_dir()
+    if not root.is_dir():
+        return {}
+    return {
+        d.name: d / "sonar.log"
+        for d in sorted(root.iterdir())
+        if d.is_dir() and (d / "sonar.log").is_file()
+    }
+
+
+def bundled_plan(name: str) -> Path | None:
+    """Floor plan GeoJSON of bundled environment ``name``; None if it is not bundled or has none."""
+    if not name or "/" in name or "\\" in name or name.startswith("."):
+        return None
+    path = static_data_dir() / name / "plan.geojson"
+    return path if path.is_file() else None
+
+
+def resolve_log(name_or_path: str | os.PathLike[str]) -> Path:
+    """The file behind a log argument: an existing file, else a bundled environment's log.
+
+    Raises
+    ------
+    LogFormatError
+        If it is neither (the message lists the bundled names).
+    """
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    envs = bundled()
+    key = str(name_or_path)
+    if key in envs:
+        return envs[key]
+    if path.is_dir():
+        raise LogFormatError(path, "is a folder, not a log file")
+    names = ", ".join(envs) or "none installed"
+    raise LogFormatError(key, f"no such file or bundled log (bundled: {names})")
+
+
+# --- native format -----------------------------------------------------------------------------
+
+
+def _check_saveable(log: SonarLog) -> None:
+    if log.kind not in _KINDS:
+        raise ValueError(f"SonarLog.kind must be one of {', '.join(_KINDS)}, got {log.kind!r}")
+    finite = {
+        "time": log.time,
+        "pose": log.pose,
+        "bearing": log.bearing,
+        "offset": log.offset,
+    }
+    for name, values in finite.items():
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"cannot save a log with non-finite {name} values")
+    if np.any(np.isnan(log.range)) or np.any(log.range == -np.inf):
+        raise ValueError("cannot save a log with NaN or -inf ranges (only +inf = no return)")
+    if math.isnan(log.max_range) or math.isnan(log.min_range) or not math.isfinite(log.beam_width):
+        raise ValueError("max_range/min_range must not be NaN and beam_width must be finite")
+
+
+def _native_text(log: SonarLog) -> str:
+    header = [
+        NATIVE_MAGIC,
+        f"# kind {log.kind}",
+        f"# source {json.dumps(log.source)}",
+        f"# max_range {float(log.max_range)!r}",
+        f"# min_range {float(log.min_range)!r}",
+        f"# beam_width {float(log.beam_width)!r}",
+        f"# columns {_NATIVE_COLUMNS}",
+    ]
+    n = len(log)
+    if n == 0:
+        return "\n".join(header) + "\n"
+    # Python floats' repr is the shortest string that parses back to the same double.
+    floats = np.column_stack((log.time, log.pose, log.range, log.bearing, log.offset)).astype(
+        np.float64
+    )
+    cols = [list(map(repr, floats[:, j].tolist())) for j in range(floats.shape[1])]
+    scans = list(map(str, log.scan.astype(np.int64).tolist()))
+    trans = list(map(str, log.transducer.astype(np.int64).tolist()))
+    order = (cols[0], scans, trans, *cols[1:])
+    body = "\n".join(map(" ".join, zip(*order, strict=True)))
+    return "\n".join(header) + "\n" + body + "\n"
+
+
+def save_log(log: SonarLog, path: str | os.PathLike[str]) -> Path:
+    """Write ``log`` in the native text format (see the module docstring), atomically.
+
+    The text goes to a temporary file in the same folder, is flushed and fsynced, then renamed
+    over ``path``: a reader sees the old file or the whole new one, never half of one.
+    Returns the path written.
+    """
+    _check_saveable(log)
+    target = Path(path)
+    text = _native_text(log)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return target
+
+
+def _header_float(path: str, key: str, value: str, line: int) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        raise LogFormatError(path, f"header {key} is not a number: {value!r}", line) from None
+    if math.isnan(number):
+        raise LogFormatError(path, f"header {key} is NaN", line)
+    return number
+
+
+def _parse_native(text: str, source: str) -> SonarLog:
+    lines = text.split("\n")
+    if lines[0].rstrip("\r").strip() != NATIVE_MAGIC:
+        raise LogFormatError(source, f"not a native log (first line must be {NATIVE_MAGIC!r})", 1)
+    meta: dict[str, str] = {}
+    i = 1
+    while True:
+        if i >= len(lines):
+            raise LogFormatError(source, "header ends before the '# columns' line", i)
+        raw = lines[i].strip()
+        i += 1
+        if not raw:
+            continue
+        if not raw.startswith("#"):
+            raise LogFormatError(source, "header ends before the '# columns' line", i)
+        key, _, value = raw[1:].strip().partition(" ")
+        value = value.strip()
+        if key == "columns":
+            if value.split() != _NATIVE_COLUMNS.split():
+                raise LogFormatError(source, f"columns must be {_NATIVE_COLUMNS!r}", i)
+            break
+        if key not in _NATIVE_KEYS:
+            raise LogFormatError(source, f"unknown header key {key!r}", i)
+        if key in meta:
+            raise LogFormatError(source, f"header key {key!r} given twice", i)
+        meta[key] = value
+        meta[f"{key}@"] = str(i)
+    for key in _NATIVE_KEYS:
+        if key not in meta:
+            raise LogFormatError(source, f"header key {key!r} missing", i)
+    kind = meta["kind"]
+    if kind not in _KINDS:
+        line = int(meta["kind@"])
+        raise LogFormatError(source, f"kind must be one of {', '.join(_KINDS)}, got {kind!r}", line)
+    try:
+        src = json.loads(meta["source"])
+    except ValueError:
+        src = None
+    if not isinstance(src, str):
+        line = int(meta["source@"])
+        raise LogFormatError(source, "header source must be a JSON string", line)
+    numbers = {
+        key: _header_float(source, key, meta[key], int(meta[f"{key}@"]))
+        for key in ("max_range", "min_range", "beam_width")
+    }
+    if not math.isfinite(numbers["beam_width"]):
+        raise LogFormatError(source, "beam_width must be finite", int(meta["beam_width@"]))
+
+    data = _numeric_table(lines[i:], first_line=i + 1, columns=10, source=source, comment="#")
+    # Columns 0, 3..5 and 7..9 must be finite; range (6) may be +inf (no return).
+    finite_cols = [0, 1, 2, 3, 4, 5, 7, 8, 9]
+    _require_finite(data.values[:, finite_cols], data.line_numbers, source)
+    rng = data.values[:, 6]
+    bad = np.isnan(rng) | (rng == -np.inf)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise LogFormatError(source, "range is NaN or -inf", int(data.line_numbers[k]))
+    scan = _integer_column(data.values[:, 1], data.line_numbers, "scan", source)
+    trans = _integer_column(data.values[:, 2], data.line_numbers, "transducer", source)
+    v = data.values
+    return SonarLog(
+        time=np.ascontiguousarray(v[:, 0]),
+        scan=scan,
+        transducer=trans,
+        pose=np.ascontiguousarray(v[:, 3:6]),
+        range=np.ascontiguousarray(v[:, 6]),
+        bearing=np.ascontiguousarray(v[:, 7]),
+        offset=np.ascontiguousarray(v[:, 8:10]),
+        max_range=numbers["max_range"],
+        min_range=numbers["min_range"],
+        beam_width=numbers["beam_width"],
+        source=src,
+        kind=kind,
+    )
+
+
+# --- shared text helpers ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Table:
+    values: FloatArray  # (N, columns)
+    line_numbers: IntArray  # (N,) 1-based line of each row
+
+
+def _to_float(token: str) -> float | None:
+    try:
+        return float(token)
+    except ValueError:
+        return None
+
+
+def _numeric_table(
+    lines: Sequence[str], *, first_line: int, columns: int, source: str, comment: str | None
+) -> _Table:
+    """Parse lines of exactly ``columns`` numbers each (blank and comment lines skipped).
+
+    Fast path: one numpy conversion of all tokens; on any fault, a line-by-line pass finds the
+    first bad line and raises a :class:`LogFormatError` naming it.
+    """
+    rows: list[list[str]] = []
+    numbers: list[int] = []
+    for k, line in enumerate(lines):
+        if comment is not None and comment in line:
+            line = line[: line.index(comment)]
+        parts = line.split()
+        if not parts:
+            continue
+        if len(parts) != columns:
+            what = "too few" if len(parts) < columns else "too many"
+            raise LogFormatError(
+                source, f"{what} fields: expected {columns}, got {len(parts)}", first_line + k
+            )
+        rows.append(parts)
+        numbers.append(first_line + k)
+    line_numbers = np.asarray(numbers, dtype=np.int64)
+    if not rows:
+        return _Table(np.empty((0, columns), dtype=np.float64), line_numbers)
+    try:
+        values = np.array(rows, dtype=np.float64)
+    except ValueError:
+        for parts, ln in zip(rows, numbers, strict=True):
+            for token in parts:
+                if _to_float(token) is None:
+                    raise LogFormatError(source, f"not a number: {token!r}", ln) from None
+        raise  # pragma: no cover - numpy and float() agree on what is a number
+    return _Table(values, line_numbers)
+
+
+def _require_finite(values: FloatArray, line_numbers: IntArray, source: str) -> None:
+    ok = np.isfinite(values)
+    if not ok.all():
+        row = int(np.argmax(~ok.all(axis=1)))
+        raise LogFormatError(source, "non-finite value (nan or inf)", int(line_numbers[row]))
+
+
+def _integer_column(values: FloatArray, line_numbers: IntArray, name: str, source: str) -> IntArray:
+    bad = ~((values >= 0) & (values <= 2.0**53) & (np.floor(values) == values))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise LogFormatError(
+            source, f"{name} index must be a non-negative integer", int(line_numbers[k])
+        )
+    return values.astype(np.int64)
+
+
+# --- plain point files ----------------------------------------------------------------------------
+
+
+def _parse_points(text: str, source: str) -> SonarLog:
+    """``x y`` or ``x,y`` per line; ``#`` starts a comment; one optional non-numeric header line."""
+    lines = text.split("\n")
+    rows: list[list[str]] = []
+    numbers: list[int] = []
+    seen_data = False
+    header_used = False
+    for k, line in enumerate(lines):
+        if "#" in line:
+            line = line[: line.index("#")]
+        parts = line.replace(",", " ").split()
+        if not parts:
+            continue
+        if len(parts) != 2:
+            what = "too few" if len(parts) < 2 else "too many"
+            raise LogFormatError(
+                source, f"{what} fields: expected 2 (x y), got {len(parts)}", k + 1
+            )
+        if not seen_data and not header_used and all(_to_float(p) is None for p in parts):
+            header_used = True  # a column-name line such as "x,y"
+            continue
+        seen_data = True
+        rows.append(parts)
+        numbers.append(k + 1)
+    if not rows:
+        raise LogFormatError(source, "no points in the file")
+    table = _numeric_table(
+        [" ".join(r) for r in rows], first_line=1, columns=2, source=source, comment=None
+    )
+    line_numbers = np.asarray(numbers, dtype=np.int64)
+    _require_finite(table.values, line_numbers, source)
+    return points_log(table.values, source=source)
+
+
+def points_log(points: npt.ArrayLike, source: str = "") -> SonarLog:
+    """A ``kind="points"`` log whose :meth:`SonarLog.points` returns ``points`` (N, 2) exactly.
+
+    Each point is a zero-range reading from a transducer mounted at the point, on a robot at the
+    origin: pose zeros, offset = the point, range 0, ``min_range=-inf``, ``max_range=inf``.
+    """
+    xy = np.array(points, dtype=np.float64).reshape(-1, 2)
+    n = xy.shape[0]
+    zeros = np.zeros(n, dtype=np.float64)
+    return SonarLog(
+        time=zeros.copy(),
+        scan=np.zeros(n, dtype=np.int64),
+        transducer=np.zeros(n, dtype=np.int64),
+        pose=np.zeros((n, 3), dtype=np.float64),
+        range=zeros.copy(),
+        bearing=zeros.copy(),
+        offset=xy,
+        max_range=math.inf,
+        min_range=-math.inf,
+        beam_width=0.0,
+        source=source,
+        kind="points",
+    )
+
+
+def load_points(path: str | os.PathLike[str]) -> FloatArray:
+    """The (N, 2) points of a point file (or the world points of any log)."""
+    return load_log(path).points()
+
+
+# --- scans --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """Range points seen from one pose, for localization.
+
+    Attributes
+    ----------
+    points : (N, 2) float64
+        The points in the robot frame of ``pose`` (metres).
+    pose : (3,) float64
+        The true pose ``(x, y, theta)`` in the world frame, NaN when unknown.
+    source : str
+        Where the scan came from.
+    """
+
+    points: FloatArray
+    pose: FloatArray
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        if self.points.ndim != 2 or self.points.shape[1] != 2:
+            raise ValueError(f"Scan.points has shape {self.points.shape}, expected (N, 2)")
+        if self.pose.shape != (3,):
+            raise ValueError(f"Scan.pose has shape {self.pose.shape}, expected (3,)")
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    def world_points(self) -> FloatArray:
+        """The points in the world frame of :attr:`pose` (NaN if the pose is unknown)."""
+        return _to_world(self.points, self.pose)
+
+
+def _to_robot(points: FloatArray, pose: FloatArray) -> FloatArray:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    dx = points[:, 0] - pose[0]
+    dy = points[:, 1] - pose[1]
+    return np.column_stack((c * dx + s * dy, -s * dx + c * dy))
+
+
+def _to_world(points: FloatArray, pose: FloatArray) -> FloatArray:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    x, y = points[:, 0], points[:, 1]
+    return np.column_stack((pose[0] + c * x - s * y, pose[1] + s * x + c * y))
+
+
+def scan_from_log(log: SonarLog, start: int = 0, count: int = 1) -> Scan:
+    """The valid readings of scans ``start .. start+count-1`` as one robot-frame :class:`Scan`.
+
+    ``start`` counts distinct scans in order (the ``start``-th ring reading / laser scan of the
+    log, whatever its ``scan`` id). The points are expressed in the robot frame of the pose of the
+    first reading of scan ``start``, which becomes :attr:`Scan.pose`.
+    """
+    ids = np.unique(log.scan)
+    if count < 1:
+        raise ValueError(f"count must be >= 1, got {count}")
+    if not 0 <= start < ids.size:
+        raise ValueError(
+            f"start must be in [0, {ids.size}) for a log of {ids.size} scans, got {start}"
+        )
+    chosen = ids[start : start + count]
+    in_scans = (log.scan >= chosen[0]) & (log.scan <= chosen[-1])
+    first = int(np.argmax(log.scan == chosen[0]))
+    pose = log.pose[first].astype(np.float64).copy()
+    world = log.points(in_scans)
+    return Scan(points=_to_robot(world, pose), pose=pose, source=log.source)
+
+
+def load_scan(path: str | os.PathLike[str]) -> Scan:
+    """A :class:`Scan` from a file: a point file's points are taken as robot-frame points (pose
+    unknown, NaN); any other log gives :func:`scan_from_log` over the whole log."""
+    log = load_log(path)
+    if log.kind == "points":
+        return Scan(points=log.points(), pose=np.full(3, np.nan), source=log.source)
+    return scan_from_log(log, 0, max(log.n_scans, 1))
+
+
+# --- format detection -----------------------------------------------------------------------------
+
+_GZIP_MAGIC = b"\x1f\x8b"
+_BAG_MAGIC = b"#ROSBAG V2.0"
+_POINT_SUFFIXES = (".txt", ".csv", ".xy", ".pts", ".xyz")
+_CARMEN_SUFFIXES = (".log", ".clf", ".carmen")
+
+
+def _decode(data: bytes, source: str) -> str:
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise LogFormatError(
+            source, "not UTF-8 text (wrong encoding or a binary file)", line
+        ) from None
+
+
+def _gunzip(data: bytes, source: str) -> bytes:
+    try:
+        return gzip.decompress(data)
+    except (OSError, EOFError, zlib.error) as exc:
+        raise LogFormatError(source, f"bad gzip data: {exc}") from None
+
+
+def _first_word(text: str) -> str:
+    for line in text.split("\n", 200)[:200]:
+        parts = line.split()
+        if parts and not parts[0].startswith("#"):
+            return parts[0]
+    return ""
+
+
+def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = None) -> SonarLog:
+    """Load a range log of any supported kind (see the module docstring for the detection order).
+
+    Parameters
+    ----------
+    path_or_name : path or str
+        A file, or the name of a bundled environment (:func:`bundled`).
+    max_range : float, optional
+        CARMEN laser and ROS logs only: readings at or beyond it count as no return. Default: the
+        loader's own (CARMEN laser 40 m, see :func:`load_carmen`; ROS the message's
+        ``range_max``). Ignored for native and point files, which carry their own.
+
+    Raises
+    ------
+    LogFormatError
+        For a missing file, an unknown format, or any fault in the contents (with the line).
+    """
+    path = resolve_log(path_or_name)
+    source = str(path_or_name)
+    data = path.read_bytes()
+    suffixes = [s.lower() for s in path.suffixes]
+    if data[:2] == _GZIP_MAGIC:
+        data = _gunzip(data, source)
+        if suffixes and suffixes[-1] in (".gz", ".tgz"):
+            suffixes = suffixes[:-1]
+    suffix = suffixes[-1] if suffixes else ""
+    if data.startswith(_BAG_MAGIC) or suffix == ".bag":
+        return load_bag(path, max_range=max_range, source=source)
+    if not data.strip():
+        raise LogFormatError(source, "empty file")
+    text = _decode(data, source)
+    if text.startswith(NATIVE_MAGIC):
+        return _parse_native(text, source)
+    if suffix in _POINT_SUFFIXES:
+        return _parse_points(text, source)
+    word = _first_word(text)
+    if suffix in _CARMEN_SUFFIXES or word in _CARMEN_MESSAGES:
+        return _parse_carmen(text, source, max_range=max_range)
+    if _to_float(word.split(",")[0]) is not None or word.replace(",", "").isalpha():
+        return _parse_points(text, source)
+    raise LogFormatError(source, f"unrecognised log format (first word {word[:40]!r})")
+
+
+_CARMEN_MESSAGES: frozenset[str] = frozenset()
+
+
+def _parse_carmen(text: str, source: str, *, max_range: float | None = None) -> SonarLog:
+    raise LogFormatError(source, "CARMEN logs are not supported yet")
+
+
+def load_bag(path: Path, *, max_range: float | None = None, source: str = "") -> SonarLog:
+    raise LogFormatError(source or path, "ROS bags are not supported yet")
+
+
+def emulate_sonar(
+    log: SonarLog,
+    transducers: int = 16,
+    beam_width_deg: float = 25.0,
+    max_range: float | None = None,
+) -> SonarLog:
+    raise NotImplementedError("emulate_sonar lands next")
