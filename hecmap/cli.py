@@ -69,6 +69,103 @@ def _register(add: Callable[[argparse._SubParsersAction], None]) -> None:
 #   _register(_add_points)
 
 
+# --- render (owner: SUITE) ---------------------------------------------------------------------
+
+
+def _add_render(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "render",
+        help="draw a map (points, ellipses, path polygons, a plan) as a standalone SVG",
+        formatter_class=_formatter,
+        epilog=(
+            "examples:\n"
+            "  hecmap render room.map --log room --svg room.svg\n"
+            "  hecmap render room.map --log room --plan 0.5,0.5:4.5,3.5 --svg room_plan.svg"
+        ),
+    )
+    p.add_argument("map", help="a map file written by `hecmap train`")
+    p.add_argument("--log", default=None, help="also draw this log's points (path or bundled name)")
+    p.add_argument(
+        "--confidence", type=float, default=0.9, help="p of the drawn contours (default 0.9)"
+    )
+    p.add_argument(
+        "--plan",
+        default=None,
+        metavar="X,Y:X,Y",
+        help="plan from start to goal and draw the path polygons and the path",
+    )
+    p.add_argument("--polygons", action="store_true", help="draw the path polygons without a plan")
+    p.add_argument("--robot-radius", type=float, default=0.0, help="C-space inflation (m)")
+    p.add_argument("--walls", default=None, help="floor plan to draw underneath (GeoJSON or name)")
+    p.add_argument("--title", default=None, help="caption above the picture")
+    p.add_argument("--width", type=int, default=800, help="picture width in pixels")
+    p.add_argument("--svg", required=True, help="output SVG file")
+    p.set_defaults(run=_run_render)
+
+
+def _run_render(args: argparse.Namespace) -> int:
+    import math
+
+    from hecmap.mapfile import load_map
+    from hecmap.render import render_svg, save_svg
+
+    if not (math.isfinite(args.confidence) and 0.0 < args.confidence < 1.0):
+        raise CLIError(f"--confidence must be in (0, 1), got {args.confidence}")
+    if not (math.isfinite(args.robot_radius) and args.robot_radius >= 0.0):
+        raise CLIError(f"--robot-radius must be a non-negative number, got {args.robot_radius}")
+    if not 64 <= args.width <= 20000:
+        raise CLIError(f"--width must be between 64 and 20000 pixels, got {args.width}")
+    start = goal = None
+    if args.plan is not None:
+        ends = args.plan.split(":")
+        if len(ends) != 2:
+            raise CLIError(f"--plan needs START:GOAL as X,Y:X,Y, got {args.plan!r}")
+        start, goal = (_floats(e, 2, "--plan") for e in ends)
+    model = load_map(args.map)
+    points = None
+    if args.log is not None:
+        from hecmap.logs import load_log
+
+        points = load_log(args.log).points()
+    walls = None
+    if args.walls is not None:
+        from hecmap.simulate import load_plan
+
+        walls = load_plan(args.walls).walls
+    path = None
+    polygons: bool | list[object] = bool(args.polygons)
+    caption = args.title
+    if start is not None and goal is not None:
+        from hecmap.planning import plan
+
+        result = plan(model, start, goal, p=args.confidence, robot_radius=args.robot_radius)
+        polygons = list(result.polygons) if result.polygons is not None else True
+        if result.found:
+            path = result.path
+            note = f"path {result.length:.2f} m at p = {result.confidence:.3g}"
+        else:
+            note = f"no path: {result.reason}"
+        print(f"hecmap: {note}", file=sys.stderr)
+        caption = caption or note
+    svg = render_svg(
+        model,
+        points,
+        confidence=args.confidence,
+        polygons=polygons,
+        robot_radius=args.robot_radius,
+        path=path,
+        walls=walls,
+        title=caption,
+        width=args.width,
+    )
+    out = save_svg(svg, args.svg)
+    print(f"wrote {out} ({len(svg.encode()):,} bytes, {len(model.means_)} nodes)")
+    return 0
+
+
+_register(_add_render)
+
+
 # --- entry point --------------------------------------------------------------------------------
 
 
