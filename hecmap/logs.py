@@ -42,9 +42,10 @@ import gzip
 import json
 import math
 import os
+import re
 import tempfile
 import zlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,6 +61,7 @@ __all__ = [
     "bundled",
     "bundled_plan",
     "emulate_sonar",
+    "load_carmen",
     "load_log",
     "load_points",
     "load_scan",
@@ -79,6 +81,8 @@ NATIVE_MAGIC = "# hecmap-log 1"
 _NATIVE_COLUMNS = "time scan transducer x y theta range bearing offset_x offset_y"
 _NATIVE_KEYS = ("kind", "source", "max_range", "min_range", "beam_width")
 _KINDS = ("sonar", "laser", "points")
+#: ``width(body, line) -> (number count, description)`` for one CARMEN message body.
+WidthFn = Callable[[str, int], tuple[int, str]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -694,11 +698,476 @@ def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = 
     raise LogFormatError(source, f"unrecognised log format (first word {word[:40]!r})")
 
 
-_CARMEN_MESSAGES: frozenset[str] = frozenset()
+# --- CARMEN logs ----------------------------------------------------------------------------------
+
+#: CARMEN messages that carry ranges this loader reads.
+_CARMEN_SONAR = frozenset({"SONAR"})
+_CARMEN_OLD_LASER = frozenset({"FLASER", "RLASER"})
+_CARMEN_ROBOT_LASER = frozenset({"ROBOTLASER1", "ROBOTLASER2"})
+_CARMEN_RAW_LASER = frozenset({"RAWLASER1", "RAWLASER2", "RAWLASER3", "RAWLASER4"})
+#: Known CARMEN messages that are skipped on purpose (no ranges, or no pose/bearing convention).
+CARMEN_IGNORED = frozenset(
+    {
+        "PARAM",
+        "COMMENT",
+        "SYNC",
+        "NEFF",
+        "TRUEPOS",
+        "POSITIONLASER",
+        "NMEAGGA",
+        "NMEARMC",
+        "GPSNMEA",
+        "BUMPER",
+        "SCANMARK",
+        "IMU",
+        "XSENS_EULER",
+        "VECTORMOVE",
+        "ROBOTVELOCITY",
+        "FOLLOWTRAJECTORY",
+        "BASEVELOCITY",
+        "LASER3",
+        "LASER4",
+        "REMISSIONFLASER",
+        "REMISSIONRLASER",
+        "REMISSIONLASER3",
+        "REMISSIONLASER4",
+    }
+)
+_CARMEN_MESSAGES = (
+    _CARMEN_SONAR
+    | _CARMEN_OLD_LASER
+    | _CARMEN_ROBOT_LASER
+    | _CARMEN_RAW_LASER
+    | CARMEN_IGNORED
+    | frozenset({"ODOM"})
+)
+
+#: Default no-return threshold for FLASER/RLASER lines (m); see :func:`load_carmen`.
+CARMEN_LASER_MAX_RANGE = 40.0
+#: Default sonar max range when the log has no ``robot_max_sonar`` PARAM (GMapping's default).
+CARMEN_SONAR_MAX_RANGE = 10.0
+
+_NUMBER = re.compile(
+    r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf|infinity|nan)\Z", re.IGNORECASE
+)
 
 
-def _parse_carmen(text: str, source: str, *, max_range: float | None = None) -> SonarLog:
-    raise LogFormatError(source, "CARMEN logs are not supported yet")
+@dataclass
+class _Messages:
+    """Parsed numeric bodies of one CARMEN message family, grouped by row width."""
+
+    groups: list[tuple[IntArray, FloatArray]] = field(default_factory=list)  # (line idx, values)
+
+    @property
+    def count(self) -> int:
+        return sum(len(idx) for idx, _ in self.groups)
+
+
+def _locate_fault(
+    body: str, expected: int, name: str, what: str, line: int, source: str
+) -> LogFormatError:
+    tokens = body.split()
+    got = len(tokens) + 2  # + message name and host
+    need = expected + 2
+    if len(tokens) != expected:
+        many = "too few" if len(tokens) < expected else "too many"
+        return LogFormatError(
+            source, f"{many} fields for {name}{what}: need {need}, got {got}", line
+        )
+    for k, token in enumerate(tokens):
+        if not _NUMBER.match(token):
+            return LogFormatError(
+                source, f"{name}: field {k + 2} is not a number: {token[:40]!r}", line
+            )
+    return LogFormatError(source, f"{name}: unreadable numbers", line)
+
+
+def _carmen_bodies(
+    lines: Sequence[str], indices: Sequence[int], name: str, source: str, width: WidthFn
+) -> _Messages:
+    """Split each message into its numeric body (name and host dropped) and parse it in bulk.
+
+    ``width(body)`` returns ``(expected number of numbers, description)`` from the leading count
+    fields, so lines of equal width are parsed together with one :func:`numpy.loadtxt` call.
+    """
+    by_width: dict[int, tuple[list[int], list[str], str]] = {}
+    for i in indices:
+        line = lines[i]
+        parts = line.rsplit(None, 2)
+        first = parts[0].split(None, 1)
+        if len(parts) < 3 or len(first) < 2:
+            raise LogFormatError(
+                source,
+                f"too few fields for {name}: need the contents, ipc_timestamp, ipc_hostname "
+                "and logger_timestamp",
+                i + 1,
+            )
+        body = f"{first[1]} {parts[2]}"
+        expected, what = width(body, i + 1)
+        slot = by_width.setdefault(expected, ([], [], what))
+        slot[0].append(i)
+        slot[1].append(body)
+    out = _Messages()
+    for expected, (idx, bodies, what) in by_width.items():
+        try:
+            values = np.loadtxt(bodies, dtype=np.float64, ndmin=2, comments=None)
+            ok = values.shape == (len(bodies), expected)
+        except (ValueError, OverflowError, TypeError):
+            ok = False
+        if not ok:
+            for i, body in zip(idx, bodies, strict=True):
+                if len(body.split()) != expected or not all(_NUMBER.match(t) for t in body.split()):
+                    raise _locate_fault(body, expected, name, what, i + 1, source)
+            raise LogFormatError(source, f"{name}: unreadable numbers", idx[0] + 1)
+        line_idx = np.asarray(idx, dtype=np.int64)
+        bad = ~np.isfinite(values).all(axis=1)
+        if bad.any():
+            line = int(line_idx[int(np.argmax(bad))]) + 1
+            raise LogFormatError(source, f"{name}: non-finite value (nan or inf)", line)
+        out.groups.append((line_idx, values))
+    return out
+
+
+def _count_field(token: str, what: str, name: str, line: int, source: str) -> int:
+    if not token.isdigit() or len(token) > 9:
+        raise LogFormatError(
+            source, f"{name}: {what} must be a non-negative integer, got {token[:40]!r}", line
+        )
+    return int(token)
+
+
+def _tokens(body: str, k: int, name: str, line: int, source: str) -> list[str]:
+    parts = body.split(None, k)
+    if len(parts) < k:
+        raise LogFormatError(source, f"too few fields for {name}", line)
+    return parts
+
+
+def _width_odom(body: str, line: int) -> tuple[int, str]:
+    return 8, ""
+
+
+def _make_width_old_laser(name: str, source: str) -> WidthFn:
+    def width(body: str, line: int) -> tuple[int, str]:
+        n = _count_field(
+            _tokens(body, 1, name, line, source)[0], "num_readings", name, line, source
+        )
+        return n + 9, f" with {n} readings"
+
+    return width
+
+
+def _make_width_sonar(source: str) -> WidthFn:
+    def width(body: str, line: int) -> tuple[int, str]:
+        parts = _tokens(body, 2, "SONAR", line, source)
+        n = _count_field(parts[1], "num_sonars", "SONAR", line, source)
+        return 4 * n + 4, f" with {n} sonars"
+
+    return width
+
+
+def _make_width_config_laser(name: str, tail: int, source: str) -> WidthFn:
+    """Width of RAWLASER (``tail`` 2) / ROBOTLASER (``tail`` 13) bodies: 7 config fields,
+    num_readings, ranges, num_remissions, remissions, then ``tail`` numbers."""
+
+    def width(body: str, line: int) -> tuple[int, str]:
+        parts = body.split()
+        if len(parts) < 9:
+            raise LogFormatError(source, f"too few fields for {name}", line)
+        n = _count_field(parts[7], "num_readings", name, line, source)
+        if len(parts) < 9 + n:
+            raise LogFormatError(source, f"too few fields for {name} with {n} readings", line)
+        m = _count_field(parts[8 + n], "num_remissions", name, line, source)
+        return 9 + n + m + tail, f" with {n} readings and {m} remissions"
+
+    return width
+
+
+def _interp_pose(t_odom: FloatArray, pose_odom: FloatArray, t: FloatArray) -> FloatArray:
+    """Poses (len(t), 3) linearly interpolated in time (heading unwrapped), clamped at the ends."""
+    order = np.argsort(t_odom, kind="stable")
+    to, po = t_odom[order], pose_odom[order]
+    theta = np.unwrap(po[:, 2])
+    out = np.column_stack(
+        (np.interp(t, to, po[:, 0]), np.interp(t, to, po[:, 1]), np.interp(t, to, theta))
+    )
+    out[:, 2] = np.arctan2(np.sin(out[:, 2]), np.cos(out[:, 2]))
+    return out
+
+
+@dataclass
+class _Readings:
+    """Flat per-reading arrays of one message group, plus the file line of each reading."""
+
+    line: IntArray
+    time: FloatArray
+    transducer: IntArray
+    pose: FloatArray
+    range: FloatArray
+    bearing: FloatArray
+    offset: FloatArray
+
+
+def _flatten(
+    line_idx: IntArray,
+    time: FloatArray,
+    pose: FloatArray,
+    ranges: FloatArray,
+    bearing: FloatArray,
+    offset: FloatArray,
+) -> _Readings:
+    """Per-message arrays (M,), (M,3), (M,n) and per-beam (M,n) or (n,) -> flat readings."""
+    m, n = ranges.shape
+    bearing = np.broadcast_to(bearing, (m, n))
+    offset = np.broadcast_to(offset, (m, n, 2))
+    return _Readings(
+        line=np.repeat(line_idx, n),
+        time=np.repeat(time, n),
+        transducer=np.tile(np.arange(n, dtype=np.int64), m),
+        pose=np.repeat(pose, n, axis=0),
+        range=ranges.reshape(-1),
+        bearing=bearing.reshape(-1).astype(np.float64),
+        offset=offset.reshape(-1, 2).astype(np.float64),
+    )
+
+
+def _param_float(params: dict[str, str], name: str) -> float | None:
+    value = params.get(name)
+    if value is None:
+        return None
+    number = _to_float(value)
+    return number if number is not None and math.isfinite(number) else None
+
+
+def _old_laser_resolution(n: int, params: dict[str, str], rear: bool) -> float:
+    key = "laser_rear_laser_resolution" if rear else "laser_front_laser_resolution"
+    if n not in (180, 181, 360, 361):
+        deg = _param_float(params, key)
+        if deg is not None and deg > 0:
+            return math.radians(deg)
+    return math.pi / (2 * (n // 2)) if n >= 2 else 0.0
+
+
+def load_carmen(
+    path: str | os.PathLike[str],
+    *,
+    sensor: str = "auto",
+    max_range: float | None = None,
+    min_range: float = 0.05,
+) -> SonarLog:
+    """Load a CARMEN log (``.log``/``.clf``, plain or gzip-compressed).
+
+    Every message line is ``NAME contents ipc_timestamp ipc_hostname logger_timestamp``; the
+    reading time is the ipc_timestamp. Read:
+
+    * ``SONAR cone_angle num_sonars ranges... (x y theta)*num_sonars``: one ring reading per line;
+      bearing and offset per transducer from the line, beam width = cone_angle (radians); pose
+      linearly interpolated from ``ODOM x y theta tv rv accel`` by time (clamped at the ends).
+    * ``FLASER``/``RLASER num_readings ranges... x y theta odom_x odom_y odom_theta``: the pose
+      on the line; beam i bearing ``-pi/2 + i*res`` (``+pi`` for the rear laser) with GMapping's
+      convention ``res = pi/180`` for 180/181 beams and ``pi/360`` for 360/361 beams, else the
+      ``laser_front_laser_resolution`` PARAM (degrees) or ``pi / (2*(n//2))`` (a 180 deg fan).
+      Laser mount offset PARAMs are not applied (the pose is taken as the laser's).
+    * ``ROBOTLASER1/2 laser_type start_angle fov resolution max_range accuracy remission_mode
+      num_readings ranges... num_remissions remissions... laser_x laser_y laser_theta robot_x
+      robot_y robot_theta tv rv forward_safety side_safety turn_axis``: the robot pose, beam i
+      bearing ``start_angle + i*resolution`` plus the laser's mount (laser pose in the robot frame).
+    * ``RAWLASER1..4`` (the same config and ranges, no pose): pose interpolated from ``ODOM``.
+
+    Skipped on purpose (listed in :data:`CARMEN_IGNORED`): PARAM, COMMENT, SYNC, NEFF, TRUEPOS,
+    GPS, IMU, bumper, velocity and remission messages, and the pose-less LASER3/LASER4 lines, plus
+    ``#`` comment lines and blank lines. Any other message name is an error.
+
+    Parameters
+    ----------
+    sensor : {"auto", "sonar", "laser"}
+        Which ranges to read. ``"auto"``: SONAR lines if there are any, else laser lines. Of the
+        laser families only one is used (ROBOTLASER, else FLASER/RLASER, else RAWLASER), since
+        loggers often write the same scan in two of them.
+    max_range : float, optional
+        Readings at or beyond it are "no return". Default: sonar the ``robot_max_sonar`` PARAM
+        or 10 m; ROBOTLASER/RAWLASER the largest ``max_range`` their lines state; FLASER/RLASER
+        40 m (:data:`CARMEN_LASER_MAX_RANGE`), which drops the SICK no-return codes (80.99 m and
+        81.83 m in the Freiburg and Intel logs) and the unreliable far tail beyond 40 m.
+    min_range : float
+        Readings at or below it are dropped too (zero sentinels). Default 0.05 m.
+    """
+    text, source = _read_text(path)
+    return _parse_carmen(text, source, sensor=sensor, max_range=max_range, min_range=min_range)
+
+
+def _read_text(path: str | os.PathLike[str]) -> tuple[str, str]:
+    resolved = resolve_log(path)
+    source = str(path)
+    data = resolved.read_bytes()
+    if data[:2] == _GZIP_MAGIC:
+        data = _gunzip(data, source)
+    if not data.strip():
+        raise LogFormatError(source, "empty file")
+    return _decode(data, source), source
+
+
+def _parse_carmen(
+    text: str,
+    source: str,
+    *,
+    sensor: str = "auto",
+    max_range: float | None = None,
+    min_range: float = 0.05,
+) -> SonarLog:
+    if sensor not in ("auto", "sonar", "laser"):
+        raise ValueError(f"sensor must be 'auto', 'sonar' or 'laser', got {sensor!r}")
+    lines = text.split("\n")
+    wanted = _CARMEN_SONAR | _CARMEN_OLD_LASER | _CARMEN_ROBOT_LASER | _CARMEN_RAW_LASER
+    found: dict[str, list[int]] = {}
+    params: dict[str, str] = {}
+    for i, line in enumerate(lines):
+        head = line.split(None, 1)
+        if not head or head[0][0] == "#":
+            continue
+        word = head[0]
+        if word in wanted or word == "ODOM":
+            found.setdefault(word, []).append(i)
+        elif word == "PARAM":
+            parts = line.split()
+            if len(parts) < 3:
+                raise LogFormatError(source, "too few fields for PARAM: need name and value", i + 1)
+            params[parts[1]] = parts[2]
+        elif word not in CARMEN_IGNORED:
+            raise LogFormatError(source, f"unknown CARMEN message {word[:40]!r}", i + 1)
+
+    def have(family: frozenset[str]) -> list[str]:
+        return sorted(name for name in family if name in found)
+
+    if sensor == "sonar" or (sensor == "auto" and have(_CARMEN_SONAR)):
+        families = have(_CARMEN_SONAR)
+        if not families:
+            raise LogFormatError(source, "no SONAR lines in the log")
+    else:
+        families = have(_CARMEN_ROBOT_LASER) or have(_CARMEN_OLD_LASER) or have(_CARMEN_RAW_LASER)
+        if not families:
+            what = "laser" if sensor == "laser" else "range"
+            raise LogFormatError(
+                source,
+                f"no {what} messages in the log (SONAR, FLASER, RLASER, ROBOTLASER1/2, "
+                "RAWLASER1-4)",
+            )
+
+    odom: tuple[FloatArray, FloatArray] | None = None
+
+    def odometry() -> tuple[FloatArray, FloatArray]:
+        nonlocal odom
+        if odom is None:
+            if "ODOM" not in found:
+                raise LogFormatError(
+                    source, f"{families[0]} lines need ODOM lines for their poses; there are none"
+                )
+            msgs = _carmen_bodies(lines, found["ODOM"], "ODOM", source, _width_odom)
+            vals = np.concatenate([v for _, v in msgs.groups])
+            idx = np.concatenate([i for i, _ in msgs.groups])
+            vals = vals[np.argsort(idx, kind="stable")]
+            odom = (vals[:, 6], vals[:, 0:3])
+        return odom
+
+    parts: list[_Readings] = []
+    limits: list[float] = []
+    beam_width = 0.0
+    kind = "laser"
+    for name in families:
+        idx_lines = found[name]
+        if name == "SONAR":
+            kind = "sonar"
+            msgs = _carmen_bodies(lines, idx_lines, name, source, _make_width_sonar(source))
+            for k, (li, v) in enumerate(msgs.groups):
+                n = int(v[0, 1])
+                t = v[:, 2 + 4 * n]
+                offs = v[:, 2 + n : 2 + 4 * n].reshape(-1, n, 3)
+                pose = _interp_pose(*odometry(), t)
+                parts.append(_flatten(li, t, pose, v[:, 2 : 2 + n], offs[:, :, 2], offs[:, :, :2]))
+                if k == 0:
+                    beam_width = float(v[0, 0])
+            limits.append(_param_float(params, "robot_max_sonar") or CARMEN_SONAR_MAX_RANGE)
+        elif name in _CARMEN_OLD_LASER:
+            width = _make_width_old_laser(name, source)
+            msgs = _carmen_bodies(lines, idx_lines, name, source, width)
+            for li, v in msgs.groups:
+                n = int(v[0, 0])
+                res = _old_laser_resolution(n, params, rear=name == "RLASER")
+                start = -math.pi / 2 + (math.pi if name == "RLASER" else 0.0)
+                bearing = start + res * np.arange(n)
+                parts.append(
+                    _flatten(
+                        li, v[:, n + 7], v[:, n + 1 : n + 4], v[:, 1 : 1 + n], bearing, np.zeros(2)
+                    )
+                )
+            limits.append(CARMEN_LASER_MAX_RANGE)
+        else:
+            robot = name in _CARMEN_ROBOT_LASER
+            width = _make_width_config_laser(name, 13 if robot else 2, source)
+            msgs = _carmen_bodies(lines, idx_lines, name, source, width)
+            for li, v in msgs.groups:
+                n = int(v[0, 7])
+                m = int(v[0, 8 + n])
+                rest = 9 + n + m
+                t = v[:, rest + (11 if robot else 0)]
+                beams = v[:, 1:2] + v[:, 3:4] * np.arange(n)
+                if robot:
+                    laser, pose = v[:, rest : rest + 3], v[:, rest + 3 : rest + 6]
+                    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+                    dx, dy = laser[:, 0] - pose[:, 0], laser[:, 1] - pose[:, 1]
+                    mount = np.column_stack((c * dx + s * dy, -s * dx + c * dy))
+                    offset = np.repeat(mount[:, None, :], n, axis=1)
+                    beams = beams + (laser[:, 2] - pose[:, 2])[:, None]
+                else:
+                    pose = _interp_pose(*odometry(), t)
+                    offset = np.zeros(2)
+                parts.append(_flatten(li, t, pose, v[:, 8 : 8 + n], beams, offset))
+                limits.append(float(v[:, 4].max()))
+    if max_range is None:
+        max_range = max(limits) if limits else CARMEN_LASER_MAX_RANGE
+    return _assemble(
+        parts, source, max_range=max_range, min_range=min_range, beam_width=beam_width, kind=kind
+    )
+
+
+def _assemble(
+    parts: list[_Readings],
+    source: str,
+    *,
+    max_range: float,
+    min_range: float,
+    beam_width: float,
+    kind: str,
+) -> SonarLog:
+    """Concatenate reading groups in file-line order; scan ids count the messages."""
+    if len(parts) == 1:
+        r = parts[0]
+    else:
+        r = _Readings(*(np.concatenate([getattr(p, f) for p in parts]) for f in _READING_FIELDS))
+    if r.line.size and np.any(np.diff(r.line) < 0):
+        order = np.argsort(r.line, kind="stable")
+        r = _Readings(*(getattr(r, f)[order] for f in _READING_FIELDS))
+    if r.line.size:
+        scan = np.concatenate(([0], np.cumsum(np.diff(r.line) != 0))).astype(np.int64)
+    else:
+        scan = np.zeros(0, dtype=np.int64)
+    return SonarLog(
+        time=np.ascontiguousarray(r.time),
+        scan=scan,
+        transducer=np.ascontiguousarray(r.transducer),
+        pose=np.ascontiguousarray(r.pose),
+        range=np.ascontiguousarray(r.range),
+        bearing=np.ascontiguousarray(r.bearing),
+        offset=np.ascontiguousarray(r.offset),
+        max_range=float(max_range),
+        min_range=float(min_range),
+        beam_width=float(beam_width),
+        source=source,
+        kind=kind,
+    )
+
+
+_READING_FIELDS = ("line", "time", "transducer", "pose", "range", "bearing", "offset")
 
 
 def load_bag(path: Path, *, max_range: float | None = None, source: str = "") -> SonarLog:
