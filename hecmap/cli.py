@@ -166,6 +166,82 @@ def _run_render(args: argparse.Namespace) -> int:
 _register(_add_render)
 
 
+# --- simulate (owner: SIM) -----------------------------------------------------------------------
+
+
+def _add_simulate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="drive a simulated sonar ring along a floor plan's path and write a native log",
+        formatter_class=_formatter,
+        epilog=(
+            "examples:\n"
+            "  hecmap simulate static_data/room/plan.geojson --seed 0 --out room.log\n"
+            "  hecmap simulate floor --spacing 0.2 --beam-width 30 --out floor.log"
+        ),
+    )
+    p.add_argument("plan", help="floor plan GeoJSON (roles outline/obstacle/path) or bundled name")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--transducers", type=int, default=16, help="ring size (default 16)")
+    p.add_argument(
+        "--beam-width", type=float, default=25.0, help="full cone angle, degrees (default 25)"
+    )
+    p.add_argument("--max-range", type=float, default=6.0, help="no-return range, m (default 6)")
+    p.add_argument(
+        "--spacing", type=float, default=0.1, help="metres of path per ring reading (default 0.1)"
+    )
+    p.add_argument(
+        "--critical-angle",
+        type=float,
+        default=65.0,
+        help="incidence beyond which surfaces reflect away, degrees (default 65)",
+    )
+    p.add_argument(
+        "--noise", default="0.01,0.01", metavar="A,B", help="range sigma A + B*r, m (0.01,0.01)"
+    )
+    p.add_argument("--dropout", type=float, default=0.01, help="lost-reading rate (default 0.01)")
+    p.add_argument(
+        "--odometry-drift", type=float, default=0.0, help="logged-pose drift per metre (default 0)"
+    )
+    p.add_argument("--out", required=True, help="output native log file")
+    p.set_defaults(run=_run_simulate)
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    import math
+
+    from hecmap.logs import save_log
+    from hecmap.simulate import load_plan, simulate_log
+
+    for name in ("beam_width", "max_range", "spacing", "critical_angle", "dropout"):
+        if not math.isfinite(getattr(args, name)):
+            raise CLIError(f"--{name.replace('_', '-')} must be a finite number")
+    noise = _floats(args.noise, 2, "--noise")
+    plan = load_plan(args.plan)
+    log = simulate_log(
+        plan,
+        transducers=args.transducers,
+        beam_width_deg=args.beam_width,
+        max_range=args.max_range,
+        spacing=args.spacing,
+        noise=(noise[0], noise[1]),
+        critical_angle_deg=args.critical_angle,
+        dropout=args.dropout,
+        odometry_drift=args.odometry_drift,
+        seed=args.seed,
+    )
+    out = save_log(log, args.out)
+    pts = log.points()
+    print(
+        f"wrote {out}: {len(log)} readings in {log.n_scans} ring readings, "
+        f"{len(pts)} valid points, plan {plan.name!r}"
+    )
+    return 0
+
+
+_register(_add_simulate)
+
+
 # --- entry point --------------------------------------------------------------------------------
 
 

@@ -1,0 +1,694 @@
+"""A sonar-ring simulator over a 2-D floor plan.
+
+The model is the one that makes sonar maps look the way they do:
+
+* a ring of ``transducers`` (default 16, 22.5 degrees apart, like the Nomad 200's), each with a
+  wide beam cone (default 25 degrees full width);
+* the returned range is the **nearest surface inside the cone**, but the point is plotted on the
+  beam **axis**: a wall seen obliquely smears into an arc, the elongated clusters the HEC map's
+  Mahalanobis distance is built for;
+* surfaces are **specular**: a sub-ray that meets its first surface at an incidence angle (from
+  the surface normal) beyond ``critical_angle_deg`` bounces away and returns nothing; when no
+  sub-ray of the cone returns, the reading is ``max_range`` ("no return");
+* range noise grows with range, ``sigma = noise[0] + noise[1] * r``; a small ``dropout`` fraction
+  of readings are lost (max range); ranges are quantized to 1 mm.
+
+Each cone is cast as ``rays_per_beam`` sub-rays and every sub-ray is intersected with every wall
+segment at once in numpy (rays x segments), so thousands of ring readings take milliseconds.
+
+A :class:`FloorPlan` is read from GeoJSON: a ``FeatureCollection`` whose features carry
+``properties.role``:
+
+``"outline"``   Polygon (or MultiPolygon): the outer walls; its interior is free space.
+``"obstacle"``  Polygon (or MultiPolygon): furniture, pillars, interior wall blocks.
+``"path"``      LineString: the default robot waypoints (at most one).
+
+Coordinates are metres in a local frame (not longitude/latitude). An optional top-level ``"name"``
+names the plan.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon, mapping, shape
+from shapely.validation import explain_validity
+
+from hecmap.errors import HecmapError
+from hecmap.logs import SonarLog
+
+__all__ = [
+    "FloorPlan",
+    "PlanFormatError",
+    "load_plan",
+    "path_poses",
+    "ring_ranges",
+    "simulate_log",
+    "simulate_scan",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Default sonar ring radius (m): the transducers sit on the robot's rim (Nomad 200: ~0.23 m).
+RING_RADIUS = 0.2
+#: Sensor dead zone (m): the simulated log's ``min_range``.
+MIN_RANGE = 0.1
+_ROLES = ("outline", "obstacle", "path")
+_STATIC = Path(__file__).resolve().parent.parent / "static_data"
+
+
+class PlanFormatError(HecmapError):
+    """A floor plan could not be read. The message names the file, the feature and the fault."""
+
+    def __init__(self, path: str | Path, message: str, feature: int | None = None) -> None:
+        self.path = str(path)
+        self.feature = feature
+        self.reason = message
+        where = f"{self.path}: feature {feature}" if feature is not None else self.path
+        super().__init__(f"{where}: {message}")
+
+
+# --- floor plans ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class FloorPlan:
+    """A 2-D world: its walls, its free space and a default robot path.
+
+    Attributes
+    ----------
+    walls : shapely MultiLineString
+        Every surface a beam can hit: the boundary of ``free`` (outer walls and obstacle faces).
+    free : shapely Polygon or MultiPolygon
+        Where the robot may be: the outline(s) minus the obstacles (obstacles are holes).
+    path : (K, 2) float64
+        Default robot waypoints (metres); ``(0, 2)`` when the plan has none.
+    name : str
+        A short name (the GeoJSON ``"name"``, else the file's folder or stem).
+    """
+
+    walls: MultiLineString
+    free: Polygon | MultiPolygon
+    path: FloatArray
+    name: str = ""
+
+    @classmethod
+    def from_polygons(
+        cls,
+        outline: Polygon | MultiPolygon,
+        obstacles: list[Polygon] | tuple[Polygon, ...] = (),
+        path: npt.ArrayLike | None = None,
+        name: str = "",
+    ) -> FloorPlan:
+        """Build a plan from shapely polygons: ``free = outline - union(obstacles)``."""
+        free = outline
+        if len(obstacles):
+            free = outline.difference(shapely.union_all(list(obstacles)))
+        free = shapely.make_valid(free) if not free.is_valid else free
+        free = _polygonal(free)
+        if free.is_empty:
+            raise ValueError("floor plan has no free space (obstacles cover the outline)")
+        walls = _as_multiline(free.boundary)
+        pts = np.zeros((0, 2)) if path is None else np.asarray(path, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise ValueError(f"path must be (K, 2), got shape {pts.shape}")
+        return cls(walls=walls, free=free, path=pts, name=name)
+
+    @classmethod
+    def from_geojson(cls, source: str | Path) -> FloorPlan:
+        """Read a plan from a GeoJSON file path or GeoJSON text.
+
+        Raises :class:`PlanFormatError` naming the file and feature index for bad input.
+        """
+        text, where, default_name = _read_source(source)
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise PlanFormatError(
+                where, f"not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
+            ) from None
+        if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
+            raise PlanFormatError(
+                where, 'expected a GeoJSON object with "type": "FeatureCollection"'
+            )
+        features = data.get("features")
+        if not isinstance(features, list):
+            raise PlanFormatError(where, '"features" must be a list')
+        name = data.get("name", default_name)
+        if not isinstance(name, str):
+            raise PlanFormatError(where, '"name" must be a string')
+
+        outlines: list[Polygon] = []
+        obstacles: list[Polygon] = []
+        path: FloatArray | None = None
+        for i, feat in enumerate(features):
+            role, geom = _parse_feature(feat, where, i)
+            if role == "path":
+                if path is not None:
+                    raise PlanFormatError(where, "a second path (only one is allowed)", i)
+                if not isinstance(geom, LineString):
+                    raise PlanFormatError(
+                        where, f"a path must be a LineString, got {geom.geom_type}", i
+                    )
+                path = np.asarray(geom.coords, dtype=np.float64)[:, :2]
+                continue
+            if not isinstance(geom, Polygon | MultiPolygon):
+                raise PlanFormatError(
+                    where, f"an {role} must be a Polygon or MultiPolygon, got {geom.geom_type}", i
+                )
+            if not geom.is_valid:
+                raise PlanFormatError(where, f"invalid {role} polygon: {explain_validity(geom)}", i)
+            parts = list(geom.geoms) if isinstance(geom, MultiPolygon) else [geom]
+            (outlines if role == "outline" else obstacles).extend(parts)
+        if not outlines:
+            raise PlanFormatError(where, 'no feature with role "outline" (the outer walls)')
+        try:
+            plan = cls.from_polygons(shapely.union_all(outlines), obstacles, path, name)
+        except ValueError as exc:
+            raise PlanFormatError(where, str(exc)) from None
+        if path is not None:
+            _check_path(plan, where, features)
+        return plan
+
+    def to_geojson(self) -> str:
+        """The plan as GeoJSON text: one outline per free-space part, one obstacle per hole.
+
+        ``FloorPlan.from_geojson(plan.to_geojson())`` gives back the same free space and path.
+        """
+        parts = list(self.free.geoms) if isinstance(self.free, MultiPolygon) else [self.free]
+        features: list[dict[str, Any]] = []
+        for part in parts:
+            features.append(_feature("outline", Polygon(part.exterior)))
+            features.extend(_feature("obstacle", Polygon(hole)) for hole in part.interiors)
+        if len(self.path):
+            features.append(_feature("path", LineString(self.path)))
+        doc = {"type": "FeatureCollection", "name": self.name, "features": features}
+        return json.dumps(doc, indent=1) + "\n"
+
+    def segments(self) -> FloatArray:
+        """Wall segments (M, 4) as ``x0 y0 x1 y1`` rows (every edge of every wall line)."""
+        rows = []
+        for line in self.walls.geoms:
+            xy = np.asarray(line.coords, dtype=np.float64)[:, :2]
+            if len(xy) >= 2:
+                rows.append(np.hstack((xy[:-1], xy[1:])))
+        if not rows:
+            return np.zeros((0, 4))
+        seg = np.vstack(rows)
+        return seg[np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) > 0]
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(xmin, ymin, xmax, ymax)`` of the walls."""
+        x0, y0, x1, y1 = self.walls.bounds
+        return (float(x0), float(y0), float(x1), float(y1))
+
+
+def load_plan(name_or_path: str | Path) -> FloorPlan:
+    """A bundled plan by name (``"room"``, ``"floor"``) or a GeoJSON file by path."""
+    text = str(name_or_path)
+    path = Path(text)
+    if not path.exists():
+        bundled = _bundled_plan(text)
+        if bundled is None:
+            raise PlanFormatError(
+                text, f"no such plan file and not a bundled plan name (bundled: {_bundled_names()})"
+            )
+        path = bundled
+    return FloorPlan.from_geojson(path)
+
+
+def _bundled_plan(name: str) -> Path | None:
+    try:
+        from hecmap.logs import bundled_plan
+    except ImportError:  # logs without the bundled registry yet
+        candidate = _STATIC / name / "plan.geojson"
+        return candidate if name and "/" not in name and candidate.is_file() else None
+    return bundled_plan(name)
+
+
+def _bundled_names() -> str:
+    if not _STATIC.is_dir():
+        return "none"
+    names = sorted(p.parent.name for p in _STATIC.glob("*/plan.geojson"))
+    return ", ".join(names) or "none"
+
+
+def _read_source(source: str | Path) -> tuple[str, str, str]:
+    """(text, where-for-errors, default name) of a GeoJSON path or text."""
+    if isinstance(source, str) and source.lstrip().startswith(("{", "[")):
+        return source, "<geojson text>", ""
+    path = Path(source)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise PlanFormatError(path, "not UTF-8 text") from None
+    default = path.parent.name if path.stem == "plan" and path.parent.name else path.stem
+    return text, str(path), default
+
+
+def _parse_feature(feat: Any, where: str, i: int) -> tuple[str, Any]:
+    if not isinstance(feat, dict) or feat.get("type") != "Feature":
+        raise PlanFormatError(where, 'expected an object with "type": "Feature"', i)
+    props = feat.get("properties")
+    role = props.get("role") if isinstance(props, dict) else None
+    if role not in _ROLES:
+        raise PlanFormatError(
+            where, f"properties.role must be one of {', '.join(_ROLES)}, got {role!r}", i
+        )
+    gj = feat.get("geometry")
+    if not isinstance(gj, dict) or "type" not in gj or "coordinates" not in gj:
+        raise PlanFormatError(where, 'geometry must be an object with "type" and "coordinates"', i)
+    try:
+        geom = shape(gj)
+        coords = shapely.get_coordinates(geom)
+    except Exception as exc:  # shapely raises several types for malformed coordinates
+        raise PlanFormatError(where, f"bad {gj.get('type')} geometry: {exc}", i) from None
+    if geom.is_empty:
+        raise PlanFormatError(where, "empty geometry", i)
+    if not np.isfinite(coords).all():
+        raise PlanFormatError(where, "non-finite coordinate", i)
+    return str(role), geom
+
+
+def _check_path(plan: FloorPlan, where: str, features: list[Any]) -> None:
+    index = next(i for i, f in enumerate(features) if f["properties"]["role"] == "path")
+    if len(plan.path) < 2:
+        raise PlanFormatError(where, "a path needs at least two waypoints", index)
+    inside = plan.free.buffer(1e-9)
+    for k in range(len(plan.path) - 1):
+        leg = LineString(plan.path[k : k + 2])
+        if not inside.contains(leg):
+            raise PlanFormatError(
+                where,
+                f"path leg {k} ({plan.path[k]} -> {plan.path[k + 1]}) leaves the free space",
+                index,
+            )
+
+
+def _feature(role: str, geom: Any) -> dict[str, Any]:
+    gj = mapping(geom)
+    gj = {"type": gj["type"], "coordinates": _round_coords(gj["coordinates"])}
+    return {"type": "Feature", "properties": {"role": role}, "geometry": gj}
+
+
+def _round_coords(c: Any) -> Any:
+    if isinstance(c, int | float):
+        return round(float(c), 9)
+    return [_round_coords(x) for x in c]
+
+
+def _polygonal(geom: Any) -> Polygon | MultiPolygon:
+    """Keep only the polygonal parts of a geometry (differences can leave slivers of lines)."""
+    if isinstance(geom, Polygon | MultiPolygon):
+        return geom
+    polys = [g for g in getattr(geom, "geoms", []) if isinstance(g, Polygon | MultiPolygon)]
+    flat: list[Polygon] = []
+    for g in polys:
+        flat.extend(g.geoms if isinstance(g, MultiPolygon) else [g])
+    return MultiPolygon(flat) if len(flat) != 1 else flat[0]
+
+
+def _as_multiline(boundary: Any) -> MultiLineString:
+    if isinstance(boundary, MultiLineString):
+        return boundary
+    if isinstance(boundary, LineString):
+        return MultiLineString([boundary])
+    lines = [g for g in getattr(boundary, "geoms", []) if isinstance(g, LineString)]
+    return MultiLineString(lines)
+
+
+# --- ray casting ---------------------------------------------------------------------------------
+
+
+def ring_ranges(
+    segments: FloatArray,
+    origins: FloatArray,
+    directions: FloatArray,
+    *,
+    beam_width: float,
+    max_range: float,
+    critical_angle: float,
+    rays_per_beam: int = 9,
+    chunk: int = 4_000_000,
+) -> FloatArray:
+    """Noise-free sonar ranges (B,) of B beams against wall ``segments`` (M, 4).
+
+    Each beam starts at ``origins[b]`` (B, 2) with axis angle ``directions[b]`` (B,) in the world
+    frame. It is cast as ``rays_per_beam`` sub-rays spread evenly over the full cone
+    ``beam_width`` (radians). A sub-ray returns the distance to its first surface when the
+    incidence angle there (from the surface normal) is at most ``critical_angle``; the beam's range
+    is the nearest return of any sub-ray, or ``max_range`` if none returns within range.
+    Work is done in chunks of about ``chunk`` ray-segment pairs to bound memory.
+    """
+    origins = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
+    directions = np.asarray(directions, dtype=np.float64).reshape(-1)
+    n_beams = len(directions)
+    out = np.full(n_beams, float(max_range))
+    if n_beams == 0 or len(segments) == 0:
+        return out
+    if rays_per_beam < 1:
+        raise ValueError(f"rays_per_beam must be >= 1, got {rays_per_beam}")
+    if rays_per_beam == 1 or beam_width <= 0:
+        spread = np.zeros(1)
+    else:
+        spread = np.linspace(-beam_width / 2, beam_width / 2, rays_per_beam)
+    p0 = segments[:, :2]
+    e = segments[:, 2:] - p0  # (M, 2)
+    e_len = np.hypot(e[:, 0], e[:, 1])
+    cos_crit = math.cos(critical_angle)
+    per = max(1, chunk // (len(segments) * len(spread)))
+    for lo in range(0, n_beams, per):
+        hi = min(n_beams, lo + per)
+        ang = directions[lo:hi, None] + spread[None, :]  # (b, r)
+        dx, dy = np.cos(ang)[..., None], np.sin(ang)[..., None]  # (b, r, 1)
+        wx = p0[:, 0] - origins[lo:hi, 0, None]  # (b, M)
+        wy = p0[:, 1] - origins[lo:hi, 1, None]
+        denom = dx * e[:, 1] - dy * e[:, 0]  # cross(d, e): (b, r, M)
+        ok = np.abs(denom) > 1e-12
+        safe = np.where(ok, denom, 1.0)
+        t = (wx[:, None, :] * e[:, 1] - wy[:, None, :] * e[:, 0]) / safe
+        u = (wx[:, None, :] * dy - wy[:, None, :] * dx) / safe
+        hit = ok & (t > 1e-9) & (u >= 0.0) & (u <= 1.0)
+        t = np.where(hit, t, np.inf)
+        first = np.argmin(t, axis=2)  # (b, r): the first surface each sub-ray meets
+        t_first = np.take_along_axis(t, first[..., None], axis=2)[..., 0]
+        cos_inc = np.abs(np.take_along_axis(denom, first[..., None], axis=2)[..., 0]) / e_len[first]
+        t_ret = np.where(cos_inc >= cos_crit, t_first, np.inf)
+        out[lo:hi] = np.minimum(t_ret.min(axis=1), max_range)
+    return out
+
+
+# --- robot motion --------------------------------------------------------------------------------
+
+
+def path_poses(
+    waypoints: npt.ArrayLike,
+    spacing: float = 0.1,
+    turn_step: float = math.radians(30.0),
+) -> FloatArray:
+    """Robot poses (S, 3) along ``waypoints`` (K, 2): one every ``spacing`` metres of path.
+
+    The heading is the direction of the current leg. At each interior waypoint the robot turns in
+    place towards the next leg, with a pose every ``turn_step`` radians (at most) of the turn.
+    The last waypoint is always included.
+    """
+    wp = np.asarray(waypoints, dtype=np.float64)
+    if wp.ndim != 2 or wp.shape[1] != 2 or len(wp) < 2:
+        raise ValueError(f"waypoints must be (K, 2) with K >= 2, got shape {wp.shape}")
+    if not np.isfinite(wp).all():
+        raise ValueError("waypoints must be finite")
+    if not (spacing > 0 and math.isfinite(spacing)):
+        raise ValueError(f"spacing must be a positive number of metres, got {spacing}")
+    if not turn_step > 0:
+        raise ValueError(f"turn_step must be positive, got {turn_step}")
+    step = np.diff(wp, axis=0)
+    keep = np.hypot(step[:, 0], step[:, 1]) > 1e-12
+    wp = np.vstack((wp[:1], wp[1:][keep]))
+    if len(wp) < 2:
+        raise ValueError("waypoints must not all coincide")
+    leg = np.diff(wp, axis=0)
+    leg_len = np.hypot(leg[:, 0], leg[:, 1])
+    heading = np.arctan2(leg[:, 1], leg[:, 0])
+    cum = np.concatenate(([0.0], np.cumsum(leg_len)))
+    total = cum[-1]
+
+    s = np.arange(math.floor(total / spacing + 1e-9) + 1) * spacing
+    if total - s[-1] > 1e-9:
+        s = np.append(s, total)
+    seg = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(leg) - 1)
+    frac = (s - cum[seg])[:, None] / leg_len[seg, None]
+    xy = wp[seg] + frac * leg[seg]
+    moves = np.column_stack((xy, heading[seg]))
+    keys = np.column_stack((s, np.ones_like(s)))
+
+    turns, turn_keys = [], []
+    for i in range(1, len(leg)):
+        delta = (heading[i] - heading[i - 1] + math.pi) % (2 * math.pi) - math.pi
+        m = math.ceil(abs(delta) / turn_step - 1e-9)
+        if m == 0:
+            continue
+        th = heading[i - 1] + delta * np.arange(1, m + 1) / m
+        turns.append(np.column_stack((np.repeat(wp[i : i + 1], m, axis=0), th)))
+        turn_keys.append(np.column_stack((np.full(m, cum[i]), np.zeros(m))))
+    if turns:
+        moves = np.vstack((moves, *turns))
+        keys = np.vstack((keys, *turn_keys))
+        moves = moves[np.lexsort((keys[:, 1], keys[:, 0]))]
+    return moves
+
+
+def _drifted(poses: FloatArray, drift: float, rng: np.random.Generator) -> FloatArray:
+    """Odometry poses: the true ``poses`` with a random-walk error of ``drift`` per metre/radian.
+
+    Each move's translation gets Gaussian noise of sigma ``drift * distance`` and its rotation
+    sigma ``drift * (distance + |turn|)``; the errors accumulate like a real wheel encoder's.
+    """
+    d = np.diff(poses[:, :2], axis=0)
+    dist = np.hypot(d[:, 0], d[:, 1])
+    dth = np.diff(np.unwrap(poses[:, 2]))
+    n = len(d)
+    head_err = np.concatenate(
+        ([0.0], np.cumsum(rng.standard_normal(n) * drift * (dist + np.abs(dth))))
+    )
+    c, s = np.cos(head_err[:-1]), np.sin(head_err[:-1])
+    noisy = np.column_stack((c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]))
+    noisy += rng.standard_normal((n, 2)) * (drift * dist)[:, None]
+    xy = poses[0, :2] + np.vstack((np.zeros((1, 2)), np.cumsum(noisy, axis=0)))
+    th = poses[:, 2] + head_err
+    return np.column_stack((xy, np.arctan2(np.sin(th), np.cos(th))))
+
+
+def _ring(transducers: int, ring_radius: float) -> tuple[FloatArray, FloatArray]:
+    if transducers < 1:
+        raise ValueError(f"transducers must be >= 1, got {transducers}")
+    bearing = 2 * np.pi * np.arange(transducers) / transducers
+    # Mounts rounded to a micrometre: the log text then does not depend on libm's last bit.
+    offset = np.round(ring_radius * np.column_stack((np.cos(bearing), np.sin(bearing))), 6)
+    return bearing, offset
+
+
+def _check_sensor(
+    beam_width_deg: float,
+    max_range: float,
+    critical_angle_deg: float,
+    noise: tuple[float, float],
+    dropout: float,
+) -> None:
+    if not 0 <= beam_width_deg < 180:
+        raise ValueError(f"beam_width_deg must be in [0, 180), got {beam_width_deg}")
+    if not (max_range > MIN_RANGE and math.isfinite(max_range)):
+        raise ValueError(f"max_range must be finite and > {MIN_RANGE} m, got {max_range}")
+    if not 0 <= critical_angle_deg <= 90:
+        raise ValueError(f"critical_angle_deg must be in [0, 90], got {critical_angle_deg}")
+    if len(noise) != 2 or min(noise) < 0 or not all(map(math.isfinite, noise)):
+        raise ValueError(f"noise must be two non-negative numbers (a, b), got {noise}")
+    if not 0 <= dropout <= 1:
+        raise ValueError(f"dropout must be in [0, 1], got {dropout}")
+
+
+def _measure(
+    plan: FloorPlan,
+    poses: FloatArray,
+    bearing: FloatArray,
+    offset: FloatArray,
+    *,
+    beam_width: float,
+    max_range: float,
+    critical_angle: float,
+    noise: tuple[float, float],
+    dropout: float,
+    rays_per_beam: int,
+    rng: np.random.Generator,
+) -> FloatArray:
+    """Noisy quantized ranges (S, n) of the ring at each true pose (S, 3)."""
+    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+    ox = poses[:, 0:1] + c * offset[:, 0] - s * offset[:, 1]  # (S, n)
+    oy = poses[:, 1:2] + s * offset[:, 0] + c * offset[:, 1]
+    axis = poses[:, 2:3] + bearing  # (S, n)
+    true = ring_ranges(
+        plan.segments(),
+        np.column_stack((ox.ravel(), oy.ravel())),
+        axis.ravel(),
+        beam_width=beam_width,
+        max_range=max_range,
+        critical_angle=critical_angle,
+        rays_per_beam=rays_per_beam,
+    )
+    ret = true < max_range
+    noisy = true + rng.standard_normal(true.shape) * (noise[0] + noise[1] * true)
+    lost = rng.random(true.shape) < dropout
+    rng_out = np.where(ret & ~lost, np.round(np.maximum(noisy, 0.0), 3), max_range)
+    rng_out = np.where(rng_out >= max_range, max_range, rng_out)
+    return rng_out.reshape(poses.shape[0], -1)
+
+
+# --- public simulators ---------------------------------------------------------------------------
+
+
+def simulate_log(
+    plan: FloorPlan,
+    waypoints: npt.ArrayLike | None = None,
+    *,
+    transducers: int = 16,
+    beam_width_deg: float = 25.0,
+    max_range: float = 6.0,
+    spacing: float = 0.1,
+    noise: tuple[float, float] = (0.01, 0.01),
+    critical_angle_deg: float = 65.0,
+    dropout: float = 0.01,
+    turn_step_deg: float = 30.0,
+    odometry_drift: float = 0.0,
+    rays_per_beam: int = 9,
+    ring_radius: float = RING_RADIUS,
+    speed: float = 0.3,
+    turn_rate: float = math.radians(45.0),
+    seed: int | None = 0,
+) -> SonarLog:
+    """Drive a sonar-ring robot along a path through ``plan`` and record a :class:`SonarLog`.
+
+    Parameters
+    ----------
+    plan : FloorPlan
+        The world (its wall segments are what the beams hit).
+    waypoints : (K, 2) array, optional
+        The robot's path; default ``plan.path``.
+    transducers : int
+        Ring size; bearings ``2 pi j / transducers`` (16 -> 22.5 degrees apart, the Nomad 200).
+    beam_width_deg : float
+        Full cone angle of one transducer (Polaroid sonar: ~25-30 degrees).
+    max_range : float
+        Readings with no return are recorded as exactly ``max_range`` (metres).
+    spacing : float
+        One ring reading every ``spacing`` metres of path (plus turn-in-place readings).
+    noise : (a, b)
+        Range noise sigma ``a + b * r`` in metres (default 1 cm + 1 % of range).
+    critical_angle_deg : float
+        Incidence angle from the surface normal beyond which a smooth surface reflects the
+        sound away (specular miss).
+    dropout : float
+        Fraction of readings randomly lost (recorded as ``max_range``).
+    turn_step_deg : float
+        At corners the robot turns in place, one reading every ``turn_step_deg`` at most.
+    odometry_drift : float
+        Logged poses drift from the true ones by a random walk of this sigma per metre (and per
+        radian turned); 0 (the default) logs the exact ground-truth poses.
+    rays_per_beam : int
+        Sub-rays cast across each cone.
+    ring_radius : float
+        Transducer mount radius on the robot (the log's ``offset``).
+    speed, turn_rate : float
+        Robot speed (m/s) and turn rate (rad/s), for the readings' timestamps.
+    seed : int or None
+        Seed of ``np.random.default_rng``: the same seed gives the same log.
+
+    Returns
+    -------
+    SonarLog
+        ``kind="sonar"``, one scan per ring reading, ``source = plan.name``.
+    """
+    _check_sensor(beam_width_deg, max_range, critical_angle_deg, noise, dropout)
+    if odometry_drift < 0:
+        raise ValueError(f"odometry_drift must be >= 0, got {odometry_drift}")
+    if not (speed > 0 and turn_rate > 0):
+        raise ValueError("speed and turn_rate must be positive")
+    wp = plan.path if waypoints is None else np.asarray(waypoints, dtype=np.float64)
+    if waypoints is None and len(wp) < 2:
+        raise ValueError(f"plan {plan.name!r} has no robot path; pass waypoints")
+    poses = path_poses(wp, spacing, math.radians(turn_step_deg))
+    rng = np.random.default_rng(seed)
+    bearing, offset = _ring(transducers, ring_radius)
+    ranges = _measure(
+        plan,
+        poses,
+        bearing,
+        offset,
+        beam_width=math.radians(beam_width_deg),
+        max_range=max_range,
+        critical_angle=math.radians(critical_angle_deg),
+        noise=noise,
+        dropout=dropout,
+        rays_per_beam=rays_per_beam,
+        rng=rng,
+    )
+    logged = _drifted(poses, odometry_drift, rng) if odometry_drift > 0 else poses
+    n_scans, n = ranges.shape
+    d = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    dth = np.abs(np.diff(np.unwrap(poses[:, 2])))
+    t_scan = np.concatenate(([0.0], np.cumsum(d / speed + dth / turn_rate)))
+    return SonarLog(
+        time=np.repeat(np.round(t_scan, 3), n),
+        scan=np.repeat(np.arange(n_scans, dtype=np.int64), n),
+        transducer=np.tile(np.arange(n, dtype=np.int64), n_scans),
+        pose=np.repeat(np.round(logged, 6), n, axis=0),
+        range=ranges.ravel(),
+        bearing=np.tile(bearing, n_scans),
+        offset=np.tile(offset, (n_scans, 1)),
+        max_range=float(max_range),
+        min_range=MIN_RANGE,
+        beam_width=math.radians(beam_width_deg),
+        source=plan.name,
+        kind="sonar",
+    )
+
+
+def simulate_scan(
+    plan: FloorPlan,
+    pose: npt.ArrayLike,
+    *,
+    turns: int = 4,
+    transducers: int = 16,
+    beam_width_deg: float = 25.0,
+    max_range: float = 6.0,
+    noise: tuple[float, float] = (0.01, 0.01),
+    critical_angle_deg: float = 65.0,
+    dropout: float = 0.01,
+    rays_per_beam: int = 9,
+    ring_radius: float = RING_RADIUS,
+    seed: int | None = 0,
+) -> Any:
+    """One scan at ``pose``: ``turns`` ring readings while the robot turns in place.
+
+    The robot turns by ``(360 / transducers) / turns`` degrees between readings, so the readings
+    interleave evenly between the transducer bearings. The valid points are returned in the robot
+    frame of ``pose`` (x forward), as a :class:`hecmap.logs.Scan` with ``Scan.pose = pose``.
+    """
+    from hecmap.logs import Scan
+
+    _check_sensor(beam_width_deg, max_range, critical_angle_deg, noise, dropout)
+    p = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if p.shape != (3,) or not np.isfinite(p).all():
+        raise ValueError(f"pose must be three finite numbers (x, y, theta), got {pose!r}")
+    if turns < 1:
+        raise ValueError(f"turns must be >= 1, got {turns}")
+    bearing, offset = _ring(transducers, ring_radius)
+    # Robot-frame headings of the readings; measure in world coordinates at the rotated poses.
+    dtheta = (2 * np.pi / transducers) / turns * np.arange(turns)
+    poses = np.column_stack((np.full(turns, p[0]), np.full(turns, p[1]), p[2] + dtheta))
+    ranges = _measure(
+        plan,
+        poses,
+        bearing,
+        offset,
+        beam_width=math.radians(beam_width_deg),
+        max_range=max_range,
+        critical_angle=math.radians(critical_angle_deg),
+        noise=noise,
+        dropout=dropout,
+        rays_per_beam=rays_per_beam,
+        rng=np.random.default_rng(seed),
+    )
+    ok = (ranges > MIN_RANGE) & (ranges < max_range)  # (turns, n)
+    # In the robot frame of `pose`, reading k is the ring rotated by dtheta[k].
+    ang = dtheta[:, None] + bearing[None, :]
+    ox = np.cos(dtheta)[:, None] * offset[:, 0] - np.sin(dtheta)[:, None] * offset[:, 1]
+    oy = np.sin(dtheta)[:, None] * offset[:, 0] + np.cos(dtheta)[:, None] * offset[:, 1]
+    pts = np.column_stack(((ox + ranges * np.cos(ang))[ok], (oy + ranges * np.sin(ang))[ok]))
+    return Scan(points=pts, pose=p.copy(), source=plan.name)
