@@ -1,0 +1,504 @@
+"""The map file: one small, versioned, self-describing file per trained map.
+
+Layout (all integers little-endian)::
+
+    magic   8 bytes   b"\\x89HECMAP\\n"   (the high byte and newline catch text-mode mangling)
+    body    zlib stream of:
+              u32      header length H
+              H bytes  UTF-8 JSON header
+              payload  the arrays' raw little-endian bytes, one after another
+
+The JSON header names the format (``"hecmap-map"``) and its version, the hecmap version and date
+that wrote it, the source log, the estimator class with its hyper-parameters, the number of
+features and nodes, free-form ``extra`` provenance, and a table of arrays (``name``, ``dtype``,
+``shape``, ``offset``) in the manner of *safetensors*: nothing is ever unpickled, so a map file
+from anywhere is safe to open. The zlib stream carries an Adler-32 checksum, so a truncated or
+corrupted file is detected rather than half-read. It is this compact on purpose: a HEC map of a
+room is a few dozen Gaussians, and a file format's own overhead (an ``.npz`` spends ~150 bytes of
+zip and ``.npy`` headers per array) would dominate it.
+
+Writes are atomic: the bytes go to a temporary file in the destination's folder, are flushed and
+fsynced, then :func:`os.replace` moves them over the old file. A failure (or a kill) at any point
+leaves the previous map intact.
+
+Loading validates everything: magic, checksum, format name, version (a newer file is refused with
+a message to upgrade), the array table, each array's shape against the node count and dimension,
+finiteness, and that every covariance is symmetric positive-definite (after the estimator's ``eps``
+regularizer). Any fault raises :class:`hecmap.errors.MapFileError` naming the file, the field and,
+for covariances, the node.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import struct
+import tempfile
+import zlib
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hecmap.errors import MapFileError
+
+__all__ = [
+    "MAP_FORMAT",
+    "MAP_FORMAT_VERSION",
+    "MAP_SUFFIX",
+    "MapFileError",
+    "decode_map",
+    "encode_map",
+    "load_map",
+    "read_header",
+    "save_map",
+]
+
+#: The format name every map file's header carries.
+MAP_FORMAT = "hecmap-map"
+#: Version of the layout written by this hecmap; files with a larger version are refused.
+MAP_FORMAT_VERSION = 1
+#: Conventional file name suffix.
+MAP_SUFFIX = ".hecmap"
+
+MAGIC = b"\x89HECMAP\n"
+#: Largest decompressed body accepted (bounds memory on hostile files): 1 GiB.
+MAX_BODY_BYTES = 1 << 30
+
+_DTYPES = {"<f8": np.float64, "<f4": np.float32, "<i8": np.int64, "<i4": np.int32, "|b1": np.bool_}
+#: Learned attributes a map must hold; everything else ending in ``_`` is optional.
+_REQUIRED = ("means_", "covariances_", "counts_")
+#: Learned attributes not written (the per-epoch training history can be large and is rebuilt).
+_SKIPPED = frozenset({"history_"})
+
+
+# ---------------------------------------------------------------------------------- writing
+def _json_safe(value: Any) -> tuple[bool, Any]:
+    """``(ok, value)``: whether ``value`` survives a JSON round trip unchanged, and the value."""
+    if value is None or isinstance(value, bool | str):
+        return True, value
+    if isinstance(value, int | np.integer):
+        return True, int(value)
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        return (bool(np.isfinite(v)), v)
+    if isinstance(value, list | tuple):
+        items = [_json_safe(v) for v in value]
+        if all(ok for ok, _ in items):
+            return True, [v for _, v in items]
+    return False, None
+
+
+def _learned_state(model: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The model's learned attributes split into arrays and JSON scalars."""
+    for name in _REQUIRED:
+        if not hasattr(model, name):
+            raise ValueError(f"cannot save a map without {name!r}: is the model fitted?")
+    arrays: dict[str, np.ndarray] = {}
+    scalars: dict[str, Any] = {}
+    for name, value in sorted(vars(model).items()):
+        if not name.endswith("_") or name.startswith("_") or name in _SKIPPED:
+            continue
+        if isinstance(value, np.ndarray):
+            arr = np.ascontiguousarray(value)
+            if arr.dtype.kind == "f":
+                arr = arr.astype("<f8" if arr.dtype.itemsize > 4 else "<f4", copy=False)
+            elif arr.dtype.kind in "iu":
+                arr = arr.astype("<i8", copy=False)
+            elif arr.dtype.kind == "b":
+                arr = arr.astype("|b1", copy=False)
+            else:
+                continue
+            arrays[name] = arr
+        else:
+            ok, v = _json_safe(value)
+            if ok:
+                scalars[name] = v
+    for name in _REQUIRED:
+        if name not in arrays:
+            raise ValueError(f"cannot save a map: {name!r} is not a numpy array")
+    return arrays, scalars
+
+
+def _model_params(model: Any) -> tuple[dict[str, Any], list[str]]:
+    get = getattr(model, "get_params", None)
+    raw: dict[str, Any] = dict(get(deep=False)) if callable(get) else {}
+    params: dict[str, Any] = {}
+    dropped: list[str] = []
+    for key, value in sorted(raw.items()):
+        ok, v = _json_safe(value)
+        if ok:
+            params[key] = v
+        else:  # e.g. a numpy Generator as random_state: not reproducible from a file
+            params[key] = None
+            dropped.append(key)
+    return params, dropped
+
+
+def encode_map(
+    model: Any,
+    *,
+    source: str = "",
+    extra: dict[str, Any] | None = None,
+    retained: bool = True,
+) -> bytes:
+    """The bytes of the map file of ``model`` (see the module docstring for the layout).
+
+    Parameters
+    ----------
+    model : HECKohonen or EuclideanKohonen (or any object with ``means_``, ``covariances_``,
+        ``counts_``)
+        The fitted map. All its public learned attributes (names ending in ``_``) that are
+        numeric arrays or JSON scalars are stored, except ``history_``.
+    source : str
+        Provenance: the log the map was trained on.
+    extra : dict, optional
+        More provenance (must be JSON-serialisable), e.g. training time or held-out scores.
+    retained : bool
+        Store the retained points (default). Without them the file holds only the nodes: smaller,
+        but :meth:`HECKohonen.update` then has no memory of the old data to bias it.
+    """
+    arrays, scalars = _learned_state(model)
+    if not retained:
+        for name in ("retained_points_", "retained_labels_"):
+            if name in arrays:
+                arrays[name] = arrays[name][:0]
+    means = arrays["means_"]
+    if means.ndim != 2:
+        raise ValueError(f"means_ must be (K, d), got shape {means.shape}")
+    params, dropped = _model_params(model)
+    if extra is not None:
+        try:
+            extra = json.loads(json.dumps(extra, allow_nan=False))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"extra must be JSON-serialisable: {exc}") from None
+    from hecmap import __version__
+
+    table = []
+    offset = 0
+    for name, arr in arrays.items():
+        table.append(
+            {"name": name, "dtype": arr.dtype.str, "shape": list(arr.shape), "offset": offset}
+        )
+        offset += arr.nbytes
+    header = {
+        "format": MAP_FORMAT,
+        "version": MAP_FORMAT_VERSION,
+        "hecmap": __version__,
+        "date": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "source": str(source),
+        "model": type(model).__name__,
+        "params": params,
+        "params_not_stored": dropped,
+        "n_features": int(means.shape[1]),
+        "n_nodes": int(means.shape[0]),
+        "attributes": scalars,
+        "arrays": table,
+        "extra": extra or {},
+    }
+    head = json.dumps(header, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    body = b"".join([struct.pack("<I", len(head)), head, *(a.tobytes() for a in arrays.values())])
+    return MAGIC + zlib.compress(body, 9)
+
+
+def save_map(
+    model: Any,
+    path: str | os.PathLike[str],
+    *,
+    source: str = "",
+    extra: dict[str, Any] | None = None,
+    retained: bool = True,
+) -> Path:
+    """Write ``model`` to ``path`` atomically; returns the path.
+
+    The file appears complete or not at all: a failure leaves any previous file at ``path``
+    untouched and removes the temporary file. See :func:`encode_map` for the parameters.
+
+    Raises
+    ------
+    MapFileError
+        If the file cannot be written (the message names the path and the OS error).
+    ValueError
+        If ``model`` is not fitted or ``extra`` is not JSON-serialisable.
+    """
+    data = encode_map(model, source=source, extra=extra, retained=retained)
+    target = Path(path)
+    _atomic_write(target, data)
+    return target
+
+
+def _atomic_write(target: Path, data: bytes) -> None:
+    folder = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise MapFileError(target, "is a folder; give a file name for the map")
+    tmp: str | None = None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+        tmp = None
+        _fsync_folder(folder)
+    except OSError as exc:
+        raise MapFileError(target, f"could not write the map: {exc.strerror or exc}") from exc
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+
+def _fsync_folder(folder: Path) -> None:
+    """Make the rename durable (POSIX); silently skipped where folders cannot be opened."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+# ---------------------------------------------------------------------------------- reading
+def _read_bytes(path: Path) -> bytes:
+    try:
+        if path.is_dir():
+            raise MapFileError(path, "is a folder, not a map file")
+        return path.read_bytes()
+    except MapFileError:
+        raise
+    except FileNotFoundError:
+        raise MapFileError(path, "no such map file") from None
+    except OSError as exc:
+        raise MapFileError(path, f"cannot read: {exc.strerror or exc}") from None
+
+
+def _unpack(data: bytes, path: str | Path) -> tuple[dict[str, Any], bytes]:
+    """Check the magic, inflate the body, parse the header; returns ``(header, payload)``."""
+    if not data.startswith(MAGIC):
+        if not data:
+            what = "empty file"
+        elif data.startswith(b"PK\x03\x04"):
+            what = "a zip/npz archive"
+        elif MAGIC.startswith(data):
+            what = "truncated inside the file signature"
+        else:
+            what = f"unknown signature {data[:8]!r}"
+        raise MapFileError(path, f"not a hecmap map file ({what})")
+    inflater = zlib.decompressobj()
+    try:
+        body = inflater.decompress(data[len(MAGIC) :], MAX_BODY_BYTES + 1)
+    except zlib.error as exc:
+        raise MapFileError(path, f"corrupt map file (bad compressed data: {exc})") from None
+    if len(body) > MAX_BODY_BYTES:
+        raise MapFileError(path, f"map file expands past {MAX_BODY_BYTES} bytes; refused")
+    if not inflater.eof:
+        raise MapFileError(path, "truncated map file (the compressed data ends early)")
+    if inflater.unused_data:
+        raise MapFileError(path, f"{len(inflater.unused_data)} unexpected bytes after the map")
+    if len(body) < 4:
+        raise MapFileError(path, "truncated map file (no header)")
+    (n_head,) = struct.unpack("<I", body[:4])
+    if n_head > len(body) - 4:
+        raise MapFileError(path, "truncated map file (header longer than the file)")
+    try:
+        header = json.loads(body[4 : 4 + n_head].decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MapFileError(path, f"bad map header ({exc})") from None
+    if not isinstance(header, dict):
+        raise MapFileError(path, "bad map header (not a JSON object)")
+    return header, body[4 + n_head :]
+
+
+def _check_header(header: dict[str, Any], path: str | Path) -> None:
+    fmt = header.get("format")
+    if fmt != MAP_FORMAT:
+        raise MapFileError(path, f"not a hecmap map file (format {fmt!r}, expected {MAP_FORMAT!r})")
+    version = header.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise MapFileError(path, f"bad format version {version!r}")
+    if version > MAP_FORMAT_VERSION:
+        raise MapFileError(
+            path,
+            f"written by a newer hecmap ({header.get('hecmap', '?')}, format version {version}; "
+            f"this hecmap reads up to {MAP_FORMAT_VERSION}): upgrade hecmap to read it",
+        )
+    for key, kind in (
+        ("n_features", int),
+        ("n_nodes", int),
+        ("params", dict),
+        ("attributes", dict),
+        ("arrays", list),
+        ("source", str),
+        ("model", str),
+    ):
+        value = header.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise MapFileError(path, f"bad map header: {key!r} is missing or not {kind.__name__}")
+    if header["n_features"] < 1 or header["n_nodes"] < 1:
+        raise MapFileError(path, "bad map header: n_features and n_nodes must be at least 1")
+
+
+def _arrays(header: dict[str, Any], payload: bytes, path: str | Path) -> dict[str, np.ndarray]:
+    arrays: dict[str, np.ndarray] = {}
+    end = 0
+    for i, entry in enumerate(header["arrays"]):
+        if not isinstance(entry, dict):
+            raise MapFileError(path, f"bad array table entry {i}")
+        name = entry.get("name")
+        dtype = entry.get("dtype")
+        shape = entry.get("shape")
+        offset = entry.get("offset")
+        if not isinstance(name, str) or not name.endswith("_") or name.startswith("_"):
+            raise MapFileError(path, f"bad array name {name!r} in entry {i}")
+        if name in arrays:
+            raise MapFileError(path, f"array {name!r} stored twice")
+        if dtype not in _DTYPES:
+            raise MapFileError(path, f"array {name!r} has unsupported dtype {dtype!r}")
+        if (
+            not isinstance(shape, list)
+            or len(shape) > 4
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape)
+        ):
+            raise MapFileError(path, f"array {name!r} has a bad shape {shape!r}")
+        if offset != end:
+            raise MapFileError(path, f"array {name!r} has a bad offset {offset!r}")
+        nbytes = int(np.prod(shape, dtype=np.int64)) * np.dtype(_DTYPES[dtype]).itemsize
+        if nbytes > len(payload) - end:
+            raise MapFileError(path, f"truncated map file (array {name!r} is cut short)")
+        count = nbytes // np.dtype(dtype).itemsize
+        arr = np.frombuffer(payload, dtype=np.dtype(dtype), count=count, offset=end)
+        arrays[name] = arr.reshape(shape).astype(_DTYPES[dtype], copy=True)
+        end += nbytes
+    if end != len(payload):
+        raise MapFileError(path, f"{len(payload) - end} unexpected bytes after the arrays")
+    return arrays
+
+
+def _check_arrays(
+    arrays: dict[str, np.ndarray], header: dict[str, Any], eps: float, path: str | Path
+) -> None:
+    k, d = header["n_nodes"], header["n_features"]
+    expected = {
+        "means_": (k, d),
+        "covariances_": (k, d, d),
+        "counts_": (k,),
+    }
+    for name, shape in expected.items():
+        if name not in arrays:
+            raise MapFileError(path, f"field {name!r} is missing")
+        if arrays[name].shape != shape:
+            raise MapFileError(
+                path, f"field {name!r} has shape {arrays[name].shape}, expected {shape}"
+            )
+    if "retained_points_" in arrays:
+        pts = arrays["retained_points_"]
+        if pts.ndim != 2 or pts.shape[1] != d:
+            raise MapFileError(
+                path, f"field 'retained_points_' has shape {pts.shape}, expected (R, {d})"
+            )
+        labels = arrays.get("retained_labels_")
+        if labels is None or labels.shape != (pts.shape[0],):
+            got = None if labels is None else labels.shape
+            raise MapFileError(
+                path, f"field 'retained_labels_' has shape {got}, expected ({pts.shape[0]},)"
+            )
+    for name in ("counts_", "retained_labels_"):
+        if name in arrays and arrays[name].dtype.kind not in "iu":
+            raise MapFileError(path, f"field {name!r} must hold integers")
+    for name, arr in arrays.items():
+        if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+            bad = np.argwhere(~np.isfinite(arr))[0]
+            where = f" (node {int(bad[0])})" if name in expected and arr.ndim >= 1 else ""
+            raise MapFileError(path, f"field {name!r} holds NaN or inf{where}")
+    counts = arrays["counts_"]
+    if np.any(counts < 0):
+        node = int(np.flatnonzero(counts < 0)[0])
+        raise MapFileError(path, f"field 'counts_' is negative at node {node}")
+    if "retained_labels_" in arrays:
+        labels = arrays["retained_labels_"]
+        if labels.size and (labels.min() < 0 or labels.max() >= k):
+            raise MapFileError(path, f"field 'retained_labels_' names nodes outside 0..{k - 1}")
+    cov = arrays["covariances_"]
+    scale = np.maximum(1.0, np.abs(cov).max(axis=(1, 2)))
+    asym = np.abs(cov - np.swapaxes(cov, 1, 2)).max(axis=(1, 2)) > 1e-9 * scale
+    if np.any(asym):
+        node = int(np.flatnonzero(asym)[0])
+        raise MapFileError(path, f"field 'covariances_' is not symmetric at node {node}")
+    lowest = np.linalg.eigvalsh(cov + eps * np.eye(d)).min(axis=1)
+    bad = ~(lowest > 0.0)
+    if np.any(bad):
+        node = int(np.flatnonzero(bad)[0])
+        raise MapFileError(
+            path,
+            f"field 'covariances_' is not positive-definite at node {node} "
+            f"(smallest eigenvalue {float(lowest[node]):.3g} with eps={eps:g})",
+        )
+
+
+def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The checked JSON header of a map file (format, version, provenance, params, arrays).
+
+    Only the header is validated; use :func:`load_map` to check the contents too.
+    """
+    p = Path(path)
+    header, _ = _unpack(_read_bytes(p), p)
+    _check_header(header, p)
+    return header
+
+
+def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
+    """A fitted model from map file bytes (``path`` only names the source in error messages)."""
+    path = str(path)
+    header, payload = _unpack(data, path)
+    _check_header(header, path)
+    arrays = _arrays(header, payload, path)
+    import hecmap.model as model_module
+
+    classes = {
+        name: getattr(model_module, name)
+        for name in ("HECKohonen", "EuclideanKohonen")
+        if hasattr(model_module, name)
+    }
+    cls = classes.get(header["model"], classes.get("HECKohonen"))
+    if cls is None:  # pragma: no cover - the model module always defines it
+        raise MapFileError(path, "hecmap.model.HECKohonen is not available")
+    params = dict(header["params"])
+    try:
+        model = cls(**params)
+    except TypeError as exc:
+        raise MapFileError(path, f"bad training parameters for {cls.__name__}: {exc}") from None
+    eps = params.get("eps", getattr(model, "eps", 0.0))
+    eps = float(eps) if isinstance(eps, int | float) and np.isfinite(eps) and eps >= 0 else 0.0
+    _check_arrays(arrays, header, eps, path)
+    for name, value in header["attributes"].items():
+        if isinstance(name, str) and name.endswith("_") and not name.startswith("_"):
+            setattr(model, name, value)
+    for name, arr in arrays.items():
+        setattr(model, name, arr)
+    model.n_features_in_ = int(header["n_features"])
+    model.history_ = []
+    return model
+
+
+def load_map(path: str | os.PathLike[str]) -> Any:
+    """Read a map file written by :func:`save_map`; returns a fitted ``HECKohonen``.
+
+    The model is built with the stored hyper-parameters and given the stored learned attributes,
+    so ``predict``, ``score_samples``, planning and localisation work at once. The training
+    history (``history_``) is not stored and comes back empty.
+
+    Raises
+    ------
+    MapFileError
+        For a missing, truncated, corrupt, foreign or newer-version file, or contents that fail
+        the checks (the message names the file and the field, and the node for covariances).
+    """
+    p = Path(path)
+    return decode_map(_read_bytes(p), p)

@@ -1,0 +1,265 @@
+"""How good is a map? Held-out likelihood, contour calibration, occupancy IoU and size.
+
+Every function takes a fitted map: a ``HECKohonen`` / ``EuclideanKohonen`` or any object with
+``means_`` (K, d), ``covariances_`` (K, d, d) and ``counts_`` (K,). When the object has its own
+``mahalanobis`` / ``predict`` / ``score_samples`` those define the distances (so a Euclidean net is
+judged by its own reading of its nodes); otherwise the nodes are read as Gaussians with covariance
+``C + eps I`` (``eps`` from the model, 0 if it has none).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.special import logsumexp
+from scipy.stats import chi2
+
+from hecmap.grid import CertaintyGrid
+
+__all__ = [
+    "DEFAULT_WALL_THICKNESS",
+    "contour_calibration",
+    "contour_mask",
+    "grid_iou",
+    "heldout_loglik",
+    "holdout_split",
+    "map_bytes",
+    "occupancy_iou",
+    "wall_mask",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Thickness (m) given to the floor plan's wall lines when rasterised as ground truth: the lines
+#: are buffered by 10 cm either side, two cells of a 5 cm grid, about the sonar's range noise.
+DEFAULT_WALL_THICKNESS = 0.2
+
+
+def _check_x(X: npt.ArrayLike, d: int) -> FloatArray:
+    arr = np.asarray(X, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != d:
+        raise ValueError(f"X must be an (N, {d}) array, got shape {arr.shape}")
+    if arr.shape[0] == 0:
+        raise ValueError("X holds no points")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("X holds NaN or inf")
+    return arr
+
+
+def _nodes(model: Any) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64]]:
+    try:
+        means = np.asarray(model.means_, dtype=np.float64)
+        covs = np.asarray(model.covariances_, dtype=np.float64)
+        counts = np.asarray(model.counts_, dtype=np.int64)
+    except AttributeError:
+        raise ValueError("the map is not fitted (it has no means_/covariances_/counts_)") from None
+    k, d = means.shape
+    if covs.shape != (k, d, d) or counts.shape != (k,):
+        raise ValueError(f"inconsistent map: means {means.shape}, covariances {covs.shape}")
+    return means, covs, counts
+
+
+def _effective_covariances(model: Any, covs: FloatArray) -> FloatArray:
+    eps = getattr(model, "eps", 0.0)
+    eps = float(eps) if isinstance(eps, int | float) and np.isfinite(eps) else 0.0
+    return covs + max(eps, 0.0) * np.eye(covs.shape[1])
+
+
+def _mahalanobis(model: Any, X: FloatArray) -> FloatArray:
+    """Squared Mahalanobis distances (N, K) of ``X`` to every node."""
+    if callable(getattr(model, "mahalanobis", None)):
+        return np.asarray(model.mahalanobis(X), dtype=np.float64)
+    means, covs, _ = _nodes(model)
+    prec = np.linalg.inv(_effective_covariances(model, covs))
+    diff = X[:, None, :] - means[None, :, :]
+    return np.einsum("nki,kij,nkj->nk", diff, prec, diff)
+
+
+def holdout_split(
+    X: npt.ArrayLike, fraction: float = 0.1, seed: int | None = 0
+) -> tuple[FloatArray, FloatArray]:
+    """Split points (N, d) into ``(train, heldout)`` with a seeded random permutation.
+
+    ``fraction`` of the points (rounded, at least one when ``0 < fraction`` and N > 1) are held
+    out; ``fraction = 0`` holds out nothing.
+    """
+    arr = np.asarray(X, dtype=np.float64)
+    if not 0.0 <= fraction < 1.0:
+        raise ValueError(f"holdout fraction must be in [0, 1), got {fraction!r}")
+    n = arr.shape[0]
+    n_out = round(fraction * n)
+    if fraction > 0.0 and n > 1:
+        n_out = min(max(n_out, 1), n - 1)
+    order = np.random.default_rng(seed).permutation(n)
+    return arr[np.sort(order[n_out:])], arr[np.sort(order[:n_out])]
+
+
+def heldout_loglik(model: Any, X: npt.ArrayLike) -> float:
+    """Mean log-likelihood per point of ``X`` (N, d) under the map read as a Gaussian mixture.
+
+    Uses ``model.score_samples`` when it exists (its own mixture); otherwise the nodes are
+    Gaussians ``N(m_k, C_k + eps I)`` weighted by ``counts_`` (nodes with no points get none).
+    Higher is better; compare maps on the same held-out points only.
+    """
+    means, covs, counts = _nodes(model)
+    pts = _check_x(X, means.shape[1])
+    if callable(getattr(model, "score_samples", None)):
+        return float(np.mean(model.score_samples(pts)))
+    cov = _effective_covariances(model, covs)
+    weights = counts / counts.sum() if counts.sum() > 0 else np.full(len(counts), 1 / len(counts))
+    sign, logdet = np.linalg.slogdet(cov)
+    if np.any(sign <= 0):
+        raise ValueError("a node covariance is not positive-definite")
+    d = means.shape[1]
+    md2 = _mahalanobis(model, pts)
+    with np.errstate(divide="ignore"):
+        logw = np.log(weights)
+    comp = logw[None, :] - 0.5 * (md2 + logdet[None, :] + d * np.log(2 * np.pi))
+    return float(np.mean(logsumexp(comp, axis=1)))
+
+
+def contour_calibration(
+    model: Any, X: npt.ArrayLike, ps: Iterable[float] = (0.5, 0.9, 0.95)
+) -> dict[float, float]:
+    """Fraction of the points of ``X`` (N, d) inside the ``p``-contour of their winning node.
+
+    The ``p``-contour of node k is ``{x : (x - m_k)^T C_k^-1 (x - m_k) <= chi2.ppf(p, d)}``; the
+    winner is ``model.predict`` (or the nearest node in Mahalanobis distance). A calibrated map
+    gives about ``p`` for held-out points. Returns ``{p: fraction}``.
+    """
+    means, _, _ = _nodes(model)
+    pts = _check_x(X, means.shape[1])
+    levels = [float(p) for p in ps]
+    for p in levels:
+        if not 0.0 < p < 1.0:
+            raise ValueError(f"contour levels must be in (0, 1), got {p!r}")
+    md2 = _mahalanobis(model, pts)
+    if callable(getattr(model, "predict", None)):
+        win = np.asarray(model.predict(pts), dtype=np.int64)
+    else:
+        win = np.argmin(md2, axis=1)
+    own = md2[np.arange(pts.shape[0]), win]
+    d = means.shape[1]
+    return {p: float(np.mean(own <= chi2.ppf(p, d))) for p in levels}
+
+
+def _lattice(
+    bounds: tuple[float, float, float, float], resolution: float
+) -> tuple[FloatArray, tuple[int, int]]:
+    """Cell centres (H*W, 2), row-major with rows along y, of a grid over ``bounds``."""
+    xmin, ymin, xmax, ymax = bounds
+    w = max(1, int(np.ceil((xmax - xmin) / resolution)))
+    h = max(1, int(np.ceil((ymax - ymin) / resolution)))
+    xs = xmin + (np.arange(w) + 0.5) * resolution
+    ys = ymin + (np.arange(h) + 0.5) * resolution
+    gx, gy = np.meshgrid(xs, ys)
+    return np.column_stack((gx.ravel(), gy.ravel())), (h, w)
+
+
+def wall_mask(
+    segments: FloatArray, centres: FloatArray, thickness: float = DEFAULT_WALL_THICKNESS
+) -> npt.NDArray[np.bool_]:
+    """Which ``centres`` (N, 2) lie within ``thickness / 2`` of a segment (M, 4) ``x0 y0 x1 y1``."""
+    seg = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    out = np.zeros(centres.shape[0], dtype=bool)
+    if seg.shape[0] == 0:
+        return out
+    a = seg[:, :2]
+    ab = seg[:, 2:] - a
+    len2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    half2 = (thickness / 2.0) ** 2
+    chunk = max(1, 2_000_000 // seg.shape[0])
+    for lo in range(0, centres.shape[0], chunk):
+        c = centres[lo : lo + chunk]
+        ap = c[:, None, :] - a[None, :, :]
+        t = np.clip(np.einsum("nmi,mi->nm", ap, ab) / len2, 0.0, 1.0)
+        closest = ap - t[:, :, None] * ab[None, :, :]
+        out[lo : lo + chunk] = np.any(np.einsum("nmi,nmi->nm", closest, closest) <= half2, axis=1)
+    return out
+
+
+def contour_mask(model: Any, centres: FloatArray, p: float = 0.9) -> npt.NDArray[np.bool_]:
+    """Which 2-D ``centres`` (N, 2) lie inside the ``p``-contour of any node with points.
+
+    Each node is tested only on the centres inside its contour's bounding box, so the cost
+    grows with the area the ellipses cover, not with nodes times cells.
+    """
+    means, covs, counts = _nodes(model)
+    if means.shape[1] != 2:
+        raise ValueError(f"occupancy needs a 2-D map, got d = {means.shape[1]}")
+    if not 0.0 < p < 1.0:
+        raise ValueError(f"p must be in (0, 1), got {p!r}")
+    cov = _effective_covariances(model, covs)
+    r2 = float(chi2.ppf(p, 2))
+    prec = np.linalg.inv(cov)
+    half = np.sqrt(r2 * np.diagonal(cov, axis1=1, axis2=2))  # (K, 2) bounding-box half sides
+    order = np.argsort(centres[:, 0], kind="stable")
+    xs = centres[order, 0]
+    inside = np.zeros(centres.shape[0], dtype=bool)
+    for k in np.flatnonzero(counts > 0):
+        lo, hi = np.searchsorted(xs, [means[k, 0] - half[k, 0], means[k, 0] + half[k, 0]])
+        idx = order[lo:hi]
+        idx = idx[np.abs(centres[idx, 1] - means[k, 1]) <= half[k, 1]]
+        diff = centres[idx] - means[k]
+        inside[idx[np.einsum("ni,ij,nj->n", diff, prec[k], diff) <= r2]] = True
+    return inside
+
+
+def _iou(a: npt.NDArray[np.bool_], b: npt.NDArray[np.bool_]) -> float:
+    union = int(np.count_nonzero(a | b))
+    return float(np.count_nonzero(a & b) / union) if union else 1.0
+
+
+def occupancy_iou(
+    model: Any,
+    plan: Any,
+    p: float = 0.9,
+    resolution: float = 0.05,
+    wall_thickness: float = DEFAULT_WALL_THICKNESS,
+) -> float:
+    """IoU of the union of the map's ``p``-contour ellipses with the plan's walls.
+
+    Both are rasterised on one grid of ``resolution`` over the plan's bounds (padded by the wall
+    thickness): a cell is *map-occupied* if its centre is inside some node's ``p``-contour, and
+    *wall* if its centre is within ``wall_thickness / 2`` of a wall line
+    (:data:`DEFAULT_WALL_THICKNESS` = 0.2 m). ``plan`` is a :class:`hecmap.simulate.FloorPlan`.
+    """
+    if not np.isfinite(resolution) or resolution <= 0:
+        raise ValueError(f"resolution must be positive, got {resolution!r}")
+    xmin, ymin, xmax, ymax = plan.bounds
+    pad = wall_thickness
+    centres, _ = _lattice((xmin - pad, ymin - pad, xmax + pad, ymax + pad), resolution)
+    truth = wall_mask(plan.segments(), centres, wall_thickness)
+    return _iou(contour_mask(model, centres, p), truth)
+
+
+def grid_iou(
+    grid: CertaintyGrid,
+    plan: Any,
+    p: float = 0.5,
+    wall_thickness: float = DEFAULT_WALL_THICKNESS,
+) -> float:
+    """IoU of a certainty grid's occupied cells (probability > ``p``) with the plan's walls.
+
+    Both are read on a lattice of the grid's resolution over the plan's bounds (padded by the
+    wall thickness), so walls the grid does not cover count as missed — the baseline for
+    :func:`occupancy_iou`.
+    """
+    if not 0.0 < p < 1.0:
+        raise ValueError(f"p must be in (0, 1), got {p!r}")
+    xmin, ymin, xmax, ymax = plan.bounds
+    pad = wall_thickness
+    centres, _ = _lattice((xmin - pad, ymin - pad, xmax + pad, ymax + pad), grid.resolution)
+    truth = wall_mask(plan.segments(), centres, wall_thickness)
+    occupied = grid.lookup(centres) > np.log(p / (1.0 - p))
+    return _iou(occupied, truth)
+
+
+def map_bytes(model: Any, *, retained: bool = True) -> int:
+    """Bytes of the map file :func:`hecmap.mapfile.save_map` writes for ``model``."""
+    from hecmap.mapfile import encode_map
+
+    return len(encode_map(model, retained=retained))
