@@ -1,0 +1,1025 @@
+"""Place recognition: where is the robot, given a scan and a map? (paper §3.4, after ELDEN)
+
+A *scan* is a handful of range points in the robot frame. A *pose* ``(x, y, theta)`` moves them into
+the world; its *score* is how well the moved points fit the map. Localization climbs that score:
+
+1. From a guess, try the six moves ``±step_xy`` in x and y and ``±step_theta`` in theta (one
+   batched evaluation).
+2. Take the best move if it improves the score; otherwise halve both steps.
+3. Stop at a local maximum at the smallest steps (defaults: 1 ft and 1°, halved down to 1/8 ft and
+   1/8°, converted to metres and radians).
+
+The score depends on the kind of map, through a small *scorer* built once per map by
+:func:`make_scorer` (build it yourself and pass it instead of the map when you localize many scans):
+
+* an HEC model (anything with ``means_``, ``covariances_``, ``counts_``): the mean log-likelihood
+  per scan point under the map's Gaussian mixture (covariances widened by ``spread``), each point
+  mixed with a uniform outlier density so one stray echo cannot dominate. Mahalanobis distances use
+  precision matrices computed once; with many nodes only the nodes whose means are nearest each
+  point are evaluated (a KD-tree over the means).
+* a :class:`~hecmap.grid.CertaintyGrid` (the ELDEN-style baseline): the scan is turned into its
+  own evidence: occupied at each point, free along each beam from the sensor to just short of the
+  point; the score is the correlation of that evidence with the map's log-odds (bilinear lookup of a
+  lightly smoothed grid), per scan point.
+* a :class:`PointMap` (raw map points): a likelihood field, a Gaussian of the distance from each
+  scan point to its nearest map point (KD-tree), with the same outlier mixture as the HEC score.
+
+Every scorer also says which scan points are *explained* at a pose (HEC: inside a node's 90 %
+confidence contour; grid: on or next to an occupied cell; points: within ``2 * spread`` of a map
+point), and the fraction explained is the result's ``confidence``.
+
+:func:`global_localize` answers "where am I, and in which room?": it scores a coarse lattice of
+poses over each map's bounds with a subset of the scan points, climbs from the best few, and
+reports the winner and how far ahead of the runner-up it is.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "CHI2_90_2D",
+    "ClimbStep",
+    "GlobalResult",
+    "GridScorer",
+    "HECScorer",
+    "LocalizeResult",
+    "PointMap",
+    "PointMapScorer",
+    "Scorer",
+    "as_scan_points",
+    "global_localize",
+    "iter_localize",
+    "localize",
+    "make_scorer",
+    "transform_points",
+]
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: Squared Mahalanobis radius of the 90 % contour in 2-D: ``-2 ln(1 - 0.9)``.
+CHI2_90_2D = -2.0 * math.log(0.1)
+
+FOOT = 0.3048
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+# --- scans and poses -----------------------------------------------------------------------------
+
+
+def as_scan_points(scan: Any, *, min_points: int = 3) -> FloatArray:
+    """The scan's robot-frame points as a float64 ``(N, 2)`` array, validated.
+
+    ``scan`` is an ``(N, 2)`` array-like or an object with a ``points`` attribute (a
+    :class:`hecmap.logs.Scan`). Raises ``ValueError`` naming the fault when the points are not
+    ``(N, 2)``, contain NaN or infinity, or are fewer than ``min_points`` (a pose has 3 degrees of
+    freedom, so fewer points cannot fix it).
+    """
+    raw = getattr(scan, "points", scan)
+    try:
+        pts = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"scan points must be numbers, got {type(raw).__name__}: {exc}") from None
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"scan points must have shape (N, 2), got {pts.shape}")
+    if pts.shape[0] < min_points:
+        raise ValueError(
+            f"scan has {pts.shape[0]} points; localization needs at least {min_points}"
+        )
+    if not np.all(np.isfinite(pts)):
+        bad = int(np.count_nonzero(~np.isfinite(pts).all(axis=1)))
+        raise ValueError(f"scan has {bad} point(s) with NaN or infinite coordinates")
+    return pts
+
+
+def _as_pose(pose: Any, name: str = "guess") -> FloatArray:
+    p = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"{name} must be 3 finite numbers (x, y, theta), got {pose!r}")
+    p = p.copy()
+    p[2] = _wrap(p[2])
+    return p
+
+
+def _wrap(theta: Any) -> Any:
+    """Angles wrapped to ``[-pi, pi)``."""
+    return (np.asarray(theta) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def transform_points(points: FloatArray, poses: FloatArray) -> FloatArray:
+    """Robot-frame ``points (N, 2)`` moved by each of ``poses (P, 3)``: world ``(P, N, 2)``."""
+    poses = np.atleast_2d(poses)
+    c = np.cos(poses[:, 2])[:, None]
+    s = np.sin(poses[:, 2])[:, None]
+    x, y = points[:, 0][None, :], points[:, 1][None, :]
+    out = np.empty((poses.shape[0], points.shape[0], 2))
+    out[..., 0] = poses[:, 0, None] + c * x - s * y
+    out[..., 1] = poses[:, 1, None] + s * x + c * y
+    return out
+
+
+# --- scorers -------------------------------------------------------------------------------------
+
+
+@runtime_checkable
+class Scorer(Protocol):
+    """What the climber needs from a map: scores of poses, and which points a pose explains."""
+
+    kind: str
+    bounds: tuple[float, float, float, float]
+
+    def prepare(self, points: FloatArray) -> PreparedScan:
+        """The scan as weighted robot-frame samples this scorer evaluates."""
+        ...
+
+    def score(self, scan: PreparedScan, poses: FloatArray) -> FloatArray:
+        """Scores ``(P,)`` of ``poses (P, 3)``; higher is better."""
+        ...
+
+    def explained(self, world: FloatArray) -> BoolArray:
+        """Which world points ``(M, 2)`` the map accounts for (for the confidence)."""
+        ...
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedScan:
+    """A scan ready for one scorer: the points, and the weighted samples that are scored.
+
+    ``samples (S, 2)`` are robot-frame positions and ``weights (S,)`` their weights; the score of a
+    pose is ``sum(weights * field(pose · samples))``. For the HEC and point-map scorers the samples
+    are the points with weight ``1/N``; the grid scorer adds free-space samples along the beams.
+    """
+
+    points: FloatArray
+    samples: FloatArray
+    weights: FloatArray
+
+
+class _FieldScorer:
+    """Shared machinery: a scalar field over the world, summed at the moved samples."""
+
+    kind = "field"
+    bounds: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+    def prepare(self, points: FloatArray) -> PreparedScan:
+        n = points.shape[0]
+        return PreparedScan(points, points, np.full(n, 1.0 / n))
+
+    def field(self, world: FloatArray) -> FloatArray:  # pragma: no cover - abstract
+        """Per-sample score ``(M,)`` of world points ``(M, 2)``."""
+        raise NotImplementedError
+
+    def score(self, scan: PreparedScan, poses: FloatArray) -> FloatArray:
+        poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
+        world = transform_points(scan.samples, poses).reshape(-1, 2)
+        values = self.field(world).reshape(poses.shape[0], -1)
+        return np.asarray(values @ scan.weights, dtype=np.float64)
+
+    def explained(self, world: FloatArray) -> BoolArray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+def _outlier_log_density(bounds: tuple[float, float, float, float], margin: float) -> float:
+    """Log of a uniform density over the map's bounding box grown by ``margin``."""
+    xmin, ymin, xmax, ymax = bounds
+    area = max((xmax - xmin + 2 * margin) * (ymax - ymin + 2 * margin), 1.0)
+    return -math.log(area)
+
+
+def _precisions(covariances: FloatArray, extra_var: float) -> tuple[FloatArray, FloatArray]:
+    """Entries ``(a, b, c)`` of ``(C + extra_var I)^-1`` per node ``(K, 3)`` and ``log det (K,)``.
+
+    The squared Mahalanobis distance of ``(dx, dy)`` is then ``a dx² + 2 b dx dy + c dy²``: five
+    multiply-adds per point and node, no matrix products on the hot path. Degenerate covariances
+    (a node on a perfectly straight wall) are floored at ``1e-10`` m² per axis.
+    """
+    cov = np.asarray(covariances, dtype=np.float64) + extra_var * np.eye(2)
+    vals, vecs = np.linalg.eigh(cov)
+    vals = np.maximum(vals, 1e-10)
+    inv = np.einsum("kij,kj,klj->kil", vecs, 1.0 / vals, vecs)
+    abc = np.column_stack((inv[:, 0, 0], inv[:, 0, 1], inv[:, 1, 1]))
+    return abc, np.log(vals).sum(axis=1)
+
+
+class HECScorer(_FieldScorer):
+    """Log-likelihood of scan points under an HEC map's Gaussian mixture, with an outlier floor.
+
+    Parameters
+    ----------
+    means, covariances, counts : (K, 2), (K, 2, 2), (K,)
+        The map's nodes. Mixture weights are proportional to ``counts`` (a node that explained more
+        of the map's data is more likely to explain a scan point).
+    spread : float
+        Standard deviation (m) added to every node along both axes before scoring. Sonar nodes on a
+        wall are thin (a few cm across), and a scan is never placed exactly: widening them a little
+        gives the climb a basin as wide as its first step. Default 0.1 m.
+    outlier : float
+        Fraction of scan points assumed to be stray echoes, spread uniformly over the map's bounds.
+        Each point's likelihood is ``(1 - outlier) · mixture + outlier / area``: a point far from
+        every node costs a bounded amount instead of dominating the score. Default 0.1.
+    neighbours : int
+        With more than ``dense_limit`` nodes, only the ``neighbours`` nodes whose means are nearest
+        each point are evaluated (a KD-tree over the means). Default 12.
+    dense_limit : int
+        Up to this many nodes every node is evaluated for every point. Default 48.
+    soft : bool
+        Score each point by the whole mixture (log-sum-exp over nodes) instead of its best node
+        alone (the default, the Kohonen winner's view: nodes of a map rarely overlap, the two differ
+        little, and the max is several times cheaper).
+    """
+
+    kind = "hec"
+
+    def __init__(
+        self,
+        means: FloatArray,
+        covariances: FloatArray,
+        counts: npt.ArrayLike,
+        *,
+        spread: float = 0.1,
+        outlier: float = 0.1,
+        neighbours: int = 12,
+        dense_limit: int = 48,
+        soft: bool = False,
+    ) -> None:
+        means = np.asarray(means, dtype=np.float64)
+        covariances = np.asarray(covariances, dtype=np.float64)
+        w = np.asarray(counts, dtype=np.float64).reshape(-1)
+        k = means.shape[0]
+        if means.ndim != 2 or means.shape[1] != 2 or k == 0:
+            raise ValueError(f"HEC map means must have shape (K, 2) with K > 0, got {means.shape}")
+        if covariances.shape != (k, 2, 2) or w.shape != (k,):
+            raise ValueError(
+                f"HEC map covariances {covariances.shape} / counts {w.shape} do not match "
+                f"{k} nodes of dimension 2"
+            )
+        if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covariances))):
+            raise ValueError("HEC map has NaN or infinite node parameters")
+        if not 0.0 < outlier < 1.0:
+            raise ValueError(f"outlier must be in (0, 1), got {outlier}")
+        if spread < 0:
+            raise ValueError(f"spread must be >= 0, got {spread}")
+        w = np.where(np.isfinite(w) & (w > 0), w, 0.0)
+        if w.sum() <= 0:
+            w = np.ones(k)
+        keep = w > 0
+        self.means = means[keep]
+        self.weights = w[keep] / w[keep].sum()
+        self.spread = float(spread)
+        self.outlier = float(outlier)
+        self.soft = bool(soft)
+        cov = covariances[keep]
+        self._abc, logdet = _precisions(cov, self.spread**2)
+        # log of w_k / (2 pi sqrt(det C_k)): the node's log density at its own mean.
+        self._logc = np.log(self.weights) - _LOG_2PI - 0.5 * logdet
+        # Unwidened precisions, for the 90 % contour test of the confidence.
+        self._abc90, _ = _precisions(cov, 0.0)
+        # sqrt of each precision's largest eigenvalue: whitened length of one metre, at most.
+        tr, det = (
+            self._abc[:, 0] + self._abc[:, 2],
+            self._abc[:, 0] * self._abc[:, 2] - self._abc[:, 1] ** 2,
+        )
+        self._sqrt_lam = np.sqrt(tr / 2 + np.sqrt(np.maximum(tr**2 / 4 - det, 0.0)))
+        sd = np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, -1], 0.0)) + self.spread
+        lo = (self.means - 2 * sd[:, None]).min(axis=0)
+        hi = (self.means + 2 * sd[:, None]).max(axis=0)
+        self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        self._log_out = math.log(self.outlier) + _outlier_log_density(self.bounds, 0.0)
+        self._log_in = math.log1p(-self.outlier)
+        n = self.means.shape[0]
+        self._tree: cKDTree | None = None
+        self._k = min(int(neighbours), n)
+        if n > dense_limit:
+            self._tree = cKDTree(self.means)
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.means.shape[0])
+
+    def _quad(self, world: FloatArray, abc: FloatArray) -> tuple[FloatArray, FloatArray | None]:
+        """Squared Mahalanobis distances ``(M, K')`` to the evaluated nodes, and their indices.
+
+        Dense (all ``K`` nodes, indices ``None``) for small maps; otherwise the ``neighbours``
+        nodes with the nearest means (indices ``(M, K')``).
+        """
+        if self._tree is None:
+            dx = world[:, 0, None] - self.means[None, :, 0]
+            dy = world[:, 1, None] - self.means[None, :, 1]
+            a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
+            return a * dx * dx + 2.0 * b * dx * dy + c * dy * dy, None
+        _, idx = self._tree.query(world, k=self._k)
+        idx = np.asarray(idx).reshape(world.shape[0], -1)
+        m = self.means[idx]
+        dx = world[:, 0, None] - m[..., 0]
+        dy = world[:, 1, None] - m[..., 1]
+        p = abc[idx]
+        return p[..., 0] * dx * dx + 2.0 * p[..., 1] * dx * dy + p[..., 2] * dy * dy, idx
+
+    def field(self, world: FloatArray) -> FloatArray:
+        """Log-likelihood ``(M,)`` of world points under the mixture plus the outlier floor."""
+        q, idx = self._quad(world, self._abc)
+        logc = self._logc[None, :] if idx is None else self._logc[idx]
+        ll = logc - 0.5 * q
+        top = ll.max(axis=1)
+        if self.soft:
+            top = top + np.log(np.exp(ll - top[:, None]).sum(axis=1))
+        return np.logaddexp(self._log_in + top, self._log_out)
+
+    def focus(self, scan: PreparedScan, pose: FloatArray, slack: float) -> _Focus:
+        """A cache for scoring ``scan`` at poses that move no sample more than ``slack`` m.
+
+        For each sample it keeps only the nodes that can matter anywhere within ``slack`` of the
+        sample's position at ``pose``: node ``j`` is dropped when even its best case there (its
+        Mahalanobis distance shrunk by ``slack`` along the node's thinnest axis) falls below another
+        node's worst case or below the outlier floor (by ``e^-30`` when ``soft``). Scores through
+        the cache equal :meth:`score` (to rounding; about 1e-13 when ``soft``) while evaluating a
+        few nodes per point instead of all.
+        """
+        world = transform_points(scan.samples, pose[None])[0]
+        n, k = world.shape[0], self.means.shape[0]
+        keep_lists = []
+        s_w = slack * self._sqrt_lam  # slack in each node's whitened units (K,)
+        floor = self._log_out - self._log_in
+        for lo in range(0, n, max(1, 200_000 // max(k, 1))):
+            w = world[lo : lo + max(1, 200_000 // max(k, 1))]
+            dx = w[:, 0, None] - self.means[None, :, 0]
+            dy = w[:, 1, None] - self.means[None, :, 1]
+            a, b, c = self._abc[:, 0], self._abc[:, 1], self._abc[:, 2]
+            r = np.sqrt(np.maximum(a * dx * dx + 2.0 * b * dx * dy + c * dy * dy, 0.0))
+            upper = self._logc - 0.5 * np.maximum(r - s_w, 0.0) ** 2
+            lower = self._logc - 0.5 * (r + s_w) ** 2
+            bar = np.maximum(lower.max(axis=1), floor) - (30.0 if self.soft else 1e-9)
+            keep_lists.append(upper >= bar[:, None])
+        keep = np.vstack(keep_lists)
+        width = max(1, int(keep.sum(axis=1).max()))
+        # Indices of the kept nodes first in each row, padded with the dummy node ``k``.
+        order = np.argsort(~keep, axis=1, kind="stable")[:, :width]
+        idx = np.where(np.take_along_axis(keep, order, axis=1), order, k)
+        means = np.vstack((self.means, np.zeros(2)))[idx]
+        # Cholesky factor of each precision, with the 1/2 of the exponent folded in:
+        # a dx² + 2 b dx dy + c dy² = (sa dx + b/sa dy)² + (c - b²/a) dy².
+        a, b, c = self._abc[:, 0], self._abc[:, 1], self._abc[:, 2]
+        sa = np.sqrt(a)
+        chol = np.sqrt(0.5) * np.column_stack((sa, b / sa, np.sqrt(np.maximum(c - b * b / a, 0.0))))
+        abc = np.vstack((chol, np.zeros(3)))[idx]
+        logc = np.append(self._logc, -np.inf)[idx]
+        reach = float(np.hypot(scan.samples[:, 0], scan.samples[:, 1]).max())
+        return _Focus(self, scan, pose.copy(), slack, reach, means, abc, logc)
+
+    def explained(self, world: FloatArray) -> BoolArray:
+        """Points inside at least one node's 90 % confidence contour (unwidened covariances)."""
+        if world.shape[0] == 0:
+            return np.zeros(0, dtype=bool)
+        q, _ = self._quad(world, self._abc90)
+        return np.asarray(q.min(axis=1) <= CHI2_90_2D)
+
+
+class _Focus:
+    """Per-sample node subsets of an :class:`HECScorer`, valid near one pose (see ``focus``)."""
+
+    def __init__(
+        self,
+        scorer: HECScorer,
+        scan: PreparedScan,
+        pose: FloatArray,
+        slack: float,
+        reach: float,
+        means: FloatArray,
+        abc: FloatArray,
+        logc: FloatArray,
+    ) -> None:
+        self.scorer, self.scan, self.pose, self.slack, self.reach = scorer, scan, pose, slack, reach
+        self._mx, self._my = means[..., 0], means[..., 1]
+        # Scaled Cholesky factors of the precisions (see HECScorer.focus).
+        self._a, self._b, self._c = abc[..., 0], abc[..., 1], abc[..., 2]
+        self._logc = logc
+
+    def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
+        """Whether every move of ``pose`` by the steps keeps each sample within the slack."""
+        shift = float(np.hypot(*(pose[:2] - self.pose[:2]))) + step_xy
+        turn = abs(float(_wrap(pose[2] - self.pose[2]))) + step_theta
+        return shift + self.reach * turn <= self.slack
+
+    def score(self, poses: FloatArray) -> FloatArray:
+        """Scores ``(P,)`` of poses near the focus pose (equal to the scorer's ``score``)."""
+        s = self.scorer
+        world = transform_points(self.scan.samples, poses)
+        dx = world[..., 0, None] - self._mx
+        dy = world[..., 1, None] - self._my
+        z1 = self._a * dx + self._b * dy
+        z2 = self._c * dy
+        ll = self._logc - (z1 * z1 + z2 * z2)
+        top = ll.max(axis=2)
+        if s.soft:
+            top = top + np.log(np.exp(ll - top[..., None]).sum(axis=2))
+        values = np.logaddexp(s._log_in + top, s._log_out)
+        return np.asarray(values @ self.scan.weights, dtype=np.float64)
+
+
+@dataclass(frozen=True, eq=False)
+class PointMap:
+    """A raw point map: the world points a map was built from, scored through a KD-tree.
+
+    The third localizer of the benchmark: the same climb against all the data rather than a
+    compact model of it. ``points`` is ``(M, 2)`` in metres.
+    """
+
+    points: FloatArray
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] == 0:
+            raise ValueError(f"PointMap points must have shape (M, 2) with M > 0, got {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("PointMap points contain NaN or infinite coordinates")
+        object.__setattr__(self, "points", pts)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.points.nbytes)
+
+
+class PointMapScorer(_FieldScorer):
+    """Likelihood field of a point map: a Gaussian of each point's nearest-map-point distance.
+
+    ``log((1 - outlier) N(d; 0, spread) + outlier / area)`` per point, ``d`` from a KD-tree; a
+    point is explained when ``d <= 2 * spread``.
+    """
+
+    kind = "points"
+
+    def __init__(self, points: FloatArray, *, spread: float = 0.1, outlier: float = 0.1) -> None:
+        pts = PointMap(points).points
+        if spread <= 0:
+            raise ValueError(f"spread must be > 0 for a point map, got {spread}")
+        if not 0.0 < outlier < 1.0:
+            raise ValueError(f"outlier must be in (0, 1), got {outlier}")
+        self.points = pts
+        self.spread = float(spread)
+        self.outlier = float(outlier)
+        self._tree = cKDTree(pts)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        self._log_out = math.log(outlier) + _outlier_log_density(self.bounds, spread)
+        self._log_in = math.log1p(-outlier) - 0.5 * _LOG_2PI - math.log(spread)
+
+    def field(self, world: FloatArray) -> FloatArray:
+        d, _ = self._tree.query(world, k=1)
+        return np.logaddexp(self._log_in - 0.5 * (d / self.spread) ** 2, self._log_out)
+
+    def explained(self, world: FloatArray) -> BoolArray:
+        if world.shape[0] == 0:
+            return np.zeros(0, dtype=bool)
+        d, _ = self._tree.query(world, k=1, distance_upper_bound=2 * self.spread)
+        return np.asarray(np.isfinite(d))
+
+
+class GridScorer(_FieldScorer):
+    """ELDEN-style matching of a scan's evidence against a certainty grid's log-odds.
+
+    Parameters
+    ----------
+    log_odds : (H, W)
+        The map grid (row = y, column = x).
+    origin : (2,)
+        World xy of the lower-left corner of cell ``[0, 0]``.
+    resolution : float
+        Cell size in metres.
+    spread : float
+        Standard deviation (m) of a Gaussian blur of the log-odds before matching (0: none). A
+        blur of about two cells gives the climb a basin wider than one cell. Default 0.1 m.
+    free_space : bool
+        Also score the scan's free space: samples every cell along each beam from the sensor (the
+        robot origin) to ``2 * resolution`` short of the point, weighted ``-free_weight`` (a free
+        sample gains where the map is empty). ELDEN matched whole evidence grids; this is that
+        match sampled along the scan's beams. Default True.
+    clip : float
+        Log-odds are clipped to ``±clip`` so one very certain cell cannot dominate. Default 4.
+    """
+
+    kind = "grid"
+
+    def __init__(
+        self,
+        log_odds: npt.ArrayLike,
+        origin: npt.ArrayLike,
+        resolution: float,
+        *,
+        spread: float = 0.1,
+        free_space: bool = True,
+        free_weight: float = 0.5,
+        clip: float = 4.0,
+    ) -> None:
+        from scipy import ndimage
+
+        grid = np.asarray(log_odds, dtype=np.float64)
+        if grid.ndim != 2 or grid.size == 0:
+            raise ValueError(f"grid log-odds must be a non-empty (H, W) array, got {grid.shape}")
+        if not resolution > 0:
+            raise ValueError(f"grid resolution must be > 0, got {resolution}")
+        grid = np.clip(np.nan_to_num(grid), -clip, clip)
+        self.resolution = float(resolution)
+        self.origin = np.asarray(origin, dtype=np.float64).reshape(2)
+        self.free_space = bool(free_space)
+        self.free_weight = float(free_weight)
+        self.spread = float(spread)
+        sigma_cells = self.spread / self.resolution
+        smooth = ndimage.gaussian_filter(grid, sigma_cells) if sigma_cells > 0 else grid
+        # One cell of zero (unknown) padding so bilinear lookups never index out of range.
+        self._field = np.pad(smooth, 1)
+        occupied = ndimage.maximum_filter(grid > 0, size=3)
+        self._occupied = np.pad(occupied, 1)
+        h, w = grid.shape
+        rows, cols = np.nonzero(grid > 0)
+        if rows.size:
+            lo = self.origin + self.resolution * np.array([cols.min(), rows.min()])
+            hi = self.origin + self.resolution * np.array([cols.max() + 1, rows.max() + 1])
+        else:
+            lo, hi = self.origin, self.origin + self.resolution * np.array([w, h])
+        self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+    def prepare(self, points: FloatArray) -> PreparedScan:
+        n = points.shape[0]
+        if not self.free_space:
+            return PreparedScan(points, points, np.full(n, 1.0 / n))
+        r = np.hypot(points[:, 0], points[:, 1])
+        step = self.resolution
+        counts = np.maximum(np.floor((r - 2 * step) / step).astype(np.int64), 0)
+        total = int(counts.sum())
+        owner = np.repeat(np.arange(n), counts)
+        first = np.cumsum(counts) - counts
+        k = np.arange(total) - np.repeat(first, counts) + 1  # 1..count along each beam
+        frac = (k * step) / np.maximum(r[owner], 1e-12)
+        free = points[owner] * frac[:, None]
+        samples = np.vstack((points, free))
+        weights = np.concatenate((np.ones(n), np.full(total, -self.free_weight))) / n
+        return PreparedScan(points, samples, weights)
+
+    def _cells(self, world: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Fractional (column, row) of world points in the padded grid, at cell centres."""
+        u = (world[:, 0] - self.origin[0]) / self.resolution + 0.5
+        v = (world[:, 1] - self.origin[1]) / self.resolution + 0.5
+        h, w = self._field.shape
+        return np.clip(u, 0.0, w - 1.000001), np.clip(v, 0.0, h - 1.000001)
+
+    def field(self, world: FloatArray) -> FloatArray:
+        """Bilinear lookup of the smoothed log-odds (0, "unknown", outside the grid)."""
+        u, v = self._cells(world)
+        i, j = np.floor(v).astype(np.intp), np.floor(u).astype(np.intp)
+        fy, fx = v - i, u - j
+        g = self._field
+        top = g[i + 1, j] * (1 - fx) + g[i + 1, j + 1] * fx
+        bottom = g[i, j] * (1 - fx) + g[i, j + 1] * fx
+        return np.asarray(bottom * (1 - fy) + top * fy)
+
+    def explained(self, world: FloatArray) -> BoolArray:
+        """Points on, or one cell from, an occupied cell (log-odds > 0)."""
+        u, v = self._cells(world)
+        return np.asarray(self._occupied[np.round(v).astype(np.intp), np.round(u).astype(np.intp)])
+
+
+def make_scorer(map: Any, **options: Any) -> Scorer:
+    """The scorer for ``map``, with everything that does not depend on the scan precomputed.
+
+    ``map`` may be an HEC model (any object with ``means_``, ``covariances_``, ``counts_``), a
+    :class:`~hecmap.grid.CertaintyGrid` (anything with ``log_odds``, ``origin``, ``resolution``), a
+    :class:`PointMap`, or a scorer already built (returned unchanged). ``options`` go to the
+    scorer's constructor (:class:`HECScorer`, :class:`GridScorer`, :class:`PointMapScorer`).
+    """
+    if isinstance(map, _FieldScorer) or (
+        isinstance(map, Scorer) and not hasattr(map, "means_") and not options
+    ):
+        if options:
+            raise ValueError("options given with an already-built scorer; build a new one")
+        return map
+    if isinstance(map, PointMap):
+        return PointMapScorer(map.points, **options)
+    if all(hasattr(map, a) for a in ("means_", "covariances_", "counts_")):
+        means = np.asarray(map.means_)
+        if means.ndim != 2 or means.shape[1] != 2:
+            raise ValueError(f"localization needs a 2-D map; this one has means {means.shape}")
+        return HECScorer(means, map.covariances_, map.counts_, **options)
+    if all(hasattr(map, a) for a in ("log_odds", "origin", "resolution")):
+        return GridScorer(map.log_odds, map.origin, map.resolution, **options)
+    raise ValueError(
+        f"cannot localize against a {type(map).__name__}: expected an HEC model (means_, "
+        "covariances_, counts_), a CertaintyGrid, a PointMap, or a scorer from make_scorer"
+    )
+
+
+# --- the climb -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ClimbStep:
+    """One accepted move of the climb (the first one yielded is the starting guess).
+
+    ``pose (3,)`` and its ``score``; ``step_xy`` (m) and ``step_theta`` (rad) the step sizes when
+    the move was taken; ``evaluations`` the number of poses scored so far.
+    """
+
+    pose: FloatArray
+    score: float
+    step_xy: float
+    step_theta: float
+    evaluations: int
+
+
+@dataclass(frozen=True, eq=False)
+class LocalizeResult:
+    """The outcome of one climb.
+
+    Attributes
+    ----------
+    pose : (3,)
+        The final pose ``(x, y, theta)``, theta in ``[-pi, pi)``.
+    score : float
+        Its score (scorer-dependent units: mean log-likelihood per point for HEC and point maps,
+        evidence correlation per point for grids).
+    moves : int
+        Accepted moves.
+    evaluations : int
+        Poses scored.
+    seconds : float
+        Wall time of the climb (excluding building the scorer when one was passed in).
+    confidence : float
+        Fraction of the scan's points the map explains at the final pose (see module docs).
+    path : (moves + 1, 3)
+        The starting guess and every accepted pose.
+    converged : bool
+        False when the climb stopped at ``max_moves`` before reaching a local maximum.
+    kind : str
+        The scorer's kind: ``"hec"``, ``"grid"`` or ``"points"``.
+    """
+
+    pose: FloatArray
+    score: float
+    moves: int
+    evaluations: int
+    seconds: float
+    confidence: float
+    path: FloatArray
+    converged: bool = True
+    kind: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values."""
+        return {
+            "pose": [float(v) for v in self.pose],
+            "score": float(self.score),
+            "moves": self.moves,
+            "evaluations": self.evaluations,
+            "seconds": self.seconds,
+            "confidence": self.confidence,
+            "converged": self.converged,
+            "kind": self.kind,
+        }
+
+
+_MOVES = np.array(
+    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64
+)
+
+
+def _climb(
+    scorer: Scorer,
+    scan: PreparedScan,
+    guess: FloatArray,
+    step_xy: float,
+    step_theta: float,
+    min_step_xy: float,
+    min_step_theta: float,
+    max_moves: int,
+    slack: float = 6.0,
+) -> Iterator[ClimbStep]:
+    if not (step_xy > 0 and step_theta > 0 and min_step_xy > 0 and min_step_theta > 0):
+        raise ValueError("climb steps must be > 0")
+    if min_step_xy > step_xy or min_step_theta > step_theta:
+        raise ValueError("the smallest steps must not exceed the initial steps")
+    pose = guess.copy()
+    make_focus = getattr(scorer, "focus", None)
+    focus: _Focus | None = None
+
+    def evaluate(poses: FloatArray, sx: float, st: float) -> FloatArray:
+        nonlocal focus
+        if make_focus is None:
+            return scorer.score(scan, poses)
+        need = sx + st * focus_reach  # how far one move can push a sample
+        if focus is None or not focus.covers(pose, sx, st) or focus.slack > slack * need:
+            focus = make_focus(scan, pose, 0.5 * slack * need)
+        return focus.score(poses)
+
+    focus_reach = float(np.hypot(scan.samples[:, 0], scan.samples[:, 1]).max())
+    best = float(scorer.score(scan, pose[None])[0])
+    evaluations = 1
+    sx, st = float(step_xy), float(step_theta)
+    yield ClimbStep(pose.copy(), best, sx, st, evaluations)
+    moves = 0
+    # A move must beat the current score by more than rounding so the climb cannot cycle.
+    tol = 1e-12
+    while moves < max_moves:
+        cands = pose[None, :] + _MOVES * np.array([sx, sx, st])
+        scores = evaluate(cands, sx, st)
+        evaluations += cands.shape[0]
+        i = int(np.argmax(scores))
+        if scores[i] > best + tol * max(1.0, abs(best)):
+            pose = cands[i]
+            pose[2] = float(_wrap(pose[2]))
+            best = float(scores[i])
+            moves += 1
+            yield ClimbStep(pose.copy(), best, sx, st, evaluations)
+            continue
+        # Stop when the smallest steps have been tried (allowing for float halving error).
+        if sx <= min_step_xy * (1 + 1e-9) and st <= min_step_theta * (1 + 1e-9):
+            return
+        sx, st = max(sx / 2, min_step_xy), max(st / 2, min_step_theta)
+
+
+def iter_localize(
+    map: Any,
+    scan: Any,
+    guess: npt.ArrayLike,
+    *,
+    step_xy: float = FOOT,
+    step_theta: float = math.radians(1.0),
+    min_step_xy: float = FOOT / 8,
+    min_step_theta: float = math.radians(0.125),
+    max_moves: int = 10_000,
+    **options: Any,
+) -> Iterator[ClimbStep]:
+    """Hill-climb the pose of ``scan`` in ``map`` from ``guess``, yielding each accepted move.
+
+    The first step yielded is the guess itself; every later one is an accepted move, so the scores
+    never decrease. Arguments as :func:`localize`; a generator for the inspector to animate.
+    """
+    scorer = make_scorer(map, **options)
+    pts = as_scan_points(scan)
+    prepared = scorer.prepare(pts)
+    yield from _climb(
+        scorer,
+        prepared,
+        _as_pose(guess),
+        step_xy,
+        step_theta,
+        min_step_xy,
+        min_step_theta,
+        max_moves,
+    )
+
+
+def localize(
+    map: Any,
+    scan: Any,
+    guess: npt.ArrayLike,
+    *,
+    step_xy: float = FOOT,
+    step_theta: float = math.radians(1.0),
+    min_step_xy: float = FOOT / 8,
+    min_step_theta: float = math.radians(0.125),
+    max_moves: int = 10_000,
+    **options: Any,
+) -> LocalizeResult:
+    """The pose of ``scan`` in ``map`` by hill climbing from ``guess`` (paper §3.4).
+
+    Parameters
+    ----------
+    map
+        An HEC model, a ``CertaintyGrid``, a :class:`PointMap`, or a scorer from
+        :func:`make_scorer` (build once, localize many scans).
+    scan
+        Robot-frame points ``(N, 2)`` or a ``Scan`` (its ``points``).
+    guess : (3,)
+        Starting pose ``(x, y, theta)`` in metres and radians.
+    step_xy, step_theta
+        First steps: 1 ft (0.3048 m) and 1°, the paper's.
+    min_step_xy, min_step_theta
+        Smallest steps: 1/8 ft and 1/8°. Steps halve together whenever no move improves.
+    max_moves
+        Safety cap on accepted moves (the climb always ends, this bounds its time).
+    **options
+        Scorer options when ``map`` is a map (e.g. ``spread``, ``outlier``).
+    """
+    t0 = time.perf_counter()
+    scorer = make_scorer(map, **options)
+    pts = as_scan_points(scan)
+    prepared = scorer.prepare(pts)
+    steps = list(
+        _climb(
+            scorer,
+            prepared,
+            _as_pose(guess),
+            step_xy,
+            step_theta,
+            min_step_xy,
+            min_step_theta,
+            max_moves,
+        )
+    )
+    last = steps[-1]
+    world = transform_points(pts, last.pose[None])[0]
+    confidence = float(np.mean(scorer.explained(world)))
+    seconds = time.perf_counter() - t0
+    return LocalizeResult(
+        pose=last.pose,
+        score=last.score,
+        moves=len(steps) - 1,
+        evaluations=last.evaluations,
+        seconds=seconds,
+        confidence=confidence,
+        path=np.array([s.pose for s in steps]),
+        converged=len(steps) - 1 < max_moves,
+        kind=scorer.kind,
+    )
+
+
+# --- global self-localization ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class GlobalResult:
+    """The outcome of a global search over one or several maps.
+
+    Attributes
+    ----------
+    map : str
+        Name of the winning map (``""`` when a single map was given without a name).
+    result : LocalizeResult
+        The winning climb (``pose``, ``score``, ``confidence`` are shortcuts to it).
+    margin : float
+        Winner's score minus the runner-up's (``inf`` when there is no runner-up). The runner-up is
+        the best climb in another map, or in the same map ending more than ``distinct_xy`` /
+        ``distinct_theta`` away from the winner (a genuinely different answer, not the same peak
+        reached twice).
+    runner_up_map, runner_up_pose, runner_up_score
+        That runner-up (``""`` / NaN when there is none).
+    runner_up_other_map : bool
+        Whether the runner-up is in a different map (a different room) than the winner.
+    candidates : int
+        Starting poses scored coarsely, over all maps.
+    climbs : int
+        Climbs run.
+    seconds : float
+        Wall time, including building the scorers.
+    per_map : dict[str, float]
+        The best score reached in each map.
+    """
+
+    map: str
+    result: LocalizeResult
+    margin: float
+    runner_up_map: str
+    runner_up_pose: FloatArray
+    runner_up_score: float
+    runner_up_other_map: bool
+    candidates: int
+    climbs: int
+    seconds: float
+    per_map: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def pose(self) -> FloatArray:
+        return self.result.pose
+
+    @property
+    def score(self) -> float:
+        return self.result.score
+
+    @property
+    def confidence(self) -> float:
+        return self.result.confidence
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values."""
+        return {
+            "map": self.map,
+            **self.result.to_dict(),
+            "margin": self.margin,
+            "runner_up_map": self.runner_up_map,
+            "runner_up_pose": [float(v) for v in self.runner_up_pose],
+            "runner_up_score": self.runner_up_score,
+            "runner_up_other_map": self.runner_up_other_map,
+            "candidates": self.candidates,
+            "climbs": self.climbs,
+            "seconds": self.seconds,
+            "per_map": dict(self.per_map),
+        }
+
+
+def _start_poses(
+    bounds: tuple[float, float, float, float], grid_step: float, headings: int
+) -> FloatArray:
+    """A lattice of poses over ``bounds``: positions every ``grid_step`` m, ``headings`` angles."""
+    xmin, ymin, xmax, ymax = bounds
+    nx = max(1, math.floor((xmax - xmin) / grid_step) + 1)
+    ny = max(1, math.floor((ymax - ymin) / grid_step) + 1)
+    # Centre the lattice in the bounds.
+    xs = xmin + (xmax - xmin - (nx - 1) * grid_step) / 2 + grid_step * np.arange(nx)
+    ys = ymin + (ymax - ymin - (ny - 1) * grid_step) / 2 + grid_step * np.arange(ny)
+    ts = -np.pi + (2 * np.pi / headings) * np.arange(headings)
+    gx, gy, gt = np.meshgrid(xs, ys, ts, indexing="ij")
+    return np.column_stack((gx.ravel(), gy.ravel(), gt.ravel()))
+
+
+def global_localize(
+    maps: Mapping[str, Any] | Any,
+    scan: Any,
+    *,
+    grid_step: float = 0.5,
+    headings: int = 16,
+    climbs: int = 6,
+    coarse_points: int = 48,
+    distinct_xy: float = 0.5,
+    distinct_theta: float = math.radians(15.0),
+    seed: int = 0,
+    **climb_options: Any,
+) -> GlobalResult:
+    """Where is the robot, and in which map? Climbs from a coarse lattice of poses over each map.
+
+    For each map: the lattice (positions every ``grid_step`` m over the map's bounds, ``headings``
+    evenly spaced headings) is scored in one batch with at most ``coarse_points`` of the scan's
+    points; the ``climbs`` best starts, at least ``grid_step`` apart, are climbed with all the
+    points (:func:`localize`, ``climb_options``). The best climb over all maps wins.
+
+    ``maps`` is one map (or scorer) or a mapping ``name -> map``. Maps of different kinds give
+    scores in different units; compare maps of one kind.
+    """
+    t0 = time.perf_counter()
+    named: dict[str, Any] = dict(maps) if isinstance(maps, Mapping) else {"": maps}
+    if not named:
+        raise ValueError("global_localize needs at least one map")
+    if not grid_step > 0 or headings < 1 or climbs < 1 or coarse_points < 3:
+        raise ValueError("grid_step > 0, headings >= 1, climbs >= 1, coarse_points >= 3 needed")
+    pts = as_scan_points(scan)
+    rng = np.random.default_rng(seed)
+    sub = (
+        pts
+        if pts.shape[0] <= coarse_points
+        else pts[rng.choice(pts.shape[0], coarse_points, replace=False)]
+    )
+    scorer_opts = {k: climb_options.pop(k) for k in ("spread", "outlier") if k in climb_options}
+    results: list[tuple[str, LocalizeResult]] = []
+    n_candidates = 0
+    for name, m in named.items():
+        scorer = make_scorer(m, **scorer_opts)
+        starts = _start_poses(scorer.bounds, grid_step, headings)
+        n_candidates += starts.shape[0]
+        coarse = scorer.score(scorer.prepare(sub), starts)
+        order = np.argsort(-coarse, kind="stable")
+        chosen: list[FloatArray] = []
+        for i in order:
+            p = starts[i]
+            if all(np.hypot(*(p[:2] - q[:2])) >= grid_step * 0.99 for q in chosen):
+                chosen.append(p)
+            if len(chosen) >= climbs:
+                break
+        for p in chosen:
+            results.append((name, localize(scorer, pts, p, **climb_options)))
+    results.sort(key=lambda nr: -nr[1].score)
+    best_name, best = results[0]
+    runner: tuple[str, LocalizeResult] | None = None
+    for name, r in results[1:]:
+        far = np.hypot(*(r.pose[:2] - best.pose[:2])) > distinct_xy
+        turned = abs(float(_wrap(r.pose[2] - best.pose[2]))) > distinct_theta
+        if name != best_name or far or turned:
+            runner = (name, r)
+            break
+    per_map: dict[str, float] = {}
+    for name, r in results:
+        per_map[name] = max(per_map.get(name, -math.inf), r.score)
+    seconds = time.perf_counter() - t0
+    if runner is None:
+        return GlobalResult(
+            best_name,
+            best,
+            math.inf,
+            "",
+            np.full(3, np.nan),
+            math.nan,
+            False,
+            n_candidates,
+            len(results),
+            seconds,
+            per_map,
+        )
+    return GlobalResult(
+        map=best_name,
+        result=best,
+        margin=best.score - runner[1].score,
+        runner_up_map=runner[0],
+        runner_up_pose=runner[1].pose,
+        runner_up_score=runner[1].score,
+        runner_up_other_map=runner[0] != best_name,
+        candidates=n_candidates,
+        climbs=len(results),
+        seconds=seconds,
+        per_map=per_map,
+    )
