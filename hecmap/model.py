@@ -1,0 +1,983 @@
+"""The HEC Kohonen network: a self-organizing map of Gaussian nodes that grows by mitosis.
+
+After Janet et al., "Self-Organizing Geometric Certainty Maps", with the hyperellipsoidal
+clustering (HEC) of Mao & Jain (1996). Each node ``k`` is a Gaussian (mean ``m_k``, covariance
+``C_k``). One *epoch* over the points ``X (N, d)``:
+
+1. **Whitening.** ``W_k = Λ_k^-1/2 Φ_k^T`` from the eigen-decomposition of ``C_k`` (which already
+   holds the ``eps·I`` regularizer, so it is always positive definite).
+2. **Regularized distance** (paper eqs. 1-6)::
+
+       D_k(x) = (1 - rho)·|W_k (x - m_k)|² + rho·|x - m_k|²
+
+   ``rho`` starts at 1 (plain Euclidean: the net first spreads like a classic Kohonen map) and
+   drops by ``rho_step`` per epoch down to ``rho_min`` (0: pure Mahalanobis, the nodes take the
+   shape of the data). Winners ``argmin_k D_k(x)``, per-node total error ``sum D_winner``.
+3. **Batch update.** Each node moves to the mean/covariance of the points it won, pooled with the
+   points won by the nodes that count it among their ``neighbours`` (its 4 nearest nodes by mean)
+   at weight ``beta_t = neighbour_rate · (1 - t / neighbourhood_epochs)`` (the neighbourhood
+   shrinks linearly to none by epoch ``neighbourhood_epochs``). The step is ``learning_rate``
+   (1: the batch-SOM / hard-EM fixed point, which converges in few epochs).
+4. **Compactness & mitosis.** Each mature node with enough points is KS-tested
+   (:mod:`hecmap.compactness`) on a random subsample of at most ``ks_max_points`` of its points;
+   a non-compact node divides into two daughters at ``m ± r·sqrt(λ1 - λ2)·e1`` (the foci of its
+   ``r``-contour ellipse). For ``maturity`` epochs the daughters compete only for the parent's
+   points (and no other point may win them); then they are ordinary nodes.
+5. **Pruning.** Once the neighbourhood is gone, mature nodes that won no point are removed.
+
+Scale. With ~10-25 nodes per 3000 sonar points the node count is driven by points per node, so a
+million points would grow thousands of nodes. Two bounds keep big logs tractable: the KS test
+only ever sees ``ks_max_points`` points of a node (so the test's power, hence the node size it
+accepts, does not grow with density), and ``max_nodes`` caps the map (when the cap binds, the
+least compact nodes split first). Distances are evaluated in chunks of ``chunk_size`` points
+through a quadratic-feature matrix product, so memory stays ``O(chunk_size · K)``.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy import special
+
+from hecmap.compactness import LAWS, grouped_ks
+
+__all__ = [
+    "EpochStats",
+    "EuclideanKohonen",
+    "HECKohonen",
+    "mahalanobis_distances",
+    "regularized_distances",
+    "whiteners",
+]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+# --- the maths: small module-level functions ----------------------------------------------------
+
+
+def _eig(covariances: FloatArray, eps: float = 0.0) -> tuple[FloatArray, FloatArray]:
+    """Eigenvalues ``(K, d)`` (ascending, floored positive) and eigenvectors ``(K, d, d)``."""
+    d = covariances.shape[-1]
+    c = covariances + eps * np.eye(d) if eps else covariances
+    lam, phi = np.linalg.eigh(c)
+    floor = np.maximum(np.abs(lam[..., -1:]), 1.0) * 1e-15
+    return np.maximum(lam, floor), phi
+
+
+def whiteners(covariances: npt.ArrayLike, eps: float = 0.0) -> FloatArray:
+    """Per-node PCA whitening transforms ``W_k = Λ_k^-1/2 Φ_k^T`` of ``C_k + eps·I``.
+
+    Parameters
+    ----------
+    covariances : (K, d, d) float64
+    eps : float
+        Added to the diagonal before the decomposition (0 when the covariances are already
+        regularized, as a fitted model's ``covariances_`` are).
+
+    Returns
+    -------
+    (K, d, d) float64
+        ``W_k`` with ``W_k^T W_k = (C_k + eps·I)^-1``; ``|W_k (x - m_k)|²`` is the squared
+        Mahalanobis distance.
+    """
+    cov = np.asarray(covariances, dtype=np.float64)
+    lam, phi = _eig(cov, eps)
+    return np.swapaxes(phi, -1, -2) / np.sqrt(lam)[..., :, None]
+
+
+def _chunk_rows(n_nodes: int, d: int, chunk: int) -> int:
+    """Rows per chunk so that a ``(rows, K, d)`` temporary stays around 4 M floats."""
+    return max(1, min(chunk, 4_000_000 // max(1, n_nodes * d)))
+
+
+def regularized_distances(
+    X: npt.ArrayLike,
+    means: npt.ArrayLike,
+    W: npt.ArrayLike,
+    rho: float,
+    chunk: int = 65536,
+) -> FloatArray:
+    """The regularized distances ``D_k(x) = (1-rho)|W_k(x - m_k)|² + rho|x - m_k|²``.
+
+    Exact (direct) evaluation, chunked over the points so the temporaries stay bounded.
+
+    Parameters
+    ----------
+    X : (N, d) float64
+    means : (K, d) float64
+    W : (K, d, d) float64
+        Whitening transforms (see :func:`whiteners`).
+    rho : float
+        1 gives the squared Euclidean distance, 0 the squared Mahalanobis distance.
+    chunk : int
+        Maximum points per block.
+
+    Returns
+    -------
+    (N, K) float64
+    """
+    X = np.asarray(X, dtype=np.float64)
+    means = np.asarray(means, dtype=np.float64)
+    W = np.asarray(W, dtype=np.float64)
+    n, d = X.shape
+    k = means.shape[0]
+    out = np.empty((n, k))
+    step = _chunk_rows(k, d, chunk)
+    for s in range(0, n, step):
+        diff = X[s : s + step, None, :] - means[None, :, :]  # (c, K, d)
+        acc = np.zeros(out[s : s + step].shape)
+        if rho != 1.0:
+            y = np.einsum("kij,ckj->cki", W, diff)
+            acc += (1.0 - rho) * np.einsum("cki,cki->ck", y, y)
+        if rho != 0.0:
+            acc += rho * np.einsum("cki,cki->ck", diff, diff)
+        out[s : s + step] = acc
+    return out
+
+
+def mahalanobis_distances(
+    X: npt.ArrayLike, means: npt.ArrayLike, covariances: npt.ArrayLike, chunk: int = 65536
+) -> FloatArray:
+    """Squared Mahalanobis distances ``(N, K)`` of points to Gaussians (covariances as given)."""
+    return regularized_distances(X, means, whiteners(covariances), 0.0, chunk)
+
+
+def _metric(covariances: FloatArray, rho: float) -> tuple[FloatArray, FloatArray]:
+    """The regularized metric of each node: ``A_k = (1-rho) C_k^-1 + rho I`` and its factor.
+
+    Returns ``A (K, d, d)`` and ``G (K, d, d)`` with ``G_k^T G_k = A_k`` (so
+    ``D_k(x) = |G_k (x - m_k)|²``), both from one eigen-decomposition.
+    """
+    lam, phi = _eig(covariances)
+    s = (1.0 - rho) / lam + rho  # eigenvalues of A
+    G = np.swapaxes(phi, -1, -2) * np.sqrt(s)[..., :, None]
+    A = np.einsum("kij,kj,klj->kil", phi, s, phi)
+    return A, G
+
+
+def _quadratic_coefficients(
+    means: FloatArray, A: FloatArray, origin: FloatArray
+) -> tuple[FloatArray, npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """Coefficients ``(K, P)`` so that ``D = F(x - origin) @ coef.T`` with quadratic features.
+
+    ``F(z) = [z_i z_j (i <= j), z_i, 1]``. A BLAS product then scores all nodes at once; it is
+    used for the argmin only (the winner's distance is re-evaluated exactly).
+    """
+    d = means.shape[1]
+    iu, ju = np.triu_indices(d)
+    mu = means - origin
+    am = np.einsum("kij,kj->ki", A, mu)
+    quad = A[:, iu, ju] * np.where(iu == ju, 1.0, 2.0)
+    const = np.einsum("ki,ki->k", mu, am)
+    return np.concatenate([quad, -2.0 * am, const[:, None]], axis=1), iu, ju
+
+
+def _features(Z: FloatArray, iu: npt.NDArray[np.intp], ju: npt.NDArray[np.intp]) -> FloatArray:
+    return np.concatenate([Z[:, iu] * Z[:, ju], Z, np.ones((Z.shape[0], 1))], axis=1)
+
+
+def _winners(
+    X: FloatArray,
+    means: FloatArray,
+    A: FloatArray,
+    G: FloatArray,
+    chunk: int,
+    blocked: npt.NDArray[np.bool_] | None = None,
+) -> tuple[npt.NDArray[np.intp], FloatArray]:
+    """Winner of every point and its exact regularized distance, chunked.
+
+    ``blocked (K,)`` marks nodes no point may win (immature daughters, handled by the caller).
+    """
+    n, d = X.shape
+    k = means.shape[0]
+    origin = means.mean(axis=0)
+    coef, iu, ju = _quadratic_coefficients(means, A, origin)
+    if blocked is not None and blocked.any():
+        coef = coef.copy()
+        coef[blocked, -1] = np.inf
+    win = np.empty(n, dtype=np.intp)
+    dist = np.empty(n)
+    step = max(1, min(chunk, 8_000_000 // max(1, k + coef.shape[1])))
+    for s in range(0, n, step):
+        xs = X[s : s + step]
+        score = _features(xs - origin, iu, ju) @ coef.T
+        w = np.argmin(score, axis=1)
+        y = np.einsum("nij,nj->ni", G[w], xs - means[w])
+        win[s : s + step] = w
+        dist[s : s + step] = np.einsum("ni,ni->n", y, y)
+    return win, dist
+
+
+def _node_stats(
+    X: FloatArray, win: npt.NDArray[np.intp], k: int, means: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Counts ``(K,)``, sample means ``(K, d)`` and scatter ``(K, d, d)`` about them.
+
+    Accumulated about the current means (small numbers, no cancellation on big coordinates).
+    """
+    d = X.shape[1]
+    cnt = np.bincount(win, minlength=k).astype(np.float64)
+    diff = X - means[win]
+    s1 = np.stack([np.bincount(win, diff[:, i], k) for i in range(d)], axis=1)
+    s2 = np.empty((k, d, d))
+    for i in range(d):
+        for j in range(i, d):
+            s2[:, i, j] = s2[:, j, i] = np.bincount(win, diff[:, i] * diff[:, j], k)
+    safe = np.maximum(cnt, 1.0)[:, None]
+    delta = s1 / safe
+    mean = means + delta
+    scatter = s2 - cnt[:, None, None] * delta[:, :, None] * delta[:, None, :]
+    return cnt, mean, scatter
+
+
+def _neighbour_index(means: FloatArray, k_nb: int) -> npt.NDArray[np.intp]:
+    """The ``k_nb`` nearest other nodes of each node, by Euclidean distance between means."""
+    k = means.shape[0]
+    k_nb = min(k_nb, k - 1)
+    if k_nb <= 0:
+        return np.empty((k, 0), dtype=np.intp)
+    sq = np.einsum("ki,ki->k", means, means)
+    d2 = sq[:, None] + sq[None, :] - 2.0 * means @ means.T
+    np.fill_diagonal(d2, np.inf)
+    return np.argpartition(d2, k_nb - 1, axis=1)[:, :k_nb]
+
+
+def _pool(
+    cnt: FloatArray, mean: FloatArray, scatter: FloatArray, nb: npt.NDArray[np.intp], beta: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Pool each node's statistics with those of the nodes that have it as a neighbour.
+
+    When node ``k`` wins ``x``, its neighbours ``nb[k]`` are pulled toward ``x`` at ``beta`` of
+    the winner's step; in batch form node ``j`` receives ``beta`` times the statistics of every
+    ``k`` with ``j in nb[k]`` (parallel-axis combination of means and scatters).
+    """
+    k, d = mean.shape
+    src = np.repeat(np.arange(k), nb.shape[1])
+    dst = nb.ravel()
+    w = beta * cnt[src]
+    tot = cnt + np.bincount(dst, w, k)
+    sums = cnt[:, None] * mean
+    for i in range(d):
+        sums[:, i] += np.bincount(dst, w * mean[src, i], k)
+    new_mean = np.where(tot[:, None] > 0, sums / np.maximum(tot, 1e-300)[:, None], mean)
+    dm = mean - new_mean
+    new_scatter = scatter + cnt[:, None, None] * dm[:, :, None] * dm[:, None, :]
+    ds = mean[src] - new_mean[dst]
+    contrib = beta * scatter[src] + w[:, None, None] * ds[:, :, None] * ds[:, None, :]
+    np.add.at(new_scatter, dst, contrib)
+    return tot, new_mean, new_scatter
+
+
+def _log_gaussians(
+    X: FloatArray, means: FloatArray, covariances: FloatArray, chunk: int
+) -> FloatArray:
+    """``log N(x; m_k, C_k)`` for every point and node, ``(N, K)``."""
+    d = X.shape[1]
+    lam, _ = _eig(covariances)
+    logdet = np.log(lam).sum(axis=1)
+    d2 = regularized_distances(X, means, whiteners(covariances), 0.0, chunk)
+    return -0.5 * (d2 + logdet[None, :] + d * math.log(2.0 * math.pi))
+
+
+# --- validation ---------------------------------------------------------------------------------
+
+
+def _check_X(X: npt.ArrayLike, n_features: int | None = None, name: str = "X") -> FloatArray:
+    """``X`` as a C-contiguous float64 ``(N, d)`` array, or a clear ValueError."""
+    try:
+        arr = np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric (n_samples, n_features) array: {exc}") from None
+    if arr.ndim != 2:
+        raise ValueError(
+            f"{name} must be a 2-D (n_samples, n_features) array, got {arr.ndim}-D shape "
+            f"{arr.shape}; reshape a single point with X.reshape(1, -1)"
+        )
+    if arr.shape[0] == 0:
+        raise ValueError(f"{name} is empty (shape {arr.shape}); need at least one point")
+    if arr.shape[1] == 0:
+        raise ValueError(f"{name} has no features (shape {arr.shape})")
+    if n_features is not None and arr.shape[1] != n_features:
+        raise ValueError(
+            f"{name} has {arr.shape[1]} features, but the model was fitted with {n_features}"
+        )
+    if not np.isfinite(arr).all():
+        bad = int((~np.isfinite(arr)).any(axis=1).sum())
+        raise ValueError(f"{name} contains NaN or infinite values ({bad} rows)")
+    return np.ascontiguousarray(arr)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class EpochStats:
+    """A read-only snapshot of the map after one epoch (what :meth:`HECKohonen.iter_fit` yields).
+
+    Attributes
+    ----------
+    epoch : int
+        Epochs done so far (1 after the first).
+    rho : float
+        The regularization used in this epoch (1 Euclidean ... 0 Mahalanobis).
+    means : (K, d) float64
+    covariances : (K, d, d) float64
+    counts : (K,) int64
+        Points won by each node in this epoch (0 for the daughters born at its end).
+    total_error : float
+        Sum over all points of the regularized distance to their winner.
+    node_error : (K,) float64
+        The same per node (0 for newborn daughters).
+    born : (b,) intp
+        Indices (into these arrays) of the daughters born in this epoch.
+    split : int
+        Number of nodes that divided.
+    pruned : int
+        Number of dormant nodes removed.
+    seconds : float
+        Wall time of the epoch.
+    """
+
+    epoch: int
+    rho: float
+    means: FloatArray
+    covariances: FloatArray
+    counts: IntArray
+    total_error: float
+    node_error: FloatArray
+    born: npt.NDArray[np.intp]
+    split: int
+    pruned: int
+    seconds: float
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of nodes after the epoch."""
+        return int(self.means.shape[0])
+
+
+# --- the estimator ------------------------------------------------------------------------------
+
+
+class HECKohonen:
+    """Self-organizing hyperellipsoidal-clustering Kohonen map (scikit-learn conventions).
+
+    Parameters
+    ----------
+    n_nodes : int, default 4
+        Initial nodes, placed uniformly over the data's bounding box; mitosis grows the rest.
+    epochs : int, default 100
+        Epochs run by :meth:`fit` (the paper's 100).
+    rho_step : float, default 0.05
+        Decrease of ``rho`` per epoch (paper: 1 -> 0 in 20 epochs).
+    rho_min : float, default 0.0
+        Final ``rho`` (0: pure Mahalanobis distance).
+    eps : float, default 1e-4
+        Covariance regularizer added to every node's covariance, in squared data units (m²;
+        1e-4 m² is a 1 cm standard-deviation floor, about a sonar's range resolution). It keeps
+        nodes with fewer than d + 1 points, duplicates and collinear points finite.
+    learning_rate : float, default 1.0
+        Step of the batch update toward the (pooled) sample statistics; 1 is the batch-SOM fixed
+        point (hard EM), smaller values move more slowly.
+    neighbours : int, default 4
+        Kohonen neighbours of each node: its nearest nodes by mean, recomputed every epoch.
+    neighbour_rate : float, default 0.5
+        A neighbour moves at this fraction of the winner's step at epoch 0 ...
+    neighbourhood_epochs : int, default 16
+        ... shrinking linearly to none at this epoch.
+    alpha : float, default 0.05
+        Significance of the KS compactness test (the false-split rate of a Gaussian node).
+    calibrated : bool, default True
+        Use Monte-Carlo calibrated critical values (about 0.79x the nominal ones at 5 %); with
+        False the nominal KS values make the test far more conservative than ``alpha``.
+    law : {"beta", "chi2"}, default "beta"
+        Reference law of the squared distances: the exact Beta law or chi²(d).
+    mitosis : bool, default True
+        Divide non-compact nodes.
+    split_radius : float, default 1.0
+        ``r`` of the daughters' placement ``m ± r·sqrt(λ1 - λ2)·e1``.
+    maturity : int, default 2
+        Epochs during which daughters train only on their parent's points (and are not tested
+        or pruned).
+    ks_min_points : int, default 10
+        Nodes with fewer points are never tested (they cannot be shown non-Gaussian).
+    ks_max_points : int, default 256
+        The test sees a random subsample of at most this many points of a node, which bounds
+        the test's power (and the cost) on dense logs.
+    max_nodes : int, default 1024
+        Hard cap on the map size; when it binds, the least compact nodes divide first.
+    prune : bool, default True
+        Remove mature nodes that win no point once the neighbourhood is gone.
+    retained_per_node : int, default 32
+        Points kept per node (a seeded subsample) for :meth:`update`.
+    update_epochs : int, default 5
+        Epochs :meth:`update` runs on new plus retained points.
+    chunk_size : int, default 65536
+        Points per block when scoring distances (bounds memory on big logs).
+    random_state : int, numpy Generator or None
+        Seeds the initial nodes and the subsamples (``np.random.default_rng``).
+
+    Attributes
+    ----------
+    means_ : (K, d) float64
+    covariances_ : (K, d, d) float64
+        Regularized (``eps·I`` included), positive definite.
+    counts_ : (K,) int64
+        Points won by each node in the last assignment.
+    n_epochs_ : int
+    rho_ : float
+        ``rho`` of the last epoch; :meth:`predict` uses it.
+    retained_points_ : (R, d) float64
+    retained_labels_ : (R,) int64
+    n_features_in_ : int
+    history_ : list of EpochStats
+    """
+
+    _fixed_rho: float | None = None
+    _isotropic: bool = False
+
+    def __init__(
+        self,
+        n_nodes: int = 4,
+        epochs: int = 100,
+        rho_step: float = 0.05,
+        rho_min: float = 0.0,
+        eps: float = 1e-4,
+        learning_rate: float = 1.0,
+        neighbours: int = 4,
+        neighbour_rate: float = 0.5,
+        neighbourhood_epochs: int = 16,
+        alpha: float = 0.05,
+        calibrated: bool = True,
+        law: str = "beta",
+        mitosis: bool = True,
+        split_radius: float = 1.0,
+        maturity: int = 2,
+        ks_min_points: int = 10,
+        ks_max_points: int = 256,
+        max_nodes: int = 1024,
+        prune: bool = True,
+        retained_per_node: int = 32,
+        update_epochs: int = 5,
+        chunk_size: int = 65536,
+        random_state: int | np.random.Generator | None = None,
+    ) -> None:
+        self.n_nodes = n_nodes
+        self.epochs = epochs
+        self.rho_step = rho_step
+        self.rho_min = rho_min
+        self.eps = eps
+        self.learning_rate = learning_rate
+        self.neighbours = neighbours
+        self.neighbour_rate = neighbour_rate
+        self.neighbourhood_epochs = neighbourhood_epochs
+        self.alpha = alpha
+        self.calibrated = calibrated
+        self.law = law
+        self.mitosis = mitosis
+        self.split_radius = split_radius
+        self.maturity = maturity
+        self.ks_min_points = ks_min_points
+        self.ks_max_points = ks_max_points
+        self.max_nodes = max_nodes
+        self.prune = prune
+        self.retained_per_node = retained_per_node
+        self.update_epochs = update_epochs
+        self.chunk_size = chunk_size
+        self.random_state = random_state
+
+    # -- sklearn plumbing --------------------------------------------------------------------
+
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        sig = inspect.signature(cls.__init__)
+        return [p for p in sig.parameters if p != "self"]
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """The hyper-parameters, as passed to ``__init__``."""
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **params: Any) -> HECKohonen:
+        """Set hyper-parameters by name; an unknown name raises ValueError listing the valid."""
+        valid = self._param_names()
+        for key, value in params.items():
+            if key not in valid:
+                raise ValueError(
+                    f"invalid parameter {key!r} for {type(self).__name__}; "
+                    f"valid parameters are: {', '.join(valid)}"
+                )
+            setattr(self, key, value)
+        return self
+
+    def __repr__(self) -> str:
+        defaults = {
+            p.name: p.default for p in inspect.signature(type(self).__init__).parameters.values()
+        }
+        changed = [
+            f"{k}={v!r}"
+            for k, v in self.get_params().items()
+            if defaults.get(k) is not v
+            and not (isinstance(v, int | float | str | bool) and defaults.get(k) == v)
+        ]
+        return f"{type(self).__name__}({', '.join(changed)})"
+
+    def _validate_params(self) -> None:
+        def need(cond: bool, msg: str) -> None:
+            if not cond:
+                raise ValueError(f"{type(self).__name__}: {msg}")
+
+        need(int(self.n_nodes) >= 1, f"n_nodes must be >= 1, got {self.n_nodes}")
+        need(int(self.epochs) >= 0, f"epochs must be >= 0, got {self.epochs}")
+        need(self.rho_step >= 0, f"rho_step must be >= 0, got {self.rho_step}")
+        need(0.0 <= self.rho_min <= 1.0, f"rho_min must be in [0, 1], got {self.rho_min}")
+        need(self.eps > 0 and math.isfinite(self.eps), f"eps must be > 0, got {self.eps}")
+        need(0.0 < self.learning_rate <= 1.0, f"learning_rate must be in (0, 1], got "
+             f"{self.learning_rate}")  # fmt: skip
+        need(int(self.neighbours) >= 0, f"neighbours must be >= 0, got {self.neighbours}")
+        need(0.0 <= self.neighbour_rate <= 1.0, f"neighbour_rate must be in [0, 1], got "
+             f"{self.neighbour_rate}")  # fmt: skip
+        need(int(self.neighbourhood_epochs) >= 0, "neighbourhood_epochs must be >= 0")
+        need(0.0 < self.alpha < 1.0, f"alpha must be in (0, 1), got {self.alpha}")
+        if self.law not in LAWS:
+            raise ValueError(
+                f"{type(self).__name__}: unknown law {self.law!r}; valid values are "
+                f"{', '.join(map(repr, LAWS))}"
+            )
+        need(self.split_radius > 0, f"split_radius must be > 0, got {self.split_radius}")
+        need(int(self.maturity) >= 0, f"maturity must be >= 0, got {self.maturity}")
+        need(int(self.ks_max_points) >= 3, "ks_max_points must be >= 3")
+        need(int(self.max_nodes) >= 1, f"max_nodes must be >= 1, got {self.max_nodes}")
+        need(int(self.retained_per_node) >= 0, "retained_per_node must be >= 0")
+        need(int(self.update_epochs) >= 0, "update_epochs must be >= 0")
+        need(int(self.chunk_size) >= 1, "chunk_size must be >= 1")
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "means_"):
+            raise ValueError(
+                f"this {type(self).__name__} is not fitted yet; call fit(X) or partial_fit(X)"
+            )
+
+    # -- training ----------------------------------------------------------------------------
+
+    def _rho_at(self, t: int) -> float:
+        if self._fixed_rho is not None:
+            return self._fixed_rho
+        return max(float(self.rho_min), 1.0 - float(self.rho_step) * t)
+
+    def _initialize(self, X: FloatArray) -> None:
+        """Reset the learned state: nodes uniform over the bounding box, isotropic covariances."""
+        self._validate_params()
+        rng = np.random.default_rng(self.random_state)
+        self._rng = rng
+        n, d = X.shape
+        lo, hi = X.min(axis=0), X.max(axis=0)
+        k = int(self.n_nodes)
+        self.means_ = lo + rng.random((k, d)) * (hi - lo)
+        var = float(np.mean(X.var(axis=0))) / max(k, 1) ** (2.0 / d)
+        self.covariances_ = np.broadcast_to((var + self.eps) * np.eye(d), (k, d, d)).copy()
+        self.counts_ = np.zeros(k, dtype=np.int64)
+        self.n_epochs_ = 0
+        self.rho_ = self._rho_at(0)
+        self.n_features_in_ = d
+        self.history_: list[EpochStats] = []
+        self.retained_points_ = np.empty((0, d))
+        self.retained_labels_ = np.empty(0, dtype=np.int64)
+        self._age = np.full(k, 1 << 30, dtype=np.int64)  # initial nodes are mature
+        self._data_key: tuple[int, ...] | None = None
+
+    def _bind_data(self, X: FloatArray) -> FloatArray:
+        """Per-dataset state (subsample order, daughter locks); returns X in subsample order."""
+        key = X.shape
+        if self._data_key != key:
+            self._data_key = key
+            self._perm = self._rng.permutation(X.shape[0])
+            self._lock = np.full((X.shape[0], 2), -1, dtype=np.intp)
+        return X[self._perm]
+
+    def fit(self, X: npt.ArrayLike, y: Any = None) -> HECKohonen:
+        """Train from scratch for ``epochs`` epochs. Returns ``self``."""
+        for _ in self.iter_fit(X):
+            pass
+        return self
+
+    def iter_fit(self, X: npt.ArrayLike) -> Iterator[EpochStats]:
+        """Train from scratch, yielding an :class:`EpochStats` after each epoch.
+
+        The generator owns the run: each ``next()`` runs one epoch, so a UI can animate it and
+        stop any time (the model is valid after every epoch).
+        """
+        X = _check_X(X)
+        self._initialize(X)
+        Xp = self._bind_data(X)
+        for _ in range(int(self.epochs)):
+            yield self._epoch(Xp)
+
+    def partial_fit(self, X: npt.ArrayLike, y: Any = None) -> HECKohonen:
+        """Run exactly one epoch on ``X`` (initialising from ``X`` on the first call).
+
+        ``partial_fit`` called ``k`` times on the same ``X`` gives the same map as ``fit`` with
+        ``epochs=k`` and the same ``random_state``.
+        """
+        if not hasattr(self, "means_"):
+            X = _check_X(X)
+            self._initialize(X)
+        else:
+            X = _check_X(X, self.n_features_in_)
+            if not hasattr(self, "_rng"):  # e.g. a loaded map
+                self._rng = np.random.default_rng(self.random_state)
+                self._age = np.full(self.means_.shape[0], 1 << 30, dtype=np.int64)
+                self._data_key = None
+                self.history_ = getattr(self, "history_", [])
+        self._epoch(self._bind_data(X))
+        return self
+
+    def update(self, X_new: npt.ArrayLike) -> HECKohonen:
+        """Incremental learning (paper §2.3): a few epochs on new points plus retained ones.
+
+        The retained points stand for the old data, each weighted by the share of its node's
+        count it represents, so the map adapts to ``X_new`` without forgetting the rest.
+        ``rho`` stays at its final value and there is no neighbourhood.
+        """
+        self._check_fitted()
+        X_new = _check_X(X_new, self.n_features_in_, "X_new")
+        if not hasattr(self, "_rng"):
+            self._rng = np.random.default_rng(self.random_state)
+            self._age = np.full(self.means_.shape[0], 1 << 30, dtype=np.int64)
+        X = np.concatenate([X_new, self.retained_points_], axis=0)
+        self._data_key = None
+        Xp = self._bind_data(X)
+        rho = float(self.rho_)
+        for _ in range(int(self.update_epochs)):
+            self._epoch(Xp, rho=rho, beta=0.0)
+        return self
+
+    def _epoch(
+        self, X: FloatArray, rho: float | None = None, beta: float | None = None
+    ) -> EpochStats:
+        """One epoch on ``X`` (already in subsample order). Updates the model in place."""
+        t0 = time.perf_counter()
+        t = self.n_epochs_
+        rho = self._rho_at(t) if rho is None else rho
+        nbh = int(self.neighbourhood_epochs)
+        if beta is None:
+            beta = float(self.neighbour_rate) * max(0.0, 1.0 - t / nbh) if nbh > 0 else 0.0
+        eps = float(self.eps)
+        means, covs = self.means_, self.covariances_
+        k, d = means.shape
+        maturity = int(self.maturity)
+        immature = self._age < maturity
+
+        # 1-2. whitening, distances, winners (daughters compete only for their parent's points)
+        A, G = _metric(covs, rho)
+        win, dist = _winners(X, means, A, G, int(self.chunk_size), immature)
+        lock = self._lock
+        locked = np.flatnonzero(lock[:, 0] >= 0)
+        if locked.size:
+            pair = lock[locked]
+            live = immature[pair[:, 0]] & immature[pair[:, 1]]
+            lock[locked[~live]] = -1
+            locked, pair = locked[live], pair[live]
+        if locked.size:
+            diff = X[locked, None, :] - means[pair]  # (L, 2, d)
+            y = np.einsum("lpij,lpj->lpi", G[pair], diff)
+            dd = np.einsum("lpi,lpi->lp", y, y)
+            pick = np.argmin(dd, axis=1)
+            win[locked] = pair[np.arange(locked.size), pick]
+            dist[locked] = dd[np.arange(locked.size), pick]
+        node_err = np.bincount(win, dist, k)
+
+        # 3. batch update of means and covariances (neighbours pooled while the neighbourhood lasts)
+        cnt, mean, scatter = _node_stats(X, win, k, means)
+        if beta > 0.0 and self.neighbours > 0 and k > 1:
+            nb = _neighbour_index(means, int(self.neighbours))
+            tot, mean, scatter = _pool(cnt, mean, scatter, nb, beta)
+        else:
+            tot = cnt
+        has = tot > 0
+        cov_new = scatter / np.maximum(tot, 1e-300)[:, None, None]
+        if self._isotropic:
+            iso = np.trace(cov_new, axis1=1, axis2=2) / d
+            cov_new = iso[:, None, None] * np.eye(d)
+        cov_new = cov_new + eps * np.eye(d)
+        lr = float(self.learning_rate)
+        new_means = means.copy()
+        new_covs = covs.copy()
+        new_means[has] += lr * (mean[has] - means[has])
+        new_covs[has] += lr * (cov_new[has] - covs[has])
+        new_covs = 0.5 * (new_covs + np.swapaxes(new_covs, 1, 2))
+        counts = cnt.astype(np.int64)
+        age = self._age + 1
+
+        # 4. compactness test and mitosis
+        born = np.empty(0, dtype=np.intp)
+        n_split = 0
+        if self.mitosis and self._fixed_rho is None:
+            testable = (age > maturity) & (counts >= max(int(self.ks_min_points), d + 2))
+            if testable.any():
+                parents = self._non_compact(X, win, k, testable)
+                if parents.size:
+                    new_means, new_covs, born, n_split, pts, lab = self._divide(
+                        parents, new_means, new_covs, X, win, lock
+                    )
+                    if n_split:
+                        k_new = new_means.shape[0]
+                        grow = k_new - k
+                        age = np.concatenate([age, np.zeros(grow, dtype=np.int64)])
+                        age[born] = 0
+                        counts = np.concatenate([counts, np.zeros(grow, dtype=np.int64)])
+                        counts[born] = np.bincount(lab, minlength=k_new)[born]
+                        node_err = np.concatenate([node_err, np.zeros(grow)])
+                        node_err[born] = 0.0
+                        win = win.copy()
+                        win[pts] = lab
+
+        # 5. pruning of dormant nodes
+        n_pruned = 0
+        if self.prune and t + 1 >= nbh:
+            dormant = (counts == 0) & (age > maturity)
+            if dormant.all():
+                dormant[np.argmax(age)] = False
+            if dormant.any():
+                keep = ~dormant
+                remap = np.cumsum(keep) - 1
+                remap[dormant] = -1
+                new_means, new_covs = new_means[keep], new_covs[keep]
+                counts, age, node_err = counts[keep], age[keep], node_err[keep]
+                born = remap[born]
+                ok = lock[:, 0] >= 0
+                lock[ok] = remap[lock[ok]]
+                n_pruned = int(dormant.sum())
+                win = remap[win]  # dormant nodes won nothing, so no point maps to -1
+
+        self.means_, self.covariances_, self.counts_, self._age = new_means, new_covs, counts, age
+        self.n_epochs_ = t + 1
+        self.rho_ = rho
+        self._retain(X, win)
+        stats = EpochStats(
+            epoch=self.n_epochs_,
+            rho=rho,
+            means=_frozen(new_means),
+            covariances=_frozen(new_covs),
+            counts=_frozen(counts),
+            total_error=float(dist.sum()),
+            node_error=_frozen(node_err),
+            born=_frozen(born),
+            split=n_split,
+            pruned=n_pruned,
+            seconds=time.perf_counter() - t0,
+        )
+        self.history_.append(stats)
+        return stats
+
+    def _non_compact(
+        self, X: FloatArray, win: npt.NDArray[np.intp], k: int, testable: npt.NDArray[np.bool_]
+    ) -> npt.NDArray[np.intp]:
+        """Indices of testable nodes whose (subsampled) points fail the KS test, least compact
+        first. ``X`` is in random order, so a node's first points form a random subsample."""
+        m = int(self.ks_max_points)
+        sel = testable[win]
+        idx = np.flatnonzero(sel)
+        w = win[idx]
+        if np.bincount(w, minlength=k).max() > m:
+            dtype = np.int16 if k < 32768 else np.int64
+            order = np.argsort(w.astype(dtype), kind="stable")
+            ws = w[order]
+            starts = np.flatnonzero(np.r_[True, ws[1:] != ws[:-1]])
+            rank = np.arange(ws.size) - np.repeat(starts, np.diff(np.r_[starts, ws.size]))
+            idx = idx[order[rank < m]]
+            w = win[idx]
+        stat, crit = grouped_ks(
+            X[idx], w, k, alpha=float(self.alpha), calibrated=bool(self.calibrated),
+            law=str(self.law), eps=float(self.eps), min_points=int(self.ks_min_points),
+        )  # fmt: skip
+        bad = np.flatnonzero(testable & (stat > crit))
+        return bad[np.argsort(-(stat[bad] / crit[bad]), kind="stable")]
+
+    def _divide(
+        self,
+        parents: npt.NDArray[np.intp],
+        means: FloatArray,
+        covs: FloatArray,
+        X: FloatArray,
+        win: npt.NDArray[np.intp],
+        lock: npt.NDArray[np.intp],
+    ) -> tuple[
+        FloatArray,
+        FloatArray,
+        npt.NDArray[np.intp],
+        int,
+        npt.NDArray[np.intp],
+        npt.NDArray[np.intp],
+    ]:
+        """Mitosis: each parent becomes two daughters at the foci ``m ± r·sqrt(λ1-λ2)·e1``.
+
+        Daughter A takes the parent's slot, daughter B is appended; both get the parent's
+        covariance shrunk along ``e1`` by the focal offset. The parent's points are locked to the
+        pair until the daughters mature. Also returns those points and the daughter on their side
+        of the split (for the counts and the retained points).
+        """
+        none = np.empty(0, dtype=np.intp)
+        k, d = means.shape
+        eps = float(self.eps)
+        room = int(self.max_nodes) - k
+        parents = parents[: max(0, room)]
+        if parents.size == 0:
+            return means, covs, none, 0, none, none
+        lam, phi = np.linalg.eigh(covs[parents] - eps * np.eye(d))
+        lam = np.maximum(lam, 0.0)
+        l1 = lam[:, -1]
+        l2 = lam[:, -2] if d > 1 else np.zeros_like(l1)
+        e1 = phi[:, :, -1]
+        gap = l1 - l2
+        ok = gap > eps  # the foci must be apart (duplicates / round nodes cannot divide)
+        parents, e1, gap, l1, l2 = parents[ok], e1[ok], gap[ok], l1[ok], l2[ok]
+        if parents.size == 0:
+            return means, covs, none, 0, none, none
+        c = float(self.split_radius) * np.sqrt(gap)
+        off = c[:, None] * e1
+        shrink = np.maximum(l1 - c**2, l2) - l1  # new major variance minus old (<= 0)
+        dcov = covs[parents] + shrink[:, None, None] * e1[:, :, None] * e1[:, None, :]
+        b = np.arange(k, k + parents.size)
+        means = np.concatenate([means, means[parents] - off], axis=0)
+        means[parents] = means[parents] + off
+        covs = np.concatenate([covs, dcov], axis=0)
+        covs[parents] = dcov
+        # lock the parent's points (of this epoch) to the pair
+        slot = np.full(k, -1, dtype=np.intp)
+        slot[parents] = np.arange(parents.size)
+        pts = np.flatnonzero(slot[win] >= 0)
+        j = slot[win[pts]]
+        lock[pts, 0] = parents[j]
+        lock[pts, 1] = b[j]
+        side = np.einsum("ni,ni->n", X[pts] - means[parents[j]], e1[j]) >= 0.0
+        lab = np.where(side, parents[j], b[j])
+        born = np.concatenate([parents, b]).astype(np.intp)
+        return means, covs, born, int(parents.size), pts, lab
+
+    def _retain(self, X: FloatArray, lab: npt.NDArray[np.intp]) -> None:
+        """Keep up to ``retained_per_node`` points per node (X is in random order, so a node's
+        first points are a random subsample)."""
+        r = int(self.retained_per_node)
+        d = X.shape[1]
+        if r == 0:
+            self.retained_points_ = np.empty((0, d))
+            self.retained_labels_ = np.empty(0, dtype=np.int64)
+            return
+        k = self.means_.shape[0]
+        dtype = np.int16 if k < 32768 else np.int64
+        order = np.argsort(lab.astype(dtype), kind="stable")
+        ls = lab[order]
+        starts = np.flatnonzero(np.r_[True, ls[1:] != ls[:-1]])
+        rank = np.arange(ls.size) - np.repeat(starts, np.diff(np.r_[starts, ls.size]))
+        keep = order[rank < r]
+        self.retained_points_ = X[keep].copy()
+        self.retained_labels_ = lab[keep].astype(np.int64)
+
+    # -- inference ---------------------------------------------------------------------------
+
+    def predict(self, X: npt.ArrayLike) -> IntArray:
+        """Winner node of each point under the final regularized distance (``rho_``)."""
+        self._check_fitted()
+        X = _check_X(X, self.n_features_in_)
+        A, G = _metric(self.covariances_, float(getattr(self, "rho_", self.rho_min)))
+        win, _ = _winners(X, self.means_, A, G, int(self.chunk_size))
+        return win.astype(np.int64)
+
+    def mahalanobis(self, X: npt.ArrayLike) -> FloatArray:
+        """Squared Mahalanobis distances ``(N, K)`` of every point to every node."""
+        self._check_fitted()
+        X = _check_X(X, self.n_features_in_)
+        return mahalanobis_distances(X, self.means_, self.covariances_, int(self.chunk_size))
+
+    def _weights(self) -> FloatArray:
+        c = np.asarray(self.counts_, dtype=np.float64)
+        if c.sum() <= 0:
+            return np.full(c.shape, 1.0 / c.size)
+        return c / c.sum()
+
+    def score_samples(self, X: npt.ArrayLike) -> FloatArray:
+        """Log-likelihood ``(N,)`` of each point under the map read as a Gaussian mixture with
+        weights proportional to the nodes' counts."""
+        self._check_fitted()
+        X = _check_X(X, self.n_features_in_)
+        w = self._weights()
+        live = w > 0
+        out = np.empty(X.shape[0])
+        step = _chunk_rows(int(live.sum()), X.shape[1], int(self.chunk_size))
+        logw = np.log(w[live])
+        for s in range(0, X.shape[0], step):
+            lg = _log_gaussians(
+                X[s : s + step], self.means_[live], self.covariances_[live], int(self.chunk_size)
+            )
+            out[s : s + step] = special.logsumexp(lg + logw[None, :], axis=1)
+        return out
+
+    def score(self, X: npt.ArrayLike, y: Any = None) -> float:
+        """Mean log-likelihood per point."""
+        return float(np.mean(self.score_samples(X)))
+
+    def confidence(self, X: npt.ArrayLike) -> FloatArray:
+        """The chi²(d) level ``(N,)`` of the winner's contour through each point (0 at its mean,
+        -> 1 far away): a point lies inside its node's p-contour when ``confidence <= p``."""
+        self._check_fitted()
+        X = _check_X(X, self.n_features_in_)
+        win = self.predict(X)
+        W = whiteners(self.covariances_)
+        y = np.einsum("nij,nj->ni", W[win], X - self.means_[win])
+        return special.chdtr(X.shape[1], np.einsum("ni,ni->n", y, y))
+
+
+class EuclideanKohonen(HECKohonen):
+    """The classic Kohonen net baseline: Euclidean winners (rho fixed at 1), no mitosis.
+
+    Same API as :class:`HECKohonen`. For the likelihood metrics each node is read as an
+    isotropic Gaussian with its own cluster's variance (``trace(S_k) / d + eps``).
+    """
+
+    _fixed_rho = 1.0
+    _isotropic = True
+
+    def __init__(
+        self,
+        n_nodes: int = 64,
+        epochs: int = 100,
+        eps: float = 1e-4,
+        learning_rate: float = 1.0,
+        neighbours: int = 4,
+        neighbour_rate: float = 0.5,
+        neighbourhood_epochs: int = 16,
+        prune: bool = False,
+        retained_per_node: int = 32,
+        update_epochs: int = 5,
+        chunk_size: int = 65536,
+        random_state: int | np.random.Generator | None = None,
+    ) -> None:
+        super().__init__(
+            n_nodes=n_nodes,
+            epochs=epochs,
+            rho_step=0.0,
+            rho_min=1.0,
+            eps=eps,
+            learning_rate=learning_rate,
+            neighbours=neighbours,
+            neighbour_rate=neighbour_rate,
+            neighbourhood_epochs=neighbourhood_epochs,
+            mitosis=False,
+            prune=prune,
+            retained_per_node=retained_per_node,
+            update_epochs=update_epochs,
+            chunk_size=chunk_size,
+            random_state=random_state,
+        )
