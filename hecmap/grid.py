@@ -302,6 +302,13 @@ class CertaintyGrid:
         return out
 
 
+def _repeat_index(counts: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], ...]:
+    """For groups of sizes ``counts``: (group of each item, index of each item in its group)."""
+    group = np.repeat(np.arange(counts.shape[0]), counts)
+    start = np.repeat(np.cumsum(counts) - counts, counts)
+    return group, np.arange(group.shape[0], dtype=np.int64) - start
+
+
 def _cone_samples(
     grid: CertaintyGrid,
     sensor: FloatArray,
@@ -316,62 +323,65 @@ def _cone_samples(
 ) -> Iterator[tuple[npt.NDArray[np.int64], FloatArray]]:
     """Yield ``(flat cell index, evidence)`` arrays for batches of readings.
 
-    Each reading's cone (half-angle ``half``, out to ``reach + tol`` for a hit) is sampled at
-    midpoints of a polar lattice with ``n_rad`` radial and ``n_ang`` angular cells; sample ``k`` of
-    a reading is lattice cell ``(k // n_ang, k % n_ang)``. Readings are grouped so that a batch
-    holds about ``_SAMPLE_BATCH`` samples; the grouping is the only Python loop.
+    Each reading's cone (half-angle ``half``, out to ``reach + tol`` for a hit) is cut into
+    ``n_rad`` rings of width ``dρ <= step``; ring ``i`` (mid-radius ``ρ_i``) is cut into
+    ``ceil(2 · half · ρ_outer / step)`` angular cells, so samples are about ``step`` apart
+    everywhere. The radial factor of the inverse sensor model and the area element are computed
+    per ring, the angular factor per sample. Readings are grouped so that a batch holds about
+    ``_SAMPLE_BATCH`` samples; the grouping is the only Python loop.
     """
     n = reach.shape[0]
     if n == 0:
         return
     extent = np.where(is_hit, reach + tol, reach)
     n_rad = np.maximum(1, np.ceil(extent / step)).astype(np.int64)
-    if half > 0.0:
-        n_ang = np.maximum(1, np.ceil(2.0 * half * extent / step)).astype(np.int64)
-    else:
-        n_ang = np.ones(n, dtype=np.int64)
-    per = n_rad * n_ang
-    ends = np.cumsum(per)
-    # batch boundaries: readings whose cumulative sample count crosses multiples of the budget
+    # samples per reading, summing the ring sizes in closed form (an upper bound is enough here)
+    approx = n_rad * (1 + np.ceil(2.0 * half * extent / step).astype(np.int64))
+    ends = np.cumsum(approx)
     marks = np.arange(_SAMPLE_BATCH, int(ends[-1]), _SAMPLE_BATCH)
-    bounds = np.unique(np.concatenate(([0], np.searchsorted(ends, marks, side="right"), [n])))
-    res2 = grid.resolution * grid.resolution
-    for a, b in itertools.pairwise(bounds.tolist()):
+    cuts = np.unique(np.concatenate(([0], np.searchsorted(ends, marks, side="right"), [n])))
+    res = grid.resolution
+    h, w = grid.shape
+    x0, y0 = float(grid.origin[0]), float(grid.origin[1])
+    for a, b in itertools.pairwise(cuts.tolist()):
         if b <= a:
             continue
-        cnt = per[a:b]
-        total = int(cnt.sum())
-        rid = np.repeat(np.arange(a, b), cnt)
-        start = np.repeat(np.cumsum(cnt) - cnt, cnt)
-        k = np.arange(total, dtype=np.int64) - start
-        na = n_ang[rid]
-        i_rad = k // na
-        i_ang = k - i_rad * na
-        d_rho = extent[rid] / n_rad[rid]
+        # --- rings: one row per (reading, ring)
+        ring_reading, i_rad = _repeat_index(n_rad[a:b])
+        ring_reading += a
+        d_rho = extent[ring_reading] / n_rad[ring_reading]
         rho = (i_rad + 0.5) * d_rho
-        if half > 0.0:
-            d_theta = 2.0 * half / na
-            theta = -half + (i_ang + 0.5) * d_theta
-            area = rho * d_rho * d_theta / res2
-            w_ang = 1.0 - (theta / half) ** 2
-        else:
-            theta = np.zeros(total)
-            area = d_rho / grid.resolution
-            w_ang = np.ones(total)
-        r = reach[rid]
-        hit = is_hit[rid]
+        r = reach[ring_reading]
+        hit = is_hit[ring_reading]
         free_end = np.where(hit, r - tol, r)
-        evidence = np.zeros(total)
+        radial = np.zeros(rho.shape[0])
         occ = hit & (np.abs(rho - r) <= tol)
-        evidence[occ] = l_occupied * (1.0 - ((rho[occ] - r[occ]) / tol) ** 2)
+        radial[occ] = l_occupied * (1.0 - ((rho[occ] - r[occ]) / tol) ** 2)
         free = rho < free_end
-        with np.errstate(divide="ignore", invalid="ignore"):
-            w_free = 1.0 - (rho[free] / free_end[free]) ** 2
-        evidence[free] = l_free * w_free
-        evidence *= w_ang * area
-        keep = evidence != 0.0
-        ang = axis[rid[keep]] + theta[keep]
-        xy = sensor[rid[keep]] + rho[keep, None] * np.column_stack((np.cos(ang), np.sin(ang)))
-        idx = grid._flat_index(xy)
-        inside = idx >= 0
-        yield idx[inside], evidence[keep][inside]
+        radial[free] = l_free * (1.0 - (rho[free] / free_end[free]) ** 2)
+        if half > 0.0:
+            n_ang = np.maximum(1, np.ceil(2.0 * half * (rho + 0.5 * d_rho) / step))
+            n_ang = n_ang.astype(np.int64)
+            d_theta = 2.0 * half / n_ang
+            radial *= rho * d_rho * d_theta / (res * res)
+        else:
+            n_ang = np.ones(rho.shape[0], dtype=np.int64)
+            d_theta = np.zeros(rho.shape[0])
+            radial *= d_rho / res
+        keep = radial != 0.0
+        ring_reading, rho, radial = ring_reading[keep], rho[keep], radial[keep]
+        n_ang, d_theta = n_ang[keep], d_theta[keep]
+        # --- samples: one row per (ring, angular cell)
+        ring, i_ang = _repeat_index(n_ang)
+        theta = (i_ang + 0.5) * d_theta[ring] - half
+        evidence = radial[ring]
+        if half > 0.0:
+            evidence = evidence * (1.0 - (theta / half) ** 2)
+        reading = ring_reading[ring]
+        ang = axis[reading] + theta
+        dist = rho[ring]
+        col = np.floor((sensor[reading, 0] + dist * np.cos(ang) - x0) / res)
+        row = np.floor((sensor[reading, 1] + dist * np.sin(ang) - y0) / res)
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        idx = row[inside].astype(np.int64) * w + col[inside].astype(np.int64)
+        yield idx, evidence[inside]
