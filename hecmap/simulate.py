@@ -42,7 +42,7 @@ from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon,
 from shapely.validation import explain_validity
 
 from hecmap.errors import HecmapError
-from hecmap.logs import SonarLog
+from hecmap.logs import Scan, SonarLog
 
 __all__ = [
     "FloorPlan",
@@ -266,16 +266,29 @@ def _parse_feature(feat: Any, where: str, i: int) -> tuple[str, Any]:
     gj = feat.get("geometry")
     if not isinstance(gj, dict) or "type" not in gj or "coordinates" not in gj:
         raise PlanFormatError(where, 'geometry must be an object with "type" and "coordinates"', i)
+    fault = _coords_fault(gj["coordinates"])
+    if fault:
+        raise PlanFormatError(where, fault, i)
     try:
         geom = shape(gj)
-        coords = shapely.get_coordinates(geom)
     except Exception as exc:  # shapely raises several types for malformed coordinates
         raise PlanFormatError(where, f"bad {gj.get('type')} geometry: {exc}", i) from None
     if geom.is_empty:
         raise PlanFormatError(where, "empty geometry", i)
-    if not np.isfinite(coords).all():
-        raise PlanFormatError(where, "non-finite coordinate", i)
     return str(role), geom
+
+
+def _coords_fault(c: Any) -> str:
+    """What is wrong with a nested GeoJSON coordinate list ("" if every leaf is a finite number)."""
+    if isinstance(c, list):
+        for x in c:
+            fault = _coords_fault(x)
+            if fault:
+                return fault
+        return ""
+    if isinstance(c, bool) or not isinstance(c, int | float):
+        return f"coordinates must be numbers, got {c!r}"
+    return "" if math.isfinite(c) else f"non-finite coordinate {c!r}"
 
 
 def _check_path(plan: FloorPlan, where: str, features: list[Any]) -> None:
@@ -360,11 +373,15 @@ def ring_ranges(
         spread = np.zeros(1)
     else:
         spread = np.linspace(-beam_width / 2, beam_width / 2, rays_per_beam)
+    segments = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
     p0 = segments[:, :2]
     e = segments[:, 2:] - p0  # (M, 2)
     e_len = np.hypot(e[:, 0], e[:, 1])
+    p0, e, e_len = p0[e_len > 0], e[e_len > 0], e_len[e_len > 0]
+    if len(e_len) == 0:
+        return out
     cos_crit = math.cos(critical_angle)
-    per = max(1, chunk // (len(segments) * len(spread)))
+    per = max(1, chunk // (len(e_len) * len(spread)))
     for lo in range(0, n_beams, per):
         hi = min(n_beams, lo + per)
         ang = directions[lo:hi, None] + spread[None, :]  # (b, r)
@@ -653,15 +670,13 @@ def simulate_scan(
     rays_per_beam: int = 9,
     ring_radius: float = RING_RADIUS,
     seed: int | None = 0,
-) -> Any:
+) -> Scan:
     """One scan at ``pose``: ``turns`` ring readings while the robot turns in place.
 
     The robot turns by ``(360 / transducers) / turns`` degrees between readings, so the readings
     interleave evenly between the transducer bearings. The valid points are returned in the robot
     frame of ``pose`` (x forward), as a :class:`hecmap.logs.Scan` with ``Scan.pose = pose``.
     """
-    from hecmap.logs import Scan
-
     _check_sensor(beam_width_deg, max_range, critical_angle_deg, noise, dropout)
     p = np.asarray(pose, dtype=np.float64).reshape(-1)
     if p.shape != (3,) or not np.isfinite(p).all():
