@@ -23,9 +23,9 @@ leaves the previous map intact.
 
 Loading validates everything: magic, checksum, format name, version (a newer file is refused with
 a message to upgrade), the array table, each array's shape against the node count and dimension,
-finiteness, and that every covariance is symmetric positive-definite (after the estimator's ``eps``
-regularizer). Any fault raises :class:`hecmap.errors.MapFileError` naming the file, the field and,
-for covariances, the node.
+finiteness, and that every covariance is symmetric positive-definite (the estimator stores them
+with its ``eps`` regularizer already added). Any fault raises :class:`hecmap.errors.MapFileError`
+naming the file, the field and, for covariances, the node.
 """
 
 from __future__ import annotations
@@ -67,7 +67,17 @@ MAGIC = b"\x89HECMAP\n"
 #: Largest decompressed body accepted (bounds memory on hostile files): 1 GiB.
 MAX_BODY_BYTES = 1 << 30
 
-_DTYPES = {"<f8": np.float64, "<f4": np.float32, "<i8": np.int64, "<i4": np.int32, "|b1": np.bool_}
+#: Stored dtype -> dtype on load. Integer arrays are stored in the narrowest signed type that holds
+#: their values (lossless) and always come back as int64.
+_DTYPES: dict[str, type[np.generic]] = {
+    "<f8": np.float64,
+    "<f4": np.float32,
+    "|i1": np.int64,
+    "<i2": np.int64,
+    "<i4": np.int64,
+    "<i8": np.int64,
+    "|b1": np.bool_,
+}
 #: Learned attributes a map must hold; everything else ending in ``_`` is optional.
 _REQUIRED = ("means_", "covariances_", "counts_")
 #: Learned attributes not written (the per-epoch training history can be large and is rebuilt).
@@ -91,6 +101,16 @@ def _json_safe(value: Any) -> tuple[bool, Any]:
     return False, None
 
 
+def _narrow_int(arr: np.ndarray) -> str:
+    """The narrowest little-endian signed integer dtype holding every value of ``arr``."""
+    lo, hi = (int(arr.min()), int(arr.max())) if arr.size else (0, 0)
+    for code in ("|i1", "<i2", "<i4"):
+        info = np.iinfo(np.dtype(code))
+        if info.min <= lo and hi <= info.max:
+            return code
+    return "<i8"
+
+
 def _learned_state(model: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """The model's learned attributes split into arrays and JSON scalars."""
     for name in _REQUIRED:
@@ -106,7 +126,7 @@ def _learned_state(model: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
             if arr.dtype.kind == "f":
                 arr = arr.astype("<f8" if arr.dtype.itemsize > 4 else "<f4", copy=False)
             elif arr.dtype.kind in "iu":
-                arr = arr.astype("<i8", copy=False)
+                arr = arr.astype(_narrow_int(arr), copy=False)
             elif arr.dtype.kind == "b":
                 arr = arr.astype("|b1", copy=False)
             else:
@@ -381,9 +401,7 @@ def _arrays(header: dict[str, Any], payload: bytes, path: str | Path) -> dict[st
     return arrays
 
 
-def _check_arrays(
-    arrays: dict[str, np.ndarray], header: dict[str, Any], eps: float, path: str | Path
-) -> None:
+def _check_arrays(arrays: dict[str, np.ndarray], header: dict[str, Any], path: str | Path) -> None:
     k, d = header["n_nodes"], header["n_features"]
     expected = {
         "means_": (k, d),
@@ -431,14 +449,14 @@ def _check_arrays(
     if np.any(asym):
         node = int(np.flatnonzero(asym)[0])
         raise MapFileError(path, f"field 'covariances_' is not symmetric at node {node}")
-    lowest = np.linalg.eigvalsh(cov + eps * np.eye(d)).min(axis=1)
+    lowest = np.linalg.eigvalsh(cov).min(axis=1) if k else np.zeros(0)
     bad = ~(lowest > 0.0)
     if np.any(bad):
         node = int(np.flatnonzero(bad)[0])
         raise MapFileError(
             path,
             f"field 'covariances_' is not positive-definite at node {node} "
-            f"(smallest eigenvalue {float(lowest[node]):.3g} with eps={eps:g})",
+            f"(smallest eigenvalue {float(lowest[node]):.3g})",
         )
 
 
@@ -474,9 +492,7 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
         model = cls(**params)
     except TypeError as exc:
         raise MapFileError(path, f"bad training parameters for {cls.__name__}: {exc}") from None
-    eps = params.get("eps", getattr(model, "eps", 0.0))
-    eps = float(eps) if isinstance(eps, int | float) and np.isfinite(eps) and eps >= 0 else 0.0
-    _check_arrays(arrays, header, eps, path)
+    _check_arrays(arrays, header, path)
     for name, value in header["attributes"].items():
         if isinstance(name, str) and name.endswith("_") and not name.startswith("_"):
             setattr(model, name, value)

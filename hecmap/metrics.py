@@ -3,8 +3,8 @@
 Every function takes a fitted map: a ``HECKohonen`` / ``EuclideanKohonen`` or any object with
 ``means_`` (K, d), ``covariances_`` (K, d, d) and ``counts_`` (K,). When the object has its own
 ``mahalanobis`` / ``predict`` / ``score_samples`` those define the distances (so a Euclidean net is
-judged by its own reading of its nodes); otherwise the nodes are read as Gaussians with covariance
-``C + eps I`` (``eps`` from the model, 0 if it has none).
+judged by its own reading of its nodes); otherwise the nodes are read as Gaussians with the stored
+covariances, which (as ``HECKohonen`` stores them) already include the ``eps`` regularizer.
 """
 
 from __future__ import annotations
@@ -62,18 +62,12 @@ def _nodes(model: Any) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64]]:
     return means, covs, counts
 
 
-def _effective_covariances(model: Any, covs: FloatArray) -> FloatArray:
-    eps = getattr(model, "eps", 0.0)
-    eps = float(eps) if isinstance(eps, int | float) and np.isfinite(eps) else 0.0
-    return covs + max(eps, 0.0) * np.eye(covs.shape[1])
-
-
 def _mahalanobis(model: Any, X: FloatArray) -> FloatArray:
     """Squared Mahalanobis distances (N, K) of ``X`` to every node."""
     if callable(getattr(model, "mahalanobis", None)):
         return np.asarray(model.mahalanobis(X), dtype=np.float64)
     means, covs, _ = _nodes(model)
-    prec = np.linalg.inv(_effective_covariances(model, covs))
+    prec = np.linalg.inv(covs)
     diff = X[:, None, :] - means[None, :, :]
     return np.einsum("nki,kij,nkj->nk", diff, prec, diff)
 
@@ -101,14 +95,14 @@ def heldout_loglik(model: Any, X: npt.ArrayLike) -> float:
     """Mean log-likelihood per point of ``X`` (N, d) under the map read as a Gaussian mixture.
 
     Uses ``model.score_samples`` when it exists (its own mixture); otherwise the nodes are
-    Gaussians ``N(m_k, C_k + eps I)`` weighted by ``counts_`` (nodes with no points get none).
+    Gaussians ``N(m_k, C_k)`` weighted by ``counts_`` (nodes with no points get none).
     Higher is better; compare maps on the same held-out points only.
     """
     means, covs, counts = _nodes(model)
     pts = _check_x(X, means.shape[1])
     if callable(getattr(model, "score_samples", None)):
         return float(np.mean(model.score_samples(pts)))
-    cov = _effective_covariances(model, covs)
+    cov = covs
     weights = counts / counts.sum() if counts.sum() > 0 else np.full(len(counts), 1 / len(counts))
     sign, logdet = np.linalg.slogdet(cov)
     if np.any(sign <= 0):
@@ -192,7 +186,7 @@ def contour_mask(model: Any, centres: FloatArray, p: float = 0.9) -> npt.NDArray
         raise ValueError(f"occupancy needs a 2-D map, got d = {means.shape[1]}")
     if not 0.0 < p < 1.0:
         raise ValueError(f"p must be in (0, 1), got {p!r}")
-    cov = _effective_covariances(model, covs)
+    cov = covs
     r2 = float(chi2.ppf(p, 2))
     prec = np.linalg.inv(cov)
     half = np.sqrt(r2 * np.diagonal(cov, axis1=1, axis2=2))  # (K, 2) bounding-box half sides
