@@ -242,6 +242,144 @@ def _run_simulate(args: argparse.Namespace) -> int:
 _register(_add_simulate)
 
 
+# --- points, convert (owner: LOGS) ---------------------------------------------------------------
+
+
+def _add_points(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "points",
+        help="count a log's readings and valid points, with their bounding box",
+        formatter_class=_formatter,
+        epilog=(
+            "examples:\n"
+            "  hecmap points room --json\n"
+            "  hecmap points ../shared/data/intel-lab/intel-corrected.log"
+        ),
+    )
+    p.add_argument("log", help="a log file (native, CARMEN, ROS bag, point file) or bundled name")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(run=_run_points)
+
+
+def _log_summary(log: Any) -> dict[str, Any]:
+    import numpy as np
+
+    valid = log.valid()
+    pts = log.points()
+    bbox = [float(v) for v in (*pts.min(axis=0), *pts.max(axis=0))] if len(pts) else None
+    size = int(log.transducer.max()) + 1 if len(log) else 0
+    readings = np.bincount(log.transducer, minlength=size)
+    kept = np.bincount(log.transducer[valid], minlength=size)
+    return {
+        "source": log.source,
+        "kind": log.kind,
+        "points": len(pts),
+        "readings": len(log),
+        "scans": int(log.n_scans),
+        "bbox": bbox,
+        "max_range": float(log.max_range),
+        "min_range": float(log.min_range),
+        "per_transducer": [
+            {"transducer": k, "readings": int(readings[k]), "points": int(kept[k])}
+            for k in range(size)
+            if readings[k]
+        ],
+    }
+
+
+def _run_points(args: argparse.Namespace) -> int:
+    from hecmap.logs import load_log
+
+    summary = _log_summary(load_log(args.log))
+    if args.json:
+        _print_json(summary)
+        return 0
+    print(f"{summary['source']}: {summary['kind']} log")
+    print(f"  scans     {summary['scans']:,}")
+    print(f"  readings  {summary['readings']:,}")
+    print(
+        f"  points    {summary['points']:,} "
+        f"({summary['min_range']:g} < r < {summary['max_range']:g} m)"
+    )
+    if summary["bbox"] is not None:
+        x0, y0, x1, y1 = summary["bbox"]
+        print(f"  bbox      x [{x0:.3f}, {x1:.3f}]  y [{y0:.3f}, {y1:.3f}] m")
+    per = summary["per_transducer"]
+    if per and len(per) <= 32:
+        cells = " ".join(f"{t['transducer']}:{t['points']}/{t['readings']}" for t in per)
+        print(f"  per transducer (points/readings)  {cells}")
+    elif per:
+        print(f"  {len(per)} transducers/beams (use --json for the per-beam counts)")
+    return 0
+
+
+_register(_add_points)
+
+
+def _add_convert(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "convert",
+        help="write a log in the native format, optionally emulating a sonar ring from a laser",
+        formatter_class=_formatter,
+        epilog=(
+            "examples:\n"
+            "  hecmap convert ../shared/data/intel-lab/intel-corrected.log --to-sonar "
+            "--max-range 6 --out intel-sonar.log\n"
+            "  hecmap convert ../shared/data/crazyflie-multiranger/rice.bag --out rice.log"
+        ),
+    )
+    p.add_argument("log", help="a log file (native, CARMEN, ROS bag, point file) or bundled name")
+    p.add_argument(
+        "--to-sonar",
+        action="store_true",
+        help="emulate a sonar ring: per transducer, the nearest laser return inside its cone",
+    )
+    p.add_argument("--transducers", type=int, default=16, help="ring size (default 16)")
+    p.add_argument(
+        "--beam-width", type=float, default=25.0, help="full cone angle, degrees (default 25)"
+    )
+    p.add_argument(
+        "--max-range",
+        type=float,
+        default=None,
+        help="sonar no-return range, m (default: the input log's max range)",
+    )
+    p.add_argument("--out", required=True, help="output native log file")
+    p.set_defaults(run=_run_convert)
+
+
+def _run_convert(args: argparse.Namespace) -> int:
+    import math
+
+    from hecmap.logs import emulate_sonar, load_log, save_log
+
+    if args.transducers < 1:
+        raise CLIError(f"--transducers must be at least 1, got {args.transducers}")
+    if not (math.isfinite(args.beam_width) and 0.0 < args.beam_width <= 360.0):
+        raise CLIError(f"--beam-width must be in (0, 360] degrees, got {args.beam_width}")
+    if args.max_range is not None and not (math.isfinite(args.max_range) and args.max_range > 0):
+        raise CLIError(f"--max-range must be a positive number of metres, got {args.max_range}")
+    if not args.to_sonar and (args.max_range is not None):
+        raise CLIError("--max-range applies to --to-sonar only")
+    log = load_log(args.log)
+    if args.to_sonar:
+        log = emulate_sonar(
+            log,
+            transducers=args.transducers,
+            beam_width_deg=args.beam_width,
+            max_range=args.max_range,
+        )
+    out = save_log(log, args.out)
+    print(
+        f"wrote {out}: {log.kind} log, {len(log):,} readings in {log.n_scans:,} scans, "
+        f"{len(log.points()):,} valid points"
+    )
+    return 0
+
+
+_register(_add_convert)
+
+
 # --- entry point --------------------------------------------------------------------------------
 
 
