@@ -1,0 +1,695 @@
+"""Shortest paths among a map's path polygons: reduced visibility graph, A*, confidence relaxation.
+
+The robot plans as a point among C-space obstacles (:func:`hecmap.contours.path_polygons`: the
+nodes' p-contour polygons grown by the robot radius and merged). A shortest path among polygonal
+obstacles is a polyline whose inner vertices are obstacle vertices where the path wraps around
+the obstacle, so only the *convex* vertices (obstacle interior angle < 180 degrees, i.e. reflex
+seen from the free space; for a hole in a merged polygon that is a vertex where the hole's free
+space bends inward) can be on it, and only along lines *tangent* to the obstacle at both ends (the
+reduced, or "essential", visibility graph). A* with the Euclidean heuristic searches that graph
+lazily: a vertex's visible neighbours are found when it is expanded, and only for the neighbours
+the new edge would improve, with one vectorised GEOS call per expansion.
+
+Robustness (the documented tolerance ``atol``, default 1e-9 m): a segment is collision-free when
+it does not meet the obstacles eroded by ``atol``. So a path may touch an obstacle's boundary
+(run along an edge, through a vertex, through the pinch point of two touching polygons) and may
+dip at most ``atol`` into it, but never crosses an obstacle's interior; a start or goal on a
+boundary (or within ``atol`` inside it) is free; collinear vertices are simply not graph nodes
+(they are not convex) while segments may run through them.
+
+When no path exists at the requested confidence p (a start or goal inside an obstacle, or the two
+in different free regions), :func:`plan` lowers p by bisection: contours are nested in p, so the
+obstacles shrink monotonically as p falls and feasibility is monotone; it returns the highest p
+within ``p_tol`` of the true threshold that has a path, or, below ``p_floor``, no path and the
+reason.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+from shapely.geometry import MultiPolygon, Point, Polygon, box
+
+from hecmap.contours import Convention, GaussianMap, ellipse_rings, path_polygons
+
+#: Default geometric tolerance (metres): how far a path may dip into an obstacle's boundary.
+ATOL = 1e-9
+#: Sine of the angle below which a direction counts as lying along an edge (tangency tests).
+_ANGLE_EPS = 1e-9
+
+Bounds = None | str | tuple[float, float, float, float] | Polygon | npt.ArrayLike
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The result of a planning query.
+
+    Attributes
+    ----------
+    path
+        (k, 2) waypoints from start to goal; (0, 2) when no path was found.
+    length
+        Euclidean length of ``path`` (metres); ``inf`` when none.
+    confidence
+        The confidence p whose polygons the path avoids (lower than ``requested`` if relaxed;
+        NaN when planning among given polygons).
+    relaxed
+        True when p had to be lowered to find a path.
+    found
+        Whether a path exists (at ``confidence``).
+    reason
+        Empty for a plain success; otherwise why p was lowered or why there is no path.
+    graph_nodes, graph_edges
+        Size of the reduced visibility graph: start, goal and convex vertices; and the visible
+        tangent edges the lazy search established (edges it never needed are not tested).
+    seconds
+        Wall time of the whole query, relaxation included.
+    polygons
+        The C-space obstacles at ``confidence`` (merged shapely Polygons).
+    requested
+        The confidence asked for.
+    expanded
+        Vertices A* expanded (in the final search).
+    """
+
+    path: npt.NDArray[np.float64]
+    length: float
+    confidence: float
+    relaxed: bool
+    found: bool
+    reason: str
+    graph_nodes: int
+    graph_edges: int
+    seconds: float
+    polygons: tuple[Polygon, ...] = field(repr=False)
+    requested: float = math.nan
+    expanded: int = 0
+
+
+def _as_point(xy: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
+    pt = np.asarray(xy, dtype=np.float64).ravel()
+    if pt.shape[0] < 2 or not np.all(np.isfinite(pt[:2])):
+        raise ValueError(f"{name} must be a finite (x, y), got {xy!r}")
+    return pt[:2].copy()
+
+
+def bounds_polygon(bounds: Bounds, polygons: Sequence[Polygon] = ()) -> Polygon | None:
+    """The region the robot must stay in, as a Polygon (None: unbounded).
+
+    ``bounds`` is None, ``"map"`` (the bounding box of ``polygons``), ``(xmin, ymin, xmax, ymax)``,
+    a shapely Polygon, or an (n, 2) ring of vertices.
+    """
+    if bounds is None:
+        return None
+    if isinstance(bounds, str):
+        if bounds != "map":
+            raise ValueError(f"unknown bounds {bounds!r}; valid: None, 'map', a box or a polygon")
+        if not polygons:
+            raise ValueError("bounds='map' needs a map with at least one polygon")
+        return box(*shapely.total_bounds(np.asarray(polygons, dtype=object)))
+    if isinstance(bounds, Polygon):
+        poly = bounds
+    else:
+        arr = np.asarray(bounds, dtype=np.float64)
+        if arr.shape == (4,):
+            if not (arr[0] < arr[2] and arr[1] < arr[3]):
+                raise ValueError(f"bounds box needs xmin < xmax and ymin < ymax, got {arr}")
+            poly = box(*arr)
+        elif arr.ndim == 2 and arr.shape[1] == 2 and len(arr) >= 3:
+            poly = Polygon(arr)
+        else:
+            raise ValueError(f"bounds must be a box (4,) or a ring (n, 2), got shape {arr.shape}")
+    if poly.is_empty or not poly.is_valid or poly.area <= 0.0:
+        raise ValueError("bounds polygon must be a valid polygon with positive area")
+    return poly
+
+
+class Obstacles:
+    """Merged obstacles prepared for planning queries (build once, query many times).
+
+    Parameters
+    ----------
+    polygons
+        Obstacle polygons (may overlap; they are merged). Polygons with holes are fine.
+    bounds
+        Optional region to stay in (see :func:`bounds_polygon`): its outside becomes an obstacle.
+    atol
+        Geometric tolerance in metres (see the module notes).
+
+    Attributes
+    ----------
+    polygons
+        The merged obstacles, oriented with the obstacle on the left of every ring.
+    vertices, prev, next
+        (V, 2) convex vertices (candidate graph nodes) and their ring neighbours.
+    """
+
+    def __init__(
+        self, polygons: Sequence[Polygon], bounds: Bounds = None, atol: float = ATOL
+    ) -> None:
+        if not (math.isfinite(atol) and atol >= 0.0):
+            raise ValueError(f"atol must be finite and >= 0, got {atol!r}")
+        polys = [g for g in polygons if not g.is_empty]
+        self.atol = float(atol)
+        self.bounds = bounds_polygon(bounds, polys)
+        geoms = list(polys)
+        if self.bounds is not None:
+            xmin, ymin, xmax, ymax = self.bounds.bounds
+            pad = max(xmax - xmin, ymax - ymin, 1.0)
+            outer = box(xmin - pad, ymin - pad, xmax + pad, ymax + pad)
+            geoms.append(outer.difference(self.bounds))
+        merged = shapely.union_all(np.asarray(geoms, dtype=object)) if geoms else MultiPolygon()
+        merged = shapely.orient_polygons(merged)  # exteriors CCW, holes CW: obstacle on the left
+        self.union = merged
+        self.polygons: list[Polygon] = [
+            g for g in shapely.get_parts(merged) if isinstance(g, Polygon) and not g.is_empty
+        ]
+        self._eroded = shapely.buffer(merged, -self.atol, join_style="mitre") if atol else merged
+        shapely.prepare(self._eroded)
+        self.vertices, self.prev, self.next = _convex_vertices(self.polygons)
+
+    # -- predicates ------------------------------------------------------------------------------
+    def collides(self, a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """Whether each segment a[i]-b[i] enters an obstacle's interior (by more than atol).
+
+        ``a``, ``b`` are (2,) or (N, 2); returns a bool or an (N,) bool array.
+        """
+        aa = np.asarray(a, dtype=np.float64)
+        bb = np.asarray(b, dtype=np.float64)
+        seg = np.stack(np.broadcast_arrays(aa, bb), axis=-2)  # (..., 2, 2)
+        if self._eroded.is_empty:
+            return np.zeros(seg.shape[:-2], dtype=bool)
+        return np.asarray(shapely.intersects(self._eroded, shapely.linestrings(seg)))
+
+    def blocked(self, xy: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """Whether each point (2,) or (N, 2) lies inside an obstacle by more than atol."""
+        pts = np.asarray(xy, dtype=np.float64)
+        if self._eroded.is_empty:
+            return np.zeros(pts.shape[:-1], dtype=bool)
+        return np.asarray(shapely.intersects(self._eroded, shapely.points(pts)))
+
+    def edges(self) -> npt.NDArray[np.float64]:
+        """All boundary edges of the merged obstacles, (M, 4) as x0 y0 x1 y1."""
+        return _ring_edges(self.polygons)
+
+    # -- search ----------------------------------------------------------------------------------
+    def shortest_path(self, start: npt.ArrayLike, goal: npt.ArrayLike) -> Plan:
+        """The exact shortest collision-free path from start to goal (``Plan``, confidence NaN)."""
+        t0 = time.perf_counter()
+        s = _as_point(start, "start")
+        g = _as_point(goal, "goal")
+        polys = tuple(self.polygons)
+        nodes = len(self.vertices) + 2
+        blocked = self.blocked(np.stack([s, g]))
+        problems = []
+        for name, pt, bad in (("start", s, blocked[0]), ("goal", g, blocked[1])):
+            if bad:
+                where = (
+                    "outside the bounds"
+                    if self.bounds is not None
+                    and not self.bounds.buffer(self.atol).covers(Point(pt))
+                    else "inside an obstacle"
+                )
+                problems.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is {where}")
+        if problems:
+            return _no_path("; ".join(problems), polys, nodes, 0, t0)
+        path, n_edges, expanded = _astar(self, s, g)
+        if path is None:
+            return _no_path("start and goal are not connected", polys, nodes, n_edges, t0, expanded)
+        length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+        return Plan(
+            path=path,
+            length=length,
+            confidence=math.nan,
+            relaxed=False,
+            found=True,
+            reason="",
+            graph_nodes=nodes,
+            graph_edges=n_edges,
+            seconds=time.perf_counter() - t0,
+            polygons=polys,
+            expanded=expanded,
+        )
+
+
+def _no_path(
+    reason: str,
+    polys: tuple[Polygon, ...],
+    nodes: int,
+    edges: int,
+    t0: float,
+    expanded: int = 0,
+) -> Plan:
+    return Plan(
+        path=np.zeros((0, 2)),
+        length=math.inf,
+        confidence=math.nan,
+        relaxed=False,
+        found=False,
+        reason=reason,
+        graph_nodes=nodes,
+        graph_edges=edges,
+        seconds=time.perf_counter() - t0,
+        polygons=polys,
+        expanded=expanded,
+    )
+
+
+def _ring_arrays(polygons: Sequence[Polygon]) -> tuple[np.ndarray, np.ndarray]:
+    """Ring vertices without the closing repeat, (P, 2), and each vertex's ring id (P,)."""
+    if not polygons:
+        return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+    rings = shapely.get_rings(np.asarray(polygons, dtype=object))
+    coords, ring_id = shapely.get_coordinates(rings, return_index=True)
+    last = np.r_[ring_id[1:] != ring_id[:-1], True]  # closing coordinate of each ring
+    return coords[~last], ring_id[~last]
+
+
+def _neighbours(coords: np.ndarray, ring_id: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the previous and next vertex of each vertex within its ring."""
+    n = len(coords)
+    idx = np.arange(n)
+    starts = np.r_[0, np.flatnonzero(ring_id[1:] != ring_id[:-1]) + 1]
+    ends = np.r_[starts[1:], n] - 1
+    first = np.repeat(starts, ends - starts + 1)
+    last = np.repeat(ends, ends - starts + 1)
+    prev = np.where(idx == first, last, idx - 1)
+    nxt = np.where(idx == last, first, idx + 1)
+    return prev, nxt
+
+
+def _convex_vertices(polygons: Sequence[Polygon]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Convex vertices (obstacle on the left, strict left turn) with their ring neighbours."""
+    coords, ring_id = _ring_arrays(polygons)
+    if len(coords) == 0:
+        z = np.zeros((0, 2))
+        return z, z, z
+    prev, nxt = _neighbours(coords, ring_id)
+    e_in = coords - coords[prev]
+    e_out = coords[nxt] - coords
+    turn = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+    keep = turn > 0.0
+    return coords[keep], coords[prev[keep]], coords[nxt[keep]]
+
+
+def _ring_edges(polygons: Sequence[Polygon]) -> npt.NDArray[np.float64]:
+    coords, ring_id = _ring_arrays(polygons)
+    if len(coords) == 0:
+        return np.zeros((0, 4))
+    _, nxt = _neighbours(coords, ring_id)
+    return np.hstack([coords, coords[nxt]])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _tangent(
+    d: np.ndarray, at: np.ndarray, prev: np.ndarray, nxt: np.ndarray
+) -> npt.NDArray[np.bool_]:
+    """Whether the line through ``at`` along ``d`` is tangent to the obstacle there.
+
+    Tangent means the two ring neighbours do not lie strictly on opposite sides of the line
+    (up to ``_ANGLE_EPS`` in sine of angle). Only tangent lines can be on a shortest path.
+    """
+    u = prev - at
+    w = nxt - at
+    dn = np.linalg.norm(d, axis=-1)
+    s1 = _cross(d, u) / np.maximum(dn * np.linalg.norm(u, axis=-1), 1e-300)
+    s2 = _cross(d, w) / np.maximum(dn * np.linalg.norm(w, axis=-1), 1e-300)
+    return ~(((s1 < -_ANGLE_EPS) & (s2 > _ANGLE_EPS)) | ((s1 > _ANGLE_EPS) & (s2 < -_ANGLE_EPS)))
+
+
+def _astar(
+    obs: Obstacles, start: np.ndarray, goal: np.ndarray
+) -> tuple[npt.NDArray[np.float64] | None, int, int]:
+    """Lazy A* over the reduced visibility graph; returns (path or None, edges found, expanded).
+
+    Node 0 is the start, node 1 the goal, nodes 2.. the convex vertices. Expanding node u tests,
+    in one vectorised call, the segments to every open node v that is tangent-compatible at both
+    ends and whose cost would improve (g[u] + |uv| < g[v]).
+    """
+    pts = np.vstack([start, goal, obs.vertices])
+    prev = np.vstack([start, goal, obs.prev])
+    nxt = np.vstack([start, goal, obs.next])
+    is_vertex = np.r_[False, False, np.ones(len(obs.vertices), dtype=bool)]
+    n = len(pts)
+    h = np.linalg.norm(pts - goal, axis=1)
+    g = np.full(n, np.inf)
+    g[0] = 0.0
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=bool)
+    heap: list[tuple[float, int]] = [(float(h[0]), 0)]
+    edges = 0
+    expanded = 0
+    while heap:
+        _, u = heapq.heappop(heap)
+        if closed[u]:
+            continue
+        closed[u] = True
+        if u == 1:
+            break
+        expanded += 1
+        cand = np.flatnonzero(~closed)
+        d = pts[cand] - pts[u]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        ok = g[u] + dist < g[cand]
+        if is_vertex[u]:
+            ok &= _tangent(d, pts[u], prev[u], nxt[u])
+        vv = is_vertex[cand]
+        ok[vv] &= _tangent(d[vv], pts[cand[vv]], prev[cand[vv]], nxt[cand[vv]])
+        cand, dist = cand[ok], dist[ok]
+        if len(cand) == 0:
+            continue
+        free = ~obs.collides(np.broadcast_to(pts[u], (len(cand), 2)), pts[cand])
+        cand, dist = cand[free], dist[free]
+        edges += len(cand)
+        g[cand] = g[u] + dist
+        parent[cand] = u
+        for v, f in zip(cand.tolist(), (g[cand] + h[cand]).tolist(), strict=True):
+            heapq.heappush(heap, (f, v))
+    if not closed[1]:
+        return None, edges, expanded
+    order = [1]
+    while order[-1] != 0:
+        order.append(int(parent[order[-1]]))
+    return pts[order[::-1]].copy(), edges, expanded
+
+
+# --- public predicates ------------------------------------------------------------------------
+
+
+def _obstacles(polygons: Sequence[Polygon] | Obstacles, atol: float) -> Obstacles:
+    return polygons if isinstance(polygons, Obstacles) else Obstacles(polygons, atol=atol)
+
+
+def segment_collides(
+    a: npt.ArrayLike,
+    b: npt.ArrayLike,
+    polygons: Sequence[Polygon] | Obstacles,
+    atol: float = ATOL,
+) -> bool | npt.NDArray[np.bool_]:
+    """Whether the segment a-b crosses the interior of any polygon (deeper than ``atol``).
+
+    ``a``, ``b``: (2,) points, or (N, 2) arrays for N segments at once (returns (N,) bools).
+    Touching a boundary, running along an edge or through a vertex is not a collision. Pass an
+    :class:`Obstacles` to reuse its preparation across calls.
+    """
+    out = _obstacles(polygons, atol).collides(a, b)
+    return bool(out) if np.ndim(out) == 0 else out
+
+
+def shortest_path(
+    polygons: Sequence[Polygon] | Obstacles,
+    start: npt.ArrayLike,
+    goal: npt.ArrayLike,
+    bounds: Bounds = None,
+    atol: float = ATOL,
+) -> Plan:
+    """The exact shortest path among given obstacle polygons (no confidence, no relaxation)."""
+    obs = polygons if isinstance(polygons, Obstacles) else Obstacles(polygons, bounds, atol)
+    return obs.shortest_path(start, goal)
+
+
+def visible_edges(
+    pose: npt.ArrayLike,
+    polygons: Sequence[Polygon] | Obstacles,
+    max_range: float = math.inf,
+    atol: float = ATOL,
+) -> npt.NDArray[np.float64]:
+    """The parts of the obstacle edges a sensor at ``pose`` sees within ``max_range``, (S, 4).
+
+    Each row ``x0 y0 x1 y1`` is a visible piece of one polygon edge (an edge partly hidden behind
+    a nearer one gives its visible pieces). The sensor is omnidirectional (a sonar ring): a pose
+    heading, if given as (x, y, theta), is ignored. Computed exactly by casting rays at every
+    vertex direction (and just beside it) and where edges cross the range circle: the visible
+    pieces' ends can only lie on those rays.
+    """
+    obs = _obstacles(polygons, atol)
+    p = _as_point(pose, "pose")
+    if not (max_range > 0.0):
+        raise ValueError(f"max_range must be > 0, got {max_range!r}")
+    e = obs.edges()
+    if len(e) == 0:
+        return np.zeros((0, 4))
+    a, b = e[:, :2] - p, e[:, 2:] - p
+    ab = b - a
+    # Keep edges that come within range.
+    t = np.clip(-np.sum(a * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-300), 0.0, 1.0)
+    near = np.linalg.norm(a + t[:, None] * ab, axis=1) <= max_range
+    a, b, ab = a[near], b[near], ab[near]
+    if len(a) == 0:
+        return np.zeros((0, 4))
+    angles = [np.arctan2(a[:, 1], a[:, 0]), np.arctan2(b[:, 1], b[:, 0])]
+    if math.isfinite(max_range):
+        # Where each edge crosses the range circle: |a + s ab| = R.
+        qa = np.sum(ab * ab, axis=1)
+        qb = 2.0 * np.sum(a * ab, axis=1)
+        qc = np.sum(a * a, axis=1) - max_range**2
+        disc = qb * qb - 4.0 * qa * qc
+        okd = (disc >= 0.0) & (qa > 0.0)
+        for sign in (-1.0, 1.0):
+            sel = (-qb + sign * np.sqrt(np.where(okd, disc, 0.0))) / (2.0 * np.where(okd, qa, 1.0))
+            valid = okd & (sel >= 0.0) & (sel <= 1.0)
+            hit = a[valid] + sel[valid, None] * ab[valid]
+            angles.append(np.arctan2(hit[:, 1], hit[:, 0]))
+    base = np.concatenate(angles)
+    delta = 1e-7
+    rays = np.unique(np.concatenate([base - delta, base, base + delta]))
+    rays = np.unique(np.mod(rays + np.pi, 2.0 * np.pi) - np.pi)
+    dirs = np.stack([np.cos(rays), np.sin(rays)], axis=1)  # (R, 2)
+    # Ray p + t dir against segment a + s ab: solve t dir - s ab = a.
+    den = _cross(dirs[:, None, :], -ab[None, :, :])  # (R, M)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tt = _cross(a[None, :, :], -ab[None, :, :]) / den
+        ss = _cross(dirs[:, None, :], a[None, :, :]) / den
+    valid = (np.abs(den) > 1e-15) & (ss >= 0.0) & (ss <= 1.0) & (tt > 0.0)
+    t_hit = np.where(valid, tt, np.inf)
+    which = np.argmin(t_hit, axis=1)
+    tmin = t_hit[np.arange(len(rays)), which]
+    seen = tmin <= max_range * (1.0 + 1e-12)
+    if not np.any(seen):
+        return np.zeros((0, 4))
+    hits = dirs * np.where(seen, tmin, 0.0)[:, None] + p
+    label = np.where(seen, which, -1)
+    # Runs of consecutive rays (cyclically) hitting the same edge are its visible pieces: start
+    # the cycle at a change of edge so that no run wraps around.
+    shift = np.flatnonzero(label != np.roll(label, 1))
+    shift = int(shift[0]) if len(shift) else 0
+    label, hits = np.roll(label, -shift), np.roll(hits, -shift, axis=0)
+    tt, ss = np.roll(tt, -shift, axis=0), np.roll(ss, -shift, axis=0)
+    starts = np.flatnonzero(np.r_[True, label[1:] != label[:-1]])
+    ends = np.r_[starts[1:], len(label)] - 1
+    keep = label[starts] >= 0
+    starts, ends, edge = starts[keep], ends[keep], label[starts[keep]]
+    # Visibility changes only at the cast directions, so a piece really ends on the neighbouring
+    # ray (at a vertex direction or the range circle): move its ends onto that ray's crossing of
+    # the edge, which makes ends at vertices and occlusion boundaries exact.
+    first, last = hits[starts], hits[ends]
+    nr = len(label)
+    for idx, out in ((np.mod(starts - 1, nr), first), (np.mod(ends + 1, nr), last)):
+        s_e, t_e = ss[idx, edge], tt[idx, edge]
+        with np.errstate(invalid="ignore"):
+            on = (s_e >= -1e-9) & (s_e <= 1.0 + 1e-9) & (t_e > 0.0)
+            on &= t_e <= max_range * (1.0 + 1e-9)
+        out[on] = p + a[edge[on]] + np.clip(s_e[on], 0.0, 1.0)[:, None] * ab[edge[on]]
+    pieces = np.hstack([first, last])
+    length = np.hypot(pieces[:, 2] - pieces[:, 0], pieces[:, 3] - pieces[:, 1])
+    return pieces[length > 0.0]
+
+
+# --- planning on a map --------------------------------------------------------------------------
+
+
+def _blocking_nodes(
+    model: GaussianMap,
+    point: np.ndarray,
+    p: float,
+    robot_radius: float,
+    convention: Convention,
+    n: int,
+    atol: float,
+) -> list[tuple[int, float]]:
+    """Nodes whose C-space polygon at p contains ``point``, each with the p below which it is free.
+
+    The threshold is found by bisection on the node's own polygon (to 1e-6), so it is exact for
+    the polygon convention and robot radius in use.
+    """
+    means = np.asarray(model.means_, dtype=np.float64)
+    covs = np.asarray(model.covariances_, dtype=np.float64)
+    if len(means) == 0:
+        return []
+    rings = ellipse_rings(means, covs, p, n, convention, robot_radius)
+    polys = shapely.polygons(rings)
+    eroded = shapely.buffer(polys, -atol, join_style="mitre") if atol else polys
+    inside = np.flatnonzero(shapely.intersects(eroded, Point(point)))
+    out = []
+    for k in inside.tolist():
+        lo, hi = 0.0, p
+        for _ in range(40):
+            if hi - lo <= 1e-6:
+                break
+            mid = 0.5 * (lo + hi)
+            ring = ellipse_rings(means[k, None], covs[k, None], mid, n, convention, robot_radius)
+            poly = Polygon(ring[0])
+            if atol:
+                poly = shapely.buffer(poly, -atol, join_style="mitre")
+            if poly.intersects(Point(point)):
+                hi = mid
+            else:
+                lo = mid
+        out.append((k, lo))
+    return out
+
+
+def plan(
+    model: GaussianMap,
+    start: npt.ArrayLike,
+    goal: npt.ArrayLike,
+    p: float = 0.9,
+    robot_radius: float = 0.0,
+    bounds: Bounds = None,
+    p_floor: float = 0.5,
+    *,
+    convention: Convention = "circumscribed",
+    n: int = 16,
+    p_tol: float = 1e-3,
+    atol: float = ATOL,
+) -> Plan:
+    """Plan the shortest path on a map at confidence p, relaxing p if needed.
+
+    Parameters
+    ----------
+    model
+        A 2-D map: anything with ``means_`` (K, 2) and ``covariances_`` (K, 2, 2).
+    start, goal
+        (x, y) in metres.
+    p
+        Requested confidence: obstacles are the nodes' p-contour polygons.
+    robot_radius
+        Obstacles are grown by this (metres) so the robot plans as a point.
+    bounds
+        Region to stay in: None, ``"map"`` (the obstacles' bounding box at p), a box
+        ``(xmin, ymin, xmax, ymax)``, a Polygon or an (n, 2) ring.
+    p_floor
+        Lowest confidence relaxation may reach (0.5: below that a "contour" no longer covers
+        most of a node's evidence).
+    convention, n
+        Polygon convention and vertices per node (see :mod:`hecmap.contours`).
+    p_tol
+        Relaxation tolerance: the returned p is feasible and p + p_tol is not.
+    atol
+        Geometric tolerance (metres), see the module notes.
+    """
+    t0 = time.perf_counter()
+    s = _as_point(start, "start")
+    g = _as_point(goal, "goal")
+    if not (0.0 < p < 1.0):
+        raise ValueError(f"confidence p must lie in (0, 1), got {p!r}")
+    if not (0.0 < p_floor <= p):
+        raise ValueError(f"p_floor must lie in (0, p], got {p_floor!r} with p={p!r}")
+    if not (p_tol > 0.0):
+        raise ValueError(f"p_tol must be > 0, got {p_tol!r}")
+    means = np.asarray(model.means_)
+    if means.ndim != 2 or means.shape[1] != 2:
+        raise ValueError(f"planning needs a 2-D map (means (K, 2)), got {means.shape}")
+
+    polys0 = path_polygons(model, p, robot_radius, convention, n)
+    region = bounds_polygon(bounds, polys0)
+
+    def attempt(q: float, polys: list[Polygon] | None = None) -> Plan:
+        ps = polys if polys is not None else path_polygons(model, q, robot_radius, convention, n)
+        return Obstacles(ps, region, atol).shortest_path(s, g)
+
+    def finish(res: Plan, q: float, relaxed: bool, reason: str) -> Plan:
+        return Plan(
+            path=res.path,
+            length=res.length,
+            confidence=q,
+            relaxed=relaxed,
+            found=res.found,
+            reason=reason,
+            graph_nodes=res.graph_nodes,
+            graph_edges=res.graph_edges,
+            seconds=time.perf_counter() - t0,
+            polygons=res.polygons,
+            requested=p,
+            expanded=res.expanded,
+        )
+
+    first = attempt(p, polys0)
+    if first.found:
+        return finish(first, p, False, "")
+    why = _explain(model, s, g, p, robot_radius, convention, n, atol, first.reason)
+    floor = attempt(p_floor) if p_floor < p else first
+    if not floor.found:
+        why_floor = _explain(model, s, g, p_floor, robot_radius, convention, n, atol, floor.reason)
+        return finish(
+            floor,
+            p_floor,
+            p_floor < p,
+            f"no path at p={p:g}: {why}; none down to the floor p={p_floor:g} either: {why_floor}",
+        )
+    lo, hi, best = p_floor, p, floor
+    while hi - lo > p_tol:
+        mid = 0.5 * (lo + hi)
+        res = attempt(mid)
+        if res.found:
+            lo, best = mid, res
+        else:
+            hi = mid
+    return finish(
+        best,
+        lo,
+        True,
+        f"no path at p={p:g}: {why}; relaxed to p={lo:.4f} (the highest with a path, "
+        f"within {p_tol:g})",
+    )
+
+
+def _explain(
+    model: GaussianMap,
+    s: np.ndarray,
+    g: np.ndarray,
+    p: float,
+    robot_radius: float,
+    convention: Convention,
+    n: int,
+    atol: float,
+    fallback: str,
+) -> str:
+    """Say why there is no path at p, naming the nodes that cover the start or goal."""
+    parts = []
+    for name, pt in (("start", s), ("goal", g)):
+        nodes = _blocking_nodes(model, pt, p, robot_radius, convention, n, atol)
+        if nodes:
+            desc = ", ".join(f"node {k} (free below p={q:.4f})" for k, q in nodes)
+            parts.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is inside {desc}")
+    if parts:
+        return "; ".join(parts)
+    return fallback
+
+
+def plan_summary(result: Plan) -> dict[str, Any]:
+    """A JSON-ready dict of a Plan (without the polygons)."""
+    return {
+        "found": result.found,
+        "path": result.path.tolist(),
+        "length": result.length if math.isfinite(result.length) else None,
+        "confidence": None if math.isnan(result.confidence) else result.confidence,
+        "requested": None if math.isnan(result.requested) else result.requested,
+        "relaxed": result.relaxed,
+        "reason": result.reason,
+        "graph_nodes": result.graph_nodes,
+        "graph_edges": result.graph_edges,
+        "expanded": result.expanded,
+        "seconds": result.seconds,
+    }
