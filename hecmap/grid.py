@@ -31,7 +31,14 @@ import numpy.typing as npt
 
 from hecmap.logs import SonarLog
 
-__all__ = ["MAX_CELLS", "CertaintyGrid", "grid_bounds"]
+__all__ = [
+    "MAX_CELLS",
+    "CertaintyGrid",
+    "grid_bounds",
+    "grid_nbytes",
+    "grid_shape",
+    "log_grid_bounds",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -68,6 +75,77 @@ def grid_bounds(
     return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
 
+def _beams(
+    log: SonarLog, free_on_miss: bool = False
+) -> tuple[FloatArray, FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """World geometry of the readings a grid uses: sensor xy (N, 2), beam axis angle (N,),
+    reach (N,) (the range of a hit, ``max_range`` for a miss) and whether each is a hit (N,)."""
+    rng = np.asarray(log.range, dtype=np.float64)
+    hit = log.valid()
+    use = hit.copy()
+    if free_on_miss and np.isfinite(log.max_range):
+        use |= np.isfinite(rng) & (rng >= log.max_range)
+    pose = log.pose[use]
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    off = log.offset[use]
+    sensor = np.column_stack(
+        (
+            pose[:, 0] + c * off[:, 0] - s * off[:, 1],
+            pose[:, 1] + s * off[:, 0] + c * off[:, 1],
+        )
+    )
+    axis = pose[:, 2] + log.bearing[use]
+    is_hit = hit[use]
+    reach = np.where(is_hit, rng[use], log.max_range)
+    ok = np.all(np.isfinite(sensor), axis=1) & np.isfinite(axis) & np.isfinite(reach)
+    return sensor[ok], axis[ok], reach[ok], is_hit[ok]
+
+
+def _beam_bounds(
+    sensor: FloatArray,
+    axis: FloatArray,
+    reach: FloatArray,
+    is_hit: npt.NDArray[np.bool_],
+    resolution: float,
+    tolerance: float,
+) -> tuple[float, float, float, float]:
+    ends = sensor + reach[:, None] * np.column_stack((np.cos(axis), np.sin(axis)))
+    return grid_bounds(np.vstack((sensor, ends[is_hit])), resolution, margin=tolerance + resolution)
+
+
+def log_grid_bounds(
+    log: SonarLog, resolution: float = 0.05, tolerance: float | None = None
+) -> tuple[float, float, float, float]:
+    """The bounds :meth:`CertaintyGrid.from_log` gives a grid of ``log`` by default.
+
+    That is the box around every sensor position and every return, padded by the occupied band
+    and one cell. For a ``kind="points"`` log, the box of the points padded by one cell.
+    """
+    res = _check_resolution(resolution)
+    if log.kind == "points":
+        return grid_bounds(log.points(), res, margin=res)
+    tol = max(res, 0.05) if tolerance is None else float(tolerance)
+    return _beam_bounds(*_beams(log), res, tol)
+
+
+def grid_shape(bounds: tuple[float, float, float, float], resolution: float) -> tuple[int, int]:
+    """``(H, W)`` of a grid of cell side ``resolution`` covering ``bounds``."""
+    xmin, ymin, xmax, ymax = (float(b) for b in bounds)
+    if not all(np.isfinite(v) for v in (xmin, ymin, xmax, ymax)):
+        raise ValueError(f"grid bounds must be finite, got {bounds!r}")
+    if xmax <= xmin or ymax <= ymin:
+        raise ValueError(f"grid bounds need xmax > xmin and ymax > ymin, got {bounds!r}")
+    width = max(1, int(np.ceil((xmax - xmin) / resolution - 1e-9)))
+    height = max(1, int(np.ceil((ymax - ymin) / resolution - 1e-9)))
+    return height, width
+
+
+def grid_nbytes(log: SonarLog, resolution: float = 0.05) -> int:
+    """Bytes of the float32 grid :meth:`CertaintyGrid.from_log` builds (computed, not built)."""
+    h, w = grid_shape(log_grid_bounds(log, resolution), _check_resolution(resolution))
+    return h * w * np.dtype(np.float32).itemsize
+
+
 def _check_resolution(resolution: float) -> float:
     res = float(resolution)
     if not np.isfinite(res) or res <= 0.0:
@@ -76,13 +154,8 @@ def _check_resolution(resolution: float) -> float:
 
 
 def _empty_grid(bounds: tuple[float, float, float, float], resolution: float) -> CertaintyGrid:
-    xmin, ymin, xmax, ymax = (float(b) for b in bounds)
-    if not all(np.isfinite(v) for v in (xmin, ymin, xmax, ymax)):
-        raise ValueError(f"grid bounds must be finite, got {bounds!r}")
-    if xmax <= xmin or ymax <= ymin:
-        raise ValueError(f"grid bounds need xmax > xmin and ymax > ymin, got {bounds!r}")
-    width = max(1, int(np.ceil((xmax - xmin) / resolution - 1e-9)))
-    height = max(1, int(np.ceil((ymax - ymin) / resolution - 1e-9)))
+    height, width = grid_shape(bounds, resolution)
+    xmin, ymin = float(bounds[0]), float(bounds[1])
     if width * height > MAX_CELLS:
         raise ValueError(
             f"a {width} x {height} grid at {resolution} m exceeds {MAX_CELLS} cells; "
@@ -161,33 +234,11 @@ class CertaintyGrid:
         if not np.isfinite(tol) or tol <= 0.0:
             raise ValueError(f"tolerance must be a positive number of metres, got {tolerance!r}")
 
-        rng = np.asarray(log.range, dtype=np.float64)
-        hit = log.valid()
-        use = hit.copy()
-        if free_on_miss and np.isfinite(log.max_range):
-            use |= np.isfinite(rng) & (rng >= log.max_range)
-        pose = log.pose[use]
-        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-        off = log.offset[use]
-        sensor = np.column_stack(
-            (
-                pose[:, 0] + c * off[:, 0] - s * off[:, 1],
-                pose[:, 1] + s * off[:, 0] + c * off[:, 1],
-            )
-        )
-        axis = pose[:, 2] + log.bearing[use]
-        is_hit = hit[use]
-        reach = np.where(is_hit, rng[use], log.max_range)
-        ok = np.all(np.isfinite(sensor), axis=1) & np.isfinite(axis) & np.isfinite(reach)
-        sensor, axis, reach, is_hit = sensor[ok], axis[ok], reach[ok], is_hit[ok]
-
+        if not np.isfinite(samples_per_cell) or samples_per_cell <= 0:
+            raise ValueError(f"samples_per_cell must be positive, got {samples_per_cell!r}")
+        sensor, axis, reach, is_hit = _beams(log, free_on_miss)
         if bounds is None:
-            ends = sensor + reach[:, None] * np.column_stack((np.cos(axis), np.sin(axis)))
-            bounds = grid_bounds(
-                np.vstack((sensor, ends[is_hit])) if sensor.size else sensor.reshape(0, 2),
-                res,
-                margin=tol + res,
-            )
+            bounds = _beam_bounds(sensor, axis, reach, is_hit, res, tol)
         grid = _empty_grid(bounds, res)
         half = max(0.0, float(log.beam_width) / 2.0)
         if not np.isfinite(half):
