@@ -294,7 +294,7 @@ def _run_points(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(summary)
         return 0
-    print(f"{summary['source']}: {summary['kind']} log")
+    print(f"{args.log}: {summary['kind']} log (source {summary['source']})")
     print(f"  scans     {summary['scans']:,}")
     print(f"  readings  {summary['readings']:,}")
     print(

@@ -83,6 +83,10 @@ NATIVE_MAGIC = "# hecmap-log 1"
 _NATIVE_COLUMNS = "time scan transducer x y theta range bearing offset_x offset_y"
 _NATIVE_KEYS = ("kind", "source", "max_range", "min_range", "beam_width")
 _KINDS = ("sonar", "laser", "points")
+#: What the text loaders accept as a number: plain decimal notation, inf, infinity, nan.
+_NUMBER = re.compile(
+    r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf|infinity|nan)\Z", re.IGNORECASE
+)
 #: ``width(body, line) -> (number count, description)`` for one CARMEN message body.
 WidthFn = Callable[[str, int], tuple[int, str]]
 
@@ -368,7 +372,7 @@ def _parse_native(text: str, source: str) -> SonarLog:
         raise LogFormatError(source, f"kind must be one of {', '.join(_KINDS)}, got {kind!r}", line)
     try:
         src = json.loads(meta["source"])
-    except ValueError:
+    except (ValueError, RecursionError):
         src = None
     if not isinstance(src, str):
         line = int(meta["source@"])
@@ -418,10 +422,10 @@ class _Table:
 
 
 def _to_float(token: str) -> float | None:
-    try:
-        return float(token)
-    except ValueError:
+    """The token as a float if it is a plain decimal number (or inf/nan), else None."""
+    if not _NUMBER.match(token):
         return None
+    return float(token)
 
 
 def _numeric_table(
@@ -447,17 +451,24 @@ def _numeric_table(
             )
         rows.append(parts)
         numbers.append(first_line + k)
+    return _convert_rows(rows, numbers, columns, source)
+
+
+def _convert_rows(rows: list[list[str]], numbers: list[int], columns: int, source: str) -> _Table:
+    """Rows of number strings -> float table, or a LogFormatError naming the first bad token."""
     line_numbers = np.asarray(numbers, dtype=np.int64)
     if not rows:
         return _Table(np.empty((0, columns), dtype=np.float64), line_numbers)
     try:
         values = np.array(rows, dtype=np.float64)
-    except ValueError:
+    except Exception:  # any failure: find and name the bad token below
+        values = None
+    if values is None or values.shape != (len(rows), columns):
         for parts, ln in zip(rows, numbers, strict=True):
             for token in parts:
-                if _to_float(token) is None:
-                    raise LogFormatError(source, f"not a number: {token!r}", ln) from None
-        raise  # pragma: no cover - numpy and float() agree on what is a number
+                if not _NUMBER.match(token):
+                    raise LogFormatError(source, f"not a number: {token[:40]!r}", ln) from None
+        raise LogFormatError(source, "unreadable numbers", numbers[0])
     return _Table(values, line_numbers)
 
 
@@ -507,11 +518,8 @@ def _parse_points(text: str, source: str) -> SonarLog:
         numbers.append(k + 1)
     if not rows:
         raise LogFormatError(source, "no points in the file")
-    table = _numeric_table(
-        [" ".join(r) for r in rows], first_line=1, columns=2, source=source, comment=None
-    )
-    line_numbers = np.asarray(numbers, dtype=np.int64)
-    _require_finite(table.values, line_numbers, source)
+    table = _convert_rows(rows, numbers, 2, source)
+    _require_finite(table.values, table.line_numbers, source)
     return points_log(table.values, source=source)
 
 
@@ -678,17 +686,18 @@ def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = 
     source = str(path_or_name)
     data = path.read_bytes()
     suffixes = [s.lower() for s in path.suffixes]
-    if data[:2] == _GZIP_MAGIC:
+    gzipped = data[:2] == _GZIP_MAGIC
+    if gzipped:
         data = _gunzip(data, source)
         if suffixes and suffixes[-1] in (".gz", ".tgz"):
             suffixes = suffixes[:-1]
     suffix = suffixes[-1] if suffixes else ""
-    if data.startswith(_BAG_MAGIC) or suffix == ".bag":
-        if path.read_bytes()[:2] == _GZIP_MAGIC:
-            raise LogFormatError(source, "gzip-compressed ROS bags are not supported; gunzip it")
-        return load_bag(path, max_range=max_range, source=source)
     if not data.strip():
         raise LogFormatError(source, "empty file")
+    if data.startswith(_BAG_MAGIC) or suffix == ".bag":
+        if gzipped:
+            raise LogFormatError(source, "gzip-compressed ROS bags are not supported; gunzip it")
+        return load_bag(path, max_range=max_range, source=source)
     text = _decode(data, source)
     if text.startswith(NATIVE_MAGIC):
         return _parse_native(text, source)
@@ -751,10 +760,6 @@ CARMEN_LASER_MAX_RANGE = 40.0
 #: Default sonar max range when the log has no ``robot_max_sonar`` PARAM (GMapping's default).
 CARMEN_SONAR_MAX_RANGE = 10.0
 
-_NUMBER = re.compile(
-    r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|inf|infinity|nan)\Z", re.IGNORECASE
-)
-
 
 @dataclass
 class _Messages:
@@ -794,7 +799,7 @@ def _carmen_bodies(
     ``width(body)`` returns ``(expected number of numbers, description)`` from the leading count
     fields, so lines of equal width are parsed together with one :func:`numpy.loadtxt` call.
     """
-    by_width: dict[int, tuple[list[int], list[str], str]] = {}
+    by_width: dict[tuple[int, str], tuple[list[int], list[str]]] = {}
     for i in indices:
         line = lines[i]
         parts = line.rsplit(None, 2)
@@ -808,15 +813,15 @@ def _carmen_bodies(
             )
         body = f"{first[1]} {parts[2]}"
         expected, what = width(body, i + 1)
-        slot = by_width.setdefault(expected, ([], [], what))
+        slot = by_width.setdefault((expected, what), ([], []))
         slot[0].append(i)
         slot[1].append(body)
     out = _Messages()
-    for expected, (idx, bodies, what) in by_width.items():
+    for (expected, what), (idx, bodies) in by_width.items():
         try:
             values = np.loadtxt(bodies, dtype=np.float64, ndmin=2, comments=None)
             ok = values.shape == (len(bodies), expected)
-        except (ValueError, OverflowError, TypeError):
+        except Exception:  # any failure: find and name the bad line below
             ok = False
         if not ok:
             for i, body in zip(idx, bodies, strict=True):
@@ -833,7 +838,7 @@ def _carmen_bodies(
 
 
 def _count_field(token: str, what: str, name: str, line: int, source: str) -> int:
-    if not token.isdigit() or len(token) > 9:
+    if not (token.isascii() and token.isdigit()) or len(token) > 9:
         raise LogFormatError(
             source, f"{name}: {what} must be a non-negative integer, got {token[:40]!r}", line
         )
@@ -1599,6 +1604,6 @@ def emulate_sonar(
         max_range=limit,
         min_range=log.min_range,
         beam_width=math.radians(beam_width_deg),
-        source=log.source,
+        source=f"{log.source} [sonar emulated: {transducers} x {beam_width_deg:g} deg]",
         kind="sonar",
     )
