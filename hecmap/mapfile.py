@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import struct
 import tempfile
@@ -384,12 +385,14 @@ def _arrays(header: dict[str, Any], payload: bytes, path: str | Path) -> dict[st
         if (
             not isinstance(shape, list)
             or len(shape) > 4
-            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape)
+            or not all(
+                isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 1 << 31 for s in shape
+            )
         ):
             raise MapFileError(path, f"array {name!r} has a bad shape {shape!r}")
         if offset != end:
             raise MapFileError(path, f"array {name!r} has a bad offset {offset!r}")
-        nbytes = int(np.prod(shape, dtype=np.int64)) * np.dtype(_DTYPES[dtype]).itemsize
+        nbytes = math.prod(shape) * np.dtype(dtype).itemsize
         if nbytes > len(payload) - end:
             raise MapFileError(path, f"truncated map file (array {name!r} is cut short)")
         count = nbytes // np.dtype(dtype).itemsize
@@ -460,6 +463,21 @@ def _check_arrays(arrays: dict[str, np.ndarray], header: dict[str, Any], path: s
         )
 
 
+def _check_scalars(header: dict[str, Any], path: str | Path) -> None:
+    attrs = header["attributes"]
+    rho = attrs.get("rho_", 0.0)
+    if not isinstance(rho, int | float) or isinstance(rho, bool) or not 0.0 <= rho <= 1.0:
+        raise MapFileError(path, f"field 'rho_' must be a number in [0, 1], got {rho!r}")
+    epochs = attrs.get("n_epochs_", 0)
+    if not isinstance(epochs, int) or isinstance(epochs, bool) or epochs < 0:
+        raise MapFileError(path, f"field 'n_epochs_' must be a count, got {epochs!r}")
+    nf = attrs.get("n_features_in_", header["n_features"])
+    if nf != header["n_features"]:
+        raise MapFileError(
+            path, f"field 'n_features_in_' is {nf!r}, header says {header['n_features']}"
+        )
+
+
 def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The checked JSON header of a map file (format, version, provenance, params, arrays).
 
@@ -490,9 +508,13 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
     params = dict(header["params"])
     try:
         model = cls(**params)
-    except TypeError as exc:
+        validate = getattr(model, "_validate_params", None)
+        if callable(validate):
+            validate()
+    except (TypeError, ValueError) as exc:
         raise MapFileError(path, f"bad training parameters for {cls.__name__}: {exc}") from None
     _check_arrays(arrays, header, path)
+    _check_scalars(header, path)
     for name, value in header["attributes"].items():
         if isinstance(name, str) and name.endswith("_") and not name.startswith("_"):
             setattr(model, name, value)
