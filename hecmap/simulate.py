@@ -350,7 +350,7 @@ def ring_ranges(
     max_range: float,
     critical_angle: float,
     rays_per_beam: int = 9,
-    chunk: int = 4_000_000,
+    chunk: int = 100_000,
 ) -> FloatArray:
     """Noise-free sonar ranges (B,) of B beams against wall ``segments`` (M, 4).
 
