@@ -380,7 +380,7 @@ def _arrays(header: dict[str, Any], payload: bytes, path: str | Path) -> dict[st
             raise MapFileError(path, f"bad array name {name!r} in entry {i}")
         if name in arrays:
             raise MapFileError(path, f"array {name!r} stored twice")
-        if dtype not in _DTYPES:
+        if not isinstance(dtype, str) or dtype not in _DTYPES:
             raise MapFileError(path, f"array {name!r} has unsupported dtype {dtype!r}")
         if (
             not isinstance(shape, list)
