@@ -139,6 +139,9 @@ class Obstacles:
     ----------
     polygons
         Obstacle polygons (may overlap; they are merged). Polygons with holes are fine.
+    merged
+        Promise that ``polygons`` are already disjoint (as :func:`path_polygons` returns them),
+        which skips the merge when there are no bounds.
     bounds
         Optional region to stay in (see :func:`bounds_polygon`): its outside becomes an obstacle.
     atol
@@ -153,7 +156,11 @@ class Obstacles:
     """
 
     def __init__(
-        self, polygons: Sequence[Polygon], bounds: Bounds = None, atol: float = ATOL
+        self,
+        polygons: Sequence[Polygon],
+        bounds: Bounds = None,
+        atol: float = ATOL,
+        merged: bool = False,
     ) -> None:
         if not (math.isfinite(atol) and atol >= 0.0):
             raise ValueError(f"atol must be finite and >= 0, got {atol!r}")
@@ -166,13 +173,20 @@ class Obstacles:
             pad = max(xmax - xmin, ymax - ymin, 1.0)
             outer = box(xmin - pad, ymin - pad, xmax + pad, ymax + pad)
             geoms.append(outer.difference(self.bounds))
-        merged = shapely.union_all(np.asarray(geoms, dtype=object)) if geoms else MultiPolygon()
-        merged = shapely.orient_polygons(merged)  # exteriors CCW, holes CW: obstacle on the left
-        self.union = merged
+        if not geoms:
+            union = MultiPolygon()
+        elif merged and self.bounds is None:
+            union = MultiPolygon(geoms)  # already disjoint (e.g. from path_polygons)
+        else:
+            union = shapely.union_all(np.asarray(geoms, dtype=object))
+        merged_geom = shapely.orient_polygons(union)  # exteriors CCW, holes CW: obstacle on left
+        self.union = merged_geom
         self.polygons: list[Polygon] = [
-            g for g in shapely.get_parts(merged) if isinstance(g, Polygon) and not g.is_empty
+            g for g in shapely.get_parts(merged_geom) if isinstance(g, Polygon) and not g.is_empty
         ]
-        self._eroded = shapely.buffer(merged, -self.atol, join_style="mitre") if atol else merged
+        self._eroded = (
+            shapely.buffer(merged_geom, -self.atol, join_style="mitre") if atol else merged_geom
+        )
         shapely.prepare(self._eroded)
         self.vertices, self.prev, self.next = _convex_vertices(self.polygons)
 
@@ -195,6 +209,26 @@ class Obstacles:
         if self._eroded.is_empty:
             return np.zeros(pts.shape[:-1], dtype=bool)
         return np.asarray(shapely.intersects(self._eroded, shapely.points(pts)))
+
+    def connected(self, a: npt.ArrayLike, b: npt.ArrayLike) -> bool:
+        """Whether points a and b lie in the same free region (a quick topological test).
+
+        Done on the free space around the eroded obstacles, so it agrees with the search: two
+        polygons that only touch at a point leave a passage. Points inside an obstacle are not
+        connected to anything.
+        """
+        pa, pb = _as_point(a, "a"), _as_point(b, "b")
+        if self.blocked(np.stack([pa, pb])).any():
+            return False
+        if self._eroded.is_empty:
+            return True
+        x0, y0, x1, y1 = shapely.total_bounds(np.array([self._eroded, Point(pa), Point(pb)]))
+        pad = 1.0 + max(x1 - x0, y1 - y0)
+        free = box(x0 - pad, y0 - pad, x1 + pad, y1 + pad).difference(self._eroded)
+        parts = shapely.get_parts(free)
+        near_a = shapely.dwithin(parts, Point(pa), self.atol)
+        near_b = shapely.dwithin(parts, Point(pb), self.atol)
+        return bool(np.any(near_a & near_b))
 
     def edges(self) -> npt.NDArray[np.float64]:
         """All boundary edges of the merged obstacles, (M, 4) as x0 y0 x1 y1."""
@@ -221,6 +255,8 @@ class Obstacles:
                 problems.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is {where}")
         if problems:
             return _no_path("; ".join(problems), polys, nodes, 0, t0)
+        if not self.connected(s, g):
+            return _no_path("start and goal are in different free regions", polys, nodes, 0, t0)
         path, n_edges, expanded = _astar(self, s, g)
         if path is None:
             return _no_path("start and goal are not connected", polys, nodes, n_edges, t0, expanded)
@@ -607,7 +643,7 @@ def plan(
 
     def attempt(q: float, polys: list[Polygon] | None = None) -> Plan:
         ps = polys if polys is not None else path_polygons(model, q, robot_radius, convention, n)
-        return Obstacles(ps, region, atol).shortest_path(s, g)
+        return Obstacles(ps, region, atol, merged=True).shortest_path(s, g)
 
     def finish(res: Plan, q: float, relaxed: bool, reason: str) -> Plan:
         return Plan(
