@@ -1,0 +1,249 @@
+"""Pure drawing functions: library results in, arrays and colours for viser out.
+
+Nothing here touches a server. Every function takes plain numpy arrays or shapely geometry
+(what the ``hecmap`` library returns) and gives back the ``(N, 2, 3)`` segment arrays,
+``(N, 3)`` point arrays, ``(V, 3)``/``(F, 3)`` meshes and ``uint8`` colours that viser's
+``add_line_segments``, ``add_point_cloud`` and ``add_mesh_simple`` take, so they can be tested
+without a browser and timed on their own.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import math
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+
+FloatArray = npt.NDArray[np.float64]
+Float32Array = npt.NDArray[np.float32]
+UInt8Array = npt.NDArray[np.uint8]
+
+__all__ = [
+    "EMPTY_SEGMENTS",
+    "camera_for_bounds",
+    "circle_segments",
+    "cross_segments",
+    "format_status",
+    "grid_for_bounds",
+    "lift",
+    "node_palette",
+    "point_colors",
+    "polygon_mesh",
+    "polyline_segments",
+    "ray_ground_point",
+    "ring_segments",
+    "robot_segments",
+    "wall_segments",
+    "wxyz_from_yaw",
+    "yaw_from_wxyz",
+]
+
+#: One degenerate segment far below the floor: viser needs at least one segment in a node.
+EMPTY_SEGMENTS: Float32Array = np.zeros((1, 2, 3), dtype=np.float32) - np.float32(1e3)
+
+
+def lift(xy: npt.ArrayLike, z: float = 0.0) -> Float32Array:
+    """Points (N, 2) on the floor -> (N, 3) float32 at height ``z``."""
+    a = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    out = np.empty((a.shape[0], 3), dtype=np.float32)
+    out[:, :2] = a
+    out[:, 2] = z
+    return out
+
+
+def ring_segments(rings: npt.ArrayLike, z: float = 0.0) -> Float32Array:
+    """Closed rings (K, n, 2) -> (K*n, 2, 3) segments, each ring joined back to its start.
+
+    ``rings`` is what :func:`hecmap.contours.ellipse_rings` returns; the result is one array for
+    one ``add_line_segments`` node, so all K ellipses are drawn (and updated) as one scene node.
+    """
+    r = np.asarray(rings, dtype=np.float64)
+    if r.ndim != 3 or r.shape[-1] != 2:
+        raise ValueError(f"rings must have shape (K, n, 2), got {r.shape}")
+    k, n, _ = r.shape
+    if k == 0 or n < 2:
+        return np.zeros((0, 2, 3), dtype=np.float32)
+    seg = np.empty((k, n, 2, 3), dtype=np.float32)
+    seg[:, :, 0, :2] = r
+    seg[:, :, 1, :2] = np.roll(r, -1, axis=1)
+    seg[..., 2] = z
+    return seg.reshape(k * n, 2, 3)
+
+
+def polyline_segments(path: npt.ArrayLike, z: float = 0.0) -> Float32Array:
+    """An open polyline (k, 2) -> its (k-1, 2, 3) segments (none for fewer than 2 vertices)."""
+    p = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    if p.shape[0] < 2:
+        return np.zeros((0, 2, 3), dtype=np.float32)
+    seg = np.empty((p.shape[0] - 1, 2, 3), dtype=np.float32)
+    seg[:, 0, :2] = p[:-1]
+    seg[:, 1, :2] = p[1:]
+    seg[..., 2] = z
+    return seg
+
+
+def wall_segments(segments: npt.ArrayLike, z: float = 0.0) -> Float32Array:
+    """Floor-plan segments (M, 4) as ``x0 y0 x1 y1`` -> (M, 2, 3)."""
+    s = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    seg = np.empty((s.shape[0], 2, 3), dtype=np.float32)
+    seg[:, 0, :2] = s[:, :2]
+    seg[:, 1, :2] = s[:, 2:]
+    seg[..., 2] = z
+    return seg
+
+
+def circle_segments(
+    centres: npt.ArrayLike, radius: float, n: int = 16, z: float = 0.0
+) -> Float32Array:
+    """Circles of one ``radius`` around each of C centres (C, 2) -> (C*n, 2, 3) segments."""
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    unit = np.column_stack((np.cos(t), np.sin(t)))
+    rings = c[:, None, :] + radius * unit[None, :, :]
+    return ring_segments(rings, z)
+
+
+def cross_segments(centres: npt.ArrayLike, size: float, z: float = 0.0) -> Float32Array:
+    """An ``x`` of half-width ``size`` at each centre (C, 2) -> (2C, 2, 3) segments."""
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    d = np.array([[[-1.0, -1.0], [1.0, 1.0]], [[-1.0, 1.0], [1.0, -1.0]]]) * size
+    seg = np.empty((c.shape[0], 2, 2, 3), dtype=np.float32)
+    seg[..., :2] = c[:, None, None, :] + d[None]
+    seg[..., 2] = z
+    return seg.reshape(-1, 2, 3)
+
+
+def robot_segments(pose: npt.ArrayLike, radius: float, z: float = 0.0) -> Float32Array:
+    """A robot glyph in the world: a circle of ``radius`` and a heading line from its centre.
+
+    ``pose`` is ``(x, y, theta)``; the heading line ends on the circle in direction ``theta``.
+    """
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64).reshape(3))
+    ring = circle_segments([[x, y]], radius, n=24, z=z)
+    head = polyline_segments(
+        [[x, y], [x + 1.4 * radius * math.cos(th), y + 1.4 * radius * math.sin(th)]], z
+    )
+    return np.concatenate((ring, head), axis=0)
+
+
+def polygon_mesh(
+    polygons: Iterable[shapely.Polygon | shapely.MultiPolygon], z: float = 0.0
+) -> tuple[Float32Array, npt.NDArray[np.uint32]]:
+    """Triangulate filled polygons (holes and non-convex outlines respected) into a flat mesh.
+
+    Uses GEOS's constrained Delaunay triangulation (``shapely.constrained_delaunay_triangles``),
+    which keeps every polygon edge and every hole, so a non-convex or holed C-space polygon is
+    filled exactly (the triangles' areas sum to the polygon's). Returns ``vertices (3T, 3)``
+    float32 and ``faces (T, 3)`` uint32, each triangle counter-clockwise seen from +z; both empty
+    when there is nothing to fill.
+    """
+    geoms = [g for g in polygons if g is not None and not g.is_empty]
+    if not geoms:
+        return np.zeros((0, 3), dtype=np.float32), np.zeros((0, 3), dtype=np.uint32)
+    tris = shapely.get_parts(shapely.constrained_delaunay_triangles(np.asarray(geoms, object)))
+    tris = shapely.get_parts(tris)  # the results are collections of triangles
+    tris = tris[shapely.get_type_id(tris) == 3]  # polygons only
+    if tris.size == 0:
+        return np.zeros((0, 3), dtype=np.float32), np.zeros((0, 3), dtype=np.uint32)
+    coords, index = shapely.get_coordinates(shapely.get_exterior_ring(tris), return_index=True)
+    counts = np.bincount(index, minlength=tris.size)
+    ok = counts == 4  # a closed triangle ring has 4 coordinates
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))[ok]
+    tri = coords[starts[:, None] + np.arange(3)[None, :]]  # (T, 3, 2)
+    # Orient every triangle counter-clockwise (front face up, towards a top-down camera).
+    cross = (tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1]) - (
+        tri[:, 1, 1] - tri[:, 0, 1]
+    ) * (tri[:, 2, 0] - tri[:, 0, 0])
+    keep = np.abs(cross) > 1e-12
+    tri, cross = tri[keep], cross[keep]
+    cw = cross < 0
+    tri[cw] = tri[cw][:, ::-1]
+    vertices = lift(tri.reshape(-1, 2), z)
+    faces = np.arange(vertices.shape[0], dtype=np.uint32).reshape(-1, 3)
+    return vertices, faces
+
+
+def node_palette(k: int) -> UInt8Array:
+    """K well-separated RGB colours (golden-ratio hue steps), ``uint8`` (K, 3)."""
+    hues = (np.arange(k) * 0.618033988749895) % 1.0
+    rgb = [colorsys.hsv_to_rgb(h, 0.75, 0.85) for h in hues]
+    return (np.asarray(rgb, dtype=np.float64).reshape(-1, 3) * 255).round().astype(np.uint8)
+
+
+def point_colors(labels: npt.ArrayLike, k: int) -> UInt8Array:
+    """Colour (N, 3) of each point by the node it belongs to (``labels`` in ``0..k-1``)."""
+    lab = np.asarray(labels, dtype=np.int64).reshape(-1)
+    pal = node_palette(max(k, 1))
+    return pal[np.clip(lab, 0, max(k, 1) - 1)]
+
+
+def format_status(epoch: int, epochs: int, rho: float, nodes: int) -> str:
+    """The status line: ``Epoch 12/100 · rho 0.40 · 23 nodes``."""
+    return f"Epoch {epoch}/{epochs} · rho {rho:.2f} · {nodes} node{'s' if nodes != 1 else ''}"
+
+
+def grid_for_bounds(
+    bounds: Sequence[float], margin: float = 1.0
+) -> tuple[tuple[float, float], float, float]:
+    """Centre and size of a metre grid covering ``bounds`` plus ``margin``, snapped to metres.
+
+    Returns ``((cx, cy), width, height)`` with whole-metre edges, so the grid's 1 m section lines
+    fall on integer coordinates and read as a metre scale.
+    """
+    xmin, ymin, xmax, ymax = (float(b) for b in bounds)
+    x0, y0 = math.floor(xmin - margin), math.floor(ymin - margin)
+    x1, y1 = math.ceil(xmax + margin), math.ceil(ymax + margin)
+    return ((x0 + x1) / 2.0, (y0 + y1) / 2.0), float(x1 - x0), float(y1 - y0)
+
+
+def camera_for_bounds(
+    bounds: Sequence[float], fov: float = 0.9, aspect: float = 1.6, covered: float = 0.0
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """A top-down camera that frames ``bounds``: ``(position, look_at, up)``.
+
+    viser has no orthographic camera, so the camera sits above the map at the height that fits
+    the map in the vertical field of view ``fov`` (radians) and the ``aspect`` (width / height)
+    left over once the right-hand ``covered`` fraction of the view (the control panel) is taken
+    out; it is shifted right by half that fraction so the map is centred in the free part.
+    Looking exactly down the up axis makes the orbit controls pick an arbitrary heading, so the
+    camera is offset by a tiny amount towards -y: +y then points up the screen and +x to the
+    right, as on a paper map.
+    """
+    xmin, ymin, xmax, ymax = (float(b) for b in bounds)
+    cx, cy = (xmin + xmax) / 2.0, (ymin + ymax) / 2.0
+    covered = min(max(covered, 0.0), 0.8)
+    usable = max(aspect * (1.0 - covered), 1e-3)
+    half_h = max((ymax - ymin) / 2.0, (xmax - xmin) / 2.0 / usable, 0.5) * 1.08
+    height = half_h / math.tan(fov / 2.0)
+    view_width = 2.0 * height * math.tan(fov / 2.0) * aspect
+    cx += covered / 2.0 * view_width
+    position = np.array([cx, cy - 1e-3 * height, height])
+    return position, np.array([cx, cy, 0.0]), np.array([0.0, 0.0, 1.0])
+
+
+def ray_ground_point(
+    origin: Sequence[float], direction: Sequence[float], z: float = 0.0
+) -> FloatArray | None:
+    """Where a click ray meets the plane at height ``z``; ``None`` if parallel or behind."""
+    o = np.asarray(origin, dtype=np.float64)
+    d = np.asarray(direction, dtype=np.float64)
+    if abs(d[2]) < 1e-12:
+        return None
+    t = (z - o[2]) / d[2]
+    if t < 0:
+        return None
+    return (o + t * d)[:2]
+
+
+def wxyz_from_yaw(theta: float) -> FloatArray:
+    """Quaternion ``(w, x, y, z)`` of a rotation by ``theta`` about +z."""
+    return np.array([math.cos(theta / 2.0), 0.0, 0.0, math.sin(theta / 2.0)])
+
+
+def yaw_from_wxyz(wxyz: Sequence[float]) -> float:
+    """Heading about +z of a quaternion ``(w, x, y, z)`` (its rotation of +x, projected)."""
+    w, x, y, z = (float(v) for v in wxyz)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

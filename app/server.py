@@ -1,0 +1,345 @@
+"""The viser side: a :class:`ViserCanvas` the session draws on, and the :class:`Inspector` that
+ties server, panel, worker and session together.
+
+Everything the page shows is shared by all connected tabs (server-level scene and GUI), and
+every change goes through the one worker, so two tabs see the same map and never race.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+import traceback
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import viser
+
+from app import draw
+from app.session import ParsedUpload, Session, parse_upload, safe_display_name
+from app.state import MAX_UPLOAD_BYTES
+from app.worker import Command, Worker
+from hecmap.errors import USER_ERRORS
+
+__all__ = ["Inspector", "ViserCanvas"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Width (px) of viser's control panel with ``control_width="large"``, for framing the map.
+PANEL_PX = 420
+
+
+class ViserCanvas:
+    """Draws on a viser server's shared scene and panel (see :class:`app.session.Canvas`)."""
+
+    def __init__(self, server: viser.ViserServer, gui: Any) -> None:
+        self.server = server
+        self.gui = gui  # app.gui.Panel
+        self._handles: dict[str, Any] = {}
+        self._visible: dict[str, bool] = {}
+        self._lock = threading.Lock()
+        self.texts: dict[str, str] = {}
+        self._marker: Any = None
+
+    # -- scene nodes ---------------------------------------------------------------------------
+    def _visible_of(self, name: str) -> bool:
+        return self._visible.get(name, True)
+
+    def segments(
+        self, name: str, seg: npt.NDArray[np.float32], color: tuple[int, int, int], width: float
+    ) -> None:
+        if seg.shape[0] == 0:
+            seg = draw.EMPTY_SEGMENTS
+        h = self._handles.get(name)
+        rgb = np.asarray(color, dtype=np.uint8)
+        if isinstance(h, viser.LineSegmentsHandle) and h.thickness == width:
+            with self.server.atomic():
+                h.points = seg
+                h.colors = rgb
+            return
+        self._handles[name] = self.server.scene.add_line_segments(
+            f"/{name}", seg, rgb, thickness=width, visible=self._visible_of(name)
+        )
+
+    def points(self, name: str, xyz: npt.NDArray[np.float32], colors: Any, size: float) -> None:
+        c = np.asarray(colors, dtype=np.uint8)
+        h = self._handles.get(name)
+        if isinstance(h, viser.PointCloudHandle) and h.points.shape == xyz.shape:
+            with self.server.atomic():
+                h.points = xyz.astype(np.float32)
+                h.colors = c
+                h.point_size = size
+            return
+        self._handles[name] = self.server.scene.add_point_cloud(
+            f"/{name}",
+            xyz.astype(np.float32),
+            c,
+            point_size=size,
+            point_shape="circle",
+            precision="float32",
+            point_shading="flat",
+            visible=self._visible_of(name),
+        )
+
+    def mesh(
+        self,
+        name: str,
+        vertices: npt.NDArray[np.float32],
+        faces: npt.NDArray[np.uint32],
+        color: tuple[int, int, int],
+        opacity: float,
+    ) -> None:
+        empty = faces.shape[0] == 0
+        if empty:  # viser wants a non-empty mesh: one invisible sliver far below
+            vertices = np.array([[0, 0, -1e3], [1e-3, 0, -1e3], [0, 1e-3, -1e3]], np.float32)
+            faces = np.array([[0, 1, 2]], np.uint32)
+        self._handles[name] = self.server.scene.add_mesh_simple(
+            f"/{name}",
+            vertices,
+            faces,
+            color=color,
+            opacity=opacity,
+            side="double",
+            material="standard",
+            flat_shading=True,
+            cast_shadow=False,
+            receive_shadow=False,
+            visible=self._visible_of(name) and not empty,
+        )
+        self._handles[name]._hecmap_empty = empty  # type: ignore[attr-defined]
+
+    def show(self, name: str, visible: bool) -> None:
+        self._visible[name] = bool(visible)
+        h = self._handles.get(name)
+        if h is not None:
+            h.visible = bool(visible) and not getattr(h, "_hecmap_empty", False)
+
+    def count(self, name: str) -> int:
+        """Number of drawn primitives of a node (segments, points or triangles); for tests."""
+        h = self._handles.get(name)
+        if h is None or (not h.visible and getattr(h, "_hecmap_empty", False)):
+            return 0
+        if isinstance(h, viser.LineSegmentsHandle):
+            pts = np.asarray(h.points)
+            return 0 if pts.shape[0] == 1 and pts[0, 0, 2] < -100 else int(pts.shape[0])
+        if isinstance(h, viser.PointCloudHandle):
+            pts = np.asarray(h.points)
+            return int((pts[:, 2] > -100).sum())
+        if isinstance(h, viser.MeshHandle):
+            return 0 if getattr(h, "_hecmap_empty", False) else int(np.asarray(h.faces).shape[0])
+        return 0
+
+    # -- the panel -----------------------------------------------------------------------------
+    def text(self, key: str, value: str) -> None:
+        self.texts[key] = value
+        self.gui.set_text(key, value)
+
+    def training(
+        self, progress: float, epochs: list[int], errors: list[float], nodes: list[int]
+    ) -> None:
+        self.gui.set_training(progress, epochs, errors, nodes)
+
+    def marker(self, pose: FloatArray) -> None:
+        if self._marker is None:
+            return
+        with self.server.atomic():
+            self._marker.position = (float(pose[0]), float(pose[1]), 0.0)
+            self._marker.wxyz = draw.wxyz_from_yaw(float(pose[2]))
+            self._marker.visible = True
+
+    def attach_marker(self, handle: Any) -> None:
+        self._marker = handle
+
+    def frame(self, bounds: tuple[float, float, float, float]) -> None:
+        """Grid with a metre scale under the map, and every camera top-down over it."""
+        (cx, cy), w, h = draw.grid_for_bounds(bounds)
+        self.server.scene.add_grid(
+            "/grid",
+            width=w,
+            height=h,
+            plane="xy",
+            position=(cx, cy, -0.002),
+            cell_size=0.5,
+            cell_color=(225, 225, 225),
+            section_size=1.0,
+            section_color=(180, 180, 180),
+            shadow_opacity=0.0,
+        )
+        # Metre labels along the bottom and left edges (every 1, 2 or 5 m to stay legible).
+        x0, y0 = cx - w / 2, cy - h / 2
+        span = max(w, h)
+        every = 1 if span <= 16 else 2 if span <= 32 else 5 if span <= 80 else 10
+        for name in [n for n in list(self._handles) if n.startswith("scale_")]:
+            self._handles.pop(name).remove()
+        for i, x in enumerate(np.arange(math.ceil(x0 / every) * every, x0 + w + 1e-9, every)):
+            self._handles[f"scale_x{i}"] = self.server.scene.add_label(
+                f"/scale/x{i}",
+                f"{x:g} m",
+                position=(float(x), y0 + 0.05, 0.0),
+                anchor="bottom-center",
+                font_screen_scale=0.7,
+            )
+        for i, y in enumerate(np.arange(math.ceil(y0 / every) * every, y0 + h + 1e-9, every)):
+            if i == 0:
+                continue
+            self._handles[f"scale_y{i}"] = self.server.scene.add_label(
+                f"/scale/y{i}",
+                f"{y:g} m",
+                position=(x0 + 0.05, float(y), 0.0),
+                anchor="center-left",
+                font_screen_scale=0.7,
+            )
+        self.bounds = bounds
+        position, look_at, up = draw.camera_for_bounds(bounds)
+        cam = self.server.initial_camera
+        cam.position = tuple(position)
+        cam.look_at = tuple(look_at)
+        cam.up = tuple(up)
+        for client in self.server.get_clients().values():
+            self.frame_client(client)
+
+    def frame_client(self, client: viser.ClientHandle) -> None:
+        bounds = getattr(self, "bounds", None)
+        if bounds is None:
+            return
+        cam = client.camera
+        aspect = cam.aspect if cam.aspect > 0 else 1.6
+        # The control panel covers about PANEL_PX on the right of a wide window.
+        covered = PANEL_PX / cam.image_width if cam.image_width > 2.5 * PANEL_PX else 0.0
+        position, look_at, up = draw.camera_for_bounds(bounds, cam.fov, aspect, covered)
+        with client.atomic():
+            client.camera.up_direction = tuple(up)
+            client.camera.position = tuple(position)
+            client.camera.look_at = tuple(look_at)
+
+    def notify(self, title: str, body: str, client_id: int | None, error: bool) -> None:
+        clients = self.server.get_clients()
+        targets = [clients[client_id]] if client_id in clients else list(clients.values())
+        for client in targets:
+            client.add_notification(
+                title,
+                body,
+                color="red" if error else "blue",
+                auto_close_seconds=12.0 if error else 5.0,
+                with_close_button=True,
+            )
+        self.last_notification = (title, body, error)
+
+    def download(self, client_id: int | None, filename: str, content: bytes) -> None:
+        clients = self.server.get_clients()
+        targets = [clients[client_id]] if client_id in clients else list(clients.values())
+        for client in targets:
+            client.send_file_download(filename, content, save_immediately=True)
+
+
+class Inspector:
+    """A running inspector: viser server + panel + worker + session.
+
+    Parameters
+    ----------
+    source : str
+        A bundled environment name (``"room"``, ``"floor"``) or a log path.
+    map_path : str, optional
+        A saved map to start from instead of training from scratch.
+    host, port : str, int
+        Where to listen; loopback by default (anyone who can reach the port controls the app).
+    """
+
+    def __init__(
+        self,
+        source: str = "room",
+        map_path: str | None = None,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        emulate: bool = True,
+        verbose: bool = False,
+    ) -> None:
+        from app.gui import Panel
+
+        self.server = viser.ViserServer(host=host, port=port, label="hecmap", verbose=verbose)
+        self.server.scene.set_up_direction("+z")
+        self.panel = Panel(self)
+        self.canvas = ViserCanvas(self.server, self.panel)
+        self.session = Session(self.canvas)
+        self.worker = Worker(self._on_error, idle=self.session.tick)
+        self._parser = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hecmap-parse")
+        self.errors: list[str] = []
+        self.panel.build()
+        self.canvas.attach_marker(self.panel.marker)
+        self.server.on_client_connect(self._on_connect)
+        self.worker.start()
+        self.worker.call(lambda: self.session.load(source, map_path, emulate), timeout=120)
+        self.panel.sync_from_state(self.session.state)
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    @property
+    def url(self) -> str:
+        host = self.server.get_host()
+        shown = "localhost" if host in ("127.0.0.1", "::1", "localhost") else host
+        return f"http://{shown}:{self.server.get_port()}"
+
+    def close(self) -> None:
+        self.worker.stop()
+        self._parser.shutdown(wait=False, cancel_futures=True)
+        self.server.stop()
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        # Wait briefly for the first camera message, so the framing uses the real aspect.
+        for _ in range(20):
+            if client.camera.image_width > 0:
+                break
+            time.sleep(0.05)
+        self.canvas.frame_client(client)
+
+    # -- commands ------------------------------------------------------------------------------
+    def post(self, fn: Any, label: str, client_id: int | None = None, key: str | None = None):
+        """Run ``fn`` on the worker; errors become a notification to ``client_id``."""
+        return self.worker.post(fn, label, client_id=client_id, key=key)
+
+    def _on_error(self, exc: BaseException, cmd: Command | None) -> None:
+        label = cmd.label if cmd is not None else "background task"
+        client_id = cmd.client_id if cmd is not None else None
+        self.errors.append(f"{label}: {exc}")
+        if not isinstance(exc, USER_ERRORS):
+            traceback.print_exception(exc, file=sys.stderr)
+        message = str(exc) or type(exc).__name__
+        self.canvas.notify(f"{label.capitalize()} failed", message, client_id, True)
+
+    def upload(self, name: str, content: bytes, action: str, client_id: int | None) -> None:
+        """Parse an upload on the parser thread, then apply it on the worker."""
+        display = safe_display_name(name)
+        if len(content) > MAX_UPLOAD_BYTES:
+            self.canvas.notify(
+                "Upload refused",
+                f"{display}: {len(content) / 1e6:.1f} MB is over the "
+                f"{MAX_UPLOAD_BYTES // (1024 * 1024)} MB limit; the map is unchanged.",
+                client_id,
+                True,
+            )
+            return
+
+        def parse() -> None:
+            try:
+                parsed = parse_upload(name, content, action)
+            except USER_ERRORS as exc:
+                self.errors.append(f"upload: {exc}")
+                self.canvas.notify(
+                    "Upload rejected", f"{exc} (the map is unchanged)", client_id, True
+                )
+                return
+            except Exception as exc:  # a parser bug: still never take the app down
+                traceback.print_exc()
+                self.errors.append(f"upload: {exc}")
+                self.canvas.notify("Upload rejected", f"{display}: {exc}", client_id, True)
+                return
+            self.post(lambda: self._apply(parsed, client_id), "upload", client_id)
+
+        self._parser.submit(parse)
+
+    def _apply(self, parsed: ParsedUpload, client_id: int | None) -> None:
+        self.session.apply_upload(parsed, client_id)
+        self.panel.sync_from_state(self.session.state)
