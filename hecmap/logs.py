@@ -80,6 +80,7 @@ IntArray = npt.NDArray[np.int64]
 
 #: First line of every native log.
 NATIVE_MAGIC = "# hecmap-log 1"
+_NATIVE_PREFIX = "# hecmap-log"
 _NATIVE_COLUMNS = "time scan transducer x y theta range bearing offset_x offset_y"
 _NATIVE_KEYS = ("kind", "source", "max_range", "min_range", "beam_width")
 _KINDS = ("sonar", "laser", "points")
@@ -338,8 +339,14 @@ def _header_float(path: str, key: str, value: str, line: int) -> float:
 
 def _parse_native(text: str, source: str) -> SonarLog:
     lines = text.split("\n")
-    if lines[0].rstrip("\r").strip() != NATIVE_MAGIC:
-        raise LogFormatError(source, f"not a native log (first line must be {NATIVE_MAGIC!r})", 1)
+    first = lines[0].rstrip("\r").strip()
+    if first != NATIVE_MAGIC:
+        if first.startswith(_NATIVE_PREFIX):
+            version = first[len(_NATIVE_PREFIX) :].strip()[:20]
+            message = f"native log format version {version!r} is not supported (only 1)"
+        else:
+            message = f"not a native log (first line must be {NATIVE_MAGIC!r})"
+        raise LogFormatError(source, message, 1)
     meta: dict[str, str] = {}
     i = 1
     while True:
@@ -665,6 +672,16 @@ def _first_word(text: str) -> str:
     return ""
 
 
+def _looks_like_points(text: str) -> bool:
+    """First data line is two numbers, or two words (a column-name header such as ``x,y``)."""
+    for line in text.split("\n", 200)[:200]:
+        parts = line.split("#", 1)[0].replace(",", " ").split()
+        if parts:
+            numbers = [_to_float(p) is not None for p in parts]
+            return len(parts) == 2 and (all(numbers) or not any(numbers))
+    return False
+
+
 def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = None) -> SonarLog:
     """Load a range log of any supported kind (see the module docstring for the detection order).
 
@@ -699,14 +716,14 @@ def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = 
             raise LogFormatError(source, "gzip-compressed ROS bags are not supported; gunzip it")
         return load_bag(path, max_range=max_range, source=source)
     text = _decode(data, source)
-    if text.startswith(NATIVE_MAGIC):
+    if text.startswith(_NATIVE_PREFIX):
         return _parse_native(text, source)
     if suffix in _POINT_SUFFIXES:
         return _parse_points(text, source)
     word = _first_word(text)
     if suffix in _CARMEN_SUFFIXES or word in _CARMEN_MESSAGES:
         return _parse_carmen(text, source, max_range=max_range)
-    if _to_float(word.split(",")[0]) is not None or word.replace(",", "").isalpha():
+    if _looks_like_points(text):
         return _parse_points(text, source)
     raise LogFormatError(source, f"unrecognised log format (first word {word[:40]!r})")
 
