@@ -213,9 +213,14 @@ def _run_simulate(args: argparse.Namespace) -> int:
     from hecmap.logs import save_log
     from hecmap.simulate import load_plan, simulate_log
 
-    for name in ("beam_width", "max_range", "spacing", "critical_angle", "dropout"):
+    floats = ("beam_width", "max_range", "spacing", "critical_angle", "dropout", "odometry_drift")
+    for name in floats:
         if not math.isfinite(getattr(args, name)):
             raise CLIError(f"--{name.replace('_', '-')} must be a finite number")
+    if not 0 <= args.seed < 2**63:
+        raise CLIError(f"--seed must be an integer in [0, 2**63), got {args.seed}")
+    if not 1 <= args.transducers <= 1024:
+        raise CLIError(f"--transducers must be between 1 and 1024, got {args.transducers}")
     noise = _floats(args.noise, 2, "--noise")
     plan = load_plan(args.plan)
     log = simulate_log(

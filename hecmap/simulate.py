@@ -484,8 +484,8 @@ def _drifted(poses: FloatArray, drift: float, rng: np.random.Generator) -> Float
 
 
 def _ring(transducers: int, ring_radius: float) -> tuple[FloatArray, FloatArray]:
-    if transducers < 1:
-        raise ValueError(f"transducers must be >= 1, got {transducers}")
+    if not 1 <= transducers <= 3600:
+        raise ValueError(f"transducers must be between 1 and 3600, got {transducers}")
     bearing = 2 * np.pi * np.arange(transducers) / transducers
     # Mounts rounded to a micrometre: the log text then does not depend on libm's last bit.
     offset = np.round(ring_radius * np.column_stack((np.cos(bearing), np.sin(bearing))), 6)
