@@ -288,9 +288,32 @@ def map_scene(
         return scene
     rings = ellipse_rings(means, covs, p, 32, "inscribed")
     for k, ring in enumerate(rings):
-        mesh = trimesh.creation.extrude_polygon(Polygon(ring), height)
+        mesh = convex_prism(ring, height)
         scene.add_geometry(mesh, node_name=f"node_{k}", geom_name=f"node_{k}")
     return scene
+
+
+def convex_prism(ring: npt.ArrayLike, height: float) -> trimesh.Trimesh:
+    """A closed prism over a convex counter-clockwise ring (n, 2), from z = 0 to ``height``.
+
+    Triangulated directly (fans for the caps, two triangles per side), so no triangulation
+    engine is needed.
+    """
+    import trimesh
+
+    xy = np.asarray(ring, dtype=np.float64)
+    n = len(xy)
+    if n < 3 or not (height > 0.0):
+        raise ValueError("a prism needs a ring of >= 3 vertices and a height > 0")
+    vertices = np.vstack([np.c_[xy, np.zeros(n)], np.c_[xy, np.full(n, float(height))]])
+    i = np.arange(n)
+    j = (i + 1) % n
+    sides = np.vstack([np.c_[i, j, j + n], np.c_[i, j + n, i + n]])
+    fan = np.arange(1, n - 1)
+    bottom = np.c_[np.zeros(n - 2, dtype=int), fan + 1, fan]  # facing -z
+    top = np.c_[np.full(n - 2, n), fan + n, fan + 1 + n]  # facing +z
+    faces = np.vstack([sides, bottom, top])
+    return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
 
 
 def export_glb(model: GaussianMap, path: str | Path, p: float = 0.9, height: float = 0.1) -> Path:
