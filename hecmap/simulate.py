@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import shapely
+from shapely.errors import ShapelyError
 from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon, mapping, shape
 from shapely.validation import explain_validity
 
@@ -171,7 +172,7 @@ class FloorPlan:
             raise PlanFormatError(where, 'no feature with role "outline" (the outer walls)')
         try:
             plan = cls.from_polygons(shapely.union_all(outlines), obstacles, path, name)
-        except ValueError as exc:
+        except (ValueError, ShapelyError) as exc:
             raise PlanFormatError(where, str(exc)) from None
         if path is not None:
             _check_path(plan, where, features)

@@ -474,3 +474,52 @@ def test_simulate_many_polygons_plan() -> None:
     again = FloorPlan.from_geojson(plan.to_geojson())
     assert again.free.area == pytest.approx(18.0)
     assert len(simulate_log(again).points()) > 0
+
+
+_NUM = st.one_of(
+    st.floats(-10, 10), st.integers(-3, 12), st.just(float("nan")), st.just("1"), st.none()
+)
+_COORDS = st.recursive(st.lists(_NUM, max_size=4), lambda c: st.lists(c, max_size=6), max_leaves=40)
+_GEOM = st.fixed_dictionaries(
+    {
+        "type": st.sampled_from(
+            ["Polygon", "MultiPolygon", "LineString", "Point", "GeometryCollection", "Nope"]
+        ),
+        "coordinates": _COORDS,
+    }
+)
+_FEATURE = st.one_of(
+    st.fixed_dictionaries(
+        {
+            "type": st.just("Feature"),
+            "properties": st.fixed_dictionaries(
+                {"role": st.sampled_from(["outline", "obstacle", "path", "x", 3])}
+            ),
+            "geometry": _GEOM,
+        }
+    ),
+    st.none(),
+    st.integers(),
+    st.dictionaries(st.sampled_from(["type", "geometry", "properties"]), st.integers()),
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(features=st.lists(_FEATURE, max_size=4), name=st.one_of(st.text(max_size=5), st.integers()))
+def test_random_geojson_raises_only_plan_format_error(features: list, name: object) -> None:
+    text = json.dumps({"type": "FeatureCollection", "name": name, "features": features})
+    try:
+        plan = FloorPlan.from_geojson(text)
+    except PlanFormatError as exc:
+        assert "<geojson text>" in str(exc)
+    else:
+        assert not plan.free.is_empty
+
+
+@settings(max_examples=60, deadline=None)
+@given(cut=st.integers(0, 10_000))
+def test_truncated_bundled_plan_raises_only_plan_format_error(cut: int) -> None:
+    text = (ROOT / "static_data" / "room" / "plan.geojson").read_text()
+    cut = cut % len(text)
+    with pytest.raises(PlanFormatError):
+        FloorPlan.from_geojson(text[:cut] if text[:cut].lstrip() else "{")
