@@ -246,7 +246,7 @@ def render_svg(
         data = _pairs(ring_fmt, frame(rings.reshape(-1, 2)).reshape(k, 2 * n))
         parts.append(
             f'<path d="{data}" fill="none" stroke="#1f5fbf" stroke-width="1.3">'
-            f"<title>{rings.shape[0]} nodes, {confidence:g}-confidence ellipses</title></path>"
+            f"<title>{rings.shape[0]} nodes, p = {confidence:g} confidence ellipses</title></path>"
         )
     if route.shape[0]:
         px = frame(route)

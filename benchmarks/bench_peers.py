@@ -1,0 +1,460 @@
+"""Peers not covered by the per-module benchmarks (issue 7, questions 1 and 5).
+
+Question 1, *how many nodes, how well?* — HEC against the density models a user would reach for
+instead, on every dataset: MiniSom (a Euclidean SOM; each unit becomes a Gaussian of the training
+points it wins), scikit-learn ``GaussianMixture`` (full covariance, K chosen by BIC over a sweep)
+and ``BayesianGaussianMixture`` (Dirichlet-process prior, effective K = components holding at least
+0.5 % of the weight). Every model is scored by the same functions,
+:func:`hecmap.metrics.heldout_loglik` and :func:`hecmap.metrics.contour_calibration`, on points the
+model never saw (the odd-numbered scans; training on the even ones).
+
+Question 5, *place recognition against a scan matcher from PyPI* — ``karto-scanmatcher`` (the
+correlative scan matcher of OpenKarto, Python bindings) against :func:`hecmap.localize.localize`
+on the HEC map, on the same scans with the same starting offsets. Karto matches a range scan
+against reference range scans: the map's training scans and each test scan are given to it as
+range scans binned at 0.25° around their poses (every point kept, to within a few mm).
+
+Datasets: the bundled environments (``room``, ``floor``), intel-lab and fr079 with emulated sonar
+(fr079 thinned to every 8th scan with ``--quick``), and the Crazyflie ToF ring (``rice.bag``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from benchmarks._common import Table, main_for
+
+FloatArray = npt.NDArray[np.float64]
+
+CONFIDENCE = 0.9
+SEED = 0
+#: With ``--quick`` only these datasets run (CI-sized); the full run covers all of them.
+QUICK_SETS = ("room", "intel-lab", "crazyflie")
+
+
+# --- datasets -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A log split into map-building (even scans) and held-out (odd scans) halves."""
+
+    name: str
+    log: Any  # hecmap.logs.SonarLog
+    train_mask: npt.NDArray[np.bool_]
+
+    @property
+    def train(self) -> FloatArray:
+        return self.log.points(self.train_mask)
+
+    @property
+    def test(self) -> FloatArray:
+        return self.log.points(~self.train_mask)
+
+
+def _real_logs(data: Path, quick: bool) -> Iterator[tuple[str, Callable[[], Any] | None, str]]:
+    """(name, loader or None, why missing) for each real log under ``data``."""
+    from hecmap.logs import emulate_sonar, load_log
+
+    def laser(path: Path, every: int) -> Callable[[], Any]:
+        def load() -> Any:
+            log = load_log(path)
+            if every > 1:
+                log = log.subset(log.scan % every == 0)
+            return emulate_sonar(log)
+
+        return load
+
+    for name, rel, every in (
+        ("intel-lab (sonar emulated)", "intel-lab/intel-corrected.log", 1),
+        ("fr079 (sonar emulated)", "fr079/freiburg-079-corrected.log", 8 if quick else 1),
+    ):
+        path = data / rel
+        yield name, (laser(path, every) if path.is_file() else None), f"{path} not found"
+    bag = data / "crazyflie-multiranger" / "rice.bag"
+    drone = (lambda: load_log(bag)) if bag.is_file() else None
+    yield "crazyflie ToF ring", drone, f"{bag} not found"
+
+
+def datasets(quick: bool, data: Path) -> tuple[list[Dataset], list[str]]:
+    """The datasets, and a note for each one that could not be loaded."""
+    from hecmap.logs import bundled, load_log
+
+    found: list[Dataset] = []
+    missing: list[str] = []
+    loaders: list[tuple[str, Callable[[], Any] | None, str]] = [
+        (name, (lambda p=path: load_log(p)), "") for name, path in sorted(bundled().items())
+    ]
+    loaders += list(_real_logs(data, quick))
+    for name, load, why in loaders:
+        if load is None:
+            missing.append(f"{name}: skipped ({why})")
+            continue
+        try:
+            log = load()
+        except Exception as exc:  # one unreadable log must not sink the other datasets
+            missing.append(f"{name}: skipped ({type(exc).__name__}: {exc})")
+            continue
+        rank = np.unique(log.scan, return_inverse=True)[1]  # ordinal of each reading's scan
+        found.append(Dataset(name, log, (rank % 2) == 0))
+    return found, missing
+
+
+# --- question 1: node count and quality against density-model peers -----------------------------
+
+
+@dataclass
+class Mixture:
+    """A Gaussian map built from a peer's output, scored by the same metrics as HEC."""
+
+    means_: FloatArray
+    covariances_: FloatArray
+    counts_: npt.NDArray[np.int64]
+
+    @property
+    def n_features_in_(self) -> int:
+        return int(self.means_.shape[1])
+
+
+def _mixture_from_labels(
+    points: FloatArray, labels: npt.NDArray[np.int64], centres: FloatArray, eps: float
+) -> Mixture:
+    """Each centre's Gaussian: the mean and covariance of the points it wins (+ ``eps`` I).
+
+    Centres winning fewer than 3 points are dead units and dropped.
+    """
+    k, d = centres.shape
+    counts = np.bincount(labels, minlength=k)
+    sums = np.zeros((k, d))
+    np.add.at(sums, labels, points)
+    live = counts >= 3
+    means = sums[live] / counts[live, None]
+    centred = points - (sums / np.maximum(counts, 1)[:, None])[labels]
+    outer = np.einsum("ni,nj->nij", centred, centred)
+    scatter = np.zeros((k, d, d))
+    np.add.at(scatter, labels, outer)
+    covs = scatter[live] / (counts[live, None, None] - 1) + eps * np.eye(d)
+    return Mixture(means, covs, counts[live].astype(np.int64))
+
+
+def _nearest(points: FloatArray, centres: FloatArray) -> npt.NDArray[np.int64]:
+    from scipy.spatial import cKDTree
+
+    return cKDTree(centres).query(points)[1].astype(np.int64)
+
+
+def _minisom(train: FloatArray, side: int, epochs: int) -> Mixture:
+    """A ``side x side`` MiniSom, ``epochs`` passes over the data, then one Gaussian per unit."""
+    from minisom import MiniSom
+
+    lo, hi = train.min(axis=0), train.max(axis=0)
+    scale = float((hi - lo).max()) or 1.0
+    unit = (train - lo) / scale  # MiniSom's default sigma / learning rate assume unit-scale data
+    som = MiniSom(side, side, 2, sigma=max(1.0, side / 4), learning_rate=0.5, random_seed=SEED)
+    som.pca_weights_init(unit)
+    som.train(unit, epochs * len(unit), random_order=True)
+    centres = som.get_weights().reshape(-1, 2) * scale + lo
+    return _mixture_from_labels(train, _nearest(train, centres), centres, eps=1e-4)
+
+
+def _gmm(train: FloatArray, k: int) -> Any:
+    from sklearn.mixture import GaussianMixture
+
+    return GaussianMixture(k, covariance_type="full", random_state=SEED, reg_covar=1e-4).fit(train)
+
+
+def _gmm_by_bic(train: FloatArray, ks: list[int]) -> tuple[Mixture, int, list[float]]:
+    """Fit a full-covariance GMM for each K in ``ks``; keep the one with the lowest BIC."""
+    fits = [_gmm(train, k) for k in ks]
+    bics = [float(g.bic(train)) for g in fits]
+    best = fits[int(np.argmin(bics))]
+    return _from_sklearn(best, len(train)), int(best.n_components), bics
+
+
+def _bgmm(train: FloatArray, k_max: int) -> Mixture:
+    from sklearn.mixture import BayesianGaussianMixture
+
+    b = BayesianGaussianMixture(
+        n_components=k_max,
+        covariance_type="full",
+        weight_concentration_prior_type="dirichlet_process",
+        max_iter=200,
+        random_state=SEED,
+        reg_covar=1e-4,
+    ).fit(train)
+    return _from_sklearn(b, len(train), min_weight=0.005)
+
+
+def _from_sklearn(g: Any, n: int, min_weight: float = 0.0) -> Mixture:
+    keep = g.weights_ > min_weight
+    counts = np.maximum(np.rint(g.weights_[keep] * n), 1).astype(np.int64)
+    return Mixture(g.means_[keep], g.covariances_[keep], counts)
+
+
+def _timed(fn: Callable[[], Any], repeats: int) -> tuple[Any, float]:
+    """Result of the last of ``repeats`` runs and their median wall time."""
+    times, result = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t0)
+    return result, float(np.median(times))
+
+
+def _quality(model: Any, test: FloatArray) -> tuple[float, float]:
+    """Held-out log-likelihood per point, and |observed - 0.9| of the 0.9 contour's coverage."""
+    from hecmap.metrics import contour_calibration, heldout_loglik
+
+    ll = float(heldout_loglik(model, test))
+    cal = contour_calibration(model, test, ps=(CONFIDENCE,))
+    observed = float(cal[CONFIDENCE]) if CONFIDENCE in cal else float(next(iter(cal.values())))
+    return ll, abs(observed - CONFIDENCE)
+
+
+def question_1(sets: list[Dataset], quick: bool) -> Table:
+    from hecmap.model import HECKohonen
+
+    table = Table(
+        title="Q1 · How many nodes, how well? HEC vs MiniSom, GaussianMixture (BIC), "
+        "BayesianGaussianMixture",
+        columns=[
+            "dataset",
+            "train pts",
+            "method",
+            "nodes",
+            "held-out loglik/pt",
+            "|cover(0.9) - 0.9|",
+            "seconds",
+            "x HEC time",
+        ],
+    )
+    repeats = 1 if quick else 3
+    sides = [10] if quick else [5, 10, 20, 30]
+    som_epochs = 2 if quick else 10
+    max_train = 2000 if quick else None  # CI-sized; the full run uses every training point
+    k_max = 20 if quick else 100
+    for ds in sets:
+        if quick and not ds.name.startswith(QUICK_SETS):
+            continue
+        train, test = ds.train, ds.test
+        if max_train is not None and len(train) > max_train:
+            train = train[:: math.ceil(len(train) / max_train)]
+            test = test[:: math.ceil(len(test) / max_train)]
+        hec, t_hec = _timed(lambda tr=train: HECKohonen(random_state=SEED).fit(tr), repeats)
+        k_hec = len(hec.means_)
+
+        def row(method: str, model: Any, seconds: float, nodes: Any = None) -> None:
+            ll, cal = _quality(model, test)
+            n = len(model.means_) if nodes is None else nodes
+            table.add(ds.name, len(train), method, n, ll, cal, seconds, seconds / t_hec)
+
+        row("HEC (hecmap)", hec, t_hec)
+        for side in sides:
+            som, t = _timed(lambda s=side, tr=train: _minisom(tr, s, som_epochs), repeats)
+            row(f"MiniSom {side}x{side}", som, t, f"{len(som.means_)} live / {side * side}")
+        ks = [5, 10, 20] if quick else sorted({5, 10, 15, 20, 30, 40, 60, 80} | {k_hec})
+        (gmm, k_bic, _), t = _timed(lambda tr=train, ks=ks: _gmm_by_bic(tr, ks), 1)
+        row(f"GaussianMixture, K by BIC over {ks}", gmm, t, k_bic)
+        bg, t = _timed(lambda tr=train, k=k_max: _bgmm(tr, k), 1)
+        row(f"BayesianGaussianMixture (DP, {k_max} max)", bg, t)
+    table.notes += [
+        "Trained on the even-numbered scans, scored on the odd ones. Log-likelihood per point in "
+        "nats (higher is better) under each model's Gaussian mixture weighted by point counts; "
+        "coverage = share of held-out points inside their node's 0.9 contour (0 is perfect).",
+        "HEC and MiniSom times are medians of "
+        f"{repeats} runs; the GMM BIC time is the whole sweep (a user must run it to pick K).",
+        f"MiniSom: {som_epochs} passes of single-sample updates over the data, PCA initialised, "
+        "coordinates scaled to the unit box; units winning < 3 points are dead and dropped.",
+    ]
+    return table
+
+
+# --- question 5: place recognition against a PyPI scan matcher ---------------------------------
+
+
+@dataclass(frozen=True)
+class Case:
+    """One localization trial: a test scan (robot frame), its true pose and a starting guess."""
+
+    points: FloatArray
+    truth: FloatArray
+    guess: FloatArray
+
+
+def _cases(ds: Dataset, count: int, window: int, rng: np.random.Generator) -> list[Case]:
+    """Test scans from windows of odd-numbered scans, guesses offset up to 0.5 m and 10°."""
+    from hecmap.logs import scan_from_log
+
+    test_log = ds.log.subset(~ds.train_mask)
+    scans = np.unique(test_log.scan)
+    starts = np.arange(0, max(len(scans) - window, 1), max(window, 1))
+    picks = rng.choice(starts, size=min(count, len(starts)), replace=False)
+    cases = []
+    for s in np.sort(picks):
+        scan = scan_from_log(test_log, int(s), window)
+        if len(scan.points) < 8 or not np.isfinite(scan.pose).all():
+            continue
+        r = 0.5 * math.sqrt(rng.uniform())
+        a = rng.uniform(-math.pi, math.pi)
+        dtheta = math.radians(10.0) * rng.uniform(-1, 1)
+        guess = scan.pose + np.array([r * math.cos(a), r * math.sin(a), dtheta])
+        cases.append(Case(np.asarray(scan.points), np.asarray(scan.pose), guess))
+    return cases
+
+
+class KartoMatcher:
+    """OpenKarto's correlative scan matcher over reference scans of the map's training data."""
+
+    BIN = math.radians(0.25)
+
+    def __init__(self, log: Any, mask: npt.NDArray[np.bool_], window: int, max_range: float):
+        import karto_scanmatcher as k
+
+        self.k = k
+        self.max_range = max_range
+        n_bins = round(2 * math.pi / self.BIN)
+        self.config = k.LaserScanConfig(
+            -math.pi, -math.pi + (n_bins - 1) * self.BIN, self.BIN, 0.01, max_range, max_range, "s"
+        )
+        self.n_bins = n_bins
+        cfg = k.ScanMatcherConfig()
+        cfg.search_size = 0.6  # half-width of the search window: covers the 0.5 m offsets
+        cfg.resolution = 0.02
+        cfg.coarse_search_angle_offset = math.radians(12.0)  # covers the 10° offsets
+        cfg.coarse_angle_resolution = math.radians(1.0)
+        cfg.fine_search_angle_resolution = math.radians(0.125)
+        cfg.range_threshold = max_range
+        self.matcher = k.Wrapper(cfg)
+        from hecmap.logs import scan_from_log
+
+        ref_log = log.subset(mask)
+        scans = np.unique(ref_log.scan)
+        self.refs, poses = [], []
+        for i, s in enumerate(range(0, len(scans), window)):
+            scan = scan_from_log(ref_log, s, window)
+            if len(scan.points) == 0:
+                continue
+            self.refs.append(self._scan(scan.points, scan.pose, i))
+            poses.append(scan.pose[:2])
+        self.ref_xy = np.asarray(poses)
+
+    def _scan(self, points: FloatArray, pose: FloatArray, num: int) -> Any:
+        """A Karto range scan at ``pose`` whose readings reproduce ``points`` (robot frame)."""
+        ang = np.arctan2(points[:, 1], points[:, 0])
+        rng = np.hypot(points[:, 0], points[:, 1])
+        b = np.clip(np.floor((ang + math.pi) / self.BIN + 0.5).astype(int), 0, self.n_bins - 1)
+        ranges = np.full(self.n_bins, np.inf)
+        np.minimum.at(ranges, b, rng)
+        ranges[~np.isfinite(ranges) | (ranges >= self.max_range)] = 0.0  # "no reading"
+        p = self.k.Pose2(float(pose[0]), float(pose[1]), float(pose[2]))
+        return self.k.LocalizedRangeScan(self.config, ranges.tolist(), p, p, num, 0.0)
+
+    def match(self, points: FloatArray, guess: FloatArray) -> FloatArray:
+        """Best pose of ``points`` near ``guess``, against the reference scans within reach."""
+        near = np.linalg.norm(self.ref_xy - guess[:2], axis=1) < self.max_range + 1.0
+        refs = [r for r, keep in zip(self.refs, near, strict=True) if keep] or self.refs
+        result = self.matcher.match_scan(self._scan(points, guess, 10**6), refs, False, True)
+        b = result.best_pose
+        return np.array([b.x, b.y, b.yaw])
+
+
+def _errors(pose: FloatArray, truth: FloatArray) -> tuple[float, float]:
+    dxy = float(np.hypot(*(pose[:2] - truth[:2])))
+    dth = abs(math.remainder(float(pose[2] - truth[2]), 2 * math.pi))
+    return dxy, math.degrees(dth)
+
+
+def question_5(sets: list[Dataset], quick: bool) -> Table:
+    from hecmap.localize import localize, make_scorer
+    from hecmap.model import HECKohonen
+
+    table = Table(
+        title="Q5 · Place recognition: HEC hill climb vs OpenKarto's correlative scan matcher "
+        "(karto-scanmatcher, PyPI), same scans and starting offsets",
+        columns=[
+            "dataset",
+            "scans",
+            "method",
+            "success (0.25 m, 5°)",
+            "success (0.10 m, 2°)",
+            "median err (m)",
+            "median err (°)",
+            "median ms",
+            "x HEC time",
+        ],
+    )
+    count = 10 if quick else 100
+    window = 4
+    rng = np.random.default_rng(SEED)
+    for ds in sets:
+        if "fr079" in ds.name or (quick and not ds.name.startswith(QUICK_SETS)):
+            continue  # LOC's protocol: the bundled rooms, intel-lab and the drone
+        cases = _cases(ds, count, window, rng)
+        if not cases:
+            continue
+        model = HECKohonen(random_state=SEED).fit(ds.train)
+        scorer = make_scorer(model)
+        max_range = float(min(ds.log.max_range, 10.0))
+        karto = KartoMatcher(ds.log, ds.train_mask, 8, max_range)
+        results: dict[str, list[tuple[float, float, float]]] = {"hec": [], "karto": []}
+        for c in cases:
+            t0 = time.perf_counter()
+            pose = localize(scorer, c.points, c.guess).pose
+            results["hec"].append((*_errors(pose, c.truth), time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            pose = karto.match(c.points, c.guess)
+            results["karto"].append((*_errors(pose, c.truth), time.perf_counter() - t0))
+        t_hec = float(np.median([r[2] for r in results["hec"]]))
+        for method, label in (("hec", "HEC (hecmap.localize)"), ("karto", "karto correlative")):
+            err = np.asarray(results[method])
+            ok25 = float(np.mean((err[:, 0] <= 0.25) & (err[:, 1] <= 5.0)))
+            ok10 = float(np.mean((err[:, 0] <= 0.10) & (err[:, 1] <= 2.0)))
+            t = float(np.median(err[:, 2]))
+            table.add(
+                ds.name,
+                len(cases),
+                label,
+                ok25,
+                ok10,
+                float(np.median(err[:, 0])),
+                float(np.median(err[:, 1])),
+                1e3 * t,
+                t / t_hec,
+            )
+    table.notes += [
+        "Map: the even-numbered scans. Test scans: windows of 4 consecutive odd-numbered scans "
+        "(robot frame of the first), the true pose moved by a random offset up to 0.5 m and 10°. "
+        "Both methods get the same scans and the same starting guesses.",
+        "Karto: search window ±0.6 m and ±12° around the guess (covering the offsets), 2 cm "
+        "correlation grid, 1° coarse then 0.125° fine angles, no penalty for moving away from the "
+        "guess; reference scans = the map's scans (8 ring readings each) whose pose is within "
+        "range of the guess. HEC times exclude building the map scorer (once per map); Karto's "
+        "include building its correlation grid, which it does per match.",
+    ]
+    return table
+
+
+def run(quick: bool, data: Path) -> list[Table]:
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
+
+    sets, missing = datasets(quick, data)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # reported by n_iter, not stderr
+        tables = [question_1(sets, quick), question_5(sets, quick)]
+    for t in tables:
+        t.notes += missing
+    return tables
+
+
+if __name__ == "__main__":
+    main_for(run)
