@@ -385,6 +385,235 @@ def _run_convert(args: argparse.Namespace) -> int:
 _register(_add_convert)
 
 
+# --- train, info (owner: GRIDMAP) ---------------------------------------------------------------
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train a HEC map from a log and save it (with a progress bar and a summary)",
+        formatter_class=_formatter,
+        epilog=(
+            "examples:\n"
+            "  hecmap train room --out room.map\n"
+            "  hecmap train ../shared/data/intel-lab/intel-corrected.log --epochs 50 --json"
+        ),
+    )
+    p.add_argument("log", help="a log file (native, CARMEN, ROS bag, point file) or bundled name")
+    p.add_argument("--out", default=None, help="map file to write (default: <log name>.map here)")
+    p.add_argument("--epochs", type=int, default=100, help="training epochs (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="seed of nodes and split (default 0)")
+    p.add_argument("--nodes", type=int, default=None, help="initial nodes (default: the model's)")
+    p.add_argument(
+        "--holdout",
+        type=float,
+        default=0.1,
+        help="fraction of points held out for the log-likelihood (default 0.1; 0 for none)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(run=_run_train)
+
+
+class _ProgressBar:
+    """``[#####.....] 45/100 epochs  23 nodes`` redrawn in place on a terminal's stderr.
+
+    When stderr is not a terminal only the final state is written, as one line.
+    """
+
+    def __init__(self, total: int, enabled: bool = True, width: int = 30) -> None:
+        self.total = max(total, 1)
+        self.enabled = enabled
+        self.width = width
+        self.tty = enabled and sys.stderr.isatty()
+        self.last = 0.0
+        self.text = ""
+
+    def update(self, done: int, nodes: int, seconds: float) -> None:
+        import time
+
+        fill = round(self.width * done / self.total)
+        self.text = (
+            f"training [{'#' * fill}{'.' * (self.width - fill)}] {done}/{self.total} epochs"
+            f"  {nodes} nodes  {seconds:.2f} s"
+        )
+        now = time.perf_counter()
+        if self.tty and (now - self.last > 0.05 or done == self.total):
+            self.last = now
+            sys.stderr.write("\r" + self.text)
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if not self.enabled or not self.text:
+            return
+        sys.stderr.write(("\r" + self.text if self.tty else self.text) + "\n")
+        sys.stderr.flush()
+
+
+def _train_out(args: argparse.Namespace) -> Any:
+    """The map path ``train`` writes (a ``pathlib.Path``), checked before training starts."""
+    from pathlib import Path
+
+    from hecmap.mapfile import MAP_SUFFIX
+
+    if args.out is not None:
+        out = Path(args.out)
+    else:
+        out = Path(Path(str(args.log)).name.split(".")[0] or "map").with_suffix(MAP_SUFFIX)
+    if out.is_dir():
+        raise CLIError(f"--out {out} is a folder; give a file name for the map")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise CLIError(f"--out {out}: folder {parent} does not exist")
+    return out
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    import math
+    import time
+
+    from hecmap.grid import grid_nbytes
+    from hecmap.logs import load_log
+    from hecmap.mapfile import save_map
+    from hecmap.metrics import heldout_loglik, holdout_split
+    from hecmap.model import HECKohonen
+
+    if not 1 <= args.epochs <= 100_000:
+        raise CLIError(f"--epochs must be between 1 and 100000, got {args.epochs}")
+    if args.nodes is not None and not 1 <= args.nodes <= 100_000:
+        raise CLIError(f"--nodes must be between 1 and 100000, got {args.nodes}")
+    if not 0 <= args.seed < 2**63:
+        raise CLIError(f"--seed must be a non-negative integer, got {args.seed}")
+    if not (math.isfinite(args.holdout) and 0.0 <= args.holdout <= 0.9):
+        raise CLIError(f"--holdout must be a fraction in [0, 0.9], got {args.holdout}")
+    out = _train_out(args)
+    log = load_log(args.log)
+    points = log.points()
+    if points.shape[0] < 2:
+        raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
+    train, heldout = holdout_split(points, args.holdout, seed=args.seed)
+    params: dict[str, Any] = {"epochs": args.epochs, "random_state": args.seed}
+    if args.nodes is not None:
+        params["n_nodes"] = args.nodes
+    model = HECKohonen(**params)
+    bar = _ProgressBar(args.epochs, enabled=not args.quiet)
+    seconds = 0.0
+    done = 0
+    steps = model.iter_fit(train)
+    try:
+        while True:
+            t0 = time.perf_counter()
+            try:
+                stats = next(steps)
+            except StopIteration:
+                break
+            seconds += time.perf_counter() - t0
+            done += 1
+            bar.update(done, stats.n_nodes, seconds)
+    finally:
+        bar.close()
+    loglik = heldout_loglik(model, heldout) if heldout.shape[0] else None
+    grid_bytes = grid_nbytes(log, 0.05)
+    summary: dict[str, Any] = {
+        "log": str(args.log),
+        "out": str(out),
+        "points": int(points.shape[0]),
+        "train_points": int(train.shape[0]),
+        "heldout_points": int(heldout.shape[0]),
+        "nodes": int(model.means_.shape[0]),
+        "epochs": int(model.n_epochs_),
+        "seconds": seconds,
+        "seed": args.seed,
+        "heldout_loglik": loglik,
+        "grid_bytes_5cm": grid_bytes,
+    }
+    extra = {k: summary[k] for k in ("points", "heldout_points", "seconds", "heldout_loglik")}
+    save_map(model, out, source=log.source or str(args.log), extra={**extra, "seed": args.seed})
+    summary["map_bytes"] = out.stat().st_size
+    summary["grid_ratio"] = grid_bytes / summary["map_bytes"]
+    if args.json:
+        _print_json(summary)
+        return 0
+    held = f" ({summary['heldout_points']:,} held out)" if summary["heldout_points"] else ""
+    print(
+        f"{args.log}: {summary['train_points']:,} training points{held}, "
+        f"{summary['epochs']} epochs in {seconds:.2f} s"
+    )
+    print(f"  nodes                    {summary['nodes']}")
+    print(f"  map file                 {out}  {summary['map_bytes']:,} bytes")
+    print(
+        f"  5 cm certainty grid      {grid_bytes:,} bytes "
+        f"({summary['grid_ratio']:.1f}x the map file)"
+    )
+    if loglik is not None:
+        print(f"  held-out log-likelihood  {loglik:.3f} per point")
+    return 0
+
+
+_register(_add_train)
+
+
+def _add_info(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "info",
+        help="describe a map file: nodes, dimension, provenance, format version, parameters",
+        formatter_class=_formatter,
+        epilog="examples:\n  hecmap info room.map\n  hecmap info room.map --json",
+    )
+    p.add_argument("map", help="a map file written by `hecmap train`")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(run=_run_info)
+
+
+def _run_info(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hecmap.mapfile import load_map, read_header
+
+    model = load_map(args.map)  # validates the whole file, not just the header
+    head = read_header(args.map)
+    info: dict[str, Any] = {
+        "path": str(args.map),
+        "bytes": Path(args.map).stat().st_size,
+        "format": head["format"],
+        "version": head["version"],
+        "hecmap": head.get("hecmap"),
+        "date": head.get("date"),
+        "source": head["source"],
+        "model": head["model"],
+        "nodes": int(model.means_.shape[0]),
+        "dims": int(model.means_.shape[1]),
+        "epochs": int(getattr(model, "n_epochs_", 0)),
+        "points": int(model.counts_.sum()),
+        "retained_points": int(getattr(model, "retained_points_", model.means_[:0]).shape[0]),
+        "params": head["params"],
+        "extra": head.get("extra", {}),
+    }
+    if args.json:
+        _print_json(info)
+        return 0
+    print(
+        f"{info['path']}: {info['bytes']:,} bytes, {info['format']} v{info['version']} "
+        f"(hecmap {info['hecmap']}, {info['date']})"
+    )
+    print(
+        f"  model     {info['model']}: {info['nodes']} nodes in {info['dims']}-D, "
+        f"{info['epochs']} epochs, {info['points']:,} points"
+    )
+    print(f"  source    {info['source'] or '(unknown)'}")
+    print(f"  retained  {info['retained_points']:,} points")
+    print("  params    " + " ".join(f"{k}={v}" for k, v in info["params"].items()))
+    if info["extra"]:
+        extra = " ".join(
+            f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in info["extra"].items()
+        )
+        print("  extra     " + extra)
+    return 0
+
+
+_register(_add_info)
+
+
 # --- entry point --------------------------------------------------------------------------------
 
 
