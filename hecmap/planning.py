@@ -466,8 +466,9 @@ def visible_edges(
     Each row ``x0 y0 x1 y1`` is a visible piece of one polygon edge (an edge partly hidden behind
     a nearer one gives its visible pieces). The sensor is omnidirectional (a sonar ring): a pose
     heading, if given as (x, y, theta), is ignored. Computed exactly by casting rays at every
-    vertex direction (and just beside it) and where edges cross the range circle: the visible
-    pieces' ends can only lie on those rays.
+    vertex direction (and 1e-7 rad either side) and where edges cross the range circle: the
+    visible pieces' ends can only lie on those rays. Only edges facing the sensor count, and
+    pieces narrower than about 2e-7 rad as seen from the sensor are dropped.
     """
     obs = _obstacles(polygons, atol)
     p = _as_point(pose, "pose")
@@ -481,6 +482,7 @@ def visible_edges(
     # Keep edges that come within range.
     t = np.clip(-np.sum(a * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-300), 0.0, 1.0)
     near = np.linalg.norm(a + t[:, None] * ab, axis=1) <= max_range
+    near &= _cross(ab, -a) < 0.0  # front faces only: the sensor is on the free (right) side
     a, b, ab = a[near], b[near], ab[near]
     if len(a) == 0:
         return np.zeros((0, 4))
@@ -511,7 +513,7 @@ def visible_edges(
     t_hit = np.where(valid, tt, np.inf)
     which = np.argmin(t_hit, axis=1)
     tmin = t_hit[np.arange(len(rays)), which]
-    seen = tmin <= max_range * (1.0 + 1e-12)
+    seen = np.isfinite(tmin) & (tmin <= max_range * (1.0 + 1e-12))
     if not np.any(seen):
         return np.zeros((0, 4))
     hits = dirs * np.where(seen, tmin, 0.0)[:, None] + p
@@ -529,12 +531,15 @@ def visible_edges(
     # Visibility changes only at the cast directions, so a piece really ends on the neighbouring
     # ray (at a vertex direction or the range circle): move its ends onto that ray's crossing of
     # the edge, which makes ends at vertices and occlusion boundaries exact.
+    wide = np.linalg.norm(hits[ends] - hits[starts], axis=1) > 0.0  # drop single-ray ties
+    starts, ends, edge = starts[wide], ends[wide], edge[wide]
     first, last = hits[starts], hits[ends]
     nr = len(label)
     for idx, out in ((np.mod(starts - 1, nr), first), (np.mod(ends + 1, nr), last)):
         s_e, t_e = ss[idx, edge], tt[idx, edge]
         with np.errstate(invalid="ignore"):
-            on = (s_e >= -1e-9) & (s_e <= 1.0 + 1e-9) & (t_e > 0.0)
+            on = np.isfinite(s_e) & np.isfinite(t_e) & (t_e > 0.0)
+            on &= (s_e >= -1e-9) & (s_e <= 1.0 + 1e-9)
             on &= t_e <= max_range * (1.0 + 1e-9)
         out[on] = p + a[edge[on]] + np.clip(s_e[on], 0.0, 1.0)[:, None] * ab[edge[on]]
     pieces = np.hstack([first, last])

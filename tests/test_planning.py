@@ -1,0 +1,348 @@
+"""Reduced visibility graph planning: known cases, properties over random polygons, relaxation."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString, Polygon, box
+
+from hecmap.contours import confidence_radius
+from hecmap.planning import (
+    Obstacles,
+    Plan,
+    bounds_polygon,
+    plan,
+    plan_summary,
+    segment_collides,
+    shortest_path,
+    visible_edges,
+)
+
+SQRT2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class FakeMap:
+    means_: np.ndarray
+    covariances_: np.ndarray
+    counts_: np.ndarray
+
+
+def fake_map(means, covs) -> FakeMap:
+    m = np.asarray(means, dtype=float).reshape(-1, 2)
+    c = np.asarray(covs, dtype=float).reshape(-1, 2, 2)
+    return FakeMap(m, c, np.full(len(m), 50, dtype=np.int64))
+
+
+def assert_clear(path: np.ndarray, polygons, tol: float = 1e-7) -> None:
+    """The path never enters any obstacle's interior deeper than ``tol``."""
+    if not polygons:
+        return
+    core = shapely.buffer(shapely.union_all(polygons), -tol)
+    assert not LineString(path).intersects(core)
+
+
+# --- known cases ------------------------------------------------------------------------------
+
+
+def test_square_obstacle_known_length() -> None:
+    sq = box(-1, -1, 1, 1)
+    r = shortest_path([sq], (-2, 0), (2, 0))
+    assert r.found and r.reason == ""
+    assert r.length == pytest.approx(2 + 2 * SQRT2, rel=1e-12)
+    np.testing.assert_allclose(r.path[0], (-2, 0))
+    np.testing.assert_allclose(r.path[-1], (2, 0))
+    assert len(r.path) == 4
+    assert_clear(r.path, [sq])
+
+
+def test_straight_line_when_nothing_is_in_the_way() -> None:
+    r = shortest_path([box(5, 5, 6, 6)], (0, 0), (3, 1))
+    assert r.found and len(r.path) == 2 and r.length == pytest.approx(math.hypot(3, 1))
+    empty = shortest_path([], (0, 0), (1, 1))
+    assert empty.found and empty.length == pytest.approx(SQRT2)
+
+
+def test_start_and_goal_on_the_boundary() -> None:
+    sq = box(-1, -1, 1, 1)
+    r = shortest_path([sq], (-1, 0), (1, 0))  # mid-edge to mid-edge, opposite sides
+    assert r.found and r.length == pytest.approx(4.0, rel=1e-12)
+    r = shortest_path([sq], (-1, -1), (1, 1))  # corner to corner
+    assert r.found and r.length == pytest.approx(4.0, rel=1e-12)
+    r = shortest_path([sq], (-1, 0.5), (-1, -0.5))  # along one edge
+    assert r.found and r.length == pytest.approx(1.0) and len(r.path) == 2
+    # computed in floating point: a boundary point a hair inside still counts as free
+    tri = Polygon([(0, 0), (3, 0.1), (1, 2)])
+    on_edge = np.array([0, 0]) + (1 / 3) * (np.array([3, 0.1]) - np.array([0, 0]))
+    r = shortest_path([tri], on_edge, (1, 3))
+    assert r.found
+    assert_clear(r.path, [tri])
+
+
+def test_corridor_with_a_door() -> None:
+    walls = [box(-0.1, -5, 0.1, 1), box(-0.1, 2, 0.1, 5)]  # door at 1 <= y <= 2
+    r = shortest_path(walls, (-3, 0), (3, 0), bounds=(-4, -5, 4, 5))
+    expected = 2 * math.hypot(2.9, 1.0) + 0.2
+    assert r.found and r.length == pytest.approx(expected, rel=1e-12)
+    assert_clear(r.path, walls)
+    shut = [box(-0.1, -5, 0.1, 5)]
+    r = shortest_path(shut, (-3, 0), (3, 0), bounds=(-4, -5, 4, 5))
+    assert not r.found and r.length == math.inf and r.path.shape == (0, 2)
+    assert "different free regions" in r.reason
+
+
+def test_collinear_vertices_are_harmless() -> None:
+    # A square with extra vertices in the middle of every edge, and a wall of collinear boxes.
+    sq = Polygon([(-1, -1), (0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0)])
+    r = shortest_path([sq], (-2, 0), (2, 0))
+    assert r.length == pytest.approx(2 + 2 * SQRT2, rel=1e-12)
+    row = [box(i, 0, i + 1, 1) for i in range(5)]  # touching boxes, merged
+    r = shortest_path(row, (-1, 0.5), (6, 0.5))
+    assert r.length == pytest.approx(2 * math.hypot(1, 0.5) + 5, rel=1e-12)
+    r = shortest_path(row, (-1, 1), (6, 1))  # exactly along the collinear top edge
+    assert r.length == pytest.approx(7.0, rel=1e-12) and len(r.path) == 2
+
+
+def test_pinch_point_between_touching_polygons_is_passable() -> None:
+    a = box(-2, -2, 0, 0)
+    b = box(0, 0, 2, 2)
+    r = shortest_path([a, b], (-1, 1), (1, -1))
+    assert r.found and r.length == pytest.approx(2 * SQRT2, rel=1e-12)
+
+
+def test_holes_in_merged_polygons() -> None:
+    ring = box(-3, -3, 3, 3).difference(box(-2, -2, 2, 2))  # a hole of free space inside
+    pillar = box(-0.5, -0.5, 0.5, 0.5)
+    inside = shortest_path([ring, pillar], (-1.5, 0), (1.5, 0))
+    assert inside.found
+    assert inside.length == pytest.approx(2 * math.hypot(1, 0.5) + 1, rel=1e-12)
+    assert_clear(inside.path, [ring, pillar])
+    # A vertex of the hole is concave from outside: a path inside must bend at hole corners.
+    ell = Polygon(
+        [(0, 0), (6, 0), (6, 6), (0, 6)], [[(1, 1), (5, 1), (5, 2), (2, 2), (2, 5), (1, 5)]]
+    )
+    r = shortest_path([ell], (4.5, 1.5), (1.5, 4.5))
+    assert r.found
+    assert r.length == pytest.approx(2 * math.hypot(0.5, 2.5), rel=1e-12)  # bends at (2, 2)
+    np.testing.assert_allclose(r.path[1], (2, 2))
+    out = shortest_path([ring], (0, 0), (5, 0))
+    assert not out.found
+
+
+def test_bounds_box_and_polygon() -> None:
+    obstacle = box(-1, -2, 1, 1)
+    free = shortest_path([obstacle], (-2, 0), (2, 0))
+    assert free.length == pytest.approx(2 * SQRT2 + 2)  # over the top
+    low = shortest_path([obstacle], (-2, 0), (2, 0), bounds=(-3, -2.5, 3, 0.5))
+    assert low.length == pytest.approx(2 * math.hypot(1, 2) + 2)  # the top is out of bounds
+    assert_clear(low.path, [obstacle])
+    ell = [(0, 0), (4, 0), (4, 1), (1, 1), (1, 4), (0, 4)]
+    r = shortest_path([], (3.5, 0.5), (0.5, 3.5), bounds=ell)
+    assert r.length == pytest.approx(2 * math.hypot(2.5, 0.5), rel=1e-12)
+    np.testing.assert_allclose(r.path[1], (1, 1))
+    outside = shortest_path([], (5, 5), (0.5, 0.5), bounds=ell)
+    assert not outside.found and "outside the bounds" in outside.reason
+    assert bounds_polygon("map", [box(0, 0, 1, 1), box(2, 3, 4, 5)]).bounds == (0, 0, 4, 5)
+    with pytest.raises(ValueError, match="bounds"):
+        bounds_polygon((1, 1, 0, 0))
+    with pytest.raises(ValueError, match="bounds"):
+        bounds_polygon("room")
+
+
+def test_start_inside_an_obstacle_is_reported() -> None:
+    r = shortest_path([box(-1, -1, 1, 1)], (0, 0), (3, 0))
+    assert not r.found and "start (0.000, 0.000) is inside an obstacle" in r.reason
+    r = shortest_path([box(-1, -1, 1, 1)], (3, 0), (0.5, 0.5))
+    assert not r.found and r.reason.startswith("goal")
+
+
+def test_segment_collides_and_vectorised() -> None:
+    sq = [box(-1, -1, 1, 1)]
+    assert segment_collides((-2, 0), (2, 0), sq)
+    assert not segment_collides((-2, 1), (2, 1), sq)  # along the top edge
+    assert not segment_collides((-2, 2), (2, -2), [box(0, 0, 1, 1), box(-1, -1, 0, 0)])
+    assert segment_collides((-1, -1), (1, 1), sq)  # a diagonal through the interior
+    assert not segment_collides((-2, 0), (-1, 0), sq)  # ends on the boundary
+    a = np.array([[-2.0, 0.0], [-2.0, 1.0], [-2.0, 3.0]])
+    b = np.array([[2.0, 0.0], [2.0, 1.0], [2.0, -3.0]])
+    np.testing.assert_array_equal(segment_collides(a, b, sq), [True, False, True])
+    obs = Obstacles(sq)
+    assert segment_collides((-2, 0), (2, 0), obs)
+
+
+def as_set(segments: np.ndarray) -> set[tuple[float, ...]]:
+    """Segments as a set of rounded, direction-free tuples."""
+    out = set()
+    for x0, y0, x1, y1 in np.round(segments, 9).tolist():
+        out.add(tuple(min((x0, y0, x1, y1), (x1, y1, x0, y0))))
+    return out
+
+
+def test_visible_edges_exact_pieces() -> None:
+    near, far = box(1, -1, 2, 1), box(3, -5, 4, 5)
+    seen = visible_edges((0, 0, 1.3), [near, far], max_range=10)
+    assert as_set(seen) == {(1, -1, 1, 1), (3, -5, 3, -3), (3, 3, 3, 5)}
+    clipped = visible_edges((0, 0), [near, far], max_range=1.2)
+    h = math.sqrt(1.2**2 - 1)
+    np.testing.assert_allclose(clipped, [[1, -h, 1, h]])
+    assert visible_edges((0, 0), [far], max_range=1.0).shape == (0, 4)
+    np.testing.assert_allclose(visible_edges((0, 3), [box(-1, -1, 1, 1)]), [[-1, 1, 1, 1]])
+    corner = visible_edges((3, 3), [box(-1, -1, 1, 1)])
+    assert as_set(corner) == {(1, -1, 1, 1), (-1, 1, 1, 1)}
+
+
+# --- properties over random polygon sets -------------------------------------------------------
+
+
+def random_obstacles(seed: int, k: int) -> list[Polygon]:
+    rng = np.random.default_rng(seed)
+    hulls = []
+    for _ in range(k):
+        c = rng.uniform(1, 9, 2)
+        hulls.append(shapely.convex_hull(shapely.multipoints(c + rng.normal(0, 0.8, (6, 2)))))
+    merged = shapely.union_all(hulls).intersection(box(0.2, 0.2, 9.8, 9.8))
+    return [g for g in shapely.get_parts(merged) if isinstance(g, Polygon) and g.area > 1e-6]
+
+
+def free_pair(obs: Obstacles, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed + 1)
+    pts = rng.uniform(0, 10, (64, 2))
+    ok = pts[~obs.blocked(pts)]
+    assume(len(ok) >= 2)
+    return ok[0], ok[1]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.integers(1, 9))
+def test_paths_avoid_obstacles_and_are_no_shorter_than_a_line(seed: int, k: int) -> None:
+    polys = random_obstacles(seed, k)
+    obs = Obstacles(polys, bounds=(0, 0, 10, 10))
+    s, g = free_pair(obs, seed)
+    r = obs.shortest_path(s, g)
+    if not r.found:
+        assert not obs.connected(s, g) or "not connected" in r.reason
+        return
+    np.testing.assert_allclose(r.path[0], s)
+    np.testing.assert_allclose(r.path[-1], g)
+    assert r.length >= np.linalg.norm(g - s) - 1e-12
+    assert_clear(r.path, polys)
+    assert LineString(r.path).within(box(0, 0, 10, 10).buffer(1e-9))
+    # Every inner waypoint is a convex obstacle vertex.
+    if len(r.path) > 2:
+        d = np.min(np.linalg.norm(r.path[1:-1, None, :] - obs.vertices[None], axis=2), axis=1)
+        assert np.all(d == 0.0)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.integers(1, 8))
+def test_agrees_with_extremitypathfinder(seed: int, k: int) -> None:
+    epf = pytest.importorskip("extremitypathfinder")
+    polys = random_obstacles(seed, k)
+    polys = [Polygon(p.exterior) for p in polys]  # the peer cannot take holes in obstacles
+    merged = shapely.union_all(polys)
+    polys = [g for g in shapely.get_parts(merged) if isinstance(g, Polygon)]
+    obs = Obstacles(polys, bounds=(0, 0, 10, 10))
+    s, g = free_pair(obs, seed)
+    ours = obs.shortest_path(s, g)
+    env = epf.PolygonEnvironment()
+    holes = [np.asarray(shapely.orient_polygons(p).exterior.coords)[-2::-1] for p in polys]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env.store([(0, 0), (10, 0), (10, 10), (0, 10)], holes)
+        env.prepare()
+        peer_path, peer_len = env.find_shortest_path(tuple(s), tuple(g))
+    if peer_len is None:
+        assert not ours.found
+        return
+    if abs(ours.length - peer_len) > 1e-6 * peer_len:
+        # The only tolerated disagreement: the peer's path cuts through an obstacle.
+        core = shapely.buffer(merged, -1e-7)
+        assert LineString(peer_path).intersects(core), (ours.length, peer_len)
+        assert ours.length > peer_len
+    assert_clear(ours.path, polys)
+
+
+# --- planning on a map, confidence relaxation --------------------------------------------------
+
+
+def gap_map() -> tuple[FakeMap, float]:
+    """Two nodes at (0, +-2) closing a door in the box |y| <= 2; blocked for p >= p_star."""
+    m = fake_map([[0, 2], [0, -2]], [np.diag([0.5, 1.0])] * 2)
+    r_star = 2.0 * math.cos(math.pi / 16)  # circumscribed 16-gon vertex at r / cos(pi / 16)
+    return m, 1.0 - math.exp(-(r_star**2) / 2.0)
+
+
+def test_plan_on_a_map_at_the_requested_confidence() -> None:
+    m = fake_map([[0, 0]], [np.eye(2)])
+    r = plan(m, (-5, 0), (5, 0), p=0.9)
+    assert isinstance(r, Plan) and r.found and not r.relaxed and r.reason == ""
+    assert r.confidence == 0.9 and r.requested == 0.9
+    assert 10.0 < r.length < 10.0 + 2 * confidence_radius(0.9)
+    assert r.graph_nodes > 2 and r.graph_edges > 0 and r.seconds > 0
+    assert_clear(r.path, list(r.polygons))
+    wide = plan(m, (-5, 0), (5, 0), p=0.9, robot_radius=0.5)
+    assert wide.length > r.length
+    summary = plan_summary(r)
+    assert summary["found"] and summary["length"] == pytest.approx(r.length)
+
+
+def test_relaxation_returns_the_highest_feasible_p_within_tolerance() -> None:
+    m, p_star = gap_map()
+    assert 0.85 < p_star < 0.86
+    r = plan(m, (-2, 0), (2, 0), p=0.9, bounds=(-3, -2, 3, 2), p_floor=0.5, p_tol=1e-3)
+    assert r.found and r.relaxed
+    assert p_star - 1e-3 <= r.confidence < p_star
+    assert "relaxed to p=" in r.reason and "different free regions" in r.reason
+    assert r.length == pytest.approx(4.0, rel=1e-9)  # straight through the door
+    fine = plan(m, (-2, 0), (2, 0), p=0.9, bounds=(-3, -2, 3, 2), p_tol=1e-5)
+    assert p_star - 1e-5 <= fine.confidence < p_star
+    # Below p_star no relaxation is needed.
+    ok = plan(m, (-2, 0), (2, 0), p=0.8, bounds=(-3, -2, 3, 2))
+    assert ok.found and not ok.relaxed and ok.confidence == 0.8
+
+
+def test_no_path_above_the_floor_says_why() -> None:
+    m, _ = gap_map()
+    r = plan(m, (-2, 0), (2, 0), p=0.95, bounds=(-3, -2, 3, 2), p_floor=0.9)
+    assert not r.found and r.path.shape == (0, 2) and math.isinf(r.length)
+    assert "floor p=0.9" in r.reason
+
+
+def test_start_inside_a_node_names_it_and_its_free_confidence() -> None:
+    m = fake_map([[10, 10], [0, 0]], [np.eye(2), np.eye(2)])
+    r = plan(m, (0, 0.5), (5, 0), p=0.9)
+    # The circumscribed polygon's boundary passes (0, 0.5) when r(p) / cos(pi/16) = 0.5.
+    r_free = 0.5 * math.cos(math.pi / 16)
+    p_free = 1 - math.exp(-(r_free**2) / 2)
+    assert not r.found
+    assert "start (0.000, 0.500) is inside node 1 (free below p=" in r.reason
+    q = float(r.reason.split("free below p=")[1].split(")")[0])
+    assert q == pytest.approx(p_free, abs=2e-4)
+    low = plan(m, (0, 0.5), (5, 0), p=0.9, p_floor=0.05)
+    assert low.found and low.relaxed and p_free - 1e-3 <= low.confidence < p_free
+    assert "inside node 1" in low.reason
+
+
+def test_plan_validates_its_inputs() -> None:
+    m = fake_map([[0, 0]], [np.eye(2)])
+    with pytest.raises(ValueError, match="confidence"):
+        plan(m, (0, 5), (5, 0), p=1.0)
+    with pytest.raises(ValueError, match="p_floor"):
+        plan(m, (0, 5), (5, 0), p=0.6, p_floor=0.7)
+    with pytest.raises(ValueError, match="start"):
+        plan(m, (math.nan, 5), (5, 0))
+    with pytest.raises(ValueError, match="2-D"):
+        plan(
+            fake_map(np.zeros((1, 2)), np.eye(2)[None]).__class__(
+                np.zeros((1, 3)), np.eye(3)[None], np.ones(1)
+            ),
+            (0, 5),
+            (5, 0),
+        )
