@@ -62,7 +62,7 @@ MAP_FORMAT = "hecmap-map"
 #: Version of the layout written by this hecmap; files with a larger version are refused.
 MAP_FORMAT_VERSION = 1
 #: Conventional file name suffix.
-MAP_SUFFIX = ".hecmap"
+MAP_SUFFIX = ".map"
 
 MAGIC = b"\x89HECMAP\n"
 #: Largest decompressed body accepted (bounds memory on hostile files): 1 GiB.

@@ -1,0 +1,130 @@
+"""``hecmap train`` and ``hecmap info``: summaries, JSON, the written map, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hecmap.cli import main
+from hecmap.grid import grid_nbytes
+from hecmap.logs import load_log
+from hecmap.mapfile import load_map, read_header
+from hecmap.metrics import heldout_loglik, holdout_split
+
+
+def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse usage errors
+        code = int(exc.code) if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_train_json_summary_matches_the_written_map(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "room.map"
+    code, stdout, stderr = _run(
+        ["train", "room", "--out", str(out), "--epochs", "8", "--seed", "3", "--json"], capsys
+    )
+    assert code == 0, stderr
+    summary = json.loads(stdout)  # stdout is exactly one JSON object
+    assert stdout.count("\n") == 1
+    assert "8/8 epochs" in stderr  # the progress bar's final state
+    model = load_map(out)
+    log = load_log("room")
+    points = log.points()
+    train, heldout = holdout_split(points, 0.1, seed=3)
+    assert summary["points"] == len(points)
+    assert summary["train_points"] == len(train) and summary["heldout_points"] == len(heldout)
+    assert summary["nodes"] == model.means_.shape[0] and summary["epochs"] == 8
+    assert summary["map_bytes"] == out.stat().st_size
+    assert summary["grid_bytes_5cm"] == grid_nbytes(log, 0.05)
+    assert summary["grid_ratio"] == pytest.approx(summary["grid_bytes_5cm"] / summary["map_bytes"])
+    assert summary["heldout_loglik"] == pytest.approx(heldout_loglik(model, heldout))
+    assert summary["seconds"] > 0
+    head = read_header(out)
+    assert head["source"] == "room" and head["params"]["random_state"] == 3
+    assert head["extra"]["heldout_points"] == len(heldout)
+
+
+def test_train_is_reproducible_and_text_summary(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, stdout, _ = _run(["train", "room", "--epochs", "4", "--nodes", "6", "--quiet"], capsys)
+    assert code == 0
+    first = load_map(tmp_path / "room.map")  # default name, in the working folder
+    assert "held-out log-likelihood" in stdout and "5 cm certainty grid" in stdout
+    assert "room.map" in stdout
+    code, _, stderr = _run(
+        ["train", "room", "--epochs", "4", "--nodes", "6", "--quiet", "--out", "b.map"], capsys
+    )
+    assert code == 0 and stderr == ""
+    again = load_map(tmp_path / "b.map")
+    assert np.array_equal(first.means_, again.means_)
+    assert read_header(tmp_path / "b.map")["params"]["n_nodes"] == 6
+
+
+def test_train_without_holdout(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "all.map"
+    code, stdout, _ = _run(
+        ["train", "room", "--epochs", "2", "--holdout", "0", "--out", str(out), "--json"], capsys
+    )
+    summary = json.loads(stdout)
+    assert code == 0 and summary["heldout_points"] == 0 and summary["heldout_loglik"] is None
+    assert summary["train_points"] == summary["points"]
+
+
+def test_info_describes_the_map(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "m.map"
+    assert _run(["train", "room", "--epochs", "3", "--out", str(out), "--quiet"], capsys)[0] == 0
+    code, stdout, _ = _run(["info", str(out), "--json"], capsys)
+    info = json.loads(stdout)
+    model = load_map(out)
+    assert code == 0
+    assert info["nodes"] == model.means_.shape[0] and info["dims"] == 2
+    assert info["source"] == "room" and info["format"] == "hecmap-map" and info["version"] == 1
+    assert info["bytes"] == out.stat().st_size and info["epochs"] == 3
+    assert info["params"]["epochs"] == 3 and info["date"]
+    code, text, _ = _run(["info", str(out)], capsys)
+    assert code == 0 and f"{info['nodes']} nodes in 2-D" in text and "params" in text
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["train", "no-such-log"], "no-such-log"),
+        (["train", "room", "--epochs", "0"], "--epochs"),
+        (["train", "room", "--nodes", "0"], "--nodes"),
+        (["train", "room", "--seed", "-1"], "--seed"),
+        (["train", "room", "--holdout", "nan"], "--holdout"),
+        (["train", "room", "--holdout", "1.5"], "--holdout"),
+        (["train", "room", "--epochs", "many"], "--epochs"),
+        (["train", "room", "--out", "{tmp}"], "folder"),
+        (["train", "room", "--out", "{tmp}/no/such/m.map"], "does not exist"),
+        (["info", "{tmp}/missing.map"], "missing.map"),
+        (["info", "{tmp}"], "folder"),
+    ],
+)
+def test_errors_are_one_line_exit_2(
+    argv: list[str], needle: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    code, stdout, stderr = _run(argv, capsys)
+    lines = [ln for ln in stderr.splitlines() if ln.strip() and not ln.startswith(("usage", " "))]
+    assert code == 2 and stdout == ""
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in stderr
+    assert os.listdir(tmp_path) == []  # nothing written on error
+
+
+def test_info_of_a_log_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "x.log"
+    log.write_text("a log, not a map\n")
+    code, _, stderr = _run(["info", str(log)], capsys)
+    assert code == 2 and "not a hecmap map file" in stderr and str(log) in stderr
