@@ -563,6 +563,7 @@ def simulate_log(
     critical_angle_deg: float = 65.0,
     dropout: float = 0.01,
     turn_step_deg: float = 30.0,
+    heading_jitter_deg: float = 1.0,
     odometry_drift: float = 0.0,
     rays_per_beam: int = 9,
     ring_radius: float = RING_RADIUS,
@@ -595,6 +596,10 @@ def simulate_log(
         Fraction of readings randomly lost (recorded as ``max_range``).
     turn_step_deg : float
         At corners the robot turns in place, one reading every ``turn_step_deg`` at most.
+    heading_jitter_deg : float
+        The robot's true heading wobbles about the path direction with this sigma (a real robot
+        never drives perfectly straight; without it, beams repeat exactly and stack points).
+        The wobble is part of the true pose, so it is logged exactly.
     odometry_drift : float
         Logged poses drift from the true ones by a random walk of this sigma per metre (and per
         radian turned); 0 (the default) logs the exact ground-truth poses.
@@ -615,6 +620,8 @@ def simulate_log(
     _check_sensor(beam_width_deg, max_range, critical_angle_deg, noise, dropout)
     if odometry_drift < 0:
         raise ValueError(f"odometry_drift must be >= 0, got {odometry_drift}")
+    if not 0 <= heading_jitter_deg <= 45:
+        raise ValueError(f"heading_jitter_deg must be in [0, 45], got {heading_jitter_deg}")
     if not (speed > 0 and turn_rate > 0):
         raise ValueError("speed and turn_rate must be positive")
     wp = plan.path if waypoints is None else np.asarray(waypoints, dtype=np.float64)
@@ -622,6 +629,9 @@ def simulate_log(
         raise ValueError(f"plan {plan.name!r} has no robot path; pass waypoints")
     poses = path_poses(wp, spacing, math.radians(turn_step_deg))
     rng = np.random.default_rng(seed)
+    if heading_jitter_deg > 0:
+        wobble = rng.standard_normal(len(poses)) * math.radians(heading_jitter_deg)
+        poses[:, 2] = (poses[:, 2] + wobble + math.pi) % (2 * math.pi) - math.pi
     bearing, offset = _ring(transducers, ring_radius)
     ranges = _measure(
         plan,

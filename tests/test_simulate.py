@@ -257,7 +257,13 @@ def test_perpendicular_beams_lie_on_walls() -> None:
 
 def test_specular_grazing_beams_give_max_range() -> None:
     plan = _box_plan(40.0, 2.0, [[5.0, 1.0], [35.0, 1.0]])  # a long corridor
-    kw = {"noise": (0.0, 0.0), "dropout": 0.0, "beam_width_deg": 10.0, "max_range": 6.0}
+    kw = {
+        "noise": (0.0, 0.0),
+        "dropout": 0.0,
+        "beam_width_deg": 10.0,
+        "max_range": 6.0,
+        "heading_jitter_deg": 0.0,
+    }
     log = simulate_log(plan, critical_angle_deg=60.0, **kw)
     # 22.5 deg off the heading the side wall is met at 62.5-72.5 deg incidence: reflected away.
     oblique = np.isin(log.transducer, (1, 7, 9, 15))
@@ -360,6 +366,7 @@ def test_scan_at_a_pose() -> None:
         noise=(0.0, 0.0),
         dropout=0.0,
         spacing=1.0,
+        heading_jitter_deg=0.0,
     )
     first = log.points(log.scan == 0)
     d, _ = cKDTree(world).query(first)
