@@ -48,6 +48,7 @@ import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -848,8 +849,8 @@ def _carmen_bodies(
         line_idx = np.asarray(idx, dtype=np.int64)
         bad = ~np.isfinite(values).all(axis=1)
         if bad.any():
-            line = int(line_idx[int(np.argmax(bad))]) + 1
-            raise LogFormatError(source, f"{name}: non-finite value (nan or inf)", line)
+            bad_line = int(line_idx[int(np.argmax(bad))]) + 1
+            raise LogFormatError(source, f"{name}: non-finite value (nan or inf)", bad_line)
         out.groups.append((line_idx, values))
     return out
 
@@ -1055,10 +1056,10 @@ def _parse_carmen(
         if word in wanted or word == "ODOM":
             found.setdefault(word, []).append(i)
         elif word == "PARAM":
-            parts = line.split()
-            if len(parts) < 3:
+            fields = line.split()
+            if len(fields) < 3:
                 raise LogFormatError(source, "too few fields for PARAM: need name and value", i + 1)
-            params[parts[1]] = parts[2]
+            params[fields[1]] = fields[2]
         elif word not in CARMEN_IGNORED:
             raise LogFormatError(source, f"unknown CARMEN message {word[:40]!r}", i + 1)
 
@@ -1311,7 +1312,7 @@ def load_bag(
     try:
         with Reader(Path(path)) as reader:
             conns = list(reader.connections)
-            by_type: dict[str, list[object]] = {}
+            by_type: dict[str, list[Any]] = {}
             for c in conns:
                 by_type.setdefault(c.msgtype, []).append(c)
             if not conns:
@@ -1358,10 +1359,10 @@ def load_bag(
 
 
 def _crazyflie(
-    reader: object,
-    store: object,
-    ranger: object,
-    state: object,
+    reader: Any,
+    store: Any,
+    ranger: Any,
+    state: Any,
     src: str,
     max_range: float | None,
     min_range: float | None,
@@ -1371,10 +1372,10 @@ def _crazyflie(
     xy: list[npt.NDArray[np.float32]] = []
     t_rng: list[float] = []
     rows: list[npt.NDArray[np.float32]] = []
-    for conn, _, raw in reader.messages(connections=[ranger, state]):  # type: ignore[attr-defined]
-        msg = store.deserialize_ros1(raw, conn.msgtype)  # type: ignore[attr-defined]
+    for conn, _, raw in reader.messages(connections=[ranger, state]):
+        msg = store.deserialize_ros1(raw, conn.msgtype)
         values = np.asarray(msg.raw)
-        if conn is state or conn.topic == state.topic:  # type: ignore[attr-defined]
+        if conn is state or conn.topic == state.topic:
             if values.size < 2:
                 raise LogFormatError(src, f"{conn.topic}: raw has {values.size} values, need 11")
             t_state.append(_stamp(msg.header))
@@ -1408,11 +1409,11 @@ def _crazyflie(
 
 
 def _ros_generic(
-    reader: object,
-    store: object,
-    lasers: list[object],
-    ranges: list[object],
-    odom: object,
+    reader: Any,
+    store: Any,
+    lasers: list[Any],
+    ranges: list[Any],
+    odom: Any,
     src: str,
     max_range: float | None,
     min_range: float | None,
@@ -1426,14 +1427,14 @@ def _ros_generic(
     shots: list[tuple[float, str, str, float]] = []  # time, topic, frame, range
     range_info: list[tuple[float, float, float]] = []  # field_of_view, min_range, max_range
     use = [odom, *(lasers if lasers else ranges)]
-    for conn, _, raw in reader.messages(connections=use):  # type: ignore[attr-defined]
-        msg = store.deserialize_ros1(raw, conn.msgtype)  # type: ignore[attr-defined]
-        if conn.msgtype == _ODOMETRY:  # type: ignore[attr-defined]
+    for conn, _, raw in reader.messages(connections=use):
+        msg = store.deserialize_ros1(raw, conn.msgtype)
+        if conn.msgtype == _ODOMETRY:
             p, q = msg.pose.pose.position, msg.pose.pose.orientation
             t_odom.append(_stamp(msg.header))
-            yaw = float(_yaw(np.float64(q.x), np.float64(q.y), np.float64(q.z), np.float64(q.w)))
+            yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
             odom_pose.append((float(p.x), float(p.y), yaw))
-        elif conn.msgtype == _LASERSCAN:  # type: ignore[attr-defined]
+        elif conn.msgtype == _LASERSCAN:
             scans.append(
                 (
                     _stamp(msg.header),
@@ -1449,7 +1450,7 @@ def _ros_generic(
                 (float(msg.field_of_view), float(msg.min_range), float(msg.max_range))
             )
     if not t_odom:
-        raise LogFormatError(src, f"odometry topic {odom.topic} has no messages")  # type: ignore[attr-defined]
+        raise LogFormatError(src, f"odometry topic {odom.topic} has no messages")
     to = np.asarray(t_odom)
     po = np.asarray(odom_pose)
     if not np.isfinite(po).all():
@@ -1481,7 +1482,7 @@ def _ros_generic(
     index = {topic: k for k, topic in enumerate(topics)}
     frames = {s[1]: s[2] for s in shots}
     bearings = np.array([_range_bearing(tp, frames[tp], range_bearings, src) for tp in topics])
-    t = np.array([s[0] for s in shots])
+    times = np.array([s[0] for s in shots])
     trans = np.array([index[s[1]] for s in shots], dtype=np.int64)
     rng = np.array([s[3] for s in shots])
     scan = np.zeros(len(shots), dtype=np.int64)
@@ -1495,10 +1496,10 @@ def _ros_generic(
         scan[k] = ring
     info = np.asarray(range_info)
     return SonarLog(
-        time=t,
+        time=times,
         scan=scan,
         transducer=trans,
-        pose=_sync_pose(to, po, t, sync),
+        pose=_sync_pose(to, po, times, sync),
         range=rng,
         bearing=bearings[trans],
         offset=np.zeros((len(shots), 2)),
@@ -1569,7 +1570,7 @@ def emulate_sonar(
     order = np.argsort(log.scan, kind="stable") if np.any(np.diff(log.scan) < 0) else None
     scan = log.scan if order is None else log.scan[order]
 
-    def take(a: npt.NDArray[np.generic]) -> npt.NDArray[np.generic]:
+    def take(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
         return a if order is None else a[order]
 
     rng, bearing, offset = take(log.range), take(log.bearing), take(log.offset)
