@@ -385,6 +385,97 @@ def _run_convert(args: argparse.Namespace) -> int:
 _register(_add_convert)
 
 
+# --- localize (owner: LOC) -----------------------------------------------------------------------
+
+
+def _add_localize(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "localize",
+        help="find the pose of a scan in a map by hill climbing (or globally, over several maps)",
+        formatter_class=_formatter,
+        epilog=(
+            "examples:\n"
+            "  hecmap localize room.map scan.txt --guess 2.5,2.0,0.4\n"
+            "  hecmap localize room.map scan.txt --global --also floor.map --json\n"
+            "SCAN is a point file (robot-frame x y per line) or any log (its pose is the default\n"
+            "guess). THETA is in radians. Map files come from `hecmap train`."
+        ),
+    )
+    p.add_argument("map", help="a map file")
+    p.add_argument("scan", help="a point file or log of the scan (robot frame)")
+    p.add_argument("--guess", default=None, metavar="X,Y,THETA", help="starting pose (m, m, rad)")
+    p.add_argument(
+        "--global",
+        dest="global_",
+        action="store_true",
+        help="search the whole map (and the --also maps) from a coarse lattice of poses",
+    )
+    p.add_argument(
+        "--also", action="append", default=[], metavar="MAP", help="another map for --global"
+    )
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(run=_run_localize)
+
+
+def _run_localize(args: argparse.Namespace) -> int:
+    import math
+    from pathlib import Path
+
+    from hecmap.localize import global_localize, localize
+    from hecmap.logs import load_scan
+    from hecmap.mapfile import load_map
+
+    if args.also and not args.global_:
+        raise CLIError("--also only makes sense with --global")
+    if args.global_ and args.guess is not None:
+        raise CLIError("give either --guess or --global, not both")
+    scan = load_scan(args.scan)
+    if args.global_:
+        maps = {}
+        for path in [args.map, *args.also]:
+            name = Path(path).stem
+            if name in maps:
+                name = str(path)
+            maps[name] = load_map(path)
+        g = global_localize(maps, scan)
+        out = g.to_dict()
+        result = g.result
+    else:
+        if args.guess is not None:
+            guess = _floats(args.guess, 3, "--guess")
+        elif scan.points.size and all(math.isfinite(v) for v in scan.pose):
+            guess = tuple(float(v) for v in scan.pose)
+        else:
+            raise CLIError(
+                "this scan has no pose to start from: give --guess X,Y,THETA or --global"
+            )
+        result = localize(load_map(args.map), scan, guess)
+        out = result.to_dict()
+        out["guess"] = list(guess)
+    out["points"] = int(scan.points.shape[0])
+    if args.json:
+        _print_json(out)
+        return 0
+    x, y, th = (float(v) for v in result.pose)
+    where = f" in {out['map']}" if args.global_ else ""
+    print(f"pose{where}: x={x:.3f} m  y={y:.3f} m  theta={th:.4f} rad ({math.degrees(th):.2f} deg)")
+    print(
+        f"score {result.score:.4f}  confidence {result.confidence:.2f}  moves {result.moves}  "
+        f"evaluations {result.evaluations}  {1e3 * result.seconds:.1f} ms"
+    )
+    if args.global_:
+        runner = out["runner_up_map"] or "-"
+        print(
+            f"margin over runner-up {g.margin:.4f} (runner-up in {runner}; "
+            f"{'another map' if g.runner_up_other_map else 'same map'}), {g.climbs} climbs from "
+            f"{g.candidates} candidates, {g.seconds:.2f} s"
+        )
+    return 0
+
+
+_register(_add_localize)
+
+
 # --- train, info (owner: GRIDMAP) ---------------------------------------------------------------
 
 
@@ -612,6 +703,172 @@ def _run_info(args: argparse.Namespace) -> int:
 
 
 _register(_add_info)
+
+
+# --- plan, export (owner: PLAN) ------------------------------------------------------------------
+
+
+def _confidence_arg(value: float, name: str = "--confidence") -> float:
+    import math
+
+    if not (math.isfinite(value) and 0.0 < value < 1.0):
+        raise CLIError(f"{name} must be in (0, 1), got {value}")
+    return value
+
+
+def _add_plan(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "plan",
+        help="shortest path on a map's path polygons (lowers the confidence if it must)",
+        formatter_class=_formatter,
+        epilog=(
+            "examples:\n"
+            "  hecmap plan room.map --start 1.0,1.0 --goal 6.5,5.0\n"
+            "  hecmap plan room.map --start 1,1 --goal 6.5,5 --confidence 0.95 --robot-radius 0.2"
+            " --json --geojson plan.geojson"
+        ),
+    )
+    p.add_argument("map", help="a map file written by `hecmap train`")
+    p.add_argument("--start", required=True, metavar="X,Y", help="start position (m)")
+    p.add_argument("--goal", required=True, metavar="X,Y", help="goal position (m)")
+    p.add_argument(
+        "--confidence", type=float, default=0.9, help="p of the obstacle contours (default 0.9)"
+    )
+    p.add_argument(
+        "--floor", type=float, default=0.5, help="lowest p relaxation may use (default 0.5)"
+    )
+    p.add_argument(
+        "--robot-radius", type=float, default=0.0, help="C-space inflation, m (default 0)"
+    )
+    p.add_argument(
+        "--bounds",
+        default=None,
+        metavar="XMIN,YMIN,XMAX,YMAX|map",
+        help="stay inside this box, or 'map' for the obstacles' bounding box",
+    )
+    p.add_argument(
+        "--convention",
+        choices=("circumscribed", "inscribed"),
+        default="circumscribed",
+        help="node polygon convention (default circumscribed: contains the contour)",
+    )
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument("--geojson", default=None, metavar="OUT", help="write polygons + path here")
+    p.set_defaults(run=_run_plan)
+
+
+def _run_plan(args: argparse.Namespace) -> int:
+    import math
+
+    from hecmap.contours import polygons_geojson
+    from hecmap.mapfile import load_map
+    from hecmap.planning import plan, plan_summary
+
+    p = _confidence_arg(args.confidence)
+    floor = _confidence_arg(args.floor, "--floor")
+    if floor > p:
+        raise CLIError(f"--floor ({floor}) must not exceed --confidence ({p})")
+    if not (math.isfinite(args.robot_radius) and args.robot_radius >= 0.0):
+        raise CLIError(f"--robot-radius must be a non-negative number, got {args.robot_radius}")
+    start = _floats(args.start, 2, "--start")
+    goal = _floats(args.goal, 2, "--goal")
+    bounds: object = None
+    if args.bounds is not None:
+        bounds = "map" if args.bounds == "map" else _floats(args.bounds, 4, "--bounds")
+    model = load_map(args.map)
+    result = plan(
+        model,
+        start,
+        goal,
+        p=p,
+        robot_radius=args.robot_radius,
+        bounds=bounds,  # type: ignore[arg-type]
+        p_floor=floor,
+        convention=args.convention,
+    )
+    if args.geojson is not None:
+        polygons_geojson(
+            result.polygons,
+            result.path if result.found else None,
+            {
+                "confidence": result.confidence,
+                "found": result.found,
+                "length": result.length if result.found else None,
+            },
+            out=args.geojson,
+        )
+    if args.json:
+        _print_json(plan_summary(result))
+    elif result.found:
+        print(f"length {result.length:.3f} m at confidence {result.confidence:.4g}", end="")
+        print(f" (relaxed from {p:g})" if result.relaxed else "")
+        for x, y in result.path:
+            print(f"{x:.4f},{y:.4f}")
+        if result.reason:
+            print(f"hecmap: {result.reason}", file=sys.stderr)
+    else:
+        print(f"no path: {result.reason}")
+    if args.geojson is not None:
+        print(f"wrote {args.geojson}", file=sys.stderr)
+    return 0 if result.found else 1
+
+
+_register(_add_plan)
+
+
+def _add_export(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export",
+        help="write a map's confidence nodes as 3-D GLB and/or its path polygons as GeoJSON",
+        formatter_class=_formatter,
+        epilog=(
+            "examples:\n"
+            "  hecmap export room.map --glb room.glb\n"
+            "  hecmap export room.map --geojson room.geojson --confidence 0.95 --robot-radius 0.2"
+        ),
+    )
+    p.add_argument("map", help="a map file written by `hecmap train`")
+    p.add_argument("--glb", default=None, metavar="OUT", help="binary glTF of the node contours")
+    p.add_argument("--geojson", default=None, metavar="OUT", help="GeoJSON of the path polygons")
+    p.add_argument("--confidence", type=float, default=0.9, help="p of the contours (default 0.9)")
+    p.add_argument(
+        "--robot-radius", type=float, default=0.0, help="grow the GeoJSON polygons by this (m)"
+    )
+    p.add_argument(
+        "--height", type=float, default=0.1, help="GLB prism height for 2-D nodes, m (0.1)"
+    )
+    p.set_defaults(run=_run_export)
+
+
+def _run_export(args: argparse.Namespace) -> int:
+    import math
+
+    from hecmap.contours import export_glb, path_polygons, polygons_geojson
+    from hecmap.mapfile import load_map
+
+    p = _confidence_arg(args.confidence)
+    if args.glb is None and args.geojson is None:
+        raise CLIError("nothing to do: give --glb OUT and/or --geojson OUT")
+    if not (math.isfinite(args.robot_radius) and args.robot_radius >= 0.0):
+        raise CLIError(f"--robot-radius must be a non-negative number, got {args.robot_radius}")
+    if not (math.isfinite(args.height) and args.height > 0.0):
+        raise CLIError(f"--height must be a positive number, got {args.height}")
+    model = load_map(args.map)
+    if args.glb is not None:
+        out = export_glb(model, args.glb, p, height=args.height)
+        print(f"wrote {out} ({out.stat().st_size:,} bytes, {len(model.means_)} nodes)")
+    if args.geojson is not None:
+        if model.means_.shape[1] != 2:
+            raise CLIError("--geojson needs a 2-D map")
+        polys = path_polygons(model, p, args.robot_radius)
+        polygons_geojson(
+            polys, None, {"confidence": p, "robot_radius": args.robot_radius}, out=args.geojson
+        )
+        print(f"wrote {args.geojson} ({len(polys)} polygons)")
+    return 0
+
+
+_register(_add_export)
 
 
 # --- entry point --------------------------------------------------------------------------------
