@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -73,9 +73,11 @@ def _check_law(law: str) -> None:
 def _null_cdf(d2: FloatArray, n: FloatArray | float, d: int, law: str) -> FloatArray:
     """CDF of the reference law at squared distances ``d2`` of samples of size ``n``."""
     if law == "chi2":
-        return special.chdtr(d, d2)
+        return -np.expm1(-0.5 * d2) if d == 2 else special.chdtr(d, d2)
     n = np.asarray(n, dtype=np.float64)
     u = np.clip(n * d2 / (n - 1.0) ** 2, 0.0, 1.0)
+    if d == 2:  # Beta(1, b) has a closed form CDF: 1 - (1 - u)^b
+        return -np.expm1(0.5 * (n - 3.0) * np.log1p(-u))
     return special.betainc(0.5 * d, 0.5 * (n - d - 1.0), u)
 
 
@@ -134,7 +136,7 @@ def build_calibration(
     return table
 
 
-@lru_cache(maxsize=None)
+@cache
 def _table(d: int, law: str) -> FloatArray:
     key = f"{law}_d{d}"
     if d in TABLE_DIMS and _TABLE_PATH.is_file():
@@ -256,7 +258,7 @@ def grouped_ks(
         A group is non-compact when ``statistic > critical``.
     """
     _check_law(law)
-    m, d = X.shape
+    d = X.shape[1]
     labels = np.asarray(labels, dtype=np.intp)
     n = np.bincount(labels, minlength=n_groups).astype(np.float64)
     stat = np.zeros(n_groups)
@@ -277,10 +279,11 @@ def grouped_ks(
     cov /= np.maximum(n - 1.0, 1.0)[:, None, None]
     cov += eps * np.eye(d)
     cov[~testable] = np.eye(d)
-    inv = np.linalg.inv(cov)
+    lam, phi = np.linalg.eigh(cov)  # (batched inv is slow with threaded OpenBLAS)
+    inv = np.einsum("kij,kj,klj->kil", phi, 1.0 / np.maximum(lam, 1e-300), phi)
     d2 = np.einsum("mi,mij,mj->m", diff, inv[labels], diff)
     f = _null_cdf(np.maximum(d2, 0.0), n[labels], d, law)
-    order = np.lexsort((f, labels))
+    order = np.argsort(labels + 0.5 * f)  # by group, then by F within the group
     f, lab = f[order], labels[order]
     starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
     rank = np.arange(f.size) - np.repeat(starts, np.diff(np.r_[starts, f.size]))

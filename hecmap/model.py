@@ -40,6 +40,7 @@ import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -62,6 +63,15 @@ IntArray = npt.NDArray[np.int64]
 
 
 # --- the maths: small module-level functions ----------------------------------------------------
+
+
+@lru_cache(maxsize=16)
+def _triu(d: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """Upper-triangle indices of a d x d matrix (cached: ``np.triu_indices`` is slow)."""
+    iu, ju = np.triu_indices(d)
+    iu.setflags(write=False)
+    ju.setflags(write=False)
+    return iu, ju
 
 
 def _eig(covariances: FloatArray, eps: float = 0.0) -> tuple[FloatArray, FloatArray]:
@@ -164,79 +174,76 @@ def _metric(covariances: FloatArray, rho: float) -> tuple[FloatArray, FloatArray
     return A, G
 
 
-def _quadratic_coefficients(
-    means: FloatArray, A: FloatArray, origin: FloatArray
-) -> tuple[FloatArray, npt.NDArray[np.intp], npt.NDArray[np.intp]]:
-    """Coefficients ``(K, P)`` so that ``D = F(x - origin) @ coef.T`` with quadratic features.
+def _quadratic_coefficients(means: FloatArray, A: FloatArray, origin: FloatArray) -> FloatArray:
+    """Coefficients ``(P, K)`` so that ``D = F(x - origin) @ coef`` (see :func:`_features`).
 
-    ``F(z) = [z_i z_j (i <= j), z_i, 1]``. A BLAS product then scores all nodes at once; it is
-    used for the argmin only (the winner's distance is re-evaluated exactly).
+    ``D_k(x) = (z - mu_k)^T A_k (z - mu_k)`` expanded in the quadratic features of
+    ``z = x - origin``: one BLAS product then scores all nodes at once.
     """
     d = means.shape[1]
-    iu, ju = np.triu_indices(d)
+    iu, ju = _triu(d)
     mu = means - origin
     am = np.einsum("kij,kj->ki", A, mu)
     quad = A[:, iu, ju] * np.where(iu == ju, 1.0, 2.0)
     const = np.einsum("ki,ki->k", mu, am)
-    return np.concatenate([quad, -2.0 * am, const[:, None]], axis=1), iu, ju
+    return np.ascontiguousarray(np.concatenate([quad, -2.0 * am, const[:, None]], axis=1).T)
 
 
-def _features(Z: FloatArray, iu: npt.NDArray[np.intp], ju: npt.NDArray[np.intp]) -> FloatArray:
+def _features(Z: FloatArray) -> FloatArray:
+    """Quadratic features ``F(z) = [z_i z_j (i <= j), z_i, 1]``, ``(N, P)`` with
+    ``P = d(d+1)/2 + d + 1``. Summed per node they are also its sufficient statistics."""
+    d = Z.shape[1]
+    iu, ju = _triu(d)
     return np.concatenate([Z[:, iu] * Z[:, ju], Z, np.ones((Z.shape[0], 1))], axis=1)
 
 
-def _winners(
-    X: FloatArray,
-    means: FloatArray,
-    A: FloatArray,
-    G: FloatArray,
-    chunk: int,
-    blocked: npt.NDArray[np.bool_] | None = None,
-) -> tuple[npt.NDArray[np.intp], FloatArray]:
-    """Winner of every point and its exact regularized distance, chunked.
+def _score_rows(n_nodes: int, chunk: int) -> int:
+    """Points per block so that an ``(rows, K)`` score block stays around 2 M floats."""
+    return max(256, min(chunk, 2_000_000 // max(1, n_nodes)))
 
-    ``blocked (K,)`` marks nodes no point may win (immature daughters, handled by the caller).
+
+def _winners(
+    F: FloatArray, coef: FloatArray, chunk: int
+) -> tuple[npt.NDArray[np.intp], FloatArray]:
+    """Winner ``(N,)`` of every point and its regularized distance ``(N,)``, chunked.
+
+    ``F`` are the points' quadratic features and ``coef`` the nodes' (``_quadratic_coefficients``;
+    a node with an infinite constant can never win). The expansion loses a few digits to
+    cancellation (coordinates are centred first), harmless for the argmin and the statistics;
+    :func:`regularized_distances` is the exact reference.
     """
-    n, d = X.shape
-    k = means.shape[0]
-    origin = means.mean(axis=0)
-    coef, iu, ju = _quadratic_coefficients(means, A, origin)
-    if blocked is not None and blocked.any():
-        coef = coef.copy()
-        coef[blocked, -1] = np.inf
+    n = F.shape[0]
     win = np.empty(n, dtype=np.intp)
     dist = np.empty(n)
-    step = max(1, min(chunk, 8_000_000 // max(1, k + coef.shape[1])))
+    step = _score_rows(coef.shape[1], chunk)
     for s in range(0, n, step):
-        xs = X[s : s + step]
-        score = _features(xs - origin, iu, ju) @ coef.T
+        score = F[s : s + step] @ coef
         w = np.argmin(score, axis=1)
-        y = np.einsum("nij,nj->ni", G[w], xs - means[w])
         win[s : s + step] = w
-        dist[s : s + step] = np.einsum("ni,ni->n", y, y)
+        dist[s : s + step] = score[np.arange(w.size), w]
+    np.maximum(dist, 0.0, out=dist)
     return win, dist
 
 
-def _node_stats(
-    X: FloatArray, win: npt.NDArray[np.intp], k: int, means: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Counts ``(K,)``, sample means ``(K, d)`` and scatter ``(K, d, d)`` about them.
+def _node_sums(FT: FloatArray, win: npt.NDArray[np.intp], k: int) -> FloatArray:
+    """Per-node sums of the (weighted) features, ``(K, P)``: count, sums, second moments."""
+    return np.stack([np.bincount(win, f, k) for f in FT], axis=1)
 
-    Accumulated about the current means (small numbers, no cancellation on big coordinates).
-    """
-    d = X.shape[1]
-    cnt = np.bincount(win, minlength=k).astype(np.float64)
-    diff = X - means[win]
-    s1 = np.stack([np.bincount(win, diff[:, i], k) for i in range(d)], axis=1)
-    s2 = np.empty((k, d, d))
-    for i in range(d):
-        for j in range(i, d):
-            s2[:, i, j] = s2[:, j, i] = np.bincount(win, diff[:, i] * diff[:, j], k)
-    safe = np.maximum(cnt, 1.0)[:, None]
-    delta = s1 / safe
-    mean = means + delta
-    scatter = s2 - cnt[:, None, None] * delta[:, :, None] * delta[:, None, :]
-    return cnt, mean, scatter
+
+def _moments(
+    sums: FloatArray, d: int, origin: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Counts ``(K,)``, means ``(K, d)`` and scatter about the means ``(K, d, d)`` from sums."""
+    iu, ju = _triu(d)
+    q = iu.size
+    cnt = sums[:, -1]
+    s1 = sums[:, q : q + d]
+    s2 = np.empty((sums.shape[0], d, d))
+    s2[:, iu, ju] = sums[:, :q]
+    s2[:, ju, iu] = sums[:, :q]
+    zbar = s1 / np.maximum(cnt, 1e-300)[:, None]
+    scatter = s2 - cnt[:, None, None] * zbar[:, :, None] * zbar[:, None, :]
+    return cnt, zbar + origin, scatter
 
 
 def _neighbour_index(means: FloatArray, k_nb: int) -> npt.NDArray[np.intp]:
@@ -314,6 +321,24 @@ def _check_X(X: npt.ArrayLike, n_features: int | None = None, name: str = "X") -
         bad = int((~np.isfinite(arr)).any(axis=1).sum())
         raise ValueError(f"{name} contains NaN or infinite values ({bad} rows)")
     return np.ascontiguousarray(arr)
+
+
+def _n_features(d: int) -> int:
+    return d * (d + 1) // 2 + d + 1
+
+
+@dataclass(eq=False)
+class _Data:
+    """A training set bound to a model: points, centred quadratic features (and their weighted
+    transpose for the per-node sums), fixed random keys for subsamples, daughters' locks."""
+
+    X: FloatArray  # (N, d)
+    origin: FloatArray  # (d,)
+    F: FloatArray  # (N, P)
+    FT: FloatArray  # (P, N), times the sample weights
+    key: FloatArray  # (N,) uniform [0, 1)
+    lock: npt.NDArray[np.intp]  # (N, 2) daughters a point is locked to, or -1
+    signature: tuple[Any, ...]
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -408,18 +433,25 @@ class HECKohonen:
         Divide non-compact nodes.
     split_radius : float, default 1.0
         ``r`` of the daughters' placement ``m ± r·sqrt(λ1 - λ2)·e1``.
-    maturity : int, default 2
-        Epochs during which daughters train only on their parent's points (and are not tested
-        or pruned).
-    ks_min_points : int, default 10
-        Nodes with fewer points are never tested (they cannot be shown non-Gaussian).
-    ks_max_points : int, default 256
-        The test sees a random subsample of at most this many points of a node, which bounds
-        the test's power (and the cost) on dense logs.
+    maturity : int, default 5
+        Epochs during which daughters train only on their parent's points (and are neither
+        tested nor pruned).
+    ks_min_points : int, default 200
+        Nodes with fewer points are not tested. This is what sets the node size: sonar clusters
+        (arcs smeared over a 25° cone, bands along walls) are never exactly Gaussian, and the
+        calibrated test rejects almost every cluster of a few hundred points, so nodes divide
+        until they hold about this many points (~26 nodes on the bundled 2960-point room).
+    ks_max_points : int, default 400
+        A node is tested on a random subsample of about this many of its points, which bounds
+        the test's power and cost on dense logs.
     max_nodes : int, default 1024
         Hard cap on the map size; when it binds, the least compact nodes divide first.
     prune : bool, default True
-        Remove mature nodes that win no point once the neighbourhood is gone.
+        Remove dormant nodes once the neighbourhood is gone.
+    prune_below : int, default 10
+        A mature node is dormant when it wins fewer points than this. 1 is the paper's rule
+        (nodes that never win); the default also removes the eps-sized nodes that end up
+        holding a handful of isolated sonar points (their points go to the other nodes).
     retained_per_node : int, default 32
         Points kept per node (a seeded subsample) for :meth:`update`.
     update_epochs : int, default 5
@@ -464,11 +496,12 @@ class HECKohonen:
         law: str = "beta",
         mitosis: bool = True,
         split_radius: float = 1.0,
-        maturity: int = 2,
-        ks_min_points: int = 10,
-        ks_max_points: int = 256,
+        maturity: int = 5,
+        ks_min_points: int = 200,
+        ks_max_points: int = 400,
         max_nodes: int = 1024,
         prune: bool = True,
+        prune_below: int = 10,
         retained_per_node: int = 32,
         update_epochs: int = 5,
         chunk_size: int = 65536,
@@ -493,6 +526,7 @@ class HECKohonen:
         self.ks_max_points = ks_max_points
         self.max_nodes = max_nodes
         self.prune = prune
+        self.prune_below = prune_below
         self.retained_per_node = retained_per_node
         self.update_epochs = update_epochs
         self.chunk_size = chunk_size
@@ -559,6 +593,7 @@ class HECKohonen:
         need(int(self.maturity) >= 0, f"maturity must be >= 0, got {self.maturity}")
         need(int(self.ks_max_points) >= 3, "ks_max_points must be >= 3")
         need(int(self.max_nodes) >= 1, f"max_nodes must be >= 1, got {self.max_nodes}")
+        need(int(self.prune_below) >= 1, f"prune_below must be >= 1, got {self.prune_below}")
         need(int(self.retained_per_node) >= 0, "retained_per_node must be >= 0")
         need(int(self.update_epochs) >= 0, "update_epochs must be >= 0")
         need(int(self.chunk_size) >= 1, "chunk_size must be >= 1")
@@ -580,8 +615,7 @@ class HECKohonen:
         """Reset the learned state: nodes uniform over the bounding box, isotropic covariances."""
         self._validate_params()
         rng = np.random.default_rng(self.random_state)
-        self._rng = rng
-        n, d = X.shape
+        d = X.shape[1]
         lo, hi = X.min(axis=0), X.max(axis=0)
         k = int(self.n_nodes)
         self.means_ = lo + rng.random((k, d)) * (hi - lo)
@@ -592,19 +626,47 @@ class HECKohonen:
         self.rho_ = self._rho_at(0)
         self.n_features_in_ = d
         self.history_: list[EpochStats] = []
+        self._rng = rng
         self.retained_points_ = np.empty((0, d))
         self.retained_labels_ = np.empty(0, dtype=np.int64)
-        self._age = np.full(k, 1 << 30, dtype=np.int64)  # initial nodes are mature
-        self._data_key: tuple[int, ...] | None = None
+        self._reset_private(k, d)
 
-    def _bind_data(self, X: FloatArray) -> FloatArray:
-        """Per-dataset state (subsample order, daughter locks); returns X in subsample order."""
-        key = X.shape
-        if self._data_key != key:
-            self._data_key = key
-            self._perm = self._rng.permutation(X.shape[0])
-            self._lock = np.full((X.shape[0], 2), -1, dtype=np.intp)
-        return X[self._perm]
+    def _reset_private(self, k: int, d: int) -> None:
+        """Training state that is not part of the map (ages, locks, test memo)."""
+        if not hasattr(self, "_rng"):
+            self._rng = np.random.default_rng(self.random_state)
+        if not hasattr(self, "history_"):
+            self.history_ = []
+        self._age = np.full(k, 1 << 30, dtype=np.int64)  # existing nodes are mature
+        self._ks_pass = np.full((k, _n_features(d)), np.nan)
+        self._data: _Data | None = None
+        self._still: tuple[float, _Data] | None = None
+        if not hasattr(self, "retained_points_"):
+            self.retained_points_ = np.empty((0, d))
+            self.retained_labels_ = np.empty(0, dtype=np.int64)
+
+    def _bind_data(self, X: FloatArray, weights: FloatArray | None = None) -> _Data:
+        """Per-dataset state: features, subsample keys, daughter locks (reused while X is the
+        same data, so repeated ``partial_fit(X)`` continues exactly like ``fit``)."""
+        sig = (X.shape, float(X.sum()), X[0].tobytes(), X[-1].tobytes())
+        if self._data is not None and self._data.signature == sig and weights is None:
+            return self._data
+        origin = 0.5 * (X.min(axis=0) + X.max(axis=0))
+        F = _features(X - origin)
+        FT = np.ascontiguousarray(F.T)
+        if weights is not None:
+            FT *= weights[None, :]
+        self._data = _Data(
+            X=X,
+            origin=origin,
+            F=F,
+            FT=FT,
+            key=self._rng.random(X.shape[0]),
+            lock=np.full((X.shape[0], 2), -1, dtype=np.intp),
+            signature=sig,
+        )
+        self._still = None
+        return self._data
 
     def fit(self, X: npt.ArrayLike, y: Any = None) -> HECKohonen:
         """Train from scratch for ``epochs`` epochs. Returns ``self``."""
@@ -620,9 +682,13 @@ class HECKohonen:
         """
         X = _check_X(X)
         self._initialize(X)
-        Xp = self._bind_data(X)
+        data = self._bind_data(X)
         for _ in range(int(self.epochs)):
-            yield self._epoch(Xp)
+            yield self._epoch(data)
+
+    def _ensure_private(self) -> None:
+        if not hasattr(self, "_age") or self._age.shape[0] != self.means_.shape[0]:
+            self._reset_private(*self.means_.shape)
 
     def partial_fit(self, X: npt.ArrayLike, y: Any = None) -> HECKohonen:
         """Run exactly one epoch on ``X`` (initialising from ``X`` on the first call).
@@ -634,55 +700,63 @@ class HECKohonen:
             X = _check_X(X)
             self._initialize(X)
         else:
+            self._validate_params()
             X = _check_X(X, self.n_features_in_)
-            if not hasattr(self, "_rng"):  # e.g. a loaded map
-                self._rng = np.random.default_rng(self.random_state)
-                self._age = np.full(self.means_.shape[0], 1 << 30, dtype=np.int64)
-                self._data_key = None
-                self.history_ = getattr(self, "history_", [])
+            self._ensure_private()
         self._epoch(self._bind_data(X))
         return self
 
     def update(self, X_new: npt.ArrayLike) -> HECKohonen:
         """Incremental learning (paper §2.3): a few epochs on new points plus retained ones.
 
-        The retained points stand for the old data, each weighted by the share of its node's
-        count it represents, so the map adapts to ``X_new`` without forgetting the rest.
-        ``rho`` stays at its final value and there is no neighbourhood.
+        Each retained point stands for ``counts_[k] / retained_k`` old points of its node (that
+        weight enters the means and covariances), so the map adapts to ``X_new`` without
+        forgetting the rest. ``rho`` stays at its final value and there is no neighbourhood;
+        mitosis and pruning work as in training.
         """
         self._check_fitted()
+        self._validate_params()
         X_new = _check_X(X_new, self.n_features_in_, "X_new")
-        if not hasattr(self, "_rng"):
-            self._rng = np.random.default_rng(self.random_state)
-            self._age = np.full(self.means_.shape[0], 1 << 30, dtype=np.int64)
-        X = np.concatenate([X_new, self.retained_points_], axis=0)
-        self._data_key = None
-        Xp = self._bind_data(X)
+        self._ensure_private()
+        old, lab = self.retained_points_, self.retained_labels_
+        k = self.means_.shape[0]
+        per = np.bincount(lab, minlength=k).astype(np.float64)
+        w_old = np.asarray(self.counts_, np.float64)[lab] / np.maximum(per[lab], 1.0)
+        X = np.concatenate([X_new, old], axis=0)
+        weights = np.concatenate([np.ones(X_new.shape[0]), np.maximum(w_old, 1.0)])
+        self._data = None
+        data = self._bind_data(X, weights)
         rho = float(self.rho_)
         for _ in range(int(self.update_epochs)):
-            self._epoch(Xp, rho=rho, beta=0.0)
+            self._epoch(data, rho=rho, beta=0.0)
         return self
 
     def _epoch(
-        self, X: FloatArray, rho: float | None = None, beta: float | None = None
+        self, data: _Data, rho: float | None = None, beta: float | None = None
     ) -> EpochStats:
-        """One epoch on ``X`` (already in subsample order). Updates the model in place."""
+        """One epoch over the bound data. Updates the model in place and records the stats."""
         t0 = time.perf_counter()
         t = self.n_epochs_
         rho = self._rho_at(t) if rho is None else rho
         nbh = int(self.neighbourhood_epochs)
         if beta is None:
             beta = float(self.neighbour_rate) * max(0.0, 1.0 - t / nbh) if nbh > 0 else 0.0
+        if self._still is not None and self._still == (rho, data) and beta == 0.0:
+            # Exact fixed point: the previous epoch changed nothing, so this one cannot either.
+            return self._repeat(t0)
+        X, lock = data.X, data.lock
         eps = float(self.eps)
         means, covs = self.means_, self.covariances_
         k, d = means.shape
         maturity = int(self.maturity)
         immature = self._age < maturity
 
-        # 1-2. whitening, distances, winners (daughters compete only for their parent's points)
+        # 1-2. metric, winners (daughters compete only for their parent's points), errors
         A, G = _metric(covs, rho)
-        win, dist = _winners(X, means, A, G, int(self.chunk_size), immature)
-        lock = self._lock
+        coef = _quadratic_coefficients(means, A, data.origin)
+        if immature.any():
+            coef[-1, immature] = np.inf
+        win, dist = _winners(data.F, coef, int(self.chunk_size))
         locked = np.flatnonzero(lock[:, 0] >= 0)
         if locked.size:
             pair = lock[locked]
@@ -699,7 +773,8 @@ class HECKohonen:
         node_err = np.bincount(win, dist, k)
 
         # 3. batch update of means and covariances (neighbours pooled while the neighbourhood lasts)
-        cnt, mean, scatter = _node_stats(X, win, k, means)
+        sums = _node_sums(data.FT, win, k)
+        cnt, mean, scatter = _moments(sums, d, data.origin)
         if beta > 0.0 and self.neighbours > 0 and k > 1:
             nb = _neighbour_index(means, int(self.neighbours))
             tot, mean, scatter = _pool(cnt, mean, scatter, nb, beta)
@@ -711,22 +786,34 @@ class HECKohonen:
             iso = np.trace(cov_new, axis1=1, axis2=2) / d
             cov_new = iso[:, None, None] * np.eye(d)
         cov_new = cov_new + eps * np.eye(d)
+        cov_new = 0.5 * (cov_new + np.swapaxes(cov_new, 1, 2))
         lr = float(self.learning_rate)
         new_means = means.copy()
         new_covs = covs.copy()
-        new_means[has] += lr * (mean[has] - means[has])
-        new_covs[has] += lr * (cov_new[has] - covs[has])
-        new_covs = 0.5 * (new_covs + np.swapaxes(new_covs, 1, 2))
-        counts = cnt.astype(np.int64)
+        if lr == 1.0:
+            new_means[has] = mean[has]
+            new_covs[has] = cov_new[has]
+        else:
+            new_means[has] += lr * (mean[has] - means[has])
+            new_covs[has] += lr * (cov_new[has] - covs[has])
+        counts = np.rint(cnt).astype(np.int64)
         age = self._age + 1
+        ks_pass = self._ks_pass
 
         # 4. compactness test and mitosis
         born = np.empty(0, dtype=np.intp)
         n_split = 0
         if self.mitosis and self._fixed_rho is None:
-            testable = (age > maturity) & (counts >= max(int(self.ks_min_points), d + 2))
+            n_pts = np.bincount(win, minlength=k)
+            testable = (age > maturity) & (n_pts >= max(int(self.ks_min_points), d + 2))
+            memo = testable & (ks_pass == sums).all(axis=1)  # same points as a passed test
+            testable &= ~memo
             if testable.any():
-                parents = self._non_compact(X, win, k, testable)
+                parents = self._non_compact(data, win, n_pts, testable)
+                passed = testable.copy()
+                passed[parents] = False
+                ks_pass = ks_pass.copy()
+                ks_pass[passed] = sums[passed]
                 if parents.size:
                     new_means, new_covs, born, n_split, pts, lab = self._divide(
                         parents, new_means, new_covs, X, win, lock
@@ -737,16 +824,21 @@ class HECKohonen:
                         age = np.concatenate([age, np.zeros(grow, dtype=np.int64)])
                         age[born] = 0
                         counts = np.concatenate([counts, np.zeros(grow, dtype=np.int64)])
-                        counts[born] = np.bincount(lab, minlength=k_new)[born]
+                        share = np.bincount(lab, data.FT[-1, pts], k_new)
+                        counts[born] = np.rint(share[born]).astype(np.int64)
                         node_err = np.concatenate([node_err, np.zeros(grow)])
                         node_err[born] = 0.0
+                        ks_pass = np.concatenate(
+                            [ks_pass, np.full((grow, ks_pass.shape[1]), np.nan)]
+                        )
+                        ks_pass[born] = np.nan
                         win = win.copy()
                         win[pts] = lab
 
         # 5. pruning of dormant nodes
         n_pruned = 0
         if self.prune and t + 1 >= nbh:
-            dormant = (counts == 0) & (age > maturity)
+            dormant = (counts < int(self.prune_below)) & (age > maturity)
             if dormant.all():
                 dormant[np.argmax(age)] = False
             if dormant.any():
@@ -755,16 +847,27 @@ class HECKohonen:
                 remap[dormant] = -1
                 new_means, new_covs = new_means[keep], new_covs[keep]
                 counts, age, node_err = counts[keep], age[keep], node_err[keep]
+                ks_pass = ks_pass[keep]
                 born = remap[born]
                 ok = lock[:, 0] >= 0
                 lock[ok] = remap[lock[ok]]
                 n_pruned = int(dormant.sum())
-                win = remap[win]  # dormant nodes won nothing, so no point maps to -1
+                win = remap[win]  # points of nodes pruned below prune_below map to -1
 
-        self.means_, self.covariances_, self.counts_, self._age = new_means, new_covs, counts, age
+        unchanged = (
+            n_split == 0
+            and n_pruned == 0
+            and beta == 0.0
+            and not immature.any()
+            and np.array_equal(new_means, means)
+            and np.array_equal(new_covs, covs)
+        )
+        self._still = (rho, data) if unchanged else None
+        self.means_, self.covariances_, self.counts_ = new_means, new_covs, counts
+        self._age, self._ks_pass = age, ks_pass
         self.n_epochs_ = t + 1
         self.rho_ = rho
-        self._retain(X, win)
+        self._retain(data, win)
         stats = EpochStats(
             epoch=self.n_epochs_,
             rho=rho,
@@ -781,25 +884,44 @@ class HECKohonen:
         self.history_.append(stats)
         return stats
 
+    def _repeat(self, t0: float) -> EpochStats:
+        prev = self.history_[-1]
+        self.n_epochs_ += 1
+        self._age = self._age + 1
+        stats = EpochStats(
+            epoch=self.n_epochs_,
+            rho=prev.rho,
+            means=prev.means,
+            covariances=prev.covariances,
+            counts=prev.counts,
+            total_error=prev.total_error,
+            node_error=prev.node_error,
+            born=np.empty(0, dtype=np.intp),
+            split=0,
+            pruned=0,
+            seconds=time.perf_counter() - t0,
+        )
+        self.history_.append(stats)
+        return stats
+
     def _non_compact(
-        self, X: FloatArray, win: npt.NDArray[np.intp], k: int, testable: npt.NDArray[np.bool_]
+        self,
+        data: _Data,
+        win: npt.NDArray[np.intp],
+        n_pts: IntArray,
+        testable: npt.NDArray[np.bool_],
     ) -> npt.NDArray[np.intp]:
-        """Indices of testable nodes whose (subsampled) points fail the KS test, least compact
-        first. ``X`` is in random order, so a node's first points form a random subsample."""
-        m = int(self.ks_max_points)
-        sel = testable[win]
+        """Testable nodes whose points fail the KS test, least compact first.
+
+        A node with more than ``ks_max_points`` points is tested on a random subsample of about
+        that many (each point kept when its fixed random key is below ``ks_max_points / n``).
+        """
+        k = n_pts.shape[0]
+        frac = np.minimum(1.0, float(self.ks_max_points) / np.maximum(n_pts, 1))
+        sel = testable[win] & (data.key < frac[win])
         idx = np.flatnonzero(sel)
-        w = win[idx]
-        if np.bincount(w, minlength=k).max() > m:
-            dtype = np.int16 if k < 32768 else np.int64
-            order = np.argsort(w.astype(dtype), kind="stable")
-            ws = w[order]
-            starts = np.flatnonzero(np.r_[True, ws[1:] != ws[:-1]])
-            rank = np.arange(ws.size) - np.repeat(starts, np.diff(np.r_[starts, ws.size]))
-            idx = idx[order[rank < m]]
-            w = win[idx]
         stat, crit = grouped_ks(
-            X[idx], w, k, alpha=float(self.alpha), calibrated=bool(self.calibrated),
+            data.X[idx], win[idx], k, alpha=float(self.alpha), calibrated=bool(self.calibrated),
             law=str(self.law), eps=float(self.eps), min_points=int(self.ks_min_points),
         )  # fmt: skip
         bad = np.flatnonzero(testable & (stat > crit))
@@ -866,23 +988,15 @@ class HECKohonen:
         born = np.concatenate([parents, b]).astype(np.intp)
         return means, covs, born, int(parents.size), pts, lab
 
-    def _retain(self, X: FloatArray, lab: npt.NDArray[np.intp]) -> None:
-        """Keep up to ``retained_per_node`` points per node (X is in random order, so a node's
-        first points are a random subsample)."""
-        r = int(self.retained_per_node)
-        d = X.shape[1]
-        if r == 0:
-            self.retained_points_ = np.empty((0, d))
-            self.retained_labels_ = np.empty(0, dtype=np.int64)
-            return
+    def _retain(self, data: _Data, lab: npt.NDArray[np.intp]) -> None:
+        """Keep about ``retained_per_node`` points per node: a point is kept when its fixed
+        random key is below ``retained_per_node / n_k`` (a seeded subsample, no sort)."""
         k = self.means_.shape[0]
-        dtype = np.int16 if k < 32768 else np.int64
-        order = np.argsort(lab.astype(dtype), kind="stable")
-        ls = lab[order]
-        starts = np.flatnonzero(np.r_[True, ls[1:] != ls[:-1]])
-        rank = np.arange(ls.size) - np.repeat(starts, np.diff(np.r_[starts, ls.size]))
-        keep = order[rank < r]
-        self.retained_points_ = X[keep].copy()
+        ok = lab >= 0
+        n = np.bincount(lab[ok], minlength=k)
+        frac = np.minimum(1.0, float(self.retained_per_node) / np.maximum(n, 1))
+        keep = np.flatnonzero(ok & (data.key < frac[np.maximum(lab, 0)]))
+        self.retained_points_ = data.X[keep]
         self.retained_labels_ = lab[keep].astype(np.int64)
 
     # -- inference ---------------------------------------------------------------------------
@@ -891,9 +1005,14 @@ class HECKohonen:
         """Winner node of each point under the final regularized distance (``rho_``)."""
         self._check_fitted()
         X = _check_X(X, self.n_features_in_)
-        A, G = _metric(self.covariances_, float(getattr(self, "rho_", self.rho_min)))
-        win, _ = _winners(X, self.means_, A, G, int(self.chunk_size))
-        return win.astype(np.int64)
+        A, _ = _metric(self.covariances_, float(getattr(self, "rho_", self.rho_min)))
+        origin = self.means_.mean(axis=0)
+        coef = _quadratic_coefficients(self.means_, A, origin)
+        win = np.empty(X.shape[0], dtype=np.int64)
+        step = _score_rows(coef.shape[1], int(self.chunk_size))
+        for s in range(0, X.shape[0], step):
+            win[s : s + step] = _winners(_features(X[s : s + step] - origin), coef, step)[0]
+        return win
 
     def mahalanobis(self, X: npt.ArrayLike) -> FloatArray:
         """Squared Mahalanobis distances ``(N, K)`` of every point to every node."""
