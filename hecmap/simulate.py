@@ -39,7 +39,15 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 from shapely.errors import ShapelyError
-from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon, mapping, shape
+from shapely.geometry import (
+    LineString,
+    MultiLineString,
+    MultiPolygon,
+    Point,
+    Polygon,
+    mapping,
+    shape,
+)
 from shapely.validation import explain_validity
 
 from hecmap.errors import HecmapError
@@ -296,15 +304,21 @@ def _check_path(plan: FloorPlan, where: str, features: list[Any]) -> None:
     index = next(i for i, f in enumerate(features) if f["properties"]["role"] == "path")
     if len(plan.path) < 2:
         raise PlanFormatError(where, "a path needs at least two waypoints", index)
-    inside = plan.free.buffer(1e-9)
-    for k in range(len(plan.path) - 1):
-        leg = LineString(plan.path[k : k + 2])
-        if not inside.contains(leg):
-            raise PlanFormatError(
-                where,
-                f"path leg {k} ({plan.path[k]} -> {plan.path[k + 1]}) leaves the free space",
-                index,
-            )
+    fault = _path_fault(plan.free, plan.path)
+    if fault:
+        raise PlanFormatError(where, fault, index)
+
+
+def _path_fault(free: Polygon | MultiPolygon, path: FloatArray) -> str:
+    """Why the polyline ``path`` (K, 2) is not inside ``free`` ("" when it is)."""
+    inside = free.buffer(1e-9)
+    if len(path) == 1 and not inside.contains(Point(path[0])):
+        return f"point {path[0].tolist()} is not in the free space"
+    for k in range(len(path) - 1):
+        if not inside.contains(LineString(path[k : k + 2])):
+            a, b = path[k].tolist(), path[k + 1].tolist()
+            return f"path leg {k} ({a} -> {b}) leaves the free space"
+    return ""
 
 
 def _feature(role: str, geom: Any) -> dict[str, Any]:
@@ -628,6 +642,9 @@ def simulate_log(
     if waypoints is None and len(wp) < 2:
         raise ValueError(f"plan {plan.name!r} has no robot path; pass waypoints")
     poses = path_poses(wp, spacing, math.radians(turn_step_deg))
+    fault = _path_fault(plan.free, np.asarray(wp, dtype=np.float64))
+    if fault:
+        raise ValueError(f"waypoints: {fault} of plan {plan.name!r}")
     rng = np.random.default_rng(seed)
     if heading_jitter_deg > 0:
         wobble = rng.standard_normal(len(poses)) * math.radians(heading_jitter_deg)
@@ -694,6 +711,10 @@ def simulate_scan(
         raise ValueError(f"pose must be three finite numbers (x, y, theta), got {pose!r}")
     if turns < 1:
         raise ValueError(f"turns must be >= 1, got {turns}")
+    if _path_fault(plan.free, p[None, :2]):
+        raise ValueError(
+            f"pose ({p[0]:g}, {p[1]:g}) is not in the free space of plan {plan.name!r}"
+        )
     bearing, offset = _ring(transducers, ring_radius)
     # Robot-frame headings of the readings; measure in world coordinates at the rotated poses.
     dtheta = (2 * np.pi / transducers) / turns * np.arange(turns)
