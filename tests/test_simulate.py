@@ -536,7 +536,7 @@ def test_robot_must_stay_in_free_space() -> None:
     plan = FloorPlan.from_polygons(box(0, 0, 8, 6), [box(3, 2, 4, 3)], name="t")
     with pytest.raises(ValueError, match=r"pose \(3.5, 2.5\) is not in the free space"):
         simulate_scan(plan, [3.5, 2.5, 0.0])
-    with pytest.raises(ValueError, match="path leg 0 .* leaves the free space"):
+    with pytest.raises(ValueError, match=r"path leg 0 .* leaves the free space"):
         simulate_log(plan, [[1.0, 2.5], [7.0, 2.5]])
     with pytest.raises(ValueError, match="free space"):
         simulate_scan(plan, [9.0, 1.0, 0.0])
