@@ -201,6 +201,9 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--dropout", type=float, default=0.01, help="lost-reading rate (default 0.01)")
     p.add_argument(
+        "--heading-jitter", type=float, default=1.0, help="true-heading wobble, deg (default 1)"
+    )
+    p.add_argument(
         "--odometry-drift", type=float, default=0.0, help="logged-pose drift per metre (default 0)"
     )
     p.add_argument("--out", required=True, help="output native log file")
@@ -214,7 +217,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     from hecmap.simulate import load_plan, simulate_log
 
     floats = ("beam_width", "max_range", "spacing", "critical_angle", "dropout", "odometry_drift")
-    for name in floats:
+    for name in (*floats, "heading_jitter"):
         if not math.isfinite(getattr(args, name)):
             raise CLIError(f"--{name.replace('_', '-')} must be a finite number")
     if not 0 <= args.seed < 2**63:
@@ -232,6 +235,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         noise=(noise[0], noise[1]),
         critical_angle_deg=args.critical_angle,
         dropout=args.dropout,
+        heading_jitter_deg=args.heading_jitter,
         odometry_drift=args.odometry_drift,
         seed=args.seed,
     )
