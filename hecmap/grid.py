@@ -422,17 +422,23 @@ def _cone_samples(
         keep = radial != 0.0
         ring_reading, rho, radial = ring_reading[keep], rho[keep], radial[keep]
         n_ang, d_theta = n_ang[keep], d_theta[keep]
-        # --- samples: one row per (ring, angular cell)
+        # --- samples: one row per (ring, angular cell), in float32 (cell-index precision)
+        rd = ring_reading
+        f32 = np.float32
+        ring_start = (axis[rd] - half).astype(f32)  # angle of the ring's first edge
+        ring_x = ((sensor[rd, 0] - x0) / res).astype(f32)  # in cell units
+        ring_y = ((sensor[rd, 1] - y0) / res).astype(f32)
+        ring_rho = (rho / res).astype(f32)
         ring, i_ang = _repeat_index(n_ang)
-        theta = (i_ang + 0.5) * d_theta[ring] - half
+        frac = (i_ang.astype(f32) + f32(0.5)) * d_theta.astype(f32)[ring]  # theta + half
+        ang = ring_start[ring] + frac
+        dist = ring_rho[ring]
+        col = np.floor(ring_x[ring] + dist * np.cos(ang))
+        row = np.floor(ring_y[ring] + dist * np.sin(ang))
         evidence = radial[ring]
         if half > 0.0:
-            evidence = evidence * (1.0 - (theta / half) ** 2)
-        reading = ring_reading[ring]
-        ang = axis[reading] + theta
-        dist = rho[ring]
-        col = np.floor((sensor[reading, 0] + dist * np.cos(ang) - x0) / res)
-        row = np.floor((sensor[reading, 1] + dist * np.sin(ang) - y0) / res)
+            t = frac / f32(half) - f32(1.0)  # theta / half in [-1, 1]
+            evidence = evidence * (1.0 - t * t)
         inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
         idx = row[inside].astype(np.int64) * w + col[inside].astype(np.int64)
         yield idx, evidence[inside]

@@ -53,13 +53,14 @@ def test_one_sonar_reading_marks_arc_occupied_and_cone_free() -> None:
 
 
 def test_laser_reading_is_a_single_ray() -> None:
-    g = CertaintyGrid.from_log(_log([2.0], [np.pi / 2], beam_deg=0.0), 0.05, BOUNDS)
-    assert g.lookup([[0.0, 2.0]])[0] > 0
-    assert g.lookup([[0.0, 1.0]])[0] < 0
+    # the ray runs up the middle of a column of cells (x = 0.025), not along a cell boundary
+    log = _log([2.0], [np.pi / 2], beam_deg=0.0, pose=(0.025, 0.0, 0.0))
+    g = CertaintyGrid.from_log(log, 0.05, BOUNDS)
+    assert g.lookup([[0.025, 2.0]])[0] > 0
+    assert g.lookup([[0.025, 1.0]])[0] < 0
     # one cell to the side of the ray and beyond the hit nothing is known
-    assert np.all(g.lookup([[0.08, 1.0], [-0.08, 1.0], [0.0, 2.3]]) == 0)
-    touched = np.count_nonzero(g.log_odds)
-    assert touched <= 2 * (2.05 / 0.05) + 4  # about one cell wide
+    assert np.all(g.lookup([[0.08, 1.0], [-0.03, 1.0], [0.025, 2.3]]) == 0)
+    assert np.count_nonzero(g.log_odds) == np.count_nonzero(g.log_odds[:, 20])  # one column
 
 
 def test_rotation_and_translation_equivariance() -> None:
