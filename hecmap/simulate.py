@@ -51,7 +51,7 @@ from shapely.geometry import (
 from shapely.validation import explain_validity
 
 from hecmap.errors import HecmapError
-from hecmap.logs import Scan, SonarLog
+from hecmap.logs import Scan, SonarLog, bundled_plan, static_data_dir
 
 __all__ = [
     "FloorPlan",
@@ -70,7 +70,6 @@ RING_RADIUS = 0.2
 #: Sensor dead zone (m): the simulated log's ``min_range``.
 MIN_RANGE = 0.1
 _ROLES = ("outline", "obstacle", "path")
-_STATIC = Path(__file__).resolve().parent.parent / "static_data"
 
 
 class PlanFormatError(HecmapError):
@@ -224,29 +223,20 @@ def load_plan(name_or_path: str | Path) -> FloorPlan:
     """A bundled plan by name (``"room"``, ``"floor"``) or a GeoJSON file by path."""
     text = str(name_or_path)
     path = Path(text)
-    if not path.exists():
-        bundled = _bundled_plan(text)
+    if not path.is_file():
+        bundled = bundled_plan(text)
         if bundled is None:
+            what = "is a folder, not a plan file" if path.is_dir() else "no such plan file"
             raise PlanFormatError(
-                text, f"no such plan file and not a bundled plan name (bundled: {_bundled_names()})"
+                text, f"{what} and not a bundled plan name (bundled: {_bundled_names()})"
             )
         path = bundled
     return FloorPlan.from_geojson(path)
 
 
-def _bundled_plan(name: str) -> Path | None:
-    try:
-        from hecmap.logs import bundled_plan
-    except ImportError:  # logs without the bundled registry yet
-        candidate = _STATIC / name / "plan.geojson"
-        return candidate if name and "/" not in name and candidate.is_file() else None
-    return bundled_plan(name)
-
-
 def _bundled_names() -> str:
-    if not _STATIC.is_dir():
-        return "none"
-    names = sorted(p.parent.name for p in _STATIC.glob("*/plan.geojson"))
+    root = static_data_dir()
+    names = sorted(p.parent.name for p in root.glob("*/plan.geojson")) if root.is_dir() else []
     return ", ".join(names) or "none"
 
 
