@@ -392,7 +392,7 @@ def _parse_native(text: str, source: str) -> SonarLog:
     if not math.isfinite(numbers["beam_width"]):
         raise LogFormatError(source, "beam_width must be finite", int(meta["beam_width@"]))
 
-    data = _numeric_table(lines[i:], first_line=i + 1, columns=10, source=source, comment="#")
+    data = _native_rows(lines[i:], first_line=i + 1, source=source)
     # Columns 0, 3..5 and 7..9 must be finite; range (6) may be +inf (no return).
     finite_cols = [0, 1, 2, 3, 4, 5, 7, 8, 9]
     _require_finite(data.values[:, finite_cols], data.line_numbers, source)
@@ -418,6 +418,22 @@ def _parse_native(text: str, source: str) -> SonarLog:
         source=src,
         kind=kind,
     )
+
+
+def _native_rows(lines: list[str], *, first_line: int, source: str) -> _Table:
+    """The reading rows: one numpy.loadtxt call when every line is a reading, else line by line."""
+    while lines and not lines[-1].strip():
+        lines = lines[:-1]
+    plain = bool(lines) and not any(not line.strip() or "#" in line for line in lines)
+    if plain:
+        try:
+            values = np.loadtxt(lines, dtype=np.float64, ndmin=2, comments=None)
+        except Exception:  # any fault: the line-by-line pass below names it
+            values = None
+        if values is not None and values.shape == (len(lines), 10):
+            numbers = np.arange(first_line, first_line + len(lines), dtype=np.int64)
+            return _Table(values, numbers)
+    return _numeric_table(lines, first_line=first_line, columns=10, source=source, comment="#")
 
 
 # --- shared text helpers ------------------------------------------------------------------------
@@ -1225,8 +1241,8 @@ def _yaw(qx: FloatArray, qy: FloatArray, qz: FloatArray, qw: FloatArray) -> Floa
     return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
-def _stamp(header: object) -> float:
-    stamp = header.stamp  # type: ignore[attr-defined]
+def _stamp(header: Any) -> float:
+    stamp = header.stamp
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
