@@ -291,6 +291,9 @@ def _read_bytes(path: Path) -> bytes:
     try:
         if path.is_dir():
             raise MapFileError(path, "is a folder, not a map file")
+        size = path.stat().st_size
+        if size > MAX_BODY_BYTES:
+            raise MapFileError(path, f"{size:,} bytes is too large for a map file; refused")
         return path.read_bytes()
     except MapFileError:
         raise
