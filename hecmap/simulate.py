@@ -142,6 +142,8 @@ class FloorPlan:
             raise PlanFormatError(
                 where, f"not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
             ) from None
+        except RecursionError:
+            raise PlanFormatError(where, "JSON nested too deeply") from None
         if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
             raise PlanFormatError(
                 where, 'expected a GeoJSON object with "type": "FeatureCollection"'
@@ -249,6 +251,8 @@ def _read_source(source: str | Path) -> tuple[str, str, str]:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise PlanFormatError(path, "not UTF-8 text") from None
+    except OSError as exc:
+        raise PlanFormatError(path, f"cannot read: {exc.strerror or exc}") from None
     default = path.parent.name if path.stem == "plan" and path.parent.name else path.stem
     return text, str(path), default
 
@@ -265,7 +269,10 @@ def _parse_feature(feat: Any, where: str, i: int) -> tuple[str, Any]:
     gj = feat.get("geometry")
     if not isinstance(gj, dict) or "type" not in gj or "coordinates" not in gj:
         raise PlanFormatError(where, 'geometry must be an object with "type" and "coordinates"', i)
-    fault = _coords_fault(gj["coordinates"])
+    try:
+        fault = _coords_fault(gj["coordinates"])
+    except RecursionError:
+        fault = "coordinates nested too deeply"
     if fault:
         raise PlanFormatError(where, fault, i)
     try:

@@ -103,6 +103,8 @@ _SQUARE = [[[0, 0], [4, 0], [4, 4], [0, 4], [0, 0]]]
     ("text", "message"),
     [
         ("{not json", "not JSON (line 1"),
+        ("[" * 100_000, "JSON nested too deeply"),
+        (b"\xff\xfe{".decode("latin-1"), "not JSON"),
         (json.dumps({"type": "Feature"}), "FeatureCollection"),
         (json.dumps({"type": "FeatureCollection", "features": 3}), '"features" must be a list'),
         (
@@ -151,6 +153,16 @@ def test_bad_geojson_errors_name_the_file_and_feature(
     assert str(path) in str(info.value)
     assert message in str(info.value)
     assert isinstance(info.value, ValueError)
+
+
+def test_unreadable_plan_files(tmp_path: Path) -> None:
+    with pytest.raises(PlanFormatError, match="cannot read"):
+        FloorPlan.from_geojson(tmp_path / "missing.geojson")
+    (tmp_path / "bin.geojson").write_bytes(b"\xff\xfe\x00{")
+    with pytest.raises(PlanFormatError, match="not UTF-8"):
+        FloorPlan.from_geojson(tmp_path / "bin.geojson")
+    with pytest.raises(PlanFormatError, match="is a folder"):
+        load_plan(tmp_path)
 
 
 def test_unknown_plan_name_lists_bundled() -> None:
