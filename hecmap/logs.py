@@ -31,7 +31,9 @@ Plain UTF-8 text, one reading per line, numbers written in Python's shortest rou
 * Then one reading per line, ten whitespace-separated numbers: time (s), scan index, transducer
   index (integers), robot pose x y theta (m, m, rad, world frame), range (m), transducer bearing
   (rad, robot frame) and mount offset x y (m, robot frame). Every value must be finite except the
-  range, which may be ``inf`` (a "no return" sentinel, dropped by :meth:`SonarLog.points`).
+  range, which may also be ``inf``, ``-inf`` or ``nan``: the sentinels some sensors report (ROS:
+  +inf no return, -inf too close, nan invalid), kept as they are and dropped by
+  :meth:`SonarLog.points`.
   Readings at or beyond ``max_range`` are the sensor's no-return readings and are kept in the file.
 * Blank lines and further ``#`` comment lines after the header are ignored.
 """
@@ -271,8 +273,9 @@ def _check_saveable(log: SonarLog) -> None:
     for name, values in finite.items():
         if not np.all(np.isfinite(values)):
             raise ValueError(f"cannot save a log with non-finite {name} values")
-    if np.any(np.isnan(log.range)) or np.any(log.range == -np.inf):
-        raise ValueError("cannot save a log with NaN or -inf ranges (only +inf = no return)")
+    for name, ids in (("scan", log.scan), ("transducer", log.transducer)):
+        if ids.size and (ids.min() < 0 or ids.max() > 2**53):
+            raise ValueError(f"cannot save a log with {name} indices outside [0, 2**53]")
     if math.isnan(log.max_range) or math.isnan(log.min_range) or not math.isfinite(log.beam_width):
         raise ValueError("max_range/min_range must not be NaN and beam_width must be finite")
 
@@ -393,14 +396,9 @@ def _parse_native(text: str, source: str) -> SonarLog:
         raise LogFormatError(source, "beam_width must be finite", int(meta["beam_width@"]))
 
     data = _native_rows(lines[i:], first_line=i + 1, source=source)
-    # Columns 0, 3..5 and 7..9 must be finite; range (6) may be +inf (no return).
+    # Every column but the range (6) must be finite; ranges may hold inf/-inf/nan sentinels.
     finite_cols = [0, 1, 2, 3, 4, 5, 7, 8, 9]
     _require_finite(data.values[:, finite_cols], data.line_numbers, source)
-    rng = data.values[:, 6]
-    bad = np.isnan(rng) | (rng == -np.inf)
-    if bad.any():
-        k = int(np.argmax(bad))
-        raise LogFormatError(source, "range is NaN or -inf", int(data.line_numbers[k]))
     scan = _integer_column(data.values[:, 1], data.line_numbers, "scan", source)
     trans = _integer_column(data.values[:, 2], data.line_numbers, "transducer", source)
     v = data.values
@@ -519,6 +517,9 @@ def _integer_column(values: FloatArray, line_numbers: IntArray, name: str, sourc
 def _parse_points(text: str, source: str) -> SonarLog:
     """``x y`` or ``x,y`` per line; ``#`` starts a comment; one optional non-numeric header line."""
     lines = text.split("\n")
+    fast = _points_fast(lines, source)
+    if fast is not None:
+        return fast
     rows: list[list[str]] = []
     numbers: list[int] = []
     seen_data = False
@@ -545,6 +546,27 @@ def _parse_points(text: str, source: str) -> SonarLog:
     table = _convert_rows(rows, numbers, 2, source)
     _require_finite(table.values, table.line_numbers, source)
     return points_log(table.values, source=source)
+
+
+def _points_fast(lines: list[str], source: str) -> SonarLog | None:
+    """One numpy.loadtxt call for a file of only ``x y`` lines (after an optional header)."""
+    while lines and not lines[-1].strip():
+        lines = lines[:-1]
+    if not lines:
+        return None
+    head = lines[0].replace(",", " ").split()
+    if len(head) == 2 and _to_float(head[0]) is None and _to_float(head[1]) is None:
+        lines = lines[1:]
+    body = [line.replace(",", " ") for line in lines]
+    if not body or any("#" in line or not line.strip() for line in body):
+        return None
+    try:
+        values = np.loadtxt(body, dtype=np.float64, ndmin=2, comments=None)
+    except Exception:  # any fault: the line-by-line pass names it
+        return None
+    if values.shape != (len(body), 2) or not np.isfinite(values).all():
+        return None
+    return points_log(values, source=source)
 
 
 def points_log(points: npt.ArrayLike, source: str = "") -> SonarLog:

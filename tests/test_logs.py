@@ -43,6 +43,8 @@ def random_log(n: int = 64, seed: int = 0, kind: str = "sonar") -> SonarLog:
     scan = np.sort(rng.integers(0, max(n // 8, 1), n))
     ranges = rng.uniform(0.0, 7.0, n)
     ranges[rng.random(n) < 0.1] = np.inf
+    ranges[rng.random(n) < 0.05] = -np.inf
+    ranges[rng.random(n) < 0.05] = np.nan
     return SonarLog(
         time=np.cumsum(rng.random(n)),
         scan=scan,
@@ -63,7 +65,7 @@ def assert_same(a: SonarLog, b: SonarLog) -> None:
     for name in FIELDS:
         x, y = getattr(a, name), getattr(b, name)
         assert x.dtype == y.dtype, name
-        np.testing.assert_array_equal(x, y, err_msg=name)
+        np.testing.assert_array_equal(x, y, err_msg=name)  # NaN == NaN here
         # exact, including the sign of zeros
         assert np.array_equal(np.signbit(x), np.signbit(y)), name
     for name in ("max_range", "min_range", "beam_width", "source", "kind"):
@@ -167,7 +169,6 @@ def test_save_log_is_atomic_and_leaves_no_temp_files(tmp_path: Path) -> None:
         (lambda t: t + "1 0 0 0 0 0 1 0 0 0 9\n", "too many fields", 12),
         (lambda t: t + "1 0 0 x 0 0 1 0 0 0\n", "not a number: 'x'", 12),
         (lambda t: t + "1 0 0 nan 0 0 1 0 0 0\n", "non-finite", 12),
-        (lambda t: t + "1 0 0 0 0 0 nan 0 0 0\n", "range is NaN", 12),
         (lambda t: t + "1 0.5 0 0 0 0 1 0 0 0\n", "scan index", 12),
         (lambda t: t + "1 0 -1 0 0 0 1 0 0 0\n", "transducer index", 12),
     ],
