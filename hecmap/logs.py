@@ -5,8 +5,21 @@ robot pose at that time and the transducer's mount (bearing and offset) in the r
 scans are stored the same way (one reading per beam), so every consumer sees one shape of data.
 
 :func:`load_log` picks the loader from the file: the gzip magic (then the decompressed bytes), the
-ROS bag magic, the extension (``.bag``; ``.log``/``.clf``; ``.txt``/``.csv``/``.xy``/``.pts``),
-then the content (the native header line, a CARMEN message name, or two numbers per line).
+ROS bag magic, the native header line, the extension (``.bag``; ``.log``/``.clf``;
+``.txt``/``.csv``/``.xy``/``.pts``), then the content (a CARMEN message name, or two numbers per
+line). A bundled environment's name (:func:`bundled`) works wherever a path does.
+
+* native text: :func:`save_log` / :func:`load_log`, an exact round trip (format below);
+* CARMEN ``.log``/``.clf``, optionally gzipped: :func:`load_carmen` (SONAR, FLASER/RLASER,
+  ROBOTLASER1/2, RAWLASER1-4; ODOM-interpolated poses where a line carries none);
+* ROS 1 ``.bag``: :func:`load_bag` (LaserScan or Range with Odometry; the crazyflie multiranger);
+* point files (``x y`` or ``x,y`` per line): ``kind="points"``, whose :meth:`SonarLog.points`
+  are the file's points.
+
+Every fault in a file raises :class:`~hecmap.errors.LogFormatError` naming the file, the line
+(for text) and what is wrong; the only readings dropped are the documented sentinels (ranges at or
+beyond ``max_range``, at or below ``min_range``, non-finite), and only by :meth:`SonarLog.points`
+and :meth:`SonarLog.valid`, never by the loaders.
 
 Native log format (``save_log`` / ``load_log``)
 -----------------------------------------------
