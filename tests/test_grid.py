@@ -90,6 +90,31 @@ def test_evidence_is_an_area_integral_independent_of_sampling() -> None:
     )
 
 
+@pytest.mark.parametrize(("r", "beam_deg"), [(1.0, 25.0), (3.7, 25.0), (2.5, 40.0), (3.0, 0.0)])
+def test_total_evidence_is_the_integral_of_the_sensor_model(r: float, beam_deg: float) -> None:
+    """Summed over cells, one reading's evidence is the closed-form integral of the cone model.
+
+    Sonar (half-angle a, band half-width t, free end f = r - t): occupied
+    ``l_occ (4a/3)(4tr/3) / res²`` and free ``l_free (4a/3)(f²/4) / res²``; a laser ray:
+    ``l_occ (4t/3) / res`` and ``l_free (2f/3) / res``.
+    """
+    res, t = 0.05, 0.05
+    l_occ, l_free = 0.8, -0.4
+    a, f = np.radians(beam_deg) / 2, r - t
+    if beam_deg > 0:
+        occ, free = l_occ * (4 * a / 3) * (4 * t * r / 3), l_free * (4 * a / 3) * f**2 / 4
+        occ, free = occ / res**2, free / res**2
+    else:
+        occ, free = l_occ * 4 * t / 3 / res, l_free * 2 * f / 3 / res
+    for samples, rel in ((2.0, 0.02), (6.0, 0.003)):  # midpoint rule: error shrinks as h²
+        g = CertaintyGrid.from_log(
+            _log([r], [0.3], beam_deg=beam_deg), res, (-6.0, -6.0, 6.0, 6.0),
+            l_occupied=l_occ, l_free=l_free, tolerance=t, samples_per_cell=samples,
+        )  # fmt: skip
+        total = g.log_odds.sum(dtype=np.float64)
+        assert abs(total - (occ + free)) <= rel * (abs(occ) + abs(free))
+
+
 def test_batching_does_not_change_the_result(monkeypatch: pytest.MonkeyPatch) -> None:
     rng = np.random.default_rng(0)
     log = _log(list(rng.uniform(0.3, 5.0, 40)), list(rng.uniform(-np.pi, np.pi, 40)))
