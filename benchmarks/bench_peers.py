@@ -38,6 +38,8 @@ CONFIDENCE = 0.9
 SEED = 0
 #: With ``--quick`` only these datasets run (CI-sized); the full run covers all of them.
 QUICK_SETS = ("room", "intel-lab", "crazyflie")
+#: Half-widths (m) of Karto's translation search: one covering the 0.5 m offsets, one narrower.
+KARTO_WINDOWS = (0.6, 0.3)
 
 
 # --- datasets -----------------------------------------------------------------------------------
@@ -250,21 +252,18 @@ def question_1(sets: list[Dataset], quick: bool) -> Table:
             test = test[:: math.ceil(len(test) / max_train)]
         hec, t_hec = _timed(lambda tr=train: HECKohonen(random_state=SEED).fit(tr), repeats)
         k_hec = len(hec.means_)
-
-        def row(method: str, model: Any, seconds: float, nodes: Any = None) -> None:
-            ll, cal = _quality(model, test)
-            n = len(model.means_) if nodes is None else nodes
-            table.add(ds.name, len(train), method, n, ll, cal, seconds, seconds / t_hec)
-
-        row("HEC (hecmap)", hec, t_hec)
+        rows: list[tuple[str, Any, float, Any]] = [("HEC (hecmap)", hec, t_hec, k_hec)]
         for side in sides:
             som, t = _timed(lambda s=side, tr=train: _minisom(tr, s, som_epochs), repeats)
-            row(f"MiniSom {side}x{side}", som, t, f"{len(som.means_)} live / {side * side}")
+            rows.append((f"MiniSom {side}x{side}", som, t, f"{len(som.means_)} live / {side**2}"))
         ks = [5, 10, 20] if quick else sorted({5, 10, 15, 20, 30, 40, 60, 80} | {k_hec})
         (gmm, k_bic, _), t = _timed(lambda tr=train, ks=ks: _gmm_by_bic(tr, ks), 1)
-        row(f"GaussianMixture, K by BIC over {ks}", gmm, t, k_bic)
+        rows.append((f"GaussianMixture, K by BIC over {ks}", gmm, t, k_bic))
         bg, t = _timed(lambda tr=train, k=k_max: _bgmm(tr, k), 1)
-        row(f"BayesianGaussianMixture (DP, {k_max} max)", bg, t)
+        rows.append((f"BayesianGaussianMixture (DP, {k_max} max)", bg, t, len(bg.means_)))
+        for method, model, seconds, nodes in rows:
+            ll, cal = _quality(model, test)
+            table.add(ds.name, len(train), method, nodes, ll, cal, seconds, seconds / t_hec)
     table.notes += [
         "Trained on the even-numbered scans, scored on the odd ones. Log-likelihood per point in "
         "nats (higher is better) under each model's Gaussian mixture weighted by point counts; "
@@ -280,42 +279,15 @@ def question_1(sets: list[Dataset], quick: bool) -> Table:
 # --- question 5: place recognition against a PyPI scan matcher ---------------------------------
 
 
-@dataclass(frozen=True)
-class Case:
-    """One localization trial: a test scan (robot frame), its true pose and a starting guess."""
-
-    points: FloatArray
-    truth: FloatArray
-    guess: FloatArray
-
-
-def _cases(ds: Dataset, count: int, window: int, rng: np.random.Generator) -> list[Case]:
-    """Test scans from windows of odd-numbered scans, guesses offset up to 0.5 m and 10°."""
-    from hecmap.logs import scan_from_log
-
-    test_log = ds.log.subset(~ds.train_mask)
-    scans = np.unique(test_log.scan)
-    starts = np.arange(0, max(len(scans) - window, 1), max(window, 1))
-    picks = rng.choice(starts, size=min(count, len(starts)), replace=False)
-    cases = []
-    for s in np.sort(picks):
-        scan = scan_from_log(test_log, int(s), window)
-        if len(scan.points) < 8 or not np.isfinite(scan.pose).all():
-            continue
-        r = 0.5 * math.sqrt(rng.uniform())
-        a = rng.uniform(-math.pi, math.pi)
-        dtheta = math.radians(10.0) * rng.uniform(-1, 1)
-        guess = scan.pose + np.array([r * math.cos(a), r * math.sin(a), dtheta])
-        cases.append(Case(np.asarray(scan.points), np.asarray(scan.pose), guess))
-    return cases
-
-
 class KartoMatcher:
-    """OpenKarto's correlative scan matcher over reference scans of the map's training data."""
+    """OpenKarto's correlative scan matcher over reference scans of the map's training data.
+
+    ``search`` is the half-width (m) of the translation window searched around the guess.
+    """
 
     BIN = math.radians(0.25)
 
-    def __init__(self, log: Any, mask: npt.NDArray[np.bool_], window: int, max_range: float):
+    def __init__(self, log: Any, window: int, max_range: float, search: float = 0.6) -> None:
         import karto_scanmatcher as k
 
         self.k = k
@@ -326,7 +298,7 @@ class KartoMatcher:
         )
         self.n_bins = n_bins
         cfg = k.ScanMatcherConfig()
-        cfg.search_size = 0.6  # half-width of the search window: covers the 0.5 m offsets
+        cfg.search_size = 2 * search  # Karto's search_size is the full side of the window
         cfg.resolution = 0.02
         cfg.coarse_search_angle_offset = math.radians(12.0)  # covers the 10° offsets
         cfg.coarse_angle_resolution = math.radians(1.0)
@@ -335,7 +307,7 @@ class KartoMatcher:
         self.matcher = k.Wrapper(cfg)
         from hecmap.logs import scan_from_log
 
-        ref_log = log.subset(mask)
+        ref_log = log
         scans = np.unique(ref_log.scan)
         self.refs, poses = [], []
         for i, s in enumerate(range(0, len(scans), window)):
@@ -366,15 +338,10 @@ class KartoMatcher:
         return np.array([b.x, b.y, b.yaw])
 
 
-def _errors(pose: FloatArray, truth: FloatArray) -> tuple[float, float]:
-    dxy = float(np.hypot(*(pose[:2] - truth[:2])))
-    dth = abs(math.remainder(float(pose[2] - truth[2]), 2 * math.pi))
-    return dxy, math.degrees(dth)
-
-
-def question_5(sets: list[Dataset], quick: bool) -> Table:
-    from hecmap.localize import localize, make_scorer
-    from hecmap.model import HECKohonen
+def question_5(quick: bool, data: Path) -> Table:
+    """Karto vs HEC on LOC's cases: same maps, scans, windows and offsets as ``bench_localize``."""
+    from benchmarks import bench_localize as loc
+    from hecmap.logs import bundled, load_log
 
     table = Table(
         title="Q5 · Place recognition: HEC hill climb vs OpenKarto's correlative scan matcher "
@@ -382,6 +349,7 @@ def question_5(sets: list[Dataset], quick: bool) -> Table:
         columns=[
             "dataset",
             "scans",
+            "window",
             "method",
             "success (0.25 m, 5°)",
             "success (0.10 m, 2°)",
@@ -391,53 +359,65 @@ def question_5(sets: list[Dataset], quick: bool) -> Table:
             "x HEC time",
         ],
     )
-    count = 10 if quick else 100
-    window = 4
-    rng = np.random.default_rng(SEED)
-    for ds in sets:
-        if "fr079" in ds.name or (quick and not ds.name.startswith(QUICK_SETS)):
-            continue  # LOC's protocol: the bundled rooms, intel-lab and the drone
-        cases = _cases(ds, count, window, rng)
-        if not cases:
+    count = 12 if quick else 60
+    named = sorted(bundled().items())
+    if quick:
+        named = [(n, p) for n, p in named if n == "room"]
+    cases = [loc.build_case(load_log(p), n) for n, p in named]
+    cases += [loc.build_case(load_log(p), n) for n, p in loc.real_logs(data)]
+    for case in cases:
+        scans = loc.test_scans(case, case.default_window, count)
+        offs = loc.offsets(len(scans), 0.5, 10.0, seed=1)  # bench_localize's local-table offsets
+        if not scans:
             continue
-        model = HECKohonen(random_state=SEED).fit(ds.train)
-        scorer = make_scorer(model)
-        max_range = float(min(ds.log.max_range, 10.0))
-        karto = KartoMatcher(ds.log, ds.train_mask, 8, max_range)
-        results: dict[str, list[tuple[float, float, float]]] = {"hec": [], "karto": []}
-        for c in cases:
-            t0 = time.perf_counter()
-            pose = localize(scorer, c.points, c.guess).pose
-            results["hec"].append((*_errors(pose, c.truth), time.perf_counter() - t0))
-            t0 = time.perf_counter()
-            pose = karto.match(c.points, c.guess)
-            results["karto"].append((*_errors(pose, c.truth), time.perf_counter() - t0))
-        t_hec = float(np.median([r[2] for r in results["hec"]]))
-        for method, label in (("hec", "HEC (hecmap.localize)"), ("karto", "karto correlative")):
-            err = np.asarray(results[method])
-            ok25 = float(np.mean((err[:, 0] <= 0.25) & (err[:, 1] <= 5.0)))
-            ok10 = float(np.mean((err[:, 0] <= 0.10) & (err[:, 1] <= 2.0)))
-            t = float(np.median(err[:, 2]))
+        hec = loc.run_localizer(case.scorers["hec"], scans, offs)
+        max_range = float(min(case.map_log.max_range, 10.0))
+        (lxy, ldeg), (txy, tdeg) = loc.TOL_LOOSE, loc.TOL_TIGHT
+        table.add(
+            case.name,
+            len(scans),
+            case.default_window,
+            f"HEC (hecmap.localize, {case.n_nodes} nodes)",
+            hec.ok_loose,
+            hec.ok_tight,
+            hec.med_xy,
+            hec.med_deg,
+            hec.med_ms,
+            1.0,
+        )
+        for search in KARTO_WINDOWS:
+            karto = KartoMatcher(case.map_log, case.default_window, max_range, search)
+            errs, times = [], []
+            for sc, off in zip(scans, offs, strict=True):
+                t0 = time.perf_counter()
+                pose = karto.match(np.asarray(sc.points), sc.pose + off)
+                times.append(time.perf_counter() - t0)
+                errs.append(loc.errors(pose, sc.pose))
+            e = np.asarray(errs)
+            ms = 1e3 * float(np.median(times))
             table.add(
-                ds.name,
-                len(cases),
-                label,
-                ok25,
-                ok10,
-                float(np.median(err[:, 0])),
-                float(np.median(err[:, 1])),
-                1e3 * t,
-                t / t_hec,
+                case.name,
+                len(scans),
+                case.default_window,
+                f"karto, ±{search:g} m window",
+                float(np.mean((e[:, 0] <= lxy) & (e[:, 1] <= ldeg))),
+                float(np.mean((e[:, 0] <= txy) & (e[:, 1] <= tdeg))),
+                float(np.median(e[:, 0])),
+                float(np.median(e[:, 1])),
+                ms,
+                ms / hec.med_ms,
             )
     table.notes += [
-        "Map: the even-numbered scans. Test scans: windows of 4 consecutive odd-numbered scans "
-        "(robot frame of the first), the true pose moved by a random offset up to 0.5 m and 10°. "
-        "Both methods get the same scans and the same starting guesses.",
-        "Karto: search window ±0.6 m and ±12° around the guess (covering the offsets), 2 cm "
+        "Cases from benchmarks.bench_localize: map from the even-numbered ring readings, test "
+        "scans = windows of odd-numbered readings (robot frame of the first), guesses = truth + "
+        "the same random offsets (disc of 0.5 m, ±10°) as its local table.",
+        "Karto: search window ±0.6 m (covering the offsets) or ±0.3 m, and ±12°, around the guess; "
+        "2 cm "
         "correlation grid, 1° coarse then 0.125° fine angles, no penalty for moving away from the "
-        "guess; reference scans = the map's scans (8 ring readings each) whose pose is within "
-        "range of the guess. HEC times exclude building the map scorer (once per map); Karto's "
-        "include building its correlation grid, which it does per match.",
+        "guess; reference scans = the map's readings in windows of the same size, those whose "
+        "pose is within sensor range of the guess. Scans are handed to Karto as range scans "
+        "binned at 0.25° around their pose. HEC times exclude building its scorer (once per "
+        "map); Karto's include building its correlation grid, which it does on every match.",
     ]
     return table
 
@@ -446,11 +426,15 @@ def run(quick: bool, data: Path) -> list[Table]:
     import warnings
 
     from sklearn.exceptions import ConvergenceWarning
+    from threadpoolctl import threadpool_limits
 
     sets, missing = datasets(quick, data)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)  # reported by n_iter, not stderr
-        tables = [question_1(sets, quick), question_5(sets, quick)]
+    # One BLAS/OpenMP thread for every method alike: on a loaded 2-core machine scikit-learn's
+    # default thread pools oversubscribe and run ~10x slower, which would flatter HEC.
+    with warnings.catch_warnings(), threadpool_limits(1):
+        warnings.simplefilter("ignore", ConvergenceWarning)  # peers may stop at max_iter
+        tables = [question_1(sets, quick), question_5(quick, data)]
+    tables[0].notes.append("All methods timed with one BLAS/OpenMP thread (threadpoolctl).")
     for t in tables:
         t.notes += missing
     return tables
