@@ -757,6 +757,10 @@ class HECKohonen:
         if immature.any():
             coef[-1, immature] = np.inf
         win, dist = _winners(data.F, coef, int(self.chunk_size))
+        orphan = np.flatnonzero(np.isinf(dist))  # only immature nodes left near these points
+        if orphan.size:
+            coef[-1, immature] = _quadratic_coefficients(means, A, data.origin)[-1, immature]
+            win[orphan], dist[orphan] = _winners(data.F[orphan], coef, int(self.chunk_size))
         locked = np.flatnonzero(lock[:, 0] >= 0)
         if locked.size:
             pair = lock[locked]
