@@ -753,20 +753,21 @@ def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = 
     """
     path = resolve_log(path_or_name)
     source = str(path_or_name)
-    data = path.read_bytes()
     suffixes = [s.lower() for s in path.suffixes]
-    gzipped = data[:2] == _GZIP_MAGIC
-    if gzipped:
+    with path.open("rb") as fh:
+        head = fh.read(len(_BAG_MAGIC))
+    if head.startswith(_BAG_MAGIC) or (suffixes[-1:] == [".bag"] and head):
+        return load_bag(path, max_range=max_range, source=source)  # streamed, never read whole
+    data = path.read_bytes()
+    if data[:2] == _GZIP_MAGIC:
         data = _gunzip(data, source)
         if suffixes and suffixes[-1] in (".gz", ".tgz"):
             suffixes = suffixes[:-1]
+        if data.startswith(_BAG_MAGIC) or suffixes[-1:] == [".bag"]:
+            raise LogFormatError(source, "gzip-compressed ROS bags are not supported; gunzip it")
     suffix = suffixes[-1] if suffixes else ""
     if not data.strip():
         raise LogFormatError(source, "empty file")
-    if data.startswith(_BAG_MAGIC) or suffix == ".bag":
-        if gzipped:
-            raise LogFormatError(source, "gzip-compressed ROS bags are not supported; gunzip it")
-        return load_bag(path, max_range=max_range, source=source)
     text = _decode(data, source)
     if text.startswith(_NATIVE_PREFIX):
         return _parse_native(text, source)

@@ -576,6 +576,14 @@ def test_bag_without_topics_and_broken_bags(tmp_path: Path) -> None:
     junk.write_bytes(b"not a bag at all\n")
     with pytest.raises(LogFormatError):
         load_log(junk)
+    zipped = tmp_path / "odom.bag.gz"
+    zipped.write_bytes(gzip.compress(path.read_bytes()))
+    with pytest.raises(LogFormatError, match="gzip-compressed ROS bags"):
+        load_log(zipped)
+    empty = tmp_path / "empty.bag"
+    empty.write_bytes(b"")
+    with pytest.raises(LogFormatError, match="empty file"):
+        load_log(empty)
 
 
 # --- sonar emulation ---------------------------------------------------------------------------
