@@ -2,7 +2,8 @@
 
 Question (issue 2): *simulating 3000 readings takes well under a second.* Each row times
 :func:`hecmap.simulate.simulate_log` (or :func:`~hecmap.simulate.simulate_scan`) end to end —
-pose sampling, the rays x segments cast of every cone (9 sub-rays per beam), noise and the
+pose sampling, the rays x segments cast of every cone (9 sub-rays per beam; walls beyond max
+range of a chunk of beams are culled first), noise and the
 ``SonarLog`` — as the median of several runs. A second table counts what the bundled logs hold.
 
 Run: ``python -m benchmarks.bench_simulate [--quick]``.
@@ -38,7 +39,7 @@ def _speed(quick: bool) -> Table:
         t = median_time(lambda plan=plan, kw=kw: simulate_log(plan, **kw), repeats=repeats)
         n = len(log)
         table.add(label, len(plan.segments()), n, len(log.points()), t, n / t)
-    pose = np.array([4.0, 3.0, 0.0])
+    pose = np.array([5.0, 2.0, 0.0])
     scan = simulate_scan(room, pose)
     t = median_time(lambda: simulate_scan(room, pose), repeats=repeats * 5)
     table.add(

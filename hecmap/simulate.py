@@ -393,23 +393,33 @@ def ring_ranges(
     if len(e_len) == 0:
         return out
     cos_crit = math.cos(critical_angle)
+    seg_lo = np.minimum(p0, p0 + e)  # (M, 2) segment bounding boxes
+    seg_hi = np.maximum(p0, p0 + e)
     per = max(1, chunk // (len(e_len) * len(spread)))
     for lo in range(0, n_beams, per):
         hi = min(n_beams, lo + per)
+        # Walls farther than max_range from every origin of the chunk cannot change its ranges
+        # (a first hit there reads max_range anyway): drop them. Exact, and keeps big plans fast.
+        o_lo, o_hi = origins[lo:hi].min(axis=0), origins[lo:hi].max(axis=0)
+        gap = np.maximum(0.0, np.maximum(seg_lo - o_hi, o_lo - seg_hi))  # (M, 2)
+        near = np.hypot(gap[:, 0], gap[:, 1]) <= max_range
+        if not near.any():
+            continue
+        q0, f, f_len = p0[near], e[near], e_len[near]
         ang = directions[lo:hi, None] + spread[None, :]  # (b, r)
         dx, dy = np.cos(ang)[..., None], np.sin(ang)[..., None]  # (b, r, 1)
-        wx = p0[:, 0] - origins[lo:hi, 0, None]  # (b, M)
-        wy = p0[:, 1] - origins[lo:hi, 1, None]
-        denom = dx * e[:, 1] - dy * e[:, 0]  # cross(d, e): (b, r, M)
+        wx = q0[:, 0] - origins[lo:hi, 0, None]  # (b, M)
+        wy = q0[:, 1] - origins[lo:hi, 1, None]
+        denom = dx * f[:, 1] - dy * f[:, 0]  # cross(d, e): (b, r, M)
         ok = np.abs(denom) > 1e-12
         safe = np.where(ok, denom, 1.0)
-        t = (wx[:, None, :] * e[:, 1] - wy[:, None, :] * e[:, 0]) / safe
+        t = (wx[:, None, :] * f[:, 1] - wy[:, None, :] * f[:, 0]) / safe
         u = (wx[:, None, :] * dy - wy[:, None, :] * dx) / safe
         hit = ok & (t > 1e-9) & (u >= 0.0) & (u <= 1.0)
         t = np.where(hit, t, np.inf)
         first = np.argmin(t, axis=2)  # (b, r): the first surface each sub-ray meets
         t_first = np.take_along_axis(t, first[..., None], axis=2)[..., 0]
-        cos_inc = np.abs(np.take_along_axis(denom, first[..., None], axis=2)[..., 0]) / e_len[first]
+        cos_inc = np.abs(np.take_along_axis(denom, first[..., None], axis=2)[..., 0]) / f_len[first]
         t_ret = np.where(cos_inc >= cos_crit, t_first, np.inf)
         out[lo:hi] = np.minimum(t_ret.min(axis=1), max_range)
     return out
