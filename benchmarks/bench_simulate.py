@@ -3,8 +3,8 @@
 Question (issue 2): *simulating 3000 readings takes well under a second.* Each row times
 :func:`hecmap.simulate.simulate_log` (or :func:`~hecmap.simulate.simulate_scan`) end to end —
 pose sampling, the rays x segments cast of every cone (9 sub-rays per beam; walls beyond max
-range of a chunk of beams are culled first), noise and the
-``SonarLog`` — as the median of several runs. A second table counts what the bundled logs hold.
+range of a chunk of beams are culled first), noise and the ``SonarLog`` — as the median of
+several runs. A second table counts what the bundled logs hold.
 
 Run: ``python -m benchmarks.bench_simulate [--quick]``.
 """
