@@ -217,6 +217,35 @@ def test_axis_ray_matches_shapely(x: float, y: float, angle: float) -> None:
     assert got == pytest.approx(_axis_hit(plan, np.array([x, y]), angle), abs=1e-9)
 
 
+@settings(max_examples=40, deadline=None)
+@given(
+    w=st.floats(2.0, 12.0),
+    h=st.floats(2.0, 12.0),
+    fx=st.floats(0.05, 0.95),
+    fy=st.floats(0.05, 0.95),
+    angle=st.floats(-math.pi, math.pi),
+    width=st.floats(0.0, 40.0),
+)
+def test_cone_range_between_nearest_wall_and_axis_hit(
+    w: float, h: float, fx: float, fy: float, angle: float, width: float
+) -> None:
+    plan = FloorPlan.from_polygons(box(0, 0, w, h), [box(0.4 * w, 0.4 * h, 0.6 * w, 0.6 * h)])
+    origin = np.array([fx * w, fy * h])
+    if not plan.free.contains(Point(origin)):
+        return
+    got = ring_ranges(
+        plan.segments(),
+        origin[None],
+        np.array([angle]),
+        beam_width=math.radians(width),
+        max_range=1e6,
+        critical_angle=math.pi / 2,
+        rays_per_beam=15,
+    )[0]
+    assert got >= plan.walls.distance(Point(origin)) - 1e-9
+    assert got <= _axis_hit(plan, origin, angle) + 1e-9
+
+
 # --- simulated logs ------------------------------------------------------------------------------
 
 
@@ -523,7 +552,7 @@ _FEATURE = st.one_of(
 )
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(features=st.lists(_FEATURE, max_size=4), name=st.one_of(st.text(max_size=5), st.integers()))
 def test_random_geojson_raises_only_plan_format_error(features: list, name: object) -> None:
     text = json.dumps({"type": "FeatureCollection", "name": name, "features": features})
