@@ -14,7 +14,14 @@ The model is the one that makes sonar maps look the way they do:
   of readings are lost (max range); ranges are quantized to 1 mm.
 
 Each cone is cast as ``rays_per_beam`` sub-rays and every sub-ray is intersected with every wall
-segment at once in numpy (rays x segments), so thousands of ring readings take milliseconds.
+segment within reach at once in numpy (rays x segments), so thousands of ring readings take
+tens of milliseconds.
+
+The robot drives along waypoints taking one ring reading every ``spacing`` metres, turns in place
+at corners, and its true heading wobbles a little about the path direction (``heading_jitter_deg``).
+The log records the true poses (ground truth) unless ``odometry_drift`` asks for a drifting
+odometry. Everything random comes from ``np.random.default_rng(seed)``; ranges are rounded to 1 mm
+and poses to 1e-6, so a log's text is reproducible byte for byte.
 
 A :class:`FloorPlan` is read from GeoJSON: a ``FeatureCollection`` whose features carry
 ``properties.role``:
