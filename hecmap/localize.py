@@ -195,19 +195,38 @@ def _outlier_log_density(bounds: tuple[float, float, float, float], margin: floa
     return -math.log(area)
 
 
-def _precisions(covariances: FloatArray, extra_var: float) -> tuple[FloatArray, FloatArray]:
-    """Entries ``(a, b, c)`` of ``(C + extra_var I)^-1`` per node ``(K, 3)`` and ``log det (K,)``.
+def _node_frames(
+    covariances: FloatArray, extra_var: float, core: float
+) -> tuple[FloatArray, FloatArray]:
+    """Each node's scoring frame ``(K, 5)`` and log normalizer ``(K,)``.
 
-    The squared Mahalanobis distance of ``(dx, dy)`` is then ``a dx² + 2 b dx dy + c dy²``: five
-    multiply-adds per point and node, no matrix products on the hot path. Degenerate covariances
-    (a node on a perfectly straight wall) are floored at ``1e-10`` m² per axis.
+    The frame is ``(ux, uy, half, inv1, inv2)``: the major axis ``u`` of ``C + extra_var I``, the
+    half-length ``half = core * sigma1`` of a flat core along it (``sigma1`` the node's own major
+    standard deviation), and the inverse widened standard deviations along ``u`` and across it.
+    The squared distance of an offset ``d`` from the mean is then
+
+        q = (max(|u·d| - half, 0) · inv1)² + ((v·d) · inv2)²,   v = u rotated by +90°,
+
+    which with ``core = 0`` is exactly the Mahalanobis distance under ``C + extra_var I``. The
+    normalizer makes ``exp(-q / 2)`` integrate to one. Degenerate covariances (a node on a
+    perfectly straight wall) are floored at ``1e-10`` m² per axis.
     """
-    cov = np.asarray(covariances, dtype=np.float64) + extra_var * np.eye(2)
-    vals, vecs = np.linalg.eigh(cov)
-    vals = np.maximum(vals, 1e-10)
-    inv = np.einsum("kij,kj,klj->kil", vecs, 1.0 / vals, vecs)
-    abc = np.column_stack((inv[:, 0, 0], inv[:, 0, 1], inv[:, 1, 1]))
-    return abc, np.log(vals).sum(axis=1)
+    cov = np.asarray(covariances, dtype=np.float64)
+    vals, vecs = np.linalg.eigh(cov)  # ascending: column 1 is the major axis
+    raw1 = np.sqrt(np.maximum(vals[:, 1], 0.0))
+    s1 = np.sqrt(np.maximum(vals[:, 1] + extra_var, 1e-10))
+    s2 = np.sqrt(np.maximum(vals[:, 0] + extra_var, 1e-10))
+    half = core * raw1
+    frames = np.column_stack((vecs[:, 0, 1], vecs[:, 1, 1], half, 1.0 / s1, 1.0 / s2))
+    area = 2.0 * half * math.sqrt(2.0 * math.pi) * s2 + 2.0 * math.pi * s1 * s2
+    return frames, -np.log(area)
+
+
+def _frame_q(dx: Any, dy: Any, ux: Any, uy: Any, half: Any, inv1: Any, inv2: Any) -> Any:
+    """Squared frame distances (see :func:`_node_frames`), broadcasting over any shapes."""
+    along = np.maximum(np.abs(ux * dx + uy * dy) - half, 0.0) * inv1
+    across = (ux * dy - uy * dx) * inv2
+    return along * along + across * across
 
 
 class HECScorer(_FieldScorer):
@@ -231,6 +250,13 @@ class HECScorer(_FieldScorer):
         each point are evaluated (a KD-tree over the means). Default 12.
     dense_limit : int
         Up to this many nodes every node is evaluated for every point. Default 48.
+    core : float
+        Length of a flat core along each node's major axis, in the node's own standard deviations
+        (each side of the mean). A Gaussian pulls every scan point towards its node's centre, which
+        along a wall is nowhere in particular; a flat core (``sqrt(3)``, the extent of a uniform
+        segment with that deviation) scores a point by its distance to the node's segment instead,
+        so walls constrain only across. Default 0: the plain Gaussian mixture (in the benchmark a
+        core helped coarse maps a little and finer maps not at all).
     soft : bool
         Score each point by the whole mixture (log-sum-exp over nodes) instead of its best node
         alone (the default, the Kohonen winner's view: nodes of a map rarely overlap, the two differ
@@ -249,6 +275,7 @@ class HECScorer(_FieldScorer):
         outlier: float = 0.1,
         neighbours: int = 12,
         dense_limit: int = 48,
+        core: float = 0.0,
         soft: bool = False,
     ) -> None:
         means = np.asarray(means, dtype=np.float64)
@@ -278,17 +305,16 @@ class HECScorer(_FieldScorer):
         self.outlier = float(outlier)
         self.soft = bool(soft)
         cov = covariances[keep]
-        self._abc, logdet = _precisions(cov, self.spread**2)
-        # log of w_k / (2 pi sqrt(det C_k)): the node's log density at its own mean.
-        self._logc = np.log(self.weights) - _LOG_2PI - 0.5 * logdet
-        # Unwidened precisions, for the 90 % contour test of the confidence.
-        self._abc90, _ = _precisions(cov, 0.0)
-        # sqrt of each precision's largest eigenvalue: whitened length of one metre, at most.
-        tr, det = (
-            self._abc[:, 0] + self._abc[:, 2],
-            self._abc[:, 0] * self._abc[:, 2] - self._abc[:, 1] ** 2,
-        )
-        self._sqrt_lam = np.sqrt(tr / 2 + np.sqrt(np.maximum(tr**2 / 4 - det, 0.0)))
+        if core < 0:
+            raise ValueError(f"core must be >= 0, got {core}")
+        self.core = float(core)
+        self._frames, lognorm = _node_frames(cov, self.spread**2, self.core)
+        # log of w_k times the node's normalizer: the node's log density on its core.
+        self._logc = np.log(self.weights) + lognorm
+        # Unwidened Gaussian frames, for the 90 % contour test of the confidence.
+        self._frames90, _ = _node_frames(cov, 0.0, 0.0)
+        # Largest inverse deviation: the whitened length of one metre, at most.
+        self._sqrt_lam = np.maximum(self._frames[:, 3], self._frames[:, 4])
         sd = np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, -1], 0.0)) + self.spread
         lo = (self.means - 2 * sd[:, None]).min(axis=0)
         hi = (self.means + 2 * sd[:, None]).max(axis=0)
@@ -305,8 +331,10 @@ class HECScorer(_FieldScorer):
     def n_nodes(self) -> int:
         return int(self.means.shape[0])
 
-    def _quad(self, world: FloatArray, abc: FloatArray) -> tuple[FloatArray, FloatArray | None]:
-        """Squared Mahalanobis distances ``(M, K')`` to the evaluated nodes, and their indices.
+    def _quad(
+        self, world: FloatArray, frames: FloatArray
+    ) -> tuple[FloatArray, npt.NDArray[np.intp] | None]:
+        """Squared frame distances ``(M, K')`` to the evaluated nodes, and their indices.
 
         Dense (all ``K`` nodes, indices ``None``) for small maps; otherwise the ``neighbours``
         nodes with the nearest means (indices ``(M, K')``).
@@ -314,19 +342,18 @@ class HECScorer(_FieldScorer):
         if self._tree is None:
             dx = world[:, 0, None] - self.means[None, :, 0]
             dy = world[:, 1, None] - self.means[None, :, 1]
-            a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
-            return a * dx * dx + 2.0 * b * dx * dy + c * dy * dy, None
+            return _frame_q(dx, dy, *frames.T), None
         _, idx = self._tree.query(world, k=self._k)
         idx = np.asarray(idx).reshape(world.shape[0], -1)
         m = self.means[idx]
         dx = world[:, 0, None] - m[..., 0]
         dy = world[:, 1, None] - m[..., 1]
-        p = abc[idx]
-        return p[..., 0] * dx * dx + 2.0 * p[..., 1] * dx * dy + p[..., 2] * dy * dy, idx
+        f = frames[idx]
+        return _frame_q(dx, dy, *(f[..., i] for i in range(5))), idx
 
     def field(self, world: FloatArray) -> FloatArray:
         """Log-likelihood ``(M,)`` of world points under the mixture plus the outlier floor."""
-        q, idx = self._quad(world, self._abc)
+        q, idx = self._quad(world, self._frames)
         logc = self._logc[None, :] if idx is None else self._logc[idx]
         ll = logc - 0.5 * q
         top = ll.max(axis=1)
@@ -349,12 +376,12 @@ class HECScorer(_FieldScorer):
         keep_lists = []
         s_w = slack * self._sqrt_lam  # slack in each node's whitened units (K,)
         floor = self._log_out - self._log_in
-        for lo in range(0, n, max(1, 200_000 // max(k, 1))):
-            w = world[lo : lo + max(1, 200_000 // max(k, 1))]
+        chunk = max(1, 200_000 // max(k, 1))
+        for lo in range(0, n, chunk):
+            w = world[lo : lo + chunk]
             dx = w[:, 0, None] - self.means[None, :, 0]
             dy = w[:, 1, None] - self.means[None, :, 1]
-            a, b, c = self._abc[:, 0], self._abc[:, 1], self._abc[:, 2]
-            r = np.sqrt(np.maximum(a * dx * dx + 2.0 * b * dx * dy + c * dy * dy, 0.0))
+            r = np.sqrt(_frame_q(dx, dy, *self._frames.T))
             upper = self._logc - 0.5 * np.maximum(r - s_w, 0.0) ** 2
             lower = self._logc - 0.5 * (r + s_w) ** 2
             bar = np.maximum(lower.max(axis=1), floor) - (30.0 if self.soft else 1e-9)
@@ -365,21 +392,16 @@ class HECScorer(_FieldScorer):
         order = np.argsort(~keep, axis=1, kind="stable")[:, :width]
         idx = np.where(np.take_along_axis(keep, order, axis=1), order, k)
         means = np.vstack((self.means, np.zeros(2)))[idx]
-        # Cholesky factor of each precision, with the 1/2 of the exponent folded in:
-        # a dx² + 2 b dx dy + c dy² = (sa dx + b/sa dy)² + (c - b²/a) dy².
-        a, b, c = self._abc[:, 0], self._abc[:, 1], self._abc[:, 2]
-        sa = np.sqrt(a)
-        chol = np.sqrt(0.5) * np.column_stack((sa, b / sa, np.sqrt(np.maximum(c - b * b / a, 0.0))))
-        abc = np.vstack((chol, np.zeros(3)))[idx]
-        logc = np.append(self._logc, -np.inf)[idx]
+        frames = np.vstack((self._frames, [1.0, 0.0, 0.0, 0.0, 0.0]))[idx]
+        logc = np.append(self._logc, -1e300)[idx]  # the dummy node: never the best
         reach = float(np.hypot(scan.samples[:, 0], scan.samples[:, 1]).max())
-        return _Focus(self, scan, pose.copy(), slack, reach, means, abc, logc)
+        return _Focus(self, scan, pose.copy(), slack, reach, means, frames, logc)
 
     def explained(self, world: FloatArray) -> BoolArray:
         """Points inside at least one node's 90 % confidence contour (unwidened covariances)."""
         if world.shape[0] == 0:
             return np.zeros(0, dtype=bool)
-        q, _ = self._quad(world, self._abc90)
+        q, _ = self._quad(world, self._frames90)
         return np.asarray(q.min(axis=1) <= CHI2_90_2D)
 
 
@@ -394,14 +416,14 @@ class _Focus:
         slack: float,
         reach: float,
         means: FloatArray,
-        abc: FloatArray,
+        frames: FloatArray,
         logc: FloatArray,
     ) -> None:
         self.scorer, self.scan, self.pose, self.slack, self.reach = scorer, scan, pose, slack, reach
-        self._mx, self._my = means[..., 0], means[..., 1]
-        # Scaled Cholesky factors of the precisions (see HECScorer.focus).
-        self._a, self._b, self._c = abc[..., 0], abc[..., 1], abc[..., 2]
-        self._logc = logc
+        # Node axis first, (k, S): reductions over nodes then run along contiguous rows.
+        self._mx, self._my = means[..., 0].T.copy(), means[..., 1].T.copy()
+        self._frames = tuple(frames[..., i].T.copy() for i in range(5))
+        self._logc = logc.T.copy()
 
     def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
         """Whether every move of ``pose`` by the steps keeps each sample within the slack."""
@@ -413,14 +435,12 @@ class _Focus:
         """Scores ``(P,)`` of poses near the focus pose (equal to the scorer's ``score``)."""
         s = self.scorer
         world = transform_points(self.scan.samples, poses)
-        dx = world[..., 0, None] - self._mx
-        dy = world[..., 1, None] - self._my
-        z1 = self._a * dx + self._b * dy
-        z2 = self._c * dy
-        ll = self._logc - (z1 * z1 + z2 * z2)
-        top = ll.max(axis=2)
+        dx = world[:, None, :, 0] - self._mx  # (P, k, S)
+        dy = world[:, None, :, 1] - self._my
+        ll = self._logc - 0.5 * _frame_q(dx, dy, *self._frames)
+        top = ll.max(axis=1)
         if s.soft:
-            top = top + np.log(np.exp(ll - top[..., None]).sum(axis=2))
+            top = top + np.log(np.exp(ll - top[:, None, :]).sum(axis=1))
         values = np.logaddexp(s._log_in + top, s._log_out)
         return np.asarray(values @ self.scan.weights, dtype=np.float64)
 

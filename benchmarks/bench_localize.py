@@ -1,0 +1,390 @@
+"""Place recognition: the hill climb against an HEC map, an ELDEN-style grid and the raw points.
+
+Protocol (issue 5). Split a log by ring reading: the map is built from the even-numbered readings,
+and test scans are windows of ``W`` consecutive odd-numbered readings (the map never saw them),
+expressed in the robot frame of the window's first pose. Ground truth is that pose: exact for the
+simulated bundled environments, SLAM-corrected for the laser logs (after sonar emulation), and the
+drone's own odometry for the Crazyflie bag (no better truth exists; its map is built from the same
+drifting odometry, so it measures self-consistency). Each climb starts from the truth moved by a
+random offset (uniform in a disc of 0.5 m, heading uniform in ±10°); the same scans and offsets are
+given to all three localizers:
+
+* ``hec``    the HEC model (``HECKohonen`` fitted on the map points), :class:`HECScorer`;
+* ``grid``   a Moravec–Elfes ``CertaintyGrid`` of the map readings (5 cm), :class:`GridScorer`;
+* ``points`` the raw map points in a KD-tree, :class:`PointMapScorer`.
+
+Success is the final pose within (0.25 m, 5°) and within (0.10 m, 2°). Times are per climb, with
+the scorer built once per map (as a robot localizing many scans would).
+
+Run: ``python -m benchmarks.bench_localize [--quick] [--log PATH ...] [--window W]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import DEFAULT_DATA, Table, emit
+from hecmap.localize import PointMap, global_localize, localize, make_scorer
+
+LOCALIZERS = ("hec", "grid", "points")
+TOL_LOOSE = (0.25, 5.0)
+TOL_TIGHT = (0.10, 2.0)
+
+
+@dataclass
+class Case:
+    """One environment: the map log (even readings), the test log (odd) and the three maps."""
+
+    name: str
+    map_log: Any
+    test_log: Any
+    scorers: dict[str, Any]
+    maps: dict[str, Any]
+    build_seconds: dict[str, float]
+    nbytes: dict[str, int]
+    n_nodes: int
+    default_window: int
+
+
+def _sonar(log: Any) -> Any:
+    from hecmap.logs import emulate_sonar
+
+    return emulate_sonar(log) if log.kind == "laser" else log
+
+
+def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0) -> Case:
+    """Split ``log`` into map / test readings and build the three maps from the map half."""
+    from hecmap.grid import CertaintyGrid
+    from hecmap.model import HECKohonen
+
+    log = _sonar(log)
+    ids = np.unique(log.scan)
+    rank = np.searchsorted(ids, log.scan)
+    map_log = log.subset(rank % 2 == 0)
+    test_log = log.subset(rank % 2 == 1)
+    pts = map_log.points()
+    builds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    model = HECKohonen(random_state=seed).fit(pts)
+    hec = make_scorer(model)
+    builds["hec"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    grid_map = CertaintyGrid.from_log(map_log, resolution=0.05)
+    grid = make_scorer(grid_map)
+    builds["grid"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    points = make_scorer(PointMap(pts))
+    builds["points"] = time.perf_counter() - t0
+    k = int(model.means_.shape[0])
+    nbytes = {"hec": k * (2 + 4) * 8 + k * 8, "grid": grid_map.nbytes, "points": int(pts.nbytes)}
+    # A window of ring readings worth about 128 valid points, at least 4 readings.
+    per_reading = max(1.0, pts.shape[0] / max(1, map_log.n_scans))
+    auto = int(min(64, max(4, round(128 / per_reading))))
+    return Case(
+        name=name,
+        map_log=map_log,
+        test_log=test_log,
+        scorers={"hec": hec, "grid": grid, "points": points},
+        maps={"hec": model, "grid": grid_map, "points": PointMap(pts)},
+        build_seconds=builds,
+        nbytes=nbytes,
+        n_nodes=k,
+        default_window=window or auto,
+    )
+
+
+def test_scans(case: Case, window: int, count: int, min_points: int = 8) -> list[Any]:
+    """Up to ``count`` test scans: windows of ``window`` odd readings, spread over the log."""
+    from hecmap.logs import scan_from_log
+
+    n = case.test_log.n_scans
+    if n <= window:
+        return []
+    starts = np.unique(np.linspace(0, n - window - 1, count).astype(int))
+    scans = []
+    for s in starts:
+        sc = scan_from_log(case.test_log, int(s), window)
+        if sc.points.shape[0] >= min_points and np.all(np.isfinite(sc.pose)):
+            scans.append(sc)
+    return scans
+
+
+def offsets(n: int, radius: float, degrees: float, seed: int) -> np.ndarray:
+    """``n`` random offsets: uniform in a disc of ``radius`` m, heading uniform ±``degrees``."""
+    rng = np.random.default_rng(seed)
+    r = radius * np.sqrt(rng.uniform(0, 1, n))
+    a = rng.uniform(0, 2 * np.pi, n)
+    return np.column_stack(
+        (r * np.cos(a), r * np.sin(a), np.radians(rng.uniform(-degrees, degrees, n)))
+    )
+
+
+def errors(pose: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    dth = (pose[2] - truth[2] + math.pi) % (2 * math.pi) - math.pi
+    return float(np.hypot(*(pose[:2] - truth[:2]))), abs(math.degrees(dth))
+
+
+@dataclass
+class Outcome:
+    ok_loose: float
+    ok_tight: float
+    med_xy: float
+    med_deg: float
+    med_ms: float
+    evaluations: float
+    confidence: float
+    n: int
+
+
+def run_localizer(scorer: Any, scans: Sequence[Any], offs: np.ndarray) -> Outcome:
+    """Climb every scan from its truth + offset; the success rates, median errors and time."""
+    e, ts, ev, conf = [], [], [], []
+    for sc, off in zip(scans, offs, strict=False):
+        r = localize(scorer, sc, sc.pose + off)
+        e.append(errors(r.pose, sc.pose))
+        ts.append(r.seconds)
+        ev.append(r.evaluations)
+        conf.append(r.confidence)
+    if not e:
+        return Outcome(math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, 0)
+    a = np.array(e)
+    return Outcome(
+        ok_loose=float(np.mean((a[:, 0] <= TOL_LOOSE[0]) & (a[:, 1] <= TOL_LOOSE[1]))),
+        ok_tight=float(np.mean((a[:, 0] <= TOL_TIGHT[0]) & (a[:, 1] <= TOL_TIGHT[1]))),
+        med_xy=float(np.median(a[:, 0])),
+        med_deg=float(np.median(a[:, 1])),
+        med_ms=1e3 * statistics.median(ts),
+        evaluations=float(np.mean(ev)),
+        confidence=float(np.mean(conf)),
+        n=len(e),
+    )
+
+
+def _pct(x: float) -> str:
+    return "n/a" if math.isnan(x) else f"{100 * x:.0f}%"
+
+
+def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dict[str, Outcome]]]:
+    t = Table(
+        "Local localization: success from offsets up to 0.5 m / 10°, three localizers, same scans",
+        [
+            "log",
+            "localizer",
+            "scans",
+            "window",
+            "ok (0.25 m, 5°)",
+            "ok (0.10 m, 2°)",
+            "median err (m)",
+            "median err (°)",
+            "median ms/climb",
+            "evaluations",
+            "confidence",
+            "map bytes",
+            "build s",
+        ],
+    )
+    out: dict[str, dict[str, Outcome]] = {}
+    for case in cases:
+        scans = test_scans(case, case.default_window, count)
+        offs = offsets(len(scans), 0.5, 10.0, seed=1)
+        out[case.name] = {}
+        for name in LOCALIZERS:
+            o = run_localizer(case.scorers[name], scans, offs)
+            out[case.name][name] = o
+            t.add(
+                case.name,
+                name if name != "hec" else f"hec ({case.n_nodes} nodes)",
+                o.n,
+                case.default_window,
+                _pct(o.ok_loose),
+                _pct(o.ok_tight),
+                round(o.med_xy, 3),
+                round(o.med_deg, 2),
+                round(o.med_ms, 2),
+                round(o.evaluations),
+                round(o.confidence, 2),
+                case.nbytes[name],
+                round(case.build_seconds[name], 2),
+            )
+    return t, out
+
+
+def speed_table(case: Case, count: int) -> Table:
+    """Median local climb time on one environment, same scans and offsets, and the ratios."""
+    scans = test_scans(case, case.default_window, count)
+    offs = offsets(len(scans), 0.5, 10.0, seed=2)
+    t = Table(
+        f"Speed of one local climb on {case.name} (scorer built once; median over {len(scans)})",
+        ["localizer", "median ms", "p90 ms", "evaluations", "µs / evaluation", "grid ms / this"],
+    )
+    med: dict[str, float] = {}
+    rows = []
+    for name in LOCALIZERS:
+        ts, ev = [], []
+        for sc, off in zip(scans, offs, strict=False):
+            r = localize(case.scorers[name], sc, sc.pose + off)
+            ts.append(r.seconds)
+            ev.append(r.evaluations)
+        med[name] = 1e3 * statistics.median(ts)
+        rows.append((name, med[name], 1e3 * float(np.quantile(ts, 0.9)), float(np.mean(ev))))
+    for name, m, p90, ev in rows:
+        t.add(
+            name,
+            round(m, 2),
+            round(p90, 2),
+            round(ev),
+            round(1e3 * m / ev, 1),
+            round(med["grid"] / m, 1),
+        )
+    return t
+
+
+def offset_table(case: Case, count: int, radii: Sequence[float]) -> Table:
+    t = Table(
+        f"Success at (0.25 m, 5°) as the initial offset grows ({case.name}, heading ±10°)",
+        ["offset up to (m)", *LOCALIZERS],
+    )
+    scans = test_scans(case, case.default_window, count)
+    for i, radius in enumerate(radii):
+        offs = offsets(len(scans), radius, 10.0, seed=10 + i)
+        row = [_pct(run_localizer(case.scorers[n], scans, offs).ok_loose) for n in LOCALIZERS]
+        t.add(radius, *row)
+    return t
+
+
+def window_table(case: Case, count: int, windows: Sequence[int]) -> Table:
+    t = Table(
+        f"Success at (0.25 m, 5°) / (0.10 m, 2°) as the scan window shrinks ({case.name})",
+        ["window (readings)", "points/scan", *LOCALIZERS],
+    )
+    for w in windows:
+        scans = test_scans(case, w, count, min_points=3)
+        offs = offsets(len(scans), 0.5, 10.0, seed=3)
+        cells = []
+        for n in LOCALIZERS:
+            o = run_localizer(case.scorers[n], scans, offs)
+            cells.append(f"{_pct(o.ok_loose)} / {_pct(o.ok_tight)}")
+        npts = round(float(np.mean([len(s.points) for s in scans]))) if scans else 0
+        t.add(w, npts, *cells)
+    return t
+
+
+def global_table(cases: Sequence[Case], count: int) -> Table:
+    """Which room is this? Global search over all bundled maps, for each localizer."""
+    t = Table(
+        "Global self-localization over the bundled environments ("
+        + ", ".join(c.name for c in cases)
+        + ")",
+        [
+            "localizer",
+            "scans",
+            "right room",
+            "right room + pose (0.25 m, 5°)",
+            "median s",
+            "max s",
+            "median margin",
+        ],
+    )
+    for name in LOCALIZERS:
+        maps = {c.name: c.scorers[name] for c in cases}
+        room_ok, pose_ok, secs, margins = [], [], [], []
+        for case in cases:
+            for sc in test_scans(case, case.default_window, count):
+                g = global_localize(maps, sc)
+                room_ok.append(g.map == case.name)
+                xy, deg = errors(g.pose, sc.pose)
+                pose_ok.append(g.map == case.name and xy <= TOL_LOOSE[0] and deg <= TOL_LOOSE[1])
+                secs.append(g.seconds)
+                margins.append(g.margin)
+        t.add(
+            name,
+            len(secs),
+            _pct(float(np.mean(room_ok))),
+            _pct(float(np.mean(pose_ok))),
+            round(statistics.median(secs), 3),
+            round(max(secs), 3),
+            round(statistics.median(margins), 3),
+        )
+    return t
+
+
+def real_logs(data: Path) -> list[tuple[str, Path]]:
+    candidates = [
+        ("intel-lab (emulated sonar)", data / "intel-lab" / "intel-corrected.log"),
+        ("crazyflie rice (4-beam ToF)", data / "crazyflie-multiranger" / "rice.bag"),
+    ]
+    return [(n, p) for n, p in candidates if p.is_file()]
+
+
+def run(
+    quick: bool,
+    data: Path,
+    logs: Sequence[Path] | None = None,
+    window: int | None = None,
+) -> list[Table]:
+    """All the tables: bundled simulated environments, real logs (or ``logs``), sweeps."""
+    from hecmap.logs import bundled, load_log
+
+    count = 12 if quick else 60
+    bundled_cases = [build_case(load_log(p), name, window=window) for name, p in bundled().items()]
+    tables: list[Table] = []
+    if logs:
+        extra = [build_case(load_log(p), Path(p).name, window=window) for p in logs]
+        t, _ = local_table(extra, count)
+        tables.append(t)
+        tables.append(offset_table(extra[0], count // 2, (0.25, 0.5, 1.0, 2.0)))
+        return tables
+    real = [build_case(load_log(p), n, window=window) for n, p in real_logs(data)]
+    t, res = local_table(bundled_cases + real, count)
+    notes = []
+    for case in bundled_cases:
+        o = res[case.name]["hec"]
+        notes.append(f"{case.name}: HEC success at (0.10 m, 2°) {_pct(o.ok_tight)} (target >= 95%)")
+    for case in real:
+        r = res[case.name]
+        best_base = max(r["grid"].ok_loose, r["points"].ok_loose)
+        notes.append(
+            f"{case.name}: HEC {_pct(r['hec'].ok_loose)} at (0.25 m, 5°) vs best baseline "
+            f"{_pct(best_base)} (target: >= both and >= 60%)"
+        )
+    t.notes += notes
+    tables.append(t)
+    room = next(c for c in bundled_cases if c.name == "room")
+    tables.append(speed_table(room, count))
+    tables.append(global_table(bundled_cases, 8 if quick else 30))
+    sweep_cases = [room, *real[:1]]
+    for case in sweep_cases:
+        radii = (0.25, 0.5, 1.0, 2.0) if quick else (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+        tables.append(offset_table(case, count // 2, radii))
+        w0 = case.default_window
+        ws = sorted({max(1, w0 // 8), max(1, w0 // 4), max(1, w0 // 2), w0, 2 * w0})
+        tables.append(window_table(case, count // 2, ws))
+    return tables
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="CI-sized run")
+    parser.add_argument("--json", type=Path, default=None, help="also write the tables as JSON")
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the real logs folder")
+    parser.add_argument(
+        "--log", type=Path, action="append", default=None, help="benchmark this log instead"
+    )
+    parser.add_argument("--window", type=int, default=None, help="readings per test scan")
+    args = parser.parse_args(argv)
+    emit(run(args.quick, args.data, logs=args.log, window=args.window), args.json)
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
