@@ -65,8 +65,10 @@ MAP_FORMAT_VERSION = 1
 MAP_SUFFIX = ".map"
 
 MAGIC = b"\x89HECMAP\n"
-#: Largest decompressed body accepted (bounds memory on hostile files): 1 GiB.
-MAX_BODY_BYTES = 1 << 30
+#: Largest array data accepted (bounds memory on hostile files): 256 MiB, a map of ~10^6 nodes.
+MAX_BODY_BYTES = 1 << 28
+#: Largest JSON header accepted: 1 MiB.
+MAX_HEADER_BYTES = 1 << 20
 
 #: Stored dtype -> dtype on load. Integer arrays are stored in the narrowest signed type that holds
 #: their values (lossless) and always come back as int64.
@@ -303,8 +305,52 @@ def _read_bytes(path: Path) -> bytes:
         raise MapFileError(path, f"cannot read: {exc.strerror or exc}") from None
 
 
-def _unpack(data: bytes, path: str | Path) -> tuple[dict[str, Any], bytes]:
-    """Check the magic, inflate the body, parse the header; returns ``(header, payload)``."""
+class _Inflater:
+    """Inflate a zlib stream a declared number of bytes at a time (bounded memory)."""
+
+    def __init__(self, data: bytes, path: str | Path) -> None:
+        self.z = zlib.decompressobj()
+        self.tail = data
+        self.path = path
+
+    def _step(self, limit: int) -> bytes:
+        try:
+            chunk = self.z.decompress(self.tail, limit)
+        except zlib.error as exc:
+            raise MapFileError(
+                self.path, f"corrupt map file (bad compressed data: {exc})"
+            ) from None
+        self.tail = self.z.unconsumed_tail
+        return chunk
+
+    def take(self, n: int, what: str) -> bytes:
+        """Exactly ``n`` more bytes of the body, or a MapFileError naming ``what`` was cut."""
+        parts: list[bytes] = []
+        got = 0
+        while got < n:
+            before = len(self.tail)
+            chunk = self._step(n - got)
+            if not chunk and (self.z.eof or len(self.tail) == before):
+                raise MapFileError(self.path, f"truncated map file (the {what} is cut short)")
+            parts.append(chunk)
+            got += len(chunk)
+        return b"".join(parts)
+
+    def finish(self) -> None:
+        """Check the stream ends here, with its checksum, and nothing follows it."""
+        while not self.z.eof:
+            before = len(self.tail)
+            if self._step(1):
+                raise MapFileError(self.path, "unexpected bytes after the arrays")
+            if len(self.tail) == before:
+                raise MapFileError(self.path, "truncated map file (the compressed data ends early)")
+        if self.z.unused_data:
+            raise MapFileError(
+                self.path, f"{len(self.z.unused_data)} unexpected bytes after the map"
+            )
+
+
+def _signature(data: bytes, path: str | Path) -> None:
     if not data.startswith(MAGIC):
         if not data:
             what = "empty file"
@@ -315,29 +361,40 @@ def _unpack(data: bytes, path: str | Path) -> tuple[dict[str, Any], bytes]:
         else:
             what = f"unknown signature {data[:8]!r}"
         raise MapFileError(path, f"not a hecmap map file ({what})")
-    inflater = zlib.decompressobj()
+
+
+def _unpack(
+    data: bytes, path: str | Path, header_only: bool = False
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Check the signature, inflate and check the header, then (unless ``header_only``) the
+    arrays it declares; returns ``(header, arrays)``. Memory stays bounded by what the checked
+    header declares, so a small hostile file cannot inflate to gigabytes."""
+    _signature(data, path)
+    inflater = _Inflater(data[len(MAGIC) :], path)
+    (n_head,) = struct.unpack("<I", inflater.take(4, "header length"))
+    if n_head > MAX_HEADER_BYTES:
+        raise MapFileError(path, f"bad map header (declares {n_head:,} bytes)")
     try:
-        body = inflater.decompress(data[len(MAGIC) :], MAX_BODY_BYTES + 1)
-    except zlib.error as exc:
-        raise MapFileError(path, f"corrupt map file (bad compressed data: {exc})") from None
-    if len(body) > MAX_BODY_BYTES:
-        raise MapFileError(path, f"map file expands past {MAX_BODY_BYTES} bytes; refused")
-    if not inflater.eof:
-        raise MapFileError(path, "truncated map file (the compressed data ends early)")
-    if inflater.unused_data:
-        raise MapFileError(path, f"{len(inflater.unused_data)} unexpected bytes after the map")
-    if len(body) < 4:
-        raise MapFileError(path, "truncated map file (no header)")
-    (n_head,) = struct.unpack("<I", body[:4])
-    if n_head > len(body) - 4:
-        raise MapFileError(path, "truncated map file (header longer than the file)")
-    try:
-        header = json.loads(body[4 : 4 + n_head].decode("utf-8"))
+        header = json.loads(inflater.take(n_head, "header").decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise MapFileError(path, f"bad map header ({exc})") from None
     if not isinstance(header, dict):
         raise MapFileError(path, "bad map header (not a JSON object)")
-    return header, body[4 + n_head :]
+    _check_header(header, path)
+    if header_only:
+        return header, {}
+    table = _table(header, path)
+    total = sum(nbytes for *_, nbytes in table)
+    if total > MAX_BODY_BYTES:
+        raise MapFileError(path, f"map file declares {total:,} bytes of arrays; refused")
+    payload = inflater.take(total, "array data")
+    inflater.finish()
+    arrays: dict[str, np.ndarray] = {}
+    for name, dtype, shape, offset, nbytes in table:
+        count = nbytes // np.dtype(dtype).itemsize
+        arr = np.frombuffer(payload, dtype=np.dtype(dtype), count=count, offset=offset)
+        arrays[name] = arr.reshape(shape).astype(_DTYPES[dtype], copy=True)
+    return header, arrays
 
 
 def _check_header(header: dict[str, Any], path: str | Path) -> None:
@@ -369,8 +426,10 @@ def _check_header(header: dict[str, Any], path: str | Path) -> None:
         raise MapFileError(path, "bad map header: n_features and n_nodes must be at least 1")
 
 
-def _arrays(header: dict[str, Any], payload: bytes, path: str | Path) -> dict[str, np.ndarray]:
-    arrays: dict[str, np.ndarray] = {}
+def _table(header: dict[str, Any], path: str | Path) -> list[tuple[str, str, list[int], int, int]]:
+    """The checked array table: ``(name, dtype, shape, offset, nbytes)`` per array, contiguous."""
+    table: list[tuple[str, str, list[int], int, int]] = []
+    seen: set[str] = set()
     end = 0
     for i, entry in enumerate(header["arrays"]):
         if not isinstance(entry, dict):
@@ -381,8 +440,9 @@ def _arrays(header: dict[str, Any], payload: bytes, path: str | Path) -> dict[st
         offset = entry.get("offset")
         if not isinstance(name, str) or not name.endswith("_") or name.startswith("_"):
             raise MapFileError(path, f"bad array name {name!r} in entry {i}")
-        if name in arrays:
+        if name in seen:
             raise MapFileError(path, f"array {name!r} stored twice")
+        seen.add(name)
         if not isinstance(dtype, str) or dtype not in _DTYPES:
             raise MapFileError(path, f"array {name!r} has unsupported dtype {dtype!r}")
         if (
@@ -393,18 +453,14 @@ def _arrays(header: dict[str, Any], payload: bytes, path: str | Path) -> dict[st
             )
         ):
             raise MapFileError(path, f"array {name!r} has a bad shape {shape!r}")
-        if offset != end:
+        if offset != end or isinstance(offset, bool):
             raise MapFileError(path, f"array {name!r} has a bad offset {offset!r}")
         nbytes = math.prod(shape) * np.dtype(dtype).itemsize
-        if nbytes > len(payload) - end:
-            raise MapFileError(path, f"truncated map file (array {name!r} is cut short)")
-        count = nbytes // np.dtype(dtype).itemsize
-        arr = np.frombuffer(payload, dtype=np.dtype(dtype), count=count, offset=end)
-        arrays[name] = arr.reshape(shape).astype(_DTYPES[dtype], copy=True)
+        if nbytes > MAX_BODY_BYTES:
+            raise MapFileError(path, f"array {name!r} declares {nbytes:,} bytes; refused")
+        table.append((name, dtype, shape, end, nbytes))
         end += nbytes
-    if end != len(payload):
-        raise MapFileError(path, f"{len(payload) - end} unexpected bytes after the arrays")
-    return arrays
+    return table
 
 
 def _check_arrays(arrays: dict[str, np.ndarray], header: dict[str, Any], path: str | Path) -> None:
@@ -487,17 +543,14 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     Only the header is validated; use :func:`load_map` to check the contents too.
     """
     p = Path(path)
-    header, _ = _unpack(_read_bytes(p), p)
-    _check_header(header, p)
+    header, _ = _unpack(_read_bytes(p), p, header_only=True)
     return header
 
 
 def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
     """A fitted model from map file bytes (``path`` only names the source in error messages)."""
     path = str(path)
-    header, payload = _unpack(data, path)
-    _check_header(header, path)
-    arrays = _arrays(header, payload, path)
+    header, arrays = _unpack(data, path)
     import hecmap.model as model_module
 
     classes = {

@@ -220,8 +220,31 @@ def test_bad_parameters_refused(model: HECKohonen) -> None:
 def test_huge_declared_shape_does_not_allocate(model: HECKohonen) -> None:
     head, payload = _body(encode_map(model))
     head["arrays"][0]["shape"] = [2**30, 2**30 - 1]
-    with pytest.raises(MapFileError, match=r"shape|cut short"):
+    with pytest.raises(MapFileError, match="refused"):
         decode_map(_pack(head, payload))
+
+
+def test_compression_bomb_and_big_noise_fail_fast(model: HECKohonen) -> None:
+    """A small file inflating to 128 MiB, or megabytes of noise, are refused in bounded time."""
+    head, payload = _body(encode_map(model))
+    bomb_stream = zlib.compressobj(1)
+    head_bytes = json.dumps(head).encode()
+    parts = [bomb_stream.compress(struct.pack("<I", len(head_bytes)) + head_bytes + payload)]
+    zeros = bytes(1 << 20)
+    parts += [bomb_stream.compress(zeros) for _ in range(128)]
+    bomb = MAGIC + b"".join(parts) + bomb_stream.flush()
+    assert len(bomb) < 2 << 20
+    noise = MAGIC + np.random.default_rng(0).bytes(4 << 20)
+    big_header = MAGIC + zlib.compress(struct.pack("<I", 1 << 30) + b"{" * 1000)
+    for blob, message in (
+        (bomb, "unexpected bytes"),
+        (noise, "corrupt|bad map header"),
+        (big_header, "declares"),
+    ):
+        t0 = time.perf_counter()
+        with pytest.raises(MapFileError, match=message):
+            decode_map(blob)
+        assert time.perf_counter() - t0 < 2.0
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
