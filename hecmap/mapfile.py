@@ -13,9 +13,11 @@ that wrote it, the source log, the estimator class with its hyper-parameters, th
 features and nodes, free-form ``extra`` provenance, and a table of arrays (``name``, ``dtype``,
 ``shape``, ``offset``) in the manner of *safetensors*: nothing is ever unpickled, so a map file
 from anywhere is safe to open. The zlib stream carries an Adler-32 checksum, so a truncated or
-corrupted file is detected rather than half-read. It is this compact on purpose: a HEC map of a
-room is a few dozen Gaussians, and a file format's own overhead (an ``.npz`` spends ~150 bytes of
-zip and ``.npy`` headers per array) would dominate it.
+corrupted file is detected rather than half-read, and the reader inflates only as many bytes as the
+checked header declares (at most :data:`MAX_BODY_BYTES`), so a compression bomb costs nothing.
+It is this compact on purpose: a HEC map of a room is a few dozen Gaussians, and a file format's
+own overhead (an ``.npz`` spends ~150 bytes of zip and ``.npy`` headers per array) would dominate
+it.
 
 Writes are atomic: the bytes go to a temporary file in the destination's folder, are flushed and
 fsynced, then :func:`os.replace` moves them over the old file. A failure (or a kill) at any point
