@@ -17,7 +17,11 @@ Rasterisation is vectorised over readings: every reading's cone is sampled on a 
 cell it stands for (``ρ dρ dθ / resolution²``; ``dρ / resolution`` for a ray), and all samples of
 a batch of readings are accumulated into the grid at once with :func:`numpy.bincount`. The
 evidence a cell receives from one reading is therefore an area integral of the inverse sensor
-model over the cell, independent of how finely the cone is sampled.
+model over the cell (midpoint rule: within ~2 % at two samples per cell side), not a count of how
+many samples happened to land in it.
+
+Evidence from all readings is summed, then clipped to ``± clamp``: the grid is the batch result of
+independent log-odds updates, so it does not depend on the order of the readings.
 """
 
 from __future__ import annotations
@@ -213,19 +217,19 @@ class CertaintyGrid:
             Cell side in metres (default 5 cm, the resolution the benchmarks quote).
         bounds : (xmin, ymin, xmax, ymax), optional
             Grid extent; by default the box around all sensor positions and returns, padded by
-            ``tolerance``. Evidence falling outside is dropped.
+            ``tolerance`` plus one cell (:func:`log_grid_bounds`). Evidence outside is dropped.
         l_occupied, l_free : float
             Log-odds added at full weight to an occupied / free cell (defaults: p = 0.7 and 0.4).
         tolerance : float, optional
             Half-thickness of the occupied band around the measured range (default: one cell or
             5 cm, whichever is larger).
         clamp : float
-            Cell log-odds are clipped to ``[-clamp, clamp]`` so evidence stays revisable.
+            Summed cell log-odds are clipped to ``[-clamp, clamp]`` (p within 4.5e-5 of 0 or 1).
         free_on_miss : bool
             If true, readings at or beyond ``max_range`` (no return) clear their whole cone. Off by
             default: a sonar misses specular walls, and clearing on a miss erases them.
         samples_per_cell : float
-            Polar samples per cell side when rasterising a cone (2 is accurate to a few %).
+            Polar samples per cell side when rasterising a cone (2: within ~2 % of the integral).
         """
         res = _check_resolution(resolution)
         if log.kind == "points":
