@@ -76,6 +76,8 @@ FloatArray = npt.NDArray[np.float64]
 RING_RADIUS = 0.2
 #: Sensor dead zone (m): the simulated log's ``min_range``.
 MIN_RANGE = 0.1
+#: Largest plan coordinate accepted (m): a floor plan is local, and the geometry stays exact.
+MAX_COORDINATE = 1e6
 _ROLES = ("outline", "obstacle", "path")
 
 
@@ -301,7 +303,11 @@ def _coords_fault(c: Any) -> str:
         return ""
     if isinstance(c, bool) or not isinstance(c, int | float):
         return f"coordinates must be numbers, got {c!r}"
-    return "" if math.isfinite(c) else f"non-finite coordinate {c!r}"
+    if not math.isfinite(c):
+        return f"non-finite coordinate {c!r}"
+    if abs(c) > MAX_COORDINATE:
+        return f"coordinate {c!r} out of range (|value| <= {MAX_COORDINATE:g} m)"
+    return ""
 
 
 def _check_path(plan: FloorPlan, where: str, features: list[Any]) -> None:
@@ -655,10 +661,11 @@ def simulate_log(
     wp = plan.path if waypoints is None else np.asarray(waypoints, dtype=np.float64)
     if waypoints is None and len(wp) < 2:
         raise ValueError(f"plan {plan.name!r} has no robot path; pass waypoints")
+    if wp.ndim == 2 and wp.shape[1] == 2 and len(wp) >= 2 and np.isfinite(wp).all():
+        fault = _path_fault(plan.free, wp)
+        if fault:
+            raise ValueError(f"waypoints: {fault} of plan {plan.name!r}")
     poses = path_poses(wp, spacing, math.radians(turn_step_deg))
-    fault = _path_fault(plan.free, np.asarray(wp, dtype=np.float64))
-    if fault:
-        raise ValueError(f"waypoints: {fault} of plan {plan.name!r}")
     rng = np.random.default_rng(seed)
     if heading_jitter_deg > 0:
         wobble = rng.standard_normal(len(poses)) * math.radians(heading_jitter_deg)

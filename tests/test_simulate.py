@@ -105,6 +105,10 @@ _SQUARE = [[[0, 0], [4, 0], [4, 4], [0, 4], [0, 0]]]
         ("{not json", "not JSON (line 1"),
         ("[" * 100_000, "JSON nested too deeply"),
         (b"\xff\xfe{".decode("latin-1"), "not JSON"),
+        (
+            _doc(_feat("outline", "Polygon", [[[0, 0], [1e300, 0], [4, 4], [0, 0]]])),
+            "feature 0: coordinate 1e+300 out of range",
+        ),
         (json.dumps({"type": "Feature"}), "FeatureCollection"),
         (json.dumps({"type": "FeatureCollection", "features": 3}), '"features" must be a list'),
         (
