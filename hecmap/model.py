@@ -225,6 +225,39 @@ def _winners(
     return win, dist
 
 
+def _winners_locked(
+    F: FloatArray,
+    coef: FloatArray,
+    blocked: npt.NDArray[np.bool_],
+    lock: npt.NDArray[np.intp],
+    chunk: int,
+) -> tuple[npt.NDArray[np.intp], FloatArray]:
+    """Winners when some nodes are immature daughters: a locked point (``lock[i] = (a, b)``)
+    picks the nearer of its two daughters; no other point may pick a ``blocked`` node (unless
+    no other node is left)."""
+    n = F.shape[0]
+    win = np.empty(n, dtype=np.intp)
+    dist = np.empty(n)
+    open_nodes = ~blocked
+    step = _score_rows(coef.shape[1], chunk)
+    for s in range(0, n, step):
+        score = F[s : s + step] @ coef
+        rows = np.arange(score.shape[0])
+        if open_nodes.any():
+            w = np.argmin(np.where(open_nodes, score, np.inf), axis=1)
+        else:
+            w = np.argmin(score, axis=1)
+        lk = lock[s : s + step]
+        li = np.flatnonzero(lk[:, 0] >= 0)
+        if li.size:
+            a, b = lk[li, 0], lk[li, 1]
+            w[li] = np.where(score[li, a] <= score[li, b], a, b)
+        win[s : s + step] = w
+        dist[s : s + step] = score[rows, w]
+    np.maximum(dist, 0.0, out=dist)
+    return win, dist
+
+
 def _node_sums(FT: FloatArray, win: npt.NDArray[np.intp], k: int) -> FloatArray:
     """Per-node sums of the (weighted) features, ``(K, P)``: count, sums, second moments."""
     return np.stack([np.bincount(win, f, k) for f in FT], axis=1)
@@ -329,16 +362,28 @@ def _n_features(d: int) -> int:
 
 @dataclass(eq=False)
 class _Data:
-    """A training set bound to a model: points, centred quadratic features (and their weighted
-    transpose for the per-node sums), fixed random keys for subsamples, daughters' locks."""
+    """A training set bound to a model.
 
-    X: FloatArray  # (N, d)
+    The winners are computed for ``M`` *representatives*: the points themselves, or with
+    ``bin_size`` the centroids of the occupied cells of a grid. ``FT`` holds each
+    representative's summed (weighted) quadratic features, so node statistics are exact sums over
+    the raw points either way. The raw points (with fixed random keys) feed the KS test and the
+    retained subsample.
+    """
+
+    X: FloatArray  # (M, d) representatives
     origin: FloatArray  # (d,)
-    F: FloatArray  # (N, P)
-    FT: FloatArray  # (P, N), times the sample weights
-    key: FloatArray  # (N,) uniform [0, 1)
-    lock: npt.NDArray[np.intp]  # (N, 2) daughters a point is locked to, or -1
+    F: FloatArray  # (M, P) features of the representatives (for scoring)
+    FT: FloatArray  # (P, M) summed weighted features of the raw points of each representative
+    lock: npt.NDArray[np.intp]  # (M, 2) daughters a representative is locked to, or -1
+    points: FloatArray  # (N, d) raw points
+    cell: npt.NDArray[np.intp] | None  # (N,) representative of each raw point (None: identity)
+    key: FloatArray  # (N,) uniform [0, 1), fixed per point
     signature: tuple[Any, ...]
+
+    def point_labels(self, rep_labels: npt.NDArray[np.intp]) -> npt.NDArray[np.intp]:
+        """Labels of the raw points from labels of the representatives."""
+        return rep_labels if self.cell is None else rep_labels[self.cell]
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -458,6 +503,12 @@ class HECKohonen:
         Epochs :meth:`update` runs on new plus retained points.
     chunk_size : int, default 65536
         Points per block when scoring distances (bounds memory on big logs).
+    bin_size : float or None, default None
+        None: every point is assigned to its winner (exact). A size (e.g. 0.01 m, the ``eps``
+        scale) compresses dense logs first: the points of each occupied grid cell are assigned
+        together, by their centroid, while the node means and covariances stay exact sums over
+        the raw points and the KS test and retained points still use the raw points. On the
+        1.7 M-point fr079 log a 1 cm grid keeps ~1/4 of the points as representatives.
     random_state : int, numpy Generator or None
         Seeds the initial nodes and the subsamples (``np.random.default_rng``).
 
@@ -505,6 +556,7 @@ class HECKohonen:
         retained_per_node: int = 32,
         update_epochs: int = 5,
         chunk_size: int = 65536,
+        bin_size: float | None = None,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.n_nodes = n_nodes
@@ -530,6 +582,7 @@ class HECKohonen:
         self.retained_per_node = retained_per_node
         self.update_epochs = update_epochs
         self.chunk_size = chunk_size
+        self.bin_size = bin_size
         self.random_state = random_state
 
     # -- sklearn plumbing --------------------------------------------------------------------
@@ -597,6 +650,10 @@ class HECKohonen:
         need(int(self.retained_per_node) >= 0, "retained_per_node must be >= 0")
         need(int(self.update_epochs) >= 0, "update_epochs must be >= 0")
         need(int(self.chunk_size) >= 1, "chunk_size must be >= 1")
+        need(
+            self.bin_size is None or (math.isfinite(self.bin_size) and self.bin_size > 0),
+            f"bin_size must be None or > 0, got {self.bin_size}",
+        )
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "means_"):
@@ -652,17 +709,39 @@ class HECKohonen:
         if self._data is not None and self._data.signature == sig and weights is None:
             return self._data
         origin = 0.5 * (X.min(axis=0) + X.max(axis=0))
+        key = self._rng.random(X.shape[0])
         F = _features(X - origin)
-        FT = np.ascontiguousarray(F.T)
-        if weights is not None:
-            FT *= weights[None, :]
+        bin_size = self.bin_size
+        cell = None
+        if bin_size is None:
+            reps = X
+            FT = np.ascontiguousarray(F.T)
+            if weights is not None:
+                FT *= weights[None, :]
+        else:
+            q = np.floor((X - X.min(axis=0)) / float(bin_size)).astype(np.int64)
+            span = q.max(axis=0) + 1
+            flat = np.ravel_multi_index(q.T, span) if np.prod(span.astype(float)) < 2**62 else None
+            if flat is None:
+                _, cell = np.unique(q, axis=0, return_inverse=True)
+            else:
+                _, cell = np.unique(flat, return_inverse=True)
+            cell = cell.ravel().astype(np.intp)
+            m = int(cell.max()) + 1
+            w = np.ones(X.shape[0]) if weights is None else weights
+            FT = np.stack([np.bincount(cell, f * w, m) for f in F.T])
+            cnt = np.bincount(cell, minlength=m).astype(np.float64)
+            reps = np.stack([np.bincount(cell, x, m) for x in X.T], axis=1) / cnt[:, None]
+            F = _features(reps - origin)
         self._data = _Data(
-            X=X,
+            X=reps,
             origin=origin,
             F=F,
             FT=FT,
-            key=self._rng.random(X.shape[0]),
-            lock=np.full((X.shape[0], 2), -1, dtype=np.intp),
+            lock=np.full((reps.shape[0], 2), -1, dtype=np.intp),
+            points=X,
+            cell=cell,
+            key=key,
             signature=sig,
         )
         self._still = None
@@ -752,29 +831,18 @@ class HECKohonen:
         immature = self._age < maturity
 
         # 1-2. metric, winners (daughters compete only for their parent's points), errors
-        A, G = _metric(covs, rho)
+        A, _ = _metric(covs, rho)
         coef = _quadratic_coefficients(means, A, data.origin)
         if immature.any():
-            coef[-1, immature] = np.inf
-        win, dist = _winners(data.F, coef, int(self.chunk_size))
-        orphan = np.flatnonzero(np.isinf(dist))  # only immature nodes left near these points
-        if orphan.size:
-            coef[-1, immature] = _quadratic_coefficients(means, A, data.origin)[-1, immature]
-            win[orphan], dist[orphan] = _winners(data.F[orphan], coef, int(self.chunk_size))
-        locked = np.flatnonzero(lock[:, 0] >= 0)
-        if locked.size:
-            pair = lock[locked]
-            live = immature[pair[:, 0]] & immature[pair[:, 1]]
-            lock[locked[~live]] = -1
-            locked, pair = locked[live], pair[live]
-        if locked.size:
-            diff = X[locked, None, :] - means[pair]  # (L, 2, d)
-            y = np.einsum("lpij,lpj->lpi", G[pair], diff)
-            dd = np.einsum("lpi,lpi->lp", y, y)
-            pick = np.argmin(dd, axis=1)
-            win[locked] = pair[np.arange(locked.size), pick]
-            dist[locked] = dd[np.arange(locked.size), pick]
-        node_err = np.bincount(win, dist, k)
+            live = lock[:, 0] >= 0
+            live[live] = immature[lock[live, 0]] & immature[lock[live, 1]]
+            lock[~live] = -1
+            win, dist = _winners_locked(data.F, coef, immature, lock, int(self.chunk_size))
+        else:
+            lock[:] = -1
+            win, dist = _winners(data.F, coef, int(self.chunk_size))
+        wsum = data.FT[-1]  # weight (number of raw points) of each representative
+        node_err = np.bincount(win, dist * wsum, k)
 
         # 3. batch update of means and covariances (neighbours pooled while the neighbourhood lasts)
         sums = _node_sums(data.FT, win, k)
@@ -808,12 +876,13 @@ class HECKohonen:
         born = np.empty(0, dtype=np.intp)
         n_split = 0
         if self.mitosis and self._fixed_rho is None:
-            n_pts = np.bincount(win, minlength=k)
+            plab = data.point_labels(win)
+            n_pts = np.bincount(plab, minlength=k)  # raw points (sums may be weighted)
             testable = (age > maturity) & (n_pts >= max(int(self.ks_min_points), d + 2))
             memo = testable & (ks_pass == sums).all(axis=1)  # same points as a passed test
             testable &= ~memo
             if testable.any():
-                parents = self._non_compact(data, win, n_pts, testable)
+                parents = self._non_compact(data, plab, n_pts, testable)
                 passed = testable.copy()
                 passed[parents] = False
                 ks_pass = ks_pass.copy()
@@ -878,7 +947,7 @@ class HECKohonen:
             means=_frozen(new_means),
             covariances=_frozen(new_covs),
             counts=_frozen(counts),
-            total_error=float(dist.sum()),
+            total_error=float(node_err.sum()),
             node_error=_frozen(node_err),
             born=_frozen(born),
             split=n_split,
@@ -925,9 +994,15 @@ class HECKohonen:
         sel = testable[win] & (data.key < frac[win])
         idx = np.flatnonzero(sel)
         stat, crit = grouped_ks(
-            data.X[idx], win[idx], k, alpha=float(self.alpha), calibrated=bool(self.calibrated),
-            law=str(self.law), eps=float(self.eps), min_points=int(self.ks_min_points),
-        )  # fmt: skip
+            data.points[idx],
+            win[idx],
+            k,
+            alpha=float(self.alpha),
+            calibrated=bool(self.calibrated),
+            law=str(self.law),
+            eps=float(self.eps),
+            min_points=int(self.ks_min_points),
+        )
         bad = np.flatnonzero(testable & (stat > crit))
         return bad[np.argsort(-(stat[bad] / crit[bad]), kind="stable")]
 
@@ -996,11 +1071,12 @@ class HECKohonen:
         """Keep about ``retained_per_node`` points per node: a point is kept when its fixed
         random key is below ``retained_per_node / n_k`` (a seeded subsample, no sort)."""
         k = self.means_.shape[0]
+        lab = data.point_labels(lab)
         ok = lab >= 0
         n = np.bincount(lab[ok], minlength=k)
         frac = np.minimum(1.0, float(self.retained_per_node) / np.maximum(n, 1))
         keep = np.flatnonzero(ok & (data.key < frac[np.maximum(lab, 0)]))
-        self.retained_points_ = data.X[keep]
+        self.retained_points_ = data.points[keep]
         self.retained_labels_ = lab[keep].astype(np.int64)
 
     # -- inference ---------------------------------------------------------------------------
