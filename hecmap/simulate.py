@@ -153,6 +153,8 @@ class FloorPlan:
             ) from None
         except RecursionError:
             raise PlanFormatError(where, "JSON nested too deeply") from None
+        except ValueError as exc:  # e.g. an integer literal beyond Python's digit limit
+            raise PlanFormatError(where, f"not JSON ({exc})") from None
         if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
             raise PlanFormatError(
                 where, 'expected a GeoJSON object with "type": "FeatureCollection"'

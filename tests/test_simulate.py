@@ -104,6 +104,7 @@ _SQUARE = [[[0, 0], [4, 0], [4, 4], [0, 4], [0, 0]]]
     [
         ("{not json", "not JSON (line 1"),
         ("[" * 100_000, "JSON nested too deeply"),
+        ("[" + "1" * 5000 + "]", "not JSON (Exceeds the limit"),
         (b"\xff\xfe{".decode("latin-1"), "not JSON"),
         (
             _doc(_feat("outline", "Polygon", [[[0, 0], [1e300, 0], [4, 4], [0, 0]]])),
