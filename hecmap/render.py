@@ -211,7 +211,7 @@ def render_svg(
     top = 28.0 if title else 0.0
     frame = _Frame((xmin, ymin, xmax, ymax), float(width), 12.0)
     height = frame.height + top + 22.0
-    dot = max(1.2, min(3.0, 0.04 * frame.scale))
+    dot = max(1.6, min(3.0, 0.04 * frame.scale))
 
     parts = [
         f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height:.0f}" '
@@ -230,7 +230,7 @@ def render_svg(
     if pts.shape[0]:
         parts.append(
             f'<path d="{_pairs("M%.1f %.1fh0", frame(pts))}" stroke="#333" '
-            f'stroke-width="{dot:.1f}" stroke-linecap="round" stroke-opacity="0.75">'
+            f'stroke-width="{dot:.1f}" stroke-linecap="round" stroke-opacity="0.8">'
             f"<title>{pts.shape[0]} points</title></path>"
         )
     if polys:
@@ -280,6 +280,7 @@ def save_svg(svg: str, path: str | os.PathLike[str]) -> Path:
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(svg)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a picture is for sharing
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
