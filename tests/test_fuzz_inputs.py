@@ -279,23 +279,8 @@ def test_random_bytes_into_every_reader(
 JUNK_MB = 2
 
 
-def _junk_cases() -> list[Any]:
-    cases = []
-    for kind in ("random-bytes", "numeric-lines", "one-long-line"):
-        for reader in sorted(READERS):
-            marks = []
-            if (kind, reader) == ("one-long-line", "load_plan"):
-                # json.loads raises a bare ValueError ("Exceeds the limit (4300 digits) for integer
-                # string conversion") that FloorPlan.from_geojson does not turn into a
-                # PlanFormatError naming the file. Reported to the simulate module's owner.
-                marks = [
-                    pytest.mark.xfail(reason="simulate: huge JSON integer escapes", strict=False)
-                ]
-            cases.append(pytest.param(reader, kind, marks=marks, id=f"{kind}-{reader}"))
-    return cases
-
-
-@pytest.mark.parametrize(("reader", "kind"), _junk_cases())
+@pytest.mark.parametrize("reader", sorted(READERS))
+@pytest.mark.parametrize("kind", ["random-bytes", "numeric-lines", "one-long-line"])
 def test_time_per_megabyte_is_bounded(tmp_path: Path, reader: str, kind: str) -> None:
     rng = np.random.default_rng(3)
     size = JUNK_MB << 20
