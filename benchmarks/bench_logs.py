@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +46,18 @@ def run(quick: bool, data: Path) -> list[Table]:
     repeats = 1 if quick else 5
     load = Table(
         "Loading the real logs (load_log, then points())",
-        ["log", "format", "MB", "scans", "readings", "points", "load s", "MB/s", "peak MB"],
+        [
+            "log",
+            "format",
+            "MB",
+            "scans",
+            "readings",
+            "points",
+            "load s",
+            "cpu s",
+            "MB/s",
+            "peak MB",
+        ],
     )
     emulate = Table(
         "Sonar emulation from laser (emulate_sonar: 16 transducers, 25 deg, max 6 m)",
@@ -63,10 +75,13 @@ def run(quick: bool, data: Path) -> list[Table]:
             continue
         mb = path.stat().st_size / 1e6
         seconds = median_time(lambda p=path: load_log(p).points(), repeats=repeats)
+        cpu0 = time.process_time()
+        load_log(path).points()
+        cpu = time.process_time() - cpu0
         log, peak = peak_memory(lambda p=path: load_log(p))
         pts = log.points()
         loaded[name] = log
-        load.add(name, fmt, round(mb, 2), log.n_scans, len(log), len(pts), seconds,
+        load.add(name, fmt, round(mb, 2), log.n_scans, len(log), len(pts), seconds, cpu,
                  mb / seconds, peak / 1e6)  # fmt: skip
     fr079 = data / "fr079/freiburg-079-corrected.log"
     if fr079.is_file():
@@ -75,6 +90,10 @@ def run(quick: bool, data: Path) -> list[Table]:
             f"reference: a plain-Python per-token FLASER reader takes {naive:.2f} s on fr079 "
             "(points only, no arrays)"
         )
+    load.notes.append(
+        "load s: median wall time of load_log + points(); cpu s: process CPU time of one such "
+        "call (the honest figure when the machine is shared)"
+    )
     load.notes.append(
         "CARMEN laser logs: max_range 40 m by default (drops the 80.99/81.83 m no-return codes), "
         "min_range 0.05 m; the crazyflie bag: 0.05 < r < 3.5 m. Counts equal the data READMEs'."
