@@ -203,6 +203,12 @@ class Obstacles:
             return np.zeros(seg.shape[:-2], dtype=bool)
         return np.asarray(shapely.intersects(self._eroded, shapely.linestrings(seg)))
 
+    def collides_segments(self, seg: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
+        """Like :meth:`collides` for segments given as one (N, 2, 2) array."""
+        if self._eroded.is_empty:
+            return np.zeros(len(seg), dtype=bool)
+        return np.asarray(shapely.intersects(self._eroded, shapely.linestrings(seg)))
+
     def blocked(self, xy: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """Whether each point (2,) or (N, 2) lies inside an obstacle by more than atol."""
         pts = np.asarray(xy, dtype=np.float64)
@@ -348,20 +354,21 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-def _tangent(
-    d: np.ndarray, at: np.ndarray, prev: np.ndarray, nxt: np.ndarray
-) -> npt.NDArray[np.bool_]:
-    """Whether the line through ``at`` along ``d`` is tangent to the obstacle there.
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-300)[:, None]
 
-    Tangent means the two ring neighbours do not lie strictly on opposite sides of the line
-    (up to ``_ANGLE_EPS`` in sine of angle). Only tangent lines can be on a shortest path.
+
+def _tangent(s_prev: np.ndarray, s_next: np.ndarray) -> npt.NDArray[np.bool_]:
+    """Whether a line is tangent to the obstacle at a vertex, from the sines of the angles
+    between the line and the vertex's two ring neighbours.
+
+    Tangent means the neighbours do not lie strictly on opposite sides of the line (up to
+    ``_ANGLE_EPS``). Only tangent lines can be on a shortest path.
     """
-    u = prev - at
-    w = nxt - at
-    dn = np.linalg.norm(d, axis=-1)
-    s1 = _cross(d, u) / np.maximum(dn * np.linalg.norm(u, axis=-1), 1e-300)
-    s2 = _cross(d, w) / np.maximum(dn * np.linalg.norm(w, axis=-1), 1e-300)
-    return ~(((s1 < -_ANGLE_EPS) & (s2 > _ANGLE_EPS)) | ((s1 > _ANGLE_EPS) & (s2 < -_ANGLE_EPS)))
+    return ~(
+        ((s_prev < -_ANGLE_EPS) & (s_next > _ANGLE_EPS))
+        | ((s_prev > _ANGLE_EPS) & (s_next < -_ANGLE_EPS))
+    )
 
 
 def _astar(
@@ -370,15 +377,19 @@ def _astar(
     """Lazy A* over the reduced visibility graph; returns (path or None, edges found, expanded).
 
     Node 0 is the start, node 1 the goal, nodes 2.. the convex vertices. Expanding node u tests,
-    in one vectorised call, the segments to every open node v that is tangent-compatible at both
-    ends and whose cost would improve (g[u] + |uv| < g[v]).
+    in one vectorised call, the segments to every open node v that is tangent at both ends, taut
+    at u (the path bends around u's obstacle, given u's final parent), whose cost would improve
+    (g[u] + |uv| < g[v]) and that could still beat the best path to the goal found so far.
     """
     pts = np.vstack([start, goal, obs.vertices])
-    prev = np.vstack([start, goal, obs.prev])
-    nxt = np.vstack([start, goal, obs.next])
+    # Unit vectors to each vertex's ring neighbours (zero for start and goal: no tangency test).
+    zero = np.zeros((2, 2))
+    to_prev = np.vstack([zero, _unit(obs.prev - obs.vertices)])
+    to_next = np.vstack([zero, _unit(obs.next - obs.vertices)])
     is_vertex = np.r_[False, False, np.ones(len(obs.vertices), dtype=bool)]
+    px, py = pts[:, 0].copy(), pts[:, 1].copy()
     n = len(pts)
-    h = np.linalg.norm(pts - goal, axis=1)
+    h = np.hypot(pts[:, 0] - goal[0], pts[:, 1] - goal[1])
     g = np.full(n, np.inf)
     g[0] = 0.0
     parent = np.full(n, -1, dtype=np.int64)
@@ -394,21 +405,37 @@ def _astar(
         if u == 1:
             break
         expanded += 1
-        cand = np.flatnonzero(~closed)
-        d = pts[cand] - pts[u]
-        dist = np.hypot(d[:, 0], d[:, 1])
-        ok = g[u] + dist < g[cand]
-        if is_vertex[u]:
-            ok &= _tangent(d, pts[u], prev[u], nxt[u])
-        vv = is_vertex[cand]
-        ok[vv] &= _tangent(d[vv], pts[cand[vv]], prev[cand[vv]], nxt[cand[vv]])
+        # Only edges that improve v, and (once the goal is reached) could still beat that path.
+        dx = px - px[u]
+        dy = py - py[u]
+        reach = g[u] + np.hypot(dx, dy)
+        ok = reach < g
+        ok &= reach + h < g[1]
+        ok[closed] = False
+        cand = np.flatnonzero(ok)
+        dist = reach[cand] - g[u]
+        dh = np.stack([dx[cand], dy[cand]], axis=1) / np.maximum(dist, 1e-300)[:, None]
+        # Tangent at both ends: each end's ring neighbours not strictly on opposite sides.
+        ok = _tangent(_cross(dh, to_prev[u]), _cross(dh, to_next[u]))
+        ok &= _tangent(_cross(dh, to_prev[cand]), _cross(dh, to_next[cand]))
+        w = parent[u]
+        if w >= 0 and is_vertex[u]:
+            # Taut: a shortest path bends around u's obstacle, so it turns towards the side
+            # the obstacle lies on (seen along the incoming edge), or goes straight on.
+            din = _unit((pts[u] - pts[w])[None])[0]
+            side = _cross(din, to_prev[u]) + _cross(din, to_next[u])
+            if abs(side) > _ANGLE_EPS:
+                ok &= np.sign(side) * _cross(din, dh) >= -_ANGLE_EPS
         cand, dist = cand[ok], dist[ok]
         if len(cand) == 0:
             continue
-        free = ~obs.collides(np.broadcast_to(pts[u], (len(cand), 2)), pts[cand])
-        cand, dist = cand[free], dist[free]
+        seg = np.empty((len(cand), 2, 2))
+        seg[:, 0] = pts[u]
+        seg[:, 1] = pts[cand]
+        free = ~obs.collides_segments(seg)
+        cand = cand[free]
         edges += len(cand)
-        g[cand] = g[u] + dist
+        g[cand] = reach[cand]
         parent[cand] = u
         for v, f in zip(cand.tolist(), (g[cand] + h[cand]).tolist(), strict=True):
             heapq.heappush(heap, (f, v))

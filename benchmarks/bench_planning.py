@@ -1,0 +1,478 @@
+"""Planning on path polygons: replanning speed, exactness against peers, and a grid A* baseline.
+
+Three questions (issue 4):
+
+1. **Replanning after a confidence change** (path polygons at the new p, the obstacle
+   preparation and the lazy visibility-graph A*): median wall time over random start/goal pairs
+   and a sweep of confidences, for the bundled room's map (``HECKohonen`` fitted on
+   ``load_log("room").points()``) and for a 500-node map (``HECKohonen(n_nodes=500,
+   mitosis=False, prune=False)`` on the bundled floor's points). Robot radius 0.2 m.
+2. **Exactness**: on random polygon sets (unions of random convex hulls in a 10 m box, holes
+   filled, as the peers cannot take holes) the path length must equal the exact shortest path
+   of an independent peer within 1e-6 relative: ``extremitypathfinder`` (with the 10 m box as
+   boundary) and ``pyvisgraph`` (unbounded, on the first sets; it is pure Python and slow).
+   Disagreements are classified by checking each path against the obstacles (eroded by 1e-7 m).
+   Times include each planner's graph preparation (one query per polygon set).
+3. **Grid baseline**: an 8-connected A* (octile heuristic, pure Python heap) on a 5 cm grid of
+   the same polygons, a cell blocked when it meets an obstacle's interior, joined to the exact
+   start and goal; the visibility path is never longer (the grid path is itself feasible).
+
+Run: ``python -m benchmarks.bench_planning [--quick]``.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import statistics
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon, box
+
+from benchmarks._common import Table, main_for
+from hecmap.contours import path_polygons
+from hecmap.planning import Obstacles, plan
+
+ROBOT_RADIUS = 0.2
+SIDE = 10.0
+
+
+@dataclass(frozen=True)
+class GaussMap:
+    """A plain map snapshot (means, covariances, counts) of a fitted model."""
+
+    means_: np.ndarray
+    covariances_: np.ndarray
+    counts_: np.ndarray
+
+
+def _snapshot(model: Any) -> GaussMap:
+    return GaussMap(np.array(model.means_), np.array(model.covariances_), np.array(model.counts_))
+
+
+def _room_map(quick: bool) -> tuple[GaussMap, float]:
+    from hecmap.logs import load_log
+    from hecmap.model import HECKohonen
+
+    t0 = time.perf_counter()
+    model = HECKohonen(random_state=0).fit(load_log("room").points())
+    return _snapshot(model), time.perf_counter() - t0
+
+
+def _big_map(quick: bool) -> tuple[GaussMap, float]:
+    from hecmap.logs import load_log
+    from hecmap.model import HECKohonen
+
+    t0 = time.perf_counter()
+    est = HECKohonen(
+        n_nodes=500, mitosis=False, prune=False, epochs=20 if quick else 100, random_state=0
+    )
+    model = est.fit(load_log("floor").points())
+    return _snapshot(model), time.perf_counter() - t0
+
+
+def _pairs(
+    m: GaussMap, count: int, seed: int, relax: bool = False
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Random far-apart start/goal pairs connected at p = 0.95 (so at every p of the sweep).
+
+    With ``relax``: pairs that are *not* connected at 0.95 but are at 0.6 (relaxation needed).
+    """
+    lo, hi = m.means_.min(axis=0), m.means_.max(axis=0)
+    strict = Obstacles(path_polygons(m, 0.95, ROBOT_RADIUS), merged=True)
+    loose = Obstacles(path_polygons(m, 0.6, ROBOT_RADIUS), merged=True)
+    rng = np.random.default_rng(seed)
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    for _ in range(500 * count):
+        s, g = rng.uniform(lo, hi, (2, 2))
+        if np.linalg.norm(g - s) < 0.3 * np.linalg.norm(hi - lo):
+            continue
+        if relax:
+            if strict.connected(s, g) or not loose.connected(s, g):
+                continue
+        elif not strict.connected(s, g):
+            continue
+        out.append((s, g))
+        if len(out) == count:
+            break
+    return out
+
+
+def _replan_rows(name: str, m: GaussMap, pairs: list, sweep: tuple[float, ...]) -> list[Any]:
+    totals, polys_t, prep_t, search_t = [], [], [], []
+    relaxed = found = 0
+    nodes = edges = 0
+    for s, g in pairs:
+        plan(m, s, g, sweep[0], ROBOT_RADIUS)  # warm-up
+        for p in sweep:
+            t0 = time.perf_counter()
+            r = plan(m, s, g, p, ROBOT_RADIUS)
+            totals.append(time.perf_counter() - t0)
+            found += r.found
+            relaxed += r.relaxed
+            nodes, edges = max(nodes, r.graph_nodes), max(edges, r.graph_edges)
+            # Stage split of the same work (not relaxed runs, whose time includes the bisection).
+            t0 = time.perf_counter()
+            polys = path_polygons(m, p, ROBOT_RADIUS)
+            t1 = time.perf_counter()
+            obs = Obstacles(polys, merged=True)
+            t2 = time.perf_counter()
+            obs.shortest_path(s, g)
+            t3 = time.perf_counter()
+            polys_t.append(t1 - t0)
+            prep_t.append(t2 - t1)
+            search_t.append(t3 - t2)
+    ms = 1e3
+    return [
+        name,
+        len(m.means_),
+        len(totals),
+        f"{found}/{len(totals)}",
+        relaxed,
+        nodes,
+        edges,
+        statistics.median(polys_t) * ms,
+        statistics.median(prep_t) * ms,
+        statistics.median(search_t) * ms,
+        statistics.median(totals) * ms,
+        float(np.percentile(totals, 90)) * ms,
+    ]
+
+
+def replanning(quick: bool) -> Table:
+    t = Table(
+        "Replanning after a confidence change (robot radius 0.2 m)",
+        [
+            "map",
+            "nodes",
+            "queries",
+            "found",
+            "relaxed",
+            "max graph nodes",
+            "max edges found",
+            "polygons ms",
+            "prepare ms",
+            "search ms",
+            "median total ms",
+            "p90 total ms",
+        ],
+    )
+    sweep = (0.9, 0.85, 0.8, 0.95, 0.9, 0.7)
+    room, room_fit = _room_map(quick)
+    big, big_fit = _big_map(quick)
+    t.add(*_replan_rows("room", room, _pairs(room, 4 if quick else 20, 1), sweep))
+    t.add(*_replan_rows("floor, 500 nodes", big, _pairs(big, 3 if quick else 12, 2), sweep))
+    _MAPS["room"], _MAPS["floor, 500 nodes"] = room, big
+    t.notes += [
+        "total = plan(map, start, goal, p, robot_radius=0.2): path polygons at p (K node "
+        "16-gons, circumscribed, grown, merged) + obstacle preparation + lazy A*; relaxed runs "
+        "(if any) include the bisection. The stage columns time the same three steps apart.",
+        f"confidence sweep {sweep} per start/goal pair; targets: room < 20 ms, 500 nodes < 300 ms.",
+        f"map fits (not timed above): room {room_fit:.1f} s, 500-node floor {big_fit:.1f} s.",
+        "The machine is shared (2 cores, other jobs running): times are upper bounds; the merge "
+        "(shapely.union_all) dominates the polygon step.",
+    ]
+    return t
+
+
+_MAPS: dict[str, GaussMap] = {}
+
+
+def relaxation(quick: bool) -> Table:
+    """Time and outcome of plans that must lower the confidence (asked at p = 0.95)."""
+    t = Table(
+        "Confidence relaxation (asked p = 0.95, floor 0.5, tolerance 1e-3)",
+        ["map", "queries", "found", "median p used", "median ms", "max ms"],
+    )
+    for name, m in _MAPS.items():
+        pairs = _pairs(m, 3 if quick else 10, 3, relax=True)
+        if not pairs:
+            t.add(name, 0, "-", "-", "-", "-")
+            continue
+        times, ps, found = [], [], 0
+        for s, g in pairs:
+            t0 = time.perf_counter()
+            r = plan(m, s, g, 0.95, ROBOT_RADIUS, p_floor=0.5)
+            times.append(time.perf_counter() - t0)
+            found += r.found
+            ps.append(r.confidence)
+        t.add(
+            name,
+            len(pairs),
+            found,
+            statistics.median(ps),
+            statistics.median(times) * 1e3,
+            max(times) * 1e3,
+        )
+    t.notes.append(
+        "pairs disconnected at p = 0.95 but connected at 0.6; each bisection step rebuilds the "
+        "polygons and checks connectivity topologically before searching (about 9 steps)."
+    )
+    return t
+
+
+# --- exactness against peers ---------------------------------------------------------------------
+
+
+def random_polygons(rng: np.random.Generator, k: int) -> list[Polygon]:
+    """Unions of k random convex hulls inside the box, holes filled (the peers need that)."""
+    hulls = []
+    for _ in range(k):
+        c = rng.uniform(1.0, SIDE - 1.0, 2)
+        hulls.append(shapely.convex_hull(shapely.multipoints(c + rng.normal(0, 0.8, (6, 2)))))
+    merged = shapely.union_all(hulls).intersection(box(0.2, 0.2, SIDE - 0.2, SIDE - 0.2))
+    filled = [
+        Polygon(g.exterior)
+        for g in shapely.get_parts(merged)
+        if isinstance(g, Polygon) and g.area > 1e-6
+    ]
+    parts = shapely.get_parts(shapely.union_all(filled))
+    return [g for g in parts if isinstance(g, Polygon)]
+
+
+def _free_points(obs: Obstacles, rng: np.random.Generator, clearance: float) -> np.ndarray:
+    """Two random points at least ``clearance`` from every obstacle and the box edge."""
+    union = shapely.union_all(obs.polygons) if obs.polygons else Polygon()
+    while True:
+        pts = rng.uniform(clearance, SIDE - clearance, (2, 2))
+        if union.is_empty or np.all(shapely.distance(union, shapely.points(pts)) > clearance):
+            return pts
+
+
+def _epf(polys: list[Polygon], s: np.ndarray, g: np.ndarray) -> tuple[Any, float, float]:
+    import extremitypathfinder as epf
+
+    t0 = time.perf_counter()
+    env = epf.PolygonEnvironment()
+    holes = [np.asarray(shapely.orient_polygons(p).exterior.coords)[-2::-1] for p in polys]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env.store([(0, 0), (SIDE, 0), (SIDE, SIDE), (0, SIDE)], holes)
+        env.prepare()
+        path, length = env.find_shortest_path(tuple(s), tuple(g))
+    return path, (math.inf if length is None else float(length)), time.perf_counter() - t0
+
+
+def _pyvisgraph(polys: list[Polygon], s: np.ndarray, g: np.ndarray) -> tuple[Any, float, float]:
+    import pyvisgraph as vg
+
+    t0 = time.perf_counter()
+    graph = vg.VisGraph()
+    rings = [[vg.Point(x, y) for x, y in np.asarray(p.exterior.coords)[:-1]] for p in polys]
+    graph.build(rings, workers=1, status=False)
+    path = graph.shortest_path(vg.Point(*s), vg.Point(*g))
+    pts = np.array([(q.x, q.y) for q in path])
+    length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1))) if len(pts) > 1 else 0.0
+    return pts, length, time.perf_counter() - t0
+
+
+def _valid(path: Any, core: Any) -> bool:
+    pts = np.asarray(path, dtype=float).reshape(-1, 2)
+    return len(pts) >= 2 and not LineString(pts).intersects(core)
+
+
+def peers(quick: bool) -> Table:
+    n_sets = 30 if quick else 240
+    n_pvg = 10 if quick else 60
+    rng = np.random.default_rng(7)
+    t = Table(
+        "Path length against exact peers on random polygon sets",
+        [
+            "peer",
+            "sets",
+            "equal (1e-6 rel)",
+            "peer invalid, ours valid",
+            "ours invalid",
+            "other",
+            "ours median ms",
+            "peer median ms",
+        ],
+    )
+    stats: dict[str, dict[str, Any]] = {
+        name: {"n": 0, "eq": 0, "peer_bad": 0, "ours_bad": 0, "other": 0, "t": [], "tp": []}
+        for name in ("extremitypathfinder", "pyvisgraph")
+    }
+    examples: list[str] = []
+    for i in range(n_sets):
+        polys = random_polygons(rng, int(rng.integers(2, 10)))
+        core = shapely.buffer(shapely.union_all(polys), -1e-7)
+        obs_b = Obstacles(polys, bounds=(0, 0, SIDE, SIDE))
+        s, g = _free_points(obs_b, rng, 0.05)
+        t0 = time.perf_counter()
+        ours_b = Obstacles(polys, bounds=(0, 0, SIDE, SIDE)).shortest_path(s, g)
+        t_b = time.perf_counter() - t0
+        runs = [("extremitypathfinder", ours_b, t_b, _epf)]
+        if i < n_pvg:
+            t0 = time.perf_counter()
+            ours_u = Obstacles(polys).shortest_path(s, g)
+            runs.append(("pyvisgraph", ours_u, time.perf_counter() - t0, _pyvisgraph))
+        for name, ours, t_ours, peer in runs:
+            st = stats[name]
+            path, length, t_peer = peer(polys, s, g)
+            st["n"] += 1
+            st["t"].append(t_ours)
+            st["tp"].append(t_peer)
+            ours_ok = ours.found and _valid(ours.path, core)
+            if math.isinf(length) and not ours.found:
+                st["eq"] += 1
+            elif ours.found and abs(ours.length - length) <= 1e-6 * length:
+                st["eq"] += 1
+            elif not ours_ok and ours.found:
+                st["ours_bad"] += 1
+            elif ours_ok and not _valid(path, core) and ours.length > length:
+                st["peer_bad"] += 1
+                if len(examples) < 3:
+                    examples.append(
+                        f"set {i}: {name} {length:.4f} m cuts an obstacle; ours {ours.length:.4f}"
+                    )
+            else:
+                st["other"] += 1
+                if len(examples) < 6:
+                    examples.append(f"set {i}: {name} {length} vs ours {ours.length}")
+    for name, st in stats.items():
+        t.add(
+            name,
+            st["n"],
+            st["eq"],
+            st["peer_bad"],
+            st["ours_bad"],
+            st["other"],
+            statistics.median(st["t"]) * 1e3,
+            statistics.median(st["tp"]) * 1e3,
+        )
+    t.notes += [
+        "one query per polygon set; both times include building the graph (ours: merge, "
+        "erosion, convex vertices; the search is lazy), so they compare one-shot planning.",
+        "a disagreement counts as 'peer invalid' when the peer's path enters an obstacle "
+        "(eroded by 1e-7 m) while ours does not and ours is longer.",
+        *examples,
+    ]
+    return t
+
+
+# --- grid baseline -------------------------------------------------------------------------------
+
+
+def grid_astar(
+    polys: list[Polygon], s: np.ndarray, g: np.ndarray, res: float
+) -> tuple[float, float]:
+    """8-connected A* between cell centres on a ``res`` grid; returns (length, seconds).
+
+    A cell is blocked when its square meets an obstacle's interior, so every grid move (within
+    two free cells) is feasible and so is the whole path start -> centres -> goal.
+    """
+    t0 = time.perf_counter()
+    n = round(SIDE / res)
+    xs = (np.arange(n) + 0.5) * res
+    cx, cy = np.meshgrid(xs, xs)  # row = y, col = x
+    cells = shapely.box(cx - res / 2, cy - res / 2, cx + res / 2, cy + res / 2)
+    core = shapely.buffer(shapely.union_all(polys), -1e-9)
+    shapely.prepare(core)
+    blocked = shapely.intersects(core, cells)
+    si = (int(s[1] // res), int(s[0] // res))
+    gi = (int(g[1] // res), int(g[0] // res))
+    if blocked[si] or blocked[gi]:
+        return math.inf, time.perf_counter() - t0
+    free = ~blocked
+    steps = [(dr, dc, math.hypot(dr, dc) * res) for dr in (-1, 0, 1) for dc in (-1, 0, 1)]
+    steps = [st for st in steps if st[2] > 0]
+    sq2 = math.sqrt(2.0) - 2.0
+
+    def h(r: int, c: int) -> float:
+        dr, dc = abs(r - gi[0]), abs(c - gi[1])
+        return res * (dr + dc + sq2 * min(dr, dc))
+
+    best = {si: 0.0}
+    heap = [(h(*si), 0.0, si)]
+    done = set()
+    length = math.inf
+    while heap:
+        _, cost, node = heapq.heappop(heap)
+        if node in done:
+            continue
+        done.add(node)
+        if node == gi:
+            length = cost
+            break
+        r, c = node
+        for dr, dc, w in steps:
+            rr, cc = r + dr, c + dc
+            if 0 <= rr < n and 0 <= cc < n and free[rr, cc]:
+                nc = cost + w
+                if nc < best.get((rr, cc), math.inf):
+                    best[(rr, cc)] = nc
+                    heapq.heappush(heap, (nc + h(rr, cc), nc, (rr, cc)))
+    if math.isfinite(length):
+        cs = np.array([xs[si[1]], xs[si[0]]])
+        cg = np.array([xs[gi[1]], xs[gi[0]]])
+        length += float(np.linalg.norm(s - cs) + np.linalg.norm(g - cg))
+    return length, time.perf_counter() - t0
+
+
+def grid(quick: bool) -> Table:
+    n_sets = 8 if quick else 50
+    res = 0.05
+    rng = np.random.default_rng(11)
+    ratios, t_vis, t_grid = [], [], []
+    longer = unreachable_grid = both_none = 0
+    for _ in range(n_sets):
+        polys = random_polygons(rng, int(rng.integers(2, 10)))
+        obs = Obstacles(polys, bounds=(0, 0, SIDE, SIDE))
+        s, g = _free_points(obs, rng, 0.1)
+        t0 = time.perf_counter()
+        ours = Obstacles(polys, bounds=(0, 0, SIDE, SIDE)).shortest_path(s, g)
+        t_vis.append(time.perf_counter() - t0)
+        length, tg = grid_astar(polys, s, g, res)
+        t_grid.append(tg)
+        if not ours.found:
+            both_none += not math.isfinite(length)
+            longer += math.isfinite(length)  # grid found one where we did not: a failure
+            continue
+        if not math.isfinite(length):
+            unreachable_grid += 1
+            continue
+        ratios.append(length / ours.length)
+        longer += ours.length > length * (1 + 1e-9)
+    t = Table(
+        "Visibility graph vs 8-connected grid A* (5 cm) on the same polygons",
+        [
+            "sets",
+            "visibility longer",
+            "grid finds no path",
+            "neither",
+            "ratio grid/vis median",
+            "ratio max",
+            "visibility median ms",
+            "grid median ms",
+        ],
+    )
+    t.add(
+        n_sets,
+        longer,
+        unreachable_grid,
+        both_none,
+        statistics.median(ratios) if ratios else math.nan,
+        max(ratios) if ratios else math.nan,
+        statistics.median(t_vis) * 1e3,
+        statistics.median(t_grid) * 1e3,
+    )
+    t.notes += [
+        "grid time includes rasterising the polygons (40,000 cells) and a pure-Python A*; "
+        "visibility time includes building the obstacles.",
+        "'grid finds no path': the free corridor is narrower than the grid can represent.",
+    ]
+    return t
+
+
+def run(quick: bool, data: Path) -> list[Table]:
+    return [replanning(quick), relaxation(quick), peers(quick), grid(quick)]
+
+
+if __name__ == "__main__":
+    main_for(run)
