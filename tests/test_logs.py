@@ -801,3 +801,18 @@ def test_cli_points_on_a_bundled_name(capsys: pytest.CaptureFixture[str]) -> Non
 def test_env_var_is_read_at_call_time(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("HECMAP_STATIC_DATA", os.fspath(tmp_path / "none"))
     assert bundled() == {}
+
+
+def test_carmen_family_choice_and_crlf(tmp_path: Path) -> None:
+    robot = f"ROBOTLASER1 0 0.0 0.0 0.1 20.0 0.01 0 1 2.0 0 0 0 0 0 0 0 0 0 0 0 0 {TAIL}"
+    text = "\r\n".join([flaser([1.0, 1.0], (0, 0, 0), 1.0), robot, ""])
+    log = load_log(write(tmp_path / "both.log", text))
+    assert len(log) == 1 and log.range[0] == 2.0  # ROBOTLASER wins: loggers duplicate scans
+    only = load_log(write(tmp_path / "crlf.log", flaser([1.0, 1.5], (0, 0, 0), 1.0) + "\r\n"))
+    np.testing.assert_array_equal(only.range, [1.0, 1.5])
+    with pytest.raises(LogFormatError, match="no SONAR lines"):
+        load_carmen(tmp_path / "crlf.log", sensor="sonar")
+    with pytest.raises(ValueError, match="sensor must be"):
+        load_carmen(tmp_path / "crlf.log", sensor="radar")
+    capped = load_carmen(tmp_path / "crlf.log", max_range=1.2)
+    assert capped.max_range == 1.2 and len(capped.points()) == 1
