@@ -733,7 +733,9 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("map", help="a map file written by `hecmap train`")
-    p.add_argument("--start", required=True, metavar="X,Y", help="start position (m)")
+    p.add_argument(
+        "--start", required=True, metavar="X,Y", help="start (m); negative: --start=-1,2"
+    )
     p.add_argument("--goal", required=True, metavar="X,Y", help="goal position (m)")
     p.add_argument(
         "--confidence", type=float, default=0.9, help="p of the obstacle contours (default 0.9)"

@@ -219,3 +219,25 @@ def test_convex_prism_is_a_closed_solid_of_the_right_volume() -> None:
     mesh = convex_prism(ring, 0.25)
     assert mesh.is_watertight and mesh.is_winding_consistent
     assert mesh.volume == pytest.approx(Polygon(ring).area * 0.25, rel=1e-9)
+
+
+def test_cli_export_glb_and_geojson(tmp_path, capsys) -> None:
+    import trimesh
+
+    from hecmap.cli import main
+    from hecmap.logs import load_log
+    from hecmap.mapfile import load_map, save_map
+    from hecmap.model import HECKohonen
+
+    model = HECKohonen(random_state=0).fit(load_log("room").points())
+    path = save_map(model, tmp_path / "room.map", source="room")
+    glb, gj = tmp_path / "room.glb", tmp_path / "room.geojson"
+    assert main(["export", str(path), "--glb", str(glb), "--geojson", str(gj)]) == 0
+    assert "nodes" in capsys.readouterr().out
+    loaded = load_map(path)
+    assert len(trimesh.load(glb).geometry) == len(loaded.means_)
+    doc = json.loads(gj.read_text())
+    assert len(doc["features"]) == len(path_polygons(loaded, 0.9))
+    assert doc["properties"]["confidence"] == 0.9
+    assert main(["export", str(path)]) == 2
+    assert "nothing to do" in capsys.readouterr().err

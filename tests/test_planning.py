@@ -346,3 +346,72 @@ def test_plan_validates_its_inputs() -> None:
             (0, 5),
             (5, 0),
         )
+
+
+# --- CLI on a bundled environment's map --------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def room_map(tmp_path_factory):
+    """The bundled room's map (fitted once) and two free, connected points on it."""
+    from hecmap.logs import load_log
+    from hecmap.mapfile import save_map
+    from hecmap.model import HECKohonen
+
+    points = load_log("room").points()
+    model = HECKohonen(random_state=0).fit(points)
+    path = tmp_path_factory.mktemp("maps") / "room.map"
+    save_map(model, path, source="room")
+    from hecmap.contours import path_polygons
+
+    obs = Obstacles(path_polygons(model, 0.9), merged=True)
+    rng = np.random.default_rng(0)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    for _ in range(5000):
+        s, g = rng.uniform(lo, hi, (2, 2))
+        if np.linalg.norm(s - g) > 2.0 and obs.connected(s, g):
+            return path, model, s, g
+    raise AssertionError("no free pair found on the room map")
+
+
+def test_cli_plan_json_and_geojson(room_map, tmp_path, capsys) -> None:
+    import json
+
+    from hecmap.cli import main
+
+    path, model, s, g = room_map
+    out = tmp_path / "plan.geojson"
+    argv = ["plan", str(path), f"--start={s[0]},{s[1]}", f"--goal={g[0]},{g[1]}"]
+    assert main([*argv, "--json", "--geojson", str(out)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    direct = plan(model, s, g, p=0.9)
+    assert res["found"] and res["confidence"] == 0.9 and not res["relaxed"]
+    assert res["length"] == pytest.approx(direct.length, rel=1e-12)
+    assert res["length"] >= np.linalg.norm(g - s)
+    np.testing.assert_allclose(res["path"], direct.path)
+    doc = json.loads(out.read_text())
+    kinds = [f["properties"]["kind"] for f in doc["features"]]
+    assert kinds.count("path") == 1 and kinds.count("obstacle") == len(direct.polygons)
+    # The text form prints the length and one waypoint per line.
+    assert main([*argv, "--confidence", "0.9"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0].startswith(f"length {direct.length:.3f} m at confidence 0.9")
+    assert len(lines) == 1 + len(direct.path)
+
+
+def test_cli_plan_user_errors(room_map, capsys) -> None:
+    from hecmap.cli import main
+
+    path, _, s, g = room_map
+    good = [f"--start={s[0]},{s[1]}", f"--goal={g[0]},{g[1]}"]
+    assert main(["plan", str(path), "--start", "1", "--goal", "2,2"]) == 2
+    assert "--start needs 2" in capsys.readouterr().err
+    assert main(["plan", str(path), *good, "--confidence", "1.5"]) == 2
+    assert "--confidence must be in (0, 1)" in capsys.readouterr().err
+    assert main(["plan", str(path) + ".missing", *good]) == 2
+    assert "hecmap: error:" in capsys.readouterr().err
+    # Start deep inside a node: no path, exit status 1, the node named.
+    k = int(np.argmax(room_map[1].counts_))
+    m = room_map[1].means_[k]
+    assert main(["plan", str(path), f"--start={m[0]},{m[1]}", good[1]]) == 1
+    assert "is inside node" in capsys.readouterr().out
