@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 import hecmap.grid as grid_module
 from hecmap.grid import CertaintyGrid, grid_nbytes, log_grid_bounds
@@ -190,3 +193,23 @@ def test_bundled_room_grid_sees_the_walls() -> None:
     lo = g.log_odds.ravel()
     assert lo[near].mean() > 0.3 and lo[far & (lo != 0)].mean() < 0
     assert grid_iou(g, plan) > 0.3
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    pts=hnp.arrays(
+        np.float64,
+        st.tuples(st.integers(1, 40), st.just(2)),
+        elements=st.floats(-3.0, 3.0, allow_nan=False),
+    ),
+    res=st.sampled_from([0.05, 0.1, 0.37]),
+)
+def test_from_points_counts_points_per_cell(pts: np.ndarray, res: float) -> None:
+    g = CertaintyGrid.from_points(pts, res, l_occupied=0.25, clamp=1e9)
+    cells = np.floor((pts - g.origin) / res).astype(np.int64)
+    _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    assert np.allclose(g.lookup(pts), 0.25 * counts[inverse.ravel()])
+    assert g.log_odds.sum() == pytest.approx(0.25 * len(pts))
+    x0, y0, x1, y1 = g.bounds
+    assert np.all((pts >= [x0, y0]) & (pts < [x1, y1]))
+    assert np.all(g.lookup(np.array([[x0 - 1e-6, y0], [x1, y1], [np.nan, 0.0]])) == 0)
