@@ -113,8 +113,11 @@ def _grid_speed(quick: bool, data: Path) -> Table:
         big = len(log) > 100_000
         for res in (0.05, 0.10):
             grid = CertaintyGrid.from_log(log, res)
-            t = median_time(lambda log=log, res=res: CertaintyGrid.from_log(log, res),
-                            repeats=1 if big else repeats, warmup=0 if big else 1)  # fmt: skip
+            t = median_time(
+                lambda log=log, res=res: CertaintyGrid.from_log(log, res),
+                repeats=1 if big else repeats,
+                warmup=0 if big else 1,
+            )
             table.add(name, log.kind, len(log), res, grid.log_odds.size, t, len(log) / t)
     table.notes.append(
         "Cones are sampled on a polar lattice at half a cell and accumulated with np.bincount in "

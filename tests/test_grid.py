@@ -78,8 +78,9 @@ def test_rotation_and_translation_equivariance() -> None:
 
 
 def test_transducer_offset_moves_the_cone() -> None:
-    a = CertaintyGrid.from_log(_log([2.0], [0.0], pose=(0.0, 0.0, np.pi / 2), offset=(0.5, 0.0)),
-                               0.05, BOUNDS)  # fmt: skip
+    a = CertaintyGrid.from_log(
+        _log([2.0], [0.0], pose=(0.0, 0.0, np.pi / 2), offset=(0.5, 0.0)), 0.05, BOUNDS
+    )
     assert a.lookup([[0.0, 2.5]])[0] > 0  # the offset is turned with the robot
 
 
@@ -111,9 +112,14 @@ def test_total_evidence_is_the_integral_of_the_sensor_model(r: float, beam_deg: 
         occ, free = l_occ * 4 * t / 3 / res, l_free * 2 * f / 3 / res
     for samples, rel in ((2.0, 0.02), (6.0, 0.003)):  # midpoint rule: error shrinks as h²
         g = CertaintyGrid.from_log(
-            _log([r], [0.3], beam_deg=beam_deg), res, (-6.0, -6.0, 6.0, 6.0),
-            l_occupied=l_occ, l_free=l_free, tolerance=t, samples_per_cell=samples,
-        )  # fmt: skip
+            _log([r], [0.3], beam_deg=beam_deg),
+            res,
+            (-6.0, -6.0, 6.0, 6.0),
+            l_occupied=l_occ,
+            l_free=l_free,
+            tolerance=t,
+            samples_per_cell=samples,
+        )
         total = g.log_odds.sum(dtype=np.float64)
         assert abs(total - (occ + free)) <= rel * (abs(occ) + abs(free))
 
