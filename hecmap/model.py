@@ -418,6 +418,9 @@ class EpochStats:
         Number of dormant nodes removed.
     seconds : float
         Wall time of the epoch.
+    converged : bool
+        True when the previous epoch changed nothing (an exact fixed point), so this one was
+        not recomputed.
     """
 
     epoch: int
@@ -431,6 +434,7 @@ class EpochStats:
     split: int
     pruned: int
     seconds: float
+    converged: bool = False
 
     @property
     def n_nodes(self) -> int:
@@ -973,6 +977,7 @@ class HECKohonen:
             split=0,
             pruned=0,
             seconds=time.perf_counter() - t0,
+            converged=True,
         )
         self.history_.append(stats)
         return stats
