@@ -36,6 +36,7 @@ import contextlib
 import json
 import math
 import os
+import stat
 import struct
 import tempfile
 import zlib
@@ -262,6 +263,7 @@ def _atomic_write(target: Path, data: bytes) -> None:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
         with os.fdopen(fd, "wb") as fh:
+            os.chmod(tmp, _file_mode(target))  # mkstemp makes 0600; give a normal file's mode
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
@@ -274,6 +276,28 @@ def _atomic_write(target: Path, data: bytes) -> None:
         if tmp is not None:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+
+
+def _file_mode(target: Path) -> int:
+    """Mode for the new file: the old file's if there is one, else 0666 minus the umask.
+
+    The umask is read from ``/proc/self/status`` (``os.umask`` can only be read by setting it,
+    which races with other threads); elsewhere the common 022 is assumed.
+    """
+    try:
+        return stat.S_IMODE(target.stat().st_mode)
+    except OSError:
+        pass
+    umask = 0o022
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    umask = int(line.split()[1], 8)
+                    break
+    except (OSError, ValueError):
+        pass
+    return 0o666 & ~umask
 
 
 def _fsync_folder(folder: Path) -> None:

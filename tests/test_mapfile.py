@@ -394,3 +394,16 @@ def test_process_killed_mid_save_keeps_old_file(model: HECKohonen, tmp_path: Pat
     loaded = load_map(path)
     assert read_header(path)["source"] == "old"
     _assert_same(model, loaded)
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX file modes")
+def test_saved_file_has_a_normal_mode(model: HECKohonen, tmp_path: Path) -> None:
+    old = os.umask(0o022)
+    try:
+        path = save_map(model, tmp_path / "m.map")
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644  # not mkstemp's 0600
+    path.chmod(0o600)
+    save_map(model, path)
+    assert path.stat().st_mode & 0o777 == 0o600  # a replaced file keeps its mode
