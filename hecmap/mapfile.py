@@ -518,6 +518,9 @@ def _check_arrays(arrays: dict[str, np.ndarray], header: dict[str, Any], path: s
     for name in ("counts_", "retained_labels_"):
         if name in arrays and arrays[name].dtype.kind not in "iu":
             raise MapFileError(path, f"field {name!r} must hold integers")
+    for name in ("means_", "covariances_", "retained_points_"):
+        if name in arrays and arrays[name].dtype.kind != "f":
+            raise MapFileError(path, f"field {name!r} must hold floating-point numbers")
     for name, arr in arrays.items():
         if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
             bad = np.argwhere(~np.isfinite(arr))[0]
