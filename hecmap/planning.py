@@ -31,7 +31,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
@@ -45,7 +45,8 @@ ATOL = 1e-9
 #: Sine of the angle below which a direction counts as lying along an edge (tangency tests).
 _ANGLE_EPS = 1e-9
 
-Bounds = None | str | tuple[float, float, float, float] | Polygon | npt.ArrayLike
+#: What ``bounds`` accepts: None, ``"map"``, a box (xmin, ymin, xmax, ymax), a Polygon, a ring.
+Bounds: TypeAlias = "str | tuple[float, float, float, float] | Polygon | npt.ArrayLike | None"
 
 
 @dataclass(frozen=True)
@@ -547,8 +548,8 @@ def visible_edges(
     label = np.where(seen, which, -1)
     # Runs of consecutive rays (cyclically) hitting the same edge are its visible pieces: start
     # the cycle at a change of edge so that no run wraps around.
-    shift = np.flatnonzero(label != np.roll(label, 1))
-    shift = int(shift[0]) if len(shift) else 0
+    changes = np.flatnonzero(label != np.roll(label, 1))
+    shift = int(changes[0]) if len(changes) else 0
     label, hits = np.roll(label, -shift), np.roll(hits, -shift, axis=0)
     tt, ss = np.roll(tt, -shift, axis=0), np.roll(ss, -shift, axis=0)
     starts = np.flatnonzero(np.r_[True, label[1:] != label[:-1]])
@@ -673,9 +674,9 @@ def plan(
     polys0 = path_polygons(model, p, robot_radius, convention, n)
     region = bounds_polygon(bounds, polys0)
 
-    def attempt(q: float, polys: list[Polygon] | None = None) -> Plan:
+    def obstacles(q: float, polys: list[Polygon] | None = None) -> Obstacles:
         ps = polys if polys is not None else path_polygons(model, q, robot_radius, convention, n)
-        return Obstacles(ps, region, atol, merged=True).shortest_path(s, g)
+        return Obstacles(ps, region, atol, merged=True)
 
     def finish(res: Plan, q: float, relaxed: bool, reason: str) -> Plan:
         return Plan(
@@ -693,12 +694,14 @@ def plan(
             expanded=res.expanded,
         )
 
-    first = attempt(p, polys0)
+    first = obstacles(p, polys0).shortest_path(s, g)
     if first.found:
         return finish(first, p, False, "")
     why = _explain(model, s, g, p, robot_radius, convention, n, atol, first.reason)
-    floor = attempt(p_floor) if p_floor < p else first
-    if not floor.found:
+    # Bisect on the cheap topological test (same free space as the search); search only once.
+    floor_obs = obstacles(p_floor) if p_floor < p else None
+    if floor_obs is None or not floor_obs.connected(s, g):
+        floor = floor_obs.shortest_path(s, g) if floor_obs is not None else first
         why_floor = _explain(model, s, g, p_floor, robot_radius, convention, n, atol, floor.reason)
         return finish(
             floor,
@@ -706,14 +709,19 @@ def plan(
             p_floor < p,
             f"no path at p={p:g}: {why}; none down to the floor p={p_floor:g} either: {why_floor}",
         )
-    lo, hi, best = p_floor, p, floor
+    lo, hi, best_obs = p_floor, p, floor_obs
     while hi - lo > p_tol:
         mid = 0.5 * (lo + hi)
-        res = attempt(mid)
-        if res.found:
-            lo, best = mid, res
+        obs = obstacles(mid)
+        if obs.connected(s, g):
+            lo, best_obs = mid, obs
         else:
             hi = mid
+    best = best_obs.shortest_path(s, g)
+    while not best.found and lo > p_floor:
+        # Topology and search disagree (a passage narrower than atol): step down and search.
+        lo = max(p_floor, lo - p_tol)
+        best = obstacles(lo).shortest_path(s, g)
     return finish(
         best,
         lo,

@@ -415,3 +415,50 @@ def test_cli_plan_user_errors(room_map, capsys) -> None:
     m = room_map[1].means_[k]
     assert main(["plan", str(path), f"--start={m[0]},{m[1]}", good[1]]) == 1
     assert "is inside node" in capsys.readouterr().out
+
+
+def brute_force_length(polys: list[Polygon], s: np.ndarray, g: np.ndarray) -> float:
+    """Dijkstra on the full visibility graph of all ring vertices, edges checked one by one."""
+    from scipy.sparse.csgraph import dijkstra
+
+    if np.array_equal(s, g):
+        return 0.0
+    union = shapely.union_all(polys)
+    core = shapely.buffer(union, -1e-9)
+    rings = shapely.get_rings(shapely.get_parts(union))
+    verts = np.unique(shapely.get_coordinates(rings), axis=0)
+    pts = np.vstack([s, g, verts])
+    n = len(pts)
+    w = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = float(np.linalg.norm(pts[i] - pts[j]))
+            if d == 0.0 or not LineString([pts[i], pts[j]]).intersects(core):
+                w[i, j] = w[j, i] = max(d, 1e-300)
+    return float(dijkstra(w, indices=0)[1])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 7), st.integers(0, 7), st.integers(1, 3), st.integers(1, 3)),
+        min_size=1,
+        max_size=6,
+    ),
+    st.tuples(st.integers(0, 16), st.integers(0, 16), st.integers(0, 16), st.integers(0, 16)),
+)
+def test_degenerate_grid_boxes_match_brute_force(boxes, ends) -> None:
+    """Touching boxes, collinear edges, start/goal on vertices and edges (half-integer points)."""
+    polys = [box(x, y, x + w, y + h) for x, y, w, h in boxes]
+    s = np.array(ends[:2], dtype=float) / 2
+    g = np.array(ends[2:], dtype=float) / 2
+    obs = Obstacles(polys)
+    assume(not obs.blocked(np.stack([s, g])).any())
+    r = obs.shortest_path(s, g)
+    expected = brute_force_length(polys, s, g)
+    if math.isinf(expected):
+        assert not r.found
+        return
+    assert r.found, r.reason
+    assert r.length == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert_clear(r.path, polys, tol=1e-8)
