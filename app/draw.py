@@ -28,6 +28,7 @@ __all__ = [
     "cross_segments",
     "format_status",
     "grid_for_bounds",
+    "grid_segments",
     "lift",
     "node_palette",
     "point_colors",
@@ -197,6 +198,35 @@ def grid_for_bounds(
     x0, y0 = math.floor(xmin - margin), math.floor(ymin - margin)
     x1, y1 = math.ceil(xmax + margin), math.ceil(ymax + margin)
     return ((x0 + x1) / 2.0, (y0 + y1) / 2.0), float(x1 - x0), float(y1 - y0)
+
+
+def grid_segments(
+    bounds: Sequence[float], minor: float = 0.5, z: float = 0.0, margin: float = 1.0
+) -> tuple[Float32Array, Float32Array]:
+    """Grid lines over ``bounds`` (see :func:`grid_for_bounds`): ``(minor, major)`` segments.
+
+    Major lines fall on whole metres (the metre scale), minor lines every ``minor`` metres between
+    them. Each is an (M, 2, 3) array for one ``add_line_segments`` node.
+    """
+    (cx, cy), w, h = grid_for_bounds(bounds, margin)
+    x0, y0, x1, y1 = cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2
+    xs = np.arange(x0, x1 + 1e-9, minor)
+    ys = np.arange(y0, y1 + 1e-9, minor)
+    vert = np.stack(
+        (np.column_stack((xs, np.full_like(xs, y0))), np.column_stack((xs, np.full_like(xs, y1)))),
+        axis=1,
+    )
+    horiz = np.stack(
+        (np.column_stack((np.full_like(ys, x0), ys)), np.column_stack((np.full_like(ys, x1), ys))),
+        axis=1,
+    )
+    lines = np.concatenate((vert, horiz), axis=0)  # (L, 2, 2)
+    coord = np.concatenate((xs, ys))
+    is_major = np.isclose(coord, np.round(coord), atol=1e-9)
+    seg = np.empty((lines.shape[0], 2, 3), dtype=np.float32)
+    seg[..., :2] = lines
+    seg[..., 2] = z
+    return seg[~is_major], seg[is_major]
 
 
 def camera_for_bounds(

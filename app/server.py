@@ -157,18 +157,11 @@ class ViserCanvas:
     def frame(self, bounds: tuple[float, float, float, float]) -> None:
         """Grid with a metre scale under the map, and every camera top-down over it."""
         (cx, cy), w, h = draw.grid_for_bounds(bounds)
-        self.server.scene.add_grid(
-            "/grid",
-            width=w,
-            height=h,
-            plane="xy",
-            position=(cx, cy, -0.002),
-            cell_size=0.5,
-            cell_color=(225, 225, 225),
-            section_size=1.0,
-            section_color=(180, 180, 180),
-            shadow_opacity=0.0,
-        )
+        # A grid of line segments (viser's shader grid costs a full-screen pass per frame, which
+        # software WebGL cannot afford): 1 m lines, and lighter 0.5 m lines.
+        minor, major = draw.grid_segments(bounds, 0.5, -0.002)
+        self.segments("grid_minor", minor, (232, 232, 232), 0.008)
+        self.segments("grid", major, (200, 200, 200), 0.012)
         # Metre labels along the bottom and left edges (every 1, 2 or 5 m to stay legible).
         x0, y0 = cx - w / 2, cy - h / 2
         span = max(w, h)

@@ -1,0 +1,324 @@
+"""The inspector in a real browser: Debian chromium (headless) driven by PyPI playwright.
+
+One inspector runs in this process (on 127.0.0.1, a free port) and one page stays open for the
+module; the tests run in order and build on each other, like a user's session: connect, step,
+play/pause, train, plan, slide the confidence, localize, upload. Each saves a screenshot to
+``test-artifacts/``. The page is read through the DOM (the panel's text) and the in-process
+inspector (its scene handles and state).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import socket
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.browser
+
+ROOT = Path(__file__).resolve().parent.parent
+ARTIFACTS = ROOT / "test-artifacts"
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+VIEWPORT = {"width": 1200, "height": 720}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for(pred: Callable[[], Any], timeout: float = 20.0, every: float = 0.05) -> Any:
+    """Poll ``pred`` until it returns something truthy; fail the test after ``timeout`` s."""
+    end = time.monotonic() + timeout
+    while True:
+        value = pred()
+        if value:
+            return value
+        if time.monotonic() > end:
+            raise AssertionError(f"timed out after {timeout} s waiting for {pred}")
+        time.sleep(every)
+
+
+@pytest.fixture(scope="module")
+def inspector() -> Iterator[Any]:
+    if not CHROMIUM.exists():
+        pytest.skip("Debian chromium not installed at /usr/bin/chromium")
+    from app.server import Inspector
+
+    app = Inspector("room", host="127.0.0.1", port=free_port())
+    yield app
+    app.close()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def page(inspector: Any, browser: Any) -> Iterator[Any]:
+    ARTIFACTS.mkdir(exist_ok=True)
+    pg = browser.new_page(viewport=VIEWPORT)
+    pg.goto(f"http://127.0.0.1:{inspector.server.get_port()}")
+    wait_text(pg, r"Epoch 0/\d+", 30)
+    wait_for(lambda: len(inspector.server.get_clients()) >= 1)
+    time.sleep(1.0)  # first frame, camera framing
+    yield pg
+    pg.close()
+
+
+def wait_text(page: Any, pattern: str, timeout: float = 10.0) -> str:
+    """Wait until the page's text has a line matching ``pattern`` (multi-line regex); return it."""
+
+    def found() -> str | None:
+        m = re.search(pattern, page.locator("body").inner_text(), re.M)
+        return m.group(0) if m else None
+
+    return str(wait_for(found, timeout=timeout, every=0.1))
+
+
+def shot(page: Any, name: str) -> None:
+    page.screenshot(path=str(ARTIFACTS / f"app-{name}.png"))
+
+
+def status(page: Any) -> str:
+    return wait_text(page, r"^Epoch \d+/\d+.*$")
+
+
+def epoch_of(page: Any) -> int:
+    m = re.match(r"Epoch (\d+)/", status(page))
+    assert m, status(page)
+    return int(m.group(1))
+
+
+def client_of(inspector: Any) -> Any:
+    clients = list(inspector.server.get_clients().values())
+    assert clients
+    return clients[0]
+
+
+def world_to_screen(inspector: Any, xy: tuple[float, float]) -> tuple[float, float]:
+    """Pixel of a floor point in the (first) client's view: a pinhole camera from its pose."""
+    cam = client_of(inspector).camera
+    pos, look = np.asarray(cam.position), np.asarray(cam.look_at)
+    up = np.asarray(cam.up_direction)
+    fwd = (look - pos) / np.linalg.norm(look - pos)
+    right = np.cross(fwd, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, fwd)
+    d = np.array([xy[0], xy[1], 0.0]) - pos
+    zc = d @ fwd
+    t = math.tan(cam.fov / 2.0)
+    nx = (d @ right) / (zc * t * cam.aspect)
+    ny = (d @ true_up) / (zc * t)
+    return (nx + 1.0) / 2.0 * VIEWPORT["width"], (1.0 - ny) / 2.0 * VIEWPORT["height"]
+
+
+def click_floor(page: Any, inspector: Any, xy: tuple[float, float]) -> None:
+    x, y = world_to_screen(inspector, xy)
+    assert 0 < x < VIEWPORT["width"] - 420 and 0 < y < VIEWPORT["height"], (x, y)
+    page.mouse.click(x, y)
+
+
+def number_box(page: Any, label: str) -> Any:
+    """The number box of a slider or number input, found through its label."""
+    lab = page.locator("label", has_text=re.compile(f"^{re.escape(label)}$")).first
+    target = lab.get_attribute("for")
+    row = page.locator(f"[id='{target}']").locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+    )
+    box = row.locator("input:not([type=hidden])").last
+    if box.count() == 0:
+        box = page.locator(f"input[id='{target}']")
+    return box
+
+
+def set_number(page: Any, label: str, value: str) -> None:
+    box = number_box(page, label)
+    box.click()
+    box.fill(value)
+    box.press("Enter")
+
+
+def run(inspector: Any, fn: Callable[[], Any]) -> Any:
+    return inspector.worker.call(fn)
+
+
+# --- the session ---------------------------------------------------------------------------------
+
+
+def test_page_connects(page: Any, inspector: Any) -> None:
+    assert re.match(r"Epoch 0/100 · rho 1\.00 · 0 nodes", status(page))
+    wait_text(page, r"room · sonar · \d+ points")
+    # Sonar points, the robot path and the floor plan are on the scene from the start.
+    assert inspector.canvas.count("points") == inspector.session.state.points.shape[0] > 1000
+    assert inspector.canvas.count("walls") > 10
+    assert inspector.canvas.count("robot_path") > 10
+    # The camera looks straight down at the map (up +z, y up the screen).
+    cam = client_of(inspector).camera
+    assert cam.position[2] > 3.0 and abs(cam.position[1] - cam.look_at[1]) < 0.05
+    shot(page, "01-connected")
+
+
+def test_step_changes_epoch_and_ellipses(page: Any, inspector: Any) -> None:
+    page.get_by_role("button", name="Step", exact=True).click()
+    wait_text(page, r"^Epoch 1/100", 10)
+    n1 = inspector.session.state.n_nodes
+    assert n1 > 0
+    wait_for(lambda: inspector.canvas.count("ellipses") == 32 * n1)
+    wait_text(page, rf"\b{n1} ellipses")
+    for _ in range(3):
+        page.get_by_role("button", name="Step", exact=True).click()
+    wait_text(page, r"^Epoch 4/100", 10)
+    n4 = inspector.session.state.n_nodes
+    assert inspector.canvas.count("ellipses") == 32 * n4
+    assert run(inspector, lambda: inspector.session.state.epoch) == 4
+    shot(page, "02-step")
+
+
+def test_play_then_pause_advances(page: Any, inspector: Any) -> None:
+    before = epoch_of(page)
+    page.get_by_role("button", name="Play", exact=True).click()
+    wait_for(lambda: epoch_of(page) >= before + 5, timeout=10)
+    page.get_by_role("button", name="Pause", exact=True).click()
+    wait_for(lambda: not inspector.session.state.playing, timeout=5)
+    paused = run(inspector, lambda: inspector.session.state.epoch)
+    time.sleep(0.6)
+    assert inspector.session.state.epoch == paused > before
+    wait_for(lambda: epoch_of(page) == paused, timeout=5)
+    shot(page, "03-paused")
+
+
+def test_full_speed_training_finishes(page: Any, inspector: Any) -> None:
+    set_number(page, "Epochs / s", "60")
+    wait_for(lambda: inspector.session.state.epochs_per_second >= 60, timeout=5)
+    t0 = time.monotonic()
+    page.get_by_role("button", name="Play", exact=True).click()
+    wait_text(page, r"^Epoch 100/100 .* done", 60)
+    elapsed = time.monotonic() - t0
+    assert inspector.session.state.finished
+    assert elapsed < 60
+    assert inspector.canvas.count("polygons") > 0
+    shot(page, "04-trained")
+
+
+def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
+    page.get_by_role("button", name="Pick start & goal").click()
+    wait_text(page, re.escape("Click the start on the map"))
+    click_floor(page, inspector, (1.3, 1.3))
+    wait_text(page, re.escape("Click the goal on the map"))
+    click_floor(page, inspector, (5.2, 4.6))
+    wait_text(page, r"^Path \d+\.\d+ m · p ", 15)
+    st = inspector.session.state
+    assert st.plan is not None and st.plan.found
+    assert np.hypot(*(st.start - [1.3, 1.3])) < 0.25 and np.hypot(*(st.goal - [5.2, 4.6])) < 0.25
+    assert inspector.canvas.count("path") == st.plan.path.shape[0] - 1 >= 1
+    shot(page, "05-path")
+
+
+def test_slider_changes_polygons_and_path(page: Any, inspector: Any) -> None:
+    st = inspector.session.state
+    before_area = sum(p.area for p in st.polygons)
+    before_path = np.array(st.plan.path)
+    set_number(page, "Confidence", "0.6")
+    wait_text(page, r"path polygons at p 0\.60", 10)
+    wait_for(lambda: abs(inspector.session.state.confidence - 0.6) < 1e-9)
+    after_area = run(inspector, lambda: sum(p.area for p in st.polygons))
+    assert after_area < before_area  # lower confidence, smaller contours
+    after_path = run(inspector, lambda: np.array(st.plan.path))
+    assert st.plan.found
+    assert after_path.shape != before_path.shape or not np.allclose(after_path, before_path)
+    assert float(st.plan.length) <= float(np.sum(np.hypot(*np.diff(before_path, axis=0).T))) + 1e-6
+    wait_text(page, r"^Path \d+\.\d+ m · p 0\.60", 10)
+    shot(page, "06-confidence-0.60")
+
+
+def test_drop_robot_localizes_within_10_cm(page: Any, inspector: Any) -> None:
+    page.get_by_role("button", name="Drop robot").click()
+    wait_text(page, re.escape("Click where to drop the robot"))
+    click_floor(page, inspector, (5.0, 1.5))
+    line = wait_text(page, r"^Error \d+\.\d+ cm.*$", 20)
+    err_cm = float(line.split()[1])
+    assert err_cm < 10.0
+    st = inspector.session.state
+    assert np.hypot(*(st.estimate.pose[:2] - st.truth[:2])) < 0.1
+    assert np.hypot(*(st.truth[:2] - [5.0, 1.5])) < 0.25
+    time.sleep(1.8)  # let the ghost robot finish its climb
+    shot(page, "07-localized")
+
+
+def _upload(page: Any, name: str, content: bytes) -> None:
+    page.locator("input[type=file]").first.set_input_files(
+        files=[{"name": name, "mimeType": "application/octet-stream", "buffer": content}]
+    )
+
+
+def test_bad_upload_shows_error_and_keeps_map(page: Any, inspector: Any) -> None:
+    st = inspector.session.state
+    means = np.array(st.snapshot.means_)
+    n_points = st.points.shape[0]
+    errors = len(inspector.errors)
+    _upload(page, "../../etc/evil\x07name.log", b"\x00\xffnot a log at all\n" * 50)
+    wait_text(page, re.escape("Upload rejected"), 15)
+    wait_text(page, r"evil_?name\.log", 5)
+    assert len(inspector.errors) == errors + 1
+    run(inspector, lambda: None)
+    assert np.array_equal(st.snapshot.means_, means) and st.points.shape[0] == n_points
+    _upload(page, "empty.log", b"")
+    wait_for(lambda: len(inspector.errors) == errors + 2, timeout=15)
+    assert "empty" in inspector.errors[-1]
+    assert np.array_equal(st.snapshot.means_, means)
+    shot(page, "08-bad-upload")
+
+
+def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> None:
+    from hecmap.logs import save_log
+    from hecmap.simulate import load_plan, simulate_log
+
+    plan = load_plan("room")
+    extra = simulate_log(plan, np.array([[1.5, 4.8], [6.5, 4.8]]), seed=7)
+    path = save_log(extra, tmp_path / "extra.log")
+    st = inspector.session.state
+    n_points = st.points.shape[0]
+    means = np.array(st.snapshot.means_)
+    _upload(page, "extra.log", Path(path).read_bytes())
+    wait_text(page, re.escape("Map updated"), 30)
+    run(inspector, lambda: None)
+    assert st.points.shape[0] == n_points + extra.points().shape[0]
+    assert st.snapshot.means_.shape != means.shape or not np.allclose(st.snapshot.means_, means)
+    shot(page, "09-good-upload")
+
+
+def test_second_tab_sees_same_state(inspector: Any, browser: Any, page: Any) -> None:
+    other = browser.new_page(viewport=VIEWPORT)
+    try:
+        other.goto(f"http://127.0.0.1:{inspector.server.get_port()}")
+        wait_text(other, r"^Epoch 100/100", 30)
+        assert status(other) == status(page)
+        set_number(other, "Confidence", "0.8")
+        wait_text(page, r"path polygons at p 0\.80", 10)
+        wait_text(other, r"path polygons at p 0\.80", 10)
+        shot(other, "10-second-tab")
+    finally:
+        other.close()
