@@ -523,6 +523,7 @@ class _ProgressBar:
         self.tty = enabled and sys.stderr.isatty()
         self.last = 0.0
         self.text = ""
+        self.drawn = ""
 
     def update(self, done: int, nodes: int, seconds: float) -> None:
         import time
@@ -535,13 +536,17 @@ class _ProgressBar:
         now = time.perf_counter()
         if self.tty and (now - self.last > 0.05 or done == self.total):
             self.last = now
+            self.drawn = self.text
             sys.stderr.write("\r" + self.text)
             sys.stderr.flush()
 
     def close(self) -> None:
         if not self.enabled or not self.text:
             return
-        sys.stderr.write(("\r" + self.text if self.tty else self.text) + "\n")
+        if not self.tty:
+            sys.stderr.write(self.text + "\n")
+        else:
+            sys.stderr.write(("" if self.drawn == self.text else "\r" + self.text) + "\n")
         sys.stderr.flush()
 
 
