@@ -168,28 +168,27 @@ class Obstacles:
         polys = [g for g in polygons if not g.is_empty]
         self.atol = float(atol)
         self.bounds = bounds_polygon(bounds, polys)
-        geoms = list(polys)
+        if not merged and len(polys) > 1:
+            polys = _parts(shapely.union_all(np.asarray(polys, dtype=object)))
+        #: The merged obstacles (without the outside of the bounds), as shapely Polygons.
+        self.polygons: list[Polygon] = _parts(shapely.orient_polygons(MultiPolygon(polys)))
         if self.bounds is not None:
             xmin, ymin, xmax, ymax = self.bounds.bounds
             pad = max(xmax - xmin, ymax - ymin, 1.0)
             outer = box(xmin - pad, ymin - pad, xmax + pad, ymax + pad)
-            geoms.append(outer.difference(self.bounds))
-        if not geoms:
-            union = MultiPolygon()
-        elif merged and self.bounds is None:
-            union = MultiPolygon(geoms)  # already disjoint (e.g. from path_polygons)
+            geoms = np.asarray([*polys, outer.difference(self.bounds)], dtype=object)
+            merged_geom = shapely.orient_polygons(shapely.union_all(geoms))
         else:
-            union = shapely.union_all(np.asarray(geoms, dtype=object))
-        merged_geom = shapely.orient_polygons(union)  # exteriors CCW, holes CW: obstacle on left
+            merged_geom = MultiPolygon(self.polygons)
+        #: Everything the robot must avoid (obstacles and the outside of the bounds), oriented
+        #: with exteriors counter-clockwise and holes clockwise: the obstacle is on the left.
         self.union = merged_geom
-        self.polygons: list[Polygon] = [
-            g for g in shapely.get_parts(merged_geom) if isinstance(g, Polygon) and not g.is_empty
-        ]
+        self._rings = _parts(merged_geom)
         self._eroded = (
             shapely.buffer(merged_geom, -self.atol, join_style="mitre") if atol else merged_geom
         )
         shapely.prepare(self._eroded)
-        self.vertices, self.prev, self.next = _convex_vertices(self.polygons)
+        self.vertices, self.prev, self.next = _convex_vertices(self._rings)
 
     # -- predicates ------------------------------------------------------------------------------
     def collides(self, a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.bool_]:
@@ -238,8 +237,8 @@ class Obstacles:
         return bool(np.any(near_a & near_b))
 
     def edges(self) -> npt.NDArray[np.float64]:
-        """All boundary edges of the merged obstacles, (M, 4) as x0 y0 x1 y1."""
-        return _ring_edges(self.polygons)
+        """All boundary edges of the merged obstacles and the bounds, (M, 4) as x0 y0 x1 y1."""
+        return _ring_edges(self._rings)
 
     # -- search ----------------------------------------------------------------------------------
     def shortest_path(self, start: npt.ArrayLike, goal: npt.ArrayLike) -> Plan:
@@ -304,6 +303,10 @@ def _no_path(
         polygons=polys,
         expanded=expanded,
     )
+
+
+def _parts(geom: Any) -> list[Polygon]:
+    return [g for g in shapely.get_parts(geom) if isinstance(g, Polygon) and not g.is_empty]
 
 
 def _ring_arrays(polygons: Sequence[Polygon]) -> tuple[np.ndarray, np.ndarray]:

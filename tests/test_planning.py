@@ -142,6 +142,7 @@ def test_bounds_box_and_polygon() -> None:
     assert free.length == pytest.approx(2 * SQRT2 + 2)  # over the top
     low = shortest_path([obstacle], (-2, 0), (2, 0), bounds=(-3, -2.5, 3, 0.5))
     assert low.length == pytest.approx(2 * math.hypot(1, 2) + 2)  # the top is out of bounds
+    assert len(low.polygons) == 1 and low.polygons[0].equals(obstacle)  # bounds not included
     assert_clear(low.path, [obstacle])
     ell = [(0, 0), (4, 0), (4, 1), (1, 1), (1, 4), (0, 4)]
     r = shortest_path([], (3.5, 0.5), (0.5, 3.5), bounds=ell)
