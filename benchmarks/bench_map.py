@@ -144,6 +144,7 @@ def _quality(envs: dict[str, tuple[Any, Any, Any, float]]) -> Table:
             "cal 0.5",
             "cal 0.9",
             "cal 0.95",
+            "HEC IoU (p=0.5)",
             "HEC IoU (p=0.9)",
             "grid 5 cm IoU (p>0.5)",
             "grid 10 cm IoU",
@@ -162,6 +163,7 @@ def _quality(envs: dict[str, tuple[Any, Any, Any, float]]) -> Table:
             cal[0.5],
             cal[0.9],
             cal[0.95],
+            occupancy_iou(model, plan, p=0.5),
             occupancy_iou(model, plan, p=0.9),
             grid_iou(CertaintyGrid.from_log(log, 0.05), plan),
             grid_iou(CertaintyGrid.from_log(log, 0.10), plan),
@@ -177,9 +179,37 @@ def _quality(envs: dict[str, tuple[Any, Any, Any, float]]) -> Table:
     return table
 
 
+def _file_speed(envs: dict[str, tuple[Any, Any, Any, float]], quick: bool) -> Table:
+    import tempfile
+
+    from hecmap.mapfile import decode_map, encode_map, load_map, save_map
+
+    table = Table(
+        "Map file speed (median s)",
+        ["env", "nodes", "bytes", "encode", "save (atomic, fsync)", "decode", "load + checks"],
+    )
+    repeats = 5 if quick else 21
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, (_, model, _, _) in envs.items():
+            path = Path(tmp) / f"{name}.map"
+            data = encode_map(model, source=name)
+            save_map(model, path, source=name)
+            table.add(
+                name,
+                model.means_.shape[0],
+                len(data),
+                median_time(lambda m=model: encode_map(m), repeats=repeats),
+                median_time(lambda m=model, p=path: save_map(m, p), repeats=repeats),
+                median_time(lambda d=data: decode_map(d), repeats=repeats),
+                median_time(lambda p=path: load_map(p), repeats=repeats),
+            )
+    table.notes.append("save includes the temporary file, fsync, rename and folder fsync.")
+    return table
+
+
 def run(quick: bool, data: Path) -> list[Table]:
     envs = {name: _train(name) for name in ("room", "floor")}
-    return [_sizes(envs), _grid_speed(quick, data), _quality(envs)]
+    return [_sizes(envs), _grid_speed(quick, data), _quality(envs), _file_speed(envs, quick)]
 
 
 if __name__ == "__main__":
