@@ -7,8 +7,9 @@ the obstacle, so only the *convex* vertices (obstacle interior angle < 180 degre
 seen from the free space; for a hole in a merged polygon that is a vertex where the hole's free
 space bends inward) can be on it, and only along lines *tangent* to the obstacle at both ends (the
 reduced, or "essential", visibility graph). A* with the Euclidean heuristic searches that graph
-lazily: a vertex's visible neighbours are found when it is expanded, and only for the neighbours
-the new edge would improve, with one vectorised GEOS call per expansion.
+lazily: a vertex's visible neighbours are found when it is expanded, with one vectorised GEOS
+call per expansion, and only for neighbours the new edge would improve, that keep the path taut
+(bending around the obstacle it touches) and that could still beat the best path found.
 
 Robustness (the documented tolerance ``atol``, default 1e-9 m): a segment is collision-free when
 it does not meet the obstacles eroded by ``atol``. So a path may touch an obstacle's boundary
@@ -19,9 +20,10 @@ boundary (or within ``atol`` inside it) is free; collinear vertices are simply n
 
 When no path exists at the requested confidence p (a start or goal inside an obstacle, or the two
 in different free regions), :func:`plan` lowers p by bisection: contours are nested in p, so the
-obstacles shrink monotonically as p falls and feasibility is monotone; it returns the highest p
-within ``p_tol`` of the true threshold that has a path, or, below ``p_floor``, no path and the
-reason.
+obstacles shrink monotonically as p falls and feasibility is monotone. Each step tests
+feasibility topologically (are start and goal in one region of the eroded free space, the same
+free space the search uses) and the search runs once, at the result: the highest p within
+``p_tol`` of the true threshold that has a path, or, below ``p_floor``, no path and the reason.
 """
 
 from __future__ import annotations
