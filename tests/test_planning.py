@@ -256,18 +256,23 @@ def test_agrees_with_extremitypathfinder(seed: int, k: int) -> None:
     holes = [np.asarray(shapely.orient_polygons(p).exterior.coords)[-2::-1] for p in polys]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        env.store([(0, 0), (10, 0), (10, 10), (0, 10)], holes)
-        env.prepare()
-        peer_path, peer_len = env.find_shortest_path(tuple(s), tuple(g))
+        try:
+            env.store([(0, 0), (10, 0), (10, 10), (0, 10)], holes)
+            env.prepare()
+            peer_path, peer_len = env.find_shortest_path(tuple(s), tuple(g))
+        except Exception:  # the peer rejects some inputs (e.g. holes touching at a point)
+            assume(False)
     if peer_len is None:
         assert not ours.found
         return
-    if abs(ours.length - peer_len) > 1e-6 * peer_len:
-        # The only tolerated disagreement: the peer's path cuts through an obstacle.
-        core = shapely.buffer(merged, -1e-7)
-        assert LineString(peer_path).intersects(core), (ours.length, peer_len)
-        assert ours.length > peer_len
+    assert ours.found
     assert_clear(ours.path, polys)
+    if abs(ours.length - peer_len) > 1e-6 * peer_len:
+        # Tolerated disagreements are the peer's faults: its path cuts through an obstacle, or
+        # ours (valid, checked above) is shorter than its "shortest" path.
+        core = shapely.buffer(merged, -1e-7)
+        peer_cuts = LineString(peer_path).intersects(core)
+        assert peer_cuts or ours.length < peer_len, (ours.length, peer_len)
 
 
 # --- planning on a map, confidence relaxation --------------------------------------------------
