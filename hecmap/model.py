@@ -49,6 +49,10 @@ from scipy import special
 
 from hecmap.compactness import LAWS, grouped_ks
 
+#: A node whose divisions failed this often (a daughter pruned soon after maturing) is no longer
+#: tested: its non-Gaussianity is not a split along its major axis, and retrying only cycles.
+_MAX_FAILED_SPLITS = 2
+
 __all__ = [
     "EpochStats",
     "EuclideanKohonen",
@@ -700,6 +704,8 @@ class HECKohonen:
             self.history_ = []
         self._age = np.full(k, 1 << 30, dtype=np.int64)  # existing nodes are mature
         self._ks_pass = np.full((k, _n_features(d)), np.nan)
+        self._sib = np.full(k, -1, dtype=np.intp)  # the other daughter of the last division
+        self._fails = np.zeros(k, dtype=np.int64)  # divisions whose sibling died young
         self._data: _Data | None = None
         self._still: tuple[float, _Data] | None = None
         if not hasattr(self, "retained_points_"):
@@ -875,6 +881,7 @@ class HECKohonen:
         counts = np.rint(cnt).astype(np.int64)
         age = self._age + 1
         ks_pass = self._ks_pass
+        sib, fails = self._sib, self._fails
 
         # 4. compactness test and mitosis
         born = np.empty(0, dtype=np.intp)
@@ -883,6 +890,7 @@ class HECKohonen:
             plab = data.point_labels(win)
             n_pts = np.bincount(plab, minlength=k)  # raw points (sums may be weighted)
             testable = (age > maturity) & (n_pts >= max(int(self.ks_min_points), d + 2))
+            testable &= fails < _MAX_FAILED_SPLITS
             memo = testable & (ks_pass == sums).all(axis=1)  # same points as a passed test
             testable &= ~memo
             if testable.any():
@@ -911,6 +919,10 @@ class HECKohonen:
                         ks_pass[born] = np.nan
                         win = win.copy()
                         win[pts] = lab
+                        half = n_split
+                        sib = np.concatenate([sib, np.full(grow, -1, dtype=np.intp)])
+                        sib[born[:half]], sib[born[half:]] = born[half:], born[:half]
+                        fails = np.concatenate([fails, fails[born[:half]]])
 
         # 5. pruning of dormant nodes
         n_pruned = 0
@@ -920,8 +932,15 @@ class HECKohonen:
                 dormant[np.argmax(age)] = False
             if dormant.any():
                 keep = ~dormant
+                # a daughter dying young means its parent's division did not take: count it
+                young = np.flatnonzero(dormant & (age <= 2 * maturity + 2) & (sib >= 0))
+                alive = sib[young][keep[sib[young]]]
+                fails = fails.copy()
+                np.add.at(fails, alive, 1)
                 remap = np.cumsum(keep) - 1
                 remap[dormant] = -1
+                sib = np.where(sib >= 0, remap[np.maximum(sib, 0)], -1)[keep]
+                fails = fails[keep]
                 new_means, new_covs = new_means[keep], new_covs[keep]
                 counts, age, node_err = counts[keep], age[keep], node_err[keep]
                 ks_pass = ks_pass[keep]
@@ -941,7 +960,7 @@ class HECKohonen:
         )
         self._still = (rho, data) if unchanged else None
         self.means_, self.covariances_, self.counts_ = new_means, new_covs, counts
-        self._age, self._ks_pass = age, ks_pass
+        self._age, self._ks_pass, self._sib, self._fails = age, ks_pass, sib, fails
         self.n_epochs_ = t + 1
         self.rho_ = rho
         self._retain(data, win)

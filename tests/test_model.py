@@ -344,3 +344,25 @@ def test_max_nodes_caps_the_map() -> None:
     X = walls(3000, seed=4)
     m = HECKohonen(random_state=0, ks_min_points=20, max_nodes=12, epochs=40).fit(X)
     assert m.means_.shape[0] <= 12
+
+
+def test_bin_size_compression_keeps_exact_statistics() -> None:
+    X = walls(2000, seed=6)
+    exact = HECKohonen(random_state=0, ks_min_points=80, epochs=40).fit(X)
+    tiny = HECKohonen(random_state=0, ks_min_points=80, epochs=40, bin_size=1e-7).fit(X)
+    assert tiny.means_.shape == exact.means_.shape  # one point per cell: the same training
+    assert np.allclose(tiny.means_, exact.means_, atol=1e-9)
+    coarse = HECKohonen(random_state=0, ks_min_points=80, epochs=40, bin_size=0.02).fit(X)
+    assert coarse._data is not None and coarse._data.X.shape[0] < X.shape[0]
+    # the node statistics are exact sums over the raw points of the cells each node won
+    lab = coarse.predict(coarse._data.X)[coarse._data.cell]
+    checked = 0
+    for k in np.unique(lab):
+        pts = X[lab == k]
+        if pts.shape[0] == coarse.counts_[k]:  # the node's points did not move since its update
+            assert np.allclose(coarse.means_[k], pts.mean(0), atol=1e-9)
+            checked += 1
+    assert checked >= coarse.means_.shape[0] // 2
+    assert abs(coarse.score(X) - exact.score(X)) < 0.3
+    assert coarse.retained_points_.shape[0] > 0
+    assert np.isin(coarse.retained_points_.view("f8,f8"), X.view("f8,f8")).all()  # raw points
