@@ -191,6 +191,17 @@ class CertaintyGrid:
     origin: FloatArray
     resolution: float
 
+    def __post_init__(self) -> None:
+        self.log_odds = np.asarray(self.log_odds, dtype=np.float32)
+        self.origin = np.asarray(self.origin, dtype=np.float64).reshape(-1)
+        self.resolution = _check_resolution(self.resolution)
+        if self.log_odds.ndim != 2 or 0 in self.log_odds.shape:
+            raise ValueError(
+                f"log_odds must be a non-empty (H, W) array, got {self.log_odds.shape}"
+            )
+        if self.origin.shape != (2,) or not np.all(np.isfinite(self.origin)):
+            raise ValueError(f"origin must be a finite (x, y), got {self.origin!r}")
+
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_log(

@@ -219,3 +219,15 @@ def test_from_points_counts_points_per_cell(pts: np.ndarray, res: float) -> None
     x0, y0, x1, y1 = g.bounds
     assert np.all((pts >= [x0, y0]) & (pts < [x1, y1]))
     assert np.all(g.lookup(np.array([[x0 - 1e-6, y0], [x1, y1], [np.nan, 0.0]])) == 0)
+
+
+def test_direct_construction_is_checked() -> None:
+    g = CertaintyGrid(np.ones((3, 4)), [1.0, 2.0], 0.5)
+    assert g.log_odds.dtype == np.float32 and g.bounds == (1.0, 2.0, 3.0, 3.5)
+    assert g.lookup([[1.1, 2.1], [0.9, 2.1]]).tolist() == [1.0, 0.0]
+    with pytest.raises(ValueError, match="log_odds"):
+        CertaintyGrid(np.ones(3), [0.0, 0.0], 0.5)
+    with pytest.raises(ValueError, match="origin"):
+        CertaintyGrid(np.ones((2, 2)), [0.0, np.nan], 0.5)
+    with pytest.raises(ValueError, match="resolution"):
+        CertaintyGrid(np.ones((2, 2)), [0.0, 0.0], 0.0)
