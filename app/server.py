@@ -170,21 +170,21 @@ class ViserCanvas:
             self._handles.pop(name).remove()
         for i, x in enumerate(np.arange(math.ceil(x0 / every) * every, x0 + w + 1e-9, every)):
             self._handles[f"scale_x{i}"] = self.server.scene.add_label(
-                f"/scale/x{i}",
+                f"/scale_x{i}",
                 f"{x:g} m",
                 position=(float(x), y0 + 0.05, 0.0),
                 anchor="bottom-center",
-                font_screen_scale=0.7,
+                font_screen_scale=0.85,
             )
         for i, y in enumerate(np.arange(math.ceil(y0 / every) * every, y0 + h + 1e-9, every)):
             if i == 0:
                 continue
             self._handles[f"scale_y{i}"] = self.server.scene.add_label(
-                f"/scale/y{i}",
+                f"/scale_y{i}",
                 f"{y:g} m",
                 position=(x0 + 0.05, float(y), 0.0),
                 anchor="center-left",
-                font_screen_scale=0.7,
+                font_screen_scale=0.85,
             )
         self.bounds = bounds
         position, look_at, up = draw.camera_for_bounds(bounds)

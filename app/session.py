@@ -94,7 +94,8 @@ def safe_display_name(name: str) -> str:
     but letters, digits, ``.``, ``_`` and ``-``; never empty, never hidden, at most 80 characters.
     """
     base = re.split(r"[\\/]", str(name))[-1]
-    base = "".join(c for c in unicodedata.normalize("NFKD", base) if c.isprintable())
+    base = unicodedata.normalize("NFKD", base).encode("ascii", "ignore").decode("ascii")
+    base = "".join(c for c in base if c.isprintable())
     base = _SAFE.sub("_", base).strip("._") or "upload"
     return base[-80:]
 

@@ -83,7 +83,7 @@ def page(inspector: Any, browser: Any) -> Iterator[Any]:
     pg.goto(f"http://127.0.0.1:{inspector.server.get_port()}")
     wait_text(pg, r"Epoch 0/\d+", 30)
     wait_for(lambda: len(inspector.server.get_clients()) >= 1)
-    time.sleep(1.0)  # first frame, camera framing
+    time.sleep(2.5)  # first frames: the scene fades in, the camera is framed
     yield pg
     pg.close()
 

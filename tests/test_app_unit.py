@@ -1,0 +1,451 @@
+"""The inspector without a browser: drawing functions, the worker, the session on a recorder."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import shapely
+
+from app import draw
+from app.session import Session, parse_upload, safe_display_name
+from app.state import MAX_UPLOAD_BYTES, TrainParams
+from app.worker import Worker
+
+# --- drawing -----------------------------------------------------------------------------------
+
+
+def test_ring_segments_close_each_ring() -> None:
+    rings = np.array([[[0, 0], [1, 0], [1, 1]], [[5, 5], [6, 5], [6, 6]]], dtype=float)
+    seg = draw.ring_segments(rings, z=0.5)
+    assert seg.shape == (6, 2, 3) and seg.dtype == np.float32
+    np.testing.assert_array_equal(seg[2, 1, :2], rings[0, 0])  # last joins back to first
+    np.testing.assert_array_equal(seg[3, 0, :2], rings[1, 0])
+    assert np.all(seg[..., 2] == 0.5)
+    assert draw.ring_segments(np.zeros((0, 32, 2))).shape == (0, 2, 3)
+    with pytest.raises(ValueError, match="shape"):
+        draw.ring_segments(np.zeros((3, 2)))
+
+
+def test_polyline_and_walls() -> None:
+    seg = draw.polyline_segments([[0, 0], [1, 0], [1, 2]])
+    assert seg.shape == (2, 2, 3)
+    np.testing.assert_array_equal(seg[1].round(6), [[1, 0, 0], [1, 2, 0]])
+    assert draw.polyline_segments([[0, 0]]).shape == (0, 2, 3)
+    w = draw.wall_segments([[0, 0, 1, 1], [2, 2, 3, 3]])
+    np.testing.assert_array_equal(w[1, 1, :2], [3, 3])
+
+
+def test_polygon_mesh_fills_nonconvex_polygon_with_hole_exactly() -> None:
+    u = shapely.Polygon(
+        [(0, 0), (4, 0), (4, 4), (3, 4), (3, 1), (1, 1), (1, 4), (0, 4)],
+        [[(0.2, 0.2), (0.8, 0.2), (0.8, 0.8), (0.2, 0.8)]],
+    )
+    tri = shapely.Polygon([(5, 5), (6, 5), (6, 6)])
+    v, f = draw.polygon_mesh([u, tri], z=0.1)
+    assert v.dtype == np.float32 and f.dtype == np.uint32 and f.shape[1] == 3
+    t = v[f][:, :, :2].astype(np.float64)
+    signed = 0.5 * (
+        (t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1])
+        - (t[:, 1, 1] - t[:, 0, 1]) * (t[:, 2, 0] - t[:, 0, 0])
+    )
+    assert np.all(signed > 0)  # all counter-clockwise, facing the top-down camera
+    assert signed.sum() == pytest.approx(u.area + tri.area, rel=1e-5)
+    # No triangle in the hole or in the notch of the U.
+    centroids = shapely.points(t.mean(axis=1))
+    assert not np.any(shapely.contains(shapely.box(0.2, 0.2, 0.8, 0.8), centroids))
+    assert not np.any(shapely.contains(shapely.box(1.01, 1.01, 2.99, 4), centroids))
+    v0, f0 = draw.polygon_mesh([])
+    assert v0.shape == (0, 3) and f0.shape == (0, 3)
+
+
+def test_palette_status_camera_ray() -> None:
+    pal = draw.node_palette(30)
+    assert pal.shape == (30, 3) and pal.dtype == np.uint8
+    assert len({tuple(c) for c in pal}) == 30
+    assert draw.point_colors([0, 2, 99], 3).shape == (3, 3)
+    assert draw.format_status(12, 100, 0.4, 23) == "Epoch 12/100 · rho 0.40 · 23 nodes"
+    assert draw.format_status(1, 5, 1.0, 1).endswith("1 node")
+    pos, look, up = draw.camera_for_bounds((0, 0, 8, 6), fov=1.0, aspect=1.5)
+    assert pos[2] > 0 and look[2] == 0 and tuple(up) == (0, 0, 1)
+    assert 0 < look[1] - pos[1] < 0.01 * pos[2]  # tiny -y offset: +y up the screen
+    # The whole map is inside the view.
+    half_h = pos[2] * math.tan(0.5)
+    assert half_h >= 3.0 and half_h * 1.5 >= 4.0
+    # With a covered right part the camera shifts right (the map moves left on screen).
+    pos2, _, _ = draw.camera_for_bounds((0, 0, 8, 6), fov=1.0, aspect=1.5, covered=0.3)
+    assert pos2[0] > pos[0] and pos2[2] >= pos[2]
+    np.testing.assert_allclose(draw.ray_ground_point((1, 2, 10), (0, 0, -1)), [1, 2])
+    np.testing.assert_allclose(draw.ray_ground_point((0, 0, 4), (1, 0, -2)), [2, 0])
+    assert draw.ray_ground_point((0, 0, 4), (1, 0, 0)) is None
+    assert draw.ray_ground_point((0, 0, 4), (0, 0, 1)) is None
+    for theta in (-3.0, -0.5, 0.0, 1.2, 3.1):
+        assert draw.yaw_from_wxyz(draw.wxyz_from_yaw(theta)) == pytest.approx(theta)
+
+
+def test_grid_segments_fall_on_metres() -> None:
+    minor, major = draw.grid_segments((-0.4, 0.0, 8.0, 6.5), 0.5)
+    assert major.shape[0] > 0 and minor.shape[0] > 0
+    xs = major[major[:, 0, 0] == major[:, 1, 0]][:, 0, 0]
+    np.testing.assert_allclose(xs, np.round(xs))
+    _, w, h = draw.grid_for_bounds((-0.4, 0.0, 8.0, 6.5))
+    assert w == 11 and h == 9  # -2..9 and -1..8
+
+
+def test_robot_and_markers() -> None:
+    seg = draw.robot_segments((1.0, 2.0, math.pi / 2), 0.2)
+    assert seg.shape == (25, 2, 3)
+    np.testing.assert_allclose(seg[-1, 1, :2], [1.0, 2.28], atol=1e-6)  # heading line points +y
+    assert draw.cross_segments([[0, 0], [1, 1]], 0.1).shape == (4, 2, 3)
+    assert draw.circle_segments([[0, 0]], 1.0, n=8).shape == (8, 2, 3)
+
+
+# --- the worker --------------------------------------------------------------------------------
+
+
+def test_worker_runs_in_order_survives_errors_and_coalesces() -> None:
+    errors: list[tuple[BaseException, Any]] = []
+    w = Worker(lambda e, c: errors.append((e, c)))
+    w.start()
+    try:
+        seen: list[int] = []
+        threads: set[str] = set()
+
+        def rec(i: int) -> None:
+            threads.add(threading.current_thread().name)
+            seen.append(i)
+
+        for i in range(50):
+            w.post(lambda i=i: rec(i))
+        boom = w.post(lambda: 1 / 0, "boom", client_id=7)
+        w.post(lambda: rec(50))
+        assert w.call(lambda: len(seen)) == 51
+        assert seen == list(range(51)) and threads == {"hecmap-worker"}
+        assert isinstance(boom.exception(timeout=5), ZeroDivisionError)
+        assert len(errors) == 1 and errors[0][1].label == "boom" and errors[0][1].client_id == 7
+        # Keyed commands: only the newest waiting one runs.
+        gate = threading.Event()
+        w.post(gate.wait)
+        ran: list[int] = []
+        for i in range(100):
+            w.post(lambda i=i: ran.append(i), key="slider")
+        gate.set()
+        w.call(lambda: None)
+        assert ran == [99]
+        assert w.alive
+    finally:
+        w.stop()
+    assert not w.alive
+
+
+def test_worker_idle_paces_and_reports_idle_errors() -> None:
+    errors: list[BaseException] = []
+    calls: list[float] = []
+
+    def idle() -> float | None:
+        calls.append(time.perf_counter())
+        if len(calls) == 3:
+            raise RuntimeError("idle failed")
+        return 0.02 if len(calls) < 8 else None
+
+    w = Worker(lambda e, c: errors.append(e), idle=idle)
+    w.start()
+    try:
+        time.sleep(0.4)
+        assert len(calls) >= 3 and isinstance(errors[0], RuntimeError)
+        w.wake()
+        time.sleep(0.3)
+        assert 8 <= len(calls) <= 12  # after None it waits for a command or wake()
+        assert w.alive
+    finally:
+        w.stop()
+
+
+# --- the session on a recording canvas ---------------------------------------------------------
+
+
+class Recorder:
+    """A Canvas that keeps the latest of everything drawn."""
+
+    def __init__(self) -> None:
+        self.nodes: dict[str, Any] = {}
+        self.visible: dict[str, bool] = {}
+        self.texts: dict[str, str] = {}
+        self.notes: list[tuple[str, str, int | None, bool]] = []
+        self.downloads: list[tuple[int | None, str, bytes]] = []
+        self.progress = 0.0
+        self.marker_pose: Any = None
+
+    def segments(self, name: str, seg: Any, color: Any, width: float) -> None:
+        real = seg[seg[:, 0, 2] > -100] if seg.shape[0] else seg
+        self.nodes[name] = real
+
+    def points(self, name: str, xyz: Any, colors: Any, size: float) -> None:
+        self.nodes[name] = xyz[xyz[:, 2] > -100]
+        self.nodes[name + ".colors"] = np.asarray(colors)
+
+    def mesh(self, name: str, vertices: Any, faces: Any, color: Any, opacity: float) -> None:
+        self.nodes[name] = faces
+
+    def show(self, name: str, visible: bool) -> None:
+        self.visible[name] = visible
+
+    def text(self, key: str, value: str) -> None:
+        self.texts[key] = value
+
+    def training(self, progress: float, epochs: Any, errors: Any, nodes: Any) -> None:
+        self.progress = progress
+
+    def marker(self, pose: Any) -> None:
+        self.marker_pose = pose
+
+    def frame(self, bounds: Any) -> None:
+        self.bounds = bounds
+
+    def notify(self, title: str, body: str, client_id: int | None, error: bool) -> None:
+        self.notes.append((title, body, client_id, error))
+
+    def download(self, client_id: int | None, filename: str, content: bytes) -> None:
+        self.downloads.append((client_id, filename, content))
+
+    def count(self, name: str) -> int:
+        return int(self.nodes[name].shape[0])
+
+
+@pytest.fixture(scope="module")
+def trained() -> tuple[Session, Recorder]:
+    rec = Recorder()
+    s = Session(rec)
+    s.load("room")
+    s.run_to_end()
+    return s, rec
+
+
+def test_session_load_and_step() -> None:
+    rec = Recorder()
+    s = Session(rec)
+    s.load("room")
+    assert rec.texts["status"].startswith("Epoch 0/")
+    assert rec.count("points") == s.state.points.shape[0] > 1000
+    assert rec.count("walls") > 0 and rec.count("ellipses") == 0
+    s.reset(TrainParams(n_nodes=6, epochs=5, alpha=0.05, seed=3))
+    assert s.step()
+    k1 = s.state.n_nodes
+    assert rec.texts["status"] == f"Epoch 1/5 · rho {s.state.rho:.2f} · {k1} nodes"
+    assert rec.count("ellipses") == 32 * k1 > 0
+    assert rec.count("polygons") > 0
+    for _ in range(4):
+        s.step()
+    assert s.state.finished and rec.texts["status"].endswith("done") and rec.progress == 100
+    assert not s.step()  # finished: nothing more to run
+    with pytest.raises(ValueError, match="initial nodes"):
+        s.reset(TrainParams(n_nodes=0))
+    s.set_color_by_node(True)
+    colors = rec.nodes["points.colors"]
+    assert colors.shape == (s.state.points.shape[0], 3) and len(np.unique(colors, axis=0)) > 1
+
+
+def test_session_play_paces_epochs() -> None:
+    s = Session(Recorder())
+    s.load("room")
+    s.set_speed(20)
+    s.set_playing(True)
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < 0.5:
+        wait = s.tick()
+        time.sleep(min(wait or 0.01, 0.05))
+    assert 5 <= s.state.epoch <= 13  # about 10 at 20 epochs/s
+    s.set_playing(False)
+    e = s.state.epoch
+    s.tick()
+    assert s.state.epoch == e
+
+
+def test_session_confidence_plan_and_relaxation(trained: tuple[Session, Recorder]) -> None:
+    s, rec = trained
+    s.pick("start")
+    s.click([1.3, 1.3])
+    s.click([5.2, 4.6])
+    assert s.state.pick is None and s.state.plan.found
+    assert rec.texts["plan"].startswith("Path ") and rec.count("path") >= 1
+    area90 = sum(p.area for p in s.state.polygons)
+    faces90 = rec.count("polygons")
+    s.set_confidence(0.6)
+    assert sum(p.area for p in s.state.polygons) < area90
+    assert rec.count("polygons") > 0 and faces90 > 0
+    assert "p 0.60" in rec.texts["map"] and s.state.plan.found
+    with pytest.raises(ValueError, match="confidence"):
+        s.set_confidence(0.3)
+    # A goal inside an obstacle: no path, with the planner's reason as a notification.
+    s.set_confidence(0.9)
+    inside = s.state.snapshot.means_[np.argmax(s.state.snapshot.counts_)]
+    s.pick("start")
+    s.click([1.3, 1.3])
+    s.click(inside, client_id=3)
+    plan = s.state.plan
+    if not plan.found:
+        title, body, cid, err = rec.notes[-1]
+        assert title == "No path" and cid == 3 and err and body
+        assert rec.texts["plan"].startswith("No path")
+    else:  # the planner relaxed p to get out of the obstacle
+        assert plan.relaxed and "relaxed" in rec.texts["relaxed"]
+
+
+def test_session_localizes_dropped_robot(trained: tuple[Session, Recorder]) -> None:
+    s, rec = trained
+    s.drop_robot([5.0, 1.5, 0.3])
+    est, truth = s.state.estimate, s.state.truth
+    assert np.hypot(*(est.pose[:2] - truth[:2])) < 0.1
+    assert rec.texts["localize"].startswith("Error ")
+    assert len(s.state.animation) >= 2  # the ghost has a climb to show
+    while s.state.animation:
+        s.state.next_frame_at = 0.0
+        s.tick()
+    assert rec.count("ghost") == 25 and rec.count("scan") > 10
+    with pytest.raises(ValueError, match=r"wall|outside"):
+        s.drop_robot([-5.0, -5.0, 0.0])
+
+
+def test_session_downloads(trained: tuple[Session, Recorder]) -> None:
+    from hecmap.mapfile import MAP_SUFFIX, decode_map
+
+    s, rec = trained
+    content = s.download_map(client_id=4)
+    cid, name, data = rec.downloads[-1]
+    assert cid == 4 and name == f"room{MAP_SUFFIX}" and data == content
+    loaded = decode_map(content)
+    np.testing.assert_allclose(loaded.means_, s.state.model.means_)
+    s.download_polygons(client_id=4)
+    _, gname, gdata = rec.downloads[-1]
+    assert gname.endswith(".geojson")
+    doc = json.loads(gdata)
+    assert doc["type"] == "FeatureCollection"
+    assert sum(f["properties"]["kind"] == "obstacle" for f in doc["features"]) == len(
+        s.state.polygons
+    )
+
+
+# --- uploads -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"),
+    [
+        ("../../etc/passwd", "passwd"),
+        ("C:\\Users\\x\\scan.log", "scan.log"),
+        ("evil\x00\x07name\n.log", "evilname.log"),
+        ("...", "upload"),
+        (".bashrc", "bashrc"),
+        ("ünï cødé.txt", "uni_cde.txt"),
+    ],
+)
+def test_safe_display_name(name: str, expected: str) -> None:
+    assert safe_display_name(name) == expected
+
+
+def test_parse_upload_rejects_bad_files_with_the_users_name() -> None:
+    with pytest.raises(ValueError, match=r"^scan\.log: empty file"):
+        parse_upload("../scan.log", b"", "add to map")
+    with pytest.raises(ValueError, match="upload limit"):
+        parse_upload("big.log", b"x" * (MAX_UPLOAD_BYTES + 1), "add to map")
+    with pytest.raises(ValueError) as info:
+        parse_upload("../../x/evil.log", b"\x00\xff\xfe garbage" * 20, "add to map")
+    msg = str(info.value)
+    assert msg.startswith("evil.log") and "hecmap-upload" not in msg and "/tmp" not in msg
+    with pytest.raises(ValueError, match="action"):
+        parse_upload("a.txt", b"1 2\n", "rm -rf")
+
+
+def test_upload_add_and_localize(trained: tuple[Session, Recorder], tmp_path: Path) -> None:
+    from hecmap.logs import save_log
+    from hecmap.simulate import load_plan, simulate_log, simulate_scan
+
+    s, rec = trained
+    plan = load_plan("room")
+    log = simulate_log(plan, np.array([[1.5, 4.8], [6.5, 4.8]]), seed=5)
+    data = Path(save_log(log, tmp_path / "more.log")).read_bytes()
+    parsed = parse_upload("more.log", data, "add to map")
+    n = s.state.points.shape[0]
+    s.apply_upload(parsed, client_id=2)
+    assert s.state.points.shape[0] == n + log.points().shape[0]
+    assert rec.notes[-1][0] == "Map updated" and rec.notes[-1][2] == 2
+    # A point file is a robot-frame scan with no known pose: global search.
+    scan = simulate_scan(plan, [2.0, 1.5, 0.0], seed=1)
+    text = "\n".join(f"{x:.4f} {y:.4f}" for x, y in scan.points).encode()
+    parsed = parse_upload("scan.txt", text, "localize this scan")
+    s.apply_upload(parsed, client_id=2)
+    assert rec.texts["localize"].startswith("Estimate (")
+    assert np.hypot(*(s.state.estimate.pose[:2] - [2.0, 1.5])) < 0.3
+
+
+def test_failed_update_leaves_map_untouched(trained: tuple[Session, Recorder]) -> None:
+    from app.session import ParsedUpload
+    from hecmap.logs import load_log
+
+    s, _ = trained
+    means = s.state.snapshot.means_.copy()
+    model = s.state.model
+    log = load_log("room")
+
+    class Broken:
+        def points(self) -> Any:
+            return np.full((5, 3), 1.0)  # wrong dimension: the model refuses it
+
+    with pytest.raises(ValueError):
+        s.apply_upload(ParsedUpload("x.log", "add to map", log=Broken()))
+    np.testing.assert_array_equal(s.state.model.means_, means)
+    assert type(s.state.model) is type(model)
+    np.testing.assert_array_equal(s.state.snapshot.means_, means)
+    assert s.state.points.shape[0] >= log.points().shape[0]
+
+
+# --- the inspector without a browser -----------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def test_inspector_survives_bad_commands_and_refuses_big_uploads() -> None:
+    from app.server import Inspector
+
+    app = Inspector("room", port=_free_port())
+    try:
+        assert app.server.get_host() == "127.0.0.1"
+        app.post(lambda: app.session.set_confidence(5.0), "replan")
+        app.post(lambda: app.session.drop_robot([1.0, 1.0, 0.0]), "localize")  # no map yet
+        app.worker.call(lambda: None)
+        assert len(app.errors) == 2 and "confidence" in app.errors[0]
+        assert app.canvas.last_notification[2] is True
+        assert app.worker.alive
+        assert app.worker.call(app.session.step) is True
+        app.upload("big.log", b"0" * (MAX_UPLOAD_BYTES + 10), "add to map", None)
+        assert app.canvas.last_notification[0] == "Upload refused"
+        app.upload("../../bad.log", b"\x00garbage", "add to map", None)
+        deadline = time.time() + 10
+        while len(app.errors) < 3 and time.time() < deadline:
+            time.sleep(0.05)
+        assert "bad.log" in app.errors[-1] and app.canvas.last_notification[0] == "Upload rejected"
+        assert app.session.state.epoch == 1
+    finally:
+        app.close()
+
+
+def test_cli_warns_on_public_host(capsys: pytest.CaptureFixture[str]) -> None:
+    from app.__main__ import build_parser, main
+
+    args = build_parser().parse_args([])
+    assert (args.source, args.host, args.port, args.map_path) == ("room", "127.0.0.1", 8080, None)
+    assert main(["--port", "0"]) == 2
+    assert main(["/nonexistent/file.log", "--host", "0.0.0.0", "--port", str(_free_port())]) == 2
+    err = capsys.readouterr().err
+    assert "WARNING" in err and "anyone" in err and "error:" in err
