@@ -77,7 +77,8 @@ def _null_cdf(d2: FloatArray, n: FloatArray | float, d: int, law: str) -> FloatA
     n = np.asarray(n, dtype=np.float64)
     u = np.clip(n * d2 / (n - 1.0) ** 2, 0.0, 1.0)
     if d == 2:  # Beta(1, b) has a closed form CDF: 1 - (1 - u)^b
-        return -np.expm1(0.5 * (n - 3.0) * np.log1p(-u))
+        with np.errstate(divide="ignore"):  # u = 1 gives log1p(-1) = -inf, F = 1: exact
+            return -np.expm1(0.5 * (n - 3.0) * np.log1p(-u))
     return special.betainc(0.5 * d, 0.5 * (n - d - 1.0), u)
 
 
@@ -269,8 +270,8 @@ def grouped_ks(
     keep = testable[labels]
     X, labels = X[keep], labels[keep]
     nn = np.maximum(n, 1.0)
-    mean = np.stack([np.bincount(labels, X[:, i], n_groups) for i in range(d)], axis=1)
-    mean /= nn[:, None]
+    sums = np.stack([np.bincount(labels, X[:, i], n_groups) for i in range(d)], axis=1)
+    mean = sums.astype(np.float64) / nn[:, None]
     diff = X - mean[labels]
     cov = np.zeros((n_groups, d, d))
     for i in range(d):

@@ -23,14 +23,25 @@ clustering (HEC) of Mao & Jain (1996). Each node ``k`` is a Gaussian (mean ``m_k
    a non-compact node divides into two daughters at ``m ± r·sqrt(λ1 - λ2)·e1`` (the foci of its
    ``r``-contour ellipse). For ``maturity`` epochs the daughters compete only for the parent's
    points (and no other point may win them); then they are ordinary nodes.
-5. **Pruning.** Once the neighbourhood is gone, mature nodes that won no point are removed.
+5. **Pruning.** Once the neighbourhood is gone, mature nodes that won fewer than
+   ``prune_below`` points are removed (``prune_below=1``: the paper's "never win").
 
-Scale. With ~10-25 nodes per 3000 sonar points the node count is driven by points per node, so a
-million points would grow thousands of nodes. Two bounds keep big logs tractable: the KS test
-only ever sees ``ks_max_points`` points of a node (so the test's power, hence the node size it
-accepts, does not grow with density), and ``max_nodes`` caps the map (when the cap binds, the
-least compact nodes split first). Distances are evaluated in chunks of ``chunk_size`` points
-through a quadratic-feature matrix product, so memory stays ``O(chunk_size · K)``.
+Choices worth knowing (measured in ``benchmarks/bench_model.py``):
+
+* The learning rate is 1 (batch / hard-EM updates) and a neighbour moves at ``neighbour_rate``
+  (0.5 at epoch 0, linearly to 0 at epoch 16) of the winner's step; neighbours are the 4 nearest
+  nodes by mean, recomputed each epoch.
+* Node size. Sonar clusters are never exactly Gaussian, so the calibrated test splits nodes until
+  they are too small to be shown non-Gaussian; ``ks_min_points`` (200) sets that size. A node
+  whose division fails twice (a daughter pruned soon after maturing) is no longer tested.
+* An epoch that changes nothing is an exact fixed point: the next ones are not recomputed
+  (``EpochStats.converged``).
+* Scale. Distances go through a quadratic-feature matrix product (``(N, P) @ (P, K)``), chunked
+  so memory stays ``O(chunk_size · K)``; the KS test sees at most ``ks_max_points`` points of a
+  node; ``max_nodes`` caps the map (the least compact nodes divide first); and ``bin_size``
+  assigns the points of each occupied grid cell together (node statistics stay exact sums over
+  the raw points). A 1.7 M-point laser log then trains in tens of seconds with
+  ``bin_size=0.025, max_nodes=256``.
 """
 
 from __future__ import annotations
