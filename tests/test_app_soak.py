@@ -1,0 +1,78 @@
+"""Load on the inspector: 5 websocket clients at once, then big uploads while training plays.
+
+A short version (10 s) of ``benchmarks/bench_soak.py`` (60 s there): a real inspector on
+127.0.0.1, five clients speaking viser's websocket protocol dragging the confidence slider,
+stepping and playing training, planning, localizing and toggling the view, all at once.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import pytest
+from conftest import ROOT
+
+if str(ROOT) not in sys.path:  # the benchmarks package lives at the repository root
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.bench_soak import SoakResult, soak
+
+pytestmark = pytest.mark.slow
+
+SOAK_SECONDS = 10.0
+
+
+@pytest.fixture(scope="module")
+def result() -> SoakResult:
+    return soak(seconds=SOAK_SECONDS, upload_mb=20.0)
+
+
+def test_the_load_really_happened(result: SoakResult) -> None:
+    a = result.actions
+    assert a.get("slider moves", 0) >= 100
+    assert a.get("training: Step", 0) >= 20
+    assert a.get("plans", 0) >= 5 and a.get("localizations", 0) >= 5
+    assert a.get("view changes", 0) >= 10
+    assert min(result.frames.values()) > 50  # every client kept receiving updates
+
+
+def test_no_exception_in_the_server(result: SoakResult) -> None:
+    assert result.server_errors == []
+    assert result.worker_alive
+
+
+def test_every_client_shows_the_same_state(result: SoakResult) -> None:
+    assert result.same_state, "\n".join(result.state_diffs[:10])
+
+
+def test_memory_is_flat(result: SoakResult) -> None:
+    assert abs(result.rss_growth) <= 0.10, (
+        f"RSS {result.rss_warm / 1e6:.0f} MB -> {result.rss_end / 1e6:.0f} MB"
+    )
+
+
+def test_oversized_upload_is_refused_at_once_without_a_stall(result: SoakResult) -> None:
+    big = next(u for u in result.uploads if u["file"] == "oversized.txt")
+    assert big["refused"], big["notification"]
+    assert big["seconds"] < 5.0
+    assert big["max gap s"] < 0.5
+
+
+def test_bad_20_mb_upload_is_rejected_and_the_map_kept(result: SoakResult) -> None:
+    bad = next(u for u in result.uploads if u["file"] == "big-bad-points.txt")
+    assert bad["MB"] >= 19.9
+    assert bad["refused"], bad["notification"]
+    assert "big-bad-points.txt" in bad["notification"]
+    assert result.map_unchanged
+
+
+@pytest.mark.xfail(
+    reason="the inspector parses uploads on a thread of the server process: parsing 20 MB of "
+    "text holds the GIL for seconds and the page stops updating (see bench_soak)",
+    strict=False,
+)
+def test_frame_rate_stays_steady_during_a_20_mb_upload(result: SoakResult) -> None:
+    bad = next(u for u in result.uploads if u["file"] == "big-bad-points.txt")
+    assert result.rate_before > 5.0
+    assert bad["epochs/s"] >= 0.8 * result.rate_before
+    assert bad["max gap s"] < 0.5
