@@ -249,27 +249,22 @@ def _winners_locked(
 ) -> tuple[npt.NDArray[np.intp], FloatArray]:
     """Winners when some nodes are immature daughters: a locked point (``lock[i] = (a, b)``)
     picks the nearer of its two daughters; no other point may pick a ``blocked`` node (unless
-    no other node is left)."""
-    n = F.shape[0]
-    win = np.empty(n, dtype=np.intp)
-    dist = np.empty(n)
-    open_nodes = ~blocked
-    step = _score_rows(coef.shape[1], chunk)
-    for s in range(0, n, step):
-        score = F[s : s + step] @ coef
-        rows = np.arange(score.shape[0])
-        if open_nodes.any():
-            w = np.argmin(np.where(open_nodes, score, np.inf), axis=1)
-        else:
-            w = np.argmin(score, axis=1)
-        lk = lock[s : s + step]
-        li = np.flatnonzero(lk[:, 0] >= 0)
-        if li.size:
-            a, b = lk[li, 0], lk[li, 1]
-            w[li] = np.where(score[li, a] <= score[li, b], a, b)
-        win[s : s + step] = w
-        dist[s : s + step] = score[rows, w]
-    np.maximum(dist, 0.0, out=dist)
+    every node is blocked)."""
+    if blocked.all():
+        win, dist = _winners(F, coef, chunk)
+    else:
+        shut = coef.copy()
+        shut[-1, blocked] = np.inf  # an infinite constant: that node never wins
+        win, dist = _winners(F, shut, chunk)
+    li = np.flatnonzero(lock[:, 0] >= 0)
+    if li.size:
+        a, b = lock[li, 0], lock[li, 1]
+        fl = F[li]
+        da = np.einsum("lp,pl->l", fl, coef[:, a])
+        db = np.einsum("lp,pl->l", fl, coef[:, b])
+        pick_a = da <= db
+        win[li] = np.where(pick_a, a, b)
+        dist[li] = np.maximum(np.where(pick_a, da, db), 0.0)
     return win, dist
 
 
@@ -393,6 +388,7 @@ class _Data:
     lock: npt.NDArray[np.intp]  # (M, 2) daughters a representative is locked to, or -1
     points: FloatArray  # (N, d) raw points
     cell: npt.NDArray[np.intp] | None  # (N,) representative of each raw point (None: identity)
+    n_raw: FloatArray  # (M,) raw points behind each representative
     key: FloatArray  # (N,) uniform [0, 1), fixed per point
     signature: tuple[Any, ...]
 
@@ -762,6 +758,7 @@ class HECKohonen:
             lock=np.full((reps.shape[0], 2), -1, dtype=np.intp),
             points=X,
             cell=cell,
+            n_raw=np.ones(X.shape[0]) if cell is None else np.bincount(cell).astype(np.float64),
             key=key,
             signature=sig,
         )
@@ -899,7 +896,7 @@ class HECKohonen:
         n_split = 0
         if self.mitosis and self._fixed_rho is None:
             plab = data.point_labels(win)
-            n_pts = np.bincount(plab, minlength=k)  # raw points (sums may be weighted)
+            n_pts = np.rint(np.bincount(win, data.n_raw, k)).astype(np.int64)  # raw points
             testable = (age > maturity) & (n_pts >= max(int(self.ks_min_points), d + 2))
             testable &= fails < _MAX_FAILED_SPLITS
             memo = testable & (ks_pass == sums).all(axis=1)  # same points as a passed test
@@ -1106,9 +1103,10 @@ class HECKohonen:
         """Keep about ``retained_per_node`` points per node: a point is kept when its fixed
         random key is below ``retained_per_node / n_k`` (a seeded subsample, no sort)."""
         k = self.means_.shape[0]
+        ok = lab >= 0
+        n = np.bincount(lab[ok], data.n_raw[ok], k)
         lab = data.point_labels(lab)
         ok = lab >= 0
-        n = np.bincount(lab[ok], minlength=k)
         frac = np.minimum(1.0, float(self.retained_per_node) / np.maximum(n, 1))
         keep = np.flatnonzero(ok & (data.key < frac[np.maximum(lab, 0)]))
         self.retained_points_ = data.points[keep]
