@@ -37,6 +37,10 @@ from benchmarks._common import DEFAULT_DATA, Table, emit
 from hecmap.localize import PointMap, global_localize, localize, make_scorer
 
 LOCALIZERS = ("hec", "grid", "points")
+#: HEC fit for localization: a node may split once it holds 30 points (the model's default, 200,
+#: is tuned for compact maps for planning: a dozen nodes per room, too coarse to fix a heading to
+#: 2°), and nodes under 5 points are pruned. The default fit is reported alongside ("hec-default").
+HEC_LOCALIZE = {"ks_min_points": 30, "prune_below": 5}
 TOL_LOOSE = (0.25, 5.0)
 TOL_TIGHT = (0.10, 2.0)
 
@@ -53,6 +57,7 @@ class Case:
     build_seconds: dict[str, float]
     nbytes: dict[str, int]
     n_nodes: int
+    n_nodes_default: int
     default_window: int
 
 
@@ -75,9 +80,16 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
     pts = map_log.points()
     builds: dict[str, float] = {}
     t0 = time.perf_counter()
-    model = HECKohonen(random_state=seed).fit(pts)
+    known = HECKohonen().get_params()
+    model = HECKohonen(
+        random_state=seed, **{k: v for k, v in HEC_LOCALIZE.items() if k in known}
+    ).fit(pts)
     hec = make_scorer(model)
     builds["hec"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    default_model = HECKohonen(random_state=seed).fit(pts)
+    hec_default = make_scorer(default_model)
+    builds["hec-default"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     grid_map = CertaintyGrid.from_log(map_log, resolution=0.05)
     grid = make_scorer(grid_map)
@@ -86,7 +98,14 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
     points = make_scorer(PointMap(pts))
     builds["points"] = time.perf_counter() - t0
     k = int(model.means_.shape[0])
-    nbytes = {"hec": k * (2 + 4) * 8 + k * 8, "grid": grid_map.nbytes, "points": int(pts.nbytes)}
+    k0 = int(default_model.means_.shape[0])
+    nbytes = {
+        "hec": k * (2 + 4 + 1) * 8,  # means, covariances, counts as float64 / int64
+        "hec-default": k0 * (2 + 4 + 1) * 8,
+        "grid": grid_map.nbytes,
+        "grid-hits": grid_map.nbytes,
+        "points": int(pts.nbytes),
+    }
     # A window of ring readings worth about 128 valid points, at least 4 readings.
     per_reading = max(1.0, pts.shape[0] / max(1, map_log.n_scans))
     auto = int(min(64, max(4, round(128 / per_reading))))
@@ -94,11 +113,23 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
         name=name,
         map_log=map_log,
         test_log=test_log,
-        scorers={"hec": hec, "grid": grid, "points": points},
-        maps={"hec": model, "grid": grid_map, "points": PointMap(pts)},
+        scorers={
+            "hec": hec,
+            "grid": grid,
+            "points": points,
+            "hec-default": hec_default,
+            "grid-hits": make_scorer(grid_map, free_space=False),
+        },
+        maps={
+            "hec": model,
+            "grid": grid_map,
+            "points": PointMap(pts),
+            "hec-default": default_model,
+        },
         build_seconds=builds,
         nbytes=nbytes,
         n_nodes=k,
+        n_nodes_default=k0,
         default_window=window or auto,
     )
 
@@ -198,12 +229,16 @@ def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dic
         scans = test_scans(case, case.default_window, count)
         offs = offsets(len(scans), 0.5, 10.0, seed=1)
         out[case.name] = {}
-        for name in LOCALIZERS:
+        for name in (*LOCALIZERS, "hec-default", "grid-hits"):
             o = run_localizer(case.scorers[name], scans, offs)
             out[case.name][name] = o
+            label = {
+                "hec": f"hec ({case.n_nodes} nodes)",
+                "hec-default": f"hec-default ({case.n_nodes_default} nodes)",
+            }.get(name, name)
             t.add(
                 case.name,
-                name if name != "hec" else f"hec ({case.n_nodes} nodes)",
+                label,
                 o.n,
                 case.default_window,
                 _pct(o.ok_loose),
@@ -214,8 +249,13 @@ def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dic
                 round(o.evaluations),
                 round(o.confidence, 2),
                 case.nbytes[name],
-                round(case.build_seconds[name], 2),
+                round(case.build_seconds.get(name, case.build_seconds.get("grid", 0.0)), 2),
             )
+    t.notes.append(
+        "hec: HECKohonen(ks_min_points=30, prune_below=5); hec-default: HECKohonen() as shipped; "
+        "grid: ELDEN-style evidence match (hits + free space along the beams); grid-hits: the "
+        "same grid, hits only; points: likelihood field of the raw map points (KD-tree)."
+    )
     return t, out
 
 
@@ -229,7 +269,7 @@ def speed_table(case: Case, count: int) -> Table:
     )
     med: dict[str, float] = {}
     rows = []
-    for name in LOCALIZERS:
+    for name in (*LOCALIZERS, "hec-default", "grid-hits"):
         ts, ev = [], []
         for sc, off in zip(scans, offs, strict=False):
             r = localize(case.scorers[name], sc, sc.pose + off)
@@ -295,7 +335,7 @@ def global_table(cases: Sequence[Case], count: int) -> Table:
             "median margin",
         ],
     )
-    for name in LOCALIZERS:
+    for name in ("hec", "hec-default", "points", "grid-hits"):
         maps = {c.name: c.scorers[name] for c in cases}
         room_ok, pose_ok, secs, margins = [], [], [], []
         for case in cases:
@@ -315,6 +355,10 @@ def global_table(cases: Sequence[Case], count: int) -> Table:
             round(max(secs), 3),
             round(statistics.median(margins), 3),
         )
+    t.notes.append(
+        "The full ELDEN grid (free space) is left out here: its climbs cost ~20x an HEC climb, "
+        "so one global search takes seconds. grid-hits is the same grid, hits only."
+    )
     return t
 
 

@@ -47,6 +47,7 @@ from scipy.spatial import cKDTree
 
 __all__ = [
     "CHI2_90_2D",
+    "OUTLIER_RANGE",
     "ClimbStep",
     "GlobalResult",
     "GridScorer",
@@ -56,6 +57,7 @@ __all__ = [
     "PointMapScorer",
     "Scorer",
     "as_scan_points",
+    "coarse_scorer",
     "global_localize",
     "iter_localize",
     "localize",
@@ -188,15 +190,13 @@ class _FieldScorer:
         raise NotImplementedError
 
 
-def _outlier_log_density(bounds: tuple[float, float, float, float], margin: float) -> float:
-    """Log of a uniform density over the map's bounding box grown by ``margin``."""
-    xmin, ymin, xmax, ymax = bounds
-    area = max((xmax - xmin + 2 * margin) * (ymax - ymin + 2 * margin), 1.0)
-    return -math.log(area)
+#: Outlier density of a stray echo: uniform along a beam of this length (metres). A fixed number,
+#: not the map's area, so scores of one scan in maps of different sizes compare fairly.
+OUTLIER_RANGE = 5.0
 
 
 def _node_frames(
-    covariances: FloatArray, extra_var: float, core: float
+    covariances: FloatArray, extra_var: float, core: float, across: bool = False
 ) -> tuple[FloatArray, FloatArray]:
     """Each node's scoring frame ``(K, 5)`` and log normalizer ``(K,)``.
 
@@ -208,8 +208,9 @@ def _node_frames(
         q = (max(|u·d| - half, 0) · inv1)² + ((v·d) · inv2)²,   v = u rotated by +90°,
 
     which with ``core = 0`` is exactly the Mahalanobis distance under ``C + extra_var I``. The
-    normalizer makes ``exp(-q / 2)`` integrate to one. Degenerate covariances (a node on a
-    perfectly straight wall) are floored at ``1e-10`` m² per axis.
+    normalizer makes ``exp(-q / 2)`` integrate to one, or with ``across`` only across the node
+    (a 1-D density of the distance from the wall, whatever the node's length). Degenerate
+    covariances (a node on a perfectly straight wall) are floored at ``1e-10`` m² per axis.
     """
     cov = np.asarray(covariances, dtype=np.float64)
     vals, vecs = np.linalg.eigh(cov)  # ascending: column 1 is the major axis
@@ -218,6 +219,8 @@ def _node_frames(
     s2 = np.sqrt(np.maximum(vals[:, 0] + extra_var, 1e-10))
     half = core * raw1
     frames = np.column_stack((vecs[:, 0, 1], vecs[:, 1, 1], half, 1.0 / s1, 1.0 / s2))
+    if across:
+        return frames, -0.5 * _LOG_2PI - np.log(s2)
     area = 2.0 * half * math.sqrt(2.0 * math.pi) * s2 + 2.0 * math.pi * s1 * s2
     return frames, -np.log(area)
 
@@ -235,16 +238,23 @@ class HECScorer(_FieldScorer):
     Parameters
     ----------
     means, covariances, counts : (K, 2), (K, 2, 2), (K,)
-        The map's nodes. Mixture weights are proportional to ``counts`` (a node that explained more
-        of the map's data is more likely to explain a scan point).
+        The map's nodes.
+    mixture : bool
+        False (default): each node scores a point like a likelihood field scores its distance to
+        a wall, ``exp(-q/2) / (sqrt(2 pi) sigma_across)``, whatever the node's length or share of
+        the data. Scores then do not shrink as a map grows, so one scan's scores in maps of
+        different rooms compare fairly (the global search relies on it). True: the proper
+        Gaussian mixture, weights proportional to ``counts``, each density normalized over the
+        plane; a larger map spreads the same probability thinner and always loses to a small one.
     spread : float
         Standard deviation (m) added to every node along both axes before scoring. Sonar nodes on a
         wall are thin (a few cm across), and a scan is never placed exactly: widening them a little
         gives the climb a basin as wide as its first step. Default 0.1 m.
     outlier : float
-        Fraction of scan points assumed to be stray echoes, spread uniformly over the map's bounds.
-        Each point's likelihood is ``(1 - outlier) · mixture + outlier / area``: a point far from
-        every node costs a bounded amount instead of dominating the score. Default 0.1.
+        Fraction of scan points assumed to be stray echoes, spread uniformly along a beam of
+        ``OUTLIER_RANGE`` m. Each point's likelihood is ``(1 - outlier) · node + outlier / 5``: a
+        point far from every node costs a bounded amount instead of dominating the score.
+        Default 0.1.
     neighbours : int
         With more than ``dense_limit`` nodes, only the ``neighbours`` nodes whose means are nearest
         each point are evaluated (a KD-tree over the means). Default 12.
@@ -277,6 +287,7 @@ class HECScorer(_FieldScorer):
         dense_limit: int = 48,
         core: float = 0.0,
         soft: bool = False,
+        mixture: bool = False,
     ) -> None:
         means = np.asarray(means, dtype=np.float64)
         covariances = np.asarray(covariances, dtype=np.float64)
@@ -308,9 +319,10 @@ class HECScorer(_FieldScorer):
         if core < 0:
             raise ValueError(f"core must be >= 0, got {core}")
         self.core = float(core)
-        self._frames, lognorm = _node_frames(cov, self.spread**2, self.core)
-        # log of w_k times the node's normalizer: the node's log density on its core.
-        self._logc = np.log(self.weights) + lognorm
+        self.mixture = bool(mixture)
+        self._frames, lognorm = _node_frames(cov, self.spread**2, self.core, not self.mixture)
+        # The node's log density on its core (times its weight w_k in a mixture).
+        self._logc = lognorm + (np.log(self.weights) if self.mixture else 0.0)
         # Unwidened Gaussian frames, for the 90 % contour test of the confidence.
         self._frames90, _ = _node_frames(cov, 0.0, 0.0)
         # Largest inverse deviation: the whitened length of one metre, at most.
@@ -319,7 +331,7 @@ class HECScorer(_FieldScorer):
         lo = (self.means - 2 * sd[:, None]).min(axis=0)
         hi = (self.means + 2 * sd[:, None]).max(axis=0)
         self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
-        self._log_out = math.log(self.outlier) + _outlier_log_density(self.bounds, 0.0)
+        self._log_out = math.log(self.outlier / OUTLIER_RANGE)
         self._log_in = math.log1p(-self.outlier)
         n = self.means.shape[0]
         self._tree: cKDTree | None = None
@@ -422,7 +434,16 @@ class _Focus:
         self.scorer, self.scan, self.pose, self.slack, self.reach = scorer, scan, pose, slack, reach
         # Node axis first, (k, S): reductions over nodes then run along contiguous rows.
         self._mx, self._my = means[..., 0].T.copy(), means[..., 1].T.copy()
-        self._frames = tuple(frames[..., i].T.copy() for i in range(5))
+        ux, uy, half, inv1, inv2 = (frames[..., i].T for i in range(5))
+        self._linear = not np.any(half > 0)
+        if self._linear:
+            # No flat core: the whitened offsets are linear in (dx, dy), with the 1/2 folded in.
+            h = math.sqrt(0.5)
+            self._coef = tuple(
+                np.ascontiguousarray(v)
+                for v in (h * ux * inv1, h * uy * inv1, -h * uy * inv2, h * ux * inv2)
+            )
+        self._frames = tuple(np.ascontiguousarray(v) for v in (ux, uy, half, inv1, inv2))
         self._logc = logc.T.copy()
 
     def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
@@ -437,7 +458,13 @@ class _Focus:
         world = transform_points(self.scan.samples, poses)
         dx = world[:, None, :, 0] - self._mx  # (P, k, S)
         dy = world[:, None, :, 1] - self._my
-        ll = self._logc - 0.5 * _frame_q(dx, dy, *self._frames)
+        if self._linear:
+            a1, b1, a2, b2 = self._coef
+            z1 = a1 * dx + b1 * dy
+            z2 = a2 * dx + b2 * dy
+            ll = self._logc - (z1 * z1 + z2 * z2)
+        else:
+            ll = self._logc - 0.5 * _frame_q(dx, dy, *self._frames)
         top = ll.max(axis=1)
         if s.soft:
             top = top + np.log(np.exp(ll - top[:, None, :]).sum(axis=1))
@@ -471,8 +498,8 @@ class PointMap:
 class PointMapScorer(_FieldScorer):
     """Likelihood field of a point map: a Gaussian of each point's nearest-map-point distance.
 
-    ``log((1 - outlier) N(d; 0, spread) + outlier / area)`` per point, ``d`` from a KD-tree; a
-    point is explained when ``d <= 2 * spread``.
+    ``log((1 - outlier) N(d; 0, spread) + outlier / OUTLIER_RANGE)`` per point, ``d`` from a
+    KD-tree; a point is explained when ``d <= 2 * spread``.
     """
 
     kind = "points"
@@ -489,7 +516,7 @@ class PointMapScorer(_FieldScorer):
         self._tree = cKDTree(pts)
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
-        self._log_out = math.log(outlier) + _outlier_log_density(self.bounds, spread)
+        self._log_out = math.log(outlier / OUTLIER_RANGE)
         self._log_in = math.log1p(-outlier) - 0.5 * _LOG_2PI - math.log(spread)
 
     def field(self, world: FloatArray) -> FloatArray:
@@ -519,9 +546,14 @@ class GridScorer(_FieldScorer):
         blur of about two cells gives the climb a basin wider than one cell. Default 0.1 m.
     free_space : bool
         Also score the scan's free space: samples every cell along each beam from the sensor (the
-        robot origin) to ``2 * resolution`` short of the point, weighted ``-free_weight`` (a free
-        sample gains where the map is empty). ELDEN matched whole evidence grids; this is that
-        match sampled along the scan's beams. Default True.
+        robot origin) to ``2 * resolution`` short of the point, with negative weights summing to
+        ``-free_weight`` per beam (a free sample gains where the map is empty and loses where the
+        beam would cross a wall). ELDEN matched whole evidence grids; this is that match sampled
+        along the scan's beams. Without it only the hits are looked up. Default True.
+    free_weight : float
+        Total weight of one beam's free samples relative to its hit. Long beams carry dozens of
+        samples: weighting each like a hit lets the free space (large, featureless) swamp the
+        walls. Default 1.
     clip : float
         Log-odds are clipped to ``±clip`` so one very certain cell cannot dominate. Default 4.
     """
@@ -581,7 +613,8 @@ class GridScorer(_FieldScorer):
         frac = (k * step) / np.maximum(r[owner], 1e-12)
         free = points[owner] * frac[:, None]
         samples = np.vstack((points, free))
-        weights = np.concatenate((np.ones(n), np.full(total, -self.free_weight))) / n
+        per_free = -self.free_weight / np.maximum(counts, 1)
+        weights = np.concatenate((np.ones(n), per_free[owner])) / n
         return PreparedScan(points, samples, weights)
 
     def _cells(self, world: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -949,6 +982,38 @@ def _start_poses(
     return np.column_stack((gx.ravel(), gy.ravel(), gt.ravel()))
 
 
+def coarse_scorer(scorer: Scorer, *, resolution: float = 0.1, blur: float = 0.2) -> GridScorer:
+    """A cheap, smooth stand-in for ``scorer`` to rank many starting poses at once.
+
+    The scorer's per-point field is sampled once on a grid of ``resolution`` m over its bounds
+    (plus 1 m), shifted so that its floor is 0 (the value outside), blurred by ``blur`` m, and
+    looked up bilinearly at the scan's points. Cached on the scorer (scorers are immutable).
+    """
+    from scipy import ndimage
+
+    cache: dict[tuple[float, float], GridScorer] = scorer.__dict__.setdefault("_coarse", {})
+    key = (float(resolution), float(blur))
+    if key in cache:
+        return cache[key]
+    field_fn = getattr(scorer, "field", None)
+    if field_fn is None:
+        raise ValueError(f"{type(scorer).__name__} has no per-point field to coarsen")
+    xmin, ymin, xmax, ymax = scorer.bounds
+    origin = np.array([xmin - 1.0, ymin - 1.0])
+    w = max(1, math.ceil((xmax - xmin + 2.0) / resolution))
+    h = max(1, math.ceil((ymax - ymin + 2.0) / resolution))
+    cx = origin[0] + resolution * (np.arange(w) + 0.5)
+    cy = origin[1] + resolution * (np.arange(h) + 0.5)
+    gx, gy = np.meshgrid(cx, cy)
+    values = field_fn(np.column_stack((gx.ravel(), gy.ravel()))).reshape(h, w)
+    values = values - values.min()
+    if blur > 0:
+        values = ndimage.gaussian_filter(values, blur / resolution)
+    grid = GridScorer(values, origin, resolution, spread=0.0, free_space=False, clip=math.inf)
+    cache[key] = grid
+    return grid
+
+
 def global_localize(
     maps: Mapping[str, Any] | Any,
     scan: Any,
@@ -957,6 +1022,8 @@ def global_localize(
     headings: int = 16,
     climbs: int = 6,
     coarse_points: int = 48,
+    coarse_resolution: float = 0.1,
+    coarse_blur: float = 0.2,
     distinct_xy: float = 0.5,
     distinct_theta: float = math.radians(15.0),
     seed: int = 0,
@@ -966,8 +1033,11 @@ def global_localize(
 
     For each map: the lattice (positions every ``grid_step`` m over the map's bounds, ``headings``
     evenly spaced headings) is scored in one batch with at most ``coarse_points`` of the scan's
-    points; the ``climbs`` best starts, at least ``grid_step`` apart, are climbed with all the
-    points (:func:`localize`, ``climb_options``). The best climb over all maps wins.
+    points against the map's :func:`coarse_scorer` (its field sampled every
+    ``coarse_resolution`` m and blurred by ``coarse_blur`` m, so a start a few decimetres and
+    degrees from the truth still scores well); the ``climbs`` best starts, at least ``grid_step``
+    apart, are climbed with all the points against the map itself (:func:`localize`,
+    ``climb_options``). The best climb over all maps wins.
 
     ``maps`` is one map (or scorer) or a mapping ``name -> map``. Maps of different kinds give
     scores in different units; compare maps of one kind.
@@ -992,7 +1062,8 @@ def global_localize(
         scorer = make_scorer(m, **scorer_opts)
         starts = _start_poses(scorer.bounds, grid_step, headings)
         n_candidates += starts.shape[0]
-        coarse = scorer.score(scorer.prepare(sub), starts)
+        rough = coarse_scorer(scorer, resolution=coarse_resolution, blur=coarse_blur)
+        coarse = rough.score(rough.prepare(sub), starts)
         order = np.argsort(-coarse, kind="stable")
         chosen: list[FloatArray] = []
         for i in order:

@@ -156,15 +156,20 @@ def test_focus_cache_equals_full_score(room, scan) -> None:
 
 
 def test_no_overlap_gives_low_confidence(room, scan) -> None:
-    # A scan of some other place: a small ring of echoes (a 0.6 m pipe around the sensor).
-    ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
-    alien = 0.6 * np.column_stack((np.cos(ang), np.sin(ang)))
-    r = localize(room.map, alien, TRUE)
     good = localize(room.map, scan, TRUE)
-    assert r.confidence < 0.35
     assert good.confidence > 0.8
-    assert r.score < good.score
-    # Same for a scan placed far outside the map.
+    # A scan of another building (the bundled floor's corridor end) climbed in the room...
+    floor = load_plan("floor")
+    other = simulate_scan(
+        floor, [1.0, 7.5, 0.3], turns=4, transducers=32, beam_width_deg=2.0, seed=3
+    )
+    # ... and a scan of pure clutter: neither is explained, whatever pose the climb ends at.
+    clutter = np.random.default_rng(0).uniform(-3.0, 3.0, (80, 2))
+    for alien in (other, clutter):
+        r = localize(room.map, alien, TRUE)
+        assert r.confidence < 0.3, r.confidence
+        assert r.score < good.score - 1.0
+    # A scan placed far outside the map: nothing explained, no move improves the floor score.
     far = localize(room.map, scan, TRUE + np.array([40.0, 40.0, 0.0]))
     assert far.confidence == 0.0 and far.moves == 0
 
