@@ -106,21 +106,23 @@ def _speed_table(P: np.ndarray, repeats: int) -> Table:
 
     t = Table(
         "Room: training speed (100 epochs) vs scikit-learn GaussianMixture",
-        ["method", "nodes", "median s", "per epoch ms (median)", "per epoch ms (max)"],
-    )
+        ["method", "nodes", "median s", "per epoch ms (median)", "per epoch ms (p95)",
+         "per epoch ms (max)"],
+    )  # fmt: skip
     m = HECKohonen(random_state=0)
-    hec_s = median_time(lambda: m.fit(P), repeats=repeats)
-    secs = [h.seconds for h in m.history_]
-    computed = [h.seconds for h in m.history_ if not h.converged]
+    m.fit(P)  # warm-up (loads the calibration table)
+    walls, epochs = [], []
+    converged = 0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        m.fit(P)
+        walls.append(time.perf_counter() - t0)
+        epochs += [h.seconds for h in m.history_ if not h.converged]
+        converged += sum(h.converged for h in m.history_)
+    hec_s = statistics.median(walls)
     k = m.means_.shape[0]
-    t.add("HECKohonen (all epochs)", k, hec_s, 1e3 * statistics.median(secs), 1e3 * max(secs))
-    t.add(
-        "HECKohonen (computed epochs only)",
-        k,
-        sum(computed),
-        1e3 * statistics.median(computed),
-        1e3 * max(computed),
-    )
+    ms = 1e3 * np.asarray(epochs)
+    t.add("HECKohonen (defaults)", k, hec_s, np.median(ms), np.percentile(ms, 95), ms.max())
     try:
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.mixture import GaussianMixture
@@ -136,12 +138,12 @@ def _speed_table(P: np.ndarray, repeats: int) -> Table:
             ).fit(P)
 
     g_s = median_time(gmm, repeats=1, warmup=0)  # slow: one run
-    t.add("sklearn GaussianMixture(full, max_iter=100, tol=0)", k, g_s, 10.0 * g_s, "")
+    t.add("sklearn GaussianMixture(full, max_iter=100, tol=0)", k, g_s, 10.0 * g_s, "", "")
     t.notes.append(
-        f"HEC is {g_s / hec_s:.1f}x faster than GaussianMixture (target >= 5x); target < 0.15 s "
-        "and < 2 ms per epoch. Epochs after the exact fixed point (nothing changed in the "
-        f"previous epoch) are skipped: {len(secs) - len(computed)} of {len(secs)} here. The "
-        "paper took 205 s. The machine is shared: medians over repeats."
+        f"HEC is {g_s / hec_s:.1f}x faster than GaussianMixture (target >= 5x); targets < 0.15 s "
+        f"and < 2 ms per epoch; {repeats} runs after a warm-up. Epochs after an exact fixed "
+        f"point are not recomputed: {converged} of {100 * repeats} here (not in the per-epoch "
+        "columns). The paper took 205 s. The 2-core machine is shared with other jobs."
     )
     return t
 

@@ -1194,6 +1194,7 @@ class EuclideanKohonen(HECKohonen):
         retained_per_node: int = 32,
         update_epochs: int = 5,
         chunk_size: int = 65536,
+        bin_size: float | None = None,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         super().__init__(
@@ -1211,5 +1212,6 @@ class EuclideanKohonen(HECKohonen):
             retained_per_node=retained_per_node,
             update_epochs=update_epochs,
             chunk_size=chunk_size,
+            bin_size=bin_size,
             random_state=random_state,
         )
