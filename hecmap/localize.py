@@ -194,6 +194,11 @@ class _FieldScorer:
 #: not the map's area, so scores of one scan in maps of different sizes compare fairly.
 OUTLIER_RANGE = 5.0
 
+#: With a soft (log-sum-exp) score, nodes whose best case near a sample falls this many nats
+#: below another node's worst case are left out of the focus cache: each one left out changes
+#: that sample's score by less than e^-12 (6e-6) of its value.
+_SOFT_MARGIN = 12.0
+
 
 def _node_frames(
     covariances: FloatArray, extra_var: float, core: float, across: bool = False
@@ -268,9 +273,9 @@ class HECScorer(_FieldScorer):
         so walls constrain only across. Default 0: the plain Gaussian mixture (in the benchmark a
         core helped coarse maps a little and finer maps not at all).
     soft : bool
-        Score each point by the whole mixture (log-sum-exp over nodes) instead of its best node
-        alone (the default, the Kohonen winner's view: nodes of a map rarely overlap, the two differ
-        little, and the max is several times cheaper).
+        Score each point by the sum over nodes (default) rather than by its best node alone (the
+        Kohonen winner's view, about half the cost). Where nodes overlap, at corners and along
+        sonar arcs, the sum is smoother; in the benchmark it was right more often on every log.
     """
 
     kind = "hec"
@@ -286,7 +291,7 @@ class HECScorer(_FieldScorer):
         neighbours: int = 12,
         dense_limit: int = 48,
         core: float = 0.0,
-        soft: bool = False,
+        soft: bool = True,
         mixture: bool = False,
     ) -> None:
         means = np.asarray(means, dtype=np.float64)
@@ -333,6 +338,7 @@ class HECScorer(_FieldScorer):
         self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
         self._log_out = math.log(self.outlier / OUTLIER_RANGE)
         self._log_in = math.log1p(-self.outlier)
+        self._w_out, self._w_in = self.outlier / OUTLIER_RANGE, 1.0 - self.outlier
         n = self.means.shape[0]
         self._tree: cKDTree | None = None
         self._k = min(int(neighbours), n)
@@ -368,10 +374,11 @@ class HECScorer(_FieldScorer):
         q, idx = self._quad(world, self._frames)
         logc = self._logc[None, :] if idx is None else self._logc[idx]
         ll = logc - 0.5 * q
-        top = ll.max(axis=1)
         if self.soft:
-            top = top + np.log(np.exp(ll - top[:, None]).sum(axis=1))
-        return np.logaddexp(self._log_in + top, self._log_out)
+            # Node densities are bounded (at most 1 / (sqrt(2 pi) * min sigma)): no overflow,
+            # and the outlier term keeps the logarithm finite.
+            return np.log(self._w_in * np.exp(ll).sum(axis=1) + self._w_out)
+        return np.logaddexp(self._log_in + ll.max(axis=1), self._log_out)
 
     def focus(self, scan: PreparedScan, pose: FloatArray, slack: float) -> _Focus:
         """A cache for scoring ``scan`` at poses that move no sample more than ``slack`` m.
@@ -379,9 +386,9 @@ class HECScorer(_FieldScorer):
         For each sample it keeps only the nodes that can matter anywhere within ``slack`` of the
         sample's position at ``pose``: node ``j`` is dropped when even its best case there (its
         Mahalanobis distance shrunk by ``slack`` along the node's thinnest axis) falls below another
-        node's worst case or below the outlier floor (by ``e^-30`` when ``soft``). Scores through
-        the cache equal :meth:`score` (to rounding; about 1e-13 when ``soft``) while evaluating a
-        few nodes per point instead of all.
+        node's worst case or below the outlier floor (by ``_SOFT_MARGIN`` nats when ``soft``).
+        Scores through the cache equal :meth:`score` (to rounding; within a few 1e-6 relative
+        when ``soft``) while evaluating a few nodes per point instead of all.
         """
         world = transform_points(scan.samples, pose[None])[0]
         n, k = world.shape[0], self.means.shape[0]
@@ -396,7 +403,7 @@ class HECScorer(_FieldScorer):
             r = np.sqrt(_frame_q(dx, dy, *self._frames.T))
             upper = self._logc - 0.5 * np.maximum(r - s_w, 0.0) ** 2
             lower = self._logc - 0.5 * (r + s_w) ** 2
-            bar = np.maximum(lower.max(axis=1), floor) - (30.0 if self.soft else 1e-9)
+            bar = np.maximum(lower.max(axis=1), floor) - (_SOFT_MARGIN if self.soft else 1e-9)
             keep_lists.append(upper >= bar[:, None])
         keep = np.vstack(keep_lists)
         width = max(1, int(keep.sum(axis=1).max()))
@@ -465,10 +472,10 @@ class _Focus:
             ll = self._logc - (z1 * z1 + z2 * z2)
         else:
             ll = self._logc - 0.5 * _frame_q(dx, dy, *self._frames)
-        top = ll.max(axis=1)
         if s.soft:
-            top = top + np.log(np.exp(ll - top[:, None, :]).sum(axis=1))
-        values = np.logaddexp(s._log_in + top, s._log_out)
+            values = np.log(s._w_in * np.exp(ll).sum(axis=1) + s._w_out)
+        else:
+            values = np.logaddexp(s._log_in + ll.max(axis=1), s._log_out)
         return np.asarray(values @ self.scan.weights, dtype=np.float64)
 
 

@@ -150,8 +150,9 @@ def test_focus_cache_equals_full_score(room, scan) -> None:
         turn = rng.uniform(-1, 1, 40) * 0.24 / reach
         ang = rng.uniform(0, 2 * np.pi, 40)
         poses = TRUE + np.column_stack((shift * np.cos(ang), shift * np.sin(ang), turn))
+        tol = 1e-4 if soft else 1e-10  # soft: nodes below e^-12 of the best are left out
         np.testing.assert_allclose(
-            focus.score(poses), scorer.score(prepared, poses), rtol=1e-10, atol=1e-10
+            focus.score(poses), scorer.score(prepared, poses), rtol=tol, atol=tol
         )
 
 
