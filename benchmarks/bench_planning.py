@@ -105,15 +105,16 @@ def _pairs(
 
 
 def _replan_rows(name: str, m: GaussMap, pairs: list, sweep: tuple[float, ...]) -> list[Any]:
-    totals, polys_t, prep_t, search_t = [], [], [], []
+    totals, cpu, polys_t, prep_t, search_t = [], [], [], [], []
     relaxed = found = 0
     nodes = edges = 0
     for s, g in pairs:
         plan(m, s, g, sweep[0], ROBOT_RADIUS)  # warm-up
         for p in sweep:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r = plan(m, s, g, p, ROBOT_RADIUS)
             totals.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             found += r.found
             relaxed += r.relaxed
             nodes, edges = max(nodes, r.graph_nodes), max(edges, r.graph_edges)
@@ -142,6 +143,7 @@ def _replan_rows(name: str, m: GaussMap, pairs: list, sweep: tuple[float, ...]) 
         statistics.median(search_t) * ms,
         statistics.median(totals) * ms,
         float(np.percentile(totals, 90)) * ms,
+        statistics.median(cpu) * ms,
     ]
 
 
@@ -161,6 +163,7 @@ def replanning(quick: bool) -> Table:
             "search ms",
             "median total ms",
             "p90 total ms",
+            "median CPU ms",
         ],
     )
     sweep = (0.9, 0.85, 0.8, 0.95, 0.9, 0.7)
@@ -175,7 +178,8 @@ def replanning(quick: bool) -> Table:
         "(if any) include the bisection. The stage columns time the same three steps apart.",
         f"confidence sweep {sweep} per start/goal pair; targets: room < 20 ms, 500 nodes < 300 ms.",
         f"map fits (not timed above): room {room_fit:.1f} s, 500-node floor {big_fit:.1f} s.",
-        "The machine is shared (2 cores, other jobs running): times are upper bounds; the merge "
+        "The machine is shared (2 cores, other jobs running): wall times are upper bounds; the "
+        "CPU column (process time of the same calls) is less disturbed by other jobs. The merge "
         "(shapely.union_all) dominates the polygon step.",
     ]
     return t
@@ -211,8 +215,9 @@ def relaxation(quick: bool) -> Table:
             max(times) * 1e3,
         )
     t.notes.append(
-        "pairs disconnected at p = 0.95 but connected at 0.6; each bisection step rebuilds the "
-        "polygons and checks connectivity topologically before searching (about 9 steps)."
+        "pairs disconnected at p = 0.95 but connected at 0.6; each bisection step (about 9) "
+        "rebuilds the polygons and tests connectivity topologically; the search runs at the "
+        "first p and at the result only."
     )
     return t
 
