@@ -613,6 +613,8 @@ def _run_train(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     loglik = heldout_loglik(model, heldout) if heldout.shape[0] else None
+    if loglik is not None and not math.isfinite(loglik):  # JSON has no -inf; report "none"
+        loglik = None
     grid_bytes = grid_nbytes(log, 0.05)
     summary: dict[str, Any] = {
         "log": str(args.log),
