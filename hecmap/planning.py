@@ -48,7 +48,9 @@ ATOL = 1e-9
 _ANGLE_EPS = 1e-9
 
 #: What ``bounds`` accepts: None, ``"map"``, a box (xmin, ymin, xmax, ymax), a Polygon, a ring.
-Bounds: TypeAlias = "str | tuple[float, float, float, float] | Polygon | npt.ArrayLike | None"
+Bounds: TypeAlias = (
+    "str | tuple[float, float, float, float] | Polygon | MultiPolygon | npt.ArrayLike | None"
+)
 
 
 @dataclass(frozen=True)
@@ -104,11 +106,13 @@ def _as_point(xy: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
     return pt[:2].copy()
 
 
-def bounds_polygon(bounds: Bounds, polygons: Sequence[Polygon] = ()) -> Polygon | None:
-    """The region the robot must stay in, as a Polygon (None: unbounded).
+def bounds_polygon(
+    bounds: Bounds, polygons: Sequence[Polygon] = ()
+) -> Polygon | MultiPolygon | None:
+    """The region the robot must stay in, as a (Multi)Polygon (None: unbounded).
 
     ``bounds`` is None, ``"map"`` (the bounding box of ``polygons``), ``(xmin, ymin, xmax, ymax)``,
-    a shapely Polygon, or an (n, 2) ring of vertices.
+    a shapely Polygon or MultiPolygon, or an (n, 2) ring of vertices.
     """
     if bounds is None:
         return None
@@ -118,7 +122,8 @@ def bounds_polygon(bounds: Bounds, polygons: Sequence[Polygon] = ()) -> Polygon 
         if not polygons:
             raise ValueError("bounds='map' needs a map with at least one polygon")
         return box(*shapely.total_bounds(np.asarray(polygons, dtype=object)))
-    if isinstance(bounds, Polygon):
+    poly: Polygon | MultiPolygon
+    if isinstance(bounds, Polygon | MultiPolygon):
         poly = bounds
     else:
         arr = np.asarray(bounds, dtype=np.float64)
@@ -651,8 +656,9 @@ def plan(
     robot_radius
         Obstacles are grown by this (metres) so the robot plans as a point.
     bounds
-        Region to stay in: None, ``"map"`` (the obstacles' bounding box at p), a box
-        ``(xmin, ymin, xmax, ymax)``, a Polygon or an (n, 2) ring.
+        Region the robot (its whole body) stays in: None, ``"map"`` (the obstacles' bounding box
+        at p), a box ``(xmin, ymin, xmax, ymax)``, a Polygon or an (n, 2) ring. With a robot
+        radius the region is eroded by it (it may split into parts).
     p_floor
         Lowest confidence relaxation may reach (0.5: below that a "contour" no longer covers
         most of a node's evidence).
@@ -678,6 +684,13 @@ def plan(
 
     polys0 = path_polygons(model, p, robot_radius, convention, n)
     region = bounds_polygon(bounds, polys0)
+    if region is not None and robot_radius > 0.0:
+        # The robot's body stays inside: its centre keeps robot_radius from the boundary (a
+        # mitred erosion, which is on the safe side at the region's inner corners).
+        eroded = region.buffer(-robot_radius, join_style="mitre")
+        if eroded.is_empty or eroded.area <= 0.0:
+            raise ValueError(f"the bounds leave no room for a robot of radius {robot_radius:g} m")
+        region = eroded
 
     def obstacles(q: float, polys: list[Polygon] | None = None) -> Obstacles:
         ps = polys if polys is not None else path_polygons(model, q, robot_radius, convention, n)

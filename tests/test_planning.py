@@ -468,3 +468,16 @@ def test_degenerate_grid_boxes_match_brute_force(boxes, ends) -> None:
     assert r.found, r.reason
     assert r.length == pytest.approx(expected, rel=1e-9, abs=1e-12)
     assert_clear(r.path, polys, tol=1e-8)
+
+
+def test_bounds_keep_the_robot_body_inside() -> None:
+    empty = fake_map(np.zeros((0, 2)), np.zeros((0, 2, 2)))
+    ell = [(0, 0), (6, 0), (6, 2), (2, 2), (2, 6), (0, 6)]
+    r = plan(empty, (5, 1), (1, 5), robot_radius=0.5, bounds=ell)
+    assert r.found
+    np.testing.assert_allclose(r.path[1], (1.5, 1.5))  # the inner corner, eroded by 0.5 m
+    assert r.length == pytest.approx(2 * math.hypot(3.5, 0.5), rel=1e-12)
+    near_wall = plan(empty, (0.2, 1), (5, 1), robot_radius=0.5, bounds=ell)
+    assert not near_wall.found and "outside the bounds" in near_wall.reason
+    with pytest.raises(ValueError, match="no room for a robot"):
+        plan(empty, (1, 1), (5, 1), robot_radius=3.0, bounds=ell)
