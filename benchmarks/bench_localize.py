@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import sys
 import time
@@ -172,6 +173,7 @@ class Outcome:
     med_xy: float
     med_deg: float
     med_ms: float
+    med_cpu_ms: float
     evaluations: float
     confidence: float
     n: int
@@ -179,15 +181,18 @@ class Outcome:
 
 def run_localizer(scorer: Any, scans: Sequence[Any], offs: np.ndarray) -> Outcome:
     """Climb every scan from its truth + offset; the success rates, median errors and time."""
-    e, ts, ev, conf = [], [], [], []
+    e, ts, cpu, ev, conf = [], [], [], [], []
     for sc, off in zip(scans, offs, strict=False):
+        c0 = time.process_time()
         r = localize(scorer, sc, sc.pose + off)
+        cpu.append(time.process_time() - c0)
         e.append(errors(r.pose, sc.pose))
         ts.append(r.seconds)
         ev.append(r.evaluations)
         conf.append(r.confidence)
     if not e:
-        return Outcome(math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, 0)
+        nan = math.nan
+        return Outcome(nan, nan, nan, nan, nan, nan, nan, nan, 0)
     a = np.array(e)
     return Outcome(
         ok_loose=float(np.mean((a[:, 0] <= TOL_LOOSE[0]) & (a[:, 1] <= TOL_LOOSE[1]))),
@@ -195,6 +200,7 @@ def run_localizer(scorer: Any, scans: Sequence[Any], offs: np.ndarray) -> Outcom
         med_xy=float(np.median(a[:, 0])),
         med_deg=float(np.median(a[:, 1])),
         med_ms=1e3 * statistics.median(ts),
+        med_cpu_ms=1e3 * statistics.median(cpu),
         evaluations=float(np.mean(ev)),
         confidence=float(np.mean(conf)),
         n=len(e),
@@ -218,6 +224,7 @@ def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dic
             "median err (m)",
             "median err (°)",
             "median ms/climb",
+            "CPU ms",
             "evaluations",
             "confidence",
             "map bytes",
@@ -246,6 +253,7 @@ def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dic
                 round(o.med_xy, 3),
                 round(o.med_deg, 2),
                 round(o.med_ms, 2),
+                round(o.med_cpu_ms, 2),
                 round(o.evaluations),
                 round(o.confidence, 2),
                 case.nbytes[name],
@@ -265,27 +273,34 @@ def speed_table(case: Case, count: int) -> Table:
     offs = offsets(len(scans), 0.5, 10.0, seed=2)
     t = Table(
         f"Speed of one local climb on {case.name} (scorer built once; median over {len(scans)})",
-        ["localizer", "median ms", "p90 ms", "evaluations", "µs / evaluation", "grid ms / this"],
+        [
+            "localizer",
+            "median ms (wall)",
+            "median ms (CPU)",
+            "evaluations",
+            "µs / evaluation (CPU)",
+            "grid CPU / this",
+        ],
     )
-    med: dict[str, float] = {}
-    rows = []
-    for name in (*LOCALIZERS, "hec-default", "grid-hits"):
-        ts, ev = [], []
-        for sc, off in zip(scans, offs, strict=False):
-            r = localize(case.scorers[name], sc, sc.pose + off)
-            ts.append(r.seconds)
-            ev.append(r.evaluations)
-        med[name] = 1e3 * statistics.median(ts)
-        rows.append((name, med[name], 1e3 * float(np.quantile(ts, 0.9)), float(np.mean(ev))))
-    for name, m, p90, ev in rows:
+    res = {
+        n: run_localizer(case.scorers[n], scans, offs)
+        for n in (*LOCALIZERS, "hec-default", "grid-hits")
+    }
+    for name, o in res.items():
         t.add(
             name,
-            round(m, 2),
-            round(p90, 2),
-            round(ev),
-            round(1e3 * m / ev, 1),
-            round(med["grid"] / m, 1),
+            round(o.med_ms, 2),
+            round(o.med_cpu_ms, 2),
+            round(o.evaluations),
+            round(1e3 * o.med_cpu_ms / o.evaluations, 1),
+            round(res["grid"].med_cpu_ms / o.med_cpu_ms, 1),
         )
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    t.notes.append(
+        f"Load average during the run: {load:.1f} on {os.cpu_count()} cores (other jobs share the "
+        "machine: wall times inflate with load, CPU times much less). Target: HEC < 10 ms median "
+        "and >= 5x faster than the grid baseline."
+    )
     return t
 
 
