@@ -179,6 +179,7 @@ class Obstacles:
             polys = _parts(shapely.union_all(np.asarray(polys, dtype=object)))
         #: The merged obstacles (without the outside of the bounds), as shapely Polygons.
         self.polygons: list[Polygon] = _parts(shapely.orient_polygons(MultiPolygon(polys)))
+        self._inside_bounds = self.bounds.buffer(self.atol) if self.bounds is not None else None
         if self.bounds is not None:
             xmin, ymin, xmax, ymax = self.bounds.bounds
             pad = max(xmax - xmin, ymax - ymin, 1.0)
@@ -258,14 +259,10 @@ class Obstacles:
         blocked = self.blocked(np.stack([s, g]))
         problems = []
         for name, pt, bad in (("start", s, blocked[0]), ("goal", g, blocked[1])):
-            if bad:
-                where = (
-                    "outside the bounds"
-                    if self.bounds is not None
-                    and not self.bounds.buffer(self.atol).covers(Point(pt))
-                    else "inside an obstacle"
-                )
-                problems.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is {where}")
+            if self._inside_bounds is not None and not self._inside_bounds.covers(Point(pt)):
+                problems.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the bounds")
+            elif bad:
+                problems.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is inside an obstacle")
         if problems:
             return _no_path("; ".join(problems), polys, nodes, 0, t0)
         if not self.connected(s, g):

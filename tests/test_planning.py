@@ -150,6 +150,8 @@ def test_bounds_box_and_polygon() -> None:
     np.testing.assert_allclose(r.path[1], (1, 1))
     outside = shortest_path([], (5, 5), (0.5, 0.5), bounds=ell)
     assert not outside.found and "outside the bounds" in outside.reason
+    far = shortest_path([], (0.5, 0.5), (500, 5), bounds=ell)  # beyond the padded outside
+    assert not far.found and far.reason == "goal (500.000, 5.000) is outside the bounds"
     assert bounds_polygon("map", [box(0, 0, 1, 1), box(2, 3, 4, 5)]).bounds == (0, 0, 4, 5)
     with pytest.raises(ValueError, match="bounds"):
         bounds_polygon((1, 1, 0, 0))
