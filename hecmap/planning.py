@@ -639,6 +639,7 @@ def plan(
     n: int = 16,
     p_tol: float = 1e-3,
     atol: float = ATOL,
+    polygons: Sequence[Polygon] | None = None,
 ) -> Plan:
     """Plan the shortest path on a map at confidence p, relaxing p if needed.
 
@@ -665,6 +666,9 @@ def plan(
         Relaxation tolerance: the returned p is feasible and p + p_tol is not.
     atol
         Geometric tolerance (metres), see the module notes.
+    polygons
+        ``path_polygons(model, p, robot_radius, convention, n)`` if the caller already has them
+        (an inspector that draws them on every slider move), to save computing them again.
     """
     t0 = time.perf_counter()
     s = _as_point(start, "start")
@@ -679,7 +683,11 @@ def plan(
     if means.ndim != 2 or means.shape[1] != 2:
         raise ValueError(f"planning needs a 2-D map (means (K, 2)), got {means.shape}")
 
-    polys0 = path_polygons(model, p, robot_radius, convention, n)
+    polys0 = (
+        list(polygons)
+        if polygons is not None
+        else path_polygons(model, p, robot_radius, convention, n)
+    )
     region = bounds_polygon(bounds, polys0)
     if region is not None and robot_radius > 0.0:
         # The robot's body stays inside: its centre keeps robot_radius from the boundary (a

@@ -297,6 +297,10 @@ def test_plan_on_a_map_at_the_requested_confidence() -> None:
     assert_clear(r.path, list(r.polygons))
     wide = plan(m, (-5, 0), (5, 0), p=0.9, robot_radius=0.5)
     assert wide.length > r.length
+    from hecmap.contours import path_polygons
+
+    given_polys = plan(m, (-5, 0), (5, 0), p=0.9, polygons=path_polygons(m, 0.9))
+    assert given_polys.length == r.length
     summary = plan_summary(r)
     assert summary["found"] and summary["length"] == pytest.approx(r.length)
 
