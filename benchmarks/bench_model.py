@@ -69,7 +69,7 @@ def _room_table(P: np.ndarray, seeds: list[int]) -> tuple[Table, float, int]:
 
 def _euclid_table(P: np.ndarray, hec_ll: float, hec_k: int, sizes: list[int]) -> Table:
     from hecmap.metrics import heldout_loglik, holdout_split
-    from hecmap.model import EuclideanKohonen
+    from hecmap.model import EuclideanKohonen, HECKohonen
 
     train, held = holdout_split(P, 0.25, seed=0)
     t = Table(
@@ -87,15 +87,6 @@ def _euclid_table(P: np.ndarray, hec_ll: float, hec_k: int, sizes: list[int]) ->
             reached = k
         t.add(k, int((e.counts_ > 0).sum()), ll, "yes" if ok else "no")
     t.notes.append(f"HEC: median {hec_k} nodes, mean held-out loglik {hec_ll:.3f} (seeds above).")
-    from hecmap.model import HECKohonen
-
-    fine = HECKohonen(random_state=0, ks_min_points=60).fit(train)
-    fine_ll = heldout_loglik(fine, held)
-    t.notes.append(
-        f"A finer HEC map (ks_min_points=60): {fine.means_.shape[0]} nodes, held-out loglik "
-        f"{fine_ll:.3f}; Euclidean sizes reaching it: "
-        f"{[r[0] for r in t.rows if r[2] >= fine_ll] or 'none (best ' + f'{best:.3f})'}."
-    )
     if reached is None:
         t.notes.append(
             f"No Euclidean size in the sweep reaches the HEC log-likelihood (best {best:.3f}): "
@@ -107,6 +98,13 @@ def _euclid_table(P: np.ndarray, hec_ll: float, hec_k: int, sizes: list[int]) ->
         t.notes.append(
             f"First size reaching it: {reached} nodes = {ratio:.1f}x HEC ({verdict} the 10x claim)."
         )
+    fine = HECKohonen(random_state=0, ks_min_points=60).fit(train)
+    fine_ll = heldout_loglik(fine, held)
+    t.notes.append(
+        f"A finer HEC map (ks_min_points=60): {fine.means_.shape[0]} nodes, held-out loglik "
+        f"{fine_ll:.3f}; Euclidean sizes reaching it: "
+        f"{[r[0] for r in t.rows if r[2] >= fine_ll] or 'none (best ' + f'{best:.3f})'}."
+    )
     return t
 
 
