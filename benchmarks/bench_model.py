@@ -19,6 +19,7 @@ Run: ``python -m benchmarks.bench_model [--quick] [--json out.json]``.
 
 from __future__ import annotations
 
+import resource
 import statistics
 import time
 import warnings
@@ -170,7 +171,15 @@ def _scale_tables(P: np.ndarray, quick: bool) -> list[Table]:
     params = {"random_state": 0, "bin_size": 0.025, "max_nodes": 256}
     big = Table(
         "fr079: 100 epochs on the whole log",
-        ["points", "representatives", "nodes", "fit s", "median epoch s", "peak MB (traced)"],
+        [
+            "points",
+            "representatives",
+            "nodes",
+            "fit s",
+            "median epoch s",
+            "peak MB (traced)",
+            "process max RSS MB",
+        ],
     )
     model = HECKohonen(**params)
     t0 = time.perf_counter()
@@ -184,12 +193,14 @@ def _scale_tables(P: np.ndarray, quick: bool) -> list[Table]:
         secs,
         statistics.median(h.seconds for h in model.history_),
         peak / 2**20,
+        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     )
     big.notes.append(
         "HECKohonen(bin_size=0.025, max_nodes=256): 2.5 cm cells are assigned by their centroid; "
         "node means/covariances are exact sums over the raw points, KS and retained points use "
         "raw points. The node cap binds (defaults would want ~N/200 nodes). Targets: < 60 s, "
-        "< 2 GB. Time includes the binning; peak traced by tracemalloc (numpy buffers)."
+        "< 2 GB. Time includes the binning; peak traced by tracemalloc (numpy buffers); the RSS is "
+        "the whole benchmark process so far (log loading included)."
     )
     growth = Table(
         "fr079: time for 100 epochs vs number of points (random subsets)",
