@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks._common import DEFAULT_DATA, Table, emit
-from hecmap.localize import PointMap, global_localize, localize, make_scorer
+from hecmap.localize import PointMap, coarse_scorer, global_localize, localize, make_scorer
 
 LOCALIZERS = ("hec", "grid", "points")
 #: HEC fit for localization: a node may split once it holds 30 points (the model's default, 200,
@@ -353,8 +353,14 @@ def global_table(cases: Sequence[Case], count: int) -> Table:
             "median margin",
         ],
     )
+    rasters = []
     for name in ("hec", "hec-default", "points", "grid-hits"):
         maps = {c.name: c.scorers[name] for c in cases}
+        # The coarse raster of each map is built once, on the first search; time it apart.
+        t0 = time.perf_counter()
+        for scorer in maps.values():
+            coarse_scorer(scorer)
+        rasters.append(f"{name} {time.perf_counter() - t0:.2f} s")
         room_ok, pose_ok, secs, margins = [], [], [], []
         for case in cases:
             for sc in test_scans(case, case.default_window, count):
@@ -373,6 +379,12 @@ def global_table(cases: Sequence[Case], count: int) -> Table:
             round(max(secs), 3),
             round(statistics.median(margins), 3),
         )
+    t.notes.append(
+        "Each map's coarse raster (its score sampled every 0.2 m and blurred, to rank the lattice "
+        "of starts) is built on the first search and cached; building them for all maps took: "
+        + ", ".join(rasters)
+        + ". The times above exclude it."
+    )
     t.notes.append(
         "The full ELDEN grid (free space) is left out here: its climbs cost ~20x an HEC climb, "
         "so one global search takes seconds. grid-hits is the same grid, hits only."

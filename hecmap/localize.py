@@ -12,32 +12,46 @@ the world; its *score* is how well the moved points fit the map. Localization cl
 The score depends on the kind of map, through a small *scorer* built once per map by
 :func:`make_scorer` (build it yourself and pass it instead of the map when you localize many scans):
 
-* an HEC model (anything with ``means_``, ``covariances_``, ``counts_``): the mean log-likelihood
-  per scan point under the map's Gaussian mixture (covariances widened by ``spread``), each point
-  mixed with a uniform outlier density so one stray echo cannot dominate. Mahalanobis distances use
-  precision matrices computed once; with many nodes only the nodes whose means are nearest each
-  point are evaluated (a KD-tree over the means).
+* an HEC model (anything with ``means_``, ``covariances_``, ``counts_``): the mean per scan point
+  of the log of ``(1 - outlier) * sum_k exp(-D_k² / 2) / (sqrt(2 pi) sigma_k) + outlier / 5 m``,
+  ``D_k`` the Mahalanobis distance to node ``k`` (covariance widened by ``spread``) and
+  ``sigma_k`` its width across. Each node scores like a likelihood field scores the distance to a
+  wall, so scores do not shrink as maps grow (the global search compares maps), and the outlier
+  term bounds what one stray echo can cost. Node frames are computed once; a climb keeps, per
+  scan point, only the few nodes that can matter near the current pose (a *focus* cache, rebuilt
+  as the pose moves away), and large maps use a KD-tree over the node means elsewhere.
 * a :class:`~hecmap.grid.CertaintyGrid` (the ELDEN-style baseline): the scan is turned into its
   own evidence: occupied at each point, free along each beam from the sensor to just short of the
   point; the score is the correlation of that evidence with the map's log-odds (bilinear lookup of a
   lightly smoothed grid), per scan point.
 * a :class:`PointMap` (raw map points): a likelihood field, a Gaussian of the distance from each
-  scan point to its nearest map point (KD-tree), with the same outlier mixture as the HEC score.
+  scan point to its nearest map point (KD-tree), with the same outlier term as the HEC score.
 
 Every scorer also says which scan points are *explained* at a pose (HEC: inside a node's 90 %
 confidence contour; grid: on or next to an occupied cell; points: within ``2 * spread`` of a map
 point), and the fraction explained is the result's ``confidence``.
 
 :func:`global_localize` answers "where am I, and in which room?": it scores a coarse lattice of
-poses over each map's bounds with a subset of the scan points, climbs from the best few, and
-reports the winner and how far ahead of the runner-up it is.
+poses over each map's bounds with a subset of the scan points against a blurred raster of the
+map's score (:func:`coarse_scorer`), climbs from the best few, and reports the winner and how far
+ahead of the runner-up it is.
+
+Example::
+
+    from hecmap.localize import global_localize, localize, make_scorer
+    scorer = make_scorer(model)                    # once per map
+    r = localize(scorer, scan, guess=(2.5, 2.0, 0.4))
+    r.pose, r.score, r.confidence, r.moves         # the climbed pose and how sure it is
+    g = global_localize({"room": m1, "floor": m2}, scan)
+    g.map, g.pose, g.margin                        # which room, where, how far ahead
+
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Generator, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -336,6 +350,9 @@ class HECScorer(_FieldScorer):
         lo = (self.means - 2 * sd[:, None]).min(axis=0)
         hi = (self.means + 2 * sd[:, None]).max(axis=0)
         self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        mlo, mhi = self.means.min(axis=0), self.means.max(axis=0)
+        #: Where the robot can be: the box of the node means (the map's walls surround it).
+        self.start_bounds = (float(mlo[0]), float(mlo[1]), float(mhi[0]), float(mhi[1]))
         self._log_out = math.log(self.outlier / OUTLIER_RANGE)
         self._log_in = math.log1p(-self.outlier)
         self._w_out, self._w_in = self.outlier / OUTLIER_RANGE, 1.0 - self.outlier
@@ -760,7 +777,12 @@ def _climb(
     min_step_theta: float,
     max_moves: int,
     slack: float = 6.0,
-) -> Iterator[ClimbStep]:
+) -> Generator[ClimbStep, None, int]:
+    """The climb itself: yields the guess, then each accepted move; returns all evaluations.
+
+    ``slack`` sizes the focus cache: it covers ``slack / 2`` times the farthest a move can push a
+    scan point, and is rebuilt when the pose leaves it or the steps have shrunk by ``slack``.
+    """
     if not (step_xy > 0 and step_theta > 0 and min_step_xy > 0 and min_step_theta > 0):
         raise ValueError("climb steps must be > 0")
     if min_step_xy > step_xy or min_step_theta > step_theta:
@@ -800,8 +822,9 @@ def _climb(
             continue
         # Stop when the smallest steps have been tried (allowing for float halving error).
         if sx <= min_step_xy * (1 + 1e-9) and st <= min_step_theta * (1 + 1e-9):
-            return
+            return evaluations
         sx, st = max(sx / 2, min_step_xy), max(st / 2, min_step_theta)
+    return evaluations
 
 
 def iter_localize(
@@ -872,18 +895,23 @@ def localize(
     scorer = make_scorer(map, **options)
     pts = as_scan_points(scan)
     prepared = scorer.prepare(pts)
-    steps = list(
-        _climb(
-            scorer,
-            prepared,
-            _as_pose(guess),
-            step_xy,
-            step_theta,
-            min_step_xy,
-            min_step_theta,
-            max_moves,
-        )
+    climb = _climb(
+        scorer,
+        prepared,
+        _as_pose(guess),
+        step_xy,
+        step_theta,
+        min_step_xy,
+        min_step_theta,
+        max_moves,
     )
+    steps: list[ClimbStep] = []
+    while True:
+        try:
+            steps.append(next(climb))
+        except StopIteration as stop:
+            evaluations = int(stop.value)
+            break
     last = steps[-1]
     world = transform_points(pts, last.pose[None])[0]
     confidence = float(np.mean(scorer.explained(world)))
@@ -892,7 +920,7 @@ def localize(
         pose=last.pose,
         score=last.score,
         moves=len(steps) - 1,
-        evaluations=last.evaluations,
+        evaluations=evaluations,
         seconds=seconds,
         confidence=confidence,
         path=np.array([s.pose for s in steps]),
@@ -959,9 +987,11 @@ class GlobalResult:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready values."""
+        climb = self.result.to_dict()
+        climb["climb_seconds"] = climb.pop("seconds")
         return {
             "map": self.map,
-            **self.result.to_dict(),
+            **climb,
             "margin": self.margin,
             "runner_up_map": self.runner_up_map,
             "runner_up_pose": [float(v) for v in self.runner_up_pose],
@@ -1021,15 +1051,36 @@ def coarse_scorer(scorer: Scorer, *, resolution: float = 0.1, blur: float = 0.2)
     return grid
 
 
+def _nearest_scores(grid: GridScorer, points: FloatArray, poses: FloatArray) -> FloatArray:
+    """Sums ``(P,)`` of a grid's field at ``points`` moved by each pose, nearest cell lookup.
+
+    The ranking pass of the global search: many thousand poses, a blurred raster, so the nearest
+    cell is as good as bilinear interpolation at a third of the cost. Chunked over poses.
+    """
+    g = grid._field
+    h, w = g.shape
+    flat = g.ravel()
+    out = np.empty(poses.shape[0])
+    chunk = max(1, 262_144 // max(1, points.shape[0]))
+    for lo in range(0, poses.shape[0], chunk):
+        world = transform_points(points, poses[lo : lo + chunk])
+        u = np.floor((world[..., 0] - grid.origin[0]) / grid.resolution).astype(np.intp) + 1
+        v = np.floor((world[..., 1] - grid.origin[1]) / grid.resolution).astype(np.intp) + 1
+        np.clip(u, 0, w - 1, out=u)
+        np.clip(v, 0, h - 1, out=v)
+        out[lo : lo + chunk] = flat[v * w + u].sum(axis=1)
+    return out
+
+
 def global_localize(
     maps: Mapping[str, Any] | Any,
     scan: Any,
     *,
     grid_step: float = 0.5,
     headings: int = 16,
-    climbs: int = 6,
+    climbs: int = 4,
     coarse_points: int = 48,
-    coarse_resolution: float = 0.1,
+    coarse_resolution: float = 0.2,
     coarse_blur: float = 0.2,
     distinct_xy: float = 0.5,
     distinct_theta: float = math.radians(15.0),
@@ -1067,10 +1118,10 @@ def global_localize(
     n_candidates = 0
     for name, m in named.items():
         scorer = make_scorer(m, **scorer_opts)
-        starts = _start_poses(scorer.bounds, grid_step, headings)
+        starts = _start_poses(getattr(scorer, "start_bounds", scorer.bounds), grid_step, headings)
         n_candidates += starts.shape[0]
         rough = coarse_scorer(scorer, resolution=coarse_resolution, blur=coarse_blur)
-        coarse = rough.score(rough.prepare(sub), starts)
+        coarse = _nearest_scores(rough, sub, starts)
         order = np.argsort(-coarse, kind="stable")
         chosen: list[FloatArray] = []
         for i in order:

@@ -121,6 +121,9 @@ def test_iter_localize_never_decreases_and_matches_localize(room, scan) -> None:
     assert sx[0] == pytest.approx(0.3048) and np.all(np.diff(sx) <= 0)
     assert np.all(np.diff([s.evaluations for s in steps]) > 0)
     r = localize(room.map, scan, guess)
+    # Every batch scores the 6 moves; each of the 4 step sizes ends with a batch that fails.
+    assert (r.evaluations - 1) % 6 == 0
+    assert r.evaluations >= 1 + 6 * (r.moves + 4)
     np.testing.assert_allclose(r.pose, steps[-1].pose)
     assert r.score == pytest.approx(steps[-1].score)
     assert r.moves == len(steps) - 1 and r.path.shape == (r.moves + 1, 3)
@@ -286,3 +289,46 @@ def test_many_node_maps_use_the_neighbour_index(room, scan) -> None:
     r = localize(scorer, scan, offset_guess(TRUE, 0.3, 5.0, 1.0))
     dxy, dth = pose_error(r.pose, TRUE)
     assert dxy < 0.05 and dth < 1.0
+
+
+def test_cli_localize_local_global_and_errors(tmp_path, capsys) -> None:
+    pytest.importorskip("hecmap.model")
+    import json
+
+    from hecmap.cli import main
+    from hecmap.mapfile import save_map
+    from hecmap.model import HECKohonen
+
+    plan = load_plan("room")
+    model = HECKohonen(random_state=0).fit(simulate_log(plan, seed=1).points())
+    map_path = tmp_path / "room.map"
+    save_map(model, map_path)
+    truth = np.array([3.0, 1.2, 0.0])
+    scan_path = tmp_path / "scan.txt"
+    np.savetxt(scan_path, simulate_scan(plan, truth, turns=12, seed=2).points)
+
+    assert (
+        main(["localize", str(map_path), str(scan_path), "--guess", "3.2,1.0,0.08", "--json"]) == 0
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert out["kind"] == "hec" and out["points"] > 100 and out["guess"] == [3.2, 1.0, 0.08]
+    dxy, dth = pose_error(np.array(out["pose"]), truth)
+    assert dxy < 0.25 and dth < 5.0
+
+    assert main(["localize", str(map_path), str(scan_path), "--global", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["map"] == "room" and out["candidates"] > 0 and "margin" in out
+
+    assert main(["localize", str(map_path), str(scan_path), "--guess", "3.2,1.0,0.08"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("pose: x=") and "confidence" in text
+
+    # A point file has no pose: without --guess or --global that is a one-line user error.
+    assert main(["localize", str(map_path), str(scan_path)]) == 2
+    assert "give --guess" in capsys.readouterr().err
+    assert main(["localize", str(map_path), str(scan_path), "--guess", "1,2"]) == 2
+    assert "--guess needs 3" in capsys.readouterr().err
+    bad = tmp_path / "bad.txt"
+    bad.write_text("1 2\n")
+    assert main(["localize", str(map_path), str(bad), "--guess", "0,0,0"]) == 2
+    assert "at least 3" in capsys.readouterr().err
