@@ -56,10 +56,13 @@ class ViserCanvas:
             seg = draw.EMPTY_SEGMENTS
         h = self._handles.get(name)
         rgb = np.asarray(color, dtype=np.uint8)
-        if isinstance(h, viser.LineSegmentsHandle) and h.thickness == width:
+        if isinstance(h, viser.LineSegmentsHandle):
+            # Update in place: a new node would make the browser build a new material/shader.
             with self.server.atomic():
                 h.points = seg
                 h.colors = rgb
+                if h.thickness != width:
+                    h.thickness = width
             return
         self._handles[name] = self.server.scene.add_line_segments(
             f"/{name}", seg, rgb, thickness=width, visible=self._visible_of(name)
@@ -94,23 +97,39 @@ class ViserCanvas:
         opacity: float,
     ) -> None:
         empty = faces.shape[0] == 0
-        if empty:  # viser wants a non-empty mesh: one invisible sliver far below
+        h = self._handles.get(name)
+        if empty:
+            # Keep the node (and its compiled material) and just hide it.
+            if h is not None:
+                h.visible = False
+                h._hecmap_empty = True
+                return
             vertices = np.array([[0, 0, -1e3], [1e-3, 0, -1e3], [0, 1e-3, -1e3]], np.float32)
             faces = np.array([[0, 1, 2]], np.uint32)
-        self._handles[name] = self.server.scene.add_mesh_simple(
+        if isinstance(h, viser.MeshHandle):
+            # Update in place: a new node would make the browser build a new material/shader.
+            with self.server.atomic():
+                h.vertices = vertices.astype(np.float32)
+                h.faces = faces.astype(np.uint32)
+                h.visible = self._visible_of(name)
+            h._hecmap_empty = False  # type: ignore[attr-defined]
+            return
+        h = self.server.scene.add_mesh_simple(
             f"/{name}",
             vertices,
             faces,
             color=color,
             opacity=opacity,
             side="double",
-            material="standard",
-            flat_shading=True,
+            # toon3, not standard: the PBR material with its environment light costs software
+            # WebGL (headless chromium, VMs) a full second per frame when it fills the screen.
+            material="toon3",
             cast_shadow=False,
             receive_shadow=False,
             visible=self._visible_of(name) and not empty,
         )
-        self._handles[name]._hecmap_empty = empty  # type: ignore[attr-defined]
+        h._hecmap_empty = empty  # type: ignore[attr-defined]
+        self._handles[name] = h
 
     def show(self, name: str, visible: bool) -> None:
         self._visible[name] = bool(visible)

@@ -38,6 +38,8 @@ ANIMATION_FPS = 30.0
 ANIMATION_MAX_SECONDS = 1.5
 #: Robot glyph radius (m) for the marker, the ghost and the start/goal dots.
 ROBOT_RADIUS = 0.2
+#: While playing, the page is redrawn at most this many times per second.
+MAX_REDRAW_HZ = 30.0
 #: While playing, the path polygons are regenerated at most this often (s).
 POLYGON_REFRESH_SECONDS = 0.25
 
@@ -179,6 +181,9 @@ class Session:
         )
         self.epoch_seconds: list[float] = []  # wall time of each epoch + redraw (for the bench)
         self._last_polygons_at = 0.0
+        self._last_draw_at = 0.0
+        self._pending_born: list[FloatArray] = []
+        self._pending_pruned: list[FloatArray] = []
         self._drops = 0
 
     # -- loading -------------------------------------------------------------------------------
@@ -261,6 +266,7 @@ class Session:
         st.snapshot, st.epoch, st.rho, st.finished, st.playing = None, 0, 1.0, False, False
         st.history_epoch, st.history_error, st.history_nodes = [], [], []
         st.polygons, st.plan = [], None
+        self._pending_born, self._pending_pruned = [], []
         self._map_text()
         for name in ("ellipses", "born", "pruned", "path"):
             self.canvas.segments(name, draw.EMPTY_SEGMENTS, (0, 0, 0), 0.01)
@@ -297,12 +303,23 @@ class Session:
         st.history_error.append(float(stats.total_error))
         st.history_nodes.append(st.snapshot.n_nodes)
         born = np.asarray(stats.born, dtype=np.int64).reshape(-1)
-        pruned_pts = self._pruned_points(prev, st.snapshot, stats.pruned)
-        self._draw_map(born=born, pruned=pruned_pts)
+        born = born[(born >= 0) & (born < st.snapshot.n_nodes)]
+        self._pending_born.append(st.snapshot.means_[born])
+        self._pending_pruned.append(self._pruned_points(prev, st.snapshot, stats.pruned))
         now = time.perf_counter()
-        if not st.playing or now - self._last_polygons_at >= POLYGON_REFRESH_SECONDS:
-            self._refresh_polygons()
-        if st.epoch >= st.params.epochs:
+        last = st.epoch >= st.params.epochs
+        # While playing, the page is redrawn at most MAX_REDRAW_HZ times a second: a browser
+        # cannot show more, and a flood of updates only makes it fall behind.
+        draw_now = not st.playing or last or now - self._last_draw_at >= 1.0 / MAX_REDRAW_HZ
+        if draw_now:
+            self._last_draw_at = now
+            born_pts = np.concatenate(self._pending_born, axis=0)
+            pruned_pts = np.concatenate(self._pending_pruned, axis=0)
+            self._pending_born, self._pending_pruned = [], []
+            self._draw_map(born=born_pts, pruned=pruned_pts)
+            if not st.playing or now - self._last_polygons_at >= POLYGON_REFRESH_SECONDS:
+                self._refresh_polygons()
+        if last:
             # The generator ends after the last epoch; close it now so the model is fitted.
             try:
                 next(st.fit_iter)
@@ -310,7 +327,8 @@ class Session:
                 pass
             st.fit_iter, st.finished, st.playing = None, True, False
             self._after_training()
-        self._status()
+        if draw_now:
+            self._status()
         self.epoch_seconds.append(time.perf_counter() - t0)
         return True
 
@@ -334,7 +352,7 @@ class Session:
         )
         return prev.means_[np.argsort(d)[::-1][: min(k, prev.n_nodes)]]
 
-    def _draw_map(self, born: npt.NDArray[np.int64] | None, pruned: FloatArray | None) -> None:
+    def _draw_map(self, born: FloatArray | None, pruned: FloatArray | None) -> None:
         """All nodes as their confidence ellipses (one node), plus born/pruned marks."""
         from hecmap.contours import ellipse_rings
 
@@ -346,9 +364,8 @@ class Session:
         self.canvas.segments("ellipses", draw.ring_segments(rings, 0.003), (200, 60, 40), 0.02)
         self._map_text()
         marked = False
-        if born is not None and born.size:
-            ok = born[(born >= 0) & (born < snap.n_nodes)]
-            seg = draw.circle_segments(snap.means_[ok], 0.25, 20, 0.004)
+        if born is not None and born.shape[0]:
+            seg = draw.circle_segments(born, 0.25, 20, 0.004)
             self.canvas.segments("born", seg, (20, 170, 60), 0.035)
             marked = True
         else:

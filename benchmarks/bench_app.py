@@ -1,0 +1,234 @@
+"""The inspector's figures (issue 6): epoch + redraw time, slider-to-path latency in the browser,
+and 100 epochs at full speed in the browser, all on the bundled room.
+
+The epoch figure runs the real session on a real viser server (scene messages included) with no
+browser attached; the other two drive the real page in headless Debian chromium via playwright
+and time on the browser's clock (``performance.now()``).
+
+Run: ``python -m benchmarks.bench_app`` (``--quick`` for fewer repetitions).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import socket
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import Table, main_for
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+VIEWPORT = {"width": 1200, "height": 720}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _epoch_table(quick: bool) -> Table:
+    from app.server import Inspector
+
+    t = Table(
+        "Inspector: one epoch + redraw on the bundled room (real viser server, no browser)",
+        ["what", "epochs", "median ms", "p90 ms", "max ms", "target"],
+    )
+    app = Inspector("room", port=_free_port())
+    try:
+        s = app.session
+        runs = 1 if quick else 3
+        ellipse_only: list[float] = []
+        full: list[float] = []
+        for _ in range(runs):
+            app.worker.call(lambda: s.reset(s.state.params))
+            # Play at full speed: the ellipses every epoch, polygons + replan at most every 0.25 s.
+            app.worker.call(lambda: (s.epoch_seconds.clear(), s.set_speed(60)))
+            app.worker.call(lambda: s.set_playing(True))
+            while app.worker.call(lambda: s.state.fit_iter is not None):
+                time.sleep(0.05)
+            ellipse_only += s.epoch_seconds
+            # Stepping (not playing): polygons and replanning on every epoch too.
+            app.worker.call(lambda: s.reset(s.state.params))
+            app.worker.call(lambda: (s.pick("start"), s.click([1.3, 1.3]), s.click([5.2, 4.6])))
+            s.epoch_seconds.clear()
+            while app.worker.call(lambda: s.state.fit_iter is not None):
+                app.worker.call(s.step)
+            full += s.epoch_seconds
+        for name, xs in (
+            ("epoch + ellipses (Play; polygons every 0.25 s)", ellipse_only),
+            ("epoch + ellipses + polygons + replan (Step)", full),
+        ):
+            a = np.asarray(xs) * 1000
+            t.add(
+                name,
+                len(xs),
+                float(np.median(a)),
+                float(np.percentile(a, 90)),
+                float(a.max()),
+                "< 30 ms",
+            )
+        t.notes.append(
+            f"final map: {s.state.n_nodes} nodes from {s.state.points.shape[0]} points; "
+            "times include building and queueing the viser scene messages"
+        )
+    finally:
+        app.close()
+    return t
+
+
+def _wait(page: Any, pattern: str, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while not re.search(pattern, page.locator("body").inner_text(), re.M):
+        if time.monotonic() > end:
+            raise TimeoutError(pattern)
+        time.sleep(0.05)
+
+
+def _number_box(page: Any, label: str) -> Any:
+    lab = page.locator("label", has_text=re.compile(f"^{re.escape(label)}$")).first
+    target = lab.get_attribute("for")
+    row = page.locator(f"[id='{target}']").locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+    )
+    return row.locator("input:not([type=hidden])").last
+
+
+_WATCH = """
+(pattern) => {
+  window.__t0 = null; window.__t1 = null;
+  const re = new RegExp(pattern, 'm');
+  document.addEventListener('input', () => {
+    if (window.__t0 === null) window.__t0 = performance.now();
+  }, {capture: true, once: true});
+  const obs = new MutationObserver(() => {
+    if (window.__t0 !== null && window.__t1 === null && re.test(document.body.innerText)) {
+      window.__t1 = performance.now(); obs.disconnect();
+    }
+  });
+  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+}
+"""
+
+
+def _browser_tables(quick: bool) -> list[Table]:
+    from app.server import Inspector
+
+    slider = Table(
+        "Inspector in the browser: confidence change -> new path on the page (chromium clock)",
+        ["confidence", "ms", "path"],
+    )
+    train = Table(
+        "Inspector in the browser: 100 epochs at full speed (Play, 60 = full speed)",
+        ["run", "seconds (browser clock)", "epochs/s", "server seconds", "nodes", "target"],
+    )
+    if not CHROMIUM.exists():
+        for t in (slider, train):
+            t.notes.append("skipped: /usr/bin/chromium not found")
+        return [slider, train]
+    from playwright.sync_api import sync_playwright
+
+    app = Inspector("room", port=_free_port())
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport=VIEWPORT)
+            page.goto(f"http://127.0.0.1:{app.server.get_port()}")
+            _wait(page, r"Epoch 0/100", 30)
+            time.sleep(2.0)
+            box = _number_box(page, "Epochs / s")
+            box.fill("60")
+            box.press("Enter")
+            time.sleep(0.5)
+            for run in range(1 if quick else 3):
+                if run:
+                    page.get_by_role("button", name="Reset", exact=True).click()
+                    _wait(page, r"^Epoch 0/100", 10)
+                t0 = page.evaluate("() => performance.now()")
+                page.get_by_role("button", name="Play", exact=True).click()
+                s0 = time.perf_counter()
+                while not app.session.state.finished and time.perf_counter() - s0 < 120:
+                    time.sleep(0.005)
+                server_sec = time.perf_counter() - s0
+                _wait(page, r"^Epoch 100/100 .* done", 120)
+                t1 = page.evaluate("() => performance.now()")
+                sec = (t1 - t0) / 1000.0
+                train.add(run + 1, sec, 100 / sec, server_sec, app.session.state.n_nodes, "< 10 s")
+            train.notes.append(
+                "from the Play click to the page showing 'Epoch 100/100 … done', timed in the "
+                "page (includes the click's round trip and the software-WebGL rendering)"
+            )
+            # Start and goal, then slide the confidence through its number box.
+            app.worker.call(
+                lambda: (
+                    app.session.pick("start"),
+                    app.session.click([1.3, 1.3]),
+                    app.session.click([5.2, 4.6]),
+                )
+            )
+            _wait(page, r"^Path \d", 10)
+            values = (
+                [0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.7, 0.8, 0.9, 0.95]
+                if not quick
+                else [
+                    0.8,
+                    0.7,
+                    0.6,
+                ]
+            )
+            times: list[float] = []
+            for v in values:
+                page.evaluate(_WATCH, rf"^(Path \d+\.\d+ m · p {v:.2f}|No path)")
+                box = _number_box(page, "Confidence")
+                box.fill(f"{v:.2f}")
+                box.press("Enter")
+                end = time.monotonic() + 15
+                while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                    time.sleep(0.01)
+                t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
+                ms = float("nan") if t1 is None or t0 is None else t1 - t0
+                times.append(ms)
+                plan = app.session.state.plan
+                desc = f"{plan.length:.2f} m" if plan is not None and plan.found else "none"
+                slider.add(f"{v:.2f}", ms, desc)
+            ok = [x for x in times if x == x]
+            if ok:
+                slider.notes.append(
+                    f"median {statistics.median(ok):.0f} ms, min {min(ok):.0f} ms, "
+                    f"max {max(ok):.0f} ms (target "
+                    "< 200 ms): from the number box's input event to the new path's text in "
+                    "the DOM (the path's line segments arrive in the same message batch)"
+                )
+            browser.close()
+    finally:
+        app.close()
+    return [slider, train]
+
+
+def run(quick: bool, data: Path) -> list[Table]:
+    load = os.getloadavg()[0]
+    tables = [_epoch_table(quick), *_browser_tables(quick)]
+    for t in tables:
+        t.notes.append(
+            f"load average at start {load:.1f} on {os.cpu_count()} cores (other jobs share them)"
+        )
+    return tables
+
+
+if __name__ == "__main__":
+    main_for(run)
