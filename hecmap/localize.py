@@ -61,6 +61,7 @@ from scipy.spatial import cKDTree
 
 __all__ = [
     "CHI2_90_2D",
+    "CLIMB_OPTIONS",
     "OUTLIER_RANGE",
     "ClimbStep",
     "GlobalResult",
@@ -164,6 +165,15 @@ class Scorer(Protocol):
     def explained(self, world: FloatArray) -> BoolArray:
         """Which world points ``(M, 2)`` the map accounts for (for the confidence)."""
         ...
+
+    def field(self, world: FloatArray) -> FloatArray:
+        """Per-point score ``(M,)`` of world points (what :func:`coarse_scorer` rasterizes)."""
+        ...
+
+
+#: Keyword arguments of the climb itself; any other keyword of :func:`localize` or
+#: :func:`global_localize` is a scorer option (see :func:`make_scorer`).
+CLIMB_OPTIONS = frozenset({"step_xy", "step_theta", "min_step_xy", "min_step_theta", "max_moves"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -1085,7 +1095,7 @@ def global_localize(
     distinct_xy: float = 0.5,
     distinct_theta: float = math.radians(15.0),
     seed: int = 0,
-    **climb_options: Any,
+    **options: Any,
 ) -> GlobalResult:
     """Where is the robot, and in which map? Climbs from a coarse lattice of poses over each map.
 
@@ -1095,7 +1105,8 @@ def global_localize(
     ``coarse_resolution`` m and blurred by ``coarse_blur`` m, so a start a few decimetres and
     degrees from the truth still scores well); the ``climbs`` best starts, at least ``grid_step``
     apart, are climbed with all the points against the map itself (:func:`localize`,
-    ``climb_options``). The best climb over all maps wins.
+    ``options``: climb steps, see :data:`CLIMB_OPTIONS`; the rest go to :func:`make_scorer`).
+    The best climb over all maps wins.
 
     ``maps`` is one map (or scorer) or a mapping ``name -> map``. Maps of different kinds give
     scores in different units; compare maps of one kind.
@@ -1113,7 +1124,8 @@ def global_localize(
         if pts.shape[0] <= coarse_points
         else pts[rng.choice(pts.shape[0], coarse_points, replace=False)]
     )
-    scorer_opts = {k: climb_options.pop(k) for k in ("spread", "outlier") if k in climb_options}
+    climb_options = {k: v for k, v in options.items() if k in CLIMB_OPTIONS}
+    scorer_opts = {k: v for k, v in options.items() if k not in CLIMB_OPTIONS}
     results: list[tuple[str, LocalizeResult]] = []
     n_candidates = 0
     for name, m in named.items():

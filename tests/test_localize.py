@@ -216,9 +216,10 @@ def test_global_localize_finds_the_room_and_the_pose(room) -> None:
     assert g.candidates > 100 and g.climbs >= 2
     d = g.to_dict()
     assert d["map"] == "room" and len(d["pose"]) == 3
-    # A single unnamed map works too.
-    single = global_localize(room.map, scan)
+    # A single unnamed map works too, and options reach the scorer and the climb.
+    single = global_localize(room.map, scan, spread=0.12, soft=False, min_step_xy=0.02)
     assert single.map == "" and single.margin >= 0
+    assert pose_error(single.pose, truth)[0] < 0.1
 
 
 @pytest.mark.parametrize(
