@@ -111,6 +111,10 @@ class ViserCanvas:
             with self.server.atomic():
                 h.vertices = vertices.astype(np.float32)
                 h.faces = faces.astype(np.uint32)
+                if tuple(h.color) != tuple(color):
+                    h.color = color
+                if h.opacity != opacity:
+                    h.opacity = opacity
                 h.visible = self._visible_of(name)
             h._hecmap_empty = False  # type: ignore[attr-defined]
             return
@@ -181,29 +185,29 @@ class ViserCanvas:
         minor, major = draw.grid_segments(bounds, 0.5, -0.002)
         self.segments("grid_minor", minor, (232, 232, 232), 0.008)
         self.segments("grid", major, (200, 200, 200), 0.012)
-        # Metre labels along the bottom and left edges (every 1, 2 or 5 m to stay legible).
-        x0, y0 = cx - w / 2, cy - h / 2
-        span = max(w, h)
+        # Metre labels just outside the map's bottom and left edges (every 1, 2, 5 or 10 m).
+        bx0, by0, bx1, by1 = (float(b) for b in bounds)
+        span = max(bx1 - bx0, by1 - by0)
         every = 1 if span <= 16 else 2 if span <= 32 else 5 if span <= 80 else 10
         for name in [n for n in list(self._handles) if n.startswith("scale_")]:
             self._handles.pop(name).remove()
-        for i, x in enumerate(np.arange(math.ceil(x0 / every) * every, x0 + w + 1e-9, every)):
+        xs = np.arange(math.ceil(bx0 / every) * every, bx1 + 1e-9, every)
+        ys = np.arange(math.ceil(by0 / every) * every, by1 + 1e-9, every)
+        for i, x in enumerate(xs):
             self._handles[f"scale_x{i}"] = self.server.scene.add_label(
                 f"/scale_x{i}",
                 f"{x:g} m",
-                position=(float(x), y0 + 0.05, 0.0),
-                anchor="bottom-center",
-                font_screen_scale=0.85,
+                position=(float(x), by0 - 0.12, 0.0),
+                anchor="top-center",
+                font_screen_scale=0.8,
             )
-        for i, y in enumerate(np.arange(math.ceil(y0 / every) * every, y0 + h + 1e-9, every)):
-            if i == 0:
-                continue
+        for i, y in enumerate(ys):
             self._handles[f"scale_y{i}"] = self.server.scene.add_label(
                 f"/scale_y{i}",
                 f"{y:g} m",
-                position=(x0 + 0.05, float(y), 0.0),
-                anchor="center-left",
-                font_screen_scale=0.85,
+                position=(bx0 - 0.12, float(y), 0.0),
+                anchor="center-right",
+                font_screen_scale=0.8,
             )
         self.bounds = bounds
         position, look_at, up = draw.camera_for_bounds(bounds)

@@ -38,6 +38,9 @@ ANIMATION_FPS = 30.0
 ANIMATION_MAX_SECONDS = 1.5
 #: Robot glyph radius (m) for the marker, the ghost and the start/goal dots.
 ROBOT_RADIUS = 0.2
+#: Fill of the path polygons (C-space obstacles at the slider's confidence).
+POLYGON_COLOR = (235, 110, 70)
+POLYGON_OPACITY = 0.3
 #: While playing, the page is redrawn at most this many times per second.
 MAX_REDRAW_HZ = 30.0
 #: While playing, the path polygons are regenerated at most this often (s).
@@ -271,7 +274,11 @@ class Session:
         for name in ("ellipses", "born", "pruned", "path"):
             self.canvas.segments(name, draw.EMPTY_SEGMENTS, (0, 0, 0), 0.01)
         self.canvas.mesh(
-            "polygons", np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint32), (0, 0, 0), 0.3
+            "polygons",
+            np.zeros((0, 3), np.float32),
+            np.zeros((0, 3), np.uint32),
+            POLYGON_COLOR,
+            POLYGON_OPACITY,
         )
         self.canvas.points("points", draw.lift(st.points), (40, 40, 40), 0.035)
         self.canvas.text("plan", self._plan_text())
@@ -489,7 +496,7 @@ class Session:
             path_polygons(st.snapshot, p=st.confidence, robot_radius=st.robot_radius)
         )
         v, f = draw.polygon_mesh(st.polygons, 0.0005)
-        self.canvas.mesh("polygons", v, f, (230, 90, 60), 0.28)
+        self.canvas.mesh("polygons", v, f, POLYGON_COLOR, POLYGON_OPACITY)
         self._map_text()
         self.replan()
 
