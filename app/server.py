@@ -179,7 +179,6 @@ class ViserCanvas:
 
     def frame(self, bounds: tuple[float, float, float, float]) -> None:
         """Grid with a metre scale under the map, and every camera top-down over it."""
-        (cx, cy), w, h = draw.grid_for_bounds(bounds)
         # A grid of line segments (viser's shader grid costs a full-screen pass per frame, which
         # software WebGL cannot afford): 1 m lines, and lighter 0.5 m lines.
         minor, major = draw.grid_segments(bounds, 0.5, -0.002)
