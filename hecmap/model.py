@@ -218,53 +218,46 @@ def _score_rows(n_nodes: int, chunk: int) -> int:
 
 
 def _winners(
-    F: FloatArray, coef: FloatArray, chunk: int
+    F: FloatArray,
+    coef: FloatArray,
+    chunk: int,
+    blocked: npt.NDArray[np.bool_] | None = None,
+    lock: npt.NDArray[np.intp] | None = None,
 ) -> tuple[npt.NDArray[np.intp], FloatArray]:
     """Winner ``(N,)`` of every point and its regularized distance ``(N,)``, chunked.
 
-    ``F`` are the points' quadratic features and ``coef`` the nodes' (``_quadratic_coefficients``;
-    a node with an infinite constant can never win). The expansion loses a few digits to
-    cancellation (coordinates are centred first), harmless for the argmin and the statistics;
-    :func:`regularized_distances` is the exact reference.
+    ``F`` are the points' quadratic features and ``coef`` the nodes' (``_quadratic_coefficients``).
+    With immature daughters, no point may pick a ``blocked`` node (unless all are), except that a
+    locked point (``lock[i] = (a, b)``, ``-1`` when free) picks the nearer of its two daughters.
+    The expansion loses a few digits to cancellation (coordinates are centred first), harmless for
+    the argmin and the statistics; :func:`regularized_distances` is the exact reference.
     """
     n = F.shape[0]
     win = np.empty(n, dtype=np.intp)
     dist = np.empty(n)
+    shut = None
+    if blocked is not None and blocked.any() and not blocked.all():
+        shut = np.flatnonzero(blocked)
     step = _score_rows(coef.shape[1], chunk)
     for s in range(0, n, step):
         score = F[s : s + step] @ coef
+        li = None
+        if lock is not None:
+            lk = lock[s : s + step]
+            li = np.flatnonzero(lk[:, 0] >= 0)
+            a, b = lk[li, 0], lk[li, 1]
+            da, db = score[li, a], score[li, b]
+        if shut is not None:
+            score[:, shut] = np.inf
         w = np.argmin(score, axis=1)
+        d = score[np.arange(w.size), w]
+        if li is not None and li.size:
+            pick_a = da <= db
+            w[li] = np.where(pick_a, a, b)
+            d[li] = np.where(pick_a, da, db)
         win[s : s + step] = w
-        dist[s : s + step] = score[np.arange(w.size), w]
+        dist[s : s + step] = d
     np.maximum(dist, 0.0, out=dist)
-    return win, dist
-
-
-def _winners_locked(
-    F: FloatArray,
-    coef: FloatArray,
-    blocked: npt.NDArray[np.bool_],
-    lock: npt.NDArray[np.intp],
-    chunk: int,
-) -> tuple[npt.NDArray[np.intp], FloatArray]:
-    """Winners when some nodes are immature daughters: a locked point (``lock[i] = (a, b)``)
-    picks the nearer of its two daughters; no other point may pick a ``blocked`` node (unless
-    every node is blocked)."""
-    if blocked.all():
-        win, dist = _winners(F, coef, chunk)
-    else:
-        shut = coef.copy()
-        shut[-1, blocked] = np.inf  # an infinite constant: that node never wins
-        win, dist = _winners(F, shut, chunk)
-    li = np.flatnonzero(lock[:, 0] >= 0)
-    if li.size:
-        a, b = lock[li, 0], lock[li, 1]
-        fl = F[li]
-        da = np.einsum("lp,pl->l", fl, coef[:, a])
-        db = np.einsum("lp,pl->l", fl, coef[:, b])
-        pick_a = da <= db
-        win[li] = np.where(pick_a, a, b)
-        dist[li] = np.maximum(np.where(pick_a, da, db), 0.0)
     return win, dist
 
 
@@ -855,7 +848,7 @@ class HECKohonen:
             live = lock[:, 0] >= 0
             live[live] = immature[lock[live, 0]] & immature[lock[live, 1]]
             lock[~live] = -1
-            win, dist = _winners_locked(data.F, coef, immature, lock, int(self.chunk_size))
+            win, dist = _winners(data.F, coef, int(self.chunk_size), immature, lock)
         else:
             lock[:] = -1
             win, dist = _winners(data.F, coef, int(self.chunk_size))
