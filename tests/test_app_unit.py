@@ -449,3 +449,70 @@ def test_cli_warns_on_public_host(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["/nonexistent/file.log", "--host", "0.0.0.0", "--port", str(_free_port())]) == 2
     err = capsys.readouterr().err
     assert "WARNING" in err and "anyone" in err and "error:" in err
+
+
+def test_inspector_guards_uploads_and_localizes_on_marker_release() -> None:
+    import viser
+    from viser import _messages
+
+    from app.server import Inspector
+
+    app = Inspector("room", port=_free_port())
+    try:
+        # An oversized upload is dropped as soon as its size is announced (before any part).
+        ws = app.server._websock_server
+        msg = _messages.FileTransferStartUpload(
+            source_component_uuid=app.panel.upload._impl.uuid,
+            transfer_uuid="t-1",
+            filename="../huge.log",
+            mime_type="application/octet-stream",
+            part_count=50,
+            size_bytes=MAX_UPLOAD_BYTES + 1,
+        )
+        for cb in ws._incoming_handlers[_messages.FileTransferStartUpload]:
+            cb(0, msg)
+        assert "t-1" not in app.server.gui._current_file_upload_states
+        assert app.canvas.last_notification[0] == "Upload refused"
+        # Releasing the robot marker after a drag localizes at its pose.
+        app.worker.call(app.session.run_to_end)
+        marker = app.panel.marker
+        marker.position = (5.0, 1.5, 0.0)
+        marker.wxyz = draw.wxyz_from_yaw(0.4)
+        event = viser.TransformControlsEvent(
+            client=None, client_id=None, target=marker, phase="end"
+        )
+        for cb in marker._impl_aux.update_cb:
+            cb(event)
+        app.worker.call(lambda: None)
+        st = app.session.state
+        assert st.truth is not None and abs(st.truth[2] - 0.4) < 1e-6
+        assert np.hypot(*(st.estimate.pose[:2] - st.truth[:2])) < 0.1
+        assert app.canvas.texts["localize"].startswith("Error ")
+    finally:
+        app.close()
+
+
+def test_console_script_prints_url_and_serves() -> None:
+    import subprocess
+    import sys
+    import urllib.request
+
+    port = _free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app", "room", "--port", str(port)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = ""
+        deadline = time.time() + 60
+        while "hecmap inspector:" not in line and time.time() < deadline:
+            line = proc.stdout.readline() if proc.stdout else ""
+            assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert f"http://localhost:{port}" in line
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as resp:
+            assert resp.status == 200 and b"<html" in resp.read(2000).lower()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
