@@ -908,6 +908,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return int(args.run(args) or 0)
+    except BrokenPipeError:
+        # The reader went away (``hecmap points big.log | head``): not an error of ours.
+        # Point stdout at /dev/null so the interpreter's final flush does not fail again.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except CLIError as exc:
         print(f"hecmap: error: {exc}", file=sys.stderr)
     except USER_ERRORS as exc:
