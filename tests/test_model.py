@@ -366,3 +366,17 @@ def test_bin_size_compression_keeps_exact_statistics() -> None:
     assert abs(coarse.score(X) - exact.score(X)) < 0.3
     assert coarse.retained_points_.shape[0] > 0
     assert np.isin(coarse.retained_points_.view("f8,f8"), X.view("f8,f8")).all()  # raw points
+
+
+def test_fixed_point_skip_is_exact() -> None:
+    X = two_clusters(300)
+    m = HECKohonen(n_nodes=2, epochs=40, random_state=0, mitosis=False).fit(X)
+    conv = [h.converged for h in m.history_]
+    assert any(conv) and not any(conv[:17])  # never during the neighbourhood
+    means, covs, counts = m.means_.copy(), m.covariances_.copy(), m.counts_.copy()
+    m._still = None  # force a real recomputation of one more epoch
+    m.partial_fit(X)
+    assert not m.history_[-1].converged
+    np.testing.assert_array_equal(m.means_, means)
+    np.testing.assert_array_equal(m.covariances_, covs)
+    np.testing.assert_array_equal(m.counts_, counts)
