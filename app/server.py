@@ -287,7 +287,11 @@ class Inspector:
         self.canvas.attach_marker(self.panel.marker)
         self.server.on_client_connect(self._on_connect)
         self.worker.start()
-        self.worker.call(lambda: self.session.load(source, map_path, emulate), timeout=120)
+        try:
+            self.worker.call(lambda: self.session.load(source, map_path, emulate), timeout=300)
+        except BaseException:
+            self.close()  # a bad log or map: stop the server before reporting it
+            raise
         self.panel.sync_from_state(self.session.state)
 
     # -- lifecycle -----------------------------------------------------------------------------

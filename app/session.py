@@ -577,6 +577,8 @@ class Session:
             None: "",
         }[mode]
         self.canvas.text("pick", hint)
+        if mode == "robot":
+            self.canvas.text("localize", "Click where to drop the robot on the map.")
 
     def click(self, xy: npt.ArrayLike, client_id: int | None = None) -> None:
         """A click on the floor at ``xy`` while a pick mode is armed."""
