@@ -516,3 +516,60 @@ def test_console_script_prints_url_and_serves() -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=20)
+
+
+def test_session_starts_from_a_saved_map(trained: tuple[Session, Recorder], tmp_path: Path) -> None:
+    from hecmap.mapfile import MAP_SUFFIX, encode_map
+
+    s, _ = trained
+    path = tmp_path / f"room{MAP_SUFFIX}"
+    path.write_bytes(encode_map(s.state.model))
+    rec = Recorder()
+    s2 = Session(rec)
+    s2.load("room", str(path))
+    assert s2.state.finished and s2.state.fit_iter is None
+    np.testing.assert_allclose(s2.state.snapshot.means_, s.state.model.means_)
+    assert rec.count("ellipses") == 32 * s2.state.n_nodes and rec.count("polygons") > 0
+    s2.drop_robot([5.0, 1.5, 0.0])
+    assert np.hypot(*(s2.state.estimate.pose[:2] - s2.state.truth[:2])) < 0.1
+
+
+def test_concurrent_tabs_do_not_race() -> None:
+    """Four 'tabs' fire commands at once; the worker serializes them and nothing breaks."""
+    from app.server import Inspector
+
+    app = Inspector("room", port=_free_port())
+    s = app.session
+    try:
+        app.worker.call(lambda: [s.step() for _ in range(30)])
+        app.worker.call(lambda: (s.pick("start"), s.click([1.3, 1.3]), s.click([5.2, 4.6])))
+
+        def tab(seed: int) -> None:
+            rng = np.random.default_rng(seed)
+            for _ in range(40):
+                r = rng.integers(4)
+                if r == 0:
+                    p = round(float(rng.uniform(0.5, 0.99)), 2)
+                    app.post(lambda p=p: s.set_confidence(p), "replan", seed, key="confidence")
+                elif r == 1:
+                    app.post(s.step, "step", seed)
+                elif r == 2:
+                    xy = rng.uniform([1.2, 1.2], [6.8, 1.8])
+                    app.post(lambda xy=xy: s.drop_robot([xy[0], xy[1], 0.0]), "localize", seed)
+                else:
+                    on = bool(rng.integers(2))
+                    app.post(lambda on=on: s.set_playing(on), "play", seed)
+                time.sleep(float(rng.uniform(0, 0.01)))
+
+        threads = [threading.Thread(target=tab, args=(i,)) for i in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        app.worker.call(lambda: s.set_playing(False))
+        assert app.worker.alive and app.errors == []
+        k = app.worker.call(lambda: s.state.n_nodes)
+        assert app.canvas.count("ellipses") == 32 * k
+        assert app.canvas.texts["status"].startswith(f"Epoch {s.state.epoch}/")
+    finally:
+        app.close()
