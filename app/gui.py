@@ -96,6 +96,12 @@ class Panel:
             self.texts["localize"] = gui.add_markdown("Drop the robot on the map.")
 
         with gui.add_folder("View"):
+            gui.add_markdown(
+                "*red: node ellipses at the confidence · peach: path polygons · "
+                "green ○ born / grey × pruned this epoch · blue: robot path (log) · "
+                "grey: floor plan · green/red dots: start/goal · orange: scan and ghost "
+                "robot at the estimate*"
+            )
             self.show_points = gui.add_checkbox("Sonar points", True)
             self.color_nodes = gui.add_checkbox("Colour points by node", False)
             self.show_ellipses = gui.add_checkbox("Node ellipses", True)

@@ -195,7 +195,8 @@ class Session:
         from hecmap.logs import bundled, emulate_sonar, load_log
 
         log = load_log(source)
-        if log.kind == "laser" and emulate:
+        self._emulated = log.kind == "laser" and emulate
+        if self._emulated:
             log = emulate_sonar(log)
         floor = None
         if source in bundled():
@@ -250,6 +251,8 @@ class Session:
     def _describe_source(self) -> str:
         st = self.state
         kind = getattr(st.log, "kind", "log")
+        if getattr(self, "_emulated", False):
+            kind = "sonar emulated from laser"
         plan = "floor plan" if st.floor is not None else "no floor plan"
         return (
             f"**{safe_display_name(st.source)}** · {kind} · {st.points.shape[0]} points · "
