@@ -1,5 +1,104 @@
-"""hecmap: compact self-organizing geometric certainty maps (HEC Kohonen networks) from sonar."""
+"""hecmap: compact self-organizing geometric certainty maps (HEC Kohonen networks) from sonar.
+
+The data flows one way, and each arrow is one function::
+
+    load_log(path)          -> SonarLog        (hecmap.logs; simulate_log in hecmap.simulate)
+    SonarLog.points()       -> (N, 2) points
+    HECKohonen().fit(X)     -> Gaussian nodes  (hecmap.model)
+    path_polygons(model, p) -> C-space polygons (hecmap.contours)
+    plan(model, start, goal)-> Plan            (hecmap.planning)
+    localize(model, scan, guess) -> pose       (hecmap.localize)
+    save_map / load_map                        (hecmap.mapfile)
+
+The names below are imported lazily from their modules on first use, so ``import hecmap`` stays
+cheap; ``from hecmap.model import HECKohonen`` works just as well.
+"""
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+
+_EXPORTS: dict[str, str] = {
+    # logs and data
+    "SonarLog": "logs",
+    "Scan": "logs",
+    "load_log": "logs",
+    "save_log": "logs",
+    "load_scan": "logs",
+    "scan_from_log": "logs",
+    "emulate_sonar": "logs",
+    "bundled": "logs",
+    "FloorPlan": "simulate",
+    "load_plan": "simulate",
+    "simulate_log": "simulate",
+    "simulate_scan": "simulate",
+    # the map and its baselines
+    "HECKohonen": "model",
+    "EuclideanKohonen": "model",
+    "EpochStats": "model",
+    "CertaintyGrid": "grid",
+    "save_map": "mapfile",
+    "load_map": "mapfile",
+    # using the map
+    "confidence_ellipse": "contours",
+    "ellipse_rings": "contours",
+    "path_polygons": "contours",
+    "plan": "planning",
+    "Plan": "planning",
+    "segment_collides": "planning",
+    "visible_edges": "planning",
+    "localize": "localize",
+    "iter_localize": "localize",
+    "global_localize": "localize",
+    "LocalizeResult": "localize",
+    "PointMap": "localize",
+    # errors
+    "HecmapError": "errors",
+    "LogFormatError": "errors",
+    "MapFileError": "errors",
+}
+
+__all__ = ["__version__", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'hecmap' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"hecmap.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from hecmap.contours import confidence_ellipse, ellipse_rings, path_polygons
+    from hecmap.errors import HecmapError, LogFormatError, MapFileError
+    from hecmap.grid import CertaintyGrid
+    from hecmap.localize import (
+        LocalizeResult,
+        PointMap,
+        global_localize,
+        iter_localize,
+        localize,
+    )
+    from hecmap.logs import (
+        Scan,
+        SonarLog,
+        bundled,
+        emulate_sonar,
+        load_log,
+        load_scan,
+        save_log,
+        scan_from_log,
+    )
+    from hecmap.mapfile import load_map, save_map
+    from hecmap.model import EpochStats, EuclideanKohonen, HECKohonen
+    from hecmap.planning import Plan, plan, segment_collides, visible_edges
+    from hecmap.simulate import FloorPlan, load_plan, simulate_log, simulate_scan
