@@ -895,7 +895,10 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example:\n  hecmap points room --json",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in _COMMANDS:
+    # List the commands in the order the data flows, whatever order they were registered in.
+    flow = ["simulate", "points", "convert", "train", "info", "plan", "export", "localize"]
+    rank = {f"_add_{name}": i for i, name in enumerate(flow)}
+    for add in sorted(_COMMANDS, key=lambda f: rank.get(f.__name__, len(flow))):
         add(sub)
     return parser
 
