@@ -43,6 +43,8 @@ POLYGON_COLOR = (235, 110, 70)
 POLYGON_OPACITY = 0.3
 #: While playing, the page is redrawn at most this many times per second.
 MAX_REDRAW_HZ = 30.0
+#: After an epoch the path is replanned at most this often (s): debounced, as epochs come fast.
+REPLAN_DEBOUNCE_SECONDS = 0.15
 #: While playing, the path polygons are regenerated at most this often (s).
 POLYGON_REFRESH_SECONDS = 0.25
 
@@ -188,6 +190,7 @@ class Session:
         self._pending_born: list[FloatArray] = []
         self._pending_pruned: list[FloatArray] = []
         self._drops = 0
+        self._replan_due = 0.0
 
     # -- loading -------------------------------------------------------------------------------
     def load(self, source: str = "room", map_path: str | None = None, emulate: bool = True) -> None:
@@ -328,7 +331,7 @@ class Session:
             self._pending_born, self._pending_pruned = [], []
             self._draw_map(born=born_pts, pruned=pruned_pts)
             if not st.playing or now - self._last_polygons_at >= POLYGON_REFRESH_SECONDS:
-                self._refresh_polygons()
+                self._refresh_polygons(replan_now=False)
         if last:
             # The generator ends after the last epoch; close it now so the model is fitted.
             try:
@@ -453,6 +456,12 @@ class Session:
                     self.canvas.segments(name, draw.EMPTY_SEGMENTS, (0, 0, 0), 0.03)
             else:
                 waits.append(st.marks_until - now)
+        if self._replan_due:
+            if now >= self._replan_due:
+                self._replan_due = 0.0
+                self.replan()
+            else:
+                waits.append(self._replan_due - now)
         if st.animation:
             if now >= st.next_frame_at:
                 pose = st.animation.pop(0)
@@ -488,7 +497,8 @@ class Session:
         self._draw_map(born=None, pruned=None)
         self._refresh_polygons()
 
-    def _refresh_polygons(self) -> None:
+    def _refresh_polygons(self, replan_now: bool = True) -> None:
+        """Regenerate the path polygons; replan now, or (after an epoch) debounced in ``tick``."""
         from hecmap.contours import path_polygons
 
         st = self.state
@@ -501,7 +511,12 @@ class Session:
         v, f = draw.polygon_mesh(st.polygons, 0.0005)
         self.canvas.mesh("polygons", v, f, POLYGON_COLOR, POLYGON_OPACITY)
         self._map_text()
-        self.replan()
+        if replan_now:
+            self._replan_due = 0.0
+            self.replan()
+        elif st.start is not None and st.goal is not None and not self._replan_due:
+            # Epochs come fast; plan at most once per REPLAN_DEBOUNCE_SECONDS meanwhile.
+            self._replan_due = time.perf_counter() + REPLAN_DEBOUNCE_SECONDS
 
     def _map_text(self) -> None:
         st = self.state

@@ -72,7 +72,7 @@ def _epoch_table(quick: bool) -> Table:
             full += s.epoch_seconds
         for name, xs in (
             ("epoch + ellipses (Play; polygons every 0.25 s)", ellipse_only),
-            ("epoch + ellipses + polygons + replan (Step)", full),
+            ("epoch + ellipses + polygons (Step; replan debounced 0.15 s)", full),
         ):
             a = np.asarray(xs) * 1000
             t.add(

@@ -573,3 +573,22 @@ def test_concurrent_tabs_do_not_race() -> None:
         assert app.canvas.texts["status"].startswith(f"Epoch {s.state.epoch}/")
     finally:
         app.close()
+
+
+def test_replanning_after_epochs_is_debounced() -> None:
+    rec = Recorder()
+    s = Session(rec)
+    s.load("room")
+    for _ in range(20):
+        s.step()
+    s.pick("start")
+    s.click([1.3, 1.3])
+    s.click([5.2, 4.6])
+    first = s.state.plan
+    assert first is not None
+    for _ in range(5):
+        s.step()
+    assert s.state.plan is first  # five epochs, no replan yet
+    time.sleep(0.2)
+    s.tick()
+    assert s.state.plan is not first and s.state.plan.found  # one replan, for the newest map
