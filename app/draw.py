@@ -273,7 +273,7 @@ def wxyz_from_yaw(theta: float) -> FloatArray:
     return np.array([math.cos(theta / 2.0), 0.0, 0.0, math.sin(theta / 2.0)])
 
 
-def yaw_from_wxyz(wxyz: Sequence[float]) -> float:
+def yaw_from_wxyz(wxyz: npt.ArrayLike) -> float:
     """Heading about +z of a quaternion ``(w, x, y, z)`` (its rotation of +x, projected)."""
-    w, x, y, z = (float(v) for v in wxyz)
+    w, x, y, z = (float(v) for v in np.asarray(wxyz, dtype=np.float64).reshape(4))
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

@@ -152,7 +152,12 @@ class Panel:
             elif what == "Pause":
                 app.post(lambda: s.set_playing(False), "pause", cid)
             elif what == "Step":
-                app.post(lambda: (s.set_playing(False), s.step()), "step", cid)
+
+                def step() -> None:
+                    s.set_playing(False)
+                    s.step()
+
+                app.post(step, "step", cid)
             elif what == "Reset":
                 params = TrainParams(
                     int(self.n_nodes.value),
