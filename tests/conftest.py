@@ -25,3 +25,20 @@ def shared_file(relative: str) -> Path:
     if not path.is_file():
         pytest.skip(f"real log {relative} not found under {SHARED_DATA}")
     return path
+
+
+CHROMIUM = Path("/usr/bin/chromium")
+
+
+def skip_without_chromium() -> None:
+    """Skip a browser test when Debian's chromium is missing, unless CI demands the browser.
+
+    ``.ci/run`` sets ``HECMAP_REQUIRE_BROWSER=1``: there a missing browser is a failure, never a
+    silent skip.
+    """
+    if CHROMIUM.exists():
+        return
+    message = f"Debian chromium not installed at {CHROMIUM} (apt-get install chromium)"
+    if os.environ.get("HECMAP_REQUIRE_BROWSER"):
+        pytest.fail(message + "; HECMAP_REQUIRE_BROWSER is set", pytrace=False)
+    pytest.skip(message)

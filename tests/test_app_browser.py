@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import skip_without_chromium
 
 pytestmark = pytest.mark.browser
 
@@ -58,8 +59,7 @@ def wait_for(pred: Callable[[], Any], timeout: float = 20.0, every: float = 0.05
 
 @pytest.fixture(scope="module")
 def inspector() -> Iterator[Any]:
-    if not CHROMIUM.exists():
-        pytest.skip("Debian chromium not installed at /usr/bin/chromium")
+    skip_without_chromium()
     from app.server import Inspector
 
     app = Inspector("room", host="127.0.0.1", port=free_port())
