@@ -37,7 +37,7 @@ FloatArray = npt.NDArray[np.float64]
 CONFIDENCE = 0.9
 SEED = 0
 #: With ``--quick`` only these datasets run (CI-sized); the full run covers all of them.
-QUICK_SETS = ("room", "intel-lab", "crazyflie")
+QUICK_SETS = ("room", "intel-lab")
 #: Half-widths (m) of Karto's translation search: one covering the 0.5 m offsets, one narrower.
 KARTO_WINDOWS = (0.6, 0.3)
 
@@ -241,7 +241,7 @@ def question_1(sets: list[Dataset], quick: bool) -> Table:
     repeats = 1 if quick else 3
     sides = [10] if quick else [5, 10, 20, 30]
     som_epochs = 2 if quick else 10
-    max_train = 2000 if quick else None  # CI-sized; the full run uses every training point
+    max_train = 1500 if quick else None  # CI-sized; the full run uses every training point
     k_max = 20 if quick else 100
     for ds in sets:
         if quick and not ds.name.startswith(QUICK_SETS):
@@ -254,7 +254,7 @@ def question_1(sets: list[Dataset], quick: bool) -> Table:
         k_hec = len(hec.means_)
         rows: list[tuple[str, Any, float, Any]] = [("HEC (hecmap)", hec, t_hec, k_hec)]
         for side in sides:
-            som, t = _timed(lambda s=side, tr=train: _minisom(tr, s, som_epochs), repeats)
+            som, t = _timed(lambda s=side, tr=train: _minisom(tr, s, som_epochs), 1)
             rows.append((f"MiniSom {side}x{side}", som, t, f"{len(som.means_)} live / {side**2}"))
         ks = [5, 10, 20] if quick else sorted({5, 10, 15, 20, 30, 40, 60, 80} | {k_hec})
         (gmm, k_bic, _), t = _timed(lambda tr=train, ks=ks: _gmm_by_bic(tr, ks), 1)
@@ -268,8 +268,8 @@ def question_1(sets: list[Dataset], quick: bool) -> Table:
         "Trained on the even-numbered scans, scored on the odd ones. Log-likelihood per point in "
         "nats (higher is better) under each model's Gaussian mixture weighted by point counts; "
         "coverage = share of held-out points inside their node's 0.9 contour (0 is perfect).",
-        "HEC and MiniSom times are medians of "
-        f"{repeats} runs; the GMM BIC time is the whole sweep (a user must run it to pick K).",
+        f"HEC times are medians of {repeats} runs, the peers' single runs (each takes seconds to "
+        "minutes); the GMM BIC time is the whole sweep (a user must run it to pick K).",
         f"MiniSom: {som_epochs} passes of single-sample updates over the data, PCA initialised, "
         "coordinates scaled to the unit box; units winning < 3 points are dead and dropped.",
     ]
@@ -364,7 +364,8 @@ def question_5(quick: bool, data: Path) -> Table:
     if quick:
         named = [(n, p) for n, p in named if n == "room"]
     cases = [loc.build_case(load_log(p), n) for n, p in named]
-    cases += [loc.build_case(load_log(p), n) for n, p in loc.real_logs(data)]
+    if not quick:  # the real logs (intel-lab, the drone) in the full run only
+        cases += [loc.build_case(load_log(p), n) for n, p in loc.real_logs(data)]
     for case in cases:
         scans = loc.test_scans(case, case.default_window, count)
         offs = loc.offsets(len(scans), 0.5, 10.0, seed=1)  # bench_localize's local-table offsets
