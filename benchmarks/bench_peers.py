@@ -1,4 +1,4 @@
-"""Peers not covered by the per-module benchmarks (issue 7, questions 1 and 5).
+"""Peers not covered by the per-module benchmarks (issue 7, questions 1, 2 and 5).
 
 Question 1, *how many nodes, how well?* — HEC against the density models a user would reach for
 instead, on every dataset: MiniSom (a Euclidean SOM; each unit becomes a Gaussian of the training
@@ -7,6 +7,9 @@ and ``BayesianGaussianMixture`` (Dirichlet-process prior, effective K = componen
 0.5 % of the weight). Every model is scored by the same functions,
 :func:`hecmap.metrics.heldout_loglik` and :func:`hecmap.metrics.contour_calibration`, on points the
 model never saw (the odd-numbered scans; training on the even ones).
+
+Question 2, *how small?* — the map file against 5 and 10 cm certainty grids and the raw points on
+every dataset (``bench_map`` covers the bundled rooms against their floor plans).
 
 Question 5, *place recognition against a scan matcher from PyPI* — ``karto-scanmatcher`` (the
 correlative scan matcher of OpenKarto, Python bindings) against :func:`hecmap.localize.localize`
@@ -276,6 +279,62 @@ def question_1(sets: list[Dataset], quick: bool) -> Table:
     return table
 
 
+# --- question 2: map bytes on every dataset ---------------------------------------------------
+
+
+def question_2(sets: list[Dataset]) -> Table:
+    """HEC map file vs certainty grids (5 and 10 cm) vs the raw points, on every dataset.
+
+    ``bench_map`` answers this for the bundled environments against their floor plans; this
+    table adds the real logs. Each map is trained on all of the dataset's points.
+    """
+    from hecmap.grid import CertaintyGrid
+    from hecmap.metrics import map_bytes
+    from hecmap.model import HECKohonen
+
+    table = Table(
+        title="Q2 · How small? HEC map file vs certainty grids vs raw points (bytes)",
+        columns=[
+            "dataset",
+            "points",
+            "nodes",
+            "raw points",
+            "map file",
+            "map, nodes only",
+            "grid 5 cm",
+            "grid 10 cm",
+            "grid 5 cm / map",
+            "grid 5 cm / nodes only",
+        ],
+    )
+    for ds in sets:
+        pts = ds.log.points()
+        model = HECKohonen(random_state=SEED).fit(pts)
+        whole, nodes_only = map_bytes(model), map_bytes(model, retained=False)
+        g5 = CertaintyGrid.from_log(ds.log, resolution=0.05).nbytes
+        g10 = CertaintyGrid.from_log(ds.log, resolution=0.10).nbytes
+        table.add(
+            ds.name,
+            len(pts),
+            len(model.means_),
+            int(pts.nbytes),
+            whole,
+            nodes_only,
+            g5,
+            g10,
+            g5 / whole,
+            g5 / nodes_only,
+        )
+    table.notes += [
+        "raw points: float64 x, y. Map file: hecmap.mapfile as saved (float64 nodes, header, and "
+        "the retained points `update` needs); nodes only: the same file without retained points. "
+        "Grids: CertaintyGrid.from_log (float32 log-odds per cell) over the log's extent.",
+        "Issue 3's target (room map file >= 100x smaller than its 5 cm grid) holds only for the "
+        "nodes-only file on the larger maps; see bench_map for the bundled rooms.",
+    ]
+    return table
+
+
 # --- question 5: place recognition against a PyPI scan matcher ---------------------------------
 
 
@@ -434,7 +493,8 @@ def run(quick: bool, data: Path) -> list[Table]:
     # default thread pools oversubscribe and run ~10x slower, which would flatter HEC.
     with warnings.catch_warnings(), threadpool_limits(1):
         warnings.simplefilter("ignore", ConvergenceWarning)  # peers may stop at max_iter
-        tables = [question_1(sets, quick), question_5(quick, data)]
+        small = [d for d in sets if not quick or d.name.startswith(QUICK_SETS)]
+        tables = [question_1(sets, quick), question_2(small), question_5(quick, data)]
     tables[0].notes.append("All methods timed with one BLAS/OpenMP thread (threadpoolctl).")
     for t in tables:
         t.notes += missing
