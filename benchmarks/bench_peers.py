@@ -329,9 +329,13 @@ def question_2(sets: list[Dataset]) -> Table:
         "raw points: float64 x, y. Map file: hecmap.mapfile as saved (float64 nodes, header, and "
         "the retained points `update` needs); nodes only: the same file without retained points. "
         "Grids: CertaintyGrid.from_log (float32 log-odds per cell) over the log's extent.",
-        "Issue 3's target (room map file >= 100x smaller than its 5 cm grid) holds only for the "
-        "nodes-only file on the larger maps; see bench_map for the bundled rooms.",
     ]
+    for col, what in ((8, "whole map file"), (9, "nodes-only file")):
+        hits = [r[0] for r in table.rows if r[col] >= 100]
+        table.notes.append(
+            f"{what} >= 100x smaller than the 5 cm grid (issue 3's target for the room): "
+            + (", ".join(hits) if hits else "none")
+        )
     return table
 
 
