@@ -493,14 +493,23 @@ class _Focus:
         dx = world[:, None, :, 0] - self._mx  # (P, k, S)
         dy = world[:, None, :, 1] - self._my
         if self._linear:
+            # In place, three (P, k, S) buffers: this is the climb's innermost loop.
             a1, b1, a2, b2 = self._coef
-            z1 = a1 * dx + b1 * dy
-            z2 = a2 * dx + b2 * dy
-            ll = self._logc - (z1 * z1 + z2 * z2)
+            z1 = np.multiply(a1, dx)
+            tmp = np.multiply(b1, dy)
+            z1 += tmp
+            np.multiply(a2, dx, out=dx)
+            np.multiply(b2, dy, out=tmp)
+            dx += tmp  # dx now holds z2
+            z1 *= z1
+            dx *= dx
+            z1 += dx
+            ll = np.subtract(self._logc, z1, out=z1)
         else:
             ll = self._logc - 0.5 * _frame_q(dx, dy, *self._frames)
         if s.soft:
-            values = np.log(s._w_in * np.exp(ll).sum(axis=1) + s._w_out)
+            np.exp(ll, out=ll)
+            values = np.log(s._w_in * ll.sum(axis=1) + s._w_out)
         else:
             values = np.logaddexp(s._log_in + ll.max(axis=1), s._log_out)
         return np.asarray(values @ self.scan.weights, dtype=np.float64)
