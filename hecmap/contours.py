@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol
@@ -37,6 +35,8 @@ import numpy.typing as npt
 import shapely
 from scipy.stats import chi2
 from shapely.geometry import LineString, Polygon, mapping
+
+from hecmap._atomic import atomic_write
 
 if TYPE_CHECKING:
     import trimesh
@@ -254,18 +254,6 @@ def confidence_ellipsoid_mesh(
     return trimesh.Trimesh(vertices=vertices, faces=sphere.faces, process=False)
 
 
-def _atomic_write(path: str | Path, data: bytes) -> None:
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def map_scene(
     model: GaussianMap, p: float = 0.9, height: float = 0.1, subdivisions: int = 2
 ) -> trimesh.Scene:
@@ -324,8 +312,7 @@ def export_glb(model: GaussianMap, path: str | Path, p: float = 0.9, height: flo
     if len(np.asarray(model.means_)) == 0:
         raise ValueError("the map has no nodes to export")
     data = map_scene(model, p, height).export(file_type="glb")
-    _atomic_write(path, data)
-    return Path(path)
+    return atomic_write(path, data)
 
 
 def polygons_geojson(
@@ -364,5 +351,5 @@ def polygons_geojson(
         doc["properties"] = dict(properties)
     doc = json.loads(json.dumps(doc))  # tuples -> lists: a plain JSON-ready dict
     if out is not None:
-        _atomic_write(out, json.dumps(doc).encode())
+        atomic_write(out, json.dumps(doc).encode())
     return doc

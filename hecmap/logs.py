@@ -58,7 +58,6 @@ import json
 import math
 import os
 import re
-import tempfile
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -68,6 +67,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from hecmap._atomic import atomic_write
 from hecmap.errors import LogFormatError
 
 __all__ = [
@@ -322,26 +322,11 @@ def save_log(log: SonarLog, path: str | os.PathLike[str]) -> Path:
     """Write ``log`` in the native text format (see the module docstring), atomically.
 
     The text goes to a temporary file in the same folder, is flushed and fsynced, then renamed
-    over ``path``: a reader sees the old file or the whole new one, never half of one.
-    Returns the path written.
+    over ``path`` (:func:`hecmap._atomic.atomic_write`): a reader sees the old file or the whole
+    new one, never half of one. Returns the path written.
     """
     _check_saveable(log)
-    target = Path(path)
-    text = _native_text(log)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return target
+    return atomic_write(path, _native_text(log).encode("utf-8"))
 
 
 def _header_float(path: str, key: str, value: str, line: int) -> float:

@@ -32,13 +32,10 @@ naming the file, the field and, for covariances, the node.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import stat
 import struct
-import tempfile
 import zlib
 from datetime import UTC, datetime
 from pathlib import Path
@@ -46,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from hecmap._atomic import atomic_write
 from hecmap.errors import MapFileError
 
 __all__ = [
@@ -251,67 +249,12 @@ def save_map(
     """
     data = encode_map(model, source=source, extra=extra, retained=retained)
     target = Path(path)
-    _atomic_write(target, data)
-    return target
-
-
-def _atomic_write(target: Path, data: bytes) -> None:
-    folder = target.parent if str(target.parent) else Path(".")
     if target.is_dir():
         raise MapFileError(target, "is a folder; give a file name for the map")
-    tmp: str | None = None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-        with os.fdopen(fd, "wb") as fh:
-            os.chmod(tmp, _file_mode(target))  # mkstemp makes 0600; give a normal file's mode
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-        tmp = None
-        _fsync_folder(folder)
+        return atomic_write(target, data)
     except OSError as exc:
         raise MapFileError(target, f"could not write the map: {exc.strerror or exc}") from exc
-    finally:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-
-
-def _file_mode(target: Path) -> int:
-    """Mode for the new file: the old file's if there is one, else 0666 minus the umask.
-
-    The umask is read from ``/proc/self/status`` (``os.umask`` can only be read by setting it,
-    which races with other threads); elsewhere the common 022 is assumed.
-    """
-    try:
-        return stat.S_IMODE(target.stat().st_mode)
-    except OSError:
-        pass
-    umask = 0o022
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    umask = int(line.split()[1], 8)
-                    break
-    except (OSError, ValueError):
-        pass
-    return 0o666 & ~umask
-
-
-def _fsync_folder(folder: Path) -> None:
-    """Make the rename durable (POSIX); silently skipped where folders cannot be opened."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 # ---------------------------------------------------------------------------------- reading
