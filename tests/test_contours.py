@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 import shapely
+from fakes import fake_map
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.stats import chi2
@@ -25,20 +25,6 @@ from hecmap.contours import (
     path_polygons,
     polygons_geojson,
 )
-
-
-@dataclass(frozen=True)
-class FakeMap:
-    """The least a map must have for contours and planning."""
-
-    means_: np.ndarray
-    covariances_: np.ndarray
-    counts_: np.ndarray
-
-
-def fake_map(means, covs) -> FakeMap:
-    m = np.asarray(means, dtype=float)
-    return FakeMap(m, np.asarray(covs, dtype=float), np.full(len(m), 50, dtype=np.int64))
 
 
 def mahal2(points: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:

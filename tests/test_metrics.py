@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
+from fakes import FakeMap
 from scipy.stats import multivariate_normal
 
 from hecmap.mapfile import save_map
@@ -21,15 +22,6 @@ from hecmap.metrics import (
     wall_mask,
 )
 from hecmap.model import HECKohonen
-
-
-@dataclass
-class FakeMap:
-    """The minimal map the contracts promise: nodes only, no methods."""
-
-    means_: np.ndarray
-    covariances_: np.ndarray
-    counts_: np.ndarray
 
 
 @dataclass

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 import shapely
+from fakes import FakeMap, fake_map
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Polygon, box
@@ -26,19 +26,6 @@ from hecmap.planning import (
 )
 
 SQRT2 = math.sqrt(2.0)
-
-
-@dataclass(frozen=True)
-class FakeMap:
-    means_: np.ndarray
-    covariances_: np.ndarray
-    counts_: np.ndarray
-
-
-def fake_map(means, covs) -> FakeMap:
-    m = np.asarray(means, dtype=float).reshape(-1, 2)
-    c = np.asarray(covs, dtype=float).reshape(-1, 2, 2)
-    return FakeMap(m, c, np.full(len(m), 50, dtype=np.int64))
 
 
 def assert_clear(path: np.ndarray, polygons, tol: float = 1e-7) -> None:
@@ -352,9 +339,7 @@ def test_plan_validates_its_inputs() -> None:
         plan(m, (math.nan, 5), (5, 0))
     with pytest.raises(ValueError, match="2-D"):
         plan(
-            fake_map(np.zeros((1, 2)), np.eye(2)[None]).__class__(
-                np.zeros((1, 3)), np.eye(3)[None], np.ones(1)
-            ),
+            FakeMap(np.zeros((1, 3)), np.eye(3)[None], np.ones(1)),
             (0, 5),
             (5, 0),
         )
