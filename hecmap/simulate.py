@@ -529,23 +529,40 @@ def _ring(transducers: int, ring_radius: float) -> tuple[FloatArray, FloatArray]
     return bearing, offset
 
 
-def _check_sensor(
-    beam_width_deg: float,
-    max_range: float,
-    critical_angle_deg: float,
-    noise: tuple[float, float],
-    dropout: float,
-) -> None:
-    if not 0 <= beam_width_deg < 180:
-        raise ValueError(f"beam_width_deg must be in [0, 180), got {beam_width_deg}")
-    if not (max_range > MIN_RANGE and math.isfinite(max_range)):
-        raise ValueError(f"max_range must be finite and > {MIN_RANGE} m, got {max_range}")
-    if not 0 <= critical_angle_deg <= 90:
-        raise ValueError(f"critical_angle_deg must be in [0, 90], got {critical_angle_deg}")
-    if len(noise) != 2 or min(noise) < 0 or not all(map(math.isfinite, noise)):
-        raise ValueError(f"noise must be two non-negative numbers (a, b), got {noise}")
-    if not 0 <= dropout <= 1:
-        raise ValueError(f"dropout must be in [0, 1], got {dropout}")
+@dataclass(frozen=True)
+class _Sonar:
+    """The sensor model both simulators share (angles in radians); see :func:`simulate_log`."""
+
+    beam_width: float
+    max_range: float
+    critical_angle: float
+    noise: tuple[float, float]
+    dropout: float
+    rays_per_beam: int
+
+    @classmethod
+    def checked(
+        cls,
+        beam_width_deg: float,
+        max_range: float,
+        critical_angle_deg: float,
+        noise: tuple[float, float],
+        dropout: float,
+        rays_per_beam: int,
+    ) -> _Sonar:
+        """Validate the public (degree-valued) parameters and convert them."""
+        if not 0 <= beam_width_deg < 180:
+            raise ValueError(f"beam_width_deg must be in [0, 180), got {beam_width_deg}")
+        if not (max_range > MIN_RANGE and math.isfinite(max_range)):
+            raise ValueError(f"max_range must be finite and > {MIN_RANGE} m, got {max_range}")
+        if not 0 <= critical_angle_deg <= 90:
+            raise ValueError(f"critical_angle_deg must be in [0, 90], got {critical_angle_deg}")
+        if len(noise) != 2 or min(noise) < 0 or not all(map(math.isfinite, noise)):
+            raise ValueError(f"noise must be two non-negative numbers (a, b), got {noise}")
+        if not 0 <= dropout <= 1:
+            raise ValueError(f"dropout must be in [0, 1], got {dropout}")
+        beam_width, critical_angle = math.radians(beam_width_deg), math.radians(critical_angle_deg)
+        return cls(beam_width, max_range, critical_angle, noise, dropout, rays_per_beam)
 
 
 def _measure(
@@ -553,16 +570,11 @@ def _measure(
     poses: FloatArray,
     bearing: FloatArray,
     offset: FloatArray,
-    *,
-    beam_width: float,
-    max_range: float,
-    critical_angle: float,
-    noise: tuple[float, float],
-    dropout: float,
-    rays_per_beam: int,
+    sonar: _Sonar,
     rng: np.random.Generator,
 ) -> FloatArray:
     """Noisy quantized ranges (S, n) of the ring at each true pose (S, 3)."""
+    max_range, noise = sonar.max_range, sonar.noise
     c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
     ox = poses[:, 0:1] + c * offset[:, 0] - s * offset[:, 1]  # (S, n)
     oy = poses[:, 1:2] + s * offset[:, 0] + c * offset[:, 1]
@@ -571,14 +583,14 @@ def _measure(
         plan.segments(),
         np.column_stack((ox.ravel(), oy.ravel())),
         axis.ravel(),
-        beam_width=beam_width,
+        beam_width=sonar.beam_width,
         max_range=max_range,
-        critical_angle=critical_angle,
-        rays_per_beam=rays_per_beam,
+        critical_angle=sonar.critical_angle,
+        rays_per_beam=sonar.rays_per_beam,
     )
     ret = true < max_range
     noisy = true + rng.standard_normal(true.shape) * (noise[0] + noise[1] * true)
-    lost = rng.random(true.shape) < dropout
+    lost = rng.random(true.shape) < sonar.dropout
     rng_out = np.where(ret & ~lost, np.round(np.maximum(noisy, 0.0), 3), max_range)
     rng_out = np.where(rng_out >= max_range, max_range, rng_out)
     return rng_out.reshape(poses.shape[0], -1)
@@ -653,7 +665,9 @@ def simulate_log(
     SonarLog
         ``kind="sonar"``, one scan per ring reading, ``source = plan.name``.
     """
-    _check_sensor(beam_width_deg, max_range, critical_angle_deg, noise, dropout)
+    sonar = _Sonar.checked(
+        beam_width_deg, max_range, critical_angle_deg, noise, dropout, rays_per_beam
+    )
     if odometry_drift < 0:
         raise ValueError(f"odometry_drift must be >= 0, got {odometry_drift}")
     if not 0 <= heading_jitter_deg <= 45:
@@ -673,19 +687,7 @@ def simulate_log(
         wobble = rng.standard_normal(len(poses)) * math.radians(heading_jitter_deg)
         poses[:, 2] = (poses[:, 2] + wobble + math.pi) % (2 * math.pi) - math.pi
     bearing, offset = _ring(transducers, ring_radius)
-    ranges = _measure(
-        plan,
-        poses,
-        bearing,
-        offset,
-        beam_width=math.radians(beam_width_deg),
-        max_range=max_range,
-        critical_angle=math.radians(critical_angle_deg),
-        noise=noise,
-        dropout=dropout,
-        rays_per_beam=rays_per_beam,
-        rng=rng,
-    )
+    ranges = _measure(plan, poses, bearing, offset, sonar, rng)
     logged = _drifted(poses, odometry_drift, rng) if odometry_drift > 0 else poses
     n_scans, n = ranges.shape
     d = np.hypot(*np.diff(poses[:, :2], axis=0).T)
@@ -701,7 +703,7 @@ def simulate_log(
         offset=np.tile(offset, (n_scans, 1)),
         max_range=float(max_range),
         min_range=MIN_RANGE,
-        beam_width=math.radians(beam_width_deg),
+        beam_width=sonar.beam_width,
         source=plan.name,
         kind="sonar",
     )
@@ -728,7 +730,9 @@ def simulate_scan(
     interleave evenly between the transducer bearings. The valid points are returned in the robot
     frame of ``pose`` (x forward), as a :class:`hecmap.logs.Scan` with ``Scan.pose = pose``.
     """
-    _check_sensor(beam_width_deg, max_range, critical_angle_deg, noise, dropout)
+    sonar = _Sonar.checked(
+        beam_width_deg, max_range, critical_angle_deg, noise, dropout, rays_per_beam
+    )
     p = np.asarray(pose, dtype=np.float64).reshape(-1)
     if p.shape != (3,) or not np.isfinite(p).all():
         raise ValueError(f"pose must be three finite numbers (x, y, theta), got {pose!r}")
@@ -742,19 +746,7 @@ def simulate_scan(
     # Robot-frame headings of the readings; measure in world coordinates at the rotated poses.
     dtheta = (2 * np.pi / transducers) / turns * np.arange(turns)
     poses = np.column_stack((np.full(turns, p[0]), np.full(turns, p[1]), p[2] + dtheta))
-    ranges = _measure(
-        plan,
-        poses,
-        bearing,
-        offset,
-        beam_width=math.radians(beam_width_deg),
-        max_range=max_range,
-        critical_angle=math.radians(critical_angle_deg),
-        noise=noise,
-        dropout=dropout,
-        rays_per_beam=rays_per_beam,
-        rng=np.random.default_rng(seed),
-    )
+    ranges = _measure(plan, poses, bearing, offset, sonar, np.random.default_rng(seed))
     ok = (ranges > MIN_RANGE) & (ranges < max_range)  # (turns, n)
     # In the robot frame of `pose`, reading k is the ring rotated by dtheta[k].
     ang = dtheta[:, None] + bearing[None, :]
