@@ -4,46 +4,22 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fakes import scan_log
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import hecmap.grid as grid_module
 from hecmap.grid import CertaintyGrid, grid_nbytes, log_grid_bounds
-from hecmap.logs import SonarLog, load_log, points_log
+from hecmap.logs import load_log, points_log
 from hecmap.metrics import grid_iou, wall_mask
 from hecmap.simulate import load_plan
-
-
-def _log(
-    ranges: list[float],
-    bearings: list[float],
-    *,
-    pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
-    beam_deg: float = 25.0,
-    max_range: float = 6.0,
-    offset: tuple[float, float] = (0.0, 0.0),
-) -> SonarLog:
-    n = len(ranges)
-    return SonarLog(
-        time=np.zeros(n),
-        scan=np.zeros(n, dtype=np.int64),
-        transducer=np.arange(n, dtype=np.int64),
-        pose=np.tile(np.asarray(pose, dtype=np.float64), (n, 1)),
-        range=np.asarray(ranges, dtype=np.float64),
-        bearing=np.asarray(bearings, dtype=np.float64),
-        offset=np.tile(np.asarray(offset, dtype=np.float64), (n, 1)),
-        max_range=max_range,
-        beam_width=np.radians(beam_deg),
-        kind="sonar" if beam_deg > 0 else "laser",
-    )
-
 
 BOUNDS = (-1.0, -3.0, 5.0, 3.0)
 
 
 def test_one_sonar_reading_marks_arc_occupied_and_cone_free() -> None:
-    g = CertaintyGrid.from_log(_log([3.0], [0.0]), 0.05, BOUNDS)
+    g = CertaintyGrid.from_log(scan_log([3.0], [0.0]), 0.05, BOUNDS)
     # on the arc at 3 m: occupied, strongest on the axis and falling toward the cone edge
     arc = g.lookup([[3.0, 0.0], [3.0 * np.cos(0.1), 3.0 * np.sin(0.1)]])
     assert arc[0] > 0 and 0 < arc[1] < arc[0]
@@ -57,7 +33,7 @@ def test_one_sonar_reading_marks_arc_occupied_and_cone_free() -> None:
 
 def test_laser_reading_is_a_single_ray() -> None:
     # the ray runs up the middle of a column of cells (x = 0.025), not along a cell boundary
-    log = _log([2.0], [np.pi / 2], beam_deg=0.0, pose=(0.025, 0.0, 0.0))
+    log = scan_log([2.0], [np.pi / 2], beam_deg=0.0, pose=(0.025, 0.0, 0.0))
     g = CertaintyGrid.from_log(log, 0.05, BOUNDS)
     assert g.lookup([[0.025, 2.0]])[0] > 0
     assert g.lookup([[0.025, 1.0]])[0] < 0
@@ -68,24 +44,24 @@ def test_laser_reading_is_a_single_ray() -> None:
 
 def test_rotation_and_translation_equivariance() -> None:
     """The same reading turned by 90 degrees gives the transposed grid (up to rasterisation)."""
-    a = CertaintyGrid.from_log(_log([2.0], [0.0]), 0.05, (-3.0, -3.0, 3.0, 3.0))
-    b = CertaintyGrid.from_log(_log([2.0], [np.pi / 2]), 0.05, (-3.0, -3.0, 3.0, 3.0))
+    a = CertaintyGrid.from_log(scan_log([2.0], [0.0]), 0.05, (-3.0, -3.0, 3.0, 3.0))
+    b = CertaintyGrid.from_log(scan_log([2.0], [np.pi / 2]), 0.05, (-3.0, -3.0, 3.0, 3.0))
     assert np.allclose(a.log_odds.T, b.log_odds, atol=0.02 * np.abs(a.log_odds).max())
     c = CertaintyGrid.from_log(
-        _log([2.0], [0.0], pose=(1.0, 0.5, 0.0)), 0.05, (-2.0, -2.5, 4.0, 3.5)
+        scan_log([2.0], [0.0], pose=(1.0, 0.5, 0.0)), 0.05, (-2.0, -2.5, 4.0, 3.5)
     )
     assert np.allclose(a.log_odds, c.log_odds, atol=1e-5)
 
 
 def test_transducer_offset_moves_the_cone() -> None:
     a = CertaintyGrid.from_log(
-        _log([2.0], [0.0], pose=(0.0, 0.0, np.pi / 2), offset=(0.5, 0.0)), 0.05, BOUNDS
+        scan_log([2.0], [0.0], pose=(0.0, 0.0, np.pi / 2), offset=(0.5, 0.0)), 0.05, BOUNDS
     )
     assert a.lookup([[0.0, 2.5]])[0] > 0  # the offset is turned with the robot
 
 
 def test_evidence_is_an_area_integral_independent_of_sampling() -> None:
-    log = _log([1.0, 2.5, 4.0], [0.0, 0.7, -0.9])
+    log = scan_log([1.0, 2.5, 4.0], [0.0, 0.7, -0.9])
     coarse = CertaintyGrid.from_log(log, 0.05, BOUNDS, samples_per_cell=2.0).log_odds
     fine = CertaintyGrid.from_log(log, 0.05, BOUNDS, samples_per_cell=6.0).log_odds
     assert abs(coarse.sum() - fine.sum()) < 0.03 * np.abs(fine).sum()
@@ -112,7 +88,7 @@ def test_total_evidence_is_the_integral_of_the_sensor_model(r: float, beam_deg: 
         occ, free = l_occ * 4 * t / 3 / res, l_free * 2 * f / 3 / res
     for samples, rel in ((2.0, 0.02), (6.0, 0.003)):  # midpoint rule: error shrinks as h²
         g = CertaintyGrid.from_log(
-            _log([r], [0.3], beam_deg=beam_deg),
+            scan_log([r], [0.3], beam_deg=beam_deg),
             res,
             (-6.0, -6.0, 6.0, 6.0),
             l_occupied=l_occ,
@@ -126,7 +102,7 @@ def test_total_evidence_is_the_integral_of_the_sensor_model(r: float, beam_deg: 
 
 def test_batching_does_not_change_the_result(monkeypatch: pytest.MonkeyPatch) -> None:
     rng = np.random.default_rng(0)
-    log = _log(list(rng.uniform(0.3, 5.0, 40)), list(rng.uniform(-np.pi, np.pi, 40)))
+    log = scan_log(list(rng.uniform(0.3, 5.0, 40)), list(rng.uniform(-np.pi, np.pi, 40)))
     whole = CertaintyGrid.from_log(log, 0.05, BOUNDS).log_odds
     monkeypatch.setattr(grid_module, "_SAMPLE_BATCH", 997)
     batched = CertaintyGrid.from_log(log, 0.05, BOUNDS).log_odds
@@ -134,17 +110,17 @@ def test_batching_does_not_change_the_result(monkeypatch: pytest.MonkeyPatch) ->
 
 
 def test_misses_add_nothing_unless_asked() -> None:
-    log = _log([6.0, 7.0, np.nan, 0.01], [0.0, 1.0, 2.0, 3.0])
+    log = scan_log([6.0, 7.0, np.nan, 0.01], [0.0, 1.0, 2.0, 3.0])
     assert not np.any(CertaintyGrid.from_log(log, 0.1, (-7, -7, 7, 7)).log_odds)
     cleared = CertaintyGrid.from_log(log, 0.1, (-7, -7, 7, 7), free_on_miss=True)
     assert cleared.lookup([[3.0, 0.0]])[0] < 0 and cleared.log_odds.max() == 0
 
 
 def test_repeated_readings_accumulate_and_clamp() -> None:
-    one = CertaintyGrid.from_log(_log([2.0], [0.0]), 0.05, BOUNDS)
-    ten = CertaintyGrid.from_log(_log([2.0] * 10, [0.0] * 10), 0.05, BOUNDS)
+    one = CertaintyGrid.from_log(scan_log([2.0], [0.0]), 0.05, BOUNDS)
+    ten = CertaintyGrid.from_log(scan_log([2.0] * 10, [0.0] * 10), 0.05, BOUNDS)
     assert np.allclose(ten.log_odds, np.clip(10 * one.log_odds, -10, 10), atol=1e-4)
-    many = CertaintyGrid.from_log(_log([2.0] * 400, [0.0] * 400), 0.05, BOUNDS, clamp=3.0)
+    many = CertaintyGrid.from_log(scan_log([2.0] * 400, [0.0] * 400), 0.05, BOUNDS, clamp=3.0)
     assert np.abs(many.log_odds).max() == pytest.approx(3.0)
 
 
@@ -173,7 +149,7 @@ def test_points_log_uses_the_points() -> None:
 
 
 def test_bad_arguments() -> None:
-    log = _log([2.0], [0.0])
+    log = scan_log([2.0], [0.0])
     for res in (0.0, -1.0, np.nan):
         with pytest.raises(ValueError, match="resolution"):
             CertaintyGrid.from_log(log, res)

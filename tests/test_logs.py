@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import shared_file
+from fakes import scan_log
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -589,28 +590,13 @@ def test_bag_without_topics_and_broken_bags(tmp_path: Path) -> None:
 # --- sonar emulation ---------------------------------------------------------------------------
 
 
-def laser_scan(ranges: np.ndarray, bearings: np.ndarray, pose=(0.0, 0.0, 0.0), max_range=40.0):
-    n = ranges.size
-    return SonarLog(
-        time=np.zeros(n),
-        scan=np.zeros(n, dtype=np.int64),
-        transducer=np.arange(n, dtype=np.int64),
-        pose=np.tile(np.asarray(pose, dtype=float), (n, 1)),
-        range=ranges.astype(float),
-        bearing=bearings.astype(float),
-        offset=np.zeros((n, 2)),
-        max_range=max_range,
-        kind="laser",
-    )
-
-
 def test_emulate_sonar_takes_nearest_return_in_each_cone() -> None:
     bearings = np.radians(np.arange(360) - 180.0)  # a full 360 deg laser, 1 deg apart
     ranges = np.full(360, 5.0)
     ranges[180 + 10] = 2.0  # 10 deg left: inside transducer 0's 25 deg cone
     ranges[180 + 13] = 1.0  # 13 deg: outside it (half width 12.5), inside transducer 1's
     ranges[180 - 90] = 90.0  # no return at -90 deg
-    sonar = emulate_sonar(laser_scan(ranges, bearings), max_range=6.0)
+    sonar = emulate_sonar(scan_log(ranges, bearings, beam_deg=0.0, max_range=40.0), max_range=6.0)
     assert (sonar.kind, len(sonar), sonar.max_range) == ("sonar", 16, 6.0)
     np.testing.assert_allclose(sonar.bearing, ring_bearings(16))
     by_k = dict(zip(sonar.transducer.tolist(), sonar.range.tolist(), strict=True))
@@ -622,7 +608,7 @@ def test_emulate_sonar_takes_nearest_return_in_each_cone() -> None:
 def test_emulate_sonar_no_return_and_uncovered_cones() -> None:
     bearings = np.radians(np.arange(181) - 90.0)  # front half only
     ranges = np.full(181, 50.0)  # nothing within range
-    sonar = emulate_sonar(laser_scan(ranges, bearings), max_range=6.0)
+    sonar = emulate_sonar(scan_log(ranges, bearings, beam_deg=0.0, max_range=40.0), max_range=6.0)
     assert sorted(sonar.transducer.tolist()) == [0, 1, 2, 3, 4, 12, 13, 14, 15]
     np.testing.assert_array_equal(sonar.range, 6.0)
     assert len(sonar.points()) == 0
@@ -678,7 +664,7 @@ def test_emulate_sonar_matches_brute_force(transducers: int, width: float) -> No
 
 
 def test_emulate_sonar_rejects_bad_parameters() -> None:
-    log = laser_scan(np.ones(3), np.zeros(3))
+    log = scan_log(np.ones(3), np.zeros(3), beam_deg=0.0, max_range=40.0)
     for kwargs in ({"transducers": 0}, {"beam_width_deg": 0.0}, {"max_range": -1.0}):
         with pytest.raises(ValueError):
             emulate_sonar(log, **kwargs)
@@ -742,7 +728,7 @@ def test_cli_points_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
 
 def test_cli_convert_to_sonar(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bearings = np.radians(np.arange(360) - 180.0)
-    laser = laser_scan(np.full(360, 3.0), bearings)
+    laser = scan_log(np.full(360, 3.0), bearings, beam_deg=0.0, max_range=40.0)
     src = save_log(laser, tmp_path / "laser.log")
     out = tmp_path / "sonar.log"
     args = ["convert", str(src), "--to-sonar", "--transducers", "8", "--beam-width", "30"]
