@@ -58,7 +58,7 @@ from shapely.geometry import (
 from shapely.validation import explain_validity
 
 from hecmap.errors import HecmapError
-from hecmap.logs import Scan, SonarLog, bundled_plan, static_data_dir
+from hecmap.logs import Scan, SonarLog, bundled_plan, ring_bearings, static_data_dir
 
 __all__ = [
     "FloorPlan",
@@ -523,7 +523,7 @@ def _drifted(poses: FloatArray, drift: float, rng: np.random.Generator) -> Float
 def _ring(transducers: int, ring_radius: float) -> tuple[FloatArray, FloatArray]:
     if not 1 <= transducers <= 3600:
         raise ValueError(f"transducers must be between 1 and 3600, got {transducers}")
-    bearing = 2 * np.pi * np.arange(transducers) / transducers
+    bearing = ring_bearings(transducers)
     # Mounts rounded to a micrometre: the log text then does not depend on libm's last bit.
     offset = np.round(ring_radius * np.column_stack((np.cos(bearing), np.sin(bearing))), 6)
     return bearing, offset
