@@ -102,9 +102,8 @@ def heldout_loglik(model: Any, X: npt.ArrayLike) -> float:
     pts = _check_x(X, means.shape[1])
     if callable(getattr(model, "score_samples", None)):
         return float(np.mean(model.score_samples(pts)))
-    cov = covs
     weights = counts / counts.sum() if counts.sum() > 0 else np.full(len(counts), 1 / len(counts))
-    sign, logdet = np.linalg.slogdet(cov)
+    sign, logdet = np.linalg.slogdet(covs)
     if np.any(sign <= 0):
         raise ValueError("a node covariance is not positive-definite")
     d = means.shape[1]
@@ -186,10 +185,9 @@ def contour_mask(model: Any, centres: FloatArray, p: float = 0.9) -> npt.NDArray
         raise ValueError(f"occupancy needs a 2-D map, got d = {means.shape[1]}")
     if not 0.0 < p < 1.0:
         raise ValueError(f"p must be in (0, 1), got {p!r}")
-    cov = covs
     r2 = float(chi2.ppf(p, 2))
-    prec = np.linalg.inv(cov)
-    half = np.sqrt(r2 * np.diagonal(cov, axis1=1, axis2=2))  # (K, 2) bounding-box half sides
+    prec = np.linalg.inv(covs)
+    half = np.sqrt(r2 * np.diagonal(covs, axis1=1, axis2=2))  # (K, 2) bounding-box half sides
     order = np.argsort(centres[:, 0], kind="stable")
     xs = centres[order, 0]
     inside = np.zeros(centres.shape[0], dtype=bool)
@@ -200,6 +198,17 @@ def contour_mask(model: Any, centres: FloatArray, p: float = 0.9) -> npt.NDArray
         diff = centres[idx] - means[k]
         inside[idx[np.einsum("ni,ij,nj->n", diff, prec[k], diff) <= r2]] = True
     return inside
+
+
+def _wall_truth(
+    plan: Any, resolution: float, wall_thickness: float
+) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """Cell centres (N, 2) over the plan's bounds padded by the wall thickness, and which of
+    them are wall (:func:`wall_mask`): the ground truth both IoUs are scored against."""
+    xmin, ymin, xmax, ymax = plan.bounds
+    pad = wall_thickness
+    centres, _ = _lattice((xmin - pad, ymin - pad, xmax + pad, ymax + pad), resolution)
+    return centres, wall_mask(plan.segments(), centres, wall_thickness)
 
 
 def _iou(a: npt.NDArray[np.bool_], b: npt.NDArray[np.bool_]) -> float:
@@ -223,10 +232,7 @@ def occupancy_iou(
     """
     if not np.isfinite(resolution) or resolution <= 0:
         raise ValueError(f"resolution must be positive, got {resolution!r}")
-    xmin, ymin, xmax, ymax = plan.bounds
-    pad = wall_thickness
-    centres, _ = _lattice((xmin - pad, ymin - pad, xmax + pad, ymax + pad), resolution)
-    truth = wall_mask(plan.segments(), centres, wall_thickness)
+    centres, truth = _wall_truth(plan, resolution, wall_thickness)
     return _iou(contour_mask(model, centres, p), truth)
 
 
@@ -244,10 +250,7 @@ def grid_iou(
     """
     if not 0.0 < p < 1.0:
         raise ValueError(f"p must be in (0, 1), got {p!r}")
-    xmin, ymin, xmax, ymax = plan.bounds
-    pad = wall_thickness
-    centres, _ = _lattice((xmin - pad, ymin - pad, xmax + pad, ymax + pad), grid.resolution)
-    truth = wall_mask(plan.segments(), centres, wall_thickness)
+    centres, truth = _wall_truth(plan, grid.resolution, wall_thickness)
     occupied = grid.lookup(centres) > np.log(p / (1.0 - p))
     return _iou(occupied, truth)
 
