@@ -29,8 +29,10 @@ __all__ = [
     "format_status",
     "grid_for_bounds",
     "grid_segments",
+    "labelled_bounds",
     "lift",
     "node_palette",
+    "panel_fraction",
     "point_colors",
     "polygon_mesh",
     "polyline_segments",
@@ -252,6 +254,22 @@ def camera_for_bounds(
     cx += covered / 2.0 * view_width
     position = np.array([cx, cy - 1e-3 * height, height])
     return position, np.array([cx, cy, 0.0]), np.array([0.0, 0.0, 1.0])
+
+
+def labelled_bounds(bounds: Sequence[float]) -> tuple[float, float, float, float]:
+    """``bounds`` grown to take in the metre labels drawn beside its left and bottom edges."""
+    xmin, ymin, xmax, ymax = (float(b) for b in bounds)
+    span = max(xmax - xmin, ymax - ymin, 1.0)
+    return (xmin - 0.06 * span, ymin - 0.04 * span, xmax, ymax)
+
+
+def panel_fraction(image_width: int, panel_px: int) -> float:
+    """Fraction of a ``image_width`` px wide view hidden by a ``panel_px`` wide control panel.
+
+    viser floats its panel over the right of wide windows; narrower ones (under 2.5 panel
+    widths) get it as a collapsible sheet instead, which hides nothing to plan a view around.
+    """
+    return panel_px / image_width if image_width > 2.5 * panel_px else 0.0
 
 
 def ray_ground_point(

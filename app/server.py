@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import sys
 import threading
-import time
 import traceback
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -33,6 +32,11 @@ FloatArray = npt.NDArray[np.float64]
 PANEL_PX = 420
 
 
+def _near(a: npt.ArrayLike, b: npt.ArrayLike, tol: float = 5e-3) -> bool:
+    """Two camera points within ``tol`` metres (the browser echoes poses back in float math)."""
+    return bool(np.all(np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b)) <= tol))
+
+
 class ViserCanvas:
     """Draws on a viser server's shared scene and panel (see :class:`app.session.Canvas`)."""
 
@@ -44,6 +48,8 @@ class ViserCanvas:
         self._lock = threading.Lock()
         self.texts: dict[str, str] = {}
         self._marker: Any = None
+        # Per tab: the camera pose this canvas last set, and the window size it was fitted to.
+        self._framed: dict[int, tuple[FloatArray, FloatArray, tuple[int, int]]] = {}
 
     # -- scene nodes ---------------------------------------------------------------------------
     def _visible_of(self, name: str) -> bool:
@@ -209,27 +215,75 @@ class ViserCanvas:
                 font_screen_scale=0.8,
             )
         self.bounds = bounds
-        position, look_at, up = draw.camera_for_bounds(bounds)
+        # The "Reset View" pose, and what a new tab starts from before its own framing arrives.
         cam = self.server.initial_camera
+        position, look_at, up = draw.camera_for_bounds(draw.labelled_bounds(bounds), cam.fov)
         cam.position = tuple(position)
         cam.look_at = tuple(look_at)
         cam.up = tuple(up)
         for client in self.server.get_clients().values():
             self.frame_client(client)
 
+    def _view_for(self, cam: viser.CameraHandle) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The top-down view of the map for one tab's window, left of the control panel."""
+        aspect = cam.aspect if cam.image_height > 0 and cam.aspect > 0 else 1.6
+        return draw.camera_for_bounds(
+            draw.labelled_bounds(self.bounds),
+            cam.fov,
+            aspect,
+            draw.panel_fraction(cam.image_width, PANEL_PX),
+        )
+
     def frame_client(self, client: viser.ClientHandle) -> None:
-        bounds = getattr(self, "bounds", None)
-        if bounds is None:
+        """Point one tab's camera top-down at the map, fitted to its window."""
+        if getattr(self, "bounds", None) is None:
             return
         cam = client.camera
-        aspect = cam.aspect if cam.aspect > 0 else 1.6
-        # The control panel covers about PANEL_PX on the right of a wide window.
-        covered = PANEL_PX / cam.image_width if cam.image_width > 2.5 * PANEL_PX else 0.0
-        position, look_at, up = draw.camera_for_bounds(bounds, cam.fov, aspect, covered)
+        position, look_at, up = self._view_for(cam)
+        with self._lock:
+            self._framed[client.client_id] = (
+                position,
+                look_at,
+                (cam.image_width, cam.image_height),
+            )
         with client.atomic():
-            client.camera.up_direction = tuple(up)
-            client.camera.position = tuple(position)
-            client.camera.look_at = tuple(look_at)
+            cam.up_direction = tuple(up)
+            cam.position = tuple(position)
+            cam.look_at = tuple(look_at)
+
+    def watch_camera(self, client: viser.ClientHandle) -> None:
+        """Keep a tab framed until its user takes the camera.
+
+        The browser applies the server's initial camera some time after it connects (a React
+        effect), which can undo the tab's own framing; and the window can be resized. So on each
+        camera update the tab is re-framed if its camera sits at the initial ("Reset View") pose,
+        or still at the pose this canvas last gave it while the window size changed. A camera the
+        user has moved is left alone.
+        """
+        client.camera.on_update(lambda cam: self._on_camera(client, cam))
+
+    def forget_client(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            self._framed.pop(client.client_id, None)
+
+    def _on_camera(self, client: viser.ClientHandle, cam: viser.CameraHandle) -> None:
+        if getattr(self, "bounds", None) is None:
+            return
+        pos, look = np.asarray(cam.position), np.asarray(cam.look_at)
+        with self._lock:
+            last = self._framed.get(client.client_id)
+        init = self.server.initial_camera
+        at_initial = _near(pos, init.position) and _near(look, init.look_at)
+        size = (cam.image_width, cam.image_height)
+        resized_untouched = (
+            last is not None and size != last[2] and _near(pos, last[0]) and _near(look, last[1])
+        )
+        if not (at_initial or resized_untouched):
+            return
+        want, want_look, _ = self._view_for(cam)
+        if _near(pos, want) and _near(look, want_look):
+            return
+        self.frame_client(client)
 
     def notify(self, title: str, body: str, client_id: int | None, error: bool) -> None:
         clients = self.server.get_clients()
@@ -286,6 +340,7 @@ class Inspector:
         self.panel.build()
         self.canvas.attach_marker(self.panel.marker)
         self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self.canvas.forget_client)
         self.worker.start()
         try:
             self.worker.call(lambda: self.session.load(source, map_path, emulate), timeout=300)
@@ -307,11 +362,9 @@ class Inspector:
         self.server.stop()
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
-        # Wait briefly for the first camera message, so the framing uses the real aspect.
-        for _ in range(20):
-            if client.camera.image_width > 0:
-                break
-            time.sleep(0.05)
+        # viser reports a client connected on its first camera message, so the window size is
+        # known here; the watcher re-frames once the browser has applied the initial camera.
+        self.canvas.watch_camera(client)
         self.canvas.frame_client(client)
 
     # -- commands ------------------------------------------------------------------------------

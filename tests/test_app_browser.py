@@ -21,6 +21,8 @@ import numpy as np
 import pytest
 from conftest import skip_without_chromium
 
+from app.server import PANEL_PX
+
 pytestmark = pytest.mark.browser
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -137,7 +139,7 @@ def world_to_screen(inspector: Any, xy: tuple[float, float]) -> tuple[float, flo
 
 def click_floor(page: Any, inspector: Any, xy: tuple[float, float]) -> None:
     x, y = world_to_screen(inspector, xy)
-    assert 0 < x < VIEWPORT["width"] - 420 and 0 < y < VIEWPORT["height"], (x, y)
+    assert 0 < x < VIEWPORT["width"] - PANEL_PX and 0 < y < VIEWPORT["height"], (x, y)
     page.mouse.click(x, y)
 
 
@@ -178,6 +180,21 @@ def test_page_connects(page: Any, inspector: Any) -> None:
     # The camera looks straight down at the map (up +z, y up the screen).
     cam = client_of(inspector).camera
     assert cam.position[2] > 3.0 and abs(cam.position[1] - cam.look_at[1]) < 0.05
+    # The whole room (its floor plan, -0.4..8 m by 0..6.5 m) is in view, left of the control panel,
+    # even though the browser applies the server's initial camera after the tab was framed.
+    x0, y0, x1, y1 = inspector.session.state.floor.bounds
+    assert x0 <= 0.0 and x1 >= 8.0
+    corners = [(x0, y0), (x1, y0), (x0, y1), (x1, y1)]
+
+    def room_in_view() -> bool:
+        px = [world_to_screen(inspector, c) for c in corners]
+        return all(
+            0 < u < VIEWPORT["width"] - PANEL_PX and 0 < v < VIEWPORT["height"] for u, v in px
+        )
+
+    wait_for(room_in_view, timeout=10)
+    time.sleep(0.5)  # the view must stay put: nothing re-frames it behind the panel again
+    assert room_in_view()
     shot(page, "01-connected")
 
 

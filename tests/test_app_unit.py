@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import socket
@@ -592,3 +593,70 @@ def test_replanning_after_epochs_is_debounced() -> None:
     time.sleep(0.2)
     s.tick()
     assert s.state.plan is not first and s.state.plan.found  # one replan, for the newest map
+
+
+class _FakeCamera:
+    """The parts of a viser CameraHandle the canvas's framing reads and writes."""
+
+    def __init__(self) -> None:
+        self.position = np.array([3.0, 3.0, 3.0])
+        self.look_at = np.zeros(3)
+        self.up_direction = np.array([0.0, 0.0, 1.0])
+        self.fov = math.radians(75.0)
+        self.image_width, self.image_height = 1200, 720
+
+    @property
+    def aspect(self) -> float:
+        return self.image_width / self.image_height
+
+
+class _FakeClient:
+    client_id = 7
+
+    def __init__(self) -> None:
+        self.camera = _FakeCamera()
+
+    def atomic(self) -> Any:
+        return contextlib.nullcontext()
+
+
+def test_tab_is_framed_left_of_the_panel_and_reframed_until_the_user_moves() -> None:
+    import viser
+
+    from app.server import PANEL_PX, ViserCanvas
+
+    assert draw.panel_fraction(1200, PANEL_PX) == pytest.approx(0.35)
+    assert draw.panel_fraction(800, PANEL_PX) == 0.0  # narrow: the panel is a bottom sheet
+    lb = draw.labelled_bounds((-0.4, 0.0, 8.0, 6.5))
+    assert lb[0] < -0.4 and lb[1] < 0.0 and lb[2:] == (8.0, 6.5)
+
+    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        canvas = ViserCanvas(server, gui=None)
+        canvas.frame((-0.4, 0.0, 8.0, 6.5))
+        client = _FakeClient()
+        cam = client.camera
+        canvas.frame_client(client)  # type: ignore[arg-type]
+        framed = np.array(cam.position)
+        # Shifted right of the map's centre (x = 3.8): the map sits left of the panel.
+        assert framed[0] > 3.8 + 1.0 and abs(cam.look_at[0] - framed[0]) < 1e-9
+        # The browser applies the initial camera afterwards: the tab is framed again.
+        init = server.initial_camera
+        cam.position, cam.look_at = np.array(init.position), np.array(init.look_at)
+        canvas._on_camera(client, cam)  # type: ignore[arg-type]
+        np.testing.assert_allclose(cam.position, framed)
+        # The window grows while the view is untouched: re-fitted to the new size.
+        cam.image_width = 1600
+        canvas._on_camera(client, cam)  # type: ignore[arg-type]
+        wider = np.array(cam.position)
+        assert not np.allclose(wider, framed)
+        # The user moves the camera, then resizes: their view is left alone.
+        moved = wider + np.array([1.0, 0.5, -2.0])
+        cam.position = moved.copy()
+        cam.image_width = 1300
+        canvas._on_camera(client, cam)  # type: ignore[arg-type]
+        np.testing.assert_allclose(cam.position, moved)
+        canvas.forget_client(client)  # type: ignore[arg-type]
+        assert client.client_id not in canvas._framed
+    finally:
+        server.stop()
