@@ -165,10 +165,9 @@ def _run(argv: list[str]) -> int:
 def _assert_one_error_line(code: int, err: str, *, names: str | None = None) -> str:
     assert code == 2, f"exit status {code}, stderr: {err!r}"
     assert "Traceback" not in err, err
-    lines = [line for line in err.splitlines() if line.strip()]
-    # argparse prints its usage lines above the error; everything else must be one line.
-    message = [ln for ln in lines if not ln.startswith(("usage:", " "))]
-    assert len(message) == 1, f"expected one error line, got {lines!r}"
+    message = [line for line in err.splitlines() if line.strip()]
+    # Usage errors too: the parser prints one line, not argparse's usage block.
+    assert len(message) == 1, f"expected one error line, got {message!r}"
     assert "error" in message[0], message[0]
     if names is not None:
         assert names in message[0], f"{names!r} not named in {message[0]!r}"
