@@ -32,7 +32,7 @@ import heapq
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, TypeAlias
 
 import numpy as np
@@ -702,19 +702,9 @@ def plan(
         return Obstacles(ps, region, atol, merged=True)
 
     def finish(res: Plan, q: float, relaxed: bool, reason: str) -> Plan:
-        return Plan(
-            path=res.path,
-            length=res.length,
-            confidence=q,
-            relaxed=relaxed,
-            found=res.found,
-            reason=reason,
-            graph_nodes=res.graph_nodes,
-            graph_edges=res.graph_edges,
-            seconds=time.perf_counter() - t0,
-            polygons=res.polygons,
-            requested=p,
-            expanded=res.expanded,
+        seconds = time.perf_counter() - t0
+        return replace(
+            res, confidence=q, relaxed=relaxed, reason=reason, seconds=seconds, requested=p
         )
 
     first = obstacles(p, polys0).shortest_path(s, g)
