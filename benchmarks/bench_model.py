@@ -34,10 +34,10 @@ PS = (0.5, 0.9, 0.95)
 FR079 = "fr079/freiburg-079-corrected.log"
 
 
-def _room() -> tuple[np.ndarray, str]:
+def _room() -> np.ndarray:
     from hecmap.logs import load_log
 
-    return load_log("room").points(), "bundled room"
+    return load_log("room").points()
 
 
 def _room_table(P: np.ndarray, seeds: list[int]) -> tuple[Table, float, int]:
@@ -228,7 +228,7 @@ def _scale_tables(P: np.ndarray, quick: bool) -> list[Table]:
 
 
 def run(quick: bool, data: Path) -> list[Table]:
-    P, _ = _room()
+    P = _room()
     seeds = [0, 1, 2] if quick else [0, 1, 2, 3, 4]
     room, hec_ll, hec_k = _room_table(P, seeds)
     sizes = [25, 50, 100, 260] if quick else [25, 50, 100, 150, 260, 400, 600]
