@@ -52,29 +52,16 @@ class GaussMap:
     counts_: np.ndarray
 
 
-def _snapshot(model: Any) -> GaussMap:
-    return GaussMap(np.array(model.means_), np.array(model.covariances_), np.array(model.counts_))
-
-
-def _room_map(quick: bool) -> tuple[GaussMap, float]:
+def _fit_map(env: str, **params: Any) -> tuple[GaussMap, float]:
+    """A plain snapshot of ``HECKohonen(random_state=0, **params)`` fitted on a bundled log's
+    points, and the seconds the fit took."""
     from hecmap.logs import load_log
     from hecmap.model import HECKohonen
 
     t0 = time.perf_counter()
-    model = HECKohonen(random_state=0).fit(load_log("room").points())
-    return _snapshot(model), time.perf_counter() - t0
-
-
-def _big_map(quick: bool) -> tuple[GaussMap, float]:
-    from hecmap.logs import load_log
-    from hecmap.model import HECKohonen
-
-    t0 = time.perf_counter()
-    est = HECKohonen(
-        n_nodes=500, mitosis=False, prune=False, epochs=20 if quick else 100, random_state=0
-    )
-    model = est.fit(load_log("floor").points())
-    return _snapshot(model), time.perf_counter() - t0
+    m = HECKohonen(random_state=0, **params).fit(load_log(env).points())
+    seconds = time.perf_counter() - t0
+    return GaussMap(np.array(m.means_), np.array(m.covariances_), np.array(m.counts_)), seconds
 
 
 def _pairs(
@@ -167,8 +154,10 @@ def replanning(quick: bool) -> Table:
         ],
     )
     sweep = (0.9, 0.85, 0.8, 0.95, 0.9, 0.7)
-    room, room_fit = _room_map(quick)
-    big, big_fit = _big_map(quick)
+    room, room_fit = _fit_map("room")
+    big, big_fit = _fit_map(
+        "floor", n_nodes=500, mitosis=False, prune=False, epochs=20 if quick else 100
+    )
     t.add(*_replan_rows("room", room, _pairs(room, 4 if quick else 20, 1), sweep))
     t.add(*_replan_rows("floor, 500 nodes", big, _pairs(big, 3 if quick else 12, 2), sweep))
     _MAPS["room"], _MAPS["floor, 500 nodes"] = room, big
