@@ -11,35 +11,23 @@ Run: ``python -m benchmarks.bench_app`` (``--quick`` for fewer repetitions).
 from __future__ import annotations
 
 import os
-import re
-import socket
 import statistics
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from app.headless import (
+    CHROMIUM,
+    free_port,
+    launch,
+    number_box,
+    open_inspector,
+    set_number,
+    wait_for,
+    wait_text,
+)
 from benchmarks._common import Table, main_for
-
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-VIEWPORT = {"width": 1200, "height": 720}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _epoch_table(quick: bool) -> Table:
@@ -49,7 +37,7 @@ def _epoch_table(quick: bool) -> Table:
         "Inspector: one epoch + redraw on the bundled room (real viser server, no browser)",
         ["what", "epochs", "median ms", "p90 ms", "max ms", "target"],
     )
-    app = Inspector("room", port=_free_port())
+    app = Inspector("room", port=free_port())
     try:
         s = app.session
         runs = 1 if quick else 3
@@ -92,23 +80,6 @@ def _epoch_table(quick: bool) -> Table:
     return t
 
 
-def _wait(page: Any, pattern: str, timeout: float) -> None:
-    end = time.monotonic() + timeout
-    while not re.search(pattern, page.locator("body").inner_text(), re.M):
-        if time.monotonic() > end:
-            raise TimeoutError(pattern)
-        time.sleep(0.05)
-
-
-def _number_box(page: Any, label: str) -> Any:
-    lab = page.locator("label", has_text=re.compile(f"^{re.escape(label)}$")).first
-    target = lab.get_attribute("for")
-    row = page.locator(f"[id='{target}']").locator(
-        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
-    )
-    return row.locator("input:not([type=hidden])").last
-
-
 _WATCH = """
 (pattern) => {
   window.__t0 = null; window.__t1 = null;
@@ -143,29 +114,24 @@ def _browser_tables(quick: bool) -> list[Table]:
         return [slider, train]
     from playwright.sync_api import sync_playwright
 
-    app = Inspector("room", port=_free_port())
+    app = Inspector("room", port=free_port())
     try:
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-            page = browser.new_page(viewport=VIEWPORT)
-            page.goto(f"http://127.0.0.1:{app.server.get_port()}")
-            _wait(page, r"Epoch 0/100", 30)
-            time.sleep(2.0)
-            box = _number_box(page, "Epochs / s")
-            box.fill("60")
-            box.press("Enter")
-            time.sleep(0.5)
+            browser = launch(p)
+            page = open_inspector(browser, app.server.get_port())
+            set_number(page, "Epochs / s", "60")
+            wait_for(lambda: app.session.state.epochs_per_second >= 60, timeout=5)
             for run in range(1 if quick else 3):
                 if run:
                     page.get_by_role("button", name="Reset", exact=True).click()
-                    _wait(page, r"^Epoch 0/100", 10)
+                    wait_text(page, r"^Epoch 0/100", 10)
                 t0 = page.evaluate("() => performance.now()")
                 page.get_by_role("button", name="Play", exact=True).click()
                 s0 = time.perf_counter()
                 while not app.session.state.finished and time.perf_counter() - s0 < 120:
                     time.sleep(0.005)
                 server_sec = time.perf_counter() - s0
-                _wait(page, r"^Epoch 100/100 .* done", 120)
+                wait_text(page, r"^Epoch 100/100 .* done", 120)
                 t1 = page.evaluate("() => performance.now()")
                 sec = (t1 - t0) / 1000.0
                 train.add(run + 1, sec, 100 / sec, server_sec, app.session.state.n_nodes, "< 10 s")
@@ -181,20 +147,14 @@ def _browser_tables(quick: bool) -> list[Table]:
                     app.session.click([5.2, 4.6]),
                 )
             )
-            _wait(page, r"^Path \d", 10)
-            values = (
-                [0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.7, 0.8, 0.9, 0.95]
-                if not quick
-                else [
-                    0.8,
-                    0.7,
-                    0.6,
-                ]
-            )
+            wait_text(page, r"^Path \d", 10)
+            values = [0.8, 0.7, 0.6]
+            if not quick:
+                values = [0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.7, 0.8, 0.9, 0.95]
             times: list[float] = []
             for v in values:
                 page.evaluate(_WATCH, rf"^(Path \d+\.\d+ m · p {v:.2f}|No path)")
-                box = _number_box(page, "Confidence")
+                box = number_box(page, "Confidence")
                 box.fill(f"{v:.2f}")
                 box.press("Enter")
                 end = time.monotonic() + 15

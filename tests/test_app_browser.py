@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import re
-import socket
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -21,42 +20,21 @@ import numpy as np
 import pytest
 from conftest import skip_without_chromium
 
+from app.headless import (
+    VIEWPORT,
+    free_port,
+    launch,
+    open_inspector,
+    set_number,
+    wait_for,
+    wait_text,
+)
 from app.server import PANEL_PX
 
 pytestmark = pytest.mark.browser
 
 ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = ROOT / "test-artifacts"
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-VIEWPORT = {"width": 1200, "height": 720}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def wait_for(pred: Callable[[], Any], timeout: float = 20.0, every: float = 0.05) -> Any:
-    """Poll ``pred`` until it returns something truthy; fail the test after ``timeout`` s."""
-    end = time.monotonic() + timeout
-    while True:
-        value = pred()
-        if value:
-            return value
-        if time.monotonic() > end:
-            raise AssertionError(f"timed out after {timeout} s waiting for {pred}")
-        time.sleep(every)
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +51,7 @@ def inspector() -> Iterator[Any]:
 def browser() -> Iterator[Any]:
     sync_api = pytest.importorskip("playwright.sync_api")
     with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        b = launch(p)
         yield b
         b.close()
 
@@ -81,23 +59,11 @@ def browser() -> Iterator[Any]:
 @pytest.fixture(scope="module")
 def page(inspector: Any, browser: Any) -> Iterator[Any]:
     ARTIFACTS.mkdir(exist_ok=True)
-    pg = browser.new_page(viewport=VIEWPORT)
-    pg.goto(f"http://127.0.0.1:{inspector.server.get_port()}")
+    pg = open_inspector(browser, inspector.server.get_port(), settle=2.5)
     wait_text(pg, r"Epoch 0/\d+", 30)
     wait_for(lambda: len(inspector.server.get_clients()) >= 1)
-    time.sleep(2.5)  # first frames: the scene fades in, the camera is framed
     yield pg
     pg.close()
-
-
-def wait_text(page: Any, pattern: str, timeout: float = 10.0) -> str:
-    """Wait until the page's text has a line matching ``pattern`` (multi-line regex); return it."""
-
-    def found() -> str | None:
-        m = re.search(pattern, page.locator("body").inner_text(), re.M)
-        return m.group(0) if m else None
-
-    return str(wait_for(found, timeout=timeout, every=0.1))
 
 
 def shot(page: Any, name: str) -> None:
@@ -141,26 +107,6 @@ def click_floor(page: Any, inspector: Any, xy: tuple[float, float]) -> None:
     x, y = world_to_screen(inspector, xy)
     assert 0 < x < VIEWPORT["width"] - PANEL_PX and 0 < y < VIEWPORT["height"], (x, y)
     page.mouse.click(x, y)
-
-
-def number_box(page: Any, label: str) -> Any:
-    """The number box of a slider or number input, found through its label."""
-    lab = page.locator("label", has_text=re.compile(f"^{re.escape(label)}$")).first
-    target = lab.get_attribute("for")
-    row = page.locator(f"[id='{target}']").locator(
-        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
-    )
-    box = row.locator("input:not([type=hidden])").last
-    if box.count() == 0:
-        box = page.locator(f"input[id='{target}']")
-    return box
-
-
-def set_number(page: Any, label: str, value: str) -> None:
-    box = number_box(page, label)
-    box.click()
-    box.fill(value)
-    box.press("Enter")
 
 
 def run(inspector: Any, fn: Callable[[], Any]) -> Any:
@@ -328,9 +274,8 @@ def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> N
 
 
 def test_second_tab_sees_same_state(inspector: Any, browser: Any, page: Any) -> None:
-    other = browser.new_page(viewport=VIEWPORT)
+    other = open_inspector(browser, inspector.server.get_port())
     try:
-        other.goto(f"http://127.0.0.1:{inspector.server.get_port()}")
         wait_text(other, r"^Epoch 100/100", 30)
         assert status(other) == status(page)
         set_number(other, "Confidence", "0.8")
