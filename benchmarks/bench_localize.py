@@ -386,8 +386,9 @@ def global_table(cases: Sequence[Case], count: int) -> Table:
         + ". The times above exclude it."
     )
     t.notes.append(
-        "The full ELDEN grid (free space) is left out here: its climbs cost ~20x an HEC climb, "
-        "so one global search takes seconds. grid-hits is the same grid, hits only."
+        "The full ELDEN grid (free space) is left out here: its climbs cost 5-10x an HEC climb "
+        "(see the local table), a global search runs 12 of them plus the ranking. grid-hits is "
+        "the same grid, hits only."
     )
     return t
 
