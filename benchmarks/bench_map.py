@@ -22,12 +22,24 @@ from __future__ import annotations
 import time
 import zlib
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from benchmarks._common import Table, main_for, median_time
 
 
-def _train(name: str) -> tuple[Any, Any, Any, float]:
+class _Env(NamedTuple):
+    """One bundled environment: its log, the map trained on 90 % of its points, the held-out
+    points, the training seconds, and certainty grids of the log by resolution (5 and 10 cm)."""
+
+    log: Any
+    model: Any
+    heldout: Any
+    seconds: float
+    grids: dict[float, Any]
+
+
+def _train(name: str) -> _Env:
+    from hecmap.grid import CertaintyGrid
     from hecmap.logs import load_log
     from hecmap.metrics import holdout_split
     from hecmap.model import HECKohonen
@@ -36,11 +48,12 @@ def _train(name: str) -> tuple[Any, Any, Any, float]:
     train, heldout = holdout_split(log.points(), 0.1, seed=0)
     t0 = time.perf_counter()
     model = HECKohonen(random_state=0).fit(train)
-    return log, model, heldout, time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    grids = {res: CertaintyGrid.from_log(log, res) for res in (0.05, 0.10)}
+    return _Env(log, model, heldout, seconds, grids)
 
 
-def _sizes(envs: dict[str, tuple[Any, Any, Any, float]]) -> Table:
-    from hecmap.grid import CertaintyGrid
+def _sizes(envs: dict[str, _Env]) -> Table:
     from hecmap.mapfile import encode_map
 
     table = Table(
@@ -59,12 +72,11 @@ def _sizes(envs: dict[str, tuple[Any, Any, Any, float]]) -> Table:
             "grid 5 cm / nodes-only map",
         ],
     )
-    for name, (log, model, _, _) in envs.items():
+    for name, (log, model, _, _, grids) in envs.items():
         pts = log.points()
         full = len(encode_map(model, source=name))
         nodes = len(encode_map(model, source=name, retained=False))
-        g5 = CertaintyGrid.from_log(log, 0.05)
-        g10 = CertaintyGrid.from_log(log, 0.10)
+        g5, g10 = grids[0.05], grids[0.10]
         g5z = len(zlib.compress(g5.log_odds.tobytes(), 6))
         table.add(
             name,
@@ -128,8 +140,7 @@ def _grid_speed(quick: bool, data: Path) -> Table:
     return table
 
 
-def _quality(envs: dict[str, tuple[Any, Any, Any, float]]) -> Table:
-    from hecmap.grid import CertaintyGrid
+def _quality(envs: dict[str, _Env]) -> Table:
     from hecmap.logs import bundled_plan
     from hecmap.metrics import contour_calibration, grid_iou, heldout_loglik, occupancy_iou
     from hecmap.simulate import load_plan
@@ -150,7 +161,7 @@ def _quality(envs: dict[str, tuple[Any, Any, Any, float]]) -> Table:
             "grid 10 cm IoU",
         ],
     )
-    for name, (log, model, heldout, seconds) in envs.items():
+    for name, (_, model, heldout, seconds, grids) in envs.items():
         if bundled_plan(name) is None:
             continue
         plan = load_plan(name)
@@ -165,8 +176,8 @@ def _quality(envs: dict[str, tuple[Any, Any, Any, float]]) -> Table:
             cal[0.95],
             occupancy_iou(model, plan, p=0.5),
             occupancy_iou(model, plan, p=0.9),
-            grid_iou(CertaintyGrid.from_log(log, 0.05), plan),
-            grid_iou(CertaintyGrid.from_log(log, 0.10), plan),
+            grid_iou(grids[0.05], plan),
+            grid_iou(grids[0.10], plan),
         )
     table.notes.append(
         "Calibration: the fraction of held-out points (10 %, seed 0) inside their winner's "
@@ -179,7 +190,7 @@ def _quality(envs: dict[str, tuple[Any, Any, Any, float]]) -> Table:
     return table
 
 
-def _file_speed(envs: dict[str, tuple[Any, Any, Any, float]], quick: bool) -> Table:
+def _file_speed(envs: dict[str, _Env], quick: bool) -> Table:
     import tempfile
 
     from hecmap.mapfile import decode_map, encode_map, load_map, save_map
@@ -190,7 +201,7 @@ def _file_speed(envs: dict[str, tuple[Any, Any, Any, float]], quick: bool) -> Ta
     )
     repeats = 5 if quick else 21
     with tempfile.TemporaryDirectory() as tmp:
-        for name, (_, model, _, _) in envs.items():
+        for name, (_, model, _, _, _) in envs.items():
             path = Path(tmp) / f"{name}.map"
             data = encode_map(model, source=name)
             save_map(model, path, source=name)
