@@ -18,6 +18,7 @@ from scipy.special import logsumexp
 from scipy.stats import chi2
 
 from hecmap.grid import CertaintyGrid
+from hecmap.model import _check_X
 
 __all__ = [
     "DEFAULT_WALL_THICKNESS",
@@ -36,17 +37,6 @@ FloatArray = npt.NDArray[np.float64]
 #: Thickness (m) given to the floor plan's wall lines when rasterised as ground truth: the lines
 #: are buffered by 10 cm either side, two cells of a 5 cm grid, about the sonar's range noise.
 DEFAULT_WALL_THICKNESS = 0.2
-
-
-def _check_x(X: npt.ArrayLike, d: int) -> FloatArray:
-    arr = np.asarray(X, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != d:
-        raise ValueError(f"X must be an (N, {d}) array, got shape {arr.shape}")
-    if arr.shape[0] == 0:
-        raise ValueError("X holds no points")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("X holds NaN or inf")
-    return arr
 
 
 def _nodes(model: Any) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64]]:
@@ -99,7 +89,7 @@ def heldout_loglik(model: Any, X: npt.ArrayLike) -> float:
     Higher is better; compare maps on the same held-out points only.
     """
     means, covs, counts = _nodes(model)
-    pts = _check_x(X, means.shape[1])
+    pts = _check_X(X, means.shape[1])
     if callable(getattr(model, "score_samples", None)):
         return float(np.mean(model.score_samples(pts)))
     weights = counts / counts.sum() if counts.sum() > 0 else np.full(len(counts), 1 / len(counts))
@@ -124,7 +114,7 @@ def contour_calibration(
     gives about ``p`` for held-out points. Returns ``{p: fraction}``.
     """
     means, _, _ = _nodes(model)
-    pts = _check_x(X, means.shape[1])
+    pts = _check_X(X, means.shape[1])
     levels = [float(p) for p in ps]
     for p in levels:
         if not 0.0 < p < 1.0:

@@ -351,7 +351,8 @@ def _check_X(X: npt.ArrayLike, n_features: int | None = None, name: str = "X") -
         raise ValueError(f"{name} has no features (shape {arr.shape})")
     if n_features is not None and arr.shape[1] != n_features:
         raise ValueError(
-            f"{name} has {arr.shape[1]} features, but the model was fitted with {n_features}"
+            f"{name} has {arr.shape[1]} features (shape {arr.shape}), but the model was fitted "
+            f"with {n_features}"
         )
     if not np.isfinite(arr).all():
         bad = int((~np.isfinite(arr)).any(axis=1).sum())
