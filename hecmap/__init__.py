@@ -54,6 +54,8 @@ _EXPORTS: dict[str, str] = {
     "iter_localize": "localize",
     "global_localize": "localize",
     "LocalizeResult": "localize",
+    "GlobalResult": "localize",
+    "make_scorer": "localize",
     "PointMap": "localize",
     # errors
     "HecmapError": "errors",
@@ -82,11 +84,13 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from hecmap.errors import HecmapError, LogFormatError, MapFileError
     from hecmap.grid import CertaintyGrid
     from hecmap.localize import (
+        GlobalResult,
         LocalizeResult,
         PointMap,
         global_localize,
         iter_localize,
         localize,
+        make_scorer,
     )
     from hecmap.logs import (
         Scan,
