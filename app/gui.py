@@ -69,7 +69,7 @@ class Panel:
                     viser.uplot.Axis(scale="n", side=1, stroke="#2471a3", grid={"show": False}),
                 ),
                 aspect=1.6,
-                title="Training",
+                title="Total error and nodes per epoch",
             )
             with gui.add_folder("Parameters (applied on Reset)", expand_by_default=False):
                 p = TrainParams()

@@ -209,6 +209,7 @@ class Session:
         st = self.state
         st.source, st.log, st.floor = source, log, floor
         st.points = log.points()
+        st.uploads_added, st.uploaded_points = 0, 0
         if st.points.shape[0] == 0:
             raise ValueError(f"{source}: no valid readings to learn from")
         first = np.unique(log.scan, return_index=True)[1]
@@ -257,8 +258,10 @@ class Session:
         if getattr(self, "_emulated", False):
             kind = "sonar emulated from laser"
         plan = "floor plan" if st.floor is not None else "no floor plan"
+        n = st.uploads_added
+        added = f" ({st.uploaded_points} from {n} upload{'s' if n > 1 else ''})" if n else ""
         return (
-            f"**{safe_display_name(st.source)}** · {kind} · {st.points.shape[0]} points · "
+            f"**{safe_display_name(st.source)}** · {kind} · {st.points.shape[0]} points{added} · "
             f"{st.scan_poses.shape[0]} scans · {plan}"
         )
 
@@ -724,6 +727,8 @@ class Session:
             st.model = backup  # the map stays as it was
             raise
         st.points = np.concatenate((st.points, new), axis=0)
+        st.uploads_added += 1
+        st.uploaded_points += new.shape[0]
         st.snapshot = _snapshot_of(st.model)
         self._draw_data()
         self._draw_map(born=None, pruned=None)

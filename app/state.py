@@ -73,6 +73,8 @@ class AppState:
     scan_poses: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     floor: Any = None  # hecmap.simulate.FloorPlan or None
     bounds: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0)
+    uploads_added: int = 0  # files added to the map ("add to map" uploads)
+    uploaded_points: int = 0  # their points, included in ``points``
 
     params: TrainParams = field(default_factory=TrainParams)
     model: Any = None  # hecmap.model.HECKohonen

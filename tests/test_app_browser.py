@@ -268,7 +268,9 @@ def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> N
     _upload(page, "extra.log", Path(path).read_bytes())
     wait_text(page, re.escape("Map updated"), 30)
     run(inspector, lambda: None)
-    assert st.points.shape[0] == n_points + extra.points().shape[0]
+    m = extra.points().shape[0]
+    assert st.points.shape[0] == n_points + m
+    wait_text(page, rf"{n_points + m} points \({m} from 1 upload\)", 10)
     assert st.snapshot.means_.shape != means.shape or not np.allclose(st.snapshot.means_, means)
     shot(page, "09-good-upload")
 

@@ -377,6 +377,9 @@ def test_upload_add_and_localize(trained: tuple[Session, Recorder], tmp_path: Pa
     s.apply_upload(parsed, client_id=2)
     assert s.state.points.shape[0] == n + log.points().shape[0]
     assert rec.notes[-1][0] == "Map updated" and rec.notes[-1][2] == 2
+    # The source line counts the uploaded points apart from the log's.
+    m = log.points().shape[0]
+    assert f"{n + m} points ({m} from 1 upload) · " in rec.texts["source"]
     # A point file is a robot-frame scan with no known pose: global search.
     scan = simulate_scan(plan, [2.0, 1.5, 0.0], seed=1)
     text = "\n".join(f"{x:.4f} {y:.4f}" for x, y in scan.points).encode()
