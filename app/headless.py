@@ -103,7 +103,7 @@ def wait_text(page: Any, pattern: str, timeout: float = 10.0) -> str:
         m = re.search(pattern, page.locator("body").inner_text(), re.M)
         return m.group(0) if m else None
 
-    return wait_for(found, timeout=timeout, every=0.1)
+    return str(wait_for(found, timeout=timeout, every=0.1))
 
 
 def dismiss_webgl_notice(page: Any) -> None:
