@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -25,6 +24,8 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 import numpy.typing as npt
+
+from hecmap._atomic import atomic_write
 
 __all__ = ["geometry_path_data", "render_svg", "save_svg"]
 
@@ -275,14 +276,4 @@ def render_svg(
 
 def save_svg(svg: str, path: str | os.PathLike[str]) -> Path:
     """Write ``svg`` to ``path`` atomically (temporary file in the same folder, then rename)."""
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(svg)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a picture is for sharing
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    return atomic_write(path, svg.encode("utf-8"))

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+from fakes import FakeMap
 from shapely.geometry import Polygon
 
 from hecmap.contours import confidence_radius, path_polygons
@@ -16,13 +16,6 @@ from hecmap.render import geometry_path_data, render_svg, save_svg
 
 SVG = "{http://www.w3.org/2000/svg}"
 NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
-
-
-@dataclass
-class FakeMap:
-    means_: np.ndarray
-    covariances_: np.ndarray
-    counts_: np.ndarray
 
 
 @pytest.fixture
