@@ -86,9 +86,12 @@ def client_of(inspector: Any) -> Any:
     return clients[0]
 
 
-def world_to_screen(inspector: Any, xy: tuple[float, float]) -> tuple[float, float]:
-    """Pixel of a floor point in the (first) client's view: a pinhole camera from its pose."""
-    cam = client_of(inspector).camera
+def world_to_screen(
+    inspector: Any, xy: tuple[float, float], client: Any = None, viewport: dict[str, int] = VIEWPORT
+) -> tuple[float, float]:
+    """Pixel of a floor point in a client's view (the first one's by default): a pinhole camera
+    from its pose."""
+    cam = (client or client_of(inspector)).camera
     pos, look = np.asarray(cam.position), np.asarray(cam.look_at)
     up = np.asarray(cam.up_direction)
     fwd = (look - pos) / np.linalg.norm(look - pos)
@@ -100,7 +103,16 @@ def world_to_screen(inspector: Any, xy: tuple[float, float]) -> tuple[float, flo
     t = math.tan(cam.fov / 2.0)
     nx = (d @ right) / (zc * t * cam.aspect)
     ny = (d @ true_up) / (zc * t)
-    return (nx + 1.0) / 2.0 * VIEWPORT["width"], (1.0 - ny) / 2.0 * VIEWPORT["height"]
+    return (nx + 1.0) / 2.0 * viewport["width"], (1.0 - ny) / 2.0 * viewport["height"]
+
+
+def room_in_view(inspector: Any, client: Any = None, viewport: dict[str, int] = VIEWPORT) -> bool:
+    """Whether the whole floor plan is on screen, left of the control panel."""
+    x0, y0, x1, y1 = inspector.session.state.floor.bounds
+    corners = [(x0, y0), (x1, y0), (x0, y1), (x1, y1)]
+    px = [world_to_screen(inspector, c, client, viewport) for c in corners]
+    w, h = viewport["width"], viewport["height"]
+    return all(0 < u < w - PANEL_PX and 0 < v < h for u, v in px)
 
 
 def click_floor(page: Any, inspector: Any, xy: tuple[float, float]) -> None:
@@ -128,19 +140,11 @@ def test_page_connects(page: Any, inspector: Any) -> None:
     assert cam.position[2] > 3.0 and abs(cam.position[1] - cam.look_at[1]) < 0.05
     # The whole room (its floor plan, -0.4..8 m by 0..6.5 m) is in view, left of the control panel,
     # even though the browser applies the server's initial camera after the tab was framed.
-    x0, y0, x1, y1 = inspector.session.state.floor.bounds
+    x0, _, x1, _ = inspector.session.state.floor.bounds
     assert x0 <= 0.0 and x1 >= 8.0
-    corners = [(x0, y0), (x1, y0), (x0, y1), (x1, y1)]
-
-    def room_in_view() -> bool:
-        px = [world_to_screen(inspector, c) for c in corners]
-        return all(
-            0 < u < VIEWPORT["width"] - PANEL_PX and 0 < v < VIEWPORT["height"] for u, v in px
-        )
-
-    wait_for(room_in_view, timeout=10)
+    wait_for(lambda: room_in_view(inspector), timeout=10)
     time.sleep(0.5)  # the view must stay put: nothing re-frames it behind the panel again
-    assert room_in_view()
+    assert room_in_view(inspector)
     shot(page, "01-connected")
 
 
@@ -276,10 +280,24 @@ def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> N
 
 
 def test_second_tab_sees_same_state(inspector: Any, browser: Any, page: Any) -> None:
+    first = set(inspector.server.get_clients())
     other = open_inspector(browser, inspector.server.get_port())
     try:
         wait_text(other, r"^Epoch 100/100", 30)
         assert status(other) == status(page)
+        # Its own framing: resizing an untouched view re-fits the room left of the panel.
+        clients = inspector.server.get_clients()
+        (tab,) = (c for i, c in clients.items() if i not in first)
+        assert room_in_view(inspector, tab)
+        x_before = float(tab.camera.position[0])
+        bigger = {"width": 1500, "height": 800}
+        other.set_viewport_size(bigger)
+        wait_for(lambda: tab.camera.image_width == 1500, timeout=10)
+        wait_for(lambda: abs(float(tab.camera.position[0]) - x_before) > 0.05, timeout=10)
+        wait_for(lambda: room_in_view(inspector, tab, bigger), timeout=10)
+        other.set_viewport_size(VIEWPORT)
+        wait_for(lambda: tab.camera.image_width == VIEWPORT["width"], timeout=10)
+        wait_for(lambda: room_in_view(inspector, tab), timeout=10)
         set_number(other, "Confidence", "0.8")
         wait_text(page, r"path polygons at p 0\.80", 10)
         wait_text(other, r"path polygons at p 0\.80", 10)
