@@ -98,9 +98,9 @@ class Panel:
         with gui.add_folder("View"):
             gui.add_markdown(
                 "*red: node ellipses at the confidence · peach: path polygons · "
-                "green ○ born / grey × pruned this epoch · blue: robot path (log) · "
-                "grey: floor plan · green/red dots: start/goal · orange: scan and ghost "
-                "robot at the estimate*"
+                "green ○ born / grey × pruned this epoch · thin blue: robot path (log) · "
+                "grey: floor plan · green/red dots: start/goal · thick blue: planned path · "
+                "black: the dropped robot (drag it) · orange: its scan and the estimate*"
             )
             self.show_points = gui.add_checkbox("Sonar points", True)
             self.color_nodes = gui.add_checkbox("Colour points by node", False)
