@@ -36,6 +36,9 @@ MARK_SECONDS = 0.8
 #: Ghost-robot animation: frames per second and the longest an animation may take (s).
 ANIMATION_FPS = 30.0
 ANIMATION_MAX_SECONDS = 1.5
+#: Shown when Play or Step is pressed after the last epoch; cleared by Reset.
+FINISHED_HINT = "Training finished: press Reset to train again."
+
 #: Robot glyph radius (m) for the marker, the ghost and the start/goal dots.
 ROBOT_RADIUS = 0.2
 #: Fill of the path polygons (C-space obstacles at the slider's confidence).
@@ -291,6 +294,7 @@ class Session:
         )
         self.canvas.points("points", draw.lift(st.points), (40, 40, 40), 0.035)
         self.canvas.text("plan", self._plan_text())
+        self.canvas.text("training_hint", "")
         self._status()
 
     def step(self) -> bool:
@@ -298,6 +302,7 @@ class Session:
         st = self.state
         if st.fit_iter is None:
             st.playing = False
+            self.canvas.text("training_hint", FINISHED_HINT)
             self._status()
             return False
         t0 = time.perf_counter()
@@ -420,7 +425,7 @@ class Session:
         st = self.state
         if playing and st.fit_iter is None:
             st.playing = False
-            self.canvas.text("training_hint", "Training finished: press Reset to train again.")
+            self.canvas.text("training_hint", FINISHED_HINT)
         else:
             st.playing = playing
             st.next_epoch_at = time.perf_counter()

@@ -16,7 +16,7 @@ import pytest
 import shapely
 
 from app import draw
-from app.session import Session, parse_upload, safe_display_name
+from app.session import FINISHED_HINT, Session, parse_upload, safe_display_name
 from app.state import MAX_UPLOAD_BYTES, TrainParams
 from app.worker import Worker
 
@@ -251,6 +251,13 @@ def test_session_load_and_step() -> None:
     s.set_color_by_node(True)
     colors = rec.nodes["points.colors"]
     assert colors.shape == (s.state.points.shape[0], 3) and len(np.unique(colors, axis=0)) > 1
+    # Play or Step after the last epoch says why nothing happens; Reset clears that again.
+    s.set_playing(True)
+    assert not s.state.playing and rec.texts["training_hint"] == FINISHED_HINT
+    rec.texts["training_hint"] = ""
+    assert not s.step() and rec.texts["training_hint"] == FINISHED_HINT
+    s.reset()
+    assert rec.texts["training_hint"] == "" and s.step()
 
 
 def test_session_play_paces_epochs() -> None:
