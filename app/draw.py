@@ -263,13 +263,14 @@ def labelled_bounds(bounds: Sequence[float]) -> tuple[float, float, float, float
     return (xmin - 0.06 * span, ymin - 0.04 * span, xmax, ymax)
 
 
-def panel_fraction(image_width: int, panel_px: int) -> float:
+def panel_fraction(image_width: int, panel_px: int, mobile_px: int = 576) -> float:
     """Fraction of a ``image_width`` px wide view hidden by a ``panel_px`` wide control panel.
 
-    viser floats its panel over the right of wide windows; narrower ones (under 2.5 panel
-    widths) get it as a collapsible sheet instead, which hides nothing to plan a view around.
+    viser floats its panel over the right of the view in any window wider than its mobile
+    breakpoint (``mobile_px``, mantine's ``xs`` = 36 em); narrower ones get it as a bottom
+    sheet instead, which hides nothing to plan a view around.
     """
-    return panel_px / image_width if image_width > 2.5 * panel_px else 0.0
+    return panel_px / image_width if image_width > mobile_px else 0.0
 
 
 def ray_ground_point(

@@ -636,7 +636,8 @@ def test_tab_is_framed_left_of_the_panel_and_reframed_until_the_user_moves() -> 
     from app.server import PANEL_PX, ViserCanvas
 
     assert draw.panel_fraction(1200, PANEL_PX) == pytest.approx(0.35)
-    assert draw.panel_fraction(800, PANEL_PX) == 0.0  # narrow: the panel is a bottom sheet
+    assert draw.panel_fraction(800, PANEL_PX) == pytest.approx(PANEL_PX / 800)
+    assert draw.panel_fraction(560, PANEL_PX) == 0.0  # phone-sized: the panel is a bottom sheet
     lb = draw.labelled_bounds((-0.4, 0.0, 8.0, 6.5))
     assert lb[0] < -0.4 and lb[1] < 0.0 and lb[2:] == (8.0, 6.5)
 
