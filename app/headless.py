@@ -114,7 +114,10 @@ def dismiss_webgl_notice(page: Any) -> None:
     """
     notice = page.locator(".mantine-Notification-root", has_text="Software WebGL")
     for i in range(notice.count()):
-        notice.nth(i).locator(".mantine-Notification-closeButton").click()
+        try:
+            notice.nth(i).locator(".mantine-Notification-closeButton").click(timeout=2000)
+        except Exception:  # cosmetic only: a notice that went away (or moved) is no failure
+            pass
 
 
 def open_inspector(
