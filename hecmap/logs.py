@@ -671,9 +671,11 @@ def load_scan(path: str | os.PathLike[str]) -> Scan:
     """A :class:`Scan` from a file: a point file's points are taken as robot-frame points (pose
     unknown, NaN); any other log gives :func:`scan_from_log` over the whole log."""
     log = load_log(path)
+    if len(log) == 0:
+        raise LogFormatError(path, "no readings: a scan needs at least one")
     if log.kind == "points":
         return Scan(points=log.points(), pose=np.full(3, np.nan), source=log.source)
-    return scan_from_log(log, 0, max(log.n_scans, 1))
+    return scan_from_log(log, 0, log.n_scans)
 
 
 # --- format detection -----------------------------------------------------------------------------

@@ -707,6 +707,12 @@ def test_load_scan_point_file_and_log(tmp_path: Path) -> None:
     np.testing.assert_array_equal(whole.pose, log.pose[0])
 
 
+def test_load_scan_of_a_log_without_readings_names_the_file(tmp_path: Path) -> None:
+    empty = save_log(random_log(20, seed=2).subset(np.zeros(20, dtype=bool)), tmp_path / "e.log")
+    with pytest.raises(LogFormatError, match=r"e\.log: no readings"):
+        load_scan(empty)
+
+
 # --- CLI ---------------------------------------------------------------------------------------
 
 
