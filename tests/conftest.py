@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = Path(os.environ.get("HECMAP_SHARED_DATA", ROOT.parent / "shared" / "data"))
@@ -42,3 +43,9 @@ def skip_without_chromium() -> None:
     if os.environ.get("HECMAP_REQUIRE_BROWSER"):
         pytest.fail(message + "; HECMAP_REQUIRE_BROWSER is set", pytrace=False)
     pytest.skip(message)
+
+
+# CI runs property tests derandomized, so a green run is reproducible; locally they explore.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
