@@ -273,7 +273,8 @@ class Panel:
         the size first (``FileTransferStartUpload``). A handler registered after viser's own drops
         the transfer's buffer right away when the size is over the limit, so the parts that follow
         are discarded on arrival. This uses viser internals; if they change, the size is still
-        checked after the upload completes (``Inspector.upload``).
+        checked after the upload completes (``Inspector.upload``). An upload within the limit
+        starts the parser process (:class:`app.upload.UploadParser`) if it is not running yet.
         """
         try:
             from viser import _messages
@@ -285,6 +286,7 @@ class Panel:
 
         def guard(client_id: int, message: Any) -> None:
             if message.size_bytes <= MAX_UPLOAD_BYTES:
+                self.app.parser.warm()  # start the parser process while the parts arrive
                 return
             uploads.pop(message.transfer_uuid, None)
             self.app.canvas.notify(

@@ -11,7 +11,6 @@ import math
 import sys
 import threading
 import traceback
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -19,8 +18,9 @@ import numpy.typing as npt
 import viser
 
 from app import draw
-from app.session import ParsedUpload, Session, parse_upload, safe_display_name
+from app.session import Session
 from app.state import MAX_UPLOAD_BYTES
+from app.upload import ParsedUpload, ParseOutcome, UploadParser, safe_display_name
 from app.worker import Command, Worker
 from hecmap.errors import USER_ERRORS
 
@@ -335,7 +335,7 @@ class Inspector:
         self.canvas = ViserCanvas(self.server, self.panel)
         self.session = Session(self.canvas)
         self.worker = Worker(self._on_error, idle=self.session.tick)
-        self._parser = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hecmap-parse")
+        self.parser = UploadParser()  # its process starts with the first upload
         self.errors: list[str] = []
         self.panel.build()
         self.canvas.attach_marker(self.panel.marker)
@@ -358,7 +358,7 @@ class Inspector:
 
     def close(self) -> None:
         self.worker.stop()
-        self._parser.shutdown(wait=False, cancel_futures=True)
+        self.parser.close()
         self.server.stop()
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
@@ -382,7 +382,12 @@ class Inspector:
         self.canvas.notify(f"{label.capitalize()} failed", message, client_id, True)
 
     def upload(self, name: str, content: bytes, action: str, client_id: int | None) -> None:
-        """Parse an upload on the parser thread, then apply it on the worker."""
+        """Parse an upload in the parser process, then apply it on the worker.
+
+        Runs on a viser callback thread and returns at once: the bytes are written to a private
+        file and parsed by :class:`app.upload.UploadParser`, so the page keeps updating for every
+        client meanwhile. A refused or rejected file leaves the map and the scene untouched.
+        """
         display = safe_display_name(name)
         if len(content) > MAX_UPLOAD_BYTES:
             self.canvas.notify(
@@ -394,23 +399,23 @@ class Inspector:
             )
             return
 
-        def parse() -> None:
-            try:
-                parsed = parse_upload(name, content, action)
-            except USER_ERRORS as exc:
-                self.errors.append(f"upload: {exc}")
+        def done(outcome: ParseOutcome) -> None:
+            parsed = outcome.parsed
+            if parsed is None:
+                if outcome.bug:  # a parser bug, not the file's fault: keep its traceback
+                    print(outcome.bug, file=sys.stderr)
+                self.errors.append(f"upload: {outcome.message}")
                 self.canvas.notify(
-                    "Upload rejected", f"{exc} (the map is unchanged)", client_id, True
+                    "Upload rejected", f"{outcome.message} (the map is unchanged)", client_id, True
                 )
-                return
-            except Exception as exc:  # a parser bug: still never take the app down
-                traceback.print_exc()
-                self.errors.append(f"upload: {exc}")
-                self.canvas.notify("Upload rejected", f"{display}: {exc}", client_id, True)
                 return
             self.post(lambda: self._apply(parsed, client_id), "upload", client_id)
 
-        self._parser.submit(parse)
+        try:
+            self.parser.submit(name, content, action, done)
+        except ValueError as exc:  # empty, unknown action, cannot be stored
+            self.errors.append(f"upload: {exc}")
+            self.canvas.notify("Upload rejected", f"{exc} (the map is unchanged)", client_id, True)
 
     def _apply(self, parsed: ParsedUpload, client_id: int | None) -> None:
         self.session.apply_upload(parsed, client_id)

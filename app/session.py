@@ -12,12 +12,7 @@ import copy
 import dataclasses
 import json
 import math
-import re
-import shutil
-import tempfile
 import time
-import unicodedata
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -25,7 +20,8 @@ import numpy as np
 import numpy.typing as npt
 
 from app import draw
-from app.state import MAX_UPLOAD_BYTES, AppState, MapSnapshot, TrainParams, angle_error_deg
+from app.state import AppState, MapSnapshot, TrainParams, angle_error_deg
+from app.upload import ParsedUpload, parse_upload, safe_display_name
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -76,92 +72,6 @@ class Canvas(Protocol):
     def frame(self, bounds: tuple[float, float, float, float]) -> None: ...
     def notify(self, title: str, body: str, client_id: int | None, error: bool) -> None: ...
     def download(self, client_id: int | None, filename: str, content: bytes) -> None: ...
-
-
-# --- uploads ----------------------------------------------------------------------------------
-
-_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
-_ALLOWED_SUFFIXES = (
-    ".log",
-    ".clf",
-    ".carmen",
-    ".bag",
-    ".gz",
-    ".txt",
-    ".csv",
-    ".xy",
-    ".pts",
-    ".xyz",
-    ".hlog",
-    ".sonar",
-)
-
-
-def safe_display_name(name: str) -> str:
-    """A browser-given file name made harmless for messages and temporary files.
-
-    Drops any directory part (``../``, ``C:\\``), control and non-ASCII characters, and anything
-    but letters, digits, ``.``, ``_`` and ``-``; never empty, never hidden, at most 80 characters.
-    """
-    base = re.split(r"[\\/]", str(name))[-1]
-    base = unicodedata.normalize("NFKD", base).encode("ascii", "ignore").decode("ascii")
-    base = "".join(c for c in base if c.isprintable())
-    base = _SAFE.sub("_", base).strip("._") or "upload"
-    return base[-80:]
-
-
-@dataclass(frozen=True, eq=False)
-class ParsedUpload:
-    """An uploaded file, parsed by the library: a log (to add) or a scan (to localize)."""
-
-    name: str
-    action: str
-    log: Any = None
-    scan: Any = None
-
-
-def parse_upload(name: str, content: bytes, action: str) -> ParsedUpload:
-    """Parse an uploaded file with the library's loaders, off the GUI callback thread.
-
-    The bytes go into a fresh private temporary directory under a name of our own making (only
-    the sanitized suffix survives), are read by :func:`hecmap.logs.load_log` or
-    :func:`hecmap.logs.load_scan`, and the directory is removed. Raises ``ValueError`` (the
-    library's ``LogFormatError`` included) with the user's file name, never the temporary path.
-    """
-    from hecmap.logs import load_log, load_scan
-
-    display = safe_display_name(name)
-    if len(content) == 0:
-        raise ValueError(f"{display}: empty file")
-    if len(content) > MAX_UPLOAD_BYTES:
-        raise ValueError(
-            f"{display}: {len(content) / 1e6:.1f} MB is over the "
-            f"{MAX_UPLOAD_BYTES // (1024 * 1024)} MB upload limit"
-        )
-    if action not in ("add to map", "localize this scan"):
-        raise ValueError(f"unknown upload action {action!r}")
-    suffixes = "".join(s for s in Path(display).suffixes[-2:] if s.lower() in _ALLOWED_SUFFIXES)
-    tmp = Path(tempfile.mkdtemp(prefix="hecmap-upload-"))
-    path = tmp / f"upload{suffixes.lower()}"
-    try:
-        path.write_bytes(content)
-        try:
-            if action == "add to map":
-                log = load_log(path)
-                if log.points().shape[0] == 0:
-                    raise ValueError("no valid readings in the file")
-                return ParsedUpload(display, action, log=log)
-            scan = load_scan(path)
-            if scan.points.shape[0] < 3:
-                raise ValueError(f"only {scan.points.shape[0]} valid points, need at least 3")
-            return ParsedUpload(display, action, scan=scan)
-        except (ValueError, OSError, EOFError, KeyError, IndexError) as exc:
-            message = str(exc).replace(str(path), display).replace(str(tmp), "")
-            if not message.startswith(display):
-                message = f"{display}: {message}"
-            raise ValueError(message) from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 # --- the session ------------------------------------------------------------------------------
@@ -719,7 +629,7 @@ class Session:
             self._localize_scan(parsed.scan, truth, client_id)
             self.canvas.notify("Scan localized", f"{parsed.name}", client_id, False)
             return
-        new = parsed.log.points()
+        new = np.asarray(parsed.points, dtype=np.float64)
         if st.fit_iter is not None:
             self.run_to_end()
         if st.model is None or getattr(st.model, "means_", None) is None:

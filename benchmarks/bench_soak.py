@@ -18,7 +18,9 @@ memory (RSS) at the end must be within 10 % of memory after the first sixth of t
 Then, with training playing at 30 epochs/s and one client watching the epoch counter, another
 client uploads a 20 MB file (under the 20 MiB limit, so it is transferred and parsed; its last line
 is bad, so it is rejected and the map must stay as it was). The watcher's epoch rate during the
-upload is compared with the rate before it.
+upload is compared with the rate before it. The inspector parses uploads in a process of its own
+(:class:`app.upload.UploadParser`), so the parse does not hold the server's GIL; that process's
+memory is reported apart (it is not in this process's RSS).
 
 ``python -m benchmarks.bench_soak [--quick]``: 60 s of soak (15 s with ``--quick``). The test suite
 runs a shorter version (``tests/test_app_soak.py``).
@@ -31,6 +33,8 @@ import contextlib
 import gc
 import io
 import math
+import multiprocessing
+import os
 import re
 import threading
 import time
@@ -53,16 +57,10 @@ UPLOAD_PART = 512 * 1024  # bytes per FileTransferPart, as viser's browser clien
 EPOCH_RE = re.compile(r"Epoch\s+(\d+)")
 
 
-def rss_bytes() -> int:
-    """Resident set size of this process (Linux ``/proc``), in bytes."""
-    with open("/proc/self/statm", encoding="ascii") as fh:
-        return int(fh.read().split()[1]) * _page_size()
-
-
-def _page_size() -> int:
-    import os
-
-    return os.sysconf("SC_PAGE_SIZE")
+def rss_bytes(pid: int | str = "self") -> int:
+    """Resident set size of a process (this one by default; Linux ``/proc``), in bytes."""
+    with open(f"/proc/{pid}/statm", encoding="ascii") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
 # --- a minimal viser websocket client -----------------------------------------------------------
@@ -203,19 +201,12 @@ class SoakResult:
     rate_before: float = math.nan  # epochs/s a watcher sees while training plays, no upload
     uploads: list[dict[str, Any]] = field(default_factory=list)  # one per upload phase
     map_unchanged: bool = False
+    parser_rss: int = 0  # bytes resident in the upload parser process(es) after the uploads
     notes: list[str] = field(default_factory=list)
 
     @property
     def rss_growth(self) -> float:
         return self.rss_end / self.rss_warm - 1.0
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class _Loop:
@@ -429,12 +420,13 @@ def _rate(epochs: list[tuple[float, int]], t0: float, t1: float) -> tuple[float,
 
 def soak(seconds: float = 60.0, upload_mb: float = 20.0, source: str = "room") -> SoakResult:
     """Run the soak and the upload-under-load measurement; see the module docstring."""
+    from app.headless import free_port
     from app.server import Inspector
     from hecmap.errors import USER_ERRORS
 
     stderr = io.StringIO()
     loop = _Loop()
-    port = _free_port()
+    port = free_port()
     with contextlib.redirect_stderr(stderr):
         app = Inspector(source, host="127.0.0.1", port=port)
     unexpected: list[str] = []
@@ -563,6 +555,8 @@ def _measure_upload(
         return before, phases
 
     result.rate_before, result.uploads = loop.run(run(), 300)
+    # The inspector parses uploads in a child process; its memory is not in this one's RSS.
+    result.parser_rss = sum(rss_bytes(p.pid) for p in multiprocessing.active_children())
     # Reset + Play retrained the map, but the rejected uploads must not have been merged into it.
     result.map_unchanged = app.worker.call(lambda: len(app.session.state.points)) == points_before
 
@@ -590,16 +584,27 @@ def run(quick: bool, data: Path) -> list[Table]:
         "True",
     )
     t.add("epochs/s shown while training plays at 30/s, no upload", r.rate_before, "")
+
+    def per_s(rate: float, window: float) -> str:  # a rate over less than 0.5 s says nothing
+        return f"{rate:.1f}" if window >= 0.5 else f"n/a ({window:.2f} s)"
+
     for u in r.uploads:
         f = f"{u['file']} ({u['MB']:.1f} MB)"
+        xfer, rest = u["transfer s"], u["seconds"] - u["transfer s"]
         t.add(
             f"{f}: seconds until refused (transfer)",
             f"{u['seconds']:.1f} ({u['transfer s']:.1f})",
             "",
         )
         t.add(
+            f"{f}: epochs/s / longest gap (s), first part sent to refusal",
+            f"{per_s(u['epochs/s'], u['seconds'])} / {u['max gap s']:.2f}",
+            ">= 80% of no-upload rate / < 0.5",
+        )
+        t.add(
             f"{f}: epochs/s during transfer / after",
-            f"{u['epochs/s in transfer']:.1f} / {u['epochs/s after transfer']:.1f}",
+            f"{per_s(u['epochs/s in transfer'], xfer)} / "
+            f"{per_s(u['epochs/s after transfer'], rest)}",
             ">= 80% of no-upload rate",
         )
         t.add(
@@ -607,6 +612,7 @@ def run(quick: bool, data: Path) -> list[Table]:
             f"{u['max gap in transfer s']:.2f} / {u['max gap after transfer s']:.2f}",
             "< 0.5",
         )
+    t.add("RSS of the upload parser process after the uploads (MB)", r.parser_rss / 1e6, "")
     t.notes += r.state_diffs[:5] + r.server_errors[:5] + r.notes
     return [t]
 

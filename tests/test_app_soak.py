@@ -66,13 +66,16 @@ def test_bad_20_mb_upload_is_rejected_and_the_map_kept(result: SoakResult) -> No
     assert result.map_unchanged
 
 
-@pytest.mark.xfail(
-    reason="the inspector parses uploads on a thread of the server process: parsing 20 MB of "
-    "text holds the GIL for seconds and the page stops updating (see bench_soak)",
-    strict=False,
-)
 def test_frame_rate_stays_steady_during_a_20_mb_upload(result: SoakResult) -> None:
+    """The upload is parsed in the parser process (``app.upload``), not on a server thread.
+
+    From the first part sent until the rejection arrives, a watching client sees at least 80 %
+    of the epoch rate it saw before, and never waits 0.5 s for an update (measured: ~100 % and
+    0.1 s, also with both cores kept busy by two other processes; when the parse ran on a thread
+    of the server and held the GIL: a fifth of the rate, gaps of 0.7 to 1.4 s).
+    """
     bad = next(u for u in result.uploads if u["file"] == "big-bad-points.txt")
     assert result.rate_before > 5.0
+    assert bad["refused"] and bad["seconds"] > 0.5  # parsed in full: a real stretch to watch
     assert bad["epochs/s"] >= 0.8 * result.rate_before
     assert bad["max gap s"] < 0.5

@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import socket
 import threading
 import time
 from pathlib import Path
@@ -16,6 +15,7 @@ import pytest
 import shapely
 
 from app import draw
+from app.headless import free_port, wait_for
 from app.session import FINISHED_HINT, Session, parse_upload, safe_display_name
 from app.state import MAX_UPLOAD_BYTES, TrainParams
 from app.worker import Worker
@@ -405,31 +405,72 @@ def test_failed_update_leaves_map_untouched(trained: tuple[Session, Recorder]) -
     model = s.state.model
     log = load_log("room")
 
-    class Broken:
-        def points(self) -> Any:
-            return np.full((5, 3), 1.0)  # wrong dimension: the model refuses it
-
+    wrong = np.full((5, 3), 1.0)  # wrong dimension: the model refuses it
     with pytest.raises(ValueError):
-        s.apply_upload(ParsedUpload("x.log", "add to map", log=Broken()))
+        s.apply_upload(ParsedUpload("x.log", "add to map", points=wrong))
     np.testing.assert_array_equal(s.state.model.means_, means)
     assert type(s.state.model) is type(model)
     np.testing.assert_array_equal(s.state.snapshot.means_, means)
     assert s.state.points.shape[0] >= log.points().shape[0]
 
 
+def _parse_in_process(parser: Any, name: str, content: bytes, action: str) -> Any:
+    """Submit to an :class:`app.upload.UploadParser` and wait for its outcome."""
+    got: list[Any] = []
+    parser.submit(name, content, action, got.append)
+    return wait_for(lambda: got, timeout=60)[0]
+
+
+def test_upload_parser_parses_in_its_own_process(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import multiprocessing
+    import os
+    import tempfile
+
+    from app.upload import UploadParser
+    from hecmap.logs import load_log, save_log
+    from hecmap.simulate import load_plan, simulate_log
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "private"))
+    (tmp_path / "private").mkdir()
+    log = simulate_log(load_plan("room"), np.array([[1.5, 4.8], [6.5, 4.8]]), seed=5)
+    data = Path(save_log(log, tmp_path / "more.log")).read_bytes()
+    before = {p.pid for p in multiprocessing.active_children()}
+    parser = UploadParser()
+    try:
+        good = _parse_in_process(parser, "../more.log", data, "add to map")
+        assert good.parsed is not None and good.parsed.name == "more.log" and not good.message
+        np.testing.assert_array_equal(good.parsed.points, load_log(tmp_path / "more.log").points())
+        children = [p for p in multiprocessing.active_children() if p.pid not in before]
+        assert len(children) == 1 and children[0].pid != os.getpid()
+        # A bad file comes back as a message naming the user's file (the library's exception
+        # cannot be unpickled, so it never crosses the process boundary).
+        bad = _parse_in_process(parser, "x/evil.log", b"\x00\xff garbage" * 50, "add to map")
+        assert bad.parsed is None and bad.message.startswith("evil.log") and not bad.bug
+        assert "hecmap-upload" not in bad.message and str(tmp_path) not in bad.message
+        with pytest.raises(ValueError, match="empty file"):
+            parser.submit("e.log", b"", "add to map", lambda _: None)
+        # The parser process dies (say, out of memory): the next upload gets a fresh one.
+        children[0].kill()
+        children[0].join(10)
+        again = _parse_in_process(parser, "more.log", data, "add to map")
+        assert again.parsed is not None and again.parsed.points.shape == good.parsed.points.shape
+        assert list((tmp_path / "private").iterdir()) == []  # every private copy removed
+    finally:
+        parser.close()
+    wait_for(lambda: not [p for p in multiprocessing.active_children() if p.pid not in before])
+    with pytest.raises(RuntimeError, match="closed"):
+        parser.submit("more.log", data, "add to map", lambda _: None)
+
+
 # --- the inspector without a browser -----------------------------------------------------------
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def test_inspector_survives_bad_commands_and_refuses_big_uploads() -> None:
     from app.server import Inspector
 
-    app = Inspector("room", port=_free_port())
+    app = Inspector("room", port=free_port())
     try:
         assert app.server.get_host() == "127.0.0.1"
         app.post(lambda: app.session.set_confidence(5.0), "replan")
@@ -442,9 +483,7 @@ def test_inspector_survives_bad_commands_and_refuses_big_uploads() -> None:
         app.upload("big.log", b"0" * (MAX_UPLOAD_BYTES + 10), "add to map", None)
         assert app.canvas.last_notification[0] == "Upload refused"
         app.upload("../../bad.log", b"\x00garbage", "add to map", None)
-        deadline = time.time() + 10
-        while len(app.errors) < 3 and time.time() < deadline:
-            time.sleep(0.05)
+        wait_for(lambda: len(app.errors) >= 3, timeout=20)
         assert "bad.log" in app.errors[-1] and app.canvas.last_notification[0] == "Upload rejected"
         assert app.session.state.epoch == 1
     finally:
@@ -457,7 +496,7 @@ def test_cli_warns_on_public_host(capsys: pytest.CaptureFixture[str]) -> None:
     args = build_parser().parse_args([])
     assert (args.source, args.host, args.port, args.map_path) == ("room", "127.0.0.1", 8080, None)
     assert main(["--port", "0"]) == 2
-    assert main(["/nonexistent/file.log", "--host", "0.0.0.0", "--port", str(_free_port())]) == 2
+    assert main(["/nonexistent/file.log", "--host", "0.0.0.0", "--port", str(free_port())]) == 2
     err = capsys.readouterr().err
     assert "WARNING" in err and "anyone" in err and "error:" in err
 
@@ -468,7 +507,7 @@ def test_inspector_guards_uploads_and_localizes_on_marker_release() -> None:
 
     from app.server import Inspector
 
-    app = Inspector("room", port=_free_port())
+    app = Inspector("room", port=free_port())
     try:
         # An oversized upload is dropped as soon as its size is announced (before any part).
         ws = app.server._websock_server
@@ -508,7 +547,7 @@ def test_console_script_prints_url_and_serves() -> None:
     import sys
     import urllib.request
 
-    port = _free_port()
+    port = free_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "app", "room", "--port", str(port)],
         stdout=subprocess.PIPE,
@@ -549,7 +588,7 @@ def test_concurrent_tabs_do_not_race() -> None:
     """Four 'tabs' fire commands at once; the worker serializes them and nothing breaks."""
     from app.server import Inspector
 
-    app = Inspector("room", port=_free_port())
+    app = Inspector("room", port=free_port())
     s = app.session
     try:
         app.worker.call(lambda: [s.step() for _ in range(30)])
@@ -641,7 +680,7 @@ def test_tab_is_framed_left_of_the_panel_and_reframed_until_the_user_moves() -> 
     lb = draw.labelled_bounds((-0.4, 0.0, 8.0, 6.5))
     assert lb[0] < -0.4 and lb[1] < 0.0 and lb[2:] == (8.0, 6.5)
 
-    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
         canvas = ViserCanvas(server, gui=None)
         canvas.frame((-0.4, 0.0, 8.0, 6.5))

@@ -1,0 +1,310 @@
+"""Uploads: a browser's file, checked, written once to a private file, parsed in its own process.
+
+Parsing 20 MB of text is seconds of pure-Python work that holds the GIL; on a thread of the
+server it would freeze the page for every client. So the inspector hands each upload to an
+:class:`UploadParser`: one spawned worker process (created on the first upload, or when one is
+announced) that runs :func:`parse_file`, a pure top-level function, and sends back a picklable
+:class:`ParseOutcome` with plain numpy arrays. The server process only writes the bytes to a
+private temporary file (the one copy it makes) and, later, applies the result on the app's
+worker thread, which stays the only owner of the model.
+
+The library's errors do not cross a process boundary (``LogFormatError`` and ``MapFileError``
+take ``(path, message)`` in ``__init__`` and cannot be unpickled), so :func:`parse_file` never
+raises: a bad file comes back as ``ParseOutcome(message=...)`` naming the user's file, and a bug
+in a parser as ``ParseOutcome(message=..., bug=<traceback>)``.
+
+Nothing here imports viser; the child process imports only this module and ``hecmap``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import re
+import shutil
+import tempfile
+import threading
+import traceback
+import unicodedata
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from app.state import MAX_UPLOAD_BYTES
+
+FloatArray = npt.NDArray[np.float64]
+
+__all__ = [
+    "ACTIONS",
+    "ParseOutcome",
+    "ParsedUpload",
+    "UploadParser",
+    "check_upload",
+    "parse_file",
+    "parse_upload",
+    "safe_display_name",
+]
+
+#: What an upload can be used for (the "Upload does" dropdown).
+ACTIONS = ("add to map", "localize this scan")
+
+_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_ALLOWED_SUFFIXES = (
+    ".log",
+    ".clf",
+    ".carmen",
+    ".bag",
+    ".gz",
+    ".txt",
+    ".csv",
+    ".xy",
+    ".pts",
+    ".xyz",
+    ".hlog",
+    ".sonar",
+)
+#: Errors a loader raises for a bad file (the library's ``LogFormatError`` is a ``ValueError``).
+_FILE_ERRORS = (ValueError, OSError, EOFError, KeyError, IndexError)
+
+
+def safe_display_name(name: str) -> str:
+    """A browser-given file name made harmless for messages and temporary files.
+
+    Drops any directory part (``../``, ``C:\\``), control and non-ASCII characters, and anything
+    but letters, digits, ``.``, ``_`` and ``-``; never empty, never hidden, at most 80 characters.
+    """
+    base = re.split(r"[\\/]", str(name))[-1]
+    base = unicodedata.normalize("NFKD", base).encode("ascii", "ignore").decode("ascii")
+    base = "".join(c for c in base if c.isprintable())
+    base = _SAFE.sub("_", base).strip("._") or "upload"
+    return base[-80:]
+
+
+@dataclass(frozen=True, eq=False)
+class ParsedUpload:
+    """An uploaded file, parsed by the library.
+
+    ``points (M, 2)``: the world points of its valid readings (``action == "add to map"``);
+    ``scan``: a :class:`hecmap.logs.Scan` (``action == "localize this scan"``).
+    """
+
+    name: str
+    action: str
+    points: FloatArray | None = None
+    scan: Any = None
+
+
+@dataclass(frozen=True, eq=False)
+class ParseOutcome:
+    """What :func:`parse_file` sends back: the parsed upload, or why there is none.
+
+    ``message`` (when ``parsed`` is None) names the user's file and the fault, never the
+    temporary path; ``bug`` is a traceback when a parser failed in a way a file should not cause.
+    """
+
+    parsed: ParsedUpload | None
+    message: str = ""
+    bug: str = ""
+
+
+def check_upload(name: str, size: int, action: str) -> str:
+    """Refuse an upload before any work: empty, over :data:`MAX_UPLOAD_BYTES`, unknown action.
+
+    Returns the safe display name; raises ``ValueError`` naming it.
+    """
+    display = safe_display_name(name)
+    if size == 0:
+        raise ValueError(f"{display}: empty file")
+    if size > MAX_UPLOAD_BYTES:
+        raise ValueError(
+            f"{display}: {size / 1e6:.1f} MB is over the "
+            f"{MAX_UPLOAD_BYTES // (1024 * 1024)} MB upload limit"
+        )
+    if action not in ACTIONS:
+        raise ValueError(f"unknown upload action {action!r}")
+    return display
+
+
+def _write_private(display: str, content: bytes) -> Path:
+    """Write ``content`` once into a fresh private directory, under a name of our own making.
+
+    Only the sanitized, known suffix of the user's name survives (the loaders sniff formats from
+    it). Returns the file; the caller removes its parent directory.
+    """
+    suffixes = "".join(s for s in Path(display).suffixes[-2:] if s.lower() in _ALLOWED_SUFFIXES)
+    tmp = Path(tempfile.mkdtemp(prefix="hecmap-upload-"))
+    path = tmp / f"upload{suffixes.lower()}"
+    try:
+        path.write_bytes(content)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return path
+
+
+def parse_file(path: str, display: str, action: str) -> ParseOutcome:
+    """Parse the private upload file ``path`` with the library's loaders; never raises.
+
+    ``action == "add to map"``: :func:`hecmap.logs.load_log`, keeping only the world points of the
+    valid readings (all the map update needs: 2 of the 10 numbers a reading has, so a fifth of
+    the log crosses back to the server process);
+    ``"localize this scan"``: :func:`hecmap.logs.load_scan`. Runs in the parser process.
+    """
+    from hecmap.logs import load_log, load_scan
+
+    try:
+        if action == "add to map":
+            points = np.ascontiguousarray(load_log(path).points(), dtype=np.float64)
+            if points.shape[0] == 0:
+                raise ValueError("no valid readings in the file")
+            return ParseOutcome(ParsedUpload(display, action, points=points))
+        if action == "localize this scan":
+            scan = load_scan(path)
+            if scan.points.shape[0] < 3:
+                raise ValueError(f"only {scan.points.shape[0]} valid points, need at least 3")
+            return ParseOutcome(ParsedUpload(display, action, scan=scan))
+        return ParseOutcome(None, f"unknown upload action {action!r}")
+    except _FILE_ERRORS as exc:
+        return ParseOutcome(None, _user_message(exc, path, display))
+    except Exception as exc:  # a parser bug: report it, with the traceback, as a rejection
+        return ParseOutcome(None, _user_message(exc, path, display), traceback.format_exc())
+
+
+def _user_message(exc: BaseException, path: str, display: str) -> str:
+    message = str(exc) or type(exc).__name__
+    message = message.replace(str(path), display).replace(str(Path(path).parent), "")
+    return message if message.startswith(display) else f"{display}: {message}"
+
+
+def parse_upload(name: str, content: bytes, action: str) -> ParsedUpload:
+    """Parse an upload in this process (what :class:`UploadParser` does in its own).
+
+    Raises ``ValueError`` naming the user's file, never the temporary path.
+    """
+    display = check_upload(name, len(content), action)
+    path = _write_private(display, content)
+    try:
+        outcome = parse_file(str(path), display, action)
+    finally:
+        shutil.rmtree(path.parent, ignore_errors=True)
+    if outcome.parsed is None:
+        raise ValueError(outcome.message)
+    return outcome.parsed
+
+
+def _warm() -> None:
+    """Import the loaders in the parser process, so the first upload does not wait for it."""
+    import hecmap.logs  # noqa: F401
+
+
+class UploadParser:
+    """One spawned process that parses uploads, one at a time, off the server process.
+
+    The process is started on first use (:meth:`warm` or :meth:`submit`) and stopped by
+    :meth:`close`. If it dies (out of memory on a hostile file, a crash in an extension), the
+    upload in flight is rejected and the next one starts a fresh process.
+    """
+
+    def __init__(self) -> None:
+        self._pool: ProcessPoolExecutor | None = None
+        self._lock = threading.Lock()
+        self._closed = False
+
+    def _executor(self) -> ProcessPoolExecutor:
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("the upload parser is closed")
+            if self._pool is not None and not _healthy(self._pool):
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
+            if self._pool is None:
+                # spawn, not fork: the server process runs threads (viser, the worker).
+                ctx = multiprocessing.get_context("spawn")
+                self._pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+            return self._pool
+
+    def warm(self) -> None:
+        """Start the parser process now (an upload has been announced) if it is not running."""
+        with self._lock:
+            started = self._pool is not None or self._closed
+        if not started:
+            self._executor().submit(_warm)
+
+    def submit(
+        self, name: str, content: bytes, action: str, done: Callable[[ParseOutcome], None]
+    ) -> None:
+        """Check ``content``, write it to a private file, and parse it in the parser process.
+
+        Raises ``ValueError`` at once for an empty or oversized file, an unknown action, or a
+        file that cannot be written (nothing is started then). Otherwise ``done(outcome)`` is
+        called later on a thread of the pool; the private file is removed before that.
+        """
+        display = check_upload(name, len(content), action)
+        try:
+            path = _write_private(display, content)
+        except OSError as exc:
+            raise ValueError(f"{display}: could not be stored for parsing ({exc})") from None
+        try:
+            try:
+                pool = self._executor()
+                future = pool.submit(parse_file, str(path), display, action)
+            except BrokenProcessPool:  # the process died while idle: start a fresh one
+                self._discard(pool)
+                pool = self._executor()
+                future = pool.submit(parse_file, str(path), display, action)
+        except BaseException:
+            shutil.rmtree(path.parent, ignore_errors=True)
+            raise
+
+        def finished(f: Future[ParseOutcome]) -> None:
+            shutil.rmtree(path.parent, ignore_errors=True)
+            if f.cancelled() or self._closed:
+                return  # closed before or while it ran: nobody is waiting
+            exc = f.exception()
+            if exc is None:
+                outcome = f.result()
+            elif isinstance(exc, BrokenProcessPool):
+                self._discard(pool)
+                outcome = ParseOutcome(None, f"{display}: the parser process stopped ({exc})")
+            else:
+                tb = "".join(traceback.format_exception(exc))
+                outcome = ParseOutcome(None, f"{display}: {exc or type(exc).__name__}", tb)
+            done(outcome)
+
+        future.add_done_callback(finished)
+
+    def _discard(self, pool: ProcessPoolExecutor) -> None:
+        with self._lock:
+            if self._pool is pool:
+                self._pool = None
+        pool.shutdown(wait=False, cancel_futures=True)
+
+    def close(self) -> None:
+        """Cancel queued uploads and stop the parser process (a parse in progress is killed)."""
+        with self._lock:
+            self._closed = True
+            pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        processes = _processes(pool)
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            if p.is_alive():
+                p.terminate()
+
+
+def _processes(pool: ProcessPoolExecutor) -> list[Any]:
+    """The pool's worker processes. Before Python 3.14 (``terminate_workers()``) only the pool's
+    private table holds them; if that ever goes, the checks that use it are skipped."""
+    return list((getattr(pool, "_processes", None) or {}).values())
+
+
+def _healthy(pool: ProcessPoolExecutor) -> bool:
+    """False when the pool is known broken or a worker died while idle (the pool notices that
+    only later, and would fail the next upload it is given)."""
+    return not getattr(pool, "_broken", False) and all(p.is_alive() for p in _processes(pool))
