@@ -316,6 +316,14 @@ class Inspector:
         A saved map to start from instead of training from scratch.
     host, port : str, int
         Where to listen; loopback by default (anyone who can reach the port controls the app).
+
+    Notes
+    -----
+    Uploads are parsed in a spawned child process (:class:`app.upload.UploadParser`). As with
+    any ``multiprocessing`` spawn, a script that starts an inspector must do so under
+    ``if __name__ == "__main__":``: the child imports the script's main module (``python -m
+    app``, ``hecmap-inspector`` and pytest are fine); without the guard the child runs the
+    script's code again.
     """
 
     def __init__(

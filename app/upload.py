@@ -13,7 +13,9 @@ take ``(path, message)`` in ``__init__`` and cannot be unpickled), so :func:`par
 raises: a bad file comes back as ``ParseOutcome(message=...)`` naming the user's file, and a bug
 in a parser as ``ParseOutcome(message=..., bug=<traceback>)``.
 
-Nothing here imports viser; the child process imports only this module and ``hecmap``.
+Nothing here imports viser; the child process imports this module, ``hecmap`` and (as every
+``multiprocessing`` spawn does) the main module of the program, which must therefore keep its
+work under ``if __name__ == "__main__":``.
 """
 
 from __future__ import annotations
