@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
 
 class HecmapError(ValueError):
@@ -12,7 +12,7 @@ class HecmapError(ValueError):
 class LogFormatError(HecmapError):
     """A log could not be read. The message names the file, the line (when known) and the fault."""
 
-    def __init__(self, path: str | Path, message: str, line: int | None = None) -> None:
+    def __init__(self, path: str | os.PathLike[str], message: str, line: int | None = None) -> None:
         self.path = str(path)
         self.line = line
         self.reason = message
@@ -23,7 +23,7 @@ class LogFormatError(HecmapError):
 class MapFileError(HecmapError):
     """A map file could not be read or written (truncated, foreign, newer version, bad contents)."""
 
-    def __init__(self, path: str | Path, message: str) -> None:
+    def __init__(self, path: str | os.PathLike[str], message: str) -> None:
         self.path = str(path)
         self.reason = message
         super().__init__(f"{self.path}: {message}")
