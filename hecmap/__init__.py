@@ -7,9 +7,11 @@ The data flows one way, and each arrow is one function::
     HECKohonen().fit(X)     -> Gaussian nodes  (hecmap.model)
     path_polygons(model, p) -> C-space polygons (hecmap.contours)
     plan(model, start, goal)-> Plan            (hecmap.planning)
-    localize(model, scan, guess) -> pose       (hecmap.localize)
+    localize(model, scan, guess) -> pose       (hecmap.localize.localize)
     save_map / load_map                        (hecmap.mapfile)
 
+No export shares a submodule's name (``hecmap.localize`` is the module; its function is
+``hecmap.localize.localize``), so ``import hecmap.x`` never changes what ``hecmap.y`` means.
 The names below are imported lazily from their modules on first use, so ``import hecmap`` stays
 cheap; ``from hecmap.model import HECKohonen`` works just as well.
 """
@@ -50,7 +52,6 @@ _EXPORTS: dict[str, str] = {
     "Plan": "planning",
     "segment_collides": "planning",
     "visible_edges": "planning",
-    "localize": "localize",
     "iter_localize": "localize",
     "global_localize": "localize",
     "LocalizeResult": "localize",
@@ -89,7 +90,6 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         PointMap,
         global_localize,
         iter_localize,
-        localize,
         make_scorer,
     )
     from hecmap.logs import (

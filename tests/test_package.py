@@ -15,6 +15,13 @@ def test_every_exported_name_resolves() -> None:
         assert getattr(hecmap, name) is not None, name
 
 
+def test_no_export_shadows_a_submodule() -> None:
+    import pkgutil
+
+    submodules = {m.name for m in pkgutil.iter_modules(hecmap.__path__)}
+    assert not submodules & set(hecmap.__all__)
+
+
 def test_unknown_attribute_is_an_attribute_error() -> None:
     with pytest.raises(AttributeError, match="no_such_thing"):
         hecmap.no_such_thing  # noqa: B018
