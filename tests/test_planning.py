@@ -264,6 +264,33 @@ def test_agrees_with_extremitypathfinder(seed: int, k: int) -> None:
         assert peer_cuts or ours.length < peer_len, (ours.length, peer_len)
 
 
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1), st.integers(1, 6))
+def test_agrees_with_pyvisgraph(seed: int, k: int) -> None:
+    """The second, pure-Python peer (in the test extra, so this runs wherever the tests do)."""
+    vg = pytest.importorskip("pyvisgraph")
+    polys = [Polygon(p.exterior) for p in random_obstacles(seed, k)]  # the peer takes no holes
+    merged = shapely.union_all(polys)
+    polys = [g for g in shapely.get_parts(merged) if isinstance(g, Polygon)]
+    obs = Obstacles(polys)  # pyvisgraph plans in the unbounded plane
+    s, g = free_pair(obs, seed)
+    ours = obs.shortest_path(s, g)
+    assert ours.found  # nothing encloses a free point in the unbounded plane
+    assert_clear(ours.path, polys)
+    graph = vg.VisGraph()
+    graph.build(
+        [[vg.Point(x, y) for x, y in np.asarray(p.exterior.coords)[:-1]] for p in polys],
+        workers=1,
+        status=False,
+    )
+    peer = np.array([(q.x, q.y) for q in graph.shortest_path(vg.Point(*s), vg.Point(*g))])
+    peer_len = float(np.sum(np.linalg.norm(np.diff(peer, axis=0), axis=1)))
+    if abs(ours.length - peer_len) > 1e-6 * peer_len:
+        # Tolerated disagreements are the peer's faults, as with extremitypathfinder above.
+        peer_cuts = LineString(peer).intersects(shapely.buffer(merged, -1e-7))
+        assert peer_cuts or ours.length < peer_len, (ours.length, peer_len)
+
+
 # --- planning on a map, confidence relaxation --------------------------------------------------
 
 
