@@ -22,7 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
             "  hecmap-inspector                      # the bundled room\n"
             "  hecmap-inspector floor --port 8081\n"
             "  hecmap-inspector ../shared/data/intel-lab/intel-corrected.log\n"
-            "  hecmap-inspector room --map room.hecmap"
+            "  hecmap-inspector room --map room.map"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

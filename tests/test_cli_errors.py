@@ -87,7 +87,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> Inputs:
     folder = tmp_path_factory.mktemp("cli-inputs")
     log = bundled()["room"]
     model = HECKohonen(epochs=10, random_state=0).fit(load_log(log).points())
-    map_path = folder / "room.hecmap"
+    map_path = folder / "room.map"
     save_map(model, map_path, source="room")
     return Inputs(map=map_path, log=log, plan="room", folder=folder)
 

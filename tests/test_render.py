@@ -169,12 +169,12 @@ def test_cli_render_draws_a_trained_map_with_a_plan(tmp_path: Path) -> None:
 
     points = load_log("room").points()
     model = HECKohonen(epochs=20, random_state=0).fit(points)
-    save_map(model, tmp_path / "room.hecmap")
+    save_map(model, tmp_path / "room.map")
     lo, hi = points.min(axis=0), points.max(axis=0)
     start = lo + 0.3 * (hi - lo)
     goal = lo + 0.7 * (hi - lo)
     out = tmp_path / "room.svg"
-    argv = ["render", str(tmp_path / "room.hecmap"), "--log", "room", "--svg", str(out)]
+    argv = ["render", str(tmp_path / "room.map"), "--log", "room", "--svg", str(out)]
     argv += ["--plan", f"{start[0]},{start[1]}:{goal[0]},{goal[1]}"]
     assert main(argv) == 0
     layers = _paths(out.read_text())
