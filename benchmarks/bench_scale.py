@@ -34,8 +34,9 @@ FloatArray = npt.NDArray[np.float64]
 SEED = 0
 #: HEC settings for large point counts (as in ``bench_model``'s fr079 tables).
 HEC_PARAMS: dict[str, Any] = {"random_state": SEED, "bin_size": 0.025, "max_nodes": 256}
-#: Do not start a GaussianMixture fit predicted to take longer than this (seconds).
-GMM_BUDGET = 60.0
+#: Do not start a GaussianMixture fit predicted to take longer than this (seconds): about a
+#: minute, with room for the 30 k-point fit at the node cap (~60 s here) to be measured.
+GMM_BUDGET = 90.0
 #: The same with ``--quick`` (which must finish in about 25 s in all).
 QUICK_GMM_BUDGET = 10.0
 FULL_SIZES = (3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000)
@@ -102,6 +103,7 @@ def run(quick: bool, data: Path) -> list[Table]:
     rng = np.random.default_rng(SEED)
     hec_n, hec_s = [], []
     last: tuple[int, int, float] | None = None  # (N, K, seconds) of the last GMM actually run
+    checks: list[str] = []  # predicted vs measured GMM seconds, to judge the N·K model
     with threadpool_limits(1):
         for n in sizes:
             if resample:
@@ -120,20 +122,28 @@ def run(quick: bool, data: Path) -> list[Table]:
                 table.add(n, k, secs, f"not run (est. {est:.0f} s)", f"~{est / secs:.0f} (est.)")
             else:
                 g = _gmm(P, k)
+                if est is not None:
+                    checks.append(f"{n} points: predicted {est:.1f} s, measured {g:.1f} s")
                 last = (n, k, g)
                 table.add(n, k, secs, g, g / secs)
     table.add(f"paper (Janet et al.), {PAPER_POINTS} points", "", PAPER_SECONDS, "", "")
     slope = float(np.polyfit(np.log(hec_n), np.log(hec_s), 1)[0])
+    big = [i for i, n in enumerate(hec_n) if n >= 100_000]
+    if len(big) >= 2:
+        tail = np.polyfit(np.log([hec_n[i] for i in big]), np.log([hec_s[i] for i in big]), 1)
+        slope_text = f"{slope:.2f} over all sizes, {float(tail[0]):.2f} from 100 k points up"
+    else:
+        slope_text = f"{slope:.2f}"
     table.notes += [
         source,
         f"HEC: HECKohonen(bin_size=0.025, max_nodes=256), 100 epochs; fit seconds (median of 3 "
-        f"when under 2 s). Slope of log(time) vs log(N) for HEC: {slope:.2f} "
+        f"when under 2 s). Slope of log(time) vs log(N) for HEC: {slope_text} "
         "(1 = linear in N). K grows with N up to the cap of 256, so part of the growth is the "
         "node count; past the cap only the occupied 2.5 cm cells grow.",
         "GMM: sklearn GaussianMixture(n_components=K, covariance_type='full', max_iter=100, "
         f"tol=0, random_state=0), one run per size; skipped when the time predicted from the "
-        f"previous run (linear in N·K) exceeds {budget:.0f} s, and the estimate is shown "
-        "(the N·K model has underestimated the real GMM time here, so the estimates are low).",
+        f"previous run (linear in N·K) exceeds {budget:.0f} s, and the estimate is shown. "
+        "Check of that model: " + ("; ".join(checks) or "no prediction was measured") + ".",
         "All fits with one BLAS/OpenMP thread (threadpoolctl); the 2-core machine is shared. "
         "The paper's row is its reported time on its own (1990s) hardware, not re-measured.",
     ]
