@@ -85,7 +85,8 @@ def _points(quick: bool, data: Path) -> tuple[FloatArray, list[int], bool, str]:
     sizes = list(QUICK_SIZES) if quick else list(FALLBACK_SIZES)
     note = (
         f"{data / FR079} not found: fr079 skipped. Used the bundled `floor` log's "
-        f"{floor.shape[0]} points, resampled with replacement to each size (up to 100 k), instead."
+        f"{floor.shape[0]} points, resampled with replacement to each size "
+        f"(up to {max(sizes)}), instead."
     )
     return floor, sizes, True, note
 
