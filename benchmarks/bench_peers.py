@@ -283,14 +283,18 @@ def question_1(sets: list[Dataset], quick: bool) -> Table:
 
 
 def question_2(sets: list[Dataset]) -> Table:
-    """HEC map file vs certainty grids (5 and 10 cm) vs the raw points, on every dataset.
+    """HEC map file vs certainty grids (5 and 10 cm) vs the raw points, on every real log.
 
-    ``bench_map`` answers this for the bundled environments against their floor plans; this
-    table adds the real logs. Each map is trained on all of the dataset's points.
+    ``bench_map`` answers this for the bundled environments (its size table), so they are not
+    measured twice here; this table adds the real logs. Each map is trained on all of the
+    dataset's points.
     """
     from hecmap.grid import CertaintyGrid
+    from hecmap.logs import bundled
     from hecmap.metrics import map_bytes
     from hecmap.model import HECKohonen
+
+    sets = [ds for ds in sets if ds.name not in bundled()]
 
     table = Table(
         title="Q2 · How small? HEC map file vs certainty grids vs raw points (bytes)",
