@@ -1,0 +1,203 @@
+"""The map value type: a set of Gaussian nodes, and the frames every consumer derives from them.
+
+A map *is* its nodes: node ``k`` is a Gaussian with mean ``m_k (d,)`` and covariance
+``C_k (d, d)``, and it won ``counts[k]`` training points. Contours, planning, localization,
+metrics, rendering, the map file and the inspector all take a :class:`Nodes` (or anything
+:func:`as_nodes` turns into one, such as a fitted :class:`~hecmap.model.HECKohonen`).
+
+The eigen-decomposition ``C_k = Φ_k Λ_k Φ_k^T`` is done once per value, lazily, and shared:
+
+* ``eigenvalues (K, d)``: descending (major axis first), floored at :data:`VARIANCE_FLOOR`;
+* ``eigenvectors (K, d, d)``: the matching unit axes as columns, a proper rotation (det +1);
+* ``axes = Φ Λ^1/2``: maps the whitened unit sphere onto the node's 1-sigma contour;
+* ``whiteners = Λ^-1/2 Φ^T``: ``|W_k (x - m_k)|²`` is the squared Mahalanobis distance.
+
+A :class:`Nodes` is immutable (its arrays are read-only), so it can be shared between threads
+and cached against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.stats import chi2
+
+__all__ = ["VARIANCE_FLOOR", "Nodes", "as_nodes", "chi2_radius"]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+#: The one floor on a node's variances (squared metres), applied to its eigenvalues: the larger
+#: of this absolute floor and ``1e-12`` of the node's major variance. A degenerate node (all its
+#: points on a line, or one point) still has finite whiteners and a valid, if thin, contour.
+VARIANCE_FLOOR = 1e-12
+_RELATIVE_FLOOR = 1e-12
+
+
+def chi2_radius(p: float | npt.ArrayLike, d: int = 2) -> Any:
+    """Whitened radius ``sqrt(chi2.ppf(p, d))`` of a d-dimensional Gaussian's p-contour.
+
+    The Mahalanobis distance inside which a fraction ``p`` of a true Gaussian's points fall
+    (2-D: ``sqrt(-2 ln(1 - p))``, 2.146 at p = 0.9). ``p`` must lie in [0, 1).
+    """
+    arr = np.asarray(p, dtype=np.float64)
+    if np.any(~np.isfinite(arr)) or np.any(arr < 0.0) or np.any(arr >= 1.0):
+        raise ValueError(f"confidence p must lie in [0, 1), got {p!r}")
+    if int(d) < 1:
+        raise ValueError(f"dimension d must be >= 1, got {d!r}")
+    r = np.sqrt(chi2.ppf(arr, int(d)))
+    return float(r) if r.ndim == 0 else r
+
+
+def _readonly(a: npt.ArrayLike, dtype: Any) -> np.ndarray:
+    arr = np.array(a, dtype=dtype, copy=True, order="C")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Nodes:
+    """Gaussian nodes: ``means (K, d)``, ``covariances (K, d, d)``, ``counts (K,)``.
+
+    Built from any array-likes (copied, made read-only, covariances symmetrized); raises
+    ``ValueError`` naming the field when the shapes disagree or a value is not finite.
+    """
+
+    means: FloatArray
+    covariances: FloatArray
+    counts: IntArray
+
+    def __post_init__(self) -> None:
+        m = np.asarray(self.means, dtype=np.float64)
+        if m.ndim != 2 or m.shape[1] < 1:
+            raise ValueError(f"node means must have shape (K, d), got {m.shape}")
+        k, d = m.shape
+        c = np.asarray(self.covariances, dtype=np.float64)
+        if c.shape != (k, d, d):
+            raise ValueError(f"node covariances must have shape {(k, d, d)}, got {c.shape}")
+        n = np.asarray(self.counts)
+        if n.shape != (k,):
+            raise ValueError(f"node counts must have shape {(k,)}, got {n.shape}")
+        if not np.isfinite(m).all():
+            raise ValueError("node means contain NaN or infinite values")
+        if not np.isfinite(c).all():
+            raise ValueError("node covariances contain NaN or infinite values")
+        if not np.isfinite(n.astype(np.float64)).all() or (n < 0).any():
+            raise ValueError("node counts must be finite and >= 0")
+        object.__setattr__(self, "means", _readonly(m, np.float64))
+        object.__setattr__(self, "covariances", _readonly(0.5 * (c + c.swapaxes(1, 2)), np.float64))
+        object.__setattr__(self, "counts", _readonly(np.rint(n), np.int64))
+
+    # -- size ------------------------------------------------------------------------------------
+
+    @property
+    def n_nodes(self) -> int:
+        """``K``, the number of nodes."""
+        return int(self.means.shape[0])
+
+    @property
+    def dim(self) -> int:
+        """``d``, the dimension of the space."""
+        return int(self.means.shape[1])
+
+    def __len__(self) -> int:
+        return self.n_nodes
+
+    # -- the shared frames (computed once) --------------------------------------------------------
+
+    @cached_property
+    def _eigh(self) -> tuple[FloatArray, FloatArray]:
+        lam, phi = np.linalg.eigh(self.covariances)  # ascending
+        lam = lam[:, ::-1]
+        phi = phi[:, :, ::-1].copy()
+        top = np.abs(lam[:, :1])
+        lam = np.maximum(lam, np.maximum(VARIANCE_FLOOR, _RELATIVE_FLOOR * top))
+        # A proper rotation (det +1) keeps 2-D rings counter-clockwise and mesh faces outward.
+        if self.n_nodes:
+            flip = np.linalg.det(phi) < 0.0
+            phi[flip, :, -1] *= -1.0
+        return _readonly(lam, np.float64), _readonly(phi, np.float64)
+
+    @property
+    def eigenvalues(self) -> FloatArray:
+        """Variances along each node's axes, ``(K, d)``, major first, floored."""
+        return self._eigh[0]
+
+    @property
+    def eigenvectors(self) -> FloatArray:
+        """Unit axes as columns, ``(K, d, d)``, major first, determinant +1."""
+        return self._eigh[1]
+
+    @cached_property
+    def sigmas(self) -> FloatArray:
+        """Standard deviations along each node's axes, ``(K, d)``, major first."""
+        return _readonly(np.sqrt(self.eigenvalues), np.float64)
+
+    @cached_property
+    def axes(self) -> FloatArray:
+        """``A_k = Φ_k Λ_k^1/2``, ``(K, d, d)``: ``A A^T = C``; columns are the scaled axes."""
+        return _readonly(self.eigenvectors * self.sigmas[:, None, :], np.float64)
+
+    @cached_property
+    def whiteners(self) -> FloatArray:
+        """``W_k = Λ_k^-1/2 Φ_k^T``, ``(K, d, d)``: ``W^T W = C^-1`` (with the floor)."""
+        w = np.swapaxes(self.eigenvectors, 1, 2) / self.sigmas[:, :, None]
+        return _readonly(w, np.float64)
+
+    @cached_property
+    def log_det(self) -> FloatArray:
+        """``log det C_k``, ``(K,)`` (with the floor)."""
+        return _readonly(np.log(self.eigenvalues).sum(axis=1), np.float64)
+
+    @cached_property
+    def weights(self) -> FloatArray:
+        """Mixture weights ``(K,)`` proportional to the counts (uniform when all are 0)."""
+        c = self.counts.astype(np.float64)
+        total = c.sum()
+        w = c / total if total > 0 else np.full(c.shape, 1.0 / max(c.size, 1))
+        return _readonly(w, np.float64)
+
+    # -- queries ---------------------------------------------------------------------------------
+
+    def radius(self, p: float | npt.ArrayLike) -> Any:
+        """Whitened radius of the nodes' p-confidence contour (today the chi-square radius)."""
+        return chi2_radius(p, self.dim)
+
+    def mahalanobis(self, X: npt.ArrayLike, chunk: int = 65536) -> FloatArray:
+        """Squared Mahalanobis distances ``(N, K)`` of points ``X (N, d)`` to every node."""
+        pts = np.asarray(X, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != self.dim:
+            raise ValueError(f"points must have shape (N, {self.dim}), got {pts.shape}")
+        k, d = self.n_nodes, self.dim
+        out = np.empty((pts.shape[0], k))
+        step = max(1, min(int(chunk), 4_000_000 // max(1, k * d)))
+        for s in range(0, pts.shape[0], step):
+            diff = pts[s : s + step, None, :] - self.means[None, :, :]
+            y = np.einsum("kij,ckj->cki", self.whiteners, diff)
+            out[s : s + step] = np.einsum("cki,cki->ck", y, y)
+        return out
+
+    def subset(self, index: npt.ArrayLike) -> Nodes:
+        """The nodes selected by a boolean mask or an index array, as a new value."""
+        i = np.asarray(index)
+        return Nodes(self.means[i], self.covariances[i], self.counts[i])
+
+
+def as_nodes(map: Any) -> Nodes:
+    """The nodes of ``map``: a :class:`Nodes` itself, or anything with a ``nodes_`` attribute
+    (a fitted model, a loaded map). Raises ``ValueError`` for anything else or an unfitted model."""
+    if isinstance(map, Nodes):
+        return map
+    nodes = getattr(map, "nodes_", None)
+    if isinstance(nodes, Nodes):
+        return nodes
+    if hasattr(type(map), "nodes_"):
+        raise ValueError(f"this {type(map).__name__} is not fitted yet; call fit(X) first")
+    raise ValueError(
+        f"expected a map (hecmap.nodes.Nodes or a fitted model with nodes_), "
+        f"got {type(map).__name__}"
+    )
