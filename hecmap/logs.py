@@ -12,7 +12,8 @@ line). A bundled environment's name (:func:`bundled`) works wherever a path does
 * native text: :func:`save_log` / :func:`load_log`, an exact round trip (format below);
 * CARMEN ``.log``/``.clf``, optionally gzipped: :func:`load_carmen` (SONAR, FLASER/RLASER,
   ROBOTLASER1/2, RAWLASER1-4; ODOM-interpolated poses where a line carries none);
-* ROS 1 ``.bag``: :func:`load_bag` (LaserScan or Range with Odometry; the crazyflie multiranger);
+* ROS 1 ``.bag`` and ROS 2 bags (folder, ``.mcap``, ``.db3``): :func:`load_bag`
+  (:mod:`hecmap.bags`: LaserScan, Range, PointCloud2; Odometry, poses or TF; the multiranger);
 * point files (``x y`` or ``x,y`` per line): ``kind="points"``, whose :meth:`SonarLog.points`
   are the file's points.
 
@@ -259,14 +260,16 @@ def resolve_log(name_or_path: str | os.PathLike[str]) -> Path:
         If it is neither (the message lists the bundled names).
     """
     path = Path(name_or_path)
-    if path.is_file():
-        return path
+    if path.is_file() or (path / "metadata.yaml").is_file():
+        return path  # a file, or a ROS 2 bag folder
     envs = bundled()
     key = str(name_or_path)
     if key in envs:
         return envs[key]
     if path.is_dir():
-        raise LogFormatError(path, "is a folder, not a log file")
+        raise LogFormatError(
+            path, "is a folder, not a log file (a ROS 2 bag folder holds a metadata.yaml)"
+        )
     names = ", ".join(envs) or "none installed"
     raise LogFormatError(key, f"no such file or bundled log (bundled: {names})")
 
@@ -667,10 +670,16 @@ def scan_from_log(log: SonarLog, start: int = 0, count: int = 1) -> Scan:
     return Scan(points=_to_robot(world, pose), pose=pose, source=log.source)
 
 
-def load_scan(path: str | os.PathLike[str]) -> Scan:
+def load_scan(
+    path: str | os.PathLike[str],
+    *,
+    scan_topic: str | None = None,
+    pose_topic: str | None = None,
+) -> Scan:
     """A :class:`Scan` from a file: a point file's points are taken as robot-frame points (pose
-    unknown, NaN); any other log gives :func:`scan_from_log` over the whole log."""
-    log = load_log(path)
+    unknown, NaN); any other log gives :func:`scan_from_log` over the whole log. The topics choose
+    among a ROS bag's scans and poses (:func:`load_log`)."""
+    log = load_log(path, scan_topic=scan_topic, pose_topic=pose_topic)
     if len(log) == 0:
         raise LogFormatError(path, "no readings: a scan needs at least one")
     if log.kind == "points":
@@ -721,7 +730,13 @@ def _looks_like_points(text: str) -> bool:
     return False
 
 
-def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = None) -> SonarLog:
+def load_log(
+    path_or_name: str | os.PathLike[str],
+    *,
+    max_range: float | None = None,
+    scan_topic: str | None = None,
+    pose_topic: str | None = None,
+) -> SonarLog:
     """Load a range log of any supported kind (see the module docstring for the detection order).
 
     Parameters
@@ -732,19 +747,31 @@ def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = 
         CARMEN laser and ROS logs only: readings at or beyond it count as no return. Default: the
         loader's own (CARMEN laser 40 m, see :func:`load_carmen`; ROS the message's
         ``range_max``). Ignored for native and point files, which carry their own.
+    scan_topic, pose_topic : str, optional
+        ROS bags only: the scan and pose topics to read when a bag has several
+        (:func:`hecmap.bags.load_bag`). Given for any other format, an error.
 
     Raises
     ------
     LogFormatError
         For a missing file, an unknown format, or any fault in the contents (with the line).
     """
+    from hecmap.bags import BAG_MAGICS, BAG_SUFFIXES
+    from hecmap.bags import load_bag as read_bag
+
     path = resolve_log(path_or_name)
     source = str(path_or_name)
     suffixes = [s.lower() for s in path.suffixes]
+    topics = {"scan_topic": scan_topic, "pose_topic": pose_topic}
+    if path.is_dir():
+        return read_bag(path, max_range=max_range, source=source, **topics)
     with path.open("rb") as fh:
-        head = fh.read(len(_BAG_MAGIC))
-    if head.startswith(_BAG_MAGIC) or (suffixes[-1:] == [".bag"] and head):
-        return load_bag(path, max_range=max_range, source=source)  # streamed, never read whole
+        head = fh.read(16)
+    bag_suffix = bool(suffixes) and suffixes[-1] in BAG_SUFFIXES
+    if any(head.startswith(m) for m in BAG_MAGICS) or (bag_suffix and head):
+        return read_bag(path, max_range=max_range, source=source, **topics)  # streamed
+    if scan_topic is not None or pose_topic is not None:
+        raise LogFormatError(source, "scan and pose topics apply to ROS bags only")
     data = path.read_bytes()
     if data[:2] == _GZIP_MAGIC:
         data = _gunzip(data, source)
@@ -1236,7 +1263,7 @@ def _assemble(
 _READING_FIELDS = ("line", "time", "transducer", "pose", "range", "bearing", "offset")
 
 
-# --- ROS 1 bags -----------------------------------------------------------------------------------
+# --- ROS bags (read by hecmap.bags) -------------------------------------------------------------
 
 #: Bearings (rad, robot frame) the loader assumes for Range frames/topics named after a side.
 RANGE_SIDE_BEARINGS = {
@@ -1253,300 +1280,47 @@ CRAZYFLIE_MAX_RANGE = 3.5
 #: Full field of view of one VL53L1x ranger (27 deg, its datasheet), used as the beam width.
 CRAZYFLIE_BEAM_WIDTH = math.radians(27.0)
 
-_LASERSCAN = "sensor_msgs/msg/LaserScan"
-_RANGE = "sensor_msgs/msg/Range"
-_ODOMETRY = "nav_msgs/msg/Odometry"
-_RAWDATA = "infrastructure/msg/RawData"
-
-
-def _yaw(qx: FloatArray, qy: FloatArray, qz: FloatArray, qw: FloatArray) -> FloatArray:
-    """Heading (rad) of quaternions: rotation about z."""
-    return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-
-
-def _stamp(header: Any) -> float:
-    stamp = header.stamp
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
-def _sync_pose(t_pose: FloatArray, pose: FloatArray, t: FloatArray, sync: str) -> FloatArray:
-    if sync == "interpolate":
-        return _interp_pose(t_pose, pose, t)
-    order = np.argsort(t_pose, kind="stable")
-    tp, pp = t_pose[order], pose[order]
-    j = np.clip(np.searchsorted(tp, t), 1, max(tp.size - 1, 1))
-    if tp.size == 1:
-        return np.repeat(pp, t.size, axis=0)
-    nearer_left = (t - tp[j - 1]) <= (tp[j] - t)
-    return pp[np.where(nearer_left, j - 1, j)]
-
-
-def _range_bearing(key: str, frame: str, bearings: dict[str, float] | None, source: str) -> float:
-    """Bearing of a Range sensor: given by topic or frame, else from a side word in its name."""
-    if bearings:
-        for name in (key, frame):
-            if name in bearings:
-                return float(bearings[name])
-    words = f"{key} {frame}".lower().replace("/", " ").replace("_", " ").split()
-    sides = {RANGE_SIDE_BEARINGS[w] for w in words if w in RANGE_SIDE_BEARINGS}
-    if len(sides) == 1:
-        return sides.pop()
-    raise LogFormatError(
-        source,
-        f"cannot tell the bearing of Range topic {key!r} (frame {frame!r}); name it front/left/"
-        "back/right or pass range_bearings={topic or frame: radians}",
-    )
-
 
 def load_bag(
     path: str | os.PathLike[str],
     *,
     max_range: float | None = None,
     min_range: float | None = None,
+    scan_topic: str | None = None,
+    pose_topic: str | None = None,
     odom_topic: str | None = None,
     range_bearings: dict[str, float] | None = None,
     sync: str = "interpolate",
     source: str = "",
 ) -> SonarLog:
-    """Load a ROS 1 bag with :mod:`rosbags`.
+    """Load a ROS 1 or ROS 2 bag: :func:`hecmap.bags.load_bag` (its docstring lists the message
+    types and layouts read). ``odom_topic`` is the older name of ``pose_topic``.
 
-    Recognised layouts, first match wins:
-
-    * the Crazyflie multiranger layout: topics ``.../state_ranger_qxyzw`` and ``.../state_xyzv``
-      of the custom type ``infrastructure/msg/RawData`` (registered from the definition stored in
-      the bag). Each ranger message is one ring reading of 4 beams (raw[0:4] = right, front, left,
-      back at -90, 0, 90, 180 deg); the heading is the yaw of its quaternion (raw[5:9] = qx qy qz
-      qw), the position comes from ``state_xyzv`` (raw[0:2]). ``kind="sonar"``, beam width 27 deg
-      (VL53L1x), default ``max_range`` 3.5 m (the rangers are trusted to about 2 m; readings of
-      4 m and more are spurious), ``min_range`` 0.05 m.
-    * ``sensor_msgs/LaserScan`` topics (``kind="laser"``): one scan per message, beam i bearing
-      ``angle_min + i*angle_increment``; default limits from ``range_max``/``range_min``.
-    * ``sensor_msgs/Range`` topics (``kind="sonar"``): one transducer per topic, one ring reading
-      per round of messages (a new ring starts when a topic repeats). The bearing of each comes
-      from ``range_bearings`` (topic or frame_id -> radians), else from a side word in its topic
-      or frame name (front 0, left pi/2, back/rear pi, right -pi/2); mount offsets are zero.
-      Beam width = ``field_of_view``; default limits from ``max_range``/``min_range``.
-
-    LaserScan and Range poses come from ``nav_msgs/Odometry`` (``odom_topic`` or the only one),
-    the heading being the yaw of its orientation. Times are header stamps (s).
-
-    Parameters
-    ----------
-    sync : {"interpolate", "nearest"}
-        How a reading gets its pose: linear interpolation between the pose messages around its
-        time (clamped at the ends), or the pose message nearest in time.
+    Among them, the Crazyflie multiranger RawData layout: each ranger message is one ring reading
+    of 4 beams (raw[0:4] = right, front, left, back at -90, 0, 90, 180 deg); the heading is the yaw
+    of its quaternion (raw[5:9] = qx qy qz qw), the position comes from ``state_xyzv``
+    (raw[0:2]). ``kind="sonar"``, beam width 27 deg (VL53L1x), default ``max_range`` 3.5 m (the
+    rangers are trusted to about 2 m; readings of 4 m and more are spurious), ``min_range``
+    0.05 m.
 
     Raises
     ------
     LogFormatError
         An unreadable bag, or one with none of those topics (the message lists what it has).
     """
-    from rosbags.rosbag1 import Reader
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    from hecmap.bags import load_bag as read_bag
 
-    if sync not in ("interpolate", "nearest"):
-        raise ValueError(f"sync must be 'interpolate' or 'nearest', got {sync!r}")
-    src = source or str(path)
-    store = get_typestore(Stores.ROS1_NOETIC)
-    try:
-        with Reader(Path(path)) as reader:
-            conns = list(reader.connections)
-            by_type: dict[str, list[Any]] = {}
-            for c in conns:
-                by_type.setdefault(c.msgtype, []).append(c)
-            if not conns:
-                raise LogFormatError(src, "bag has no messages")
-            rawdata = {c.topic: c for c in by_type.get(_RAWDATA, [])}
-            ranger = next((c for t, c in rawdata.items() if t.endswith("state_ranger_qxyzw")), None)
-            state = next((c for t, c in rawdata.items() if t.endswith("state_xyzv")), None)
-            if ranger is not None and state is not None:
-                store.register(get_types_from_msg(ranger.msgdef.data, _RAWDATA))
-                return _crazyflie(reader, store, ranger, state, src, max_range, min_range, sync)
-            lasers = by_type.get(_LASERSCAN, [])
-            ranges = by_type.get(_RANGE, [])
-            odoms = by_type.get(_ODOMETRY, [])
-            if odom_topic is not None:
-                odoms = [c for c in odoms if c.topic == odom_topic]
-            if not lasers and not ranges:
-                have = ", ".join(sorted(f"{c.topic} ({c.msgtype})" for c in conns))
-                raise LogFormatError(
-                    src,
-                    "bag has no sensor_msgs/LaserScan or sensor_msgs/Range topics (nor the "
-                    f"crazyflie multiranger layout); it has: {have}",
-                )
-            if len(odoms) != 1:
-                have = ", ".join(sorted(c.topic for c in by_type.get(_ODOMETRY, []))) or "none"
-                raise LogFormatError(
-                    src, f"need exactly one nav_msgs/Odometry topic for poses (odometry: {have})"
-                )
-            return _ros_generic(
-                reader,
-                store,
-                lasers,
-                ranges,
-                odoms[0],
-                src,
-                max_range,
-                min_range,
-                range_bearings,
-                sync,
-            )
-    except LogFormatError:
-        raise
-    except Exception as exc:
-        raise LogFormatError(src, f"unreadable ROS bag ({type(exc).__name__}: {exc})") from None
-
-
-def _crazyflie(
-    reader: Any,
-    store: Any,
-    ranger: Any,
-    state: Any,
-    src: str,
-    max_range: float | None,
-    min_range: float | None,
-    sync: str,
-) -> SonarLog:
-    t_state: list[float] = []
-    xy: list[npt.NDArray[np.float32]] = []
-    t_rng: list[float] = []
-    rows: list[npt.NDArray[np.float32]] = []
-    for conn, _, raw in reader.messages(connections=[ranger, state]):
-        msg = store.deserialize_ros1(raw, conn.msgtype)
-        values = np.asarray(msg.raw)
-        if conn is state or conn.topic == state.topic:
-            if values.size < 2:
-                raise LogFormatError(src, f"{conn.topic}: raw has {values.size} values, need 11")
-            t_state.append(_stamp(msg.header))
-            xy.append(values[:2])
-        else:
-            if values.size < 9:
-                raise LogFormatError(src, f"{conn.topic}: raw has {values.size} values, need 9")
-            t_rng.append(_stamp(msg.header))
-            rows.append(values[:9])
-    if not rows or not t_state:
-        raise LogFormatError(src, "crazyflie bag has no ranger or no state messages")
-    r = np.asarray(rows, dtype=np.float64)
-    t = np.asarray(t_rng, dtype=np.float64)
-    ts = np.asarray(t_state, dtype=np.float64)
-    pos = np.column_stack((np.asarray(xy, dtype=np.float64), np.zeros(len(xy))))
-    pose = _sync_pose(ts, pos, t, sync)
-    pose[:, 2] = _yaw(r[:, 5], r[:, 6], r[:, 7], r[:, 8])
-    if not np.isfinite(pose).all():
-        raise LogFormatError(src, "non-finite pose in the crazyflie state messages")
-    m = len(t)
-    li = np.arange(m, dtype=np.int64)
-    readings = _flatten(li, t, pose, r[:, :4], np.asarray(CRAZYFLIE_BEARINGS), np.zeros(2))
-    return _assemble(
-        [readings],
-        src,
-        max_range=CRAZYFLIE_MAX_RANGE if max_range is None else max_range,
-        min_range=0.05 if min_range is None else min_range,
-        beam_width=CRAZYFLIE_BEAM_WIDTH,
-        kind="sonar",
-    )
-
-
-def _ros_generic(
-    reader: Any,
-    store: Any,
-    lasers: list[Any],
-    ranges: list[Any],
-    odom: Any,
-    src: str,
-    max_range: float | None,
-    min_range: float | None,
-    range_bearings: dict[str, float] | None,
-    sync: str,
-) -> SonarLog:
-    t_odom: list[float] = []
-    odom_pose: list[tuple[float, float, float]] = []
-    scans: list[tuple[float, FloatArray, float, float]] = []  # time, ranges, angle_min, increment
-    laser_limits: list[tuple[float, float]] = []
-    shots: list[tuple[float, str, str, float]] = []  # time, topic, frame, range
-    range_info: list[tuple[float, float, float]] = []  # field_of_view, min_range, max_range
-    use = [odom, *(lasers if lasers else ranges)]
-    for conn, _, raw in reader.messages(connections=use):
-        msg = store.deserialize_ros1(raw, conn.msgtype)
-        if conn.msgtype == _ODOMETRY:
-            p, q = msg.pose.pose.position, msg.pose.pose.orientation
-            t_odom.append(_stamp(msg.header))
-            yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-            odom_pose.append((float(p.x), float(p.y), yaw))
-        elif conn.msgtype == _LASERSCAN:
-            scans.append(
-                (
-                    _stamp(msg.header),
-                    np.asarray(msg.ranges, dtype=np.float64),
-                    float(msg.angle_min),
-                    float(msg.angle_increment),
-                )
-            )
-            laser_limits.append((float(msg.range_min), float(msg.range_max)))
-        else:
-            shots.append((_stamp(msg.header), conn.topic, msg.header.frame_id, float(msg.range)))
-            range_info.append(
-                (float(msg.field_of_view), float(msg.min_range), float(msg.max_range))
-            )
-    if not t_odom:
-        raise LogFormatError(src, f"odometry topic {odom.topic} has no messages")
-    to = np.asarray(t_odom)
-    po = np.asarray(odom_pose)
-    if not np.isfinite(po).all():
-        raise LogFormatError(src, "non-finite odometry pose")
-    if lasers:
-        if not scans:
-            raise LogFormatError(src, "LaserScan topics have no messages")
-        parts = []
-        for k, (t, rr, a0, da) in enumerate(scans):
-            n = rr.size
-            pose = _sync_pose(to, po, np.array([t]), sync)
-            bearing = a0 + da * np.arange(n)
-            parts.append(
-                _flatten(np.array([k]), np.array([t]), pose, rr[None, :], bearing, np.zeros(2))
-            )
-        lim = np.asarray(laser_limits)
-        return _assemble(
-            parts,
-            src,
-            max_range=float(lim[:, 1].max()) if max_range is None else max_range,
-            min_range=float(max(lim[:, 0].max(), 0.0)) if min_range is None else min_range,
-            beam_width=0.0,
-            kind="laser",
-        )
-    if not shots:
-        raise LogFormatError(src, "Range topics have no messages")
-    shots.sort(key=lambda s: s[0])
-    topics = sorted({s[1] for s in shots})
-    index = {topic: k for k, topic in enumerate(topics)}
-    frames = {s[1]: s[2] for s in shots}
-    bearings = np.array([_range_bearing(tp, frames[tp], range_bearings, src) for tp in topics])
-    times = np.array([s[0] for s in shots])
-    trans = np.array([index[s[1]] for s in shots], dtype=np.int64)
-    rng = np.array([s[3] for s in shots])
-    scan = np.zeros(len(shots), dtype=np.int64)
-    current: set[int] = set()
-    ring = 0
-    for k, tr in enumerate(trans.tolist()):
-        if tr in current:
-            ring += 1
-            current = set()
-        current.add(tr)
-        scan[k] = ring
-    info = np.asarray(range_info)
-    return SonarLog(
-        time=times,
-        scan=scan,
-        transducer=trans,
-        pose=_sync_pose(to, po, times, sync),
-        range=rng,
-        bearing=bearings[trans],
-        offset=np.zeros((len(shots), 2)),
-        max_range=float(info[:, 2].max()) if max_range is None else max_range,
-        min_range=float(max(info[:, 1].max(), 0.0)) if min_range is None else min_range,
-        beam_width=float(info[0, 0]),
-        source=src,
-        kind="sonar",
+    if odom_topic is not None and pose_topic is not None and odom_topic != pose_topic:
+        raise ValueError("give pose_topic or its older name odom_topic, not both")
+    return read_bag(
+        path,
+        scan_topic=scan_topic,
+        pose_topic=pose_topic if pose_topic is not None else odom_topic,
+        max_range=max_range,
+        min_range=min_range,
+        range_bearings=range_bearings,
+        sync=sync,
+        source=source,
     )
 
 
