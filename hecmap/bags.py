@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -218,13 +219,23 @@ class _Bag:
     def fail(self, message: str) -> LogFormatError:
         return LogFormatError(self.src, message)
 
-    def messages(self, topics: Sequence[str]) -> Iterable[tuple[str, int, Any]]:
+    def messages(self, topics: Sequence[str], fast: Any = None) -> Iterable[tuple[str, int, Any]]:
         """``(topic, bag time ns, message)`` in time order; a message that does not decode as its
-        declared type is a LogFormatError naming the topic."""
+        declared type is a LogFormatError naming the topic.
+
+        ``fast(raw, ros2)`` may decode the bytes itself (a :mod:`struct` read of a fixed layout,
+        10-50x quicker than the generic deserializer); when it returns None the generic one runs.
+        """
         conns = [c for t in topics for c in self.conns[t]]
         if not conns:  # rosbags reads every topic when given none
             return
+        ros2 = bool(self.reader.is2)
         for conn, timestamp, raw in self.reader.messages(connections=conns):
+            if fast is not None:
+                decoded = fast(raw, ros2)
+                if decoded is not None:
+                    yield conn.topic, timestamp, decoded
+                    continue
             try:
                 msg = self.reader.deserialize(raw, conn.msgtype)
             except Exception as exc:
@@ -336,7 +347,7 @@ class _Bag:
         steps: list[float] = []
         limits: list[tuple[float, float]] = []
         frame = ""
-        for _, ns, msg in self.messages([topic]):
+        for _, ns, msg in self.messages([topic], _fast_laserscan):
             times.append(_stamp(msg.header, ns))
             ranges.append(np.asarray(msg.ranges))
             starts.append(float(msg.angle_min))
@@ -519,6 +530,114 @@ class _Bag:
         return readings.with_poses(np.repeat(pose, 4, axis=0), max_range, min_range, self.src, [])
 
 
+# -- fixed-layout decoders -----------------------------------------------------------------------
+# CDR (ROS 2, little-endian): a 4-byte encapsulation header, then fields aligned to their size
+# relative to the end of it. ROS 1: packed, no alignment, a ``uint32 seq`` first in the header.
+
+
+@dataclass(frozen=True)
+class _Stamp:
+    sec: int
+    nanosec: int
+
+
+@dataclass(frozen=True)
+class _Header:
+    stamp: _Stamp
+    frame_id: str
+
+
+@dataclass(frozen=True)
+class _FastScan:
+    header: _Header
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+    ranges: npt.NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class _FastPose:
+    header: _Header
+    values: tuple[float, ...]  # x y qx qy qz qw
+
+
+def _align(pos: int, size: int, base: int) -> int:
+    return pos + (-(pos - base) % size)
+
+
+def _header(raw: Any, ros2: bool) -> tuple[_Header, int] | None:
+    """The header and the offset after it, or None when the bytes are not a plain header."""
+    if ros2:
+        if len(raw) < 16 or raw[0] != 0 or raw[1] != 1:  # CDR little-endian only
+            return None
+        sec, nsec, n = struct.unpack_from("<iII", raw, 4)
+        end = 16 + n
+        name = bytes(raw[16 : end - 1]) if n else b""
+    else:
+        if len(raw) < 16:
+            return None
+        _, sec, nsec, n = struct.unpack_from("<IIII", raw, 0)
+        end = 16 + n
+        name = bytes(raw[16:end])
+    if end > len(raw):
+        return None
+    try:
+        frame = name.decode("utf-8")
+    except UnicodeDecodeError:
+        return None
+    return _Header(_Stamp(sec, nsec), frame), end
+
+
+def _fast_laserscan(raw: Any, ros2: bool) -> _FastScan | None:
+    head = _header(raw, ros2)
+    if head is None:
+        return None
+    header, pos = head
+    if ros2:
+        pos = _align(pos, 4, 4)
+    if pos + 32 > len(raw):
+        return None
+    a0, _, da, _, _, r0, r1, n = struct.unpack_from("<7fI", raw, pos)
+    pos += 32
+    if pos + 4 * n + 4 > len(raw):
+        return None
+    ranges = np.frombuffer(raw, dtype="<f4", count=n, offset=pos)
+    (m,) = struct.unpack_from("<I", raw, pos + 4 * n)
+    if pos + 4 * n + 4 + 4 * m != len(raw) and not ros2:
+        return None
+    if ros2 and pos + 4 * n + 4 + 4 * m > len(raw):
+        return None
+    return _FastScan(header, a0, da, r0, r1, ranges)
+
+
+def _fast_pose(msgtype: str) -> Any:
+    """A decoder of the pose (x, y and the quaternion) for one of the pose message types."""
+    child = msgtype == ODOMETRY  # Odometry has child_frame_id before its pose
+
+    def decode(raw: Any, ros2: bool) -> _FastPose | None:
+        head = _header(raw, ros2)
+        if head is None:
+            return None
+        header, pos = head
+        if child:
+            if ros2:
+                pos = _align(pos, 4, 4)
+            if pos + 4 > len(raw):
+                return None
+            (n,) = struct.unpack_from("<I", raw, pos)
+            pos += 4 + n
+        if ros2:
+            pos = _align(pos, 8, 4)
+        if pos + 56 > len(raw):
+            return None
+        x, y, _, qx, qy, qz, qw = struct.unpack_from("<7d", raw, pos)
+        return _FastPose(header, (x, y, qx, qy, qz, qw))
+
+    return decode
+
+
 def _cloud_xyz(msg: Any, topic: str, src: str) -> FloatArray:
     """The (N, 3) x y z of a PointCloud2 message, vectorized over its packed bytes."""
     fields = {f.name: f for f in msg.fields}
@@ -572,9 +691,14 @@ class _Readings:
         src: str,
         notes: list[str],
     ) -> Any:
-        return self.with_poses(
-            _poses_at(t_pose, pose, self.time, sync), max_range, min_range, src, notes
-        )
+        t = self.time
+        if t.size == 0:
+            return self.with_poses(np.zeros((0, 3)), max_range, min_range, src, notes)
+        # Readings of one message share its time: find each run's pose once.
+        starts = np.flatnonzero(np.concatenate(([True], t[1:] != t[:-1])))
+        sizes = np.diff(np.append(starts, t.size))
+        at = np.repeat(_poses_at(t_pose, pose, t[starts], sync), sizes, axis=0)
+        return self.with_poses(at, max_range, min_range, src, notes)
 
     def with_poses(
         self,
@@ -636,7 +760,11 @@ class _TopicPoses(_Poses):
     def series(self, bag: _Bag) -> tuple[FloatArray, FloatArray]:
         rows: list[tuple[float, float, float, float, float, float, float]] = []
         msgtype = bag.topics[self.topic].msgtype
-        for _, ns, msg in bag.messages([self.topic]):
+        fast = _fast_pose(msgtype)
+        for _, ns, msg in bag.messages([self.topic], fast):
+            if isinstance(msg, _FastPose):
+                rows.append((_stamp(msg.header, ns), *msg.values))
+                continue
             pose = msg.pose.pose if msgtype in (ODOMETRY, POSE_COVARIANCE) else msg.pose
             p, q = pose.position, pose.orientation
             rows.append((_stamp(msg.header, ns), p.x, p.y, q.x, q.y, q.z, q.w))
