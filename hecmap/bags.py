@@ -758,7 +758,7 @@ class _TopicPoses(_Poses):
     topic: str
 
     def series(self, bag: _Bag) -> tuple[FloatArray, FloatArray]:
-        rows: list[tuple[float, float, float, float, float, float, float]] = []
+        rows: list[tuple[float, ...]] = []
         msgtype = bag.topics[self.topic].msgtype
         fast = _fast_pose(msgtype)
         for _, ns, msg in bag.messages([self.topic], fast):

@@ -49,6 +49,23 @@ def _formatter(prog: str) -> argparse.HelpFormatter:
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
 
+def _add_topic_args(p: argparse.ArgumentParser) -> None:
+    """``--scan-topic`` / ``--pose-topic``: which topics of a ROS bag to read."""
+    p.add_argument(
+        "--scan-topic", default=None, metavar="TOPIC", help="ROS bags: the scan topic to read"
+    )
+    p.add_argument(
+        "--pose-topic",
+        default=None,
+        metavar="TOPIC",
+        help="ROS bags: the pose topic (Odometry, PoseStamped, ...; /tf for the TF tree)",
+    )
+
+
+def _topics(args: argparse.Namespace) -> dict[str, Any]:
+    return {"scan_topic": args.scan_topic, "pose_topic": args.pose_topic}
+
+
 def _register(add: Callable[[argparse._SubParsersAction], None]) -> None:
     """Add a sub-command declaration (called once per command at import time)."""
     _COMMANDS.append(add)
@@ -100,6 +117,7 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--title", default=None, help="caption above the picture")
     p.add_argument("--width", type=int, default=800, help="picture width in pixels")
     p.add_argument("--svg", required=True, help="output SVG file")
+    _add_topic_args(p)
     p.set_defaults(run=_run_render)
 
 
@@ -126,7 +144,7 @@ def _run_render(args: argparse.Namespace) -> int:
     if args.log is not None:
         from hecmap.logs import load_log
 
-        points = load_log(args.log).points()
+        points = load_log(args.log, **_topics(args)).points()
     walls = None
     if args.walls is not None:
         from hecmap.simulate import load_plan
@@ -267,6 +285,7 @@ def _add_points(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("log", help="a log file (native, CARMEN, ROS bag, point file) or bundled name")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_topic_args(p)
     p.set_defaults(run=_run_points)
 
 
@@ -299,7 +318,7 @@ def _log_summary(log: Any) -> dict[str, Any]:
 def _run_points(args: argparse.Namespace) -> int:
     from hecmap.logs import load_log
 
-    summary = _log_summary(load_log(args.log))
+    summary = _log_summary(load_log(args.log, **_topics(args)))
     if args.json:
         _print_json(summary)
         return 0
@@ -354,6 +373,7 @@ def _add_convert(sub: argparse._SubParsersAction) -> None:
         help="sonar no-return range, m (default: the input log's max range)",
     )
     p.add_argument("--out", required=True, help="output native log file")
+    _add_topic_args(p)
     p.set_defaults(run=_run_convert)
 
 
@@ -370,7 +390,7 @@ def _run_convert(args: argparse.Namespace) -> int:
         raise CLIError(f"--max-range must be a positive number of metres, got {args.max_range}")
     if not args.to_sonar and (args.max_range is not None):
         raise CLIError("--max-range applies to --to-sonar only")
-    log = load_log(args.log)
+    log = load_log(args.log, **_topics(args))
     if args.to_sonar:
         log = emulate_sonar(
             log,
@@ -418,6 +438,7 @@ def _add_localize(sub: argparse._SubParsersAction) -> None:
         "--also", action="append", default=[], metavar="MAP", help="another map for --global"
     )
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    _add_topic_args(p)
     p.set_defaults(run=_run_localize)
 
 
@@ -433,7 +454,7 @@ def _run_localize(args: argparse.Namespace) -> int:
         raise CLIError("--also only makes sense with --global")
     if args.global_ and args.guess is not None:
         raise CLIError("give either --guess or --global, not both")
-    scan = load_scan(args.scan)
+    scan = load_scan(args.scan, **_topics(args))
     if args.global_:
         maps = {}
         for path in [args.map, *args.also]:
@@ -507,6 +528,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    _add_topic_args(p)
     p.set_defaults(run=_run_train)
 
 
@@ -587,7 +609,7 @@ def _run_train(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.holdout) and 0.0 <= args.holdout <= 0.9):
         raise CLIError(f"--holdout must be a fraction in [0, 0.9], got {args.holdout}")
     out = _train_out(args)
-    log = load_log(args.log)
+    log = load_log(args.log, **_topics(args))
     points = log.points()
     if points.shape[0] < 2:
         raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
@@ -832,17 +854,28 @@ _register(_add_plan)
 def _add_export(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "export",
-        help="write a map's confidence nodes as 3-D GLB and/or its path polygons as GeoJSON",
+        help="write a map as GLB, GeoJSON, a Nav2 map (YAML + PGM) or a Foxglove/rviz MCAP",
         formatter_class=_formatter,
         epilog=(
             "examples:\n"
             "  hecmap export room.map --glb room.glb\n"
-            "  hecmap export room.map --geojson room.geojson --confidence 0.95 --robot-radius 0.2"
+            "  hecmap export room.map --geojson room.geojson --confidence 0.95 --robot-radius 0.2\n"
+            "  hecmap export room.map --nav2 room.yaml --log room --keepout\n"
+            "  hecmap export room.map --mcap room.mcap --log room --plan 1,1:6.5,5"
         ),
     )
     p.add_argument("map", help="a map file written by `hecmap train`")
     p.add_argument("--glb", default=None, metavar="OUT", help="binary glTF of the node contours")
     p.add_argument("--geojson", default=None, metavar="OUT", help="GeoJSON of the path polygons")
+    p.add_argument(
+        "--nav2",
+        default=None,
+        metavar="OUT.yaml",
+        help="Nav2 map_server files: OUT.yaml and OUT.pgm (trinary occupancy grid)",
+    )
+    p.add_argument(
+        "--mcap", default=None, metavar="OUT.mcap", help="ROS 2 MCAP for Foxglove, rviz, Rerun"
+    )
     p.add_argument("--confidence", type=float, default=0.9, help="p of the contours (default 0.9)")
     p.add_argument(
         "--robot-radius", type=float, default=0.0, help="grow the GeoJSON polygons by this (m)"
@@ -850,6 +883,23 @@ def _add_export(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--height", type=float, default=0.1, help="GLB prism height for 2-D nodes, m (0.1)"
     )
+    p.add_argument(
+        "--resolution", type=float, default=0.05, help="Nav2/MCAP grid cell size, m (0.05)"
+    )
+    p.add_argument(
+        "--log",
+        default=None,
+        help="the log whose beams give the grid's free space (and, in the MCAP, its scans/poses)",
+    )
+    p.add_argument(
+        "--keepout",
+        action="store_true",
+        help="with --nav2, also write a keepout mask OUT_keepout.yaml/.pgm from the path polygons",
+    )
+    p.add_argument(
+        "--plan", default=None, metavar="X,Y:X,Y", help="with --mcap, add the plan START:GOAL"
+    )
+    _add_topic_args(p)
     p.set_defaults(run=_run_export)
 
 
@@ -860,12 +910,30 @@ def _run_export(args: argparse.Namespace) -> int:
     from hecmap.mapfile import load_map
 
     p = _confidence_arg(args.confidence)
-    if args.glb is None and args.geojson is None:
-        raise CLIError("nothing to do: give --glb OUT and/or --geojson OUT")
+    if args.glb is None and args.geojson is None and args.nav2 is None and args.mcap is None:
+        raise CLIError("nothing to do: give --glb, --geojson, --nav2 and/or --mcap OUT")
     if not (math.isfinite(args.robot_radius) and args.robot_radius >= 0.0):
         raise CLIError(f"--robot-radius must be a non-negative number, got {args.robot_radius}")
     if not (math.isfinite(args.height) and args.height > 0.0):
         raise CLIError(f"--height must be a positive number, got {args.height}")
+    if not (math.isfinite(args.resolution) and 0.001 <= args.resolution <= 10.0):
+        raise CLIError(f"--resolution must be in [0.001, 10] m, got {args.resolution}")
+    if args.keepout and args.nav2 is None:
+        raise CLIError("--keepout goes with --nav2 OUT.yaml")
+    if args.plan is not None and args.mcap is None:
+        raise CLIError("--plan goes with --mcap OUT.mcap")
+    if args.nav2 is not None and not args.nav2.lower().endswith((".yaml", ".yml")):
+        raise CLIError(f"--nav2 needs a .yaml file name, got {args.nav2!r}")
+    if args.mcap is not None and not args.mcap.lower().endswith(".mcap"):
+        raise CLIError(f"--mcap needs a .mcap file name, got {args.mcap!r}")
+    if args.log is None and (args.scan_topic or args.pose_topic):
+        raise CLIError("--scan-topic/--pose-topic go with --log")
+    ends = None
+    if args.plan is not None:
+        parts = args.plan.split(":")
+        if len(parts) != 2:
+            raise CLIError(f"--plan needs START:GOAL as X,Y:X,Y, got {args.plan!r}")
+        ends = [_floats(e, 2, "--plan") for e in parts]
     model = load_map(args.map)
     if args.glb is not None:
         out = export_glb(model, args.glb, p, height=args.height)
@@ -878,7 +946,64 @@ def _run_export(args: argparse.Namespace) -> int:
             polys, None, {"confidence": p, "robot_radius": args.robot_radius}, out=args.geojson
         )
         print(f"wrote {args.geojson} ({len(polys)} polygons)")
+    if args.nav2 is not None or args.mcap is not None:
+        _export_ros(args, model, p, ends)
     return 0
+
+
+def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> None:
+    """The Nav2 pair and/or the MCAP: one occupancy grid for both."""
+    import numpy as np
+
+    from hecmap.nav2 import FREE, OCCUPIED, keepout_grid, occupancy_grid, save_nav2
+
+    if model.means_.shape[1] != 2:
+        raise CLIError("--nav2/--mcap need a 2-D map")
+    explored = getattr(model, "explored_", None)
+    log = None
+    if args.log is not None:
+        from hecmap.logs import load_log
+
+        log = load_log(args.log, **_topics(args))
+    if explored is None and log is None:
+        raise CLIError(
+            "the grid's free space comes from the map's explored space, which this map does not "
+            "store: give --log LOG (the log it was trained on)"
+        )
+    grid = occupancy_grid(model, resolution=args.resolution, p=p, explored=explored, log=log)
+    counts = {v: int(np.count_nonzero(grid.cells == v)) for v in (OCCUPIED, FREE)}
+    h, w = grid.shape
+    what = f"{w} x {h} cells at {grid.resolution:g} m: {counts[OCCUPIED]:,} occupied, "
+    what += f"{counts[FREE]:,} free, {h * w - counts[OCCUPIED] - counts[FREE]:,} unknown"
+    if args.nav2 is not None:
+        yaml_path, image = save_nav2(grid, args.nav2)
+        print(f"wrote {yaml_path} and {image} ({what})")
+        if args.keepout:
+            from pathlib import Path
+
+            target = Path(args.nav2)
+            keep = target.with_name(f"{target.stem}_keepout{target.suffix}")
+            yaml_path, image = save_nav2(keepout_grid(model, grid, p=p), keep)
+            print(f"wrote {yaml_path} and {image} (keepout mask)")
+    if args.mcap is not None:
+        from hecmap.foxglove import log_messages, map_messages, save_mcap
+
+        path = None
+        if ends is not None:
+            from hecmap.planning import plan
+
+            result = plan(model, ends[0], ends[1], p=p)
+            if result.found:
+                path = result.path
+                print(f"hecmap: path {result.length:.2f} m at p = {result.confidence:.3g}")
+            else:
+                print(f"hecmap: no path: {result.reason}", file=sys.stderr)
+        t0 = float(log.time.min()) if log is not None and len(log) else 0.0
+        messages = map_messages(grid, model, p, path, t0)
+        if log is not None:
+            messages += list(log_messages(log))
+        out = save_mcap(args.mcap, messages)
+        print(f"wrote {out} ({out.stat().st_size:,} bytes, {len(messages):,} messages; {what})")
 
 
 _register(_add_export)

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["MARKER_TOPIC", "MAP_TOPIC", "log_messages", "map_messages", "save_mcap"]
+__all__ = ["MAP_TOPIC", "MARKER_TOPIC", "log_messages", "map_messages", "save_mcap"]
 
 FloatArray = npt.NDArray[np.float64]
 Message = tuple[str, str, int, Any]  # topic, msgtype, time (ns), message
@@ -51,7 +51,7 @@ def typestore() -> Any:
 
 
 def _ns(t: float) -> int:
-    return int(round(t * 1e9))
+    return round(t * 1e9)
 
 
 class _Builder:
@@ -217,7 +217,7 @@ def _scan_layout(log: Any) -> tuple[np.ndarray, np.ndarray, bool]:
     if regular:
         first = log.bearing[starts]
         step = log.bearing[starts + 1] - first
-        k = np.arange(ids.size) - np.repeat(starts, sizes)
+        k: npt.NDArray[np.int64] = np.arange(ids.size) - np.repeat(starts, sizes)
         expected = np.repeat(first, sizes) + k * np.repeat(step, sizes)
         regular = bool(np.allclose(log.bearing, expected, atol=1e-6)) and bool(
             np.all(log.transducer == k)

@@ -762,14 +762,17 @@ def load_log(
     path = resolve_log(path_or_name)
     source = str(path_or_name)
     suffixes = [s.lower() for s in path.suffixes]
-    topics = {"scan_topic": scan_topic, "pose_topic": pose_topic}
     if path.is_dir():
-        return read_bag(path, max_range=max_range, source=source, **topics)
+        return read_bag(
+            path, max_range=max_range, source=source, scan_topic=scan_topic, pose_topic=pose_topic
+        )
     with path.open("rb") as fh:
         head = fh.read(16)
     bag_suffix = bool(suffixes) and suffixes[-1] in BAG_SUFFIXES
     if any(head.startswith(m) for m in BAG_MAGICS) or (bag_suffix and head):
-        return read_bag(path, max_range=max_range, source=source, **topics)  # streamed
+        return read_bag(
+            path, max_range=max_range, source=source, scan_topic=scan_topic, pose_topic=pose_topic
+        )
     if scan_topic is not None or pose_topic is not None:
         raise LogFormatError(source, "scan and pose topics apply to ROS bags only")
     data = path.read_bytes()
