@@ -22,14 +22,23 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["MAP_TOPIC", "MARKER_TOPIC", "log_messages", "map_messages", "save_mcap"]
+__all__ = [
+    "MAP_TOPIC",
+    "MARKER_TOPIC",
+    "MessageBuilder",
+    "log_messages",
+    "map_messages",
+    "marker_lines",
+    "save_mcap",
+    "write_bag",
+]
 
 FloatArray = npt.NDArray[np.float64]
 Message = tuple[str, str, int, Any]  # topic, msgtype, time (ns), message
@@ -54,18 +63,26 @@ def _ns(t: float) -> int:
     return round(t * 1e9)
 
 
-class _Builder:
-    """Message constructors over one typestore (the types are plain dataclasses)."""
+class MessageBuilder:
+    """Message constructors over one typestore (ROS 2 Humble by default, or ROS 1 Noetic)."""
 
-    def __init__(self, store: Any) -> None:
-        self.store = store
-        self.T = store.types
+    def __init__(self, store: Any = None) -> None:
+        self.store = typestore() if store is None else store
+        if "tf2_msgs/msg/TFMessage" not in self.store.types:  # ROS 1 Noetic's store lacks it
+            from rosbags.typesys import get_types_from_msg
+
+            tf = "geometry_msgs/TransformStamped[] transforms"
+            self.store.register(get_types_from_msg(tf, "tf2_msgs/msg/TFMessage"))
+        self.T = self.store.types
+        self.ros1 = "seq" in self.T["std_msgs/msg/Header"].__dataclass_fields__
 
     def time(self, t: float) -> Any:
         ns = _ns(t)
         return self.T["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 10**9)
 
     def header(self, t: float, frame: str) -> Any:
+        if self.ros1:
+            return self.T["std_msgs/msg/Header"](seq=0, stamp=self.time(t), frame_id=frame)
         return self.T["std_msgs/msg/Header"](stamp=self.time(t), frame_id=frame)
 
     def point(self, x: float, y: float, z: float = 0.0) -> Any:
@@ -179,7 +196,7 @@ def map_messages(
     grid: Any, model: Any, p: float, plan: FloatArray | None = None, t: float = 0.0
 ) -> list[Message]:
     """The ``/map`` grid and the ``/hecmap/markers`` array, stamped at ``t`` (s)."""
-    b = _Builder(typestore())
+    b = MessageBuilder()
     T = b.T
     h, w = grid.shape
     info = T["nav_msgs/msg/MapMetaData"](
@@ -225,15 +242,16 @@ def _scan_layout(log: Any) -> tuple[np.ndarray, np.ndarray, bool]:
     return starts, sizes, regular
 
 
-def log_messages(log: Any) -> Iterator[Message]:
+def log_messages(log: Any, builder: MessageBuilder | None = None) -> Iterator[Message]:
     """A :class:`~hecmap.logs.SonarLog` as ROS 2 messages, each at its reading's time.
 
     One pose per scan (its first reading's) on ``/odom`` and ``/tf``; a regular fan of beams
     (every scan: consecutive transducers, constant bearing step, one mount) as a LaserScan in
     frame ``laser`` mounted by ``/tf_static``; any other scan as a PointCloud2 of robot-frame
-    points. Ranges keep their sentinels (inf, nan); limits are the log's.
+    points. Ranges keep their sentinels (inf, nan); limits are the log's. ``builder`` picks the
+    typestore (ROS 2 Humble by default).
     """
-    b = _Builder(typestore())
+    b = builder or MessageBuilder()
     T = b.T
     starts, sizes, regular = _scan_layout(log)
     if not starts.size:
@@ -282,7 +300,7 @@ def log_messages(log: Any) -> Iterator[Message]:
             yield CLOUD_TOPIC, "sensor_msgs/msg/PointCloud2", ns, _cloud(b, log, sl, t)
 
 
-def _cloud(b: _Builder, log: Any, sl: slice, t: float) -> Any:
+def _cloud(b: MessageBuilder, log: Any, sl: slice, t: float) -> Any:
     """Robot-frame points of one scan's valid readings as a PointCloud2 (x y z float32)."""
     keep = log.valid()[sl]
     r, a, off = log.range[sl][keep], log.bearing[sl][keep], log.offset[sl][keep]
@@ -308,12 +326,26 @@ def _cloud(b: _Builder, log: Any, sl: slice, t: float) -> Any:
 
 
 def write_bag(
-    path: str | os.PathLike[str], messages: list[Message] | Iterator[Message], storage: str = "mcap"
+    path: str | os.PathLike[str],
+    messages: Iterable[Message],
+    storage: str = "mcap",
+    store: Any = None,
 ) -> Path:
-    """Write messages into a new ROS 2 bag folder ``path`` (``storage`` ``mcap`` or ``sqlite3``)."""
+    """Write messages into a new bag: a ROS 2 folder ``path`` (``storage`` ``mcap`` or
+    ``sqlite3``) or a ROS 1 ``.bag`` file (``storage="ros1"``, messages of a ROS 1 ``store``)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    store = typestore()
+    store = typestore() if store is None else store
+    if storage == "ros1":
+        from rosbags.rosbag1 import Writer as Writer1
+
+        conns1: dict[str, Any] = {}
+        with Writer1(Path(path)) as writer1:
+            for topic, msgtype, ns, msg in messages:
+                if topic not in conns1:
+                    conns1[topic] = writer1.add_connection(topic, msgtype, typestore=store)
+                writer1.write(conns1[topic], ns, store.serialize_ros1(msg, msgtype))
+        return Path(path)
     plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
     conns: dict[str, Any] = {}
     with Writer(Path(path), version=9, storage_plugin=plugin) as writer:
@@ -324,7 +356,7 @@ def write_bag(
     return Path(path)
 
 
-def save_mcap(path: str | os.PathLike[str], messages: list[Message]) -> Path:
+def save_mcap(path: str | os.PathLike[str], messages: Iterable[Message]) -> Path:
     """Write ``messages`` (sorted by time) as one lone ``.mcap`` file at ``path``, atomically.
 
     rosbags writes a bag folder; it is written in a private temporary folder beside ``path``

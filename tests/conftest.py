@@ -49,3 +49,74 @@ def skip_without_chromium() -> None:
 settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+# --- ROS bags written from the real logs (tests/ros_bags.py), once per session ---------------
+
+
+@pytest.fixture(scope="session")
+def intel_log():
+    from hecmap.logs import load_log
+
+    return load_log(shared_file("intel-lab/intel-corrected.log"))
+
+
+@pytest.fixture(scope="session")
+def rice_log():
+    from hecmap.logs import load_log
+
+    return load_log(shared_file("crazyflie-multiranger/rice.bag"))
+
+
+@pytest.fixture(scope="session")
+def ros_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("ros-bags")
+
+
+@pytest.fixture(scope="session")
+def intel_mcap(intel_log, ros_dir: Path) -> Path:
+    from ros_bags import intel_bag
+
+    return intel_bag(intel_log, ros_dir / "intel_mcap", "mcap")
+
+
+@pytest.fixture(scope="session")
+def intel_db3(intel_log, ros_dir: Path) -> Path:
+    from ros_bags import intel_bag
+
+    return intel_bag(intel_log, ros_dir / "intel_db3", "sqlite3")
+
+
+@pytest.fixture(scope="session")
+def intel_ros1(intel_log, ros_dir: Path) -> Path:
+    from ros_bags import intel_bag
+
+    return intel_bag(intel_log, ros_dir / "intel.bag", "ros1")
+
+
+@pytest.fixture(scope="session")
+def intel_tf_cloud(intel_log, ros_dir: Path) -> Path:
+    from ros_bags import intel_tf_cloud_bag
+
+    return intel_tf_cloud_bag(intel_log, ros_dir / "intel_tf_cloud")
+
+
+@pytest.fixture(scope="session")
+def crazyswarm(rice_log, ros_dir: Path) -> Path:
+    from ros_bags import crazyswarm_bag
+
+    return crazyswarm_bag(rice_log, ros_dir / "crazyswarm")
+
+
+@pytest.fixture(scope="session")
+def crazyflie_ranges(rice_log, ros_dir: Path) -> Path:
+    from ros_bags import crazyflie_ranges_bag
+
+    return crazyflie_ranges_bag(rice_log, ros_dir / "crazyflie_ranges")
+
+
+@pytest.fixture(scope="session")
+def rice_converted(ros_dir: Path) -> Path:
+    from ros_bags import converted_rice
+
+    return converted_rice(shared_file("crazyflie-multiranger/rice.bag"), ros_dir / "rice2")
