@@ -61,6 +61,8 @@ _ALLOWED_SUFFIXES = (
     ".clf",
     ".carmen",
     ".bag",
+    ".mcap",
+    ".db3",
     ".gz",
     ".txt",
     ".csv",

@@ -191,7 +191,8 @@ def load_bag(
     except RecursionError:
         raise LogFormatError(src, "unreadable ROS bag (nested too deeply)") from None
     except Exception as exc:  # rosbags, struct, sqlite3, yaml, zstd: a broken or foreign file
-        detail = str(exc).replace(str(path), "").strip(" :") or type(exc).__name__
+        detail = " ".join(str(exc).replace(str(path), "").split()).strip(" :")
+        detail = (detail[:160] + "...") if len(detail) > 160 else detail or type(exc).__name__
         raise LogFormatError(src, f"unreadable ROS bag ({type(exc).__name__}: {detail})") from None
 
 

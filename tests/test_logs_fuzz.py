@@ -127,7 +127,9 @@ def test_truncated_and_mutated_samples(suffix: str, data: st.DataObject) -> None
 
 
 @FUZZ
-@given(st.binary(max_size=400), st.sampled_from(["", ".log", ".txt", ".clf", ".bag"]))
+@given(
+    st.binary(max_size=400), st.sampled_from(["", ".log", ".txt", ".clf", ".bag", ".mcap", ".db3"])
+)
 def test_random_bytes(blob: bytes, suffix: str) -> None:
     _only_log_format_errors(blob, suffix)
 

@@ -119,5 +119,22 @@ def test_topic_choice_errors_name_topics_and_types(intel_mcap, intel_log) -> Non
 
 
 def test_a_folder_without_metadata_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(LogFormatError, match="a ROS 2 bag folder holds a metadata.yaml"):
+    with pytest.raises(LogFormatError, match=r"a ROS 2 bag folder holds a metadata\.yaml"):
         load_log(tmp_path)
+
+
+def test_upload_accepts_a_lone_mcap_and_db3(intel_mcap, intel_db3, tmp_path: Path) -> None:
+    import tempfile
+
+    from app.upload import parse_upload
+
+    folder = load_log(intel_mcap).points()
+    before = set(Path(tempfile.gettempdir()).glob("hecmap-upload-*"))
+    for bag, name in ((intel_mcap, "intel_0.mcap"), (intel_db3, "intel_0.db3")):
+        data = next(bag.glob(f"*{Path(name).suffix}")).read_bytes()
+        parsed = parse_upload(name, data, "add to map")
+        np.testing.assert_array_equal(parsed.points, folder)
+    assert set(Path(tempfile.gettempdir()).glob("hecmap-upload-*")) <= before  # removed again
+    cut = next(intel_mcap.glob("*.mcap")).read_bytes()[:5000]
+    with pytest.raises(ValueError, match=r"^cut\.mcap: unreadable ROS bag"):
+        parse_upload("cut.mcap", cut, "add to map")
