@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks._common import Table, main_for, median_time, peak_memory
-from hecmap.logs import emulate_sonar, load_log, save_log
+from hecmap.logs import SonarLog, emulate_sonar, load_log, save_log
 
 REAL_LOGS = (
     ("intel-lab", "intel-lab/intel-corrected.log", "CARMEN FLASER"),
@@ -40,6 +40,68 @@ def _naive_flaser_points(path: Path) -> int:
                     _ = (x + r * math.cos(b), y + r * math.sin(b))
                     count += 1
     return count
+
+
+def _bag_formats(log: SonarLog, tmp: Path) -> list[tuple[str, Path]]:
+    """The log written as ROS 2 MCAP, ROS 2 sqlite3 and ROS 1 bags (LaserScan, Odometry, TF)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from hecmap.foxglove import MessageBuilder, log_messages, write_bag
+
+    ros2 = sorted(log_messages(log), key=lambda m: m[2])
+    ros1 = sorted(
+        log_messages(log, MessageBuilder(get_typestore(Stores.ROS1_NOETIC))), key=lambda m: m[2]
+    )
+    noetic = MessageBuilder(get_typestore(Stores.ROS1_NOETIC)).store
+    return [
+        ("ROS 2 MCAP", write_bag(tmp / "mcap", ros2, "mcap")),
+        ("ROS 2 sqlite3 (.db3)", write_bag(tmp / "db3", ros2, "sqlite3")),
+        ("ROS 1 .bag", write_bag(tmp / "intel.bag", ros1, "ros1", noetic)),
+    ]
+
+
+def _size(path: Path) -> int:
+    return (
+        sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+        if path.is_dir()
+        else (path.stat().st_size)
+    )
+
+
+def bag_speed(data: Path, repeats: int) -> Table:
+    """Reading the intel-lab log from its CARMEN text and from ROS 1 and ROS 2 bags of it."""
+    table = Table(
+        "Reading speed by format: intel-lab (910 scans, 163,800 readings)",
+        ["format", "MB", "load s", "cpu s", "cpu vs CARMEN", "points", "same points"],
+    )
+    carmen = data / "intel-lab/intel-corrected.log"
+    if not carmen.is_file():
+        table.notes.append(f"{carmen} not found, skipped")
+        return table
+    source = load_log(carmen)
+    order = np.argsort(source.time[source.valid()], kind="stable")
+    want = source.points()[order]  # a bag holds its messages in time order
+    with tempfile.TemporaryDirectory() as tmp:
+        rows: list[tuple[str, Path]] = [("CARMEN text", carmen), *_bag_formats(source, Path(tmp))]
+        base = None
+        for name, path in rows:
+            seconds = median_time(lambda p=path: load_log(p).points(), repeats=repeats)
+            cpu0 = time.process_time()
+            pts = load_log(path).points()
+            cpu = time.process_time() - cpu0
+            base = base or cpu
+            same = pts.shape == want.shape and bool(
+                np.allclose(pts, source.points() if name == "CARMEN text" else want, atol=2e-5)
+            )
+            table.add(name, _size(path) / 1e6, seconds, cpu, cpu / base, len(pts), same)
+    table.notes.append(
+        "bags written by hecmap.foxglove.log_messages + write_bag (rosbags' writers): /scan "
+        "LaserScan, /odom Odometry, /tf, /tf_static; read by load_log (rosbags AnyReader, "
+        "struct decoders for LaserScan and Odometry). same points: within 2e-5 m (float32 ranges "
+        "and angles in the messages). Targets: ROS 2 no slower than ROS 1, within 2x of CARMEN; "
+        "compared on CPU time (one call each), which a shared machine disturbs least."
+    )
+    return table
 
 
 def run(quick: bool, data: Path) -> list[Table]:
@@ -121,7 +183,7 @@ def run(quick: bool, data: Path) -> list[Table]:
             native.add(name, len(log), target.stat().st_size / 1e6, save_s, load_s, exact)
     if hasattr(os, "getloadavg"):
         load.notes.append(f"1-minute load average at the end: {os.getloadavg()[0]:.1f}")
-    return [load, emulate, native]
+    return [load, bag_speed(data, 3 if quick else 7), emulate, native]
 
 
 if __name__ == "__main__":
