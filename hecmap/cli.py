@@ -37,6 +37,14 @@ def _floats(text: str, count: int, name: str) -> tuple[float, ...]:
     return values
 
 
+def _plan_arg(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """``--plan X,Y:X,Y`` as (start, goal), or a CLIError."""
+    ends = text.split(":")
+    if len(ends) != 2:
+        raise CLIError(f"--plan needs START:GOAL as X,Y:X,Y, got {text!r}")
+    return _floats(ends[0], 2, "--plan"), _floats(ends[1], 2, "--plan")
+
+
 def _print_json(obj: Any) -> None:
     json.dump(obj, sys.stdout, indent=None, separators=(",", ": "))
     sys.stdout.write("\n")
@@ -135,10 +143,7 @@ def _run_render(args: argparse.Namespace) -> int:
         raise CLIError(f"--width must be between 64 and 20000 pixels, got {args.width}")
     start = goal = None
     if args.plan is not None:
-        ends = args.plan.split(":")
-        if len(ends) != 2:
-            raise CLIError(f"--plan needs START:GOAL as X,Y:X,Y, got {args.plan!r}")
-        start, goal = (_floats(e, 2, "--plan") for e in ends)
+        start, goal = _plan_arg(args.plan)
     model = load_map(args.map)
     points = None
     if args.log is not None:
@@ -928,12 +933,7 @@ def _run_export(args: argparse.Namespace) -> int:
         raise CLIError(f"--mcap needs a .mcap file name, got {args.mcap!r}")
     if args.log is None and (args.scan_topic or args.pose_topic):
         raise CLIError("--scan-topic/--pose-topic go with --log")
-    ends = None
-    if args.plan is not None:
-        parts = args.plan.split(":")
-        if len(parts) != 2:
-            raise CLIError(f"--plan needs START:GOAL as X,Y:X,Y, got {args.plan!r}")
-        ends = [_floats(e, 2, "--plan") for e in parts]
+    ends = None if args.plan is None else _plan_arg(args.plan)
     model = load_map(args.map)
     if args.glb is not None:
         out = export_glb(model, args.glb, p, height=args.height)
