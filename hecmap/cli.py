@@ -966,9 +966,10 @@ def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> No
 
         log = load_log(args.log, **_topics(args))
     if explored is None and log is None:
-        raise CLIError(
-            "the grid's free space comes from the map's explored space, which this map does not "
-            "store: give --log LOG (the log it was trained on)"
+        print(
+            "hecmap: no free cells: this map stores no explored space and no --log was given, so "
+            "every cell outside the polygons is unknown (give --log LOG, the training log)",
+            file=sys.stderr,
         )
     grid = occupancy_grid(model, resolution=args.resolution, p=p, explored=explored, log=log)
     counts = {v: int(np.count_nonzero(grid.cells == v)) for v in (OCCUPIED, FREE)}

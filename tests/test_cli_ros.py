@@ -59,7 +59,6 @@ def test_export_refusals_are_one_line(capsys, tmp_path: Path) -> None:
     assert code == 0
     m = str(tmp_path / "r.map")
     for argv, needle in (
-        (["--nav2", str(tmp_path / "r.yaml")], "give --log LOG"),
         (["--nav2", str(tmp_path / "r.png"), "--log", "room"], "needs a .yaml"),
         (["--mcap", str(tmp_path / "r.bag")], "needs a .mcap"),
         (["--glb", str(tmp_path / "r.glb"), "--keepout"], "--keepout goes with --nav2"),
@@ -67,3 +66,6 @@ def test_export_refusals_are_one_line(capsys, tmp_path: Path) -> None:
     ):
         code, _, err = _run(capsys, "export", m, *argv)
         assert code == 2 and needle in err and err.count("\n") == 1, (argv, err)
+    # Without a log or an explored space there are no free cells, and the command says so.
+    code, out, err = _run(capsys, "export", m, "--mcap", str(tmp_path / "r.mcap"))
+    assert code == 0 and "no free cells" in err and " 0 free" in out
