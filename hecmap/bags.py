@@ -606,16 +606,22 @@ def _fast_laserscan(raw: Any, ros2: bool) -> _FastScan | None:
         return None
     ranges = np.frombuffer(raw, dtype="<f4", count=n, offset=pos)
     (m,) = struct.unpack_from("<I", raw, pos + 4 * n)
-    if pos + 4 * n + 4 + 4 * m != len(raw) and not ros2:
-        return None
-    if ros2 and pos + 4 * n + 4 + 4 * m > len(raw):
-        return None
+    if not _exact_end(pos + 4 * n + 4 + 4 * m, len(raw), ros2):
+        return None  # not this layout: the generic deserializer decides
     return _FastScan(header, a0, da, r0, r1, ranges)
+
+
+def _exact_end(end: int, size: int, ros2: bool) -> bool:
+    """Whether a layout ending at ``end`` fills a message of ``size`` bytes (CDR may pad to 4)."""
+    return size == end or (ros2 and end < size <= _align(end, 4, 4))
 
 
 def _fast_pose(msgtype: str) -> Any:
     """A decoder of the pose (x, y and the quaternion) for one of the pose message types."""
     child = msgtype == ODOMETRY  # Odometry has child_frame_id before its pose
+    # Bytes from the pose to the end: the pose (7 float64), then Odometry's pose covariance, twist
+    # and twist covariance, or PoseWithCovarianceStamped's covariance.
+    tail = 8 * {ODOMETRY: 7 + 36 + 6 + 36, POSE_COVARIANCE: 7 + 36}.get(msgtype, 7)
 
     def decode(raw: Any, ros2: bool) -> _FastPose | None:
         head = _header(raw, ros2)
@@ -631,8 +637,8 @@ def _fast_pose(msgtype: str) -> Any:
             pos += 4 + n
         if ros2:
             pos = _align(pos, 8, 4)
-        if pos + 56 > len(raw):
-            return None
+        if not _exact_end(pos + tail, len(raw), ros2):
+            return None  # not this layout: the generic deserializer decides
         x, y, _, qx, qy, qz, qw = struct.unpack_from("<7d", raw, pos)
         return _FastPose(header, (x, y, qx, qy, qz, qw))
 
