@@ -211,6 +211,7 @@ class _Bag:
             for topic, cs in self.conns.items()
         }
         self.notes: list[str] = []
+        self.cache: dict[str, list[tuple[Any, int, Any]]] = {}
 
     # -- choosing topics ---------------------------------------------------------------------
 
@@ -227,11 +228,8 @@ class _Bag:
         ``fast(raw, ros2)`` may decode the bytes itself (a :mod:`struct` read of a fixed layout,
         10-50x quicker than the generic deserializer); when it returns None the generic one runs.
         """
-        conns = [c for t in topics for c in self.conns[t]]
-        if not conns:  # rosbags reads every topic when given none
-            return
         ros2 = bool(self.reader.is2)
-        for conn, timestamp, raw in self.reader.messages(connections=conns):
+        for conn, timestamp, raw in self.raw(topics):
             if fast is not None:
                 decoded = fast(raw, ros2)
                 if decoded is not None:
@@ -245,6 +243,27 @@ class _Bag:
                     f"({type(exc).__name__})"
                 ) from None
             yield conn.topic, timestamp, msg
+
+    def raw(self, topics: Sequence[str]) -> Iterable[tuple[Any, int, Any]]:
+        """``(connection, time ns, bytes)`` of the topics, from :meth:`prefetch` when it has them."""
+        if all(t in self.cache for t in topics):
+            merged = [m for t in topics for m in self.cache[t]]
+            if len(topics) > 1:
+                merged.sort(key=lambda m: m[1])
+            yield from merged
+            return
+        conns = [c for t in topics for c in self.conns[t]]
+        if conns:  # rosbags reads every topic when given none
+            yield from self.reader.messages(connections=conns)
+
+    def prefetch(self, topics: Iterable[str]) -> None:
+        """Read the bytes of several topics in one pass over the file (each pass decompresses and
+        walks every chunk holding any of them)."""
+        wanted = sorted({t for t in topics if t in self.conns})
+        found: dict[str, list[tuple[Any, int, Any]]] = {t: [] for t in wanted}
+        for conn, timestamp, raw in self.raw(wanted):
+            found[conn.topic].append((conn, timestamp, raw))
+        self.cache.update(found)
 
     def read(
         self,
@@ -267,8 +286,9 @@ class _Bag:
                 return self.crazyflie(ranger, state, max_range, min_range)
         scans = self.choose_scans(scan_topic)
         kind = self.topics[scans[0]].msgtype
-        mounts = _StaticTree(self)
         poses = self.choose_poses(pose_topic)
+        self.prefetch([*scans, poses.topic, "/tf_static"])
+        mounts = _StaticTree(self)
         if kind == LASERSCAN:
             readings = self.laser_scans(scans[0], mounts)
         elif kind == POINTCLOUD2:
@@ -754,6 +774,8 @@ def _poses_at(t_known: FloatArray, poses: FloatArray, t: FloatArray, sync: str) 
 
 
 class _Poses:
+    topic: str
+
     def series(self, bag: _Bag) -> tuple[FloatArray, FloatArray]:
         raise NotImplementedError
 
