@@ -245,7 +245,7 @@ class _Bag:
             yield conn.topic, timestamp, msg
 
     def raw(self, topics: Sequence[str]) -> Iterable[tuple[Any, int, Any]]:
-        """``(connection, time ns, bytes)`` of the topics (from :meth:`prefetch` if it read them)."""
+        """``(connection, time ns, bytes)`` of the topics, prefetched or read now."""
         if all(t in self.cache for t in topics):
             merged = [m for t in topics for m in self.cache[t]]
             if len(topics) > 1:
