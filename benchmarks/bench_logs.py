@@ -86,9 +86,12 @@ def bag_speed(data: Path, repeats: int) -> Table:
         base = None
         for name, path in rows:
             seconds = median_time(lambda p=path: load_log(p).points(), repeats=repeats)
-            cpu0 = time.process_time()
-            pts = load_log(path).points()
-            cpu = time.process_time() - cpu0
+            cpus = []
+            for _ in range(repeats):
+                cpu0 = time.process_time()
+                pts = load_log(path).points()
+                cpus.append(time.process_time() - cpu0)
+            cpu = min(cpus)
             base = base or cpu
             same = pts.shape == want.shape and bool(
                 np.allclose(pts, source.points() if name == "CARMEN text" else want, atol=2e-5)
@@ -99,7 +102,7 @@ def bag_speed(data: Path, repeats: int) -> Table:
         "LaserScan, /odom Odometry, /tf, /tf_static; read by load_log (rosbags AnyReader, "
         "struct decoders for LaserScan and Odometry). same points: within 2e-5 m (float32 ranges "
         "and angles in the messages). Targets: ROS 2 no slower than ROS 1, within 2x of CARMEN; "
-        "compared on CPU time (one call each), which a shared machine disturbs least."
+        "compared on CPU time (the least of the repeats), which a shared machine disturbs least."
     )
     return table
 
@@ -183,7 +186,7 @@ def run(quick: bool, data: Path) -> list[Table]:
             native.add(name, len(log), target.stat().st_size / 1e6, save_s, load_s, exact)
     if hasattr(os, "getloadavg"):
         load.notes.append(f"1-minute load average at the end: {os.getloadavg()[0]:.1f}")
-    return [load, bag_speed(data, 3 if quick else 7), emulate, native]
+    return [load, bag_speed(data, 5 if quick else 15), emulate, native]
 
 
 if __name__ == "__main__":
