@@ -1,8 +1,14 @@
-"""The error types hecmap raises for bad input, one place so callers can catch them all."""
+"""The error types hecmap raises for bad input, one place so callers can catch them all.
+
+Each keeps its fields (``path``, ``reason`` and the ``line`` or ``feature`` when known) and
+pickles with them, so an error can cross a process boundary (the inspector parses uploads in a
+worker process) and still be caught and read as itself.
+"""
 
 from __future__ import annotations
 
 import os
+from typing import Any
 
 
 class HecmapError(ValueError):
@@ -19,6 +25,9 @@ class LogFormatError(HecmapError):
         where = f"{self.path}:{line}" if line is not None else self.path
         super().__init__(f"{where}: {message}")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason, self.line), self.__dict__)
+
 
 class MapFileError(HecmapError):
     """A map file could not be read or written (truncated, foreign, newer version, bad contents)."""
@@ -27,6 +36,25 @@ class MapFileError(HecmapError):
         self.path = str(path)
         self.reason = message
         super().__init__(f"{self.path}: {message}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason), self.__dict__)
+
+
+class PlanFormatError(HecmapError):
+    """A floor plan could not be read. The message names the file, the feature and the fault."""
+
+    def __init__(
+        self, path: str | os.PathLike[str], message: str, feature: int | None = None
+    ) -> None:
+        self.path = str(path)
+        self.feature = feature
+        self.reason = message
+        where = f"{self.path}: feature {feature}" if feature is not None else self.path
+        super().__init__(f"{where}: {message}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason, self.feature), self.__dict__)
 
 
 #: What the CLI and the inspector report as one line instead of a traceback.
