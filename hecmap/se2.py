@@ -17,6 +17,7 @@ import numpy.typing as npt
 
 __all__ = [
     "angle_diff",
+    "apply",
     "between",
     "compose",
     "interpolate_poses",
@@ -53,14 +54,19 @@ def robot_to_world(points: npt.ArrayLike, pose: npt.ArrayLike) -> FloatArray:
     for poses ``(P, 3)``."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     q = np.asarray(pose, dtype=np.float64)
-    poses = q.reshape(-1, 3)
-    c = np.cos(poses[:, 2])[:, None]
-    s = np.sin(poses[:, 2])[:, None]
-    x, y = pts[None, :, 0], pts[None, :, 1]
-    out = np.empty((poses.shape[0], pts.shape[0], 2))
-    out[..., 0] = poses[:, 0, None] + c * x - s * y
-    out[..., 1] = poses[:, 1, None] + s * x + c * y
+    out = apply(q.reshape(-1, 3)[:, None, :], pts[None, :, :])
     return out[0] if q.ndim == 1 else out
+
+
+def apply(poses: npt.ArrayLike, points: npt.ArrayLike) -> FloatArray:
+    """Points each given in the frame of its own pose, in the world: ``poses (..., 3)`` and
+    ``points (..., 2)`` broadcast against each other (one pose per point, or one for all)."""
+    pa = np.asarray(poses, dtype=np.float64)
+    pb = np.asarray(points, dtype=np.float64)
+    c, s = np.cos(pa[..., 2]), np.sin(pa[..., 2])
+    x = pa[..., 0] + c * pb[..., 0] - s * pb[..., 1]
+    y = pa[..., 1] + s * pb[..., 0] + c * pb[..., 1]
+    return np.stack([x, y], axis=-1)
 
 
 def world_to_robot(points: npt.ArrayLike, pose: npt.ArrayLike) -> FloatArray:
