@@ -116,7 +116,7 @@ class Panel:
             self.upload = gui.add_upload_button(
                 f"Upload log or scan (≤ {MAX_UPLOAD_BYTES // (1024 * 1024)} MB)",
                 icon=viser.Icon.UPLOAD,
-                hint="CARMEN/ROS/native logs or point files; parsed by hecmap.logs",
+                hint="CARMEN/ROS/native logs or point files; parsed by hecmap.io",
             )
             self.save_map = gui.add_button("Download map", icon=viser.Icon.DOWNLOAD)
             self.save_geojson = gui.add_button(

@@ -108,7 +108,9 @@ class Session:
     # -- loading -------------------------------------------------------------------------------
     def load(self, source: str = "room", map_path: str | None = None, emulate: bool = True) -> None:
         """Load a log (bundled name or path) and, optionally, a saved map to start from."""
-        from hecmap.logs import bundled, emulate_sonar, load_log
+        from hecmap.data import bundled
+        from hecmap.io import load_log
+        from hecmap.sonar import emulate_sonar
 
         log = load_log(source)
         self._emulated = log.kind == "laser" and emulate
@@ -116,7 +118,7 @@ class Session:
             log = emulate_sonar(log)
         floor = None
         if source in bundled():
-            from hecmap.simulate import load_plan
+            from hecmap.io.floorplan import load_plan
 
             floor = load_plan(source)
         st = self.state
@@ -137,7 +139,7 @@ class Session:
         self.canvas.frame(st.bounds)
         self._draw_data()
         if map_path is not None:
-            from hecmap.mapfile import load_map
+            from hecmap.io.mapfile import load_map
 
             model = load_map(map_path)
             st.model, st.fit_iter, st.finished = model, None, True
@@ -561,7 +563,7 @@ class Session:
                 )
             self._drops += 1
             return simulate_scan(st.floor, pose, seed=st.localize_seed + self._drops)
-        from hecmap.logs import scan_from_log
+        from hecmap.log import scan_from_log
 
         d = np.hypot(*(st.scan_poses[:, :2] - pose[:2]).T)
         i = int(np.argmin(d))
@@ -657,8 +659,9 @@ class Session:
         )
 
     def download_map(self, client_id: int | None = None) -> bytes:
-        """The current map as a map file (:func:`hecmap.mapfile.encode_map`), sent to the client."""
-        from hecmap.mapfile import MAP_SUFFIX, encode_map
+        """The current map as a map file (:func:`hecmap.io.mapfile.encode_map`), sent to the
+        client."""
+        from hecmap.io.mapfile import MAP_SUFFIX, encode_map
 
         st = self.state
         if st.model is None or getattr(st.model, "means_", None) is None:
@@ -672,7 +675,7 @@ class Session:
 
     def download_polygons(self, client_id: int | None = None) -> bytes:
         """The current path polygons as GeoJSON, sent to the client that asked."""
-        from hecmap.contours import polygons_geojson
+        from hecmap.io.exports import polygons_geojson
 
         st = self.state
         if not st.polygons:

@@ -67,11 +67,11 @@ class AppState:
     """Everything the worker knows. Arrays are world-frame metres unless noted."""
 
     source: str = ""
-    log: Any = None  # hecmap.logs.SonarLog
+    log: Any = None  # hecmap.log.SonarLog
     points: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     robot_path: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     scan_poses: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
-    floor: Any = None  # hecmap.simulate.FloorPlan or None
+    floor: Any = None  # hecmap.floorplan.FloorPlan or None
     bounds: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0)
     uploads_added: int = 0  # files added to the map ("add to map" uploads)
     uploaded_points: int = 0  # their points, included in ``points``

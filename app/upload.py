@@ -38,6 +38,7 @@ import numpy as np
 import numpy.typing as npt
 
 from app.state import MAX_UPLOAD_BYTES
+from hecmap.io import SUFFIXES
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -56,20 +57,8 @@ __all__ = [
 ACTIONS = ("add to map", "localize this scan")
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
-_ALLOWED_SUFFIXES = (
-    ".log",
-    ".clf",
-    ".carmen",
-    ".bag",
-    ".gz",
-    ".txt",
-    ".csv",
-    ".xy",
-    ".pts",
-    ".xyz",
-    ".hlog",
-    ".sonar",
-)
+#: The suffixes the library's log readers claim, plus gzip's (``hecmap.io.SUFFIXES``).
+_ALLOWED_SUFFIXES = SUFFIXES
 #: Errors a loader raises for a bad file (the library's ``LogFormatError`` is a ``ValueError``).
 _FILE_ERRORS = (ValueError, OSError, EOFError, KeyError, IndexError)
 
@@ -92,7 +81,7 @@ class ParsedUpload:
     """An uploaded file, parsed by the library.
 
     ``points (M, 2)``: the world points of its valid readings (``action == "add to map"``);
-    ``scan``: a :class:`hecmap.logs.Scan` (``action == "localize this scan"``).
+    ``scan``: a :class:`hecmap.log.Scan` (``action == "localize this scan"``).
     """
 
     name: str
@@ -152,12 +141,12 @@ def _write_private(display: str, content: bytes) -> Path:
 def parse_file(path: str, display: str, action: str) -> ParseOutcome:
     """Parse the private upload file ``path`` with the library's loaders; never raises.
 
-    ``action == "add to map"``: :func:`hecmap.logs.load_log`, keeping only the world points of the
+    ``action == "add to map"``: :func:`hecmap.io.load_log`, keeping only the world points of the
     valid readings (all the map update needs: 2 of the 10 numbers a reading has, so a fifth of
     the log crosses back to the server process);
-    ``"localize this scan"``: :func:`hecmap.logs.load_scan`. Runs in the parser process.
+    ``"localize this scan"``: :func:`hecmap.io.load_scan`. Runs in the parser process.
     """
-    from hecmap.logs import load_log, load_scan
+    from hecmap.io import load_log, load_scan
 
     try:
         if action == "add to map":
@@ -201,7 +190,7 @@ def parse_upload(name: str, content: bytes, action: str) -> ParsedUpload:
 
 def _warm() -> None:
     """Import the loaders in the parser process, so the first upload does not wait for it."""
-    import hecmap.logs  # noqa: F401
+    import hecmap.io  # noqa: F401
 
 
 class UploadParser:

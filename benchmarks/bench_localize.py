@@ -64,7 +64,7 @@ class Case:
 
 
 def _sonar(log: Any) -> Any:
-    from hecmap.logs import emulate_sonar
+    from hecmap.sonar import emulate_sonar
 
     return emulate_sonar(log) if log.kind == "laser" else log
 
@@ -140,7 +140,7 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
 
 def test_scans(case: Case, window: int, count: int, min_points: int = 8) -> list[Any]:
     """Up to ``count`` test scans: windows of ``window`` odd readings, spread over the log."""
-    from hecmap.logs import scan_from_log
+    from hecmap.log import scan_from_log
 
     n = case.test_log.n_scans
     if n <= window:
@@ -408,7 +408,8 @@ def run(
     window: int | None = None,
 ) -> list[Table]:
     """All the tables: bundled simulated environments, real logs (or ``logs``), sweeps."""
-    from hecmap.logs import bundled, load_log
+    from hecmap.data import bundled
+    from hecmap.io import load_log
 
     count = 12 if quick else 60
     bundled_cases = [build_case(load_log(p), name, window=window) for name, p in bundled().items()]

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks._common import Table, main_for, median_time, peak_memory
-from hecmap.logs import emulate_sonar, load_log, save_log
+from hecmap.io import load_log, save_log
+from hecmap.sonar import emulate_sonar
 
 REAL_LOGS = (
     ("intel-lab", "intel-lab/intel-corrected.log", "CARMEN FLASER"),

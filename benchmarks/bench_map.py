@@ -2,7 +2,7 @@
 
 Question (issue 3): *the map file of the room is at least 100x smaller than a 5 cm certainty grid
 of it.* For each bundled environment a ``HECKohonen`` (paper defaults, 100 epochs, seed 0) is
-trained on 90 % of the log's points and saved with :func:`hecmap.mapfile.save_map`, once whole
+trained on 90 % of the log's points and saved with :func:`hecmap.io.mapfile.save_map`, once whole
 (nodes, retained points, provenance) and once nodes only; the rows compare those file sizes with
 the raw points (float64) and with Moravec–Elfes certainty grids of the same log
 (:class:`hecmap.grid.CertaintyGrid`, float32 log-odds, also shown zlib-compressed).
@@ -40,7 +40,7 @@ class _Env(NamedTuple):
 
 def _train(name: str) -> _Env:
     from hecmap.grid import CertaintyGrid
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
     from hecmap.metrics import holdout_split
     from hecmap.model import HECKohonen
 
@@ -54,7 +54,7 @@ def _train(name: str) -> _Env:
 
 
 def _sizes(envs: dict[str, _Env]) -> Table:
-    from hecmap.mapfile import encode_map
+    from hecmap.io.mapfile import encode_map
 
     table = Table(
         "Map size: HEC map file vs certainty grids of the same log (bytes)",
@@ -108,7 +108,8 @@ def _sizes(envs: dict[str, _Env]) -> Table:
 
 def _grid_speed(quick: bool, data: Path) -> Table:
     from hecmap.grid import CertaintyGrid
-    from hecmap.logs import emulate_sonar, load_log
+    from hecmap.io import load_log
+    from hecmap.sonar import emulate_sonar
 
     table = Table(
         "Certainty grid build time (Moravec–Elfes cones, vectorised)",
@@ -141,9 +142,9 @@ def _grid_speed(quick: bool, data: Path) -> Table:
 
 
 def _quality(envs: dict[str, _Env]) -> Table:
-    from hecmap.logs import bundled_plan
+    from hecmap.data import bundled_plan
+    from hecmap.io.floorplan import load_plan
     from hecmap.metrics import contour_calibration, grid_iou, heldout_loglik, occupancy_iou
-    from hecmap.simulate import load_plan
 
     table = Table(
         "Map quality against the bundled floor plans",
@@ -193,7 +194,7 @@ def _quality(envs: dict[str, _Env]) -> Table:
 def _file_speed(envs: dict[str, _Env], quick: bool) -> Table:
     import tempfile
 
-    from hecmap.mapfile import decode_map, encode_map, load_map, save_map
+    from hecmap.io.mapfile import decode_map, encode_map, load_map, save_map
 
     table = Table(
         "Map file speed (median s)",

@@ -35,7 +35,7 @@ FR079 = "fr079/freiburg-079-corrected.log"
 
 
 def _room() -> np.ndarray:
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     return load_log("room").points()
 
@@ -160,7 +160,7 @@ def _fr079(data: Path) -> np.ndarray | None:
     path = data / FR079
     if not path.is_file():
         return None
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     return load_log(path).points()
 

@@ -53,7 +53,7 @@ class Dataset:
     """A log split into map-building (even scans) and held-out (odd scans) halves."""
 
     name: str
-    log: Any  # hecmap.logs.SonarLog
+    log: Any  # hecmap.log.SonarLog
     train_mask: npt.NDArray[np.bool_]
 
     @property
@@ -67,7 +67,8 @@ class Dataset:
 
 def _real_logs(data: Path, quick: bool) -> Iterator[tuple[str, Callable[[], Any] | None, str]]:
     """(name, loader or None, why missing) for each real log under ``data``."""
-    from hecmap.logs import emulate_sonar, load_log
+    from hecmap.io import load_log
+    from hecmap.sonar import emulate_sonar
 
     def laser(path: Path, every: int) -> Callable[[], Any]:
         def load() -> Any:
@@ -91,7 +92,8 @@ def _real_logs(data: Path, quick: bool) -> Iterator[tuple[str, Callable[[], Any]
 
 def datasets(quick: bool, data: Path) -> tuple[list[Dataset], list[str]]:
     """The datasets, and a note for each one that could not be loaded."""
-    from hecmap.logs import bundled, load_log
+    from hecmap.data import bundled
+    from hecmap.io import load_log
 
     found: list[Dataset] = []
     missing: list[str] = []
@@ -289,8 +291,8 @@ def question_2(sets: list[Dataset]) -> Table:
     measured twice here; this table adds the real logs. Each map is trained on all of the
     dataset's points.
     """
+    from hecmap.data import bundled
     from hecmap.grid import CertaintyGrid
-    from hecmap.logs import bundled
     from hecmap.metrics import map_bytes
     from hecmap.model import HECKohonen
 
@@ -330,9 +332,9 @@ def question_2(sets: list[Dataset]) -> Table:
             g5 / nodes_only,
         )
     table.notes += [
-        "raw points: float64 x, y. Map file: hecmap.mapfile as saved (float64 nodes, header, and "
-        "the retained points `update` needs); nodes only: the same file without retained points. "
-        "Grids: CertaintyGrid.from_log (float32 log-odds per cell) over the log's extent.",
+        "raw points: float64 x, y. Map file: hecmap.io.mapfile as saved (float64 nodes, header, "
+        "and the retained points `update` needs); nodes only: the same file without retained "
+        "points. Grids: CertaintyGrid.from_log (float32 log-odds per cell) over the log's extent.",
     ]
     for col, what in ((8, "whole map file"), (9, "nodes-only file")):
         hits = [r[0] for r in table.rows if r[col] >= 100]
@@ -372,7 +374,7 @@ class KartoMatcher:
         cfg.fine_search_angle_resolution = math.radians(0.125)
         cfg.range_threshold = max_range
         self.matcher = k.Wrapper(cfg)
-        from hecmap.logs import scan_from_log
+        from hecmap.log import scan_from_log
 
         ref_log = log
         scans = np.unique(ref_log.scan)
@@ -408,7 +410,8 @@ class KartoMatcher:
 def question_5(quick: bool, data: Path) -> Table:
     """Karto vs HEC on LOC's cases: same maps, scans, windows and offsets as ``bench_localize``."""
     from benchmarks import bench_localize as loc
-    from hecmap.logs import bundled, load_log
+    from hecmap.data import bundled
+    from hecmap.io import load_log
 
     table = Table(
         title="Q5 · Place recognition: HEC hill climb vs OpenKarto's correlative scan matcher "

@@ -55,7 +55,7 @@ class GaussMap:
 def _fit_map(env: str, **params: Any) -> tuple[GaussMap, float]:
     """A plain snapshot of ``HECKohonen(random_state=0, **params)`` fitted on a bundled log's
     points, and the seconds the fit took."""
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
     from hecmap.model import HECKohonen
 
     t0 = time.perf_counter()

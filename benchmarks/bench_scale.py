@@ -79,7 +79,7 @@ def _points(quick: bool, data: Path) -> tuple[FloatArray, list[int], bool, str]:
     if fr is not None:
         sizes = list(QUICK_SIZES) if quick else [*FULL_SIZES, int(fr.shape[0])]
         return fr, sizes, False, f"fr079 laser points ({fr.shape[0]} in all), random subsets."
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     floor = load_log("floor").points()
     sizes = list(QUICK_SIZES) if quick else list(FALLBACK_SIZES)

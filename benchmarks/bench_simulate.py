@@ -19,7 +19,8 @@ from benchmarks._common import Table, main_for, median_time
 
 
 def _speed(quick: bool) -> Table:
-    from hecmap.simulate import load_plan, simulate_log, simulate_scan
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log, simulate_scan
 
     table = Table(
         "Sonar simulation speed (16 transducers, 25 deg cones, 9 sub-rays per cone)",
@@ -52,7 +53,8 @@ def _speed(quick: bool) -> Table:
 
 
 def _bundled() -> Table:
-    from hecmap.logs import bundled, load_log
+    from hecmap.data import bundled
+    from hecmap.io import load_log
 
     table = Table(
         "Bundled environments (static_data/)",

@@ -2,13 +2,13 @@
 
 The data flows one way, and each arrow is one function::
 
-    load_log(path)          -> SonarLog        (hecmap.logs; simulate_log in hecmap.simulate)
+    load_log(path)          -> SonarLog        (hecmap.io; simulate_log in hecmap.simulate)
     SonarLog.points()       -> (N, 2) points
     HECKohonen().fit(X)     -> Gaussian nodes  (hecmap.model)
     path_polygons(model, p) -> C-space polygons (hecmap.contours)
     plan(model, start, goal)-> Plan            (hecmap.planning)
     localize(model, scan, guess) -> pose       (hecmap.localize.localize)
-    save_map / load_map                        (hecmap.mapfile)
+    save_map / load_map                        (hecmap.io.mapfile)
 
 No export shares a submodule's name (``hecmap.localize`` is the module; its function is
 ``hecmap.localize.localize``), so ``import hecmap.x`` never changes what ``hecmap.y`` means.
@@ -25,16 +25,16 @@ __version__ = "0.1.0"
 
 _EXPORTS: dict[str, str] = {
     # logs and data
-    "SonarLog": "logs",
-    "Scan": "logs",
-    "load_log": "logs",
-    "save_log": "logs",
-    "load_scan": "logs",
-    "scan_from_log": "logs",
-    "emulate_sonar": "logs",
-    "bundled": "logs",
-    "FloorPlan": "simulate",
-    "load_plan": "simulate",
+    "SonarLog": "log",
+    "Scan": "log",
+    "scan_from_log": "log",
+    "load_log": "io",
+    "save_log": "io",
+    "load_scan": "io",
+    "emulate_sonar": "sonar",
+    "bundled": "data",
+    "FloorPlan": "floorplan",
+    "load_plan": "io.floorplan",
     "simulate_log": "simulate",
     "simulate_scan": "simulate",
     # the map and its baselines
@@ -42,8 +42,8 @@ _EXPORTS: dict[str, str] = {
     "EuclideanKohonen": "model",
     "EpochStats": "model",
     "CertaintyGrid": "grid",
-    "save_map": "mapfile",
-    "load_map": "mapfile",
+    "save_map": "io.mapfile",
+    "load_map": "io.mapfile",
     # using the map
     "confidence_ellipse": "contours",
     "ellipse_rings": "contours",
@@ -62,6 +62,7 @@ _EXPORTS: dict[str, str] = {
     "HecmapError": "errors",
     "LogFormatError": "errors",
     "MapFileError": "errors",
+    "PlanFormatError": "errors",
 }
 
 __all__ = ["__version__", *sorted(_EXPORTS)]
@@ -82,8 +83,13 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from hecmap.contours import confidence_ellipse, ellipse_rings, path_polygons
-    from hecmap.errors import HecmapError, LogFormatError, MapFileError
+    from hecmap.data import bundled
+    from hecmap.errors import HecmapError, LogFormatError, MapFileError, PlanFormatError
+    from hecmap.floorplan import FloorPlan
     from hecmap.grid import CertaintyGrid
+    from hecmap.io import load_log, load_scan, save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.io.mapfile import load_map, save_map
     from hecmap.localize import (
         GlobalResult,
         LocalizeResult,
@@ -92,17 +98,8 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
         iter_localize,
         make_scorer,
     )
-    from hecmap.logs import (
-        Scan,
-        SonarLog,
-        bundled,
-        emulate_sonar,
-        load_log,
-        load_scan,
-        save_log,
-        scan_from_log,
-    )
-    from hecmap.mapfile import load_map, save_map
+    from hecmap.log import Scan, SonarLog, scan_from_log
     from hecmap.model import EpochStats, EuclideanKohonen, HECKohonen
     from hecmap.planning import Plan, plan, segment_collides, visible_edges
-    from hecmap.simulate import FloorPlan, load_plan, simulate_log, simulate_scan
+    from hecmap.simulate import simulate_log, simulate_scan
+    from hecmap.sonar import emulate_sonar

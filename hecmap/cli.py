@@ -106,7 +106,7 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
 def _run_render(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.mapfile import load_map
+    from hecmap.io.mapfile import load_map
     from hecmap.render import render_svg, save_svg
 
     if not (math.isfinite(args.confidence) and 0.0 < args.confidence < 1.0):
@@ -124,12 +124,12 @@ def _run_render(args: argparse.Namespace) -> int:
     model = load_map(args.map)
     points = None
     if args.log is not None:
-        from hecmap.logs import load_log
+        from hecmap.io import load_log
 
         points = load_log(args.log).points()
     walls = None
     if args.walls is not None:
-        from hecmap.simulate import load_plan
+        from hecmap.io.floorplan import load_plan
 
         walls = load_plan(args.walls).walls
     path = None
@@ -213,8 +213,9 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
 def _run_simulate(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.logs import save_log
-    from hecmap.simulate import load_plan, simulate_log
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
 
     floats = ("beam_width", "max_range", "spacing", "critical_angle", "dropout", "odometry_drift")
     for name in (*floats, "heading_jitter"):
@@ -297,7 +298,7 @@ def _log_summary(log: Any) -> dict[str, Any]:
 
 
 def _run_points(args: argparse.Namespace) -> int:
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     summary = _log_summary(load_log(args.log))
     if args.json:
@@ -360,7 +361,8 @@ def _add_convert(sub: argparse._SubParsersAction) -> None:
 def _run_convert(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.logs import emulate_sonar, load_log, save_log
+    from hecmap.io import load_log, save_log
+    from hecmap.sonar import emulate_sonar
 
     if args.transducers < 1:
         raise CLIError(f"--transducers must be at least 1, got {args.transducers}")
@@ -425,9 +427,9 @@ def _run_localize(args: argparse.Namespace) -> int:
     import math
     from pathlib import Path
 
+    from hecmap.io import load_scan
+    from hecmap.io.mapfile import load_map
     from hecmap.localize import global_localize, localize
-    from hecmap.logs import load_scan
-    from hecmap.mapfile import load_map
 
     if args.also and not args.global_:
         raise CLIError("--also only makes sense with --global")
@@ -554,7 +556,7 @@ def _train_out(args: argparse.Namespace) -> Any:
     """The map path ``train`` writes (a ``pathlib.Path``), checked before training starts."""
     from pathlib import Path
 
-    from hecmap.mapfile import MAP_SUFFIX
+    from hecmap.io.mapfile import MAP_SUFFIX
 
     if args.out is not None:
         out = Path(args.out)
@@ -573,8 +575,8 @@ def _run_train(args: argparse.Namespace) -> int:
     import time
 
     from hecmap.grid import grid_nbytes
-    from hecmap.logs import load_log
-    from hecmap.mapfile import save_map
+    from hecmap.io import load_log
+    from hecmap.io.mapfile import save_map
     from hecmap.metrics import heldout_loglik, holdout_split
     from hecmap.model import HECKohonen
 
@@ -670,7 +672,7 @@ def _add_info(sub: argparse._SubParsersAction) -> None:
 def _run_info(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from hecmap.mapfile import load_map, read_header
+    from hecmap.io.mapfile import load_map, read_header
 
     model = load_map(args.map)  # validates the whole file, not just the header
     head = read_header(args.map)
@@ -773,8 +775,8 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
 def _run_plan(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.contours import polygons_geojson
-    from hecmap.mapfile import load_map
+    from hecmap.io.exports import polygons_geojson
+    from hecmap.io.mapfile import load_map
     from hecmap.planning import plan, plan_summary
 
     p = _confidence_arg(args.confidence)
@@ -856,8 +858,9 @@ def _add_export(sub: argparse._SubParsersAction) -> None:
 def _run_export(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.contours import export_glb, path_polygons, polygons_geojson
-    from hecmap.mapfile import load_map
+    from hecmap.contours import path_polygons
+    from hecmap.io.exports import export_glb, polygons_geojson
+    from hecmap.io.mapfile import load_map
 
     p = _confidence_arg(args.confidence)
     if args.glb is None and args.geojson is None:

@@ -1,4 +1,4 @@
-"""Confidence contours of HEC nodes: ellipses, C-space path polygons, ellipsoid meshes, exports.
+"""Confidence contours of HEC nodes: ellipses, C-space path polygons, ellipsoid meshes.
 
 A node is a Gaussian with mean ``m`` and covariance ``C``. Its p-confidence contour is the set of
 points whose squared Mahalanobis distance is ``chi2.ppf(p, d)``: in the node's whitened frame a
@@ -24,19 +24,14 @@ so the vertex count stays ``n`` and the polygons stay convex.
 
 from __future__ import annotations
 
-import json
 import math
-from collections.abc import Sequence
-from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 import numpy.typing as npt
 import shapely
 from scipy.stats import chi2
-from shapely.geometry import LineString, Polygon, mapping
-
-from hecmap._atomic import atomic_write
+from shapely.geometry import Polygon
 
 if TYPE_CHECKING:
     import trimesh
@@ -302,54 +297,3 @@ def convex_prism(ring: npt.ArrayLike, height: float) -> trimesh.Trimesh:
     top = np.c_[np.full(n - 2, n), fan + n, fan + 1 + n]  # facing +z
     faces = np.vstack([sides, bottom, top])
     return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
-
-
-def export_glb(model: GaussianMap, path: str | Path, p: float = 0.9, height: float = 0.1) -> Path:
-    """Write the map's p-confidence nodes as a binary glTF (GLB) file (atomic); returns the path.
-
-    See :func:`map_scene` for what each node becomes.
-    """
-    if len(np.asarray(model.means_)) == 0:
-        raise ValueError("the map has no nodes to export")
-    data = map_scene(model, p, height).export(file_type="glb")
-    return atomic_write(path, data)
-
-
-def polygons_geojson(
-    polygons: Sequence[Polygon],
-    path: npt.ArrayLike | None = None,
-    properties: dict[str, Any] | None = None,
-    out: str | Path | None = None,
-) -> dict[str, Any]:
-    """A GeoJSON FeatureCollection of the polygons (``kind: obstacle``) and optionally the path.
-
-    ``path`` (k, 2) with k >= 2 is added as a LineString feature (``kind: path``). ``properties``
-    are copied onto the collection (e.g. the confidence used). With ``out`` the document is also
-    written there (atomically). Coordinates are the map's metres, not longitude/latitude.
-    """
-    features: list[dict[str, Any]] = []
-    for i, poly in enumerate(polygons):
-        features.append(
-            {
-                "type": "Feature",
-                "properties": {"kind": "obstacle", "index": i},
-                "geometry": mapping(poly),
-            }
-        )
-    if path is not None:
-        pts = np.asarray(path, dtype=np.float64).reshape(-1, 2)
-        if len(pts) >= 2:
-            features.append(
-                {
-                    "type": "Feature",
-                    "properties": {"kind": "path"},
-                    "geometry": mapping(LineString(pts)),
-                }
-            )
-    doc: dict[str, Any] = {"type": "FeatureCollection", "features": features}
-    if properties:
-        doc["properties"] = dict(properties)
-    doc = json.loads(json.dumps(doc))  # tuples -> lists: a plain JSON-ready dict
-    if out is not None:
-        atomic_write(out, json.dumps(doc).encode())
-    return doc

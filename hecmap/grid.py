@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from hecmap.logs import SonarLog
+from hecmap.log import SonarLog
 
 __all__ = [
     "MAX_CELLS",

@@ -97,7 +97,7 @@ def as_scan_points(scan: Any, *, min_points: int = 3) -> FloatArray:
     """The scan's robot-frame points as a float64 ``(N, 2)`` array, validated.
 
     ``scan`` is an ``(N, 2)`` array-like or an object with a ``points`` attribute (a
-    :class:`hecmap.logs.Scan`). Raises ``ValueError`` naming the fault when the points are not
+    :class:`hecmap.log.Scan`). Raises ``ValueError`` naming the fault when the points are not
     ``(N, 2)``, contain NaN or infinity, or are fewer than ``min_points`` (a pose has 3 degrees of
     freedom, so fewer points cannot fix it).
     """

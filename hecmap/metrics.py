@@ -218,7 +218,7 @@ def occupancy_iou(
     Both are rasterised on one grid of ``resolution`` over the plan's bounds (padded by the wall
     thickness): a cell is *map-occupied* if its centre is inside some node's ``p``-contour, and
     *wall* if its centre is within ``wall_thickness / 2`` of a wall line
-    (:data:`DEFAULT_WALL_THICKNESS` = 0.2 m). ``plan`` is a :class:`hecmap.simulate.FloorPlan`.
+    (:data:`DEFAULT_WALL_THICKNESS` = 0.2 m). ``plan`` is a :class:`hecmap.floorplan.FloorPlan`.
     """
     if not np.isfinite(resolution) or resolution <= 0:
         raise ValueError(f"resolution must be positive, got {resolution!r}")
@@ -246,7 +246,7 @@ def grid_iou(
 
 
 def map_bytes(model: Any, *, retained: bool = True) -> int:
-    """Bytes of the map file :func:`hecmap.mapfile.save_map` writes for ``model``."""
-    from hecmap.mapfile import encode_map
+    """Bytes of the map file :func:`hecmap.io.mapfile.save_map` writes for ``model``."""
+    from hecmap.io.mapfile import encode_map
 
     return len(encode_map(model, retained=retained))

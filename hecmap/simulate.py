@@ -23,52 +23,24 @@ The log records the true poses (ground truth) unless ``odometry_drift`` asks for
 odometry. Everything random comes from ``np.random.default_rng(seed)``; ranges are rounded to 1 mm
 and poses to 1e-6, so a log's text is reproducible byte for byte.
 
-A :class:`FloorPlan` is read from GeoJSON: a ``FeatureCollection`` whose features carry
-``properties.role``:
-
-``"outline"``   Polygon (or MultiPolygon): the outer walls; its interior is free space.
-``"obstacle"``  Polygon (or MultiPolygon): furniture, pillars, interior wall blocks.
-``"path"``      LineString: the default robot waypoints (at most one).
-
-Coordinates are metres in a local frame (not longitude/latitude). An optional top-level ``"name"``
-names the plan.
+The world is a :class:`~hecmap.floorplan.FloorPlan` (read from GeoJSON by
+:func:`hecmap.io.floorplan.load_plan`).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import shapely
-from shapely.errors import ShapelyError
-from shapely.geometry import (
-    LineString,
-    MultiLineString,
-    MultiPolygon,
-    Point,
-    Polygon,
-    mapping,
-    shape,
-)
-from shapely.validation import explain_validity
 
-from hecmap.errors import HecmapError
-from hecmap.logs import Scan, SonarLog, bundled_plan, ring_bearings, static_data_dir
+from hecmap import se2
+from hecmap.floorplan import FloorPlan, path_fault
+from hecmap.log import Scan, SonarLog
+from hecmap.sonar import ring_bearings
 
-__all__ = [
-    "FloorPlan",
-    "PlanFormatError",
-    "load_plan",
-    "path_poses",
-    "ring_ranges",
-    "simulate_log",
-    "simulate_scan",
-]
+__all__ = ["path_poses", "ring_ranges", "simulate_log", "simulate_scan"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -76,293 +48,6 @@ FloatArray = npt.NDArray[np.float64]
 RING_RADIUS = 0.2
 #: Sensor dead zone (m): the simulated log's ``min_range``.
 MIN_RANGE = 0.1
-#: Largest plan coordinate accepted (m): a floor plan is local, and the geometry stays exact.
-MAX_COORDINATE = 1e6
-_ROLES = ("outline", "obstacle", "path")
-
-
-class PlanFormatError(HecmapError):
-    """A floor plan could not be read. The message names the file, the feature and the fault."""
-
-    def __init__(self, path: str | Path, message: str, feature: int | None = None) -> None:
-        self.path = str(path)
-        self.feature = feature
-        self.reason = message
-        where = f"{self.path}: feature {feature}" if feature is not None else self.path
-        super().__init__(f"{where}: {message}")
-
-
-# --- floor plans ---------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class FloorPlan:
-    """A 2-D world: its walls, its free space and a default robot path.
-
-    Attributes
-    ----------
-    walls : shapely MultiLineString
-        Every surface a beam can hit: the boundary of ``free`` (outer walls and obstacle faces).
-    free : shapely Polygon or MultiPolygon
-        Where the robot may be: the outline(s) minus the obstacles (obstacles are holes).
-    path : (K, 2) float64
-        Default robot waypoints (metres); ``(0, 2)`` when the plan has none.
-    name : str
-        A short name (the GeoJSON ``"name"``, else the file's folder or stem).
-    """
-
-    walls: MultiLineString
-    free: Polygon | MultiPolygon
-    path: FloatArray
-    name: str = ""
-
-    @classmethod
-    def from_polygons(
-        cls,
-        outline: Polygon | MultiPolygon,
-        obstacles: list[Polygon] | tuple[Polygon, ...] = (),
-        path: npt.ArrayLike | None = None,
-        name: str = "",
-    ) -> FloorPlan:
-        """Build a plan from shapely polygons: ``free = outline - union(obstacles)``."""
-        free = outline
-        if len(obstacles):
-            free = outline.difference(shapely.union_all(list(obstacles)))
-        free = shapely.make_valid(free) if not free.is_valid else free
-        free = _polygonal(free)
-        if free.is_empty:
-            raise ValueError("floor plan has no free space (obstacles cover the outline)")
-        walls = _as_multiline(free.boundary)
-        pts = np.zeros((0, 2)) if path is None else np.asarray(path, dtype=np.float64)
-        if pts.ndim != 2 or pts.shape[1] != 2:
-            raise ValueError(f"path must be (K, 2), got shape {pts.shape}")
-        return cls(walls=walls, free=free, path=pts, name=name)
-
-    @classmethod
-    def from_geojson(cls, source: str | Path) -> FloorPlan:
-        """Read a plan from a GeoJSON file path or GeoJSON text.
-
-        Raises :class:`PlanFormatError` naming the file and feature index for bad input.
-        """
-        text, where, default_name = _read_source(source)
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise PlanFormatError(
-                where, f"not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
-            ) from None
-        except RecursionError:
-            raise PlanFormatError(where, "JSON nested too deeply") from None
-        except ValueError as exc:  # e.g. an integer literal beyond Python's digit limit
-            raise PlanFormatError(where, f"not JSON ({exc})") from None
-        if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
-            raise PlanFormatError(
-                where, 'expected a GeoJSON object with "type": "FeatureCollection"'
-            )
-        features = data.get("features")
-        if not isinstance(features, list):
-            raise PlanFormatError(where, '"features" must be a list')
-        name = data.get("name", default_name)
-        if not isinstance(name, str):
-            raise PlanFormatError(where, '"name" must be a string')
-
-        outlines: list[Polygon] = []
-        obstacles: list[Polygon] = []
-        path: FloatArray | None = None
-        for i, feat in enumerate(features):
-            role, geom = _parse_feature(feat, where, i)
-            if role == "path":
-                if path is not None:
-                    raise PlanFormatError(where, "a second path (only one is allowed)", i)
-                if not isinstance(geom, LineString):
-                    raise PlanFormatError(
-                        where, f"a path must be a LineString, got {geom.geom_type}", i
-                    )
-                path = np.asarray(geom.coords, dtype=np.float64)[:, :2]
-                continue
-            if not isinstance(geom, Polygon | MultiPolygon):
-                raise PlanFormatError(
-                    where, f"an {role} must be a Polygon or MultiPolygon, got {geom.geom_type}", i
-                )
-            if not geom.is_valid:
-                raise PlanFormatError(where, f"invalid {role} polygon: {explain_validity(geom)}", i)
-            parts = list(geom.geoms) if isinstance(geom, MultiPolygon) else [geom]
-            (outlines if role == "outline" else obstacles).extend(parts)
-        if not outlines:
-            raise PlanFormatError(where, 'no feature with role "outline" (the outer walls)')
-        try:
-            plan = cls.from_polygons(shapely.union_all(outlines), obstacles, path, name)
-        except (ValueError, ShapelyError) as exc:
-            raise PlanFormatError(where, str(exc)) from None
-        if path is not None:
-            _check_path(plan, where, features)
-        return plan
-
-    def to_geojson(self) -> str:
-        """The plan as GeoJSON text: one outline per free-space part, one obstacle per hole.
-
-        ``FloorPlan.from_geojson(plan.to_geojson())`` gives back the same free space and path.
-        """
-        parts = list(self.free.geoms) if isinstance(self.free, MultiPolygon) else [self.free]
-        features: list[dict[str, Any]] = []
-        for part in parts:
-            features.append(_feature("outline", Polygon(part.exterior)))
-            features.extend(_feature("obstacle", Polygon(hole)) for hole in part.interiors)
-        if len(self.path):
-            features.append(_feature("path", LineString(self.path)))
-        doc = {"type": "FeatureCollection", "name": self.name, "features": features}
-        return json.dumps(doc, indent=1) + "\n"
-
-    def segments(self) -> FloatArray:
-        """Wall segments (M, 4) as ``x0 y0 x1 y1`` rows (every edge of every wall line)."""
-        rows = []
-        for line in self.walls.geoms:
-            xy = np.asarray(line.coords, dtype=np.float64)[:, :2]
-            if len(xy) >= 2:
-                rows.append(np.hstack((xy[:-1], xy[1:])))
-        if not rows:
-            return np.zeros((0, 4))
-        seg = np.vstack(rows)
-        return seg[np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) > 0]
-
-    @property
-    def bounds(self) -> tuple[float, float, float, float]:
-        """``(xmin, ymin, xmax, ymax)`` of the walls."""
-        x0, y0, x1, y1 = self.walls.bounds
-        return (float(x0), float(y0), float(x1), float(y1))
-
-
-def load_plan(name_or_path: str | Path) -> FloorPlan:
-    """A bundled plan by name (``"room"``, ``"floor"``) or a GeoJSON file by path."""
-    text = str(name_or_path)
-    path = Path(text)
-    if not path.is_file():
-        bundled = bundled_plan(text)
-        if bundled is None:
-            what = "is a folder, not a plan file" if path.is_dir() else "no such plan file"
-            raise PlanFormatError(
-                text, f"{what} and not a bundled plan name (bundled: {_bundled_names()})"
-            )
-        path = bundled
-    return FloorPlan.from_geojson(path)
-
-
-def _bundled_names() -> str:
-    root = static_data_dir()
-    names = sorted(p.parent.name for p in root.glob("*/plan.geojson")) if root.is_dir() else []
-    return ", ".join(names) or "none"
-
-
-def _read_source(source: str | Path) -> tuple[str, str, str]:
-    """(text, where-for-errors, default name) of a GeoJSON path or text."""
-    if isinstance(source, str) and source.lstrip().startswith(("{", "[")):
-        return source, "<geojson text>", ""
-    path = Path(source)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise PlanFormatError(path, "not UTF-8 text") from None
-    except OSError as exc:
-        raise PlanFormatError(path, f"cannot read: {exc.strerror or exc}") from None
-    default = path.parent.name if path.stem == "plan" and path.parent.name else path.stem
-    return text, str(path), default
-
-
-def _parse_feature(feat: Any, where: str, i: int) -> tuple[str, Any]:
-    if not isinstance(feat, dict) or feat.get("type") != "Feature":
-        raise PlanFormatError(where, 'expected an object with "type": "Feature"', i)
-    props = feat.get("properties")
-    role = props.get("role") if isinstance(props, dict) else None
-    if role not in _ROLES:
-        raise PlanFormatError(
-            where, f"properties.role must be one of {', '.join(_ROLES)}, got {role!r}", i
-        )
-    gj = feat.get("geometry")
-    if not isinstance(gj, dict) or "type" not in gj or "coordinates" not in gj:
-        raise PlanFormatError(where, 'geometry must be an object with "type" and "coordinates"', i)
-    try:
-        fault = _coords_fault(gj["coordinates"])
-    except RecursionError:
-        fault = "coordinates nested too deeply"
-    if fault:
-        raise PlanFormatError(where, fault, i)
-    try:
-        geom = shape(gj)
-    except Exception as exc:  # shapely raises several types for malformed coordinates
-        raise PlanFormatError(where, f"bad {gj.get('type')} geometry: {exc}", i) from None
-    if geom.is_empty:
-        raise PlanFormatError(where, "empty geometry", i)
-    return str(role), geom
-
-
-def _coords_fault(c: Any) -> str:
-    """What is wrong with a nested GeoJSON coordinate list ("" if every leaf is a finite number)."""
-    if isinstance(c, list):
-        for x in c:
-            fault = _coords_fault(x)
-            if fault:
-                return fault
-        return ""
-    if isinstance(c, bool) or not isinstance(c, int | float):
-        return f"coordinates must be numbers, got {c!r}"
-    if not math.isfinite(c):
-        return f"non-finite coordinate {c!r}"
-    if abs(c) > MAX_COORDINATE:
-        return f"coordinate {c!r} out of range (|value| <= {MAX_COORDINATE:g} m)"
-    return ""
-
-
-def _check_path(plan: FloorPlan, where: str, features: list[Any]) -> None:
-    index = next(i for i, f in enumerate(features) if f["properties"]["role"] == "path")
-    if len(plan.path) < 2:
-        raise PlanFormatError(where, "a path needs at least two waypoints", index)
-    fault = _path_fault(plan.free, plan.path)
-    if fault:
-        raise PlanFormatError(where, fault, index)
-
-
-def _path_fault(free: Polygon | MultiPolygon, path: FloatArray) -> str:
-    """Why the polyline ``path`` (K, 2) is not inside ``free`` ("" when it is)."""
-    inside = free.buffer(1e-9)
-    if len(path) == 1 and not inside.contains(Point(path[0])):
-        return f"point {path[0].tolist()} is not in the free space"
-    for k in range(len(path) - 1):
-        if not inside.contains(LineString(path[k : k + 2])):
-            a, b = path[k].tolist(), path[k + 1].tolist()
-            return f"path leg {k} ({a} -> {b}) leaves the free space"
-    return ""
-
-
-def _feature(role: str, geom: Any) -> dict[str, Any]:
-    gj = mapping(geom)
-    gj = {"type": gj["type"], "coordinates": _round_coords(gj["coordinates"])}
-    return {"type": "Feature", "properties": {"role": role}, "geometry": gj}
-
-
-def _round_coords(c: Any) -> Any:
-    if isinstance(c, int | float):
-        return round(float(c), 9)
-    return [_round_coords(x) for x in c]
-
-
-def _polygonal(geom: Any) -> Polygon | MultiPolygon:
-    """Keep only the polygonal parts of a geometry (differences can leave slivers of lines)."""
-    if isinstance(geom, Polygon | MultiPolygon):
-        return geom
-    polys = [g for g in getattr(geom, "geoms", []) if isinstance(g, Polygon | MultiPolygon)]
-    flat: list[Polygon] = []
-    for g in polys:
-        flat.extend(g.geoms if isinstance(g, MultiPolygon) else [g])
-    return MultiPolygon(flat) if len(flat) != 1 else flat[0]
-
-
-def _as_multiline(boundary: Any) -> MultiLineString:
-    if isinstance(boundary, MultiLineString):
-        return boundary
-    if isinstance(boundary, LineString):
-        return MultiLineString([boundary])
-    lines = [g for g in getattr(boundary, "geoms", []) if isinstance(g, LineString)]
-    return MultiLineString(lines)
 
 
 # --- ray casting ---------------------------------------------------------------------------------
@@ -485,7 +170,7 @@ def path_poses(
 
     turns, turn_keys = [], []
     for i in range(1, len(leg)):
-        delta = (heading[i] - heading[i - 1] + math.pi) % (2 * math.pi) - math.pi
+        delta = se2.angle_diff(heading[i], heading[i - 1])
         m = math.ceil(abs(delta) / turn_step - 1e-9)
         if m == 0:
             continue
@@ -512,12 +197,12 @@ def _drifted(poses: FloatArray, drift: float, rng: np.random.Generator) -> Float
     head_err = np.concatenate(
         ([0.0], np.cumsum(rng.standard_normal(n) * drift * (dist + np.abs(dth))))
     )
-    c, s = np.cos(head_err[:-1]), np.sin(head_err[:-1])
-    noisy = np.column_stack((c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]))
+    turned = np.column_stack((np.zeros(n), np.zeros(n), head_err[:-1]))
+    noisy = se2.apply(turned, d)  # each move, turned by the heading error so far
     noisy += rng.standard_normal((n, 2)) * (drift * dist)[:, None]
     xy = poses[0, :2] + np.vstack((np.zeros((1, 2)), np.cumsum(noisy, axis=0)))
     th = poses[:, 2] + head_err
-    return np.column_stack((xy, np.arctan2(np.sin(th), np.cos(th))))
+    return np.column_stack((xy, se2.wrap(th)))
 
 
 def _ring(transducers: int, ring_radius: float) -> tuple[FloatArray, FloatArray]:
@@ -575,13 +260,11 @@ def _measure(
 ) -> FloatArray:
     """Noisy quantized ranges (S, n) of the ring at each true pose (S, 3)."""
     max_range, noise = sonar.max_range, sonar.noise
-    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-    ox = poses[:, 0:1] + c * offset[:, 0] - s * offset[:, 1]  # (S, n)
-    oy = poses[:, 1:2] + s * offset[:, 0] + c * offset[:, 1]
+    mounts = se2.apply(poses[:, None, :], offset[None, :, :])  # (S, n, 2): in the world
     axis = poses[:, 2:3] + bearing  # (S, n)
     true = ring_ranges(
         plan.segments(),
-        np.column_stack((ox.ravel(), oy.ravel())),
+        mounts.reshape(-1, 2),
         axis.ravel(),
         beam_width=sonar.beam_width,
         max_range=max_range,
@@ -678,14 +361,14 @@ def simulate_log(
     if waypoints is None and len(wp) < 2:
         raise ValueError(f"plan {plan.name!r} has no robot path; pass waypoints")
     if wp.ndim == 2 and wp.shape[1] == 2 and len(wp) >= 2 and np.isfinite(wp).all():
-        fault = _path_fault(plan.free, wp)
+        fault = path_fault(plan.free, wp)
         if fault:
             raise ValueError(f"waypoints: {fault} of plan {plan.name!r}")
     poses = path_poses(wp, spacing, math.radians(turn_step_deg))
     rng = np.random.default_rng(seed)
     if heading_jitter_deg > 0:
         wobble = rng.standard_normal(len(poses)) * math.radians(heading_jitter_deg)
-        poses[:, 2] = (poses[:, 2] + wobble + math.pi) % (2 * math.pi) - math.pi
+        poses[:, 2] = se2.wrap(poses[:, 2] + wobble)
     bearing, offset = _ring(transducers, ring_radius)
     ranges = _measure(plan, poses, bearing, offset, sonar, rng)
     logged = _drifted(poses, odometry_drift, rng) if odometry_drift > 0 else poses
@@ -728,7 +411,7 @@ def simulate_scan(
 
     The robot turns by ``(360 / transducers) / turns`` degrees between readings, so the readings
     interleave evenly between the transducer bearings. The valid points are returned in the robot
-    frame of ``pose`` (x forward), as a :class:`hecmap.logs.Scan` with ``Scan.pose = pose``.
+    frame of ``pose`` (x forward), as a :class:`hecmap.log.Scan` with ``Scan.pose = pose``.
     """
     sonar = _Sonar.checked(
         beam_width_deg, max_range, critical_angle_deg, noise, dropout, rays_per_beam
@@ -738,7 +421,7 @@ def simulate_scan(
         raise ValueError(f"pose must be three finite numbers (x, y, theta), got {pose!r}")
     if turns < 1:
         raise ValueError(f"turns must be >= 1, got {turns}")
-    if _path_fault(plan.free, p[None, :2]):
+    if path_fault(plan.free, p[None, :2]):
         raise ValueError(
             f"pose ({p[0]:g}, {p[1]:g}) is not in the free space of plan {plan.name!r}"
         )
@@ -748,9 +431,9 @@ def simulate_scan(
     poses = np.column_stack((np.full(turns, p[0]), np.full(turns, p[1]), p[2] + dtheta))
     ranges = _measure(plan, poses, bearing, offset, sonar, np.random.default_rng(seed))
     ok = (ranges > MIN_RANGE) & (ranges < max_range)  # (turns, n)
-    # In the robot frame of `pose`, reading k is the ring rotated by dtheta[k].
-    ang = dtheta[:, None] + bearing[None, :]
-    ox = np.cos(dtheta)[:, None] * offset[:, 0] - np.sin(dtheta)[:, None] * offset[:, 1]
-    oy = np.sin(dtheta)[:, None] * offset[:, 0] + np.cos(dtheta)[:, None] * offset[:, 1]
-    pts = np.column_stack(((ox + ranges * np.cos(ang))[ok], (oy + ranges * np.sin(ang))[ok]))
+    # Each return on its transducer's axis, in the ring's frame; reading k's ring is the robot
+    # turned by dtheta[k], a pose (0, 0, dtheta[k]) in the robot frame of `pose`.
+    local = offset + ranges[..., None] * np.column_stack((np.cos(bearing), np.sin(bearing)))
+    turned = np.column_stack((np.zeros(turns), np.zeros(turns), dtheta))
+    pts = se2.apply(turned[:, None, :], local)[ok]
     return Scan(points=pts, pose=p.copy(), source=plan.name)

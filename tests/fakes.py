@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
-from hecmap.logs import SonarLog
+from hecmap.log import SonarLog
 
 
 @dataclass(frozen=True)
@@ -50,3 +52,49 @@ def scan_log(
         beam_width=np.radians(beam_deg),
         kind="sonar" if beam_deg > 0 else "laser",
     )
+
+
+#: The per-reading arrays of a SonarLog.
+FIELDS = ("time", "scan", "transducer", "pose", "range", "bearing", "offset")
+
+
+def random_log(n: int = 64, seed: int = 0, kind: str = "sonar") -> SonarLog:
+    """A log of ``n`` random readings, with every range sentinel (inf, -inf, NaN) among them."""
+    rng = np.random.default_rng(seed)
+    scan = np.sort(rng.integers(0, max(n // 8, 1), n))
+    ranges = rng.uniform(0.0, 7.0, n)
+    ranges[rng.random(n) < 0.1] = np.inf
+    ranges[rng.random(n) < 0.05] = -np.inf
+    ranges[rng.random(n) < 0.05] = np.nan
+    return SonarLog(
+        time=np.cumsum(rng.random(n)),
+        scan=scan,
+        transducer=rng.integers(0, 16, n),
+        pose=rng.normal(scale=5.0, size=(n, 3)),
+        range=ranges,
+        bearing=rng.uniform(-math.pi, math.pi, n),
+        offset=rng.normal(scale=0.2, size=(n, 2)),
+        max_range=6.0,
+        min_range=0.05,
+        beam_width=math.radians(25.0),
+        source="test",
+        kind=kind,
+    )
+
+
+def assert_same(a: SonarLog, b: SonarLog) -> None:
+    """The two logs hold the same arrays bit for bit (NaNs and the sign of zeros too)."""
+    for name in FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype, name
+        np.testing.assert_array_equal(x, y, err_msg=name)  # NaN == NaN here
+        # exact, including the sign of zeros
+        assert np.array_equal(np.signbit(x), np.signbit(y)), name
+    for name in ("max_range", "min_range", "beam_width", "source", "kind"):
+        assert getattr(a, name) == getattr(b, name), name
+
+
+def write(path: Path, text: str) -> Path:
+    """Write ``text`` as UTF-8 to ``path``; returns the path."""
+    path.write_text(text, encoding="utf-8")
+    return path

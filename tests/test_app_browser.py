@@ -260,8 +260,9 @@ def test_bad_upload_shows_error_and_keeps_map(page: Any, inspector: Any) -> None
 
 
 def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> None:
-    from hecmap.logs import save_log
-    from hecmap.simulate import load_plan, simulate_log
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
 
     plan = load_plan("room")
     extra = simulate_log(plan, np.array([[1.5, 4.8], [6.5, 4.8]]), seed=7)

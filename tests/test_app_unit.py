@@ -322,7 +322,7 @@ def test_session_localizes_dropped_robot(trained: tuple[Session, Recorder]) -> N
 
 
 def test_session_downloads(trained: tuple[Session, Recorder]) -> None:
-    from hecmap.mapfile import MAP_SUFFIX, decode_map
+    from hecmap.io.mapfile import MAP_SUFFIX, decode_map
 
     s, rec = trained
     content = s.download_map(client_id=4)
@@ -372,8 +372,9 @@ def test_parse_upload_rejects_bad_files_with_the_users_name() -> None:
 
 
 def test_upload_add_and_localize(trained: tuple[Session, Recorder], tmp_path: Path) -> None:
-    from hecmap.logs import save_log
-    from hecmap.simulate import load_plan, simulate_log, simulate_scan
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log, simulate_scan
 
     s, rec = trained
     plan = load_plan("room")
@@ -398,7 +399,7 @@ def test_upload_add_and_localize(trained: tuple[Session, Recorder], tmp_path: Pa
 
 def test_failed_update_leaves_map_untouched(trained: tuple[Session, Recorder]) -> None:
     from app.session import ParsedUpload
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     s, _ = trained
     means = s.state.snapshot.means_.copy()
@@ -429,8 +430,9 @@ def test_upload_parser_parses_in_its_own_process(
     import tempfile
 
     from app.upload import UploadParser
-    from hecmap.logs import load_log, save_log
-    from hecmap.simulate import load_plan, simulate_log
+    from hecmap.io import load_log, save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "private"))
     (tmp_path / "private").mkdir()
@@ -569,7 +571,7 @@ def test_console_script_prints_url_and_serves() -> None:
 
 
 def test_session_starts_from_a_saved_map(trained: tuple[Session, Recorder], tmp_path: Path) -> None:
-    from hecmap.mapfile import MAP_SUFFIX, encode_map
+    from hecmap.io.mapfile import MAP_SUFFIX, encode_map
 
     s, _ = trained
     path = tmp_path / f"room{MAP_SUFFIX}"

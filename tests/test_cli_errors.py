@@ -80,8 +80,9 @@ class Inputs:
 
 @pytest.fixture(scope="session")
 def inputs(tmp_path_factory: pytest.TempPathFactory) -> Inputs:
-    from hecmap.logs import bundled, load_log
-    from hecmap.mapfile import save_map
+    from hecmap.data import bundled
+    from hecmap.io import load_log
+    from hecmap.io.mapfile import save_map
     from hecmap.model import HECKohonen
 
     folder = tmp_path_factory.mktemp("cli-inputs")
@@ -105,7 +106,7 @@ def _kind(action: argparse.Action) -> str:
 def _valid(action: argparse.Action, inputs: Inputs, tmp: Path) -> str:
     metavar = action.metavar if isinstance(action.metavar, str) else ""
     if "," in metavar:  # a required coordinate option (plan --start/--goal): free-space points
-        from hecmap.simulate import load_plan
+        from hecmap.io.floorplan import load_plan
 
         waypoints = load_plan(inputs.plan).path
         x, y = waypoints[-1] if action.dest == "goal" else waypoints[0]

@@ -11,8 +11,8 @@ import pytest
 
 from hecmap.cli import main
 from hecmap.grid import grid_nbytes
-from hecmap.logs import load_log
-from hecmap.mapfile import load_map, read_header
+from hecmap.io import load_log
+from hecmap.io.mapfile import load_map, read_header
 from hecmap.metrics import heldout_loglik, holdout_split
 
 

@@ -19,12 +19,11 @@ from hecmap.contours import (
     confidence_ellipsoid_mesh,
     confidence_radius,
     ellipse_rings,
-    export_glb,
     map_scene,
     node_polygons,
     path_polygons,
-    polygons_geojson,
 )
+from hecmap.io.exports import export_glb, polygons_geojson
 
 
 def mahal2(points: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
@@ -211,8 +210,8 @@ def test_cli_export_glb_and_geojson(tmp_path, capsys) -> None:
     import trimesh
 
     from hecmap.cli import main
-    from hecmap.logs import load_log
-    from hecmap.mapfile import load_map, save_map
+    from hecmap.io import load_log
+    from hecmap.io.mapfile import load_map, save_map
     from hecmap.model import HECKohonen
 
     model = HECKohonen(random_state=0).fit(load_log("room").points())

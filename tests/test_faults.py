@@ -9,7 +9,7 @@ comes out must be finite. ``pyproject.toml`` turns RuntimeWarnings raised inside
 errors, so a silent 0/0 fails here too.
 
 (The atomic-save fault tests, a kill -9 in the middle of a save and a failing write or rename,
-live in ``test_mapfile.py``.)
+live in ``test_io_mapfile.py``.)
 """
 
 from __future__ import annotations
@@ -103,8 +103,8 @@ def test_partial_fit_and_update_on_degenerate_batches() -> None:
 def test_degenerate_map_is_usable_downstream(case: str, tmp_path: Path) -> None:
     """Contours, polygons, planning, localization and the map file on a degenerate map."""
     from hecmap.contours import ellipse_rings, path_polygons
+    from hecmap.io.mapfile import load_map, save_map
     from hecmap.localize import localize
-    from hecmap.mapfile import load_map, save_map
     from hecmap.planning import plan
 
     X = DEGENERATE[case]()

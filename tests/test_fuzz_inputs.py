@@ -1,8 +1,8 @@
 """Hostile files into every reader: only hecmap's documented errors, each naming the file, fast.
 
-Complements the per-module fuzz tests (``test_logs_fuzz.py``: random CARMEN/native lines and small
-samples; ``test_mapfile.py``: map bytes, headers and payloads; ``test_simulate.py``: random GeoJSON
-features) with what they do not feed:
+Complements the per-module fuzz tests (``test_io_fuzz.py``: random CARMEN/native lines and small
+samples; ``test_io_mapfile.py``: map bytes, headers and payloads; ``test_floorplan.py``: random
+GeoJSON features) with what they do not feed:
 
 - the *real* logs cut at arbitrary bytes (mid-line, mid-number, mid-UTF-8) and with bytes flipped,
   including the ROS bag (a truncated or corrupted bag must not leak ``rosbags``/``struct`` errors);
@@ -32,10 +32,11 @@ from conftest import shared_file
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from hecmap.data import bundled
 from hecmap.errors import HecmapError
-from hecmap.logs import bundled, load_log, load_scan
-from hecmap.mapfile import load_map
-from hecmap.simulate import load_plan
+from hecmap.io import load_log, load_scan
+from hecmap.io.floorplan import load_plan
+from hecmap.io.mapfile import load_map
 
 FUZZ = settings(
     max_examples=40,
@@ -91,7 +92,7 @@ def room_log() -> bytes:
 
 @pytest.fixture(scope="module")
 def plan_text() -> bytes:
-    from hecmap.logs import bundled_plan
+    from hecmap.data import bundled_plan
 
     path = bundled_plan("room")
     assert path is not None

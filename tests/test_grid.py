@@ -11,9 +11,10 @@ from hypothesis.extra import numpy as hnp
 
 import hecmap.grid as grid_module
 from hecmap.grid import CertaintyGrid, grid_nbytes, log_grid_bounds
-from hecmap.logs import load_log, points_log
+from hecmap.io import load_log
+from hecmap.io.floorplan import load_plan
+from hecmap.log import points_log
 from hecmap.metrics import grid_iou, wall_mask
-from hecmap.simulate import load_plan
 
 BOUNDS = (-1.0, -3.0, 5.0, 3.0)
 

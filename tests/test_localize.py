@@ -9,6 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from hecmap.io.floorplan import load_plan
 from hecmap.localize import (
     ClimbStep,
     GlobalResult,
@@ -22,7 +23,7 @@ from hecmap.localize import (
     make_scorer,
     transform_points,
 )
-from hecmap.simulate import load_plan, simulate_log, simulate_scan
+from hecmap.simulate import simulate_log, simulate_scan
 
 TRUE = np.array([2.5, 2.0, 0.4])
 
@@ -93,7 +94,7 @@ def test_converges_with_a_trained_hec_model(room) -> None:
     started 0.3 m / 5° off. Sonar arcs and a map of a dozen nodes blur the optimum, so this asserts
     the benchmark's loose tolerance (0.25 m, 5°); the tight one is measured there."""
     model_mod = pytest.importorskip("hecmap.model")
-    from hecmap.logs import scan_from_log
+    from hecmap.log import scan_from_log
 
     log = simulate_log(room.plan, seed=1)
     even, odd = log.subset(log.scan % 2 == 0), log.subset(log.scan % 2 == 1)
@@ -297,7 +298,7 @@ def test_cli_localize_local_global_and_errors(tmp_path, capsys) -> None:
     import json
 
     from hecmap.cli import main
-    from hecmap.mapfile import save_map
+    from hecmap.io.mapfile import save_map
     from hecmap.model import HECKohonen
 
     plan = load_plan("room")

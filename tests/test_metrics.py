@@ -11,7 +11,7 @@ import shapely
 from fakes import FakeMap
 from scipy.stats import multivariate_normal
 
-from hecmap.mapfile import save_map
+from hecmap.io.mapfile import save_map
 from hecmap.metrics import (
     contour_calibration,
     contour_mask,

@@ -378,8 +378,8 @@ def test_plan_validates_its_inputs() -> None:
 @pytest.fixture(scope="module")
 def room_map(tmp_path_factory):
     """The bundled room's map (fitted once) and two free, connected points on it."""
-    from hecmap.logs import load_log
-    from hecmap.mapfile import save_map
+    from hecmap.io import load_log
+    from hecmap.io.mapfile import save_map
     from hecmap.model import HECKohonen
 
     points = load_log("room").points()

@@ -163,8 +163,8 @@ def test_save_svg_is_atomic_and_leaves_no_temporary(tmp_path: Path) -> None:
 
 def test_cli_render_draws_a_trained_map_with_a_plan(tmp_path: Path) -> None:
     from hecmap.cli import main
-    from hecmap.logs import load_log
-    from hecmap.mapfile import save_map
+    from hecmap.io import load_log
+    from hecmap.io.mapfile import save_map
     from hecmap.model import HECKohonen
 
     points = load_log("room").points()

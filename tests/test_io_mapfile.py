@@ -18,9 +18,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hecmap import mapfile
 from hecmap.errors import MapFileError
-from hecmap.mapfile import (
+from hecmap.io import mapfile
+from hecmap.io.mapfile import (
     MAGIC,
     MAP_FORMAT,
     MAP_FORMAT_VERSION,
@@ -366,7 +366,7 @@ def test_process_killed_mid_save_keeps_old_file(model: HECKohonen, tmp_path: Pat
         f"""
         import os, sys, time
         import numpy as np
-        from hecmap import mapfile
+        from hecmap.io import mapfile
         from hecmap.model import HECKohonen
         X = np.random.default_rng(0).normal(size=(300, 2))
         m = HECKohonen(n_nodes=2, epochs=3, random_state=0).fit(X)

@@ -18,7 +18,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hecmap.errors import LogFormatError
-from hecmap.logs import SonarLog, load_log, save_log
+from hecmap.io import load_log, save_log
+from hecmap.log import SonarLog
 
 FUZZ = settings(
     max_examples=int(os.environ.get("HECMAP_FUZZ_EXAMPLES", "150")),

@@ -1,33 +1,13 @@
 """The map file: one small, versioned, self-describing file per trained map.
 
-Layout (all integers little-endian)::
-
-    magic   8 bytes   b"\\x89HECMAP\\n"   (the high byte and newline catch text-mode mangling)
-    body    zlib stream of:
-              u32      header length H
-              H bytes  UTF-8 JSON header
-              payload  the arrays' raw little-endian bytes, one after another
-
-The JSON header names the format (``"hecmap-map"``) and its version, the hecmap version and date
-that wrote it, the source log, the estimator class with its hyper-parameters, the number of
-features and nodes, free-form ``extra`` provenance, and a table of arrays (``name``, ``dtype``,
-``shape``, ``offset``) in the manner of *safetensors*: nothing is ever unpickled, so a map file
-from anywhere is safe to open. The zlib stream carries an Adler-32 checksum, so a truncated or
-corrupted file is detected rather than half-read, and the reader inflates only as many bytes as the
+A signature, then a zlib stream holding a JSON header (format, version, provenance, the model's
+class and hyper-parameters, a table of arrays in the manner of *safetensors*) and the learned
+arrays' raw little-endian bytes. Nothing is ever unpickled, so a map file from anywhere is safe to
+open; the zlib checksum catches a truncated or corrupted file; the reader inflates only what the
 checked header declares (at most :data:`MAX_BODY_BYTES`), so a compression bomb costs nothing.
-It is this compact on purpose: a HEC map of a room is a few dozen Gaussians, and a file format's
-own overhead (an ``.npz`` spends ~150 bytes of zip and ``.npy`` headers per array) would dominate
-it.
-
-Writes are atomic: the bytes go to a temporary file in the destination's folder, are flushed and
-fsynced, then :func:`os.replace` moves them over the old file. A failure (or a kill) at any point
-leaves the previous map intact.
-
-Loading validates everything: magic, checksum, format name, version (a newer file is refused with
-a message to upgrade), the array table, each array's shape against the node count and dimension,
-finiteness, and that every covariance is symmetric positive-definite (the estimator stores them
-with its ``eps`` regularizer already added). Any fault raises :class:`hecmap.errors.MapFileError`
-naming the file, the field and, for covariances, the node.
+Loading validates every array (shapes, finiteness, positive-definite covariances) and raises
+:class:`hecmap.errors.MapFileError` naming the file and the field; writes are atomic. The layout
+is specified in ``docs/formats.md`` (map files).
 """
 
 from __future__ import annotations

@@ -1,0 +1,108 @@
+"""File formats: one module each, and the registry of log readers that :func:`load_log` walks.
+
+Logs (each module registers one :class:`LogReader`):
+
+* :mod:`~hecmap.io.native` — hecmap's own text log (read and :func:`save_log`);
+* :mod:`~hecmap.io.rosbag` — ROS bags (:func:`load_bag`);
+* :mod:`~hecmap.io.carmen` — CARMEN logs (:func:`load_carmen`);
+* :mod:`~hecmap.io.points` — plain point files.
+
+Other files: :mod:`~hecmap.io.mapfile` (trained maps), :mod:`~hecmap.io.floorplan` (GeoJSON
+floor plans), :mod:`~hecmap.io.exports` (GeoJSON polygons, GLB meshes). The formats are specified
+in ``docs/formats.md``.
+
+:func:`load_log` opens the file (a gzip-compressed one is decompressed, whatever its name), then
+asks the readers of :data:`READERS` in order: first for a ``magic`` its first bytes start with,
+then for its suffix, then for a ``sniff`` of its first lines. A magic is certain and wins over a
+suffix: the bundled ``sonar.log`` files are native logs with CARMEN's ``.log`` suffix. A new log
+format is one new module with a ``READER``, added to :data:`READERS`.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from hecmap.errors import LogFormatError
+from hecmap.io import carmen, native, points, rosbag
+from hecmap.io._reader import GZIP_SUFFIXES, LogFile, LogReader, open_log
+from hecmap.io._text import first_word
+from hecmap.io.carmen import load_carmen
+from hecmap.io.native import save_log
+from hecmap.io.rosbag import load_bag
+from hecmap.log import Scan, SonarLog, scan_from_log
+
+__all__ = [
+    "READERS",
+    "SUFFIXES",
+    "LogFile",
+    "LogReader",
+    "load_bag",
+    "load_carmen",
+    "load_log",
+    "load_scan",
+    "open_log",
+    "reader_for",
+    "save_log",
+]
+
+#: The log readers, in the order they are asked (magics, suffixes and sniffs each in this order).
+READERS: tuple[LogReader, ...] = (native.READER, rosbag.READER, carmen.READER, points.READER)
+#: Every file suffix a log reader claims, plus gzip's: what an upload may be called.
+SUFFIXES: tuple[str, ...] = tuple(
+    sorted({s for reader in READERS for s in reader.suffixes} | set(GZIP_SUFFIXES))
+)
+
+
+def reader_for(file: LogFile) -> LogReader:
+    """The reader of an opened log: by magic, else by suffix, else by sniff.
+
+    Raises
+    ------
+    LogFormatError
+        When no reader claims the file (the message quotes its first word).
+    """
+    for reader in READERS:
+        if reader.magic and file.head.startswith(reader.magic):
+            return reader
+    for reader in READERS:
+        if file.suffix in reader.suffixes:
+            return reader
+    for reader in READERS:
+        if reader.sniff is not None and reader.sniff(file.head):
+            return reader
+    word = first_word(file.text())  # a file that is not text fails here, naming the line
+    raise LogFormatError(file.source, f"unrecognised log format (first word {word[:40]!r})")
+
+
+def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = None) -> SonarLog:
+    """Load a range log of any supported format (see the module docstring for how it is found).
+
+    Parameters
+    ----------
+    path_or_name : path or str
+        A file, or the name of a bundled environment (:func:`hecmap.data.bundled`).
+    max_range : float, optional
+        CARMEN laser and ROS logs only: readings at or beyond it count as no return. Default: the
+        reader's own (CARMEN laser 40 m, see :func:`load_carmen`; ROS the message's
+        ``range_max``). Ignored for native and point files, which carry their own.
+
+    Raises
+    ------
+    LogFormatError
+        For a missing file, an unknown format, or any fault in the contents (with the line).
+    """
+    file = open_log(path_or_name)
+    return reader_for(file).read(file, max_range)
+
+
+def load_scan(path: str | os.PathLike[str]) -> Scan:
+    """A :class:`Scan` from a file: a point file's points are taken as robot-frame points (pose
+    unknown, NaN); any other log gives :func:`scan_from_log` over the whole log."""
+    log = load_log(path)
+    if len(log) == 0:
+        raise LogFormatError(path, "no readings: a scan needs at least one")
+    if log.kind == "points":
+        return Scan(points=log.points(), pose=np.full(3, np.nan), source=log.source)
+    return scan_from_log(log, 0, log.n_scans)
