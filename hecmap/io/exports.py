@@ -26,7 +26,7 @@ __all__ = ["export_glb", "polygons_geojson"]
 def export_glb(model: GaussianMap, path: str | Path, p: float = 0.9, height: float = 0.1) -> Path:
     """Write the map's p-confidence nodes as a binary glTF (GLB) file (atomic); returns the path.
 
-    See :func:`map_scene` for what each node becomes.
+    See :func:`hecmap.contours.map_scene` for what each node becomes.
     """
     if len(np.asarray(model.means_)) == 0:
         raise ValueError("the map has no nodes to export")
