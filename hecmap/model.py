@@ -5,7 +5,8 @@ clustering (HEC) of Mao & Jain (1996). Each node ``k`` is a Gaussian (mean ``m_k
 ``C_k``). One *epoch* over the points ``X (N, d)``:
 
 1. **Whitening.** ``W_k = Λ_k^-1/2 Φ_k^T`` from the eigen-decomposition of ``C_k`` (which already
-   holds the ``eps·I`` regularizer, so it is always positive definite).
+   holds the ``eps·I`` regularizer, so it is always positive definite), done once per epoch by
+   the map's :class:`~hecmap.nodes.Nodes` (``nodes_``).
 2. **Regularized distance** (paper eqs. 1-6)::
 
        D_k(x) = (1 - rho)·|W_k (x - m_k)|² + rho·|x - m_k|²
@@ -48,17 +49,19 @@ from __future__ import annotations
 
 import inspect
 import math
+import numbers
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
-from functools import lru_cache
-from typing import Any
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
+from typing import Any, Self, cast
 
 import numpy as np
 import numpy.typing as npt
 from scipy import special
 
 from hecmap.compactness import LAWS, grouped_ks
+from hecmap.nodes import Nodes, principal_axes
 
 #: A node whose divisions failed this often (a daughter pruned soon after maturing) is no longer
 #: tested: its non-Gaussianity is not a split along its major axis, and retrying only cycles.
@@ -68,9 +71,7 @@ __all__ = [
     "EpochStats",
     "EuclideanKohonen",
     "HECKohonen",
-    "mahalanobis_distances",
     "regularized_distances",
-    "whiteners",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -87,36 +88,6 @@ def _triu(d: int) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
     iu.setflags(write=False)
     ju.setflags(write=False)
     return iu, ju
-
-
-def _eig(covariances: FloatArray, eps: float = 0.0) -> tuple[FloatArray, FloatArray]:
-    """Eigenvalues ``(K, d)`` (ascending, floored positive) and eigenvectors ``(K, d, d)``."""
-    d = covariances.shape[-1]
-    c = covariances + eps * np.eye(d) if eps else covariances
-    lam, phi = np.linalg.eigh(c)
-    floor = np.maximum(np.abs(lam[..., -1:]), 1.0) * 1e-15
-    return np.maximum(lam, floor), phi
-
-
-def whiteners(covariances: npt.ArrayLike, eps: float = 0.0) -> FloatArray:
-    """Per-node PCA whitening transforms ``W_k = Λ_k^-1/2 Φ_k^T`` of ``C_k + eps·I``.
-
-    Parameters
-    ----------
-    covariances : (K, d, d) float64
-    eps : float
-        Added to the diagonal before the decomposition (0 when the covariances are already
-        regularized, as a fitted model's ``covariances_`` are).
-
-    Returns
-    -------
-    (K, d, d) float64
-        ``W_k`` with ``W_k^T W_k = (C_k + eps·I)^-1``; ``|W_k (x - m_k)|²`` is the squared
-        Mahalanobis distance.
-    """
-    cov = np.asarray(covariances, dtype=np.float64)
-    lam, phi = _eig(cov, eps)
-    return np.swapaxes(phi, -1, -2) / np.sqrt(lam)[..., :, None]
 
 
 def _chunk_rows(n_nodes: int, d: int, chunk: int) -> int:
@@ -140,7 +111,7 @@ def regularized_distances(
     X : (N, d) float64
     means : (K, d) float64
     W : (K, d, d) float64
-        Whitening transforms (see :func:`whiteners`).
+        Whitening transforms (:attr:`hecmap.nodes.Nodes.whiteners`).
     rho : float
         1 gives the squared Euclidean distance, 0 the squared Mahalanobis distance.
     chunk : int
@@ -169,24 +140,12 @@ def regularized_distances(
     return out
 
 
-def mahalanobis_distances(
-    X: npt.ArrayLike, means: npt.ArrayLike, covariances: npt.ArrayLike, chunk: int = 65536
-) -> FloatArray:
-    """Squared Mahalanobis distances ``(N, K)`` of points to Gaussians (covariances as given)."""
-    return regularized_distances(X, means, whiteners(covariances), 0.0, chunk)
-
-
-def _metric(covariances: FloatArray, rho: float) -> tuple[FloatArray, FloatArray]:
-    """The regularized metric of each node: ``A_k = (1-rho) C_k^-1 + rho I`` and its factor.
-
-    Returns ``A (K, d, d)`` and ``G (K, d, d)`` with ``G_k^T G_k = A_k`` (so
-    ``D_k(x) = |G_k (x - m_k)|²``), both from one eigen-decomposition.
-    """
-    lam, phi = _eig(covariances)
-    s = (1.0 - rho) / lam + rho  # eigenvalues of A
-    G = np.swapaxes(phi, -1, -2) * np.sqrt(s)[..., :, None]
-    A = np.einsum("kij,kj,klj->kil", phi, s, phi)
-    return A, G
+def _metric(nodes: Nodes, rho: float) -> FloatArray:
+    """The regularized metric of each node, ``A_k = (1-rho) C_k^-1 + rho I`` ``(K, d, d)``, so
+    that ``D_k(x) = (x - m_k)^T A_k (x - m_k)``; from the nodes' own eigen-decomposition."""
+    phi = nodes.eigenvectors
+    s = (1.0 - rho) / nodes.eigenvalues + rho  # eigenvalues of A
+    return np.einsum("kij,kj,klj->kil", phi, s, phi)
 
 
 def _quadratic_coefficients(means: FloatArray, A: FloatArray, origin: FloatArray) -> FloatArray:
@@ -320,17 +279,6 @@ def _pool(
     return tot, new_mean, new_scatter
 
 
-def _log_gaussians(
-    X: FloatArray, means: FloatArray, covariances: FloatArray, chunk: int
-) -> FloatArray:
-    """``log N(x; m_k, C_k)`` for every point and node, ``(N, K)``."""
-    d = X.shape[1]
-    lam, _ = _eig(covariances)
-    logdet = np.log(lam).sum(axis=1)
-    d2 = regularized_distances(X, means, whiteners(covariances), 0.0, chunk)
-    return -0.5 * (d2 + logdet[None, :] + d * math.log(2.0 * math.pi))
-
-
 # --- validation ---------------------------------------------------------------------------------
 
 
@@ -446,12 +394,164 @@ class EpochStats:
         """Number of nodes after the epoch."""
         return int(self.means.shape[0])
 
+    @cached_property
+    def nodes(self) -> Nodes:
+        """The map after the epoch as a :class:`~hecmap.nodes.Nodes` (what consumers take)."""
+        return Nodes(self.means, self.covariances, self.counts)
+
+
+# --- the parameters: one declarative table ------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Interval:
+    """A number of ``kind`` (int or float; never a bool) between ``low`` and ``high``.
+
+    ``None`` leaves a side unbounded; ``open_low`` / ``open_high`` exclude the bound itself.
+    Floats must be finite. ``or_none`` also accepts ``None``.
+    """
+
+    kind: type
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False
+    open_high: bool = False
+    or_none: bool = False
+
+    def accepts(self, value: Any) -> bool:
+        if value is None:
+            return self.or_none
+        number = numbers.Integral if self.kind is int else numbers.Real
+        if isinstance(value, bool | np.bool_) or not isinstance(value, number):
+            return False
+        value = cast(Any, value)  # a number now
+        if self.kind is float and not math.isfinite(value):
+            return False
+        if self.low is not None and (value < self.low or (self.open_low and value == self.low)):
+            return False
+        return self.high is None or not (
+            value > self.high or (self.open_high and value == self.high)
+        )
+
+    def __str__(self) -> str:
+        kind = "an int" if self.kind is int else "a float"
+        if self.low is not None and self.high is not None:
+            left, right = "(" if self.open_low else "[", ")" if self.open_high else "]"
+            text = f"{kind} in {left}{self.low:g}, {self.high:g}{right}"
+        elif self.low is not None:
+            text = f"{kind} {'>' if self.open_low else '>='} {self.low:g}"
+        elif self.high is not None:
+            text = f"{kind} {'<' if self.open_high else '<='} {self.high:g}"
+        else:
+            text = kind
+        return f"None or {text}" if self.or_none else text
+
+
+@dataclass(frozen=True)
+class _Options:
+    """One of a fixed set of values."""
+
+    values: tuple[Any, ...]
+
+    def accepts(self, value: Any) -> bool:
+        return any(isinstance(value, type(v)) and value == v for v in self.values)
+
+    def __str__(self) -> str:
+        return "one of " + ", ".join(map(repr, self.values))
+
+
+@dataclass(frozen=True)
+class _Seed:
+    """What ``np.random.default_rng`` takes as a seed: None, an int >= 0 or a Generator."""
+
+    def accepts(self, value: Any) -> bool:
+        if value is None or isinstance(value, np.random.Generator):
+            return True
+        return _Interval(int, 0).accepts(value)
+
+    def __str__(self) -> str:
+        return "None, an int >= 0 or a numpy Generator"
+
+
+@dataclass(frozen=True)
+class _Boolean:
+    """True or False (a Python or numpy bool)."""
+
+    def accepts(self, value: Any) -> bool:
+        return isinstance(value, bool | np.bool_)
+
+    def __str__(self) -> str:
+        return "True or False"
+
+
+_Constraint = _Interval | _Options | _Boolean | _Seed
+_BOOL = _Boolean()
+
+
+#: What each hyper-parameter of :class:`HECKohonen` may be: the one place they are checked
+#: (by :meth:`HECKohonen.validate`, which ``fit``, ``partial_fit`` and ``update`` call). The CLI
+#: and the inspector pass values through and show the error it raises.
+_PARAMETER_CONSTRAINTS: dict[str, _Constraint] = {
+    "n_nodes": _Interval(int, 1),
+    "epochs": _Interval(int, 1),
+    "rho_step": _Interval(float, 0.0),
+    "rho_min": _Interval(float, 0.0, 1.0),
+    "eps": _Interval(float, 0.0, open_low=True),
+    "learning_rate": _Interval(float, 0.0, 1.0, open_low=True),
+    "neighbours": _Interval(int, 0),
+    "neighbour_rate": _Interval(float, 0.0, 1.0),
+    "neighbourhood_epochs": _Interval(int, 0),
+    "alpha": _Interval(float, 0.0, 1.0, open_low=True, open_high=True),
+    "calibrated": _BOOL,
+    "law": _Options(LAWS),
+    "mitosis": _BOOL,
+    "split_radius": _Interval(float, 0.0, open_low=True),
+    "maturity": _Interval(int, 0),
+    "ks_min_points": _Interval(int, 0),
+    "ks_max_points": _Interval(int, 3),
+    "max_nodes": _Interval(int, 1),
+    "prune": _BOOL,
+    "prune_below": _Interval(int, 1),
+    "retained_per_node": _Interval(int, 0),
+    "update_epochs": _Interval(int, 0),
+    "chunk_size": _Interval(int, 1),
+    "bin_size": _Interval(float, 0.0, open_low=True, or_none=True),
+    "random_state": _Seed(),
+}
+
+
+@dataclass(eq=False)
+class _Work:
+    """The map being built during one epoch, with its per-node bookkeeping.
+
+    The five steps of :meth:`HECKohonen._epoch` read and replace these arrays; the epoch then
+    commits them to the model.
+    """
+
+    means: FloatArray  # (K, d)
+    covs: FloatArray  # (K, d, d)
+    counts: IntArray  # (K,) points won this epoch (newborn daughters: their share)
+    node_err: FloatArray  # (K,) summed regularized distance of the points won
+    sums: FloatArray  # (K, P) feature sums of the points won (the KS memo key)
+    win: npt.NDArray[np.intp]  # (M,) winner of each representative; -1 once its node is pruned
+    age: IntArray  # (K,) epochs since birth
+    ks_pass: FloatArray  # (K, P) sums of the points of the node's last passed KS test
+    sib: npt.NDArray[np.intp]  # (K,) the other daughter of the node's last division, or -1
+    fails: IntArray  # (K,) divisions whose sibling died young
+    born: npt.NDArray[np.intp] = field(default_factory=lambda: np.empty(0, dtype=np.intp))
+    split: int = 0
+    pruned: int = 0
+
 
 # --- the estimator ------------------------------------------------------------------------------
 
 
 class HECKohonen:
     """Self-organizing hyperellipsoidal-clustering Kohonen map (scikit-learn conventions).
+
+    Every parameter but ``n_nodes`` is keyword-only; :meth:`validate` checks them all against
+    one table (``fit``, ``partial_fit`` and ``update`` call it), and ``get_params()`` of a
+    default instance gives the defaults.
 
     Parameters
     ----------
@@ -523,6 +623,9 @@ class HECKohonen:
 
     Attributes
     ----------
+    nodes_ : hecmap.nodes.Nodes
+        The map: the fitted nodes as one immutable value, with their frames (what contours,
+        planning, localization, metrics and rendering take).
     means_ : (K, d) float64
     covariances_ : (K, d, d) float64
         Regularized (``eps·I`` included), positive definite.
@@ -535,14 +638,41 @@ class HECKohonen:
     retained_labels_ : (R,) int64
     n_features_in_ : int
     history_ : list of EpochStats
+
+    Examples
+    --------
+    Two walls meeting in a corner, 3 cm of noise; the map grows from 4 nodes by mitosis:
+
+    >>> import numpy as np
+    >>> from hecmap.model import HECKohonen
+    >>> rng = np.random.default_rng(0)
+    >>> t = rng.uniform(0.0, 4.0, 1500)
+    >>> wall = rng.integers(0, 2, 1500)
+    >>> X = np.where(wall[:, None] == 0, np.c_[t, 0 * t], np.c_[0 * t, t])
+    >>> X = X + rng.normal(0.0, 0.03, X.shape)
+    >>> model = HECKohonen(random_state=0).fit(X)
+    >>> model.nodes_.n_nodes
+    15
+    >>> k = model.predict([[2.0, 0.0]])[0]  # the node that explains a point on the first wall
+    >>> bool(abs(model.nodes_.eigenvectors[k, 0, 0]) > 0.99)  # its major axis runs along it
+    True
+
+    Parameters are checked when training starts, or on request:
+
+    >>> HECKohonen(n_nodes=0).validate()
+    Traceback (most recent call last):
+    ...
+    ValueError: HECKohonen: n_nodes must be an int >= 1, got 0
     """
 
     _fixed_rho: float | None = None
     _isotropic: bool = False
+    _parameter_constraints = _PARAMETER_CONSTRAINTS
 
     def __init__(
         self,
         n_nodes: int = 4,
+        *,
         epochs: int = 100,
         rho_step: float = 0.05,
         rho_min: float = 0.0,
@@ -602,10 +732,11 @@ class HECKohonen:
         return [p for p in sig.parameters if p != "self"]
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """The hyper-parameters, as passed to ``__init__``."""
+        """The hyper-parameters, as passed to ``__init__`` (of a default instance: the
+        defaults)."""
         return {name: getattr(self, name) for name in self._param_names()}
 
-    def set_params(self, **params: Any) -> HECKohonen:
+    def set_params(self, **params: Any) -> Self:
         """Set hyper-parameters by name; an unknown name raises ValueError listing the valid."""
         valid = self._param_names()
         for key, value in params.items():
@@ -629,46 +760,43 @@ class HECKohonen:
         ]
         return f"{type(self).__name__}({', '.join(changed)})"
 
-    def _validate_params(self) -> None:
-        def need(cond: bool, msg: str) -> None:
-            if not cond:
-                raise ValueError(f"{type(self).__name__}: {msg}")
+    def validate(self) -> Self:
+        """Check every hyper-parameter against the model's constraints table; returns ``self``.
 
-        need(int(self.n_nodes) >= 1, f"n_nodes must be >= 1, got {self.n_nodes}")
-        need(int(self.epochs) >= 0, f"epochs must be >= 0, got {self.epochs}")
-        need(self.rho_step >= 0, f"rho_step must be >= 0, got {self.rho_step}")
-        need(0.0 <= self.rho_min <= 1.0, f"rho_min must be in [0, 1], got {self.rho_min}")
-        need(self.eps > 0 and math.isfinite(self.eps), f"eps must be > 0, got {self.eps}")
-        need(0.0 < self.learning_rate <= 1.0, f"learning_rate must be in (0, 1], got "
-             f"{self.learning_rate}")  # fmt: skip
-        need(int(self.neighbours) >= 0, f"neighbours must be >= 0, got {self.neighbours}")
-        need(0.0 <= self.neighbour_rate <= 1.0, f"neighbour_rate must be in [0, 1], got "
-             f"{self.neighbour_rate}")  # fmt: skip
-        need(int(self.neighbourhood_epochs) >= 0, "neighbourhood_epochs must be >= 0")
-        need(0.0 < self.alpha < 1.0, f"alpha must be in (0, 1), got {self.alpha}")
-        if self.law not in LAWS:
-            raise ValueError(
-                f"{type(self).__name__}: unknown law {self.law!r}; valid values are "
-                f"{', '.join(map(repr, LAWS))}"
-            )
-        need(self.split_radius > 0, f"split_radius must be > 0, got {self.split_radius}")
-        need(int(self.maturity) >= 0, f"maturity must be >= 0, got {self.maturity}")
-        need(int(self.ks_max_points) >= 3, "ks_max_points must be >= 3")
-        need(int(self.max_nodes) >= 1, f"max_nodes must be >= 1, got {self.max_nodes}")
-        need(int(self.prune_below) >= 1, f"prune_below must be >= 1, got {self.prune_below}")
-        need(int(self.retained_per_node) >= 0, "retained_per_node must be >= 0")
-        need(int(self.update_epochs) >= 0, "update_epochs must be >= 0")
-        need(int(self.chunk_size) >= 1, "chunk_size must be >= 1")
-        need(
-            self.bin_size is None or (math.isfinite(self.bin_size) and self.bin_size > 0),
-            f"bin_size must be None or > 0, got {self.bin_size}",
-        )
+        Raises ``ValueError`` naming the model, the parameter, what it must be and the value
+        given (one line, fit to show a user as is).
+        """
+        for name, rule in self._parameter_constraints.items():
+            value = getattr(self, name)
+            if not rule.accepts(value):
+                raise ValueError(f"{type(self).__name__}: {name} must be {rule}, got {value!r}")
+        return self
+
+    def _validate_params(self) -> None:
+        """Same as :meth:`validate` (the name the map file reader calls)."""
+        self.validate()
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "means_"):
             raise ValueError(
                 f"this {type(self).__name__} is not fitted yet; call fit(X) or partial_fit(X)"
             )
+
+    @property
+    def nodes_(self) -> Nodes:
+        """The fitted map as a :class:`~hecmap.nodes.Nodes` (level 0: the nodes themselves).
+
+        Built from ``means_``, ``covariances_`` and ``counts_`` on first use and kept while those
+        stay the same arrays, so its frames are computed once per epoch and shared by every
+        consumer; assigning new arrays (as training and the map file reader do) makes a new one.
+        """
+        means, covs, counts = self.means_, self.covariances_, self.counts_
+        cached = self.__dict__.get("_nodes")
+        if cached is not None and cached[0] is means and cached[1] is covs and cached[2] is counts:
+            return cast(Nodes, cached[3])
+        nodes = Nodes(means, covs, counts)
+        self._nodes = (means, covs, counts, nodes)
+        return nodes
 
     # -- training ----------------------------------------------------------------------------
 
@@ -679,7 +807,7 @@ class HECKohonen:
 
     def _initialize(self, X: FloatArray) -> None:
         """Reset the learned state: nodes uniform over the bounding box, isotropic covariances."""
-        self._validate_params()
+        self.validate()
         rng = np.random.default_rng(self.random_state)
         d = X.shape[1]
         lo, hi = X.min(axis=0), X.max(axis=0)
@@ -791,7 +919,7 @@ class HECKohonen:
             X = _check_X(X)
             self._initialize(X)
         else:
-            self._validate_params()
+            self.validate()
             X = _check_X(X, self.n_features_in_)
             self._ensure_private()
         self._epoch(self._bind_data(X))
@@ -806,7 +934,7 @@ class HECKohonen:
         mitosis and pruning work as in training.
         """
         self._check_fitted()
-        self._validate_params()
+        self.validate()
         X_new = _check_X(X_new, self.n_features_in_, "X_new")
         self._ensure_private()
         old, lab = self.retained_points_, self.retained_labels_
@@ -822,6 +950,8 @@ class HECKohonen:
             self._epoch(data, rho=rho, beta=0.0)
         return self
 
+    # -- one epoch: five steps ---------------------------------------------------------------
+
     def _epoch(
         self, data: _Data, rho: float | None = None, beta: float | None = None
     ) -> EpochStats:
@@ -835,28 +965,49 @@ class HECKohonen:
         if self._still is not None and self._still == (rho, data) and beta == 0.0:
             # Exact fixed point: the previous epoch changed nothing, so this one cannot either.
             return self._repeat(t0)
-        X, lock = data.X, data.lock
-        eps = float(self.eps)
+        immature = self._age < int(self.maturity)
+        win, dist = self._assign(data, rho, immature)
+        work = self._batch_update(data, win, dist, beta)
+        if self.mitosis and self._fixed_rho is None:
+            parents = self._compactness_test(data, work)
+            if parents.size:
+                self._mitosis(data, work, parents)
+        if self.prune and t + 1 >= nbh:
+            self._prune(data, work)
+        unchanged = (
+            work.split == 0
+            and work.pruned == 0
+            and beta == 0.0
+            and not immature.any()
+            and np.array_equal(work.means, self.means_)
+            and np.array_equal(work.covs, self.covariances_)
+        )
+        self._still = (rho, data) if unchanged else None
+        return self._commit(data, work, rho, t0)
+
+    def _assign(
+        self, data: _Data, rho: float, immature: npt.NDArray[np.bool_]
+    ) -> tuple[npt.NDArray[np.intp], FloatArray]:
+        """Steps 1-2, metric and winners: each representative's winner under the regularized
+        distance and that distance. Immature daughters compete only for their parent's points."""
+        lock = data.lock
+        coef = _quadratic_coefficients(self.means_, _metric(self.nodes_, rho), data.origin)
+        if not immature.any():
+            lock[:] = -1
+            return _winners(data.F, coef, int(self.chunk_size))
+        live = lock[:, 0] >= 0
+        live[live] = immature[lock[live, 0]] & immature[lock[live, 1]]
+        lock[~live] = -1
+        return _winners(data.F, coef, int(self.chunk_size), immature, lock)
+
+    def _batch_update(
+        self, data: _Data, win: npt.NDArray[np.intp], dist: FloatArray, beta: float
+    ) -> _Work:
+        """Step 3, batch update: each node moves (by ``learning_rate``) to the mean and covariance
+        of the points it won, pooled with its neighbours' at ``beta`` while the neighbourhood
+        lasts."""
         means, covs = self.means_, self.covariances_
         k, d = means.shape
-        maturity = int(self.maturity)
-        immature = self._age < maturity
-
-        # 1-2. metric, winners (daughters compete only for their parent's points), errors
-        A, _ = _metric(covs, rho)
-        coef = _quadratic_coefficients(means, A, data.origin)
-        if immature.any():
-            live = lock[:, 0] >= 0
-            live[live] = immature[lock[live, 0]] & immature[lock[live, 1]]
-            lock[~live] = -1
-            win, dist = _winners(data.F, coef, int(self.chunk_size), immature, lock)
-        else:
-            lock[:] = -1
-            win, dist = _winners(data.F, coef, int(self.chunk_size))
-        wsum = data.FT[-1]  # weight (number of raw points) of each representative
-        node_err = np.bincount(win, dist * wsum, k)
-
-        # 3. batch update of means and covariances (neighbours pooled while the neighbourhood lasts)
         sums = _node_sums(data.FT, win, k)
         cnt, mean, scatter = _moments(sums, d, data.origin)
         if beta > 0.0 and self.neighbours > 0 and k > 1:
@@ -869,7 +1020,7 @@ class HECKohonen:
         if self._isotropic:
             iso = np.trace(cov_new, axis1=1, axis2=2) / d
             cov_new = iso[:, None, None] * np.eye(d)
-        cov_new = cov_new + eps * np.eye(d)
+        cov_new = cov_new + float(self.eps) * np.eye(d)
         cov_new = 0.5 * (cov_new + np.swapaxes(cov_new, 1, 2))
         lr = float(self.learning_rate)
         new_means = means.copy()
@@ -880,103 +1031,170 @@ class HECKohonen:
         else:
             new_means[has] += lr * (mean[has] - means[has])
             new_covs[has] += lr * (cov_new[has] - covs[has])
-        counts = np.rint(cnt).astype(np.int64)
-        age = self._age + 1
-        ks_pass = self._ks_pass
-        sib, fails = self._sib, self._fails
-
-        # 4. compactness test and mitosis
-        born = np.empty(0, dtype=np.intp)
-        n_split = 0
-        if self.mitosis and self._fixed_rho is None:
-            plab = data.point_labels(win)
-            n_pts = np.rint(np.bincount(win, data.n_raw, k)).astype(np.int64)  # raw points
-            testable = (age > maturity) & (n_pts >= max(int(self.ks_min_points), d + 2))
-            testable &= fails < _MAX_FAILED_SPLITS
-            memo = testable & (ks_pass == sums).all(axis=1)  # same points as a passed test
-            testable &= ~memo
-            if testable.any():
-                parents = self._non_compact(data, plab, n_pts, testable)
-                passed = testable.copy()
-                passed[parents] = False
-                ks_pass = ks_pass.copy()
-                ks_pass[passed] = sums[passed]
-                if parents.size:
-                    new_means, new_covs, born, n_split, pts, lab = self._divide(
-                        parents, new_means, new_covs, X, win, lock
-                    )
-                    if n_split:
-                        k_new = new_means.shape[0]
-                        grow = k_new - k
-                        age = np.concatenate([age, np.zeros(grow, dtype=np.int64)])
-                        age[born] = 0
-                        counts = np.concatenate([counts, np.zeros(grow, dtype=np.int64)])
-                        share = np.bincount(lab, data.FT[-1, pts], k_new)
-                        counts[born] = np.rint(share[born]).astype(np.int64)
-                        node_err = np.concatenate([node_err, np.zeros(grow)])
-                        node_err[born] = 0.0
-                        ks_pass = np.concatenate(
-                            [ks_pass, np.full((grow, ks_pass.shape[1]), np.nan)]
-                        )
-                        ks_pass[born] = np.nan
-                        win = win.copy()
-                        win[pts] = lab
-                        half = n_split
-                        sib = np.concatenate([sib, np.full(grow, -1, dtype=np.intp)])
-                        sib[born[:half]], sib[born[half:]] = born[half:], born[:half]
-                        fails = np.concatenate([fails, fails[born[:half]]])
-
-        # 5. pruning of dormant nodes
-        n_pruned = 0
-        if self.prune and t + 1 >= nbh:
-            dormant = (counts < int(self.prune_below)) & (age > maturity)
-            if dormant.all():
-                dormant[np.argmax(age)] = False
-            if dormant.any():
-                keep = ~dormant
-                # a daughter dying young means its parent's division did not take: count it
-                young = np.flatnonzero(dormant & (age <= 2 * maturity + 2) & (sib >= 0))
-                alive = sib[young][keep[sib[young]]]
-                fails = fails.copy()
-                np.add.at(fails, alive, 1)
-                remap = np.cumsum(keep) - 1
-                remap[dormant] = -1
-                sib = np.where(sib >= 0, remap[np.maximum(sib, 0)], -1)[keep]
-                fails = fails[keep]
-                new_means, new_covs = new_means[keep], new_covs[keep]
-                counts, age, node_err = counts[keep], age[keep], node_err[keep]
-                ks_pass = ks_pass[keep]
-                born = remap[born]
-                ok = lock[:, 0] >= 0
-                lock[ok] = remap[lock[ok]]
-                n_pruned = int(dormant.sum())
-                win = remap[win]  # points of nodes pruned below prune_below map to -1
-
-        unchanged = (
-            n_split == 0
-            and n_pruned == 0
-            and beta == 0.0
-            and not immature.any()
-            and np.array_equal(new_means, means)
-            and np.array_equal(new_covs, covs)
+        wsum = data.FT[-1]  # weight (number of raw points) of each representative
+        return _Work(
+            means=new_means,
+            covs=new_covs,
+            counts=np.rint(cnt).astype(np.int64),
+            node_err=np.asarray(np.bincount(win, dist * wsum, k), dtype=np.float64),
+            sums=sums,
+            win=win,
+            age=self._age + 1,
+            ks_pass=self._ks_pass,
+            sib=self._sib,
+            fails=self._fails,
         )
-        self._still = (rho, data) if unchanged else None
-        self.means_, self.covariances_, self.counts_ = new_means, new_covs, counts
-        self._age, self._ks_pass, self._sib, self._fails = age, ks_pass, sib, fails
-        self.n_epochs_ = t + 1
+
+    def _compactness_test(self, data: _Data, work: _Work) -> npt.NDArray[np.intp]:
+        """Step 4, compactness: the mature nodes with enough points whose points fail the KS
+        test, least compact first (a node holding the same points as at its last passed test is
+        not tested again).
+
+        A node with more than ``ks_max_points`` points is tested on a random subsample of about
+        that many (each point kept when its fixed random key is below ``ks_max_points / n``).
+        """
+        k, d = work.means.shape
+        win = data.point_labels(work.win)
+        n_pts = np.rint(np.bincount(work.win, data.n_raw, k)).astype(np.int64)  # raw points
+        testable = (work.age > int(self.maturity)) & (n_pts >= max(int(self.ks_min_points), d + 2))
+        testable &= work.fails < _MAX_FAILED_SPLITS
+        testable &= ~(testable & (work.ks_pass == work.sums).all(axis=1))  # memo: passed before
+        if not testable.any():
+            return np.empty(0, dtype=np.intp)
+        frac = np.minimum(1.0, float(self.ks_max_points) / np.maximum(n_pts, 1))
+        idx = np.flatnonzero(testable[win] & (data.key < frac[win]))
+        stat, crit = grouped_ks(
+            data.points[idx],
+            win[idx],
+            k,
+            alpha=float(self.alpha),
+            calibrated=bool(self.calibrated),
+            law=str(self.law),
+            eps=float(self.eps),
+            min_points=int(self.ks_min_points),
+        )
+        bad = np.flatnonzero(testable & (stat > crit))
+        passed = testable.copy()
+        passed[bad] = False
+        work.ks_pass = work.ks_pass.copy()
+        work.ks_pass[passed] = work.sums[passed]
+        return bad[np.argsort(-(stat[bad] / crit[bad]), kind="stable")]
+
+    def _mitosis(self, data: _Data, work: _Work, parents: npt.NDArray[np.intp]) -> None:
+        """Step 4, mitosis: each parent (up to ``max_nodes``) becomes two daughters at the foci
+        ``m ± r·sqrt(λ1-λ2)·e1``.
+
+        Daughter A takes the parent's slot, daughter B is appended; both get the parent's
+        covariance shrunk along ``e1`` by the focal offset, and the points on their side of the
+        split. The parent's points are locked to the pair until the daughters mature.
+        """
+        k, d = work.means.shape
+        eps = float(self.eps)
+        parents = parents[: max(0, int(self.max_nodes) - k)]
+        if parents.size == 0:
+            return
+        lam, phi = principal_axes(work.covs[parents] - eps * np.eye(d))
+        l1 = lam[:, 0]
+        l2 = lam[:, 1] if d > 1 else np.zeros_like(l1)
+        e1 = phi[:, :, 0]
+        gap = l1 - l2
+        ok = gap > eps  # the foci must be apart (duplicates / round nodes cannot divide)
+        parents, e1, gap, l1, l2 = parents[ok], e1[ok], gap[ok], l1[ok], l2[ok]
+        n = int(parents.size)
+        if n == 0:
+            return
+        c = float(self.split_radius) * np.sqrt(gap)
+        off = c[:, None] * e1
+        shrink = np.maximum(l1 - c**2, l2) - l1  # new major variance minus old (<= 0)
+        dcov = work.covs[parents] + shrink[:, None, None] * e1[:, :, None] * e1[:, None, :]
+        b = np.arange(k, k + n)
+        means = np.concatenate([work.means, work.means[parents] - off], axis=0)
+        means[parents] = means[parents] + off
+        covs = np.concatenate([work.covs, dcov], axis=0)
+        covs[parents] = dcov
+        # lock the parent's points (of this epoch) to the pair, each on its side of the split
+        slot = np.full(k, -1, dtype=np.intp)
+        slot[parents] = np.arange(n)
+        pts = np.flatnonzero(slot[work.win] >= 0)
+        j = slot[work.win[pts]]
+        data.lock[pts, 0] = parents[j]
+        data.lock[pts, 1] = b[j]
+        side = np.einsum("ni,ni->n", data.X[pts] - means[parents[j]], e1[j]) >= 0.0
+        lab = np.where(side, parents[j], b[j])
+        born = np.concatenate([parents, b]).astype(np.intp)
+        # the bookkeeping of the new slots
+        work.means, work.covs, work.born, work.split = means, covs, born, n
+        work.age = np.concatenate([work.age, np.zeros(n, dtype=np.int64)])
+        work.age[born] = 0
+        share = np.bincount(lab, data.FT[-1, pts], k + n)
+        work.counts = np.concatenate([work.counts, np.zeros(n, dtype=np.int64)])
+        work.counts[born] = np.rint(share[born]).astype(np.int64)
+        work.node_err = np.concatenate([work.node_err, np.zeros(n)])
+        work.node_err[born] = 0.0
+        work.ks_pass = np.concatenate([work.ks_pass, np.full((n, work.ks_pass.shape[1]), np.nan)])
+        work.ks_pass[born] = np.nan
+        work.win = work.win.copy()
+        work.win[pts] = lab
+        work.sib = np.concatenate([work.sib, np.full(n, -1, dtype=np.intp)])
+        work.sib[born[:n]], work.sib[born[n:]] = born[n:], born[:n]
+        work.fails = np.concatenate([work.fails, work.fails[born[:n]]])
+
+    def _prune(self, data: _Data, work: _Work) -> None:
+        """Step 5, pruning: remove the mature nodes that won fewer than ``prune_below`` points
+        (never the last one); their points' winners become -1."""
+        maturity = int(self.maturity)
+        dormant = (work.counts < int(self.prune_below)) & (work.age > maturity)
+        if dormant.all():
+            dormant[np.argmax(work.age)] = False
+        if not dormant.any():
+            return
+        keep = ~dormant
+        sib = work.sib
+        # a daughter dying young means its parent's division did not take: count it
+        young = np.flatnonzero(dormant & (work.age <= 2 * maturity + 2) & (sib >= 0))
+        alive = sib[young][keep[sib[young]]]
+        fails = work.fails.copy()
+        np.add.at(fails, alive, 1)
+        remap = np.cumsum(keep) - 1
+        remap[dormant] = -1
+        work.sib = np.where(sib >= 0, remap[np.maximum(sib, 0)], -1)[keep]
+        work.fails = fails[keep]
+        work.means, work.covs, work.counts = work.means[keep], work.covs[keep], work.counts[keep]
+        work.age, work.node_err, work.ks_pass = (
+            work.age[keep],
+            work.node_err[keep],
+            work.ks_pass[keep],
+        )
+        work.born = remap[work.born]
+        lock = data.lock
+        ok = lock[:, 0] >= 0
+        lock[ok] = remap[lock[ok]]
+        work.pruned = int(dormant.sum())
+        work.win = remap[work.win]  # points of nodes pruned below prune_below map to -1
+
+    def _commit(self, data: _Data, work: _Work, rho: float, t0: float) -> EpochStats:
+        """Make the epoch's map the model's, and record its stats."""
+        self.means_, self.covariances_, self.counts_ = work.means, work.covs, work.counts
+        self._age, self._ks_pass, self._sib, self._fails = (
+            work.age,
+            work.ks_pass,
+            work.sib,
+            work.fails,
+        )
+        self.n_epochs_ += 1
         self.rho_ = rho
-        self._retain(data, win)
+        self._retain(data, work.win)
         stats = EpochStats(
             epoch=self.n_epochs_,
             rho=rho,
-            means=_frozen(new_means),
-            covariances=_frozen(new_covs),
-            counts=_frozen(counts),
-            total_error=float(node_err.sum()),
-            node_error=_frozen(node_err),
-            born=_frozen(born),
-            split=n_split,
-            pruned=n_pruned,
+            means=_frozen(work.means),
+            covariances=_frozen(work.covs),
+            counts=_frozen(work.counts),
+            total_error=float(work.node_err.sum()),
+            node_error=_frozen(work.node_err),
+            born=_frozen(work.born),
+            split=work.split,
+            pruned=work.pruned,
             seconds=time.perf_counter() - t0,
         )
         self.history_.append(stats)
@@ -1003,96 +1221,6 @@ class HECKohonen:
         self.history_.append(stats)
         return stats
 
-    def _non_compact(
-        self,
-        data: _Data,
-        win: npt.NDArray[np.intp],
-        n_pts: IntArray,
-        testable: npt.NDArray[np.bool_],
-    ) -> npt.NDArray[np.intp]:
-        """Testable nodes whose points fail the KS test, least compact first.
-
-        A node with more than ``ks_max_points`` points is tested on a random subsample of about
-        that many (each point kept when its fixed random key is below ``ks_max_points / n``).
-        """
-        k = n_pts.shape[0]
-        frac = np.minimum(1.0, float(self.ks_max_points) / np.maximum(n_pts, 1))
-        sel = testable[win] & (data.key < frac[win])
-        idx = np.flatnonzero(sel)
-        stat, crit = grouped_ks(
-            data.points[idx],
-            win[idx],
-            k,
-            alpha=float(self.alpha),
-            calibrated=bool(self.calibrated),
-            law=str(self.law),
-            eps=float(self.eps),
-            min_points=int(self.ks_min_points),
-        )
-        bad = np.flatnonzero(testable & (stat > crit))
-        return bad[np.argsort(-(stat[bad] / crit[bad]), kind="stable")]
-
-    def _divide(
-        self,
-        parents: npt.NDArray[np.intp],
-        means: FloatArray,
-        covs: FloatArray,
-        X: FloatArray,
-        win: npt.NDArray[np.intp],
-        lock: npt.NDArray[np.intp],
-    ) -> tuple[
-        FloatArray,
-        FloatArray,
-        npt.NDArray[np.intp],
-        int,
-        npt.NDArray[np.intp],
-        npt.NDArray[np.intp],
-    ]:
-        """Mitosis: each parent becomes two daughters at the foci ``m ± r·sqrt(λ1-λ2)·e1``.
-
-        Daughter A takes the parent's slot, daughter B is appended; both get the parent's
-        covariance shrunk along ``e1`` by the focal offset. The parent's points are locked to the
-        pair until the daughters mature. Also returns those points and the daughter on their side
-        of the split (for the counts and the retained points).
-        """
-        none = np.empty(0, dtype=np.intp)
-        k, d = means.shape
-        eps = float(self.eps)
-        room = int(self.max_nodes) - k
-        parents = parents[: max(0, room)]
-        if parents.size == 0:
-            return means, covs, none, 0, none, none
-        lam, phi = np.linalg.eigh(covs[parents] - eps * np.eye(d))
-        lam = np.maximum(lam, 0.0)
-        l1 = lam[:, -1]
-        l2 = lam[:, -2] if d > 1 else np.zeros_like(l1)
-        e1 = phi[:, :, -1]
-        gap = l1 - l2
-        ok = gap > eps  # the foci must be apart (duplicates / round nodes cannot divide)
-        parents, e1, gap, l1, l2 = parents[ok], e1[ok], gap[ok], l1[ok], l2[ok]
-        if parents.size == 0:
-            return means, covs, none, 0, none, none
-        c = float(self.split_radius) * np.sqrt(gap)
-        off = c[:, None] * e1
-        shrink = np.maximum(l1 - c**2, l2) - l1  # new major variance minus old (<= 0)
-        dcov = covs[parents] + shrink[:, None, None] * e1[:, :, None] * e1[:, None, :]
-        b = np.arange(k, k + parents.size)
-        means = np.concatenate([means, means[parents] - off], axis=0)
-        means[parents] = means[parents] + off
-        covs = np.concatenate([covs, dcov], axis=0)
-        covs[parents] = dcov
-        # lock the parent's points (of this epoch) to the pair
-        slot = np.full(k, -1, dtype=np.intp)
-        slot[parents] = np.arange(parents.size)
-        pts = np.flatnonzero(slot[win] >= 0)
-        j = slot[win[pts]]
-        lock[pts, 0] = parents[j]
-        lock[pts, 1] = b[j]
-        side = np.einsum("ni,ni->n", X[pts] - means[parents[j]], e1[j]) >= 0.0
-        lab = np.where(side, parents[j], b[j])
-        born = np.concatenate([parents, b]).astype(np.intp)
-        return means, covs, born, int(parents.size), pts, lab
-
     def _retain(self, data: _Data, lab: npt.NDArray[np.intp]) -> None:
         """Keep about ``retained_per_node`` points per node: a point is kept when its fixed
         random key is below ``retained_per_node / n_k`` (a seeded subsample, no sort)."""
@@ -1112,7 +1240,7 @@ class HECKohonen:
         """Winner node of each point under the final regularized distance (``rho_``)."""
         self._check_fitted()
         X = _check_X(X, self.n_features_in_)
-        A, _ = _metric(self.covariances_, float(getattr(self, "rho_", self.rho_min)))
+        A = _metric(self.nodes_, float(getattr(self, "rho_", self.rho_min)))
         origin = self.means_.mean(axis=0)
         coef = _quadratic_coefficients(self.means_, A, origin)
         win = np.empty(X.shape[0], dtype=np.int64)
@@ -1125,30 +1253,14 @@ class HECKohonen:
         """Squared Mahalanobis distances ``(N, K)`` of every point to every node."""
         self._check_fitted()
         X = _check_X(X, self.n_features_in_)
-        return mahalanobis_distances(X, self.means_, self.covariances_, int(self.chunk_size))
-
-    def _weights(self) -> FloatArray:
-        c = np.asarray(self.counts_, dtype=np.float64)
-        if c.sum() <= 0:
-            return np.full(c.shape, 1.0 / c.size)
-        return c / c.sum()
+        return self.nodes_.mahalanobis(X, int(self.chunk_size))
 
     def score_samples(self, X: npt.ArrayLike) -> FloatArray:
         """Log-likelihood ``(N,)`` of each point under the map read as a Gaussian mixture with
-        weights proportional to the nodes' counts."""
+        weights proportional to the nodes' counts (:meth:`hecmap.nodes.Nodes.log_density`)."""
         self._check_fitted()
         X = _check_X(X, self.n_features_in_)
-        w = self._weights()
-        live = w > 0
-        out = np.empty(X.shape[0])
-        step = _chunk_rows(int(live.sum()), X.shape[1], int(self.chunk_size))
-        logw = np.log(w[live])
-        for s in range(0, X.shape[0], step):
-            lg = _log_gaussians(
-                X[s : s + step], self.means_[live], self.covariances_[live], int(self.chunk_size)
-            )
-            out[s : s + step] = special.logsumexp(lg + logw[None, :], axis=1)
-        return out
+        return self.nodes_.log_density(X, int(self.chunk_size))
 
     def score(self, X: npt.ArrayLike, y: Any = None) -> float:
         """Mean log-likelihood per point."""
@@ -1160,7 +1272,7 @@ class HECKohonen:
         self._check_fitted()
         X = _check_X(X, self.n_features_in_)
         win = self.predict(X)
-        W = whiteners(self.covariances_)
+        W = self.nodes_.whiteners
         y = np.einsum("nij,nj->ni", W[win], X - self.means_[win])
         return special.chdtr(X.shape[1], np.einsum("ni,ni->n", y, y))
 
@@ -1178,6 +1290,7 @@ class EuclideanKohonen(HECKohonen):
     def __init__(
         self,
         n_nodes: int = 64,
+        *,
         epochs: int = 100,
         eps: float = 1e-4,
         learning_rate: float = 1.0,

@@ -18,15 +18,25 @@ and cached against.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import Any, Protocol, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
+from scipy.special import logsumexp
 from scipy.stats import chi2
 
-__all__ = ["VARIANCE_FLOOR", "Nodes", "as_nodes", "chi2_radius"]
+__all__ = [
+    "VARIANCE_FLOOR",
+    "HasNodes",
+    "MapLike",
+    "Nodes",
+    "as_nodes",
+    "chi2_radius",
+    "principal_axes",
+]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -51,6 +61,27 @@ def chi2_radius(p: float | npt.ArrayLike, d: int = 2) -> Any:
         raise ValueError(f"dimension d must be >= 1, got {d!r}")
     r = np.sqrt(chi2.ppf(arr, int(d)))
     return float(r) if r.ndim == 0 else r
+
+
+def principal_axes(covariances: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """The one eigen-decomposition: variances ``(K, d)`` and unit axes ``(K, d, d)`` of
+    covariances ``(K, d, d)``.
+
+    Variances come major first, floored at the larger of :data:`VARIANCE_FLOOR` and ``1e-12``
+    of the major one; the axes are the matching columns, a proper rotation (determinant +1).
+    :class:`Nodes` derives all its frames from this; the model uses it for a node's split axis.
+    """
+    cov = np.asarray(covariances, dtype=np.float64)
+    lam, phi = np.linalg.eigh(cov)  # ascending
+    lam = lam[..., ::-1]
+    phi = phi[..., :, ::-1].copy()
+    top = np.abs(lam[..., :1])
+    lam = np.maximum(lam, np.maximum(VARIANCE_FLOOR, _RELATIVE_FLOOR * top))
+    # A proper rotation (det +1) keeps 2-D rings counter-clockwise and mesh faces outward.
+    if phi.size:
+        flip = np.linalg.det(phi) < 0.0
+        phi[flip, :, -1] *= -1.0
+    return lam, phi
 
 
 def _readonly(a: npt.ArrayLike, dtype: Any) -> np.ndarray:
@@ -111,15 +142,7 @@ class Nodes:
 
     @cached_property
     def _eigh(self) -> tuple[FloatArray, FloatArray]:
-        lam, phi = np.linalg.eigh(self.covariances)  # ascending
-        lam = lam[:, ::-1]
-        phi = phi[:, :, ::-1].copy()
-        top = np.abs(lam[:, :1])
-        lam = np.maximum(lam, np.maximum(VARIANCE_FLOOR, _RELATIVE_FLOOR * top))
-        # A proper rotation (det +1) keeps 2-D rings counter-clockwise and mesh faces outward.
-        if self.n_nodes:
-            flip = np.linalg.det(phi) < 0.0
-            phi[flip, :, -1] *= -1.0
+        lam, phi = principal_axes(self.covariances)
         return _readonly(lam, np.float64), _readonly(phi, np.float64)
 
     @property
@@ -181,10 +204,39 @@ class Nodes:
             out[s : s + step] = np.einsum("cki,cki->ck", y, y)
         return out
 
+    def log_density(self, X: npt.ArrayLike, chunk: int = 65536) -> FloatArray:
+        """Log-likelihood ``(N,)`` of points ``X (N, d)`` under the nodes read as a Gaussian
+        mixture, weights proportional to the counts (nodes that won no point take no part)."""
+        pts = np.asarray(X, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != self.dim:
+            raise ValueError(f"points must have shape (N, {self.dim}), got {pts.shape}")
+        live = np.flatnonzero(self.weights > 0)
+        logw = np.log(self.weights[live])
+        logdet = self.log_det[live]
+        norm = self.dim * math.log(2.0 * math.pi)
+        out = np.empty(pts.shape[0])
+        step = max(1, min(int(chunk), 4_000_000 // max(1, self.n_nodes * self.dim)))
+        for s in range(0, pts.shape[0], step):
+            d2 = self.mahalanobis(pts[s : s + step], chunk)[:, live]
+            lg = -0.5 * (d2 + logdet[None, :] + norm)
+            out[s : s + step] = logsumexp(lg + logw[None, :], axis=1)
+        return out
+
     def subset(self, index: npt.ArrayLike) -> Nodes:
         """The nodes selected by a boolean mask or an index array, as a new value."""
         i = np.asarray(index)
         return Nodes(self.means[i], self.covariances[i], self.counts[i])
+
+
+class HasNodes(Protocol):
+    """Anything that carries a map as a ``nodes_`` attribute (a fitted model, a loaded map)."""
+
+    @property
+    def nodes_(self) -> Nodes: ...
+
+
+#: What every consumer's ``map`` argument accepts (see :func:`as_nodes`).
+MapLike: TypeAlias = "Nodes | HasNodes"
 
 
 def as_nodes(map: Any) -> Nodes:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 
 import numpy as np
 import pytest
@@ -11,14 +12,16 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy import stats
 
-from hecmap.model import (
-    EpochStats,
-    EuclideanKohonen,
-    HECKohonen,
-    mahalanobis_distances,
-    regularized_distances,
-    whiteners,
-)
+import hecmap.model
+from hecmap.model import EpochStats, EuclideanKohonen, HECKohonen, regularized_distances
+from hecmap.nodes import Nodes
+
+
+def whiteners(covs: np.ndarray, eps: float = 0.0) -> np.ndarray:
+    """The nodes' whitening transforms of ``covs + eps I`` (means do not enter them)."""
+    k, d = covs.shape[:2]
+    return Nodes(np.zeros((k, d)), covs + eps * np.eye(d), np.zeros(k)).whiteners
+
 
 finite = st.floats(-50, 50, allow_nan=False, allow_infinity=False)
 
@@ -96,7 +99,9 @@ def test_fast_winners_agree_with_exact_distances() -> None:
     m = HECKohonen(epochs=30, random_state=0).fit(X)
     exact = regularized_distances(X, m.means_, whiteners(m.covariances_), m.rho_)
     assert np.mean(m.predict(X) == exact.argmin(axis=1)) > 0.999
-    assert np.allclose(m.mahalanobis(X), mahalanobis_distances(X, m.means_, m.covariances_))
+    diff = X[:, None, :] - m.means_[None]
+    maha = np.einsum("nki,kij,nkj->nk", diff, np.linalg.inv(m.covariances_), diff)
+    assert np.allclose(m.mahalanobis(X), maha)
 
 
 def test_partial_fit_k_times_equals_fit_k_epochs() -> None:
@@ -333,11 +338,107 @@ def test_wrong_feature_count_after_fit() -> None:
             method(np.zeros((4, 3)))
 
 
-def test_bad_hyper_parameters() -> None:
-    X = walls(50)
-    for kw in ({"eps": 0.0}, {"alpha": 1.0}, {"rho_min": 2.0}, {"n_nodes": 0}, {"max_nodes": 0}):
-        with pytest.raises(ValueError):
-            HECKohonen(**kw).fit(X)
+@pytest.mark.parametrize(
+    ("kw", "needle"),
+    [
+        ({"eps": 0.0}, "eps must be a float > 0, got 0.0"),
+        ({"eps": float("inf")}, "eps must be a float > 0, got inf"),
+        ({"alpha": 1.0}, "alpha must be a float in (0, 1), got 1.0"),
+        ({"rho_min": 2.0}, "rho_min must be a float in [0, 1], got 2.0"),
+        ({"n_nodes": 0}, "n_nodes must be an int >= 1, got 0"),
+        ({"n_nodes": 2.5}, "n_nodes must be an int >= 1, got 2.5"),
+        ({"epochs": 0}, "epochs must be an int >= 1, got 0"),
+        ({"max_nodes": 0}, "max_nodes must be an int >= 1, got 0"),
+        ({"learning_rate": 0.0}, "learning_rate must be a float in (0, 1], got 0.0"),
+        ({"mitosis": "yes"}, "mitosis must be True or False, got 'yes'"),
+        ({"law": "gauss"}, "law must be one of 'beta', 'chi2', got 'gauss'"),
+        ({"bin_size": float("nan")}, "bin_size must be None or a float > 0, got nan"),
+        (
+            {"random_state": -1},
+            "random_state must be None, an int >= 0 or a numpy Generator, got -1",
+        ),
+        ({"prune_below": True}, "prune_below must be an int >= 1, got True"),
+    ],
+)
+def test_bad_hyper_parameters_name_the_parameter_and_value(kw: dict, needle: str) -> None:
+    message = f"HECKohonen: {needle}"  # one line, shown to users as is
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        HECKohonen(**kw).validate()
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        HECKohonen(**kw).fit(walls(50))  # fit checks the same table
+
+
+def test_one_constraints_table_covers_every_parameter_and_the_defaults_pass() -> None:
+    table = HECKohonen._parameter_constraints
+    assert list(table) == HECKohonen._param_names()
+    defaults = HECKohonen().get_params()
+    assert defaults["n_nodes"] == 4 and defaults["epochs"] == 100  # what the app and CLI read
+    assert HECKohonen().validate().get_params() == defaults
+    assert EuclideanKohonen().validate().get_params()["n_nodes"] == 64
+    ok = {"n_nodes": np.int64(7), "alpha": np.float32(0.1), "prune": np.True_, "bin_size": 0.01}
+    assert HECKohonen(**ok).validate().n_nodes == 7  # numpy scalars are numbers too
+    rng = np.random.default_rng(0)
+    assert HECKohonen(random_state=rng).validate().random_state is rng
+
+
+def test_parameters_after_n_nodes_are_keyword_only() -> None:
+    with pytest.raises(TypeError):
+        HECKohonen(4, 100)  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        EuclideanKohonen(16, 30)  # type: ignore[misc]
+    assert HECKohonen(6, epochs=3).n_nodes == 6
+    with pytest.raises(ValueError, match=r"invalid parameter 'nodes'.*valid parameters are: n_"):
+        HECKohonen().set_params(nodes=3)  # how a caller passes a dict of options through
+
+
+def test_learning_rate_moves_nodes_that_fraction_of_the_batch_step() -> None:
+    X = two_clusters(200)
+    kw = {"n_nodes": 3, "mitosis": False, "neighbours": 0, "prune": False, "random_state": 2}
+    full = HECKohonen(**kw, learning_rate=1.0).partial_fit(X)
+    half = HECKohonen(**kw, learning_rate=0.25).partial_fit(X)
+    start = HECKohonen(**kw)
+    start._initialize(X)
+    won = full.counts_ > 0
+    assert won.sum() >= 2
+    np.testing.assert_allclose(
+        half.means_[won], start.means_[won] + 0.25 * (full.means_[won] - start.means_[won])
+    )
+    np.testing.assert_allclose(
+        half.covariances_[won],
+        start.covariances_[won] + 0.25 * (full.covariances_[won] - start.covariances_[won]),
+    )
+    np.testing.assert_array_equal(half.counts_, full.counts_)  # same first assignment
+    slow = HECKohonen(**kw, learning_rate=0.25, epochs=60).fit(X)
+    fast = HECKohonen(**kw, epochs=60).fit(X)
+    assert abs(slow.score(X) - fast.score(X)) < 0.05  # both reach the same kind of map
+
+
+def test_nodes_is_the_map_and_follows_the_arrays() -> None:
+    X = walls(400)
+    m = HECKohonen(epochs=10, random_state=0)
+    with pytest.raises(AttributeError):
+        m.nodes_  # noqa: B018
+    m.fit(X)
+    nodes = m.nodes_
+    assert isinstance(nodes, Nodes) and m.nodes_ is nodes  # built once
+    np.testing.assert_array_equal(nodes.means, m.means_)
+    np.testing.assert_array_equal(nodes.covariances, m.covariances_)
+    np.testing.assert_array_equal(nodes.counts, m.counts_)
+    assert m.history_[-1].nodes.n_nodes == nodes.n_nodes
+    # the map file reader restores a model attribute by attribute: nodes_ follows
+    m.means_ = m.means_ + 1.0
+    assert m.nodes_ is not nodes
+    np.testing.assert_allclose(m.nodes_.means, nodes.means + 1.0)
+    m.partial_fit(X)  # training replaces the arrays each epoch
+    assert m.nodes_.n_nodes == m.means_.shape[0]
+    np.testing.assert_array_equal(m.nodes_.means, m.means_)
+
+
+def test_the_class_docstring_example_runs() -> None:
+    import doctest
+
+    result = doctest.testmod(hecmap.model, raise_on_error=False)
+    assert result.attempted >= 5 and result.failed == 0
 
 
 def test_max_nodes_caps_the_map() -> None:
