@@ -4,7 +4,7 @@ The data flows one way, and each arrow is one function::
 
     load_log(path)          -> SonarLog        (hecmap.logs; simulate_log in hecmap.simulate)
     SonarLog.points()       -> (N, 2) points
-    HECKohonen().fit(X)     -> Gaussian nodes  (hecmap.model)
+    HECKohonen().fit(X)     -> model.nodes_: Nodes (hecmap.model, hecmap.nodes)
     path_polygons(model, p) -> C-space polygons (hecmap.contours)
     plan(model, start, goal)-> Plan            (hecmap.planning)
     localize(model, scan, guess) -> pose       (hecmap.localize.localize)
@@ -38,6 +38,7 @@ _EXPORTS: dict[str, str] = {
     "simulate_log": "simulate",
     "simulate_scan": "simulate",
     # the map and its baselines
+    "Nodes": "nodes",
     "HECKohonen": "model",
     "EuclideanKohonen": "model",
     "EpochStats": "model",
@@ -45,13 +46,11 @@ _EXPORTS: dict[str, str] = {
     "save_map": "mapfile",
     "load_map": "mapfile",
     # using the map
-    "confidence_ellipse": "contours",
     "ellipse_rings": "contours",
     "path_polygons": "contours",
     "plan": "planning",
     "Plan": "planning",
-    "segment_collides": "planning",
-    "visible_edges": "planning",
+    "Climb": "localize",
     "iter_localize": "localize",
     "global_localize": "localize",
     "LocalizeResult": "localize",
@@ -81,10 +80,11 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
-    from hecmap.contours import confidence_ellipse, ellipse_rings, path_polygons
+    from hecmap.contours import ellipse_rings, path_polygons
     from hecmap.errors import HecmapError, LogFormatError, MapFileError
     from hecmap.grid import CertaintyGrid
     from hecmap.localize import (
+        Climb,
         GlobalResult,
         LocalizeResult,
         PointMap,
@@ -104,5 +104,6 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     )
     from hecmap.mapfile import load_map, save_map
     from hecmap.model import EpochStats, EuclideanKohonen, HECKohonen
-    from hecmap.planning import Plan, plan, segment_collides, visible_edges
+    from hecmap.nodes import Nodes
+    from hecmap.planning import Plan, plan
     from hecmap.simulate import FloorPlan, load_plan, simulate_log, simulate_scan

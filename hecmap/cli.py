@@ -496,9 +496,15 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("log", help="a log file (native, CARMEN, ROS bag, point file) or bundled name")
     p.add_argument("--out", default=None, help="map file to write (default: <log name>.map here)")
-    p.add_argument("--epochs", type=int, default=100, help="training epochs (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="seed of nodes and split (default 0)")
-    p.add_argument("--nodes", type=int, default=None, help="initial nodes (default: the model's)")
+    p.add_argument(
+        "--epochs", type=int, default=None, help="training epochs (default: the model's, 100)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of nodes (random_state) and split (default 0)"
+    )
+    p.add_argument(
+        "--nodes", type=int, default=None, help="initial nodes, n_nodes (default: the model's)"
+    )
     p.add_argument(
         "--holdout",
         type=float,
@@ -578,12 +584,20 @@ def _run_train(args: argparse.Namespace) -> int:
     from hecmap.metrics import heldout_loglik, holdout_split
     from hecmap.model import HECKohonen
 
-    if not 1 <= args.epochs <= 100_000:
-        raise CLIError(f"--epochs must be between 1 and 100000, got {args.epochs}")
-    if args.nodes is not None and not 1 <= args.nodes <= 100_000:
-        raise CLIError(f"--nodes must be between 1 and 100000, got {args.nodes}")
-    if not 0 <= args.seed < 2**63:
-        raise CLIError(f"--seed must be a non-negative integer, got {args.seed}")
+    # The model checks its own parameters; each flag's error names the flag and the model's rule.
+    params: dict[str, Any] = {}
+    for flag, name, value in (
+        ("--epochs", "epochs", args.epochs),
+        ("--nodes", "n_nodes", args.nodes),
+        ("--seed", "random_state", args.seed),
+    ):
+        if value is not None:
+            try:
+                HECKohonen().set_params(**{name: value}).validate()
+            except ValueError as exc:
+                raise CLIError(f"{flag}: {exc}") from None
+            params[name] = value
+    model = HECKohonen(**params)
     if not (math.isfinite(args.holdout) and 0.0 <= args.holdout <= 0.9):
         raise CLIError(f"--holdout must be a fraction in [0, 0.9], got {args.holdout}")
     out = _train_out(args)
@@ -592,11 +606,7 @@ def _run_train(args: argparse.Namespace) -> int:
     if points.shape[0] < 2:
         raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
     train, heldout = holdout_split(points, args.holdout, seed=args.seed)
-    params: dict[str, Any] = {"epochs": args.epochs, "random_state": args.seed}
-    if args.nodes is not None:
-        params["n_nodes"] = args.nodes
-    model = HECKohonen(**params)
-    bar = _ProgressBar(args.epochs, enabled=not args.quiet)
+    bar = _ProgressBar(model.epochs, enabled=not args.quiet)
     seconds = 0.0
     done = 0
     steps = model.iter_fit(train)

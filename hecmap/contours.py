@@ -1,10 +1,12 @@
 """Confidence contours of HEC nodes: ellipses, C-space path polygons, ellipsoid meshes, exports.
 
-A node is a Gaussian with mean ``m`` and covariance ``C``. Its p-confidence contour is the set of
-points whose squared Mahalanobis distance is ``chi2.ppf(p, d)``: in the node's whitened frame a
-circle (sphere) of radius ``r = sqrt(chi2.ppf(p, d))`` (2-D: ``sqrt(-2 ln(1 - p))``, 2.146 at
-p = 0.9), mapped back through ``A = Phi Lambda^(1/2)`` (the node's eigen-axes scaled by the standard
-deviations). Contours are nested in p: a lower p gives a smaller contour inside the larger one.
+Every function takes a map: a :class:`~hecmap.nodes.Nodes` or anything
+:func:`~hecmap.nodes.as_nodes` turns into one (a fitted model). A node is a Gaussian with mean
+``m`` and covariance ``C``. Its p-confidence contour is, in the node's whitened frame, a circle
+(sphere) of radius ``r = Nodes.radius(p)`` (the chi-square radius ``sqrt(chi2.ppf(p, d))``;
+2-D: ``sqrt(-2 ln(1 - p))``, 2.146 at p = 0.9), mapped back through the node's ``axes``
+``A = Phi Lambda^(1/2)`` (its eigen-axes scaled by the standard deviations). Contours are nested
+in p: a lower p gives a smaller contour inside the larger one.
 
 Two polygon conventions approximate a contour with ``n`` vertices (the paper's Figure 2):
 
@@ -28,15 +30,15 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 import shapely
-from scipy.stats import chi2
 from shapely.geometry import LineString, Polygon, mapping
 
 from hecmap._atomic import atomic_write
+from hecmap.nodes import MapLike, Nodes, as_nodes
 
 if TYPE_CHECKING:
     import trimesh
@@ -44,84 +46,36 @@ if TYPE_CHECKING:
 Convention = Literal["inscribed", "circumscribed"]
 CONVENTIONS: tuple[str, ...] = ("inscribed", "circumscribed")
 
-#: Smallest standard deviation (metres) a node axis is given, so a degenerate node (all its points
-#: on a line) still makes a valid, if thin, polygon.
-MIN_SIGMA = 1e-6
-
-
-class GaussianMap(Protocol):
-    """What the contour and planning functions need from a map (e.g. a fitted ``HECKohonen``)."""
-
-    @property
-    def means_(self) -> npt.NDArray[np.float64]: ...
-
-    @property
-    def covariances_(self) -> npt.NDArray[np.float64]: ...
-
-
-def confidence_radius(p: float | npt.ArrayLike, d: int = 2) -> float | npt.NDArray[np.float64]:
-    """Whitened-space radius of the p-confidence contour of a d-dimensional Gaussian.
-
-    ``sqrt(chi2.ppf(p, d))``: the Mahalanobis distance inside which a fraction ``p`` of the node's
-    points fall. ``p`` must lie in [0, 1) (p = 1 would be an infinite contour).
-    """
-    arr = np.asarray(p, dtype=np.float64)
-    if np.any(~np.isfinite(arr)) or np.any(arr < 0.0) or np.any(arr >= 1.0):
-        raise ValueError(f"confidence p must lie in [0, 1), got {p!r}")
-    if int(d) < 1:
-        raise ValueError(f"dimension d must be >= 1, got {d!r}")
-    r = np.sqrt(chi2.ppf(arr, int(d)))
-    return float(r) if r.ndim == 0 else r
-
 
 def _check_convention(convention: str) -> None:
     if convention not in CONVENTIONS:
         raise ValueError(f"unknown convention {convention!r}; valid: {', '.join(CONVENTIONS)}")
 
 
-def _axes(covs: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """``A = Phi Lambda^(1/2)`` per node, (K, d, d): columns are the scaled eigen-axes, major first.
-
-    ``A A^T = C`` and ``A`` maps the whitened unit circle onto the 1-sigma contour. Eigenvalues
-    below ``MIN_SIGMA**2`` are raised to it.
-    """
-    sym = 0.5 * (covs + np.swapaxes(covs, -1, -2))
-    lam, phi = np.linalg.eigh(sym)  # ascending
-    lam = np.maximum(lam[..., ::-1], MIN_SIGMA**2)
-    phi = phi[..., ::-1].copy()
-    # A proper rotation (det > 0) keeps rings counter-clockwise and mesh faces outward.
-    phi[..., -1] *= np.where(np.linalg.det(phi) < 0.0, -1.0, 1.0)[..., None]
-    return phi * np.sqrt(lam)[..., None, :]
-
-
-def _check_2d(means: npt.ArrayLike, covs: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    m = np.asarray(means, dtype=np.float64)
-    c = np.asarray(covs, dtype=np.float64)
-    if m.ndim != 2 or m.shape[1] != 2 or c.shape != (m.shape[0], 2, 2):
-        raise ValueError(
-            f"need means (K, 2) and covariances (K, 2, 2), got {m.shape} and {c.shape}"
-        )
-    if not (np.all(np.isfinite(m)) and np.all(np.isfinite(c))):
-        raise ValueError("means and covariances must be finite")
-    return m, c
+def _planar(map: MapLike) -> Nodes:
+    nodes = as_nodes(map)
+    if nodes.dim != 2:
+        raise ValueError(f"need a 2-D map (means (K, 2)), got means of shape {nodes.means.shape}")
+    return nodes
 
 
 def ellipse_rings(
-    means: npt.ArrayLike,
-    covs: npt.ArrayLike,
+    map: MapLike,
     p: float = 0.9,
     n: int = 32,
     convention: Convention = "inscribed",
     offset: float = 0.0,
 ) -> npt.NDArray[np.float64]:
-    """The p-contour polygons of all nodes at once, (K, n, 2), counter-clockwise, not closed.
+    """The p-contour polygons of all nodes of a 2-D map at once, (K, n, 2), counter-clockwise,
+    not closed.
 
     Parameters
     ----------
-    means, covs
-        (K, 2) node means and (K, 2, 2) covariances.
+    map
+        A :class:`~hecmap.nodes.Nodes` or a fitted model (anything :func:`~hecmap.nodes.as_nodes`
+        takes).
     p
-        Confidence in [0, 1); the whitened radius is :func:`confidence_radius` ``(p, 2)``.
+        Confidence in [0, 1); the whitened radius is the nodes' ``radius(p)``.
     n
         Vertices per ring (>= 3). 32 draws smoothly; planning uses fewer (16) for speed.
     convention
@@ -129,23 +83,22 @@ def ellipse_rings(
     offset
         Grow every contour by this distance (metres, >= 0): the robot radius for C-space.
     """
-    m, c = _check_2d(means, covs)
+    nodes = _planar(map)
     _check_convention(convention)
     if int(n) < 3:
         raise ValueError(f"a ring needs n >= 3 vertices, got {n!r}")
     if not (math.isfinite(offset) and offset >= 0.0):
         raise ValueError(f"offset (robot radius) must be finite and >= 0, got {offset!r}")
     n = int(n)
-    r = float(confidence_radius(p, 2))
+    r = float(nodes.radius(p))
     theta = 2.0 * np.pi * np.arange(n) / n
     unit = np.stack([np.cos(theta), np.sin(theta)], axis=-1)  # (n, 2)
-    a = _axes(c)  # (K, 2, 2)
     scale = r if convention == "inscribed" else r / math.cos(math.pi / n)
-    rings = m[:, None, :] + scale * np.einsum("kij,nj->kni", a, unit)
+    rings = nodes.means[:, None, :] + scale * np.einsum("kij,nj->kni", nodes.axes, unit)
     if offset > 0.0:
         if convention == "inscribed":
-            # Outward normal of the ellipse at A u is A^-T u (then normalised).
-            normals = np.einsum("kji,nj->kni", np.linalg.inv(a), unit)
+            # Outward normal of the ellipse at A u is A^-T u = W^T u (then normalised).
+            normals = np.einsum("kji,nj->kni", nodes.whiteners, unit)
             normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
             rings = rings + offset * normals
         else:
@@ -171,37 +124,19 @@ def _mitre_offset(rings: npt.NDArray[np.float64], offset: float) -> npt.NDArray[
     return rings + offset * (normal + prev) / denom
 
 
-def confidence_ellipse(
-    mean: npt.ArrayLike,
-    cov: npt.ArrayLike,
-    p: float = 0.9,
-    n: int = 32,
-    convention: Convention = "inscribed",
-) -> npt.NDArray[np.float64]:
-    """The p-confidence contour of one 2-D node as an (n, 2) counter-clockwise ring.
-
-    See :func:`ellipse_rings` for the conventions. Example: a unit-variance node at the origin has
-    its p = 0.9 inscribed ring on the circle of radius 2.146.
-    """
-    m = np.asarray(mean, dtype=np.float64).reshape(1, -1)
-    c = np.asarray(cov, dtype=np.float64)[None]
-    return ellipse_rings(m, c, p, n, convention)[0]
-
-
 def node_polygons(
-    model: GaussianMap,
+    model: MapLike,
     p: float = 0.9,
     robot_radius: float = 0.0,
     convention: Convention = "circumscribed",
     n: int = 16,
 ) -> npt.NDArray[np.object_]:
     """One shapely Polygon per node (K,), grown by the robot radius, before merging."""
-    rings = ellipse_rings(model.means_, model.covariances_, p, n, convention, robot_radius)
-    return shapely.polygons(rings)
+    return shapely.polygons(ellipse_rings(model, p, n, convention, robot_radius))
 
 
 def path_polygons(
-    model: GaussianMap,
+    model: MapLike,
     p: float = 0.9,
     robot_radius: float = 0.0,
     convention: Convention = "circumscribed",
@@ -228,13 +163,11 @@ def confidence_ellipsoid_mesh(
     subdivisions: int = 2,
     thickness: float = 0.02,
 ) -> trimesh.Trimesh:
-    """The p-confidence ellipsoid of a node as a triangle mesh (an icosphere scaled and rotated).
+    """The p-confidence ellipsoid of one node as a triangle mesh (an icosphere scaled and rotated).
 
-    A 3-D node uses ``confidence_radius(p, 3)``. A 2-D node becomes a flat ellipsoid: its 2-D
+    A 3-D node uses its 3-D contour radius. A 2-D node becomes a flat ellipsoid: its 2-D
     p-contour in the plane z = 0, with half-height ``thickness`` (metres).
     """
-    import trimesh
-
     m = np.asarray(mean, dtype=np.float64).ravel()
     c = np.asarray(cov, dtype=np.float64)
     d = m.shape[0]
@@ -242,9 +175,18 @@ def confidence_ellipsoid_mesh(
         raise ValueError(
             f"need a 2-D or 3-D mean and a matching covariance, got {m.shape}, {c.shape}"
         )
-    r = float(confidence_radius(p, d))
-    a = _axes(c[None])[0] * r
-    if d == 2:
+    return _ellipsoid_mesh(Nodes(m[None], c[None], [0]), 0, p, subdivisions, thickness)
+
+
+def _ellipsoid_mesh(
+    nodes: Nodes, k: int, p: float, subdivisions: int, thickness: float
+) -> trimesh.Trimesh:
+    """Node ``k``'s p-contour ellipsoid (see :func:`confidence_ellipsoid_mesh`)."""
+    import trimesh
+
+    a = nodes.axes[k] * float(nodes.radius(p))
+    m = nodes.means[k]
+    if nodes.dim == 2:
         a3 = np.zeros((3, 3))
         a3[:2, :2] = a
         a3[2, 2] = thickness
@@ -255,7 +197,7 @@ def confidence_ellipsoid_mesh(
 
 
 def map_scene(
-    model: GaussianMap, p: float = 0.9, height: float = 0.1, subdivisions: int = 2
+    model: MapLike, p: float = 0.9, height: float = 0.1, subdivisions: int = 2
 ) -> trimesh.Scene:
     """The whole map as a trimesh Scene, one mesh ``node_<k>`` per node.
 
@@ -264,17 +206,16 @@ def map_scene(
     """
     import trimesh
 
-    means = np.asarray(model.means_, dtype=np.float64)
-    covs = np.asarray(model.covariances_, dtype=np.float64)
-    if means.ndim != 2 or means.shape[1] not in (2, 3):
-        raise ValueError(f"need (K, 2) or (K, 3) means, got {means.shape}")
+    nodes = as_nodes(model)
+    if nodes.dim not in (2, 3):
+        raise ValueError(f"need (K, 2) or (K, 3) means, got {nodes.means.shape}")
     scene = trimesh.Scene()
-    if means.shape[1] == 3:
-        for k in range(len(means)):
-            mesh = confidence_ellipsoid_mesh(means[k], covs[k], p, subdivisions)
+    if nodes.dim == 3:
+        for k in range(nodes.n_nodes):
+            mesh = _ellipsoid_mesh(nodes, k, p, subdivisions, 0.0)
             scene.add_geometry(mesh, node_name=f"node_{k}", geom_name=f"node_{k}")
         return scene
-    rings = ellipse_rings(means, covs, p, 32, "inscribed")
+    rings = ellipse_rings(nodes, p, 32, "inscribed")
     for k, ring in enumerate(rings):
         mesh = convex_prism(ring, height)
         scene.add_geometry(mesh, node_name=f"node_{k}", geom_name=f"node_{k}")
@@ -304,12 +245,12 @@ def convex_prism(ring: npt.ArrayLike, height: float) -> trimesh.Trimesh:
     return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
 
 
-def export_glb(model: GaussianMap, path: str | Path, p: float = 0.9, height: float = 0.1) -> Path:
+def export_glb(model: MapLike, path: str | Path, p: float = 0.9, height: float = 0.1) -> Path:
     """Write the map's p-confidence nodes as a binary glTF (GLB) file (atomic); returns the path.
 
     See :func:`map_scene` for what each node becomes.
     """
-    if len(np.asarray(model.means_)) == 0:
+    if as_nodes(model).n_nodes == 0:
         raise ValueError("the map has no nodes to export")
     data = map_scene(model, p, height).export(file_type="glb")
     return atomic_write(path, data)

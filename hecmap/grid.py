@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hecmap.logs import SonarLog
+from hecmap.se2 import compose
 
 __all__ = [
     "MAX_CELLS",
@@ -90,14 +91,8 @@ def _beams(
     if free_on_miss and np.isfinite(log.max_range):
         use |= np.isfinite(rng) & (rng >= log.max_range)
     pose = log.pose[use]
-    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    off = log.offset[use]
-    sensor = np.column_stack(
-        (
-            pose[:, 0] + c * off[:, 0] - s * off[:, 1],
-            pose[:, 1] + s * off[:, 0] + c * off[:, 1],
-        )
-    )
+    mount = np.column_stack((log.offset[use], np.zeros(pose.shape[0])))  # transducer in the robot
+    sensor = compose(pose, mount)[:, :2]
     axis = pose[:, 2] + log.bearing[use]
     is_hit = hit[use]
     reach = np.where(is_hit, rng[use], log.max_range)

@@ -6,20 +6,20 @@ the world; its *score* is how well the moved points fit the map. Localization cl
 1. From a guess, try the six moves ``±step_xy`` in x and y and ``±step_theta`` in theta (one
    batched evaluation).
 2. Take the best move if it improves the score; otherwise halve both steps.
-3. Stop at a local maximum at the smallest steps (defaults: 1 ft and 1°, halved down to 1/8 ft and
-   1/8°, converted to metres and radians).
+3. Stop at a local maximum at the smallest steps (a :class:`Climb`; defaults: 1 ft and 1°, halved
+   down to 1/8 ft and 1/8°, converted to metres and radians).
 
 The score depends on the kind of map, through a small *scorer* built once per map by
 :func:`make_scorer` (build it yourself and pass it instead of the map when you localize many scans):
 
-* an HEC model (anything with ``means_``, ``covariances_``, ``counts_``): the mean per scan point
+* an HEC map (a :class:`~hecmap.nodes.Nodes` or a fitted model): the mean per scan point
   of the log of ``(1 - outlier) * sum_k exp(-D_k² / 2) / (sqrt(2 pi) sigma_k) + outlier / 5 m``,
   ``D_k`` the Mahalanobis distance to node ``k`` (covariance widened by ``spread``) and
   ``sigma_k`` its width across. Each node scores like a likelihood field scores the distance to a
   wall, so scores do not shrink as maps grow (the global search compares maps), and the outlier
-  term bounds what one stray echo can cost. Node frames are computed once; a climb keeps, per
-  scan point, only the few nodes that can matter near the current pose (a *focus* cache, rebuilt
-  as the pose moves away), and large maps use a KD-tree over the node means elsewhere.
+  term bounds what one stray echo can cost. Node frames are the map's own axes; a climb keeps,
+  per scan point, only the few nodes that can matter near the current pose (a *focus* cache,
+  rebuilt as the pose moves away), and large maps use a KD-tree over the node means elsewhere.
 * a :class:`~hecmap.grid.CertaintyGrid` (the ELDEN-style baseline): the scan is turned into its
   own evidence: occupied at each point, free along each beam from the sensor to just short of the
   point; the score is the correlation of that evidence with the map's log-odds (bilinear lookup of a
@@ -27,9 +27,9 @@ The score depends on the kind of map, through a small *scorer* built once per ma
 * a :class:`PointMap` (raw map points): a likelihood field, a Gaussian of the distance from each
   scan point to its nearest map point (KD-tree), with the same outlier term as the HEC score.
 
-Every scorer also says which scan points are *explained* at a pose (HEC: inside a node's 90 %
-confidence contour; grid: on or next to an occupied cell; points: within ``2 * spread`` of a map
-point), and the fraction explained is the result's ``confidence``.
+Every scorer also says which scan points are *explained* at a pose (HEC: inside a node's
+``EXPLAINED_P`` = 90 % confidence contour; grid: on or next to an occupied cell; points: within
+``2 * spread`` of a map point), and the fraction explained is the result's ``confidence``.
 
 :func:`global_localize` answers "where am I, and in which room?": it scores a coarse lattice of
 poses over each map's bounds with a subset of the scan points against a blurred raster of the
@@ -42,6 +42,7 @@ Example::
     scorer = make_scorer(model)                    # once per map
     r = localize(scorer, scan, guess=(2.5, 2.0, 0.4))
     r.pose, r.score, r.confidence, r.moves         # the climbed pose and how sure it is
+    fine = localize(scorer, scan, r.pose, climb=Climb(min_step_xy=0.01))
     g = global_localize({"room": m1, "floor": m2}, scan)
     g.map, g.pose, g.margin                        # which room, where, how far ahead
 
@@ -49,6 +50,7 @@ Example::
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from collections.abc import Generator, Iterator, Mapping
@@ -59,10 +61,14 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
+from hecmap.nodes import MapLike, as_nodes
+from hecmap.se2 import angle_diff, robot_to_world, wrap
+
 __all__ = [
-    "CHI2_90_2D",
-    "CLIMB_OPTIONS",
+    "EXPLAINED_P",
+    "FOOT",
     "OUTLIER_RANGE",
+    "Climb",
     "ClimbStep",
     "GlobalResult",
     "GridScorer",
@@ -77,15 +83,15 @@ __all__ = [
     "iter_localize",
     "localize",
     "make_scorer",
-    "transform_points",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
-#: Squared Mahalanobis radius of the 90 % contour in 2-D: ``-2 ln(1 - 0.9)``.
-CHI2_90_2D = -2.0 * math.log(0.1)
+#: A scan point is explained by an HEC map when it lies inside a node's contour of this confidence.
+EXPLAINED_P = 0.9
 
+#: The paper's unit of length, in metres: its climb steps are 1 ft and 1°.
 FOOT = 0.3048
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -123,25 +129,8 @@ def _as_pose(pose: Any, name: str = "guess") -> FloatArray:
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValueError(f"{name} must be 3 finite numbers (x, y, theta), got {pose!r}")
     p = p.copy()
-    p[2] = _wrap(p[2])
+    p[2] = wrap(p[2])
     return p
-
-
-def _wrap(theta: Any) -> Any:
-    """Angles wrapped to ``[-pi, pi)``."""
-    return (np.asarray(theta) + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def transform_points(points: FloatArray, poses: FloatArray) -> FloatArray:
-    """Robot-frame ``points (N, 2)`` moved by each of ``poses (P, 3)``: world ``(P, N, 2)``."""
-    poses = np.atleast_2d(poses)
-    c = np.cos(poses[:, 2])[:, None]
-    s = np.sin(poses[:, 2])[:, None]
-    x, y = points[:, 0][None, :], points[:, 1][None, :]
-    out = np.empty((poses.shape[0], points.shape[0], 2))
-    out[..., 0] = poses[:, 0, None] + c * x - s * y
-    out[..., 1] = poses[:, 1, None] + s * x + c * y
-    return out
 
 
 # --- scorers -------------------------------------------------------------------------------------
@@ -169,11 +158,6 @@ class Scorer(Protocol):
     def field(self, world: FloatArray) -> FloatArray:
         """Per-point score ``(M,)`` of world points (what :func:`coarse_scorer` rasterizes)."""
         ...
-
-
-#: Keyword arguments of the climb itself; any other keyword of :func:`localize` or
-#: :func:`global_localize` is a scorer option (see :func:`make_scorer`).
-CLIMB_OPTIONS = frozenset({"step_xy", "step_theta", "min_step_xy", "min_step_theta", "max_moves"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,7 +190,7 @@ class _FieldScorer:
 
     def score(self, scan: PreparedScan, poses: FloatArray) -> FloatArray:
         poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
-        world = transform_points(scan.samples, poses).reshape(-1, 2)
+        world = robot_to_world(scan.samples, poses).reshape(-1, 2)
         values = self.field(world).reshape(poses.shape[0], -1)
         return np.asarray(values @ scan.weights, dtype=np.float64)
 
@@ -224,57 +208,44 @@ OUTLIER_RANGE = 5.0
 _SOFT_MARGIN = 12.0
 
 
-def _node_frames(
-    covariances: FloatArray, extra_var: float, core: float, across: bool = False
-) -> tuple[FloatArray, FloatArray]:
-    """Each node's scoring frame ``(K, 5)`` and log normalizer ``(K,)``.
+def _frame_q(dx: Any, dy: Any, ux: Any, uy: Any, inv1: Any, inv2: Any) -> Any:
+    """Squared distances of offsets ``(dx, dy)`` from a node in its scoring frame, broadcasting.
 
-    The frame is ``(ux, uy, half, inv1, inv2)``: the major axis ``u`` of ``C + extra_var I``, the
-    half-length ``half = core * sigma1`` of a flat core along it (``sigma1`` the node's own major
-    standard deviation), and the inverse widened standard deviations along ``u`` and across it.
-    The squared distance of an offset ``d`` from the mean is then
-
-        q = (max(|u·d| - half, 0) · inv1)² + ((v·d) · inv2)²,   v = u rotated by +90°,
-
-    which with ``core = 0`` is exactly the Mahalanobis distance under ``C + extra_var I``. The
-    normalizer makes ``exp(-q / 2)`` integrate to one, or with ``across`` only across the node
-    (a 1-D density of the distance from the wall, whatever the node's length). Degenerate
-    covariances (a node on a perfectly straight wall) are floored at ``1e-10`` m² per axis.
+    The frame is the node's major axis ``u = (ux, uy)`` and the inverse standard deviations
+    along it and across it (``v``, ``u`` turned by +90°): the squared Mahalanobis distance
+    ``((u·d) inv1)² + ((v·d) inv2)²`` under the frame's covariance.
     """
-    cov = np.asarray(covariances, dtype=np.float64)
-    vals, vecs = np.linalg.eigh(cov)  # ascending: column 1 is the major axis
-    raw1 = np.sqrt(np.maximum(vals[:, 1], 0.0))
-    s1 = np.sqrt(np.maximum(vals[:, 1] + extra_var, 1e-10))
-    s2 = np.sqrt(np.maximum(vals[:, 0] + extra_var, 1e-10))
-    half = core * raw1
-    frames = np.column_stack((vecs[:, 0, 1], vecs[:, 1, 1], half, 1.0 / s1, 1.0 / s2))
-    if across:
-        return frames, -0.5 * _LOG_2PI - np.log(s2)
-    area = 2.0 * half * math.sqrt(2.0 * math.pi) * s2 + 2.0 * math.pi * s1 * s2
-    return frames, -np.log(area)
-
-
-def _frame_q(dx: Any, dy: Any, ux: Any, uy: Any, half: Any, inv1: Any, inv2: Any) -> Any:
-    """Squared frame distances (see :func:`_node_frames`), broadcasting over any shapes."""
-    along = np.maximum(np.abs(ux * dx + uy * dy) - half, 0.0) * inv1
+    along = (ux * dx + uy * dy) * inv1
     across = (ux * dy - uy * dx) * inv2
     return along * along + across * across
 
 
+def _frames(
+    major: FloatArray, variances: FloatArray, extra_var: float
+) -> tuple[FloatArray, FloatArray]:
+    """Each node's scoring frame ``(K, 4)``, ``(ux, uy, inv1, inv2)`` (see :func:`_frame_q`), and
+    its standard deviation across ``(K,)``, from its major axis ``(K, 2)`` and its variances
+    along and across it ``(K, 2)``, both widened by ``extra_var``."""
+    s_along = np.sqrt(variances[:, 0] + extra_var)
+    s_across = np.sqrt(variances[:, 1] + extra_var)
+    frames = np.column_stack((major[:, 0], major[:, 1], 1.0 / s_along, 1.0 / s_across))
+    return frames, s_across
+
+
 class HECScorer(_FieldScorer):
-    """Log-likelihood of scan points under an HEC map's Gaussian mixture, with an outlier floor.
+    """Log-likelihood of scan points under an HEC map's nodes, with an outlier floor.
+
+    Each node scores a point like a likelihood field scores its distance to a wall,
+    ``exp(-q/2) / (sqrt(2 pi) sigma_across)``, whatever the node's length or share of the data, so
+    one scan's scores in maps of different rooms compare fairly (the global search relies on it).
+    The frames (each node's major axis and standard deviations) are the map's own
+    (:attr:`~hecmap.nodes.Nodes.eigenvectors`, :attr:`~hecmap.nodes.Nodes.eigenvalues`).
 
     Parameters
     ----------
-    means, covariances, counts : (K, 2), (K, 2, 2), (K,)
-        The map's nodes.
-    mixture : bool
-        False (default): each node scores a point like a likelihood field scores its distance to
-        a wall, ``exp(-q/2) / (sqrt(2 pi) sigma_across)``, whatever the node's length or share of
-        the data. Scores then do not shrink as a map grows, so one scan's scores in maps of
-        different rooms compare fairly (the global search relies on it). True: the proper
-        Gaussian mixture, weights proportional to ``counts``, each density normalized over the
-        plane; a larger map spreads the same probability thinner and always loses to a small one.
+    map
+        A 2-D map: a :class:`~hecmap.nodes.Nodes` or a fitted model. Nodes that won no point are
+        left out (unless no node did).
     spread : float
         Standard deviation (m) added to every node along both axes before scoring. Sonar nodes on a
         wall are thin (a few cm across), and a scan is never placed exactly: widening them a little
@@ -289,13 +260,6 @@ class HECScorer(_FieldScorer):
         each point are evaluated (a KD-tree over the means). Default 12.
     dense_limit : int
         Up to this many nodes every node is evaluated for every point. Default 48.
-    core : float
-        Length of a flat core along each node's major axis, in the node's own standard deviations
-        (each side of the mean). A Gaussian pulls every scan point towards its node's centre, which
-        along a wall is nowhere in particular; a flat core (``sqrt(3)``, the extent of a uniform
-        segment with that deviation) scores a point by its distance to the node's segment instead,
-        so walls constrain only across. Default 0: the plain Gaussian mixture (in the benchmark a
-        core helped coarse maps a little and finer maps not at all).
     soft : bool
         Score each point by the sum over nodes (default) rather than by its best node alone (the
         Kohonen winner's view, about half the cost). Where nodes overlap, at corners and along
@@ -306,57 +270,41 @@ class HECScorer(_FieldScorer):
 
     def __init__(
         self,
-        means: FloatArray,
-        covariances: FloatArray,
-        counts: npt.ArrayLike,
+        map: MapLike,
         *,
         spread: float = 0.1,
         outlier: float = 0.1,
         neighbours: int = 12,
         dense_limit: int = 48,
-        core: float = 0.0,
         soft: bool = True,
-        mixture: bool = False,
     ) -> None:
-        means = np.asarray(means, dtype=np.float64)
-        covariances = np.asarray(covariances, dtype=np.float64)
-        w = np.asarray(counts, dtype=np.float64).reshape(-1)
-        k = means.shape[0]
-        if means.ndim != 2 or means.shape[1] != 2 or k == 0:
-            raise ValueError(f"HEC map means must have shape (K, 2) with K > 0, got {means.shape}")
-        if covariances.shape != (k, 2, 2) or w.shape != (k,):
+        nodes = as_nodes(map)
+        if nodes.dim != 2 or nodes.n_nodes == 0:
             raise ValueError(
-                f"HEC map covariances {covariances.shape} / counts {w.shape} do not match "
-                f"{k} nodes of dimension 2"
+                f"localization needs a 2-D map with K > 0 nodes; this one has means "
+                f"{nodes.means.shape}"
             )
-        if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covariances))):
-            raise ValueError("HEC map has NaN or infinite node parameters")
         if not 0.0 < outlier < 1.0:
             raise ValueError(f"outlier must be in (0, 1), got {outlier}")
         if spread < 0:
             raise ValueError(f"spread must be >= 0, got {spread}")
-        w = np.where(np.isfinite(w) & (w > 0), w, 0.0)
-        if w.sum() <= 0:
-            w = np.ones(k)
-        keep = w > 0
-        self.means = means[keep]
-        self.weights = w[keep] / w[keep].sum()
+        won = nodes.counts > 0
+        keep = won if won.any() else np.ones(nodes.n_nodes, dtype=bool)
+        self.means = nodes.means[keep]
         self.spread = float(spread)
         self.outlier = float(outlier)
         self.soft = bool(soft)
-        cov = covariances[keep]
-        if core < 0:
-            raise ValueError(f"core must be >= 0, got {core}")
-        self.core = float(core)
-        self.mixture = bool(mixture)
-        self._frames, lognorm = _node_frames(cov, self.spread**2, self.core, not self.mixture)
-        # The node's log density on its core (times its weight w_k in a mixture).
-        self._logc = lognorm + (np.log(self.weights) if self.mixture else 0.0)
-        # Unwidened Gaussian frames, for the 90 % contour test of the confidence.
-        self._frames90, _ = _node_frames(cov, 0.0, 0.0)
+        var = nodes.eigenvalues[keep]  # (K, 2): major, minor
+        major = nodes.eigenvectors[keep, :, 0]  # (K, 2)
+        self._frames, s_across = _frames(major, var, self.spread**2)
+        # The node's log density on its axis: a 1-D density of the distance across the node.
+        self._logc = -0.5 * _LOG_2PI - np.log(s_across)
+        # Unwidened frames and the contour radius, for the confidence (points explained).
+        self._frames_explained, _ = _frames(major, var, 0.0)
+        self._r2_explained = float(nodes.radius(EXPLAINED_P)) ** 2
         # Largest inverse deviation: the whitened length of one metre, at most.
-        self._sqrt_lam = np.maximum(self._frames[:, 3], self._frames[:, 4])
-        sd = np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, -1], 0.0)) + self.spread
+        self._sqrt_lam = np.maximum(self._frames[:, 2], self._frames[:, 3])
+        sd = nodes.sigmas[keep, 0] + self.spread
         lo = (self.means - 2 * sd[:, None]).min(axis=0)
         hi = (self.means + 2 * sd[:, None]).max(axis=0)
         self.bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
@@ -394,7 +342,7 @@ class HECScorer(_FieldScorer):
         dx = world[:, 0, None] - m[..., 0]
         dy = world[:, 1, None] - m[..., 1]
         f = frames[idx]
-        return _frame_q(dx, dy, *(f[..., i] for i in range(5))), idx
+        return _frame_q(dx, dy, *(f[..., i] for i in range(4))), idx
 
     def field(self, world: FloatArray) -> FloatArray:
         """Log-likelihood ``(M,)`` of world points under the mixture plus the outlier floor."""
@@ -417,7 +365,7 @@ class HECScorer(_FieldScorer):
         Scores through the cache equal :meth:`score` (to rounding; within a few 1e-6 relative
         when ``soft``) while evaluating a few nodes per point instead of all.
         """
-        world = transform_points(scan.samples, pose[None])[0]
+        world = robot_to_world(scan.samples, pose)
         n, k = world.shape[0], self.means.shape[0]
         keep_lists = []
         s_w = slack * self._sqrt_lam  # slack in each node's whitened units (K,)
@@ -438,17 +386,17 @@ class HECScorer(_FieldScorer):
         order = np.argsort(~keep, axis=1, kind="stable")[:, :width]
         idx = np.where(np.take_along_axis(keep, order, axis=1), order, k)
         means = np.vstack((self.means, np.zeros(2)))[idx]
-        frames = np.vstack((self._frames, [1.0, 0.0, 0.0, 0.0, 0.0]))[idx]
+        frames = np.vstack((self._frames, [1.0, 0.0, 0.0, 0.0]))[idx]
         logc = np.append(self._logc, -1e300)[idx]  # the dummy node: never the best
         reach = float(np.hypot(scan.samples[:, 0], scan.samples[:, 1]).max())
         return _Focus(self, scan, pose.copy(), slack, reach, means, frames, logc)
 
     def explained(self, world: FloatArray) -> BoolArray:
-        """Points inside at least one node's 90 % confidence contour (unwidened covariances)."""
+        """Points inside at least one node's ``EXPLAINED_P`` confidence contour (unwidened)."""
         if world.shape[0] == 0:
             return np.zeros(0, dtype=bool)
-        q, _ = self._quad(world, self._frames90)
-        return np.asarray(q.min(axis=1) <= CHI2_90_2D)
+        q, _ = self._quad(world, self._frames_explained)
+        return np.asarray(q.min(axis=1) <= self._r2_explained)
 
 
 class _Focus:
@@ -468,45 +416,39 @@ class _Focus:
         self.scorer, self.scan, self.pose, self.slack, self.reach = scorer, scan, pose, slack, reach
         # Node axis first, (k, S): reductions over nodes then run along contiguous rows.
         self._mx, self._my = means[..., 0].T.copy(), means[..., 1].T.copy()
-        ux, uy, half, inv1, inv2 = (frames[..., i].T for i in range(5))
-        self._linear = not np.any(half > 0)
-        if self._linear:
-            # No flat core: the whitened offsets are linear in (dx, dy), with the 1/2 folded in.
-            h = math.sqrt(0.5)
-            self._coef = tuple(
-                np.ascontiguousarray(v)
-                for v in (h * ux * inv1, h * uy * inv1, -h * uy * inv2, h * ux * inv2)
-            )
-        self._frames = tuple(np.ascontiguousarray(v) for v in (ux, uy, half, inv1, inv2))
+        ux, uy, inv1, inv2 = (frames[..., i].T for i in range(4))
+        # The whitened offsets are linear in (dx, dy); the 1/2 of the exponent is folded in.
+        h = math.sqrt(0.5)
+        self._coef = tuple(
+            np.ascontiguousarray(v)
+            for v in (h * ux * inv1, h * uy * inv1, -h * uy * inv2, h * ux * inv2)
+        )
         self._logc = logc.T.copy()
 
     def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
         """Whether every move of ``pose`` by the steps keeps each sample within the slack."""
         shift = float(np.hypot(*(pose[:2] - self.pose[:2]))) + step_xy
-        turn = abs(float(_wrap(pose[2] - self.pose[2]))) + step_theta
+        turn = abs(float(angle_diff(pose[2], self.pose[2]))) + step_theta
         return shift + self.reach * turn <= self.slack
 
     def score(self, poses: FloatArray) -> FloatArray:
         """Scores ``(P,)`` of poses near the focus pose (equal to the scorer's ``score``)."""
         s = self.scorer
-        world = transform_points(self.scan.samples, poses)
+        world = robot_to_world(self.scan.samples, np.atleast_2d(poses))
         dx = world[:, None, :, 0] - self._mx  # (P, k, S)
         dy = world[:, None, :, 1] - self._my
-        if self._linear:
-            # In place, three (P, k, S) buffers: this is the climb's innermost loop.
-            a1, b1, a2, b2 = self._coef
-            z1 = np.multiply(a1, dx)
-            tmp = np.multiply(b1, dy)
-            z1 += tmp
-            np.multiply(a2, dx, out=dx)
-            np.multiply(b2, dy, out=tmp)
-            dx += tmp  # dx now holds z2
-            z1 *= z1
-            dx *= dx
-            z1 += dx
-            ll = np.subtract(self._logc, z1, out=z1)
-        else:
-            ll = self._logc - 0.5 * _frame_q(dx, dy, *self._frames)
+        # In place, three (P, k, S) buffers: this is the climb's innermost loop.
+        a1, b1, a2, b2 = self._coef
+        z1 = np.multiply(a1, dx)
+        tmp = np.multiply(b1, dy)
+        z1 += tmp
+        np.multiply(a2, dx, out=dx)
+        np.multiply(b2, dy, out=tmp)
+        dx += tmp  # dx now holds z2
+        z1 *= z1
+        dx *= dx
+        z1 += dx
+        ll = np.subtract(self._logc, z1, out=z1)
         if s.soft:
             np.exp(ll, out=ll)
             values = np.log(s._w_in * ll.sum(axis=1) + s._w_out)
@@ -686,33 +628,82 @@ class GridScorer(_FieldScorer):
 def make_scorer(map: Any, **options: Any) -> Scorer:
     """The scorer for ``map``, with everything that does not depend on the scan precomputed.
 
-    ``map`` may be an HEC model (any object with ``means_``, ``covariances_``, ``counts_``), a
-    :class:`~hecmap.grid.CertaintyGrid` (anything with ``log_odds``, ``origin``, ``resolution``), a
-    :class:`PointMap`, or a scorer already built (returned unchanged). ``options`` go to the
-    scorer's constructor (:class:`HECScorer`, :class:`GridScorer`, :class:`PointMapScorer`).
+    ``map`` may be an HEC map (a :class:`~hecmap.nodes.Nodes` or a fitted model), a
+    :class:`~hecmap.grid.CertaintyGrid`, a :class:`PointMap`, or a scorer already built (returned
+    unchanged). ``options`` are the keyword options of that map's scorer (:class:`HECScorer`,
+    :class:`GridScorer`, :class:`PointMapScorer`); an unknown name raises ``ValueError`` listing
+    the valid ones.
     """
-    if isinstance(map, _FieldScorer) or (
-        isinstance(map, Scorer) and not hasattr(map, "means_") and not options
-    ):
+    from hecmap.grid import CertaintyGrid
+
+    if isinstance(map, Scorer):
         if options:
             raise ValueError("options given with an already-built scorer; build a new one")
         return map
+    cls: type[_FieldScorer]
+    args: tuple[Any, ...]
     if isinstance(map, PointMap):
-        return PointMapScorer(map.points, **options)
-    if all(hasattr(map, a) for a in ("means_", "covariances_", "counts_")):
-        means = np.asarray(map.means_)
-        if means.ndim != 2 or means.shape[1] != 2:
-            raise ValueError(f"localization needs a 2-D map; this one has means {means.shape}")
-        return HECScorer(means, map.covariances_, map.counts_, **options)
-    if all(hasattr(map, a) for a in ("log_odds", "origin", "resolution")):
-        return GridScorer(map.log_odds, map.origin, map.resolution, **options)
-    raise ValueError(
-        f"cannot localize against a {type(map).__name__}: expected an HEC model (means_, "
-        "covariances_, counts_), a CertaintyGrid, a PointMap, or a scorer from make_scorer"
-    )
+        cls, args = PointMapScorer, (map.points,)
+    elif isinstance(map, CertaintyGrid):
+        cls, args = GridScorer, (map.log_odds, map.origin, map.resolution)
+    else:
+        try:
+            nodes = as_nodes(map)
+        except ValueError as exc:
+            raise ValueError(
+                f"cannot localize against a {type(map).__name__}: {exc}; or give a "
+                "CertaintyGrid, a PointMap, or a scorer from make_scorer"
+            ) from None
+        cls, args = HECScorer, (nodes,)
+    valid = [
+        p.name
+        for p in inspect.signature(cls.__init__).parameters.values()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY
+    ]
+    unknown = [name for name in options if name not in valid]
+    if unknown:
+        raise ValueError(
+            f"unknown option {unknown[0]!r} for {cls.__name__}; valid options are: "
+            f"{', '.join(valid)}"
+        )
+    return cls(*args, **options)
 
 
 # --- the climb -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Climb:
+    """How the hill climb moves: its first steps, its smallest steps, and a cap on moves.
+
+    The defaults are the paper's: 1 ft (0.3048 m) and 1°, halved together whenever no move
+    improves, down to 1/8 ft and 1/8°. Raises ``ValueError`` when a step is not a positive
+    number or a smallest step exceeds its first step.
+
+    Attributes
+    ----------
+    step_xy, step_theta : float
+        First steps, metres and radians.
+    min_step_xy, min_step_theta : float
+        Smallest steps; the climb ends at a local maximum at these steps.
+    max_moves : int
+        Safety cap on accepted moves (the climb always ends; this bounds its time).
+    """
+
+    step_xy: float = FOOT
+    step_theta: float = math.radians(1.0)
+    min_step_xy: float = FOOT / 8
+    min_step_theta: float = math.radians(0.125)
+    max_moves: int = 10_000
+
+    def __post_init__(self) -> None:
+        steps = (self.step_xy, self.step_theta, self.min_step_xy, self.min_step_theta)
+        if not all(isinstance(v, int | float) and math.isfinite(v) and v > 0 for v in steps):
+            raise ValueError(f"climb steps must be > 0, got {self}")
+        if self.min_step_xy > self.step_xy or self.min_step_theta > self.step_theta:
+            raise ValueError(f"the smallest steps must not exceed the initial steps, got {self}")
+        if isinstance(self.max_moves, bool) or not isinstance(self.max_moves, int):
+            raise ValueError(f"max_moves must be an int, got {self.max_moves!r}")
 
 
 @dataclass(frozen=True)
@@ -790,11 +781,7 @@ def _climb(
     scorer: Scorer,
     scan: PreparedScan,
     guess: FloatArray,
-    step_xy: float,
-    step_theta: float,
-    min_step_xy: float,
-    min_step_theta: float,
-    max_moves: int,
+    climb: Climb,
     slack: float = 6.0,
 ) -> Generator[ClimbStep, None, int]:
     """The climb itself: yields the guess, then each accepted move; returns all evaluations.
@@ -802,10 +789,6 @@ def _climb(
     ``slack`` sizes the focus cache: it covers ``slack / 2`` times the farthest a move can push a
     scan point, and is rebuilt when the pose leaves it or the steps have shrunk by ``slack``.
     """
-    if not (step_xy > 0 and step_theta > 0 and min_step_xy > 0 and min_step_theta > 0):
-        raise ValueError("climb steps must be > 0")
-    if min_step_xy > step_xy or min_step_theta > step_theta:
-        raise ValueError("the smallest steps must not exceed the initial steps")
     pose = guess.copy()
     make_focus = getattr(scorer, "focus", None)
     focus: _Focus | None = None
@@ -822,118 +805,77 @@ def _climb(
     focus_reach = float(np.hypot(scan.samples[:, 0], scan.samples[:, 1]).max())
     best = float(scorer.score(scan, pose[None])[0])
     evaluations = 1
-    sx, st = float(step_xy), float(step_theta)
+    sx, st = float(climb.step_xy), float(climb.step_theta)
+    min_xy, min_theta = float(climb.min_step_xy), float(climb.min_step_theta)
     yield ClimbStep(pose.copy(), best, sx, st, evaluations)
     moves = 0
     # A move must beat the current score by more than rounding so the climb cannot cycle.
     tol = 1e-12
-    while moves < max_moves:
+    while moves < climb.max_moves:
         cands = pose[None, :] + _MOVES * np.array([sx, sx, st])
         scores = evaluate(cands, sx, st)
         evaluations += cands.shape[0]
         i = int(np.argmax(scores))
         if scores[i] > best + tol * max(1.0, abs(best)):
             pose = cands[i]
-            pose[2] = float(_wrap(pose[2]))
+            pose[2] = wrap(pose[2])
             best = float(scores[i])
             moves += 1
             yield ClimbStep(pose.copy(), best, sx, st, evaluations)
             continue
         # Stop when the smallest steps have been tried (allowing for float halving error).
-        if sx <= min_step_xy * (1 + 1e-9) and st <= min_step_theta * (1 + 1e-9):
+        if sx <= min_xy * (1 + 1e-9) and st <= min_theta * (1 + 1e-9):
             return evaluations
-        sx, st = max(sx / 2, min_step_xy), max(st / 2, min_step_theta)
+        sx, st = max(sx / 2, min_xy), max(st / 2, min_theta)
     return evaluations
 
 
 def iter_localize(
-    map: Any,
-    scan: Any,
-    guess: npt.ArrayLike,
-    *,
-    step_xy: float = FOOT,
-    step_theta: float = math.radians(1.0),
-    min_step_xy: float = FOOT / 8,
-    min_step_theta: float = math.radians(0.125),
-    max_moves: int = 10_000,
-    **options: Any,
+    map: Any, scan: Any, guess: npt.ArrayLike, *, climb: Climb = Climb()
 ) -> Iterator[ClimbStep]:
     """Hill-climb the pose of ``scan`` in ``map`` from ``guess``, yielding each accepted move.
 
     The first step yielded is the guess itself; every later one is an accepted move, so the scores
     never decrease. Arguments as :func:`localize`; a generator for the inspector to animate.
     """
-    scorer = make_scorer(map, **options)
-    pts = as_scan_points(scan)
-    prepared = scorer.prepare(pts)
-    yield from _climb(
-        scorer,
-        prepared,
-        _as_pose(guess),
-        step_xy,
-        step_theta,
-        min_step_xy,
-        min_step_theta,
-        max_moves,
-    )
+    scorer = make_scorer(map)
+    prepared = scorer.prepare(as_scan_points(scan))
+    yield from _climb(scorer, prepared, _as_pose(guess), climb)
 
 
 def localize(
-    map: Any,
-    scan: Any,
-    guess: npt.ArrayLike,
-    *,
-    step_xy: float = FOOT,
-    step_theta: float = math.radians(1.0),
-    min_step_xy: float = FOOT / 8,
-    min_step_theta: float = math.radians(0.125),
-    max_moves: int = 10_000,
-    **options: Any,
+    map: Any, scan: Any, guess: npt.ArrayLike, *, climb: Climb = Climb()
 ) -> LocalizeResult:
     """The pose of ``scan`` in ``map`` by hill climbing from ``guess`` (paper §3.4).
 
     Parameters
     ----------
     map
-        An HEC model, a ``CertaintyGrid``, a :class:`PointMap`, or a scorer from
-        :func:`make_scorer` (build once, localize many scans).
+        An HEC map (a :class:`~hecmap.nodes.Nodes` or a fitted model), a ``CertaintyGrid``, a
+        :class:`PointMap`, or a scorer from :func:`make_scorer` (build once, localize many scans;
+        scorer options go there).
     scan
         Robot-frame points ``(N, 2)`` or a ``Scan`` (its ``points``).
     guess : (3,)
         Starting pose ``(x, y, theta)`` in metres and radians.
-    step_xy, step_theta
-        First steps: 1 ft (0.3048 m) and 1°, the paper's.
-    min_step_xy, min_step_theta
-        Smallest steps: 1/8 ft and 1/8°. Steps halve together whenever no move improves.
-    max_moves
-        Safety cap on accepted moves (the climb always ends, this bounds its time).
-    **options
-        Scorer options when ``map`` is a map (e.g. ``spread``, ``outlier``).
+    climb
+        The climb's steps and move cap (:class:`Climb`; default: the paper's 1 ft and 1°,
+        halved down to 1/8 ft and 1/8°).
     """
     t0 = time.perf_counter()
-    scorer = make_scorer(map, **options)
+    scorer = make_scorer(map)
     pts = as_scan_points(scan)
     prepared = scorer.prepare(pts)
-    climb = _climb(
-        scorer,
-        prepared,
-        _as_pose(guess),
-        step_xy,
-        step_theta,
-        min_step_xy,
-        min_step_theta,
-        max_moves,
-    )
     steps: list[ClimbStep] = []
+    run = _climb(scorer, prepared, _as_pose(guess), climb)
     while True:
         try:
-            steps.append(next(climb))
+            steps.append(next(run))
         except StopIteration as stop:
             evaluations = int(stop.value)
             break
     last = steps[-1]
-    world = transform_points(pts, last.pose[None])[0]
-    confidence = float(np.mean(scorer.explained(world)))
+    confidence = float(np.mean(scorer.explained(robot_to_world(pts, last.pose))))
     seconds = time.perf_counter() - t0
     return LocalizeResult(
         pose=last.pose,
@@ -943,7 +885,7 @@ def localize(
         seconds=seconds,
         confidence=confidence,
         path=np.array([s.pose for s in steps]),
-        converged=len(steps) - 1 < max_moves,
+        converged=len(steps) - 1 < climb.max_moves,
         kind=scorer.kind,
     )
 
@@ -1082,7 +1024,7 @@ def _nearest_scores(grid: GridScorer, points: FloatArray, poses: FloatArray) -> 
     out = np.empty(poses.shape[0])
     chunk = max(1, 262_144 // max(1, points.shape[0]))
     for lo in range(0, poses.shape[0], chunk):
-        world = transform_points(points, poses[lo : lo + chunk])
+        world = robot_to_world(points, poses[lo : lo + chunk])
         u = np.floor((world[..., 0] - grid.origin[0]) / grid.resolution).astype(np.intp) + 1
         v = np.floor((world[..., 1] - grid.origin[1]) / grid.resolution).astype(np.intp) + 1
         np.clip(u, 0, w - 1, out=u)
@@ -1104,7 +1046,7 @@ def global_localize(
     distinct_xy: float = 0.5,
     distinct_theta: float = math.radians(15.0),
     seed: int = 0,
-    **options: Any,
+    climb: Climb = Climb(),
 ) -> GlobalResult:
     """Where is the robot, and in which map? Climbs from a coarse lattice of poses over each map.
 
@@ -1113,12 +1055,12 @@ def global_localize(
     points against the map's :func:`coarse_scorer` (its field sampled every
     ``coarse_resolution`` m and blurred by ``coarse_blur`` m, so a start a few decimetres and
     degrees from the truth still scores well); the ``climbs`` best starts, at least ``grid_step``
-    apart, are climbed with all the points against the map itself (:func:`localize`,
-    ``options``: climb steps, see :data:`CLIMB_OPTIONS`; the rest go to :func:`make_scorer`).
-    The best climb over all maps wins.
+    apart, are climbed with all the points against the map itself (:func:`localize` with
+    ``climb``). The best climb over all maps wins.
 
-    ``maps`` is one map (or scorer) or a mapping ``name -> map``. Maps of different kinds give
-    scores in different units; compare maps of one kind.
+    ``maps`` is one map (or scorer) or a mapping ``name -> map``; for scorer options pass scorers
+    from :func:`make_scorer`. Maps of different kinds give scores in different units; compare
+    maps of one kind.
     """
     t0 = time.perf_counter()
     named: dict[str, Any] = dict(maps) if isinstance(maps, Mapping) else {"": maps}
@@ -1133,12 +1075,10 @@ def global_localize(
         if pts.shape[0] <= coarse_points
         else pts[rng.choice(pts.shape[0], coarse_points, replace=False)]
     )
-    climb_options = {k: v for k, v in options.items() if k in CLIMB_OPTIONS}
-    scorer_opts = {k: v for k, v in options.items() if k not in CLIMB_OPTIONS}
     results: list[tuple[str, LocalizeResult]] = []
     n_candidates = 0
     for name, m in named.items():
-        scorer = make_scorer(m, **scorer_opts)
+        scorer = make_scorer(m)
         starts = _start_poses(getattr(scorer, "start_bounds", scorer.bounds), grid_step, headings)
         n_candidates += starts.shape[0]
         rough = coarse_scorer(scorer, resolution=coarse_resolution, blur=coarse_blur)
@@ -1152,13 +1092,13 @@ def global_localize(
             if len(chosen) >= climbs:
                 break
         for p in chosen:
-            results.append((name, localize(scorer, pts, p, **climb_options)))
+            results.append((name, localize(scorer, pts, p, climb=climb)))
     results.sort(key=lambda nr: -nr[1].score)
     best_name, best = results[0]
     runner: tuple[str, LocalizeResult] | None = None
     for name, r in results[1:]:
         far = np.hypot(*(r.pose[:2] - best.pose[:2])) > distinct_xy
-        turned = abs(float(_wrap(r.pose[2] - best.pose[2]))) > distinct_theta
+        turned = abs(float(angle_diff(r.pose[2], best.pose[2]))) > distinct_theta
         if name != best_name or far or turned:
             runner = (name, r)
             break

@@ -1,10 +1,10 @@
 """How good is a map? Held-out likelihood, contour calibration, occupancy IoU and size.
 
-Every function takes a fitted map: a ``HECKohonen`` / ``EuclideanKohonen`` or any object with
-``means_`` (K, d), ``covariances_`` (K, d, d) and ``counts_`` (K,). When the object has its own
-``mahalanobis`` / ``predict`` / ``score_samples`` those define the distances (so a Euclidean net is
-judged by its own reading of its nodes); otherwise the nodes are read as Gaussians with the stored
-covariances, which (as ``HECKohonen`` stores them) already include the ``eps`` regularizer.
+Every function takes a map: a :class:`~hecmap.nodes.Nodes` or anything
+:func:`~hecmap.nodes.as_nodes` turns into one (a fitted ``HECKohonen`` / ``EuclideanKohonen``).
+The nodes are read as Gaussians with their stored covariances, which (as the models store them)
+already include the ``eps`` regularizer, weighted by their counts; a node's p-contour is the set
+of points within the nodes' ``radius(p)`` in its whitened frame.
 """
 
 from __future__ import annotations
@@ -14,11 +14,10 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.special import logsumexp
-from scipy.stats import chi2
 
 from hecmap.grid import CertaintyGrid
 from hecmap.model import _check_X
+from hecmap.nodes import MapLike, as_nodes
 
 __all__ = [
     "DEFAULT_WALL_THICKNESS",
@@ -37,29 +36,6 @@ FloatArray = npt.NDArray[np.float64]
 #: Thickness (m) given to the floor plan's wall lines when rasterised as ground truth: the lines
 #: are buffered by 10 cm either side, two cells of a 5 cm grid, about the sonar's range noise.
 DEFAULT_WALL_THICKNESS = 0.2
-
-
-def _nodes(model: Any) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64]]:
-    try:
-        means = np.asarray(model.means_, dtype=np.float64)
-        covs = np.asarray(model.covariances_, dtype=np.float64)
-        counts = np.asarray(model.counts_, dtype=np.int64)
-    except AttributeError:
-        raise ValueError("the map is not fitted (it has no means_/covariances_/counts_)") from None
-    k, d = means.shape
-    if covs.shape != (k, d, d) or counts.shape != (k,):
-        raise ValueError(f"inconsistent map: means {means.shape}, covariances {covs.shape}")
-    return means, covs, counts
-
-
-def _mahalanobis(model: Any, X: FloatArray) -> FloatArray:
-    """Squared Mahalanobis distances (N, K) of ``X`` to every node."""
-    if callable(getattr(model, "mahalanobis", None)):
-        return np.asarray(model.mahalanobis(X), dtype=np.float64)
-    means, covs, _ = _nodes(model)
-    prec = np.linalg.inv(covs)
-    diff = X[:, None, :] - means[None, :, :]
-    return np.einsum("nki,kij,nkj->nk", diff, prec, diff)
 
 
 def holdout_split(
@@ -81,52 +57,36 @@ def holdout_split(
     return arr[np.sort(order[n_out:])], arr[np.sort(order[:n_out])]
 
 
-def heldout_loglik(model: Any, X: npt.ArrayLike) -> float:
+def heldout_loglik(model: MapLike, X: npt.ArrayLike) -> float:
     """Mean log-likelihood per point of ``X`` (N, d) under the map read as a Gaussian mixture.
 
-    Uses ``model.score_samples`` when it exists (its own mixture); otherwise the nodes are
-    Gaussians ``N(m_k, C_k)`` weighted by ``counts_`` (nodes with no points get none).
-    Higher is better; compare maps on the same held-out points only.
+    The nodes are Gaussians ``N(m_k, C_k)`` weighted by their counts (nodes with no points get
+    none): :meth:`hecmap.nodes.Nodes.log_density`. Higher is better; compare maps on the same
+    held-out points only.
     """
-    means, covs, counts = _nodes(model)
-    pts = _check_X(X, means.shape[1])
-    if callable(getattr(model, "score_samples", None)):
-        return float(np.mean(model.score_samples(pts)))
-    weights = counts / counts.sum() if counts.sum() > 0 else np.full(len(counts), 1 / len(counts))
-    sign, logdet = np.linalg.slogdet(covs)
-    if np.any(sign <= 0):
-        raise ValueError("a node covariance is not positive-definite")
-    d = means.shape[1]
-    md2 = _mahalanobis(model, pts)
-    with np.errstate(divide="ignore"):
-        logw = np.log(weights)
-    comp = logw[None, :] - 0.5 * (md2 + logdet[None, :] + d * np.log(2 * np.pi))
-    return float(np.mean(logsumexp(comp, axis=1)))
+    nodes = as_nodes(model)
+    pts = _check_X(X, nodes.dim)
+    return float(np.mean(nodes.log_density(pts)))
 
 
 def contour_calibration(
-    model: Any, X: npt.ArrayLike, ps: Iterable[float] = (0.5, 0.9, 0.95)
+    model: MapLike, X: npt.ArrayLike, ps: Iterable[float] = (0.5, 0.9, 0.95)
 ) -> dict[float, float]:
     """Fraction of the points of ``X`` (N, d) inside the ``p``-contour of their winning node.
 
-    The ``p``-contour of node k is ``{x : (x - m_k)^T C_k^-1 (x - m_k) <= chi2.ppf(p, d)}``; the
-    winner is ``model.predict`` (or the nearest node in Mahalanobis distance). A calibrated map
-    gives about ``p`` for held-out points. Returns ``{p: fraction}``.
+    The winner of a point is its nearest node in Mahalanobis distance (a fitted HEC map's own
+    winner, rho being 0 at the end of training), and node k's ``p``-contour is
+    ``{x : |W_k (x - m_k)| <= radius(p)}``. A calibrated map gives about ``p`` for held-out
+    points. Returns ``{p: fraction}``.
     """
-    means, _, _ = _nodes(model)
-    pts = _check_X(X, means.shape[1])
+    nodes = as_nodes(model)
+    pts = _check_X(X, nodes.dim)
     levels = [float(p) for p in ps]
     for p in levels:
         if not 0.0 < p < 1.0:
             raise ValueError(f"contour levels must be in (0, 1), got {p!r}")
-    md2 = _mahalanobis(model, pts)
-    if callable(getattr(model, "predict", None)):
-        win = np.asarray(model.predict(pts), dtype=np.int64)
-    else:
-        win = np.argmin(md2, axis=1)
-    own = md2[np.arange(pts.shape[0]), win]
-    d = means.shape[1]
-    return {p: float(np.mean(own <= chi2.ppf(p, d))) for p in levels}
+    own = nodes.mahalanobis(pts).min(axis=1)
+    return {p: float(np.mean(own <= nodes.radius(p) ** 2)) for p in levels}
 
 
 def _lattice(
@@ -164,29 +124,29 @@ def wall_mask(
     return out
 
 
-def contour_mask(model: Any, centres: FloatArray, p: float = 0.9) -> npt.NDArray[np.bool_]:
+def contour_mask(model: MapLike, centres: FloatArray, p: float = 0.9) -> npt.NDArray[np.bool_]:
     """Which 2-D ``centres`` (N, 2) lie inside the ``p``-contour of any node with points.
 
     Each node is tested only on the centres inside its contour's bounding box, so the cost
     grows with the area the ellipses cover, not with nodes times cells.
     """
-    means, covs, counts = _nodes(model)
-    if means.shape[1] != 2:
-        raise ValueError(f"occupancy needs a 2-D map, got d = {means.shape[1]}")
+    nodes = as_nodes(model)
+    if nodes.dim != 2:
+        raise ValueError(f"occupancy needs a 2-D map, got d = {nodes.dim}")
     if not 0.0 < p < 1.0:
         raise ValueError(f"p must be in (0, 1), got {p!r}")
-    r2 = float(chi2.ppf(p, 2))
-    prec = np.linalg.inv(covs)
-    half = np.sqrt(r2 * np.diagonal(covs, axis1=1, axis2=2))  # (K, 2) bounding-box half sides
+    r2 = float(nodes.radius(p)) ** 2
+    means, W = nodes.means, nodes.whiteners
+    half = np.sqrt(r2 * np.diagonal(nodes.covariances, axis1=1, axis2=2))  # box half sides (K, 2)
     order = np.argsort(centres[:, 0], kind="stable")
     xs = centres[order, 0]
     inside = np.zeros(centres.shape[0], dtype=bool)
-    for k in np.flatnonzero(counts > 0):
+    for k in np.flatnonzero(nodes.counts > 0):
         lo, hi = np.searchsorted(xs, [means[k, 0] - half[k, 0], means[k, 0] + half[k, 0]])
         idx = order[lo:hi]
         idx = idx[np.abs(centres[idx, 1] - means[k, 1]) <= half[k, 1]]
-        diff = centres[idx] - means[k]
-        inside[idx[np.einsum("ni,ij,nj->n", diff, prec[k], diff) <= r2]] = True
+        y = (centres[idx] - means[k]) @ W[k].T
+        inside[idx[np.einsum("ni,ni->n", y, y) <= r2]] = True
     return inside
 
 
@@ -207,7 +167,7 @@ def _iou(a: npt.NDArray[np.bool_], b: npt.NDArray[np.bool_]) -> float:
 
 
 def occupancy_iou(
-    model: Any,
+    model: MapLike,
     plan: Any,
     p: float = 0.9,
     resolution: float = 0.05,
@@ -246,7 +206,8 @@ def grid_iou(
 
 
 def map_bytes(model: Any, *, retained: bool = True) -> int:
-    """Bytes of the map file :func:`hecmap.mapfile.save_map` writes for ``model``."""
+    """Bytes of the map file :func:`hecmap.mapfile.save_map` writes for ``model`` (a fitted
+    model: the file stores its parameters and retained points too)."""
     from hecmap.mapfile import encode_map
 
     return len(encode_map(model, retained=retained))

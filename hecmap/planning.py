@@ -40,7 +40,8 @@ import numpy.typing as npt
 import shapely
 from shapely.geometry import MultiPolygon, Point, Polygon, box
 
-from hecmap.contours import Convention, GaussianMap, ellipse_rings, path_polygons
+from hecmap.contours import Convention, ellipse_rings, path_polygons
+from hecmap.nodes import MapLike, Nodes, as_nodes
 
 #: Default geometric tolerance (metres): how far a path may dip into an obstacle's boundary.
 ATOL = 1e-9
@@ -199,20 +200,10 @@ class Obstacles:
         self.vertices, self.prev, self.next = _convex_vertices(self._rings)
 
     # -- predicates ------------------------------------------------------------------------------
-    def collides(self, a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.bool_]:
-        """Whether each segment a[i]-b[i] enters an obstacle's interior (by more than atol).
-
-        ``a``, ``b`` are (2,) or (N, 2); returns a bool or an (N,) bool array.
-        """
-        aa = np.asarray(a, dtype=np.float64)
-        bb = np.asarray(b, dtype=np.float64)
-        seg = np.stack(np.broadcast_arrays(aa, bb), axis=-2)  # (..., 2, 2)
-        if self._eroded.is_empty:
-            return np.zeros(seg.shape[:-2], dtype=bool)
-        return np.asarray(shapely.intersects(self._eroded, shapely.linestrings(seg)))
-
     def collides_segments(self, seg: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
-        """Like :meth:`collides` for segments given as one (N, 2, 2) array."""
+        """Whether each segment ``seg[i] = (a, b)`` of an (N, 2, 2) array enters an obstacle's
+        interior (by more than atol): touching a boundary, running along an edge or through a
+        vertex is no collision."""
         if self._eroded.is_empty:
             return np.zeros(len(seg), dtype=bool)
         return np.asarray(shapely.intersects(self._eroded, shapely.linestrings(seg)))
@@ -243,10 +234,6 @@ class Obstacles:
         near_a = shapely.dwithin(parts, Point(pa), self.atol)
         near_b = shapely.dwithin(parts, Point(pb), self.atol)
         return bool(np.any(near_a & near_b))
-
-    def edges(self) -> npt.NDArray[np.float64]:
-        """All boundary edges of the merged obstacles and the bounds, (M, 4) as x0 y0 x1 y1."""
-        return _ring_edges(self._rings)
 
     # -- search ----------------------------------------------------------------------------------
     def shortest_path(self, start: npt.ArrayLike, goal: npt.ArrayLike) -> Plan:
@@ -350,14 +337,6 @@ def _convex_vertices(polygons: Sequence[Polygon]) -> tuple[np.ndarray, np.ndarra
     return coords[keep], coords[prev[keep]], coords[nxt[keep]]
 
 
-def _ring_edges(polygons: Sequence[Polygon]) -> npt.NDArray[np.float64]:
-    coords, ring_id = _ring_arrays(polygons)
-    if len(coords) == 0:
-        return np.zeros((0, 4))
-    _, nxt = _neighbours(coords, ring_id)
-    return np.hstack([coords, coords[nxt]])
-
-
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
@@ -455,27 +434,7 @@ def _astar(
     return pts[order[::-1]].copy(), edges, expanded
 
 
-# --- public predicates ------------------------------------------------------------------------
-
-
-def _obstacles(polygons: Sequence[Polygon] | Obstacles, atol: float) -> Obstacles:
-    return polygons if isinstance(polygons, Obstacles) else Obstacles(polygons, atol=atol)
-
-
-def segment_collides(
-    a: npt.ArrayLike,
-    b: npt.ArrayLike,
-    polygons: Sequence[Polygon] | Obstacles,
-    atol: float = ATOL,
-) -> bool | npt.NDArray[np.bool_]:
-    """Whether the segment a-b crosses the interior of any polygon (deeper than ``atol``).
-
-    ``a``, ``b``: (2,) points, or (N, 2) arrays for N segments at once (returns (N,) bools).
-    Touching a boundary, running along an edge or through a vertex is not a collision. Pass an
-    :class:`Obstacles` to reuse its preparation across calls.
-    """
-    out = _obstacles(polygons, atol).collides(a, b)
-    return bool(out) if np.ndim(out) == 0 else out
+# --- planning among polygons ---------------------------------------------------------------------
 
 
 def shortest_path(
@@ -490,103 +449,11 @@ def shortest_path(
     return obs.shortest_path(start, goal)
 
 
-def visible_edges(
-    pose: npt.ArrayLike,
-    polygons: Sequence[Polygon] | Obstacles,
-    max_range: float = math.inf,
-    atol: float = ATOL,
-) -> npt.NDArray[np.float64]:
-    """The parts of the obstacle edges a sensor at ``pose`` sees within ``max_range``, (S, 4).
-
-    Each row ``x0 y0 x1 y1`` is a visible piece of one polygon edge (an edge partly hidden behind
-    a nearer one gives its visible pieces). The sensor is omnidirectional (a sonar ring): a pose
-    heading, if given as (x, y, theta), is ignored. Computed exactly by casting rays at every
-    vertex direction (and 1e-7 rad either side) and where edges cross the range circle: the
-    visible pieces' ends can only lie on those rays. Only edges facing the sensor count, and
-    pieces narrower than about 2e-7 rad as seen from the sensor are dropped.
-    """
-    obs = _obstacles(polygons, atol)
-    p = _as_point(pose, "pose")
-    if not (max_range > 0.0):
-        raise ValueError(f"max_range must be > 0, got {max_range!r}")
-    e = obs.edges()
-    if len(e) == 0:
-        return np.zeros((0, 4))
-    a, b = e[:, :2] - p, e[:, 2:] - p
-    ab = b - a
-    # Keep edges that come within range.
-    t = np.clip(-np.sum(a * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-300), 0.0, 1.0)
-    near = np.linalg.norm(a + t[:, None] * ab, axis=1) <= max_range
-    near &= _cross(ab, -a) < 0.0  # front faces only: the sensor is on the free (right) side
-    a, b, ab = a[near], b[near], ab[near]
-    if len(a) == 0:
-        return np.zeros((0, 4))
-    angles = [np.arctan2(a[:, 1], a[:, 0]), np.arctan2(b[:, 1], b[:, 0])]
-    if math.isfinite(max_range):
-        # Where each edge crosses the range circle: |a + s ab| = R.
-        qa = np.sum(ab * ab, axis=1)
-        qb = 2.0 * np.sum(a * ab, axis=1)
-        qc = np.sum(a * a, axis=1) - max_range**2
-        disc = qb * qb - 4.0 * qa * qc
-        okd = (disc >= 0.0) & (qa > 0.0)
-        for sign in (-1.0, 1.0):
-            sel = (-qb + sign * np.sqrt(np.where(okd, disc, 0.0))) / (2.0 * np.where(okd, qa, 1.0))
-            valid = okd & (sel >= 0.0) & (sel <= 1.0)
-            hit = a[valid] + sel[valid, None] * ab[valid]
-            angles.append(np.arctan2(hit[:, 1], hit[:, 0]))
-    base = np.concatenate(angles)
-    delta = 1e-7
-    rays = np.unique(np.concatenate([base - delta, base, base + delta]))
-    rays = np.unique(np.mod(rays + np.pi, 2.0 * np.pi) - np.pi)
-    dirs = np.stack([np.cos(rays), np.sin(rays)], axis=1)  # (R, 2)
-    # Ray p + t dir against segment a + s ab: solve t dir - s ab = a.
-    den = _cross(dirs[:, None, :], -ab[None, :, :])  # (R, M)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tt = _cross(a[None, :, :], -ab[None, :, :]) / den
-        ss = _cross(dirs[:, None, :], a[None, :, :]) / den
-    valid = (np.abs(den) > 1e-15) & (ss >= 0.0) & (ss <= 1.0) & (tt > 0.0)
-    t_hit = np.where(valid, tt, np.inf)
-    which = np.argmin(t_hit, axis=1)
-    tmin = t_hit[np.arange(len(rays)), which]
-    seen = np.isfinite(tmin) & (tmin <= max_range * (1.0 + 1e-12))
-    if not np.any(seen):
-        return np.zeros((0, 4))
-    hits = dirs * np.where(seen, tmin, 0.0)[:, None] + p
-    label = np.where(seen, which, -1)
-    # Runs of consecutive rays (cyclically) hitting the same edge are its visible pieces: start
-    # the cycle at a change of edge so that no run wraps around.
-    changes = np.flatnonzero(label != np.roll(label, 1))
-    shift = int(changes[0]) if len(changes) else 0
-    label, hits = np.roll(label, -shift), np.roll(hits, -shift, axis=0)
-    tt, ss = np.roll(tt, -shift, axis=0), np.roll(ss, -shift, axis=0)
-    starts = np.flatnonzero(np.r_[True, label[1:] != label[:-1]])
-    ends = np.r_[starts[1:], len(label)] - 1
-    keep = label[starts] >= 0
-    starts, ends, edge = starts[keep], ends[keep], label[starts[keep]]
-    # Visibility changes only at the cast directions, so a piece really ends on the neighbouring
-    # ray (at a vertex direction or the range circle): move its ends onto that ray's crossing of
-    # the edge, which makes ends at vertices and occlusion boundaries exact.
-    wide = np.linalg.norm(hits[ends] - hits[starts], axis=1) > 0.0  # drop single-ray ties
-    starts, ends, edge = starts[wide], ends[wide], edge[wide]
-    first, last = hits[starts], hits[ends]
-    nr = len(label)
-    for idx, out in ((np.mod(starts - 1, nr), first), (np.mod(ends + 1, nr), last)):
-        s_e, t_e = ss[idx, edge], tt[idx, edge]
-        with np.errstate(invalid="ignore"):
-            on = np.isfinite(s_e) & np.isfinite(t_e) & (t_e > 0.0)
-            on &= (s_e >= -1e-9) & (s_e <= 1.0 + 1e-9)
-            on &= t_e <= max_range * (1.0 + 1e-9)
-        out[on] = p + a[edge[on]] + np.clip(s_e[on], 0.0, 1.0)[:, None] * ab[edge[on]]
-    pieces = np.hstack([first, last])
-    length = np.hypot(pieces[:, 2] - pieces[:, 0], pieces[:, 3] - pieces[:, 1])
-    return pieces[length > 0.0]
-
-
 # --- planning on a map --------------------------------------------------------------------------
 
 
 def _blocking_nodes(
-    model: GaussianMap,
+    nodes: Nodes,
     point: np.ndarray,
     p: float,
     robot_radius: float,
@@ -599,23 +466,20 @@ def _blocking_nodes(
     The threshold is found by bisection on the node's own polygon (to 1e-6), so it is exact for
     the polygon convention and robot radius in use.
     """
-    means = np.asarray(model.means_, dtype=np.float64)
-    covs = np.asarray(model.covariances_, dtype=np.float64)
-    if len(means) == 0:
+    if nodes.n_nodes == 0:
         return []
-    rings = ellipse_rings(means, covs, p, n, convention, robot_radius)
-    polys = shapely.polygons(rings)
+    polys = shapely.polygons(ellipse_rings(nodes, p, n, convention, robot_radius))
     eroded = shapely.buffer(polys, -atol, join_style="mitre") if atol else polys
     inside = np.flatnonzero(shapely.intersects(eroded, Point(point)))
     out = []
     for k in inside.tolist():
+        node = nodes.subset([k])
         lo, hi = 0.0, p
         for _ in range(40):
             if hi - lo <= 1e-6:
                 break
             mid = 0.5 * (lo + hi)
-            ring = ellipse_rings(means[k, None], covs[k, None], mid, n, convention, robot_radius)
-            poly = Polygon(ring[0])
+            poly = Polygon(ellipse_rings(node, mid, n, convention, robot_radius)[0])
             if atol:
                 poly = shapely.buffer(poly, -atol, join_style="mitre")
             if poly.intersects(Point(point)):
@@ -627,7 +491,7 @@ def _blocking_nodes(
 
 
 def plan(
-    model: GaussianMap,
+    model: MapLike,
     start: npt.ArrayLike,
     goal: npt.ArrayLike,
     p: float = 0.9,
@@ -646,7 +510,8 @@ def plan(
     Parameters
     ----------
     model
-        A 2-D map: anything with ``means_`` (K, 2) and ``covariances_`` (K, 2, 2).
+        A 2-D map: a :class:`~hecmap.nodes.Nodes` or a fitted model (anything
+        :func:`~hecmap.nodes.as_nodes` takes).
     start, goal
         (x, y) in metres.
     p
@@ -679,14 +544,14 @@ def plan(
         raise ValueError(f"p_floor must lie in (0, p], got {p_floor!r} with p={p!r}")
     if not (p_tol > 0.0):
         raise ValueError(f"p_tol must be > 0, got {p_tol!r}")
-    means = np.asarray(model.means_)
-    if means.ndim != 2 or means.shape[1] != 2:
-        raise ValueError(f"planning needs a 2-D map (means (K, 2)), got {means.shape}")
+    nodes = as_nodes(model)
+    if nodes.dim != 2:
+        raise ValueError(f"planning needs a 2-D map (means (K, 2)), got {nodes.means.shape}")
 
     polys0 = (
         list(polygons)
         if polygons is not None
-        else path_polygons(model, p, robot_radius, convention, n)
+        else path_polygons(nodes, p, robot_radius, convention, n)
     )
     region = bounds_polygon(bounds, polys0)
     if region is not None and robot_radius > 0.0:
@@ -698,7 +563,7 @@ def plan(
         region = eroded
 
     def obstacles(q: float, polys: list[Polygon] | None = None) -> Obstacles:
-        ps = polys if polys is not None else path_polygons(model, q, robot_radius, convention, n)
+        ps = polys if polys is not None else path_polygons(nodes, q, robot_radius, convention, n)
         return Obstacles(ps, region, atol, merged=True)
 
     def finish(res: Plan, q: float, relaxed: bool, reason: str) -> Plan:
@@ -710,12 +575,12 @@ def plan(
     first = obstacles(p, polys0).shortest_path(s, g)
     if first.found:
         return finish(first, p, False, "")
-    why = _explain(model, s, g, p, robot_radius, convention, n, atol, first.reason)
+    why = _explain(nodes, s, g, p, robot_radius, convention, n, atol, first.reason)
     # Bisect on the cheap topological test (same free space as the search); search only once.
     floor_obs = obstacles(p_floor) if p_floor < p else None
     if floor_obs is None or not floor_obs.connected(s, g):
         floor = floor_obs.shortest_path(s, g) if floor_obs is not None else first
-        why_floor = _explain(model, s, g, p_floor, robot_radius, convention, n, atol, floor.reason)
+        why_floor = _explain(nodes, s, g, p_floor, robot_radius, convention, n, atol, floor.reason)
         return finish(
             floor,
             p_floor,
@@ -745,7 +610,7 @@ def plan(
 
 
 def _explain(
-    model: GaussianMap,
+    nodes: Nodes,
     s: np.ndarray,
     g: np.ndarray,
     p: float,
@@ -758,9 +623,9 @@ def _explain(
     """Say why there is no path at p, naming the nodes that cover the start or goal."""
     parts = []
     for name, pt in (("start", s), ("goal", g)):
-        nodes = _blocking_nodes(model, pt, p, robot_radius, convention, n, atol)
-        if nodes:
-            desc = ", ".join(f"node {k} (free below p={q:.4f})" for k, q in nodes)
+        blocking = _blocking_nodes(nodes, pt, p, robot_radius, convention, n, atol)
+        if blocking:
+            desc = ", ".join(f"node {k} (free below p={q:.4f})" for k, q in blocking)
             parts.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is inside {desc}")
     if parts:
         return "; ".join(parts)

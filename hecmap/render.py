@@ -19,25 +19,19 @@ import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 from xml.sax.saxutils import escape
 
 import numpy as np
 import numpy.typing as npt
 
 from hecmap._atomic import atomic_write
+from hecmap.nodes import MapLike, as_nodes
 
 __all__ = ["geometry_path_data", "render_svg", "save_svg"]
 
 FloatArray = npt.NDArray[np.float64]
 Bounds = tuple[float, float, float, float]
-
-
-class MapLike(Protocol):
-    """Anything with 2-D Gaussian nodes: a fitted ``HECKohonen`` or a loaded map."""
-
-    means_: FloatArray
-    covariances_: FloatArray
 
 
 class _Frame:
@@ -141,8 +135,8 @@ def render_svg(
 
     Parameters
     ----------
-    model : MapLike, optional
-        A 2-D map (``means_`` (K, 2), ``covariances_`` (K, 2, 2)); its p-confidence ellipses are
+    model : Nodes or a fitted model, optional
+        A 2-D map (anything :func:`hecmap.nodes.as_nodes` takes); its p-confidence ellipses are
         drawn (``hecmap.contours.ellipse_rings``) unless ``ellipses=False``.
     points : (N, 2) array, optional
         World points, e.g. ``log.points()``. More than ``max_points`` are thinned by an even stride
@@ -168,25 +162,23 @@ def render_svg(
         pts = pts[:: math.ceil(pts.shape[0] / max_points)]
     route = _as_points(path, "path")
 
+    nodes = None if model is None else as_nodes(model)
     rings = np.empty((0, ellipse_vertices, 2))
-    if model is not None and ellipses:
+    if nodes is not None and ellipses:
         from hecmap.contours import ellipse_rings
 
-        means = np.asarray(model.means_, dtype=np.float64)
-        if means.ndim != 2 or means.shape[1] != 2:
+        if nodes.dim != 2:
             raise ValueError(
-                f"render_svg draws 2-D maps; this map has means of shape {means.shape}"
+                f"render_svg draws 2-D maps; this map has means of shape {nodes.means.shape}"
             )
-        if means.shape[0]:
-            rings = np.asarray(
-                ellipse_rings(means, np.asarray(model.covariances_), confidence, ellipse_vertices)
-            )
+        if nodes.n_nodes:
+            rings = ellipse_rings(nodes, confidence, ellipse_vertices)
     if polygons is True:
-        if model is None:
+        if nodes is None:
             raise ValueError("polygons=True needs a model")
         from hecmap.contours import path_polygons
 
-        polys: list[Any] = list(path_polygons(model, confidence, robot_radius=robot_radius))
+        polys: list[Any] = list(path_polygons(nodes, confidence, robot_radius=robot_radius))
     elif polygons is False:
         polys = []
     else:

@@ -109,7 +109,7 @@ def test_degenerate_map_is_usable_downstream(case: str, tmp_path: Path) -> None:
 
     X = DEGENERATE[case]()
     model = HECKohonen(epochs=30, random_state=0).fit(X)
-    rings = ellipse_rings(model.means_, model.covariances_, 0.9, 16)
+    rings = ellipse_rings(model, 0.9, 16)
     assert np.isfinite(rings).all()
     polygons = path_polygons(model, 0.9)
     assert all(p.is_valid for p in polygons)

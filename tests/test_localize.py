@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from hecmap.localize import (
+    Climb,
     ClimbStep,
     GlobalResult,
     HECScorer,
@@ -20,17 +21,16 @@ from hecmap.localize import (
     iter_localize,
     localize,
     make_scorer,
-    transform_points,
 )
+from hecmap.nodes import Nodes
+from hecmap.se2 import robot_to_world
 from hecmap.simulate import load_plan, simulate_log, simulate_scan
 
 TRUE = np.array([2.5, 2.0, 0.4])
 
 
-def segment_map(
-    segments: np.ndarray, chunk: float = 0.5, thickness: float = 0.03
-) -> SimpleNamespace:
-    """A map object shaped like a fitted HEC model: one thin Gaussian per ``chunk`` of each wall.
+def segment_map(segments: np.ndarray, chunk: float = 0.5, thickness: float = 0.03) -> Nodes:
+    """A map like a fitted HEC model's: one thin Gaussian per ``chunk`` of each wall.
 
     Built straight from the floor plan so these tests do not depend on training a model.
     """
@@ -46,9 +46,7 @@ def segment_map(
             means.append([x0 + t * (x1 - x0), y0 + t * (y1 - y0)])
             covs.append(part**2 / 12 * np.outer(u, u) + thickness**2 * np.outer(v, v))
             counts.append(max(1, round(part * 100)))
-    return SimpleNamespace(
-        means_=np.array(means), covariances_=np.array(covs), counts_=np.array(counts)
-    )
+    return Nodes(np.array(means), np.array(covs), np.array(counts))
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +142,7 @@ def test_score_is_highest_near_the_true_pose(room, scan) -> None:
 def test_focus_cache_equals_full_score(room, scan) -> None:
     rng = np.random.default_rng(0)
     for soft in (False, True):
-        scorer = HECScorer(room.map.means_, room.map.covariances_, room.map.counts_, soft=soft)
+        scorer = HECScorer(room.map, soft=soft)
         prepared = scorer.prepare(as_scan_points(scan))
         focus = scorer.focus(prepared, TRUE, slack=0.5)
         reach = np.hypot(*scan.points.T).max()
@@ -216,8 +214,9 @@ def test_global_localize_finds_the_room_and_the_pose(room) -> None:
     assert g.candidates > 100 and g.climbs >= 2
     d = g.to_dict()
     assert d["map"] == "room" and len(d["pose"]) == 3
-    # A single unnamed map works too, and options reach the scorer and the climb.
-    single = global_localize(room.map, scan, spread=0.12, soft=False, min_step_xy=0.02)
+    # A single unnamed map (or scorer) works too, with its own scorer options and climb.
+    scorer = make_scorer(room.map, spread=0.12, soft=False)
+    single = global_localize(scorer, scan, climb=Climb(min_step_xy=0.02))
     assert single.map == "" and single.margin >= 0
     assert pose_error(single.pose, truth)[0] < 0.1
 
@@ -247,24 +246,48 @@ def test_bad_guess_map_and_steps(room, scan) -> None:
         localize(room.map, scan, [1.0, np.nan, 0.0])
     with pytest.raises(ValueError, match="cannot localize against a dict"):
         localize({"a": 1}, scan, TRUE)
-    with pytest.raises(ValueError, match="steps"):
-        localize(room.map, scan, TRUE, step_xy=0.0)
+    with pytest.raises(ValueError, match="steps must be > 0"):
+        localize(room.map, scan, TRUE, climb=Climb(step_xy=0.0))
+    with pytest.raises(ValueError, match="steps must be > 0"):
+        Climb(step_theta=float("nan"))
     with pytest.raises(ValueError, match="smallest steps"):
-        localize(room.map, scan, TRUE, min_step_xy=1.0)
-    three_d = SimpleNamespace(
-        means_=np.zeros((2, 3)), covariances_=np.tile(np.eye(3), (2, 1, 1)), counts_=np.ones(2)
-    )
+        localize(room.map, scan, TRUE, climb=Climb(min_step_xy=1.0))
+    with pytest.raises(ValueError, match="max_moves"):
+        Climb(max_moves=2.5)  # type: ignore[arg-type]
+    three_d = Nodes(np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)), np.ones(2))
     with pytest.raises(ValueError, match="2-D map"):
         localize(three_d, scan, TRUE)
+    with pytest.raises(ValueError, match=r"unknown option 'sprad' for HECScorer.*spread, outlier"):
+        make_scorer(room.map, sprad=0.2)
+    with pytest.raises(ValueError, match="already-built scorer"):
+        make_scorer(make_scorer(room.map), spread=0.2)
     with pytest.raises(ValueError, match="PointMap"):
         PointMap(np.zeros((0, 2)))
 
 
-def test_transform_points_is_a_rigid_motion() -> None:
+def test_climb_defaults_are_the_papers_steps(room, scan) -> None:
+    c = Climb()
+    assert c.step_xy == pytest.approx(0.3048) and c.min_step_xy == pytest.approx(0.3048 / 8)
+    assert c.step_theta == pytest.approx(math.radians(1)) and c.min_step_theta == pytest.approx(
+        math.radians(1 / 8)
+    )
+    guess = offset_guess(TRUE, 0.25, 4.0, 0.7)
+    default = localize(room.map, scan, guess)
+    assert np.array_equal(localize(room.map, scan, guess, climb=Climb()).pose, default.pose)
+    capped = localize(room.map, scan, guess, climb=Climb(max_moves=2))
+    assert capped.moves == 2 and not capped.converged and default.converged
+    no_halving = Climb(min_step_xy=0.3048, min_step_theta=math.radians(1.0))
+    coarse = localize(room.map, scan, guess, climb=no_halving)
+    assert coarse.evaluations < default.evaluations  # no halving below the first steps
+    steps = list(iter_localize(room.map, scan, guess, climb=Climb(step_xy=0.1, min_step_xy=0.1)))
+    assert all(s.step_xy == 0.1 for s in steps)
+
+
+def test_scan_points_move_to_the_world_rigidly() -> None:
     rng = np.random.default_rng(1)
     pts = rng.normal(size=(20, 2))
     poses = np.array([[1.0, -2.0, 0.7], [0.0, 0.0, 0.0]])
-    out = transform_points(pts, poses)
+    out = robot_to_world(pts, poses)
     assert out.shape == (2, 20, 2)
     np.testing.assert_allclose(out[1], pts)
     d0 = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
@@ -275,6 +298,7 @@ def test_transform_points_is_a_rigid_motion() -> None:
         [1.0, -2.0]
         + np.array([[math.cos(0.7), -math.sin(0.7)], [math.sin(0.7), math.cos(0.7)]]) @ pts[0],
     )
+    np.testing.assert_allclose(robot_to_world(pts, poses[0]), out[0])
 
 
 def test_many_node_maps_use_the_neighbour_index(room, scan) -> None:

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
-from fakes import FakeMap
 from scipy.stats import multivariate_normal
 
 from hecmap.mapfile import save_map
@@ -22,6 +21,7 @@ from hecmap.metrics import (
     wall_mask,
 )
 from hecmap.model import HECKohonen
+from hecmap.nodes import Nodes
 
 
 @dataclass
@@ -37,22 +37,22 @@ class FakePlan:
         return (*xy.min(axis=0), *xy.max(axis=0))
 
 
-def _two_gaussians() -> FakeMap:
-    return FakeMap(
-        means_=np.array([[0.0, 0.0], [10.0, 0.0]]),
-        covariances_=np.array([[[1.0, 0.3], [0.3, 0.5]], [[0.2, 0.0], [0.0, 2.0]]]),
-        counts_=np.array([3, 1]),
+def _two_gaussians() -> Nodes:
+    return Nodes(
+        means=np.array([[0.0, 0.0], [10.0, 0.0]]),
+        covariances=np.array([[[1.0, 0.3], [0.3, 0.5]], [[0.2, 0.0], [0.0, 2.0]]]),
+        counts=np.array([3, 1]),
     )
 
 
-def _sample(m: FakeMap, n: int, seed: int = 0) -> np.ndarray:
+def _sample(m: Nodes, n: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    w = m.counts_ / m.counts_.sum()
+    w = m.counts / m.counts.sum()
     k = rng.choice(len(w), size=n, p=w)
     out = np.empty((n, 2))
     for j in range(len(w)):
         sel = k == j
-        out[sel] = rng.multivariate_normal(m.means_[j], m.covariances_[j], size=int(sel.sum()))
+        out[sel] = rng.multivariate_normal(m.means[j], m.covariances[j], size=int(sel.sum()))
     return out
 
 
@@ -73,8 +73,8 @@ def test_holdout_split_is_seeded_disjoint_and_complete() -> None:
 def test_heldout_loglik_of_nodes_is_the_mixture_density() -> None:
     m = _two_gaussians()
     X = _sample(m, 500)
-    w = m.counts_ / m.counts_.sum()
-    dens = sum(w[k] * multivariate_normal(m.means_[k], m.covariances_[k]).pdf(X) for k in range(2))
+    w = m.counts / m.counts.sum()
+    dens = sum(w[k] * multivariate_normal(m.means[k], m.covariances[k]).pdf(X) for k in range(2))
     assert heldout_loglik(m, X) == pytest.approx(np.mean(np.log(dens)), rel=1e-10)
 
 
@@ -82,7 +82,7 @@ def test_heldout_loglik_uses_the_models_own_mixture() -> None:
     X = _sample(_two_gaussians(), 600)
     model = HECKohonen(n_nodes=2, epochs=20, random_state=0).fit(X)
     assert heldout_loglik(model, X[:100]) == pytest.approx(model.score(X[:100]))
-    nodes = FakeMap(model.means_, model.covariances_, model.counts_)
+    nodes = Nodes(model.means_, model.covariances_, model.counts_)
     assert heldout_loglik(nodes, X[:100]) == pytest.approx(model.score(X[:100]), rel=1e-9)
 
 
@@ -97,7 +97,7 @@ def test_contour_calibration_of_true_gaussians_is_p() -> None:
 def test_contour_calibration_detects_overconfidence() -> None:
     m = _two_gaussians()
     X = _sample(m, 5000)
-    shrunk = FakeMap(m.means_, m.covariances_ * 0.25, m.counts_)
+    shrunk = Nodes(m.means, m.covariances * 0.25, m.counts)
     assert contour_calibration(shrunk, X, ps=(0.9,))[0.9] < 0.6
     with pytest.raises(ValueError, match="levels"):
         contour_calibration(m, X, ps=(1.0,))
@@ -120,33 +120,33 @@ def test_contour_mask_matches_brute_force() -> None:
     m = _two_gaussians()
     rng = np.random.default_rng(2)
     pts = rng.uniform(-5, 15, size=(5000, 2))
-    inv = np.linalg.inv(m.covariances_)
-    d = pts[:, None, :] - m.means_[None]
+    inv = np.linalg.inv(m.covariances)
+    d = pts[:, None, :] - m.means[None]
     md2 = np.einsum("nki,kij,nkj->nk", d, inv, d)
     assert np.array_equal(contour_mask(m, pts, 0.9), np.any(md2 <= -2 * np.log(0.1), axis=1))
-    dormant = FakeMap(m.means_, m.covariances_, np.array([0, 1]))
-    assert not np.any(contour_mask(dormant, m.means_[:1], 0.9))
+    dormant = Nodes(m.means, m.covariances, np.array([0, 1]))
+    assert not np.any(contour_mask(dormant, m.means[:1], 0.9))
 
 
 def test_occupancy_iou_rewards_nodes_on_the_walls() -> None:
     walls = np.array([[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 3.0]])
     plan = FakePlan(walls)
     # thin ellipses along each wall: 2.146-sigma half-widths 2 m and 2.146*0.045 ~ 0.1 m
-    on = FakeMap(
-        means_=np.array([[2.0, 0.0], [4.0, 1.5]]),
-        covariances_=np.array(
+    on = Nodes(
+        means=np.array([[2.0, 0.0], [4.0, 1.5]]),
+        covariances=np.array(
             [np.diag([(2 / 2.146) ** 2, 0.045**2]), np.diag([0.045**2, (1.5 / 2.146) ** 2])]
         ),
-        counts_=np.array([5, 5]),
+        counts=np.array([5, 5]),
     )
     iou = occupancy_iou(on, plan, p=0.9, resolution=0.02)
     assert iou > 0.6
-    off = FakeMap(on.means_ + np.array([-1.0, 1.0]), on.covariances_, on.counts_)
+    off = Nodes(on.means + np.array([-1.0, 1.0]), on.covariances, on.counts)
     assert occupancy_iou(off, plan, p=0.9, resolution=0.02) < 0.1 * iou
-    fat = FakeMap(on.means_, on.covariances_ * 9.0, on.counts_)
+    fat = Nodes(on.means, on.covariances * 9.0, on.counts)
     assert occupancy_iou(fat, plan, p=0.9, resolution=0.02) < iou
     with pytest.raises(ValueError, match="2-D"):
-        occupancy_iou(FakeMap(np.zeros((1, 3)), np.eye(3)[None], np.ones(1)), plan)
+        occupancy_iou(Nodes(np.zeros((1, 3)), np.eye(3)[None], np.ones(1)), plan)
 
 
 def test_map_bytes_is_the_saved_file_size(tmp_path: Path) -> None:

@@ -8,21 +8,19 @@ import warnings
 import numpy as np
 import pytest
 import shapely
-from fakes import FakeMap, fake_map
+from fakes import map_of
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Polygon, box
 
-from hecmap.contours import confidence_radius
+from hecmap.nodes import Nodes, chi2_radius
 from hecmap.planning import (
     Obstacles,
     Plan,
     bounds_polygon,
     plan,
     plan_summary,
-    segment_collides,
     shortest_path,
-    visible_edges,
 )
 
 SQRT2 = math.sqrt(2.0)
@@ -153,39 +151,21 @@ def test_start_inside_an_obstacle_is_reported() -> None:
     assert not r.found and r.reason.startswith("goal")
 
 
-def test_segment_collides_and_vectorised() -> None:
+def test_segments_may_touch_but_not_cross_an_obstacle() -> None:
+    def collides(a: object, b: object, polygons: list[Polygon]) -> list[bool]:
+        seg = np.stack(np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float)), axis=-2)
+        return Obstacles(polygons).collides_segments(seg.reshape(-1, 2, 2)).tolist()
+
     sq = [box(-1, -1, 1, 1)]
-    assert segment_collides((-2, 0), (2, 0), sq)
-    assert not segment_collides((-2, 1), (2, 1), sq)  # along the top edge
-    assert not segment_collides((-2, 2), (2, -2), [box(0, 0, 1, 1), box(-1, -1, 0, 0)])
-    assert segment_collides((-1, -1), (1, 1), sq)  # a diagonal through the interior
-    assert not segment_collides((-2, 0), (-1, 0), sq)  # ends on the boundary
+    assert collides((-2, 0), (2, 0), sq) == [True]
+    assert collides((-2, 1), (2, 1), sq) == [False]  # along the top edge
+    assert collides((-2, 2), (2, -2), [box(0, 0, 1, 1), box(-1, -1, 0, 0)]) == [False]
+    assert collides((-1, -1), (1, 1), sq) == [True]  # a diagonal through the interior
+    assert collides((-2, 0), (-1, 0), sq) == [False]  # ends on the boundary
     a = np.array([[-2.0, 0.0], [-2.0, 1.0], [-2.0, 3.0]])
     b = np.array([[2.0, 0.0], [2.0, 1.0], [2.0, -3.0]])
-    np.testing.assert_array_equal(segment_collides(a, b, sq), [True, False, True])
-    obs = Obstacles(sq)
-    assert segment_collides((-2, 0), (2, 0), obs)
-
-
-def as_set(segments: np.ndarray) -> set[tuple[float, ...]]:
-    """Segments as a set of rounded, direction-free tuples."""
-    out = set()
-    for x0, y0, x1, y1 in np.round(segments, 9).tolist():
-        out.add(tuple(min((x0, y0, x1, y1), (x1, y1, x0, y0))))
-    return out
-
-
-def test_visible_edges_exact_pieces() -> None:
-    near, far = box(1, -1, 2, 1), box(3, -5, 4, 5)
-    seen = visible_edges((0, 0, 1.3), [near, far], max_range=10)
-    assert as_set(seen) == {(1, -1, 1, 1), (3, -5, 3, -3), (3, 3, 3, 5)}
-    clipped = visible_edges((0, 0), [near, far], max_range=1.2)
-    h = math.sqrt(1.2**2 - 1)
-    np.testing.assert_allclose(clipped, [[1, -h, 1, h]])
-    assert visible_edges((0, 0), [far], max_range=1.0).shape == (0, 4)
-    np.testing.assert_allclose(visible_edges((0, 3), [box(-1, -1, 1, 1)]), [[-1, 1, 1, 1]])
-    corner = visible_edges((3, 3), [box(-1, -1, 1, 1)])
-    assert as_set(corner) == {(1, -1, 1, 1), (-1, 1, 1, 1)}
+    assert collides(a, b, sq) == [True, False, True]
+    assert collides((-2, 0), (2, 0), []) == [False]
 
 
 # --- properties over random polygon sets -------------------------------------------------------
@@ -294,19 +274,19 @@ def test_agrees_with_pyvisgraph(seed: int, k: int) -> None:
 # --- planning on a map, confidence relaxation --------------------------------------------------
 
 
-def gap_map() -> tuple[FakeMap, float]:
+def gap_map() -> tuple[Nodes, float]:
     """Two nodes at (0, +-2) closing a door in the box |y| <= 2; blocked for p >= p_star."""
-    m = fake_map([[0, 2], [0, -2]], [np.diag([0.5, 1.0])] * 2)
+    m = map_of([[0, 2], [0, -2]], [np.diag([0.5, 1.0])] * 2)
     r_star = 2.0 * math.cos(math.pi / 16)  # circumscribed 16-gon vertex at r / cos(pi / 16)
     return m, 1.0 - math.exp(-(r_star**2) / 2.0)
 
 
 def test_plan_on_a_map_at_the_requested_confidence() -> None:
-    m = fake_map([[0, 0]], [np.eye(2)])
+    m = map_of([[0, 0]], [np.eye(2)])
     r = plan(m, (-5, 0), (5, 0), p=0.9)
     assert isinstance(r, Plan) and r.found and not r.relaxed and r.reason == ""
     assert r.confidence == 0.9 and r.requested == 0.9
-    assert 10.0 < r.length < 10.0 + 2 * confidence_radius(0.9)
+    assert 10.0 < r.length < 10.0 + 2 * chi2_radius(0.9)
     assert r.graph_nodes > 2 and r.graph_edges > 0 and r.seconds > 0
     assert_clear(r.path, list(r.polygons))
     wide = plan(m, (-5, 0), (5, 0), p=0.9, robot_radius=0.5)
@@ -342,7 +322,7 @@ def test_no_path_above_the_floor_says_why() -> None:
 
 
 def test_start_inside_a_node_names_it_and_its_free_confidence() -> None:
-    m = fake_map([[10, 10], [0, 0]], [np.eye(2), np.eye(2)])
+    m = map_of([[10, 10], [0, 0]], [np.eye(2), np.eye(2)])
     r = plan(m, (0, 0.5), (5, 0), p=0.9)
     # The circumscribed polygon's boundary passes (0, 0.5) when r(p) / cos(pi/16) = 0.5.
     r_free = 0.5 * math.cos(math.pi / 16)
@@ -357,7 +337,7 @@ def test_start_inside_a_node_names_it_and_its_free_confidence() -> None:
 
 
 def test_plan_validates_its_inputs() -> None:
-    m = fake_map([[0, 0]], [np.eye(2)])
+    m = map_of([[0, 0]], [np.eye(2)])
     with pytest.raises(ValueError, match="confidence"):
         plan(m, (0, 5), (5, 0), p=1.0)
     with pytest.raises(ValueError, match="p_floor"):
@@ -366,7 +346,7 @@ def test_plan_validates_its_inputs() -> None:
         plan(m, (math.nan, 5), (5, 0))
     with pytest.raises(ValueError, match="2-D"):
         plan(
-            FakeMap(np.zeros((1, 3)), np.eye(3)[None], np.ones(1)),
+            Nodes(np.zeros((1, 3)), np.eye(3)[None], np.ones(1)),
             (0, 5),
             (5, 0),
         )
@@ -489,7 +469,7 @@ def test_degenerate_grid_boxes_match_brute_force(boxes, ends) -> None:
 
 
 def test_bounds_keep_the_robot_body_inside() -> None:
-    empty = fake_map(np.zeros((0, 2)), np.zeros((0, 2, 2)))
+    empty = map_of(np.zeros((0, 2)), np.zeros((0, 2, 2)))
     ell = [(0, 0), (6, 0), (6, 2), (2, 2), (2, 6), (0, 6)]
     r = plan(empty, (5, 1), (1, 5), robot_radius=0.5, bounds=ell)
     assert r.found

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import FakeMap
 from shapely.geometry import Polygon
 
-from hecmap.contours import confidence_radius, path_polygons
+from hecmap.contours import path_polygons
+from hecmap.nodes import Nodes, chi2_radius
 from hecmap.render import geometry_path_data, render_svg, save_svg
 
 SVG = "{http://www.w3.org/2000/svg}"
@@ -19,10 +19,10 @@ NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
 
 
 @pytest.fixture
-def two_nodes() -> FakeMap:
+def two_nodes() -> Nodes:
     means = np.array([[1.0, 1.0], [4.0, 2.0]])
     covs = np.array([[[0.04, 0.0], [0.0, 0.01]], [[0.02, 0.01], [0.01, 0.03]]])
-    return FakeMap(means, covs, np.array([50, 40]))
+    return Nodes(means, covs, np.array([50, 40]))
 
 
 def _paths(svg: str) -> dict[str, ET.Element]:
@@ -54,14 +54,14 @@ def _inverse(svg: str, px: np.ndarray, bounds: tuple[float, float, float, float]
     return np.column_stack((x, y))
 
 
-def test_ellipse_vertices_lie_on_the_confidence_contour(two_nodes: FakeMap) -> None:
+def test_ellipse_vertices_lie_on_the_confidence_contour(two_nodes: Nodes) -> None:
     bounds = (0.0, 0.0, 5.0, 3.0)
     svg = render_svg(two_nodes, confidence=0.9, bounds=bounds, ellipse_vertices=40)
     layer = next(el for t, el in _paths(svg).items() if "confidence ellipses" in t)
     rings = _subpaths(layer.get("d", ""))
     assert len(rings) == 2 and all(r.shape == (40, 2) for r in rings)
-    r = float(confidence_radius(0.9, 2))
-    for ring, mean, cov in zip(rings, two_nodes.means_, two_nodes.covariances_, strict=True):
+    r = float(chi2_radius(0.9, 2))
+    for ring, mean, cov in zip(rings, two_nodes.means, two_nodes.covariances, strict=True):
         world = _inverse(svg, ring, bounds)
         diff = world - mean
         md = np.sqrt(np.einsum("ni,ij,nj->n", diff, np.linalg.inv(cov), diff))
@@ -87,7 +87,7 @@ def test_many_points_are_thinned_deterministically() -> None:
     assert 900 <= len(_subpaths(layer.get("d", ""))) <= 1000
 
 
-def test_polygons_and_path_are_drawn_with_start_and_goal(two_nodes: FakeMap) -> None:
+def test_polygons_and_path_are_drawn_with_start_and_goal(two_nodes: Nodes) -> None:
     path = np.array([[0.2, 0.2], [2.5, 2.8], [4.8, 0.2]])
     svg = render_svg(two_nodes, polygons=True, path=path)
     layers = _paths(svg)
@@ -111,7 +111,7 @@ def test_polygon_holes_become_separate_closed_subpaths() -> None:
     assert d.count("M") == 2 and d.count("Z") == 2
 
 
-def test_walls_title_and_scale_bar(two_nodes: FakeMap) -> None:
+def test_walls_title_and_scale_bar(two_nodes: Nodes) -> None:
     from shapely.geometry import MultiLineString
 
     walls = MultiLineString([[(0, 0), (5, 0)], [(5, 0), (5, 3)]])
@@ -140,7 +140,7 @@ def test_bad_arguments_raise_value_error(kwargs: dict[str, object], message: str
 
 
 def test_three_dimensional_maps_are_refused() -> None:
-    fake = FakeMap(np.zeros((1, 3)), np.eye(3)[None], np.array([1]))
+    fake = Nodes(np.zeros((1, 3)), np.eye(3)[None], np.array([1]))
     with pytest.raises(ValueError, match="2-D"):
         render_svg(fake)
 
