@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from benchmarks._common import Table, main_for
+from hecmap.nodes import Nodes
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -116,22 +117,9 @@ def datasets(quick: bool, data: Path) -> tuple[list[Dataset], list[str]]:
 # --- question 1: node count and quality against density-model peers -----------------------------
 
 
-@dataclass
-class Mixture:
-    """A Gaussian map built from a peer's output, scored by the same metrics as HEC."""
-
-    means_: FloatArray
-    covariances_: FloatArray
-    counts_: npt.NDArray[np.int64]
-
-    @property
-    def n_features_in_(self) -> int:
-        return int(self.means_.shape[1])
-
-
 def _mixture_from_labels(
     points: FloatArray, labels: npt.NDArray[np.int64], centres: FloatArray, eps: float
-) -> Mixture:
+) -> Nodes:
     """Each centre's Gaussian: the mean and covariance of the points it wins (+ ``eps`` I).
 
     Centres winning fewer than 3 points are dead units and dropped.
@@ -147,7 +135,7 @@ def _mixture_from_labels(
     scatter = np.zeros((k, d, d))
     np.add.at(scatter, labels, outer)
     covs = scatter[live] / (counts[live, None, None] - 1) + eps * np.eye(d)
-    return Mixture(means, covs, counts[live].astype(np.int64))
+    return Nodes(means, covs, counts[live].astype(np.int64))
 
 
 def _nearest(points: FloatArray, centres: FloatArray) -> npt.NDArray[np.int64]:
@@ -156,7 +144,7 @@ def _nearest(points: FloatArray, centres: FloatArray) -> npt.NDArray[np.int64]:
     return cKDTree(centres).query(points)[1].astype(np.int64)
 
 
-def _minisom(train: FloatArray, side: int, epochs: int) -> Mixture:
+def _minisom(train: FloatArray, side: int, epochs: int) -> Nodes:
     """A ``side x side`` MiniSom, ``epochs`` passes over the data, then one Gaussian per unit."""
     from minisom import MiniSom
 
@@ -176,7 +164,7 @@ def _gmm(train: FloatArray, k: int) -> Any:
     return GaussianMixture(k, covariance_type="full", random_state=SEED, reg_covar=1e-4).fit(train)
 
 
-def _gmm_by_bic(train: FloatArray, ks: list[int]) -> tuple[Mixture, int, list[float]]:
+def _gmm_by_bic(train: FloatArray, ks: list[int]) -> tuple[Nodes, int, list[float]]:
     """Fit a full-covariance GMM for each K in ``ks``; keep the one with the lowest BIC."""
     fits = [_gmm(train, k) for k in ks]
     bics = [float(g.bic(train)) for g in fits]
@@ -184,7 +172,7 @@ def _gmm_by_bic(train: FloatArray, ks: list[int]) -> tuple[Mixture, int, list[fl
     return _from_sklearn(best, len(train)), int(best.n_components), bics
 
 
-def _bgmm(train: FloatArray, k_max: int) -> Mixture:
+def _bgmm(train: FloatArray, k_max: int) -> Nodes:
     from sklearn.mixture import BayesianGaussianMixture
 
     b = BayesianGaussianMixture(
@@ -198,10 +186,10 @@ def _bgmm(train: FloatArray, k_max: int) -> Mixture:
     return _from_sklearn(b, len(train), min_weight=0.005)
 
 
-def _from_sklearn(g: Any, n: int, min_weight: float = 0.0) -> Mixture:
+def _from_sklearn(g: Any, n: int, min_weight: float = 0.0) -> Nodes:
     keep = g.weights_ > min_weight
     counts = np.maximum(np.rint(g.weights_[keep] * n), 1).astype(np.int64)
-    return Mixture(g.means_[keep], g.covariances_[keep], counts)
+    return Nodes(g.means_[keep], g.covariances_[keep], counts)
 
 
 def _timed(fn: Callable[[], Any], repeats: int) -> tuple[Any, float]:
@@ -258,12 +246,12 @@ def question_1(sets: list[Dataset], quick: bool) -> Table:
         rows: list[tuple[str, Any, float, Any]] = [("HEC (hecmap)", hec, t_hec, k_hec)]
         for side in sides:
             som, t = _timed(lambda s=side, tr=train: _minisom(tr, s, som_epochs), 1)
-            rows.append((f"MiniSom {side}x{side}", som, t, f"{len(som.means_)} live / {side**2}"))
+            rows.append((f"MiniSom {side}x{side}", som, t, f"{som.n_nodes} live / {side**2}"))
         ks = [5, 10, 20] if quick else sorted({5, 10, 15, 20, 30, 40, 60, 80} | {k_hec})
         (gmm, k_bic, _), t = _timed(lambda tr=train, ks=ks: _gmm_by_bic(tr, ks), 1)
         rows.append((f"GaussianMixture, K by BIC over {ks}", gmm, t, k_bic))
         bg, t = _timed(lambda tr=train, k=k_max: _bgmm(tr, k), 1)
-        rows.append((f"BayesianGaussianMixture (DP, {k_max} max)", bg, t, len(bg.means_)))
+        rows.append((f"BayesianGaussianMixture (DP, {k_max} max)", bg, t, bg.n_nodes))
         for method, model, seconds, nodes in rows:
             ll, cal = _quality(model, test)
             table.add(ds.name, len(train), method, nodes, ll, cal, seconds, seconds / t_hec)

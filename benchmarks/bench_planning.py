@@ -27,7 +27,6 @@ import math
 import statistics
 import time
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,23 +36,15 @@ from shapely.geometry import LineString, Polygon, box
 
 from benchmarks._common import Table, main_for
 from hecmap.contours import path_polygons
+from hecmap.nodes import Nodes
 from hecmap.planning import Obstacles, plan
 
 ROBOT_RADIUS = 0.2
 SIDE = 10.0
 
 
-@dataclass(frozen=True)
-class GaussMap:
-    """A plain map snapshot (means, covariances, counts) of a fitted model."""
-
-    means_: np.ndarray
-    covariances_: np.ndarray
-    counts_: np.ndarray
-
-
-def _fit_map(env: str, **params: Any) -> tuple[GaussMap, float]:
-    """A plain snapshot of ``HECKohonen(random_state=0, **params)`` fitted on a bundled log's
+def _fit_map(env: str, **params: Any) -> tuple[Nodes, float]:
+    """The map (``nodes_``) of ``HECKohonen(random_state=0, **params)`` fitted on a bundled log's
     points, and the seconds the fit took."""
     from hecmap.logs import load_log
     from hecmap.model import HECKohonen
@@ -61,17 +52,17 @@ def _fit_map(env: str, **params: Any) -> tuple[GaussMap, float]:
     t0 = time.perf_counter()
     m = HECKohonen(random_state=0, **params).fit(load_log(env).points())
     seconds = time.perf_counter() - t0
-    return GaussMap(np.array(m.means_), np.array(m.covariances_), np.array(m.counts_)), seconds
+    return m.nodes_, seconds
 
 
 def _pairs(
-    m: GaussMap, count: int, seed: int, relax: bool = False
+    m: Nodes, count: int, seed: int, relax: bool = False
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Random far-apart start/goal pairs connected at p = 0.95 (so at every p of the sweep).
 
     With ``relax``: pairs that are *not* connected at 0.95 but are at 0.6 (relaxation needed).
     """
-    lo, hi = m.means_.min(axis=0), m.means_.max(axis=0)
+    lo, hi = m.means.min(axis=0), m.means.max(axis=0)
     strict = Obstacles(path_polygons(m, 0.95, ROBOT_RADIUS), merged=True)
     loose = Obstacles(path_polygons(m, 0.6, ROBOT_RADIUS), merged=True)
     rng = np.random.default_rng(seed)
@@ -91,7 +82,7 @@ def _pairs(
     return out
 
 
-def _replan_rows(name: str, m: GaussMap, pairs: list, sweep: tuple[float, ...]) -> list[Any]:
+def _replan_rows(name: str, m: Nodes, pairs: list, sweep: tuple[float, ...]) -> list[Any]:
     totals, cpu, polys_t, prep_t, search_t = [], [], [], [], []
     relaxed = found = 0
     nodes = edges = 0
@@ -119,7 +110,7 @@ def _replan_rows(name: str, m: GaussMap, pairs: list, sweep: tuple[float, ...]) 
     ms = 1e3
     return [
         name,
-        len(m.means_),
+        len(m.means),
         len(totals),
         f"{found}/{len(totals)}",
         relaxed,
@@ -174,7 +165,7 @@ def replanning(quick: bool) -> Table:
     return t
 
 
-_MAPS: dict[str, GaussMap] = {}
+_MAPS: dict[str, Nodes] = {}
 
 
 def relaxation(quick: bool) -> Table:
