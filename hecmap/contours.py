@@ -175,7 +175,8 @@ def confidence_ellipsoid_mesh(
         raise ValueError(
             f"need a 2-D or 3-D mean and a matching covariance, got {m.shape}, {c.shape}"
         )
-    return _ellipsoid_mesh(Nodes(m[None], c[None], [0]), 0, p, subdivisions, thickness)
+    node = Nodes(m[None], c[None], np.zeros(1, dtype=np.int64))
+    return _ellipsoid_mesh(node, 0, p, subdivisions, thickness)
 
 
 def _ellipsoid_mesh(

@@ -38,7 +38,7 @@ ahead of the runner-up it is.
 
 Example::
 
-    from hecmap.localize import global_localize, localize, make_scorer
+    from hecmap.localize import Climb, global_localize, localize, make_scorer
     scorer = make_scorer(model)                    # once per map
     r = localize(scorer, scan, guess=(2.5, 2.0, 0.4))
     r.pose, r.score, r.confidence, r.moves         # the climbed pose and how sure it is

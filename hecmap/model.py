@@ -5,8 +5,8 @@ clustering (HEC) of Mao & Jain (1996). Each node ``k`` is a Gaussian (mean ``m_k
 ``C_k``). One *epoch* over the points ``X (N, d)``:
 
 1. **Whitening.** ``W_k = Λ_k^-1/2 Φ_k^T`` from the eigen-decomposition of ``C_k`` (which already
-   holds the ``eps·I`` regularizer, so it is always positive definite), done once per epoch by
-   the map's :class:`~hecmap.nodes.Nodes` (``nodes_``).
+   holds the ``eps·I`` regularizer, so it is always positive definite), through the one
+   decomposition :func:`hecmap.nodes.principal_axes` (the frames ``nodes_`` exposes).
 2. **Regularized distance** (paper eqs. 1-6)::
 
        D_k(x) = (1 - rho)·|W_k (x - m_k)|² + rho·|x - m_k|²
@@ -140,12 +140,12 @@ def regularized_distances(
     return out
 
 
-def _metric(nodes: Nodes, rho: float) -> FloatArray:
+def _metric(variances: FloatArray, axes: FloatArray, rho: float) -> FloatArray:
     """The regularized metric of each node, ``A_k = (1-rho) C_k^-1 + rho I`` ``(K, d, d)``, so
-    that ``D_k(x) = (x - m_k)^T A_k (x - m_k)``; from the nodes' own eigen-decomposition."""
-    phi = nodes.eigenvectors
-    s = (1.0 - rho) / nodes.eigenvalues + rho  # eigenvalues of A
-    return np.einsum("kij,kj,klj->kil", phi, s, phi)
+    that ``D_k(x) = (x - m_k)^T A_k (x - m_k)``, from the nodes' variances ``(K, d)`` and unit
+    axes ``(K, d, d)`` (:func:`hecmap.nodes.principal_axes`)."""
+    s = (1.0 - rho) / variances + rho  # eigenvalues of A
+    return np.einsum("kij,kj,klj->kil", axes, s, axes)
 
 
 def _quadratic_coefficients(means: FloatArray, A: FloatArray, origin: FloatArray) -> FloatArray:
@@ -991,7 +991,8 @@ class HECKohonen:
         """Steps 1-2, metric and winners: each representative's winner under the regularized
         distance and that distance. Immature daughters compete only for their parent's points."""
         lock = data.lock
-        coef = _quadratic_coefficients(self.means_, _metric(self.nodes_, rho), data.origin)
+        A = _metric(*principal_axes(self.covariances_), rho)
+        coef = _quadratic_coefficients(self.means_, A, data.origin)
         if not immature.any():
             lock[:] = -1
             return _winners(data.F, coef, int(self.chunk_size))
@@ -1240,7 +1241,10 @@ class HECKohonen:
         """Winner node of each point under the final regularized distance (``rho_``)."""
         self._check_fitted()
         X = _check_X(X, self.n_features_in_)
-        A = _metric(self.nodes_, float(getattr(self, "rho_", self.rho_min)))
+        nodes = self.nodes_
+        A = _metric(
+            nodes.eigenvalues, nodes.eigenvectors, float(getattr(self, "rho_", self.rho_min))
+        )
         origin = self.means_.mean(axis=0)
         coef = _quadratic_coefficients(self.means_, A, origin)
         win = np.empty(X.shape[0], dtype=np.int64)

@@ -79,9 +79,21 @@ def principal_axes(covariances: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
     lam = np.maximum(lam, np.maximum(VARIANCE_FLOOR, _RELATIVE_FLOOR * top))
     # A proper rotation (det +1) keeps 2-D rings counter-clockwise and mesh faces outward.
     if phi.size:
-        flip = np.linalg.det(phi) < 0.0
-        phi[flip, :, -1] *= -1.0
+        phi[_det(phi) < 0.0, :, -1] *= -1.0
     return lam, phi
+
+
+def _det(phi: FloatArray) -> FloatArray:
+    """Determinants of a stack of small matrices ``(K, d, d)`` (closed forms up to d = 3, which
+    are several times faster than ``np.linalg.det`` on short stacks)."""
+    d = phi.shape[-1]
+    if d == 1:
+        return phi[:, 0, 0]
+    if d == 2:
+        return phi[:, 0, 0] * phi[:, 1, 1] - phi[:, 0, 1] * phi[:, 1, 0]
+    if d == 3:
+        return np.einsum("ki,ki->k", phi[:, 0], np.cross(phi[:, 1], phi[:, 2]))
+    return np.asarray(np.linalg.det(phi), dtype=np.float64)
 
 
 def _readonly(a: npt.ArrayLike, dtype: Any) -> np.ndarray:
