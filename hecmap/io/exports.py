@@ -18,17 +18,18 @@ import numpy.typing as npt
 from shapely.geometry import LineString, Polygon, mapping
 
 from hecmap._atomic import atomic_write
-from hecmap.contours import GaussianMap, map_scene
+from hecmap.contours import map_scene
+from hecmap.nodes import MapLike, as_nodes
 
 __all__ = ["export_glb", "polygons_geojson"]
 
 
-def export_glb(model: GaussianMap, path: str | Path, p: float = 0.9, height: float = 0.1) -> Path:
+def export_glb(model: MapLike, path: str | Path, p: float = 0.9, height: float = 0.1) -> Path:
     """Write the map's p-confidence nodes as a binary glTF (GLB) file (atomic); returns the path.
 
     See :func:`hecmap.contours.map_scene` for what each node becomes.
     """
-    if len(np.asarray(model.means_)) == 0:
+    if as_nodes(model).n_nodes == 0:
         raise ValueError("the map has no nodes to export")
     data = map_scene(model, p, height).export(file_type="glb")
     return atomic_write(path, data)
