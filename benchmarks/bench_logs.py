@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks._common import Table, main_for, median_time, peak_memory
-from hecmap.logs import SonarLog, emulate_sonar, load_log, save_log
+from hecmap.io import load_log, save_log
+from hecmap.log import SonarLog
+from hecmap.sonar import emulate_sonar
 
 REAL_LOGS = (
     ("intel-lab", "intel-lab/intel-corrected.log", "CARMEN FLASER"),
@@ -46,7 +48,7 @@ def _bag_formats(log: SonarLog, tmp: Path) -> list[tuple[str, Path]]:
     """The log written as ROS 2 MCAP, ROS 2 sqlite3 and ROS 1 bags (LaserScan, Odometry, TF)."""
     from rosbags.typesys import Stores, get_typestore
 
-    from hecmap.foxglove import MessageBuilder, log_messages, write_bag
+    from hecmap.io.mcap import MessageBuilder, log_messages, write_bag
 
     ros2 = sorted(log_messages(log), key=lambda m: m[2])
     ros1 = sorted(
@@ -98,7 +100,7 @@ def bag_speed(data: Path, repeats: int) -> Table:
             )
             table.add(name, _size(path) / 1e6, seconds, cpu, cpu / base, len(pts), same)
     table.notes.append(
-        "bags written by hecmap.foxglove.log_messages + write_bag (rosbags' writers): /scan "
+        "bags written by hecmap.io.mcap.log_messages + write_bag (rosbags' writers): /scan "
         "LaserScan, /odom Odometry, /tf, /tf_static; read by load_log (rosbags AnyReader, "
         "struct decoders for LaserScan and Odometry). same points: within 2e-5 m (float32 ranges "
         "and angles in the messages). Targets: ROS 2 no slower than ROS 1, within 2x of CARMEN; "

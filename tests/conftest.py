@@ -56,14 +56,14 @@ if os.environ.get("CI"):
 
 @pytest.fixture(scope="session")
 def intel_log():
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     return load_log(shared_file("intel-lab/intel-corrected.log"))
 
 
 @pytest.fixture(scope="session")
 def rice_log():
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     return load_log(shared_file("crazyflie-multiranger/rice.bag"))
 

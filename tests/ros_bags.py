@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from hecmap import se2
-from hecmap.foxglove import MessageBuilder, write_bag
-from hecmap.logs import SonarLog
+from hecmap.io.mcap import MessageBuilder, write_bag
+from hecmap.log import SonarLog
 
 MOUNT = np.array([0.12, 0.03, 0.0])
 

@@ -1,4 +1,4 @@
-"""The struct decoders of hecmap.bags agree with rosbags' deserializers on every layout."""
+"""The struct decoders of hecmap.io.rosbag agree with rosbags' deserializers on every layout."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hecmap.bags import _fast_laserscan, _fast_pose
-from hecmap.foxglove import MessageBuilder
+from hecmap.io.mcap import MessageBuilder
+from hecmap.io.rosbag import _fast_laserscan, _fast_pose
 
 FRAMES = st.text(alphabet="abcxyz_/0", max_size=11)  # every length mod 4 and 8
 FLOATS = st.floats(-1e3, 1e3, width=32)

@@ -45,7 +45,7 @@ def test_train_and_export_nav2_and_mcap_from_a_bag(capsys, intel_mcap: Path, tmp
         capsys, "export", str(out_map), "--mcap", str(mcap), "--log", str(intel_mcap)
     )
     assert code == 0 and mcap.is_file()
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     np.testing.assert_allclose(
         load_log(mcap).points(), load_log(intel_mcap).points(), rtol=0, atol=2e-5

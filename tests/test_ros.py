@@ -11,7 +11,8 @@ import pytest
 from ros_bags import MAP_TO_ODOM, MOUNT, RANGE_MOUNTS, time_ordered
 
 from hecmap.errors import LogFormatError
-from hecmap.logs import load_bag, load_log, reading_points
+from hecmap.io import load_bag, load_log
+from hecmap.log import reading_points
 
 
 def _same_log(back, source, *, offset=None, atol=2e-5) -> None:

@@ -9,10 +9,11 @@ import pytest
 import shapely
 
 from hecmap.contours import ellipse_rings, node_polygons, path_polygons
-from hecmap.foxglove import MAP_TOPIC, MARKER_TOPIC, log_messages, map_messages, save_mcap
-from hecmap.logs import load_log
+from hecmap.io import load_log
+from hecmap.io.exports import save_nav2
+from hecmap.io.mcap import MAP_TOPIC, MARKER_TOPIC, log_messages, map_messages, save_mcap
 from hecmap.model import HECKohonen
-from hecmap.nav2 import beam_cells, keepout_grid, occupancy_grid, save_nav2
+from hecmap.occupancy import beam_cells, keepout_grid, occupancy_grid
 
 yaml = pytest.importorskip("yaml", reason="PyYAML is in the test extra")
 Image = pytest.importorskip("PIL.Image", reason="Pillow is in the test extra")
@@ -113,7 +114,7 @@ def test_mcap_reads_back_to_the_same_grid_and_markers(room, tmp_path: Path) -> N
     markers = {m.ns: m for m in array.markers}
     assert set(markers) == {"nodes", "polygons", "plan"}
     nodes = np.array([[p.x, p.y] for p in markers["nodes"].points]).reshape(-1, 2, 2)
-    rings = ellipse_rings(model.means_, model.covariances_, 0.9, 32, "inscribed")
+    rings = ellipse_rings(model, 0.9, 32, "inscribed")
     np.testing.assert_allclose(nodes[:, 0], rings.reshape(-1, 2))
     np.testing.assert_allclose(nodes[:, 1], np.roll(rings, -1, axis=1).reshape(-1, 2))
     edges = sum(

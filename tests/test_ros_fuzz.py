@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hecmap.errors import LogFormatError
-from hecmap.foxglove import MessageBuilder, write_bag
-from hecmap.logs import load_log, load_scan
+from hecmap.io import load_log, load_scan
+from hecmap.io.mcap import MessageBuilder, write_bag
 
 FUZZ = settings(
     max_examples=25,

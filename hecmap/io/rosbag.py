@@ -11,7 +11,7 @@ What is read, for ROS 1 and ROS 2 alike (message names in ROS 2 spelling):
   - LaserScan: one scan per message, beam ``i`` at ``angle_min + i * angle_increment``
     (``kind="laser"``, limits from ``range_min``/``range_max``). A 4-beam LaserScan 90 deg apart
     is the Crazyswarm2 multiranger (back, right, front, left): read as a 4-transducer ToF ring,
-    ``kind="sonar"`` with the VL53L1x's beam width (:data:`~hecmap.logs.CRAZYFLIE_BEAM_WIDTH`).
+    ``kind="sonar"`` with the VL53L1x's beam width (:data:`CRAZYFLIE_BEAM_WIDTH`).
   - PointCloud2 (``x y z`` float32/float64 fields): the points of the planar band
     ``|z| <= cloud_band / 2`` of the cloud's frame (the sensor's height), each a reading at range
     ``hypot(x, y)`` and bearing ``atan2(y, x)``; NaN points are kept as NaN ranges.
@@ -28,7 +28,11 @@ What is read, for ROS 1 and ROS 2 alike (message names in ROS 2 spelling):
 * **mounts** from ``/tf_static``: the sensor's ``frame_id`` chained up to the base frame gives
   the transducer's offset and the rotation added to its bearings (identity when absent).
 * the Crazyflie **RawData** layout (``infrastructure/msg/RawData`` topics ``.../state_ranger_qxyzw``
-  and ``.../state_xyzv``, see :func:`hecmap.logs.load_bag`), in either ROS version.
+  and ``.../state_xyzv`` of ``rice.bag``), in either ROS version: each ranger message is one ring
+  reading of 4 beams (raw[0:4] = right, front, left, back at -90, 0, 90, 180 deg), the heading the
+  yaw of its quaternion (raw[5:9]), the position from ``state_xyzv`` (raw[0:2]); ``kind="sonar"``,
+  beam width 27 deg (VL53L1x), default limits 0.05 < r < 3.5 m (the rangers are trusted to about
+  2 m; readings of 4 m and more are spurious).
 
 Times are header stamps (the bag's receive time when a stamp is zero). A reading's pose is
 interpolated between the pose messages around it (``sync="interpolate"``: at a pose message's own
@@ -52,15 +56,22 @@ import numpy.typing as npt
 
 from hecmap import se2
 from hecmap.errors import LogFormatError
+from hecmap.io._reader import LogFile, LogReader
+from hecmap.log import SonarLog
 
 __all__ = [
     "BAG_SUFFIXES",
+    "CRAZYFLIE_BEAM_WIDTH",
+    "CRAZYFLIE_BEARINGS",
+    "CRAZYFLIE_MAX_RANGE",
     "LASERSCAN",
     "ODOMETRY",
     "POINTCLOUD2",
     "POSESTAMPED",
     "POSE_COVARIANCE",
     "RANGE",
+    "RANGE_SIDE_BEARINGS",
+    "READER",
     "TFMESSAGE",
     "is_bag",
     "load_bag",
@@ -79,6 +90,21 @@ TFMESSAGE = "tf2_msgs/msg/TFMessage"
 RAWDATA = "infrastructure/msg/RawData"
 SCAN_TYPES = (LASERSCAN, POINTCLOUD2, RANGE)
 POSE_TYPES = (ODOMETRY, POSESTAMPED, POSE_COVARIANCE)
+
+#: Bearings (rad, robot frame) assumed for Range frames/topics named after a side.
+RANGE_SIDE_BEARINGS = {
+    "front": 0.0,
+    "left": math.pi / 2,
+    "back": math.pi,
+    "rear": math.pi,
+    "right": -math.pi / 2,
+}
+#: Crazyflie multiranger layout (``infrastructure/msg/RawData``): raw[0:4] = right front left back.
+CRAZYFLIE_BEARINGS = (-math.pi / 2, 0.0, math.pi / 2, math.pi)
+#: Default no-return threshold for the crazyflie ToF rangers (m).
+CRAZYFLIE_MAX_RANGE = 3.5
+#: Full field of view of one VL53L1x ranger (27 deg, its datasheet), used as the beam width.
+CRAZYFLIE_BEAM_WIDTH = math.radians(27.0)
 
 #: File suffixes of bags: ROS 1, ROS 2 MCAP storage, ROS 2 sqlite3 storage.
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -149,12 +175,13 @@ def load_bag(
     pose_topic: str | None = None,
     max_range: float | None = None,
     min_range: float | None = None,
+    odom_topic: str | None = None,
     range_bearings: dict[str, float] | None = None,
     sync: str = "interpolate",
     cloud_band: float = CLOUD_BAND,
     source: str = "",
-) -> Any:
-    """Load a ROS 1 or ROS 2 bag into a :class:`~hecmap.logs.SonarLog` (see the module docstring).
+) -> SonarLog:
+    """Load a ROS 1 or ROS 2 bag into a :class:`~hecmap.log.SonarLog` (see the module docstring).
 
     Parameters
     ----------
@@ -170,13 +197,24 @@ def load_bag(
         How a reading gets its pose.
     cloud_band
         Full height (m) of the PointCloud2 band kept around the sensor's plane.
+    odom_topic
+        The older name of ``pose_topic``.
     source
         Provenance string for the log and the error messages (default: ``path``).
+
+    Raises
+    ------
+    LogFormatError
+        An unreadable bag, or one without a scan or pose source (the message lists what it has).
     """
     from rosbags.highlevel import AnyReader
 
     if sync not in ("interpolate", "nearest"):
         raise ValueError(f"sync must be 'interpolate' or 'nearest', got {sync!r}")
+    if odom_topic is not None:
+        if pose_topic is not None and pose_topic != odom_topic:
+            raise ValueError("give pose_topic or its older name odom_topic, not both")
+        pose_topic = odom_topic
     if not (math.isfinite(cloud_band) and cloud_band > 0):
         raise ValueError(f"cloud_band must be a positive number of metres, got {cloud_band!r}")
     src = source or str(path)
@@ -387,8 +425,6 @@ class _Bag:
         ring = bool(np.all(sizes == 4)) and bool(
             np.all(np.abs(np.abs(np.asarray(steps)) - math.pi / 2) < 1e-3)
         )
-        from hecmap.logs import CRAZYFLIE_BEAM_WIDTH
-
         return _Readings(
             time=np.repeat(np.asarray(times), sizes),
             scan=scan,
@@ -497,8 +533,6 @@ class _Bag:
             for name in (topic, frame):
                 if name in bearings:
                     return 0.0, 0.0, float(bearings[name])
-        from hecmap.logs import RANGE_SIDE_BEARINGS
-
         sides = {RANGE_SIDE_BEARINGS[w] for w in _words(topic, frame) if w in RANGE_SIDE_BEARINGS}
         if len(sides) == 1:
             return 0.0, 0.0, sides.pop()
@@ -510,8 +544,6 @@ class _Bag:
     def crazyflie(
         self, ranger: str, state: str, max_range: float | None, min_range: float | None
     ) -> Any:
-        from hecmap.logs import CRAZYFLIE_BEAM_WIDTH, CRAZYFLIE_BEARINGS, CRAZYFLIE_MAX_RANGE
-
         t_state: list[float] = []
         xy: list[npt.NDArray[Any]] = []
         t_rng: list[float] = []
@@ -735,8 +767,6 @@ class _Readings:
         src: str,
         notes: list[str],
     ) -> Any:
-        from hecmap.logs import SonarLog
-
         source = src + "".join(f" [{note}]" for note in notes)
         if not np.isfinite(pose).all():
             raise LogFormatError(src, "non-finite pose in the pose messages")
@@ -875,3 +905,31 @@ class _StaticTree:
             seen.add(parent)
             frame = parent
         return pose
+
+
+# --- the registry entry -------------------------------------------------------------------------
+
+
+def _sniff(head: bytes) -> bool:
+    return any(head.startswith(m) for m in BAG_MAGICS[1:])
+
+
+def read_file(
+    file: LogFile,
+    max_range: float | None,
+    scan_topic: str | None = None,
+    pose_topic: str | None = None,
+) -> SonarLog:
+    """The registry's read: an opened bag file (never a gzipped one: a bag is read in place)."""
+    if file.gzipped:
+        raise LogFormatError(file.source, "gzip-compressed ROS bags are not supported; gunzip it")
+    return load_bag(
+        file.path,
+        max_range=max_range,
+        scan_topic=scan_topic,
+        pose_topic=pose_topic,
+        source=file.source,
+    )
+
+
+READER = LogReader("rosbag", BAG_SUFFIXES, read_file, magic=BAG_MAGICS[0], sniff=_sniff)

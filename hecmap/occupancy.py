@@ -1,4 +1,4 @@
-"""A map as a Nav2 occupancy grid: the trinary image + YAML pair ``map_saver`` writes.
+"""A map as a trinary occupancy grid, the form ROS navigation (Nav2's map_server) takes.
 
 A cell is
 
@@ -11,29 +11,20 @@ A cell is
 * **unknown** everywhere else.
 
 The grid is axis-aligned, its lower-left corner snapped to a multiple of the resolution; row 0
-is the lowest ``y``. :func:`save_nav2` writes it as Nav2's map_server reads it: a binary P5 PGM
-(occupied 0, free 254, unknown 205; rows flipped, so the image's first row is the highest ``y``)
-and a YAML file (``image``, ``mode: trinary``, ``resolution``, ``origin`` = the lower-left
-corner, ``negate: 0``, ``occupied_thresh: 0.65``, ``free_thresh: 0.196``). Under map_server's
-trinary rule, ``p = (255 - pixel) / 255``: 0 gives 1.0 > 0.65 (occupied), 254 gives 0.004 < 0.196
-(free) and 205 gives 0.196... above ``free_thresh`` and below ``occupied_thresh`` (unknown).
-:func:`keepout_grid` is the same grid with the polygons as the keepout zones and nothing unknown,
-the mask Nav2's keepout filter reads.
+is the lowest ``y``. :func:`keepout_grid` is the same grid with the polygons as the keepout zones
+and nothing unknown, the mask Nav2's keepout filter reads. The files (PGM + YAML) are written by
+:func:`hecmap.io.exports.save_nav2`; the MCAP's ``/map`` by :mod:`hecmap.io.mcap`.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import shapely
-
-from hecmap._atomic import atomic_write
 
 __all__ = [
     "FREE",
@@ -42,9 +33,7 @@ __all__ = [
     "OccupancyGrid",
     "beam_cells",
     "keepout_grid",
-    "nav2_yaml",
     "occupancy_grid",
-    "save_nav2",
 ]
 
 BoolArray = npt.NDArray[np.bool_]
@@ -52,10 +41,6 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Cell values, as in ``nav_msgs/OccupancyGrid``.
 OCCUPIED, FREE, UNKNOWN = 100, 0, -1
-#: map_saver's trinary pixels and thresholds.
-PIXEL = {OCCUPIED: 0, FREE: 254, UNKNOWN: 205}
-OCCUPIED_THRESH = 0.65
-FREE_THRESH = 0.196
 #: Cells the grid may hold (a 100 m x 100 m floor at 5 cm is 4 M cells).
 MAX_CELLS = 50_000_000
 
@@ -88,16 +73,6 @@ class OccupancyGrid:
         x = self.origin[0] + (np.arange(w) + 0.5) * self.resolution
         y = self.origin[1] + (np.arange(h) + 0.5) * self.resolution
         return x, y
-
-    def pgm(self) -> bytes:
-        """The binary P5 PGM map_saver writes (rows flipped: the first row is the highest y)."""
-        h, w = self.shape
-        lut = np.full(256, PIXEL[UNKNOWN], dtype=np.uint8)
-        lut[OCCUPIED] = PIXEL[OCCUPIED]
-        lut[FREE] = PIXEL[FREE]
-        pixels = lut[self.cells.astype(np.uint8)][::-1]
-        header = f"P5\n# CREATOR: hecmap {self.resolution:.3f} m/pix\n{w} {h}\n255\n"
-        return header.encode("ascii") + pixels.tobytes()
 
 
 def _grid_frame(
@@ -217,7 +192,7 @@ def occupancy_grid(
         The explored space as a shapely geometry: its cells are free. Takes precedence over
         ``log``.
     log
-        A :class:`~hecmap.logs.SonarLog` whose beams give the free cells when there is no
+        A :class:`~hecmap.log.SonarLog` whose beams give the free cells when there is no
         ``explored`` geometry. With neither, every cell outside the polygons is unknown.
     """
     from hecmap.contours import path_polygons
@@ -257,32 +232,3 @@ def keepout_grid(model: Any, grid: OccupancyGrid, *, p: float = 0.9) -> Occupanc
     cells = np.where(inside, OCCUPIED, FREE).astype(np.int8)
     cells.setflags(write=False)
     return OccupancyGrid(cells, grid.resolution, grid.origin)
-
-
-def nav2_yaml(grid: OccupancyGrid, image: str) -> str:
-    """The map_server YAML of ``grid`` stored in the image file named ``image``."""
-    ox, oy = (float(v) for v in grid.origin)
-    return (
-        f"image: {image}\n"
-        "mode: trinary\n"
-        f"resolution: {grid.resolution!r}\n"
-        f"origin: [{ox!r}, {oy!r}, 0.0]\n"
-        "negate: 0\n"
-        f"occupied_thresh: {OCCUPIED_THRESH}\n"
-        f"free_thresh: {FREE_THRESH}\n"
-    )
-
-
-def save_nav2(grid: OccupancyGrid, path: str | os.PathLike[str]) -> tuple[Path, Path]:
-    """Write ``grid`` as ``path`` (YAML) and the PGM beside it (same stem), each atomically.
-
-    The image is written first, so a YAML file on disk always names a complete image.
-    Returns ``(yaml path, pgm path)``.
-    """
-    target = Path(path)
-    if target.suffix.lower() not in (".yaml", ".yml"):
-        raise ValueError(f"{target}: a Nav2 map file ends in .yaml")
-    image = target.with_suffix(".pgm")
-    atomic_write(image, grid.pgm())
-    atomic_write(target, nav2_yaml(grid, image.name).encode("utf-8"))
-    return target, image

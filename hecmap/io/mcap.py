@@ -1,8 +1,8 @@
-"""A map as one ROS 2 MCAP file that Foxglove, rviz and Rerun open: the map over the data.
+"""A map (and a log) as ROS messages, in one ROS 2 MCAP file that Foxglove, rviz and Rerun open.
 
 Topics written (ROS 2 Humble message definitions, CDR, embedded in the file):
 
-* ``/map`` ``nav_msgs/msg/OccupancyGrid``: the Nav2 grid of :func:`hecmap.nav2.occupancy_grid`
+* ``/map`` ``nav_msgs/msg/OccupancyGrid``: the Nav2 grid of :func:`hecmap.occupancy.occupancy_grid`
   (row-major from the lower-left cell, 100 occupied, 0 free, -1 unknown), frame ``map``;
 * ``/hecmap/markers`` ``visualization_msgs/msg/MarkerArray``: namespace ``nodes`` (one
   ``LINE_LIST`` of every node's p-contour ellipse, 32 vertices each), ``polygons`` (one
@@ -174,7 +174,7 @@ def marker_lines(
     """
     from hecmap.contours import ellipse_rings, path_polygons
 
-    rings = ellipse_rings(model.means_, model.covariances_, p, ELLIPSE_VERTICES, "inscribed")
+    rings = ellipse_rings(model, p, ELLIPSE_VERTICES, "inscribed")
     polygon_rings = []
     for poly in path_polygons(model, p, 0.0):
         for ring in (poly.exterior, *poly.interiors):
@@ -243,7 +243,7 @@ def _scan_layout(log: Any) -> tuple[np.ndarray, np.ndarray, bool]:
 
 
 def log_messages(log: Any, builder: MessageBuilder | None = None) -> Iterator[Message]:
-    """A :class:`~hecmap.logs.SonarLog` as ROS 2 messages, each at its reading's time.
+    """A :class:`~hecmap.log.SonarLog` as ROS 2 messages, each at its reading's time.
 
     One pose per scan (its first reading's) on ``/odom`` and ``/tf``; a regular fan of beams
     (every scan: consecutive transducers, constant bearing step, one mount) as a LaserScan in
