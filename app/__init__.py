@@ -1,9 +1,16 @@
 """The hecmap inspector: a viser web page to watch a map learn from sonar, then use it.
 
-Run ``hecmap-inspector`` (or ``python -m app``) and open the printed URL. The package is thin:
-:mod:`app.draw` (pure drawing functions), :mod:`app.state` and :mod:`app.session` (what the app
-knows and does, one command at a time), :mod:`app.worker` (the one thread that runs them),
-:mod:`app.gui` (the panel) and :mod:`app.server` (the viser wiring). All maths is in ``hecmap``.
+Run ``hecmap-inspector`` (or ``python -m app``) and open the printed URL. The package is thin,
+and all maths is in ``hecmap``:
+
+- :mod:`app.features`: one module per panel folder (training, planning, localize, view, files),
+  each with its state, its controls and its commands; a new control goes there;
+- :mod:`app.session`: what the features share (the log, the map, the confidence, the armed
+  click) and the signals they talk through;
+- :mod:`app.draw` (pure drawing functions) and :mod:`app.style` (every colour, width, height);
+- :mod:`app.canvas` (the viser scene), :mod:`app.worker` (the one thread that runs every
+  command), :mod:`app.upload` (uploads parsed in their own process) and :mod:`app.server`
+  (the :class:`Inspector` that ties a viser server, the worker and the features together).
 """
 
 from __future__ import annotations

@@ -17,6 +17,8 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
+from hecmap.se2 import robot_to_world
+
 FloatArray = npt.NDArray[np.float64]
 Float32Array = npt.NDArray[np.float32]
 UInt8Array = npt.NDArray[np.uint8]
@@ -40,8 +42,6 @@ __all__ = [
     "ring_segments",
     "robot_segments",
     "wall_segments",
-    "wxyz_from_yaw",
-    "yaw_from_wxyz",
 ]
 
 #: One degenerate segment far below the floor: viser needs at least one segment in a node.
@@ -124,11 +124,10 @@ def robot_segments(pose: npt.ArrayLike, radius: float, z: float = 0.0) -> Float3
 
     ``pose`` is ``(x, y, theta)``; the heading line ends on the circle in direction ``theta``.
     """
-    x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64).reshape(3))
-    ring = circle_segments([[x, y]], radius, n=24, z=z)
-    head = polyline_segments(
-        [[x, y], [x + 1.4 * radius * math.cos(th), y + 1.4 * radius * math.sin(th)]], z
-    )
+    q = np.asarray(pose, dtype=np.float64).reshape(3)
+    ring = circle_segments(q[None, :2], radius, n=24, z=z)
+    tip = robot_to_world([[1.4 * radius, 0.0]], q)
+    head = polyline_segments(np.concatenate((q[None, :2], tip)), z)
     return np.concatenate((ring, head), axis=0)
 
 
@@ -285,14 +284,3 @@ def ray_ground_point(
     if t < 0:
         return None
     return (o + t * d)[:2]
-
-
-def wxyz_from_yaw(theta: float) -> FloatArray:
-    """Quaternion ``(w, x, y, z)`` of a rotation by ``theta`` about +z."""
-    return np.array([math.cos(theta / 2.0), 0.0, 0.0, math.sin(theta / 2.0)])
-
-
-def yaw_from_wxyz(wxyz: npt.ArrayLike) -> float:
-    """Heading about +z of a quaternion ``(w, x, y, z)`` (its rotation of +x, projected)."""
-    w, x, y, z = (float(v) for v in np.asarray(wxyz, dtype=np.float64).reshape(4))
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

@@ -37,12 +37,14 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from app.state import MAX_UPLOAD_BYTES
-
 FloatArray = npt.NDArray[np.float64]
+
+#: Uploads larger than this are refused (stated on the upload button).
+MAX_UPLOAD_BYTES = 20 * 1024 * 1024
 
 __all__ = [
     "ACTIONS",
+    "MAX_UPLOAD_BYTES",
     "ParseOutcome",
     "ParsedUpload",
     "UploadParser",

@@ -66,8 +66,6 @@ class Worker:
         self._stop = False
         self._woken = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
-        self.commands_run = 0
-        self.errors = 0
 
     # -- posting ---------------------------------------------------------------------------
     def post(
@@ -101,7 +99,7 @@ class Worker:
         return cmd.future
 
     def call(self, fn: Callable[[], Any], timeout: float | None = 30.0) -> Any:
-        """Run ``fn`` on the worker and wait for its result (for tests and the benchmark)."""
+        """Run ``fn`` on the worker and wait for its result (at once, on the worker itself)."""
         if threading.current_thread() is self._thread:
             return fn()
         return self.post(fn, "call").result(timeout)
@@ -140,7 +138,6 @@ class Worker:
 
     # -- the loop --------------------------------------------------------------------------
     def _report(self, exc: BaseException, cmd: Command | None) -> None:
-        self.errors += 1
         try:
             self._on_error(exc, cmd)
         except Exception:  # the error reporter itself failed: print, never die
@@ -188,4 +185,3 @@ class Worker:
             self._report(exc, cmd)
         else:
             cmd.future.set_result(result)
-            self.commands_run += 1

@@ -14,10 +14,11 @@ import os
 import statistics
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from app.headless import (
+from benchmarks._browser import (
     CHROMIUM,
     free_port,
     launch,
@@ -30,6 +31,26 @@ from app.headless import (
 from benchmarks._common import Table, main_for
 
 
+def _timed_epochs(training: Any) -> list[float]:
+    """Times (s) of every epoch + redraw ``training`` runs from now on, by Play or by Step.
+
+    Wraps the instance's ``step`` (Play's ticker and Step both call ``self.step()``); a call
+    that ran no epoch (training had finished) is not counted.
+    """
+    times: list[float] = []
+    step = training.step
+
+    def timed() -> bool:
+        t0 = time.perf_counter()
+        ran = step()
+        if ran:
+            times.append(time.perf_counter() - t0)
+        return ran
+
+    training.step = timed
+    return times
+
+
 def _epoch_table(quick: bool) -> Table:
     from app.server import Inspector
 
@@ -39,25 +60,26 @@ def _epoch_table(quick: bool) -> Table:
     )
     app = Inspector("room", port=free_port())
     try:
-        s = app.session
+        s, t = app.features.session, app.features.training
+        times = _timed_epochs(t)
         runs = 1 if quick else 3
         ellipse_only: list[float] = []
         full: list[float] = []
         for _ in range(runs):
-            app.worker.call(lambda: s.reset(s.state.params))
+            app.worker.call(t.reset)
             # Play at full speed: the ellipses every epoch, polygons + replan at most every 0.25 s.
-            app.worker.call(lambda: (s.epoch_seconds.clear(), s.set_speed(60)))
-            app.worker.call(lambda: s.set_playing(True))
-            while app.worker.call(lambda: s.state.fit_iter is not None):
+            app.worker.call(lambda: (times.clear(), t.set_speed(60)))
+            app.worker.call(lambda: t.set_playing(True))
+            while app.worker.call(lambda: t.state.fit_iter is not None):
                 time.sleep(0.05)
-            ellipse_only += s.epoch_seconds
+            ellipse_only += times
             # Stepping (not playing): polygons and replanning on every epoch too.
-            app.worker.call(lambda: s.reset(s.state.params))
+            app.worker.call(t.reset)
             app.worker.call(lambda: (s.pick("start"), s.click([1.3, 1.3]), s.click([5.2, 4.6])))
-            s.epoch_seconds.clear()
-            while app.worker.call(lambda: s.state.fit_iter is not None):
-                app.worker.call(s.step)
-            full += s.epoch_seconds
+            times.clear()
+            while app.worker.call(lambda: t.state.fit_iter is not None):
+                app.worker.call(t.step)
+            full += times
         for name, xs in (
             ("epoch + ellipses (Play; polygons every 0.25 s)", ellipse_only),
             ("epoch + ellipses + polygons (Step; replan debounced 0.15 s)", full),
@@ -72,7 +94,7 @@ def _epoch_table(quick: bool) -> Table:
                 "< 30 ms",
             )
         t.notes.append(
-            f"final map: {s.state.n_nodes} nodes from {s.state.points.shape[0]} points; "
+            f"final map: {s.n_nodes} nodes from {s.data.points.shape[0]} points; "
             "times include building and queueing the viser scene messages"
         )
     finally:
@@ -115,12 +137,13 @@ def _browser_tables(quick: bool) -> list[Table]:
     from playwright.sync_api import sync_playwright
 
     app = Inspector("room", port=free_port())
+    f = app.features
     try:
         with sync_playwright() as p:
             browser = launch(p)
             page = open_inspector(browser, app.server.get_port())
             set_number(page, "Epochs / s", "60")
-            wait_for(lambda: app.session.state.epochs_per_second >= 60, timeout=5)
+            wait_for(lambda: f.training.state.epochs_per_second >= 60, timeout=5)
             for run in range(1 if quick else 3):
                 if run:
                     page.get_by_role("button", name="Reset", exact=True).click()
@@ -128,13 +151,13 @@ def _browser_tables(quick: bool) -> list[Table]:
                 t0 = page.evaluate("() => performance.now()")
                 page.get_by_role("button", name="Play", exact=True).click()
                 s0 = time.perf_counter()
-                while not app.session.state.finished and time.perf_counter() - s0 < 120:
+                while not f.training.state.finished and time.perf_counter() - s0 < 120:
                     time.sleep(0.005)
                 server_sec = time.perf_counter() - s0
                 wait_text(page, r"^Epoch 100/100 .* done", 120)
                 t1 = page.evaluate("() => performance.now()")
                 sec = (t1 - t0) / 1000.0
-                train.add(run + 1, sec, 100 / sec, server_sec, app.session.state.n_nodes, "< 10 s")
+                train.add(run + 1, sec, 100 / sec, server_sec, f.session.n_nodes, "< 10 s")
             train.notes.append(
                 "from the Play click to the page showing 'Epoch 100/100 … done', timed in the "
                 "page (includes the click's round trip and the software-WebGL rendering)"
@@ -142,9 +165,9 @@ def _browser_tables(quick: bool) -> list[Table]:
             # Start and goal, then slide the confidence through its number box.
             app.worker.call(
                 lambda: (
-                    app.session.pick("start"),
-                    app.session.click([1.3, 1.3]),
-                    app.session.click([5.2, 4.6]),
+                    f.session.pick("start"),
+                    f.session.click([1.3, 1.3]),
+                    f.session.click([5.2, 4.6]),
                 )
             )
             wait_text(page, r"^Path \d", 10)
@@ -163,7 +186,7 @@ def _browser_tables(quick: bool) -> list[Table]:
                 t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
                 ms = float("nan") if t1 is None or t0 is None else t1 - t0
                 times.append(ms)
-                plan = app.session.state.plan
+                plan = f.planning.state.plan
                 desc = f"{plan.length:.2f} m" if plan is not None and plan.found else "none"
                 slider.add(f"{v:.2f}", ms, desc)
             ok = [x for x in times if x == x]

@@ -238,19 +238,19 @@ def _uuid(handle: Any) -> str:
 def _free_poses(app: Any, n: int, seed: int) -> np.ndarray:
     """``n`` poses in free space (floor plan) or near the log's poses."""
     rng = np.random.default_rng(seed)
-    st = app.session.state
-    if st.floor is not None:
+    data = app.features.session.data
+    if data.floor is not None:
         from shapely.geometry import Point
 
-        xmin, ymin, xmax, ymax = st.floor.bounds
+        xmin, ymin, xmax, ymax = data.floor.bounds
         out = []
-        free = st.floor.free.buffer(-0.3)
+        free = data.floor.free.buffer(-0.3)
         while len(out) < n:
             x, y = rng.uniform(xmin, xmax), rng.uniform(ymin, ymax)
             if free.contains(Point(x, y)):
                 out.append((x, y, rng.uniform(-math.pi, math.pi)))
         return np.asarray(out)
-    poses = np.asarray(st.scan_poses)
+    poses = np.asarray(data.scan_poses)
     return poses[rng.integers(0, len(poses), n)]
 
 
@@ -264,13 +264,14 @@ async def _every(period: float, until: float, action: Callable[[int], Awaitable[
 
 
 async def _drive(app: Any, clients: list[Client], seconds: float, poses: np.ndarray) -> Counter:
+    import viser.transforms as tf
     from viser import _messages as m
 
-    panel = app.panel
+    f = app.features
     until = time.perf_counter() + seconds
     actions: Counter[str] = Counter()
     slider, trainer, planner, localizer, viewer = clients
-    conf = _uuid(panel.confidence)
+    conf = _uuid(f.planning.confidence)
 
     async def drag(i: int) -> None:
         await slider.set_value(conf, round(0.5 + 0.49 * abs(math.sin(i / 25.0)), 2))
@@ -278,14 +279,14 @@ async def _drive(app: Any, clients: list[Client], seconds: float, poses: np.ndar
 
     async def train(i: int) -> None:
         what = "Step" if i % 10 else ("Play" if (i // 10) % 2 == 0 else "Pause")
-        await trainer.send(m.GuiUpdateMessage(_uuid(panel.controls), {"value": what}))
+        await trainer.send(m.GuiUpdateMessage(_uuid(f.training.controls), {"value": what}))
         if i % 15 == 7:
-            await trainer.set_value(_uuid(panel.speed), float(10 + (i % 50)))
+            await trainer.set_value(_uuid(f.training.speed), float(10 + (i % 50)))
         actions[f"training: {what}"] += 1
 
     async def plan(i: int) -> None:
         a, b = poses[i % len(poses)], poses[(i + 3) % len(poses)]
-        await planner.send(m.GuiUpdateMessage(_uuid(panel.pick_plan), {"value": True}))
+        await planner.send(m.GuiUpdateMessage(_uuid(f.planning.pick_plan), {"value": True}))
         await asyncio.sleep(0.05)
         for p in (a, b):
             await planner.send(
@@ -302,8 +303,8 @@ async def _drive(app: Any, clients: list[Client], seconds: float, poses: np.ndar
 
     async def localize(i: int) -> None:
         p = poses[(i * 7 + 1) % len(poses)]
-        name = panel.marker.name
-        wxyz = (math.cos(p[2] / 2), 0.0, 0.0, math.sin(p[2] / 2))
+        name = app.canvas.robot.name
+        wxyz = tuple(float(q) for q in tf.SO3.from_z_radians(float(p[2])).wxyz)
         await localizer.send(m.TransformControlsDragStartMessage(name))
         await localizer.send(
             m.TransformControlsUpdateMessage(name, wxyz, (float(p[0]), float(p[1]), 0.0))
@@ -312,12 +313,13 @@ async def _drive(app: Any, clients: list[Client], seconds: float, poses: np.ndar
         actions["localizations"] += 1
 
     async def view(i: int) -> None:
-        boxes = [panel.show_points, panel.show_ellipses, panel.show_polygons, panel.color_nodes]
+        shown = f.view.shown
+        boxes = [shown["points"], shown["ellipses"], shown["polygons"], f.view.color_nodes]
         box = boxes[i % len(boxes)]
         await viewer.set_value(_uuid(box), bool((i // len(boxes)) % 2))
         if i % 5 == 0:
-            await viewer.set_value(_uuid(panel.radius), round(0.05 * (i % 4), 2))
-            await viewer.set_value(_uuid(panel.offset_xy), round(0.1 + 0.05 * (i % 6), 2))
+            await viewer.set_value(_uuid(f.planning.radius), round(0.05 * (i % 4), 2))
+            await viewer.set_value(_uuid(f.localize.offset_xy), round(0.1 + 0.05 * (i % 6), 2))
         actions["view changes"] += 1
 
     await asyncio.gather(
@@ -334,28 +336,39 @@ async def _settle(app: Any, clients: list[Client]) -> None:
     """Pause training, let the last commands and broadcasts drain."""
     from viser import _messages as m
 
-    await clients[1].send(m.GuiUpdateMessage(_uuid(app.panel.controls), {"value": "Pause"}))
+    training = app.features.training
+    await clients[1].send(m.GuiUpdateMessage(_uuid(training.controls), {"value": "Pause"}))
     for _ in range(100):
         await asyncio.sleep(0.1)
-        if app.worker.pending() == 0 and not app.session.state.playing:
+        if app.worker.pending() == 0 and not training.state.playing:
             break
     await asyncio.sleep(1.5)
 
 
 def _compare(app: Any, clients: list[Client]) -> tuple[bool, list[str]]:
     """Do all clients show the server's panel (texts, slider, checkboxes, numbers)?"""
-    panel = app.panel
+    f = app.features
+    texts = {
+        "source": f.session.source_text,
+        "status": f.training.status,
+        "training_hint": f.training.hint,
+        "map": f.planning.map_text,
+        "relaxed": f.planning.relaxed_text,
+        "plan": f.planning.plan_text,
+        "pick": f.session.pick_text,
+        "localize": f.localize.text,
+    }
     widgets = {
-        **{f"text:{k}": h for k, h in panel.texts.items()},
-        "confidence": panel.confidence,
-        "speed": panel.speed,
-        "radius": panel.radius,
-        "offset_xy": panel.offset_xy,
-        "show_points": panel.show_points,
-        "show_ellipses": panel.show_ellipses,
-        "show_polygons": panel.show_polygons,
-        "color_nodes": panel.color_nodes,
-        "progress": panel.progress,
+        **{f"text:{k}": h for k, h in texts.items()},
+        "confidence": f.planning.confidence,
+        "speed": f.training.speed,
+        "radius": f.planning.radius,
+        "offset_xy": f.localize.offset_xy,
+        "show_points": f.view.shown["points"],
+        "show_ellipses": f.view.shown["ellipses"],
+        "show_polygons": f.view.shown["polygons"],
+        "color_nodes": f.view.color_nodes,
+        "progress": f.training.progress,
     }
     diffs = []
     for label, handle in widgets.items():
@@ -420,8 +433,8 @@ def _rate(epochs: list[tuple[float, int]], t0: float, t1: float) -> tuple[float,
 
 def soak(seconds: float = 60.0, upload_mb: float = 20.0, source: str = "room") -> SoakResult:
     """Run the soak and the upload-under-load measurement; see the module docstring."""
-    from app.headless import free_port
     from app.server import Inspector
+    from benchmarks._browser import free_port
     from hecmap.errors import USER_ERRORS
 
     stderr = io.StringIO()
@@ -438,9 +451,18 @@ def soak(seconds: float = 60.0, upload_mb: float = 20.0, source: str = "room") -
         original(exc, cmd)
 
     app.worker._on_error = on_error
+    refusals: list[str] = []  # what the user was told failed: commands and rejected uploads
+    notify = app.canvas.notify
+
+    def counting(title: str, body: str, client_id: int | None, error: bool) -> None:
+        if title.endswith(" failed") or title == "Upload rejected":
+            refusals.append(f"{title}: {body}")
+        notify(title, body, client_id, error)
+
+    app.canvas.notify = counting
     names = ["slider", "trainer", "planner", "localizer", "viewer"]
     clients = [Client(n, f"ws://127.0.0.1:{port}") for n in names]
-    status = _uuid(app.panel.texts["status"])
+    status = _uuid(app.features.training.status)
     for c in clients:
         c.status_uuid = status
     try:
@@ -479,7 +501,7 @@ def soak(seconds: float = 60.0, upload_mb: float = 20.0, source: str = "room") -
     result.server_errors = unexpected + loop.errors
     if "Traceback" in log:
         result.server_errors.append("traceback on stderr: " + log[log.index("Traceback") :][:2000])
-    result.notes.append(f"user-facing errors shown as notifications: {len(app.errors)}")
+    result.notes.append(f"user-facing errors shown as notifications: {len(refusals)}")
     return result
 
 
@@ -495,11 +517,11 @@ def _measure_upload(
     """
     from viser import _messages as m
 
-    from app.state import MAX_UPLOAD_BYTES, TrainParams
+    from app.upload import MAX_UPLOAD_BYTES
 
-    panel = app.panel
+    f = app.features
     watcher, uploader = clients[0], clients[4]
-    points_before = app.worker.call(lambda: len(app.session.state.points))
+    points_before = app.worker.call(lambda: len(f.session.data.points))
     files = [  # made up front, so the clients' event loop stays free during the measurement
         ("oversized.txt", b"0 0\n" * ((MAX_UPLOAD_BYTES + (1 << 20)) // 4)),
         ("big-bad-points.txt", _bad_upload(int(upload_mb * 1e6))),
@@ -508,7 +530,7 @@ def _measure_upload(
     async def one(name: str, content: bytes) -> dict[str, Any]:
         n_notes, n_acks = len(uploader.notifications), len(uploader.acks)
         t1 = time.perf_counter()
-        await _upload(uploader, _uuid(panel.upload), name, content)
+        await _upload(uploader, _uuid(f.files.upload_button), name, content)
         sent = time.perf_counter()
         t_ack = math.nan
         for _ in range(1200):  # until the refusal / rejection arrives (60 s at most)
@@ -542,15 +564,15 @@ def _measure_upload(
 
     async def run() -> tuple[float, list[dict[str, Any]]]:
         # A long training run to watch (through the worker, as the Reset button does).
-        app.worker.call(lambda: app.session.reset(TrainParams(epochs=10_000)), timeout=60)
-        await watcher.set_value(_uuid(panel.speed), 30.0)
-        await watcher.send(m.GuiUpdateMessage(_uuid(panel.controls), {"value": "Play"}))
+        app.worker.call(lambda: f.training.reset({"epochs": 10_000}), timeout=60)
+        await watcher.set_value(_uuid(f.training.speed), 30.0)
+        await watcher.send(m.GuiUpdateMessage(_uuid(f.training.controls), {"value": "Play"}))
         await asyncio.sleep(1.0)
         t0 = time.perf_counter()
         await asyncio.sleep(3.0)
         before, _ = _rate(watcher.epochs, t0, time.perf_counter())
         phases = [await one(name, content) for name, content in files]
-        await watcher.send(m.GuiUpdateMessage(_uuid(panel.controls), {"value": "Pause"}))
+        await watcher.send(m.GuiUpdateMessage(_uuid(f.training.controls), {"value": "Pause"}))
         await asyncio.sleep(0.5)
         return before, phases
 
@@ -558,7 +580,7 @@ def _measure_upload(
     # The inspector parses uploads in a child process; its memory is not in this one's RSS.
     result.parser_rss = sum(rss_bytes(p.pid) for p in multiprocessing.active_children())
     # Reset + Play retrained the map, but the rejected uploads must not have been merged into it.
-    result.map_unchanged = app.worker.call(lambda: len(app.session.state.points)) == points_before
+    result.map_unchanged = app.worker.call(lambda: len(f.session.data.points)) == points_before
 
 
 def run(quick: bool, data: Path) -> list[Table]:

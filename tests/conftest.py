@@ -1,14 +1,21 @@
-"""Shared test fixtures: where the real robot logs live, and a skip when they are absent."""
+"""Shared test fixtures: where the real robot logs live, and a skip when they are absent.
+
+The repository root goes on ``sys.path``: tests import ``benchmarks`` (the soak, the browser
+helpers in ``benchmarks._browser``), which is not an installed package.
+"""
 
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
 from hypothesis import settings
 
 ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:  # the benchmarks package (and its browser helpers) lives there
+    sys.path.insert(0, str(ROOT))
 SHARED_DATA = Path(os.environ.get("HECMAP_SHARED_DATA", ROOT.parent / "shared" / "data"))
 
 

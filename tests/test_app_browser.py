@@ -18,9 +18,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from app_fakes import Notifications, drawn
 from conftest import skip_without_chromium
 
-from app.headless import (
+from app.canvas import PANEL_PX
+from benchmarks._browser import (
     VIEWPORT,
     free_port,
     launch,
@@ -29,7 +31,6 @@ from app.headless import (
     wait_for,
     wait_text,
 )
-from app.server import PANEL_PX
 
 pytestmark = pytest.mark.browser
 
@@ -45,6 +46,11 @@ def inspector() -> Iterator[Any]:
     app = Inspector("room", host="127.0.0.1", port=free_port())
     yield app
     app.close()
+
+
+@pytest.fixture(scope="module")
+def notes(inspector: Any) -> Notifications:
+    return Notifications(inspector.canvas)
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +114,7 @@ def world_to_screen(
 
 def room_in_view(inspector: Any, client: Any = None, viewport: dict[str, int] = VIEWPORT) -> bool:
     """Whether the whole floor plan is on screen, left of the control panel."""
-    x0, y0, x1, y1 = inspector.session.state.floor.bounds
+    x0, y0, x1, y1 = inspector.features.session.data.floor.bounds
     corners = [(x0, y0), (x1, y0), (x0, y1), (x1, y1)]
     px = [world_to_screen(inspector, c, client, viewport) for c in corners]
     w, h = viewport["width"], viewport["height"]
@@ -125,6 +131,14 @@ def run(inspector: Any, fn: Callable[[], Any]) -> Any:
     return inspector.worker.call(fn)
 
 
+def training(inspector: Any) -> Any:
+    return inspector.features.training.state
+
+
+def planning(inspector: Any) -> Any:
+    return inspector.features.planning.state
+
+
 # --- the session ---------------------------------------------------------------------------------
 
 
@@ -132,15 +146,17 @@ def test_page_connects(page: Any, inspector: Any) -> None:
     assert re.match(r"Epoch 0/100 · rho 1\.00 · 0 nodes", status(page))
     wait_text(page, r"room · sonar · \d+ points")
     # Sonar points, the robot path and the floor plan are on the scene from the start.
-    assert inspector.canvas.count("points") == inspector.session.state.points.shape[0] > 1000
-    assert inspector.canvas.count("walls") > 10
-    assert inspector.canvas.count("robot_path") > 10
+    assert (
+        drawn(inspector.canvas, "points") == inspector.features.session.data.points.shape[0] > 1000
+    )
+    assert drawn(inspector.canvas, "walls") > 10
+    assert drawn(inspector.canvas, "robot_path") > 10
     # The camera looks straight down at the map (up +z, y up the screen).
     cam = client_of(inspector).camera
     assert cam.position[2] > 3.0 and abs(cam.position[1] - cam.look_at[1]) < 0.05
     # The whole room (its floor plan, -0.4..8 m by 0..6.5 m) is in view, left of the control panel,
     # even though the browser applies the server's initial camera after the tab was framed.
-    x0, _, x1, _ = inspector.session.state.floor.bounds
+    x0, _, x1, _ = inspector.features.session.data.floor.bounds
     assert x0 <= 0.0 and x1 >= 8.0
     wait_for(lambda: room_in_view(inspector), timeout=10)
     time.sleep(0.5)  # the view must stay put: nothing re-frames it behind the panel again
@@ -151,16 +167,16 @@ def test_page_connects(page: Any, inspector: Any) -> None:
 def test_step_changes_epoch_and_ellipses(page: Any, inspector: Any) -> None:
     page.get_by_role("button", name="Step", exact=True).click()
     wait_text(page, r"^Epoch 1/100", 10)
-    n1 = inspector.session.state.n_nodes
+    n1 = inspector.features.session.n_nodes
     assert n1 > 0
-    wait_for(lambda: inspector.canvas.count("ellipses") == 32 * n1)
+    wait_for(lambda: drawn(inspector.canvas, "ellipses") == 32 * n1)
     wait_text(page, rf"\b{n1} ellipses")
     for _ in range(3):
         page.get_by_role("button", name="Step", exact=True).click()
     wait_text(page, r"^Epoch 4/100", 10)
-    n4 = inspector.session.state.n_nodes
-    assert inspector.canvas.count("ellipses") == 32 * n4
-    assert run(inspector, lambda: inspector.session.state.epoch) == 4
+    n4 = inspector.features.session.n_nodes
+    assert drawn(inspector.canvas, "ellipses") == 32 * n4
+    assert run(inspector, lambda: training(inspector).epoch) == 4
     shot(page, "02-step")
 
 
@@ -169,24 +185,24 @@ def test_play_then_pause_advances(page: Any, inspector: Any) -> None:
     page.get_by_role("button", name="Play", exact=True).click()
     wait_for(lambda: epoch_of(page) >= before + 5, timeout=10)
     page.get_by_role("button", name="Pause", exact=True).click()
-    wait_for(lambda: not inspector.session.state.playing, timeout=5)
-    paused = run(inspector, lambda: inspector.session.state.epoch)
+    wait_for(lambda: not training(inspector).playing, timeout=5)
+    paused = run(inspector, lambda: training(inspector).epoch)
     time.sleep(0.6)
-    assert inspector.session.state.epoch == paused > before
+    assert training(inspector).epoch == paused > before
     wait_for(lambda: epoch_of(page) == paused, timeout=5)
     shot(page, "03-paused")
 
 
 def test_full_speed_training_finishes(page: Any, inspector: Any) -> None:
     set_number(page, "Epochs / s", "60")
-    wait_for(lambda: inspector.session.state.epochs_per_second >= 60, timeout=5)
+    wait_for(lambda: training(inspector).epochs_per_second >= 60, timeout=5)
     t0 = time.monotonic()
     page.get_by_role("button", name="Play", exact=True).click()
     wait_text(page, r"^Epoch 100/100 .* done", 60)
     elapsed = time.monotonic() - t0
-    assert inspector.session.state.finished
+    assert training(inspector).finished
     assert elapsed < 60
-    assert inspector.canvas.count("polygons") > 0
+    assert drawn(inspector.canvas, "polygons") > 0
     shot(page, "04-trained")
 
 
@@ -197,20 +213,20 @@ def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
     wait_text(page, re.escape("Click the goal on the map"))
     click_floor(page, inspector, (5.2, 4.6))
     wait_text(page, r"^Path \d+\.\d+ m · p ", 15)
-    st = inspector.session.state
+    st = planning(inspector)
     assert st.plan is not None and st.plan.found
     assert np.hypot(*(st.start - [1.3, 1.3])) < 0.25 and np.hypot(*(st.goal - [5.2, 4.6])) < 0.25
-    assert inspector.canvas.count("path") == st.plan.path.shape[0] - 1 >= 1
+    assert drawn(inspector.canvas, "path") == st.plan.path.shape[0] - 1 >= 1
     shot(page, "05-path")
 
 
 def test_slider_changes_polygons_and_path(page: Any, inspector: Any) -> None:
-    st = inspector.session.state
+    st = planning(inspector)
     before_area = sum(p.area for p in st.polygons)
     before_path = np.array(st.plan.path)
     set_number(page, "Confidence", "0.6")
     wait_text(page, r"path polygons at p 0\.60", 10)
-    wait_for(lambda: abs(inspector.session.state.confidence - 0.6) < 1e-9)
+    wait_for(lambda: abs(inspector.features.session.confidence - 0.6) < 1e-9)
     after_area = run(inspector, lambda: sum(p.area for p in st.polygons))
     assert after_area < before_area  # lower confidence, smaller contours
     after_path = run(inspector, lambda: np.array(st.plan.path))
@@ -228,7 +244,7 @@ def test_drop_robot_localizes_within_10_cm(page: Any, inspector: Any) -> None:
     line = wait_text(page, r"^Error \d+\.\d+ cm.*$", 20)
     err_cm = float(line.split()[1])
     assert err_cm < 10.0
-    st = inspector.session.state
+    st = inspector.features.localize.state
     assert np.hypot(*(st.estimate.pose[:2] - st.truth[:2])) < 0.1
     assert np.hypot(*(st.truth[:2] - [5.0, 1.5])) < 0.25
     time.sleep(1.8)  # let the ghost robot finish its climb
@@ -241,21 +257,23 @@ def _upload(page: Any, name: str, content: bytes) -> None:
     )
 
 
-def test_bad_upload_shows_error_and_keeps_map(page: Any, inspector: Any) -> None:
-    st = inspector.session.state
-    means = np.array(st.snapshot.means_)
-    n_points = st.points.shape[0]
-    errors = len(inspector.errors)
+def test_bad_upload_shows_error_and_keeps_map(
+    page: Any, inspector: Any, notes: Notifications
+) -> None:
+    s = inspector.features.session
+    means = np.array(s.nodes.means)
+    n_points = s.data.points.shape[0]
+    errors = len(notes.titled("Upload rejected"))
     _upload(page, "../../etc/evil\x07name.log", b"\x00\xffnot a log at all\n" * 50)
     wait_text(page, re.escape("Upload rejected"), 15)
     wait_text(page, r"evil_?name\.log", 5)
-    assert len(inspector.errors) == errors + 1
+    assert len(notes.titled("Upload rejected")) == errors + 1
     run(inspector, lambda: None)
-    assert np.array_equal(st.snapshot.means_, means) and st.points.shape[0] == n_points
+    assert np.array_equal(s.nodes.means, means) and s.data.points.shape[0] == n_points
     _upload(page, "empty.log", b"")
-    wait_for(lambda: len(inspector.errors) == errors + 2, timeout=15)
-    assert "empty" in inspector.errors[-1]
-    assert np.array_equal(st.snapshot.means_, means)
+    wait_for(lambda: len(notes.titled("Upload rejected")) == errors + 2, timeout=15)
+    assert "empty" in notes.titled("Upload rejected")[-1]
+    assert np.array_equal(s.nodes.means, means)
     shot(page, "08-bad-upload")
 
 
@@ -266,16 +284,16 @@ def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> N
     plan = load_plan("room")
     extra = simulate_log(plan, np.array([[1.5, 4.8], [6.5, 4.8]]), seed=7)
     path = save_log(extra, tmp_path / "extra.log")
-    st = inspector.session.state
-    n_points = st.points.shape[0]
-    means = np.array(st.snapshot.means_)
+    s = inspector.features.session
+    n_points = s.data.points.shape[0]
+    means = np.array(s.nodes.means)
     _upload(page, "extra.log", Path(path).read_bytes())
     wait_text(page, re.escape("Map updated"), 30)
     run(inspector, lambda: None)
     m = extra.points().shape[0]
-    assert st.points.shape[0] == n_points + m
+    assert s.data.points.shape[0] == n_points + m
     wait_text(page, rf"{n_points + m} points \({m} from 1 upload\)", 10)
-    assert st.snapshot.means_.shape != means.shape or not np.allclose(st.snapshot.means_, means)
+    assert s.nodes.means.shape != means.shape or not np.allclose(s.nodes.means, means)
     shot(page, "09-good-upload")
 
 

@@ -7,13 +7,7 @@ stepping and playing training, planning, localizing and toggling the view, all a
 
 from __future__ import annotations
 
-import sys
-
 import pytest
-from conftest import ROOT
-
-if str(ROOT) not in sys.path:  # the benchmarks package lives at the repository root
-    sys.path.insert(0, str(ROOT))
 
 from benchmarks.bench_soak import SoakResult, soak
 

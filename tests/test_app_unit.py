@@ -1,4 +1,4 @@
-"""The inspector without a browser: drawing functions, the worker, the session on a recorder."""
+"""The inspector without a browser: drawing functions, the worker, the features on a recorder."""
 
 from __future__ import annotations
 
@@ -13,12 +13,14 @@ from typing import Any
 import numpy as np
 import pytest
 import shapely
+from app_fakes import Notifications, Recorder, built, drawn
 
 from app import draw
-from app.headless import free_port, wait_for
-from app.session import FINISHED_HINT, Session, parse_upload, safe_display_name
-from app.state import MAX_UPLOAD_BYTES, TrainParams
+from app.features import Features
+from app.features.training import FINISHED_HINT
+from app.upload import MAX_UPLOAD_BYTES, ParsedUpload, parse_upload, safe_display_name
 from app.worker import Worker
+from benchmarks._browser import free_port, wait_for
 
 # --- drawing -----------------------------------------------------------------------------------
 
@@ -87,8 +89,6 @@ def test_palette_status_camera_ray() -> None:
     np.testing.assert_allclose(draw.ray_ground_point((0, 0, 4), (1, 0, -2)), [2, 0])
     assert draw.ray_ground_point((0, 0, 4), (1, 0, 0)) is None
     assert draw.ray_ground_point((0, 0, 4), (0, 0, 1)) is None
-    for theta in (-3.0, -0.5, 0.0, 1.2, 3.1):
-        assert draw.yaw_from_wxyz(draw.wxyz_from_yaw(theta)) == pytest.approx(theta)
 
 
 def test_grid_segments_fall_on_metres() -> None:
@@ -169,174 +169,127 @@ def test_worker_idle_paces_and_reports_idle_errors() -> None:
         w.stop()
 
 
-# --- the session on a recording canvas ---------------------------------------------------------
-
-
-class Recorder:
-    """A Canvas that keeps the latest of everything drawn."""
-
-    def __init__(self) -> None:
-        self.nodes: dict[str, Any] = {}
-        self.visible: dict[str, bool] = {}
-        self.texts: dict[str, str] = {}
-        self.notes: list[tuple[str, str, int | None, bool]] = []
-        self.downloads: list[tuple[int | None, str, bytes]] = []
-        self.progress = 0.0
-        self.marker_pose: Any = None
-
-    def segments(self, name: str, seg: Any, color: Any, width: float) -> None:
-        real = seg[seg[:, 0, 2] > -100] if seg.shape[0] else seg
-        self.nodes[name] = real
-
-    def points(self, name: str, xyz: Any, colors: Any, size: float) -> None:
-        self.nodes[name] = xyz[xyz[:, 2] > -100]
-        self.nodes[name + ".colors"] = np.asarray(colors)
-
-    def mesh(self, name: str, vertices: Any, faces: Any, color: Any, opacity: float) -> None:
-        self.nodes[name] = faces
-
-    def show(self, name: str, visible: bool) -> None:
-        self.visible[name] = visible
-
-    def text(self, key: str, value: str) -> None:
-        self.texts[key] = value
-
-    def training(self, progress: float, epochs: Any, errors: Any, nodes: Any) -> None:
-        self.progress = progress
-
-    def marker(self, pose: Any) -> None:
-        self.marker_pose = pose
-
-    def frame(self, bounds: Any) -> None:
-        self.bounds = bounds
-
-    def notify(self, title: str, body: str, client_id: int | None, error: bool) -> None:
-        self.notes.append((title, body, client_id, error))
-
-    def download(self, client_id: int | None, filename: str, content: bytes) -> None:
-        self.downloads.append((client_id, filename, content))
-
-    def count(self, name: str) -> int:
-        return int(self.nodes[name].shape[0])
+# --- the features on a recording canvas -------------------------------------------------------
 
 
 @pytest.fixture(scope="module")
-def trained() -> tuple[Session, Recorder]:
-    rec = Recorder()
-    s = Session(rec)
-    s.load("room")
-    s.run_to_end()
-    return s, rec
+def trained() -> tuple[Features, Recorder]:
+    f, rec, _ = built("room")
+    f.training.run_to_end()
+    return f, rec
 
 
-def test_session_load_and_step() -> None:
-    rec = Recorder()
-    s = Session(rec)
-    s.load("room")
-    assert rec.texts["status"].startswith("Epoch 0/")
-    assert rec.count("points") == s.state.points.shape[0] > 1000
+def test_load_and_step() -> None:
+    f, rec, _ = built("room")
+    s, t = f.session, f.training
+    assert t.status.content.startswith("Epoch 0/")
+    assert rec.count("points") == s.data.points.shape[0] > 1000
     assert rec.count("walls") > 0 and rec.count("ellipses") == 0
-    s.reset(TrainParams(n_nodes=6, epochs=5, alpha=0.05, seed=3))
-    assert s.step()
-    k1 = s.state.n_nodes
-    assert rec.texts["status"] == f"Epoch 1/5 · rho {s.state.rho:.2f} · {k1} nodes"
+    t.reset({"n_nodes": 6, "epochs": 5, "alpha": 0.05, "random_state": 3})
+    assert t.step()
+    k1 = s.n_nodes
+    assert t.status.content == f"Epoch 1/5 · rho {t.state.rho:.2f} · {k1} nodes"
     assert rec.count("ellipses") == 32 * k1 > 0
     assert rec.count("polygons") > 0
     for _ in range(4):
-        s.step()
-    assert s.state.finished and rec.texts["status"].endswith("done") and rec.progress == 100
-    assert not s.step()  # finished: nothing more to run
-    with pytest.raises(ValueError, match="initial nodes"):
-        s.reset(TrainParams(n_nodes=0))
-    s.set_color_by_node(True)
+        t.step()
+    assert t.state.finished and t.status.content.endswith("done") and t.progress.value == 100
+    assert not t.step()  # finished: nothing more to run
+    # The model's own rule and message; a refused Reset changes nothing.
+    with pytest.raises(ValueError, match=r"^HECKohonen: n_nodes must be >= 1, got 0$"):
+        t.reset({"n_nodes": 0})
+    assert t.state.finished and t.state.params["n_nodes"] == 6
+    f.view.set_color_by_node(True)
     colors = rec.nodes["points.colors"]
-    assert colors.shape == (s.state.points.shape[0], 3) and len(np.unique(colors, axis=0)) > 1
+    assert colors.shape == (s.data.points.shape[0], 3) and len(np.unique(colors, axis=0)) > 1
     # Play or Step after the last epoch says why nothing happens; Reset clears that again.
-    s.set_playing(True)
-    assert not s.state.playing and rec.texts["training_hint"] == FINISHED_HINT
-    rec.texts["training_hint"] = ""
-    assert not s.step() and rec.texts["training_hint"] == FINISHED_HINT
-    s.reset()
-    assert rec.texts["training_hint"] == "" and s.step()
+    t.set_playing(True)
+    assert not t.state.playing and t.hint.content == FINISHED_HINT
+    t.hint.content = ""
+    assert not t.step() and t.hint.content == FINISHED_HINT
+    t.reset()
+    assert t.hint.content == "" and t.step()
 
 
-def test_session_play_paces_epochs() -> None:
-    s = Session(Recorder())
-    s.load("room")
-    s.set_speed(20)
-    s.set_playing(True)
+def test_play_paces_epochs() -> None:
+    f, _, _ = built("room")
+    t = f.training
+    t.set_speed(20)
+    t.set_playing(True)
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < 0.5:
-        wait = s.tick()
+        wait = f.session.tick()
         time.sleep(min(wait or 0.01, 0.05))
-    assert 5 <= s.state.epoch <= 13  # about 10 at 20 epochs/s
-    s.set_playing(False)
-    e = s.state.epoch
-    s.tick()
-    assert s.state.epoch == e
+    assert 5 <= t.state.epoch <= 13  # about 10 at 20 epochs/s
+    t.set_playing(False)
+    e = t.state.epoch
+    f.session.tick()
+    assert t.state.epoch == e
 
 
-def test_session_confidence_plan_and_relaxation(trained: tuple[Session, Recorder]) -> None:
-    s, rec = trained
+def test_confidence_plan_and_relaxation(trained: tuple[Features, Recorder]) -> None:
+    f, rec = trained
+    s, pl = f.session, f.planning
     s.pick("start")
     s.click([1.3, 1.3])
     s.click([5.2, 4.6])
-    assert s.state.pick is None and s.state.plan.found
-    assert rec.texts["plan"].startswith("Path ") and rec.count("path") >= 1
-    area90 = sum(p.area for p in s.state.polygons)
+    assert s.pick_mode is None and pl.state.plan.found
+    assert pl.plan_text.content.startswith("Path ") and rec.count("path") >= 1
+    area90 = sum(p.area for p in pl.state.polygons)
     faces90 = rec.count("polygons")
-    s.set_confidence(0.6)
-    assert sum(p.area for p in s.state.polygons) < area90
+    pl.set_confidence(0.6)
+    assert sum(p.area for p in pl.state.polygons) < area90
     assert rec.count("polygons") > 0 and faces90 > 0
-    assert "p 0.60" in rec.texts["map"] and s.state.plan.found
+    assert "p 0.60" in pl.map_text.content and pl.state.plan.found
     with pytest.raises(ValueError, match="confidence"):
-        s.set_confidence(0.3)
+        pl.set_confidence(0.3)
     # A goal inside an obstacle: no path, with the planner's reason as a notification.
-    s.set_confidence(0.9)
-    inside = s.state.snapshot.means_[np.argmax(s.state.snapshot.counts_)]
+    pl.set_confidence(0.9)
+    inside = s.nodes.means[np.argmax(s.nodes.counts)]
     s.pick("start")
     s.click([1.3, 1.3])
     s.click(inside, client_id=3)
-    plan = s.state.plan
+    plan = pl.state.plan
     if not plan.found:
         title, body, cid, err = rec.notes[-1]
         assert title == "No path" and cid == 3 and err and body
-        assert rec.texts["plan"].startswith("No path")
+        assert pl.plan_text.content.startswith("No path")
     else:  # the planner relaxed p to get out of the obstacle
-        assert plan.relaxed and "relaxed" in rec.texts["relaxed"]
+        assert plan.relaxed and "relaxed" in pl.relaxed_text.content
 
 
-def test_session_localizes_dropped_robot(trained: tuple[Session, Recorder]) -> None:
-    s, rec = trained
-    s.drop_robot([5.0, 1.5, 0.3])
-    est, truth = s.state.estimate, s.state.truth
+def test_localizes_dropped_robot(trained: tuple[Features, Recorder]) -> None:
+    f, rec = trained
+    loc = f.localize
+    loc.drop_robot([5.0, 1.5, 0.3])
+    est, truth = loc.state.estimate, loc.state.truth
     assert np.hypot(*(est.pose[:2] - truth[:2])) < 0.1
-    assert rec.texts["localize"].startswith("Error ")
-    assert len(s.state.animation) >= 2  # the ghost has a climb to show
-    while s.state.animation:
-        s.state.next_frame_at = 0.0
-        s.tick()
+    assert loc.text.content.startswith("Error ")
+    assert len(loc.state.animation) >= 2  # the ghost has a climb to show
+    while loc.state.animation:
+        loc.state.next_frame_at = 0.0
+        f.session.tick()
     assert rec.count("ghost") == 25 and rec.count("scan") > 10
     with pytest.raises(ValueError, match=r"wall|outside"):
-        s.drop_robot([-5.0, -5.0, 0.0])
+        loc.drop_robot([-5.0, -5.0, 0.0])
 
 
-def test_session_downloads(trained: tuple[Session, Recorder]) -> None:
+def test_downloads(trained: tuple[Features, Recorder]) -> None:
     from hecmap.mapfile import MAP_SUFFIX, decode_map
 
-    s, rec = trained
-    content = s.download_map(client_id=4)
+    f, rec = trained
+    content = f.files.download_map(client_id=4)
     cid, name, data = rec.downloads[-1]
     assert cid == 4 and name == f"room{MAP_SUFFIX}" and data == content
     loaded = decode_map(content)
-    np.testing.assert_allclose(loaded.means_, s.state.model.means_)
-    s.download_polygons(client_id=4)
+    np.testing.assert_allclose(loaded.means_, f.session.model.means_)
+    f.files.download_polygons(client_id=4)
     _, gname, gdata = rec.downloads[-1]
     assert gname.endswith(".geojson")
     doc = json.loads(gdata)
     assert doc["type"] == "FeatureCollection"
-    assert sum(f["properties"]["kind"] == "obstacle" for f in doc["features"]) == len(
-        s.state.polygons
+    assert sum(feat["properties"]["kind"] == "obstacle" for feat in doc["features"]) == len(
+        f.planning.state.polygons
     )
 
 
@@ -371,47 +324,48 @@ def test_parse_upload_rejects_bad_files_with_the_users_name() -> None:
         parse_upload("a.txt", b"1 2\n", "rm -rf")
 
 
-def test_upload_add_and_localize(trained: tuple[Session, Recorder], tmp_path: Path) -> None:
+def test_upload_add_and_localize(trained: tuple[Features, Recorder], tmp_path: Path) -> None:
     from hecmap.logs import save_log
     from hecmap.simulate import load_plan, simulate_log, simulate_scan
 
-    s, rec = trained
+    f, rec = trained
     plan = load_plan("room")
     log = simulate_log(plan, np.array([[1.5, 4.8], [6.5, 4.8]]), seed=5)
     data = Path(save_log(log, tmp_path / "more.log")).read_bytes()
     parsed = parse_upload("more.log", data, "add to map")
-    n = s.state.points.shape[0]
-    s.apply_upload(parsed, client_id=2)
-    assert s.state.points.shape[0] == n + log.points().shape[0]
+    n = f.session.data.points.shape[0]
+    f.files.apply(parsed, client_id=2)
+    assert f.session.data.points.shape[0] == n + log.points().shape[0]
     assert rec.notes[-1][0] == "Map updated" and rec.notes[-1][2] == 2
     # The source line counts the uploaded points apart from the log's.
     m = log.points().shape[0]
-    assert f"{n + m} points ({m} from 1 upload) · " in rec.texts["source"]
+    assert f"{n + m} points ({m} from 1 upload) · " in f.session.source_text.content
     # A point file is a robot-frame scan with no known pose: global search.
     scan = simulate_scan(plan, [2.0, 1.5, 0.0], seed=1)
     text = "\n".join(f"{x:.4f} {y:.4f}" for x, y in scan.points).encode()
     parsed = parse_upload("scan.txt", text, "localize this scan")
-    s.apply_upload(parsed, client_id=2)
-    assert rec.texts["localize"].startswith("Estimate (")
-    assert np.hypot(*(s.state.estimate.pose[:2] - [2.0, 1.5])) < 0.3
+    f.files.apply(parsed, client_id=2)
+    assert f.localize.text.content.startswith("Estimate (")
+    assert np.hypot(*(f.localize.state.estimate.pose[:2] - [2.0, 1.5])) < 0.3
 
 
-def test_failed_update_leaves_map_untouched(trained: tuple[Session, Recorder]) -> None:
-    from app.session import ParsedUpload
+def test_failed_update_leaves_map_untouched(trained: tuple[Features, Recorder]) -> None:
     from hecmap.logs import load_log
 
-    s, _ = trained
-    means = s.state.snapshot.means_.copy()
-    model = s.state.model
+    f, _ = trained
+    s = f.session
+    means = s.nodes.means.copy()
+    model = s.model
+    points = s.data.points.shape[0]
     log = load_log("room")
 
     wrong = np.full((5, 3), 1.0)  # wrong dimension: the model refuses it
     with pytest.raises(ValueError):
-        s.apply_upload(ParsedUpload("x.log", "add to map", points=wrong))
-    np.testing.assert_array_equal(s.state.model.means_, means)
-    assert type(s.state.model) is type(model)
-    np.testing.assert_array_equal(s.state.snapshot.means_, means)
-    assert s.state.points.shape[0] >= log.points().shape[0]
+        f.files.apply(ParsedUpload("x.log", "add to map", points=wrong))
+    np.testing.assert_array_equal(s.model.means_, means)
+    assert type(s.model) is type(model)
+    np.testing.assert_array_equal(s.nodes.means, means)
+    assert s.data.points.shape[0] == points >= log.points().shape[0]
 
 
 def _parse_in_process(parser: Any, name: str, content: bytes, action: str) -> Any:
@@ -471,21 +425,32 @@ def test_inspector_survives_bad_commands_and_refuses_big_uploads() -> None:
     from app.server import Inspector
 
     app = Inspector("room", port=free_port())
+    notes = Notifications(app.canvas)
+    f = app.features
     try:
         assert app.server.get_host() == "127.0.0.1"
-        app.post(lambda: app.session.set_confidence(5.0), "replan")
-        app.post(lambda: app.session.drop_robot([1.0, 1.0, 0.0]), "localize")  # no map yet
+        app.post(lambda: f.planning.set_confidence(5.0), "replan")
+        app.post(lambda: f.localize.drop_robot([1.0, 1.0, 0.0]), "localize")  # no map yet
         app.worker.call(lambda: None)
-        assert len(app.errors) == 2 and "confidence" in app.errors[0]
-        assert app.canvas.last_notification[2] is True
+        assert len(notes.errors()) == 2 and "confidence" in notes.errors()[0]
+        assert notes.last[0] == "Localize failed" and notes.last[3] is True
         assert app.worker.alive
-        assert app.worker.call(app.session.step) is True
-        app.upload("big.log", b"0" * (MAX_UPLOAD_BYTES + 10), "add to map", None)
-        assert app.canvas.last_notification[0] == "Upload refused"
-        app.upload("../../bad.log", b"\x00garbage", "add to map", None)
-        wait_for(lambda: len(app.errors) >= 3, timeout=20)
-        assert "bad.log" in app.errors[-1] and app.canvas.last_notification[0] == "Upload rejected"
-        assert app.session.state.epoch == 1
+        assert app.worker.call(f.training.step) is True
+        f.files.upload("big.log", b"0" * (MAX_UPLOAD_BYTES + 10), "add to map", None)
+        assert notes.last[0] == "Upload refused"
+        f.files.upload("../../bad.log", b"\x00garbage", "add to map", None)
+        wait_for(lambda: notes.titled("Upload rejected"), timeout=20)
+        assert "bad.log" in notes.titled("Upload rejected")[-1]
+        assert f.training.state.epoch == 1
+        # A bad parameter typed into the panel: Reset shows the model's message, once.
+        f.training.boxes["n_nodes"].value = 0
+        before = len(notes.sent)
+        app.post(lambda: f.training.reset({"n_nodes": 0}), "reset")
+        app.worker.call(lambda: None)
+        assert notes.sent[before:] == [
+            ("Reset failed", "HECKohonen: n_nodes must be >= 1, got 0", None, True)
+        ]
+        assert f.training.state.epoch == 1  # the map is as it was
     finally:
         app.close()
 
@@ -503,16 +468,19 @@ def test_cli_warns_on_public_host(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_inspector_guards_uploads_and_localizes_on_marker_release() -> None:
     import viser
+    import viser.transforms as tf
     from viser import _messages
 
     from app.server import Inspector
 
     app = Inspector("room", port=free_port())
+    notes = Notifications(app.canvas)
+    f = app.features
     try:
         # An oversized upload is dropped as soon as its size is announced (before any part).
         ws = app.server._websock_server
         msg = _messages.FileTransferStartUpload(
-            source_component_uuid=app.panel.upload._impl.uuid,
+            source_component_uuid=f.files.upload_button._impl.uuid,
             transfer_uuid="t-1",
             filename="../huge.log",
             mime_type="application/octet-stream",
@@ -522,22 +490,23 @@ def test_inspector_guards_uploads_and_localizes_on_marker_release() -> None:
         for cb in ws._incoming_handlers[_messages.FileTransferStartUpload]:
             cb(0, msg)
         assert "t-1" not in app.server.gui._current_file_upload_states
-        assert app.canvas.last_notification[0] == "Upload refused"
+        assert notes.last[0] == "Upload refused"
         # Releasing the robot marker after a drag localizes at its pose.
-        app.worker.call(app.session.run_to_end)
-        marker = app.panel.marker
+        app.worker.call(f.training.run_to_end)
+        marker = app.canvas.robot
+        assert marker is not None
         marker.position = (5.0, 1.5, 0.0)
-        marker.wxyz = draw.wxyz_from_yaw(0.4)
+        marker.wxyz = tf.SO3.from_z_radians(0.4).wxyz
         event = viser.TransformControlsEvent(
             client=None, client_id=None, target=marker, phase="end"
         )
         for cb in marker._impl_aux.update_cb:
             cb(event)
         app.worker.call(lambda: None)
-        st = app.session.state
+        st = f.localize.state
         assert st.truth is not None and abs(st.truth[2] - 0.4) < 1e-6
         assert np.hypot(*(st.estimate.pose[:2] - st.truth[:2])) < 0.1
-        assert app.canvas.texts["localize"].startswith("Error ")
+        assert f.localize.text.content.startswith("Error ")
     finally:
         app.close()
 
@@ -568,20 +537,21 @@ def test_console_script_prints_url_and_serves() -> None:
         proc.wait(timeout=20)
 
 
-def test_session_starts_from_a_saved_map(trained: tuple[Session, Recorder], tmp_path: Path) -> None:
+def test_starts_from_a_saved_map(trained: tuple[Features, Recorder], tmp_path: Path) -> None:
     from hecmap.mapfile import MAP_SUFFIX, encode_map
 
-    s, _ = trained
+    f, _ = trained
     path = tmp_path / f"room{MAP_SUFFIX}"
-    path.write_bytes(encode_map(s.state.model))
-    rec = Recorder()
-    s2 = Session(rec)
-    s2.load("room", str(path))
-    assert s2.state.finished and s2.state.fit_iter is None
-    np.testing.assert_allclose(s2.state.snapshot.means_, s.state.model.means_)
-    assert rec.count("ellipses") == 32 * s2.state.n_nodes and rec.count("polygons") > 0
-    s2.drop_robot([5.0, 1.5, 0.0])
-    assert np.hypot(*(s2.state.estimate.pose[:2] - s2.state.truth[:2])) < 0.1
+    path.write_bytes(encode_map(f.session.model))
+    f2, rec, gui = built("room", map_path=str(path))
+    t = f2.training
+    assert t.state.finished and t.state.fit_iter is None
+    assert gui["Epochs"].value == t.state.params["epochs"] == f.session.model.n_epochs_
+    np.testing.assert_allclose(f2.session.nodes.means, f.session.model.means_)
+    assert rec.count("ellipses") == 32 * f2.session.n_nodes and rec.count("polygons") > 0
+    f2.localize.drop_robot([5.0, 1.5, 0.0])
+    st = f2.localize.state
+    assert np.hypot(*(st.estimate.pose[:2] - st.truth[:2])) < 0.1
 
 
 def test_concurrent_tabs_do_not_race() -> None:
@@ -589,9 +559,11 @@ def test_concurrent_tabs_do_not_race() -> None:
     from app.server import Inspector
 
     app = Inspector("room", port=free_port())
-    s = app.session
+    notes = Notifications(app.canvas)
+    f = app.features
+    s, t = f.session, f.training
     try:
-        app.worker.call(lambda: [s.step() for _ in range(30)])
+        app.worker.call(lambda: [t.step() for _ in range(30)])
         app.worker.call(lambda: (s.pick("start"), s.click([1.3, 1.3]), s.click([5.2, 4.6])))
 
         def tab(seed: int) -> None:
@@ -600,48 +572,51 @@ def test_concurrent_tabs_do_not_race() -> None:
                 r = rng.integers(4)
                 if r == 0:
                     p = round(float(rng.uniform(0.5, 0.99)), 2)
-                    app.post(lambda p=p: s.set_confidence(p), "replan", seed, key="confidence")
+                    app.post(
+                        lambda p=p: f.planning.set_confidence(p), "replan", seed, key="confidence"
+                    )
                 elif r == 1:
-                    app.post(s.step, "step", seed)
+                    app.post(t.step, "step", seed)
                 elif r == 2:
                     xy = rng.uniform([1.2, 1.2], [6.8, 1.8])
-                    app.post(lambda xy=xy: s.drop_robot([xy[0], xy[1], 0.0]), "localize", seed)
+                    app.post(
+                        lambda xy=xy: f.localize.drop_robot([xy[0], xy[1], 0.0]), "localize", seed
+                    )
                 else:
                     on = bool(rng.integers(2))
-                    app.post(lambda on=on: s.set_playing(on), "play", seed)
+                    app.post(lambda on=on: t.set_playing(on), "play", seed)
                 time.sleep(float(rng.uniform(0, 0.01)))
 
         threads = [threading.Thread(target=tab, args=(i,)) for i in range(4)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        app.worker.call(lambda: s.set_playing(False))
-        assert app.worker.alive and app.errors == []
-        k = app.worker.call(lambda: s.state.n_nodes)
-        assert app.canvas.count("ellipses") == 32 * k
-        assert app.canvas.texts["status"].startswith(f"Epoch {s.state.epoch}/")
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+        app.worker.call(lambda: t.set_playing(False))
+        assert app.worker.alive and notes.errors() == []
+        k = app.worker.call(lambda: s.n_nodes)
+        assert drawn(app.canvas, "ellipses") == 32 * k
+        assert t.status.content.startswith(f"Epoch {t.state.epoch}/")
     finally:
         app.close()
 
 
 def test_replanning_after_epochs_is_debounced() -> None:
-    rec = Recorder()
-    s = Session(rec)
-    s.load("room")
+    f, _, _ = built("room")
+    s, t, pl = f.session, f.training, f.planning
     for _ in range(20):
-        s.step()
+        t.step()
     s.pick("start")
     s.click([1.3, 1.3])
     s.click([5.2, 4.6])
-    first = s.state.plan
+    first = pl.state.plan
     assert first is not None
     for _ in range(5):
-        s.step()
-    assert s.state.plan is first  # five epochs, no replan yet
+        t.step()
+    assert pl.state.plan is first  # five epochs, no replan yet
     time.sleep(0.2)
     s.tick()
-    assert s.state.plan is not first and s.state.plan.found  # one replan, for the newest map
+    assert pl.state.plan is not first and pl.state.plan.found  # one replan, for the newest map
 
 
 class _FakeCamera:
@@ -672,7 +647,7 @@ class _FakeClient:
 def test_tab_is_framed_left_of_the_panel_and_reframed_until_the_user_moves() -> None:
     import viser
 
-    from app.server import PANEL_PX, ViserCanvas
+    from app.canvas import PANEL_PX, ViserCanvas
 
     assert draw.panel_fraction(1200, PANEL_PX) == pytest.approx(0.35)
     assert draw.panel_fraction(800, PANEL_PX) == pytest.approx(PANEL_PX / 800)
@@ -682,7 +657,7 @@ def test_tab_is_framed_left_of_the_panel_and_reframed_until_the_user_moves() -> 
 
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
-        canvas = ViserCanvas(server, gui=None)
+        canvas = ViserCanvas(server)
         canvas.frame((-0.4, 0.0, 8.0, 6.5))
         client = _FakeClient()
         cam = client.camera

@@ -1,14 +1,15 @@
-"""How tests and benchmarks drive the inspector in headless Debian chromium.
+"""How tests and benchmarks drive the inspector from outside: a port, waiting, headless chromium.
 
-One place for the browser recipe the browser tests (``tests/test_app_browser.py``), the app
-benchmark (``benchmarks/bench_app.py``) and the soak runs share: Debian's ``/usr/bin/chromium``
-driven by PyPI ``playwright`` (never ``playwright install``), the flags it needs in a container,
-a free loopback port for the server, and waiting for the page's text. Typical use::
+One place for the recipe the browser tests (``tests/test_app_browser.py``), the unit tests, the
+app benchmark (``benchmarks/bench_app.py``) and the soak (``benchmarks/bench_soak.py``) share:
+a free loopback port for the server, polling until something happens, and Debian's
+``/usr/bin/chromium`` driven by PyPI ``playwright`` (never ``playwright install``) with the
+flags it needs in a container, waiting for the page's text. Typical use::
 
     from playwright.sync_api import sync_playwright
 
-    from app.headless import free_port, launch, open_inspector, wait_text
     from app.server import Inspector
+    from benchmarks._browser import free_port, launch, open_inspector, wait_text
 
     app = Inspector("room", port=free_port())
     with sync_playwright() as p:
@@ -16,7 +17,10 @@ a free loopback port for the server, and waiting for the page's text. Typical us
         page.get_by_role("button", name="Step", exact=True).click()
         wait_text(page, r"^Epoch 1/")
 
-Nothing here runs in the inspector itself, and playwright is only imported by its callers.
+It lives beside the benchmarks, outside ``app/``: the inspector never imports it, and
+playwright is only imported by its callers. (The tests import ``benchmarks`` already, for the
+soak; ``tests/`` is not a package, so a ``tests.browser`` module would be imported twice, once
+by pytest under another name.)
 """
 
 from __future__ import annotations

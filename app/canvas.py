@@ -1,0 +1,308 @@
+"""The viser scene the features draw on: :class:`ViserCanvas` (see :class:`app.session.Canvas`).
+
+Every layer is one named scene node, updated in place (a new node would make the browser build
+a new material and shader), in the style :mod:`app.style` gives it. The scene is shared by all
+tabs; each tab's camera is framed top-down over the map, left of the control panel, until its
+user moves it.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import viser
+import viser.transforms as tf
+
+from app import draw, style
+
+__all__ = ["PANEL_PX", "ViserCanvas"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Width (px) of viser's control panel with ``control_width="large"``, for framing the map.
+PANEL_PX = 420
+
+#: A stand-in for an empty mesh (viser needs a triangle): out of sight, and hidden too.
+_EMPTY_VERTICES = np.array([[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]], np.float32) + np.float32(
+    [0, 0, style.HIDDEN_Z]
+)
+_EMPTY_FACES = np.array([[0, 1, 2]], np.uint32)
+
+
+def _near(a: npt.ArrayLike, b: npt.ArrayLike, tol: float = 5e-3) -> bool:
+    """Two camera points within ``tol`` metres (the browser echoes poses back in float math)."""
+    return bool(np.all(np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b)) <= tol))
+
+
+class ViserCanvas:
+    """Draws on a viser server's shared scene; frames each tab's camera; talks to tabs.
+
+    ``handles`` maps each layer's name to its scene node.
+    """
+
+    def __init__(self, server: viser.ViserServer) -> None:
+        self.server = server
+        self.handles: dict[str, Any] = {}
+        self.robot: viser.TransformControlsHandle | None = None
+        self.bounds: tuple[float, float, float, float] | None = None
+        self._visible: dict[str, bool] = {}  # what the View folder asked for
+        self._empty: set[str] = set()  # meshes with nothing to fill: kept, but hidden
+        self._lock = threading.Lock()
+        # Per tab: the camera pose this canvas last set, and the window size it was fitted to.
+        self._framed: dict[int, tuple[FloatArray, FloatArray, tuple[int, int]]] = {}
+
+    # -- layers --------------------------------------------------------------------------------
+    def _visible_of(self, name: str) -> bool:
+        return self._visible.get(name, True) and name not in self._empty
+
+    def segments(self, name: str, seg: npt.NDArray[np.float32], paint: style.Lines) -> None:
+        if seg.shape[0] == 0:
+            seg = draw.EMPTY_SEGMENTS
+        h = self.handles.get(name)
+        rgb = np.asarray(paint.color, dtype=np.uint8)
+        if isinstance(h, viser.LineSegmentsHandle):
+            with self.server.atomic():
+                h.points = seg
+                h.colors = rgb
+                if h.thickness != paint.width:
+                    h.thickness = paint.width
+            return
+        self.handles[name] = self.server.scene.add_line_segments(
+            f"/{name}", seg, rgb, thickness=paint.width, visible=self._visible_of(name)
+        )
+
+    def points(
+        self, name: str, xyz: npt.NDArray[np.float32], paint: style.Dots, colors: Any = None
+    ) -> None:
+        c = np.asarray(paint.color if colors is None else colors, dtype=np.uint8)
+        h = self.handles.get(name)
+        if isinstance(h, viser.PointCloudHandle) and h.points.shape == xyz.shape:
+            with self.server.atomic():
+                h.points = xyz.astype(np.float32)
+                h.colors = c
+                h.point_size = paint.size
+            return
+        self.handles[name] = self.server.scene.add_point_cloud(
+            f"/{name}",
+            xyz.astype(np.float32),
+            c,
+            point_size=paint.size,
+            point_shape="circle",
+            precision="float32",
+            point_shading="flat",
+            visible=self._visible_of(name),
+        )
+
+    def mesh(
+        self,
+        name: str,
+        vertices: npt.NDArray[np.float32],
+        faces: npt.NDArray[np.uint32],
+        paint: style.Fill,
+    ) -> None:
+        h = self.handles.get(name)
+        if faces.shape[0] == 0:
+            # Keep the node (and its compiled material) and just hide it.
+            self._empty.add(name)
+            if h is not None:
+                h.visible = False
+                return
+            vertices, faces = _EMPTY_VERTICES, _EMPTY_FACES
+        else:
+            self._empty.discard(name)
+        if isinstance(h, viser.MeshHandle):
+            with self.server.atomic():
+                h.vertices = vertices.astype(np.float32)
+                h.faces = faces.astype(np.uint32)
+                if tuple(h.color) != tuple(paint.color):
+                    h.color = paint.color
+                if h.opacity != paint.opacity:
+                    h.opacity = paint.opacity
+                h.visible = self._visible_of(name)
+            return
+        self.handles[name] = self.server.scene.add_mesh_simple(
+            f"/{name}",
+            vertices,
+            faces,
+            color=paint.color,
+            opacity=paint.opacity,
+            side="double",
+            # toon3, not standard: the PBR material with its environment light costs software
+            # WebGL (headless chromium, VMs) a full second per frame when it fills the screen.
+            material="toon3",
+            cast_shadow=False,
+            receive_shadow=False,
+            visible=self._visible_of(name),
+        )
+
+    def show(self, name: str, visible: bool) -> None:
+        self._visible[name] = bool(visible)
+        h = self.handles.get(name)
+        if h is not None:
+            h.visible = self._visible_of(name)
+
+    # -- the draggable robot -------------------------------------------------------------------
+    def add_robot(self, on_release: Callable[[FloatArray, int | None], None]) -> None:
+        """The robot marker (hidden until :meth:`show_robot`): drag it, and on release
+        ``on_release(pose, client_id)`` runs (on a viser thread) with its pose ``(x, y, yaw)``."""
+        robot = self.server.scene.add_transform_controls(
+            "/robot",
+            scale=style.MARKER_SCALE,
+            disable_sliders=True,
+            translation_limits=((-1e3, 1e3), (-1e3, 1e3), (0.0, 0.0)),
+            depth_test=False,
+            visible=False,
+        )
+        self.server.scene.add_line_segments(
+            "/robot/glyph",
+            draw.robot_segments((0.0, 0.0, 0.0), style.ROBOT_RADIUS, style.ROBOT.z),
+            style.ROBOT.color,
+            thickness=style.ROBOT.width,
+        )
+
+        @robot.on_update
+        def _(event: viser.TransformControlsEvent) -> None:
+            if event.phase != "end":
+                return
+            x, y, _z = (float(v) for v in robot.position)
+            yaw = float(tf.SO3(np.asarray(robot.wxyz, dtype=np.float64)).compute_yaw_radians())
+            on_release(np.array([x, y, yaw]), event.client_id)
+
+        self.robot = robot
+
+    def show_robot(self, pose: FloatArray) -> None:
+        if self.robot is None:
+            return
+        with self.server.atomic():
+            self.robot.position = (float(pose[0]), float(pose[1]), 0.0)
+            self.robot.wxyz = tf.SO3.from_z_radians(float(pose[2])).wxyz
+            self.robot.visible = True
+
+    # -- the camera ----------------------------------------------------------------------------
+    def frame(self, bounds: tuple[float, float, float, float]) -> None:
+        """Grid with a metre scale under the map, and every camera top-down over it."""
+        # A grid of line segments (viser's shader grid costs a full-screen pass per frame, which
+        # software WebGL cannot afford): 1 m lines, and lighter 0.5 m lines.
+        minor, major = draw.grid_segments(bounds, 0.5, style.GRID.z)
+        self.segments("grid_minor", minor, style.GRID_MINOR)
+        self.segments("grid", major, style.GRID)
+        # Metre labels just outside the map's bottom and left edges (every 1, 2, 5 or 10 m).
+        bx0, by0, bx1, by1 = (float(b) for b in bounds)
+        span = max(bx1 - bx0, by1 - by0)
+        every = 1 if span <= 16 else 2 if span <= 32 else 5 if span <= 80 else 10
+        for name in [n for n in list(self.handles) if n.startswith("scale_")]:
+            self.handles.pop(name).remove()
+        xs = np.arange(math.ceil(bx0 / every) * every, bx1 + 1e-9, every)
+        ys = np.arange(math.ceil(by0 / every) * every, by1 + 1e-9, every)
+        for i, x in enumerate(xs):
+            self.handles[f"scale_x{i}"] = self.server.scene.add_label(
+                f"/scale_x{i}",
+                f"{x:g} m",
+                position=(float(x), by0 - style.LABEL_OFFSET, 0.0),
+                anchor="top-center",
+                font_screen_scale=style.LABEL_FONT,
+            )
+        for i, y in enumerate(ys):
+            self.handles[f"scale_y{i}"] = self.server.scene.add_label(
+                f"/scale_y{i}",
+                f"{y:g} m",
+                position=(bx0 - style.LABEL_OFFSET, float(y), 0.0),
+                anchor="center-right",
+                font_screen_scale=style.LABEL_FONT,
+            )
+        self.bounds = bounds
+        # The "Reset View" pose, and what a new tab starts from before its own framing arrives.
+        cam = self.server.initial_camera
+        position, look_at, up = draw.camera_for_bounds(draw.labelled_bounds(bounds), cam.fov)
+        cam.position = tuple(position)
+        cam.look_at = tuple(look_at)
+        cam.up = tuple(up)
+        for client in self.server.get_clients().values():
+            self.frame_client(client)
+
+    def _view_for(self, cam: viser.CameraHandle) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The top-down view of the map for one tab's window, left of the control panel."""
+        assert self.bounds is not None
+        aspect = cam.aspect if cam.image_height > 0 and cam.aspect > 0 else 1.6
+        return draw.camera_for_bounds(
+            draw.labelled_bounds(self.bounds),
+            cam.fov,
+            aspect,
+            draw.panel_fraction(cam.image_width, PANEL_PX),
+        )
+
+    def frame_client(self, client: viser.ClientHandle) -> None:
+        """Point one tab's camera top-down at the map, fitted to its window."""
+        if self.bounds is None:
+            return
+        cam = client.camera
+        position, look_at, up = self._view_for(cam)
+        with self._lock:
+            self._framed[client.client_id] = (
+                position,
+                look_at,
+                (cam.image_width, cam.image_height),
+            )
+        with client.atomic():
+            cam.up_direction = tuple(up)
+            cam.position = tuple(position)
+            cam.look_at = tuple(look_at)
+
+    def watch_camera(self, client: viser.ClientHandle) -> None:
+        """Keep a tab framed until its user takes the camera.
+
+        The browser applies the server's initial camera some time after it connects (a React
+        effect), which can undo the tab's own framing; and the window can be resized. So on each
+        camera update the tab is re-framed if its camera sits at the initial ("Reset View") pose,
+        or still at the pose this canvas last gave it while the window size changed. A camera the
+        user has moved is left alone.
+        """
+        client.camera.on_update(lambda cam: self._on_camera(client, cam))
+
+    def forget_client(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            self._framed.pop(client.client_id, None)
+
+    def _on_camera(self, client: viser.ClientHandle, cam: viser.CameraHandle) -> None:
+        if self.bounds is None:
+            return
+        pos, look = np.asarray(cam.position), np.asarray(cam.look_at)
+        with self._lock:
+            last = self._framed.get(client.client_id)
+        init = self.server.initial_camera
+        at_initial = _near(pos, init.position) and _near(look, init.look_at)
+        size = (cam.image_width, cam.image_height)
+        resized_untouched = (
+            last is not None and size != last[2] and _near(pos, last[0]) and _near(look, last[1])
+        )
+        if not (at_initial or resized_untouched):
+            return
+        want, want_look, _ = self._view_for(cam)
+        if _near(pos, want) and _near(look, want_look):
+            return
+        self.frame_client(client)
+
+    # -- messages to tabs ----------------------------------------------------------------------
+    def _targets(self, client_id: int | None) -> list[viser.ClientHandle]:
+        """The tab ``client_id``, or every tab when it is unknown (a server-side command)."""
+        clients = self.server.get_clients()
+        return [clients[client_id]] if client_id in clients else list(clients.values())
+
+    def notify(self, title: str, body: str, client_id: int | None, error: bool) -> None:
+        for client in self._targets(client_id):
+            client.add_notification(
+                title,
+                body,
+                color="red" if error else "blue",
+                auto_close_seconds=12.0 if error else 5.0,
+                with_close_button=True,
+            )
+
+    def download(self, client_id: int | None, filename: str, content: bytes) -> None:
+        for client in self._targets(client_id):
+            client.send_file_download(filename, content, save_immediately=True)

@@ -1,0 +1,57 @@
+"""The inspector's features, one module each, on one shared :class:`~app.session.Session`.
+
+Each feature module holds a small state dataclass, a ``build(gui, post)`` that makes its panel
+folder and wires its callbacks (a control, its callback and the command it posts side by side),
+and the commands themselves, which run on the worker thread:
+
+=========================  ==========================================================
+:mod:`.training`           Play / Pause / Step / Reset, parameters, status, the ellipses
+:mod:`.planning`           confidence, robot radius, start & goal, polygons, the path
+:mod:`.localize`           drop or drag the robot, scan, localize, the ghost's climb
+:mod:`.view`               the legend, layer checkboxes, colour points by node
+:mod:`.files`              load a log (and a map), uploads, downloads
+=========================  ==========================================================
+
+A new control goes into the module of the folder it appears in. :class:`Features` puts them
+together in page order; :class:`app.server.Inspector` gives it a viser server and the worker,
+the unit tests a recording canvas and a fake panel.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from app.features.files import Files
+from app.features.localize import Localize
+from app.features.planning import Planning
+from app.features.training import Training
+from app.features.view import View
+from app.session import Canvas, Post, Session
+
+__all__ = ["TITLE", "Features", "Files", "Localize", "Planning", "Training", "View"]
+
+TITLE = "**hecmap inspector** — a self-organizing sonar map"
+
+
+class Features:
+    """Every feature on one session, and the page that shows them."""
+
+    def __init__(self, canvas: Canvas) -> None:
+        self.session = Session(canvas)
+        self.training = Training(self.session)
+        self.planning = Planning(self.session)
+        self.localize = Localize(self.session)
+        self.view = View(self.session)
+        self.files = Files(self.session, self.training, self.planning, self.localize)
+
+    def build(self, gui: Any, post: Post) -> None:
+        """The panel: title and source line, one folder per feature, the pick hint."""
+        gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        gui.add_markdown(TITLE)
+        self.session.source_text = gui.add_markdown("")
+        for feature in (self.training, self.planning, self.localize, self.view, self.files):
+            feature.build(gui, post)
+        self.session.pick_text = gui.add_markdown("")
+
+    def close(self) -> None:
+        self.files.close()

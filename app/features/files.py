@@ -1,0 +1,246 @@
+"""Files: what the map learns from and what leaves the inspector (the *Files* folder).
+
+Loading the log to learn from (a bundled environment or any log :func:`hecmap.logs.load_log`
+reads, optionally with a saved map to start from); uploads, either added to the map or
+localized as one scan; downloads of the map file and of the path polygons as GeoJSON.
+
+An upload is parsed off the server process (:class:`app.upload.UploadParser`) and only then
+applied on the worker, so a bad file never touches the map, and a large one never stalls the
+page. Its size is checked as soon as the browser announces it, before any part is buffered.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import viser
+
+from app.features.localize import Localize
+from app.features.planning import Planning
+from app.features.training import Training
+from app.session import LoadedData, Post, Session, client_of
+from app.upload import (
+    ACTIONS,
+    MAX_UPLOAD_BYTES,
+    ParsedUpload,
+    ParseOutcome,
+    UploadParser,
+    safe_display_name,
+)
+
+__all__ = ["Files"]
+
+_LIMIT_MB = MAX_UPLOAD_BYTES // (1024 * 1024)
+
+
+class Files:
+    """The *Files* folder, loading and uploads. Commands run on the worker, after :meth:`build`;
+    :meth:`upload` runs on a viser thread and posts its result."""
+
+    def __init__(
+        self, session: Session, training: Training, planning: Planning, localize: Localize
+    ) -> None:
+        self.session = session
+        self.training = training
+        self.planning = planning
+        self.localize = localize
+        self.parser = UploadParser()  # its process starts with the first upload
+        self._post: Post | None = None
+
+    # -- the panel -----------------------------------------------------------------------------
+    def build(self, gui: Any, post: Post) -> None:
+        self._post = post
+        with gui.add_folder("Files"):
+            self.upload_action = gui.add_dropdown("Upload does", ACTIONS)
+            self.upload_button = gui.add_upload_button(
+                f"Upload log or scan (≤ {_LIMIT_MB} MB)",
+                icon=viser.Icon.UPLOAD,
+                hint="CARMEN/ROS/native logs or point files; parsed by hecmap.logs",
+            )
+            self.save_map = gui.add_button("Download map", icon=viser.Icon.DOWNLOAD)
+            self.save_geojson = gui.add_button(
+                "Download polygons (GeoJSON)", icon=viser.Icon.DOWNLOAD
+            )
+
+        @self.upload_button.on_upload
+        def _(event: viser.GuiEvent) -> None:
+            f = self.upload_button.value
+            self.upload(f.name, f.content, str(self.upload_action.value), client_of(event))
+
+        @self.save_map.on_click
+        def _(event: viser.GuiEvent) -> None:
+            cid = client_of(event)
+            post(lambda: self.download_map(cid), "download map", cid)
+
+        @self.save_geojson.on_click
+        def _(event: viser.GuiEvent) -> None:
+            cid = client_of(event)
+            post(lambda: self.download_polygons(cid), "download polygons", cid)
+
+        self._guard_uploads(gui)
+
+    def _guard_uploads(self, gui: Any) -> None:
+        """Refuse an oversized upload as soon as its size is announced, before it is buffered.
+
+        viser keeps every part of an upload in memory until the last one arrives; it announces
+        the size first (``FileTransferStartUpload``). A handler registered after viser's own drops
+        the transfer's buffer right away when the size is over the limit, so the parts that follow
+        are discarded on arrival. This uses viser internals; if they change, the size is still
+        checked after the upload completes (:meth:`upload`). An upload within the limit starts
+        the parser process if it is not running yet.
+        """
+        try:
+            from viser import _messages
+
+            ws = gui._websock_interface
+            uploads = gui._current_file_upload_states
+        except AttributeError:
+            return
+
+        def guard(client_id: int, message: Any) -> None:
+            if message.size_bytes <= MAX_UPLOAD_BYTES:
+                self.parser.warm()  # start the parser process while the parts arrive
+                return
+            uploads.pop(message.transfer_uuid, None)
+            self.session.canvas.notify(
+                "Upload refused",
+                f"{message.size_bytes / 1e6:.1f} MB is over the {_LIMIT_MB} MB limit; "
+                "the map is unchanged.",
+                client_id,
+                True,
+            )
+
+        ws.register_handler(_messages.FileTransferStartUpload, guard)
+
+    # -- loading -------------------------------------------------------------------------------
+    def load(self, source: str = "room", map_path: str | None = None, emulate: bool = True) -> None:
+        """Load a log (bundled name or path) and, optionally, a saved map to start from;
+        without one, a fresh model waits for Step or Play. A laser log is turned into sonar
+        readings unless ``emulate`` is False."""
+        from hecmap.logs import bundled, emulate_sonar, load_log
+
+        log = load_log(source)
+        emulated = log.kind == "laser" and emulate
+        if emulated:
+            log = emulate_sonar(log)
+        floor = None
+        if source in bundled():
+            from hecmap.simulate import load_plan
+
+            floor = load_plan(source)
+        points = log.points()
+        if points.shape[0] == 0:
+            raise ValueError(f"{source}: no valid readings to learn from")
+        first = np.unique(log.scan, return_index=True)[1]
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        if floor is not None:
+            fb = np.asarray(floor.bounds, dtype=np.float64)
+            lo, hi = np.minimum(lo, fb[:2]), np.maximum(hi, fb[2:])
+        data = LoadedData(
+            source=source,
+            log=log,
+            emulated=emulated,
+            points=points,
+            scan_poses=log.pose[first],
+            floor=floor,
+            bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+        )
+        self.session.canvas.frame(data.bounds)
+        self.session.set_data(data)
+        if map_path is not None:
+            from hecmap.mapfile import load_map
+
+            self.training.start_from(load_map(map_path))
+        else:
+            self.training.reset()
+
+    # -- uploads -------------------------------------------------------------------------------
+    def upload(self, name: str, content: bytes, action: str, client_id: int | None) -> None:
+        """Parse an upload in the parser process, then apply it on the worker.
+
+        Runs on a viser callback thread and returns at once: the bytes are written to a private
+        file and parsed by :class:`app.upload.UploadParser`, so the page keeps updating for every
+        client meanwhile. A refused or rejected file leaves the map and the scene untouched.
+        """
+        notify = self.session.canvas.notify
+        if len(content) > MAX_UPLOAD_BYTES:
+            notify(
+                "Upload refused",
+                f"{safe_display_name(name)}: {len(content) / 1e6:.1f} MB is over the "
+                f"{_LIMIT_MB} MB limit; the map is unchanged.",
+                client_id,
+                True,
+            )
+            return
+
+        def done(outcome: ParseOutcome) -> None:
+            parsed = outcome.parsed
+            if parsed is None:
+                if outcome.bug:  # a parser bug, not the file's fault: keep its traceback
+                    print(outcome.bug, file=sys.stderr)
+                notify(
+                    "Upload rejected", f"{outcome.message} (the map is unchanged)", client_id, True
+                )
+                return
+            assert self._post is not None, "build() wires the upload button"
+            self._post(lambda: self.apply(parsed, client_id), "upload", client_id)
+
+        try:
+            self.parser.submit(name, content, action, done)
+        except ValueError as exc:  # empty, unknown action, cannot be stored
+            notify("Upload rejected", f"{exc} (the map is unchanged)", client_id, True)
+
+    def apply(self, parsed: ParsedUpload, client_id: int | None = None) -> None:
+        """Use a parsed upload: add its points to the map, or localize it as a scan."""
+        s = self.session
+        if parsed.action == "localize this scan":
+            if s.nodes is None:
+                raise ValueError("no map yet: train one before localizing a scan")
+            truth = np.asarray(parsed.scan.pose, dtype=np.float64)
+            self.localize.localize_scan(parsed.scan, truth, client_id)
+            s.canvas.notify("Scan localized", f"{parsed.name}", client_id, False)
+            return
+        new = np.asarray(parsed.points, dtype=np.float64)
+        before, after = self.training.add_points(new)  # raises, map untouched, if refused
+        d = s.data
+        s.set_data(
+            dataclasses.replace(
+                d,
+                points=np.concatenate((d.points, new), axis=0),
+                uploads=d.uploads + 1,
+                uploaded_points=d.uploaded_points + new.shape[0],
+            )
+        )
+        s.canvas.notify(
+            "Map updated",
+            f"{parsed.name}: {new.shape[0]} points added; {before} -> {after} nodes",
+            client_id,
+            False,
+        )
+
+    # -- downloads -----------------------------------------------------------------------------
+    def download_map(self, client_id: int | None = None) -> bytes:
+        """The current map as a map file (:func:`hecmap.mapfile.encode_map`), sent to the client."""
+        from hecmap.mapfile import MAP_SUFFIX, encode_map
+
+        s, t = self.session, self.training.state
+        if s.model is None or getattr(s.model, "means_", None) is None:
+            raise ValueError("no map yet: press Step or Play to train one first")
+        name = safe_display_name(s.data.source)
+        content = encode_map(s.model, source=name, extra={"epoch": t.epoch, "finished": t.finished})
+        s.canvas.download(client_id, f"{Path(name).stem}{MAP_SUFFIX}", content)
+        return content
+
+    def download_polygons(self, client_id: int | None = None) -> bytes:
+        """The current path polygons as GeoJSON, sent to the client that asked."""
+        filename, content = self.planning.polygons_file()
+        self.session.canvas.download(client_id, filename, content)
+        return content
+
+    def close(self) -> None:
+        """Stop the parser process."""
+        self.parser.close()

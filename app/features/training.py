@@ -1,0 +1,379 @@
+"""Training: watch the HEC network learn the map, one epoch at a time (the *Training* folder).
+
+Play, Pause, Step and Reset; the speed; the model's parameters (applied on Reset); the status
+line ``Epoch N/100 · rho … · K nodes``, the progress bar and the error / nodes plot. On the
+scene: every node's ellipse at the confidence, and rings / crosses where nodes were born /
+pruned in the last epoch. This is the one feature that changes the map (``session.model``,
+``session.nodes``); it says so through ``session.map_changed``.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import viser
+import viser.uplot
+
+from app import draw, style
+from app.session import MapChange, Post, Session, client_of, nodes_of, show_text
+from hecmap.nodes import Nodes
+
+FloatArray = npt.NDArray[np.float64]
+
+__all__ = ["FINISHED_HINT", "PARAMETERS", "Training", "TrainingState", "model_defaults"]
+
+#: How long (s) nodes born by mitosis / pruned stay marked after an epoch.
+MARK_SECONDS = 0.8
+#: Shown when Play or Step is pressed after the last epoch; cleared by Reset.
+FINISHED_HINT = "Training finished: press Reset to train again."
+#: While playing, the page is redrawn at most this many times per second: a browser cannot
+#: show more, and a flood of updates only makes it fall behind.
+MAX_REDRAW_HZ = 30.0
+
+#: The model parameters the panel edits: (label, :class:`~hecmap.model.HECKohonen` parameter,
+#: step, max). The model validates the values; a max only keeps the page usable.
+PARAMETERS: tuple[tuple[str, str, float, float | None], ...] = (
+    ("Initial nodes", "n_nodes", 1, 2000),
+    ("Epochs", "epochs", 1, 10_000),
+    ("KS alpha", "alpha", 0.001, None),
+    ("Seed", "random_state", 1, 2**31 - 1),
+)
+
+_EMPTY_PLOT = (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan))
+
+
+def model_defaults() -> dict[str, Any]:
+    """The panel's starting parameters: the model's own defaults, with seed 0.
+
+    The model's ``random_state=None`` draws fresh entropy on every fit; the inspector starts
+    from seed 0 instead, so Reset replays the same run until the seed is changed.
+    """
+    from hecmap.model import HECKohonen
+
+    defaults = HECKohonen().get_params()
+    params = {name: defaults[name] for _, name, _, _ in PARAMETERS}
+    if params["random_state"] is None:
+        params["random_state"] = 0
+    return params
+
+
+@dataclass
+class TrainingState:
+    """Where training is. ``params`` are the model's keyword arguments for the next Reset."""
+
+    params: dict[str, Any] = field(default_factory=model_defaults)
+    fit_iter: Iterator[Any] | None = None  # HECKohonen.iter_fit; None once finished
+    epoch: int = 0
+    rho: float = 1.0
+    finished: bool = False
+    playing: bool = False
+    epochs_per_second: float = 30.0
+    next_epoch_at: float = 0.0
+    history_epoch: list[int] = field(default_factory=list)
+    history_error: list[float] = field(default_factory=list)
+    history_nodes: list[int] = field(default_factory=list)
+    marks_until: float = 0.0  # born / pruned marks are cleared then (0: none shown)
+    pending_born: list[FloatArray] = field(default_factory=list)  # not drawn yet (while playing)
+    pending_pruned: list[FloatArray] = field(default_factory=list)
+    last_draw_at: float = 0.0
+
+
+class Training:
+    """The *Training* folder and its commands. Commands run on the worker, after :meth:`build`."""
+
+    def __init__(self, session: Session) -> None:
+        self.session = session
+        self.state = TrainingState()
+        session.confidence_changed.connect(lambda _p: self._draw_map(None, None))
+        session.add_ticker(self.tick)
+
+    # -- the panel -----------------------------------------------------------------------------
+    def build(self, gui: Any, post: Post) -> None:
+        with gui.add_folder("Training"):
+            self.status = gui.add_markdown("Epoch 0")
+            self.progress = gui.add_progress_bar(0.0, color=style.PROGRESS)
+            self.controls = gui.add_button_group("Run", ("Play", "Pause", "Step", "Reset"))
+            self.speed = gui.add_slider(
+                "Epochs / s", 1, 60, 1, 30, hint="60 = full speed (as fast as epochs run)"
+            )
+            self.hint = gui.add_markdown("")
+            self.plot = gui.add_uplot(
+                data=_EMPTY_PLOT,
+                series=(
+                    viser.uplot.Series(label="epoch"),
+                    viser.uplot.Series(
+                        label="total error", stroke=style.PLOT_ERROR, width=2, scale="y"
+                    ),
+                    viser.uplot.Series(label="nodes", stroke=style.PLOT_NODES, width=2, scale="n"),
+                ),
+                scales={
+                    "x": {"time": False, "auto": True},
+                    "y": {"auto": True},
+                    "n": {"auto": True},
+                },
+                axes=(
+                    viser.uplot.Axis(),
+                    viser.uplot.Axis(scale="y", stroke=style.PLOT_ERROR, size=60),
+                    viser.uplot.Axis(
+                        scale="n", side=1, stroke=style.PLOT_NODES, grid={"show": False}
+                    ),
+                ),
+                aspect=1.6,
+                title="Total error and nodes per epoch",
+            )
+            with gui.add_folder("Parameters (applied on Reset)", expand_by_default=False):
+                self.boxes = {
+                    name: gui.add_number(
+                        label,
+                        self.state.params[name],
+                        min=0 if name == "random_state" else None,  # numpy's seeds are >= 0
+                        max=top,
+                        step=step,
+                    )
+                    for label, name, step, top in PARAMETERS
+                }
+
+        @self.controls.on_click
+        def _(event: viser.GuiEvent) -> None:
+            what, cid = self.controls.value, client_of(event)
+            if what == "Play":
+                post(lambda: self.set_playing(True), "play", cid)
+            elif what == "Pause":
+                post(lambda: self.set_playing(False), "pause", cid)
+            elif what == "Step":
+                post(self.step_once, "step", cid)
+            elif what == "Reset":
+                params = {name: box.value for name, box in self.boxes.items()}
+                post(lambda: self.reset(params), "reset", cid)
+
+        @self.speed.on_update
+        def _(event: viser.GuiEvent) -> None:
+            eps = float(self.speed.value)
+            post(lambda: self.set_speed(eps), "speed", client_of(event), "speed")
+
+    # -- commands ------------------------------------------------------------------------------
+    def reset(self, params: Mapping[str, Any] | None = None) -> None:
+        """A new untrained model; ``params`` (any of :data:`PARAMETERS`' names) change the
+        current ones. The model validates them: a bad value raises its ``ValueError`` and
+        nothing changes. Nothing is drawn until Step or Play."""
+        from hecmap.model import HECKohonen
+
+        st, s = self.state, self.session
+        wanted = {**st.params, **(params or {})}
+        model = HECKohonen(**wanted)
+        model._validate_params()  # the model's own rule and message, before anything changes
+        st.params, s.model = wanted, model
+        st.fit_iter = model.iter_fit(s.data.points)
+        s.nodes = None
+        st.epoch, st.rho, st.finished, st.playing = 0, 1.0, False, False
+        st.history_epoch, st.history_error, st.history_nodes = [], [], []
+        st.pending_born, st.pending_pruned = [], []
+        s.canvas.segments("ellipses", draw.EMPTY_SEGMENTS, style.ELLIPSES)
+        s.canvas.segments("born", draw.EMPTY_SEGMENTS, style.BORN)
+        s.canvas.segments("pruned", draw.EMPTY_SEGMENTS, style.PRUNED)
+        s.map_changed.emit(MapChange("cleared"))
+        show_text(self.hint, "")
+        self._status()
+
+    def start_from(self, model: Any) -> None:
+        """Show a fitted (loaded) model as the finished map."""
+        st, s = self.state, self.session
+        s.model, st.fit_iter, st.finished = model, None, True
+        s.nodes = nodes_of(model)
+        st.epoch = int(getattr(model, "n_epochs_", 0))
+        st.params["epochs"] = max(st.epoch, 1)
+        st.rho = float(getattr(model, "rho_", 0.0))
+        for name, box in self.boxes.items():
+            box.value = st.params[name]
+        self._draw_map(None, None)
+        s.map_changed.emit(MapChange("settled"))
+        self._status()
+
+    def step_once(self) -> bool:
+        """The Step button: stop playing, then one epoch."""
+        self.set_playing(False)
+        return self.step()
+
+    def step(self) -> bool:
+        """One epoch plus its redraw. Returns False when training had already finished."""
+        st, s = self.state, self.session
+        if st.fit_iter is None:
+            st.playing = False
+            show_text(self.hint, FINISHED_HINT)
+            self._status()
+            return False
+        prev = s.nodes
+        try:
+            stats = next(st.fit_iter)
+        except StopIteration:
+            st.fit_iter, st.finished, st.playing = None, True, False
+            self._after_training()
+            return False
+        st.epoch = len(st.history_epoch) + 1  # epochs run so far, whatever stats.epoch counts
+        st.rho = float(stats.rho)
+        nodes = s.nodes = nodes_of(stats)
+        st.history_epoch.append(st.epoch)
+        st.history_error.append(float(stats.total_error))
+        st.history_nodes.append(nodes.n_nodes)
+        born = np.asarray(stats.born, dtype=np.int64).reshape(-1)
+        born = born[(born >= 0) & (born < nodes.n_nodes)]
+        st.pending_born.append(nodes.means[born])
+        st.pending_pruned.append(_pruned_points(prev, nodes, stats.pruned))
+        now = time.perf_counter()
+        last = st.epoch >= st.params["epochs"]
+        draw_now = not st.playing or last or now - st.last_draw_at >= 1.0 / MAX_REDRAW_HZ
+        if draw_now:
+            st.last_draw_at = now
+            born_pts = np.concatenate(st.pending_born, axis=0)
+            pruned_pts = np.concatenate(st.pending_pruned, axis=0)
+            st.pending_born, st.pending_pruned = [], []
+            self._draw_map(born_pts, pruned_pts)
+            s.map_changed.emit(MapChange("epoch", playing=st.playing))
+        if last:
+            # The generator ends after the last epoch; close it now so the model is fitted.
+            try:
+                next(st.fit_iter)
+            except StopIteration:
+                pass
+            st.fit_iter, st.finished, st.playing = None, True, False
+            self._after_training()
+        if draw_now:
+            self._status()
+        return True
+
+    def run_to_end(self) -> int:
+        """Run the remaining epochs (no pacing); returns how many ran."""
+        n = 0
+        while self.state.fit_iter is not None:
+            if self.step():
+                n += 1
+        return n
+
+    def set_playing(self, playing: bool) -> None:
+        st = self.state
+        if playing and st.fit_iter is None:
+            st.playing = False
+            show_text(self.hint, FINISHED_HINT)
+        else:
+            st.playing = playing
+            st.next_epoch_at = time.perf_counter()
+        if not playing:
+            self.session.map_changed.emit(MapChange("settled"))
+        self._status()
+
+    def set_speed(self, epochs_per_second: float) -> None:
+        self.state.epochs_per_second = float(min(max(epochs_per_second, 0.5), 1000.0))
+
+    def add_points(self, points: FloatArray) -> tuple[int, int]:
+        """Train ``points`` into the map (finishing training first): ``(nodes before, after)``.
+
+        If the model refuses them, it is put back as it was and the error raised.
+        """
+        st, s = self.state, self.session
+        if st.fit_iter is not None:
+            self.run_to_end()
+        if s.model is None or getattr(s.model, "means_", None) is None:
+            raise ValueError("no fitted map to add to")
+        before = s.n_nodes
+        backup = copy.deepcopy(s.model)
+        try:
+            s.model.update(points)
+        except Exception:
+            s.model = backup  # the map stays as it was
+            raise
+        s.nodes = nodes_of(s.model)
+        self._draw_map(None, None)
+        s.map_changed.emit(MapChange("settled"))
+        self._status()
+        return before, s.n_nodes
+
+    def tick(self) -> float | None:
+        """Play epochs at the set pace; clear the born / pruned marks when their time is up."""
+        st = self.state
+        now = time.perf_counter()
+        waits: list[float] = []
+        if st.playing:
+            if now >= st.next_epoch_at:
+                self.step()
+                # Full speed (>= 60/s) means: as fast as the epochs run.
+                period = 0.0 if st.epochs_per_second >= 60 else 1.0 / st.epochs_per_second
+                st.next_epoch_at = max(st.next_epoch_at + period, time.perf_counter() - period)
+            if st.playing:
+                waits.append(max(0.0, st.next_epoch_at - time.perf_counter()))
+        if st.marks_until:
+            if now >= st.marks_until:
+                st.marks_until = 0.0
+                self.session.canvas.segments("born", draw.EMPTY_SEGMENTS, style.BORN)
+                self.session.canvas.segments("pruned", draw.EMPTY_SEGMENTS, style.PRUNED)
+            else:
+                waits.append(st.marks_until - now)
+        return min(waits) if waits else None
+
+    # -- drawing -------------------------------------------------------------------------------
+    def _after_training(self) -> None:
+        s = self.session
+        if getattr(s.model, "means_", None) is not None:
+            s.nodes = nodes_of(s.model)
+            self._draw_map(None, None)
+        s.map_changed.emit(MapChange("settled"))
+        self._status()
+
+    def _draw_map(self, born: FloatArray | None, pruned: FloatArray | None) -> None:
+        """All nodes as their confidence ellipses (one scene node), plus born / pruned marks."""
+        from hecmap.contours import ellipse_rings
+
+        s = self.session
+        if s.nodes is None:
+            return
+        rings = ellipse_rings(
+            s.nodes.means, s.nodes.covariances, s.confidence, style.ELLIPSE_VERTICES
+        )
+        s.canvas.segments("ellipses", draw.ring_segments(rings, style.ELLIPSES.z), style.ELLIPSES)
+        marked = False
+        seg = draw.EMPTY_SEGMENTS
+        if born is not None and born.shape[0]:
+            seg = draw.circle_segments(born, style.BORN_RADIUS, style.BORN_VERTICES, style.BORN.z)
+            marked = True
+        s.canvas.segments("born", seg, style.BORN)
+        seg = draw.EMPTY_SEGMENTS
+        if pruned is not None and pruned.shape[0]:
+            seg = draw.cross_segments(pruned, style.PRUNED_SIZE, style.PRUNED.z)
+            marked = True
+        s.canvas.segments("pruned", seg, style.PRUNED)
+        if marked:
+            self.state.marks_until = time.perf_counter() + MARK_SECONDS
+
+    def _status(self) -> None:
+        st = self.state
+        epochs = int(st.params["epochs"])
+        line = draw.format_status(st.epoch, epochs, st.rho, self.session.n_nodes)
+        if st.finished:
+            line += " · done"
+        elif st.playing:
+            line += " · playing"
+        show_text(self.status, line)
+        self.progress.value = float(min(max(st.epoch / max(epochs, 1) * 100.0, 0.0), 100.0))
+        if not st.history_epoch:  # uPlot needs at least one sample to draw later updates
+            self.plot.data = _EMPTY_PLOT
+            return
+        self.plot.data = (
+            np.asarray(st.history_epoch, dtype=np.float64),
+            np.asarray(st.history_error, dtype=np.float64),
+            np.asarray(st.history_nodes, dtype=np.float64),
+        )
+
+
+def _pruned_points(prev: Nodes | None, now: Nodes, pruned: Any) -> FloatArray:
+    """Where the nodes pruned this epoch were: the ``pruned`` previous nodes farthest from every
+    current node (the model reports how many it pruned, not which)."""
+    k = int(np.sum(pruned)) if pruned is not None else 0
+    if prev is None or k <= 0 or prev.n_nodes == 0 or now.n_nodes == 0:
+        return np.zeros((0, 2))
+    d = np.min(np.linalg.norm(prev.means[:, None, :] - now.means[None, :, :], axis=-1), axis=1)
+    return prev.means[np.argsort(d)[::-1][: min(k, prev.n_nodes)]]

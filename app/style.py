@@ -1,0 +1,120 @@
+"""How the inspector draws: every colour, line width, point size and height in one table.
+
+Each scene layer has one style. Heights (``z``, metres above the floor) only order the layers
+for the top-down camera: the higher layer is drawn over the lower one. Line widths and point
+sizes are in metres too (viser scales them with the view). The legend in the *View* folder
+names these colours, so it lives here as well: change a colour, change its word.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = [
+    "BORN",
+    "BORN_RADIUS",
+    "BORN_VERTICES",
+    "ELLIPSES",
+    "ELLIPSE_VERTICES",
+    "GHOST",
+    "GOAL",
+    "GRID",
+    "GRID_MINOR",
+    "HIDDEN_Z",
+    "LABEL_FONT",
+    "LABEL_OFFSET",
+    "LEGEND",
+    "MARKER_SCALE",
+    "PATH",
+    "PLOT_ERROR",
+    "PLOT_NODES",
+    "POINTS",
+    "POLYGONS",
+    "PROGRESS",
+    "PRUNED",
+    "PRUNED_SIZE",
+    "ROBOT",
+    "ROBOT_PATH",
+    "ROBOT_RADIUS",
+    "SCAN",
+    "START",
+    "WALLS",
+    "Dots",
+    "Fill",
+    "Lines",
+]
+
+RGB = tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class Lines:
+    """A layer of line segments (one ``add_line_segments`` node)."""
+
+    color: RGB
+    width: float
+    z: float
+
+
+@dataclass(frozen=True)
+class Dots:
+    """A layer of points (one ``add_point_cloud`` node); ``color`` unless coloured per point."""
+
+    color: RGB
+    size: float
+    z: float
+
+
+@dataclass(frozen=True)
+class Fill:
+    """A layer of filled, see-through triangles (one ``add_mesh_simple`` node)."""
+
+    color: RGB
+    opacity: float
+    z: float
+
+
+# fmt: off
+# layer        kind   colour              width/size/opacity  z (bottom to top)
+GRID_MINOR   = Lines((232, 232, 232),   0.008,             -0.002)   # 0.5 m lines
+GRID         = Lines((200, 200, 200),   0.012,             -0.002)   # whole metres
+POINTS       = Dots((40, 40, 40),       0.035,              0.0)     # the sonar returns
+POLYGONS     = Fill((235, 110, 70),     0.3,                0.0005)  # path polygons
+WALLS        = Lines((150, 150, 150),   0.03,               0.001)   # the floor plan
+ROBOT_PATH   = Lines((60, 140, 230),    0.015,              0.002)   # the log's poses
+ELLIPSES     = Lines((200, 60, 40),     0.02,               0.003)   # node contours
+BORN         = Lines((20, 170, 60),     0.035,              0.004)   # rings: born this epoch
+PRUNED       = Lines((90, 90, 90),      0.035,              0.004)   # crosses: pruned
+GHOST        = Lines((230, 120, 0),     0.03,               0.006)   # the climbing estimate
+SCAN         = Dots((230, 120, 0),      0.06,               0.007)   # the scan at the estimate
+PATH         = Lines((20, 90, 220),     0.06,               0.008)   # the planned path
+START        = Dots((20, 170, 60),      0.18,               0.01)
+GOAL         = Dots((220, 40, 40),      0.18,               0.01)
+ROBOT        = Lines((30, 30, 30),      0.03,               0.01)    # the draggable robot
+# fmt: on
+
+#: A point put here is out of sight (below everything the camera frames): a hidden goal dot.
+HIDDEN_Z = -1e3
+
+#: Glyph sizes (m) and how finely a node's ellipse is drawn.
+ROBOT_RADIUS = 0.2
+BORN_RADIUS = 0.25
+BORN_VERTICES = 20
+PRUNED_SIZE = 0.2
+ELLIPSE_VERTICES = 32
+#: The draggable robot's gizmo size (viser's scale units) and the metre labels' font.
+MARKER_SCALE = 0.8
+LABEL_OFFSET = 0.12
+LABEL_FONT = 0.8
+
+#: The training plot's series colours and the progress bar's (panel colours, CSS names).
+PLOT_ERROR = "#c0392b"
+PLOT_NODES = "#2471a3"
+PROGRESS = "teal"
+
+LEGEND = (
+    "*red: node ellipses at the confidence · peach: path polygons · "
+    "green ○ born / grey × pruned this epoch · thin blue: robot path (log) · "
+    "grey: floor plan · green/red dots: start/goal · thick blue: planned path · "
+    "black: the dropped robot (drag it) · orange: its scan and the estimate*"
+)
