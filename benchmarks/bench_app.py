@@ -60,25 +60,25 @@ def _epoch_table(quick: bool) -> Table:
     )
     app = Inspector("room", port=free_port())
     try:
-        s, t = app.features.session, app.features.training
-        times = _timed_epochs(t)
+        s, tr = app.features.session, app.features.training
+        times = _timed_epochs(tr)
         runs = 1 if quick else 3
         ellipse_only: list[float] = []
         full: list[float] = []
         for _ in range(runs):
-            app.worker.call(t.reset)
+            app.worker.call(tr.reset)
             # Play at full speed: the ellipses every epoch, polygons + replan at most every 0.25 s.
-            app.worker.call(lambda: (times.clear(), t.set_speed(60)))
-            app.worker.call(lambda: t.set_playing(True))
-            while app.worker.call(lambda: t.state.fit_iter is not None):
+            app.worker.call(lambda: (times.clear(), tr.set_speed(60)))
+            app.worker.call(lambda: tr.set_playing(True))
+            while app.worker.call(lambda: tr.state.fit_iter is not None):
                 time.sleep(0.05)
             ellipse_only += times
             # Stepping (not playing): polygons and replanning on every epoch too.
-            app.worker.call(t.reset)
+            app.worker.call(tr.reset)
             app.worker.call(lambda: (s.pick("start"), s.click([1.3, 1.3]), s.click([5.2, 4.6])))
             times.clear()
-            while app.worker.call(lambda: t.state.fit_iter is not None):
-                app.worker.call(t.step)
+            while app.worker.call(lambda: tr.state.fit_iter is not None):
+                app.worker.call(tr.step)
             full += times
         for name, xs in (
             ("epoch + ellipses (Play; polygons every 0.25 s)", ellipse_only),

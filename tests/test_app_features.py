@@ -69,12 +69,12 @@ def test_training_starts_from_the_models_defaults_and_lets_the_model_validate() 
 
     f, _, gui = built("room")
     defaults = HECKohonen().get_params()
-    for label, name, _, top in PARAMETERS:
-        box = gui[label]
-        if name != "random_state":
-            assert box.value == defaults[name] == f.training.state.params[name]
+    for p in PARAMETERS:
+        box = gui[p.label]
+        if p.name != "random_state":
+            assert box.value == defaults[p.name] == f.training.state.params[p.name]
             assert box.props["min"] is None  # the model's rule, not the page's
-        assert box.props["max"] == top
+        assert box.props["max"] == p.high
     assert f.training.state.params["random_state"] == 0  # a reproducible Reset
     # A value the model refuses: its own message, and nothing changes.
     gui["Initial nodes"].set(0)

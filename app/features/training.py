@@ -13,7 +13,7 @@ import copy
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -26,7 +26,14 @@ from hecmap.nodes import Nodes
 
 FloatArray = npt.NDArray[np.float64]
 
-__all__ = ["FINISHED_HINT", "PARAMETERS", "Training", "TrainingState", "model_defaults"]
+__all__ = [
+    "FINISHED_HINT",
+    "PARAMETERS",
+    "Parameter",
+    "Training",
+    "TrainingState",
+    "model_defaults",
+]
 
 #: How long (s) nodes born by mitosis / pruned stay marked after an epoch.
 MARK_SECONDS = 0.8
@@ -36,13 +43,25 @@ FINISHED_HINT = "Training finished: press Reset to train again."
 #: show more, and a flood of updates only makes it fall behind.
 MAX_REDRAW_HZ = 30.0
 
-#: The model parameters the panel edits: (label, :class:`~hecmap.model.HECKohonen` parameter,
-#: step, max). The model validates the values; a max only keeps the page usable.
-PARAMETERS: tuple[tuple[str, str, float, float | None], ...] = (
-    ("Initial nodes", "n_nodes", 1, 2000),
-    ("Epochs", "epochs", 1, 10_000),
-    ("KS alpha", "alpha", 0.001, None),
-    ("Seed", "random_state", 1, 2**31 - 1),
+
+class Parameter(NamedTuple):
+    """A number box for one :class:`~hecmap.model.HECKohonen` parameter. The model validates
+    the value on Reset; ``low`` and ``high`` only bound what the box accepts."""
+
+    label: str
+    name: str
+    step: float
+    low: float | None = None
+    high: float | None = None
+
+
+#: The model parameters the panel edits (applied on Reset). The bounds keep the page usable
+#: (thousands of nodes are ellipses the browser must draw); numpy's seeds are >= 0.
+PARAMETERS = (
+    Parameter("Initial nodes", "n_nodes", 1, high=2000),
+    Parameter("Epochs", "epochs", 1, high=10_000),
+    Parameter("KS alpha", "alpha", 0.001),
+    Parameter("Seed", "random_state", 1, low=0, high=2**31 - 1),
 )
 
 _EMPTY_PLOT = (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan))
@@ -57,7 +76,7 @@ def model_defaults() -> dict[str, Any]:
     from hecmap.model import HECKohonen
 
     defaults = HECKohonen().get_params()
-    params = {name: defaults[name] for _, name, _, _ in PARAMETERS}
+    params = {p.name: defaults[p.name] for p in PARAMETERS}
     if params["random_state"] is None:
         params["random_state"] = 0
     return params
@@ -129,14 +148,10 @@ class Training:
             )
             with gui.add_folder("Parameters (applied on Reset)", expand_by_default=False):
                 self.boxes = {
-                    name: gui.add_number(
-                        label,
-                        self.state.params[name],
-                        min=0 if name == "random_state" else None,  # numpy's seeds are >= 0
-                        max=top,
-                        step=step,
+                    p.name: gui.add_number(
+                        p.label, self.state.params[p.name], min=p.low, max=p.high, step=p.step
                     )
-                    for label, name, step, top in PARAMETERS
+                    for p in PARAMETERS
                 }
 
         @self.controls.on_click
