@@ -28,9 +28,8 @@ FloatArray = npt.NDArray[np.float64]
 PANEL_PX = 420
 
 #: A stand-in for an empty mesh (viser needs a triangle): out of sight, and hidden too.
-_EMPTY_VERTICES = np.array([[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]], np.float32) + np.float32(
-    [0, 0, style.HIDDEN_Z]
-)
+_EMPTY_VERTICES = np.array([[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]], np.float32)
+_EMPTY_VERTICES[:, 2] = style.HIDDEN_Z
 _EMPTY_FACES = np.array([[0, 1, 2]], np.uint32)
 
 

@@ -154,7 +154,7 @@ class LoadedData:
         return self.scan_poses[:, :2]
 
     def describe(self) -> str:
-        """The panel's source line: ``**room** · sonar · 2959 points · 120 scans · floor plan``."""
+        """The panel's source line: ``**room** · sonar · 2959 points · 188 scans · floor plan``."""
         kind = "sonar emulated from laser" if self.emulated else getattr(self.log, "kind", "log")
         plan = "floor plan" if self.floor is not None else "no floor plan"
         n = self.uploads
