@@ -140,11 +140,11 @@ class LoadedData:
     """
 
     source: str = ""
-    log: Any = None  # hecmap.logs.SonarLog
+    log: Any = None  # hecmap.log.SonarLog
     emulated: bool = False  # sonar emulated from a laser log
     points: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     scan_poses: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
-    floor: Any = None  # hecmap.simulate.FloorPlan
+    floor: Any = None  # hecmap.floorplan.FloorPlan
     bounds: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0)
     uploads: int = 0
     uploaded_points: int = 0

@@ -205,8 +205,9 @@ def test_view_toggles_layers_and_colours_points_as_the_map_changes() -> None:
 
 
 def test_view_disables_the_floor_plan_for_a_log_without_one(tmp_path: Path) -> None:
-    from hecmap.logs import save_log
-    from hecmap.simulate import load_plan, simulate_log
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
 
     log = simulate_log(load_plan("room"), np.array([[1.5, 4.8], [6.5, 4.8]]), seed=2)
     path = save_log(log, tmp_path / "walk.log")

@@ -275,7 +275,7 @@ def test_localizes_dropped_robot(trained: tuple[Features, Recorder]) -> None:
 
 
 def test_downloads(trained: tuple[Features, Recorder]) -> None:
-    from hecmap.mapfile import MAP_SUFFIX, decode_map
+    from hecmap.io.mapfile import MAP_SUFFIX, decode_map
 
     f, rec = trained
     content = f.files.download_map(client_id=4)
@@ -325,8 +325,9 @@ def test_parse_upload_rejects_bad_files_with_the_users_name() -> None:
 
 
 def test_upload_add_and_localize(trained: tuple[Features, Recorder], tmp_path: Path) -> None:
-    from hecmap.logs import save_log
-    from hecmap.simulate import load_plan, simulate_log, simulate_scan
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log, simulate_scan
 
     f, rec = trained
     plan = load_plan("room")
@@ -350,7 +351,7 @@ def test_upload_add_and_localize(trained: tuple[Features, Recorder], tmp_path: P
 
 
 def test_failed_update_leaves_map_untouched(trained: tuple[Features, Recorder]) -> None:
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     f, _ = trained
     s = f.session
@@ -383,8 +384,9 @@ def test_upload_parser_parses_in_its_own_process(
     import tempfile
 
     from app.upload import UploadParser
-    from hecmap.logs import load_log, save_log
-    from hecmap.simulate import load_plan, simulate_log
+    from hecmap.io import load_log, save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "private"))
     (tmp_path / "private").mkdir()
@@ -538,7 +540,7 @@ def test_console_script_prints_url_and_serves() -> None:
 
 
 def test_starts_from_a_saved_map(trained: tuple[Features, Recorder], tmp_path: Path) -> None:
-    from hecmap.mapfile import MAP_SUFFIX, encode_map
+    from hecmap.io.mapfile import MAP_SUFFIX, encode_map
 
     f, _ = trained
     path = tmp_path / f"room{MAP_SUFFIX}"

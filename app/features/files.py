@@ -1,6 +1,6 @@
 """Files: what the map learns from and what leaves the inspector (the *Files* folder).
 
-Loading the log to learn from (a bundled environment or any log :func:`hecmap.logs.load_log`
+Loading the log to learn from (a bundled environment or any log :func:`hecmap.io.load_log`
 reads, optionally with a saved map to start from); uploads, either added to the map or
 localized as one scan; downloads of the map file and of the path polygons as GeoJSON.
 
@@ -59,7 +59,7 @@ class Files:
             self.upload_button = gui.add_upload_button(
                 f"Upload log or scan (≤ {_LIMIT_MB} MB)",
                 icon=viser.Icon.UPLOAD,
-                hint="CARMEN/ROS/native logs or point files; parsed by hecmap.logs",
+                hint="CARMEN/ROS/native logs or point files; parsed by hecmap.io",
             )
             self.save_map = gui.add_button("Download map", icon=viser.Icon.DOWNLOAD)
             self.save_geojson = gui.add_button(
@@ -121,7 +121,9 @@ class Files:
         """Load a log (bundled name or path) and, optionally, a saved map to start from;
         without one, a fresh model waits for Step or Play. A laser log is turned into sonar
         readings unless ``emulate`` is False."""
-        from hecmap.logs import bundled, emulate_sonar, load_log
+        from hecmap.data import bundled
+        from hecmap.io import load_log
+        from hecmap.sonar import emulate_sonar
 
         log = load_log(source)
         emulated = log.kind == "laser" and emulate
@@ -129,7 +131,7 @@ class Files:
             log = emulate_sonar(log)
         floor = None
         if source in bundled():
-            from hecmap.simulate import load_plan
+            from hecmap.io.floorplan import load_plan
 
             floor = load_plan(source)
         points = log.points()
@@ -152,7 +154,7 @@ class Files:
         self.session.canvas.frame(data.bounds)
         self.session.set_data(data)
         if map_path is not None:
-            from hecmap.mapfile import load_map
+            from hecmap.io.mapfile import load_map
 
             self.training.start_from(load_map(map_path))
         else:
@@ -224,8 +226,9 @@ class Files:
 
     # -- downloads -----------------------------------------------------------------------------
     def download_map(self, client_id: int | None = None) -> bytes:
-        """The current map as a map file (:func:`hecmap.mapfile.encode_map`), sent to the client."""
-        from hecmap.mapfile import MAP_SUFFIX, encode_map
+        """The current map as a map file (:func:`hecmap.io.mapfile.encode_map`), sent to the
+        client that asked."""
+        from hecmap.io.mapfile import MAP_SUFFIX, encode_map
 
         s, t = self.session, self.training.state
         if s.model is None or getattr(s.model, "means_", None) is None:

@@ -103,7 +103,7 @@ class Localize:
         self.localize_scan(scan, np.asarray(scan.pose, dtype=np.float64), client_id)
 
     def localize_scan(self, scan: Any, truth: FloatArray | None, client_id: int | None) -> None:
-        """Localize ``scan`` (a :class:`hecmap.logs.Scan`) against the map and show the result;
+        """Localize ``scan`` (a :class:`hecmap.log.Scan`) against the map and show the result;
         ``truth`` is its true pose when known (then the error is shown), else a global search."""
         from hecmap.localize import global_localize, localize
 
@@ -177,7 +177,7 @@ class Localize:
                 )
             st.drops += 1
             return simulate_scan(data.floor, pose, seed=st.seed + st.drops)
-        from hecmap.logs import scan_from_log
+        from hecmap.log import scan_from_log
 
         d = np.hypot(*(data.scan_poses[:, :2] - pose[:2]).T)
         i = int(np.argmin(d))

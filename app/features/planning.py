@@ -151,7 +151,7 @@ class Planning:
 
     def polygons_file(self) -> tuple[str, bytes]:
         """The path polygons (and the path) as a GeoJSON file: ``(file name, content)``."""
-        from hecmap.contours import polygons_geojson
+        from hecmap.io.exports import polygons_geojson
 
         st, s = self.state, self.session
         if not st.polygons:
