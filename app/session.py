@@ -34,7 +34,6 @@ __all__ = [
     "Session",
     "Signal",
     "client_of",
-    "nodes_of",
     "show_text",
 ]
 
@@ -100,33 +99,6 @@ class MapChange:
 
     kind: Literal["cleared", "epoch", "settled"]
     playing: bool = False
-
-
-class _NodesWithModelNames(Nodes):
-    """A :class:`Nodes` that also answers to the fitted-model names ``means_``,
-    ``covariances_`` and ``counts_``, which the library's contours, planners and scorers read
-    until they take :class:`Nodes` themselves (issue 11). Delete it then: :func:`nodes_of` is
-    the only place that builds one."""
-
-    @property
-    def means_(self) -> FloatArray:
-        return self.means
-
-    @property
-    def covariances_(self) -> FloatArray:
-        return self.covariances
-
-    @property
-    def counts_(self) -> npt.NDArray[np.int64]:
-        return self.counts
-
-
-def nodes_of(source: Any) -> Nodes:
-    """The map of an :class:`~hecmap.model.EpochStats` (``means``, ``covariances``,
-    ``counts``) or of a fitted model (``means_``, ``covariances_``, ``counts_``)."""
-    if hasattr(source, "means_"):
-        return _NodesWithModelNames(source.means_, source.covariances_, source.counts_)
-    return _NodesWithModelNames(source.means, source.covariances, source.counts)
 
 
 @dataclass

@@ -4,7 +4,9 @@
   label, value or content and the callbacks a feature wired, so a test can press a button or
   type into a box (``gui["Run"].click("Step")``, ``gui["Epochs"].set(5)``).
 - :class:`Recorder` is a :class:`app.session.Canvas` that keeps the latest of every layer.
-- :func:`run_now` is a ``post`` that runs the command at once (errors propagate to the test).
+- :func:`run_now` is a ``post`` that runs the command at once (errors propagate to the test);
+  :func:`built` puts every feature on those three; :func:`model_refuses` is the model's own
+  message for bad parameters (the panel shows it as is).
 - :func:`drawn` and :class:`Notifications` read what a real :class:`app.canvas.ViserCanvas`
   put on the scene and told the tabs.
 """
@@ -230,6 +232,17 @@ def built(source: str | None = "room", **load: Any) -> tuple[Features, Recorder,
     if source is not None:
         features.files.load(source, **load)
     return features, rec, gui
+
+
+def model_refuses(**params: object) -> str:
+    """The model's own message for parameters it refuses (what the panel must show as is)."""
+    from hecmap.model import HECKohonen
+
+    try:
+        HECKohonen(**params).validate()  # type: ignore[arg-type]
+    except ValueError as exc:
+        return str(exc)
+    raise AssertionError(f"the model accepts {params}")
 
 
 # --- probes of a real viser scene ---------------------------------------------------------------

@@ -8,11 +8,12 @@ the way a user would, and reads the panel and the scene back. Also: the app's im
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
-from app_fakes import FakeGui, Recorder, built, run_now
+from app_fakes import FakeGui, Recorder, built, model_refuses, run_now
 
 from app import style
 from app.features import Features
@@ -78,11 +79,11 @@ def test_training_starts_from_the_models_defaults_and_lets_the_model_validate() 
     assert f.training.state.params["random_state"] == 0  # a reproducible Reset
     # A value the model refuses: its own message, and nothing changes.
     gui["Initial nodes"].set(0)
-    with pytest.raises(ValueError, match=r"^HECKohonen: n_nodes must be >= 1, got 0$"):
+    with pytest.raises(ValueError, match=f"^{re.escape(model_refuses(n_nodes=0))}$"):
         gui["Run"].click("Reset")
     gui["KS alpha"].set(1.5)
     gui["Initial nodes"].set(5)
-    with pytest.raises(ValueError, match=r"^HECKohonen: alpha must be in \(0, 1\), got 1\.5$"):
+    with pytest.raises(ValueError, match=f"^{re.escape(model_refuses(alpha=1.5))}$"):
         gui["Run"].click("Reset")
     assert f.training.state.params["n_nodes"] == defaults["n_nodes"]
     gui["KS alpha"].set(0.05)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 import shapely
-from app_fakes import Notifications, Recorder, built, drawn
+from app_fakes import Notifications, Recorder, built, drawn, model_refuses
 
 from app import draw
 from app.features import Features
@@ -196,7 +196,7 @@ def test_load_and_step() -> None:
     assert t.state.finished and t.status.content.endswith("done") and t.progress.value == 100
     assert not t.step()  # finished: nothing more to run
     # The model's own rule and message; a refused Reset changes nothing.
-    with pytest.raises(ValueError, match=r"^HECKohonen: n_nodes must be >= 1, got 0$"):
+    with pytest.raises(ValueError, match=r"^HECKohonen: n_nodes must be .*, got 0$"):
         t.reset({"n_nodes": 0})
     assert t.state.finished and t.state.params["n_nodes"] == 6
     f.view.set_color_by_node(True)
@@ -449,9 +449,7 @@ def test_inspector_survives_bad_commands_and_refuses_big_uploads() -> None:
         before = len(notes.sent)
         app.post(lambda: f.training.reset({"n_nodes": 0}), "reset")
         app.worker.call(lambda: None)
-        assert notes.sent[before:] == [
-            ("Reset failed", "HECKohonen: n_nodes must be >= 1, got 0", None, True)
-        ]
+        assert notes.sent[before:] == [("Reset failed", model_refuses(n_nodes=0), None, True)]
         assert f.training.state.epoch == 1  # the map is as it was
     finally:
         app.close()

@@ -21,7 +21,7 @@ import viser
 import viser.uplot
 
 from app import draw, style
-from app.session import MapChange, Post, Session, client_of, nodes_of, show_text
+from app.session import MapChange, Post, Session, client_of, show_text
 from hecmap.nodes import Nodes
 
 FloatArray = npt.NDArray[np.float64]
@@ -182,7 +182,7 @@ class Training:
         st, s = self.state, self.session
         wanted = {**st.params, **(params or {})}
         model = HECKohonen(**wanted)
-        model._validate_params()  # the model's own rule and message, before anything changes
+        model.validate()  # the model's own rules and message, before anything changes
         st.params, s.model = wanted, model
         st.fit_iter = model.iter_fit(s.data.points)
         s.nodes = None
@@ -200,7 +200,7 @@ class Training:
         """Show a fitted (loaded) model as the finished map."""
         st, s = self.state, self.session
         s.model, st.fit_iter, st.finished = model, None, True
-        s.nodes = nodes_of(model)
+        s.nodes = model.nodes_
         st.epoch = int(getattr(model, "n_epochs_", 0))
         st.params["epochs"] = max(st.epoch, 1)
         st.rho = float(getattr(model, "rho_", 0.0))
@@ -232,7 +232,7 @@ class Training:
             return False
         st.epoch = len(st.history_epoch) + 1  # epochs run so far, whatever stats.epoch counts
         st.rho = float(stats.rho)
-        nodes = s.nodes = nodes_of(stats)
+        nodes = s.nodes = stats.nodes
         st.history_epoch.append(st.epoch)
         st.history_error.append(float(stats.total_error))
         st.history_nodes.append(nodes.n_nodes)
@@ -302,7 +302,7 @@ class Training:
         except Exception:
             s.model = backup  # the map stays as it was
             raise
-        s.nodes = nodes_of(s.model)
+        s.nodes = s.model.nodes_
         self._draw_map(None, None)
         s.map_changed.emit(MapChange("settled"))
         self._status()
@@ -334,7 +334,7 @@ class Training:
     def _after_training(self) -> None:
         s = self.session
         if getattr(s.model, "means_", None) is not None:
-            s.nodes = nodes_of(s.model)
+            s.nodes = s.model.nodes_
             self._draw_map(None, None)
         s.map_changed.emit(MapChange("settled"))
         self._status()
@@ -346,9 +346,7 @@ class Training:
         s = self.session
         if s.nodes is None:
             return
-        rings = ellipse_rings(
-            s.nodes.means, s.nodes.covariances, s.confidence, style.ELLIPSE_VERTICES
-        )
+        rings = ellipse_rings(s.nodes, s.confidence, style.ELLIPSE_VERTICES)
         s.canvas.segments("ellipses", draw.ring_segments(rings, style.ELLIPSES.z), style.ELLIPSES)
         marked = False
         seg = draw.EMPTY_SEGMENTS
