@@ -4,7 +4,9 @@ Each feature (:mod:`app.features`) owns its state, its panel folder and its comm
 than one of them reads lives here, in one :class:`Session`: the loaded log (:class:`LoadedData`),
 the current map (the model and its :class:`~hecmap.nodes.Nodes`), the confidence and the armed
 scene click. A feature that changes one of these emits a :class:`Signal`; the features that
-depend on it connect to that signal, so no feature calls another's internals.
+depend on it connect to that signal, so no feature reaches into another. (Only *Files* calls
+other features, through their public commands: it hands the loaded log to *Training*, a
+scan to *Localize*, and asks *Planning* for its polygons.)
 
 Only the worker thread (:mod:`app.worker`) runs commands, emits signals or reads a session, so
 nothing here needs a lock. The GUI side sees the session only through a :data:`Post` callable.
@@ -181,6 +183,11 @@ class Session:
     @property
     def n_nodes(self) -> int:
         return 0 if self.nodes is None else self.nodes.n_nodes
+
+    @property
+    def fitted(self) -> bool:
+        """Whether the model has learned something (true after its first epoch)."""
+        return self.model is not None and getattr(self.model, "means_", None) is not None
 
     # -- the loaded log ------------------------------------------------------------------------
     def set_data(self, data: LoadedData) -> None:

@@ -231,7 +231,7 @@ class Files:
         from hecmap.io.mapfile import MAP_SUFFIX, encode_map
 
         s, t = self.session, self.training.state
-        if s.model is None or getattr(s.model, "means_", None) is None:
+        if not s.fitted:
             raise ValueError("no map yet: press Step or Play to train one first")
         name = safe_display_name(s.data.source)
         content = encode_map(s.model, source=name, extra={"epoch": t.epoch, "finished": t.finished})

@@ -293,7 +293,7 @@ class Training:
         st, s = self.state, self.session
         if st.fit_iter is not None:
             self.run_to_end()
-        if s.model is None or getattr(s.model, "means_", None) is None:
+        if not s.fitted:
             raise ValueError("no fitted map to add to")
         before = s.n_nodes
         backup = copy.deepcopy(s.model)
@@ -333,7 +333,7 @@ class Training:
     # -- drawing -------------------------------------------------------------------------------
     def _after_training(self) -> None:
         s = self.session
-        if getattr(s.model, "means_", None) is not None:
+        if s.fitted:
             s.nodes = s.model.nodes_
             self._draw_map(None, None)
         s.map_changed.emit(MapChange("settled"))

@@ -87,8 +87,7 @@ class View:
     def _color_points(self) -> None:
         s = self.session
         xyz = draw.lift(s.data.points, style.POINTS.z)
-        fitted = s.model is not None and getattr(s.model, "means_", None) is not None
-        if not (self.state.color_by_node and s.nodes is not None and fitted):
+        if not (self.state.color_by_node and s.nodes is not None and s.fitted):
             s.canvas.points("points", xyz, style.POINTS)
             return
         labels = np.asarray(s.model.predict(s.data.points), dtype=np.int64)
