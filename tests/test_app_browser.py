@@ -300,18 +300,19 @@ def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> N
 
 def test_lone_mcap_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> None:
     from hecmap.io import load_log
+    from hecmap.io.floorplan import load_plan
     from hecmap.io.mcap import log_messages, write_bag
-    from hecmap.simulate import load_plan, simulate_log
+    from hecmap.simulate import simulate_log
 
     extra = simulate_log(load_plan("room"), np.array([[1.5, 1.2], [6.5, 1.2]]), seed=8)
     bag = write_bag(tmp_path / "extra", sorted(log_messages(extra), key=lambda m: m[2]), "mcap")
     mcap = next(bag.glob("*.mcap"))
     m = load_log(mcap).points().shape[0]
     assert m == extra.points().shape[0]
-    st = inspector.session.state
-    n_points = st.points.shape[0]
+    s = inspector.features.session
+    n_points = s.data.points.shape[0]
     _upload(page, "extra_0.mcap", mcap.read_bytes())
-    wait_for(lambda: st.points.shape[0] == n_points + m, timeout=30)
+    wait_for(lambda: s.data.points.shape[0] == n_points + m, timeout=30)
     wait_text(page, rf"{n_points + m} points \(", 10)
     shot(page, "09b-mcap-upload")
 
