@@ -48,7 +48,7 @@ def _centres(meta: dict, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray
 def test_nav2_pair_reads_back_to_the_polygons_and_the_swept_beams(room, tmp_path: Path) -> None:
     model, log = room
     grid = occupancy_grid(model, resolution=0.05, p=0.9, log=log)
-    yaml_path, image = save_nav2(grid, tmp_path / "room.yaml")
+    save_nav2(grid, tmp_path / "room.yaml")
     meta, cells = _map_server(yaml_path)
     assert meta["mode"] == "trinary" and meta["image"] == image.name == "room.pgm"
     assert (meta["negate"], meta["occupied_thresh"], meta["free_thresh"]) == (0, 0.65, 0.196)
@@ -130,3 +130,18 @@ def test_mcap_reads_back_to_the_same_grid_and_markers(room, tmp_path: Path) -> N
     np.testing.assert_allclose(
         np.sort(back.points(), axis=0), np.sort(log.points(), axis=0), atol=1e-5
     )
+
+
+def test_failed_exports_leave_the_last_good_files(room, tmp_path: Path) -> None:
+    model, log = room
+    grid = occupancy_grid(model, resolution=0.1, log=log)
+    good = save_mcap(tmp_path / "room.mcap", map_messages(grid, model, 0.9))
+    before = good.read_bytes()
+    broken = [*map_messages(grid, model, 0.9), ("/x", "nav_msgs/msg/Odometry", 5, object())]
+    with pytest.raises(Exception):  # noqa: B017 - whatever rosbags raises, the file is kept
+        save_mcap(good, broken)
+    assert good.read_bytes() == before
+    save_nav2(grid, tmp_path / "room.yaml")
+    with pytest.raises(ValueError, match=r"ends in \.yaml"):
+        save_nav2(grid, tmp_path / "room.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["room.mcap", "room.pgm", "room.yaml"]

@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from hecmap._atomic import atomic_write
+
 __all__ = [
     "MAP_TOPIC",
     "MARKER_TOPIC",
@@ -359,17 +361,14 @@ def write_bag(
 def save_mcap(path: str | os.PathLike[str], messages: Iterable[Message]) -> Path:
     """Write ``messages`` (sorted by time) as one lone ``.mcap`` file at ``path``, atomically.
 
-    rosbags writes a bag folder; it is written in a private temporary folder beside ``path``
-    and its one ``.mcap`` file renamed over ``path``.
+    rosbags writes a bag folder: it is written in a private temporary folder, and its one
+    ``.mcap`` file's bytes go to ``path`` through :func:`hecmap._atomic.atomic_write`.
     """
     target = Path(path)
     if target.suffix.lower() != ".mcap":
         raise ValueError(f"{target}: an MCAP file ends in .mcap")
     ordered = sorted(messages, key=lambda m: m[2])
-    with tempfile.TemporaryDirectory(prefix=f".{target.name}.", dir=target.parent) as tmp:
+    with tempfile.TemporaryDirectory(prefix="hecmap-mcap-") as tmp:
         folder = write_bag(Path(tmp) / "bag", ordered, "mcap")
         (written,) = folder.glob("*.mcap")
-        with open(written, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(written, target)
-    return target
+        return atomic_write(target, written.read_bytes())
