@@ -48,7 +48,7 @@ def _centres(meta: dict, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray
 def test_nav2_pair_reads_back_to_the_polygons_and_the_swept_beams(room, tmp_path: Path) -> None:
     model, log = room
     grid = occupancy_grid(model, resolution=0.05, p=0.9, log=log)
-    save_nav2(grid, tmp_path / "room.yaml")
+    yaml_path, image = save_nav2(grid, tmp_path / "room.yaml")
     meta, cells = _map_server(yaml_path)
     assert meta["mode"] == "trinary" and meta["image"] == image.name == "room.pgm"
     assert (meta["negate"], meta["occupied_thresh"], meta["free_thresh"]) == (0, 0.65, 0.196)
