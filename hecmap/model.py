@@ -1109,19 +1109,20 @@ class HECKohonen:
         shrink = np.maximum(l1 - c**2, l2) - l1  # new major variance minus old (<= 0)
         dcov = work.covs[parents] + shrink[:, None, None] * e1[:, :, None] * e1[:, None, :]
         b = np.arange(k, k + n)
-        means = np.concatenate([work.means, work.means[parents] - off], axis=0)
-        means[parents] = means[parents] + off
-        covs = np.concatenate([work.covs, dcov], axis=0)
-        covs[parents] = dcov
-        # lock the parent's points (of this epoch) to the pair, each on its side of the split
+        # lock the parent's points (of this epoch) to the pair; each goes to the nearer daughter,
+        # i.e. by its side of the parent's mean (the daughters' bisector), taken before it moves
         slot = np.full(k, -1, dtype=np.intp)
         slot[parents] = np.arange(n)
         pts = np.flatnonzero(slot[work.win] >= 0)
         j = slot[work.win[pts]]
+        side = np.einsum("ni,ni->n", data.X[pts] - work.means[parents[j]], e1[j]) >= 0.0
         data.lock[pts, 0] = parents[j]
         data.lock[pts, 1] = b[j]
-        side = np.einsum("ni,ni->n", data.X[pts] - means[parents[j]], e1[j]) >= 0.0
         lab = np.where(side, parents[j], b[j])
+        means = np.concatenate([work.means, work.means[parents] - off], axis=0)
+        means[parents] = means[parents] + off
+        covs = np.concatenate([work.covs, dcov], axis=0)
+        covs[parents] = dcov
         born = np.concatenate([parents, b]).astype(np.intp)
         # the bookkeeping of the new slots
         work.means, work.covs, work.born, work.split = means, covs, born, n
