@@ -361,7 +361,7 @@ def test_failed_update_leaves_map_untouched(trained: tuple[Features, Recorder]) 
     log = load_log("room")
 
     wrong = np.full((5, 3), 1.0)  # wrong dimension: the model refuses it
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"X_new has 3 features.*fitted with 2"):
         f.files.apply(ParsedUpload("x.log", "add to map", points=wrong))
     np.testing.assert_array_equal(s.model.means_, means)
     assert type(s.model) is type(model)

@@ -11,7 +11,6 @@ import pytest
 from fakes import assert_same, random_log, scan_log, write
 
 from hecmap import cli
-from hecmap.data import bundled
 from hecmap.io import load_log, save_log
 
 
@@ -82,8 +81,6 @@ def test_cli_help_has_example(command: str, capsys: pytest.CaptureFixture[str]) 
 
 
 def test_cli_points_on_a_bundled_name(capsys: pytest.CaptureFixture[str]) -> None:
-    if "room" not in bundled():
-        pytest.skip("static_data/room not generated yet")
     assert cli.main(["points", "room", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["points"] == len(load_log("room").points())

@@ -31,8 +31,7 @@ def test_bundled_environments_resolve(tmp_path: Path, monkeypatch: pytest.Monkey
 
 def test_repository_bundles_room_and_floor() -> None:
     envs = bundled()
-    if "room" not in envs:
-        pytest.skip("static_data/room not generated yet")
+    assert "room" in envs, "static_data/room is part of the repository"
     log = load_log("room")
     assert log.kind == "sonar" and len(log.points()) > 1000
     assert "floor" in envs

@@ -89,8 +89,11 @@ def test_converges_from_03m_5deg(room, scan, angle, sign) -> None:
 def test_converges_with_a_trained_hec_model(room) -> None:
     """Sonar against an HEC model learnt from sonar, on the benchmark's protocol: the map from the
     even ring readings of a simulated drive, scans from windows of 8 odd readings, each climb
-    started 0.3 m / 5° off. Sonar arcs and a map of a dozen nodes blur the optimum, so this asserts
-    the benchmark's loose tolerance (0.25 m, 5°); the tight one is measured there."""
+    started 0.3 m / 5° off. Sonar arcs and a map of a dozen nodes blur the optimum, so the final
+    error is not tiny, but every climb must cut both errors, heading included, to at most 0.6 of
+    the start (0.18 m, 3°), and the median to 0.4 of it in position (0.12 m) and half in heading
+    (2.5°): measured (seeded, deterministic) 0.17 m / 2.6° worst, 0.08 m / 1.9° median. The
+    benchmark's success rates at (0.25 m, 5°) and (0.10 m, 2°) are measured there."""
     model_mod = pytest.importorskip("hecmap.model")
     from hecmap.log import scan_from_log
 
@@ -98,14 +101,20 @@ def test_converges_with_a_trained_hec_model(room) -> None:
     even, odd = log.subset(log.scan % 2 == 0), log.subset(log.scan % 2 == 1)
     model = model_mod.HECKohonen(random_state=0).fit(even.points())
     scorer = make_scorer(model)
+    start_xy, start_deg = 0.3, 5.0
+    errors = []
     for start in (10, 40, 70):
         scan = scan_from_log(odd, start, 8)
         for k, angle in enumerate((0.4, 2.0, 3.7, 5.1)):
-            guess = offset_guess(scan.pose, 0.3, 5.0 if k % 2 else -5.0, angle)
+            guess = offset_guess(scan.pose, start_xy, start_deg if k % 2 else -start_deg, angle)
+            assert pose_error(guess, scan.pose) == pytest.approx((start_xy, start_deg))
             r = localize(scorer, scan, guess)
             dxy, dth = pose_error(r.pose, scan.pose)
-            assert dxy < 0.25 and dth < 5.0, (start, angle, dxy, dth)
+            assert dxy <= 0.6 * start_xy and dth <= 0.6 * start_deg, (start, angle, dxy, dth)
             assert r.confidence > 0.5
+            errors.append((dxy, dth))
+    median_xy, median_deg = np.median(errors, axis=0)
+    assert median_xy <= 0.4 * start_xy and median_deg <= 0.5 * start_deg, (median_xy, median_deg)
 
 
 def test_iter_localize_never_decreases_and_matches_localize(room, scan) -> None:
@@ -339,7 +348,9 @@ def test_cli_localize_local_global_and_errors(tmp_path, capsys) -> None:
     out = json.loads(capsys.readouterr().out)
     assert out["kind"] == "hec" and out["points"] > 100 and out["guess"] == [3.2, 1.0, 0.08]
     dxy, dth = pose_error(np.array(out["pose"]), truth)
-    assert dxy < 0.25 and dth < 5.0
+    start_xy, start_deg = pose_error(np.array(out["guess"]), truth)  # 0.28 m, 4.6°
+    # The climb cuts the error (measured: to 0.03 m, 2.5°), heading included.
+    assert dxy <= start_xy / 3 and dth <= 0.6 * start_deg, (dxy, dth)
 
     assert main(["localize", str(map_path), str(scan_path), "--global", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

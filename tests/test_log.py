@@ -28,9 +28,9 @@ def test_scan_from_log_uses_first_pose_of_start_scan() -> None:
     np.testing.assert_array_equal(scan.pose, log.pose[first])
     assert len(scan) == int(chosen.sum())
     np.testing.assert_allclose(scan.world_points(), log.points(chosen), atol=1e-9)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=rf"start must be in \[0, {len(ids)}\).*got {len(ids)}$"):
         scan_from_log(log, len(ids), 1)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="count must be >= 1, got 0"):
         scan_from_log(log, 0, 0)
 
 

@@ -403,7 +403,7 @@ def test_a_symmetric_elongated_node_gives_each_daughter_half_its_points() -> Non
 # --- the daughters' maturity -------------------------------------------------------------------
 
 
-def maturity_scene() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def maturity_scene() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A wide uniform rectangle P (600 points, it divides) under a Gaussian blob Q (3000 points)
     whose lower tail some daughters of P would win if they could compete for every point."""
     rng = np.random.default_rng(30)
@@ -413,11 +413,11 @@ def maturity_scene() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     X = np.concatenate([P, Q])
     means = np.array([P.mean(0), Q.mean(0)])
     covs = np.array([np.cov(P.T, bias=True), np.cov(Q.T, bias=True)]) + EPS * np.eye(2)
-    return X, np.arange(len(P)), means, covs
+    return X, means, covs
 
 
 def test_daughters_compete_only_for_their_parents_points_until_mature() -> None:
-    X, parent_pts, means, covs = maturity_scene()
+    X, means, covs = maturity_scene()
     maturity = 5
     # alpha so small that the Gaussian blob is never divided; the rectangle still is.
     model = model_at(
@@ -459,7 +459,7 @@ def test_daughters_compete_only_for_their_parents_points_until_mature() -> None:
 def test_daughters_are_not_pruned_before_they_mature() -> None:
     """Daughters holding fewer than prune_below points survive their ``maturity`` epochs and are
     pruned at the first epoch after."""
-    X, _, means, covs = maturity_scene()
+    X, means, covs = maturity_scene()
     maturity = 4
     model = model_at(
         X, means, covs, 30, alpha=1e-3, maturity=maturity, prune_below=400, ks_min_points=350

@@ -130,11 +130,16 @@ def test_iter_fit_yields_frozen_epoch_stats_and_rho_schedule() -> None:
     assert rhos[20] == 0.0 and all(a >= b for a, b in itertools.pairwise(rhos))
     s = seen[-1]
     assert s.means.shape == m.means_.shape and s.n_nodes == m.means_.shape[0]
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         s.means[0, 0] = 1.0  # read-only snapshot
     with pytest.raises(AttributeError):
         s.epoch = 3  # type: ignore[misc]
-    assert sum(s.split for s in seen) >= len(seen[-1].means) - 4 - 0  # splits grew the map
+    # Every division adds one node, every pruning removes one: the map's size is their balance.
+    splits, pruned = sum(s.split for s in seen), sum(s.pruned for s in seen)
+    assert splits > 0 and len(s.means) == 4 + splits - pruned
+    assert [x.n_nodes for x in seen] == list(
+        4 + np.cumsum([x.split for x in seen]) - np.cumsum([x.pruned for x in seen])
+    )
     assert s.total_error == pytest.approx(float(s.node_error.sum()), rel=1e-9)
     assert m.history_[-1] is s
 

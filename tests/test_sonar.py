@@ -90,7 +90,8 @@ def test_emulate_sonar_matches_brute_force(transducers: int, width: float) -> No
 def test_emulate_sonar_rejects_bad_parameters() -> None:
     log = scan_log(np.ones(3), np.zeros(3), beam_deg=0.0, max_range=40.0)
     for kwargs in ({"transducers": 0}, {"beam_width_deg": 0.0}, {"max_range": -1.0}):
-        with pytest.raises(ValueError):
+        (name,) = kwargs
+        with pytest.raises(ValueError, match=rf"^{name} must be"):
             emulate_sonar(log, **kwargs)
 
 
