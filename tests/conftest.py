@@ -19,19 +19,34 @@ if str(ROOT) not in sys.path:  # the benchmarks package (and its browser helpers
 SHARED_DATA = Path(os.environ.get("HECMAP_SHARED_DATA", ROOT.parent / "shared" / "data"))
 
 
+def skip_unless_required(message: str, flag: str) -> None:
+    """Skip with ``message``; but when the environment variable ``flag`` is set (``.ci/run`` sets
+    ``HECMAP_REQUIRE_DATA`` and ``HECMAP_REQUIRE_BROWSER``), fail instead: in CI a missing
+    prerequisite is an error, never a silently green run."""
+    if os.environ.get(flag):
+        pytest.fail(f"{message}; {flag} is set", pytrace=False)
+    pytest.skip(message)
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """The folder of real logs (``../shared/data``); skips the test when it is not there."""
     if not SHARED_DATA.is_dir():
-        pytest.skip(f"real logs not found at {SHARED_DATA} (set HECMAP_SHARED_DATA)")
+        skip_unless_required(
+            f"real logs not found at {SHARED_DATA} (set HECMAP_SHARED_DATA)", "HECMAP_REQUIRE_DATA"
+        )
     return SHARED_DATA
 
 
 def shared_file(relative: str) -> Path:
-    """Path of one real log under ``../shared/data``; skips when it is missing."""
+    """Path of one real log under ``../shared/data``; skips when it is missing (fails when
+    ``HECMAP_REQUIRE_DATA`` is set)."""
     path = SHARED_DATA / relative
     if not path.is_file():
-        pytest.skip(f"real log {relative} not found under {SHARED_DATA}")
+        skip_unless_required(
+            f"real log {relative} not found under {SHARED_DATA} (set HECMAP_SHARED_DATA)",
+            "HECMAP_REQUIRE_DATA",
+        )
     return path
 
 
@@ -39,17 +54,13 @@ CHROMIUM = Path("/usr/bin/chromium")
 
 
 def skip_without_chromium() -> None:
-    """Skip a browser test when Debian's chromium is missing, unless CI demands the browser.
-
-    ``.ci/run`` sets ``HECMAP_REQUIRE_BROWSER=1``: there a missing browser is a failure, never a
-    silent skip.
-    """
-    if CHROMIUM.exists():
-        return
-    message = f"Debian chromium not installed at {CHROMIUM} (apt-get install chromium)"
-    if os.environ.get("HECMAP_REQUIRE_BROWSER"):
-        pytest.fail(message + "; HECMAP_REQUIRE_BROWSER is set", pytrace=False)
-    pytest.skip(message)
+    """Skip a browser test when Debian's chromium is missing (fails when
+    ``HECMAP_REQUIRE_BROWSER`` is set)."""
+    if not CHROMIUM.exists():
+        skip_unless_required(
+            f"Debian chromium not installed at {CHROMIUM} (apt-get install chromium)",
+            "HECMAP_REQUIRE_BROWSER",
+        )
 
 
 # CI runs property tests derandomized, so a green run is reproducible; locally they explore.

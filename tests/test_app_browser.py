@@ -55,7 +55,8 @@ def notes(inspector: Any) -> Notifications:
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    sync_api = pytest.importorskip("playwright.sync_api")
+    from playwright import sync_api  # in the test extra
+
     with sync_api.sync_playwright() as p:
         b = launch(p)
         yield b

@@ -94,7 +94,7 @@ def test_converges_with_a_trained_hec_model(room) -> None:
     the start (0.18 m, 3°), and the median to 0.4 of it in position (0.12 m) and half in heading
     (2.5°): measured (seeded, deterministic) 0.17 m / 2.6° worst, 0.08 m / 1.9° median. The
     benchmark's success rates at (0.25 m, 5°) and (0.10 m, 2°) are measured there."""
-    model_mod = pytest.importorskip("hecmap.model")
+    from hecmap import model as model_mod
     from hecmap.log import scan_from_log
 
     log = simulate_log(room.plan, seed=1)
@@ -187,7 +187,8 @@ def test_no_overlap_gives_low_confidence(room, scan) -> None:
 
 
 def test_three_map_kinds_share_one_interface(room, scan) -> None:
-    grid_mod = pytest.importorskip("hecmap.grid")
+    from hecmap import grid as grid_mod
+
     log = simulate_log(room.plan, seed=1)
     maps = {
         "hec": room.map,
@@ -327,7 +328,6 @@ def test_many_node_maps_use_the_neighbour_index(room, scan) -> None:
 
 
 def test_cli_localize_local_global_and_errors(tmp_path, capsys) -> None:
-    pytest.importorskip("hecmap.model")
     import json
 
     from hecmap.cli import main

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -210,45 +209,18 @@ def test_paths_avoid_obstacles_and_are_no_shorter_than_a_line(seed: int, k: int)
         assert np.all(d == 0.0)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.integers(0, 2**31 - 1), st.integers(1, 8))
-def test_agrees_with_extremitypathfinder(seed: int, k: int) -> None:
-    epf = pytest.importorskip("extremitypathfinder")
-    polys = random_obstacles(seed, k)
-    polys = [Polygon(p.exterior) for p in polys]  # the peer cannot take holes in obstacles
-    merged = shapely.union_all(polys)
-    polys = [g for g in shapely.get_parts(merged) if isinstance(g, Polygon)]
-    obs = Obstacles(polys, bounds=(0, 0, 10, 10))
-    s, g = free_pair(obs, seed)
-    ours = obs.shortest_path(s, g)
-    env = epf.PolygonEnvironment()
-    holes = [np.asarray(shapely.orient_polygons(p).exterior.coords)[-2::-1] for p in polys]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            env.store([(0, 0), (10, 0), (10, 10), (0, 10)], holes)
-            env.prepare()
-            peer_path, peer_len = env.find_shortest_path(tuple(s), tuple(g))
-        except Exception:  # the peer rejects some inputs (e.g. holes touching at a point)
-            assume(False)
-    if peer_len is None:
-        assert not ours.found
-        return
-    assert ours.found
-    assert_clear(ours.path, polys)
-    if abs(ours.length - peer_len) > 1e-6 * peer_len:
-        # Tolerated disagreements are the peer's faults: its path cuts through an obstacle, or
-        # ours (valid, checked above) is shorter than its "shortest" path.
-        core = shapely.buffer(merged, -1e-7)
-        peer_cuts = LineString(peer_path).intersects(core)
-        assert peer_cuts or ours.length < peer_len, (ours.length, peer_len)
+# The comparison with extremitypathfinder lives in ``benchmarks/bench_planning.py`` (``peers``:
+# 30 random polygon sets with --quick, 240 in full, every disagreement classified): that peer
+# pins numpy < 2, so it is in the bench extra only, and a test that cannot run where the suite
+# runs would only ever skip.
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 2**31 - 1), st.integers(1, 6))
 def test_agrees_with_pyvisgraph(seed: int, k: int) -> None:
-    """The second, pure-Python peer (in the test extra, so this runs wherever the tests do)."""
-    vg = pytest.importorskip("pyvisgraph")
+    """An exact peer, pure Python (in the test extra, so this runs wherever the tests do)."""
+    import pyvisgraph as vg
+
     polys = [Polygon(p.exterior) for p in random_obstacles(seed, k)]  # the peer takes no holes
     merged = shapely.union_all(polys)
     polys = [g for g in shapely.get_parts(merged) if isinstance(g, Polygon)]
@@ -266,7 +238,7 @@ def test_agrees_with_pyvisgraph(seed: int, k: int) -> None:
     peer = np.array([(q.x, q.y) for q in graph.shortest_path(vg.Point(*s), vg.Point(*g))])
     peer_len = float(np.sum(np.linalg.norm(np.diff(peer, axis=0), axis=1)))
     if abs(ours.length - peer_len) > 1e-6 * peer_len:
-        # Tolerated disagreements are the peer's faults, as with extremitypathfinder above.
+        # Tolerated disagreements are the peer's faults, as in the benchmark's peer table.
         peer_cuts = LineString(peer).intersects(shapely.buffer(merged, -1e-7))
         assert peer_cuts or ours.length < peer_len, (ours.length, peer_len)
 
