@@ -199,6 +199,7 @@ class SoakResult:
     rss_warm: int
     rss_end: int
     rate_before: float = math.nan  # epochs/s a watcher sees while training plays, no upload
+    gap_before: float = math.nan  # longest time (s) without an epoch update in that window
     uploads: list[dict[str, Any]] = field(default_factory=list)  # one per upload phase
     map_unchanged: bool = False
     parser_rss: int = 0  # bytes resident in the upload parser process(es) after the uploads
@@ -562,7 +563,7 @@ def _measure_upload(
             "notification": note[:160],
         }
 
-    async def run() -> tuple[float, list[dict[str, Any]]]:
+    async def run() -> tuple[float, float, list[dict[str, Any]]]:
         # A long training run to watch (through the worker, as the Reset button does).
         app.worker.call(lambda: f.training.reset({"epochs": 10_000}), timeout=60)
         await watcher.set_value(_uuid(f.training.speed), 30.0)
@@ -570,13 +571,13 @@ def _measure_upload(
         await asyncio.sleep(1.0)
         t0 = time.perf_counter()
         await asyncio.sleep(3.0)
-        before, _ = _rate(watcher.epochs, t0, time.perf_counter())
+        before, gap_before = _rate(watcher.epochs, t0, time.perf_counter())
         phases = [await one(name, content) for name, content in files]
         await watcher.send(m.GuiUpdateMessage(_uuid(f.training.controls), {"value": "Pause"}))
         await asyncio.sleep(0.5)
-        return before, phases
+        return before, gap_before, phases
 
-    result.rate_before, result.uploads = loop.run(run(), 300)
+    result.rate_before, result.gap_before, result.uploads = loop.run(run(), 300)
     # The inspector parses uploads in a child process; its memory is not in this one's RSS.
     result.parser_rss = sum(rss_bytes(p.pid) for p in multiprocessing.active_children())
     # Reset + Play retrained the map, but the rejected uploads must not have been merged into it.
@@ -606,6 +607,7 @@ def run(quick: bool, data: Path) -> list[Table]:
         "True",
     )
     t.add("epochs/s shown while training plays at 30/s, no upload", r.rate_before, "")
+    t.add("longest gap between epoch updates then (s)", f"{r.gap_before:.2f}", "")
 
     def per_s(rate: float, window: float) -> str:  # a rate over less than 0.5 s says nothing
         return f"{rate:.1f}" if window >= 0.5 else f"n/a ({window:.2f} s)"

@@ -156,14 +156,22 @@ def test_worker_idle_paces_and_reports_idle_errors() -> None:
             raise RuntimeError("idle failed")
         return 0.02 if len(calls) < 8 else None
 
+    # Waits are generous (a loaded 2-core machine may stall a thread for seconds); what is
+    # asserted is order and lower bounds, which load cannot break: idle runs again after the wait
+    # it returned, and not at all after an error or None until woken.
     w = Worker(lambda e, c: errors.append(e), idle=idle)
     w.start()
     try:
-        time.sleep(0.4)
-        assert len(calls) >= 3 and isinstance(errors[0], RuntimeError)
+        wait_for(lambda: len(calls) >= 3 and errors, timeout=30)
+        assert isinstance(errors[0], RuntimeError)
+        time.sleep(0.1)
+        assert len(calls) == 3  # an idle error means: not until woken
         w.wake()
-        time.sleep(0.3)
-        assert 8 <= len(calls) <= 12  # after None it waits for a command or wake()
+        wait_for(lambda: len(calls) >= 8, timeout=30)
+        time.sleep(0.1)
+        assert len(calls) == 8  # after None it waits for a command or wake()
+        assert np.all(np.diff(calls[:3]) >= 0.02 - 1e-3)  # paced by the returned wait
+        assert np.all(np.diff(calls[3:8]) >= 0.02 - 1e-3)
         assert w.alive
     finally:
         w.stop()
@@ -211,16 +219,34 @@ def test_load_and_step() -> None:
     assert t.hint.content == "" and t.step()
 
 
-def test_play_paces_epochs() -> None:
+class FakeClock:
+    """Stands in for the ``time`` module of the features: ``perf_counter`` is advanced by hand."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def perf_counter(self) -> float:
+        return self.now
+
+
+def test_play_paces_epochs(monkeypatch: pytest.MonkeyPatch) -> None:
+    import app.features.localize
+    import app.features.planning
+    import app.features.training
+
+    clock = FakeClock()
+    for module in (app.features.training, app.features.planning, app.features.localize):
+        monkeypatch.setattr(module, "time", clock)
     f, _, _ = built("room")
     t = f.training
     t.set_speed(20)
     t.set_playing(True)
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < 0.5:
-        wait = f.session.tick()
-        time.sleep(min(wait or 0.01, 0.05))
-    assert 5 <= t.state.epoch <= 13  # about 10 at 20 epochs/s
+    waits = []
+    for _ in range(50):  # half a second of ticks, 10 ms apart: 10 epochs at 20 epochs/s
+        waits.append(f.session.tick())
+        clock.now += 0.01
+    assert t.state.epoch == 10
+    assert all(w is not None and 0.0 <= w <= 0.05 + 1e-9 for w in waits)  # it asks to be woken
     t.set_playing(False)
     e = t.state.epoch
     f.session.tick()

@@ -31,6 +31,7 @@ import pytest
 from conftest import shared_file
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from timing import assert_linear_time
 
 from hecmap.data import bundled
 from hecmap.errors import HecmapError
@@ -154,7 +155,7 @@ def test_real_bag_truncated(tmp_path: Path, cut: int) -> None:
     data = shared_file("crazyflie-multiranger/rice.bag").read_bytes()
     t0 = time.perf_counter()
     _check(load_log, _write(tmp_path, "rice-cut.bag", data[:cut]))
-    assert time.perf_counter() - t0 < 5.0
+    assert_linear_time(time.perf_counter() - t0, data[:cut], f"rice.bag cut at {cut}")
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -295,5 +296,4 @@ def test_time_per_megabyte_is_bounded(tmp_path: Path, reader: str, kind: str) ->
     path = _write(tmp_path, f"junk-{kind}.{'geojson' if reader == 'load_plan' else 'txt'}", data)
     t0 = time.perf_counter()
     _check(READERS[reader], path)
-    per_mb = (time.perf_counter() - t0) / (len(data) / 2**20)
-    assert per_mb < 2.0, f"{reader} on {kind}: {per_mb:.2f} s per MB"
+    assert_linear_time(time.perf_counter() - t0, data, f"{reader} on {kind}")

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from timing import assert_linear_time
 
 from hecmap.errors import LogFormatError
 from hecmap.io import load_log, save_log
@@ -159,10 +160,9 @@ def test_time_per_megabyte_is_bounded(tmp_path: Path, where: str) -> None:
     lines[bad] = lines[bad].replace(" 0 0 0 0 0 0 ", " 0 0 zero 0 0 0 ", 1)
     path = tmp_path / "big.log"
     path.write_text("\n".join(lines))
-    megabytes = path.stat().st_size / 1e6
     start = time.perf_counter()
     with pytest.raises(LogFormatError, match="'zero'") as info:
         load_log(path)
     seconds = time.perf_counter() - start
     assert info.value.line == bad + 1
-    assert seconds < 3.0 * megabytes, f"{seconds:.2f} s for {megabytes:.1f} MB"
+    assert_linear_time(seconds, path.read_bytes(), f"a 2 MB log with a bad token {where}")
