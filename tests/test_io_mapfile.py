@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from timing import assert_linear_time
 
 from hecmap.errors import MapFileError
 from hecmap.io import mapfile
@@ -244,7 +245,7 @@ def test_compression_bomb_and_big_noise_fail_fast(model: HECKohonen) -> None:
         t0 = time.perf_counter()
         with pytest.raises(MapFileError, match=message):
             decode_map(blob)
-        assert time.perf_counter() - t0 < 2.0
+        assert_linear_time(time.perf_counter() - t0, blob, f"decode_map ({message})")
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
