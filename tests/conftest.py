@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import settings
@@ -61,6 +63,19 @@ def skip_without_chromium() -> None:
             f"Debian chromium not installed at {CHROMIUM} (apt-get install chromium)",
             "HECMAP_REQUIRE_BROWSER",
         )
+
+
+@pytest.fixture(scope="module")
+def inspector() -> Iterator[Any]:
+    """A live inspector on the bundled room (127.0.0.1, a free port), one per browser test
+    module; skips (or fails, see :func:`skip_without_chromium`) without the browser."""
+    skip_without_chromium()
+    from app.server import Inspector
+    from benchmarks._browser import free_port
+
+    app = Inspector("room", host="127.0.0.1", port=free_port())
+    yield app
+    app.close()
 
 
 # CI runs property tests derandomized, so a green run is reproducible; locally they explore.

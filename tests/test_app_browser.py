@@ -19,12 +19,10 @@ from typing import Any
 import numpy as np
 import pytest
 from app_fakes import Notifications, drawn
-from conftest import skip_without_chromium
 
 from app.canvas import PANEL_PX
 from benchmarks._browser import (
     VIEWPORT,
-    free_port,
     launch,
     open_inspector,
     set_number,
@@ -39,15 +37,6 @@ ARTIFACTS = ROOT / "test-artifacts"
 
 
 @pytest.fixture(scope="module")
-def inspector() -> Iterator[Any]:
-    skip_without_chromium()
-    from app.server import Inspector
-
-    app = Inspector("room", host="127.0.0.1", port=free_port())
-    yield app
-    app.close()
-
-
 @pytest.fixture(scope="module")
 def notes(inspector: Any) -> Notifications:
     return Notifications(inspector.canvas)

@@ -18,11 +18,10 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import skip_without_chromium
 from PIL import Image
 from test_app_browser import ARTIFACTS, world_to_screen
 
-from app.headless import VIEWPORT, free_port, launch, open_inspector, wait_for
+from app.headless import VIEWPORT, launch, open_inspector, wait_for
 from app.server import PANEL_PX
 
 pytestmark = pytest.mark.browser
@@ -33,16 +32,6 @@ GIZMO_RGB = ((249, 45, 104), (120, 216, 155))  # the robot marker's x (red) and 
 TOLERANCE = 30  # per channel: shading and anti-aliasing move a line's colour by up to ~15
 P = 0.9  # the confidence the ellipses are drawn at
 R_09 = math.sqrt(-2.0 * math.log(1.0 - P))  # the 0.9 contour's whitened radius, 2.146
-
-
-@pytest.fixture(scope="module")
-def inspector() -> Iterator[Any]:
-    skip_without_chromium()
-    from app.server import Inspector
-
-    app = Inspector("room", host="127.0.0.1", port=free_port())
-    yield app
-    app.close()
 
 
 @pytest.fixture(scope="module")

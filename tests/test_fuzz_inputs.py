@@ -21,7 +21,6 @@ from __future__ import annotations
 import gzip
 import json
 import math
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -153,9 +152,8 @@ BAG_CUTS = [0, 13, 100, 4096, 4097, 65_536, 200_000, 400_000, 700_000, 751_503]
 @pytest.mark.parametrize("cut", BAG_CUTS)
 def test_real_bag_truncated(tmp_path: Path, cut: int) -> None:
     data = shared_file("crazyflie-multiranger/rice.bag").read_bytes()
-    t0 = time.perf_counter()
-    _check(load_log, _write(tmp_path, "rice-cut.bag", data[:cut]))
-    assert_linear_time(time.perf_counter() - t0, data[:cut], f"rice.bag cut at {cut}")
+    path = _write(tmp_path, "rice-cut.bag", data[:cut])
+    assert_linear_time(lambda: _check(load_log, path), data[:cut], f"rice.bag cut at {cut}")
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -294,6 +292,4 @@ def test_time_per_megabyte_is_bounded(tmp_path: Path, reader: str, kind: str) ->
     else:
         data = b"1" * size
     path = _write(tmp_path, f"junk-{kind}.{'geojson' if reader == 'load_plan' else 'txt'}", data)
-    t0 = time.perf_counter()
-    _check(READERS[reader], path)
-    assert_linear_time(time.perf_counter() - t0, data, f"{reader} on {kind}")
+    assert_linear_time(lambda: _check(READERS[reader], path), data, f"{reader} on {kind}")

@@ -9,7 +9,6 @@ import gzip
 import math
 import os
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -160,9 +159,12 @@ def test_time_per_megabyte_is_bounded(tmp_path: Path, where: str) -> None:
     lines[bad] = lines[bad].replace(" 0 0 0 0 0 0 ", " 0 0 zero 0 0 0 ", 1)
     path = tmp_path / "big.log"
     path.write_text("\n".join(lines))
-    start = time.perf_counter()
     with pytest.raises(LogFormatError, match="'zero'") as info:
         load_log(path)
-    seconds = time.perf_counter() - start
     assert info.value.line == bad + 1
-    assert_linear_time(seconds, path.read_bytes(), f"a 2 MB log with a bad token {where}")
+
+    def read() -> None:
+        with pytest.raises(LogFormatError):
+            load_log(path)
+
+    assert_linear_time(read, path.read_bytes(), f"a 2 MB log with a bad token {where}")

@@ -242,10 +242,12 @@ def test_compression_bomb_and_big_noise_fail_fast(model: HECKohonen) -> None:
         (noise, "corrupt|bad map header"),
         (big_header, "declares"),
     ):
-        t0 = time.perf_counter()
-        with pytest.raises(MapFileError, match=message):
-            decode_map(blob)
-        assert_linear_time(time.perf_counter() - t0, blob, f"decode_map ({message})")
+
+        def read(blob: bytes = blob, message: str = message) -> None:
+            with pytest.raises(MapFileError, match=message):
+                decode_map(blob)
+
+        assert_linear_time(read, blob, f"decode_map ({message})")
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -1,36 +1,48 @@
-"""Time limits that hold on a loaded machine: a reader's time is compared with a linear scan of
-the same bytes measured in the same run, not with an absolute number of seconds.
+"""Time limits that hold on a loaded machine.
 
-On the 2-core machines the suite runs on (shared with other jobs) absolute limits flake; a ratio
-to work done in the same moment does not, and still catches what the limits are for: a parser
-that goes quadratic, or retries, on hostile input (measured idle: every reader within 20x the
-scan; a quadratic parse of 2 MB is thousands of times it).
+The suite runs on 2-core machines shared with other jobs, where wall-clock limits flake (a 10 ms
+read was measured taking 1 s there). So a reader is timed in CPU seconds of this process
+(``time.process_time``: other processes' load does not count), against a linear scan of the same
+bytes timed the same way in the same run, and the best of three tries counts (a real regression
+is slow every time). That still catches what these limits are for: a parser that goes quadratic,
+or retries, on hostile input (measured idle: every reader within 20x the scan; a quadratic parse
+of 2 MB is thousands of times it).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 #: A reader may take this many times a plain split of its input (measured: at most ~17x).
 MAX_RATIO = 100.0
-#: Below this many seconds timing noise (scheduling, page faults) dominates: never a failure.
+#: Below this many CPU seconds timer and cache noise dominate: never a failure.
 NOISE_FLOOR_S = 0.25
+TRIES = 3
+
+
+def cpu_seconds(fn: Callable[[], object]) -> float:
+    """CPU seconds this process spends in ``fn()``."""
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
 
 
 def scan_seconds(data: bytes) -> float:
     """The best of 3 timings of a linear pass over ``data`` (decode and split on whitespace)."""
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        data.decode("latin-1").split()
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return min(cpu_seconds(lambda: data.decode("latin-1").split()) for _ in range(3))
 
 
-def assert_linear_time(seconds: float, data: bytes, what: str) -> None:
-    """``seconds`` spent reading ``data`` are within :data:`MAX_RATIO` of a linear scan of it."""
-    limit = max(MAX_RATIO * scan_seconds(data), NOISE_FLOOR_S)
-    assert seconds <= limit, (
-        f"{what}: {seconds:.3f} s for {len(data) / 2**20:.2f} MB, more than {MAX_RATIO:.0f}x a "
-        f"linear scan of the same bytes ({limit:.3f} s)"
+def assert_linear_time(read: Callable[[], object], data: bytes, what: str) -> None:
+    """``read()`` (which reads ``data``; it must handle the errors it expects) takes at most
+    :data:`MAX_RATIO` times a linear scan of ``data``, in the best of :data:`TRIES` tries."""
+    tries = []
+    for _ in range(TRIES):
+        limit = max(MAX_RATIO * scan_seconds(data), NOISE_FLOOR_S)
+        tries.append(cpu_seconds(read))
+        if tries[-1] <= limit:
+            return
+    raise AssertionError(
+        f"{what}: {min(tries):.3f} CPU s at best of {TRIES} for {len(data) / 2**20:.2f} MB, more "
+        f"than {MAX_RATIO:.0f}x a linear scan of the same bytes ({limit:.3f} s)"
     )
