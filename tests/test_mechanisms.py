@@ -64,11 +64,12 @@ def brute_ks(points: np.ndarray, law: str, eps: float = 0.0) -> float:
     mean = points.mean(axis=0)
     cov = np.cov(points.T, ddof=1).reshape(d, d) + eps * np.eye(d)
     inv = np.linalg.inv(cov)
-    d2 = np.array([float((p - mean) @ inv @ (p - mean)) for p in points])
+    diff = points - mean
+    d2 = np.einsum("ni,ij,nj->n", diff, inv, diff)
     if law == "chi2":
-        return float(stats.kstest(d2, stats.chi2(d).cdf).statistic)
+        return float(stats.kstest(d2, stats.chi2(d).cdf, method="asymp").statistic)
     u = n * d2 / (n - 1) ** 2
-    return float(stats.kstest(u, stats.beta(d / 2, (n - d - 1) / 2).cdf).statistic)
+    return float(stats.kstest(u, stats.beta(d / 2, (n - d - 1) / 2).cdf, method="asymp").statistic)
 
 
 def foci(points: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
