@@ -37,7 +37,6 @@ ARTIFACTS = ROOT / "test-artifacts"
 
 
 @pytest.fixture(scope="module")
-@pytest.fixture(scope="module")
 def notes(inspector: Any) -> Notifications:
     return Notifications(inspector.canvas)
 

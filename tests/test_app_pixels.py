@@ -21,13 +21,14 @@ import pytest
 from PIL import Image
 from test_app_browser import ARTIFACTS, world_to_screen
 
-from app.headless import VIEWPORT, launch, open_inspector, wait_for
-from app.server import PANEL_PX
+from app import style
+from app.canvas import PANEL_PX
+from benchmarks._browser import VIEWPORT, launch, open_inspector, wait_for
 
 pytestmark = pytest.mark.browser
 
-ELLIPSE_RGB = (200, 60, 40)  # app.session: the nodes' confidence ellipses
-PATH_RGB = (20, 90, 220)  # the planned path
+ELLIPSE_RGB = style.ELLIPSES.color  # the nodes' confidence ellipses
+PATH_RGB = style.PATH.color  # the planned path
 GIZMO_RGB = ((249, 45, 104), (120, 216, 155))  # the robot marker's x (red) and y (green) arrows
 TOLERANCE = 30  # per channel: shading and anti-aliasing move a line's colour by up to ~15
 P = 0.9  # the confidence the ellipses are drawn at
@@ -102,23 +103,23 @@ def until(page: Any, name: str, ok: Callable[[np.ndarray], bool], timeout: float
 
 
 def trained(inspector: Any) -> Any:
-    """The room's map trained to the end, drawn at confidence 0.9; returns the session."""
-    s = inspector.session
+    """The room's map trained to the end, drawn at confidence 0.9; returns the features."""
+    f = inspector.features
 
     def setup() -> None:
-        if not s.state.finished:
-            s.run_to_end()
-        if abs(s.state.confidence - P) > 1e-12:
-            s.set_confidence(P)
+        if not f.training.state.finished:
+            f.training.run_to_end()
+        if abs(f.session.confidence - P) > 1e-12:
+            f.planning.set_confidence(P)
 
     inspector.worker.call(setup, timeout=300)
-    return s
+    return f
 
 
 def plan_between(inspector: Any, start: tuple[float, float], goal: tuple[float, float]) -> Any:
-    s = trained(inspector)
+    s = trained(inspector).session
     inspector.worker.call(lambda: (s.pick("start"), s.click(start), s.click(goal)))
-    plan = inspector.worker.call(lambda: s.state.plan)
+    plan = inspector.worker.call(lambda: inspector.features.planning.state.plan)
     assert plan is not None and plan.found
     return np.asarray(plan.path, dtype=float)
 
@@ -150,9 +151,9 @@ def distance_to_polyline(q: np.ndarray, path: np.ndarray) -> float:
 def test_ellipses_are_drawn_on_every_nodes_contour(page: Any, inspector: Any) -> None:
     """The ellipse colour at the four ends of each node's 0.9-contour axes (m ± 2.146·sqrt(λ)·e,
     a hand computation from the node's covariance), and nowhere far from every node."""
-    s = trained(inspector)
-    snap = inspector.worker.call(lambda: s.state.snapshot)
-    means, covs = np.asarray(snap.means_), np.asarray(snap.covariances_)
+    f = trained(inspector)
+    nodes = inspector.worker.call(lambda: f.session.nodes)
+    means, covs = np.asarray(nodes.means), np.asarray(nodes.covariances)
     ends = []  # (node, screen point)
     for k, (m, c) in enumerate(zip(means, covs, strict=True)):
         lam, vec = np.linalg.eigh(c)
@@ -226,8 +227,7 @@ def test_path_is_drawn_along_the_planned_path(page: Any, inspector: Any) -> None
 def test_robot_marker_is_drawn_where_it_was_dropped(page: Any, inspector: Any) -> None:
     """The marker's red and green arrows within 0.6 m of the dropped pose, and not at the place
     it was dropped before."""
-    trained(inspector)
-    s = inspector.session
+    loc = trained(inspector).localize
     first, second = (5.0, 1.5), (2.0, 3.0)
 
     def marker_at(img: np.ndarray, xy: tuple[float, float]) -> bool:
@@ -236,7 +236,7 @@ def test_robot_marker_is_drawn_where_it_was_dropped(page: Any, inspector: Any) -
         return all(hits(mask_of(img, rgb), uv, radius) >= 20 for rgb in GIZMO_RGB)
 
     for here, there in ((first, second), (second, first)):
-        inspector.worker.call(lambda here=here: s.drop_robot([here[0], here[1], 0.0]))
+        inspector.worker.call(lambda here=here: loc.drop_robot([here[0], here[1], 0.0]))
         img = until(
             page, "robot", lambda im, h=here, t=there: marker_at(im, h) and not marker_at(im, t)
         )

@@ -85,14 +85,16 @@ def foci(points: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def model_at(X: np.ndarray, means: Any, covs: Any, t: int, **params: Any) -> HECKohonen:
-    """A model bound to ``X`` whose nodes are ``means``/``covs`` (all mature), about to run its
-    epoch ``t`` (0-based: the first epoch of a fit is ``t = 0``)."""
+    """A model whose nodes are ``means``/``covs`` (all mature), about to run its epoch ``t``
+    (0-based: the first epoch of a fit is ``t = 0``) on ``X``: set attribute by attribute, as a
+    map file restores one, so ``partial_fit(X)`` continues it."""
     means = np.array(means, dtype=float)
-    model = HECKohonen(n_nodes=len(means), epochs=0, random_state=0, **params).fit(X)
+    model = HECKohonen(n_nodes=len(means), random_state=0, **params)
     model.means_ = means
     model.covariances_ = np.array(covs, dtype=float)
     model.counts_ = np.zeros(len(means), dtype=np.int64)
     model.n_epochs_ = t
+    model.n_features_in_ = means.shape[1]
     return model
 
 
@@ -180,7 +182,8 @@ def test_a_fit_starts_at_rho_one_and_reaches_zero_after_twenty_epochs() -> None:
     rhos = [s.rho for s in model.history_]
     assert rhos == pytest.approx([schedule(t) for t in range(25)], abs=1e-12)
     # And the first epoch really used rho = 1: replay it from the initial nodes by hand.
-    start = HECKohonen(epochs=0, random_state=1).fit(X)
+    start = HECKohonen(random_state=1)
+    start._initialize(X)  # the nodes a fit starts from
     _, counts, _, _ = plain_epoch(X, start.means_, start.covariances_, 1.0, EPS)
     first = model.history_[0]
     # (the neighbourhood is on in epoch 0, so only the counts, which it does not pool, compare)
