@@ -50,6 +50,27 @@ class FakeHandle:
         self._click: list[Callable[[Any], None]] = []
         self._update: list[Callable[[Any], None]] = []
         self._upload: list[Callable[[Any], None]] = []
+        self._trigger: list[Callable[[Any], None]] = []
+        self.closed = False
+
+    def on_trigger(self, fn: Callable[[Any], None]) -> Callable[[Any], None]:
+        self._trigger.append(fn)
+        return fn
+
+    def trigger(self, client_id: int | None = 1) -> None:
+        """The user presses the command's key."""
+        for fn in self._trigger:
+            fn(FakeEvent(client_id))
+
+    def close(self) -> None:
+        """A modal's close."""
+        self.closed = True
+
+    def __enter__(self) -> FakeHandle:
+        return self
+
+    def __exit__(self, *_: Any) -> None:
+        pass
 
     def on_click(self, fn: Callable[[Any], None]) -> Callable[[Any], None]:
         self._click.append(fn)
@@ -165,6 +186,17 @@ class FakeGui:
 
     def add_dropdown(self, label: str, options: Any, **_: Any) -> FakeHandle:
         return self._add("dropdown", label, options=tuple(options), value=options[0])
+
+    def add_command(self, label: str, **props: Any) -> FakeHandle:
+        return self._add("command", label, **props)
+
+    def command(self, hotkey: str) -> FakeHandle:
+        """The command bound to ``hotkey``."""
+        (found,) = [h for h in self.handles if h.kind == "command" and h.props["hotkey"] == hotkey]
+        return found
+
+    def add_modal(self, title: str, **_: Any) -> FakeHandle:
+        return self._add("modal", title)
 
 
 class Recorder:

@@ -164,6 +164,33 @@ def test_page_connects(page: Any, inspector: Any) -> None:
     shot(page, "01-connected")
 
 
+def test_keys_step_play_reset_pick_and_help(page: Any, inspector: Any) -> None:
+    page.locator("body").click(position={"x": 5, "y": 5})  # focus the page, not a text box
+    t0 = time.monotonic()
+    page.keyboard.press("s")
+    wait_text(page, r"^Epoch 1/100", 10)
+    step_s = time.monotonic() - t0
+    page.keyboard.press("Space")
+    wait_for(lambda: training(inspector).playing, timeout=5)
+    page.keyboard.press("Space")
+    wait_for(lambda: not training(inspector).playing, timeout=5)
+    page.keyboard.press("r")
+    wait_text(page, r"^Epoch 0/100 · rho 1\.00 · 0 nodes", 10)
+    page.keyboard.press("g")
+    wait_text(page, re.escape("Click the start on the map"), 5)
+    page.keyboard.press("p")
+    wait_text(page, re.escape("Click where to drop the robot"), 5)
+    run(inspector, lambda: inspector.features.session.pick(None))
+    page.keyboard.press("Shift+Slash")  # "?"
+    wait_text(page, r"Play / pause training", 5)
+    assert page.get_by_text("Keys and mouse").count() >= 1
+    assert page.get_by_text("Left drag", exact=True).count() == 1
+    shot(page, "01b-help")
+    page.get_by_role("button", name="Close", exact=True).click()
+    wait_for(lambda: page.get_by_text("Left drag", exact=True).count() == 0, timeout=5)
+    print(f"key s -> epoch 1 shown: {step_s:.2f} s")
+
+
 def test_step_changes_epoch_and_ellipses(page: Any, inspector: Any) -> None:
     page.get_by_role("button", name="Step", exact=True).click()
     wait_text(page, r"^Epoch 1/100", 10)

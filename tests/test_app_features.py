@@ -116,6 +116,44 @@ def test_training_buttons_step_play_and_finish() -> None:
     assert t.state.epochs_per_second == 12
 
 
+# --- keys --------------------------------------------------------------------------------------
+
+
+def test_keys_run_the_buttons_commands_and_help_lists_every_key() -> None:
+    from app.features.keys import KEYS, MOUSE
+
+    f, _, gui = built("room")
+    t = f.training
+    assert [gui.command(k.hotkey).label for k in KEYS] == [k.label for k in KEYS]
+    assert gui.command("?").props["modifier"] == "shift"  # "?" is Shift+/ on the keyboard
+    gui.command("S").trigger()
+    assert t.state.epoch == 1 and not t.state.playing
+    gui.command("space").trigger()
+    assert t.state.playing and t.status.content.endswith("playing")
+    gui.command("space").trigger()
+    assert not t.state.playing and t.state.epoch == 1
+    gui["Epochs"].set(7)
+    gui.command("R").trigger()  # Reset takes the boxes' parameters, as the Run button does
+    assert t.state.epoch == 0 and t.state.params["epochs"] == 7
+    gui.command("G").trigger()
+    assert f.session.pick_mode == "start"
+    gui.command("P").trigger()
+    assert f.session.pick_mode == "robot"
+    modals = len([h for h in gui.handles if h.kind == "modal"])
+    gui.command("?").trigger()
+    gui["Keys & mouse (?)"].click()
+    dialogs = [h for h in gui.handles if h.kind == "modal"]
+    assert len(dialogs) == modals + 2 and dialogs[-1].label == "Keys and mouse"
+    text = gui.texts()[-1]
+    for k in KEYS:
+        assert f"`{k.shown}` | {k.label}" in text
+    for what, does in MOUSE:
+        assert f"{what} | {does}" in text
+    [*_, close] = [h for h in gui.handles if h.label == "Close"]
+    close.click()
+    assert dialogs[-1].closed
+
+
 # --- planning ----------------------------------------------------------------------------------
 
 

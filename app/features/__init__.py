@@ -10,6 +10,7 @@ and the commands themselves, which run on the worker thread:
 :mod:`.localize`           drop or drag the robot, scan, localize, the ghost's climb
 :mod:`.view`               the legend, layer checkboxes, colour points by node
 :mod:`.files`              load a log (and a map), uploads, downloads
+:mod:`.keys`               keyboard shortcuts and the help dialog (keys and mouse)
 =========================  ==========================================================
 
 A new control goes into the module of the folder it appears in. :class:`Features` puts them
@@ -22,13 +23,14 @@ from __future__ import annotations
 from typing import Any
 
 from app.features.files import Files
+from app.features.keys import Keys
 from app.features.localize import Localize
 from app.features.planning import Planning
 from app.features.training import Training
 from app.features.view import View
 from app.session import Canvas, Post, Session
 
-__all__ = ["TITLE", "Features", "Files", "Localize", "Planning", "Training", "View"]
+__all__ = ["TITLE", "Features", "Files", "Keys", "Localize", "Planning", "Training", "View"]
 
 TITLE = "**hecmap inspector** — a self-organizing sonar map"
 
@@ -43,12 +45,14 @@ class Features:
         self.localize = Localize(self.session)
         self.view = View(self.session)
         self.files = Files(self.session, self.training, self.planning, self.localize)
+        self.keys = Keys(self.session, self.training)
 
     def build(self, gui: Any, post: Post) -> None:
-        """The panel: title and source line, one folder per feature, the pick hint."""
+        """The panel: title, source line and help, one folder per feature, the pick hint."""
         gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         gui.add_markdown(TITLE)
         self.session.source_text = gui.add_markdown("")
+        self.keys.build(gui, post)
         for feature in (self.training, self.planning, self.localize, self.view, self.files):
             feature.build(gui, post)
         self.session.pick_text = gui.add_markdown("")

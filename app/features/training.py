@@ -164,13 +164,17 @@ class Training:
             elif what == "Step":
                 post(self.step_once, "step", cid)
             elif what == "Reset":
-                params = {name: box.value for name, box in self.boxes.items()}
+                params = self.panel_params()
                 post(lambda: self.reset(params), "reset", cid)
 
         @self.speed.on_update
         def _(event: viser.GuiEvent) -> None:
             eps = float(self.speed.value)
             post(lambda: self.set_speed(eps), "speed", client_of(event), "speed")
+
+    def panel_params(self) -> dict[str, Any]:
+        """The parameter boxes' values, for the next Reset (read on the GUI thread)."""
+        return {name: box.value for name, box in self.boxes.items()}
 
     # -- commands ------------------------------------------------------------------------------
     def reset(self, params: Mapping[str, Any] | None = None) -> None:
