@@ -304,6 +304,36 @@ def test_bad_upload_shows_error_and_keeps_map(
     shot(page, "08-bad-upload")
 
 
+_WATCH_NOTICES = """() => {
+    window.__notices = [];
+    const seen = () => document.querySelectorAll('.mantine-Notification-root')
+        .forEach(n => window.__notices.push(n.innerText));
+    new MutationObserver(seen).observe(document.body,
+        {subtree: true, childList: true, characterData: true});
+}"""
+
+
+def test_viser_upload_notices_reach_no_tab(
+    page: Any, inspector: Any, browser: Any, notes: Notifications
+) -> None:
+    other = open_inspector(browser, inspector.server.get_port())
+    try:
+        for pg in (page, other):
+            pg.evaluate(_WATCH_NOTICES)
+        errors = len(notes.titled("Upload rejected"))
+        _upload(page, "noise.log", b"not a log\n" * 120_000)  # 1.2 MB: three parts
+        wait_text(page, re.escape("Upload rejected"), 20)
+        assert len(notes.titled("Upload rejected")) == errors + 1
+        time.sleep(0.5)
+        mine, theirs = page.evaluate("window.__notices"), other.evaluate("window.__notices")
+        assert any("Uploading noise.log" in n for n in mine)  # its own progress, as before
+        assert not any("File uploaded successfully" in n for n in mine), mine
+        assert not any("Uploading" in n for n in theirs), theirs
+        shot(page, "08b-upload-notices")
+    finally:
+        other.close()
+
+
 def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> None:
     from hecmap.io import save_log
     from hecmap.io.floorplan import load_plan

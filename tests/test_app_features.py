@@ -116,6 +116,30 @@ def test_training_buttons_step_play_and_finish() -> None:
     assert t.state.epochs_per_second == 12
 
 
+def test_training_plot_shows_the_fit_per_point_not_the_rho_scaled_total() -> None:
+    from app.features.training import FIT_LABEL, fit_per_point, fit_sample
+
+    f, _, gui = built("room")
+    t = f.training
+    for _ in range(4):
+        gui["Run"].click("Step")
+    sample = fit_sample(f.session.data.points)
+    assert sample.shape[0] == min(2000, f.session.data.points.shape[0])
+    # Each point's squared Mahalanobis distance to its nearest node, averaged: the plot's curve.
+    d2 = f.session.nodes.mahalanobis(sample).min(axis=1)
+    assert t.plot.data[1][-1] == pytest.approx(d2.mean())
+    assert fit_per_point(f.session.nodes, sample) == pytest.approx(d2.mean())
+    assert "σ²" in FIT_LABEL
+    t.run_to_end()
+    fit = np.asarray(t.plot.data[1])
+    # Comparable across epochs: a trained map fits its points about as its Gaussians say (~2),
+    # and the curve never jumps by the orders of magnitude the rho-scaled total did.
+    assert np.all(np.isfinite(fit)) and 0.5 < fit[-1] < 10.0
+    assert fit.max() / fit[-1] < 100.0
+    big = np.random.default_rng(1).normal(size=(50_000, 2))
+    assert fit_sample(big).shape == (2000, 2) and np.array_equal(fit_sample(big), fit_sample(big))
+
+
 # --- keys --------------------------------------------------------------------------------------
 
 

@@ -31,6 +31,7 @@ from app.upload import (
     UploadParser,
     safe_display_name,
 )
+from app.upload_notices import quiet_upload_notices
 
 __all__ = ["Files"]
 
@@ -82,6 +83,7 @@ class Files:
             post(lambda: self.download_polygons(cid), "download polygons", cid)
 
         self._guard_uploads(gui)
+        quiet_upload_notices(gui)
 
     def _guard_uploads(self, gui: Any) -> None:
         """Refuse an oversized upload as soon as its size is announced, before it is buffered.

@@ -1,9 +1,10 @@
 """Training: watch the HEC network learn the map, one epoch at a time (the *Training* folder).
 
 Play, Pause, Step and Reset; the speed; the model's parameters (applied on Reset); the status
-line ``Epoch N/100 · rho … · K nodes``, the progress bar and the error / nodes plot. On the
-scene: every node's ellipse at the confidence, and rings / crosses where nodes were born /
-pruned in the last epoch. This is the one feature that changes the map (``session.model``,
+line ``Epoch N/100 · rho … · K nodes``, the progress bar and the fit / nodes plot (the fit
+per point, :func:`fit_per_point`, compares across epochs whatever rho is). On the scene:
+every node's ellipse at the confidence, and rings / crosses where nodes were born / pruned in
+the last epoch. This is the one feature that changes the map (``session.model``,
 ``session.nodes``); it says so through ``session.map_changed``.
 """
 
@@ -66,6 +67,30 @@ PARAMETERS = (
 
 _EMPTY_PLOT = (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan))
 
+#: The plot's fit curve is measured on a fixed random sample of this many points (all of them
+#: when the log has fewer): its cost per epoch stays bounded on a 43,000-point log.
+FIT_SAMPLE = 2000
+#: The plot's label for :func:`fit_per_point`, with its unit.
+FIT_LABEL = "mean Mahalanobis² to nearest node (σ²)"
+
+
+def fit_per_point(nodes: Nodes, points: FloatArray) -> float:
+    """Mean over ``points`` of the squared Mahalanobis distance to the nearest node, in units
+    of that node's own variance (σ²): about 2 for 2-D points that follow their node's Gaussian,
+    large for points no node covers. Unlike the model's total error it does not change scale
+    with rho, so epochs compare."""
+    if nodes.n_nodes == 0 or points.shape[0] == 0:
+        return float("nan")
+    return float(np.mean(np.min(nodes.mahalanobis(points), axis=1)))
+
+
+def fit_sample(points: FloatArray, seed: int = 0) -> FloatArray:
+    """The fixed sample of at most :data:`FIT_SAMPLE` points the fit curve is measured on."""
+    if points.shape[0] <= FIT_SAMPLE:
+        return points
+    pick = np.random.default_rng(seed).choice(points.shape[0], FIT_SAMPLE, replace=False)
+    return points[np.sort(pick)]
+
 
 def model_defaults() -> dict[str, Any]:
     """The panel's starting parameters: the model's own defaults, with seed 0.
@@ -95,7 +120,7 @@ class TrainingState:
     epochs_per_second: float = 30.0
     next_epoch_at: float = 0.0
     history_epoch: list[int] = field(default_factory=list)
-    history_error: list[float] = field(default_factory=list)
+    history_fit: list[float] = field(default_factory=list)  # fit_per_point after each epoch
     history_nodes: list[int] = field(default_factory=list)
     marks_until: float = 0.0  # born / pruned marks are cleared then (0: none shown)
     pending_born: list[FloatArray] = field(default_factory=list)  # not drawn yet (while playing)
@@ -109,6 +134,7 @@ class Training:
     def __init__(self, session: Session) -> None:
         self.session = session
         self.state = TrainingState()
+        self._sample: FloatArray = np.zeros((0, 2))  # the fit curve's points (fit_sample)
         session.confidence_changed.connect(lambda _p: self._draw_map(None, None))
         session.add_ticker(self.tick)
 
@@ -127,7 +153,7 @@ class Training:
                 series=(
                     viser.uplot.Series(label="epoch"),
                     viser.uplot.Series(
-                        label="total error", stroke=style.PLOT_ERROR, width=2, scale="y"
+                        label=FIT_LABEL, stroke=style.PLOT_ERROR, width=2, scale="y"
                     ),
                     viser.uplot.Series(label="nodes", stroke=style.PLOT_NODES, width=2, scale="n"),
                 ),
@@ -144,7 +170,7 @@ class Training:
                     ),
                 ),
                 aspect=1.6,
-                title="Total error and nodes per epoch",
+                title="Fit per point (σ²) and nodes per epoch",
             )
             with gui.add_folder("Parameters (applied on Reset)", expand_by_default=False):
                 self.boxes = {
@@ -191,7 +217,8 @@ class Training:
         st.fit_iter = model.iter_fit(s.data.points)
         s.nodes = None
         st.epoch, st.rho, st.finished, st.playing = 0, 1.0, False, False
-        st.history_epoch, st.history_error, st.history_nodes = [], [], []
+        st.history_epoch, st.history_fit, st.history_nodes = [], [], []
+        self._sample = fit_sample(s.data.points)
         st.pending_born, st.pending_pruned = [], []
         s.canvas.segments("ellipses", draw.EMPTY_SEGMENTS, style.ELLIPSES)
         s.canvas.segments("born", draw.EMPTY_SEGMENTS, style.BORN)
@@ -238,7 +265,7 @@ class Training:
         st.rho = float(stats.rho)
         nodes = s.nodes = stats.nodes
         st.history_epoch.append(st.epoch)
-        st.history_error.append(float(stats.total_error))
+        st.history_fit.append(fit_per_point(nodes, self._sample))
         st.history_nodes.append(nodes.n_nodes)
         born = np.asarray(stats.born, dtype=np.int64).reshape(-1)
         born = born[(born >= 0) & (born < nodes.n_nodes)]
@@ -381,7 +408,7 @@ class Training:
             return
         self.plot.data = (
             np.asarray(st.history_epoch, dtype=np.float64),
-            np.asarray(st.history_error, dtype=np.float64),
+            np.asarray(st.history_fit, dtype=np.float64),
             np.asarray(st.history_nodes, dtype=np.float64),
         )
 
