@@ -57,7 +57,7 @@ __all__ = [
 ]
 
 #: What an upload can be used for (the "Upload does" dropdown).
-ACTIONS = ("add to map", "localize this scan")
+ACTIONS = ("add to map", "localize this scan", "train a new map from this log")
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 #: The suffixes the library's log readers claim, plus gzip's (``hecmap.io.SUFFIXES``).
@@ -84,13 +84,15 @@ class ParsedUpload:
     """An uploaded file, parsed by the library.
 
     ``points (M, 2)``: the world points of its valid readings (``action == "add to map"``);
-    ``scan``: a :class:`hecmap.log.Scan` (``action == "localize this scan"``).
+    ``scan``: a :class:`hecmap.log.Scan` (``action == "localize this scan"``);
+    ``log``: the whole :class:`hecmap.log.SonarLog` (``"train a new map from this log"``).
     """
 
     name: str
     action: str
     points: FloatArray | None = None
     scan: Any = None
+    log: Any = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,7 +149,8 @@ def parse_file(path: str, display: str, action: str) -> ParseOutcome:
     ``action == "add to map"``: :func:`hecmap.io.load_log`, keeping only the world points of the
     valid readings (all the map update needs: 2 of the 10 numbers a reading has, so a fifth of
     the log crosses back to the server process);
-    ``"localize this scan"``: :func:`hecmap.io.load_scan`. Runs in the parser process.
+    ``"localize this scan"``: :func:`hecmap.io.load_scan`; ``"train a new map from this log"``:
+    the whole log. Runs in the parser process.
     """
     from hecmap.io import load_log, load_scan
 
@@ -162,6 +165,11 @@ def parse_file(path: str, display: str, action: str) -> ParseOutcome:
             if scan.points.shape[0] < 3:
                 raise ValueError(f"only {scan.points.shape[0]} valid points, need at least 3")
             return ParseOutcome(ParsedUpload(display, action, scan=scan))
+        if action == "train a new map from this log":
+            log = load_log(path)
+            if log.points().shape[0] == 0:
+                raise ValueError("no valid readings in the file")
+            return ParseOutcome(ParsedUpload(display, action, log=log))
         return ParseOutcome(None, f"unknown upload action {action!r}")
     except _FILE_ERRORS as exc:
         return ParseOutcome(None, _user_message(exc, path, display))

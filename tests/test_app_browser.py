@@ -164,8 +164,13 @@ def test_page_connects(page: Any, inspector: Any) -> None:
     shot(page, "01-connected")
 
 
+def focus_page(page: Any) -> None:
+    """Give the page the keyboard (not a text box): a click on the map's top-left corner."""
+    page.locator("body").click(position={"x": 5, "y": 5})
+
+
 def test_keys_step_play_reset_pick_and_help(page: Any, inspector: Any) -> None:
-    page.locator("body").click(position={"x": 5, "y": 5})  # focus the page, not a text box
+    focus_page(page)
     t0 = time.monotonic()
     page.keyboard.press("s")
     wait_text(page, r"^Epoch 1/100", 10)
@@ -378,5 +383,56 @@ def test_second_tab_sees_same_state(inspector: Any, browser: Any, page: Any) -> 
         wait_text(page, r"path polygons at p 0\.80", 10)
         wait_text(other, r"path polygons at p 0\.80", 10)
         shot(other, "10-second-tab")
+    finally:
+        other.close()
+
+
+def choose(page: Any, label: str, option: str) -> None:
+    """Pick ``option`` in a viser dropdown, found through its label."""
+    lab = page.locator("label", has_text=re.compile(f"^{re.escape(label)}$")).first
+    page.locator(f"input[id='{lab.get_attribute('for')}']").click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def test_open_a_log_trains_a_new_map_in_every_tab(
+    page: Any, inspector: Any, browser: Any, notes: Notifications, tmp_path: Path
+) -> None:
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
+
+    s = inspector.features.session
+    other = open_inspector(browser, inspector.server.get_port())
+    try:
+        choose(page, "Upload does", "train a new map from this log")
+        wait_for(lambda: inspector.features.files.upload_action.value.startswith("train"), 5)
+        # A bad file changes nothing.
+        rejected = len(notes.titled("Upload rejected"))
+        _upload(page, "junk.log", b"\x00\xffnot a log at all\n" * 50)
+        wait_for(lambda: len(notes.titled("Upload rejected")) == rejected + 1, timeout=15)
+        assert s.data.source == "room" and s.fitted
+        log = simulate_log(load_plan("room"), np.array([[1.5, 4.8], [6.5, 4.8]]), seed=11)
+        content = Path(save_log(log, tmp_path / "corridor.log")).read_bytes()
+        t0 = time.monotonic()
+        _upload(page, "corridor.log", content)
+        for pg in (page, other):
+            wait_text(pg, r"^Epoch 0/100 · rho 1\.00 · 0 nodes", 20)
+            wait_text(pg, rf"corridor\.log · sonar · {log.points().shape[0]} points", 10)
+        focus_page(page)  # out of the dropdown: keys do nothing in a text box
+        page.keyboard.press("s")
+        wait_text(page, r"^Epoch 1/100", 20)
+        wait_text(other, r"^Epoch 1/100", 20)
+        first_epoch_s = time.monotonic() - t0
+        assert s.data.floor is None and drawn(inspector.canvas, "walls") == 0
+        assert drawn(inspector.canvas, "ellipses") > 0
+        shot(page, "11-opened-log")
+        choose(page, "Environment", "floor")
+        for pg in (page, other):
+            wait_text(pg, r"floor · sonar · \d+ points", 30)
+            wait_text(pg, r"^Epoch 0/100", 10)
+        wait_for(lambda: drawn(inspector.canvas, "walls") > 10, timeout=10)
+        time.sleep(1.0)
+        shot(other, "12-environment-floor")
+        print(f"open a {len(content) / 1e6:.2f} MB log to its first epoch: {first_epoch_s:.2f} s")
     finally:
         other.close()

@@ -298,6 +298,46 @@ def test_files_download_buttons() -> None:
     ]
 
 
+def test_files_open_a_bundled_environment_or_an_uploaded_log_as_a_new_map(
+    tmp_path: Path,
+) -> None:
+    from app.features.files import NO_ENVIRONMENT
+    from app.upload import parse_upload
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
+
+    f, rec, gui = built("room")
+    s, t = f.session, f.training
+    t.run_to_end()
+    assert gui["Environment"].props["options"] == (NO_ENVIRONMENT, "floor", "room")
+    gui["Environment"].set("floor")
+    # A new map from the floor: its data and plan, training from scratch, the view re-framed.
+    assert s.data.source == "floor" and s.data.floor is not None and s.nodes is None
+    assert t.state.epoch == 0 and not t.state.finished and rec.count("ellipses") == 0
+    assert rec.bounds == s.data.bounds and "**floor**" in s.source_text.content
+    assert gui["Environment"].value == NO_ENVIRONMENT and rec.notes[-1][0] == "New map"
+    gui["Run"].click("Step")
+    assert t.state.epoch == 1 and s.n_nodes > 0
+    # An uploaded log: parsed whole (in the parser process in the app), then the same.
+    log = simulate_log(load_plan("room"), np.array([[1.5, 4.8], [6.5, 4.8]]), seed=3)
+    content = Path(save_log(log, tmp_path / "mine.log")).read_bytes()
+    bad = "../x/evil.log", b"\x00\xff not a log" * 40, "train a new map from this log"
+    with pytest.raises(ValueError, match=r"^evil\.log"):
+        parse_upload(*bad)
+    assert s.data.source == "floor" and t.state.epoch == 1  # a bad file changes nothing
+    f.files.apply(parse_upload("mine.log", content, "train a new map from this log"), 4)
+    assert s.data.source == "mine.log" and s.data.floor is None
+    assert gui["Floor plan"].disabled and rec.visible["walls"] is False
+    assert s.data.points.shape[0] == log.points().shape[0] and t.state.epoch == 0
+    assert rec.notes[-1][:3] == ("New map", "mine.log: press Play or Step to train", 4)
+    t.run_to_end()
+    assert t.state.finished and s.fitted
+    gui["Environment"].set("room")  # back to a log with a floor plan: its walls show again
+    assert not gui["Floor plan"].disabled and gui["Floor plan"].value
+    assert rec.visible["walls"] is True and rec.count("walls") > 10
+
+
 # --- styles ------------------------------------------------------------------------------------
 
 

@@ -1,8 +1,9 @@
 """Files: what the map learns from and what leaves the inspector (the *Files* folder).
 
 Loading the log to learn from (a bundled environment or any log :func:`hecmap.io.load_log`
-reads, optionally with a saved map to start from); uploads, either added to the map or
-localized as one scan; downloads of the map file and of the path polygons as GeoJSON.
+reads, optionally with a saved map to start from), also from the page: a bundled environment
+from the *Environment* list, or an upload that trains a new map; uploads, either added to the
+map or localized as one scan; downloads of the map file and of the path polygons as GeoJSON.
 
 An upload is parsed off the server process (:class:`app.upload.UploadParser`) and only then
 applied on the worker, so a bad file never touches the map, and a large one never stalls the
@@ -36,6 +37,8 @@ from app.upload_notices import quiet_upload_notices
 __all__ = ["Files"]
 
 _LIMIT_MB = MAX_UPLOAD_BYTES // (1024 * 1024)
+#: The *Environment* list's first entry: no environment chosen (the list is a command).
+NO_ENVIRONMENT = "(choose one)"
 
 
 class Files:
@@ -51,11 +54,18 @@ class Files:
         self.localize = localize
         self.parser = UploadParser()  # its process starts with the first upload
         self._post: Post | None = None
+        self.emulate = True  # turn a laser log into sonar (as the server was started)
 
     # -- the panel -----------------------------------------------------------------------------
     def build(self, gui: Any, post: Post) -> None:
         self._post = post
+        from hecmap.data import bundled
+
         with gui.add_folder("Files"):
+            names = tuple(sorted(bundled()))
+            self.environment = gui.add_dropdown(
+                "Environment", (NO_ENVIRONMENT, *names), hint="a bundled log: a new map from it"
+            )
             self.upload_action = gui.add_dropdown("Upload does", ACTIONS)
             self.upload_button = gui.add_upload_button(
                 f"Upload log or scan (≤ {_LIMIT_MB} MB)",
@@ -66,6 +76,12 @@ class Files:
             self.save_geojson = gui.add_button(
                 "Download polygons (GeoJSON)", icon=viser.Icon.DOWNLOAD
             )
+
+        @self.environment.on_update
+        def _(event: viser.GuiEvent) -> None:
+            name, cid = str(self.environment.value), client_of(event)
+            if name in names:
+                post(lambda: self.open_log(name, cid), "open environment", cid)
 
         @self.upload_button.on_upload
         def _(event: viser.GuiEvent) -> None:
@@ -125,14 +141,45 @@ class Files:
         readings unless ``emulate`` is False."""
         from hecmap.data import bundled
         from hecmap.io import load_log
+
+        self.emulate = emulate
+        self._show_log(source, load_log(source), source in bundled())
+        if map_path is not None:
+            from hecmap.io.mapfile import load_map
+
+            self.training.start_from(load_map(map_path))
+        else:
+            self.training.reset()
+
+    def open_log(self, source: str, client_id: int | None = None, log: Any = None) -> None:
+        """A new map from a log: a bundled environment's name, or an uploaded ``log`` (parsed).
+        The data are replaced, training starts over and every tab is re-framed on the new log;
+        a log that cannot be read raises and changes nothing."""
+        from hecmap.data import bundled
+        from hecmap.io import load_log
+
+        if log is None:
+            self._show_log(source, load_log(source), source in bundled())
+        else:
+            self._show_log(source, log, False)
+        self.training.reset()
+        if self.environment.value != NO_ENVIRONMENT:
+            self.environment.value = NO_ENVIRONMENT  # so that choosing it again reloads it
+        self.session.canvas.notify(
+            "New map", f"{safe_display_name(source)}: press Play or Step to train", client_id, False
+        )
+
+    def _show_log(self, source: str, log: Any, plan: bool) -> None:
+        """Check ``log`` and make it the session's data (framed, drawn), with the bundled
+        environment's floor plan when ``plan``; raises before any change when it has nothing
+        to learn from."""
         from hecmap.sonar import emulate_sonar
 
-        log = load_log(source)
-        emulated = log.kind == "laser" and emulate
+        emulated = log.kind == "laser" and self.emulate
         if emulated:
             log = emulate_sonar(log)
         floor = None
-        if source in bundled():
+        if plan:
             from hecmap.io.floorplan import load_plan
 
             floor = load_plan(source)
@@ -155,12 +202,6 @@ class Files:
         )
         self.session.canvas.frame(data.bounds)
         self.session.set_data(data)
-        if map_path is not None:
-            from hecmap.io.mapfile import load_map
-
-            self.training.start_from(load_map(map_path))
-        else:
-            self.training.reset()
 
     # -- uploads -------------------------------------------------------------------------------
     def upload(self, name: str, content: bytes, action: str, client_id: int | None) -> None:
@@ -201,6 +242,9 @@ class Files:
     def apply(self, parsed: ParsedUpload, client_id: int | None = None) -> None:
         """Use a parsed upload: add its points to the map, or localize it as a scan."""
         s = self.session
+        if parsed.action == "train a new map from this log":
+            self.open_log(parsed.name, client_id, parsed.log)
+            return
         if parsed.action == "localize this scan":
             if s.nodes is None:
                 raise ValueError("no map yet: train one before localizing a scan")

@@ -78,9 +78,14 @@ class View:
             self._color_points()
 
     def _on_data(self, data: LoadedData) -> None:
+        walls = self.shown["walls"]
         if data.floor is None:
-            self.shown["walls"].value = False
-            self.shown["walls"].disabled = True
+            walls.value = False
+            walls.disabled = True
+        elif walls.disabled:  # a log with a floor plan after one without (a new map)
+            walls.disabled = False
+            walls.value = True
+            self.session.canvas.show("walls", True)
         if self.state.color_by_node:
             self._color_points()
 
