@@ -175,6 +175,7 @@ class Session:
         self.map_changed: Signal[MapChange] = Signal()
         self.confidence_changed: Signal[float] = Signal()
         self.pick_changed: Signal[str | None] = Signal()
+        self.floor_clicked: Signal[FloatArray] = Signal()  # a click with nothing armed
         self._picks: dict[str, _Pick] = {}
         self._tickers: list[Callable[[], float | None]] = []
         self.source_text: Any = None  # the panel's source line and pick hint, once built
@@ -227,10 +228,14 @@ class Session:
         self.pick_changed.emit(mode)
 
     def click(self, xy: npt.ArrayLike, client_id: int | None = None) -> None:
-        """A click on the floor at ``xy``: runs what the armed mode does, if any."""
+        """A click on the floor at ``xy``: runs what the armed mode does; with nothing armed,
+        emits :attr:`floor_clicked` (the node inspector selects the node there)."""
         armed = self._picks.get(self.pick_mode) if self.pick_mode is not None else None
+        at = np.asarray(xy, dtype=np.float64).reshape(2)
         if armed is not None:
-            armed.on_click(np.asarray(xy, dtype=np.float64).reshape(2), client_id)
+            armed.on_click(at, client_id)
+        else:
+            self.floor_clicked.emit(at)
 
     # -- time ----------------------------------------------------------------------------------
     def add_ticker(self, tick: Callable[[], float | None]) -> None:

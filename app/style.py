@@ -91,6 +91,8 @@ PATH         = Lines((20, 90, 220),     0.06,               0.008)   # the plann
 START        = Dots((20, 170, 60),      0.18,               0.01)
 GOAL         = Dots((220, 40, 40),      0.18,               0.01)
 ROBOT        = Lines((30, 30, 30),      0.03,               0.01)    # the draggable robot
+SELECTED     = Lines((140, 40, 200),    0.045,              0.005)   # the inspected node
+SELECTED_POINTS = Dots((140, 40, 200),  0.05,               0.0015)  # its points
 # fmt: on
 
 #: A point put here is out of sight (below everything the camera frames): a hidden goal dot.
@@ -116,5 +118,6 @@ LEGEND = (
     "*red: node ellipses at the confidence · peach: path polygons · "
     "green ○ born / grey × pruned this epoch · thin blue: robot path (log) · "
     "grey: floor plan · green/red dots: start/goal · thick blue: planned path · "
-    "black: the dropped robot (drag it) · orange: its scan and the estimate*"
+    "black: the dropped robot (drag it) · orange: its scan and the estimate · "
+    "purple: the selected node and its points*"
 )

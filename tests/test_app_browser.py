@@ -238,6 +238,25 @@ def test_full_speed_training_finishes(page: Any, inspector: Any) -> None:
     shot(page, "04-trained")
 
 
+def test_click_a_node_selects_it_and_highlights_its_points(page: Any, inspector: Any) -> None:
+    s = inspector.features.session
+    assert s.pick_mode is None
+    k = run(inspector, lambda: int(np.argmax(s.nodes.counts)))
+    centre = tuple(float(v) for v in s.nodes.means[k])
+    t0 = time.monotonic()
+    click_floor(page, inspector, centre)
+    wait_for(lambda: drawn(inspector.canvas, "selected_points") > 0, timeout=10)
+    select_s = time.monotonic() - t0
+    node = inspector.features.node
+    assert node.selected == k and drawn(inspector.canvas, "selected_points") == node.info.n_points
+    wait_text(page, rf"^Node {k} · level 0 · {node.info.n_points} points · age \d+", 10)
+    wait_text(page, r"^KS \d\.\d+ vs critical \d\.\d+", 5)
+    shot(page, "04b-node-selected")
+    print(f"click a node -> its points drawn (server side): {select_s * 1000:.0f} ms")
+    page.get_by_role("button", name="Clear selection").click()
+    wait_for(lambda: node.selected is None, timeout=5)
+
+
 def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
     page.get_by_role("button", name="Pick start & goal").click()
     wait_text(page, re.escape("Click the start on the map"))

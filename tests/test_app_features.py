@@ -53,6 +53,7 @@ def test_the_page_keeps_its_labels_and_order() -> None:
         "Confidence & planning",
         "Localize",
         "View",
+        "Node",
         "Files",
     ]
     assert gui["Run"].props["options"] == ("Play", "Pause", "Step", "Reset")
@@ -278,6 +279,55 @@ def test_view_disables_the_floor_plan_for_a_log_without_one(tmp_path: Path) -> N
     assert gui["Floor plan"].value is False and gui["Floor plan"].disabled
     assert rec.visible["walls"] is False and rec.count("walls") == 0
     assert "no floor plan" in f.session.source_text.content
+
+
+# --- node inspector ----------------------------------------------------------------------------
+
+
+def test_node_click_shows_its_points_axes_ks_and_age_and_follows_epochs() -> None:
+    from app.features.node_info import NO_SELECTION
+    from hecmap.compactness import ks_compactness
+
+    f, rec, gui = built("room")
+    s, node = f.session, f.node
+    for _ in range(30):
+        gui["Run"].click("Step")
+    k = int(np.argmax(s.nodes.counts))
+    centre = s.nodes.means[k]
+    s.click(centre)  # nothing armed: the click selects
+    assert node.selected == k
+    info = node.info
+    mine = s.data.points[s.model.predict(s.data.points) == k]
+    ks = ks_compactness(mine, s.model.alpha, eps=s.model.eps)
+    assert info.n_points == mine.shape[0] > 0 and rec.count("selected_points") == mine.shape[0]
+    assert info.ks_statistic == pytest.approx(ks.statistic)
+    assert info.ks_critical == pytest.approx(ks.critical)
+    assert info.axes_m == pytest.approx(tuple(s.nodes.sigmas[k]))
+    assert info.age == s.model._age[k] and info.level == 0
+    assert -90.0 <= info.heading_deg < 90.0
+    assert node.text.content.startswith(f"**Node {k}** · level 0 · {mine.shape[0]} points")
+    assert rec.count("selected") == 32
+    # The selection survives the next epochs while the node lives.
+    for _ in range(3):
+        gui["Run"].click("Step")
+    if node.selected is not None:
+        assert np.hypot(*(s.nodes.means[node.selected] - centre)) < 1.0
+        assert node.text.content.startswith(f"**Node {node.selected}**")
+    else:
+        assert "pruned or divided" in node.text.content
+    # A click where no contour reaches clears it; so does Reset.
+    s.click([100.0, 100.0])
+    assert node.selected is None and node.text.content.startswith("No node at")
+    assert rec.count("selected_points") == 0 and rec.count("selected") == 0
+    s.click(s.nodes.means[0])
+    assert node.selected == 0
+    gui["Run"].click("Reset")
+    assert node.selected is None and node.text.content == NO_SELECTION
+    # An armed click goes to its mode, not to the inspector.
+    f.training.run_to_end()
+    gui["Pick start & goal"].click()
+    s.click(s.nodes.means[0])
+    assert node.selected is None and f.planning.state.start is not None
 
 
 # --- files -------------------------------------------------------------------------------------

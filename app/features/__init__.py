@@ -9,6 +9,7 @@ and the commands themselves, which run on the worker thread:
 :mod:`.planning`           confidence, robot radius, start & goal, polygons, the path
 :mod:`.localize`           drop or drag the robot, scan, localize, the ghost's climb
 :mod:`.view`               the legend, layer checkboxes, colour points by node
+:mod:`.node_info`          click a node: its points, axes, KS test, age
 :mod:`.files`              load a log (and a map), uploads, downloads
 :mod:`.keys`               keyboard shortcuts and the help dialog (keys and mouse)
 =========================  ==========================================================
@@ -25,12 +26,23 @@ from typing import Any
 from app.features.files import Files
 from app.features.keys import Keys
 from app.features.localize import Localize
+from app.features.node_info import NodeInspector
 from app.features.planning import Planning
 from app.features.training import Training
 from app.features.view import View
 from app.session import Canvas, Post, Session
 
-__all__ = ["TITLE", "Features", "Files", "Keys", "Localize", "Planning", "Training", "View"]
+__all__ = [
+    "TITLE",
+    "Features",
+    "Files",
+    "Keys",
+    "Localize",
+    "NodeInspector",
+    "Planning",
+    "Training",
+    "View",
+]
 
 TITLE = "**hecmap inspector** — a self-organizing sonar map"
 
@@ -44,6 +56,7 @@ class Features:
         self.planning = Planning(self.session)
         self.localize = Localize(self.session)
         self.view = View(self.session)
+        self.node = NodeInspector(self.session)
         self.files = Files(self.session, self.training, self.planning, self.localize)
         self.keys = Keys(self.session, self.training)
 
@@ -53,7 +66,14 @@ class Features:
         gui.add_markdown(TITLE)
         self.session.source_text = gui.add_markdown("")
         self.keys.build(gui, post)
-        for feature in (self.training, self.planning, self.localize, self.view, self.files):
+        for feature in (
+            self.training,
+            self.planning,
+            self.localize,
+            self.view,
+            self.node,
+            self.files,
+        ):
             feature.build(gui, post)
         self.session.pick_text = gui.add_markdown("")
 
