@@ -6,7 +6,8 @@ the current map (the model and its :class:`~hecmap.nodes.Nodes`), the confidence
 scene click. A feature that changes one of these emits a :class:`Signal`; the features that
 depend on it connect to that signal, so no feature reaches into another. (Only *Files* calls
 other features, through their public commands: it hands the loaded log to *Training*, a
-scan to *Localize*, and asks *Planning* for its polygons.)
+scan to *Localize*, and asks *Planning* for its polygons; *Replay* pauses *Training* while it
+shows a past epoch, and *Keys* posts *Training*'s commands.)
 
 Only the worker thread (:mod:`app.worker`) runs commands, emits signals or reads a session, so
 nothing here needs a lock. The GUI side sees the session only through a :data:`Post` callable.
@@ -176,6 +177,7 @@ class Session:
         self.confidence_changed: Signal[float] = Signal()
         self.pick_changed: Signal[str | None] = Signal()
         self.floor_clicked: Signal[FloatArray] = Signal()  # a click with nothing armed
+        self.epoch_done: Signal[Any] = Signal()  # every epoch's EpochStats, drawn or not
         self._picks: dict[str, _Pick] = {}
         self._tickers: list[Callable[[], float | None]] = []
         self.source_text: Any = None  # the panel's source line and pick hint, once built

@@ -257,6 +257,28 @@ def test_click_a_node_selects_it_and_highlights_its_points(page: Any, inspector:
     wait_for(lambda: node.selected is None, timeout=5)
 
 
+def test_replay_slider_scrubs_the_epochs(page: Any, inspector: Any) -> None:
+    r = inspector.features.replay
+    assert len(r.history) == 100
+    times = []
+    for epoch in (12, 3, 57):
+        k = r.history[epoch - 1].nodes.n_nodes
+        t0 = time.monotonic()
+        set_number(page, "Epoch shown", str(epoch))
+        wait_for(lambda e=epoch: r.shown == e, timeout=10)
+        times.append(time.monotonic() - t0)
+        assert drawn(inspector.canvas, "ellipses") == 32 * k
+        wait_text(page, rf"^Showing epoch {epoch} of 100 · {k} nodes", 10)
+    shot(page, "04c-replay-epoch-57")
+    page.get_by_role("button", name="Live", exact=True).click()
+    wait_text(page, r"^Live: epoch 100 · 100 epochs kept", 10)
+    assert drawn(inspector.canvas, "ellipses") == 32 * inspector.features.session.n_nodes
+    print(
+        "scrub: slider typed -> epoch drawn (server side): "
+        + ", ".join(f"{t * 1000:.0f} ms" for t in times)
+    )
+
+
 def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
     page.get_by_role("button", name="Pick start & goal").click()
     wait_text(page, re.escape("Click the start on the map"))

@@ -50,6 +50,7 @@ def test_the_page_keeps_its_labels_and_order() -> None:
     assert gui.folders == [
         "Training",
         "Parameters (applied on Reset)",
+        "Replay",
         "Confidence & planning",
         "Localize",
         "View",
@@ -279,6 +280,54 @@ def test_view_disables_the_floor_plan_for_a_log_without_one(tmp_path: Path) -> N
     assert gui["Floor plan"].value is False and gui["Floor plan"].disabled
     assert rec.visible["walls"] is False and rec.count("walls") == 0
     assert "no floor plan" in f.session.source_text.content
+
+
+# --- replay ------------------------------------------------------------------------------------
+
+
+def test_replay_slider_draws_any_past_epoch_and_live_returns() -> None:
+    from app.features.replay import MAX_EPOCHS
+
+    f, rec, gui = built("room")
+    r, t = f.replay, f.training
+    gui["Epochs"].set(30)
+    gui["Run"].click("Reset")
+    seen: list = []
+    f.session.epoch_done.connect(seen.append)
+    gui["Run"].click("Play")
+    while t.state.playing:  # drawn at most 30 times a second, every epoch recorded
+        t.state.next_epoch_at = 0.0
+        f.session.tick()
+    assert [s.epoch for s in r.history] == list(range(1, 31)) and len(seen) == 30
+    assert gui["Epoch shown"].max == 30 and gui["Epoch shown"].value == 30
+    assert not gui["Epoch shown"].disabled
+    gui["Epoch shown"].set(5)
+    fifth = seen[4]
+    assert r.shown == 5 and rec.count("ellipses") == 32 * fifth.means.shape[0]
+    assert np.ptp(rec.nodes["ellipses"][..., 0]) > 0
+    assert r.text.content.startswith("Showing epoch **5** of 30")
+    np.testing.assert_array_equal(r.history[4].nodes.means, fifth.means)
+    live = f.session.n_nodes
+    gui["Live"].click()
+    assert r.shown is None and rec.count("ellipses") == 32 * live
+    assert r.text.content.startswith("Live: epoch 30 · 30 epochs kept")
+    assert 0 < r.nbytes < 30 * 56 * max(s.means.shape[0] for s in seen) + 30 * 8 * 64
+    # Scrubbing pauses training; the next epoch brings the live map back.
+    gui["Epochs"].set(40)
+    gui["Run"].click("Reset")
+    assert r.history == [] and r.text.content == "No epochs yet."
+    with pytest.raises(ValueError, match="no epochs"):
+        r.show_epoch(1)
+    for _ in range(3):
+        gui["Run"].click("Step")
+    gui["Run"].click("Play")
+    gui["Epoch shown"].set(1)
+    assert not t.state.playing and r.shown == 1
+    with pytest.raises(ValueError, match="not kept"):
+        r.show_epoch(9)
+    gui["Run"].click("Step")
+    assert r.shown is None and gui["Epoch shown"].value == 4
+    assert MAX_EPOCHS >= 1000
 
 
 # --- node inspector ----------------------------------------------------------------------------

@@ -6,6 +6,7 @@ and the commands themselves, which run on the worker thread:
 
 =========================  ==========================================================
 :mod:`.training`           Play / Pause / Step / Reset, parameters, status, the ellipses
+:mod:`.replay`             scrub back through the epochs (the map as it was)
 :mod:`.planning`           confidence, robot radius, start & goal, polygons, the path
 :mod:`.localize`           drop or drag the robot, scan, localize, the ghost's climb
 :mod:`.view`               the legend, layer checkboxes, colour points by node
@@ -28,6 +29,7 @@ from app.features.keys import Keys
 from app.features.localize import Localize
 from app.features.node_info import NodeInspector
 from app.features.planning import Planning
+from app.features.replay import Replay
 from app.features.training import Training
 from app.features.view import View
 from app.session import Canvas, Post, Session
@@ -40,6 +42,7 @@ __all__ = [
     "Localize",
     "NodeInspector",
     "Planning",
+    "Replay",
     "Training",
     "View",
 ]
@@ -53,6 +56,7 @@ class Features:
     def __init__(self, canvas: Canvas) -> None:
         self.session = Session(canvas)
         self.training = Training(self.session)
+        self.replay = Replay(self.session, self.training)
         self.planning = Planning(self.session)
         self.localize = Localize(self.session)
         self.view = View(self.session)
@@ -68,6 +72,7 @@ class Features:
         self.keys.build(gui, post)
         for feature in (
             self.training,
+            self.replay,
             self.planning,
             self.localize,
             self.view,

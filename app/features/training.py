@@ -264,6 +264,7 @@ class Training:
         st.epoch = len(st.history_epoch) + 1  # epochs run so far, whatever stats.epoch counts
         st.rho = float(stats.rho)
         nodes = s.nodes = stats.nodes
+        s.epoch_done.emit(stats)
         st.history_epoch.append(st.epoch)
         st.history_fit.append(fit_per_point(nodes, self._sample))
         st.history_nodes.append(nodes.n_nodes)
