@@ -302,6 +302,10 @@ class ViserCanvas:
                 with_close_button=True,
             )
 
+    def snapshot(self) -> bytes:
+        """The scene as it is now, as a ``.viser`` file (viser's scene serializer)."""
+        return bytes(self.server.get_scene_serializer().serialize())
+
     def download(self, client_id: int | None, filename: str, content: bytes) -> None:
         for client in self._targets(client_id):
             client.send_file_download(filename, content, save_immediately=True)

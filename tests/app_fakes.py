@@ -243,6 +243,10 @@ class Recorder:
     def download(self, client_id: int | None, filename: str, content: bytes) -> None:
         self.downloads.append((client_id, filename, content))
 
+    def snapshot(self) -> bytes:
+        """What a scene file would hold: the layers' names and sizes (a stand-in, not viser's)."""
+        return repr(sorted((k, int(np.asarray(v).size)) for k, v in self.nodes.items())).encode()
+
     def count(self, name: str) -> int:
         return int(self.nodes[name].shape[0])
 

@@ -279,6 +279,27 @@ def test_replay_slider_scrubs_the_epochs(page: Any, inspector: Any) -> None:
     )
 
 
+def test_save_png_and_snapshot_download(page: Any, inspector: Any, tmp_path: Path) -> None:
+    page.get_by_text("Pictures", exact=True).click()  # the folder starts closed
+    t0 = time.monotonic()
+    with page.expect_download(timeout=30_000) as got:
+        page.get_by_role("button", name="Save PNG").click()
+    png = Path(got.value.path()).read_bytes()
+    png_s = time.monotonic() - t0
+    assert got.value.suggested_filename == "room.png" and png.startswith(b"\x89PNG")
+    import imageio.v3 as iio
+
+    image = iio.imread(png)
+    assert image.shape[0] > 100 and image.shape[1] > 100 and image[..., :3].std() > 5  # a picture
+    (ARTIFACTS / "app-04d-saved.png").write_bytes(png)
+    with page.expect_download(timeout=30_000) as got:
+        page.get_by_role("button", name="Save snapshot (.viser)").click()
+    snap = Path(got.value.path()).read_bytes()
+    assert got.value.suggested_filename == "room.viser" and len(snap) > 10_000
+    (ARTIFACTS / "app-room.viser").write_bytes(snap)
+    print(f"Save PNG -> download: {png_s:.2f} s; snapshot {len(snap) / 1e3:.0f} kB")
+
+
 def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
     page.get_by_role("button", name="Pick start & goal").click()
     wait_text(page, re.escape("Click the start on the map"))

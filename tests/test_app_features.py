@@ -56,6 +56,7 @@ def test_the_page_keeps_its_labels_and_order() -> None:
         "View",
         "Node",
         "Files",
+        "Pictures",
     ]
     assert gui["Run"].props["options"] == ("Play", "Pause", "Step", "Reset")
     for label in ("Confidence", "Pick start & goal", "Drop robot", "Upload log or scan (≤ 20 MB)"):
@@ -435,6 +436,38 @@ def test_files_open_a_bundled_environment_or_an_uploaded_log_as_a_new_map(
     gui["Environment"].set("room")  # back to a log with a floor plan: its walls show again
     assert not gui["Floor plan"].disabled and gui["Floor plan"].value
     assert rec.visible["walls"] is True and rec.count("walls") > 10
+
+
+def test_pictures_save_png_from_the_tabs_render_and_a_snapshot() -> None:
+    import imageio.v3 as iio
+
+    from app.features.pictures import png_bytes
+
+    f, rec, gui = built("room")
+    image = np.zeros((72, 120, 4), np.uint8)
+    image[10:20, 30:60] = (200, 60, 40, 255)
+
+    class Tab:
+        camera = type("Camera", (), {"image_height": 72, "image_width": 120})()
+        asked: tuple = ()
+
+        def get_render(self, height: int, width: int, **kw: object) -> np.ndarray:
+            self.asked = (height, width, kw["transport_format"])
+            return image
+
+    tab = Tab()
+    content = f.pictures.save_png(tab, 3)
+    assert tab.asked == (72, 120, "png")
+    assert rec.downloads[-1][:2] == (3, "room.png") and content.startswith(b"\x89PNG")
+    np.testing.assert_array_equal(iio.imread(content), image)
+    with pytest.raises(ValueError, match="no tab"):
+        f.pictures.save_png(None, None)
+    with pytest.raises(ValueError, match="image"):
+        png_bytes(np.zeros((3, 4)))
+    gui["Save PNG"].click(client_id=5)  # no tab behind a fake event: the tab is told
+    assert rec.notes[-1][:3] == ("Save PNG failed", "no tab to render from", 5)
+    gui["Save snapshot (.viser)"].click(client_id=5)
+    assert rec.downloads[-1][:2] == (5, "room.viser") and b"points" in rec.downloads[-1][2]
 
 
 # --- styles ------------------------------------------------------------------------------------

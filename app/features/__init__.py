@@ -12,6 +12,7 @@ and the commands themselves, which run on the worker thread:
 :mod:`.view`               the legend, layer checkboxes, colour points by node
 :mod:`.node_info`          click a node: its points, axes, KS test, age
 :mod:`.files`              load a log (and a map), uploads, downloads
+:mod:`.pictures`           save the view as a PNG, the scene as a .viser snapshot
 :mod:`.keys`               keyboard shortcuts and the help dialog (keys and mouse)
 =========================  ==========================================================
 
@@ -28,6 +29,7 @@ from app.features.files import Files
 from app.features.keys import Keys
 from app.features.localize import Localize
 from app.features.node_info import NodeInspector
+from app.features.pictures import Pictures
 from app.features.planning import Planning
 from app.features.replay import Replay
 from app.features.training import Training
@@ -41,6 +43,7 @@ __all__ = [
     "Keys",
     "Localize",
     "NodeInspector",
+    "Pictures",
     "Planning",
     "Replay",
     "Training",
@@ -61,6 +64,7 @@ class Features:
         self.localize = Localize(self.session)
         self.view = View(self.session)
         self.node = NodeInspector(self.session)
+        self.pictures = Pictures(self.session)
         self.files = Files(self.session, self.training, self.planning, self.localize)
         self.keys = Keys(self.session, self.training)
 
@@ -78,6 +82,7 @@ class Features:
             self.view,
             self.node,
             self.files,
+            self.pictures,
         ):
             feature.build(gui, post)
         self.session.pick_text = gui.add_markdown("")
