@@ -498,3 +498,29 @@ def test_open_a_log_trains_a_new_map_in_every_tab(
         print(f"open a {len(content) / 1e6:.2f} MB log to its first epoch: {first_epoch_s:.2f} s")
     finally:
         other.close()
+
+
+@pytest.mark.parametrize(
+    ("name", "size"),
+    [
+        ("desktop-1280x720", {"width": 1280, "height": 720}),
+        ("phone-390x844", {"width": 390, "height": 844}),
+    ],
+)
+def test_layout_at_desktop_and_phone_sizes(
+    inspector: Any, browser: Any, name: str, size: dict[str, int]
+) -> None:
+    pg = open_inspector(browser, inspector.server.get_port(), viewport=size)
+    try:
+        line = pg.get_by_text(re.compile(r"^Epoch \d+/\d+")).first
+        box = line.bounding_box()
+        assert box is not None and 0 <= box["x"] and box["x"] + box["width"] <= size["width"] + 1
+        canvas = pg.locator("canvas").first.bounding_box()
+        assert canvas is not None and canvas["width"] >= size["width"] * 0.9
+        shot(pg, f"13-{name}")
+        # The panel folds away to its title bar (viser's floating panel), leaving the map.
+        pg.get_by_text("hecmap", exact=True).first.click()
+        wait_for(lambda: not pg.get_by_text(re.compile(r"^Epoch \d+/\d+")).first.is_visible(), 5)
+        shot(pg, f"13-{name}-panel-folded")
+    finally:
+        pg.close()
