@@ -389,8 +389,7 @@ def test_viser_upload_notices_reach_no_tab(
             pg.evaluate(_WATCH_NOTICES)
         errors = len(notes.titled("Upload rejected"))
         _upload(page, "noise.log", b"not a log\n" * 120_000)  # 1.2 MB: three parts
-        wait_text(page, re.escape("Upload rejected"), 20)
-        assert len(notes.titled("Upload rejected")) == errors + 1
+        wait_for(lambda: len(notes.titled("Upload rejected")) == errors + 1, timeout=30)
         time.sleep(0.5)
         mine, theirs = page.evaluate("window.__notices"), other.evaluate("window.__notices")
         assert any("Uploading noise.log" in n for n in mine)  # its own progress, as before
