@@ -6,7 +6,8 @@ the current map (the model and its :class:`~hecmap.nodes.Nodes`), the confidence
 scene click. A feature that changes one of these emits a :class:`Signal`; the features that
 depend on it connect to that signal, so no feature reaches into another. (Only *Files* calls
 other features, through their public commands: it hands the loaded log to *Training*, a
-scan to *Localize*, and asks *Planning* for its polygons.)
+scan to *Localize*, and asks *Planning* for its polygons; *Replay* pauses *Training* while it
+shows a past epoch, and *Keys* posts *Training*'s commands.)
 
 Only the worker thread (:mod:`app.worker`) runs commands, emits signals or reads a session, so
 nothing here needs a lock. The GUI side sees the session only through a :data:`Post` callable.
@@ -63,6 +64,7 @@ class Canvas(Protocol):
     def show_robot(self, pose: FloatArray) -> None: ...
     def notify(self, title: str, body: str, client_id: int | None, error: bool) -> None: ...
     def download(self, client_id: int | None, filename: str, content: bytes) -> None: ...
+    def snapshot(self) -> bytes: ...
 
 
 class Post(Protocol):
@@ -175,6 +177,8 @@ class Session:
         self.map_changed: Signal[MapChange] = Signal()
         self.confidence_changed: Signal[float] = Signal()
         self.pick_changed: Signal[str | None] = Signal()
+        self.floor_clicked: Signal[FloatArray] = Signal()  # a click with nothing armed
+        self.epoch_done: Signal[Any] = Signal()  # every epoch's EpochStats, drawn or not
         self._picks: dict[str, _Pick] = {}
         self._tickers: list[Callable[[], float | None]] = []
         self.source_text: Any = None  # the panel's source line and pick hint, once built
@@ -227,10 +231,14 @@ class Session:
         self.pick_changed.emit(mode)
 
     def click(self, xy: npt.ArrayLike, client_id: int | None = None) -> None:
-        """A click on the floor at ``xy``: runs what the armed mode does, if any."""
+        """A click on the floor at ``xy``: runs what the armed mode does; with nothing armed,
+        emits :attr:`floor_clicked` (the node inspector selects the node there)."""
         armed = self._picks.get(self.pick_mode) if self.pick_mode is not None else None
+        at = np.asarray(xy, dtype=np.float64).reshape(2)
         if armed is not None:
-            armed.on_click(np.asarray(xy, dtype=np.float64).reshape(2), client_id)
+            armed.on_click(at, client_id)
+        else:
+            self.floor_clicked.emit(at)
 
     # -- time ----------------------------------------------------------------------------------
     def add_ticker(self, tick: Callable[[], float | None]) -> None:

@@ -50,6 +50,27 @@ class FakeHandle:
         self._click: list[Callable[[Any], None]] = []
         self._update: list[Callable[[Any], None]] = []
         self._upload: list[Callable[[Any], None]] = []
+        self._trigger: list[Callable[[Any], None]] = []
+        self.closed = False
+
+    def on_trigger(self, fn: Callable[[Any], None]) -> Callable[[Any], None]:
+        self._trigger.append(fn)
+        return fn
+
+    def trigger(self, client_id: int | None = 1) -> None:
+        """The user presses the command's key."""
+        for fn in self._trigger:
+            fn(FakeEvent(client_id))
+
+    def close(self) -> None:
+        """A modal's close."""
+        self.closed = True
+
+    def __enter__(self) -> FakeHandle:
+        return self
+
+    def __exit__(self, *_: Any) -> None:
+        pass
 
     def on_click(self, fn: Callable[[Any], None]) -> Callable[[Any], None]:
         self._click.append(fn)
@@ -166,6 +187,17 @@ class FakeGui:
     def add_dropdown(self, label: str, options: Any, **_: Any) -> FakeHandle:
         return self._add("dropdown", label, options=tuple(options), value=options[0])
 
+    def add_command(self, label: str, **props: Any) -> FakeHandle:
+        return self._add("command", label, **props)
+
+    def command(self, hotkey: str) -> FakeHandle:
+        """The command bound to ``hotkey``."""
+        (found,) = [h for h in self.handles if h.kind == "command" and h.props["hotkey"] == hotkey]
+        return found
+
+    def add_modal(self, title: str, **_: Any) -> FakeHandle:
+        return self._add("modal", title)
+
 
 class Recorder:
     """A Canvas that keeps the latest of everything drawn (sentinel "empty" entries dropped)."""
@@ -210,6 +242,10 @@ class Recorder:
 
     def download(self, client_id: int | None, filename: str, content: bytes) -> None:
         self.downloads.append((client_id, filename, content))
+
+    def snapshot(self) -> bytes:
+        """What a scene file would hold: the layers' names and sizes (a stand-in, not viser's)."""
+        return repr(sorted((k, int(np.asarray(v).size)) for k, v in self.nodes.items())).encode()
 
     def count(self, name: str) -> int:
         return int(self.nodes[name].shape[0])

@@ -153,6 +153,38 @@ def test_page_connects(page: Any, inspector: Any) -> None:
     shot(page, "01-connected")
 
 
+def focus_page(page: Any) -> None:
+    """Give the page the keyboard (not a text box): a click on the map's top-left corner."""
+    page.locator("body").click(position={"x": 5, "y": 5})
+
+
+def test_keys_step_play_reset_pick_and_help(page: Any, inspector: Any) -> None:
+    focus_page(page)
+    t0 = time.monotonic()
+    page.keyboard.press("s")
+    wait_text(page, r"^Epoch 1/100", 10)
+    step_s = time.monotonic() - t0
+    page.keyboard.press("Space")
+    wait_for(lambda: training(inspector).playing, timeout=5)
+    page.keyboard.press("Space")
+    wait_for(lambda: not training(inspector).playing, timeout=5)
+    page.keyboard.press("r")
+    wait_text(page, r"^Epoch 0/100 · rho 1\.00 · 0 nodes", 10)
+    page.keyboard.press("g")
+    wait_text(page, re.escape("Click the start on the map"), 5)
+    page.keyboard.press("p")
+    wait_text(page, re.escape("Click where to drop the robot"), 5)
+    run(inspector, lambda: inspector.features.session.pick(None))
+    page.keyboard.press("Shift+Slash")  # "?"
+    wait_text(page, r"Play / pause training", 5)
+    assert page.get_by_text("Keys and mouse").count() >= 1
+    assert page.get_by_text("Left drag", exact=True).count() == 1
+    shot(page, "01b-help")
+    page.get_by_role("button", name="Close", exact=True).click()
+    wait_for(lambda: page.get_by_text("Left drag", exact=True).count() == 0, timeout=5)
+    print(f"key s -> epoch 1 shown: {step_s:.2f} s")
+
+
 def test_step_changes_epoch_and_ellipses(page: Any, inspector: Any) -> None:
     page.get_by_role("button", name="Step", exact=True).click()
     wait_text(page, r"^Epoch 1/100", 10)
@@ -191,6 +223,68 @@ def test_full_speed_training_finishes(page: Any, inspector: Any) -> None:
     assert training(inspector).finished
     assert drawn(inspector.canvas, "polygons") > 0
     shot(page, "04-trained")
+
+
+def test_click_a_node_selects_it_and_highlights_its_points(page: Any, inspector: Any) -> None:
+    s = inspector.features.session
+    assert s.pick_mode is None
+    k = run(inspector, lambda: int(np.argmax(s.nodes.counts)))
+    centre = tuple(float(v) for v in s.nodes.means[k])
+    t0 = time.monotonic()
+    click_floor(page, inspector, centre)
+    wait_for(lambda: drawn(inspector.canvas, "selected_points") > 0, timeout=10)
+    select_s = time.monotonic() - t0
+    node = inspector.features.node
+    assert node.selected == k and drawn(inspector.canvas, "selected_points") == node.info.n_points
+    wait_text(page, rf"^Node {k} · level 0 · {node.info.n_points} points · age \d+", 10)
+    wait_text(page, r"^KS \d\.\d+ vs critical \d\.\d+", 5)
+    shot(page, "04b-node-selected")
+    print(f"click a node -> its points drawn (server side): {select_s * 1000:.0f} ms")
+    page.get_by_role("button", name="Clear selection").click()
+    wait_for(lambda: node.selected is None, timeout=5)
+
+
+def test_replay_slider_scrubs_the_epochs(page: Any, inspector: Any) -> None:
+    r = inspector.features.replay
+    assert len(r.history) == 100
+    times = []
+    for epoch in (12, 3, 57):
+        k = r.history[epoch - 1].nodes.n_nodes
+        t0 = time.monotonic()
+        set_number(page, "Epoch shown", str(epoch))
+        wait_for(lambda e=epoch: r.shown == e, timeout=10)
+        times.append(time.monotonic() - t0)
+        assert drawn(inspector.canvas, "ellipses") == 32 * k
+        wait_text(page, rf"^Showing epoch {epoch} of 100 · {k} nodes", 10)
+    shot(page, "04c-replay-epoch-57")
+    page.get_by_role("button", name="Live", exact=True).click()
+    wait_text(page, r"^Live: epoch 100 · 100 epochs kept", 10)
+    assert drawn(inspector.canvas, "ellipses") == 32 * inspector.features.session.n_nodes
+    print(
+        "scrub: slider typed -> epoch drawn (server side): "
+        + ", ".join(f"{t * 1000:.0f} ms" for t in times)
+    )
+
+
+def test_save_png_and_snapshot_download(page: Any, inspector: Any, tmp_path: Path) -> None:
+    page.get_by_text("Pictures", exact=True).click()  # the folder starts closed
+    t0 = time.monotonic()
+    with page.expect_download(timeout=30_000) as got:
+        page.get_by_role("button", name="Save PNG").click()
+    png = Path(got.value.path()).read_bytes()
+    png_s = time.monotonic() - t0
+    assert got.value.suggested_filename == "room.png" and png.startswith(b"\x89PNG")
+    import imageio.v3 as iio
+
+    image = iio.imread(png)
+    assert image.shape[0] > 100 and image.shape[1] > 100 and image[..., :3].std() > 5  # a picture
+    (ARTIFACTS / "app-04d-saved.png").write_bytes(png)
+    with page.expect_download(timeout=30_000) as got:
+        page.get_by_role("button", name="Save snapshot (.viser)").click()
+    snap = Path(got.value.path()).read_bytes()
+    assert got.value.suggested_filename == "room.viser" and len(snap) > 10_000
+    (ARTIFACTS / "app-room.viser").write_bytes(snap)
+    print(f"Save PNG -> download: {png_s:.2f} s; snapshot {len(snap) / 1e3:.0f} kB")
 
 
 def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
@@ -264,6 +358,35 @@ def test_bad_upload_shows_error_and_keeps_map(
     shot(page, "08-bad-upload")
 
 
+_WATCH_NOTICES = """() => {
+    window.__notices = [];
+    const seen = () => document.querySelectorAll('.mantine-Notification-root')
+        .forEach(n => window.__notices.push(n.innerText));
+    new MutationObserver(seen).observe(document.body,
+        {subtree: true, childList: true, characterData: true});
+}"""
+
+
+def test_viser_upload_notices_reach_no_tab(
+    page: Any, inspector: Any, browser: Any, notes: Notifications
+) -> None:
+    other = open_inspector(browser, inspector.server.get_port())
+    try:
+        for pg in (page, other):
+            pg.evaluate(_WATCH_NOTICES)
+        errors = len(notes.titled("Upload rejected"))
+        _upload(page, "noise.log", b"not a log\n" * 120_000)  # 1.2 MB: three parts
+        wait_for(lambda: len(notes.titled("Upload rejected")) == errors + 1, timeout=30)
+        time.sleep(0.5)
+        mine, theirs = page.evaluate("window.__notices"), other.evaluate("window.__notices")
+        assert any("Uploading noise.log" in n for n in mine)  # its own progress, as before
+        assert not any("File uploaded successfully" in n for n in mine), mine
+        assert not any("Uploading" in n for n in theirs), theirs
+        shot(page, "08b-upload-notices")
+    finally:
+        other.close()
+
+
 def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> None:
     from hecmap.io import save_log
     from hecmap.io.floorplan import load_plan
@@ -329,3 +452,80 @@ def test_second_tab_sees_same_state(inspector: Any, browser: Any, page: Any) -> 
         shot(other, "10-second-tab")
     finally:
         other.close()
+
+
+def choose(page: Any, label: str, option: str) -> None:
+    """Pick ``option`` in a viser dropdown, found through its label."""
+    lab = page.locator("label", has_text=re.compile(f"^{re.escape(label)}$")).first
+    page.locator(f"input[id='{lab.get_attribute('for')}']").click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def test_open_a_log_trains_a_new_map_in_every_tab(
+    page: Any, inspector: Any, browser: Any, notes: Notifications, tmp_path: Path
+) -> None:
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
+
+    s = inspector.features.session
+    other = open_inspector(browser, inspector.server.get_port())
+    try:
+        choose(page, "Upload does", "train a new map from this log")
+        wait_for(lambda: inspector.features.files.upload_action.value.startswith("train"), 5)
+        # A bad file changes nothing.
+        rejected = len(notes.titled("Upload rejected"))
+        _upload(page, "junk.log", b"\x00\xffnot a log at all\n" * 50)
+        wait_for(lambda: len(notes.titled("Upload rejected")) == rejected + 1, timeout=15)
+        assert s.data.source == "room" and s.fitted
+        log = simulate_log(load_plan("room"), np.array([[1.5, 4.8], [6.5, 4.8]]), seed=11)
+        content = Path(save_log(log, tmp_path / "corridor.log")).read_bytes()
+        t0 = time.monotonic()
+        _upload(page, "corridor.log", content)
+        for pg in (page, other):
+            wait_text(pg, r"^Epoch 0/100 · rho 1\.00 · 0 nodes", 20)
+            wait_text(pg, rf"corridor\.log · sonar · {log.points().shape[0]} points", 10)
+        focus_page(page)  # out of the dropdown: keys do nothing in a text box
+        page.keyboard.press("s")
+        wait_text(page, r"^Epoch 1/100", 20)
+        wait_text(other, r"^Epoch 1/100", 20)
+        first_epoch_s = time.monotonic() - t0
+        assert s.data.floor is None and drawn(inspector.canvas, "walls") == 0
+        assert drawn(inspector.canvas, "ellipses") > 0
+        shot(page, "11-opened-log")
+        choose(page, "Environment", "floor")
+        for pg in (page, other):
+            wait_text(pg, r"floor · sonar · \d+ points", 30)
+            wait_text(pg, r"^Epoch 0/100", 10)
+        wait_for(lambda: drawn(inspector.canvas, "walls") > 10, timeout=10)
+        time.sleep(1.0)
+        shot(other, "12-environment-floor")
+        print(f"open a {len(content) / 1e6:.2f} MB log to its first epoch: {first_epoch_s:.2f} s")
+    finally:
+        other.close()
+
+
+@pytest.mark.parametrize(
+    ("name", "size"),
+    [
+        ("desktop-1280x720", {"width": 1280, "height": 720}),
+        ("phone-390x844", {"width": 390, "height": 844}),
+    ],
+)
+def test_layout_at_desktop_and_phone_sizes(
+    inspector: Any, browser: Any, name: str, size: dict[str, int]
+) -> None:
+    pg = open_inspector(browser, inspector.server.get_port(), viewport=size)
+    try:
+        line = pg.get_by_text(re.compile(r"^Epoch \d+/\d+")).first
+        box = line.bounding_box()
+        assert box is not None and 0 <= box["x"] and box["x"] + box["width"] <= size["width"] + 1
+        canvas = pg.locator("canvas").first.bounding_box()
+        assert canvas is not None and canvas["width"] >= size["width"] * 0.9
+        shot(pg, f"13-{name}")
+        # The panel folds away to its title bar (viser's floating panel), leaving the map.
+        pg.get_by_text("hecmap", exact=True).first.click()
+        wait_for(lambda: not pg.get_by_text(re.compile(r"^Epoch \d+/\d+")).first.is_visible(), 5)
+        shot(pg, f"13-{name}-panel-folded")
+    finally:
+        pg.close()

@@ -50,10 +50,13 @@ def test_the_page_keeps_its_labels_and_order() -> None:
     assert gui.folders == [
         "Training",
         "Parameters (applied on Reset)",
+        "Replay",
         "Confidence & planning",
         "Localize",
         "View",
+        "Node",
         "Files",
+        "Pictures",
     ]
     assert gui["Run"].props["options"] == ("Play", "Pause", "Step", "Reset")
     for label in ("Confidence", "Pick start & goal", "Drop robot", "Upload log or scan (≤ 20 MB)"):
@@ -114,6 +117,68 @@ def test_training_buttons_step_play_and_finish() -> None:
     assert t.hint.content == FINISHED_HINT
     gui["Epochs / s"].set(12)
     assert t.state.epochs_per_second == 12
+
+
+def test_training_plot_shows_the_fit_per_point_not_the_rho_scaled_total() -> None:
+    from app.features.training import FIT_LABEL, fit_per_point, fit_sample
+
+    f, _, gui = built("room")
+    t = f.training
+    for _ in range(4):
+        gui["Run"].click("Step")
+    sample = fit_sample(f.session.data.points)
+    assert sample.shape[0] == min(2000, f.session.data.points.shape[0])
+    # Each point's squared Mahalanobis distance to its nearest node, averaged: the plot's curve.
+    d2 = f.session.nodes.mahalanobis(sample).min(axis=1)
+    assert t.plot.data[1][-1] == pytest.approx(d2.mean())
+    assert fit_per_point(f.session.nodes, sample) == pytest.approx(d2.mean())
+    assert "σ²" in FIT_LABEL
+    t.run_to_end()
+    fit = np.asarray(t.plot.data[1])
+    # Comparable across epochs: a trained map fits its points about as its Gaussians say (~2),
+    # and the curve never jumps by the orders of magnitude the rho-scaled total did.
+    assert np.all(np.isfinite(fit)) and 0.5 < fit[-1] < 10.0
+    assert fit.max() / fit[-1] < 100.0
+    big = np.random.default_rng(1).normal(size=(50_000, 2))
+    assert fit_sample(big).shape == (2000, 2) and np.array_equal(fit_sample(big), fit_sample(big))
+
+
+# --- keys --------------------------------------------------------------------------------------
+
+
+def test_keys_run_the_buttons_commands_and_help_lists_every_key() -> None:
+    from app.features.keys import KEYS, MOUSE
+
+    f, _, gui = built("room")
+    t = f.training
+    assert [gui.command(k.hotkey).label for k in KEYS] == [k.label for k in KEYS]
+    assert gui.command("?").props["modifier"] == "shift"  # "?" is Shift+/ on the keyboard
+    gui.command("S").trigger()
+    assert t.state.epoch == 1 and not t.state.playing
+    gui.command("space").trigger()
+    assert t.state.playing and t.status.content.endswith("playing")
+    gui.command("space").trigger()
+    assert not t.state.playing and t.state.epoch == 1
+    gui["Epochs"].set(7)
+    gui.command("R").trigger()  # Reset takes the boxes' parameters, as the Run button does
+    assert t.state.epoch == 0 and t.state.params["epochs"] == 7
+    gui.command("G").trigger()
+    assert f.session.pick_mode == "start"
+    gui.command("P").trigger()
+    assert f.session.pick_mode == "robot"
+    modals = len([h for h in gui.handles if h.kind == "modal"])
+    gui.command("?").trigger()
+    gui["Keys & mouse (?)"].click()
+    dialogs = [h for h in gui.handles if h.kind == "modal"]
+    assert len(dialogs) == modals + 2 and dialogs[-1].label == "Keys and mouse"
+    text = gui.texts()[-1]
+    for k in KEYS:
+        assert f"`{k.shown}` | {k.label}" in text
+    for what, does in MOUSE:
+        assert f"{what} | {does}" in text
+    [*_, close] = [h for h in gui.handles if h.label == "Close"]
+    close.click()
+    assert dialogs[-1].closed
 
 
 # --- planning ----------------------------------------------------------------------------------
@@ -218,6 +283,103 @@ def test_view_disables_the_floor_plan_for_a_log_without_one(tmp_path: Path) -> N
     assert "no floor plan" in f.session.source_text.content
 
 
+# --- replay ------------------------------------------------------------------------------------
+
+
+def test_replay_slider_draws_any_past_epoch_and_live_returns() -> None:
+    from app.features.replay import MAX_EPOCHS
+
+    f, rec, gui = built("room")
+    r, t = f.replay, f.training
+    gui["Epochs"].set(30)
+    gui["Run"].click("Reset")
+    seen: list = []
+    f.session.epoch_done.connect(seen.append)
+    gui["Run"].click("Play")
+    while t.state.playing:  # drawn at most 30 times a second, every epoch recorded
+        t.state.next_epoch_at = 0.0
+        f.session.tick()
+    assert [s.epoch for s in r.history] == list(range(1, 31)) and len(seen) == 30
+    assert gui["Epoch shown"].max == 30 and gui["Epoch shown"].value == 30
+    assert not gui["Epoch shown"].disabled
+    gui["Epoch shown"].set(5)
+    fifth = seen[4]
+    assert r.shown == 5 and rec.count("ellipses") == 32 * fifth.means.shape[0]
+    assert np.ptp(rec.nodes["ellipses"][..., 0]) > 0
+    assert r.text.content.startswith("Showing epoch **5** of 30")
+    np.testing.assert_array_equal(r.history[4].nodes.means, fifth.means)
+    live = f.session.n_nodes
+    gui["Live"].click()
+    assert r.shown is None and rec.count("ellipses") == 32 * live
+    assert r.text.content.startswith("Live: epoch 30 · 30 epochs kept")
+    assert 0 < r.nbytes < 30 * 56 * max(s.means.shape[0] for s in seen) + 30 * 8 * 64
+    # Scrubbing pauses training; the next epoch brings the live map back.
+    gui["Epochs"].set(40)
+    gui["Run"].click("Reset")
+    assert r.history == [] and r.text.content == "No epochs yet."
+    with pytest.raises(ValueError, match="no epochs"):
+        r.show_epoch(1)
+    for _ in range(3):
+        gui["Run"].click("Step")
+    gui["Run"].click("Play")
+    gui["Epoch shown"].set(1)
+    assert not t.state.playing and r.shown == 1
+    with pytest.raises(ValueError, match="not kept"):
+        r.show_epoch(9)
+    gui["Run"].click("Step")
+    assert r.shown is None and gui["Epoch shown"].value == 4
+    assert MAX_EPOCHS >= 1000
+
+
+# --- node inspector ----------------------------------------------------------------------------
+
+
+def test_node_click_shows_its_points_axes_ks_and_age_and_follows_epochs() -> None:
+    from app.features.node_info import NO_SELECTION
+    from hecmap.compactness import ks_compactness
+
+    f, rec, gui = built("room")
+    s, node = f.session, f.node
+    for _ in range(30):
+        gui["Run"].click("Step")
+    k = int(np.argmax(s.nodes.counts))
+    centre = s.nodes.means[k]
+    s.click(centre)  # nothing armed: the click selects
+    assert node.selected == k
+    info = node.info
+    mine = s.data.points[s.model.predict(s.data.points) == k]
+    ks = ks_compactness(mine, s.model.alpha, eps=s.model.eps)
+    assert info.n_points == mine.shape[0] > 0 and rec.count("selected_points") == mine.shape[0]
+    assert info.ks_statistic == pytest.approx(ks.statistic)
+    assert info.ks_critical == pytest.approx(ks.critical)
+    assert info.axes_m == pytest.approx(tuple(s.nodes.sigmas[k]))
+    assert info.age == s.model._age[k] and info.level == 0
+    assert -90.0 <= info.heading_deg < 90.0
+    assert node.text.content.startswith(f"**Node {k}** · level 0 · {mine.shape[0]} points")
+    assert rec.count("selected") == 32
+    # The selection survives the next epochs while the node lives.
+    for _ in range(3):
+        gui["Run"].click("Step")
+    if node.selected is not None:
+        assert np.hypot(*(s.nodes.means[node.selected] - centre)) < 1.0
+        assert node.text.content.startswith(f"**Node {node.selected}**")
+    else:
+        assert "pruned or divided" in node.text.content
+    # A click where no contour reaches clears it; so does Reset.
+    s.click([100.0, 100.0])
+    assert node.selected is None and node.text.content.startswith("No node at")
+    assert rec.count("selected_points") == 0 and rec.count("selected") == 0
+    s.click(s.nodes.means[0])
+    assert node.selected == 0
+    gui["Run"].click("Reset")
+    assert node.selected is None and node.text.content == NO_SELECTION
+    # An armed click goes to its mode, not to the inspector.
+    f.training.run_to_end()
+    gui["Pick start & goal"].click()
+    s.click(s.nodes.means[0])
+    assert node.selected is None and f.planning.state.start is not None
+
+
 # --- files -------------------------------------------------------------------------------------
 
 
@@ -234,6 +396,78 @@ def test_files_download_buttons() -> None:
         (9, "room.map"),
         (9, "room-p90.geojson"),
     ]
+
+
+def test_files_open_a_bundled_environment_or_an_uploaded_log_as_a_new_map(
+    tmp_path: Path,
+) -> None:
+    from app.features.files import NO_ENVIRONMENT
+    from app.upload import parse_upload
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
+
+    f, rec, gui = built("room")
+    s, t = f.session, f.training
+    t.run_to_end()
+    assert gui["Environment"].props["options"] == (NO_ENVIRONMENT, "floor", "room")
+    gui["Environment"].set("floor")
+    # A new map from the floor: its data and plan, training from scratch, the view re-framed.
+    assert s.data.source == "floor" and s.data.floor is not None and s.nodes is None
+    assert t.state.epoch == 0 and not t.state.finished and rec.count("ellipses") == 0
+    assert rec.bounds == s.data.bounds and "**floor**" in s.source_text.content
+    assert gui["Environment"].value == NO_ENVIRONMENT and rec.notes[-1][0] == "New map"
+    gui["Run"].click("Step")
+    assert t.state.epoch == 1 and s.n_nodes > 0
+    # An uploaded log: parsed whole (in the parser process in the app), then the same.
+    log = simulate_log(load_plan("room"), np.array([[1.5, 4.8], [6.5, 4.8]]), seed=3)
+    content = Path(save_log(log, tmp_path / "mine.log")).read_bytes()
+    bad = "../x/evil.log", b"\x00\xff not a log" * 40, "train a new map from this log"
+    with pytest.raises(ValueError, match=r"^evil\.log"):
+        parse_upload(*bad)
+    assert s.data.source == "floor" and t.state.epoch == 1  # a bad file changes nothing
+    f.files.apply(parse_upload("mine.log", content, "train a new map from this log"), 4)
+    assert s.data.source == "mine.log" and s.data.floor is None
+    assert gui["Floor plan"].disabled and rec.visible["walls"] is False
+    assert s.data.points.shape[0] == log.points().shape[0] and t.state.epoch == 0
+    assert rec.notes[-1][:3] == ("New map", "mine.log: press Play or Step to train", 4)
+    t.run_to_end()
+    assert t.state.finished and s.fitted
+    gui["Environment"].set("room")  # back to a log with a floor plan: its walls show again
+    assert not gui["Floor plan"].disabled and gui["Floor plan"].value
+    assert rec.visible["walls"] is True and rec.count("walls") > 10
+
+
+def test_pictures_save_png_from_the_tabs_render_and_a_snapshot() -> None:
+    import imageio.v3 as iio
+
+    from app.features.pictures import png_bytes
+
+    f, rec, gui = built("room")
+    image = np.zeros((72, 120, 4), np.uint8)
+    image[10:20, 30:60] = (200, 60, 40, 255)
+
+    class Tab:
+        camera = type("Camera", (), {"image_height": 72, "image_width": 120})()
+        asked: tuple = ()
+
+        def get_render(self, height: int, width: int, **kw: object) -> np.ndarray:
+            self.asked = (height, width, kw["transport_format"])
+            return image
+
+    tab = Tab()
+    content = f.pictures.save_png(tab, 3)
+    assert tab.asked == (72, 120, "png")
+    assert rec.downloads[-1][:2] == (3, "room.png") and content.startswith(b"\x89PNG")
+    np.testing.assert_array_equal(iio.imread(content), image)
+    with pytest.raises(ValueError, match="no tab"):
+        f.pictures.save_png(None, None)
+    with pytest.raises(ValueError, match="image"):
+        png_bytes(np.zeros((3, 4)))
+    gui["Save PNG"].click(client_id=5)  # no tab behind a fake event: the tab is told
+    assert rec.notes[-1][:3] == ("Save PNG failed", "no tab to render from", 5)
+    gui["Save snapshot (.viser)"].click(client_id=5)
+    assert rec.downloads[-1][:2] == (5, "room.viser") and b"points" in rec.downloads[-1][2]
 
 
 # --- styles ------------------------------------------------------------------------------------

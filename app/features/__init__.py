@@ -6,10 +6,14 @@ and the commands themselves, which run on the worker thread:
 
 =========================  ==========================================================
 :mod:`.training`           Play / Pause / Step / Reset, parameters, status, the ellipses
+:mod:`.replay`             scrub back through the epochs (the map as it was)
 :mod:`.planning`           confidence, robot radius, start & goal, polygons, the path
 :mod:`.localize`           drop or drag the robot, scan, localize, the ghost's climb
 :mod:`.view`               the legend, layer checkboxes, colour points by node
+:mod:`.node_info`          click a node: its points, axes, KS test, age
 :mod:`.files`              load a log (and a map), uploads, downloads
+:mod:`.pictures`           save the view as a PNG, the scene as a .viser snapshot
+:mod:`.keys`               keyboard shortcuts and the help dialog (keys and mouse)
 =========================  ==========================================================
 
 A new control goes into the module of the folder it appears in. :class:`Features` puts them
@@ -22,13 +26,29 @@ from __future__ import annotations
 from typing import Any
 
 from app.features.files import Files
+from app.features.keys import Keys
 from app.features.localize import Localize
+from app.features.node_info import NodeInspector
+from app.features.pictures import Pictures
 from app.features.planning import Planning
+from app.features.replay import Replay
 from app.features.training import Training
 from app.features.view import View
 from app.session import Canvas, Post, Session
 
-__all__ = ["TITLE", "Features", "Files", "Localize", "Planning", "Training", "View"]
+__all__ = [
+    "TITLE",
+    "Features",
+    "Files",
+    "Keys",
+    "Localize",
+    "NodeInspector",
+    "Pictures",
+    "Planning",
+    "Replay",
+    "Training",
+    "View",
+]
 
 TITLE = "**hecmap inspector** — a self-organizing sonar map"
 
@@ -39,17 +59,31 @@ class Features:
     def __init__(self, canvas: Canvas) -> None:
         self.session = Session(canvas)
         self.training = Training(self.session)
+        self.replay = Replay(self.session, self.training)
         self.planning = Planning(self.session)
         self.localize = Localize(self.session)
         self.view = View(self.session)
+        self.node = NodeInspector(self.session)
+        self.pictures = Pictures(self.session)
         self.files = Files(self.session, self.training, self.planning, self.localize)
+        self.keys = Keys(self.session, self.training)
 
     def build(self, gui: Any, post: Post) -> None:
-        """The panel: title and source line, one folder per feature, the pick hint."""
+        """The panel: title, source line and help, one folder per feature, the pick hint."""
         gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         gui.add_markdown(TITLE)
         self.session.source_text = gui.add_markdown("")
-        for feature in (self.training, self.planning, self.localize, self.view, self.files):
+        self.keys.build(gui, post)
+        for feature in (
+            self.training,
+            self.replay,
+            self.planning,
+            self.localize,
+            self.view,
+            self.node,
+            self.files,
+            self.pictures,
+        ):
             feature.build(gui, post)
         self.session.pick_text = gui.add_markdown("")
 
