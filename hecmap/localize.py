@@ -686,11 +686,39 @@ class GridScorer(_FieldScorer):
 def make_scorer(map: Any, **options: Any) -> Scorer:
     """The scorer for ``map``, with everything that does not depend on the scan precomputed.
 
-    ``map`` may be an HEC model (any object with ``means_``, ``covariances_``, ``counts_``), a
-    :class:`~hecmap.grid.CertaintyGrid` (anything with ``log_odds``, ``origin``, ``resolution``), a
-    :class:`PointMap`, or a scorer already built (returned unchanged). ``options`` go to the
-    scorer's constructor (:class:`HECScorer`, :class:`GridScorer`, :class:`PointMapScorer`).
+    ``map`` may be an HEC model (any object with ``means_``, ``covariances_``, ``counts_``), its
+    levels of detail (``levels_``, a tuple of :class:`~hecmap.nodes.Nodes`) or one level (a
+    ``Nodes``), a :class:`~hecmap.grid.CertaintyGrid` (anything with ``log_odds``, ``origin``,
+    ``resolution``), a :class:`PointMap`, or a scorer already built (returned unchanged).
+
+    An HEC map with no options gets the coarse-to-fine scorer
+    (:class:`~hecmap.coarse_to_fine.StagedScorer` with its default stages; ``stages=`` gives
+    others). With options, an HEC map gets one :class:`HECScorer` of level ``level`` (option,
+    default 0); other options go to the scorer's constructor (:class:`HECScorer`,
+    :class:`GridScorer`, :class:`PointMapScorer`).
     """
+    from hecmap.coarse_to_fine import StagedScorer, staged_scorer
+    from hecmap.levels import as_levels
+    from hecmap.nodes import Nodes
+
+    if isinstance(map, StagedScorer):
+        if options:
+            raise ValueError("options given with an already-built scorer; build a new one")
+        return map  # type: ignore[return-value]
+    leveled = isinstance(map, Nodes) or (
+        isinstance(map, tuple) and bool(map) and isinstance(map[0], Nodes)
+    )
+    if leveled or hasattr(map, "levels_"):
+        levels = as_levels(map)
+        if levels[0].dim != 2:
+            raise ValueError(f"localization needs a 2-D map; this one has d = {levels[0].dim}")
+        if not options or set(options) == {"stages"}:
+            return staged_scorer(levels, *(() if not options else (options["stages"],)))  # type: ignore[return-value]
+        level = int(options.pop("level", 0))
+        if not -len(levels) <= level < len(levels):
+            raise ValueError(f"level {level} out of range: this map has {len(levels)} level(s)")
+        nodes = levels[level]
+        return HECScorer(nodes.means, nodes.covariances, nodes.counts, **options)
     if isinstance(map, _FieldScorer) or (
         isinstance(map, Scorer) and not hasattr(map, "means_") and not options
     ):
@@ -865,17 +893,37 @@ def iter_localize(
     """
     scorer = make_scorer(map, **options)
     pts = as_scan_points(scan)
-    prepared = scorer.prepare(pts)
-    yield from _climb(
-        scorer,
-        prepared,
-        _as_pose(guess),
-        step_xy,
-        step_theta,
-        min_step_xy,
-        min_step_theta,
-        max_moves,
-    )
+    pose = _as_pose(guess)
+    evaluations = 0
+    for i, (stage_scorer, sx, st) in enumerate(_stages(scorer, step_xy, step_theta)):
+        prepared = stage_scorer.prepare(pts)
+        climb = _climb(stage_scorer, prepared, pose, sx, st, min_step_xy, min_step_theta, max_moves)
+        first = True
+        while True:
+            try:
+                step = next(climb)
+            except StopIteration as stop:
+                evaluations += int(stop.value)
+                break
+            if i and first:
+                first = False
+                continue  # a later stage starts where the previous one ended
+            first = False
+            pose = step.pose
+            yield ClimbStep(step.pose, step.score, step.step_xy, step.step_theta,
+                            evaluations + step.evaluations)  # fmt: skip
+
+
+def _stages(scorer: Any, step_xy: float, step_theta: float) -> list[tuple[Any, float, float]]:
+    """The climbs to run: one per coarse-to-fine stage (first steps capped by the caller's), or
+    the scorer itself."""
+    from hecmap.coarse_to_fine import StagedScorer
+
+    if not isinstance(scorer, StagedScorer):
+        return [(scorer, step_xy, step_theta)]
+    return [
+        (sc, min(st.step_xy, step_xy), min(st.step_theta, step_theta)) for sc, st in scorer.stages
+    ]
 
 
 def localize(
@@ -895,8 +943,10 @@ def localize(
     Parameters
     ----------
     map
-        An HEC model, a ``CertaintyGrid``, a :class:`PointMap`, or a scorer from
-        :func:`make_scorer` (build once, localize many scans).
+        An HEC model (climbed coarse-to-fine over its levels of detail, see
+        :mod:`hecmap.coarse_to_fine`), a level (``Nodes``), a ``CertaintyGrid``, a
+        :class:`PointMap`, or a scorer from :func:`make_scorer` (build once, localize many
+        scans).
     scan
         Robot-frame points ``(N, 2)`` or a ``Scan`` (its ``points``).
     guess : (3,)
@@ -913,24 +963,25 @@ def localize(
     t0 = time.perf_counter()
     scorer = make_scorer(map, **options)
     pts = as_scan_points(scan)
-    prepared = scorer.prepare(pts)
-    climb = _climb(
-        scorer,
-        prepared,
-        _as_pose(guess),
-        step_xy,
-        step_theta,
-        min_step_xy,
-        min_step_theta,
-        max_moves,
-    )
+    pose = _as_pose(guess)
     steps: list[ClimbStep] = []
-    while True:
-        try:
-            steps.append(next(climb))
-        except StopIteration as stop:
-            evaluations = int(stop.value)
-            break
+    evaluations = 0
+    capped = False
+    for i, (stage_scorer, sx, st) in enumerate(_stages(scorer, step_xy, step_theta)):
+        climb = _climb(
+            stage_scorer, stage_scorer.prepare(pts), pose, sx, st, min_step_xy, min_step_theta,
+            max_moves,
+        )  # fmt: skip
+        stage: list[ClimbStep] = []
+        while True:
+            try:
+                stage.append(next(climb))
+            except StopIteration as stop:
+                evaluations += int(stop.value)
+                break
+        capped = capped or len(stage) - 1 >= max_moves
+        steps.extend(stage[1:] if i else stage)
+        pose = stage[-1].pose
     last = steps[-1]
     world = transform_points(pts, last.pose[None])[0]
     confidence = float(np.mean(scorer.explained(world)))
@@ -943,7 +994,7 @@ def localize(
         seconds=seconds,
         confidence=confidence,
         path=np.array([s.pose for s in steps]),
-        converged=len(steps) - 1 < max_moves,
+        converged=not capped,
         kind=scorer.kind,
     )
 

@@ -23,10 +23,18 @@ Writes are atomic: the bytes go to a temporary file in the destination's folder,
 fsynced, then :func:`os.replace` moves them over the old file. A failure (or a kill) at any point
 leaves the previous map intact.
 
+Version 2 adds the levels of detail and the contour calibrations (:mod:`hecmap.levels`): level 0
+stays in ``means_``, ``covariances_``, ``counts_`` as in version 1; the finer levels' nodes are
+stacked in ``level_means_`` / ``level_covariances_`` / ``level_counts_`` / ``level_parents_``
+with ``level_sizes_`` (nodes per level, level 0 first), and ``calibration_radii_`` holds one row
+of radii per level at the confidences ``calibration_p_``. Version 1 files still load (one level,
+chi-square contours).
+
 Loading validates everything: magic, checksum, format name, version (a newer file is refused with
 a message to upgrade), the array table, each array's shape against the node count and dimension,
 finiteness, and that every covariance is symmetric positive-definite (the estimator stores them
-with its ``eps`` regularizer already added). Any fault raises :class:`hecmap.errors.MapFileError`
+with its ``eps`` regularizer already added), and for version 2 the levels' shapes, parents and
+calibrations. Any fault raises :class:`hecmap.errors.MapFileError`
 naming the file, the field and, for covariances, the node.
 """
 
@@ -61,7 +69,7 @@ __all__ = [
 #: The format name every map file's header carries.
 MAP_FORMAT = "hecmap-map"
 #: Version of the layout written by this hecmap; files with a larger version are refused.
-MAP_FORMAT_VERSION = 1
+MAP_FORMAT_VERSION = 2
 #: Conventional file name suffix.
 MAP_SUFFIX = ".map"
 
@@ -122,7 +130,17 @@ def _learned_state(model: Any) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
             raise ValueError(f"cannot save a map without {name!r}: is the model fitted?")
     arrays: dict[str, np.ndarray] = {}
     scalars: dict[str, Any] = {}
-    for name, value in sorted(vars(model).items()):
+    state = dict(vars(model))
+    if hasattr(type(model), "levels_"):  # version 2: the levels of detail and calibrations
+        from hecmap.levels import pack_levels
+
+        try:
+            levels = model.levels_
+        except ValueError:  # nodes that are no map (the loader then names the bad field)
+            levels = None
+        if levels is not None:
+            state.update(pack_levels(levels))
+    for name, value in sorted(state.items()):
         if not name.endswith("_") or name.startswith("_") or name in _SKIPPED:
             continue
         if isinstance(value, np.ndarray):
@@ -534,6 +552,8 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
     if cls is None:  # pragma: no cover - the model module always defines it
         raise MapFileError(path, "hecmap.model.HECKohonen is not available")
     params = dict(header["params"])
+    if isinstance(params.get("levels"), list):  # JSON has no tuples
+        params["levels"] = tuple(params["levels"])
     try:
         model = cls(**params)
         validate = getattr(model, "_validate_params", None)
@@ -543,6 +563,16 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
         raise MapFileError(path, f"bad training parameters for {cls.__name__}: {exc}") from None
     _check_arrays(arrays, header, path)
     _check_scalars(header, path)
+    from hecmap.levels import LEVEL_ARRAYS, attach_levels, unpack_levels
+    from hecmap.nodes import Nodes
+
+    packed = {name: arrays.pop(name) for name in LEVEL_ARRAYS if name in arrays}
+    if packed:
+        level0 = Nodes(arrays["means_"], arrays["covariances_"], arrays["counts_"])
+        try:
+            attach_levels(model, unpack_levels(packed, level0))
+        except ValueError as exc:
+            raise MapFileError(path, str(exc)) from None
     for name, value in header["attributes"].items():
         if isinstance(name, str) and name.endswith("_") and not name.startswith("_"):
             setattr(model, name, value)

@@ -59,6 +59,8 @@ import numpy.typing as npt
 from scipy import special
 
 from hecmap.compactness import LAWS, grouped_ks
+from hecmap.levels import DEFAULT_LEVELS
+from hecmap.nodes import Nodes
 
 #: A node whose divisions failed this often (a daughter pruned soon after maturing) is no longer
 #: tested: its non-Gaussianity is not a split along its major axis, and retrying only cycles.
@@ -391,6 +393,15 @@ class _Data:
         return rep_labels if self.cell is None else rep_labels[self.cell]
 
 
+def _same_nodes(nodes: Nodes, model: Any) -> bool:
+    """Whether ``nodes`` are the model's current level 0 (levels go stale when it trains on)."""
+    return (
+        nodes.means.shape == model.means_.shape
+        and np.array_equal(nodes.means, model.means_)
+        and np.array_equal(nodes.covariances, model.covariances_)
+    )
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.array(a, copy=True)
     a.setflags(write=False)
@@ -518,6 +529,10 @@ class HECKohonen:
         together, by their centroid, while the node means and covariances stay exact sums over
         the raw points and the KS test and retained points still use the raw points. On the
         1.7 M-point fr079 log a 1 cm grid keeps ~1/4 of the points as representatives.
+    levels : tuple of int, default (60, 20)
+        KS minimum node sizes of the finer levels of detail built at the end of training
+        (:mod:`hecmap.levels`): mitosis continues inside each node, so every finer node has a
+        parent. ``()`` builds level 0 only.
     random_state : int, numpy Generator or None
         Seeds the initial nodes and the subsamples (``np.random.default_rng``).
 
@@ -535,6 +550,12 @@ class HECKohonen:
     retained_labels_ : (R,) int64
     n_features_in_ : int
     history_ : list of EpochStats
+    nodes_ : hecmap.nodes.Nodes
+        Level 0 (the same nodes as ``means_``, ``covariances_``, ``counts_``), calibrated.
+    levels_ : tuple of hecmap.nodes.Nodes
+        All levels of detail, coarsest first: ``levels_[0]`` is ``nodes_``, each finer level's
+        ``parents`` index the level above, each carries its contour calibration. Built when
+        :meth:`fit` / :meth:`iter_fit` end and after :meth:`partial_fit` and :meth:`update`.
     """
 
     _fixed_rho: float | None = None
@@ -566,6 +587,7 @@ class HECKohonen:
         update_epochs: int = 5,
         chunk_size: int = 65536,
         bin_size: float | None = None,
+        levels: tuple[int, ...] = DEFAULT_LEVELS,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.n_nodes = n_nodes
@@ -592,6 +614,7 @@ class HECKohonen:
         self.update_epochs = update_epochs
         self.chunk_size = chunk_size
         self.bin_size = bin_size
+        self.levels = levels
         self.random_state = random_state
 
     # -- sklearn plumbing --------------------------------------------------------------------
@@ -659,6 +682,10 @@ class HECKohonen:
         need(int(self.retained_per_node) >= 0, "retained_per_node must be >= 0")
         need(int(self.update_epochs) >= 0, "update_epochs must be >= 0")
         need(int(self.chunk_size) >= 1, "chunk_size must be >= 1")
+        need(
+            isinstance(self.levels, list | tuple) and all(int(m) >= 3 for m in self.levels),
+            f"levels must be a tuple of KS minimum sizes >= 3, got {self.levels!r}",
+        )
         need(
             self.bin_size is None or (math.isfinite(self.bin_size) and self.bin_size > 0),
             f"bin_size must be None or > 0, got {self.bin_size}",
@@ -776,6 +803,7 @@ class HECKohonen:
         data = self._bind_data(X)
         for _ in range(int(self.epochs)):
             yield self._epoch(data)
+        self._fit_levels(data)
 
     def _ensure_private(self) -> None:
         if not hasattr(self, "_age") or self._age.shape[0] != self.means_.shape[0]:
@@ -794,7 +822,9 @@ class HECKohonen:
             self._validate_params()
             X = _check_X(X, self.n_features_in_)
             self._ensure_private()
-        self._epoch(self._bind_data(X))
+        data = self._bind_data(X)
+        self._epoch(data)
+        self._fit_levels(data)
         return self
 
     def update(self, X_new: npt.ArrayLike) -> HECKohonen:
@@ -820,7 +850,47 @@ class HECKohonen:
         rho = float(self.rho_)
         for _ in range(int(self.update_epochs)):
             self._epoch(data, rho=rho, beta=0.0)
+        self._fit_levels(data)
         return self
+
+    # -- levels of detail ---------------------------------------------------------------------
+
+    def _fit_levels(self, data: _Data) -> None:
+        """Build every level of detail from the bound data (its representatives, weighted)."""
+        from hecmap.levels import fit_levels
+
+        level0 = Nodes(self.means_, self.covariances_, self.counts_)
+        sizes = (
+            tuple(int(m) for m in self.levels) if self.mitosis and self._fixed_rho is None else ()
+        )
+        weights = data.FT[-1]
+        levels, _ = fit_levels(
+            data.X,
+            self.predict(data.X),
+            level0,
+            sizes,
+            weights=None if np.all(weights == 1.0) else weights,
+            eps=float(self.eps),
+            alpha=float(self.alpha),
+            calibrated=bool(self.calibrated),
+            law=str(self.law),
+            split_radius=float(self.split_radius),
+        )
+        self._levels: tuple[Nodes, ...] | None = levels
+
+    @property
+    def levels_(self) -> tuple[Nodes, ...]:
+        """All levels of detail, coarsest first (see the class docstring)."""
+        self._check_fitted()
+        levels = getattr(self, "_levels", None)
+        if levels is not None and _same_nodes(levels[0], self):
+            return levels
+        return (Nodes(self.means_, self.covariances_, self.counts_),)
+
+    @property
+    def nodes_(self) -> Nodes:
+        """Level 0 as a :class:`~hecmap.nodes.Nodes` (calibrated once the levels are built)."""
+        return self.levels_[0]
 
     def _epoch(
         self, data: _Data, rho: float | None = None, beta: float | None = None
@@ -1155,14 +1225,17 @@ class HECKohonen:
         return float(np.mean(self.score_samples(X)))
 
     def confidence(self, X: npt.ArrayLike) -> FloatArray:
-        """The chi²(d) level ``(N,)`` of the winner's contour through each point (0 at its mean,
-        -> 1 far away): a point lies inside its node's p-contour when ``confidence <= p``."""
+        """The level ``(N,)`` of the winner's contour through each point (0 at its mean, -> 1 far
+        away): a point lies inside its node's p-contour when ``confidence <= p``. The calibrated
+        level (:mod:`hecmap.calibration`) once the levels are built, else the chi²(d) one."""
         self._check_fitted()
         X = _check_X(X, self.n_features_in_)
         win = self.predict(X)
         W = whiteners(self.covariances_)
         y = np.einsum("nij,nj->ni", W[win], X - self.means_[win])
-        return special.chdtr(X.shape[1], np.einsum("ni,ni->n", y, y))
+        d2 = np.einsum("ni,ni->n", y, y)
+        cal = self.nodes_.calibration
+        return special.chdtr(X.shape[1], d2) if cal is None else cal.level(d2)
 
 
 class EuclideanKohonen(HECKohonen):
@@ -1207,5 +1280,6 @@ class EuclideanKohonen(HECKohonen):
             update_epochs=update_epochs,
             chunk_size=chunk_size,
             bin_size=bin_size,
+            levels=(),
             random_state=random_state,
         )

@@ -14,17 +14,25 @@ The eigen-decomposition ``C_k = Φ_k Λ_k Φ_k^T`` is done once per value, lazil
 
 A :class:`Nodes` is immutable (its arrays are read-only), so it can be shared between threads
 and cached against.
+
+A level of detail finer than a map's first knows its ``parents``: ``parents[k]`` is the node of
+the previous (coarser) level that node ``k`` subdivides (see :mod:`hecmap.levels`). A map may also
+carry a :class:`~hecmap.calibration.Calibration`, the contour radii measured on its training
+points; :meth:`Nodes.radius` then uses it (see :mod:`hecmap.calibration`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 from scipy.stats import chi2
+
+if TYPE_CHECKING:
+    from hecmap.calibration import Calibration
 
 __all__ = ["VARIANCE_FLOOR", "Nodes", "as_nodes", "chi2_radius"]
 
@@ -63,6 +71,8 @@ def _readonly(a: npt.ArrayLike, dtype: Any) -> np.ndarray:
 class Nodes:
     """Gaussian nodes: ``means (K, d)``, ``covariances (K, d, d)``, ``counts (K,)``.
 
+    Optional: ``parents (K,)``, each node's parent in the previous level of detail (None for a
+    map's first level), and ``calibration``, the measured contour radii (None: chi-square).
     Built from any array-likes (copied, made read-only, covariances symmetrized); raises
     ``ValueError`` naming the field when the shapes disagree or a value is not finite.
     """
@@ -70,6 +80,8 @@ class Nodes:
     means: FloatArray
     covariances: FloatArray
     counts: IntArray
+    parents: IntArray | None = None
+    calibration: Calibration | None = None
 
     def __post_init__(self) -> None:
         m = np.asarray(self.means, dtype=np.float64)
@@ -91,6 +103,14 @@ class Nodes:
         object.__setattr__(self, "means", _readonly(m, np.float64))
         object.__setattr__(self, "covariances", _readonly(0.5 * (c + c.swapaxes(1, 2)), np.float64))
         object.__setattr__(self, "counts", _readonly(np.rint(n), np.int64))
+        if self.parents is not None:
+            par = np.asarray(self.parents)
+            if par.shape != (k,) or par.dtype.kind not in "iu" or (k and par.min() < 0):
+                raise ValueError(f"node parents must be {k} indices >= 0, got shape {par.shape}")
+            object.__setattr__(self, "parents", _readonly(par, np.int64))
+        cal = self.calibration
+        if cal is not None and getattr(cal, "dim", d) != d:
+            raise ValueError(f"node calibration is for dimension {cal.dim}, the nodes have {d}")
 
     # -- size ------------------------------------------------------------------------------------
 
@@ -163,8 +183,14 @@ class Nodes:
 
     # -- queries ---------------------------------------------------------------------------------
 
-    def radius(self, p: float | npt.ArrayLike) -> Any:
-        """Whitened radius of the nodes' p-confidence contour (today the chi-square radius)."""
+    def radius(self, p: float | npt.ArrayLike, *, calibrated: bool = True) -> Any:
+        """Whitened radius of the nodes' p-confidence contour.
+
+        The calibrated radius when the nodes carry a calibration (and ``calibrated``), else the
+        chi-square radius :func:`chi2_radius`. Scalar p in, float out.
+        """
+        if calibrated and self.calibration is not None:
+            return self.calibration.radius(p)
         return chi2_radius(p, self.dim)
 
     def mahalanobis(self, X: npt.ArrayLike, chunk: int = 65536) -> FloatArray:
@@ -184,7 +210,8 @@ class Nodes:
     def subset(self, index: npt.ArrayLike) -> Nodes:
         """The nodes selected by a boolean mask or an index array, as a new value."""
         i = np.asarray(index)
-        return Nodes(self.means[i], self.covariances[i], self.counts[i])
+        parents = None if self.parents is None else self.parents[i]
+        return Nodes(self.means[i], self.covariances[i], self.counts[i], parents, self.calibration)
 
 
 def as_nodes(map: Any) -> Nodes:

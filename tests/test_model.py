@@ -250,14 +250,22 @@ def test_score_samples_is_the_count_weighted_mixture() -> None:
     assert m.score(X) == pytest.approx(np.mean(m.score_samples(X)))
 
 
-def test_confidence_is_chi2_level_of_winner_distance() -> None:
+def test_confidence_is_calibrated_level_of_winner_distance() -> None:
     X = walls(600)
     m = HECKohonen(epochs=30, random_state=0, ks_min_points=60).fit(X)
     win = m.predict(X)
     d2 = m.mahalanobis(X)[np.arange(len(X)), win]
-    assert np.allclose(m.confidence(X), stats.chi2(2).cdf(d2))
     c = m.confidence(X)
     assert ((c >= 0) & (c <= 1)).all()
+    # inside the calibrated p-contour exactly when confidence <= p
+    for p in (0.5, 0.9, 0.99):
+        r = m.nodes_.radius(p)
+        assert np.mean((c <= p) != (d2 <= r * r)) < 0.01  # the two interpolate the same table
+    # without a calibration it is the chi-square level
+    from hecmap.nodes import Nodes
+
+    m._levels = (Nodes(m.means_, m.covariances_, m.counts_),)
+    assert np.allclose(m.confidence(X), stats.chi2(2).cdf(d2))
 
 
 def test_retained_points_and_update_learn_new_region_without_forgetting() -> None:

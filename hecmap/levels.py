@@ -1,0 +1,404 @@
+"""Levels of detail from one fit: finer maps nested inside the compact one.
+
+Level 0 is the map :class:`~hecmap.model.HECKohonen` trains (about 200 points per node: the
+compact map of the paper, for planning and drawing). Each finer level continues mitosis *inside*
+the nodes of the level above:
+
+1. every training point belongs to its node of the coarser level (its *parent*), and competes
+   only among that parent's children (the same rule as the model's daughter lock, made
+   permanent), so the levels are nested: a point's node at level ``L + 1`` is a child of its node
+   at level ``L``;
+2. each level starts with one child per parent (the parent itself) and runs ``epochs`` batch
+   epochs at ``rho = 0`` (pure Mahalanobis winners): move each child to the mean and covariance
+   of the points it won, KS-test the children with at least ``min_points`` points
+   (:func:`hecmap.compactness.grouped_ks`) and divide the non-compact ones at the foci of their
+   contour (as the model does), prune children that won fewer than ``prune_below`` points;
+3. all parents are refined at once: a point is scored only against the (few) children of its
+   parent, padded to the widest family, so an epoch costs ``O(N · children per parent)``.
+
+The KS minimum sizes (:data:`DEFAULT_LEVELS`, 60 then 20 points) set how fine each level gets;
+below about 20 points the test can no longer tell a sonar cluster from a Gaussian, so a smaller
+minimum adds almost no nodes (measured: 20 -> 8 adds 2 of 144 nodes on intel-lab).
+
+Each level is a :class:`~hecmap.nodes.Nodes` with its ``parents`` and its contour
+:class:`~hecmap.calibration.Calibration` (measured on the same training points).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from hecmap.calibration import calibrate
+from hecmap.compactness import grouped_ks
+from hecmap.nodes import Nodes
+
+__all__ = [
+    "DEFAULT_LEVELS",
+    "LEVEL_ARRAYS",
+    "as_levels",
+    "attach_levels",
+    "check_levels",
+    "fit_levels",
+    "level_labels",
+    "pack_levels",
+    "refine_level",
+    "unpack_levels",
+]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.intp]
+
+#: KS minimum node sizes of the finer levels (level 0 uses the model's ``ks_min_points``, 200).
+DEFAULT_LEVELS: tuple[int, ...] = (60, 20)
+
+
+def _families(parent_of_child: IntArray, n_parents: int) -> npt.NDArray[np.intp]:
+    """``(P, W)`` table of each parent's children, padded with ``-1`` to the widest family."""
+    k = parent_of_child.shape[0]
+    order = np.argsort(parent_of_child, kind="stable")
+    size = np.bincount(parent_of_child, minlength=n_parents)
+    start = np.cumsum(size) - size
+    rank = np.arange(k) - np.repeat(start, size)
+    table = np.full((n_parents, max(1, int(size.max(initial=1)))), -1, dtype=np.intp)
+    table[parent_of_child[order], rank] = order
+    return table
+
+
+def _whiteners(covs: FloatArray) -> FloatArray:
+    lam, phi = np.linalg.eigh(covs)
+    return np.swapaxes(phi, -1, -2) / np.sqrt(np.maximum(lam, 1e-300))[..., :, None]
+
+
+def _nearest_child(
+    X: FloatArray, owner: IntArray, table: npt.NDArray[np.intp], means: FloatArray, W: FloatArray
+) -> IntArray:
+    """Each point's nearest child (squared Mahalanobis) among its parent's children, chunked."""
+    n, d = X.shape
+    width = table.shape[1]
+    out = np.empty(n, dtype=np.intp)
+    step = max(1, 2_000_000 // max(1, width * d * d))
+    for s in range(0, n, step):
+        cand = table[owner[s : s + step]]  # (c, W)
+        c = np.maximum(cand, 0)
+        diff = X[s : s + step, None, :] - means[c]
+        y = np.einsum("cwij,cwj->cwi", W[c], diff)
+        d2 = np.einsum("cwi,cwi->cw", y, y)
+        d2[cand < 0] = np.inf
+        out[s : s + step] = cand[np.arange(cand.shape[0]), np.argmin(d2, axis=1)]
+    return out
+
+
+def _moments(
+    X: FloatArray, w: FloatArray, lab: IntArray, k: int, eps: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Weighted counts ``(k,)``, means ``(k, d)`` and covariances ``(k, d, d)`` (+ eps I)."""
+    d = X.shape[1]
+    cnt = np.bincount(lab, w, k).astype(np.float64)
+    safe = np.maximum(cnt, 1e-300)
+    mean = np.stack([np.bincount(lab, w * X[:, i], k) for i in range(d)], axis=1) / safe[:, None]
+    diff = X - mean[lab]
+    cov = np.empty((k, d, d))
+    for i in range(d):
+        for j in range(i, d):
+            cov[:, i, j] = cov[:, j, i] = np.bincount(lab, w * diff[:, i] * diff[:, j], k) / safe
+    return cnt, np.asarray(mean, dtype=np.float64), cov + eps * np.eye(d)
+
+
+def _divide(
+    means: FloatArray, covs: FloatArray, which: IntArray, eps: float, split_radius: float
+) -> tuple[FloatArray, FloatArray, IntArray]:
+    """Mitosis of the nodes ``which`` at ``m ± r·sqrt(λ1 - λ2)·e1``; daughter B is appended.
+
+    Returns the new means and covariances and the nodes that actually divided (round nodes,
+    whose foci coincide, cannot).
+    """
+    d = means.shape[1]
+    lam, phi = np.linalg.eigh(covs[which] - eps * np.eye(d))
+    lam = np.maximum(lam, 0.0)
+    l1 = lam[:, -1]
+    l2 = lam[:, -2] if d > 1 else np.zeros_like(l1)
+    gap = l1 - l2
+    ok = gap > eps
+    which, l1, l2, gap, e1 = which[ok], l1[ok], l2[ok], gap[ok], phi[ok, :, -1]
+    c = split_radius * np.sqrt(gap)
+    off = c[:, None] * e1
+    shrink = np.maximum(l1 - c**2, l2) - l1
+    dcov = covs[which] + shrink[:, None, None] * e1[:, :, None] * e1[:, None, :]
+    means = np.concatenate([means, means[which] - off])
+    means[which] = means[which] + off
+    covs = np.concatenate([covs, dcov])
+    covs[which] = dcov
+    return means, covs, which
+
+
+def refine_level(
+    X: npt.ArrayLike,
+    owner: npt.ArrayLike,
+    parent: Nodes,
+    *,
+    min_points: int,
+    weights: npt.ArrayLike | None = None,
+    epochs: int = 10,
+    eps: float = 1e-4,
+    alpha: float = 0.05,
+    calibrated: bool = True,
+    law: str = "beta",
+    split_radius: float = 1.0,
+    maturity: int = 2,
+    prune_below: int = 5,
+) -> tuple[Nodes, IntArray]:
+    """The next finer level inside ``parent``: its nodes (with ``parents``) and each point's node.
+
+    Parameters
+    ----------
+    X : (N, d)
+        The training points; ``owner (N,)`` is each point's node in ``parent``.
+    min_points : int
+        Nodes with fewer points are not KS-tested (what sets this level's node size).
+    weights : (N,), optional
+        Points standing for several (as in :meth:`HECKohonen.update`); default 1.
+    epochs, maturity, prune_below
+        Epochs run (the last two only settle, no division); epochs a daughter waits before it is
+        tested or pruned; a child winning fewer points is removed (its points go to its siblings).
+    eps, alpha, calibrated, law, split_radius
+        As in :class:`~hecmap.model.HECKohonen`.
+    """
+    pts = np.asarray(X, dtype=np.float64)
+    own = np.asarray(owner, dtype=np.intp)
+    w = np.ones(pts.shape[0]) if weights is None else np.asarray(weights, dtype=np.float64)
+    n_par = parent.n_nodes
+    if own.shape != (pts.shape[0],) or (own.size and (own.min() < 0 or own.max() >= n_par)):
+        raise ValueError(f"owner must give each of the {pts.shape[0]} points a parent node")
+    means = np.array(parent.means)
+    covs = np.array(parent.covariances)
+    family = np.arange(n_par, dtype=np.intp)  # parent of each child
+    age = np.full(n_par, maturity + 1)
+    last = int(epochs) - 1
+    for t in range(int(epochs) + 2):
+        k = means.shape[0]
+        lab = _nearest_child(pts, own, _families(family, n_par), means, _whiteners(covs))
+        cnt, mean, cov = _moments(pts, w, lab, k, eps)
+        has = cnt > 0
+        means[has], covs[has] = mean[has], cov[has]
+        age += 1
+        if t < last - 1:
+            stat, crit = grouped_ks(
+                pts, lab, k, alpha=alpha, calibrated=calibrated, law=law, eps=eps,
+                min_points=min_points,
+            )  # fmt: skip
+            bad = np.flatnonzero((stat > crit) & (age > maturity))
+            if bad.size:
+                means, covs, born = _divide(means, covs, bad, eps, split_radius)
+                family = np.concatenate([family, family[born]])
+                age = np.concatenate([age, np.zeros(born.size, dtype=age.dtype)])
+                age[born] = 0
+                cnt = np.concatenate([cnt, np.full(born.size, float(min_points))])
+        # prune dormant children (always keeping one per parent); the two extra epochs after
+        # ``epochs`` and the last assignment below give their points to the siblings
+        dead = (cnt < prune_below) & (age > maturity)
+        if dead.any():
+            alive = np.bincount(family[~dead], minlength=n_par)
+            dead &= alive[family] > 0
+            keep = ~dead
+            means, covs, family, age = means[keep], covs[keep], family[keep], age[keep]
+    k = means.shape[0]
+    lab = _nearest_child(pts, own, _families(family, n_par), means, _whiteners(covs))
+    cnt, mean, cov = _moments(pts, w, lab, k, eps)
+    has = cnt > 0
+    means[has], covs[has] = mean[has], cov[has]
+    nodes = Nodes(means, covs, np.rint(cnt).astype(np.int64), family.astype(np.int64))
+    return nodes, lab
+
+
+def fit_levels(
+    X: npt.ArrayLike,
+    labels: npt.ArrayLike,
+    level0: Nodes,
+    min_points: Sequence[int] = DEFAULT_LEVELS,
+    *,
+    weights: npt.ArrayLike | None = None,
+    **options: Any,
+) -> tuple[tuple[Nodes, ...], list[IntArray]]:
+    """All the levels of a map: ``level0`` then one finer level per entry of ``min_points``.
+
+    ``labels (N,)`` is each training point's level-0 node. Every level comes back calibrated
+    (:func:`hecmap.calibration.calibrate`, on the same points). Returns the levels and each
+    level's point labels. ``options`` go to :func:`refine_level`.
+    """
+    pts = np.asarray(X, dtype=np.float64)
+    lab = np.asarray(labels, dtype=np.intp)
+    levels = [_calibrated(level0, pts, lab)]
+    owners = [lab]
+    for m in min_points:
+        nodes, lab = refine_level(
+            pts, lab, levels[-1], min_points=int(m), weights=weights, **options
+        )
+        levels.append(_calibrated(nodes, pts, lab))
+        owners.append(lab)
+    return tuple(levels), owners
+
+
+def _calibrated(nodes: Nodes, X: FloatArray, labels: IntArray) -> Nodes:
+    cal = calibrate(nodes, X, labels)
+    return Nodes(nodes.means, nodes.covariances, nodes.counts, nodes.parents, cal)
+
+
+def check_levels(levels: Sequence[Nodes]) -> tuple[Nodes, ...]:
+    """``levels`` as a tuple, checked: one dimension, and every finer level's ``parents`` index
+    the level above (ValueError naming the level otherwise). Level 0 has no parents."""
+    out = tuple(levels)
+    if not out:
+        raise ValueError("a map needs at least one level")
+    for i, nodes in enumerate(out):
+        if not isinstance(nodes, Nodes):
+            raise ValueError(f"level {i} is a {type(nodes).__name__}, not hecmap.nodes.Nodes")
+        if nodes.dim != out[0].dim:
+            raise ValueError(f"level {i} has dimension {nodes.dim}, level 0 has {out[0].dim}")
+        if i == 0:
+            continue
+        par = nodes.parents
+        if par is None:
+            raise ValueError(f"level {i} has no parents (each finer node must name its parent)")
+        if par.size and par.max() >= out[i - 1].n_nodes:
+            raise ValueError(
+                f"level {i} names parent {int(par.max())}, level {i - 1} has "
+                f"{out[i - 1].n_nodes} nodes"
+            )
+    return out
+
+
+def as_levels(map: Any) -> tuple[Nodes, ...]:
+    """The levels of detail of ``map``, coarsest first: a model's or loaded map's ``levels_``,
+    a sequence of :class:`Nodes`, or a single level (anything :func:`~hecmap.nodes.as_nodes`
+    takes)."""
+    from hecmap.nodes import as_nodes
+
+    levels = getattr(map, "levels_", None)
+    if levels is not None:
+        return check_levels(levels)
+    if isinstance(map, list | tuple) and map and all(isinstance(n, Nodes) for n in map):
+        return check_levels(map)
+    return (as_nodes(map),)
+
+
+def level_labels(levels: Sequence[Nodes], labels: npt.ArrayLike, level: int) -> IntArray:
+    """The level-0 ancestors of node indices ``labels`` of level ``level`` (``parents`` followed
+    up the levels)."""
+    lab = np.asarray(labels, dtype=np.intp)
+    for i in range(int(level), 0, -1):
+        par = levels[i].parents
+        assert par is not None
+        lab = par[lab]
+    return lab
+
+
+# --- flat arrays, for the map file ------------------------------------------------------------
+
+#: The map file's arrays for the levels (format version 2); level 0 stays in ``means_`` etc.
+LEVEL_ARRAYS = (
+    "level_sizes_",
+    "level_means_",
+    "level_covariances_",
+    "level_counts_",
+    "level_parents_",
+    "calibration_p_",
+    "calibration_radii_",
+)
+
+
+def pack_levels(levels: Sequence[Nodes]) -> dict[str, np.ndarray]:
+    """The levels as flat arrays (:data:`LEVEL_ARRAYS`): the finer levels' nodes stacked, every
+    level's size, and the calibrations (one row of radii per level; a level without one stores
+    its chi-square radii)."""
+    from hecmap.calibration import GRID
+    from hecmap.nodes import chi2_radius
+
+    levels = check_levels(levels)
+    d = levels[0].dim
+    fine = levels[1:]
+    p = levels[0].calibration.p if levels[0].calibration is not None else GRID
+    radii = [
+        np.maximum.accumulate(
+            chi2_radius(p, d) if n.calibration is None else n.calibration.radius(p)
+        )
+        for n in levels
+    ]
+    return {
+        "level_sizes_": np.array([n.n_nodes for n in levels], dtype=np.int64),
+        "level_means_": np.concatenate([n.means for n in fine]) if fine else np.zeros((0, d)),
+        "level_covariances_": (
+            np.concatenate([n.covariances for n in fine]) if fine else np.zeros((0, d, d))
+        ),
+        "level_counts_": (
+            np.concatenate([n.counts for n in fine]) if fine else np.zeros(0, np.int64)
+        ),
+        "level_parents_": (
+            np.concatenate([n.parents for n in fine if n.parents is not None])
+            if fine
+            else np.zeros(0, np.int64)
+        ),
+        "calibration_p_": np.asarray(p, dtype=np.float64),
+        "calibration_radii_": np.asarray(radii, dtype=np.float64).reshape(len(levels), -1),
+    }
+
+
+def unpack_levels(arrays: dict[str, np.ndarray], level0: Nodes) -> tuple[Nodes, ...]:
+    """The levels from :func:`pack_levels`' arrays and level 0 (ValueError naming the field
+    when they do not fit together)."""
+    from hecmap.calibration import Calibration
+
+    missing = [n for n in LEVEL_ARRAYS if n not in arrays]
+    if missing:
+        raise ValueError(f"field {missing[0]!r} is missing")
+    sizes = arrays["level_sizes_"]
+    d = level0.dim
+    if sizes.ndim != 1 or sizes.size < 1 or sizes[0] != level0.n_nodes or np.any(sizes < 1):
+        raise ValueError(
+            f"field 'level_sizes_' {sizes.tolist()} must start with level 0's "
+            f"{level0.n_nodes} nodes, every level >= 1 node"
+        )
+    total = int(sizes[1:].sum())
+    for name, shape in (
+        ("level_means_", (total, d)),
+        ("level_covariances_", (total, d, d)),
+        ("level_counts_", (total,)),
+        ("level_parents_", (total,)),
+        ("calibration_radii_", (sizes.size, arrays["calibration_p_"].size)),
+    ):
+        if arrays[name].shape != shape:
+            raise ValueError(f"field {name!r} has shape {arrays[name].shape}, expected {shape}")
+    cov = arrays["level_covariances_"]
+    if total:
+        lowest = np.linalg.eigvalsh(0.5 * (cov + np.swapaxes(cov, 1, 2))).min(axis=1)
+        if not np.all(lowest > 0.0):
+            raise ValueError(
+                f"field 'level_covariances_' is not positive-definite at row "
+                f"{int(np.flatnonzero(~(lowest > 0.0))[0])}"
+            )
+    p, radii = arrays["calibration_p_"], arrays["calibration_radii_"]
+    try:
+        cals = [Calibration(p, radii[i], d) for i in range(sizes.size)]
+    except ValueError as exc:
+        raise ValueError(f"field 'calibration_radii_': {exc}") from None
+    levels = [Nodes(level0.means, level0.covariances, level0.counts, None, cals[0])]
+    start = 0
+    for i, k in enumerate(sizes[1:].tolist(), start=1):
+        sl = slice(start, start + k)
+        par = arrays["level_parents_"][sl]
+        if par.size and (par.min() < 0 or par.max() >= sizes[i - 1]):
+            raise ValueError(f"field 'level_parents_' names nodes outside level {i - 1}")
+        levels.append(
+            Nodes(arrays["level_means_"][sl], cov[sl], arrays["level_counts_"][sl], par, cals[i])
+        )
+        start += k
+    return check_levels(levels)
+
+
+def attach_levels(model: Any, levels: Sequence[Nodes]) -> None:
+    """Give a model (fitted, or loaded from a file) these levels: its ``levels_`` and
+    ``nodes_`` then return them while its level 0 is unchanged."""
+    model._levels = check_levels(levels)
