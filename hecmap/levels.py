@@ -315,18 +315,12 @@ def pack_levels(levels: Sequence[Nodes]) -> dict[str, np.ndarray]:
     level's size, and the calibrations (one row of radii per level; a level without one stores
     its chi-square radii)."""
     from hecmap.calibration import GRID
-    from hecmap.nodes import chi2_radius
 
     levels = check_levels(levels)
     d = levels[0].dim
     fine = levels[1:]
     p = levels[0].calibration.p if levels[0].calibration is not None else GRID
-    radii = [
-        np.maximum.accumulate(
-            chi2_radius(p, d) if n.calibration is None else n.calibration.radius(p)
-        )
-        for n in levels
-    ]
+    radii = [_radii_at(n, p) for n in levels]
     return {
         "level_sizes_": np.array([n.n_nodes for n in levels], dtype=np.int64),
         "level_means_": np.concatenate([n.means for n in fine]) if fine else np.zeros((0, d)),
@@ -344,6 +338,17 @@ def pack_levels(levels: Sequence[Nodes]) -> dict[str, np.ndarray]:
         "calibration_p_": np.asarray(p, dtype=np.float64),
         "calibration_radii_": np.asarray(radii, dtype=np.float64).reshape(len(levels), -1),
     }
+
+
+def _radii_at(nodes: Nodes, p: FloatArray) -> FloatArray:
+    """A level's contour radii at the confidences ``p`` (its stored ones when they match)."""
+    from hecmap.nodes import chi2_radius
+
+    cal = nodes.calibration
+    if cal is not None and np.array_equal(cal.p, p):
+        return cal.radii
+    r = chi2_radius(p, nodes.dim) if cal is None else cal.radius(p)
+    return np.asarray(np.maximum.accumulate(r), dtype=np.float64)
 
 
 def unpack_levels(arrays: dict[str, np.ndarray], level0: Nodes) -> tuple[Nodes, ...]:
