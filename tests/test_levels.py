@@ -189,7 +189,7 @@ def test_version_1_map_still_loads() -> None:
     assert m.nodes_.radius(0.9) == pytest.approx(chi2_radius(0.9))
     log = load_log(bundled()["room"])
     scan = scan_from_log(log, 40, 12)
-    r = localize(m, scan, scan.pose + [0.2, -0.1, math.radians(4)])
+    r = localize(m, scan, scan.pose + np.array([0.2, -0.1, math.radians(4)]))
     assert np.hypot(*(r.pose[:2] - scan.pose[:2])) < 0.25
     m.update(log.points()[:300])  # a version-1 map trains on and gets its levels
     assert len(m.levels_) == 3
@@ -215,7 +215,7 @@ def test_a_single_level_localizes_too(room_model: HECKohonen) -> None:
     log = load_log(bundled()["room"])
     scan = scan_from_log(log, 60, 12)
     for level in (0, 1, -1):
-        r = localize(room_model.levels_[level], scan, scan.pose + [0.1, 0.1, 0.05])
+        r = localize(room_model.levels_[level], scan, scan.pose + np.array([0.1, 0.1, 0.05]))
         assert np.hypot(*(r.pose[:2] - scan.pose[:2])) < 0.2
     with pytest.raises(ValueError, match="out of range"):
         make_scorer(room_model, level=7, spread=0.1)
