@@ -98,23 +98,33 @@ class Calibration:
         return np.asarray(np.where(d2 <= r2[-1], inside, np.maximum(tail, self.p[-1])))
 
 
-def loo_distances(
-    d2: FloatArray, labels: npt.NDArray[np.intp], counts: npt.ArrayLike
-) -> FloatArray:
-    """Each point's distance ``(N,)`` to the nearest node, its own node's taken leave-one-out.
+#: Nodes (nearest by mean) a point's distance to "any other node" is taken over: the nearest
+#: contour is among them for all but pathological maps, and the cost stays linear in points.
+NEAREST_NODES = 16
 
-    ``d2 (N, K)`` are squared Mahalanobis distances, ``labels (N,)`` each point's own node and
-    ``counts (K,)`` the nodes' sizes. A point that alone makes its node (``D² >= n - 1``) is
-    infinitely far from the node without it.
+
+def loo_distances(nodes: Any, X: FloatArray, labels: npt.NDArray[np.intp]) -> FloatArray:
+    """Each point's squared distance ``(N,)`` to the nearest node, its own node's leave-one-out.
+
+    ``labels (N,)`` is each point's own node; the other candidates are the
+    :data:`NEAREST_NODES` nodes with the nearest means. A point that alone makes its node
+    (``D² >= n - 1``) is infinitely far from the node without it.
     """
-    n = np.asarray(counts, dtype=np.float64)[labels]
-    rows = np.arange(d2.shape[0])
-    own = d2[rows, labels]
+    from scipy.spatial import cKDTree
+
+    n = np.bincount(labels, minlength=nodes.n_nodes).astype(np.float64)[labels]
+    diff = X - nodes.means[labels]
+    y = np.einsum("nij,nj->ni", nodes.whiteners[labels], diff)
+    own = np.einsum("ni,ni->n", y, y)
     with np.errstate(divide="ignore", invalid="ignore"):
         loo = np.where(own < n - 1.0, n * own / (n - 1.0 - own), np.inf)
-    out = d2.copy()
-    out[rows, labels] = loo
-    return np.asarray(out.min(axis=1))
+    k = min(NEAREST_NODES, nodes.n_nodes)
+    _, idx = cKDTree(nodes.means).query(X, k=k)
+    idx = np.asarray(idx).reshape(X.shape[0], -1)
+    diff = X[:, None, :] - nodes.means[idx]
+    y = np.einsum("nkij,nkj->nki", nodes.whiteners[idx], diff)
+    others = np.where(idx == labels[:, None], np.inf, np.einsum("nki,nki->nk", y, y))
+    return np.asarray(np.minimum(loo, others.min(axis=1)))
 
 
 def calibrate(nodes: Any, X: npt.ArrayLike, labels: npt.ArrayLike) -> Calibration:
@@ -127,8 +137,7 @@ def calibrate(nodes: Any, X: npt.ArrayLike, labels: npt.ArrayLike) -> Calibratio
     lab = np.asarray(labels, dtype=np.intp)
     if pts.ndim != 2 or pts.shape[0] == 0 or lab.shape != (pts.shape[0],):
         raise ValueError(f"calibration needs points (N, d), N > 0, and labels (N,): {pts.shape}")
-    counts = np.bincount(lab, minlength=nodes.n_nodes)
-    q = loo_distances(nodes.mahalanobis(pts), lab, counts)
+    q = loo_distances(nodes, pts, lab)
     finite = q[np.isfinite(q)]
     if finite.size == 0:
         finite = np.asarray(chi2.ppf(GRID, nodes.dim))

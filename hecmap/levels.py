@@ -16,9 +16,12 @@ the nodes of the level above:
 3. all parents are refined at once: a point is scored only against the (few) children of its
    parent, padded to the widest family, so an epoch costs ``O(N · children per parent)``.
 
-The KS minimum sizes (:data:`DEFAULT_LEVELS`, 60 then 20 points) set how fine each level gets;
-below about 20 points the test can no longer tell a sonar cluster from a Gaussian, so a smaller
-minimum adds almost no nodes (measured: 20 -> 8 adds 2 of 144 nodes on intel-lab).
+The KS minimum sizes (:data:`DEFAULT_LEVELS`: 60 points) set how fine each compact level gets;
+below about 60 points the test can rarely tell a sonar cluster from a Gaussian (measured on
+intel-lab: KS minimum 20 adds 46 nodes to 96, 8 adds 2 more), so the finest level, the one
+localization climbs on, divides by size instead: every node of :data:`DEFAULT_DETAIL_POINTS`
+(20) points or more divides, down to nodes of 10-20 points. In the research runs that level took
+success at (0.10 m, 2°) on intel-lab from 63 % (KS levels only) to 87 %.
 
 Each level is a :class:`~hecmap.nodes.Nodes` with its ``parents`` and its contour
 :class:`~hecmap.calibration.Calibration` (measured on the same training points).
@@ -37,6 +40,7 @@ from hecmap.compactness import grouped_ks
 from hecmap.nodes import Nodes
 
 __all__ = [
+    "DEFAULT_DETAIL_POINTS",
     "DEFAULT_LEVELS",
     "LEVEL_ARRAYS",
     "as_levels",
@@ -52,8 +56,12 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 
-#: KS minimum node sizes of the finer levels (level 0 uses the model's ``ks_min_points``, 200).
-DEFAULT_LEVELS: tuple[int, ...] = (60, 20)
+#: KS minimum node sizes of the finer compact levels (level 0 uses the model's
+#: ``ks_min_points``, 200).
+DEFAULT_LEVELS: tuple[int, ...] = (60,)
+#: The finest level divides every node of this many points or more, compact or not (nodes of
+#: 10-20 points, the level localization climbs on).
+DEFAULT_DETAIL_POINTS = 20
 
 
 def _families(parent_of_child: IntArray, n_parents: int) -> npt.NDArray[np.intp]:
@@ -141,6 +149,7 @@ def refine_level(
     parent: Nodes,
     *,
     min_points: int,
+    by_size: bool = False,
     weights: npt.ArrayLike | None = None,
     epochs: int = 10,
     eps: float = 1e-4,
@@ -159,6 +168,10 @@ def refine_level(
         The training points; ``owner (N,)`` is each point's node in ``parent``.
     min_points : int
         Nodes with fewer points are not KS-tested (what sets this level's node size).
+    by_size : bool
+        Divide every node of at least ``min_points`` points, compact or not (a level for
+        localization: below ~20 points the KS test passes almost every sonar cluster, so only
+        size can make a level finer).
     weights : (N,), optional
         Points standing for several (as in :meth:`HECKohonen.update`); default 1.
     epochs, maturity, prune_below
@@ -186,11 +199,15 @@ def refine_level(
         means[has], covs[has] = mean[has], cov[has]
         age += 1
         if t < last - 1:
-            stat, crit = grouped_ks(
-                pts, lab, k, alpha=alpha, calibrated=calibrated, law=law, eps=eps,
-                min_points=min_points,
-            )  # fmt: skip
-            bad = np.flatnonzero((stat > crit) & (age > maturity))
+            if by_size:
+                split = np.bincount(lab, minlength=k) >= min_points
+            else:
+                stat, crit = grouped_ks(
+                    pts, lab, k, alpha=alpha, calibrated=calibrated, law=law, eps=eps,
+                    min_points=min_points,
+                )  # fmt: skip
+                split = stat > crit
+            bad = np.flatnonzero(split & (age > maturity))
             if bad.size:
                 means, covs, born = _divide(means, covs, bad, eps, split_radius)
                 family = np.concatenate([family, family[born]])
@@ -219,11 +236,13 @@ def fit_levels(
     labels: npt.ArrayLike,
     level0: Nodes,
     min_points: Sequence[int] = DEFAULT_LEVELS,
+    detail_points: int | None = DEFAULT_DETAIL_POINTS,
     *,
     weights: npt.ArrayLike | None = None,
     **options: Any,
 ) -> tuple[tuple[Nodes, ...], list[IntArray]]:
-    """All the levels of a map: ``level0`` then one finer level per entry of ``min_points``.
+    """All the levels of a map: ``level0``, one finer level per entry of ``min_points`` (KS
+    test), then with ``detail_points`` a last level divided by size (see :func:`refine_level`).
 
     ``labels (N,)`` is each training point's level-0 node. Every level comes back calibrated
     (:func:`hecmap.calibration.calibrate`, on the same points). Returns the levels and each
@@ -233,9 +252,12 @@ def fit_levels(
     lab = np.asarray(labels, dtype=np.intp)
     levels = [_calibrated(level0, pts, lab)]
     owners = [lab]
-    for m in min_points:
+    plan = [(int(m), False) for m in min_points]
+    if detail_points is not None:
+        plan.append((int(detail_points), True))
+    for m, by_size in plan:
         nodes, lab = refine_level(
-            pts, lab, levels[-1], min_points=int(m), weights=weights, **options
+            pts, lab, levels[-1], min_points=m, by_size=by_size, weights=weights, **options
         )
         levels.append(_calibrated(nodes, pts, lab))
         owners.append(lab)

@@ -59,7 +59,7 @@ import numpy.typing as npt
 from scipy import special
 
 from hecmap.compactness import LAWS, grouped_ks
-from hecmap.levels import DEFAULT_LEVELS
+from hecmap.levels import DEFAULT_DETAIL_POINTS, DEFAULT_LEVELS
 from hecmap.nodes import Nodes
 
 #: A node whose divisions failed this often (a daughter pruned soon after maturing) is no longer
@@ -529,10 +529,14 @@ class HECKohonen:
         together, by their centroid, while the node means and covariances stay exact sums over
         the raw points and the KS test and retained points still use the raw points. On the
         1.7 M-point fr079 log a 1 cm grid keeps ~1/4 of the points as representatives.
-    levels : tuple of int, default (60, 20)
+    levels : tuple of int, default (60,)
         KS minimum node sizes of the finer levels of detail built at the end of training
         (:mod:`hecmap.levels`): mitosis continues inside each node, so every finer node has a
-        parent. ``()`` builds level 0 only.
+        parent.
+    detail_points : int or None, default 20
+        A last, finest level whose nodes divide by size (every node of this many points or more)
+        rather than by the KS test: the level localization climbs on. With ``levels=()`` and
+        ``detail_points=None`` the map has level 0 only.
     random_state : int, numpy Generator or None
         Seeds the initial nodes and the subsamples (``np.random.default_rng``).
 
@@ -588,6 +592,7 @@ class HECKohonen:
         chunk_size: int = 65536,
         bin_size: float | None = None,
         levels: tuple[int, ...] = DEFAULT_LEVELS,
+        detail_points: int | None = DEFAULT_DETAIL_POINTS,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.n_nodes = n_nodes
@@ -615,6 +620,7 @@ class HECKohonen:
         self.chunk_size = chunk_size
         self.bin_size = bin_size
         self.levels = levels
+        self.detail_points = detail_points
         self.random_state = random_state
 
     # -- sklearn plumbing --------------------------------------------------------------------
@@ -685,6 +691,10 @@ class HECKohonen:
         need(
             isinstance(self.levels, list | tuple) and all(int(m) >= 3 for m in self.levels),
             f"levels must be a tuple of KS minimum sizes >= 3, got {self.levels!r}",
+        )
+        need(
+            self.detail_points is None or int(self.detail_points) >= 2,
+            f"detail_points must be None or >= 2, got {self.detail_points!r}",
         )
         need(
             self.bin_size is None or (math.isfinite(self.bin_size) and self.bin_size > 0),
@@ -860,15 +870,16 @@ class HECKohonen:
         from hecmap.levels import fit_levels
 
         level0 = Nodes(self.means_, self.covariances_, self.counts_)
-        sizes = (
-            tuple(int(m) for m in self.levels) if self.mitosis and self._fixed_rho is None else ()
-        )
+        grows = self.mitosis and self._fixed_rho is None
+        sizes = tuple(int(m) for m in self.levels) if grows else ()
+        detail = None if not grows or self.detail_points is None else int(self.detail_points)
         weights = data.FT[-1]
         levels, _ = fit_levels(
             data.X,
             self.predict(data.X),
             level0,
             sizes,
+            detail,
             weights=None if np.all(weights == 1.0) else weights,
             eps=float(self.eps),
             alpha=float(self.alpha),
@@ -1281,5 +1292,6 @@ class EuclideanKohonen(HECKohonen):
             chunk_size=chunk_size,
             bin_size=bin_size,
             levels=(),
+            detail_points=None,
             random_state=random_state,
         )

@@ -52,7 +52,7 @@ def test_levels_are_nested_and_finer(room_model: HECKohonen, room_halves: tuple)
         assert set(fine.parents.tolist()) == set(range(coarse.n_nodes))
     # point by point: a point's node at level L+1 is a child of its node at level L
     X = room_halves[0].points()
-    _, owners = fit_levels(X, room_model.predict(X), Nodes(*_arrays(room_model)))
+    _, owners = fit_levels(X, room_model.predict(X), Nodes(*_arrays(room_model)), (60,), 20)
     for i in range(1, len(owners)):
         par = levels[i].parents
         assert par is not None
@@ -79,7 +79,7 @@ def test_levels_are_deterministic_under_random_state(room_halves: tuple) -> None
 
 
 def test_no_finer_levels_when_asked(room_halves: tuple) -> None:
-    m = HECKohonen(random_state=0, levels=()).fit(room_halves[0].points())
+    m = HECKohonen(random_state=0, levels=(), detail_points=None).fit(room_halves[0].points())
     assert len(m.levels_) == 1 and m.levels_[0].calibration is not None
     with pytest.raises(ValueError, match="levels"):
         HECKohonen(levels=(60, 1)).fit(room_halves[0].points())
@@ -111,14 +111,17 @@ def test_levels_go_stale_when_training_continues(room_model: HECKohonen, room_ha
 def test_calibration_holds_up_on_held_out_scans(room_model: HECKohonen, room_halves: tuple):
     held_out = room_halves[1].points()
     ps = np.array([0.5, 0.7, 0.9, 0.95, 0.99])
-    for lv in room_model.levels_:
+    for lv in room_model.levels_[:-1]:
         share = inside_share(lv, held_out, ps)
-        # 1476 held-out points: about ±0.013 of sampling noise at p = 0.5 (the benchmark's
-        # bigger logs hold the 0.02); the chi-square radius is off by more at p = 0.5
-        assert np.abs(share - ps).max() <= 0.04, share
-    chi = inside_share(room_model.levels_[0], held_out, ps, calibrated=False)
-    cal = inside_share(room_model.levels_[0], held_out, ps)
-    assert abs(cal[0] - 0.5) < abs(chi[0] - 0.5)
+        # 1476 held-out points: about ±0.013 of sampling noise at p = 0.5
+        assert np.abs(share - ps).max() <= 0.03, share
+    for lv in room_model.levels_:
+        cal = np.abs(inside_share(lv, held_out, ps) - ps).max()
+        chi = np.abs(inside_share(lv, held_out, ps, calibrated=False) - ps).max()
+        assert cal < chi
+    # the detail level's nodes hold 10-20 points: leave-one-out over-corrects on the room's
+    # closely interleaved readings (0.05 at p = 0.5; the README's calibration table)
+    assert np.abs(inside_share(room_model.levels_[-1], held_out, ps) - ps).max() <= 0.06
 
 
 def test_calibration_values() -> None:
