@@ -670,6 +670,7 @@ def _add_info(sub: argparse._SubParsersAction) -> None:
 def _run_info(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from hecmap.levels import describe_levels
     from hecmap.mapfile import load_map, read_header
 
     model = load_map(args.map)  # validates the whole file, not just the header
@@ -690,6 +691,7 @@ def _run_info(args: argparse.Namespace) -> int:
         "retained_points": int(getattr(model, "retained_points_", model.means_[:0]).shape[0]),
         "params": head["params"],
         "extra": head.get("extra", {}),
+        "levels": describe_levels(model.levels_),
     }
     if args.json:
         _print_json(info)
@@ -703,6 +705,12 @@ def _run_info(args: argparse.Namespace) -> int:
         f"{info['epochs']} epochs, {info['points']:,} points"
     )
     print(f"  source    {info['source'] or '(unknown)'}")
+    for lv in info["levels"]:
+        cal = "calibrated" if lv["calibrated"] else "chi-square"
+        print(
+            f"  level {lv['level']}   {lv['nodes']} nodes, {lv['points_per_node']:.0f} points/node, "
+            f"{cal} contours (r0.9 = {lv['radius_90']:.3f})"
+        )
     print(f"  retained  {info['retained_points']:,} points")
     print("  params    " + " ".join(f"{k}={v}" for k, v in info["params"].items()))
     if info["extra"]:

@@ -46,6 +46,7 @@ __all__ = [
     "as_levels",
     "attach_levels",
     "check_levels",
+    "describe_levels",
     "fit_levels",
     "level_labels",
     "pack_levels",
@@ -429,3 +430,18 @@ def attach_levels(model: Any, levels: Sequence[Nodes]) -> None:
     """Give a model (fitted, or loaded from a file) these levels: its ``levels_`` and
     ``nodes_`` then return them while its level 0 is unchanged."""
     model._levels = check_levels(levels)
+
+
+def describe_levels(levels: Sequence[Nodes]) -> list[dict[str, Any]]:
+    """One JSON-ready summary per level: index, nodes, points per node, whether its contours are
+    calibrated, and its whitened 0.9-contour radius (chi-square: 2.146)."""
+    return [
+        {
+            "level": i,
+            "nodes": n.n_nodes,
+            "points_per_node": float(n.counts.sum()) / max(1, n.n_nodes),
+            "calibrated": n.calibration is not None,
+            "radius_90": float(n.radius(0.9)),
+        }
+        for i, n in enumerate(levels)
+    ]

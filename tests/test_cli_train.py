@@ -90,6 +90,8 @@ def test_info_describes_the_map(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert code == 0
     assert info["nodes"] == model.means_.shape[0] and info["dims"] == 2
     assert info["source"] == "room" and info["format"] == "hecmap-map" and info["version"] == 2
+    assert [lv["nodes"] for lv in info["levels"]] == [lv.n_nodes for lv in model.levels_]
+    assert info["levels"][0]["nodes"] == info["nodes"] and info["levels"][0]["calibrated"]
     assert info["bytes"] == out.stat().st_size and info["epochs"] == 3
     assert info["params"]["epochs"] == 3 and info["date"]
     code, text, _ = _run(["info", str(out)], capsys)
