@@ -708,8 +708,8 @@ def _run_info(args: argparse.Namespace) -> int:
     for lv in info["levels"]:
         cal = "calibrated" if lv["calibrated"] else "chi-square"
         print(
-            f"  level {lv['level']}   {lv['nodes']} nodes, "
-            f"{lv['points_per_node']:.0f} points/node, {cal} contours (r0.9 = {lv['radius_90']:.3f})"
+            f"  level {lv['level']}   {lv['nodes']} nodes, {lv['points_per_node']:.0f} "
+            f"points/node, {cal} contours (r0.9 = {lv['radius_90']:.3f})"
         )
     print(f"  retained  {info['retained_points']:,} points")
     print("  params    " + " ".join(f"{k}={v}" for k, v in info["params"].items()))
