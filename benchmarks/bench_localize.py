@@ -9,12 +9,18 @@ drifting odometry, so it measures self-consistency). Each climb starts from the 
 random offset (uniform in a disc of 0.5 m, heading uniform in ±10°); the same scans and offsets are
 given to all three localizers:
 
-* ``hec``    the HEC model (``HECKohonen`` fitted on the map points), :class:`HECScorer`;
+* ``hec``    the HEC map with defaults only (``HECKohonen().fit`` on the map points, then
+  ``localize(model, scan, guess)``: the coarse-to-fine climb over its levels of detail);
+* ``hec-L0`` the same climb on level 0 alone (the compact map; what a version-1 map file gives);
 * ``grid``   a Moravec–Elfes ``CertaintyGrid`` of the map readings (5 cm), :class:`GridScorer`;
 * ``points`` the raw map points in a KD-tree, :class:`PointMapScorer`.
 
 Success is the final pose within (0.25 m, 5°) and within (0.10 m, 2°). Times are per climb, with
 the scorer built once per map (as a robot localizing many scans would).
+
+The *drop* table replays the inspector's "Drop robot" recipe on the real logs through the library
+calls the inspector makes: the nearest window of 8 readings of the log to a random pose of the
+log, a guess 0.30 m / 5° off, ``localize`` on the map trained on the whole log.
 
 Run: ``python -m benchmarks.bench_localize [--quick] [--log PATH ...] [--window W]``.
 """
@@ -38,10 +44,6 @@ from benchmarks._common import DEFAULT_DATA, Table, emit
 from hecmap.localize import PointMap, coarse_scorer, global_localize, localize, make_scorer
 
 LOCALIZERS = ("hec", "grid", "points")
-#: HEC fit for localization: a node may split once it holds 30 points (the model's default, 200,
-#: is tuned for compact maps for planning: a dozen nodes per room, too coarse to fix a heading to
-#: 2°), and nodes under 5 points are pruned. The default fit is reported alongside ("hec-default").
-HEC_LOCALIZE = {"ks_min_points": 30, "prune_below": 5}
 TOL_LOOSE = (0.25, 5.0)
 POINTS_PER_SCAN = 192
 TOL_TIGHT = (0.10, 2.0)
@@ -58,8 +60,8 @@ class Case:
     maps: dict[str, Any]
     build_seconds: dict[str, float]
     nbytes: dict[str, int]
-    n_nodes: int
-    n_nodes_default: int
+    levels: str
+    n_nodes_l0: int
     default_window: int
 
 
@@ -82,16 +84,11 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
     pts = map_log.points()
     builds: dict[str, float] = {}
     t0 = time.perf_counter()
-    known = HECKohonen().get_params()
-    model = HECKohonen(
-        random_state=seed, **{k: v for k, v in HEC_LOCALIZE.items() if k in known}
-    ).fit(pts)
+    model = HECKohonen(random_state=seed).fit(pts)
     hec = make_scorer(model)
     builds["hec"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    default_model = HECKohonen(random_state=seed).fit(pts)
-    hec_default = make_scorer(default_model)
-    builds["hec-default"] = time.perf_counter() - t0
+    level0 = make_scorer(model.levels_[0])
+    builds["hec-L0"] = builds["hec"]
     t0 = time.perf_counter()
     grid_map = CertaintyGrid.from_log(map_log, resolution=0.05)
     grid = make_scorer(grid_map)
@@ -99,11 +96,10 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
     t0 = time.perf_counter()
     points = make_scorer(PointMap(pts))
     builds["points"] = time.perf_counter() - t0
-    k = int(model.means_.shape[0])
-    k0 = int(default_model.means_.shape[0])
+    sizes = [lv.n_nodes for lv in model.levels_]
     nbytes = {
-        "hec": k * (2 + 4 + 1) * 8,  # means, covariances, counts as float64 / int64
-        "hec-default": k0 * (2 + 4 + 1) * 8,
+        "hec": sum(sizes) * (2 + 4 + 1) * 8,  # means, covariances, counts as float64 / int64
+        "hec-L0": sizes[0] * (2 + 4 + 1) * 8,
         "grid": grid_map.nbytes,
         "grid-hits": grid_map.nbytes,
         "points": int(pts.nbytes),
@@ -121,19 +117,14 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
             "hec": hec,
             "grid": grid,
             "points": points,
-            "hec-default": hec_default,
+            "hec-L0": level0,
             "grid-hits": make_scorer(grid_map, free_space=False),
         },
-        maps={
-            "hec": model,
-            "grid": grid_map,
-            "points": PointMap(pts),
-            "hec-default": default_model,
-        },
+        maps={"hec": model, "grid": grid_map, "points": PointMap(pts)},
         build_seconds=builds,
         nbytes=nbytes,
-        n_nodes=k,
-        n_nodes_default=k0,
+        levels="/".join(str(k) for k in sizes),
+        n_nodes_l0=sizes[0],
         default_window=window or auto,
     )
 
@@ -239,12 +230,12 @@ def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dic
         scans = test_scans(case, case.default_window, count)
         offs = offsets(len(scans), 0.5, 10.0, seed=1)
         out[case.name] = {}
-        for name in (*LOCALIZERS, "hec-default", "grid-hits"):
+        for name in (*LOCALIZERS, "hec-L0", "grid-hits"):
             o = run_localizer(case.scorers[name], scans, offs)
             out[case.name][name] = o
             label = {
-                "hec": f"hec ({case.n_nodes} nodes)",
-                "hec-default": f"hec-default ({case.n_nodes_default} nodes)",
+                "hec": f"hec (levels {case.levels} nodes)",
+                "hec-L0": f"hec-L0 ({case.n_nodes_l0} nodes)",
             }.get(name, name)
             t.add(
                 case.name,
@@ -263,9 +254,10 @@ def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dic
                 round(case.build_seconds.get(name, case.build_seconds.get("grid", 0.0)), 2),
             )
     t.notes.append(
-        "hec: HECKohonen(ks_min_points=30, prune_below=5); hec-default: HECKohonen() as shipped; "
-        "grid: ELDEN-style evidence match (hits + free space along the beams); grid-hits: the "
-        "same grid, hits only; points: likelihood field of the raw map points (KD-tree)."
+        "hec: HECKohonen() and localize() with defaults (coarse-to-fine: the finest level, wide "
+        "then narrow); hec-L0: the same climb on level 0 only; grid: ELDEN-style evidence match "
+        "(hits + free space along the beams); grid-hits: the same grid, hits only; points: "
+        "likelihood field of the raw map points (KD-tree). map bytes: float64 nodes of all levels."
     )
     return t, out
 
@@ -286,8 +278,7 @@ def speed_table(case: Case, count: int) -> Table:
         ],
     )
     res = {
-        n: run_localizer(case.scorers[n], scans, offs)
-        for n in (*LOCALIZERS, "hec-default", "grid-hits")
+        n: run_localizer(case.scorers[n], scans, offs) for n in (*LOCALIZERS, "hec-L0", "grid-hits")
     }
     for name, o in res.items():
         t.add(
@@ -309,14 +300,74 @@ def speed_table(case: Case, count: int) -> Table:
 
 def offset_table(case: Case, count: int, radii: Sequence[float]) -> Table:
     t = Table(
-        f"Success at (0.25 m, 5°) as the initial offset grows ({case.name}, heading ±10°)",
-        ["offset up to (m)", *LOCALIZERS],
+        f"Success at (0.25 m, 5°) / (0.10 m, 2°) as the initial offset grows ({case.name})",
+        ["offset up to (m)", "heading up to (°)", *LOCALIZERS],
     )
     scans = test_scans(case, case.default_window, count)
-    for i, radius in enumerate(radii):
-        offs = offsets(len(scans), radius, 10.0, seed=10 + i)
-        row = [_pct(run_localizer(case.scorers[n], scans, offs).ok_loose) for n in LOCALIZERS]
-        t.add(radius, *row)
+    rows = [(r, 10.0) for r in radii] + [(1.0, 15.0)]
+    for i, (radius, deg) in enumerate(rows):
+        offs = offsets(len(scans), radius, deg, seed=10 + i)
+        cells = []
+        for n in LOCALIZERS:
+            o = run_localizer(case.scorers[n], scans, offs)
+            cells.append(f"{_pct(o.ok_loose)} / {_pct(o.ok_tight)}")
+        t.add(radius, deg, *cells)
+    t.notes.append(
+        "Target (room, floor): HEC >= 90% at (0.25 m, 5°) from offsets up to 1 m / 15° (last row)."
+    )
+    return t
+
+
+def drop_table(data: Path, drops: int) -> Table:
+    """The inspector's Drop robot recipe on the real logs (see the module docstring)."""
+    from hecmap.logs import load_log, scan_from_log
+    from hecmap.model import HECKohonen
+
+    t = Table(
+        f"Inspector drops: nearest window of 8 readings, guess 0.30 m / 5° off, {drops} drops",
+        ["log", "map", "drops", "median err (cm)", "median err (°)", "within 25 cm",
+         "within (0.10 m, 2°)", "median ms"],
+    )  # fmt: skip
+    for name, path in real_logs(data):
+        log = _sonar(load_log(path))
+        model = HECKohonen(random_state=0).fit(log.points())
+        poses = log.pose[np.unique(log.scan, return_index=True)[1]]
+        rng = np.random.default_rng(0)
+        for label, m in (("levels (default)", model), ("level 0 only", model.levels_[0])):
+            scorer = make_scorer(m)
+            errs, ms = [], []
+            for _ in range(drops):
+                truth = poses[rng.integers(len(poses))]
+                i = int(np.argmin(np.hypot(*(poses[:, :2] - truth[:2]).T)))
+                scan = scan_from_log(log, i, max(1, min(8, len(poses) - i)))
+                phi, sign = rng.uniform(0, 2 * math.pi), 1.0 if rng.random() < 0.5 else -1.0
+                guess = scan.pose + np.array(
+                    [0.3 * math.cos(phi), 0.3 * math.sin(phi), sign * math.radians(5.0)]
+                )
+                if scan.points.shape[0] < 3 or not np.all(np.isfinite(scan.pose)):
+                    continue
+                r = localize(scorer, scan, guess)
+                errs.append(errors(r.pose, scan.pose))
+                ms.append(1e3 * r.seconds)
+            a = np.array(errs)
+            t.add(
+                name,
+                f"{label}: {'/'.join(str(lv.n_nodes) for lv in model.levels_)}"
+                if m is model
+                else f"{label}: {model.levels_[0].n_nodes}",
+                len(a),
+                round(100 * float(np.median(a[:, 0])), 1),
+                round(float(np.median(a[:, 1])), 2),
+                _pct(float(np.mean(a[:, 0] <= 0.25))),
+                _pct(float(np.mean((a[:, 0] <= 0.10) & (a[:, 1] <= 2.0)))),
+                round(statistics.median(ms), 1),
+            )
+            rng = np.random.default_rng(0)  # the same drops for both maps
+    t.notes.append(
+        "Target: median error under 10 cm and 2° on intel-lab and the drone. The map is trained "
+        "on the whole log (as in the inspector); the scan is one of its own windows, so this "
+        "measures the climb's basin and precision, not generalisation (see the local table)."
+    )
     return t
 
 
@@ -354,7 +405,7 @@ def global_table(cases: Sequence[Case], count: int) -> Table:
         ],
     )
     rasters = []
-    for name in ("hec", "hec-default", "points", "grid-hits"):
+    for name in ("hec", "hec-L0", "points", "grid-hits"):
         maps = {c.name: c.scorers[name] for c in cases}
         # The coarse raster of each map is built once, on the first search; time it apart.
         t0 = time.perf_counter()
@@ -396,6 +447,7 @@ def global_table(cases: Sequence[Case], count: int) -> Table:
 def real_logs(data: Path) -> list[tuple[str, Path]]:
     candidates = [
         ("intel-lab (emulated sonar)", data / "intel-lab" / "intel-corrected.log"),
+        ("fr079 (emulated sonar)", data / "fr079" / "freiburg-079-corrected.log"),
         ("crazyflie rice (4-beam ToF)", data / "crazyflie-multiranger" / "rice.bag"),
     ]
     return [(n, p) for n, p in candidates if p.is_file()]
@@ -422,28 +474,34 @@ def run(
     real = [build_case(load_log(p), n, window=window) for n, p in real_logs(data)]
     t, res = local_table(bundled_cases + real, count)
     notes = []
-    for case in bundled_cases:
-        o = res[case.name]["hec"]
-        notes.append(f"{case.name}: HEC success at (0.10 m, 2°) {_pct(o.ok_tight)} (target >= 95%)")
-    for case in real:
+    for case in bundled_cases + real:
         r = res[case.name]
-        best_base = max(r["grid"].ok_loose, r["points"].ok_loose)
-        notes.append(
-            f"{case.name}: HEC {_pct(r['hec'].ok_loose)} at (0.25 m, 5°) vs best baseline "
-            f"{_pct(best_base)} (target: >= both and >= 60%)"
-        )
+        for tol, attr in (("(0.25 m, 5°)", "ok_loose"), ("(0.10 m, 2°)", "ok_tight")):
+            hec, best = (
+                getattr(r["hec"], attr),
+                max(getattr(r[n], attr) for n in ("grid", "points")),
+            )
+            verdict = "meets" if hec >= best else f"misses by {_pct(best - hec)}"
+            notes.append(
+                f"{case.name} {tol}: HEC {_pct(hec)} vs best baseline {_pct(best)} "
+                f"(target >= both: {verdict})"
+            )
+        if case in bundled_cases:
+            o = r["hec"]
+            notes.append(f"{case.name}: HEC at (0.10 m, 2°) {_pct(o.ok_tight)} (target >= 95%)")
     t.notes += notes
     tables.append(t)
     room = next(c for c in bundled_cases if c.name == "room")
     tables.append(speed_table(room, count))
     tables.append(global_table(bundled_cases, 8 if quick else 30))
-    sweep_cases = [room, *real[:1]]
-    for case in sweep_cases:
-        radii = (0.25, 0.5, 1.0, 2.0) if quick else (0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
-        tables.append(offset_table(case, count // 2, radii))
+    radii = (0.25, 0.5, 1.0, 2.0)
+    for case in [*bundled_cases, *real[:1]]:
+        tables.append(offset_table(case, count if quick else count // 2, radii))
+    for case in (room, *real[:1]):
         w0 = case.default_window
         ws = sorted({max(1, w0 // 8), max(1, w0 // 4), max(1, w0 // 2), w0, 2 * w0})
         tables.append(window_table(case, count // 2, ws))
+    tables.append(drop_table(data, 20 if quick else 60))
     return tables
 
 

@@ -160,6 +160,7 @@ def refine_level(
     split_radius: float = 1.0,
     maturity: int = 2,
     prune_below: int = 5,
+    max_nodes: int = 4096,
 ) -> tuple[Nodes, IntArray]:
     """The next finer level inside ``parent``: its nodes (with ``parents``) and each point's node.
 
@@ -180,6 +181,9 @@ def refine_level(
         tested or pruned; a child winning fewer points is removed (its points go to its siblings).
     eps, alpha, calibrated, law, split_radius
         As in :class:`~hecmap.model.HECKohonen`.
+    max_nodes
+        Cap on this level's size; when it binds, the largest (by size) or least compact nodes
+        divide first.
     """
     pts = np.asarray(X, dtype=np.float64)
     own = np.asarray(owner, dtype=np.intp)
@@ -201,14 +205,15 @@ def refine_level(
         age += 1
         if t < last - 1:
             if by_size:
-                split = np.bincount(lab, minlength=k) >= min_points
+                urgency = cnt / float(min_points)  # the largest nodes divide first
             else:
                 stat, crit = grouped_ks(
                     pts, lab, k, alpha=alpha, calibrated=calibrated, law=law, eps=eps,
                     min_points=min_points,
                 )  # fmt: skip
-                split = stat > crit
-            bad = np.flatnonzero(split & (age > maturity))
+                urgency = stat / np.maximum(crit, 1e-300)  # the least compact first
+            bad = np.flatnonzero((urgency >= 1.0 if by_size else urgency > 1.0) & (age > maturity))
+            bad = bad[np.argsort(-urgency[bad], kind="stable")][: max(0, max_nodes - k)]
             if bad.size:
                 means, covs, born = _divide(means, covs, bad, eps, split_radius)
                 family = np.concatenate([family, family[born]])

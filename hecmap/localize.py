@@ -914,6 +914,11 @@ def iter_localize(
                             evaluations + step.evaluations)  # fmt: skip
 
 
+def _first_stage(scorer: Any) -> Any:
+    """The scorer a coarse-to-fine plan starts with (the scorer itself for any other)."""
+    return _stages(scorer, math.inf, math.inf)[0][0]
+
+
 def _stages(scorer: Any, step_xy: float, step_theta: float) -> list[tuple[Any, float, float]]:
     """The climbs to run: one per coarse-to-fine stage (first steps capped by the caller's), or
     the scorer itself."""
@@ -1155,6 +1160,7 @@ def global_localize(
     distinct_xy: float = 0.5,
     distinct_theta: float = math.radians(15.0),
     seed: int = 0,
+    finish: int = 3,
     **options: Any,
 ) -> GlobalResult:
     """Where is the robot, and in which map? Climbs from a coarse lattice of poses over each map.
@@ -1166,7 +1172,9 @@ def global_localize(
     degrees from the truth still scores well); the ``climbs`` best starts, at least ``grid_step``
     apart, are climbed with all the points against the map itself (:func:`localize`,
     ``options``: climb steps, see :data:`CLIMB_OPTIONS`; the rest go to :func:`make_scorer`).
-    The best climb over all maps wins.
+    The best climb over all maps wins. With a coarse-to-fine map (the default for an HEC model)
+    every start climbs the plan's first, wide stage, and the ``finish`` best over all maps then
+    climb every stage (their final scores decide the winner and the runner-up).
 
     ``maps`` is one map (or scorer) or a mapping ``name -> map``. Maps of different kinds give
     scores in different units; compare maps of one kind.
@@ -1187,6 +1195,7 @@ def global_localize(
     climb_options = {k: v for k, v in options.items() if k in CLIMB_OPTIONS}
     scorer_opts = {k: v for k, v in options.items() if k not in CLIMB_OPTIONS}
     results: list[tuple[str, LocalizeResult]] = []
+    finishers: dict[str, Any] = {}
     n_candidates = 0
     for name, m in named.items():
         scorer = make_scorer(m, **scorer_opts)
@@ -1202,9 +1211,20 @@ def global_localize(
                 chosen.append(p)
             if len(chosen) >= climbs:
                 break
+        first = _first_stage(scorer)
         for p in chosen:
-            results.append((name, localize(scorer, pts, p, **climb_options)))
+            # coarse-to-fine maps: every start climbs the first (wide) stage only ...
+            results.append((name, localize(first, pts, p, **climb_options)))
+        finishers[name] = scorer
     results.sort(key=lambda nr: -nr[1].score)
+    # ... and the best few finish the climb (scores of different stages do not compare)
+    top = [(n, r) for n, r in results if finishers[n] is not _first_stage(finishers[n])]
+    if top:
+        done = [(n, localize(finishers[n], pts, r.pose, **climb_options)) for n, r in top[:finish]]
+        done.sort(key=lambda nr: -nr[1].score)
+        results = done + [
+            nr for nr in results if finishers[nr[0]] is _first_stage(finishers[nr[0]])
+        ]
     best_name, best = results[0]
     runner: tuple[str, LocalizeResult] | None = None
     for name, r in results[1:]:

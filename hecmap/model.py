@@ -536,7 +536,8 @@ class HECKohonen:
     detail_points : int or None, default 20
         A last, finest level whose nodes divide by size (every node of this many points or more)
         rather than by the KS test: the level localization climbs on. With ``levels=()`` and
-        ``detail_points=None`` the map has level 0 only.
+        ``detail_points=None`` the map has level 0 only. Each finer level holds at most
+        ``4 · max_nodes`` nodes.
     random_state : int, numpy Generator or None
         Seeds the initial nodes and the subsamples (``np.random.default_rng``).
 
@@ -886,6 +887,7 @@ class HECKohonen:
             calibrated=bool(self.calibrated),
             law=str(self.law),
             split_radius=float(self.split_radius),
+            max_nodes=4 * int(self.max_nodes),
         )
         self._levels: tuple[Nodes, ...] | None = levels
 

@@ -16,7 +16,7 @@ import pytest
 
 from hecmap.calibration import GRID, Calibration, calibrate, inside_share
 from hecmap.levels import check_levels, fit_levels, pack_levels, unpack_levels
-from hecmap.localize import localize, make_scorer
+from hecmap.localize import global_localize, localize, make_scorer
 from hecmap.logs import bundled, load_log, scan_from_log
 from hecmap.mapfile import MapFileError, decode_map, encode_map, load_map, read_header, save_map
 from hecmap.model import HECKohonen
@@ -224,3 +224,10 @@ def test_a_single_level_localizes_too(room_model: HECKohonen) -> None:
         make_scorer(room_model, level=7, spread=0.1)
     with pytest.raises(MapFileError):
         load_map(V1_MAP.parent / "missing.map")
+
+
+def test_global_localize_climbs_coarse_to_fine(room_model: HECKohonen, room_halves: tuple):
+    scan = scan_from_log(room_halves[1], 30, 12)
+    g = global_localize({"room": room_model, "room-level-0": room_model.levels_[0]}, scan)
+    assert np.hypot(*(g.pose[:2] - scan.pose[:2])) <= 0.10
+    assert g.climbs >= 3 and np.isfinite(g.score)
