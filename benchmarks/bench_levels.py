@@ -15,17 +15,15 @@ emulated sonar (fr079 thinned to every 8th scan with ``--quick``), the Crazyflie
    occupied 0, unknown 205; what ROS ``map_saver`` stores), encoded by Pillow.
 4. *Nodes vs held-out log-likelihood*: HEC's levels and a ``ks_min_points`` sweep, each against
    ``GaussianMixture`` at the same K, ``EuclideanKohonen`` and MiniSom at about the same K. Also
-   drawn as an SVG (``--svg PATH``, default ``docs/figures/levels_loglik.svg``).
+   drawn as an SVG, ``docs/levels_loglik.svg``.
 
-Run: ``python -m benchmarks.bench_levels [--quick] [--svg PATH]``.
+Run: ``python -m benchmarks.bench_levels [--quick]``.
 """
 
 from __future__ import annotations
 
-import argparse
 import io
 import math
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -34,13 +32,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from benchmarks._common import DEFAULT_DATA, ROOT, Table, emit
+from benchmarks._common import ROOT, Table, main_for
 from benchmarks.bench_peers import Dataset, _gmm, _minisom, datasets
 
 FloatArray = npt.NDArray[np.float64]
 PS = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
 SEED = 0
-SVG = ROOT / "docs" / "figures" / "levels_loglik.svg"
+SVG = ROOT / "docs" / "levels_loglik.svg"
 
 
 def loglik(nodes: Any, X: FloatArray, chunk: int = 4096) -> float:
@@ -290,16 +288,5 @@ def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
     return tables
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="CI-sized run")
-    parser.add_argument("--json", type=Path, default=None, help="also write the tables as JSON")
-    parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the real logs folder")
-    parser.add_argument("--svg", type=Path, default=SVG, help="where to draw the figure")
-    args = parser.parse_args(argv)
-    emit(run(args.quick, args.data, args.svg), args.json)
-    sys.stdout.flush()
-
-
 if __name__ == "__main__":
-    main()
+    main_for(run)

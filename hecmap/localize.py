@@ -892,26 +892,42 @@ def iter_localize(
     never decrease. Arguments as :func:`localize`; a generator for the inspector to animate.
     """
     scorer = make_scorer(map, **options)
-    pts = as_scan_points(scan)
-    pose = _as_pose(guess)
-    evaluations = 0
+    steps = (step_xy, step_theta, min_step_xy, min_step_theta, max_moves)
+    yield from _staged_climb(scorer, as_scan_points(scan), _as_pose(guess), *steps)
+
+
+def _staged_climb(
+    scorer: Any,
+    pts: FloatArray,
+    guess: FloatArray,
+    step_xy: float,
+    step_theta: float,
+    min_step_xy: float,
+    min_step_theta: float,
+    max_moves: int,
+) -> Generator[ClimbStep, None, tuple[int, bool]]:
+    """One climb per stage of a coarse-to-fine scorer (or one climb), each from where the last
+    ended: yields the guess and every accepted move; returns ``(evaluations, capped)``, capped
+    when a stage stopped at ``max_moves``."""
+    pose, evaluations, capped = guess, 0, False
     for i, (stage_scorer, sx, st) in enumerate(_stages(scorer, step_xy, step_theta)):
         prepared = stage_scorer.prepare(pts)
         climb = _climb(stage_scorer, prepared, pose, sx, st, min_step_xy, min_step_theta, max_moves)
-        first = True
+        n = 0
         while True:
             try:
                 step = next(climb)
             except StopIteration as stop:
                 evaluations += int(stop.value)
                 break
-            if i and first:
-                first = False
+            n += 1
+            if i and n == 1:
                 continue  # a later stage starts where the previous one ended
-            first = False
             pose = step.pose
             yield ClimbStep(step.pose, step.score, step.step_xy, step.step_theta,
                             evaluations + step.evaluations)  # fmt: skip
+        capped = capped or n - 1 >= max_moves
+    return evaluations, capped
 
 
 def _first_stage(scorer: Any) -> Any:
@@ -968,25 +984,16 @@ def localize(
     t0 = time.perf_counter()
     scorer = make_scorer(map, **options)
     pts = as_scan_points(scan)
-    pose = _as_pose(guess)
+    climb = _staged_climb(
+        scorer, pts, _as_pose(guess), step_xy, step_theta, min_step_xy, min_step_theta, max_moves
+    )
     steps: list[ClimbStep] = []
-    evaluations = 0
-    capped = False
-    for i, (stage_scorer, sx, st) in enumerate(_stages(scorer, step_xy, step_theta)):
-        climb = _climb(
-            stage_scorer, stage_scorer.prepare(pts), pose, sx, st, min_step_xy, min_step_theta,
-            max_moves,
-        )  # fmt: skip
-        stage: list[ClimbStep] = []
-        while True:
-            try:
-                stage.append(next(climb))
-            except StopIteration as stop:
-                evaluations += int(stop.value)
-                break
-        capped = capped or len(stage) - 1 >= max_moves
-        steps.extend(stage[1:] if i else stage)
-        pose = stage[-1].pose
+    while True:
+        try:
+            steps.append(next(climb))
+        except StopIteration as stop:
+            evaluations, capped = stop.value
+            break
     last = steps[-1]
     world = transform_points(pts, last.pose[None])[0]
     confidence = float(np.mean(scorer.explained(world)))
