@@ -432,9 +432,11 @@ def unpack_levels(arrays: dict[str, np.ndarray], level0: Nodes) -> tuple[Nodes, 
 
 
 def attach_levels(model: Any, levels: Sequence[Nodes]) -> None:
-    """Give a model (fitted, or loaded from a file) these levels: its ``levels_`` and
-    ``nodes_`` then return them while its level 0 is unchanged."""
+    """Give a model (fitted, or loaded from a file) these levels, built from its current
+    ``means_`` and ``covariances_``: ``levels_`` and ``nodes_`` return them until those arrays
+    are replaced (an epoch, an update, or a caller assigning new ones)."""
     model._levels = check_levels(levels)
+    model._levels_of = (model.means_, model.covariances_)
 
 
 def describe_levels(levels: Sequence[Nodes]) -> list[dict[str, Any]]:

@@ -567,10 +567,11 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
     from hecmap.nodes import Nodes
 
     packed = {name: arrays.pop(name) for name in LEVEL_ARRAYS if name in arrays}
+    levels = None
     if packed:
         level0 = Nodes(arrays["means_"], arrays["covariances_"], arrays["counts_"])
         try:
-            attach_levels(model, unpack_levels(packed, level0))
+            levels = unpack_levels(packed, level0)
         except ValueError as exc:
             raise MapFileError(path, str(exc)) from None
     for name, value in header["attributes"].items():
@@ -580,6 +581,8 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
         setattr(model, name, arr)
     model.n_features_in_ = int(header["n_features"])
     model.history_ = []
+    if levels is not None:
+        attach_levels(model, levels)
     return model
 
 

@@ -393,15 +393,6 @@ class _Data:
         return rep_labels if self.cell is None else rep_labels[self.cell]
 
 
-def _same_nodes(nodes: Nodes, model: Any) -> bool:
-    """Whether ``nodes`` are the model's current level 0 (levels go stale when it trains on)."""
-    return (
-        nodes.means.shape == model.means_.shape
-        and np.array_equal(nodes.means, model.means_)
-        and np.array_equal(nodes.covariances, model.covariances_)
-    )
-
-
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.array(a, copy=True)
     a.setflags(write=False)
@@ -559,8 +550,9 @@ class HECKohonen:
         Level 0 (the same nodes as ``means_``, ``covariances_``, ``counts_``), calibrated.
     levels_ : tuple of hecmap.nodes.Nodes
         All levels of detail, coarsest first: ``levels_[0]`` is ``nodes_``, each finer level's
-        ``parents`` index the level above, each carries its contour calibration. Built when
-        :meth:`fit` / :meth:`iter_fit` end and after :meth:`partial_fit` and :meth:`update`.
+        ``parents`` index the level above, each carries its contour calibration. Built on first
+        use after :meth:`fit`, :meth:`partial_fit` or :meth:`update` (from their data), stored in
+        the map file.
     """
 
     _fixed_rho: float | None = None
@@ -814,7 +806,6 @@ class HECKohonen:
         data = self._bind_data(X)
         for _ in range(int(self.epochs)):
             yield self._epoch(data)
-        self._fit_levels(data)
 
     def _ensure_private(self) -> None:
         if not hasattr(self, "_age") or self._age.shape[0] != self.means_.shape[0]:
@@ -833,9 +824,7 @@ class HECKohonen:
             self._validate_params()
             X = _check_X(X, self.n_features_in_)
             self._ensure_private()
-        data = self._bind_data(X)
-        self._epoch(data)
-        self._fit_levels(data)
+        self._epoch(self._bind_data(X))
         return self
 
     def update(self, X_new: npt.ArrayLike) -> HECKohonen:
@@ -861,14 +850,13 @@ class HECKohonen:
         rho = float(self.rho_)
         for _ in range(int(self.update_epochs)):
             self._epoch(data, rho=rho, beta=0.0)
-        self._fit_levels(data)
         return self
 
     # -- levels of detail ---------------------------------------------------------------------
 
     def _fit_levels(self, data: _Data) -> None:
         """Build every level of detail from the bound data (its representatives, weighted)."""
-        from hecmap.levels import fit_levels
+        from hecmap.levels import attach_levels, fit_levels
 
         level0 = Nodes(self.means_, self.covariances_, self.counts_)
         grows = self.mitosis and self._fixed_rho is None
@@ -889,15 +877,25 @@ class HECKohonen:
             split_radius=float(self.split_radius),
             max_nodes=4 * int(self.max_nodes),
         )
-        self._levels: tuple[Nodes, ...] | None = levels
+        attach_levels(self, levels)
 
     @property
     def levels_(self) -> tuple[Nodes, ...]:
-        """All levels of detail, coarsest first (see the class docstring)."""
+        """All levels of detail, coarsest first (see the class docstring).
+
+        Built on first use from the data the map was last trained on (so training and
+        animating epochs never wait for them), then kept until the nodes change.
+        """
         self._check_fitted()
         levels = getattr(self, "_levels", None)
-        if levels is not None and _same_nodes(levels[0], self):
-            return levels
+        of = getattr(self, "_levels_of", None)
+        if levels is not None and of is not None:
+            if of[0] is self.means_ and of[1] is self.covariances_:
+                return levels  # type: ignore[no-any-return]
+        data = getattr(self, "_data", None)
+        if data is not None:
+            self._fit_levels(data)
+            return self._levels  # type: ignore[attr-defined,no-any-return]
         return (Nodes(self.means_, self.covariances_, self.counts_),)
 
     @property

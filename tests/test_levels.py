@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from hecmap.calibration import GRID, Calibration, calibrate, inside_share
-from hecmap.levels import check_levels, fit_levels, pack_levels, unpack_levels
+from hecmap.levels import attach_levels, check_levels, fit_levels, pack_levels, unpack_levels
 from hecmap.localize import global_localize, localize, make_scorer
 from hecmap.logs import bundled, load_log, scan_from_log
 from hecmap.mapfile import MapFileError, decode_map, encode_map, load_map, read_header, save_map
@@ -180,7 +180,7 @@ def test_map_file_refuses_bad_levels(room_model: HECKohonen) -> None:
     with pytest.raises(ValueError, match="positive-definite at row 3"):
         unpack_levels(dict(good, level_covariances_=cov), level0)
     clone = decode_map(encode_map(room_model))
-    clone._levels = unpack_levels(good, level0)
+    attach_levels(clone, unpack_levels(good, level0))
     data = encode_map(clone)
     assert decode_map(data).levels_[2].n_nodes == room_model.levels_[2].n_nodes
 

@@ -262,9 +262,10 @@ def test_confidence_is_calibrated_level_of_winner_distance() -> None:
         r = m.nodes_.radius(p)
         assert np.mean((c <= p) != (d2 <= r * r)) < 0.01  # the two interpolate the same table
     # without a calibration it is the chi-square level
+    from hecmap.levels import attach_levels
     from hecmap.nodes import Nodes
 
-    m._levels = (Nodes(m.means_, m.covariances_, m.counts_),)
+    attach_levels(m, (Nodes(m.means_, m.covariances_, m.counts_),))
     assert np.allclose(m.confidence(X), stats.chi2(2).cdf(d2))
 
 
