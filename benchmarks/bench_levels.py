@@ -63,6 +63,18 @@ def _as_nodes(model: Any) -> Any:
     return Nodes(model.means_, model.covariances_, model.counts_)
 
 
+_FITTED: dict[str, Any] = {}
+
+
+def _fitted(ds: Dataset) -> Any:
+    """The default map of a dataset's training half, fitted once per run."""
+    from hecmap.model import HECKohonen
+
+    if ds.name not in _FITTED:
+        _FITTED[ds.name] = HECKohonen(random_state=SEED).fit(ds.train)
+    return _FITTED[ds.name]
+
+
 def levels_table(sets: Sequence[Dataset]) -> Table:
     from hecmap.model import HECKohonen
 
@@ -75,11 +87,13 @@ def levels_table(sets: Sequence[Dataset]) -> Table:
         X = ds.train
         t0 = time.perf_counter()
         m = HECKohonen(random_state=SEED).fit(X)
+        assert m.levels_  # built on first use: part of the fit
         whole = time.perf_counter() - t0
+        _FITTED[ds.name] = m
         level0 = sum(h.seconds for h in m.history_)
         k = m.levels_[-1].n_nodes
         gmm_s = math.nan
-        if k <= 600:
+        if k <= 450:
             t0 = time.perf_counter()
             _gmm(X, k)
             gmm_s = time.perf_counter() - t0
@@ -96,7 +110,7 @@ def levels_table(sets: Sequence[Dataset]) -> Table:
     t.notes.append(
         "Targets (room, one run): level 0's 100 epochs < 0.15 s; whole fit < 0.5 s and >= 5x "
         "faster than GaussianMixture with the finest level's K. Wall times on a shared 2-core "
-        "machine: noisy. GaussianMixture is skipped above K = 600 (minutes per fit)."
+        "machine: noisy. GaussianMixture is skipped above K = 450 (minutes per fit)."
     )
     room = next((ds for ds in sets if ds.name == "room"), None)
     if room is not None:
@@ -111,7 +125,6 @@ def levels_table(sets: Sequence[Dataset]) -> Table:
 
 def calibration_table(sets: Sequence[Dataset]) -> Table:
     from hecmap.calibration import inside_share
-    from hecmap.model import HECKohonen
 
     t = Table(
         "Calibration: share of held-out points inside the p-contours, chi-square / calibrated",
@@ -120,7 +133,7 @@ def calibration_table(sets: Sequence[Dataset]) -> Table:
     ps = np.array(PS)
     worst = 0.0
     for ds in sets:
-        m = HECKohonen(random_state=SEED).fit(ds.train)
+        m = _fitted(ds)
         held = ds.test
         for i, lv in enumerate(m.levels_):
             chi = inside_share(lv, held, ps, calibrated=False)
@@ -161,7 +174,6 @@ def nav2_png_bytes(grid: Any) -> int:
 def size_table(sets: Sequence[Dataset]) -> Table:
     from hecmap.grid import CertaintyGrid
     from hecmap.metrics import map_bytes
-    from hecmap.model import HECKohonen
 
     t = Table(
         "Map size per level (bytes)",
@@ -169,7 +181,7 @@ def size_table(sets: Sequence[Dataset]) -> Table:
          "level 2 nodes", "grid 5 cm (raw)", "grid 5 cm, Nav2 PNG", "PNG / level 0"],
     )  # fmt: skip
     for ds in sets:
-        m = HECKohonen(random_state=SEED).fit(ds.train)
+        m = _fitted(ds)
         per = [lv.n_nodes * (2 + 4 + 1) * 8 for lv in m.levels_]
         per += ["-"] * (3 - len(per))
         train_log = ds.log.subset(ds.train_mask)
@@ -200,12 +212,13 @@ def loglik_table(sets: Sequence[Dataset], quick: bool) -> tuple[Table, dict[str,
         ["dataset", "HEC map", "K", "HEC", "GaussianMixture (same K)", "EuclideanKohonen (K)",
          "MiniSom (side² ≈ K)"],
     )  # fmt: skip
-    sweep = (400, 100, 30) if quick else (800, 400, 200, 100, 60, 30)
+    sweep = (400, 60) if quick else (800, 400, 200, 100, 60, 30)
+    gmm_max = 150 if quick else 300
     curves: dict[str, list] = {}
     for ds in sets:
         X, H = ds.train, ds.test
         rows: list[tuple[str, int, float, float, float, float]] = []
-        fits = [("levels", HECKohonen(random_state=SEED).fit(X))]
+        fits = [("levels", _fitted(ds))]
         fits += [
             (f"ks_min_points={k}", HECKohonen(random_state=SEED, ks_min_points=k).fit(X))
             for k in sweep
@@ -215,7 +228,7 @@ def loglik_table(sets: Sequence[Dataset], quick: bool) -> tuple[Table, dict[str,
             for i, lv in enumerate(levels):
                 k = lv.n_nodes
                 name = f"level {i}" if label == "levels" else label
-                gmm = loglik(_from_gmm(_gmm(X, k), len(X)), H) if k <= 300 else math.nan
+                gmm = loglik(_from_gmm(_gmm(X, k), len(X)), H) if k <= gmm_max else math.nan
                 ek = loglik(EuclideanKohonen(n_nodes=k, random_state=SEED).fit(X), H)
                 side = max(2, round(math.sqrt(k)))
                 som = loglik(_minisom(X, side, 1 if quick else 3), H)
@@ -223,15 +236,15 @@ def loglik_table(sets: Sequence[Dataset], quick: bool) -> tuple[Table, dict[str,
         for name, k, hec, gmm, ek, som in rows:
             t.add(
                 ds.name, name, k, round(hec, 3),
-                round(gmm, 3) if math.isfinite(gmm) else "skipped (K > 300)",
+                round(gmm, 3) if math.isfinite(gmm) else f"skipped (K > {gmm_max})",
                 round(ek, 3), round(som, 3),
             )  # fmt: skip
         curves[ds.name] = rows
     t.notes.append(
         "Each map read as a Gaussian mixture with weights proportional to its counts. "
-        "GaussianMixture (full covariance, reg_covar 1e-4) is skipped above K = 300 (minutes "
-        "per fit on the larger logs). MiniSom: one (quick) or three passes, units become the "
-        "Gaussians of the points they win (dead units dropped)."
+        f"GaussianMixture (full covariance, reg_covar 1e-4) is skipped above K = {gmm_max} "
+        "(minutes per fit on the larger logs). MiniSom: one (quick) or three passes, units "
+        "become the Gaussians of the points they win (dead units dropped)."
     )
     return t, curves
 
@@ -275,8 +288,15 @@ def draw_svg(curves: dict[str, list], path: Path) -> None:
     plt.close(fig)
 
 
+#: With ``--quick`` (the 240 s quick suite) these datasets only; the full run has all five.
+QUICK_SETS = ("room", "intel-lab (sonar emulated)", "crazyflie ToF ring")
+
+
 def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
     sets, missing = datasets(quick, data)
+    if quick:
+        missing.append("--quick: " + ", ".join(QUICK_SETS) + " only (the full run has all five)")
+        sets = [ds for ds in sets if ds.name in QUICK_SETS]
     tables = [levels_table(sets), calibration_table(sets), size_table(sets)]
     t, curves = loglik_table(sets, quick)
     if svg is not None:

@@ -324,22 +324,29 @@ def drop_table(data: Path, drops: int) -> Table:
     from hecmap.model import HECKohonen
 
     t = Table(
-        f"Inspector drops: nearest window of 8 readings, guess 0.30 m / 5° off, {drops} drops",
-        ["log", "map", "drops", "median err (cm)", "median err (°)", "within 25 cm",
-         "within (0.10 m, 2°)", "median ms"],
+        f"Inspector drops: nearest window of the log, guess 0.30 m / 5° off, {drops} drops",
+        ["log", "map", "window (readings)", "drops", "median err (cm)", "median err (°)",
+         "within 25 cm", "within (0.10 m, 2°)", "median ms"],
     )  # fmt: skip
-    for name, path in real_logs(data):
+    for name, path in real_logs(data, quick=drops < 60):
         log = _sonar(load_log(path))
-        model = HECKohonen(random_state=0).fit(log.points())
+        pts = log.points()
+        model = HECKohonen(random_state=0).fit(pts)
         poses = log.pose[np.unique(log.scan, return_index=True)[1]]
-        rng = np.random.default_rng(0)
-        for label, m in (("levels (default)", model), ("level 0 only", model.levels_[0])):
+        auto = int(min(96, max(4, round(POINTS_PER_SCAN / max(1.0, len(pts) / len(poses))))))
+        plans = [
+            ("levels (default)", model, 8),
+            ("level 0 only", model.levels_[0], 8),
+            ("levels (default)", model, auto),
+        ]
+        for label, m, window in plans:
+            rng = np.random.default_rng(0)  # the same drops for every map and window
             scorer = make_scorer(m)
             errs, ms = [], []
             for _ in range(drops):
                 truth = poses[rng.integers(len(poses))]
                 i = int(np.argmin(np.hypot(*(poses[:, :2] - truth[:2]).T)))
-                scan = scan_from_log(log, i, max(1, min(8, len(poses) - i)))
+                scan = scan_from_log(log, i, max(1, min(window, len(poses) - i)))
                 phi, sign = rng.uniform(0, 2 * math.pi), 1.0 if rng.random() < 0.5 else -1.0
                 guess = scan.pose + np.array(
                     [0.3 * math.cos(phi), 0.3 * math.sin(phi), sign * math.radians(5.0)]
@@ -355,6 +362,7 @@ def drop_table(data: Path, drops: int) -> Table:
                 f"{label}: {'/'.join(str(lv.n_nodes) for lv in model.levels_)}"
                 if m is model
                 else f"{label}: {model.levels_[0].n_nodes}",
+                window,
                 len(a),
                 round(100 * float(np.median(a[:, 0])), 1),
                 round(float(np.median(a[:, 1])), 2),
@@ -362,11 +370,12 @@ def drop_table(data: Path, drops: int) -> Table:
                 _pct(float(np.mean((a[:, 0] <= 0.10) & (a[:, 1] <= 2.0)))),
                 round(statistics.median(ms), 1),
             )
-            rng = np.random.default_rng(0)  # the same drops for both maps
     t.notes.append(
         "Target: median error under 10 cm and 2° on intel-lab and the drone. The map is trained "
         "on the whole log (as in the inspector); the scan is one of its own windows, so this "
-        "measures the climb's basin and precision, not generalisation (see the local table)."
+        "measures the climb's basin and precision, not generalisation (see the local table). "
+        "8 readings is the inspector's window for ring logs; the last row per log uses the "
+        f"local table's window (about {POINTS_PER_SCAN} points)."
     )
     return t
 
@@ -444,13 +453,15 @@ def global_table(cases: Sequence[Case], count: int) -> Table:
     return t
 
 
-def real_logs(data: Path) -> list[tuple[str, Path]]:
+def real_logs(data: Path, quick: bool = False) -> list[tuple[str, Path]]:
+    """The real logs found under ``data`` (without fr079 with ``quick``: the quick suite's
+    240 s cannot fit its 21 k-point map and grid)."""
     candidates = [
         ("intel-lab (emulated sonar)", data / "intel-lab" / "intel-corrected.log"),
         ("fr079 (emulated sonar)", data / "fr079" / "freiburg-079-corrected.log"),
         ("crazyflie rice (4-beam ToF)", data / "crazyflie-multiranger" / "rice.bag"),
     ]
-    return [(n, p) for n, p in candidates if p.is_file()]
+    return [(n, p) for n, p in candidates if p.is_file() and not (quick and "fr079" in n)]
 
 
 def run(
@@ -471,7 +482,7 @@ def run(
         tables.append(t)
         tables.append(offset_table(extra[0], count // 2, (0.25, 0.5, 1.0, 2.0)))
         return tables
-    real = [build_case(load_log(p), n, window=window) for n, p in real_logs(data)]
+    real = [build_case(load_log(p), n, window=window) for n, p in real_logs(data, quick)]
     t, res = local_table(bundled_cases + real, count)
     notes = []
     for case in bundled_cases + real:
@@ -502,6 +513,8 @@ def run(
         ws = sorted({max(1, w0 // 8), max(1, w0 // 4), max(1, w0 // 2), w0, 2 * w0})
         tables.append(window_table(case, count // 2, ws))
     tables.append(drop_table(data, 20 if quick else 60))
+    if quick:
+        tables[0].notes.append("--quick: fr079 is left out (the full run has it).")
     return tables
 
 
