@@ -75,7 +75,7 @@ def _fitted(ds: Dataset) -> Any:
     return _FITTED[ds.name]
 
 
-def levels_table(sets: Sequence[Dataset]) -> Table:
+def levels_table(sets: Sequence[Dataset], quick: bool) -> Table:
     from hecmap.model import HECKohonen
 
     t = Table(
@@ -93,7 +93,7 @@ def levels_table(sets: Sequence[Dataset]) -> Table:
         level0 = sum(h.seconds for h in m.history_)
         k = m.levels_[-1].n_nodes
         gmm_s = math.nan
-        if k <= 450:
+        if k <= 450 and (ds.name == "room" or not quick):
             t0 = time.perf_counter()
             _gmm(X, k)
             gmm_s = time.perf_counter() - t0
@@ -104,13 +104,14 @@ def levels_table(sets: Sequence[Dataset]) -> Table:
             round(level0, 3),
             round(whole - level0, 3),
             round(whole, 3),
-            round(gmm_s, 2) if math.isfinite(gmm_s) else f"skipped (K = {k})",
+            round(gmm_s, 2) if math.isfinite(gmm_s) else f"not run (K = {k})",
             round(gmm_s / whole, 1) if math.isfinite(gmm_s) else "n/a",
         )
     t.notes.append(
         "Targets (room, one run): level 0's 100 epochs < 0.15 s; whole fit < 0.5 s and >= 5x "
         "faster than GaussianMixture with the finest level's K. Wall times on a shared 2-core "
-        "machine: noisy. GaussianMixture is skipped above K = 450 (minutes per fit)."
+        "machine: noisy. GaussianMixture runs up to K = 450 (minutes per fit beyond), with "
+        "--quick on the room only."
     )
     room = next((ds for ds in sets if ds.name == "room"), None)
     if room is not None:
@@ -220,9 +221,10 @@ def loglik_table(sets: Sequence[Dataset], quick: bool) -> tuple[Table, dict[str,
         rows: list[tuple[str, int, float, float, float, float]] = []
         fits = [("levels", _fitted(ds))]
         fits += [
-            (f"ks_min_points={k}", HECKohonen(random_state=SEED, ks_min_points=k).fit(X))
+            (f"ks_min_points={k}", HECKohonen(random_state=SEED, ks_min_points=k, levels=(),
+                                              detail_points=None).fit(X))
             for k in sweep
-        ]
+        ]  # fmt: skip
         for label, m in fits:
             levels = m.levels_ if label == "levels" else m.levels_[:1]
             for i, lv in enumerate(levels):
@@ -297,7 +299,7 @@ def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
     if quick:
         missing.append("--quick: " + ", ".join(QUICK_SETS) + " only (the full run has all five)")
         sets = [ds for ds in sets if ds.name in QUICK_SETS]
-    tables = [levels_table(sets), calibration_table(sets), size_table(sets)]
+    tables = [levels_table(sets, quick), calibration_table(sets), size_table(sets)]
     t, curves = loglik_table(sets, quick)
     if svg is not None:
         draw_svg(curves, svg)

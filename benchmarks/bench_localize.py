@@ -66,7 +66,7 @@ class Case:
 
 
 def _sonar(log: Any) -> Any:
-    from hecmap.logs import emulate_sonar
+    from hecmap.sonar import emulate_sonar
 
     return emulate_sonar(log) if log.kind == "laser" else log
 
@@ -131,7 +131,7 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
 
 def test_scans(case: Case, window: int, count: int, min_points: int = 8) -> list[Any]:
     """Up to ``count`` test scans: windows of ``window`` odd readings, spread over the log."""
-    from hecmap.logs import scan_from_log
+    from hecmap.log import scan_from_log
 
     n = case.test_log.n_scans
     if n <= window:
@@ -320,7 +320,8 @@ def offset_table(case: Case, count: int, radii: Sequence[float]) -> Table:
 
 def drop_table(data: Path, drops: int) -> Table:
     """The inspector's Drop robot recipe on the real logs (see the module docstring)."""
-    from hecmap.logs import load_log, scan_from_log
+    from hecmap.io import load_log
+    from hecmap.log import scan_from_log
     from hecmap.model import HECKohonen
 
     t = Table(
@@ -336,7 +337,7 @@ def drop_table(data: Path, drops: int) -> Table:
         auto = int(min(96, max(4, round(POINTS_PER_SCAN / max(1.0, len(pts) / len(poses))))))
         plans = [
             ("levels (default)", model, 8),
-            ("level 0 only", model.levels_[0], 8),
+            ("level 0 only, one climb", model.levels_[0], 8),
             ("levels (default)", model, auto),
         ]
         for label, m, window in plans:
@@ -374,8 +375,9 @@ def drop_table(data: Path, drops: int) -> Table:
         "Target: median error under 10 cm and 2° on intel-lab and the drone. The map is trained "
         "on the whole log (as in the inspector); the scan is one of its own windows, so this "
         "measures the climb's basin and precision, not generalisation (see the local table). "
-        "8 readings is the inspector's window for ring logs; the last row per log uses the "
-        f"local table's window (about {POINTS_PER_SCAN} points)."
+        "8 readings is the issue's recipe (the inspector's window before issue 12); the "
+        f"inspector now sizes the window to about {POINTS_PER_SCAN} points, as the last row per "
+        "log (the local table's window)."
     )
     return t
 
@@ -471,7 +473,8 @@ def run(
     window: int | None = None,
 ) -> list[Table]:
     """All the tables: bundled simulated environments, real logs (or ``logs``), sweeps."""
-    from hecmap.logs import bundled, load_log
+    from hecmap.data import bundled
+    from hecmap.io import load_log
 
     count = 12 if quick else 60
     bundled_cases = [build_case(load_log(p), name, window=window) for name, p in bundled().items()]

@@ -106,7 +106,7 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
 def _run_render(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.mapfile import load_map
+    from hecmap.io.mapfile import load_map
     from hecmap.render import render_svg, save_svg
 
     if not (math.isfinite(args.confidence) and 0.0 < args.confidence < 1.0):
@@ -124,12 +124,12 @@ def _run_render(args: argparse.Namespace) -> int:
     model = load_map(args.map)
     points = None
     if args.log is not None:
-        from hecmap.logs import load_log
+        from hecmap.io import load_log
 
         points = load_log(args.log).points()
     walls = None
     if args.walls is not None:
-        from hecmap.simulate import load_plan
+        from hecmap.io.floorplan import load_plan
 
         walls = load_plan(args.walls).walls
     path = None
@@ -213,8 +213,9 @@ def _add_simulate(sub: argparse._SubParsersAction) -> None:
 def _run_simulate(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.logs import save_log
-    from hecmap.simulate import load_plan, simulate_log
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
 
     floats = ("beam_width", "max_range", "spacing", "critical_angle", "dropout", "odometry_drift")
     for name in (*floats, "heading_jitter"):
@@ -297,7 +298,7 @@ def _log_summary(log: Any) -> dict[str, Any]:
 
 
 def _run_points(args: argparse.Namespace) -> int:
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
 
     summary = _log_summary(load_log(args.log))
     if args.json:
@@ -360,7 +361,8 @@ def _add_convert(sub: argparse._SubParsersAction) -> None:
 def _run_convert(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.logs import emulate_sonar, load_log, save_log
+    from hecmap.io import load_log, save_log
+    from hecmap.sonar import emulate_sonar
 
     if args.transducers < 1:
         raise CLIError(f"--transducers must be at least 1, got {args.transducers}")
@@ -425,9 +427,9 @@ def _run_localize(args: argparse.Namespace) -> int:
     import math
     from pathlib import Path
 
+    from hecmap.io import load_scan
+    from hecmap.io.mapfile import load_map
     from hecmap.localize import global_localize, localize
-    from hecmap.logs import load_scan
-    from hecmap.mapfile import load_map
 
     if args.also and not args.global_:
         raise CLIError("--also only makes sense with --global")
@@ -496,9 +498,15 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("log", help="a log file (native, CARMEN, ROS bag, point file) or bundled name")
     p.add_argument("--out", default=None, help="map file to write (default: <log name>.map here)")
-    p.add_argument("--epochs", type=int, default=100, help="training epochs (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="seed of nodes and split (default 0)")
-    p.add_argument("--nodes", type=int, default=None, help="initial nodes (default: the model's)")
+    p.add_argument(
+        "--epochs", type=int, default=None, help="training epochs (default: the model's, 100)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of nodes (random_state) and split (default 0)"
+    )
+    p.add_argument(
+        "--nodes", type=int, default=None, help="initial nodes, n_nodes (default: the model's)"
+    )
     p.add_argument(
         "--holdout",
         type=float,
@@ -554,7 +562,7 @@ def _train_out(args: argparse.Namespace) -> Any:
     """The map path ``train`` writes (a ``pathlib.Path``), checked before training starts."""
     from pathlib import Path
 
-    from hecmap.mapfile import MAP_SUFFIX
+    from hecmap.io.mapfile import MAP_SUFFIX
 
     if args.out is not None:
         out = Path(args.out)
@@ -573,17 +581,25 @@ def _run_train(args: argparse.Namespace) -> int:
     import time
 
     from hecmap.grid import grid_nbytes
-    from hecmap.logs import load_log
-    from hecmap.mapfile import save_map
+    from hecmap.io import load_log
+    from hecmap.io.mapfile import save_map
     from hecmap.metrics import heldout_loglik, holdout_split
     from hecmap.model import HECKohonen
 
-    if not 1 <= args.epochs <= 100_000:
-        raise CLIError(f"--epochs must be between 1 and 100000, got {args.epochs}")
-    if args.nodes is not None and not 1 <= args.nodes <= 100_000:
-        raise CLIError(f"--nodes must be between 1 and 100000, got {args.nodes}")
-    if not 0 <= args.seed < 2**63:
-        raise CLIError(f"--seed must be a non-negative integer, got {args.seed}")
+    # The model checks its own parameters; each flag's error names the flag and the model's rule.
+    params: dict[str, Any] = {}
+    for flag, name, value in (
+        ("--epochs", "epochs", args.epochs),
+        ("--nodes", "n_nodes", args.nodes),
+        ("--seed", "random_state", args.seed),
+    ):
+        if value is not None:
+            try:
+                HECKohonen().set_params(**{name: value}).validate()
+            except ValueError as exc:
+                raise CLIError(f"{flag}: {exc}") from None
+            params[name] = value
+    model = HECKohonen(**params)
     if not (math.isfinite(args.holdout) and 0.0 <= args.holdout <= 0.9):
         raise CLIError(f"--holdout must be a fraction in [0, 0.9], got {args.holdout}")
     out = _train_out(args)
@@ -592,11 +608,7 @@ def _run_train(args: argparse.Namespace) -> int:
     if points.shape[0] < 2:
         raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
     train, heldout = holdout_split(points, args.holdout, seed=args.seed)
-    params: dict[str, Any] = {"epochs": args.epochs, "random_state": args.seed}
-    if args.nodes is not None:
-        params["n_nodes"] = args.nodes
-    model = HECKohonen(**params)
-    bar = _ProgressBar(args.epochs, enabled=not args.quiet)
+    bar = _ProgressBar(model.epochs, enabled=not args.quiet)
     seconds = 0.0
     done = 0
     steps = model.iter_fit(train)
@@ -670,8 +682,8 @@ def _add_info(sub: argparse._SubParsersAction) -> None:
 def _run_info(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from hecmap.io.mapfile import load_map, read_header
     from hecmap.levels import describe_levels
-    from hecmap.mapfile import load_map, read_header
 
     model = load_map(args.map)  # validates the whole file, not just the header
     head = read_header(args.map)
@@ -781,8 +793,8 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
 def _run_plan(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.contours import polygons_geojson
-    from hecmap.mapfile import load_map
+    from hecmap.io.exports import polygons_geojson
+    from hecmap.io.mapfile import load_map
     from hecmap.planning import plan, plan_summary
 
     p = _confidence_arg(args.confidence)
@@ -864,8 +876,9 @@ def _add_export(sub: argparse._SubParsersAction) -> None:
 def _run_export(args: argparse.Namespace) -> int:
     import math
 
-    from hecmap.contours import export_glb, path_polygons, polygons_geojson
-    from hecmap.mapfile import load_map
+    from hecmap.contours import path_polygons
+    from hecmap.io.exports import export_glb, polygons_geojson
+    from hecmap.io.mapfile import load_map
 
     p = _confidence_arg(args.confidence)
     if args.glb is None and args.geojson is None:

@@ -103,7 +103,6 @@ def staged_scorer(levels: Sequence[Any], stages: Sequence[Stage] = DEFAULT_STAGE
             raise ValueError(f"stage level {s.level} out of range: this map has {n} level(s)")
         key = (i, float(s.spread))
         if key not in built:
-            nodes = levels[i]
-            built[key] = HECScorer(nodes.means, nodes.covariances, nodes.counts, spread=s.spread)
+            built[key] = HECScorer(levels[i], spread=s.spread)
         out.append((built[key], s))
     return StagedScorer(out)

@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 
 from hecmap.calibration import GRID, Calibration, calibrate, inside_share
+from hecmap.data import bundled
+from hecmap.io import load_log
+from hecmap.io.mapfile import MapFileError, decode_map, encode_map, load_map, read_header, save_map
 from hecmap.levels import attach_levels, check_levels, fit_levels, pack_levels, unpack_levels
 from hecmap.localize import global_localize, localize, make_scorer
-from hecmap.logs import bundled, load_log, scan_from_log
-from hecmap.mapfile import MapFileError, decode_map, encode_map, load_map, read_header, save_map
+from hecmap.log import scan_from_log
 from hecmap.model import HECKohonen
 from hecmap.nodes import Nodes, chi2_radius
 
