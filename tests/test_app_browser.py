@@ -206,6 +206,22 @@ def test_full_speed_training_finishes(page: Any, inspector: Any) -> None:
     shot(page, "04-trained")
 
 
+def test_detail_control_draws_finer_levels(page: Any, inspector: Any) -> None:
+    """After training, the Detail level slider draws level 2's ellipses and the status line
+    gives K of the drawn level plus every level's count."""
+    levels = run(inspector, lambda: [lv.n_nodes for lv in inspector.features.session.model.levels_])
+    assert len(levels) == 3 and levels[0] < levels[1] < levels[2]
+    before = drawn(inspector.canvas, "ellipses")
+    set_number(page, "Detail level", "2")
+    counts = " / ".join(map(str, levels))
+    wait_text(page, rf"^Epoch 100/100 · rho 0\.00 · {levels[2]} nodes \(level 2 of {counts}\)", 10)
+    assert drawn(inspector.canvas, "ellipses") > before  # more rings, more segments
+    shot(page, "04b-detail-2")
+    set_number(page, "Detail level", "0")
+    wait_text(page, rf"^Epoch 100/100 · rho 0\.00 · {levels[0]} nodes \(level 0 of {counts}\)", 10)
+    assert drawn(inspector.canvas, "ellipses") == before
+
+
 def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
     page.get_by_role("button", name="Pick start & goal").click()
     wait_text(page, re.escape("Click the start on the map"))

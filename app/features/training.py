@@ -37,6 +37,8 @@ __all__ = [
 
 #: How long (s) nodes born by mitosis / pruned stay marked after an epoch.
 MARK_SECONDS = 0.8
+#: The detail slider's finest level (a default map has levels 0, 1 and 2).
+MAX_DETAIL = 2
 #: Shown when Play or Step is pressed after the last epoch; cleared by Reset.
 FINISHED_HINT = "Training finished: press Reset to train again."
 #: While playing, the page is redrawn at most this many times per second: a browser cannot
@@ -101,6 +103,7 @@ class TrainingState:
     pending_born: list[FloatArray] = field(default_factory=list)  # not drawn yet (while playing)
     pending_pruned: list[FloatArray] = field(default_factory=list)
     last_draw_at: float = 0.0
+    detail: int = 0  # the level of detail drawn (0: the compact map; finer once training ends)
 
 
 class Training:
@@ -121,6 +124,11 @@ class Training:
             self.speed = gui.add_slider(
                 "Epochs / s", 1, 60, 1, 30, hint="60 = full speed (as fast as epochs run)"
             )
+            self.detail = gui.add_slider(
+                "Detail level", 0, MAX_DETAIL, 1, 0,
+                hint="Which level of detail the ellipses show: 0 the compact map, finer levels "
+                "nested in it (built when training ends)",
+            )  # fmt: skip
             self.hint = gui.add_markdown("")
             self.plot = gui.add_uplot(
                 data=_EMPTY_PLOT,
@@ -171,6 +179,32 @@ class Training:
         def _(event: viser.GuiEvent) -> None:
             eps = float(self.speed.value)
             post(lambda: self.set_speed(eps), "speed", client_of(event), "speed")
+
+        @self.detail.on_update
+        def _(event: viser.GuiEvent) -> None:
+            level = int(self.detail.value)
+            post(lambda: self.set_detail(level), "detail", client_of(event), "detail")
+
+    def set_detail(self, level: int) -> None:
+        """Draw the ellipses of level of detail ``level`` (the finest when the map has fewer)."""
+        self.state.detail = max(0, int(level))
+        self._draw_map(None, None)
+        self._status()
+
+    def _levels(self) -> tuple[Nodes, ...]:
+        """The map's levels of detail once training has finished (else just the drawn nodes)."""
+        s = self.session
+        if s.nodes is None:
+            return ()
+        if self.state.finished and s.fitted and hasattr(s.model, "levels_"):
+            levels = tuple(s.model.levels_)
+            if np.array_equal(levels[0].means, s.nodes.means):
+                return levels
+        return (s.nodes,)
+
+    def _drawn(self) -> Nodes | None:
+        levels = self._levels()
+        return levels[min(self.state.detail, len(levels) - 1)] if levels else None
 
     # -- commands ------------------------------------------------------------------------------
     def reset(self, params: Mapping[str, Any] | None = None) -> None:
@@ -334,7 +368,9 @@ class Training:
     def _after_training(self) -> None:
         s = self.session
         if s.fitted:
-            s.nodes = s.model.nodes_
+            if hasattr(s.model, "levels_"):
+                s.model.levels_  # noqa: B018 - build the levels of detail (and calibration) now
+            s.nodes = s.model.nodes_  # level 0, with its calibrated contours
             self._draw_map(None, None)
         s.map_changed.emit(MapChange("settled"))
         self._status()
@@ -344,9 +380,10 @@ class Training:
         from hecmap.contours import ellipse_rings
 
         s = self.session
-        if s.nodes is None:
+        nodes = self._drawn()
+        if nodes is None:
             return
-        rings = ellipse_rings(s.nodes, s.confidence, style.ELLIPSE_VERTICES)
+        rings = ellipse_rings(nodes, s.confidence, style.ELLIPSE_VERTICES)
         s.canvas.segments("ellipses", draw.ring_segments(rings, style.ELLIPSES.z), style.ELLIPSES)
         marked = False
         seg = draw.EMPTY_SEGMENTS
@@ -365,7 +402,13 @@ class Training:
     def _status(self) -> None:
         st = self.state
         epochs = int(st.params["epochs"])
-        line = draw.format_status(st.epoch, epochs, st.rho, self.session.n_nodes)
+        levels = self._levels()
+        drawn = min(st.detail, len(levels) - 1) if levels else 0
+        k = levels[drawn].n_nodes if levels else 0
+        line = draw.format_status(st.epoch, epochs, st.rho, k)
+        if len(levels) > 1:
+            counts = " / ".join(str(lv.n_nodes) for lv in levels)
+            line += f" (level {drawn} of {counts})"
         if st.finished:
             line += " · done"
         elif st.playing:
