@@ -8,7 +8,7 @@ emulated sonar (fr079 thinned to every 8th scan with ``--quick``), the Crazyflie
    whole fit, and ``GaussianMixture`` fitted with the finest level's K. Level 0 of the room for
    seeds 0-9 (the paper's "fewer than 26").
 2. *Calibration*: the share of held-out points inside the p-contours (inside any node's contour
-   of the level, :func:`hecmap.calibration.inside_share`) for p = 0.5 ... 0.99, with the
+   of the level, :func:`hecmap.metrics.contour_calibration`) for p = 0.5 ... 0.99, with the
    chi-square radius and with the level's calibrated radius.
 3. *Size*: the map file (all levels, with and without the retained points), each level's nodes
    as float64, a raw 5 cm certainty grid, and that grid as a Nav2-style trinary PNG (free 254,
@@ -125,7 +125,11 @@ def levels_table(sets: Sequence[Dataset], quick: bool) -> Table:
 
 
 def calibration_table(sets: Sequence[Dataset]) -> Table:
-    from hecmap.calibration import inside_share
+    from hecmap.metrics import contour_calibration
+
+    def inside_share(nodes: Any, X: FloatArray, ps: Any, calibrated: bool = True) -> Any:
+        share = contour_calibration(nodes, X, [float(p) for p in ps], calibrated=calibrated)
+        return np.array([share[float(p)] for p in ps])
 
     t = Table(
         "Calibration: share of held-out points inside the p-contours, chi-square / calibrated",

@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.stats import chi2
 
-__all__ = ["GRID", "Calibration", "calibrate", "inside_share", "loo_distances"]
+__all__ = ["GRID", "Calibration", "calibrate", "loo_distances"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -145,19 +145,3 @@ def calibrate(nodes: Any, X: npt.ArrayLike, labels: npt.ArrayLike) -> Calibratio
     r2 = np.quantile(np.where(np.isfinite(q), q, finite.max()), GRID)
     r = np.maximum.accumulate(np.sqrt(np.maximum(r2, 1e-12)))
     return Calibration(GRID, r, nodes.dim)
-
-
-def inside_share(
-    nodes: Any, X: npt.ArrayLike, ps: npt.ArrayLike, *, calibrated: bool = True
-) -> Any:
-    """Fraction of the points ``X (N, d)`` inside the nodes' p-contours, for each p of ``ps``.
-
-    A point is inside when it lies inside *any* node's p-contour (``min_k D²_k <= r(p)²``, the
-    union of the drawn ellipses). With ``calibrated`` the radius is the nodes' calibrated one
-    (:meth:`hecmap.nodes.Nodes.radius`), otherwise the chi-square radius. On held-out points a
-    calibrated map gives about p.
-    """
-    levels = _check_p(ps).reshape(-1)
-    nearest = nodes.mahalanobis(np.asarray(X, dtype=np.float64)).min(axis=1)
-    r = np.atleast_1d(nodes.radius(levels, calibrated=calibrated))
-    return np.mean(nearest[:, None] <= (r**2)[None, :], axis=0)

@@ -70,14 +70,20 @@ def heldout_loglik(model: MapLike, X: npt.ArrayLike) -> float:
 
 
 def contour_calibration(
-    model: MapLike, X: npt.ArrayLike, ps: Iterable[float] = (0.5, 0.9, 0.95)
+    model: MapLike,
+    X: npt.ArrayLike,
+    ps: Iterable[float] = (0.5, 0.9, 0.95),
+    *,
+    calibrated: bool = True,
 ) -> dict[float, float]:
     """Fraction of the points of ``X`` (N, d) inside the ``p``-contour of their winning node.
 
     The winner of a point is its nearest node in Mahalanobis distance (a fitted HEC map's own
     winner, rho being 0 at the end of training), and node k's ``p``-contour is
-    ``{x : |W_k (x - m_k)| <= radius(p)}``. A calibrated map gives about ``p`` for held-out
-    points. Returns ``{p: fraction}``.
+    ``{x : |W_k (x - m_k)| <= radius(p)}``: with one radius per level this is "inside any of the
+    drawn ellipses". ``radius`` is the map's calibrated one (:meth:`hecmap.nodes.Nodes.radius`)
+    or, with ``calibrated=False``, the chi-square radius. A calibrated map gives about ``p`` for
+    held-out points. Returns ``{p: fraction}``.
     """
     nodes = as_nodes(model)
     pts = _check_X(X, nodes.dim)
@@ -86,7 +92,8 @@ def contour_calibration(
         if not 0.0 < p < 1.0:
             raise ValueError(f"contour levels must be in (0, 1), got {p!r}")
     own = nodes.mahalanobis(pts).min(axis=1)
-    return {p: float(np.mean(own <= nodes.radius(p) ** 2)) for p in levels}
+    r = {p: float(nodes.radius(p, calibrated=calibrated)) for p in levels}
+    return {p: float(np.mean(own <= r[p] ** 2)) for p in levels}
 
 
 def _lattice(

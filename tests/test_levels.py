@@ -14,13 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hecmap.calibration import GRID, Calibration, calibrate, inside_share
+from hecmap.calibration import GRID, Calibration, calibrate
 from hecmap.data import bundled
 from hecmap.io import load_log
 from hecmap.io.mapfile import MapFileError, decode_map, encode_map, load_map, read_header, save_map
 from hecmap.levels import attach_levels, check_levels, fit_levels, pack_levels, unpack_levels
 from hecmap.localize import global_localize, localize, make_scorer
 from hecmap.log import scan_from_log
+from hecmap.metrics import contour_calibration
 from hecmap.model import HECKohonen
 from hecmap.nodes import Nodes, chi2_radius
 
@@ -233,3 +234,10 @@ def test_global_localize_climbs_coarse_to_fine(room_model: HECKohonen, room_halv
     g = global_localize({"room": room_model, "room-level-0": room_model.levels_[0]}, scan)
     assert np.hypot(*(g.pose[:2] - scan.pose[:2])) <= 0.10
     assert g.climbs >= 3 and np.isfinite(g.score)
+
+
+def inside_share(
+    nodes: Nodes, X: np.ndarray, ps: np.ndarray, calibrated: bool = True
+) -> np.ndarray:
+    share = contour_calibration(nodes, X, [float(p) for p in ps], calibrated=calibrated)
+    return np.array([share[float(p)] for p in ps])
