@@ -62,7 +62,8 @@ def bundled_plan(name: str) -> Path | None:
 
 
 def resolve_log(name_or_path: str | os.PathLike[str]) -> Path:
-    """The file behind a log argument: an existing file, else a bundled environment's log.
+    """The file behind a log argument: an existing file (or ROS 2 bag folder), else a bundled
+    environment's log.
 
     Raises
     ------
@@ -70,13 +71,15 @@ def resolve_log(name_or_path: str | os.PathLike[str]) -> Path:
         If it is neither (the message lists the bundled names).
     """
     path = Path(name_or_path)
-    if path.is_file():
-        return path
+    if path.is_file() or (path / "metadata.yaml").is_file():
+        return path  # a file, or a ROS 2 bag folder
     envs = bundled()
     key = str(name_or_path)
     if key in envs:
         return envs[key]
     if path.is_dir():
-        raise LogFormatError(path, "is a folder, not a log file")
+        raise LogFormatError(
+            path, "is a folder, not a log file (a ROS 2 bag folder holds a metadata.yaml)"
+        )
     names = ", ".join(envs) or "none installed"
     raise LogFormatError(key, f"no such file or bundled log (bundled: {names})")
