@@ -50,6 +50,7 @@ Example::
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 import time
@@ -61,7 +62,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
-from hecmap.nodes import MapLike, as_nodes
+from hecmap.nodes import MapLike, Nodes, as_nodes
 from hecmap.se2 import angle_diff, robot_to_world, wrap
 
 __all__ = [
@@ -628,11 +629,16 @@ class GridScorer(_FieldScorer):
 def make_scorer(map: Any, **options: Any) -> Scorer:
     """The scorer for ``map``, with everything that does not depend on the scan precomputed.
 
-    ``map`` may be an HEC map (a :class:`~hecmap.nodes.Nodes` or a fitted model), a
-    :class:`~hecmap.grid.CertaintyGrid`, a :class:`PointMap`, or a scorer already built (returned
-    unchanged). ``options`` are the keyword options of that map's scorer (:class:`HECScorer`,
-    :class:`GridScorer`, :class:`PointMapScorer`); an unknown name raises ``ValueError`` listing
-    the valid ones.
+    ``map`` may be an HEC map (a :class:`~hecmap.nodes.Nodes`, a tuple of levels, or a fitted
+    model), a :class:`~hecmap.grid.CertaintyGrid`, a :class:`PointMap`, or a scorer already built
+    (returned unchanged). ``options`` are the keyword options of that map's scorer
+    (:class:`HECScorer`, :class:`GridScorer`, :class:`PointMapScorer`); an unknown name raises
+    ``ValueError`` listing the valid ones.
+
+    A fitted model (or a loaded map, or a tuple of levels) without options gets the
+    coarse-to-fine scorer over its levels of detail (:class:`~hecmap.coarse_to_fine.StagedScorer`;
+    ``stages=`` gives another plan); with :class:`HECScorer` options, one scorer of level
+    ``level`` (an option, default 0). One level (a ``Nodes``) gets one :class:`HECScorer`.
     """
     from hecmap.grid import CertaintyGrid
 
@@ -640,6 +646,9 @@ def make_scorer(map: Any, **options: Any) -> Scorer:
         if options:
             raise ValueError("options given with an already-built scorer; build a new one")
         return map
+    staged = _leveled_scorer(map, options)
+    if staged is not None:
+        return staged
     cls: type[_FieldScorer]
     args: tuple[Any, ...]
     if isinstance(map, PointMap):
@@ -667,6 +676,26 @@ def make_scorer(map: Any, **options: Any) -> Scorer:
             f"{', '.join(valid)}"
         )
     return cls(*args, **options)
+
+
+def _leveled_scorer(map: Any, options: dict[str, Any]) -> Scorer | None:
+    """The scorer of an HEC map with levels (a fitted model, a loaded map, a tuple of ``Nodes``):
+    coarse-to-fine without options, else one level's :class:`HECScorer`. None for other maps
+    (one ``Nodes`` is one level: a plain :class:`HECScorer`)."""
+    from hecmap.coarse_to_fine import staged_scorer
+    from hecmap.levels import as_levels
+
+    leveled = hasattr(type(map), "levels_") and hasattr(map, "means_")
+    leveled = leveled or (isinstance(map, tuple) and bool(map) and isinstance(map[0], Nodes))
+    if not leveled:
+        return None
+    levels = as_levels(map)
+    if not options or set(options) == {"stages"}:
+        return staged_scorer(levels, *([options["stages"]] if options else []))
+    level = int(options.pop("level", 0))
+    if not -len(levels) <= level < len(levels):
+        raise ValueError(f"level {level} out of range: this map has {len(levels)} level(s)")
+    return make_scorer(levels[level], **options) if options else staged_scorer([levels[level]])
 
 
 # --- the climb -----------------------------------------------------------------------------------
@@ -839,8 +868,53 @@ def iter_localize(
     never decrease. Arguments as :func:`localize`; a generator for the inspector to animate.
     """
     scorer = make_scorer(map)
-    prepared = scorer.prepare(as_scan_points(scan))
-    yield from _climb(scorer, prepared, _as_pose(guess), climb)
+    yield from _staged_climb(scorer, as_scan_points(scan), _as_pose(guess), climb)
+
+
+def _staged_climb(
+    scorer: Any, pts: FloatArray, guess: FloatArray, climb: Climb
+) -> Generator[ClimbStep, None, tuple[int, bool]]:
+    """One climb per stage of a coarse-to-fine scorer (or one climb), each from where the last
+    ended: yields the guess and every accepted move; returns ``(evaluations, capped)``, capped
+    when a stage stopped at ``max_moves``."""
+    pose, evaluations, capped = guess, 0, False
+    for i, (stage_scorer, stage_climb) in enumerate(_stages(scorer, climb)):
+        run = _climb(stage_scorer, stage_scorer.prepare(pts), pose, stage_climb)
+        n = 0
+        while True:
+            try:
+                step = next(run)
+            except StopIteration as stop:
+                evaluations += int(stop.value)
+                break
+            n += 1
+            if i and n == 1:
+                continue  # a later stage starts where the previous one ended
+            pose = step.pose
+            yield ClimbStep(step.pose, step.score, step.step_xy, step.step_theta,
+                            evaluations + step.evaluations)  # fmt: skip
+        capped = capped or n - 1 >= climb.max_moves
+    return evaluations, capped
+
+
+def _first_stage(scorer: Any) -> Any:
+    """The scorer a coarse-to-fine plan starts with (the scorer itself for any other)."""
+    return _stages(scorer, Climb())[0][0]
+
+
+def _stages(scorer: Any, climb: Climb) -> list[tuple[Any, Climb]]:
+    """The climbs to run: one per coarse-to-fine stage, its first steps the stage's (capped by
+    ``climb``'s) and the rest ``climb``'s; or the scorer itself with ``climb``."""
+    from hecmap.coarse_to_fine import StagedScorer
+
+    if not isinstance(scorer, StagedScorer):
+        return [(scorer, climb)]
+    out = []
+    for sc, st in scorer.stages:
+        sx = max(min(st.step_xy, climb.step_xy), climb.min_step_xy)
+        sth = max(min(st.step_theta, climb.step_theta), climb.min_step_theta)
+        out.append((sc, dataclasses.replace(climb, step_xy=sx, step_theta=sth)))
+    return out
 
 
 def localize(
@@ -851,9 +925,11 @@ def localize(
     Parameters
     ----------
     map
-        An HEC map (a :class:`~hecmap.nodes.Nodes` or a fitted model), a ``CertaintyGrid``, a
-        :class:`PointMap`, or a scorer from :func:`make_scorer` (build once, localize many scans;
-        scorer options go there).
+        An HEC map (a fitted model or loaded map: climbed coarse-to-fine over its levels of
+        detail, :mod:`hecmap.coarse_to_fine`; or one level, a :class:`~hecmap.nodes.Nodes`,
+        climbed once), a
+        ``CertaintyGrid``, a :class:`PointMap`, or a scorer from :func:`make_scorer` (build once,
+        localize many scans; scorer options go there).
     scan
         Robot-frame points ``(N, 2)`` or a ``Scan`` (its ``points``).
     guess : (3,)
@@ -865,14 +941,13 @@ def localize(
     t0 = time.perf_counter()
     scorer = make_scorer(map)
     pts = as_scan_points(scan)
-    prepared = scorer.prepare(pts)
     steps: list[ClimbStep] = []
-    run = _climb(scorer, prepared, _as_pose(guess), climb)
+    run = _staged_climb(scorer, pts, _as_pose(guess), climb)
     while True:
         try:
             steps.append(next(run))
         except StopIteration as stop:
-            evaluations = int(stop.value)
+            evaluations, capped = stop.value
             break
     last = steps[-1]
     confidence = float(np.mean(scorer.explained(robot_to_world(pts, last.pose))))
@@ -885,7 +960,7 @@ def localize(
         seconds=seconds,
         confidence=confidence,
         path=np.array([s.pose for s in steps]),
-        converged=len(steps) - 1 < climb.max_moves,
+        converged=not capped,
         kind=scorer.kind,
     )
 
@@ -1047,6 +1122,7 @@ def global_localize(
     distinct_theta: float = math.radians(15.0),
     seed: int = 0,
     climb: Climb = Climb(),
+    finish: int = 3,
 ) -> GlobalResult:
     """Where is the robot, and in which map? Climbs from a coarse lattice of poses over each map.
 
@@ -1056,7 +1132,9 @@ def global_localize(
     ``coarse_resolution`` m and blurred by ``coarse_blur`` m, so a start a few decimetres and
     degrees from the truth still scores well); the ``climbs`` best starts, at least ``grid_step``
     apart, are climbed with all the points against the map itself (:func:`localize` with
-    ``climb``). The best climb over all maps wins.
+    ``climb``). The best climb over all maps wins. With a coarse-to-fine map (an HEC map's
+    default) every start climbs the plan's first, wide stage, and the ``finish`` best over all
+    maps then climb every stage (their final scores decide the winner and the runner-up).
 
     ``maps`` is one map (or scorer) or a mapping ``name -> map``; for scorer options pass scorers
     from :func:`make_scorer`. Maps of different kinds give scores in different units; compare
@@ -1076,6 +1154,7 @@ def global_localize(
         else pts[rng.choice(pts.shape[0], coarse_points, replace=False)]
     )
     results: list[tuple[str, LocalizeResult]] = []
+    finishers: dict[str, Any] = {}
     n_candidates = 0
     for name, m in named.items():
         scorer = make_scorer(m)
@@ -1091,9 +1170,19 @@ def global_localize(
                 chosen.append(p)
             if len(chosen) >= climbs:
                 break
+        first = _first_stage(scorer)
         for p in chosen:
-            results.append((name, localize(scorer, pts, p, climb=climb)))
+            # coarse-to-fine maps: every start climbs the first (wide) stage only ...
+            results.append((name, localize(first, pts, p, climb=climb)))
+        finishers[name] = scorer
     results.sort(key=lambda nr: -nr[1].score)
+    # ... and the best few finish the climb (scores of different stages do not compare)
+    staged = {n for n, sc in finishers.items() if _first_stage(sc) is not sc}
+    if staged:
+        top = [(n, r) for n, r in results if n in staged][:finish]
+        done = [(n, localize(finishers[n], pts, r.pose, climb=climb)) for n, r in top]
+        done.sort(key=lambda nr: -nr[1].score)
+        results = done + [nr for nr in results if nr[0] not in staged]
     best_name, best = results[0]
     runner: tuple[str, LocalizeResult] | None = None
     for name, r in results[1:]:

@@ -61,6 +61,7 @@ import numpy.typing as npt
 from scipy import special
 
 from hecmap.compactness import LAWS, grouped_ks
+from hecmap.levels import DEFAULT_DETAIL_POINTS, DEFAULT_LEVELS
 from hecmap.nodes import Nodes, principal_axes
 
 #: A node whose divisions failed this often (a daughter pruned soon after maturing) is no longer
@@ -484,7 +485,23 @@ class _Boolean:
         return "True or False"
 
 
-_Constraint = _Interval | _Options | _Boolean | _Seed
+class _Sizes:
+    """A tuple (or list) of ints, each at least ``low``."""
+
+    def __init__(self, low: int) -> None:
+        self.low = low
+
+    def accepts(self, value: Any) -> bool:
+        return isinstance(value, list | tuple) and all(
+            isinstance(v, int | np.integer) and not isinstance(v, bool) and v >= self.low
+            for v in value
+        )
+
+    def __str__(self) -> str:
+        return f"a tuple of ints >= {self.low}"
+
+
+_Constraint = _Interval | _Options | _Boolean | _Seed | _Sizes
 _BOOL = _Boolean()
 
 
@@ -516,6 +533,8 @@ _PARAMETER_CONSTRAINTS: dict[str, _Constraint] = {
     "update_epochs": _Interval(int, 0),
     "chunk_size": _Interval(int, 1),
     "bin_size": _Interval(float, 0.0, open_low=True, or_none=True),
+    "levels": _Sizes(3),
+    "detail_points": _Interval(int, 2, or_none=True),
     "random_state": _Seed(),
 }
 
@@ -618,6 +637,15 @@ class HECKohonen:
         together, by their centroid, while the node means and covariances stay exact sums over
         the raw points and the KS test and retained points still use the raw points. On the
         1.7 M-point fr079 log a 1 cm grid keeps ~1/4 of the points as representatives.
+    levels : tuple of int, default (60,)
+        KS minimum node sizes of the finer levels of detail built at the end of training
+        (:mod:`hecmap.levels`): mitosis continues inside each node, so every finer node has a
+        parent.
+    detail_points : int or None, default 20
+        A last, finest level whose nodes divide by size (every node of this many points or more)
+        rather than by the KS test: the level localization climbs on. With ``levels=()`` and
+        ``detail_points=None`` the map has level 0 only. Each finer level holds at most
+        ``4 · max_nodes`` nodes.
     random_state : int, numpy Generator or None
         Seeds the initial nodes and the subsamples (``np.random.default_rng``).
 
@@ -638,6 +666,13 @@ class HECKohonen:
     retained_labels_ : (R,) int64
     n_features_in_ : int
     history_ : list of EpochStats
+    nodes_ : hecmap.nodes.Nodes
+        Level 0 (the same nodes as ``means_``, ``covariances_``, ``counts_``), calibrated.
+    levels_ : tuple of hecmap.nodes.Nodes
+        All levels of detail, coarsest first: ``levels_[0]`` is ``nodes_``, each finer level's
+        ``parents`` index the level above, each carries its contour calibration. Built on first
+        use after :meth:`fit`, :meth:`partial_fit` or :meth:`update` (from their data), stored in
+        the map file.
 
     Examples
     --------
@@ -696,6 +731,8 @@ class HECKohonen:
         update_epochs: int = 5,
         chunk_size: int = 65536,
         bin_size: float | None = None,
+        levels: tuple[int, ...] = DEFAULT_LEVELS,
+        detail_points: int | None = DEFAULT_DETAIL_POINTS,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.n_nodes = n_nodes
@@ -722,6 +759,8 @@ class HECKohonen:
         self.update_epochs = update_epochs
         self.chunk_size = chunk_size
         self.bin_size = bin_size
+        self.levels = levels
+        self.detail_points = detail_points
         self.random_state = random_state
 
     # -- sklearn plumbing --------------------------------------------------------------------
@@ -791,6 +830,9 @@ class HECKohonen:
         consumer; assigning new arrays (as training and the map file reader do) makes a new one.
         """
         means, covs, counts = self.means_, self.covariances_, self.counts_
+        levels = self._current_levels()
+        if levels is not None:
+            return levels[0]  # the same nodes, with their contour calibration
         cached = self.__dict__.get("_nodes")
         if cached is not None and cached[0] is means and cached[1] is covs and cached[2] is counts:
             return cast(Nodes, cached[3])
@@ -888,9 +930,12 @@ class HECKohonen:
         return self._data
 
     def fit(self, X: npt.ArrayLike, y: Any = None) -> HECKohonen:
-        """Train from scratch for ``epochs`` epochs. Returns ``self``."""
+        """Train from scratch for ``epochs`` epochs, then build the levels of detail. Returns
+        ``self``."""
         for _ in self.iter_fit(X):
             pass
+        if self._data is not None:
+            self._fit_levels(self._data)
         return self
 
     def iter_fit(self, X: npt.ArrayLike) -> Iterator[EpochStats]:
@@ -948,7 +993,64 @@ class HECKohonen:
         rho = float(self.rho_)
         for _ in range(int(self.update_epochs)):
             self._epoch(data, rho=rho, beta=0.0)
+        self._fit_levels(data)
         return self
+
+    # -- levels of detail ---------------------------------------------------------------------
+
+    def _fit_levels(self, data: _Data) -> None:
+        """Build every level of detail from the bound data (its representatives, weighted)."""
+        from hecmap.levels import attach_levels, fit_levels
+
+        level0 = Nodes(self.means_, self.covariances_, self.counts_)
+        grows = self.mitosis and self._fixed_rho is None
+        sizes = tuple(int(m) for m in self.levels) if grows else ()
+        detail = None if not grows or self.detail_points is None else int(self.detail_points)
+        weights = data.FT[-1]
+        levels, _ = fit_levels(
+            data.X,
+            self.predict(data.X),
+            level0,
+            sizes,
+            detail,
+            weights=None if np.all(weights == 1.0) else weights,
+            eps=float(self.eps),
+            alpha=float(self.alpha),
+            calibrated=bool(self.calibrated),
+            law=str(self.law),
+            split_radius=float(self.split_radius),
+            max_nodes=4 * int(self.max_nodes),
+        )
+        attach_levels(self, levels)
+
+    @property
+    def levels_(self) -> tuple[Nodes, ...]:
+        """All levels of detail, coarsest first (see the class docstring).
+
+        Built on first use from the data the map was last trained on (so training and
+        animating epochs never wait for them), then kept until the nodes change.
+        """
+        self._check_fitted()
+        levels = self._current_levels()
+        if levels is not None:
+            return levels
+        data = getattr(self, "_data", None)
+        if data is not None:
+            self._fit_levels(data)
+            return cast(tuple[Nodes, ...], self.__dict__["_levels"])
+        return (self.nodes_,)
+
+    def _current_levels(self) -> tuple[Nodes, ...] | None:
+        """The built levels while they match ``means_`` and ``covariances_``, else None."""
+        levels = self.__dict__.get("_levels")
+        of = self.__dict__.get("_levels_of")
+        if levels is None or of is None:
+            return None
+        return (
+            cast(tuple[Nodes, ...], levels)
+            if (of[0] is self.means_ and of[1] is self.covariances_)
+            else None
+        )
 
     # -- one epoch: five steps ---------------------------------------------------------------
 
@@ -1272,14 +1374,17 @@ class HECKohonen:
         return float(np.mean(self.score_samples(X)))
 
     def confidence(self, X: npt.ArrayLike) -> FloatArray:
-        """The chi²(d) level ``(N,)`` of the winner's contour through each point (0 at its mean,
-        -> 1 far away): a point lies inside its node's p-contour when ``confidence <= p``."""
+        """The level ``(N,)`` of the winner's contour through each point (0 at its mean, -> 1 far
+        away): a point lies inside its node's p-contour when ``confidence <= p``. The calibrated
+        level (:mod:`hecmap.calibration`) once the levels are built, else the chi²(d) one."""
         self._check_fitted()
         X = _check_X(X, self.n_features_in_)
         win = self.predict(X)
         W = self.nodes_.whiteners
         y = np.einsum("nij,nj->ni", W[win], X - self.means_[win])
-        return special.chdtr(X.shape[1], np.einsum("ni,ni->n", y, y))
+        d2 = np.einsum("ni,ni->n", y, y)
+        cal = self.nodes_.calibration
+        return special.chdtr(X.shape[1], d2) if cal is None else cal.level(d2)
 
 
 class EuclideanKohonen(HECKohonen):
@@ -1325,5 +1430,7 @@ class EuclideanKohonen(HECKohonen):
             update_epochs=update_epochs,
             chunk_size=chunk_size,
             bin_size=bin_size,
+            levels=(),
+            detail_points=None,
             random_state=random_state,
         )

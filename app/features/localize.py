@@ -30,6 +30,10 @@ __all__ = ["Localize", "LocalizeState"]
 #: The ghost robot's climb: frames per second, and the longest it may take (s).
 ANIMATION_FPS = 30.0
 ANIMATION_MAX_SECONDS = 1.5
+#: Points a dropped robot's scan of a ring log should hold (the window of readings is sized to
+#: it): 8 readings of the drone's 4-beam ring are 32 points, too few to fix a pose (median
+#: error 35 cm in ``benchmarks/bench_localize.py``'s drop table; about 192 points: 4 cm).
+SCAN_POINTS = 192
 
 
 @dataclass
@@ -109,10 +113,11 @@ class Localize:
 
         st, s = self.state, self.session
         known = truth is not None and bool(np.isfinite(truth).all())
+        target = self._map()
         if st.global_search or not known:
-            result, how = global_localize(s.nodes, scan).result, "global search"
+            result, how = global_localize(target, scan).result, "global search"
         else:
-            result = localize(s.nodes, scan, self._guess(truth))  # type: ignore[arg-type]
+            result = localize(target, scan, self._guess(truth))  # type: ignore[arg-type]
             how = f"from a guess {st.offset_xy:.2f} m / {st.offset_deg:.1f}° off"
         st.estimate, st.truth = result, truth if known else None
         pose = np.asarray(result.pose, dtype=np.float64)
@@ -153,6 +158,15 @@ class Localize:
         return max(0.0, st.next_frame_at - now) if st.animation else None
 
     # -- helpers -------------------------------------------------------------------------------
+    def _map(self) -> Any:
+        """What the climb runs on: the model itself (coarse-to-fine over its levels of detail)
+        while it holds the drawn map, else the drawn nodes."""
+        s = self.session
+        model = s.model
+        if s.fitted and s.nodes is not None and np.array_equal(model.means_, s.nodes.means):
+            return model
+        return s.nodes
+
     def _on_pick(self, mode: str | None) -> None:
         if mode == "robot":
             show_text(self.text, "Click where to drop the robot on the map.")
@@ -181,7 +195,11 @@ class Localize:
 
         d = np.hypot(*(data.scan_poses[:, :2] - pose[:2]).T)
         i = int(np.argmin(d))
-        count = 1 if getattr(data.log, "kind", "") == "laser" else 8
+        # A laser reading is a scan; a ring's readings are few points each (4 on the drone):
+        # take a window of about SCAN_POINTS points, as the localization benchmark does.
+        per_reading = max(1.0, len(data.points) / max(1, data.scan_poses.shape[0]))
+        ring = max(1, min(96, round(SCAN_POINTS / per_reading)))
+        count = 1 if getattr(data.log, "kind", "") == "laser" else ring
         count = max(1, min(count, data.scan_poses.shape[0] - i))
         return scan_from_log(data.log, i, count)
 
