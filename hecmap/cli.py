@@ -572,6 +572,7 @@ def _run_train(args: argparse.Namespace) -> int:
     import math
     import time
 
+    from hecmap.explored import attach
     from hecmap.grid import grid_nbytes
     from hecmap.logs import load_log
     from hecmap.mapfile import save_map
@@ -612,6 +613,7 @@ def _run_train(args: argparse.Namespace) -> int:
             bar.update(done, stats.n_nodes, seconds)
     finally:
         bar.close()
+    attach(model, log)  # the explored space, from the same log
     loglik = heldout_loglik(model, heldout) if heldout.shape[0] else None
     if loglik is not None and not math.isfinite(loglik):  # JSON has no -inf; report "none"
         loglik = None
@@ -628,6 +630,7 @@ def _run_train(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "heldout_loglik": loglik,
         "grid_bytes_5cm": grid_bytes,
+        "explored_m2": None if model.explored_ is None else float(model.explored_.area),
     }
     extra = {k: summary[k] for k in ("points", "heldout_points", "seconds", "heldout_loglik")}
     save_map(model, out, source=log.source or str(args.log), extra={**extra, "seed": args.seed})
@@ -688,6 +691,7 @@ def _run_info(args: argparse.Namespace) -> int:
         "epochs": int(getattr(model, "n_epochs_", 0)),
         "points": int(model.counts_.sum()),
         "retained_points": int(getattr(model, "retained_points_", model.means_[:0]).shape[0]),
+        "explored_m2": None if model.explored_ is None else round(float(model.explored_.area), 3),
         "params": head["params"],
         "extra": head.get("extra", {}),
     }
@@ -704,6 +708,10 @@ def _run_info(args: argparse.Namespace) -> int:
     )
     print(f"  source    {info['source'] or '(unknown)'}")
     print(f"  retained  {info['retained_points']:,} points")
+    explored = info["explored_m2"]
+    print(
+        f"  explored  {'none (plans treat unknown space as free)' if explored is None else f'{explored:g} m²'}"
+    )
     print("  params    " + " ".join(f"{k}={v}" for k, v in info["params"].items()))
     if info["extra"]:
         extra = " ".join(
@@ -765,6 +773,11 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
         default="circumscribed",
         help="node polygon convention (default circumscribed: contains the contour)",
     )
+    p.add_argument(
+        "--unexplored",
+        action="store_true",
+        help="let the path leave the map's explored space (default: stay inside it)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--geojson", default=None, metavar="OUT", help="write polygons + path here")
     p.set_defaults(run=_run_plan)
@@ -772,8 +785,10 @@ def _add_plan(sub: argparse._SubParsersAction) -> None:
 
 def _run_plan(args: argparse.Namespace) -> int:
     import math
+    import warnings
 
     from hecmap.contours import polygons_geojson
+    from hecmap.explored import UnexploredWarning, explored_space
     from hecmap.mapfile import load_map
     from hecmap.planning import plan, plan_summary
 
@@ -789,16 +804,21 @@ def _run_plan(args: argparse.Namespace) -> int:
     if args.bounds is not None:
         bounds = "map" if args.bounds == "map" else _floats(args.bounds, 4, "--bounds")
     model = load_map(args.map)
-    result = plan(
-        model,
-        start,
-        goal,
-        p=p,
-        robot_radius=args.robot_radius,
-        bounds=bounds,  # type: ignore[arg-type]
-        p_floor=floor,
-        convention=args.convention,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnexploredWarning)
+        result = plan(
+            model,
+            start,
+            goal,
+            p=p,
+            robot_radius=args.robot_radius,
+            bounds=bounds,  # type: ignore[arg-type]
+            p_floor=floor,
+            convention=args.convention,
+            explored=not args.unexplored,
+        )
+    for w in caught[:1]:
+        print(f"hecmap: note: {w.message}", file=sys.stderr)
     if args.geojson is not None:
         polygons_geojson(
             result.polygons,
@@ -807,8 +827,10 @@ def _run_plan(args: argparse.Namespace) -> int:
                 "confidence": result.confidence,
                 "found": result.found,
                 "length": result.length if result.found else None,
+                "explored": result.explored,
             },
             out=args.geojson,
+            explored=explored_space(model),
         )
     if args.json:
         _print_json(plan_summary(result))
@@ -857,6 +879,7 @@ def _run_export(args: argparse.Namespace) -> int:
     import math
 
     from hecmap.contours import export_glb, path_polygons, polygons_geojson
+    from hecmap.explored import explored_space
     from hecmap.mapfile import load_map
 
     p = _confidence_arg(args.confidence)
@@ -875,7 +898,11 @@ def _run_export(args: argparse.Namespace) -> int:
             raise CLIError("--geojson needs a 2-D map")
         polys = path_polygons(model, p, args.robot_radius)
         polygons_geojson(
-            polys, None, {"confidence": p, "robot_radius": args.robot_radius}, out=args.geojson
+            polys,
+            None,
+            {"confidence": p, "robot_radius": args.robot_radius},
+            out=args.geojson,
+            explored=explored_space(model),
         )
         print(f"wrote {args.geojson} ({len(polys)} polygons)")
     return 0

@@ -135,22 +135,40 @@ def ellipse_rings(
         raise ValueError(f"a ring needs n >= 3 vertices, got {n!r}")
     if not (math.isfinite(offset) and offset >= 0.0):
         raise ValueError(f"offset (robot radius) must be finite and >= 0, got {offset!r}")
+    shape, grow = ring_parts(c, n, convention, offset)
+    return m[:, None, :] + float(confidence_radius(p, 2)) * shape + grow
+
+
+def ring_parts(
+    covs: npt.ArrayLike,
+    n: int = 16,
+    convention: Convention = "circumscribed",
+    offset: float = 0.0,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The two parts of every node's ring: ``ring(p) = mean + r(p) * shape + grow``, (K, n, 2) each.
+
+    ``r(p)`` is the whitened contour radius; ``shape`` is the ring at ``r = 1`` around the origin
+    and ``grow`` the vertices' displacement by the ``offset`` (robot radius). Circumscribed rings
+    are ``r * conv(shape)`` Minkowski-plus ``conv(grow)``, two polygons with the same edge
+    normals (the mitred offset moves every edge out by ``offset``), which is what lets
+    :mod:`hecmap.relaxation` find the confidence at which two rings stop touching in closed form.
+    """
+    c = np.asarray(covs, dtype=np.float64)
+    _check_convention(convention)
     n = int(n)
-    r = float(confidence_radius(p, 2))
     theta = 2.0 * np.pi * np.arange(n) / n
     unit = np.stack([np.cos(theta), np.sin(theta)], axis=-1)  # (n, 2)
     a = _axes(c)  # (K, 2, 2)
-    scale = r if convention == "inscribed" else r / math.cos(math.pi / n)
-    rings = m[:, None, :] + scale * np.einsum("kij,nj->kni", a, unit)
-    if offset > 0.0:
-        if convention == "inscribed":
-            # Outward normal of the ellipse at A u is A^-T u (then normalised).
-            normals = np.einsum("kji,nj->kni", np.linalg.inv(a), unit)
-            normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
-            rings = rings + offset * normals
-        else:
-            rings = _mitre_offset(rings, offset)
-    return rings
+    scale = 1.0 if convention == "inscribed" else 1.0 / math.cos(math.pi / n)
+    shape = scale * np.einsum("kij,nj->kni", a, unit)
+    if offset <= 0.0:
+        return shape, np.zeros_like(shape)
+    if convention == "inscribed":
+        # Outward normal of the ellipse at A u is A^-T u (then normalised).
+        normals = np.einsum("kji,nj->kni", np.linalg.inv(a), unit)
+        normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+        return shape, offset * normals
+    return shape, _mitre_offset(shape, offset) - shape
 
 
 def _mitre_offset(rings: npt.NDArray[np.float64], offset: float) -> npt.NDArray[np.float64]:
@@ -320,14 +338,21 @@ def polygons_geojson(
     path: npt.ArrayLike | None = None,
     properties: dict[str, Any] | None = None,
     out: str | Path | None = None,
+    explored: Any = None,
 ) -> dict[str, Any]:
     """A GeoJSON FeatureCollection of the polygons (``kind: obstacle``) and optionally the path.
 
-    ``path`` (k, 2) with k >= 2 is added as a LineString feature (``kind: path``). ``properties``
-    are copied onto the collection (e.g. the confidence used). With ``out`` the document is also
-    written there (atomically). Coordinates are the map's metres, not longitude/latitude.
+    ``path`` (k, 2) with k >= 2 is added as a LineString feature (``kind: path``), ``explored``
+    (a shapely Polygon or MultiPolygon: the map's explored space) as ``kind: explored``.
+    ``properties`` are copied onto the collection (e.g. the confidence used). With ``out`` the
+    document is also written there (atomically). Coordinates are the map's metres, not
+    longitude/latitude.
     """
     features: list[dict[str, Any]] = []
+    if explored is not None and not explored.is_empty:
+        features.append(
+            {"type": "Feature", "properties": {"kind": "explored"}, "geometry": mapping(explored)}
+        )
     for i, poly in enumerate(polygons):
         features.append(
             {

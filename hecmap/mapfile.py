@@ -61,7 +61,9 @@ __all__ = [
 #: The format name every map file's header carries.
 MAP_FORMAT = "hecmap-map"
 #: Version of the layout written by this hecmap; files with a larger version are refused.
-MAP_FORMAT_VERSION = 1
+#: Version 2 adds the optional explored space (arrays ``explored_coords_``, ``explored_rings_``,
+#: ``explored_polygons_``: shapely's ragged layout of a MultiPolygon); version 1 files have none.
+MAP_FORMAT_VERSION = 2
 #: Conventional file name suffix.
 MAP_SUFFIX = ".map"
 
@@ -85,7 +87,9 @@ _DTYPES: dict[str, type[np.generic]] = {
 #: Learned attributes a map must hold; everything else ending in ``_`` is optional.
 _REQUIRED = ("means_", "covariances_", "counts_")
 #: Learned attributes not written (the per-epoch training history can be large and is rebuilt).
-_SKIPPED = frozenset({"history_"})
+_SKIPPED = frozenset({"history_", "explored_"})
+#: The arrays that hold the explored space (see :func:`hecmap.explored.to_arrays`).
+_EXPLORED = ("explored_coords_", "explored_rings_", "explored_polygons_")
 
 
 # ---------------------------------------------------------------------------------- writing
@@ -192,6 +196,11 @@ def encode_map(
     means = arrays["means_"]
     if means.ndim != 2:
         raise ValueError(f"means_ must be (K, d), got shape {means.shape}")
+    from hecmap.explored import explored_space, to_arrays
+
+    space = explored_space(model)
+    if space is not None:
+        arrays.update(to_arrays(space))
     params, dropped = _model_params(model)
     if extra is not None:
         try:
@@ -541,6 +550,7 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
             validate()
     except (TypeError, ValueError) as exc:
         raise MapFileError(path, f"bad training parameters for {cls.__name__}: {exc}") from None
+    explored = _explored(arrays, path)
     _check_arrays(arrays, header, path)
     _check_scalars(header, path)
     for name, value in header["attributes"].items():
@@ -550,7 +560,25 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
         setattr(model, name, arr)
     model.n_features_in_ = int(header["n_features"])
     model.history_ = []
+    model.explored_ = explored
     return model
+
+
+def _explored(arrays: dict[str, np.ndarray], path: str | Path) -> Any:
+    """Take the explored-space arrays out of ``arrays``; the region, or None without them."""
+    present = [name for name in _EXPLORED if name in arrays]
+    if not present:
+        return None
+    if len(present) != len(_EXPLORED):
+        missing = sorted(set(_EXPLORED) - set(present))
+        raise MapFileError(path, f"explored space is incomplete: field {missing[0]!r} is missing")
+    from hecmap.explored import from_arrays
+
+    parts = [arrays.pop(name) for name in _EXPLORED]
+    try:
+        return from_arrays(*parts)
+    except ValueError as exc:
+        raise MapFileError(path, f"field 'explored_coords_': {exc}") from None
 
 
 def load_map(path: str | os.PathLike[str]) -> Any:

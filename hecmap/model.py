@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 from scipy import special
+from shapely.geometry import MultiPolygon, Polygon
 
 from hecmap.compactness import LAWS, grouped_ks
 
@@ -695,6 +696,8 @@ class HECKohonen:
         self._rng = rng
         self.retained_points_ = np.empty((0, d))
         self.retained_labels_ = np.empty(0, dtype=np.int64)
+        #: The region the training log's sensor saw free (set by hecmap.explored.attach).
+        self.explored_: Polygon | MultiPolygon | None = None
         self._reset_private(k, d)
 
     def _reset_private(self, k: int, d: int) -> None:
@@ -797,13 +800,16 @@ class HECKohonen:
         self._epoch(self._bind_data(X))
         return self
 
-    def update(self, X_new: npt.ArrayLike) -> HECKohonen:
+    def update(self, X_new: npt.ArrayLike, *, explored: Any = None) -> HECKohonen:
         """Incremental learning (paper §2.3): a few epochs on new points plus retained ones.
 
         Each retained point stands for ``counts_[k] / retained_k`` old points of its node (that
         weight enters the means and covariances), so the map adapts to ``X_new`` without
         forgetting the rest. ``rho`` stays at its final value and there is no neighbourhood;
         mitosis and pruning work as in training.
+
+        ``explored``: the readings ``X_new`` came from (a :class:`hecmap.logs.SonarLog`) or
+        their swept area (a shapely polygon): it is added to the map's ``explored_`` space.
         """
         self._check_fitted()
         self._validate_params()
@@ -820,6 +826,13 @@ class HECKohonen:
         rho = float(self.rho_)
         for _ in range(int(self.update_epochs)):
             self._epoch(data, rho=rho, beta=0.0)
+        if explored is not None:
+            from hecmap import explored as explored_module
+
+            more = explored
+            if not isinstance(explored, Polygon | MultiPolygon):
+                more = explored_module.swept_area(explored)
+            self.explored_ = explored_module.grow(getattr(self, "explored_", None), more)
         return self
 
     def _epoch(

@@ -167,6 +167,15 @@ class Nodes:
         """Whitened radius of the nodes' p-confidence contour (today the chi-square radius)."""
         return chi2_radius(p, self.dim)
 
+    def confidence(self, r: float | npt.ArrayLike) -> Any:
+        """The confidence p whose contour has whitened radius r: the inverse of :meth:`radius`
+        (keep the two in step; 0 for r <= 0)."""
+        arr = np.asarray(r, dtype=np.float64)
+        if np.any(np.isnan(arr)):
+            raise ValueError(f"contour radius must not be NaN, got {r!r}")
+        out = chi2.cdf(np.square(np.maximum(arr, 0.0)), self.dim)
+        return float(out) if out.ndim == 0 else out
+
     def mahalanobis(self, X: npt.ArrayLike, chunk: int = 65536) -> FloatArray:
         """Squared Mahalanobis distances ``(N, K)`` of points ``X (N, d)`` to every node."""
         pts = np.asarray(X, dtype=np.float64)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, TypeAlias
@@ -40,7 +41,10 @@ import numpy.typing as npt
 import shapely
 from shapely.geometry import MultiPolygon, Point, Polygon, box
 
-from hecmap.contours import Convention, GaussianMap, ellipse_rings, path_polygons
+from hecmap.contours import Convention, GaussianMap, ellipse_rings, path_polygons, ring_parts
+from hecmap.explored import NO_EXPLORED_SPACE, UnexploredWarning, explored_space
+from hecmap.nodes import Nodes
+from hecmap.relaxation import ShapeSet, Threshold
 
 #: Default geometric tolerance (metres): how far a path may dip into an obstacle's boundary.
 ATOL = 1e-9
@@ -83,6 +87,8 @@ class Plan:
         The confidence asked for.
     expanded
         Vertices A* expanded (in the final search).
+    explored
+        Whether the path was kept inside the map's explored space.
     """
 
     path: npt.NDArray[np.float64]
@@ -97,6 +103,7 @@ class Plan:
     polygons: tuple[Polygon, ...] = field(repr=False)
     requested: float = math.nan
     expanded: int = 0
+    explored: bool = False
 
 
 def _as_point(xy: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
@@ -596,8 +603,8 @@ def _blocking_nodes(
 ) -> list[tuple[int, float]]:
     """Nodes whose C-space polygon at p contains ``point``, each with the p below which it is free.
 
-    The threshold is found by bisection on the node's own polygon (to 1e-6), so it is exact for
-    the polygon convention and robot radius in use.
+    The reference method: bisection on the node's own polygon (to 1e-6), exact for any polygon
+    convention; :class:`hecmap.relaxation.ShapeSet` gives the same in closed form.
     """
     means = np.asarray(model.means_, dtype=np.float64)
     covs = np.asarray(model.covariances_, dtype=np.float64)
@@ -626,6 +633,22 @@ def _blocking_nodes(
     return out
 
 
+#: How :func:`plan` finds the highest confidence with a path.
+RELAX_METHODS: tuple[str, ...] = ("exact", "bisection")
+
+
+def _map_nodes(model: GaussianMap) -> Nodes:
+    if isinstance(model, Nodes):
+        return model
+    nodes = getattr(model, "nodes_", None)
+    if isinstance(nodes, Nodes):
+        return nodes
+    means = np.asarray(model.means_, dtype=np.float64)
+    counts = getattr(model, "counts_", None)
+    counts = np.zeros(len(means), dtype=np.int64) if counts is None else counts
+    return Nodes(means, model.covariances_, counts)
+
+
 def plan(
     model: GaussianMap,
     start: npt.ArrayLike,
@@ -640,13 +663,16 @@ def plan(
     p_tol: float = 1e-3,
     atol: float = ATOL,
     polygons: Sequence[Polygon] | None = None,
+    explored: bool = True,
+    relax: str = "exact",
 ) -> Plan:
     """Plan the shortest path on a map at confidence p, relaxing p if needed.
 
     Parameters
     ----------
     model
-        A 2-D map: anything with ``means_`` (K, 2) and ``covariances_`` (K, 2, 2).
+        A 2-D map: a :class:`hecmap.nodes.Nodes` or anything with ``means_`` (K, 2) and
+        ``covariances_`` (K, 2, 2) (a fitted ``HECKohonen``).
     start, goal
         (x, y) in metres.
     p
@@ -669,6 +695,18 @@ def plan(
     polygons
         ``path_polygons(model, p, robot_radius, convention, n)`` if the caller already has them
         (an inspector that draws them on every slider move), to save computing them again.
+    explored
+        Stay inside the map's explored space (:func:`hecmap.explored.explored_space`), as the
+        robot's whole body, like ``bounds`` (default). A start or goal outside it gets no path
+        and says so. ``False``, or a map without one, treats everything the nodes leave free as
+        free (the plan's ``explored`` field says which happened).
+    relax
+        ``"exact"`` (default): the highest feasible confidence from one closed-form threshold
+        (:mod:`hecmap.relaxation`), then a single search. ``"bisection"``: the reference, which
+        rebuilds and merges the polygons at each of ~9 bisection steps (also used for the
+        inscribed convention with a robot radius, whose polygons the closed form does not
+        cover). Both return the same p: the highest point of the bisection's grid
+        ``p_floor + i (p - p_floor) / 2^k`` (spacing <= p_tol) that has a path.
     """
     t0 = time.perf_counter()
     s = _as_point(start, "start")
@@ -679,35 +717,176 @@ def plan(
         raise ValueError(f"p_floor must lie in (0, p], got {p_floor!r} with p={p!r}")
     if not (p_tol > 0.0):
         raise ValueError(f"p_tol must be > 0, got {p_tol!r}")
+    if relax not in RELAX_METHODS:
+        raise ValueError(f"unknown relax {relax!r}; valid: {', '.join(RELAX_METHODS)}")
     means = np.asarray(model.means_)
     if means.ndim != 2 or means.shape[1] != 2:
         raise ValueError(f"planning needs a 2-D map (means (K, 2)), got {means.shape}")
 
-    polys0 = (
-        list(polygons)
-        if polygons is not None
-        else path_polygons(model, p, robot_radius, convention, n)
-    )
-    region = bounds_polygon(bounds, polys0)
+    cache: dict[float, list[Polygon]] = {}
+    if polygons is not None:
+        cache[p] = list(polygons)
+
+    def polys_at(q: float) -> list[Polygon]:
+        if q not in cache:
+            cache[q] = path_polygons(model, q, robot_radius, convention, n)
+        return cache[q]
+
+    region = bounds_polygon(bounds, polys_at(p) if isinstance(bounds, str) else ())
+    space = explored_space(model) if explored else None
+    confined = space is not None
+    if not confined and explored:
+        warnings.warn(NO_EXPLORED_SPACE, UnexploredWarning, stacklevel=2)
+    if space is not None:
+        region = space if region is None else region.intersection(space)
     if region is not None and robot_radius > 0.0:
         # The robot's body stays inside: its centre keeps robot_radius from the boundary (a
         # mitred erosion, which is on the safe side at the region's inner corners).
-        eroded = region.buffer(-robot_radius, join_style="mitre")
-        if eroded.is_empty or eroded.area <= 0.0:
-            raise ValueError(f"the bounds leave no room for a robot of radius {robot_radius:g} m")
-        region = eroded
+        region = region.buffer(-robot_radius, join_style="mitre")
+    if region is not None and (region.is_empty or region.area <= 0.0):
+        raise ValueError(
+            f"the bounds{' and explored space' if confined else ''} leave no room for a robot "
+            f"of radius {robot_radius:g} m"
+        )
 
-    def obstacles(q: float, polys: list[Polygon] | None = None) -> Obstacles:
-        ps = polys if polys is not None else path_polygons(model, q, robot_radius, convention, n)
-        return Obstacles(ps, region, atol, merged=True)
+    def obstacles(q: float) -> Obstacles:
+        return Obstacles(polys_at(q), region, atol, merged=True)
 
     def finish(res: Plan, q: float, relaxed: bool, reason: str) -> Plan:
         seconds = time.perf_counter() - t0
         return replace(
-            res, confidence=q, relaxed=relaxed, reason=reason, seconds=seconds, requested=p
+            res,
+            confidence=q,
+            relaxed=relaxed,
+            reason=reason,
+            seconds=seconds,
+            requested=p,
+            explored=confined,
         )
 
-    first = obstacles(p, polys0).shortest_path(s, g)
+    if region is not None:
+        outside = _outside(space, region, robot_radius, s, g, atol)
+        if outside:  # no confidence helps: say so at once
+            polys = tuple(polys_at(p))
+            return finish(_no_path(outside, polys, 0, 0, t0), p, False, outside)
+
+    exact = relax == "exact" and (convention == "circumscribed" or robot_radius == 0.0)
+    if not exact:
+        return _plan_by_bisection(
+            model, s, g, p, p_floor, p_tol, robot_radius, convention, n, atol, obstacles, finish
+        )
+    nodes = _map_nodes(model)
+    shape, grow = ring_parts(nodes.covariances, n, convention, robot_radius)
+    shapes = ShapeSet(nodes.means, shape, grow, region, atol)
+    r_req = float(nodes.radius(p))
+    th = shapes.threshold(s, g, r_req)
+    if r_req < th.radius:
+        first = obstacles(p).shortest_path(s, g)
+        if first.found:
+            return finish(first, p, False, "")
+        # Topology and search disagree (a passage narrower than atol): step down and search.
+        return _step_down(obstacles, s, g, p, p_floor, p_tol, first.reason, finish)
+    why = _explain_exact(shapes, nodes, s, g, p, th)
+    r_floor = float(nodes.radius(p_floor))
+    if not (r_floor < th.radius):
+        floor = obstacles(p_floor).shortest_path(s, g)
+        th_floor = shapes.threshold(s, g, r_floor)
+        why_floor = _explain_exact(shapes, nodes, s, g, p_floor, th_floor)
+        return finish(
+            floor,
+            p_floor,
+            p_floor < p,
+            f"no path at p={p:g}: {why}; none down to the floor p={p_floor:g} either: {why_floor}",
+        )
+    # The point of the bisection's grid that the bisection itself would reach.
+    lo, hi = p_floor, p
+    while hi - lo > p_tol:
+        mid = 0.5 * (lo + hi)
+        if float(nodes.radius(mid)) < th.radius:
+            lo = mid
+        else:
+            hi = mid
+    best = obstacles(lo).shortest_path(s, g)
+    if not best.found:
+        return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p)
+    return finish(
+        best,
+        lo,
+        True,
+        f"no path at p={p:g}: {why}; relaxed to p={lo:.4f} (the highest with a path, "
+        f"within {p_tol:g})",
+    )
+
+
+def _outside(
+    space: Polygon | MultiPolygon | None,
+    region: Polygon | MultiPolygon,
+    robot_radius: float,
+    s: np.ndarray,
+    g: np.ndarray,
+    atol: float,
+) -> str:
+    """Say which of start and goal lie outside the explored space or the bounds (the robot's
+    body must fit inside: both are eroded by its radius)."""
+    inner = None
+    if space is not None:
+        inner = space.buffer(-robot_radius, join_style="mitre") if robot_radius > 0 else space
+        inner = inner.buffer(atol) if atol else inner
+    whole = region.buffer(atol) if atol else region
+    out = []
+    for name, pt in (("start", s), ("goal", g)):
+        here = Point(pt)
+        if inner is not None and not inner.covers(here):
+            out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the explored space")
+        elif not whole.covers(here):
+            out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the bounds")
+    return "; ".join(out)
+
+
+def _step_down(
+    obstacles: Any,
+    s: np.ndarray,
+    g: np.ndarray,
+    q: float,
+    p_floor: float,
+    p_tol: float,
+    why: str,
+    finish: Any,
+    requested: float | None = None,
+) -> Plan:
+    """Lower p by p_tol until the search finds a path (topology said yes, the search said no)."""
+    top = q if requested is None else requested
+    best = obstacles(q).shortest_path(s, g)
+    while not best.found and q > p_floor:
+        q = max(p_floor, q - p_tol)
+        best = obstacles(q).shortest_path(s, g)
+    if not best.found:
+        return finish(best, q, q < top, f"no path at p={top:g}: {why}; none down to {q:g}")
+    return finish(
+        best,
+        q,
+        q < top,
+        f"no path at p={top:g}: {why}; relaxed to p={q:.4f} (the highest with a path, "
+        f"within {p_tol:g})",
+    )
+
+
+def _plan_by_bisection(
+    model: GaussianMap,
+    s: np.ndarray,
+    g: np.ndarray,
+    p: float,
+    p_floor: float,
+    p_tol: float,
+    robot_radius: float,
+    convention: Convention,
+    n: int,
+    atol: float,
+    obstacles: Any,
+    finish: Any,
+) -> Plan:
+    """The reference relaxation: bisect p on the topological test, rebuilding the polygons."""
+    first = obstacles(p).shortest_path(s, g)
     if first.found:
         return finish(first, p, False, "")
     why = _explain(model, s, g, p, robot_radius, convention, n, atol, first.reason)
@@ -731,10 +910,8 @@ def plan(
         else:
             hi = mid
     best = best_obs.shortest_path(s, g)
-    while not best.found and lo > p_floor:
-        # Topology and search disagree (a passage narrower than atol): step down and search.
-        lo = max(p_floor, lo - p_tol)
-        best = obstacles(lo).shortest_path(s, g)
+    if not best.found:
+        return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p)
     return finish(
         best,
         lo,
@@ -767,6 +944,27 @@ def _explain(
     return fallback
 
 
+def _explain_exact(
+    shapes: ShapeSet, nodes: Nodes, s: np.ndarray, g: np.ndarray, p: float, th: Threshold
+) -> str:
+    """:func:`_explain` from the closed-form radii: the covering nodes, or the barrier."""
+    r = float(nodes.radius(p))
+    parts = []
+    for name, pt in (("start", s), ("goal", g)):
+        radii = shapes.point_radii(pt)
+        inside = np.flatnonzero(radii <= r)
+        if len(inside):
+            free = nodes.confidence(radii[inside])
+            desc = ", ".join(
+                f"node {k} (free below p={q:.4f})"
+                for k, q in zip(inside.tolist(), np.atleast_1d(free).tolist(), strict=True)
+            )
+            parts.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is inside {desc}")
+    if parts:
+        return "; ".join(parts)
+    return "start and goal are in different free regions"
+
+
 def plan_summary(result: Plan) -> dict[str, Any]:
     """A JSON-ready dict of a Plan (without the polygons)."""
     return {
@@ -781,4 +979,5 @@ def plan_summary(result: Plan) -> dict[str, Any]:
         "graph_edges": result.graph_edges,
         "expanded": result.expanded,
         "seconds": result.seconds,
+        "explored": result.explored,
     }

@@ -89,7 +89,7 @@ def test_info_describes_the_map(tmp_path: Path, capsys: pytest.CaptureFixture[st
     model = load_map(out)
     assert code == 0
     assert info["nodes"] == model.means_.shape[0] and info["dims"] == 2
-    assert info["source"] == "room" and info["format"] == "hecmap-map" and info["version"] == 1
+    assert info["source"] == "room" and info["format"] == "hecmap-map" and info["version"] == 2
     assert info["bytes"] == out.stat().st_size and info["epochs"] == 3
     assert info["params"]["epochs"] == 3 and info["date"]
     code, text, _ = _run(["info", str(out)], capsys)

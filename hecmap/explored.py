@@ -1,0 +1,200 @@
+"""Explored space: the region a log's sensor has seen free, as one compact polygon.
+
+A sonar reading of range r says the beam's cone holds no surface nearer than r: the circular
+sector from the transducer, ``beam_width`` wide, out to r, is free. A laser beam is a ray; it is
+given the angular spacing of its scan as its width, so that neighbouring rays tile the fan
+between them. The explored space is the union of all these sectors, simplified (by
+``tolerance`` metres) to a compact polygon that planning can stay inside
+(:func:`hecmap.planning.plan`, ``explored=True``) and the map file can store.
+
+Readings without a return (at or beyond ``max_range``) are left out: a missing echo (specular
+reflection, dropout) says nothing reliable about free space. Point files have no sensor poses,
+so they have no explored space. A map carries its explored space as ``explored`` on a
+:class:`hecmap.nodes.Nodes` value or ``explored_`` on a fitted model (set from the log it was
+trained on by :func:`attach`, grown by ``HECKohonen.update(..., explored=...)``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any, TypeAlias
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+
+Region: TypeAlias = "Polygon | MultiPolygon"
+
+#: Default simplification of the union (metres): a few centimetres keeps a room's explored
+#: space to a few hundred vertices while moving its edge by at most this much.
+TOLERANCE = 0.02
+#: Arc points per sector (the sector's curved edge is a polyline through them).
+ARC_POINTS = 5
+#: What plan() says (once, as a warning) about a map that has no explored space.
+NO_EXPLORED_SPACE = (
+    "this map has no explored space (a version-1 map file or a point file): planning treats "
+    "everything the nodes leave free as free"
+)
+
+
+class UnexploredWarning(UserWarning):
+    """Planning on a map without an explored space: unknown space counts as free."""
+
+
+def sectors(
+    pose: npt.ArrayLike,
+    rng: npt.ArrayLike,
+    bearing: npt.ArrayLike,
+    offset: npt.ArrayLike,
+    width: float | npt.ArrayLike,
+    arc_points: int = ARC_POINTS,
+) -> npt.NDArray[np.float64]:
+    """The swept sector of each reading as a ring, (N, arc_points + 1, 2).
+
+    ``pose`` (N, 3) robot poses, ``rng`` (N,) ranges, ``bearing`` (N,) transducer axes and
+    ``offset`` (N, 2) transducer mounts in the robot frame, ``width`` the full cone angle(s).
+    Vertex 0 is the transducer, the others lie on the arc at the range.
+    """
+    pz = np.asarray(pose, dtype=np.float64).reshape(-1, 3)
+    r = np.asarray(rng, dtype=np.float64).reshape(-1)
+    b = np.asarray(bearing, dtype=np.float64).reshape(-1)
+    off = np.asarray(offset, dtype=np.float64).reshape(-1, 2)
+    half = 0.5 * np.broadcast_to(np.asarray(width, dtype=np.float64), r.shape)
+    c, s = np.cos(pz[:, 2]), np.sin(pz[:, 2])
+    apex = pz[:, :2] + np.stack([c * off[:, 0] - s * off[:, 1], s * off[:, 0] + c * off[:, 1]], 1)
+    frac = np.linspace(-1.0, 1.0, int(arc_points))
+    ang = (pz[:, 2] + b)[:, None] + half[:, None] * frac[None, :]  # (N, k)
+    arc = apex[:, None, :] + r[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    return np.concatenate([apex[:, None, :], arc], axis=1)
+
+
+def _beam_widths(log: Any) -> npt.NDArray[np.float64]:
+    """Each reading's cone angle: the log's beam width, or for rays the scan's beam spacing."""
+    n = len(log.range)
+    if float(log.beam_width) > 0.0:
+        return np.full(n, float(log.beam_width))
+    width = np.full(n, 0.0)
+    order = np.lexsort((log.bearing, log.scan))
+    b, sc = log.bearing[order], log.scan[order]
+    gap = np.diff(b)
+    same = sc[1:] == sc[:-1]
+    spacing = np.where(same, gap, np.inf)
+    # Each ray gets the smaller of the gaps to its neighbours in the same scan.
+    left = np.r_[np.inf, spacing]
+    right = np.r_[spacing, np.inf]
+    w = np.minimum(left, right)
+    w[~np.isfinite(w)] = 0.0
+    width[order] = w
+    return width
+
+
+def swept_area(log: Any, tolerance: float = TOLERANCE) -> Region | None:
+    """The explored space of a log (a :class:`hecmap.logs.SonarLog`), or None without poses.
+
+    The union of the returned readings' sectors, simplified by ``tolerance`` metres (holes
+    and parts smaller than a square of that side are dropped). None for point logs and logs
+    with no returned reading.
+    """
+    if getattr(log, "kind", "sonar") == "points" or len(log.range) == 0:
+        return None
+    keep = log.valid()
+    width = _beam_widths(log)[keep]
+    if not np.any(keep):
+        return None
+    rings = sectors(log.pose[keep], log.range[keep], log.bearing[keep], log.offset[keep], width)
+    wide = width > 0.0
+    if not np.any(wide):
+        return None
+    polys = shapely.polygons(rings[wide])
+    polys = polys[shapely.is_valid(polys) & (shapely.area(polys) > 0.0)]
+    union = shapely.union_all(polys)
+    return compact(union, tolerance)
+
+
+def compact(region: Any, tolerance: float = TOLERANCE) -> Region | None:
+    """``region`` simplified by ``tolerance`` (topology kept), slivers, specks and pin-holes
+    smaller than ``tolerance``² dropped; None when nothing is left."""
+    geom = shapely.simplify(region, tolerance, preserve_topology=True)
+    geom = shapely.make_valid(geom)
+    parts = []
+    for part in shapely.get_parts(geom):
+        if not isinstance(part, Polygon) or part.area <= tolerance**2:
+            continue
+        holes = [h for h in part.interiors if Polygon(h).area > tolerance**2]
+        parts.append(Polygon(part.exterior, holes))
+    if not parts:
+        return None
+    merged = shapely.union_all(parts)
+    return merged if isinstance(merged, Polygon | MultiPolygon) else None
+
+
+def grow(region: Region | None, more: Region | None, tolerance: float = TOLERANCE) -> Region | None:
+    """The union of two explored spaces (either may be None), compacted again."""
+    if region is None:
+        return more
+    if more is None:
+        return region
+    return compact(shapely.union(region, more), tolerance)
+
+
+def explored_space(map: Any) -> Region | None:
+    """The explored space a map carries (``Nodes.explored`` or a model's ``explored_``)."""
+    for name in ("explored", "explored_"):
+        value = getattr(map, name, None)
+        if isinstance(value, Polygon | MultiPolygon) and not value.is_empty:
+            return value
+    nodes = getattr(map, "nodes_", None)
+    if nodes is not None and nodes is not map:
+        value = getattr(nodes, "explored", None)
+        if isinstance(value, Polygon | MultiPolygon) and not value.is_empty:
+            return value
+    return None
+
+
+def attach(model: Any, log: Any, tolerance: float = TOLERANCE) -> Any:
+    """Set ``model.explored_`` to the swept area of the log it was trained on; returns model."""
+    model.explored_ = swept_area(log, tolerance)
+    return model
+
+
+def to_arrays(region: Region) -> dict[str, npt.NDArray[Any]]:
+    """A region as flat arrays (shapely's ragged layout): coordinates and ring/polygon offsets."""
+    multi = region if isinstance(region, MultiPolygon) else MultiPolygon([region])
+    _, coords, (rings, polys, _parts) = shapely.to_ragged_array([multi])
+    return {
+        "explored_coords_": np.asarray(coords, dtype=np.float64),
+        "explored_rings_": np.asarray(rings, dtype=np.int64),
+        "explored_polygons_": np.asarray(polys, dtype=np.int64),
+    }
+
+
+def from_arrays(coords: npt.ArrayLike, rings: npt.ArrayLike, polygons: npt.ArrayLike) -> Region:
+    """The region stored by :func:`to_arrays`; raises ValueError when the arrays disagree."""
+    xy = np.asarray(coords, dtype=np.float64)
+    r = np.asarray(rings, dtype=np.int64)
+    p = np.asarray(polygons, dtype=np.int64)
+    if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) < 4:
+        raise ValueError(f"explored coordinates must be (M >= 4, 2), got {xy.shape}")
+    if not np.isfinite(xy).all():
+        raise ValueError("explored coordinates hold NaN or inf")
+    for name, off, top in (("rings", r, len(xy)), ("polygons", p, len(r) - 1)):
+        if (
+            off.ndim != 1
+            or len(off) < 2
+            or off[0] != 0
+            or off[-1] != top
+            or np.any(np.diff(off) < 1)
+        ):
+            raise ValueError(f"explored {name} offsets are inconsistent")
+    if np.any(np.diff(r) < 4):
+        raise ValueError("an explored ring has fewer than 4 coordinates")
+    parts = np.array([0, len(p) - 1], dtype=np.int64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        geom = shapely.from_ragged_array(shapely.GeometryType.MULTIPOLYGON, xy, (r, p, parts))[0]
+    if not geom.is_valid:
+        raise ValueError(
+            f"explored region is not a valid polygon ({shapely.is_valid_reason(geom)})"
+        )
+    return geom.geoms[0] if len(geom.geoms) == 1 else geom

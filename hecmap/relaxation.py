@@ -1,0 +1,385 @@
+"""The highest confidence at which a start and a goal are connected, computed once, exactly.
+
+Planning at confidence p avoids the nodes' grown contour polygons. In the whitened radius
+``r = radius(p)`` (:meth:`hecmap.nodes.Nodes.radius`, increasing in p) node k's circumscribed
+polygon is ``P_k(r) = m_k + r Q_k (+) G_k``: a fixed shape ``Q_k`` scaled by r, Minkowski-plus
+the robot-radius growth ``G_k``, two convex polygons with the same edge normals
+(:func:`hecmap.contours.ring_parts`). Polygons are nested in r, so connectivity is monotone and
+the answer is one threshold ``r*``: start and goal are connected for ``r < r*`` only. It is the
+smallest of three kinds of event, each in closed form:
+
+* **a point leaves its nodes**: x is inside ``P_k(r)`` iff ``r >= max_j (n_j.(x - m_k) - g_j)/q_j``
+  over the polygon's edges (outward normal ``n_j``, supports ``q_j`` of Q and ``g_j`` of G);
+* **two obstacles stop touching**: ``P_i(r)`` meets ``P_j(r)`` iff ``h_i(v) + h_j(-v) >= 0`` for
+  every edge normal v of either (separating axes), and support functions of Minkowski sums
+  add (``h_P(v) = v.m + r h_Q(v) + h_G(v)``), so the touching radius ``tau_ij`` is a maximum of
+  ratios; the edges of the region the robot must stay in (bounds, explored space) take part as
+  segments (a segment is a polygon that does not scale with r);
+* **the obstacles close a barrier between start and goal**: by the nerve theorem the union of
+  convex obstacles has the cycles of its intersection graph, and a cycle separates start from
+  goal iff it crosses the segment start-goal an odd number of times (Alexander duality, mod 2).
+  Realise edge (i, j) as the polyline ``c_i -> w_ij -> c_j`` (a point inside each obstacle and
+  the touching point, which stays in both for every larger r) and label it with the parity of
+  its crossings with the segment; adding edges in increasing ``tau`` to a union-find that keeps
+  each element's parity relative to its root, the first edge that closes an odd cycle is the
+  barrier's radius.
+
+The labels do not depend on the chosen witnesses: two realisations of an edge differ by a loop
+inside ``P_i u P_j``, which is contractible and holds neither start nor goal (for r below their
+leaving radii), so it crosses the segment an even number of times. Obstacles are eroded by the
+planner's ``atol`` (so touching at a point leaves a passage, as in the search). Cost: one
+vectorised pass over the pairs whose bounding boxes overlap at the requested p, and a union-find.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """Where connectivity between a start and a goal ends, as a whitened contour radius.
+
+    Attributes
+    ----------
+    radius
+        ``r*``: connected for every radius below it (``inf``: at every radius; ``-inf``: never).
+    start_radius, goal_radius
+        The radius from which the start (goal) lies inside a node polygon (``inf``: never).
+    start_node, goal_node
+        The node that covers the start (goal) first as r grows (-1: none).
+    barrier_radius
+        The radius from which the obstacles (with the region's edges) separate start from goal.
+    """
+
+    radius: float
+    start_radius: float
+    goal_radius: float
+    start_node: int
+    goal_node: int
+    barrier_radius: float
+
+
+class ShapeSet:
+    """Node polygons ``m + r shape (+) grow`` and region edges, prepared for threshold queries.
+
+    Parameters
+    ----------
+    means
+        (K, 2) node centres.
+    shape, grow
+        (K, n, 2) ring parts from :func:`hecmap.contours.ring_parts` (circumscribed, or any
+        convention with no growth: both must share their edge normals).
+    region
+        The region the robot stays in (already eroded by the robot radius), or None.
+    atol
+        Erosion of every node polygon (metres), as in :class:`hecmap.planning.Obstacles`.
+    """
+
+    def __init__(
+        self,
+        means: npt.ArrayLike,
+        shape: FloatArray,
+        grow: FloatArray,
+        region: Polygon | MultiPolygon | None = None,
+        atol: float = 0.0,
+    ) -> None:
+        m = np.asarray(means, dtype=np.float64).reshape(-1, 2)
+        k, n = shape.shape[0], shape.shape[1]
+        edge = np.roll(shape, -1, axis=1) - shape
+        edge /= np.maximum(np.linalg.norm(edge, axis=-1, keepdims=True), 1e-300)
+        normal = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)  # outward (rings are CCW)
+        prev = np.roll(normal, 1, axis=1)
+        mitre = (normal + prev) / (1.0 + np.sum(normal * prev, axis=-1, keepdims=True))
+        grow = grow - atol * mitre  # the atol-eroded polygon
+        #: Per node: edge normals (K, n, 2), supports of the shape and growth on them (K, n).
+        self.normals = normal
+        self.q = np.einsum("knd,knd->kn", normal, shape)
+        self.g = np.einsum("knd,knd->kn", normal, grow)
+        self.n_nodes = k
+        seg_a, seg_b, ring_of = _region_edges(region)
+        s = len(seg_a)
+        # Elements: nodes, then region segments (vertices padded to n by repetition).
+        c = np.vstack([m, seg_a])
+        v = np.concatenate([shape, np.zeros((s, n, 2))])
+        u_seg = np.zeros((s, n, 2))
+        u_seg[:, n // 2 :] = (seg_b - seg_a)[:, None, :]
+        u = np.concatenate([grow, u_seg])
+        d = seg_b - seg_a
+        perp = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+        perp = np.stack([perp[:, 1], -perp[:, 0]], axis=1)
+        nrm_seg = np.repeat(perp[:, None, :], n, axis=1)
+        nrm_seg[:, n // 2 :] *= -1.0
+        self._c, self._v, self._u = c, v, u
+        # Whitened frames s A (K, 2, 2) of the rings: vertex j = s A (cos, sin)(2 pi j / n).
+        th = 2.0 * math.pi / n
+        col1 = (shape[:, 1] - math.cos(th) * shape[:, 0]) / math.sin(th)
+        self._frame = np.stack([shape[:, 0], col1], axis=2)
+        self._nrm = np.concatenate([normal, nrm_seg])
+        self._seg_a, self._seg_b = seg_a, seg_b
+        # Consecutive edges of one ring touch at their shared vertex, at every radius.
+        nxt = np.arange(s) + 1
+        first = np.r_[0, np.flatnonzero(np.diff(ring_of)) + 1] if s else np.zeros(0, int)
+        last = np.r_[first[1:], s] - 1 if s else np.zeros(0, int)
+        nxt[last] = first
+        self._ring_pairs = np.stack([np.arange(s), nxt], axis=1) + k
+        # Bounding boxes: centre + r * half-size of the shape, plus the growth's box.
+        lo_v, hi_v = v.min(axis=1), v.max(axis=1)
+        lo_u, hi_u = u.min(axis=1), u.max(axis=1)
+        self._box = (c, lo_v, hi_v, lo_u, hi_u)
+
+    # -- points ----------------------------------------------------------------------------------
+    def point_radii(self, x: npt.ArrayLike) -> FloatArray:
+        """Radius from which point x lies inside each node polygon, (K,) (``-inf``: always)."""
+        pt = np.asarray(x, dtype=np.float64)[:2]
+        if self.n_nodes == 0:
+            return np.zeros(0)
+        h = np.einsum("knd,kd->kn", self.normals, pt - self._c[: self.n_nodes]) - self.g
+        return np.max(h / self.q, axis=1)
+
+    # -- pairs -----------------------------------------------------------------------------------
+    def _pairs(self, r: float) -> IntArray:
+        """Element pairs (P, 2) whose bounding boxes overlap at radius r (i < j, not seg-seg)."""
+        c, lo_v, hi_v, lo_u, hi_u = self._box
+        lo = c + r * lo_v + lo_u
+        hi = c + r * hi_v + hi_u
+        boxes = shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1])
+        tree = shapely.STRtree(boxes)
+        i, j = tree.query(boxes, predicate="intersects")
+        keep = (i < j) & (i < self.n_nodes)
+        return np.stack([i[keep], j[keep]], axis=1)
+
+    def _support(self, idx: IntArray, dirs: FloatArray) -> tuple[FloatArray, ...]:
+        """Supports of elements idx (P,) in directions (P, D, 2), and their extreme vertices.
+
+        Returns ``h_shape, h_grow`` (P, D) and the extreme vertices of each part (P, D, 2). A
+        node's ring is a regular polygon in its whitened frame, so its extreme vertex in
+        direction v is the one nearest in angle to ``A^T v``; both parts share that vertex (the
+        same edge normals); a segment's extreme point is one of its ends.
+        """
+        p, dn = dirs.shape[0], dirs.shape[1]
+        hv = np.zeros((p, dn))
+        hu = np.zeros((p, dn))
+        pv = np.zeros((p, dn, 2))
+        pu = np.zeros((p, dn, 2))
+        node = idx < self.n_nodes
+        if np.any(node):
+            k = idx[node]
+            dv = dirs[node]
+            wt = np.einsum("pij,pdi->pdj", self._frame[k], dv)
+            n = self._v.shape[1]
+            j = np.rint(np.arctan2(wt[..., 1], wt[..., 0]) * (n / (2.0 * math.pi))).astype(np.int64)
+            j %= n
+            vv = np.take_along_axis(self._v[k], j[..., None], axis=1)
+            uu = np.take_along_axis(self._u[k], j[..., None], axis=1)
+            pv[node], pu[node] = vv, uu
+            hv[node] = np.einsum("pdx,pdx->pd", dv, vv)
+            hu[node] = np.einsum("pdx,pdx->pd", dv, uu)
+        seg = ~node
+        if np.any(seg):
+            e = idx[seg] - self.n_nodes
+            span = (self._seg_b[e] - self._seg_a[e])[:, None, :]
+            dot = np.einsum("pdx,pdx->pd", dirs[seg], np.broadcast_to(span, dirs[seg].shape))
+            far = dot > 0.0
+            hu[seg] = np.where(far, dot, 0.0)
+            pu[seg] = np.where(far[..., None], span, 0.0)
+        return hv, hu, pv, pu
+
+    def touching_radii(self, pairs: IntArray) -> tuple[FloatArray, FloatArray]:
+        """Radius from which each pair (P, 2) of elements meets, and a point both hold then.
+
+        The point is the touching point (the other element's extreme point along the separating
+        axis). Pairs that already meet at r = 0 (grown polygons overlapping: a negative radius)
+        get the touching point of their growth parts scaled about the centres instead, which
+        lies in both at r = 0.
+        """
+        i, j = pairs[:, 0], pairs[:, 1]
+        dirs = np.concatenate([self._nrm[i], -self._nrm[j]], axis=1)  # (P, 2n, 2)
+        hvi, hui, pvi, pui = self._support(i, dirs)
+        hvj, huj, pvj, puj = self._support(j, -dirs)
+        off = -np.einsum("pdx,px->pd", dirs, self._c[i] - self._c[j])
+        tau, best = _max_ratio(off - hui - huj, hvi + hvj)
+        rows = np.arange(len(pairs))
+        own_i = best < dirs.shape[1] // 2  # an edge of i separates: j's extreme vertex touches
+        c = np.where(own_i[:, None], self._c[j], self._c[i])
+        pv = np.where(own_i[:, None], pvj[rows, best], pvi[rows, best])
+        pu = np.where(own_i[:, None], puj[rows, best], pui[rows, best])
+        t = np.where(np.isfinite(tau), tau, 0.0)
+        w = c + t[:, None] * pv + pu
+        neg = tau < 0.0
+        if np.any(neg):
+            lam, bn = _max_ratio(off[neg], hui[neg] + huj[neg])
+            rn = rows[neg]
+            on = own_i[neg]
+            pu_n = np.where(on[:, None], puj[rn, bn], pui[rn, bn])
+            lam = np.where(np.isfinite(lam), lam, 0.0)
+            w[neg] = np.where(on[:, None], self._c[j[neg]], self._c[i[neg]]) + lam[:, None] * pu_n
+        return tau, w
+
+    def element_radii(self, idx: IntArray, x: FloatArray) -> FloatArray:
+        """Radius from which point x[p] lies in element idx[p] (segments: 0 on the segment)."""
+        out = np.full(len(idx), math.inf)
+        node = idx < self.n_nodes
+        k = idx[node]
+        h = np.einsum("pnd,pd->pn", self.normals[k], x[node] - self._c[k]) - self.g[k]
+        out[node] = np.max(h / self.q[k], axis=1)
+        seg = ~node
+        if np.any(seg):
+            a = self._seg_a[idx[seg] - self.n_nodes]
+            b = self._seg_b[idx[seg] - self.n_nodes]
+            d = b - a
+            t = np.clip(
+                np.sum((x[seg] - a) * d, axis=1) / np.maximum(np.sum(d * d, 1), 1e-300), 0, 1
+            )
+            dist = np.linalg.norm(a + t[:, None] * d - x[seg], axis=1)
+            out[seg] = np.where(dist <= 1e-9 * (1.0 + np.abs(a).max()), -math.inf, math.inf)
+        return out
+
+    def centres(self, idx: IntArray) -> FloatArray:
+        """A point inside each element at every radius: node centres, segment starts."""
+        return self._c[idx]
+
+    # -- the threshold ---------------------------------------------------------------------------
+    def threshold(self, start: npt.ArrayLike, goal: npt.ArrayLike, r_max: float) -> Threshold:
+        """The radius ``r*`` below which start and goal are connected (searched up to r_max).
+
+        Start and goal must lie inside the region (the caller checks). ``r*`` is capped at
+        ``inf`` when nothing separates them up to ``r_max``; values above ``r_max`` are reported
+        as ``inf`` for the barrier (only what happens below ``r_max`` is examined).
+        """
+        s = np.asarray(start, dtype=np.float64)[:2]
+        g = np.asarray(goal, dtype=np.float64)[:2]
+        rs, rg = self.point_radii(s), self.point_radii(g)
+        ks = int(np.argmin(rs)) if len(rs) else -1
+        kg = int(np.argmin(rg)) if len(rg) else -1
+        t_s = float(rs[ks]) if ks >= 0 else math.inf
+        t_g = float(rg[kg]) if kg >= 0 else math.inf
+        cap = min(t_s, t_g, r_max)
+        barrier = self._barrier(s, g, cap) if cap > -math.inf else math.inf
+        return Threshold(min(t_s, t_g, barrier), t_s, t_g, ks, kg, barrier)
+
+    def _barrier(self, s: FloatArray, g: FloatArray, cap: float) -> float:
+        pairs = self._pairs(cap if math.isfinite(cap) else 1e6)
+        tau, w = self.touching_radii(pairs) if len(pairs) else (np.zeros(0), np.zeros((0, 2)))
+        use = tau < cap
+        pairs, tau, w = pairs[use], tau[use], w[use]
+        # A touching point that is not in both (ties between parallel edges): take a point of
+        # the two polygons' overlap halfway between the touching radius and the cap instead.
+        slack = 1e-9 * (1.0 + np.abs(w).max(axis=1, initial=0.0)) if len(w) else np.zeros(0)
+        ok = np.ones(len(pairs), dtype=bool)
+        at = np.maximum(tau, 0.0)
+        if len(pairs):
+            ok = self.element_radii(pairs[:, 0], w) <= at + slack
+            ok &= self.element_radii(pairs[:, 1], w) <= at + slack
+        self.fallbacks = int(np.sum(~ok))
+        for p in np.flatnonzero(~ok).tolist():
+            w[p] = self._overlap_point(pairs[p], 0.5 * (at[p] + min(cap, at[p] + 1.0)))
+        ring = self._ring_pairs
+        ring_w = self._seg_b[ring[:, 0] - self.n_nodes] if len(ring) else np.zeros((0, 2))
+        all_pairs = np.vstack([ring, pairs]).astype(np.int64)
+        all_w = np.vstack([ring_w, w])
+        all_tau = np.r_[np.full(len(ring), -math.inf), tau]
+        label = _crossings(self.centres(all_pairs[:, 0]), all_w, s, g)
+        label ^= _crossings(all_w, self.centres(all_pairs[:, 1]), s, g)
+        order = np.argsort(all_tau, kind="stable")
+        hit = _first_odd_cycle(all_pairs[order], label[order], self.n_nodes + len(self._seg_a))
+        return math.inf if hit < 0 else float(all_tau[order][hit])
+
+    def _overlap_point(self, pair: IntArray, r: float) -> FloatArray:
+        polys = [shapely.convex_hull(self._polygon(int(e), r)) for e in pair]
+        inter = polys[0].intersection(polys[1])
+        if inter.is_empty:
+            raise RuntimeError(f"elements {pair.tolist()} should overlap at radius {r}")
+        return np.asarray(inter.representative_point().coords[0], dtype=np.float64)
+
+    def _polygon(self, e: int, r: float) -> Polygon:
+        if e >= self.n_nodes:
+            a, b = self._seg_a[e - self.n_nodes], self._seg_b[e - self.n_nodes]
+            return shapely.LineString([a, b])
+        return shapely.multipoints(self._c[e] + r * self._v[e] + self._u[e])
+
+
+def _max_ratio(num: FloatArray, den: FloatArray) -> tuple[FloatArray, IntArray]:
+    """Row-wise maximum of ``num / den`` (den > 0; den <= 0 counts as +-inf by num's sign)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(den > 0.0, num / den, np.where(num > 0.0, np.inf, -np.inf))
+    best = np.argmax(ratio, axis=1)
+    return ratio[np.arange(len(ratio)), best], best
+
+
+def _region_edges(region: Polygon | MultiPolygon | None) -> tuple[FloatArray, FloatArray, IntArray]:
+    """The boundary segments of a region (starts, ends, ring id), rings without closing repeats."""
+    if region is None or region.is_empty:
+        z = np.zeros((0, 2))
+        return z, z, np.zeros(0, dtype=np.int64)
+    rings = shapely.get_rings(np.asarray(shapely.get_parts(region), dtype=object))
+    coords, ring_id = shapely.get_coordinates(rings, return_index=True)
+    inner = ~np.r_[ring_id[1:] != ring_id[:-1], True][:-1]  # not a ring's closing vertex
+    a, b, rid = coords[:-1][inner], coords[1:][inner], ring_id[:-1][inner]
+    keep = np.any(a != b, axis=1)
+    return a[keep], b[keep], rid[keep]
+
+
+def _side(x: FloatArray, s: FloatArray, g: FloatArray) -> npt.NDArray[np.bool_]:
+    """Which side of the line s-g each point is on (points on it count as the positive side)."""
+    d = g - s
+    return d[0] * (x[:, 1] - s[1]) - d[1] * (x[:, 0] - s[0]) >= 0.0
+
+
+def _crossings(a: FloatArray, b: FloatArray, s: FloatArray, g: FloatArray) -> npt.NDArray[np.bool_]:
+    """Whether each segment a[i]-b[i] crosses the segment s-g (with the side convention above)."""
+    sa, sb = _side(a, s, g), _side(b, s, g)
+    diff = sa != sb
+    d = g - s
+    e = b - a
+    den = d[0] * e[:, 1] - d[1] * e[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = ((a[:, 0] - s[0]) * e[:, 1] - (a[:, 1] - s[1]) * e[:, 0]) / den
+    return diff & (t > 0.0) & (t < 1.0)
+
+
+def _first_odd_cycle(pairs: IntArray, label: npt.NDArray[np.bool_], n: int) -> int:
+    """Index of the first edge (in the given order) that closes a cycle of odd label sum, or -1.
+
+    A union-find in which every element keeps its parity relative to its parent.
+    """
+    parent = list(range(n))
+    parity = [0] * n
+
+    def find(x: int) -> tuple[int, int]:
+        p = 0
+        path = []
+        while parent[x] != x:
+            path.append(x)
+            p ^= parity[x]
+            x = parent[x]
+        # Path compression: point every visited element at the root with its total parity.
+        acc = p
+        for y in path:
+            q = parity[y]
+            parent[y] = x
+            parity[y] = acc
+            acc ^= q
+        return x, p
+
+    for idx, (i, j, lab) in enumerate(
+        zip(pairs[:, 0].tolist(), pairs[:, 1].tolist(), label.tolist(), strict=True)
+    ):
+        ri, pi = find(i)
+        rj, pj = find(j)
+        if ri == rj:
+            if pi ^ pj ^ int(lab):
+                return idx
+            continue
+        parent[ri] = rj
+        parity[ri] = pi ^ pj ^ int(lab)
+    return -1
