@@ -709,9 +709,8 @@ def _run_info(args: argparse.Namespace) -> int:
     print(f"  source    {info['source'] or '(unknown)'}")
     print(f"  retained  {info['retained_points']:,} points")
     explored = info["explored_m2"]
-    print(
-        f"  explored  {'none (plans treat unknown space as free)' if explored is None else f'{explored:g} m²'}"
-    )
+    none = "none (plans treat unknown space as free)"
+    print(f"  explored  {none if explored is None else f'{explored:g} m²'}")
     print("  params    " + " ".join(f"{k}={v}" for k, v in info["params"].items()))
     if info["extra"]:
         extra = " ".join(

@@ -65,11 +65,14 @@ class Nodes:
 
     Built from any array-likes (copied, made read-only, covariances symmetrized); raises
     ``ValueError`` naming the field when the shapes disagree or a value is not finite.
+    ``explored`` is the region the map's sensor saw free (a shapely Polygon or MultiPolygon,
+    see :mod:`hecmap.explored`), or None when unknown.
     """
 
     means: FloatArray
     covariances: FloatArray
     counts: IntArray
+    explored: Any = None
 
     def __post_init__(self) -> None:
         m = np.asarray(self.means, dtype=np.float64)
@@ -88,6 +91,13 @@ class Nodes:
             raise ValueError("node covariances contain NaN or infinite values")
         if not np.isfinite(n.astype(np.float64)).all() or (n < 0).any():
             raise ValueError("node counts must be finite and >= 0")
+        if self.explored is not None and getattr(self.explored, "geom_type", None) not in (
+            "Polygon",
+            "MultiPolygon",
+        ):
+            raise ValueError(
+                f"explored must be a shapely Polygon or MultiPolygon, got {type(self.explored)}"
+            )
         object.__setattr__(self, "means", _readonly(m, np.float64))
         object.__setattr__(self, "covariances", _readonly(0.5 * (c + c.swapaxes(1, 2)), np.float64))
         object.__setattr__(self, "counts", _readonly(np.rint(n), np.int64))
@@ -193,7 +203,7 @@ class Nodes:
     def subset(self, index: npt.ArrayLike) -> Nodes:
         """The nodes selected by a boolean mask or an index array, as a new value."""
         i = np.asarray(index)
-        return Nodes(self.means[i], self.covariances[i], self.counts[i])
+        return Nodes(self.means[i], self.covariances[i], self.counts[i], self.explored)
 
 
 def as_nodes(map: Any) -> Nodes:

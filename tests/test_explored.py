@@ -1,0 +1,177 @@
+"""Explored space: swept by the beams, carried by the map, kept by the planner."""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import warnings
+import zlib
+from functools import lru_cache
+
+import numpy as np
+import pytest
+import shapely
+from fakes import scan_log
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString, Point, box
+
+from hecmap.contours import polygons_geojson
+from hecmap.errors import MapFileError
+from hecmap.explored import (
+    UnexploredWarning,
+    attach,
+    explored_space,
+    from_arrays,
+    swept_area,
+    to_arrays,
+)
+from hecmap.logs import load_log
+from hecmap.mapfile import MAGIC, decode_map, encode_map, load_map, save_map
+from hecmap.model import HECKohonen
+from hecmap.planning import plan
+
+
+class _Explored:
+    """A map with no nodes whose explored space is ``region``."""
+
+    def __init__(self, region: shapely.Geometry) -> None:
+        self.means_ = np.zeros((0, 2))
+        self.covariances_ = np.zeros((0, 2, 2))
+        self.counts_ = np.zeros(0, dtype=np.int64)
+        self.explored_ = region
+
+
+@lru_cache(maxsize=1)
+def _room() -> HECKohonen:
+    log = load_log("room")
+    return attach(HECKohonen(random_state=0).fit(log.points()), log)
+
+
+def test_a_sonar_reading_sweeps_its_cone_up_to_the_range() -> None:
+    log = scan_log([2.0, 3.0], [0.0, math.pi / 2], beam_deg=30.0)
+    area = swept_area(log, tolerance=1e-3)
+    assert area is not None
+    assert area.covers(Point(1.9, 0.0)) and area.covers(Point(0.0, 2.9))
+    assert area.covers(Point(1.8 * math.cos(0.2), 1.8 * math.sin(0.2)))  # inside the 15 deg half
+    assert not area.covers(Point(2.2, 0.0))  # beyond the range
+    assert not area.covers(Point(1.5 * math.cos(0.4), 1.5 * math.sin(0.4)))  # outside the cone
+    # Two 30 degree sectors of radius 2 and 3 (the arcs as 5-point polylines: a bit less).
+    exact = math.radians(30) / 2 * (2.0**2 + 3.0**2)
+    assert 0.95 * exact < area.area <= exact
+
+
+def test_no_return_readings_and_point_logs_explore_nothing() -> None:
+    assert swept_area(scan_log([6.0, 7.0], [0.0, 1.0], max_range=6.0)) is None
+    log = scan_log([1.0, 1.0, 1.0], [0.0, 0.01, 0.02], beam_deg=0.0)  # a laser: rays tile a fan
+    fan = swept_area(log, tolerance=1e-4)
+    assert fan is not None and fan.covers(Point(0.9 * math.cos(0.01), 0.9 * math.sin(0.01)))
+
+
+def test_the_room_log_explores_the_room() -> None:
+    from hecmap.simulate import load_plan
+
+    space = _room().explored_
+    free = load_plan("room").free
+    assert space.area > 0.9 * free.area
+    assert free.difference(space).area < 0.01 * free.area  # the sensor saw (almost) all of it
+    assert len(shapely.get_coordinates(space)) < 1000  # compact
+
+
+def test_explored_space_round_trips_through_the_map_file(tmp_path) -> None:
+    model = _room()
+    out = save_map(model, tmp_path / "room.map")
+    back = load_map(out)
+    assert back.explored_.equals_exact(model.explored_, 1e-12)
+    assert explored_space(back) is back.explored_
+
+
+def test_a_version_1_file_loads_without_explored_space(tmp_path) -> None:
+    model = HECKohonen(random_state=0, epochs=3).fit(load_log("room").points())
+    data = encode_map(model)
+    body = zlib.decompress(data[len(MAGIC) :])
+    (n,) = struct.unpack("<I", body[:4])
+    head = json.loads(body[4 : 4 + n])
+    head["version"] = 1
+    raw = json.dumps(head).encode()
+    v1 = MAGIC + zlib.compress(struct.pack("<I", len(raw)) + raw + body[4 + n :])
+    back = decode_map(v1)
+    assert back.explored_ is None
+    with pytest.warns(UnexploredWarning, match="no explored space"):
+        r = plan(back, (1.0, 1.0), (6.0, 4.0), robot_radius=0.2)
+    assert not r.explored
+
+
+def test_a_broken_explored_section_names_the_field(tmp_path) -> None:
+    model = _room()
+    arrays = to_arrays(model.explored_)
+    with pytest.raises(ValueError, match="offsets"):
+        from_arrays(arrays["explored_coords_"], arrays["explored_rings_"][:-1], [0, 1])
+    clone = HECKohonen(random_state=0, epochs=3).fit(load_log("room").points())
+    clone.explored_ = model.explored_
+    data = encode_map(clone)
+    body = bytearray(zlib.decompress(data[len(MAGIC) :]))
+    (n,) = struct.unpack("<I", body[:4])
+    head = json.loads(body[4 : 4 + n])
+    entry = next(a for a in head["arrays"] if a["name"] == "explored_coords_")
+    start = 4 + n + entry["offset"]
+    body[start : start + 8] = struct.pack("<d", math.nan)
+    with pytest.raises(MapFileError, match="explored"):
+        decode_map(MAGIC + zlib.compress(bytes(body)))
+
+
+def test_update_grows_the_explored_space() -> None:
+    model = HECKohonen(random_state=0, epochs=3).fit(load_log("room").points())
+    first = scan_log([1.0] * 4, [0.0, 1.6, 3.1, 4.7], pose=(2.0, 2.0, 0.0))
+    model.update(first.points(), explored=first)
+    area = model.explored_.area
+    more = scan_log([1.0] * 4, [0.0, 1.6, 3.1, 4.7], pose=(5.0, 3.0, 0.0))
+    model.update(more.points(), explored=more)
+    assert model.explored_.area == pytest.approx(2 * area, rel=1e-6)
+    assert model.explored_.covers(Point(5.5, 3.0))
+
+
+def test_planning_refuses_a_goal_outside_the_explored_space() -> None:
+    m = _Explored(box(0, 0, 4, 4))
+    r = plan(m, (1, 1), (6, 1), robot_radius=0.2)
+    assert not r.found and r.reason == "goal (6.000, 1.000) is outside the explored space"
+    near_edge = plan(m, (0.1, 1), (2, 2), robot_radius=0.2)  # the body would stick out
+    assert not near_edge.found and "start (0.100, 1.000) is outside the explored space" in (
+        near_edge.reason
+    )
+    ok = plan(m, (1, 1), (3, 3), robot_radius=0.2)
+    assert ok.found and ok.explored
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnexploredWarning)
+        assert plan(m, (1, 1), (6, 1), robot_radius=0.2, explored=False).found
+
+
+def test_an_l_shaped_explored_space_bends_the_path() -> None:
+    m = _Explored(shapely.Polygon([(0, 0), (6, 0), (6, 2), (2, 2), (2, 6), (0, 6)]))
+    r = plan(m, (5, 1), (1, 5), robot_radius=0.5)
+    assert r.found
+    np.testing.assert_allclose(r.path[1], (1.5, 1.5))  # the inner corner, eroded by 0.5 m
+    assert r.length == pytest.approx(2 * math.hypot(3.5, 0.5), rel=1e-12)
+
+
+@given(xy=st.lists(st.floats(0.0, 8.5), min_size=4, max_size=4), p=st.floats(0.6, 0.97))
+@settings(max_examples=40, deadline=None)
+def test_paths_and_relaxed_paths_stay_inside_the_explored_space(xy, p) -> None:
+    model = _room()
+    r = plan(model, xy[:2], xy[2:], p=p, robot_radius=0.2)
+    inside = model.explored_.buffer(-0.2 + 1e-6, join_style="mitre").buffer(1e-6)
+    if r.found:
+        assert inside.covers(LineString(r.path) if len(r.path) > 1 else Point(r.path[0]))
+    elif "outside the explored space" not in r.reason:
+        assert inside.covers(Point(xy[:2])) and inside.covers(Point(xy[2:]))
+
+
+def test_geojson_carries_the_explored_space() -> None:
+    model = _room()
+    doc = polygons_geojson([], None, explored=model.explored_)
+    kinds = [f["properties"]["kind"] for f in doc["features"]]
+    assert kinds == ["explored"]
+    assert shapely.geometry.shape(doc["features"][0]["geometry"]).area == pytest.approx(
+        model.explored_.area
+    )
