@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon, box
+from shapely.geometry import LineString, Point, Polygon, box
 
 from benchmarks._common import Table, main_for
 from hecmap.contours import path_polygons
@@ -464,8 +464,228 @@ def grid(quick: bool) -> Table:
     return t
 
 
+# --- issue 13: every query, relaxed ones included; explored space against the floor plan -------
+
+
+def _explored_map(env: str, **params: Any) -> Any:
+    """``HECKohonen(random_state=0, **params)`` fitted on a bundled log, with its explored space
+    from the same log (what ``hecmap train`` stores)."""
+    from hecmap.explored import attach
+    from hecmap.logs import load_log
+    from hecmap.model import HECKohonen
+
+    log = load_log(env)
+    return attach(HECKohonen(random_state=0, **params).fit(log.points()), log)
+
+
+def _points_in(region: Any, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` uniform random points inside a shapely region."""
+    x0, y0, x1, y1 = region.bounds
+    shapely.prepare(region)
+    out: list[np.ndarray] = []
+    while sum(len(o) for o in out) < count:
+        pts = rng.uniform((x0, y0), (x1, y1), (4 * count, 2))
+        out.append(pts[shapely.contains_xy(region, pts[:, 0], pts[:, 1])])
+    return np.vstack(out)[:count]
+
+
+def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[Any]:
+    from hecmap.explored import explored_space
+
+    inside = explored_space(m).buffer(-ROBOT_RADIUS, join_style="mitre")
+    pts = _points_in(inside, 2 * count, np.random.default_rng(seed)).reshape(count, 2, 2)
+    times, relaxed_t, found, relaxed, equal, leave = [], [], 0, 0, 0, 0
+    for k, (s, g) in enumerate(pts):
+        plan(m, s, g, 0.9, ROBOT_RADIUS)  # warm (first call per map builds caches)
+        t0 = time.perf_counter()
+        r = plan(m, s, g, 0.9, ROBOT_RADIUS)
+        dt = time.perf_counter() - t0
+        times.append(dt)
+        found += r.found
+        relaxed += r.relaxed
+        if r.relaxed:
+            relaxed_t.append(dt)
+        if r.found and len(r.path) > 1 and not inside.buffer(1e-6).covers(LineString(r.path)):
+            leave += 1
+        if k < check:
+            ref = plan(m, s, g, 0.9, ROBOT_RADIUS, relax="bisection")
+            same = ref.found == r.found and (
+                not r.found
+                or (
+                    abs(ref.confidence - r.confidence) <= 1e-3
+                    and abs(ref.length - r.length) <= 1e-6 * ref.length
+                )
+            )
+            equal += same
+    ms = 1e3
+    return [
+        name,
+        len(m.means_),
+        len(times),
+        found,
+        relaxed,
+        statistics.median(times) * ms,
+        float(np.percentile(times, 99)) * ms,
+        statistics.median(relaxed_t) * ms if relaxed_t else math.nan,
+        max(times) * ms,
+        f"{equal}/{min(check, count)}",
+        leave,
+    ]
+
+
+def queries(quick: bool) -> Table:
+    t = Table(
+        "Every query at p = 0.9, radius 0.2 m, in the explored space (relaxed ones included)",
+        [
+            "map",
+            "nodes",
+            "queries",
+            "found",
+            "relaxed",
+            "median ms",
+            "p99 ms",
+            "relaxed median ms",
+            "max ms",
+            "equal to bisection",
+            "leave explored",
+        ],
+    )
+    room = _explored_map("room")
+    big = _explored_map(
+        "floor", n_nodes=500, mitosis=False, prune=False, epochs=20 if quick else 100
+    )
+    t.add(*_query_rows("room", room, 200, 60 if quick else 200, 21))
+    t.add(*_query_rows("floor, 500 nodes", big, 40 if quick else 200, 15 if quick else 200, 22))
+    t.notes += [
+        "start and goal uniform in the map's explored space eroded by the robot radius; "
+        "plan(map, s, g, 0.9, 0.2) with the exact relaxation (one closed-form threshold, one "
+        "search); 'equal': same found, p within 1e-3 and length within 1e-6 relative as "
+        "relax='bisection' (the reference, ~9 polygon rebuilds).",
+        "targets: room median < 5 ms, p99 < 20 ms; 500 nodes median < 50 ms, p99 < 150 ms. "
+        "Shared 2-core machine: wall times are noisy upper bounds.",
+    ]
+    return t
+
+
+def _narrow_parts(free: Any, width: float) -> list[Any]:
+    """Passages of the plan narrower than ``width`` (doorways among them): what a morphological
+    opening by width/2 removes."""
+    opened = free.buffer(-width / 2).buffer(width / 2)
+    gaps = shapely.get_parts(free.difference(opened).buffer(-0.02))
+    return [g for g in gaps if g.area > 0.02]
+
+
+def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]]:
+    from hecmap.contours import ring_parts
+    from hecmap.explored import explored_space
+    from hecmap.nodes import Nodes
+    from hecmap.relaxation import ShapeSet
+    from hecmap.simulate import load_plan
+
+    m = _explored_map(env)
+    free = load_plan(env).free
+    clear = free.buffer(-0.25)
+    robot = free.buffer(-ROBOT_RADIUS)
+    parts = [g for g in shapely.get_parts(robot) if g.area > 0]
+    rng = np.random.default_rng(13)
+    pairs: list[tuple[np.ndarray, np.ndarray]] = []
+    while len(pairs) < count:
+        s, g = _points_in(clear, 2, rng)
+        if any(p.covers(Point(s)) and p.covers(Point(g)) for p in parts):
+            pairs.append((s, g))
+    margin = free.buffer(0.05)
+    doors = _narrow_parts(free, 1.2)
+    closed: dict[str, int] = {}
+    rows = []
+    for explored in (True, False):
+        found = leave = 0
+        why: dict[str, int] = {}
+        for s, g in pairs:
+            r = plan(m, s, g, 0.9, ROBOT_RADIUS, explored=explored)
+            if r.found:
+                found += 1
+                leave += not margin.covers(LineString(r.path))
+                continue
+            key = (
+                "start or goal inside a node down to p = 0.5"
+                if "is inside node" in r.reason.split("either:")[-1]
+                else "outside the explored space"
+                if "outside the explored" in r.reason
+                else "nodes separate them down to p = 0.5"
+            )
+            why[key] = why.get(key, 0) + 1
+            if explored and key.startswith("nodes separate"):
+                nodes = Nodes(m.means_, m.covariances_, m.counts_)
+                shape, grow = ring_parts(nodes.covariances, 16, "circumscribed", ROBOT_RADIUS)
+                region = explored_space(m).buffer(-ROBOT_RADIUS, join_style="mitre")
+                th = ShapeSet(nodes.means, shape, grow, region, 1e-9).threshold(
+                    s, g, float(nodes.radius(0.5))
+                )
+                pt = Point(th.barrier_point)
+                near = min(range(len(doors)), key=lambda i: doors[i].distance(pt)) if doors else -1
+                if near >= 0 and doors[near].distance(pt) < 0.5:
+                    c = doors[near].centroid
+                    label = f"passage at ({c.x:.1f}, {c.y:.1f})"
+                else:
+                    label = f"elsewhere, at ({pt.x:.1f}, {pt.y:.1f})"
+                i, j = th.barrier_pair
+                kind = "node" if j < len(nodes) else "explored-space edge"
+                label += f" (node {i} meets {kind} {j if j < len(nodes) else j - len(nodes)})"
+                closed[label] = closed.get(label, 0) + 1
+        rows.append(
+            [
+                env,
+                "yes" if explored else "no",
+                len(pairs),
+                found,
+                f"{100 * found / len(pairs):.0f} %",
+                leave,
+                "; ".join(f"{v} {k}" for k, v in sorted(why.items(), key=lambda kv: -kv[1])),
+            ]
+        )
+    notes = [f"{env}: closed {v}x: {k}" for k, v in sorted(closed.items(), key=lambda kv: -kv[1])]
+    return rows, notes
+
+
+def ground_truth(quick: bool) -> Table:
+    t = Table(
+        "Paths against the floor plan (p = 0.9, radius 0.2 m, default maps)",
+        [
+            "env",
+            "explored",
+            "pairs",
+            "found",
+            "pairs with a path",
+            "leave the plan's free space (+5 cm)",
+            "no path because",
+        ],
+    )
+    for env in ("room", "floor"):
+        rows, notes = _ground_truth_rows(env, 300)
+        for row in rows:
+            t.add(*row)
+        t.notes += notes[:8]
+    t.notes += [
+        "pairs: uniform in the plan's free space at least 0.25 m from any wall, that the plan's "
+        "free space connects for a 0.2 m robot; the map is HECKohonen(random_state=0) on the "
+        "bundled log, its explored space from the same log. Targets: no path leaves the free "
+        "space, >= 80 % of pairs get a path.",
+        "'closed' notes: where the nodes close the passage between a pair that the plan "
+        "connects (the touching point of the barrier's last edge at the floor p = 0.5, matched "
+        "to the plan's passages narrower than 1.2 m).",
+    ]
+    return t
+
+
 def run(quick: bool, data: Path) -> list[Table]:
-    return [replanning(quick), relaxation(quick), peers(quick), grid(quick)]
+    return [
+        queries(quick),
+        ground_truth(quick),
+        replanning(quick),
+        relaxation(quick),
+        peers(quick),
+        grid(quick),
+    ]
 
 
 if __name__ == "__main__":

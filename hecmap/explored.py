@@ -1,7 +1,8 @@
 """Explored space: the region a log's sensor has seen free, as one compact polygon.
 
-A sonar reading of range r says the beam's cone holds no surface nearer than r: the circular
-sector from the transducer, ``beam_width`` wide, out to r, is free. A laser beam is a ray; it is
+A sonar reading of range r says the beam's cone holds no echoing surface nearer than r: the
+circular sector from the transducer out to r is free, counted over the central
+:data:`CONE_FRACTION` of ``beam_width`` (grazing surfaces do not echo). A laser beam is a ray; it is
 given the angular spacing of its scan as its width, so that neighbouring rays tile the fan
 between them. The explored space is the union of all these sectors, simplified (by
 ``tolerance`` metres) to a compact polygon that planning can stay inside
@@ -31,6 +32,11 @@ Region: TypeAlias = "Polygon | MultiPolygon"
 TOLERANCE = 0.02
 #: Arc points per sector (the sector's curved edge is a polyline through them).
 ARC_POINTS = 5
+#: Fraction of a sonar cone counted as seen free: the central half. A cone's range is that of
+#: the nearest surface that echoes, and a surface met at a grazing angle inside the cone does not
+#: echo (specular), so the cone's edges can pass through walls; on the bundled floor the whole
+#: cone let 46 of 300 paths out through walls, the central half none.
+CONE_FRACTION = 0.5
 #: What plan() says (once, as a warning) about a map that has no explored space.
 NO_EXPLORED_SPACE = (
     "this map has no explored space (a version-1 map file or a point file): planning treats "
@@ -73,7 +79,7 @@ def _beam_widths(log: Any) -> npt.NDArray[np.float64]:
     """Each reading's cone angle: the log's beam width, or for rays the scan's beam spacing."""
     n = len(log.range)
     if float(log.beam_width) > 0.0:
-        return np.full(n, float(log.beam_width))
+        return np.full(n, CONE_FRACTION * float(log.beam_width))
     width = np.full(n, 0.0)
     order = np.lexsort((log.bearing, log.scan))
     b, sc = log.bearing[order], log.scan[order]

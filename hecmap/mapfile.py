@@ -548,7 +548,7 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
         validate = getattr(model, "_validate_params", None)
         if callable(validate):
             validate()
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise MapFileError(path, f"bad training parameters for {cls.__name__}: {exc}") from None
     explored = _explored(arrays, path)
     _check_arrays(arrays, header, path)

@@ -28,6 +28,7 @@ free space the search uses) and the search runs once, at the result: the highest
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 import time
@@ -742,7 +743,7 @@ def plan(
     if region is not None and robot_radius > 0.0:
         # The robot's body stays inside: its centre keeps robot_radius from the boundary (a
         # mitred erosion, which is on the safe side at the region's inner corners).
-        region = region.buffer(-robot_radius, join_style="mitre")
+        region = _eroded(region, robot_radius)
     if region is not None and (region.is_empty or region.area <= 0.0):
         raise ValueError(
             f"the bounds{' and explored space' if confined else ''} leave no room for a robot "
@@ -830,17 +831,22 @@ def _outside(
     body must fit inside: both are eroded by its radius)."""
     inner = None
     if space is not None:
-        inner = space.buffer(-robot_radius, join_style="mitre") if robot_radius > 0 else space
-        inner = inner.buffer(atol) if atol else inner
-    whole = region.buffer(atol) if atol else region
+        inner = _eroded(space, robot_radius) if robot_radius > 0 else space
     out = []
     for name, pt in (("start", s), ("goal", g)):
         here = Point(pt)
-        if inner is not None and not inner.covers(here):
+        if inner is not None and not shapely.dwithin(inner, here, atol):
             out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the explored space")
-        elif not whole.covers(here):
+        elif not shapely.dwithin(region, here, atol):
             out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the bounds")
     return "; ".join(out)
+
+
+@functools.lru_cache(maxsize=16)
+def _eroded(region: Polygon | MultiPolygon, radius: float) -> Polygon | MultiPolygon:
+    """``region`` eroded by ``radius`` (mitred), memoised: a map's explored space is eroded by
+    the same robot radius on every query."""
+    return region.buffer(-radius, join_style="mitre")
 
 
 def _step_down(

@@ -59,6 +59,9 @@ class Threshold:
         The node that covers the start (goal) first as r grows (-1: none).
     barrier_radius
         The radius from which the obstacles (with the region's edges) separate start from goal.
+    barrier_pair, barrier_point
+        The two elements whose touching closes that barrier (node indices; region edges count
+        from ``K``) and where they touch ((-1, -1) and NaN when there is no barrier).
     """
 
     radius: float
@@ -67,6 +70,8 @@ class Threshold:
     start_node: int
     goal_node: int
     barrier_radius: float
+    barrier_pair: tuple[int, int] = (-1, -1)
+    barrier_point: tuple[float, float] = (math.nan, math.nan)
 
 
 class ShapeSet:
@@ -264,10 +269,14 @@ class ShapeSet:
         t_s = float(rs[ks]) if ks >= 0 else math.inf
         t_g = float(rg[kg]) if kg >= 0 else math.inf
         cap = min(t_s, t_g, r_max)
-        barrier = self._barrier(s, g, cap) if cap > -math.inf else math.inf
-        return Threshold(min(t_s, t_g, barrier), t_s, t_g, ks, kg, barrier)
+        barrier, pair, point = (
+            self._barrier(s, g, cap) if cap > -math.inf else (math.inf, (-1, -1), (math.nan,) * 2)
+        )
+        return Threshold(min(t_s, t_g, barrier), t_s, t_g, ks, kg, barrier, pair, point)
 
-    def _barrier(self, s: FloatArray, g: FloatArray, cap: float) -> float:
+    def _barrier(
+        self, s: FloatArray, g: FloatArray, cap: float
+    ) -> tuple[float, tuple[int, int], tuple[float, float]]:
         pairs = self._pairs(cap if math.isfinite(cap) else 1e6)
         tau, w = self.touching_radii(pairs) if len(pairs) else (np.zeros(0), np.zeros((0, 2)))
         use = tau < cap
@@ -292,7 +301,11 @@ class ShapeSet:
         label ^= _crossings(all_w, self.centres(all_pairs[:, 1]), s, g)
         order = np.argsort(all_tau, kind="stable")
         hit = _first_odd_cycle(all_pairs[order], label[order], self.n_nodes + len(self._seg_a))
-        return math.inf if hit < 0 else float(all_tau[order][hit])
+        if hit < 0:
+            return math.inf, (-1, -1), (math.nan, math.nan)
+        k = int(order[hit])
+        a, b = all_pairs[k].tolist()
+        return float(all_tau[k]), (a, b), (float(all_w[k, 0]), float(all_w[k, 1]))
 
     def _overlap_point(self, pair: IntArray, r: float) -> FloatArray:
         polys = [shapely.convex_hull(self._polygon(int(e), r)) for e in pair]

@@ -20,6 +20,7 @@ from shapely.geometry import LineString, Point, box
 from hecmap.contours import polygons_geojson
 from hecmap.errors import MapFileError
 from hecmap.explored import (
+    CONE_FRACTION,
     UnexploredWarning,
     attach,
     explored_space,
@@ -54,11 +55,11 @@ def test_a_sonar_reading_sweeps_its_cone_up_to_the_range() -> None:
     area = swept_area(log, tolerance=1e-3)
     assert area is not None
     assert area.covers(Point(1.9, 0.0)) and area.covers(Point(0.0, 2.9))
-    assert area.covers(Point(1.8 * math.cos(0.2), 1.8 * math.sin(0.2)))  # inside the 15 deg half
+    assert area.covers(Point(1.8 * math.cos(0.1), 1.8 * math.sin(0.1)))  # inside the central half
     assert not area.covers(Point(2.2, 0.0))  # beyond the range
-    assert not area.covers(Point(1.5 * math.cos(0.4), 1.5 * math.sin(0.4)))  # outside the cone
+    assert not area.covers(Point(1.5 * math.cos(0.2), 1.5 * math.sin(0.2)))  # outside it
     # Two 30 degree sectors of radius 2 and 3 (the arcs as 5-point polylines: a bit less).
-    exact = math.radians(30) / 2 * (2.0**2 + 3.0**2)
+    exact = math.radians(30) * CONE_FRACTION / 2 * (2.0**2 + 3.0**2)
     assert 0.95 * exact < area.area <= exact
 
 
@@ -75,7 +76,7 @@ def test_the_room_log_explores_the_room() -> None:
     space = _room().explored_
     free = load_plan("room").free
     assert space.area > 0.9 * free.area
-    assert free.difference(space).area < 0.01 * free.area  # the sensor saw (almost) all of it
+    assert free.difference(space).area < 0.03 * free.area  # the sensor saw (almost) all of it
     assert len(shapely.get_coordinates(space)) < 1000  # compact
 
 

@@ -102,6 +102,10 @@ def test_touching_radius_is_where_two_polygons_stop_touching() -> None:
 
         assert poly(i, t + 1e-6).intersects(poly(j, t + 1e-6))
         assert not poly(i, t - 1e-6).intersects(poly(j, t - 1e-6))
+    hold = (shapes.element_radii(pairs[:, 0], w) <= np.maximum(tau, 0) + 1e-9) & (
+        shapes.element_radii(pairs[:, 1], w) <= np.maximum(tau, 0) + 1e-9
+    )
+    assert hold.mean() > 0.9  # the touching points (ties between parallel edges excepted)
 
 
 def test_point_radius_matches_the_polygons() -> None:
