@@ -232,7 +232,14 @@ def path_polygons(
     planner must not cut into the contour. Takes about 1 ms for 50 nodes and 30 ms for 500, so it
     can be redone on every confidence-slider move.
     """
-    polys = node_polygons(model, p, robot_radius, convention, n)
+    return merged_rings(
+        ellipse_rings(model.means_, model.covariances_, p, n, convention, robot_radius)
+    )
+
+
+def merged_rings(rings: npt.NDArray[np.float64]) -> list[Polygon]:
+    """Rings (K, n, 2) as polygons merged with one ``shapely.union_all`` (a list of parts)."""
+    polys = shapely.polygons(rings)
     if len(polys) == 0:
         return []
     merged = shapely.union_all(polys)

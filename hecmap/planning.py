@@ -42,10 +42,16 @@ import numpy.typing as npt
 import shapely
 from shapely.geometry import MultiPolygon, Point, Polygon, box
 
-from hecmap.contours import Convention, GaussianMap, ellipse_rings, path_polygons, ring_parts
+from hecmap.contours import (
+    Convention,
+    GaussianMap,
+    ellipse_rings,
+    merged_rings,
+    ring_parts,
+)
 from hecmap.explored import NO_EXPLORED_SPACE, UnexploredWarning, explored_space
 from hecmap.nodes import Nodes
-from hecmap.relaxation import ShapeSet, Threshold
+from hecmap.relaxation import ShapeSet
 
 #: Default geometric tolerance (metres): how far a path may dip into an obstacle's boundary.
 ATOL = 1e-9
@@ -257,8 +263,14 @@ class Obstacles:
         return _ring_edges(self._rings)
 
     # -- search ----------------------------------------------------------------------------------
-    def shortest_path(self, start: npt.ArrayLike, goal: npt.ArrayLike) -> Plan:
-        """The exact shortest collision-free path from start to goal (``Plan``, confidence NaN)."""
+    def shortest_path(
+        self, start: npt.ArrayLike, goal: npt.ArrayLike, *, connected: bool = False
+    ) -> Plan:
+        """The exact shortest collision-free path from start to goal (``Plan``, confidence NaN).
+
+        ``connected``: the caller knows start and goal share a free region (the closed-form
+        threshold of :mod:`hecmap.relaxation`), so the topological pre-test is skipped.
+        """
         t0 = time.perf_counter()
         s = _as_point(start, "start")
         g = _as_point(goal, "goal")
@@ -273,7 +285,7 @@ class Obstacles:
                 problems.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is inside an obstacle")
         if problems:
             return _no_path("; ".join(problems), polys, nodes, 0, t0)
-        if not self.connected(s, g):
+        if not connected and not self.connected(s, g):
             return _no_path("start and goal are in different free regions", polys, nodes, 0, t0)
         path, n_edges, expanded = _astar(self, s, g)
         if path is None:
@@ -728,9 +740,19 @@ def plan(
     if polygons is not None:
         cache[p] = list(polygons)
 
+    nodes = _map_nodes(model)
+    parts: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def ring_shapes() -> tuple[np.ndarray, np.ndarray]:
+        if not parts:
+            parts.append(ring_parts(nodes.covariances, n, convention, robot_radius))
+        return parts[0]
+
     def polys_at(q: float) -> list[Polygon]:
         if q not in cache:
-            cache[q] = path_polygons(model, q, robot_radius, convention, n)
+            shape, grow = ring_shapes()
+            r = float(nodes.radius(q))
+            cache[q] = merged_rings(nodes.means[:, None, :] + r * shape + grow)
         return cache[q]
 
     region = bounds_polygon(bounds, polys_at(p) if isinstance(bounds, str) else ())
@@ -776,38 +798,38 @@ def plan(
         return _plan_by_bisection(
             model, s, g, p, p_floor, p_tol, robot_radius, convention, n, atol, obstacles, finish
         )
-    nodes = _map_nodes(model)
-    shape, grow = ring_parts(nodes.covariances, n, convention, robot_radius)
+    shape, grow = ring_shapes()
     shapes = ShapeSet(nodes.means, shape, grow, region, atol)
-    r_req = float(nodes.radius(p))
+    r_req, r_floor = (float(r) for r in nodes.radius(np.array([p, p_floor])))
     th = shapes.threshold(s, g, r_req)
     if r_req < th.radius:
-        first = obstacles(p).shortest_path(s, g)
+        first = obstacles(p).shortest_path(s, g, connected=True)
         if first.found:
             return finish(first, p, False, "")
         # Topology and search disagree (a passage narrower than atol): step down and search.
         return _step_down(obstacles, s, g, p, p_floor, p_tol, first.reason, finish)
-    why = _explain_exact(shapes, nodes, s, g, p, th)
-    r_floor = float(nodes.radius(p_floor))
+    why = _explain_exact(shapes, nodes, s, g, r_req)
     if not (r_floor < th.radius):
-        floor = obstacles(p_floor).shortest_path(s, g)
-        th_floor = shapes.threshold(s, g, r_floor)
-        why_floor = _explain_exact(shapes, nodes, s, g, p_floor, th_floor)
+        # No search: the threshold already proves there is no path down to the floor.
+        floor = _no_path("", tuple(polys_at(p_floor)), 0, 0, t0)
+        why_floor = _explain_exact(shapes, nodes, s, g, r_floor)
         return finish(
             floor,
             p_floor,
             p_floor < p,
             f"no path at p={p:g}: {why}; none down to the floor p={p_floor:g} either: {why_floor}",
         )
-    # The point of the bisection's grid that the bisection itself would reach.
+    # The point of the bisection's grid that the bisection itself would reach (feasible iff
+    # below the threshold, which radius's monotonicity turns into p < confidence(r*)).
+    p_star = float(nodes.confidence(th.radius))
     lo, hi = p_floor, p
     while hi - lo > p_tol:
         mid = 0.5 * (lo + hi)
-        if float(nodes.radius(mid)) < th.radius:
+        if mid < p_star:
             lo = mid
         else:
             hi = mid
-    best = obstacles(lo).shortest_path(s, g)
+    best = obstacles(lo).shortest_path(s, g, connected=True)
     if not best.found:
         return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p)
     return finish(
@@ -950,11 +972,9 @@ def _explain(
     return fallback
 
 
-def _explain_exact(
-    shapes: ShapeSet, nodes: Nodes, s: np.ndarray, g: np.ndarray, p: float, th: Threshold
-) -> str:
-    """:func:`_explain` from the closed-form radii: the covering nodes, or the barrier."""
-    r = float(nodes.radius(p))
+def _explain_exact(shapes: ShapeSet, nodes: Nodes, s: np.ndarray, g: np.ndarray, r: float) -> str:
+    """:func:`_explain` from the closed-form radii (at whitened radius r): the covering nodes,
+    or else the barrier between start and goal."""
     parts = []
     for name, pt in (("start", s), ("goal", g)):
         radii = shapes.point_radii(pt)

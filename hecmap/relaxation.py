@@ -132,11 +132,11 @@ class ShapeSet:
         self._nrm = np.concatenate([normal, nrm_seg])
         self._seg_a, self._seg_b = seg_a, seg_b
         # Consecutive edges of one ring touch at their shared vertex, at every radius.
-        nxt = np.arange(s) + 1
         first = np.r_[0, np.flatnonzero(np.diff(ring_of)) + 1] if s else np.zeros(0, int)
-        last = np.r_[first[1:], s] - 1 if s else np.zeros(0, int)
-        nxt[last] = first
-        self._ring_pairs = np.stack([np.arange(s), nxt], axis=1) + k
+        self._ring_first = first.astype(np.int64)
+        self._ring_of = (np.cumsum(np.r_[0, np.diff(ring_of) != 0]) if s else first).astype(
+            np.int64
+        )
         # Bounding boxes: centre + r * half-size of the shape, plus the growth's box.
         lo_v, hi_v = v.min(axis=1), v.max(axis=1)
         lo_u, hi_u = u.min(axis=1), u.max(axis=1)
@@ -199,6 +199,14 @@ class ShapeSet:
             pu[seg] = np.where(far[..., None], span, 0.0)
         return hv, hu, pv, pu
 
+    def _own(self, idx: IntArray) -> tuple[FloatArray, ...]:
+        """:meth:`_support` of elements on their own edge normals (vertex j starts edge j; for
+        a segment, the start on the first normals and the end on the flipped ones)."""
+        v, u = self._v[idx], self._u[idx]
+        hv = np.einsum("pnx,pnx->pn", self._nrm[idx], v)
+        hu = np.einsum("pnx,pnx->pn", self._nrm[idx], u)
+        return hv, hu, v, u
+
     def touching_radii(self, pairs: IntArray) -> tuple[FloatArray, FloatArray]:
         """Radius from which each pair (P, 2) of elements meets, and a point both hold then.
 
@@ -209,8 +217,10 @@ class ShapeSet:
         """
         i, j = pairs[:, 0], pairs[:, 1]
         dirs = np.concatenate([self._nrm[i], -self._nrm[j]], axis=1)  # (P, 2n, 2)
-        hvi, hui, pvi, pui = self._support(i, dirs)
-        hvj, huj, pvj, puj = self._support(j, -dirs)
+        half = self._nrm.shape[1]
+        # On its own edge normals an element's supports are known; compute the other halves.
+        hvi, hui, pvi, pui = _join(self._own(i), self._support(i, dirs[:, half:]))
+        hvj, huj, pvj, puj = _join(self._support(j, -dirs[:, :half]), self._own(j))
         off = -np.einsum("pdx,px->pd", dirs, self._c[i] - self._c[j])
         tau, best = _max_ratio(off - hui - huj, hvi + hvj)
         rows = np.arange(len(pairs))
@@ -224,7 +234,7 @@ class ShapeSet:
         if np.any(neg):
             lam, bn = _max_ratio(off[neg], hui[neg] + huj[neg])
             rn = rows[neg]
-            on = own_i[neg]
+            on = bn < dirs.shape[1] // 2
             pu_n = np.where(on[:, None], puj[rn, bn], pui[rn, bn])
             lam = np.where(np.isfinite(lam), lam, 0.0)
             w[neg] = np.where(on[:, None], self._c[j[neg]], self._c[i[neg]]) + lam[:, None] * pu_n
@@ -292,20 +302,33 @@ class ShapeSet:
         self.fallbacks = int(np.sum(~ok))
         for p in np.flatnonzero(~ok).tolist():
             w[p] = self._overlap_point(pairs[p], 0.5 * (at[p] + min(cap, at[p] + 1.0)))
-        ring = self._ring_pairs
-        ring_w = self._seg_b[ring[:, 0] - self.n_nodes] if len(ring) else np.zeros((0, 2))
-        all_pairs = np.vstack([ring, pairs]).astype(np.int64)
-        all_w = np.vstack([ring_w, w])
-        all_tau = np.r_[np.full(len(ring), -math.inf), tau]
-        label = _crossings(self.centres(all_pairs[:, 0]), all_w, s, g)
-        label ^= _crossings(all_w, self.centres(all_pairs[:, 1]), s, g)
-        order = np.argsort(all_tau, kind="stable")
-        hit = _first_odd_cycle(all_pairs[order], label[order], self.n_nodes + len(self._seg_a))
+        # The region's rings are cycles of segments (consecutive ones touch at every radius):
+        # join each ring into one set at once, its parities the running crossing count.
+        n_el = self.n_nodes + len(self._seg_a)
+        parent = np.arange(n_el)
+        parity = np.zeros(n_el, dtype=np.int64)
+        if len(self._seg_a):
+            cross = _crossings(self._seg_a, self._seg_b, s, g).astype(np.int64)
+            first = self._ring_first
+            run = np.cumsum(cross)
+            before = run - cross  # crossings of the ring's earlier segments (from its first)
+            base = before[first][self._ring_of]
+            parent[self.n_nodes :] = first[self._ring_of] + self.n_nodes
+            parity[self.n_nodes :] = (before - base) % 2
+            total = np.add.reduceat(cross, first) % 2 if len(first) else np.zeros(0, int)
+            odd = np.flatnonzero(total)
+            if len(odd):  # start and goal in different parts of the region
+                e = int(first[odd[0]]) + self.n_nodes
+                return -math.inf, (e, e), tuple(self._seg_a[e - self.n_nodes].tolist())
+        label = _crossings(self.centres(pairs[:, 0]), w, s, g)
+        label ^= _crossings(w, self.centres(pairs[:, 1]), s, g)
+        order = np.argsort(tau, kind="stable")
+        hit = _first_odd_cycle(pairs[order], label[order], parent, parity)
         if hit < 0:
             return math.inf, (-1, -1), (math.nan, math.nan)
         k = int(order[hit])
-        a, b = all_pairs[k].tolist()
-        return float(all_tau[k]), (a, b), (float(all_w[k, 0]), float(all_w[k, 1]))
+        a, b = pairs[k].tolist()
+        return float(tau[k]), (a, b), (float(w[k, 0]), float(w[k, 1]))
 
     def _overlap_point(self, pair: IntArray, r: float) -> FloatArray:
         polys = [shapely.convex_hull(self._polygon(int(e), r)) for e in pair]
@@ -319,6 +342,11 @@ class ShapeSet:
             a, b = self._seg_a[e - self.n_nodes], self._seg_b[e - self.n_nodes]
             return shapely.LineString([a, b])
         return shapely.multipoints(self._c[e] + r * self._v[e] + self._u[e])
+
+
+def _join(a: tuple[FloatArray, ...], b: tuple[FloatArray, ...]) -> tuple[FloatArray, ...]:
+    """Concatenate support tuples along the direction axis."""
+    return tuple(np.concatenate([x, y], axis=1) for x, y in zip(a, b, strict=True))
 
 
 def _max_ratio(num: FloatArray, den: FloatArray) -> tuple[FloatArray, IntArray]:
@@ -360,13 +388,16 @@ def _crossings(a: FloatArray, b: FloatArray, s: FloatArray, g: FloatArray) -> np
     return diff & (t > 0.0) & (t < 1.0)
 
 
-def _first_odd_cycle(pairs: IntArray, label: npt.NDArray[np.bool_], n: int) -> int:
+def _first_odd_cycle(
+    pairs: IntArray, label: npt.NDArray[np.bool_], parent0: IntArray, parity0: IntArray
+) -> int:
     """Index of the first edge (in the given order) that closes a cycle of odd label sum, or -1.
 
-    A union-find in which every element keeps its parity relative to its parent.
+    A union-find in which every element keeps its parity relative to its parent, starting from
+    the forest ``parent0`` / ``parity0`` (elements already joined, e.g. the region's rings).
     """
-    parent = list(range(n))
-    parity = [0] * n
+    parent = parent0.tolist()
+    parity = parity0.tolist()
 
     def find(x: int) -> tuple[int, int]:
         p = 0
@@ -384,9 +415,8 @@ def _first_odd_cycle(pairs: IntArray, label: npt.NDArray[np.bool_], n: int) -> i
             acc ^= q
         return x, p
 
-    for idx, (i, j, lab) in enumerate(
-        zip(pairs[:, 0].tolist(), pairs[:, 1].tolist(), label.tolist(), strict=True)
-    ):
+    edges = zip(pairs[:, 0].tolist(), pairs[:, 1].tolist(), label.tolist(), strict=True)
+    for idx, (i, j, lab) in enumerate(edges):
         ri, pi = find(i)
         rj, pj = find(j)
         if ri == rj:
