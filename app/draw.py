@@ -12,6 +12,7 @@ from __future__ import annotations
 import colorsys
 import math
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -74,6 +75,21 @@ def ring_segments(rings: npt.ArrayLike, z: float = 0.0) -> Float32Array:
     seg[:, :, 1, :2] = np.roll(r, -1, axis=1)
     seg[..., 2] = z
     return seg.reshape(k * n, 2, 3)
+
+
+def region_segments(region: Any, z: float = 0.0) -> Float32Array:
+    """Every ring of a shapely (Multi)Polygon (None: nothing) -> (S, 2, 3) segments."""
+
+    if region is None or region.is_empty:
+        return np.zeros((0, 2, 3), dtype=np.float32)
+    rings = shapely.get_rings(np.asarray(shapely.get_parts(region), dtype=object))
+    coords, ring_id = shapely.get_coordinates(rings, return_index=True)
+    same = ring_id[1:] == ring_id[:-1]  # consecutive coordinates of one ring: an edge
+    seg = np.empty((int(same.sum()), 2, 3), dtype=np.float32)
+    seg[:, 0, :2] = coords[:-1][same]
+    seg[:, 1, :2] = coords[1:][same]
+    seg[..., 2] = z
+    return seg
 
 
 def polyline_segments(path: npt.ArrayLike, z: float = 0.0) -> Float32Array:

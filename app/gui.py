@@ -99,7 +99,7 @@ class Panel:
             gui.add_markdown(
                 "*red: node ellipses at the confidence · peach: path polygons · "
                 "green ○ born / grey × pruned this epoch · thin blue: robot path (log) · "
-                "grey: floor plan · green/red dots: start/goal · thick blue: planned path · "
+                "grey: floor plan · green outline: explored space (paths stay inside) · green/red dots: start/goal · thick blue: planned path · "
                 "black: the dropped robot (drag it) · orange: its scan and the estimate*"
             )
             self.show_points = gui.add_checkbox("Sonar points", True)
@@ -108,6 +108,7 @@ class Panel:
             self.show_polygons = gui.add_checkbox("Path polygons", True)
             self.show_path = gui.add_checkbox("Robot path (log)", True)
             self.show_walls = gui.add_checkbox("Floor plan", True)
+            self.show_explored = gui.add_checkbox("Explored space", True)
 
         with gui.add_folder("Files"):
             self.upload_action = gui.add_dropdown(
@@ -223,6 +224,7 @@ class Panel:
             (self.show_polygons, "polygons"),
             (self.show_path, "robot_path"),
             (self.show_walls, "walls"),
+            (self.show_explored, "explored"),
         ):
             box.on_update(self._toggler(name, box))
 

@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -39,6 +40,8 @@ FINISHED_HINT = "Training finished: press Reset to train again."
 ROBOT_RADIUS = 0.2
 #: Fill of the path polygons (C-space obstacles at the slider's confidence).
 POLYGON_COLOR = (235, 110, 70)
+#: The explored space's outline: where planning stays.
+EXPLORED_COLOR = (60, 170, 90)
 POLYGON_OPACITY = 0.3
 #: While playing, the page is redrawn at most this many times per second.
 MAX_REDRAW_HZ = 30.0
@@ -82,6 +85,7 @@ def _snapshot_of(model: Any) -> MapSnapshot:
         np.asarray(model.means_, dtype=np.float64),
         np.asarray(model.covariances_, dtype=np.float64),
         np.asarray(model.counts_, dtype=np.int64),
+        getattr(model, "explored_", None),
     )
 
 
@@ -104,6 +108,7 @@ class Session:
         self._pending_pruned: list[FloatArray] = []
         self._drops = 0
         self._replan_due = 0.0
+        self._polygons_key: tuple[int, float, float] | None = None
 
     # -- loading -------------------------------------------------------------------------------
     def load(self, source: str = "room", map_path: str | None = None, emulate: bool = True) -> None:
@@ -119,8 +124,11 @@ class Session:
             from hecmap.simulate import load_plan
 
             floor = load_plan(source)
+        from hecmap.explored import swept_area
+
         st = self.state
         st.source, st.log, st.floor = source, log, floor
+        st.explored = swept_area(log)
         st.points = log.points()
         st.uploads_added, st.uploaded_points = 0, 0
         if st.points.shape[0] == 0:
@@ -140,6 +148,11 @@ class Session:
             from hecmap.mapfile import load_map
 
             model = load_map(map_path)
+            if model.explored_ is not None:
+                st.explored = model.explored_
+            else:  # a version-1 map: the log it is shown with explored the space
+                model.explored_ = st.explored
+            self._draw_explored()
             st.model, st.fit_iter, st.finished = model, None, True
             st.snapshot = _snapshot_of(model)
             st.epoch = int(getattr(model, "n_epochs_", 0))
@@ -163,7 +176,13 @@ class Session:
         else:
             self.canvas.segments("walls", draw.EMPTY_SEGMENTS, (150, 150, 150), 0.03)
             self.canvas.show("walls", False)
+        self._draw_explored()
         self.canvas.text("source", self._describe_source())
+
+    def _draw_explored(self) -> None:
+        """The explored space's outline (green), where planning stays."""
+        seg = draw.region_segments(self.state.explored, 0.0015)
+        self.canvas.segments("explored", seg, EXPLORED_COLOR, 0.02)
 
     def _describe_source(self) -> str:
         st = self.state
@@ -225,10 +244,12 @@ class Session:
             return False
         st.epoch = len(st.history_epoch) + 1  # epochs run so far, whatever stats.epoch counts from
         st.rho = float(stats.rho)
+        st.model.explored_ = st.explored  # the training log's explored space (as `train`)
         st.snapshot = MapSnapshot(
             np.asarray(stats.means, dtype=np.float64),
             np.asarray(stats.covariances, dtype=np.float64),
             np.asarray(stats.counts, dtype=np.int64),
+            st.explored,
         )
         st.history_epoch.append(st.epoch)
         st.history_error.append(float(stats.total_error))
@@ -426,6 +447,7 @@ class Session:
         st.polygons = list(
             path_polygons(st.snapshot, p=st.confidence, robot_radius=st.robot_radius)
         )
+        self._polygons_key = (id(st.snapshot), st.confidence, st.robot_radius)
         v, f = draw.polygon_mesh(st.polygons, 0.0005)
         self.canvas.mesh("polygons", v, f, POLYGON_COLOR, POLYGON_OPACITY)
         self._map_text()
@@ -449,6 +471,7 @@ class Session:
 
     def replan(self, client_id: int | None = None, announce: bool = False) -> None:
         """Plan start -> goal at the current confidence (relaxing it if the planner must)."""
+        from hecmap.explored import UnexploredWarning
         from hecmap.planning import plan
 
         st = self.state
@@ -458,14 +481,18 @@ class Session:
             self.canvas.text("plan", self._plan_text())
             self.canvas.text("relaxed", "")
             return
-        result = plan(
-            st.snapshot,
-            st.start,
-            st.goal,
-            p=st.confidence,
-            robot_radius=st.robot_radius,
-            bounds=self._plan_bounds(),
-        )
+        fresh = self._polygons_key == (id(st.snapshot), st.confidence, st.robot_radius)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnexploredWarning)  # the plan text says so
+            result = plan(
+                st.snapshot,
+                st.start,
+                st.goal,
+                p=st.confidence,
+                robot_radius=st.robot_radius,
+                bounds=self._plan_bounds(),
+                polygons=st.polygons if fresh else None,
+            )
         st.plan = result
         if result.found:
             seg = draw.polyline_segments(result.path, 0.008)
@@ -495,10 +522,13 @@ class Session:
                 return "Start and goal set; train a map to plan."
             return "No path yet: press *Pick start & goal*."
         r = st.plan
+        unexplored = "" if r.explored else " · no explored space: unknown counts as free"
         if not r.found:
-            return f"No path: {r.reason}"
+            return f"No path: {r.reason}{unexplored}"
         used = float(r.confidence)
-        return f"Path {float(r.length):.2f} m · p {used:.2f} · {r.path.shape[0]} waypoints"
+        return (
+            f"Path {float(r.length):.2f} m · p {used:.2f} · {r.path.shape[0]} waypoints{unexplored}"
+        )
 
     def pick(self, mode: str | None) -> None:
         """Arm the next scene click: ``"start"`` (then goal), ``"robot"`` (drop robot) or None."""
@@ -637,11 +667,13 @@ class Session:
         before = st.snapshot.n_nodes if st.snapshot else 0
         backup = copy.deepcopy(st.model)
         try:
-            st.model.update(new)
+            st.model.update(new, explored=parsed.explored)
         except Exception:
             st.model = backup  # the map stays as it was
             raise
         st.points = np.concatenate((st.points, new), axis=0)
+        st.explored = st.model.explored_
+        self._draw_explored()
         st.uploads_added += 1
         st.uploaded_points += new.shape[0]
         st.snapshot = _snapshot_of(st.model)
@@ -678,7 +710,9 @@ class Session:
         if not st.polygons:
             raise ValueError("no polygons yet: train a map first")
         path = st.plan.path if st.plan is not None and st.plan.found else None
-        doc = polygons_geojson(st.polygons, path, {"confidence": st.confidence})
+        doc = polygons_geojson(
+            st.polygons, path, {"confidence": st.confidence}, explored=st.explored
+        )
         content = json.dumps(doc).encode("utf-8")
         name = (
             f"{Path(safe_display_name(st.source)).stem}-p{round(st.confidence * 100):02d}.geojson"

@@ -56,6 +56,7 @@ class MapSnapshot:
     means_: FloatArray
     covariances_: FloatArray
     counts_: npt.NDArray[np.int64]
+    explored_: Any = None  # the region the log's sensor saw free (hecmap.explored)
 
     @property
     def n_nodes(self) -> int:
@@ -68,6 +69,7 @@ class AppState:
 
     source: str = ""
     log: Any = None  # hecmap.logs.SonarLog
+    explored: Any = None  # its swept area (hecmap.explored.swept_area), grown by uploads
     points: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     robot_path: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     scan_poses: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))

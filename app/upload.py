@@ -91,7 +91,8 @@ def safe_display_name(name: str) -> str:
 class ParsedUpload:
     """An uploaded file, parsed by the library.
 
-    ``points (M, 2)``: the world points of its valid readings (``action == "add to map"``);
+    ``points (M, 2)``: the world points of its valid readings (``action == "add to map"``) and
+    ``explored``, the space its beams swept (None for point files);
     ``scan``: a :class:`hecmap.logs.Scan` (``action == "localize this scan"``).
     """
 
@@ -99,6 +100,7 @@ class ParsedUpload:
     action: str
     points: FloatArray | None = None
     scan: Any = None
+    explored: Any = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,10 +163,14 @@ def parse_file(path: str, display: str, action: str) -> ParseOutcome:
 
     try:
         if action == "add to map":
-            points = np.ascontiguousarray(load_log(path).points(), dtype=np.float64)
+            from hecmap.explored import swept_area
+
+            log = load_log(path)
+            points = np.ascontiguousarray(log.points(), dtype=np.float64)
             if points.shape[0] == 0:
                 raise ValueError("no valid readings in the file")
-            return ParseOutcome(ParsedUpload(display, action, points=points))
+            explored = swept_area(log)
+            return ParseOutcome(ParsedUpload(display, action, points=points, explored=explored))
         if action == "localize this scan":
             scan = load_scan(path)
             if scan.points.shape[0] < 3:

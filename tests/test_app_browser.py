@@ -148,6 +148,23 @@ def test_page_connects(page: Any, inspector: Any) -> None:
     shot(page, "01-connected")
 
 
+def test_explored_space_is_drawn(page: Any, inspector: Any) -> None:
+    """The log's explored space is on the scene from the start, toggled by its checkbox."""
+    from app import draw
+
+    st = inspector.session.state
+    assert st.explored is not None and st.explored.area > 40.0  # the 8 m x 6 m room, mostly
+    n = len(draw.region_segments(st.explored))
+    assert inspector.canvas.count("explored") == n > 20
+    handle = inspector.canvas._handles["explored"]
+    assert handle.visible
+    page.get_by_text("Explored space", exact=True).click()
+    wait_for(lambda: not handle.visible, timeout=5)
+    page.get_by_text("Explored space", exact=True).click()
+    wait_for(lambda: handle.visible, timeout=5)
+    shot(page, "01b-explored")
+
+
 def test_step_changes_epoch_and_ellipses(page: Any, inspector: Any) -> None:
     page.get_by_role("button", name="Step", exact=True).click()
     wait_text(page, r"^Epoch 1/100", 10)
