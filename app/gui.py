@@ -99,7 +99,8 @@ class Panel:
             gui.add_markdown(
                 "*red: node ellipses at the confidence · peach: path polygons · "
                 "green ○ born / grey × pruned this epoch · thin blue: robot path (log) · "
-                "grey: floor plan · green outline: explored space (paths stay inside) · green/red dots: start/goal · thick blue: planned path · "
+                "grey: floor plan · green outline: explored space (paths stay inside) · "
+                "green/red dots: start/goal · thick blue: planned path · "
                 "black: the dropped robot (drag it) · orange: its scan and the estimate*"
             )
             self.show_points = gui.add_checkbox("Sonar points", True)
