@@ -526,8 +526,10 @@ class Session:
         if not r.found:
             return f"No path: {r.reason}{unexplored}"
         used = float(r.confidence)
+        asked = f" (relaxed from {float(r.requested):.2f})" if r.relaxed else ""
         return (
-            f"Path {float(r.length):.2f} m · p {used:.2f} · {r.path.shape[0]} waypoints{unexplored}"
+            f"Path {float(r.length):.2f} m · p {used:.2f}{asked} · {r.path.shape[0]} waypoints"
+            f"{unexplored}"
         )
 
     def pick(self, mode: str | None) -> None:

@@ -10,10 +10,12 @@ Run: ``python -m benchmarks.bench_app`` (``--quick`` for fewer repetitions).
 
 from __future__ import annotations
 
+import math
 import os
 import statistics
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -180,9 +182,138 @@ def _browser_tables(quick: bool) -> list[Table]:
     return [slider, train]
 
 
+def _map_file(env: str, folder: Path, **params: object) -> Path:
+    """A map of a bundled log with its explored space, saved as ``hecmap train`` would."""
+    from hecmap.explored import attach
+    from hecmap.logs import load_log
+    from hecmap.mapfile import save_map
+    from hecmap.model import HECKohonen
+
+    log = load_log(env)
+    model = attach(HECKohonen(random_state=0, **params).fit(log.points()), log)  # type: ignore[arg-type]
+    return save_map(model, folder / f"{env}.map", source=env)
+
+
+def _connected_pair(path: Path, rng: np.random.Generator) -> tuple[tuple, tuple]:
+    """A start and goal in the map's explored space, at least 8 m apart, with a path at
+    p = 0.6 (most of the 500-node floor map is covered by nodes)."""
+    import shapely
+
+    from hecmap.mapfile import load_map
+    from hecmap.planning import plan
+
+    model = load_map(path)
+    inside = model.explored_.buffer(-0.2, join_style="mitre")
+    x0, y0, x1, y1 = inside.bounds
+    for _ in range(5000):
+        s, g = rng.uniform((x0, y0), (x1, y1), (2, 2))
+        if np.hypot(*(s - g)) < 8.0 or not all(shapely.contains_xy(inside, *q) for q in (s, g)):
+            continue
+        if plan(model, s, g, 0.6, 0.2).found:
+            return tuple(s.tolist()), tuple(g.tolist())
+    raise RuntimeError("no connected start/goal pair found")
+
+
+def _slider_table(quick: bool) -> Table:
+    """Slider -> path on the page over many confidence moves, room and a 500-node floor."""
+    import tempfile
+
+    from app.server import Inspector
+
+    moves = 30 if quick else 100
+    t = Table(
+        f"Inspector in the browser: {moves} confidence moves -> new path on the page",
+        ["map", "nodes", "moves", "median ms", "p90 ms", "max ms", "relaxed", "no path", "target"],
+    )
+    if not CHROMIUM.exists():
+        t.notes.append("skipped: /usr/bin/chromium not found")
+        return t
+    from playwright.sync_api import sync_playwright
+
+    cases: list[tuple[str, dict, tuple | None, tuple | None, str]] = [
+        ("room", {}, (1.3, 1.3), (5.2, 4.6), "median < 100 ms, max < 200 ms"),
+        (
+            "floor",
+            {"n_nodes": 500, "mitosis": False, "prune": False, "epochs": 20 if quick else 100},
+            None,
+            None,
+            "-",
+        ),
+    ]
+    rng = np.random.default_rng(5)
+    with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
+        browser = launch(p)
+        for env, params, start, goal, target in cases:
+            path = _map_file(env, Path(tmp), **params)
+            if start is None or goal is None:
+                start, goal = _connected_pair(path, rng)
+            app = Inspector(env, map_path=str(path), port=free_port())
+            try:
+                page = open_inspector(browser, app.server.get_port())
+                session = app.session
+
+                def place(s: tuple = start, g: tuple = goal, ses: Any = session) -> None:
+                    ses.set_robot_radius(0.2)
+                    ses.pick("start")
+                    ses.click(list(s))
+                    ses.click(list(g))
+
+                app.worker.call(place)
+                wait_text(page, r"^(Path \d|No path)", 20)
+                times: list[float] = []
+                relaxed = missing = 0
+                current = round(app.session.state.confidence, 2)
+                for _ in range(moves):
+                    v = current
+                    while v == current:
+                        v = round(float(rng.uniform(0.55, 0.98)), 2)
+                    current = v
+                    page.evaluate(
+                        _WATCH,
+                        rf"^(Path \d+\.\d+ m · p {v:.2f} |Path .*relaxed from {v:.2f}\)|"
+                        rf"No path: no path at p={v:g}:)",
+                    )
+                    box = number_box(page, "Confidence")
+                    box.fill(f"{v:.2f}")
+                    box.press("Enter")
+                    end = time.monotonic() + 15
+                    while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                        time.sleep(0.005)
+                    t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
+                    times.append(float("nan") if t1 is None or t0 is None else t1 - t0)
+                    result = app.session.state.plan
+                    relaxed += bool(result is not None and result.relaxed and result.found)
+                    missing += bool(result is None or not result.found)
+                ok = np.array([x for x in times if x == x])
+                t.add(
+                    env,
+                    app.session.state.n_nodes,
+                    f"{len(ok)}/{moves}",
+                    float(np.median(ok)) if len(ok) else math.nan,
+                    float(np.percentile(ok, 90)) if len(ok) else math.nan,
+                    float(ok.max()) if len(ok) else math.nan,
+                    relaxed,
+                    missing,
+                    target,
+                )
+                page.close()
+            finally:
+                app.close()
+        browser.close()
+    t.notes += [
+        "random confidences in [0.55, 0.98] typed into the slider's number box, robot radius "
+        "0.2 m, start and goal fixed; from the box's input event to the plan's text for that "
+        "confidence in the DOM (chromium clock; polygons, plan and their scene messages): "
+        "the path's segments arrive in the same batch.",
+        "maps: HECKohonen(random_state=0) on the room; HECKohonen(n_nodes=500, mitosis=False, "
+        "prune=False) on the floor; both with the log's explored space, loaded from a map file.",
+    ]
+    return t
+
+
 def run(quick: bool, data: Path) -> list[Table]:
     load = os.getloadavg()[0]
-    tables = [_epoch_table(quick), *_browser_tables(quick)]
+    tables = [_epoch_table(quick), *_browser_tables(quick), _slider_table(quick)]
     for t in tables:
         t.notes.append(
             f"load average at start {load:.1f} on {os.cpu_count()} cores (other jobs share them)"
