@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import os
 import statistics
 import time
 import warnings
@@ -494,12 +495,13 @@ def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[An
 
     inside = explored_space(m).buffer(-ROBOT_RADIUS, join_style="mitre")
     pts = _points_in(inside, 2 * count, np.random.default_rng(seed)).reshape(count, 2, 2)
-    times, relaxed_t, found, relaxed, equal, leave = [], [], 0, 0, 0, 0
+    times, cpu, bisect, relaxed_t, found, relaxed, equal, leave = [], [], [], [], 0, 0, 0, 0
     for k, (s, g) in enumerate(pts):
         plan(m, s, g, 0.9, ROBOT_RADIUS)  # warm (first call per map builds caches)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = plan(m, s, g, 0.9, ROBOT_RADIUS)
         dt = time.perf_counter() - t0
+        cpu.append(time.process_time() - c0)
         times.append(dt)
         found += r.found
         relaxed += r.relaxed
@@ -508,7 +510,9 @@ def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[An
         if r.found and len(r.path) > 1 and not inside.buffer(1e-6).covers(LineString(r.path)):
             leave += 1
         if k < check:
+            t0 = time.perf_counter()
             ref = plan(m, s, g, 0.9, ROBOT_RADIUS, relax="bisection")
+            bisect.append(time.perf_counter() - t0)
             same = ref.found == r.found and (
                 not r.found
                 or (
@@ -528,7 +532,10 @@ def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[An
         float(np.percentile(times, 99)) * ms,
         statistics.median(relaxed_t) * ms if relaxed_t else math.nan,
         max(times) * ms,
+        statistics.median(cpu) * ms,
+        float(np.percentile(cpu, 99)) * ms,
         f"{equal}/{min(check, count)}",
+        statistics.median(bisect) * ms,
         leave,
     ]
 
@@ -546,7 +553,10 @@ def queries(quick: bool) -> Table:
             "p99 ms",
             "relaxed median ms",
             "max ms",
+            "median CPU ms",
+            "p99 CPU ms",
             "equal to bisection",
+            "bisection median ms",
             "leave explored",
         ],
     )
@@ -562,7 +572,8 @@ def queries(quick: bool) -> Table:
         "search); 'equal': same found, p within 1e-3 and length within 1e-6 relative as "
         "relax='bisection' (the reference, ~9 polygon rebuilds).",
         "targets: room median < 5 ms, p99 < 20 ms; 500 nodes median < 50 ms, p99 < 150 ms. "
-        "Shared 2-core machine: wall times are noisy upper bounds.",
+        f"Shared 2-core machine (load average {os.getloadavg()[0]:.1f} at the end): wall "
+        "times are upper bounds, the CPU columns (process time of the same calls) less so.",
     ]
     return t
 

@@ -1,8 +1,9 @@
 """Explored space: the region a log's sensor has seen free, as one compact polygon.
 
 A sonar reading of range r says the beam's cone holds no echoing surface nearer than r: the
-circular sector from the transducer out to r is free, counted over the central
-:data:`CONE_FRACTION` of ``beam_width`` (grazing surfaces do not echo). A laser beam is a ray; it is
+circular sector from the transducer out to r is free over the central :data:`CONE_FRACTION` of
+``beam_width``, and out to the neighbouring transducer's range over the outer quarters (grazing
+surfaces do not echo). A laser beam is a ray; it is
 given the angular spacing of its scan as its width, so that neighbouring rays tile the fan
 between them. The explored space is the union of all these sectors, simplified (by
 ``tolerance`` metres) to a compact polygon that planning can stay inside
@@ -32,10 +33,12 @@ Region: TypeAlias = "Polygon | MultiPolygon"
 TOLERANCE = 0.02
 #: Arc points per sector (the sector's curved edge is a polyline through them).
 ARC_POINTS = 5
-#: Fraction of a sonar cone counted as seen free: the central half. A cone's range is that of
-#: the nearest surface that echoes, and a surface met at a grazing angle inside the cone does not
-#: echo (specular), so the cone's edges can pass through walls; on the bundled floor the whole
-#: cone let 46 of 300 paths out through walls, the central half none.
+#: Fraction of a sonar cone counted as seen free out to its range: the central half. A cone's
+#: range is that of the nearest surface that echoes, and a surface met at a grazing angle inside
+#: the cone does not echo (specular), so the cone's edges can pass through walls: the outer
+#: quarters reach only as far as the neighbouring transducer's range on their side (which faces
+#: such a wall more squarely). On the bundled floor whole cones let 46 of 300 paths out through
+#: walls; this, none (bench_planning's floor-plan table).
 CONE_FRACTION = 0.5
 #: What plan() says (once, as a warning) about a map that has no explored space.
 NO_EXPLORED_SPACE = (
@@ -95,6 +98,28 @@ def _beam_widths(log: Any) -> npt.NDArray[np.float64]:
     return width
 
 
+def _neighbour_ranges(log: Any) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Each reading's neighbours in its ring reading (the transducers next to it in bearing,
+    cyclically): their ranges on the lower and the higher bearing side (inf: no return)."""
+    n = len(log.range)
+    b = np.mod(log.bearing, 2.0 * np.pi)
+    order = np.lexsort((b, log.scan))
+    sc = log.scan[order]
+    r = np.where(log.valid(), log.range, np.inf)[order]
+    starts = np.r_[0, np.flatnonzero(sc[1:] != sc[:-1]) + 1]
+    ends = np.r_[starts[1:], n] - 1
+    idx = np.arange(n)
+    first = np.repeat(starts, ends - starts + 1)
+    last = np.repeat(ends, ends - starts + 1)
+    prev = np.where(idx == first, last, idx - 1)
+    nxt = np.where(idx == last, first, idx + 1)
+    lower = np.empty(n)
+    higher = np.empty(n)
+    lower[order] = r[prev]
+    higher[order] = r[nxt]
+    return lower, higher
+
+
 def swept_area(log: Any, tolerance: float = TOLERANCE) -> Region | None:
     """The explored space of a log (a :class:`hecmap.logs.SonarLog`), or None without poses.
 
@@ -108,7 +133,25 @@ def swept_area(log: Any, tolerance: float = TOLERANCE) -> Region | None:
     width = _beam_widths(log)[keep]
     if not np.any(keep):
         return None
-    rings = sectors(log.pose[keep], log.range[keep], log.bearing[keep], log.offset[keep], width)
+    pose, rng, bearing, offset = (
+        log.pose[keep],
+        log.range[keep],
+        log.bearing[keep],
+        log.offset[keep],
+    )
+    if float(log.beam_width) > 0.0:
+        # The cone's outer quarters reach only as far as the neighbouring transducer's range
+        # on that side: a wall the cone meets at a grazing angle (no echo) faces the neighbour.
+        low, high = _neighbour_ranges(log)
+        low, high = low[keep], high[keep]
+        q = 0.5 * (1.0 - CONE_FRACTION) * float(log.beam_width)
+        step = 0.5 * (CONE_FRACTION + 0.5 * (1.0 - CONE_FRACTION)) * float(log.beam_width)
+        pose = np.concatenate([pose, pose, pose])
+        offset = np.concatenate([offset, offset, offset])
+        bearing = np.concatenate([bearing, bearing - step, bearing + step])
+        width = np.concatenate([width, np.full(len(rng), q), np.full(len(rng), q)])
+        rng = np.concatenate([rng, np.minimum(rng, low), np.minimum(rng, high)])
+    rings = sectors(pose, rng, bearing, offset, width)
     wide = width > 0.0
     if not np.any(wide):
         return None

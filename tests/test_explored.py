@@ -55,11 +55,18 @@ def test_a_sonar_reading_sweeps_its_cone_up_to_the_range() -> None:
     area = swept_area(log, tolerance=1e-3)
     assert area is not None
     assert area.covers(Point(1.9, 0.0)) and area.covers(Point(0.0, 2.9))
-    assert area.covers(Point(1.8 * math.cos(0.1), 1.8 * math.sin(0.1)))  # inside the central half
+    assert area.covers(Point(1.8 * math.cos(0.2), 1.8 * math.sin(0.2)))  # inside the cone
     assert not area.covers(Point(2.2, 0.0))  # beyond the range
-    assert not area.covers(Point(1.5 * math.cos(0.2), 1.5 * math.sin(0.2)))  # outside it
-    # Two 30 degree sectors of radius 2 and 3 (the arcs as 5-point polylines: a bit less).
-    exact = math.radians(30) * CONE_FRACTION / 2 * (2.0**2 + 3.0**2)
+    assert not area.covers(Point(1.5 * math.cos(0.3), 1.5 * math.sin(0.3)))  # outside the cone
+    # The 3 m cone's outer quarters reach only the neighbour's 2 m; its central half all 3 m.
+    beyond = (math.pi / 2 - 0.2, math.pi / 2 + 0.2)
+    assert not any(area.covers(Point(2.5 * math.cos(a), 2.5 * math.sin(a))) for a in beyond)
+    cone = math.radians(30)
+    exact = (
+        cone / 2 * 2.0**2
+        + CONE_FRACTION * cone / 2 * 3.0**2
+        + (1 - CONE_FRACTION) * cone / 2 * 2.0**2
+    )
     assert 0.95 * exact < area.area <= exact
 
 
