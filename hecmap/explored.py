@@ -121,7 +121,7 @@ def _neighbour_ranges(log: Any) -> tuple[npt.NDArray[np.float64], npt.NDArray[np
 
 
 def swept_area(log: Any, tolerance: float = TOLERANCE) -> Region | None:
-    """The explored space of a log (a :class:`hecmap.logs.SonarLog`), or None without poses.
+    """The explored space of a log (a :class:`hecmap.log.SonarLog`), or None without poses.
 
     The union of the returned readings' sectors, simplified by ``tolerance`` metres (holes
     and parts smaller than a square of that side are dropped). None for point logs and logs

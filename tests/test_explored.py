@@ -17,7 +17,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, box
 
-from hecmap.contours import polygons_geojson
 from hecmap.errors import MapFileError
 from hecmap.explored import (
     CONE_FRACTION,
@@ -28,20 +27,17 @@ from hecmap.explored import (
     swept_area,
     to_arrays,
 )
-from hecmap.logs import load_log
-from hecmap.mapfile import MAGIC, decode_map, encode_map, load_map, save_map
+from hecmap.io import load_log
+from hecmap.io.exports import polygons_geojson
+from hecmap.io.mapfile import MAGIC, decode_map, encode_map, load_map, save_map
 from hecmap.model import HECKohonen
+from hecmap.nodes import Nodes
 from hecmap.planning import plan
 
 
-class _Explored:
+def _Explored(region: shapely.Geometry) -> Nodes:
     """A map with no nodes whose explored space is ``region``."""
-
-    def __init__(self, region: shapely.Geometry) -> None:
-        self.means_ = np.zeros((0, 2))
-        self.covariances_ = np.zeros((0, 2, 2))
-        self.counts_ = np.zeros(0, dtype=np.int64)
-        self.explored_ = region
+    return Nodes(np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, dtype=np.int64), region)
 
 
 @lru_cache(maxsize=1)
@@ -78,7 +74,7 @@ def test_no_return_readings_and_point_logs_explore_nothing() -> None:
 
 
 def test_the_room_log_explores_the_room() -> None:
-    from hecmap.simulate import load_plan
+    from hecmap.io.floorplan import load_plan
 
     space = _room().explored_
     free = load_plan("room").free

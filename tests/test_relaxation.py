@@ -9,7 +9,6 @@ from functools import lru_cache
 import numpy as np
 import pytest
 import shapely
-from fakes import fake_map
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -30,7 +29,7 @@ def _same(a, b) -> None:
         assert a.relaxed == b.relaxed
 
 
-def _random_map(seed: int, k: int) -> object:
+def _random_map(seed: int, k: int) -> Nodes:
     rng = np.random.default_rng(seed)
     means = rng.uniform(0.0, 6.0, (k, 2))
     angles = rng.uniform(0, math.pi, k)
@@ -39,7 +38,7 @@ def _random_map(seed: int, k: int) -> object:
         [np.cos(angles), -np.sin(angles), np.sin(angles), np.cos(angles)], axis=1
     ).reshape(k, 2, 2)
     covs = rot @ (sig[:, :, None] ** 2 * np.eye(2)) @ rot.transpose(0, 2, 1)
-    return fake_map(means, covs)
+    return Nodes(means, covs, np.full(k, 50))
 
 
 @given(
@@ -67,7 +66,7 @@ def test_exact_relaxation_equals_bisection(seed, k, xy, p, radius, bounds) -> No
 @lru_cache(maxsize=1)
 def _room():
     from hecmap.explored import attach
-    from hecmap.logs import load_log
+    from hecmap.io import load_log
     from hecmap.model import HECKohonen
 
     log = load_log("room")
@@ -87,8 +86,8 @@ def test_exact_relaxation_equals_bisection_on_the_room(xy, p) -> None:
 
 def test_touching_radius_is_where_two_polygons_stop_touching() -> None:
     m = _random_map(5, 12)
-    nodes = Nodes(m.means_, m.covariances_, m.counts_)
-    shape, grow = ring_parts(nodes.covariances, 16, "circumscribed", 0.15)
+    nodes = m
+    shape, grow = ring_parts(nodes, 16, "circumscribed", 0.15)
     shapes = ShapeSet(nodes.means, shape, grow)
     pairs = shapes._pairs(3.0)
     tau, w = shapes.touching_radii(pairs)
@@ -110,8 +109,8 @@ def test_touching_radius_is_where_two_polygons_stop_touching() -> None:
 
 def test_point_radius_matches_the_polygons() -> None:
     m = _random_map(9, 8)
-    nodes = Nodes(m.means_, m.covariances_, m.counts_)
-    shape, grow = ring_parts(nodes.covariances, 16, "circumscribed", 0.2)
+    nodes = m
+    shape, grow = ring_parts(nodes, 16, "circumscribed", 0.2)
     shapes = ShapeSet(nodes.means, shape, grow)
     x = nodes.means[0] + np.array([0.3, -0.2])
     radii = shapes.point_radii(x)
@@ -129,7 +128,7 @@ def test_a_ring_of_nodes_is_a_barrier_until_it_opens() -> None:
     angles = np.linspace(0, 2 * math.pi, 8, endpoint=False)
     means = 1.0 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
     covs = np.repeat((0.15**2 * np.eye(2))[None], 8, axis=0)
-    m = fake_map(means, covs)
+    m = Nodes(means, covs, np.full(len(means), 50))
     r = plan(m, (0, 0), (3, 0), p=0.95, robot_radius=0.1, explored=False)
     ref = plan(m, (0, 0), (3, 0), p=0.95, robot_radius=0.1, explored=False, relax="bisection")
     assert r.relaxed and r.found and "different free regions" in r.reason
