@@ -3,13 +3,15 @@
 Logs (each module registers one :class:`LogReader`):
 
 * :mod:`~hecmap.io.native` — hecmap's own text log (read and :func:`save_log`);
-* :mod:`~hecmap.io.rosbag` — ROS bags (:func:`load_bag`);
+* :mod:`~hecmap.io.rosbag` — ROS 1 and ROS 2 bags (:func:`load_bag`; a ROS 2 bag folder is
+  read whole, not through the registry);
 * :mod:`~hecmap.io.carmen` — CARMEN logs (:func:`load_carmen`);
 * :mod:`~hecmap.io.points` — plain point files.
 
 Other files: :mod:`~hecmap.io.mapfile` (trained maps), :mod:`~hecmap.io.floorplan` (GeoJSON
-floor plans), :mod:`~hecmap.io.exports` (GeoJSON polygons, GLB meshes). The formats are specified
-in ``docs/formats.md``.
+floor plans), :mod:`~hecmap.io.exports` (GeoJSON polygons, GLB meshes, the Nav2 map pair),
+:mod:`~hecmap.io.mcap` (ROS messages of a map and a log, MCAP and bag writing). The formats are
+specified in ``docs/formats.md``.
 
 :func:`load_log` opens the file (a gzip-compressed one is decompressed, whatever its name), then
 asks the readers of :data:`READERS` in order: first for a ``magic`` its first bytes start with,
@@ -24,6 +26,7 @@ import os
 
 import numpy as np
 
+from hecmap.data import resolve_log
 from hecmap.errors import LogFormatError
 from hecmap.io import carmen, native, points, rosbag
 from hecmap.io._reader import GZIP_SUFFIXES, LogFile, LogReader, open_log
@@ -76,7 +79,13 @@ def reader_for(file: LogFile) -> LogReader:
     raise LogFormatError(file.source, f"unrecognised log format (first word {word[:40]!r})")
 
 
-def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = None) -> SonarLog:
+def load_log(
+    path_or_name: str | os.PathLike[str],
+    *,
+    max_range: float | None = None,
+    scan_topic: str | None = None,
+    pose_topic: str | None = None,
+) -> SonarLog:
     """Load a range log of any supported format (see the module docstring for how it is found).
 
     Parameters
@@ -87,20 +96,43 @@ def load_log(path_or_name: str | os.PathLike[str], *, max_range: float | None = 
         CARMEN laser and ROS logs only: readings at or beyond it count as no return. Default: the
         reader's own (CARMEN laser 40 m, see :func:`load_carmen`; ROS the message's
         ``range_max``). Ignored for native and point files, which carry their own.
+    scan_topic, pose_topic : str, optional
+        ROS bags only: the topics to read when a bag has several (:func:`load_bag`); given for
+        any other format, an error.
 
     Raises
     ------
     LogFormatError
         For a missing file, an unknown format, or any fault in the contents (with the line).
     """
+    folder = resolve_log(path_or_name)
+    if folder.is_dir():  # a ROS 2 bag folder (resolve_log refuses any other folder)
+        return load_bag(
+            folder,
+            max_range=max_range,
+            scan_topic=scan_topic,
+            pose_topic=pose_topic,
+            source=str(path_or_name),
+        )
     file = open_log(path_or_name)
-    return reader_for(file).read(file, max_range)
+    reader = reader_for(file)
+    if reader is rosbag.READER:
+        return rosbag.read_file(file, max_range, scan_topic, pose_topic)
+    if scan_topic is not None or pose_topic is not None:
+        raise LogFormatError(file.source, "scan and pose topics apply to ROS bags only")
+    return reader.read(file, max_range)
 
 
-def load_scan(path: str | os.PathLike[str]) -> Scan:
+def load_scan(
+    path: str | os.PathLike[str],
+    *,
+    scan_topic: str | None = None,
+    pose_topic: str | None = None,
+) -> Scan:
     """A :class:`Scan` from a file: a point file's points are taken as robot-frame points (pose
-    unknown, NaN); any other log gives :func:`scan_from_log` over the whole log."""
-    log = load_log(path)
+    unknown, NaN); any other log gives :func:`scan_from_log` over the whole log. The topics choose
+    among a ROS bag's scans and poses (:func:`load_log`)."""
+    log = load_log(path, scan_topic=scan_topic, pose_topic=pose_topic)
     if len(log) == 0:
         raise LogFormatError(path, "no readings: a scan needs at least one")
     if log.kind == "points":

@@ -1,4 +1,5 @@
-"""Exports for other tools: GeoJSON path polygons (and a planned path), GLB node meshes.
+"""Exports for other tools: GeoJSON path polygons (and a planned path), GLB node meshes, and
+the Nav2 map pair (a trinary PGM and its YAML, as ``map_saver`` writes them).
 
 Both are written atomically (:func:`hecmap._atomic.atomic_write`). The geometry comes from
 :mod:`hecmap.contours` (:func:`~hecmap.contours.path_polygons`,
@@ -9,6 +10,7 @@ Both are written atomically (:func:`hecmap._atomic.atomic_write`). The geometry 
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,8 +22,14 @@ from shapely.geometry import LineString, Polygon, mapping
 from hecmap._atomic import atomic_write
 from hecmap.contours import map_scene
 from hecmap.nodes import MapLike, as_nodes
+from hecmap.occupancy import OccupancyGrid
 
-__all__ = ["export_glb", "polygons_geojson"]
+__all__ = ["export_glb", "nav2_pgm", "nav2_yaml", "polygons_geojson", "save_nav2"]
+
+#: map_saver's trinary pixels (occupied, free, unknown) and the thresholds its YAML states.
+NAV2_PIXELS = (0, 254, 205)
+OCCUPIED_THRESH = 0.65
+FREE_THRESH = 0.196
 
 
 def export_glb(model: MapLike, path: str | Path, p: float = 0.9, height: float = 0.1) -> Path:
@@ -80,3 +88,51 @@ def polygons_geojson(
     if out is not None:
         atomic_write(out, json.dumps(doc).encode())
     return doc
+
+
+def nav2_pgm(grid: OccupancyGrid) -> bytes:
+    """The binary P5 PGM map_saver writes: occupied 0, free 254, unknown 205, rows flipped (the
+    image's first row is the grid's highest ``y``).
+
+    Under map_server's trinary rule ``p = (255 - pixel) / 255``: 0 gives 1.0 > 0.65 (occupied),
+    254 gives 0.004 < 0.196 (free) and 205 gives 0.19608, between the thresholds (unknown).
+    """
+    from hecmap.occupancy import FREE, OCCUPIED
+
+    h, w = grid.shape
+    lut = np.full(256, NAV2_PIXELS[2], dtype=np.uint8)
+    lut[OCCUPIED] = NAV2_PIXELS[0]
+    lut[FREE] = NAV2_PIXELS[1]
+    pixels = lut[grid.cells.astype(np.uint8)][::-1]
+    header = f"P5\n# CREATOR: hecmap {grid.resolution:.3f} m/pix\n{w} {h}\n255\n"
+    return header.encode("ascii") + pixels.tobytes()
+
+
+def nav2_yaml(grid: OccupancyGrid, image: str) -> str:
+    """The map_server YAML of ``grid`` stored in the image file named ``image``."""
+    ox, oy = (float(v) for v in grid.origin)
+    return (
+        f"image: {image}\n"
+        "mode: trinary\n"
+        f"resolution: {grid.resolution!r}\n"
+        f"origin: [{ox!r}, {oy!r}, 0.0]\n"
+        "negate: 0\n"
+        f"occupied_thresh: {OCCUPIED_THRESH}\n"
+        f"free_thresh: {FREE_THRESH}\n"
+    )
+
+
+def save_nav2(grid: OccupancyGrid, path: str | os.PathLike[str]) -> tuple[Path, Path]:
+    """Write ``grid`` as ``path`` (YAML: ``image``, ``mode: trinary``, ``resolution``, ``origin`` =
+    the lower-left corner, ``negate: 0``, the thresholds) and the PGM beside it (same stem).
+
+    Each file is written atomically, the image first, so a YAML file on disk always names a
+    complete image. Returns ``(yaml path, pgm path)``.
+    """
+    target = Path(path)
+    if target.suffix.lower() not in (".yaml", ".yml"):
+        raise ValueError(f"{target}: a Nav2 map file ends in .yaml")
+    image = target.with_suffix(".pgm")
+    atomic_write(image, nav2_pgm(grid))
+    atomic_write(target, nav2_yaml(grid, image.name).encode("utf-8"))
+    return target, image
