@@ -188,14 +188,10 @@ def grow(region: Region | None, more: Region | None, tolerance: float = TOLERANC
 
 
 def explored_space(map: Any) -> Region | None:
-    """The explored space a map carries (``Nodes.explored`` or a model's ``explored_``)."""
+    """The explored space a map carries (``Nodes.explored`` or a model's ``explored_``, which
+    its ``nodes_`` carry too), or None."""
     for name in ("explored", "explored_"):
         value = getattr(map, name, None)
-        if isinstance(value, Polygon | MultiPolygon) and not value.is_empty:
-            return value
-    nodes = getattr(map, "nodes_", None)
-    if nodes is not None and nodes is not map:
-        value = getattr(nodes, "explored", None)
         if isinstance(value, Polygon | MultiPolygon) and not value.is_empty:
             return value
     return None

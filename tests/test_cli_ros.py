@@ -66,6 +66,12 @@ def test_export_refusals_are_one_line(capsys, tmp_path: Path) -> None:
     ):
         code, _, err = _run(capsys, "export", m, *argv)
         assert code == 2 and needle in err and err.count("\n") == 1, (argv, err)
-    # Without a log or an explored space there are no free cells, and the command says so.
+    # Without a log or an explored space there are no free cells, and the command says so
+    # (`train` stores the log's explored space: take it out, as in a version-1 map).
+    from hecmap.io.mapfile import load_map, save_map
+
+    bare = load_map(m)
+    bare.explored_ = None
+    m = str(save_map(bare, tmp_path / "bare.map"))
     code, out, err = _run(capsys, "export", m, "--mcap", str(tmp_path / "r.mcap"))
     assert code == 0 and "no free cells" in err and " 0 free" in out
