@@ -168,16 +168,14 @@ def test_explored_space_is_drawn(page: Any, inspector: Any) -> None:
     """The log's explored space is on the scene from the start, toggled by its checkbox."""
     from app import draw
 
-    st = inspector.session.state
-    assert st.explored is not None and st.explored.area > 40.0  # the 8 m x 6 m room, mostly
-    n = len(draw.region_segments(st.explored))
-    assert inspector.canvas.count("explored") == n > 20
-    handle = inspector.canvas._handles["explored"]
-    assert handle.visible
+    explored = inspector.features.session.data.explored
+    assert explored is not None and explored.area > 40.0  # the 8 m x 6 m room, mostly
+    n = len(draw.region_segments(explored))
+    assert drawn(inspector.canvas, "explored") == n > 20
     page.get_by_text("Explored space", exact=True).click()
-    wait_for(lambda: not handle.visible, timeout=5)
+    wait_for(lambda: drawn(inspector.canvas, "explored") == 0, timeout=5)
     page.get_by_text("Explored space", exact=True).click()
-    wait_for(lambda: handle.visible, timeout=5)
+    wait_for(lambda: drawn(inspector.canvas, "explored") == n, timeout=5)
     shot(page, "01b-explored")
 
 
