@@ -216,22 +216,18 @@ def _map_file(env: str, folder: Path, **params: object) -> Path:
     return save_map(model, folder / f"{env}.map", source=env)
 
 
-def _connected_pair(path: Path, rng: np.random.Generator) -> tuple[tuple, tuple]:
-    """A start and goal in the map's explored space, at least 8 m apart, with a path at
-    p = 0.6 (most of the 500-node floor map is covered by nodes)."""
-    import shapely
-
+def _connected_pair(path: Path, env: str, rng: np.random.Generator) -> tuple[tuple, tuple]:
+    """A start and goal among the log's robot poses (where the robot was), at least 8 m apart,
+    with a path at p = 0.6 (most of the 500-node floor map is covered by nodes)."""
+    from hecmap.io import load_log
     from hecmap.io.mapfile import load_map
     from hecmap.planning import plan
 
     model = load_map(path)
-    inside = model.explored_.buffer(-0.2, join_style="mitre")
-    x0, y0, x1, y1 = inside.bounds
-    for _ in range(5000):
-        s, g = rng.uniform((x0, y0), (x1, y1), (2, 2))
-        if np.hypot(*(s - g)) < 8.0 or not all(shapely.contains_xy(inside, *q) for q in (s, g)):
-            continue
-        if plan(model, s, g, 0.6, 0.2).found:
+    poses = load_log(env).pose[:, :2]
+    for _ in range(300):
+        s, g = poses[rng.integers(0, len(poses), 2)]
+        if np.hypot(*(s - g)) >= 8.0 and plan(model, s, g, 0.6, 0.2).found:
             return tuple(s.tolist()), tuple(g.tolist())
     raise RuntimeError("no connected start/goal pair found")
 
@@ -268,23 +264,23 @@ def _slider_table(quick: bool) -> Table:
         for env, params, start, goal, target in cases:
             path = _map_file(env, Path(tmp), **params)
             if start is None or goal is None:
-                start, goal = _connected_pair(path, rng)
+                start, goal = _connected_pair(path, env, rng)
             app = Inspector(env, map_path=str(path), port=free_port())
             try:
                 page = open_inspector(browser, app.server.get_port())
-                session = app.session
+                f = app.features
 
-                def place(s: tuple = start, g: tuple = goal, ses: Any = session) -> None:
-                    ses.set_robot_radius(0.2)
-                    ses.pick("start")
-                    ses.click(list(s))
-                    ses.click(list(g))
+                def place(s: tuple = start, g: tuple = goal, f: Any = f) -> None:
+                    f.planning.set_robot_radius(0.2)
+                    f.session.pick("start")
+                    f.session.click(list(s))
+                    f.session.click(list(g))
 
                 app.worker.call(place)
                 wait_text(page, r"^(Path \d|No path)", 20)
                 times: list[float] = []
                 relaxed = missing = 0
-                current = round(app.session.state.confidence, 2)
+                current = round(f.session.confidence, 2)
                 for _ in range(moves):
                     v = current
                     while v == current:
@@ -303,13 +299,13 @@ def _slider_table(quick: bool) -> Table:
                         time.sleep(0.005)
                     t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
                     times.append(float("nan") if t1 is None or t0 is None else t1 - t0)
-                    result = app.session.state.plan
+                    result = f.planning.state.plan
                     relaxed += bool(result is not None and result.relaxed and result.found)
                     missing += bool(result is None or not result.found)
                 ok = np.array([x for x in times if x == x])
                 t.add(
                     env,
-                    app.session.state.n_nodes,
+                    f.session.n_nodes,
                     f"{len(ok)}/{moves}",
                     float(np.median(ok)) if len(ok) else math.nan,
                     float(np.percentile(ok, 90)) if len(ok) else math.nan,

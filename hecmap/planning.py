@@ -674,15 +674,7 @@ def plan(
         else:
             hi = mid
     best = obstacles(lo).shortest_path(s, g, connected=True)
-    if not best.found:
-        return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p)
-    return finish(
-        best,
-        lo,
-        True,
-        f"no path at p={p:g}: {why}; relaxed to p={lo:.4f} (the highest with a path, "
-        f"within {p_tol:g})",
-    )
+    return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p, first=best)
 
 
 def _outside(
@@ -725,10 +717,13 @@ def _step_down(
     why: str,
     finish: Any,
     requested: float | None = None,
+    first: Plan | None = None,
 ) -> Plan:
-    """Lower p by p_tol until the search finds a path (topology said yes, the search said no)."""
+    """The relaxed plan at q (``first``: its search, if done), or, when the search finds none
+    there (topology said yes, a passage narrower than atol said no), lower p by p_tol until it
+    does."""
     top = q if requested is None else requested
-    best = obstacles(q).shortest_path(s, g)
+    best = first if first is not None else obstacles(q).shortest_path(s, g)
     while not best.found and q > p_floor:
         q = max(p_floor, q - p_tol)
         best = obstacles(q).shortest_path(s, g)
@@ -782,15 +777,7 @@ def _plan_by_bisection(
         else:
             hi = mid
     best = best_obs.shortest_path(s, g)
-    if not best.found:
-        return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p)
-    return finish(
-        best,
-        lo,
-        True,
-        f"no path at p={p:g}: {why}; relaxed to p={lo:.4f} (the highest with a path, "
-        f"within {p_tol:g})",
-    )
+    return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p, first=best)
 
 
 def _explain(
