@@ -124,6 +124,7 @@ class LoadedData:
     bounds: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0)
     uploads: int = 0
     uploaded_points: int = 0
+    explored: Any = None  # the space the log's beams swept (hecmap.explored), grown by uploads
 
     @property
     def robot_path(self) -> FloatArray:
@@ -211,6 +212,9 @@ class Session:
         else:
             c.segments("walls", draw.EMPTY_SEGMENTS, style.WALLS)
             c.show("walls", False)
+        c.segments(
+            "explored", draw.region_segments(data.explored, style.EXPLORED.z), style.EXPLORED
+        )
         show_text(self.source_text, data.describe())
         self.data_changed.emit(data)
 

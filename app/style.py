@@ -16,6 +16,7 @@ __all__ = [
     "BORN_VERTICES",
     "ELLIPSES",
     "ELLIPSE_VERTICES",
+    "EXPLORED",
     "GHOST",
     "GOAL",
     "GRID",
@@ -81,6 +82,7 @@ GRID         = Lines((200, 200, 200),   0.012,             -0.002)   # whole met
 POINTS       = Dots((40, 40, 40),       0.035,              0.0)     # the sonar returns
 POLYGONS     = Fill((235, 110, 70),     0.3,                0.0005)  # path polygons
 WALLS        = Lines((150, 150, 150),   0.03,               0.001)   # the floor plan
+EXPLORED     = Lines((60, 170, 90),     0.02,               0.0015)  # where plans stay
 ROBOT_PATH   = Lines((60, 140, 230),    0.015,              0.002)   # the log's poses
 ELLIPSES     = Lines((200, 60, 40),     0.02,               0.003)   # node contours
 BORN         = Lines((20, 170, 60),     0.035,              0.004)   # rings: born this epoch

@@ -93,6 +93,7 @@ class ParsedUpload:
     points: FloatArray | None = None
     scan: Any = None
     log: Any = None
+    explored: Any = None  # the space the upload's beams swept (None for point files)
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,10 +157,14 @@ def parse_file(path: str, display: str, action: str) -> ParseOutcome:
 
     try:
         if action == "add to map":
-            points = np.ascontiguousarray(load_log(path).points(), dtype=np.float64)
+            from hecmap.explored import swept_area
+
+            log = load_log(path)
+            points = np.ascontiguousarray(log.points(), dtype=np.float64)
             if points.shape[0] == 0:
                 raise ValueError("no valid readings in the file")
-            return ParseOutcome(ParsedUpload(display, action, points=points))
+            explored = swept_area(log)
+            return ParseOutcome(ParsedUpload(display, action, points=points, explored=explored))
         if action == "localize this scan":
             scan = load_scan(path)
             if scan.points.shape[0] < 3:

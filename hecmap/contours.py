@@ -85,21 +85,41 @@ def ellipse_rings(
         raise ValueError(f"a ring needs n >= 3 vertices, got {n!r}")
     if not (math.isfinite(offset) and offset >= 0.0):
         raise ValueError(f"offset (robot radius) must be finite and >= 0, got {offset!r}")
+    shape, grow = ring_parts(nodes, n, convention, offset)
+    return nodes.means[:, None, :] + float(nodes.radius(p)) * shape + grow
+
+
+def ring_parts(
+    map: MapLike,
+    n: int = 16,
+    convention: Convention = "circumscribed",
+    offset: float = 0.0,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The two parts of every node's ring: ``ring(p) = mean + radius(p) * shape + grow``,
+    (K, n, 2) each.
+
+    ``radius(p)`` is the nodes' whitened contour radius (:meth:`~hecmap.nodes.Nodes.radius`);
+    ``shape`` is the ring at radius 1 around the origin and ``grow`` the vertices' displacement
+    by the ``offset`` (robot radius). Circumscribed rings are ``r * conv(shape)`` Minkowski-plus
+    ``conv(grow)``, two polygons with the same edge normals (the mitred offset moves every edge
+    out by ``offset``), which is what lets :mod:`hecmap.relaxation` find the confidence at which
+    two rings stop touching in closed form.
+    """
+    nodes = _planar(map)
+    _check_convention(convention)
     n = int(n)
-    r = float(nodes.radius(p))
     theta = 2.0 * np.pi * np.arange(n) / n
     unit = np.stack([np.cos(theta), np.sin(theta)], axis=-1)  # (n, 2)
-    scale = r if convention == "inscribed" else r / math.cos(math.pi / n)
-    rings = nodes.means[:, None, :] + scale * np.einsum("kij,nj->kni", nodes.axes, unit)
-    if offset > 0.0:
-        if convention == "inscribed":
-            # Outward normal of the ellipse at A u is A^-T u = W^T u (then normalised).
-            normals = np.einsum("kji,nj->kni", nodes.whiteners, unit)
-            normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
-            rings = rings + offset * normals
-        else:
-            rings = _mitre_offset(rings, offset)
-    return rings
+    scale = 1.0 if convention == "inscribed" else 1.0 / math.cos(math.pi / n)
+    shape = scale * np.einsum("kij,nj->kni", nodes.axes, unit)
+    if offset <= 0.0:
+        return shape, np.zeros_like(shape)
+    if convention == "inscribed":
+        # Outward normal of the ellipse at A u is A^-T u = W^T u (then normalised).
+        normals = np.einsum("kji,nj->kni", nodes.whiteners, unit)
+        normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+        return shape, offset * normals
+    return shape, _mitre_offset(shape, offset) - shape
 
 
 def _mitre_offset(rings: npt.NDArray[np.float64], offset: float) -> npt.NDArray[np.float64]:
@@ -145,7 +165,12 @@ def path_polygons(
     planner must not cut into the contour. Takes about 1 ms for 50 nodes and 30 ms for 500, so it
     can be redone on every confidence-slider move.
     """
-    polys = node_polygons(model, p, robot_radius, convention, n)
+    return merged_rings(ellipse_rings(model, p, n, convention, robot_radius))
+
+
+def merged_rings(rings: npt.NDArray[np.float64]) -> list[Polygon]:
+    """Rings (K, n, 2) as polygons merged with one ``shapely.union_all`` (a list of parts)."""
+    polys = shapely.polygons(rings)
     if len(polys) == 0:
         return []
     merged = shapely.union_all(polys)

@@ -47,6 +47,7 @@ Choices worth knowing (measured in ``benchmarks/bench_model.py``):
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 import numbers
@@ -59,6 +60,7 @@ from typing import Any, Self, cast
 import numpy as np
 import numpy.typing as npt
 from scipy import special
+from shapely.geometry import MultiPolygon, Polygon
 
 from hecmap.compactness import LAWS, grouped_ks
 from hecmap.levels import DEFAULT_DETAIL_POINTS, DEFAULT_LEVELS
@@ -833,11 +835,18 @@ class HECKohonen:
         levels = self._current_levels()
         if levels is not None:
             return levels[0]  # the same nodes, with their contour calibration
+        explored = getattr(self, "explored_", None)
         cached = self.__dict__.get("_nodes")
-        if cached is not None and cached[0] is means and cached[1] is covs and cached[2] is counts:
-            return cast(Nodes, cached[3])
-        nodes = Nodes(means, covs, counts)
-        self._nodes = (means, covs, counts, nodes)
+        if (
+            cached is not None
+            and cached[0] is means
+            and cached[1] is covs
+            and cached[2] is counts
+            and cached[3] is explored
+        ):
+            return cast(Nodes, cached[4])
+        nodes = Nodes(means, covs, counts, explored)
+        self._nodes = (means, covs, counts, explored, nodes)
         return nodes
 
     # -- training ----------------------------------------------------------------------------
@@ -865,6 +874,8 @@ class HECKohonen:
         self._rng = rng
         self.retained_points_ = np.empty((0, d))
         self.retained_labels_ = np.empty(0, dtype=np.int64)
+        #: The region the training log's sensor saw free (set by hecmap.explored.attach).
+        self.explored_: Polygon | MultiPolygon | None = None
         self._reset_private(k, d)
 
     def _reset_private(self, k: int, d: int) -> None:
@@ -970,13 +981,16 @@ class HECKohonen:
         self._epoch(self._bind_data(X))
         return self
 
-    def update(self, X_new: npt.ArrayLike) -> HECKohonen:
+    def update(self, X_new: npt.ArrayLike, *, explored: Any = None) -> HECKohonen:
         """Incremental learning (paper §2.3): a few epochs on new points plus retained ones.
 
         Each retained point stands for ``counts_[k] / retained_k`` old points of its node (that
         weight enters the means and covariances), so the map adapts to ``X_new`` without
         forgetting the rest. ``rho`` stays at its final value and there is no neighbourhood;
         mitosis and pruning work as in training.
+
+        ``explored``: the readings ``X_new`` came from (a :class:`hecmap.log.SonarLog`) or
+        their swept area (a shapely polygon): it is added to the map's ``explored_`` space.
         """
         self._check_fitted()
         self.validate()
@@ -993,6 +1007,13 @@ class HECKohonen:
         rho = float(self.rho_)
         for _ in range(int(self.update_epochs)):
             self._epoch(data, rho=rho, beta=0.0)
+        if explored is not None:
+            from hecmap import explored as explored_module
+
+            more = explored
+            if not isinstance(explored, Polygon | MultiPolygon):
+                more = explored_module.swept_area(explored)
+            self.explored_ = explored_module.grow(getattr(self, "explored_", None), more)
         self._fit_levels(data)
         return self
 
@@ -1046,11 +1067,14 @@ class HECKohonen:
         of = self.__dict__.get("_levels_of")
         if levels is None or of is None:
             return None
-        return (
-            cast(tuple[Nodes, ...], levels)
-            if (of[0] is self.means_ and of[1] is self.covariances_)
-            else None
-        )
+        if not (of[0] is self.means_ and of[1] is self.covariances_):
+            return None
+        levels = cast(tuple[Nodes, ...], levels)
+        explored = getattr(self, "explored_", None)
+        if levels[0].explored is not explored:  # every level knows the map's explored space
+            levels = tuple(dataclasses.replace(level, explored=explored) for level in levels)
+            self._levels = levels
+        return levels
 
     # -- one epoch: five steps ---------------------------------------------------------------
 

@@ -118,6 +118,8 @@ class Nodes:
     map's first level), and ``calibration``, the measured contour radii (None: chi-square).
     Built from any array-likes (copied, made read-only, covariances symmetrized); raises
     ``ValueError`` naming the field when the shapes disagree or a value is not finite.
+    ``explored`` is the region the map's sensor saw free (a shapely Polygon or MultiPolygon,
+    see :mod:`hecmap.explored`), or None when unknown.
     """
 
     means: FloatArray
@@ -125,6 +127,7 @@ class Nodes:
     counts: IntArray
     parents: IntArray | None = None
     calibration: Calibration | None = None
+    explored: Any = None
 
     def __post_init__(self) -> None:
         m = np.asarray(self.means, dtype=np.float64)
@@ -143,6 +146,13 @@ class Nodes:
             raise ValueError("node covariances contain NaN or infinite values")
         if not np.isfinite(n.astype(np.float64)).all() or (n < 0).any():
             raise ValueError("node counts must be finite and >= 0")
+        if self.explored is not None and getattr(self.explored, "geom_type", None) not in (
+            "Polygon",
+            "MultiPolygon",
+        ):
+            raise ValueError(
+                f"explored must be a shapely Polygon or MultiPolygon, got {type(self.explored)}"
+            )
         object.__setattr__(self, "means", _readonly(m, np.float64))
         object.__setattr__(self, "covariances", _readonly(0.5 * (c + c.swapaxes(1, 2)), np.float64))
         object.__setattr__(self, "counts", _readonly(np.rint(n), np.int64))
@@ -228,6 +238,19 @@ class Nodes:
             return self.calibration.radius(p)
         return chi2_radius(p, self.dim)
 
+    def confidence(self, r: float | npt.ArrayLike) -> Any:
+        """The confidence p whose contour has whitened radius r: the inverse of :meth:`radius`
+        (keep the two in step; 0 for r <= 0)."""
+        arr = np.asarray(r, dtype=np.float64)
+        if np.any(np.isnan(arr)):
+            raise ValueError(f"contour radius must not be NaN, got {r!r}")
+        d2 = np.square(np.maximum(arr, 0.0))
+        if self.calibration is not None:
+            out = np.asarray(self.calibration.level(d2), dtype=np.float64)
+        else:
+            out = chi2.cdf(d2, self.dim)
+        return float(out) if out.ndim == 0 else out
+
     def mahalanobis(self, X: npt.ArrayLike, chunk: int = 65536) -> FloatArray:
         """Squared Mahalanobis distances ``(N, K)`` of points ``X (N, d)`` to every node."""
         pts = np.asarray(X, dtype=np.float64)
@@ -264,7 +287,14 @@ class Nodes:
         """The nodes selected by a boolean mask or an index array, as a new value."""
         i = np.asarray(index)
         parents = None if self.parents is None else self.parents[i]
-        return Nodes(self.means[i], self.covariances[i], self.counts[i], parents, self.calibration)
+        return Nodes(
+            self.means[i],
+            self.covariances[i],
+            self.counts[i],
+            parents,
+            self.calibration,
+            self.explored,
+        )
 
 
 class HasNodes(Protocol):

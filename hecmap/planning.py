@@ -28,9 +28,11 @@ free space the search uses) and the search runs once, at the result: the highest
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, TypeAlias
@@ -40,8 +42,10 @@ import numpy.typing as npt
 import shapely
 from shapely.geometry import MultiPolygon, Point, Polygon, box
 
-from hecmap.contours import Convention, ellipse_rings, path_polygons
+from hecmap.contours import Convention, ellipse_rings, merged_rings, ring_parts
+from hecmap.explored import NO_EXPLORED_SPACE, UnexploredWarning, explored_space
 from hecmap.nodes import MapLike, Nodes, as_nodes
+from hecmap.relaxation import ShapeSet
 
 #: Default geometric tolerance (metres): how far a path may dip into an obstacle's boundary.
 ATOL = 1e-9
@@ -84,6 +88,8 @@ class Plan:
         The confidence asked for.
     expanded
         Vertices A* expanded (in the final search).
+    explored
+        Whether the path was kept inside the map's explored space.
     """
 
     path: npt.NDArray[np.float64]
@@ -98,6 +104,7 @@ class Plan:
     polygons: tuple[Polygon, ...] = field(repr=False)
     requested: float = math.nan
     expanded: int = 0
+    explored: bool = False
 
 
 def _as_point(xy: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
@@ -236,8 +243,14 @@ class Obstacles:
         return bool(np.any(near_a & near_b))
 
     # -- search ----------------------------------------------------------------------------------
-    def shortest_path(self, start: npt.ArrayLike, goal: npt.ArrayLike) -> Plan:
-        """The exact shortest collision-free path from start to goal (``Plan``, confidence NaN)."""
+    def shortest_path(
+        self, start: npt.ArrayLike, goal: npt.ArrayLike, *, connected: bool = False
+    ) -> Plan:
+        """The exact shortest collision-free path from start to goal (``Plan``, confidence NaN).
+
+        ``connected``: the caller knows start and goal share a free region (the closed-form
+        threshold of :mod:`hecmap.relaxation`), so the topological pre-test is skipped.
+        """
         t0 = time.perf_counter()
         s = _as_point(start, "start")
         g = _as_point(goal, "goal")
@@ -252,7 +265,7 @@ class Obstacles:
                 problems.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is inside an obstacle")
         if problems:
             return _no_path("; ".join(problems), polys, nodes, 0, t0)
-        if not self.connected(s, g):
+        if not connected and not self.connected(s, g):
             return _no_path("start and goal are in different free regions", polys, nodes, 0, t0)
         path, n_edges, expanded = _astar(self, s, g)
         if path is None:
@@ -463,8 +476,8 @@ def _blocking_nodes(
 ) -> list[tuple[int, float]]:
     """Nodes whose C-space polygon at p contains ``point``, each with the p below which it is free.
 
-    The threshold is found by bisection on the node's own polygon (to 1e-6), so it is exact for
-    the polygon convention and robot radius in use.
+    The reference method: bisection on the node's own polygon (to 1e-6), exact for any polygon
+    convention; :class:`hecmap.relaxation.ShapeSet` gives the same in closed form.
     """
     if nodes.n_nodes == 0:
         return []
@@ -490,6 +503,10 @@ def _blocking_nodes(
     return out
 
 
+#: How :func:`plan` finds the highest confidence with a path.
+RELAX_METHODS: tuple[str, ...] = ("exact", "bisection")
+
+
 def plan(
     model: MapLike,
     start: npt.ArrayLike,
@@ -504,6 +521,8 @@ def plan(
     p_tol: float = 1e-3,
     atol: float = ATOL,
     polygons: Sequence[Polygon] | None = None,
+    explored: bool = True,
+    relax: str = "exact",
 ) -> Plan:
     """Plan the shortest path on a map at confidence p, relaxing p if needed.
 
@@ -534,6 +553,18 @@ def plan(
     polygons
         ``path_polygons(model, p, robot_radius, convention, n)`` if the caller already has them
         (an inspector that draws them on every slider move), to save computing them again.
+    explored
+        Stay inside the map's explored space (:func:`hecmap.explored.explored_space`), as the
+        robot's whole body, like ``bounds`` (default). A start or goal outside it gets no path
+        and says so. ``False``, or a map without one, treats everything the nodes leave free as
+        free (the plan's ``explored`` field says which happened).
+    relax
+        ``"exact"`` (default): the highest feasible confidence from one closed-form threshold
+        (:mod:`hecmap.relaxation`), then a single search. ``"bisection"``: the reference, which
+        rebuilds and merges the polygons at each of ~9 bisection steps (also used for the
+        inscribed convention with a robot radius, whose polygons the closed form does not
+        cover). Both return the same p: the highest point of the bisection's grid
+        ``p_floor + i (p - p_floor) / 2^k`` (spacing <= p_tol) that has a path.
     """
     t0 = time.perf_counter()
     s = _as_point(start, "start")
@@ -544,35 +575,185 @@ def plan(
         raise ValueError(f"p_floor must lie in (0, p], got {p_floor!r} with p={p!r}")
     if not (p_tol > 0.0):
         raise ValueError(f"p_tol must be > 0, got {p_tol!r}")
+    if relax not in RELAX_METHODS:
+        raise ValueError(f"unknown relax {relax!r}; valid: {', '.join(RELAX_METHODS)}")
     nodes = as_nodes(model)
     if nodes.dim != 2:
         raise ValueError(f"planning needs a 2-D map (means (K, 2)), got {nodes.means.shape}")
 
-    polys0 = (
-        list(polygons)
-        if polygons is not None
-        else path_polygons(nodes, p, robot_radius, convention, n)
-    )
-    region = bounds_polygon(bounds, polys0)
+    cache: dict[float, list[Polygon]] = {}
+    if polygons is not None:
+        cache[p] = list(polygons)
+
+    parts: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def ring_shapes() -> tuple[np.ndarray, np.ndarray]:
+        if not parts:
+            parts.append(ring_parts(nodes, n, convention, robot_radius))
+        return parts[0]
+
+    def polys_at(q: float) -> list[Polygon]:
+        if q not in cache:
+            shape, grow = ring_shapes()
+            r = float(nodes.radius(q))
+            cache[q] = merged_rings(nodes.means[:, None, :] + r * shape + grow)
+        return cache[q]
+
+    region = bounds_polygon(bounds, polys_at(p) if isinstance(bounds, str) else ())
+    space = explored_space(model) if explored else None
+    confined = space is not None
+    if not confined and explored:
+        warnings.warn(NO_EXPLORED_SPACE, UnexploredWarning, stacklevel=2)
+    if space is not None:
+        region = space if region is None else region.intersection(space)
     if region is not None and robot_radius > 0.0:
         # The robot's body stays inside: its centre keeps robot_radius from the boundary (a
         # mitred erosion, which is on the safe side at the region's inner corners).
-        eroded = region.buffer(-robot_radius, join_style="mitre")
-        if eroded.is_empty or eroded.area <= 0.0:
-            raise ValueError(f"the bounds leave no room for a robot of radius {robot_radius:g} m")
-        region = eroded
+        region = _eroded(region, robot_radius)
+    if region is not None and (region.is_empty or region.area <= 0.0):
+        raise ValueError(
+            f"the bounds{' and explored space' if confined else ''} leave no room for a robot "
+            f"of radius {robot_radius:g} m"
+        )
 
-    def obstacles(q: float, polys: list[Polygon] | None = None) -> Obstacles:
-        ps = polys if polys is not None else path_polygons(nodes, q, robot_radius, convention, n)
-        return Obstacles(ps, region, atol, merged=True)
+    def obstacles(q: float) -> Obstacles:
+        return Obstacles(polys_at(q), region, atol, merged=True)
 
     def finish(res: Plan, q: float, relaxed: bool, reason: str) -> Plan:
         seconds = time.perf_counter() - t0
         return replace(
-            res, confidence=q, relaxed=relaxed, reason=reason, seconds=seconds, requested=p
+            res,
+            confidence=q,
+            relaxed=relaxed,
+            reason=reason,
+            seconds=seconds,
+            requested=p,
+            explored=confined,
         )
 
-    first = obstacles(p, polys0).shortest_path(s, g)
+    if region is not None:
+        outside = _outside(space, region, robot_radius, s, g, atol)
+        if outside:  # no confidence helps: say so at once
+            polys = tuple(polys_at(p))
+            return finish(_no_path(outside, polys, 0, 0, t0), p, False, outside)
+
+    exact = relax == "exact" and (convention == "circumscribed" or robot_radius == 0.0)
+    if not exact:
+        return _plan_by_bisection(
+            nodes, s, g, p, p_floor, p_tol, robot_radius, convention, n, atol, obstacles, finish
+        )
+    shape, grow = ring_shapes()
+    shapes = ShapeSet(nodes.means, shape, grow, region, atol)
+    r_req, r_floor = (float(r) for r in nodes.radius(np.array([p, p_floor])))
+    th = shapes.threshold(s, g, r_req)
+    if r_req < th.radius:
+        first = obstacles(p).shortest_path(s, g, connected=True)
+        if first.found:
+            return finish(first, p, False, "")
+        # Topology and search disagree (a passage narrower than atol): step down and search.
+        return _step_down(obstacles, s, g, p, p_floor, p_tol, first.reason, finish)
+    why = _explain_exact(shapes, nodes, s, g, r_req)
+    if not (r_floor < th.radius):
+        # No search: the threshold already proves there is no path down to the floor.
+        floor = _no_path("", tuple(polys_at(p_floor)), 0, 0, t0)
+        why_floor = _explain_exact(shapes, nodes, s, g, r_floor)
+        return finish(
+            floor,
+            p_floor,
+            p_floor < p,
+            f"no path at p={p:g}: {why}; none down to the floor p={p_floor:g} either: {why_floor}",
+        )
+    # The point of the bisection's grid that the bisection itself would reach (feasible iff
+    # below the threshold, which radius's monotonicity turns into p < confidence(r*)).
+    p_star = float(nodes.confidence(th.radius))
+    lo, hi = p_floor, p
+    while hi - lo > p_tol:
+        mid = 0.5 * (lo + hi)
+        if mid < p_star:
+            lo = mid
+        else:
+            hi = mid
+    best = obstacles(lo).shortest_path(s, g, connected=True)
+    return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p, first=best)
+
+
+def _outside(
+    space: Polygon | MultiPolygon | None,
+    region: Polygon | MultiPolygon,
+    robot_radius: float,
+    s: np.ndarray,
+    g: np.ndarray,
+    atol: float,
+) -> str:
+    """Say which of start and goal lie outside the explored space or the bounds (the robot's
+    body must fit inside: both are eroded by its radius)."""
+    inner = None
+    if space is not None:
+        inner = _eroded(space, robot_radius) if robot_radius > 0 else space
+    out = []
+    for name, pt in (("start", s), ("goal", g)):
+        here = Point(pt)
+        if inner is not None and not shapely.dwithin(inner, here, atol):
+            out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the explored space")
+        elif not shapely.dwithin(region, here, atol):
+            out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the bounds")
+    return "; ".join(out)
+
+
+@functools.lru_cache(maxsize=16)
+def _eroded(region: Polygon | MultiPolygon, radius: float) -> Polygon | MultiPolygon:
+    """``region`` eroded by ``radius`` (mitred), memoised: a map's explored space is eroded by
+    the same robot radius on every query."""
+    return region.buffer(-radius, join_style="mitre")
+
+
+def _step_down(
+    obstacles: Any,
+    s: np.ndarray,
+    g: np.ndarray,
+    q: float,
+    p_floor: float,
+    p_tol: float,
+    why: str,
+    finish: Any,
+    requested: float | None = None,
+    first: Plan | None = None,
+) -> Plan:
+    """The relaxed plan at q (``first``: its search, if done), or, when the search finds none
+    there (topology said yes, a passage narrower than atol said no), lower p by p_tol until it
+    does."""
+    top = q if requested is None else requested
+    best = first if first is not None else obstacles(q).shortest_path(s, g)
+    while not best.found and q > p_floor:
+        q = max(p_floor, q - p_tol)
+        best = obstacles(q).shortest_path(s, g)
+    if not best.found:
+        return finish(best, q, q < top, f"no path at p={top:g}: {why}; none down to {q:g}")
+    return finish(
+        best,
+        q,
+        q < top,
+        f"no path at p={top:g}: {why}; relaxed to p={q:.4f} (the highest with a path, "
+        f"within {p_tol:g})",
+    )
+
+
+def _plan_by_bisection(
+    nodes: Nodes,
+    s: np.ndarray,
+    g: np.ndarray,
+    p: float,
+    p_floor: float,
+    p_tol: float,
+    robot_radius: float,
+    convention: Convention,
+    n: int,
+    atol: float,
+    obstacles: Any,
+    finish: Any,
+) -> Plan:
+    """The reference relaxation: bisect p on the topological test, rebuilding the polygons."""
+    first = obstacles(p).shortest_path(s, g)
     if first.found:
         return finish(first, p, False, "")
     why = _explain(nodes, s, g, p, robot_radius, convention, n, atol, first.reason)
@@ -596,17 +777,7 @@ def plan(
         else:
             hi = mid
     best = best_obs.shortest_path(s, g)
-    while not best.found and lo > p_floor:
-        # Topology and search disagree (a passage narrower than atol): step down and search.
-        lo = max(p_floor, lo - p_tol)
-        best = obstacles(lo).shortest_path(s, g)
-    return finish(
-        best,
-        lo,
-        True,
-        f"no path at p={p:g}: {why}; relaxed to p={lo:.4f} (the highest with a path, "
-        f"within {p_tol:g})",
-    )
+    return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p, first=best)
 
 
 def _explain(
@@ -632,6 +803,25 @@ def _explain(
     return fallback
 
 
+def _explain_exact(shapes: ShapeSet, nodes: Nodes, s: np.ndarray, g: np.ndarray, r: float) -> str:
+    """:func:`_explain` from the closed-form radii (at whitened radius r): the covering nodes,
+    or else the barrier between start and goal."""
+    parts = []
+    for name, pt in (("start", s), ("goal", g)):
+        radii = shapes.point_radii(pt)
+        inside = np.flatnonzero(radii <= r)
+        if len(inside):
+            free = nodes.confidence(radii[inside])
+            desc = ", ".join(
+                f"node {k} (free below p={q:.4f})"
+                for k, q in zip(inside.tolist(), np.atleast_1d(free).tolist(), strict=True)
+            )
+            parts.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is inside {desc}")
+    if parts:
+        return "; ".join(parts)
+    return "start and goal are in different free regions"
+
+
 def plan_summary(result: Plan) -> dict[str, Any]:
     """A JSON-ready dict of a Plan (without the polygons)."""
     return {
@@ -646,4 +836,5 @@ def plan_summary(result: Plan) -> dict[str, Any]:
         "graph_edges": result.graph_edges,
         "expanded": result.expanded,
         "seconds": result.seconds,
+        "explored": result.explored,
     }

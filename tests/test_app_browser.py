@@ -153,6 +153,21 @@ def test_page_connects(page: Any, inspector: Any) -> None:
     shot(page, "01-connected")
 
 
+def test_explored_space_is_drawn(page: Any, inspector: Any) -> None:
+    """The log's explored space is on the scene from the start, toggled by its checkbox."""
+    from app import draw
+
+    explored = inspector.features.session.data.explored
+    assert explored is not None and explored.area > 40.0  # the 8 m x 6 m room, mostly
+    n = len(draw.region_segments(explored))
+    assert drawn(inspector.canvas, "explored") == n > 20
+    page.get_by_text("Explored space", exact=True).click()
+    wait_for(lambda: drawn(inspector.canvas, "explored") == 0, timeout=5)
+    page.get_by_text("Explored space", exact=True).click()
+    wait_for(lambda: drawn(inspector.canvas, "explored") == n, timeout=5)
+    shot(page, "01b-explored")
+
+
 def focus_page(page: Any) -> None:
     """Give the page the keyboard (not a text box): a click on the map's top-left corner."""
     page.locator("body").click(position={"x": 5, "y": 5})

@@ -143,11 +143,15 @@ class Files:
         from hecmap.io import load_log
 
         self.emulate = emulate
-        self._show_log(source, load_log(source), source in bundled())
+        model = None
         if map_path is not None:
             from hecmap.io.mapfile import load_map
 
-            self.training.start_from(load_map(map_path))
+            model = load_map(map_path)
+        explored = None if model is None else model.explored_  # a version-2 file's own
+        self._show_log(source, load_log(source), source in bundled(), explored)
+        if model is not None:
+            self.training.start_from(model)
         else:
             self.training.reset()
 
@@ -169,10 +173,12 @@ class Files:
             "New map", f"{safe_display_name(source)}: press Play or Step to train", client_id, False
         )
 
-    def _show_log(self, source: str, log: Any, plan: bool) -> None:
+    def _show_log(self, source: str, log: Any, plan: bool, explored: Any = None) -> None:
         """Check ``log`` and make it the session's data (framed, drawn), with the bundled
-        environment's floor plan when ``plan``; raises before any change when it has nothing
-        to learn from."""
+        environment's floor plan when ``plan`` and the explored space ``explored`` (default: the
+        space the log's beams swept); raises before any change when it has nothing to learn
+        from."""
+        from hecmap.explored import swept_area
         from hecmap.sonar import emulate_sonar
 
         emulated = log.kind == "laser" and self.emulate
@@ -199,6 +205,7 @@ class Files:
             scan_poses=log.pose[first],
             floor=floor,
             bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+            explored=swept_area(log) if explored is None else explored,
         )
         self.session.canvas.frame(data.bounds)
         self.session.set_data(data)
@@ -252,6 +259,8 @@ class Files:
             self.localize.localize_scan(parsed.scan, truth, client_id)
             s.canvas.notify("Scan localized", f"{parsed.name}", client_id, False)
             return
+        from hecmap.explored import grow
+
         new = np.asarray(parsed.points, dtype=np.float64)
         before, after = self.training.add_points(new)  # raises, map untouched, if refused
         d = s.data
@@ -261,6 +270,7 @@ class Files:
                 points=np.concatenate((d.points, new), axis=0),
                 uploads=d.uploads + 1,
                 uploaded_points=d.uploaded_points + new.shape[0],
+                explored=grow(d.explored, parsed.explored),
             )
         )
         s.canvas.notify(
@@ -280,6 +290,7 @@ class Files:
         if not s.fitted:
             raise ValueError("no map yet: press Step or Play to train one first")
         name = safe_display_name(s.data.source)
+        s.model.explored_ = s.data.explored  # the log's (and uploads') explored space
         content = encode_map(s.model, source=name, extra={"epoch": t.epoch, "finished": t.finished})
         s.canvas.download(client_id, f"{Path(name).stem}{MAP_SUFFIX}", content)
         return content

@@ -9,8 +9,10 @@ the path replanned a little later (debounced); when the map settles, both at onc
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,6 +24,7 @@ import viser
 from app import draw, style
 from app.session import MapChange, Post, Session, client_of, show_text
 from app.upload import safe_display_name
+from hecmap.nodes import Nodes
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -44,6 +47,9 @@ class PlanningState:
     plan: Any = None  # hecmap.planning.Plan
     replan_due: float = 0.0  # perf_counter time of the debounced replan (0: none due)
     last_polygons_at: float = 0.0
+    polygons_for: tuple[int, float, float] | None = None  # (nodes id, confidence, radius)
+    explored_nodes: Any = None  # the nodes with the log's explored space, and their key
+    explored_key: tuple[int, int] | None = None
 
 
 class Planning:
@@ -108,6 +114,7 @@ class Planning:
         if s.nodes is None:
             return
         st.polygons = list(path_polygons(s.nodes, p=s.confidence, robot_radius=st.robot_radius))
+        st.polygons_for = (id(s.nodes), s.confidence, st.robot_radius)
         v, f = draw.polygon_mesh(st.polygons, style.POLYGONS.z)
         s.canvas.mesh("polygons", v, f, style.POLYGONS)
         self._show_map_text()
@@ -120,6 +127,7 @@ class Planning:
     def replan(self, client_id: int | None = None, announce: bool = False) -> None:
         """Plan start -> goal at the confidence (the planner relaxes it if it must); with
         ``announce``, a failure is also a notification to ``client_id``."""
+        from hecmap.explored import UnexploredWarning
         from hecmap.planning import plan
 
         st, s = self.state, self.session
@@ -130,14 +138,18 @@ class Planning:
             show_text(self.relaxed_text, "")
             return
         xmin, ymin, xmax, ymax = s.data.bounds
-        result = plan(
-            s.nodes,
-            st.start,
-            st.goal,
-            p=s.confidence,
-            robot_radius=st.robot_radius,
-            bounds=(xmin - 1.0, ymin - 1.0, xmax + 1.0, ymax + 1.0),
-        )
+        fresh = st.polygons_for == (id(s.nodes), s.confidence, st.robot_radius)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UnexploredWarning)  # the plan text says so
+            result = plan(
+                self._explored_nodes(),
+                st.start,
+                st.goal,
+                p=s.confidence,
+                robot_radius=st.robot_radius,
+                bounds=(xmin - 1.0, ymin - 1.0, xmax + 1.0, ymax + 1.0),
+                polygons=st.polygons if fresh else None,
+            )
         st.plan = result
         seg = draw.polyline_segments(result.path, style.PATH.z) if result.found else None
         s.canvas.segments("path", draw.EMPTY_SEGMENTS if seg is None else seg, style.PATH)
@@ -149,6 +161,16 @@ class Planning:
         if not result.found and announce:
             s.canvas.notify("No path", str(result.reason or "no path found"), client_id, True)
 
+    def _explored_nodes(self) -> Nodes:
+        """The map's nodes carrying the log's explored space (one copy per map change)."""
+        st, s = self.state, self.session
+        assert s.nodes is not None
+        key = (id(s.nodes), id(s.data.explored))
+        if st.explored_nodes is None or st.explored_key != key:
+            st.explored_nodes = dataclasses.replace(s.nodes, explored=s.data.explored)
+            st.explored_key = key
+        return st.explored_nodes
+
     def polygons_file(self) -> tuple[str, bytes]:
         """The path polygons (and the path) as a GeoJSON file: ``(file name, content)``."""
         from hecmap.io.exports import polygons_geojson
@@ -157,7 +179,9 @@ class Planning:
         if not st.polygons:
             raise ValueError("no polygons yet: train a map first")
         path = st.plan.path if st.plan is not None and st.plan.found else None
-        doc = polygons_geojson(st.polygons, path, {"confidence": s.confidence})
+        doc = polygons_geojson(
+            st.polygons, path, {"confidence": s.confidence}, explored=s.data.explored
+        )
         stem = Path(safe_display_name(s.data.source)).stem
         return f"{stem}-p{round(s.confidence * 100):02d}.geojson", json.dumps(doc).encode("utf-8")
 
@@ -232,7 +256,12 @@ class Planning:
                 return "Start and goal set; train a map to plan."
             return "No path yet: press *Pick start & goal*."
         r = st.plan
+        unexplored = "" if r.explored else " · no explored space: unknown counts as free"
         if not r.found:
-            return f"No path: {r.reason}"
+            return f"No path: {r.reason}{unexplored}"
         used = float(r.confidence)
-        return f"Path {float(r.length):.2f} m · p {used:.2f} · {r.path.shape[0]} waypoints"
+        asked = f" (relaxed from {float(r.requested):.2f})" if r.relaxed else ""
+        return (
+            f"Path {float(r.length):.2f} m · p {used:.2f}{asked} · {r.path.shape[0]} waypoints"
+            f"{unexplored}"
+        )

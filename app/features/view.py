@@ -25,6 +25,7 @@ LAYERS = (
     ("Path polygons", "polygons"),
     ("Robot path (log)", "robot_path"),
     ("Floor plan", "walls"),
+    ("Explored space", "explored"),
 )
 
 

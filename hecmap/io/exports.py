@@ -48,14 +48,21 @@ def polygons_geojson(
     path: npt.ArrayLike | None = None,
     properties: dict[str, Any] | None = None,
     out: str | Path | None = None,
+    explored: Any = None,
 ) -> dict[str, Any]:
     """A GeoJSON FeatureCollection of the polygons (``kind: obstacle``) and optionally the path.
 
-    ``path`` (k, 2) with k >= 2 is added as a LineString feature (``kind: path``). ``properties``
-    are copied onto the collection (e.g. the confidence used). With ``out`` the document is also
-    written there (atomically). Coordinates are the map's metres, not longitude/latitude.
+    ``path`` (k, 2) with k >= 2 is added as a LineString feature (``kind: path``), ``explored``
+    (a shapely Polygon or MultiPolygon: the map's explored space) as ``kind: explored``.
+    ``properties`` are copied onto the collection (e.g. the confidence used). With ``out`` the
+    document is also written there (atomically). Coordinates are the map's metres, not
+    longitude/latitude.
     """
     features: list[dict[str, Any]] = []
+    if explored is not None and not explored.is_empty:
+        features.append(
+            {"type": "Feature", "properties": {"kind": "explored"}, "geometry": mapping(explored)}
+        )
     for i, poly in enumerate(polygons):
         features.append(
             {
