@@ -845,7 +845,7 @@ class HECKohonen:
             and cached[3] is explored
         ):
             return cast(Nodes, cached[4])
-        nodes = Nodes(means, covs, counts, explored)
+        nodes = Nodes(means, covs, counts, explored=explored)
         self._nodes = (means, covs, counts, explored, nodes)
         return nodes
 
