@@ -1,4 +1,15 @@
-"""Atomic file writes: a reader sees the old file or the whole new one, never half of one."""
+"""Atomic file writes: a reader sees the old file or the whole new one, never half of one.
+
+What the target may be (checked before anything is written):
+
+* missing or a regular file: the bytes go to a temporary file beside it, are fsynced and renamed
+  over it (the atomic case);
+* a symlink: followed, and the file it points to is written as above (the link itself stays);
+* a character device (``/dev/null``, a terminal): written to directly, as ``>`` in a shell would;
+  it is never renamed over;
+* a folder, a FIFO, a socket or a block device: refused with :class:`OutputFileError`, nothing
+  written.
+"""
 
 from __future__ import annotations
 
@@ -8,19 +19,54 @@ import stat
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write"]
+from hecmap.errors import OutputFileError
+
+__all__ = ["atomic_write", "check_target"]
+
+#: Kinds of existing file that are refused, by the ``stat`` test that recognises them.
+_REFUSED = (
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISBLK, "a block device"),
+)
+
+
+def check_target(path: str | os.PathLike[str]) -> tuple[Path, bool]:
+    """Where a write to ``path`` lands: ``(real path, is a character device)``.
+
+    Symlinks are followed (a dangling one names the file to create). Raises
+    :class:`OutputFileError` for a folder, FIFO, socket or block device.
+    """
+    real = Path(os.path.realpath(path))
+    try:
+        mode = os.stat(real).st_mode
+    except FileNotFoundError:
+        return real, False
+    except OSError:  # unreadable metadata: let the write itself report it
+        return real, False
+    for test, kind in _REFUSED:
+        if test(mode):
+            where = "" if real == Path(os.path.abspath(path)) else f" (it points to {real})"
+            raise OutputFileError(path, f"is {kind}, not a regular file{where}; not written")
+    return real, stat.S_ISCHR(mode)
 
 
 def atomic_write(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically; returns the path.
+    """Write ``data`` to ``path`` atomically; returns ``path``.
 
     The bytes go to a temporary file in the destination's folder, are flushed and fsynced, then
-    :func:`os.replace` moves them over ``path`` and the folder is fsynced so the rename is durable.
-    The new file keeps the old file's mode (else a normal file's ``0666`` minus the umask, not
-    ``mkstemp``'s private ``0600``). On any failure or interrupt the temporary file is removed,
-    the old file is left untouched and the exception propagates (``OSError`` for I/O faults).
+    :func:`os.replace` moves them over the destination and the folder is fsynced so the rename is
+    durable. The new file keeps the old file's mode (else a normal file's ``0666`` minus the
+    umask, not ``mkstemp``'s private ``0600``). On any failure or interrupt the temporary file is
+    removed, the old file is left untouched and the exception propagates (``OSError`` for I/O
+    faults). See the module docstring for symlinks and special files.
     """
-    target = Path(path)
+    target, device = check_target(path)
+    if device:
+        with open(target, "wb", buffering=0) as fh:
+            fh.write(data)
+        return Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
@@ -34,7 +80,7 @@ def atomic_write(path: str | os.PathLike[str], data: bytes) -> Path:
             os.unlink(tmp)
         raise
     _fsync_folder(target.parent)
-    return target
+    return Path(path)
 
 
 def _file_mode(target: Path) -> int:

@@ -45,6 +45,85 @@ def _plan_arg(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     return _floats(ends[0], 2, "--plan"), _floats(ends[1], 2, "--plan")
 
 
+def _file_identity(path: Any) -> tuple[object, ...]:
+    """What makes two names one file: device and inode when it exists, else the real path."""
+    import os
+
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return ("path", os.path.realpath(path))
+    return ("inode", st.st_dev, st.st_ino)
+
+
+def _is_char_device(path: Any) -> bool:
+    import os
+    import stat
+
+    try:
+        return stat.S_ISCHR(os.stat(path).st_mode)
+    except (OSError, ValueError):
+        return False
+
+
+def _input_files(arg: Any, bundled: Callable[[str], Any] | None = None) -> list[Any]:
+    """The file(s) an input argument may name: itself, and the bundled file of that name."""
+    from pathlib import Path
+
+    files: list[Any] = [Path(str(arg))]
+    if bundled is not None:
+        extra = bundled(str(arg))
+        if extra is not None:
+            files.append(Path(extra))
+    return files
+
+
+def _bundled_log(name: str) -> Any:
+    from hecmap.data import bundled
+
+    return bundled().get(name)
+
+
+def _bundled_plan(name: str) -> Any:
+    from hecmap.data import bundled_plan
+
+    return bundled_plan(name)
+
+
+def _distinct_outputs(inputs: dict[str, list[Any]], outputs: dict[str, Any]) -> None:
+    """Refuse, before any work, an output that is one of the command's inputs or another output.
+
+    Names are compared as files (symlinks, hard links, ``./`` and ``..`` all see through);
+    character devices (``/dev/null``) are exempt: writing one twice harms nothing.
+    """
+    from hecmap.errors import shown
+
+    seen: dict[tuple[object, ...], str] = {}
+    for flag, files in inputs.items():
+        for f in files:
+            seen.setdefault(_file_identity(f), flag)
+    for flag, out in outputs.items():
+        if out is None or _is_char_device(out):
+            continue
+        ident = _file_identity(out)
+        if ident in seen:
+            other = seen[ident]
+            role = "input" if other in inputs else "output"
+            raise CLIError(
+                f"{flag} {shown(out)} is the same file as the {role} {other}; "
+                "refusing to overwrite it (choose another name)"
+            )
+        seen[ident] = flag
+
+
+def _say(text: str, **kwargs: Any) -> None:
+    """Print one line of human output with file names and file contents escaped
+    (:func:`hecmap.errors.shown`): nothing raw from a name or a file reaches the terminal."""
+    from hecmap.errors import shown
+
+    print(shown(text), **kwargs)
+
+
 def _print_json(obj: Any) -> None:
     json.dump(obj, sys.stdout, indent=None, separators=(",", ": "))
     sys.stdout.write("\n")
@@ -144,6 +223,19 @@ def _run_render(args: argparse.Namespace) -> int:
     start = goal = None
     if args.plan is not None:
         start, goal = _plan_arg(args.plan)
+
+        ends = args.plan.split(":")
+        if len(ends) != 2:
+            raise CLIError(f"--plan needs START:GOAL as X,Y:X,Y, got {args.plan!r}")
+        start, goal = (_floats(e, 2, "--plan") for e in ends)
+    _distinct_outputs(
+        {
+            "MAP": _input_files(args.map),
+            "--log": _input_files(args.log, _bundled_log) if args.log else [],
+            "--walls": _input_files(args.walls, _bundled_plan) if args.walls else [],
+        },
+        {"--svg": args.svg},
+    )
     model = load_map(args.map)
     points = None
     if args.log is not None:
@@ -168,7 +260,7 @@ def _run_render(args: argparse.Namespace) -> int:
             note = f"path {result.length:.2f} m at p = {result.confidence:.3g}"
         else:
             note = f"no path: {result.reason}"
-        print(f"hecmap: {note}", file=sys.stderr)
+        _say(f"hecmap: {note}", file=sys.stderr)
         caption = caption or note
     svg = render_svg(
         model,
@@ -182,7 +274,7 @@ def _run_render(args: argparse.Namespace) -> int:
         width=args.width,
     )
     out = save_svg(svg, args.svg)
-    print(f"wrote {out} ({len(svg.encode()):,} bytes, {len(model.means_)} nodes)")
+    _say(f"wrote {out} ({len(svg.encode()):,} bytes, {len(model.means_)} nodes)")
     return 0
 
 
@@ -249,6 +341,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if not 1 <= args.transducers <= 1024:
         raise CLIError(f"--transducers must be between 1 and 1024, got {args.transducers}")
     noise = _floats(args.noise, 2, "--noise")
+    _distinct_outputs({"PLAN": _input_files(args.plan, _bundled_plan)}, {"--out": args.out})
     plan = load_plan(args.plan)
     log = simulate_log(
         plan,
@@ -265,7 +358,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     )
     out = save_log(log, args.out)
     pts = log.points()
-    print(
+    _say(
         f"wrote {out}: {len(log)} readings in {log.n_scans} ring readings, "
         f"{len(pts)} valid points, plan {plan.name!r}"
     )
@@ -328,22 +421,22 @@ def _run_points(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(summary)
         return 0
-    print(f"{args.log}: {summary['kind']} log (source {summary['source']})")
-    print(f"  scans     {summary['scans']:,}")
-    print(f"  readings  {summary['readings']:,}")
-    print(
+    _say(f"{args.log}: {summary['kind']} log (source {summary['source']})")
+    _say(f"  scans     {summary['scans']:,}")
+    _say(f"  readings  {summary['readings']:,}")
+    _say(
         f"  points    {summary['points']:,} "
         f"({summary['min_range']:g} < r < {summary['max_range']:g} m)"
     )
     if summary["bbox"] is not None:
         x0, y0, x1, y1 = summary["bbox"]
-        print(f"  bbox      x [{x0:.3f}, {x1:.3f}]  y [{y0:.3f}, {y1:.3f}] m")
+        _say(f"  bbox      x [{x0:.3f}, {x1:.3f}]  y [{y0:.3f}, {y1:.3f}] m")
     per = summary["per_transducer"]
     if per and len(per) <= 32:
         cells = " ".join(f"{t['transducer']}:{t['points']}/{t['readings']}" for t in per)
-        print(f"  per transducer (points/readings)  {cells}")
+        _say(f"  per transducer (points/readings)  {cells}")
     elif per:
-        print(f"  {len(per)} transducers/beams (use --json for the per-beam counts)")
+        _say(f"  {len(per)} transducers/beams (use --json for the per-beam counts)")
     return 0
 
 
@@ -398,6 +491,9 @@ def _run_convert(args: argparse.Namespace) -> int:
     if not args.to_sonar and (args.max_range is not None):
         raise CLIError("--max-range applies to --to-sonar only")
     log = load_log(args.log, **_topics(args))
+
+    _distinct_outputs({"LOG": _input_files(args.log, _bundled_log)}, {"--out": args.out})
+    log = load_log(args.log)
     if args.to_sonar:
         log = emulate_sonar(
             log,
@@ -406,7 +502,7 @@ def _run_convert(args: argparse.Namespace) -> int:
             max_range=args.max_range,
         )
     out = save_log(log, args.out)
-    print(
+    _say(
         f"wrote {out}: {log.kind} log, {len(log):,} readings in {log.n_scans:,} scans, "
         f"{len(log.points()):,} valid points"
     )
@@ -490,14 +586,14 @@ def _run_localize(args: argparse.Namespace) -> int:
         return 0
     x, y, th = (float(v) for v in result.pose)
     where = f" in {out['map']}" if args.global_ else ""
-    print(f"pose{where}: x={x:.3f} m  y={y:.3f} m  theta={th:.4f} rad ({math.degrees(th):.2f} deg)")
-    print(
+    _say(f"pose{where}: x={x:.3f} m  y={y:.3f} m  theta={th:.4f} rad ({math.degrees(th):.2f} deg)")
+    _say(
         f"score {result.score:.4f}  confidence {result.confidence:.2f}  moves {result.moves}  "
         f"evaluations {result.evaluations}  {1e3 * result.seconds:.1f} ms"
     )
     if args.global_:
         runner = out["runner_up_map"] or "-"
-        print(
+        _say(
             f"margin over runner-up {g.margin:.4f} (runner-up in {runner}; "
             f"{'another map' if g.runner_up_other_map else 'same map'}), {g.climbs} climbs from "
             f"{g.candidates} candidates, {g.seconds:.2f} s"
@@ -609,7 +705,7 @@ def _run_train(args: argparse.Namespace) -> int:
 
     from hecmap.grid import grid_nbytes
     from hecmap.io import load_log
-    from hecmap.io.mapfile import save_map
+    from hecmap.io.mapfile import encode_map, save_map
     from hecmap.metrics import heldout_loglik, holdout_split
     from hecmap.model import HECKohonen
 
@@ -631,6 +727,9 @@ def _run_train(args: argparse.Namespace) -> int:
         raise CLIError(f"--holdout must be a fraction in [0, 0.9], got {args.holdout}")
     out = _train_out(args)
     log = load_log(args.log, **_topics(args))
+
+    _distinct_outputs({"LOG": _input_files(args.log, _bundled_log)}, {"--out": out})
+    log = load_log(args.log)
     points = log.points()
     if points.shape[0] < 2:
         raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
@@ -669,25 +768,26 @@ def _run_train(args: argparse.Namespace) -> int:
         "grid_bytes_5cm": grid_bytes,
     }
     extra = {k: summary[k] for k in ("points", "heldout_points", "seconds", "heldout_loglik")}
-    save_map(model, out, source=log.source or str(args.log), extra={**extra, "seed": args.seed})
-    summary["map_bytes"] = out.stat().st_size
+    source, extra = log.source or str(args.log), {**extra, "seed": args.seed}
+    save_map(model, out, source=source, extra=extra)
+    summary["map_bytes"] = len(encode_map(model, source=source, extra=extra))  # out: /dev/null?
     summary["grid_ratio"] = grid_bytes / summary["map_bytes"]
     if args.json:
         _print_json(summary)
         return 0
     held = f" ({summary['heldout_points']:,} held out)" if summary["heldout_points"] else ""
-    print(
+    _say(
         f"{args.log}: {summary['train_points']:,} training points{held}, "
         f"{summary['epochs']} epochs in {seconds:.2f} s"
     )
-    print(f"  nodes                    {summary['nodes']}")
-    print(f"  map file                 {out}  {summary['map_bytes']:,} bytes")
-    print(
+    _say(f"  nodes                    {summary['nodes']}")
+    _say(f"  map file                 {out}  {summary['map_bytes']:,} bytes")
+    _say(
         f"  5 cm certainty grid      {grid_bytes:,} bytes "
         f"({summary['grid_ratio']:.1f}x the map file)"
     )
     if loglik is not None:
-        print(f"  held-out log-likelihood  {loglik:.3f} per point")
+        _say(f"  held-out log-likelihood  {loglik:.3f} per point")
     return 0
 
 
@@ -735,28 +835,28 @@ def _run_info(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(info)
         return 0
-    print(
+    _say(
         f"{info['path']}: {info['bytes']:,} bytes, {info['format']} v{info['version']} "
         f"(hecmap {info['hecmap']}, {info['date']})"
     )
-    print(
+    _say(
         f"  model     {info['model']}: {info['nodes']} nodes in {info['dims']}-D, "
         f"{info['epochs']} epochs, {info['points']:,} points"
     )
-    print(f"  source    {info['source'] or '(unknown)'}")
+    _say(f"  source    {info['source'] or '(unknown)'}")
     for lv in info["levels"]:
         cal = "calibrated" if lv["calibrated"] else "chi-square"
-        print(
+        _say(
             f"  level {lv['level']}   {lv['nodes']} nodes, {lv['points_per_node']:.0f} "
             f"points/node, {cal} contours (r0.9 = {lv['radius_90']:.3f})"
         )
-    print(f"  retained  {info['retained_points']:,} points")
-    print("  params    " + " ".join(f"{k}={v}" for k, v in info["params"].items()))
+    _say(f"  retained  {info['retained_points']:,} points")
+    _say("  params    " + " ".join(f"{k}={v}" for k, v in info["params"].items()))
     if info["extra"]:
         extra = " ".join(
             f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in info["extra"].items()
         )
-        print("  extra     " + extra)
+        _say("  extra     " + extra)
     return 0
 
 
@@ -835,6 +935,7 @@ def _run_plan(args: argparse.Namespace) -> int:
     bounds: object = None
     if args.bounds is not None:
         bounds = "map" if args.bounds == "map" else _floats(args.bounds, 4, "--bounds")
+    _distinct_outputs({"MAP": _input_files(args.map)}, {"--geojson": args.geojson})
     model = load_map(args.map)
     result = plan(
         model,
@@ -860,16 +961,16 @@ def _run_plan(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(plan_summary(result))
     elif result.found:
-        print(f"length {result.length:.3f} m at confidence {result.confidence:.4g}", end="")
-        print(f" (relaxed from {p:g})" if result.relaxed else "")
+        _say(f"length {result.length:.3f} m at confidence {result.confidence:.4g}", end="")
+        _say(f" (relaxed from {p:g})" if result.relaxed else "")
         for x, y in result.path:
-            print(f"{x:.4f},{y:.4f}")
+            _say(f"{x:.4f},{y:.4f}")
         if result.reason:
-            print(f"hecmap: {result.reason}", file=sys.stderr)
+            _say(f"hecmap: {result.reason}", file=sys.stderr)
     else:
-        print(f"no path: {result.reason}")
+        _say(f"no path: {result.reason}")
     if args.geojson is not None:
-        print(f"wrote {args.geojson}", file=sys.stderr)
+        _say(f"wrote {args.geojson}", file=sys.stderr)
     return 0 if result.found else 1
 
 
@@ -955,10 +1056,22 @@ def _run_export(args: argparse.Namespace) -> int:
     if args.log is None and (args.scan_topic or args.pose_topic):
         raise CLIError("--scan-topic/--pose-topic go with --log")
     ends = None if args.plan is None else _plan_arg(args.plan)
+    _distinct_outputs(
+        {
+            "MAP": _input_files(args.map),
+            "--log": _input_files(args.log, _bundled_log) if args.log else [],
+        },
+        {
+            "--glb": args.glb,
+            "--geojson": args.geojson,
+            "--mcap": args.mcap,
+            **_nav2_outputs(args.nav2, args.keepout),
+        },
+    )
     model = load_map(args.map)
     if args.glb is not None:
         out = export_glb(model, args.glb, p, height=args.height)
-        print(f"wrote {out} ({out.stat().st_size:,} bytes, {len(model.means_)} nodes)")
+        _say(f"wrote {out} ({out.stat().st_size:,} bytes, {len(model.means_)} nodes)")
     if args.geojson is not None:
         if model.means_.shape[1] != 2:
             raise CLIError("--geojson needs a 2-D map")
@@ -966,10 +1079,26 @@ def _run_export(args: argparse.Namespace) -> int:
         polygons_geojson(
             polys, None, {"confidence": p, "robot_radius": args.robot_radius}, out=args.geojson
         )
-        print(f"wrote {args.geojson} ({len(polys)} polygons)")
+        _say(f"wrote {args.geojson} ({len(polys)} polygons)")
     if args.nav2 is not None or args.mcap is not None:
         _export_ros(args, model, p, ends)
     return 0
+
+
+def _nav2_outputs(nav2: str | None, keepout: bool) -> dict[str, Any]:
+    """The files ``--nav2 OUT.yaml`` writes: the YAML and its image, and the keepout pair."""
+    if nav2 is None:
+        return {}
+    from pathlib import Path
+
+    from hecmap.io.exports import nav2_image_path
+
+    yaml_path = Path(nav2)
+    files = {"--nav2": yaml_path, "--nav2 (image)": nav2_image_path(yaml_path)}
+    if keepout:
+        keep = yaml_path.with_name(f"{yaml_path.stem}_keepout{yaml_path.suffix}")
+        files |= {"--keepout": keep, "--keepout (image)": nav2_image_path(keep)}
+    return files
 
 
 def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> None:
@@ -988,7 +1117,7 @@ def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> No
 
         log = load_log(args.log, **_topics(args))
     if explored is None and log is None:
-        print(
+        _say(
             "hecmap: no free cells: this map stores no explored space and no --log was given, so "
             "every cell outside the polygons is unknown (give --log LOG, the training log)",
             file=sys.stderr,
@@ -1000,14 +1129,14 @@ def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> No
     what += f"{counts[FREE]:,} free, {h * w - counts[OCCUPIED] - counts[FREE]:,} unknown"
     if args.nav2 is not None:
         yaml_path, image = save_nav2(grid, args.nav2)
-        print(f"wrote {yaml_path} and {image} ({what})")
+        _say(f"wrote {yaml_path} and {image} ({what})")
         if args.keepout:
             from pathlib import Path
 
             target = Path(args.nav2)
             keep = target.with_name(f"{target.stem}_keepout{target.suffix}")
             yaml_path, image = save_nav2(keepout_grid(model, grid, p=p), keep)
-            print(f"wrote {yaml_path} and {image} (keepout mask)")
+            _say(f"wrote {yaml_path} and {image} (keepout mask)")
     if args.mcap is not None:
         from hecmap.io.mcap import log_messages, map_messages, save_mcap
 
@@ -1018,15 +1147,15 @@ def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> No
             result = plan(model, ends[0], ends[1], p=p)
             if result.found:
                 path = result.path
-                print(f"hecmap: path {result.length:.2f} m at p = {result.confidence:.3g}")
+                _say(f"hecmap: path {result.length:.2f} m at p = {result.confidence:.3g}")
             else:
-                print(f"hecmap: no path: {result.reason}", file=sys.stderr)
+                _say(f"hecmap: no path: {result.reason}", file=sys.stderr)
         t0 = float(log.time.min()) if log is not None and len(log) else 0.0
         messages = map_messages(grid, model, p, path, t0)
         if log is not None:
             messages += list(log_messages(log))
         out = save_mcap(args.mcap, messages)
-        print(f"wrote {out} ({out.stat().st_size:,} bytes, {len(messages):,} messages; {what})")
+        _say(f"wrote {out} ({out.stat().st_size:,} bytes, {len(messages):,} messages; {what})")
 
 
 _register(_add_export)
@@ -1074,11 +1203,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except CLIError as exc:
-        print(f"hecmap: error: {exc}", file=sys.stderr)
+        _say(f"hecmap: error: {exc}", file=sys.stderr)
     except USER_ERRORS as exc:
-        print(f"hecmap: error: {exc}", file=sys.stderr)
+        _say(f"hecmap: error: {exc}", file=sys.stderr)
     except KeyboardInterrupt:
-        print("hecmap: interrupted", file=sys.stderr)
+        _say("hecmap: interrupted", file=sys.stderr)
     return EXIT_USAGE
 
 

@@ -11,6 +11,17 @@ import os
 from typing import Any
 
 
+def shown(text: object) -> str:
+    """``text`` as it may appear in a one-line message: control and other non-printable
+    characters escaped (a newline becomes ``\\n``, ESC ``\\x1b``, an undecodable byte of a file
+    name ``\\udcff``), so a hostile file name can neither break the line nor drive the terminal."""
+    s = os.fspath(text) if isinstance(text, os.PathLike) else text
+    s = s.decode("utf-8", "backslashreplace") if isinstance(s, bytes) else str(s)
+    if s.isprintable():
+        return s
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in s)
+
+
 class HecmapError(ValueError):
     """Base of hecmap's input errors: the message names the file, line or field, and the fault."""
 
@@ -22,7 +33,7 @@ class LogFormatError(HecmapError):
         self.path = str(path)
         self.line = line
         self.reason = message
-        where = f"{self.path}:{line}" if line is not None else self.path
+        where = f"{shown(self.path)}:{line}" if line is not None else shown(self.path)
         super().__init__(f"{where}: {message}")
 
     def __reduce__(self) -> tuple[Any, ...]:
@@ -35,7 +46,19 @@ class MapFileError(HecmapError):
     def __init__(self, path: str | os.PathLike[str], message: str) -> None:
         self.path = str(path)
         self.reason = message
-        super().__init__(f"{self.path}: {message}")
+        super().__init__(f"{shown(self.path)}: {message}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason), self.__dict__)
+
+
+class OutputFileError(HecmapError):
+    """An output hecmap will not write: a folder, FIFO, socket or block device, or the input."""
+
+    def __init__(self, path: str | os.PathLike[str], message: str) -> None:
+        self.path = str(path)
+        self.reason = message
+        super().__init__(f"{shown(self.path)}: {message}")
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.path, self.reason), self.__dict__)
@@ -50,7 +73,7 @@ class PlanFormatError(HecmapError):
         self.path = str(path)
         self.feature = feature
         self.reason = message
-        where = f"{self.path}: feature {feature}" if feature is not None else self.path
+        where = shown(self.path) + (f": feature {feature}" if feature is not None else "")
         super().__init__(f"{where}: {message}")
 
     def __reduce__(self) -> tuple[Any, ...]:

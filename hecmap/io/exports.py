@@ -24,7 +24,14 @@ from hecmap.contours import map_scene
 from hecmap.nodes import MapLike, as_nodes
 from hecmap.occupancy import OccupancyGrid
 
-__all__ = ["export_glb", "nav2_pgm", "nav2_yaml", "polygons_geojson", "save_nav2"]
+__all__ = [
+    "export_glb",
+    "nav2_image_path",
+    "nav2_pgm",
+    "nav2_yaml",
+    "polygons_geojson",
+    "save_nav2",
+]
 
 #: map_saver's trinary pixels (occupied, free, unknown) and the thresholds its YAML states.
 NAV2_PIXELS = (0, 254, 205)
@@ -115,6 +122,11 @@ def nav2_yaml(grid: OccupancyGrid, image: str) -> str:
     )
 
 
+def nav2_image_path(path: str | os.PathLike[str]) -> Path:
+    """The PGM that :func:`save_nav2` writes beside the YAML ``path`` (same stem)."""
+    return Path(path).with_suffix(".pgm")
+
+
 def save_nav2(grid: OccupancyGrid, path: str | os.PathLike[str]) -> tuple[Path, Path]:
     """Write ``grid`` as ``path`` (YAML: ``image``, ``mode: trinary``, ``resolution``, ``origin`` =
     the lower-left corner, ``negate: 0``, the thresholds) and the PGM beside it (same stem).
@@ -125,7 +137,7 @@ def save_nav2(grid: OccupancyGrid, path: str | os.PathLike[str]) -> tuple[Path, 
     target = Path(path)
     if target.suffix.lower() not in (".yaml", ".yml"):
         raise ValueError(f"{target}: a Nav2 map file ends in .yaml")
-    image = target.with_suffix(".pgm")
+    image = nav2_image_path(target)
     atomic_write(image, nav2_pgm(grid))
     atomic_write(target, nav2_yaml(grid, image.name).encode("utf-8"))
     return target, image
