@@ -734,6 +734,11 @@ def _run_train(args: argparse.Namespace) -> int:
     if points.shape[0] < 2:
         raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
     train, heldout = holdout_split(points, args.holdout, seed=args.seed)
+    if model.n_nodes > train.shape[0]:
+        raise CLIError(
+            f"--nodes {model.n_nodes} is more than the {train.shape[0]:,} training points of "
+            f"{args.log}; a node needs at least one point to start from"
+        )
     bar = _ProgressBar(model.epochs, enabled=not args.quiet)
     seconds = 0.0
     done = 0
@@ -745,6 +750,8 @@ def _run_train(args: argparse.Namespace) -> int:
                 stats = next(steps)
             except StopIteration:
                 break
+            except ValueError as exc:  # the model refused the data (e.g. a span too large)
+                raise CLIError(f"{args.log}: {exc}") from None
             seconds += time.perf_counter() - t0
             done += 1
             bar.update(done, stats.n_nodes, seconds)
@@ -753,7 +760,10 @@ def _run_train(args: argparse.Namespace) -> int:
     loglik = heldout_loglik(model, heldout) if heldout.shape[0] else None
     if loglik is not None and not math.isfinite(loglik):  # JSON has no -inf; report "none"
         loglik = None
-    grid_bytes = grid_nbytes(log, 0.05)
+    try:
+        grid_bytes: int | None = grid_nbytes(log, 0.05)
+    except (ValueError, OverflowError):  # all points in one spot, or a span beyond any grid
+        grid_bytes = None
     summary: dict[str, Any] = {
         "log": str(args.log),
         "out": str(out),
@@ -771,7 +781,7 @@ def _run_train(args: argparse.Namespace) -> int:
     source, extra = log.source or str(args.log), {**extra, "seed": args.seed}
     save_map(model, out, source=source, extra=extra)
     summary["map_bytes"] = len(encode_map(model, source=source, extra=extra))  # out: /dev/null?
-    summary["grid_ratio"] = grid_bytes / summary["map_bytes"]
+    summary["grid_ratio"] = None if grid_bytes is None else grid_bytes / summary["map_bytes"]
     if args.json:
         _print_json(summary)
         return 0
@@ -782,10 +792,11 @@ def _run_train(args: argparse.Namespace) -> int:
     )
     _say(f"  nodes                    {summary['nodes']}")
     _say(f"  map file                 {out}  {summary['map_bytes']:,} bytes")
-    _say(
-        f"  5 cm certainty grid      {grid_bytes:,} bytes "
-        f"({summary['grid_ratio']:.1f}x the map file)"
-    )
+    if grid_bytes is not None:
+        _say(
+            f"  5 cm certainty grid      {grid_bytes:,} bytes "
+            f"({summary['grid_ratio']:.1f}x the map file)"
+        )
     if loglik is not None:
         _say(f"  held-out log-likelihood  {loglik:.3f} per point")
     return 0

@@ -221,25 +221,36 @@ def _winners(
     return win, dist
 
 
-def _node_sums(FT: FloatArray, win: npt.NDArray[np.intp], k: int) -> FloatArray:
-    """Per-node sums of the (weighted) features, ``(K, P)``: count, sums, second moments."""
-    return np.stack([np.bincount(win, f, k) for f in FT], axis=1)
-
-
 def _moments(
-    sums: FloatArray, d: int, origin: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Counts ``(K,)``, means ``(K, d)`` and scatter about the means ``(K, d, d)`` from sums."""
+    Z: FloatArray,
+    w: FloatArray,
+    within: FloatArray | None,
+    win: npt.NDArray[np.intp],
+    k: int,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Counts ``(K,)``, means ``(K, d)`` and scatter about the means ``(K, d, d)`` of the points
+    each node won, in two passes (the means, then the squared deviations from them).
+
+    ``Z (M, d)`` are the representatives' (weighted) centroids with weights ``w (M,)`` and, for
+    binned data, their own scatter about the centroid ``within (M, q)`` (upper triangles). Two
+    passes never subtract large sums: a cluster 10^7 m from the origin keeps its millimetre
+    spread, where ``sum z² - n·mean²`` would cancel to a negative variance. The last value is the
+    ``(K, P)`` key of the statistics (identical for identical point sets).
+    """
+    d = Z.shape[1]
     iu, ju = _triu(d)
-    q = iu.size
-    cnt = sums[:, -1]
-    s1 = sums[:, q : q + d]
-    s2 = np.empty((sums.shape[0], d, d))
-    s2[:, iu, ju] = sums[:, :q]
-    s2[:, ju, iu] = sums[:, :q]
-    zbar = s1 / np.maximum(cnt, 1e-300)[:, None]
-    scatter = s2 - cnt[:, None, None] * zbar[:, :, None] * zbar[:, None, :]
-    return cnt, zbar + origin, scatter
+    cnt: FloatArray = np.bincount(win, w, k).astype(np.float64)
+    zbar: FloatArray = np.stack([np.bincount(win, w * z, k) for z in Z.T], axis=1)
+    zbar /= np.maximum(cnt, 1e-300)[:, None]
+    dz = Z - zbar[win]
+    pairs = zip(iu, ju, strict=True)
+    s2 = np.stack([np.bincount(win, w * dz[:, i] * dz[:, j], k) for i, j in pairs], axis=1)
+    if within is not None:
+        s2 += np.stack([np.bincount(win, c, k) for c in within.T], axis=1)
+    scatter = np.empty((k, d, d))
+    scatter[:, iu, ju] = s2
+    scatter[:, ju, iu] = s2
+    return cnt, zbar, scatter, np.concatenate([s2, zbar, cnt[:, None]], axis=1)
 
 
 def _neighbour_index(means: FloatArray, k_nb: int) -> npt.NDArray[np.intp]:
@@ -248,10 +259,16 @@ def _neighbour_index(means: FloatArray, k_nb: int) -> npt.NDArray[np.intp]:
     k_nb = min(k_nb, k - 1)
     if k_nb <= 0:
         return np.empty((k, 0), dtype=np.intp)
+    means = means - means[0]  # relative to one node: no overflow or cancellation far out
     sq = np.einsum("ki,ki->k", means, means)
-    d2 = sq[:, None] + sq[None, :] - 2.0 * means @ means.T
-    np.fill_diagonal(d2, np.inf)
-    return np.argpartition(d2, k_nb - 1, axis=1)[:, :k_nb]
+    out = np.empty((k, k_nb), dtype=np.intp)
+    step = max(1, 4_000_000 // k)  # rows per block: memory O(K), not O(K²), for huge maps
+    for s in range(0, k, step):
+        e = min(s + step, k)
+        d2 = sq[s:e, None] + sq[None, :] - 2.0 * means[s:e] @ means.T
+        d2[np.arange(e - s), np.arange(s, e)] = np.inf
+        out[s:e] = np.argpartition(d2, k_nb - 1, axis=1)[:, :k_nb]
+    return out
 
 
 def _pool(
@@ -309,6 +326,24 @@ def _check_X(X: npt.ArrayLike, n_features: int | None = None, name: str = "X") -
     return np.ascontiguousarray(arr)
 
 
+#: The largest extent of training points (metres). Offsets are free (everything is computed
+#: relative to the data's centre), but squared distances must stay finite: beyond this, or beyond
+#: ``sqrt(1e250 * eps)``, ``fit`` refuses the data instead of producing NaN or inf.
+MAX_SPAN = 1e100
+
+
+def _check_span(X: FloatArray, eps: float, name: str = "X") -> None:
+    """Refuse points whose extent would overflow the squared distances (see :data:`MAX_SPAN`)."""
+    with np.errstate(over="ignore"):
+        span = float(np.max(X.max(axis=0) - X.min(axis=0)))
+    limit = min(MAX_SPAN, math.sqrt(1e250 * eps))
+    if not span <= limit:
+        raise ValueError(
+            f"{name} spans {span:.3g} m, more than hecmap can square without overflow "
+            f"({limit:.3g} m with eps={eps:g}); rescale the coordinates"
+        )
+
+
 def _n_features(d: int) -> int:
     return d * (d + 1) // 2 + d + 1
 
@@ -328,6 +363,8 @@ class _Data:
     origin: FloatArray  # (d,)
     F: FloatArray  # (M, P) features of the representatives (for scoring)
     FT: FloatArray  # (P, M) summed weighted features of the raw points of each representative
+    Zm: FloatArray  # (M, d) weighted centroid of each representative's raw points, minus origin
+    within: FloatArray | None  # (M, q) their weighted scatter about it (None: one point each)
     lock: npt.NDArray[np.intp]  # (M, 2) daughters a representative is locked to, or -1
     points: FloatArray  # (N, d) raw points
     cell: npt.NDArray[np.intp] | None  # (N,) representative of each raw point (None: identity)
@@ -855,7 +892,7 @@ class HECKohonen:
         lo, hi = X.min(axis=0), X.max(axis=0)
         k = int(self.n_nodes)
         self.means_ = lo + rng.random((k, d)) * (hi - lo)
-        var = float(np.mean(X.var(axis=0))) / max(k, 1) ** (2.0 / d)
+        var = float(np.mean((X - lo).var(axis=0))) / max(k, 1) ** (2.0 / d)
         self.covariances_ = np.broadcast_to((var + self.eps) * np.eye(d), (k, d, d)).copy()
         self.counts_ = np.zeros(k, dtype=np.int64)
         self.n_epochs_ = 0
@@ -886,21 +923,32 @@ class HECKohonen:
     def _bind_data(self, X: FloatArray, weights: FloatArray | None = None) -> _Data:
         """Per-dataset state: features, subsample keys, daughter locks (reused while X is the
         same data, so repeated ``partial_fit(X)`` continues exactly like ``fit``)."""
-        sig = (X.shape, float(X.sum()), X[0].tobytes(), X[-1].tobytes())
+        with np.errstate(over="ignore", invalid="ignore"):  # a fingerprint: inf is fine
+            sig = (X.shape, float(X.sum()), X[0].tobytes(), X[-1].tobytes())
         if self._data is not None and self._data.signature == sig and weights is None:
             return self._data
-        origin = 0.5 * (X.min(axis=0) + X.max(axis=0))
+        lo, hi = X.min(axis=0), X.max(axis=0)
+        origin = lo + 0.5 * (hi - lo)
         key = self._rng.random(X.shape[0])
         F = _features(X - origin)
         bin_size = self.bin_size
         cell = None
+        within: FloatArray | None = None
         if bin_size is None:
             reps = X
+            Zm = X - origin
             FT = np.ascontiguousarray(F.T)
             if weights is not None:
                 FT *= weights[None, :]
         else:
-            q = np.floor((X - X.min(axis=0)) / float(bin_size)).astype(np.int64)
+            with np.errstate(over="ignore"):
+                cells = (hi - lo) / float(bin_size)
+            if not np.all(cells < 2**52):  # beyond this, cell indices lose integer precision
+                raise ValueError(
+                    f"bin_size={bin_size:g} m is too small for points spanning "
+                    f"{float(np.max(hi - lo)):.3g} m (at most 2**52 cells per axis)"
+                )
+            q = np.floor((X - lo) / float(bin_size)).astype(np.int64)
             span = q.max(axis=0) + 1
             flat = np.ravel_multi_index(q.T, span) if np.prod(span.astype(float)) < 2**62 else None
             if flat is None:
@@ -912,13 +960,22 @@ class HECKohonen:
             w = np.ones(X.shape[0]) if weights is None else weights
             FT = np.stack([np.bincount(cell, f * w, m) for f in F.T])
             cnt = np.bincount(cell, minlength=m).astype(np.float64)
-            reps = np.stack([np.bincount(cell, x, m) for x in X.T], axis=1) / cnt[:, None]
-            F = _features(reps - origin)
+            Z = X - origin
+            reps_z = np.stack([np.bincount(cell, z, m) for z in Z.T], axis=1) / cnt[:, None]
+            reps = reps_z + origin
+            F = _features(reps_z)
+            Zm = np.stack([np.bincount(cell, w * z, m) for z in Z.T], axis=1)
+            Zm /= np.maximum(FT[-1], 1e-300)[:, None]
+            dz = Z - Zm[cell]
+            pairs = zip(*_triu(X.shape[1]), strict=True)
+            within = np.stack([np.bincount(cell, w * dz[:, i] * dz[:, j], m) for i, j in pairs], 1)
         self._data = _Data(
             X=reps,
             origin=origin,
             F=F,
             FT=FT,
+            Zm=Zm,
+            within=within,
             lock=np.full((reps.shape[0], 2), -1, dtype=np.intp),
             points=X,
             cell=cell,
@@ -945,6 +1002,8 @@ class HECKohonen:
         stop any time (the model is valid after every epoch).
         """
         X = _check_X(X)
+        self.validate()
+        _check_span(X, float(self.eps))
         self._initialize(X)
         data = self._bind_data(X)
         for _ in range(int(self.epochs)):
@@ -962,10 +1021,13 @@ class HECKohonen:
         """
         if not hasattr(self, "means_"):
             X = _check_X(X)
+            self.validate()
+            _check_span(X, float(self.eps))
             self._initialize(X)
         else:
             self.validate()
             X = _check_X(X, self.n_features_in_)
+            _check_span(np.concatenate([X, self.means_]), float(self.eps))
             self._ensure_private()
         self._epoch(self._bind_data(X))
         return self
@@ -987,6 +1049,7 @@ class HECKohonen:
         per = np.bincount(lab, minlength=k).astype(np.float64)
         w_old = np.asarray(self.counts_, np.float64)[lab] / np.maximum(per[lab], 1.0)
         X = np.concatenate([X_new, old], axis=0)
+        _check_span(np.concatenate([X, self.means_]), float(self.eps), "X_new with the map")
         weights = np.concatenate([np.ones(X_new.shape[0]), np.maximum(w_old, 1.0)])
         self._data = None
         data = self._bind_data(X, weights)
@@ -1111,19 +1174,23 @@ class HECKohonen:
         lasts."""
         means, covs = self.means_, self.covariances_
         k, d = means.shape
-        sums = _node_sums(data.FT, win, k)
-        cnt, mean, scatter = _moments(sums, d, data.origin)
+        wsum = data.FT[-1]  # weight (number of raw points) of each representative
+        cnt, mean, scatter, sums = _moments(data.Zm, wsum, data.within, win, k)
         if beta > 0.0 and self.neighbours > 0 and k > 1:
             nb = _neighbour_index(means, int(self.neighbours))
-            tot, mean, scatter = _pool(cnt, mean, scatter, nb, beta)
+            tot, mean, scatter = _pool(cnt, mean, scatter, nb, beta)  # about the data's centre
         else:
             tot = cnt
+        mean = mean + data.origin
         has = tot > 0
         cov_new = scatter / np.maximum(tot, 1e-300)[:, None, None]
         if self._isotropic:
             iso = np.trace(cov_new, axis1=1, axis2=2) / d
             cov_new = iso[:, None, None] * np.eye(d)
-        cov_new = cov_new + float(self.eps) * np.eye(d)
+        # eps·I, plus 1e-12 of the node's total variance so that a node spanning 1e30 m still
+        # has a minor axis floating point can resolve (as hecmap.nodes floors eigenvalues)
+        ridge = float(self.eps) + 1e-12 * np.trace(cov_new, axis1=1, axis2=2)
+        cov_new = cov_new + ridge[:, None, None] * np.eye(d)
         cov_new = 0.5 * (cov_new + np.swapaxes(cov_new, 1, 2))
         lr = float(self.learning_rate)
         new_means = means.copy()
@@ -1134,7 +1201,6 @@ class HECKohonen:
         else:
             new_means[has] += lr * (mean[has] - means[has])
             new_covs[has] += lr * (cov_new[has] - covs[has])
-        wsum = data.FT[-1]  # weight (number of raw points) of each representative
         return _Work(
             means=new_means,
             covs=new_covs,
@@ -1167,7 +1233,7 @@ class HECKohonen:
         frac = np.minimum(1.0, float(self.ks_max_points) / np.maximum(n_pts, 1))
         idx = np.flatnonzero(testable[win] & (data.key < frac[win]))
         stat, crit = grouped_ks(
-            data.points[idx],
+            data.points[idx] - data.origin,  # about the data's centre: no rounding far out
             win[idx],
             k,
             alpha=float(self.alpha),
