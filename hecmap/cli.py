@@ -237,6 +237,7 @@ def _run_render(args: argparse.Namespace) -> int:
         {"--svg": args.svg},
     )
     model = load_map(args.map)
+    _check_robot_radius(args.robot_radius, model)
     points = None
     if args.log is not None:
         from hecmap.io import load_log
@@ -877,6 +878,18 @@ _register(_add_info)
 # --- plan, export (owner: PLAN) ------------------------------------------------------------------
 
 
+def _check_robot_radius(value: float, model: Any) -> None:
+    """``--robot-radius`` bounded by the map's size (a larger robot fits nowhere)."""
+    from hecmap.planning import max_robot_radius
+
+    limit = max_robot_radius(model)
+    if value > limit:
+        raise CLIError(
+            f"--robot-radius {value:g} m is larger than the map ({limit:.4g} m across); "
+            "a robot that size fits nowhere"
+        )
+
+
 def _confidence_arg(value: float, name: str = "--confidence") -> float:
     import math
 
@@ -948,6 +961,7 @@ def _run_plan(args: argparse.Namespace) -> int:
         bounds = "map" if args.bounds == "map" else _floats(args.bounds, 4, "--bounds")
     _distinct_outputs({"MAP": _input_files(args.map)}, {"--geojson": args.geojson})
     model = load_map(args.map)
+    _check_robot_radius(args.robot_radius, model)
     result = plan(
         model,
         start,
@@ -1080,6 +1094,7 @@ def _run_export(args: argparse.Namespace) -> int:
         },
     )
     model = load_map(args.map)
+    _check_robot_radius(args.robot_radius, model)
     if args.glb is not None:
         out = export_glb(model, args.glb, p, height=args.height)
         _say(f"wrote {out} ({out.stat().st_size:,} bytes, {len(model.means_)} nodes)")

@@ -535,9 +535,15 @@ def plan(
         ``path_polygons(model, p, robot_radius, convention, n)`` if the caller already has them
         (an inspector that draws them on every slider move), to save computing them again.
     """
+    origin = _frame_origin(model)
+    if origin is not None:  # far from (0, 0): plan in a local frame (GEOS needs small numbers)
+        return _in_local_frame(origin, model, start, goal, p, robot_radius, bounds, p_floor,
+                               convention=convention, n=n, p_tol=p_tol, atol=atol,
+                               polygons=polygons)  # fmt: skip
     t0 = time.perf_counter()
     s = _as_point(start, "start")
     g = _as_point(goal, "goal")
+    _check_robot_radius(model, robot_radius, s, g, bounds)
     if not (0.0 < p < 1.0):
         raise ValueError(f"confidence p must lie in (0, 1), got {p!r}")
     if not (0.0 < p_floor <= p):
@@ -609,6 +615,106 @@ def plan(
     )
 
 
+#: Maps centred farther than this from (0, 0) are planned in a local frame (metres; a power of two
+#: so that subtracting a multiple of it is exact).
+FRAME_STEP = 1024.0
+
+
+def _frame_origin(model: MapLike) -> npt.NDArray[np.float64] | None:
+    """The local frame's origin for a map: its centre rounded to :data:`FRAME_STEP`, or None
+    when that is (0, 0) (a map near the origin is planned exactly as given)."""
+    means = as_nodes(model).means
+    if means.ndim != 2 or means.shape[1] != 2 or len(means) == 0:
+        return None  # plan() itself reports what is wrong
+    lo, hi = means.min(axis=0), means.max(axis=0)
+    origin = np.round((lo + 0.5 * (hi - lo)) / FRAME_STEP) * FRAME_STEP
+    return origin if origin.any() else None
+
+
+@dataclass(frozen=True, eq=False)
+class _LocalNodes(Nodes):
+    """A map's nodes in a local frame whose origin is ``frame_origin`` (world metres)."""
+
+    frame_origin: npt.NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
+
+
+def _shift(geom: Any, by: npt.NDArray[np.float64]) -> Any:
+    return shapely.transform(geom, lambda xy: xy + by)
+
+
+def _in_local_frame(
+    origin: npt.NDArray[np.float64],
+    model: MapLike,
+    start: npt.ArrayLike,
+    goal: npt.ArrayLike,
+    p: float,
+    robot_radius: float,
+    bounds: Bounds,
+    p_floor: float,
+    **options: Any,
+) -> Plan:
+    """:func:`plan` with every coordinate moved by ``-origin``, and the result moved back.
+
+    Shapely/GEOS work to a fixed relative precision: at 5e7 m a centimetre-scale buffer or union
+    is below it and fails with a TopologyException, while the same map at the origin is fine.
+    """
+    nodes = as_nodes(model)
+    local = _LocalNodes(nodes.means - origin, nodes.covariances, nodes.counts, origin)
+    if isinstance(bounds, Polygon | MultiPolygon):
+        bounds = _shift(bounds, -origin)
+    elif bounds is not None and not isinstance(bounds, str):
+        arr = np.asarray(bounds, dtype=np.float64)
+        if arr.shape == (4,):
+            bounds = arr - np.tile(origin, 2)
+        elif arr.ndim == 2 and arr.shape[1] == 2:
+            bounds = arr - origin
+    if options.get("polygons") is not None:
+        options["polygons"] = [_shift(poly, -origin) for poly in options["polygons"]]
+    res = plan(
+        local,
+        _as_point(start, "start") - origin,
+        _as_point(goal, "goal") - origin,
+        p,
+        robot_radius,
+        bounds,
+        p_floor,
+        **options,
+    )
+    polygons = tuple(_shift(poly, origin) for poly in res.polygons)
+    return replace(res, path=res.path + origin, polygons=polygons)
+
+
+def max_robot_radius(model: MapLike) -> float:
+    """The largest robot radius worth planning for on ``model``: the size of the map (the
+    diagonal of its nodes' bounding box plus six standard deviations of its widest node, at
+    least 1 m). A larger robot fits nowhere, and its polygons would overflow the geometry."""
+    nodes = as_nodes(model)
+    if len(nodes.means) == 0:
+        return 1.0
+    diagonal = float(np.hypot(*(nodes.means.max(axis=0) - nodes.means.min(axis=0))[:2]))
+    widest = float(np.sqrt(np.max(np.trace(nodes.covariances, axis1=1, axis2=2))))
+    return max(1.0, diagonal + 6.0 * widest)
+
+
+def _check_robot_radius(
+    model: MapLike, robot_radius: float, s: np.ndarray, g: np.ndarray, bounds: Bounds
+) -> None:
+    """Refuse a radius beyond the size of the scene: the map, the query and the bounds."""
+    sizes = [max_robot_radius(model), float(np.hypot(*(g - s)))]
+    if isinstance(bounds, Polygon | MultiPolygon):
+        sizes.append(float(np.hypot(*np.subtract(bounds.bounds[2:], bounds.bounds[:2]))))
+    elif bounds is not None and not isinstance(bounds, str):
+        arr = np.asarray(bounds, dtype=np.float64).reshape(-1, 2)
+        if np.isfinite(arr).all():
+            sizes.append(float(np.hypot(*(arr.max(axis=0) - arr.min(axis=0)))))
+    limit = max(sizes)
+    if not (math.isfinite(robot_radius) and 0.0 <= robot_radius <= limit):
+        raise ValueError(
+            f"robot_radius must be between 0 and the size of the map and query ({limit:.4g} m), "
+            f"got {robot_radius:g}"
+        )
+
+
 def _explain(
     nodes: Nodes,
     s: np.ndarray,
@@ -626,7 +732,8 @@ def _explain(
         blocking = _blocking_nodes(nodes, pt, p, robot_radius, convention, n, atol)
         if blocking:
             desc = ", ".join(f"node {k} (free below p={q:.4f})" for k, q in blocking)
-            parts.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is inside {desc}")
+            x, y = pt + getattr(nodes, "frame_origin", 0.0)  # world coordinates, as given
+            parts.append(f"{name} ({x:.3f}, {y:.3f}) is inside {desc}")
     if parts:
         return "; ".join(parts)
     return fallback

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hecmap.mapfile import decode_map, encode_map
+from hecmap.io.mapfile import decode_map, encode_map
 from hecmap.model import MAX_SPAN, HECKohonen, _neighbour_index
 
 

@@ -25,7 +25,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hecmap.cli import main
-from hecmap.logs import points_log, save_log
+from hecmap.io import save_log
+from hecmap.log import points_log
 
 Argv = Callable[[Path, str], list[str]]
 
@@ -286,7 +287,7 @@ def test_train_default_output_onto_its_input_is_refused(
 
 def test_bundled_input_is_protected(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A bundled name is an input too: writing its file is refused."""
-    from hecmap.logs import bundled, bundled_plan
+    from hecmap.data import bundled, bundled_plan
 
     log = bundled().get("room")
     plan = bundled_plan("room")
