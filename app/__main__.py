@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -47,6 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _stop(signum: int, frame: object) -> None:
+    """SIGTERM (``kill``, ``timeout``, systemd, docker) stops the inspector as Ctrl+C does."""
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if not 0 < args.port < 65536:
@@ -59,17 +65,30 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"Use --host 127.0.0.1 to keep it on this machine.",
             file=sys.stderr,
         )
-    from hecmap.errors import USER_ERRORS
+    from hecmap.errors import USER_ERRORS, shown
 
+    # Both signals unwind through app.close(), which stops the worker, the upload parser process
+    # and the server; multiprocessing's resource tracker then exits with its last client.
+    previous = signal.signal(signal.SIGTERM, _stop), signal.getsignal(signal.SIGINT)
     try:
-        from app.server import Inspector
-
-        app = Inspector(
-            args.source, args.map_path, host=args.host, port=args.port, emulate=not args.raw_laser
-        )
+        return _serve(args)
     except USER_ERRORS as exc:
-        print(f"hecmap-inspector: error: {exc}", file=sys.stderr)
+        print(f"hecmap-inspector: error: {shown(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # stopped while loading (the Inspector closed itself)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous[0])
+        signal.signal(signal.SIGINT, previous[1])
+
+
+def _serve(args: argparse.Namespace) -> int:
+    """Start the inspector and serve until Ctrl+C or SIGTERM; then close it, whatever comes."""
+    from app.server import Inspector
+
+    app = Inspector(
+        args.source, args.map_path, host=args.host, port=args.port, emulate=not args.raw_laser
+    )
     print(f"hecmap inspector: {app.url}  (Ctrl+C to stop)", flush=True)
     try:
         while True:
@@ -77,6 +96,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second signal must not cut close()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         app.close()
     return 0
 

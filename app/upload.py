@@ -20,9 +20,12 @@ work under ``if __name__ == "__main__":``.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import os
 import re
 import shutil
+import signal
 import tempfile
 import threading
 import traceback
@@ -64,6 +67,11 @@ _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 _ALLOWED_SUFFIXES = SUFFIXES
 #: Errors a loader raises for a bad file (the library's ``LogFormatError`` is a ``ValueError``).
 _FILE_ERRORS = (ValueError, OSError, EOFError, KeyError, IndexError)
+#: Address space the parser process may use beyond what it holds when idle (bytes): a file that
+#: needs more gets a MemoryError in the parser, never the server's memory.
+PARSER_MEMORY = 1536 * 1024 * 1024
+#: Wall time one parse may take (seconds); a slower one is killed and the upload refused.
+PARSER_SECONDS = 60.0
 
 
 def safe_display_name(name: str) -> str:
@@ -173,6 +181,8 @@ def parse_file(path: str, display: str, action: str) -> ParseOutcome:
         return ParseOutcome(None, f"unknown upload action {action!r}")
     except _FILE_ERRORS as exc:
         return ParseOutcome(None, _user_message(exc, path, display))
+    except MemoryError:  # the parser process's memory cap (see _parser_setup)
+        return ParseOutcome(None, f"{display}: needs more memory than uploads may use; refused")
     except Exception as exc:  # a parser bug: report it, with the traceback, as a rejection
         return ParseOutcome(None, _user_message(exc, path, display), traceback.format_exc())
 
@@ -204,6 +214,47 @@ def _warm() -> None:
     import hecmap.io  # noqa: F401
 
 
+def _vm_bytes() -> int | None:
+    """This process's address-space size (Linux ``/proc``), or None where unknown."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmSize:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError):
+        pass
+    return None
+
+
+def _parser_setup(parent: int, memory: int) -> None:
+    """Run first in the parser process: die with the server, leave Ctrl+C to it, cap memory.
+
+    * ``PR_SET_PDEATHSIG`` (Linux): the kernel kills this process when the server dies, even by
+      ``kill -9``, so a parser is never orphaned; if the server is already gone, exit now.
+    * SIGINT is ignored: Ctrl+C reaches the whole process group and the server, which owns the
+      shutdown, stops this process itself.
+    * ``RLIMIT_AS`` = the idle size + ``memory``: a hostile file fails here with MemoryError.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with contextlib.suppress(OSError, AttributeError, TypeError):
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os._exit(0)
+    with contextlib.suppress(ImportError, OSError, ValueError):
+        import resource
+
+        idle = _vm_bytes()
+        if idle is not None:
+            cap = idle + memory
+            hard = resource.getrlimit(resource.RLIMIT_AS)[1]
+            if hard != resource.RLIM_INFINITY:
+                cap = min(cap, hard)
+            resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+
+
 class UploadParser:
     """One spawned process that parses uploads, one at a time, off the server process.
 
@@ -212,10 +263,12 @@ class UploadParser:
     upload in flight is rejected and the next one starts a fresh process.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, memory: int = PARSER_MEMORY, seconds: float = PARSER_SECONDS) -> None:
         self._pool: ProcessPoolExecutor | None = None
         self._lock = threading.Lock()
         self._closed = False
+        self.memory = memory
+        self.seconds = seconds
 
     def _executor(self) -> ProcessPoolExecutor:
         with self._lock:
@@ -227,7 +280,12 @@ class UploadParser:
             if self._pool is None:
                 # spawn, not fork: the server process runs threads (viser, the worker).
                 ctx = multiprocessing.get_context("spawn")
-                self._pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+                self._pool = ProcessPoolExecutor(
+                    max_workers=1,
+                    mp_context=ctx,
+                    initializer=_parser_setup,
+                    initargs=(os.getpid(), self.memory),
+                )
             return self._pool
 
     def warm(self) -> None:
@@ -262,14 +320,29 @@ class UploadParser:
         except BaseException:
             shutil.rmtree(path.parent, ignore_errors=True)
             raise
+        expired = threading.Event()
+
+        def expire() -> None:  # the time cap: kill the parse, the next upload gets a new process
+            if not future.done():
+                expired.set()
+                self._discard(pool, kill=True)
+
+        timer = threading.Timer(self.seconds, expire)
+        timer.daemon = True
+        timer.start()
 
         def finished(f: Future[ParseOutcome]) -> None:
+            timer.cancel()
             shutil.rmtree(path.parent, ignore_errors=True)
             if f.cancelled() or self._closed:
                 return  # closed before or while it ran: nobody is waiting
             exc = f.exception()
             if exc is None:
                 outcome = f.result()
+            elif expired.is_set():
+                outcome = ParseOutcome(
+                    None, f"{display}: parsing took over {self.seconds:g} s; refused"
+                )
             elif isinstance(exc, BrokenProcessPool):
                 self._discard(pool)
                 outcome = ParseOutcome(None, f"{display}: the parser process stopped ({exc})")
@@ -280,14 +353,20 @@ class UploadParser:
 
         future.add_done_callback(finished)
 
-    def _discard(self, pool: ProcessPoolExecutor) -> None:
+    def _discard(self, pool: ProcessPoolExecutor, kill: bool = False) -> None:
         with self._lock:
             if self._pool is pool:
                 self._pool = None
+        processes = _processes(pool)
+        if kill:
+            for p in processes:
+                with contextlib.suppress(OSError, ValueError):
+                    p.kill()
         pool.shutdown(wait=False, cancel_futures=True)
 
     def close(self) -> None:
-        """Cancel queued uploads and stop the parser process (a parse in progress is killed)."""
+        """Cancel queued uploads and stop the parser process (a parse in progress is killed);
+        returns once it has exited (at most a few seconds)."""
         with self._lock:
             self._closed = True
             pool, self._pool = self._pool, None
@@ -298,6 +377,11 @@ class UploadParser:
         for p in processes:
             if p.is_alive():
                 p.terminate()
+        for p in processes:
+            p.join(timeout=3.0)
+            if p.is_alive():
+                p.kill()
+                p.join(timeout=1.0)
 
 
 def _processes(pool: ProcessPoolExecutor) -> list[Any]:
