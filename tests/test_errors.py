@@ -10,7 +10,14 @@ from pathlib import Path
 import pytest
 
 import hecmap.errors as errors
-from hecmap.errors import HecmapError, LogFormatError, MapFileError, PlanFormatError
+from hecmap.errors import (
+    HecmapError,
+    LogFormatError,
+    MapFileError,
+    OutputFileError,
+    PlanFormatError,
+    shown,
+)
 
 CASES = [
     HecmapError("room.map: bad"),
@@ -19,6 +26,7 @@ CASES = [
     MapFileError("room.map", "truncated file"),
     PlanFormatError("plan.geojson", "a path must be a LineString", 3),
     PlanFormatError("<geojson text>", "not JSON"),
+    OutputFileError("fifo", "is a FIFO (named pipe), not a regular file; not written"),
 ]
 FIELDS = ("args", "path", "line", "feature", "reason")
 
@@ -59,3 +67,22 @@ def test_an_error_raised_in_a_worker_process_arrives_as_itself() -> None:
         with pytest.raises(LogFormatError) as info:
             future.result()
     assert (info.value.path, info.value.line, info.value.reason) == ("up.log", 2, "bad header")
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"),
+    [
+        ("plain.log", "plain.log"),
+        ("two\nlines.log", "two\\nlines.log"),
+        ("\x1b[31mred.log", "\\x1b[31mred.log"),
+        ("bad\udcffbyte.log", "bad\\udcffbyte.log"),
+        (b"raw\xff.log", "raw\\xff.log"),
+        (Path("tab\there"), "tab\\there"),
+    ],
+)
+def test_names_in_messages_are_escaped_to_one_printable_line(name: object, expected: str) -> None:
+    assert shown(name) == expected
+    for error in (LogFormatError(name, "bad", 3), MapFileError(name, "bad")):  # type: ignore[arg-type]
+        text = str(error)
+        assert text.isprintable() and "\n" not in text
+        assert error.path == str(name)  # the field keeps the real name

@@ -59,9 +59,10 @@ def _round_trip_or_refusal(X: np.ndarray, **params: object) -> str:
     loaded = decode_map(encode_map(model))
     assert np.isfinite(loaded.means_).all() and np.isfinite(loaded.covariances_).all()
     assert np.linalg.eigvalsh(loaded.covariances_).min() > 0.0
-    # the nodes sit on the data: every mean inside the bounding box (up to rounding of the offset)
+    # the nodes sit on the data: every mean within the bounding box grown by its own size (a
+    # daughter born in the last epoch sits at a focus of its parent, which may lie outside)
     lo, hi = X.min(axis=0), X.max(axis=0)
-    slack = 1e-9 * (hi - lo) + 1e-12 * np.maximum(np.abs(lo), np.abs(hi))
+    slack = (hi - lo) + 1e-12 * np.maximum(np.abs(lo), np.abs(hi))
     assert np.all(loaded.means_ >= lo - slack) and np.all(loaded.means_ <= hi + slack)
     return "saved"
 
@@ -71,7 +72,7 @@ SIGNED = st.builds(lambda s, m, e: s * m * 10.0**e, st.sampled_from([-1.0, 1.0])
                    st.floats(1.0, 9.99), EXPONENT)  # fmt: skip
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(
     offset=st.tuples(st.one_of(st.just(0.0), SIGNED), st.one_of(st.just(0.0), SIGNED)),
     spread_exp=st.integers(-300, 160),

@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 import numpy as np
 import pytest
 
-from app.upload import ParseOutcome, UploadParser
+from app.upload import ParseOutcome, UploadParser, _processes
 
 T = TypeVar("T")
 
@@ -85,6 +85,8 @@ def test_a_parse_over_the_time_cap_is_killed_and_the_next_one_works() -> None:
 def test_close_waits_for_the_parser_process_to_exit() -> None:
     parser = UploadParser()
     _parse(parser, "small.txt", SMALL)
-    procs = list(multiprocessing.active_children())
+    assert parser._pool is not None
+    procs = _processes(parser._pool)
+    assert procs and all(p.is_alive() for p in procs)
     parser.close()
-    assert not [p for p in procs if p.is_alive() and p.name.startswith("SpawnProcess")]
+    assert not [p for p in procs if p.is_alive()]
