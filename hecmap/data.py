@@ -73,6 +73,8 @@ def resolve_log(name_or_path: str | os.PathLike[str]) -> Path:
     path = Path(name_or_path)
     if path.is_file() or (path / "metadata.yaml").is_file():
         return path  # a file, or a ROS 2 bag folder
+    if path.exists() and not path.is_dir():
+        return path  # a FIFO or a device too: the reader refuses it, saying what it is
     envs = bundled()
     key = str(name_or_path)
     if key in envs:

@@ -130,7 +130,7 @@ def test_bad_geojson_errors_name_the_file_and_feature(
 
 
 def test_unreadable_plan_files(tmp_path: Path) -> None:
-    with pytest.raises(PlanFormatError, match="cannot read"):
+    with pytest.raises(PlanFormatError, match="no such plan file"):
         plan_from_geojson(tmp_path / "missing.geojson")
     (tmp_path / "bin.geojson").write_bytes(b"\xff\xfe\x00{")
     with pytest.raises(PlanFormatError, match="not UTF-8"):

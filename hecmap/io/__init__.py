@@ -29,6 +29,7 @@ import numpy as np
 from hecmap.data import resolve_log
 from hecmap.errors import LogFormatError
 from hecmap.io import carmen, native, points, rosbag
+from hecmap.io._files import DEFAULT_LIMITS, ReadLimits, check_readings
 from hecmap.io._reader import GZIP_SUFFIXES, LogFile, LogReader, open_log
 from hecmap.io._text import first_word
 from hecmap.io.carmen import load_carmen
@@ -37,10 +38,12 @@ from hecmap.io.rosbag import load_bag
 from hecmap.log import Scan, SonarLog, scan_from_log
 
 __all__ = [
+    "DEFAULT_LIMITS",
     "READERS",
     "SUFFIXES",
     "LogFile",
     "LogReader",
+    "ReadLimits",
     "load_bag",
     "load_carmen",
     "load_log",
@@ -85,6 +88,7 @@ def load_log(
     max_range: float | None = None,
     scan_topic: str | None = None,
     pose_topic: str | None = None,
+    limits: ReadLimits = DEFAULT_LIMITS,
 ) -> SonarLog:
     """Load a range log of any supported format (see the module docstring for how it is found).
 
@@ -99,28 +103,38 @@ def load_log(
     scan_topic, pose_topic : str, optional
         ROS bags only: the topics to read when a bag has several (:func:`load_bag`); given for
         any other format, an error.
+    limits : ReadLimits
+        The most a log may hold: bytes of (decompressed) content and readings. The default,
+        :data:`DEFAULT_LIMITS`, is 512 MB and 40 million readings; the inspector's uploads use
+        stricter ones.
 
     Raises
     ------
     LogFormatError
-        For a missing file, an unknown format, or any fault in the contents (with the line).
+        For a missing file, one that is not a regular file, an unknown format, content over
+        ``limits``, or any fault in the contents (with the line).
     """
     folder = resolve_log(path_or_name)
     if folder.is_dir():  # a ROS 2 bag folder (resolve_log refuses any other folder)
-        return load_bag(
+        log = load_bag(
             folder,
             max_range=max_range,
             scan_topic=scan_topic,
             pose_topic=pose_topic,
             source=str(path_or_name),
         )
-    file = open_log(path_or_name)
+        check_readings(len(log), LogFormatError, str(path_or_name), limits)
+        return log
+    file = open_log(path_or_name, limits)
     reader = reader_for(file)
     if reader is rosbag.READER:
-        return rosbag.read_file(file, max_range, scan_topic, pose_topic)
-    if scan_topic is not None or pose_topic is not None:
+        log = rosbag.read_file(file, max_range, scan_topic, pose_topic)
+    elif scan_topic is not None or pose_topic is not None:
         raise LogFormatError(file.source, "scan and pose topics apply to ROS bags only")
-    return reader.read(file, max_range)
+    else:
+        log = reader.read(file, max_range)
+    check_readings(len(log), LogFormatError, file.source, limits)
+    return log
 
 
 def load_scan(
@@ -128,11 +142,12 @@ def load_scan(
     *,
     scan_topic: str | None = None,
     pose_topic: str | None = None,
+    limits: ReadLimits = DEFAULT_LIMITS,
 ) -> Scan:
     """A :class:`Scan` from a file: a point file's points are taken as robot-frame points (pose
     unknown, NaN); any other log gives :func:`scan_from_log` over the whole log. The topics choose
     among a ROS bag's scans and poses (:func:`load_log`)."""
-    log = load_log(path, scan_topic=scan_topic, pose_topic=pose_topic)
+    log = load_log(path, scan_topic=scan_topic, pose_topic=pose_topic, limits=limits)
     if len(log) == 0:
         raise LogFormatError(path, "no readings: a scan needs at least one")
     if log.kind == "points":

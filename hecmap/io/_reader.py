@@ -2,22 +2,23 @@
 
 Opening a log happens here and only here: the name is resolved (a path, or a bundled
 environment's name), the first bytes are read, a gzip-compressed file is decompressed (whatever
-its name) and its ``.gz`` suffix set aside, and an empty file is refused. A reader then sees the
+its name) and its ``.gz`` suffix set aside, and an empty file is refused. The bytes come through
+:mod:`hecmap.io._files`: only a regular file is read, and never more than the
+:class:`~hecmap.io._files.ReadLimits` allow. A reader then sees the
 content as if it had never been compressed; one that needs the file itself (a ROS bag is read in
 place, never whole) checks :attr:`LogFile.gzipped`.
 """
 
 from __future__ import annotations
 
-import gzip
 import os
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from hecmap.data import resolve_log
 from hecmap.errors import LogFormatError
+from hecmap.io._files import DEFAULT_LIMITS, GZIP_MAGIC, ReadLimits, read_bounded, read_head
 from hecmap.io._text import decode
 from hecmap.log import SonarLog
 
@@ -25,7 +26,6 @@ __all__ = ["GZIP_SUFFIXES", "HEAD_BYTES", "LogFile", "LogReader", "open_log"]
 
 #: How many leading bytes a reader's magic and sniff are shown.
 HEAD_BYTES = 1 << 16
-GZIP_MAGIC = b"\x1f\x8b"
 #: Suffixes of a gzip-compressed file, set aside to find the suffix of what it holds.
 GZIP_SUFFIXES = (".gz", ".tgz")
 
@@ -46,6 +46,8 @@ class LogFile:
         The first :data:`HEAD_BYTES` bytes of the (decompressed) content.
     gzipped : bool
         Whether the file on disk is gzip-compressed.
+    limits : ReadLimits
+        How much the content may hold (bytes here, readings in :func:`hecmap.io.load_log`).
     """
 
     path: Path
@@ -54,10 +56,13 @@ class LogFile:
     head: bytes
     gzipped: bool
     _content: bytes | None = None  # the decompressed content of a gzipped file
+    limits: ReadLimits = DEFAULT_LIMITS
 
     def data(self) -> bytes:
-        """The whole (decompressed) content."""
-        return self._content if self._content is not None else self.path.read_bytes()
+        """The whole (decompressed) content, at most ``limits.max_bytes``."""
+        if self._content is not None:
+            return self._content
+        return read_bounded(self.path, LogFormatError, self.limits, source=self.source)
 
     def text(self) -> str:
         """The whole content as UTF-8 text; a :class:`LogFormatError` names the first bad line."""
@@ -93,34 +98,29 @@ class LogReader:
     sniff: Callable[[bytes], bool] | None = None
 
 
-def _gunzip(data: bytes, source: str) -> bytes:
-    try:
-        return gzip.decompress(data)
-    except (OSError, EOFError, zlib.error) as exc:
-        raise LogFormatError(source, f"bad gzip data: {exc}") from None
-
-
-def open_log(path_or_name: str | os.PathLike[str]) -> LogFile:
+def open_log(path_or_name: str | os.PathLike[str], limits: ReadLimits = DEFAULT_LIMITS) -> LogFile:
     """Open a log for a reader: resolve the name, read the head, decompress gzip, refuse empty.
 
     Raises
     ------
     LogFormatError
-        For a missing file, bad gzip data, or an empty (or blank) file.
+        For a missing file, one that is not a regular file (a FIFO, a device, a socket), one
+        that cannot be read (naming the OS error), bad gzip data, content over ``limits``, or an
+        empty (or blank) file.
     """
     path = resolve_log(path_or_name)
     source = str(path_or_name)
     suffixes = [s.lower() for s in path.suffixes]
-    with path.open("rb") as fh:
-        head = fh.read(HEAD_BYTES)
+    head = read_head(path, HEAD_BYTES, LogFormatError, source)
     content = None
     gzipped = head[:2] == GZIP_MAGIC
     if gzipped:
-        content = _gunzip(path.read_bytes(), source)
+        content = read_bounded(path, LogFormatError, limits, source=source)
         head = content[:HEAD_BYTES]
         if suffixes and suffixes[-1] in GZIP_SUFFIXES:
             suffixes = suffixes[:-1]
-    file = LogFile(path, source, suffixes[-1] if suffixes else "", head, gzipped, content)
+    suffix = suffixes[-1] if suffixes else ""
+    file = LogFile(path, source, suffix, head, gzipped, content, limits)
     if not head.strip() and (len(head) < HEAD_BYTES or not file.data().strip()):
         raise LogFormatError(source, "empty file")
     return file

@@ -24,6 +24,7 @@ from shapely.validation import explain_validity
 from hecmap.data import bundled_plan, bundled_plans
 from hecmap.errors import PlanFormatError
 from hecmap.floorplan import FloorPlan, path_fault
+from hecmap.io._files import read_bounded
 
 __all__ = ["MAX_COORDINATE", "load_plan", "plan_from_geojson", "plan_to_geojson"]
 
@@ -112,7 +113,7 @@ def load_plan(name_or_path: str | Path) -> FloorPlan:
     """A bundled plan by name (``"room"``, ``"floor"``) or a GeoJSON file by path."""
     text = str(name_or_path)
     path = Path(text)
-    if not path.is_file():
+    if not path.exists() or path.is_dir():
         bundled = bundled_plan(text)
         if bundled is None:
             what = "is a folder, not a plan file" if path.is_dir() else "no such plan file"
@@ -127,12 +128,11 @@ def _read_source(source: str | Path) -> tuple[str, str, str]:
     if isinstance(source, str) and source.lstrip().startswith(("{", "[")):
         return source, "<geojson text>", ""
     path = Path(source)
+    data = read_bounded(path, PlanFormatError, what="plan file", inflate=False)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise PlanFormatError(path, "not UTF-8 text") from None
-    except OSError as exc:
-        raise PlanFormatError(path, f"cannot read: {exc.strerror or exc}") from None
     default = path.parent.name if path.stem == "plan" and path.parent.name else path.stem
     return text, str(path), default
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from hecmap._atomic import atomic_write
 from hecmap.errors import MapFileError
+from hecmap.io._files import ReadLimits, read_bounded
 
 __all__ = [
     "MAP_FORMAT",
@@ -256,19 +257,9 @@ def save_map(
 
 # ---------------------------------------------------------------------------------- reading
 def _read_bytes(path: Path) -> bytes:
-    try:
-        if path.is_dir():
-            raise MapFileError(path, "is a folder, not a map file")
-        size = path.stat().st_size
-        if size > MAX_BODY_BYTES:
-            raise MapFileError(path, f"{size:,} bytes is too large for a map file; refused")
-        return path.read_bytes()
-    except MapFileError:
-        raise
-    except FileNotFoundError:
-        raise MapFileError(path, "no such map file") from None
-    except OSError as exc:
-        raise MapFileError(path, f"cannot read: {exc.strerror or exc}") from None
+    """The file's bytes: a regular file only, at most :data:`MAX_BODY_BYTES`."""
+    limits = ReadLimits(max_bytes=MAX_BODY_BYTES)
+    return read_bounded(path, MapFileError, limits, what="map file", inflate=False)
 
 
 class _Inflater:

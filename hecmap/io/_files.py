@@ -1,4 +1,5 @@
-"""Reading an input file, bounded: the one open path every reader goes through.
+"""Reading an input file, bounded: the one open path every reader in :mod:`hecmap.io` goes
+through (logs via :func:`hecmap.io.open_log`, map files, floor plans).
 
 * Only a regular file is read. A FIFO, a character or block device (a symlink to ``/dev/zero``
   or ``/dev/urandom``), a socket or a folder is refused before a byte is read: the file is opened
@@ -19,12 +20,20 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
-__all__ = ["DEFAULT_LIMITS", "ReadLimits", "check_readings", "read_bounded", "regular_file"]
+__all__ = [
+    "DEFAULT_LIMITS",
+    "GZIP_MAGIC",
+    "ReadLimits",
+    "check_readings",
+    "read_bounded",
+    "read_head",
+    "regular_file",
+]
 
 #: Makes the reader's error: ``(path, message) -> exception`` (LogFormatError, MapFileError, ...).
 ErrorFactory = Callable[[str, str], Exception]
 
-_GZIP_MAGIC = b"\x1f\x8b"
+GZIP_MAGIC = b"\x1f\x8b"
 _CHUNK = 1 << 20
 
 #: Kinds of file that are never read, by the ``stat`` test that recognises them.
@@ -65,22 +74,28 @@ def _mb(n: int) -> str:
     return f"{n / (1024 * 1024):g} MB"
 
 
-def regular_file(path: str | os.PathLike[str], error: ErrorFactory, source: str = "") -> int:
+def regular_file(
+    path: str | os.PathLike[str], error: ErrorFactory, source: str = "", what: str = "file"
+) -> int:
     """Open ``path`` for reading if it is a regular file; returns the descriptor.
 
     Raises ``error(source, message)`` for anything else, or for any ``OSError`` (the message
-    names the fault; ``source`` defaults to ``path``)."""
+    names the fault; ``source`` defaults to ``path``, ``what`` names the kind of file)."""
     where = source or str(path)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise error(where, "no such file") from None
+        raise error(where, f"no such {what}") from None
+    except IsADirectoryError:
+        raise error(where, f"is a folder, not a {what}") from None
     except OSError as exc:
         raise error(where, f"cannot open: {exc.strerror or exc}") from None
     try:
         mode = os.fstat(fd).st_mode
         for test, kind in _NOT_READ:
             if test(mode):
+                if stat.S_ISDIR(mode):
+                    raise error(where, f"is a folder, not a {what}")
                 real = os.path.realpath(path)
                 via = f" (it points to {real})" if real != os.path.abspath(path) else ""
                 raise error(where, f"is {kind}, not a regular file{via}; not read")
@@ -97,13 +112,14 @@ def read_bounded(
     limits: ReadLimits = DEFAULT_LIMITS,
     *,
     source: str = "",
+    what: str = "file",
     inflate: bool = True,
 ) -> bytes:
     """The contents of the regular file ``path``, gunzipped when they start with the gzip magic
     (and ``inflate``), refused beyond ``limits.max_bytes`` either way."""
     where = source or str(path)
     limit = limits.max_bytes
-    fd = regular_file(path, error, where)
+    fd = regular_file(path, error, where, what)
     try:
         with os.fdopen(fd, "rb", buffering=0) as fh:
             parts: list[bytes] = []
@@ -119,7 +135,7 @@ def read_bounded(
         raise error(where, f"cannot read: {exc.strerror or exc}") from None
     if len(raw) > limit:
         raise error(where, f"larger than the {_mb(limit)} limit on one input; refused")
-    if inflate and raw[:2] == _GZIP_MAGIC:
+    if inflate and raw[:2] == GZIP_MAGIC:
         return _gunzip(raw, limit, error, where)
     return raw
 
@@ -156,11 +172,24 @@ def _inflate(data: bytes, limit: int, error: ErrorFactory, where: str, keep: boo
             if not z.eof:
                 raise error(where, "bad gzip data: the compressed stream ends early")
             rest = z.unused_data.lstrip(b"\x00")  # members may be followed by zero padding
-            if rest and rest[:2] != _GZIP_MAGIC:
+            if rest and rest[:2] != GZIP_MAGIC:
                 raise error(where, "bad gzip data: trailing garbage after the compressed data")
     except zlib.error as exc:
         raise error(where, f"bad gzip data: {exc}") from None
     return out
+
+
+def read_head(
+    path: str | os.PathLike[str], n: int, error: ErrorFactory, source: str = "", what: str = "file"
+) -> bytes:
+    """The first ``n`` bytes of the regular file ``path`` (refusing anything else, as above)."""
+    where = source or str(path)
+    fd = regular_file(path, error, where, what)
+    try:
+        with os.fdopen(fd, "rb", buffering=0) as fh:
+            return fh.read(n)
+    except OSError as exc:
+        raise error(where, f"cannot read: {exc.strerror or exc}") from None
 
 
 def check_readings(n: int, error: ErrorFactory, where: str, limits: ReadLimits) -> None:
