@@ -71,10 +71,13 @@ def resolve_log(name_or_path: str | os.PathLike[str]) -> Path:
         If it is neither (the message lists the bundled names).
     """
     path = Path(name_or_path)
-    if path.is_file() or (path / "metadata.yaml").is_file():
-        return path  # a file, or a ROS 2 bag folder
-    if path.exists() and not path.is_dir():
-        return path  # a FIFO or a device too: the reader refuses it, saying what it is
+    try:
+        if path.is_file() or (path / "metadata.yaml").is_file():
+            return path  # a file, or a ROS 2 bag folder
+        if path.exists() and not path.is_dir():
+            return path  # a FIFO or a device too: the reader refuses it, saying what it is
+    except OSError:  # a name too long, a symlink loop: the reader reports the OS error
+        return path
     envs = bundled()
     key = str(name_or_path)
     if key in envs:

@@ -86,24 +86,32 @@ def regular_file(
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise error(where, f"no such {what}") from None
-    except IsADirectoryError:
-        raise error(where, f"is a folder, not a {what}") from None
-    except OSError as exc:
+    except OSError as exc:  # a socket cannot be opened at all (ENXIO): say what it is
+        try:
+            _refuse_kind(os.stat(path).st_mode, path, error, where, what)
+        except OSError:
+            pass
         raise error(where, f"cannot open: {exc.strerror or exc}") from None
     try:
-        mode = os.fstat(fd).st_mode
-        for test, kind in _NOT_READ:
-            if test(mode):
-                if stat.S_ISDIR(mode):
-                    raise error(where, f"is a folder, not a {what}")
-                real = os.path.realpath(path)
-                via = f" (it points to {real})" if real != os.path.abspath(path) else ""
-                raise error(where, f"is {kind}, not a regular file{via}; not read")
+        _refuse_kind(os.fstat(fd).st_mode, path, error, where, what)
         os.set_blocking(fd, True)
     except BaseException:
         os.close(fd)
         raise
     return fd
+
+
+def _refuse_kind(
+    mode: int, path: str | os.PathLike[str], error: ErrorFactory, where: str, what: str
+) -> None:
+    """Raise the reader's error if ``mode`` is not a regular file's."""
+    if stat.S_ISDIR(mode):
+        raise error(where, f"is a folder, not a {what}")
+    for test, kind in _NOT_READ:
+        if test(mode):
+            real = os.path.realpath(path)
+            via = f" (it points to {real})" if real != os.path.abspath(path) else ""
+            raise error(where, f"is {kind}, not a regular file{via}; not read")
 
 
 def read_bounded(

@@ -113,7 +113,11 @@ def load_plan(name_or_path: str | Path) -> FloorPlan:
     """A bundled plan by name (``"room"``, ``"floor"``) or a GeoJSON file by path."""
     text = str(name_or_path)
     path = Path(text)
-    if not path.exists() or path.is_dir():
+    try:
+        missing = not path.exists() or path.is_dir()
+    except OSError:  # a name too long, a symlink loop: reading reports the OS error
+        missing = False
+    if missing:
         bundled = bundled_plan(text)
         if bundled is None:
             what = "is a folder, not a plan file" if path.is_dir() else "no such plan file"

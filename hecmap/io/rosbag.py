@@ -56,6 +56,7 @@ import numpy.typing as npt
 
 from hecmap import se2
 from hecmap.errors import LogFormatError
+from hecmap.io._files import read_head, regular_file
 from hecmap.io._reader import LogFile, LogReader
 from hecmap.log import SonarLog
 
@@ -129,9 +130,8 @@ def is_bag(path: str | os.PathLike[str]) -> bool:
     if p.suffix.lower() in BAG_SUFFIXES:
         return True
     try:
-        with p.open("rb") as fh:
-            head = fh.read(16)
-    except OSError:
+        head = read_head(p, 16, LogFormatError)  # never blocks on a FIFO
+    except LogFormatError:
         return False
     return any(head.startswith(m) for m in BAG_MAGICS)
 
@@ -166,6 +166,13 @@ def _words(*names: str) -> set[str]:
     for sep in "/_-.":
         text = text.replace(sep, " ")
     return set(text.split())
+
+
+def _is_bag_folder(path: Path) -> bool:
+    try:
+        return path.is_dir() and (path / "metadata.yaml").is_file()
+    except OSError:
+        return False
 
 
 def load_bag(
@@ -218,6 +225,10 @@ def load_bag(
     if not (math.isfinite(cloud_band) and cloud_band > 0):
         raise ValueError(f"cloud_band must be a positive number of metres, got {cloud_band!r}")
     src = source or str(path)
+    folder = Path(path)
+    # rosbags opens the files itself: each must be a regular file (a FIFO would block it)
+    for part in sorted(folder.iterdir()) if _is_bag_folder(folder) else [folder]:
+        os.close(regular_file(part, LogFormatError, src if part == folder else str(part), "bag"))
     try:
         with AnyReader([Path(path)]) as reader:
             bag = _Bag(reader, src, sync)
