@@ -330,13 +330,20 @@ def _check_X(X: npt.ArrayLike, n_features: int | None = None, name: str = "X") -
 #: relative to the data's centre), but squared distances must stay finite: beyond this, or beyond
 #: ``sqrt(1e250 * eps)``, ``fit`` refuses the data instead of producing NaN or inf.
 MAX_SPAN = 1e100
+#: The most grid cells ``bin_size`` may leave across the points (cell indices stay exact).
+MAX_CELLS_ACROSS = 2**40
+
+
+def max_span(eps: float) -> float:
+    """The largest extent of points a model with regularizer ``eps`` trains on (metres)."""
+    return min(MAX_SPAN, math.sqrt(1e250 * eps))
 
 
 def _check_span(X: FloatArray, eps: float, name: str = "X") -> None:
     """Refuse points whose extent would overflow the squared distances (see :data:`MAX_SPAN`)."""
     with np.errstate(over="ignore"):
         span = float(np.max(X.max(axis=0) - X.min(axis=0)))
-    limit = min(MAX_SPAN, math.sqrt(1e250 * eps))
+    limit = max_span(eps)
     if not span <= limit:
         raise ValueError(
             f"{name} spans {span:.3g} m, more than hecmap can square without overflow "
@@ -943,10 +950,10 @@ class HECKohonen:
         else:
             with np.errstate(over="ignore"):
                 cells = (hi - lo) / float(bin_size)
-            if not np.all(cells < 2**52):  # beyond this, cell indices lose integer precision
+            if not np.all(cells < MAX_CELLS_ACROSS):
                 raise ValueError(
                     f"bin_size={bin_size:g} m is too small for points spanning "
-                    f"{float(np.max(hi - lo)):.3g} m (at most 2**52 cells per axis)"
+                    f"{float(np.max(hi - lo)):.3g} m (at most 2**40 cells per axis)"
                 )
             q = np.floor((X - lo) / float(bin_size)).astype(np.int64)
             span = q.max(axis=0) + 1

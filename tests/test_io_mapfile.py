@@ -176,10 +176,11 @@ def test_wrong_format_name_and_newer_version(model: HECKohonen) -> None:
 
 
 def _with(model: HECKohonen, **attrs: np.ndarray) -> bytes:
+    """A hostile file: the map with ``attrs`` replaced, encoded without the save-time check."""
     clone = decode_map(encode_map(model))
     for name, value in attrs.items():
         setattr(clone, name, value)
-    return encode_map(clone)
+    return mapfile._encode(clone)
 
 
 def test_content_checks_name_field_and_node(model: HECKohonen) -> None:

@@ -182,6 +182,22 @@ def encode_map(
         Store the retained points (default). Without them the file holds only the nodes: smaller,
         but :meth:`HECKohonen.update` then has no memory of the old data to bias it.
     """
+    data = _encode(model, source=source, extra=extra, retained=retained)
+    try:  # what is saved must load: run every check the reader runs (a few ms for a map)
+        decode_map(data, source or "<model>")
+    except MapFileError as exc:
+        raise ValueError(f"this model cannot be saved, it would not load: {exc.reason}") from None
+    return data
+
+
+def _encode(
+    model: Any,
+    *,
+    source: str = "",
+    extra: dict[str, Any] | None = None,
+    retained: bool = True,
+) -> bytes:
+    """:func:`encode_map` without the final check (tests use it to build hostile files)."""
     arrays, scalars = _learned_state(model)
     if not retained:
         for name in ("retained_points_", "retained_labels_"):
@@ -245,8 +261,13 @@ def save_map(
     ValueError
         If ``model`` is not fitted or ``extra`` is not JSON-serialisable.
     """
-    data = encode_map(model, source=source, extra=extra, retained=retained)
     target = Path(path)
+    try:
+        data = encode_map(model, source=source, extra=extra, retained=retained)
+    except MapFileError:
+        raise
+    except ValueError as exc:
+        raise MapFileError(target, f"not written: {exc}") from None
     if target.is_dir():
         raise MapFileError(target, "is a folder; give a file name for the map")
     try:
@@ -497,6 +518,55 @@ def _check_scalars(header: dict[str, Any], path: str | Path) -> None:
         )
 
 
+#: Work-driving parameters a stored map may carry, at most (a file from anywhere must not make
+#: ``update`` or a refit run for ever): epochs and counts of points and nodes.
+STORED_PARAMETER_LIMITS = {
+    "epochs": 100_000,
+    "update_epochs": 100_000,
+    "neighbourhood_epochs": 100_000,
+    "maturity": 100_000,
+    "n_nodes": 10_000_000,
+    "max_nodes": 10_000_000,
+    "neighbours": 10_000,
+    "chunk_size": 1 << 31,
+    "ks_min_points": 1 << 31,
+    "ks_max_points": 1 << 31,
+    "retained_per_node": 1 << 31,
+    "prune_below": 1 << 31,
+}
+
+
+def _check_stored_params(params: dict[str, Any], arrays: dict[str, np.ndarray], path: str) -> None:
+    """Refuse stored hyper-parameters that pass the model's own rules but would make this map
+    hang or fail in :meth:`~hecmap.model.HECKohonen.update`: absurd epoch or point counts, a
+    ``bin_size`` too small for the map's extent, an ``eps`` too small for it."""
+    from hecmap.model import MAX_CELLS_ACROSS, max_span
+
+    for name, top in STORED_PARAMETER_LIMITS.items():
+        value = params.get(name)
+        if isinstance(value, int) and value > top:
+            raise MapFileError(
+                path, f"stored parameter {name}={value} is over {top:,}; refused (absurd)"
+            )
+    pts = [arrays["means_"]]
+    if "retained_points_" in arrays and arrays["retained_points_"].size:
+        pts.append(arrays["retained_points_"])
+    X = np.concatenate(pts)
+    with np.errstate(over="ignore"):
+        extent = float(np.max(np.ptp(X, axis=0))) if X.size else 0.0
+    eps, bin_size = params.get("eps"), params.get("bin_size")
+    if isinstance(eps, int | float) and not extent <= max_span(float(eps)):
+        raise MapFileError(
+            path, f"stored eps={eps:g} is too small for a map {extent:.3g} m across; refused"
+        )
+    if isinstance(bin_size, int | float) and not extent / float(bin_size) < MAX_CELLS_ACROSS:
+        raise MapFileError(
+            path,
+            f"stored bin_size={bin_size:g} m is too small for a map {extent:.3g} m across "
+            f"(at most 2**40 cells); refused",
+        )
+
+
 def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The checked JSON header of a map file (format, version, provenance, params, arrays).
 
@@ -533,6 +603,7 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
         raise MapFileError(path, f"bad training parameters for {cls.__name__}: {exc}") from None
     _check_arrays(arrays, header, path)
     _check_scalars(header, path)
+    _check_stored_params(params, arrays, path)
     from hecmap.levels import LEVEL_ARRAYS, attach_levels, unpack_levels
     from hecmap.nodes import Nodes
 
