@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from hecmap.io import SUFFIXES
+from hecmap.io import SUFFIXES, ReadLimits
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -50,6 +50,9 @@ MAX_UPLOAD_BYTES = 20 * 1024 * 1024
 __all__ = [
     "ACTIONS",
     "MAX_UPLOAD_BYTES",
+    "PARSER_MEMORY",
+    "PARSER_SECONDS",
+    "UPLOAD_LIMITS",
     "ParseOutcome",
     "ParsedUpload",
     "UploadParser",
@@ -70,6 +73,9 @@ _FILE_ERRORS = (ValueError, OSError, EOFError, KeyError, IndexError)
 #: Address space the parser process may use beyond what it holds when idle (bytes): a file that
 #: needs more gets a MemoryError in the parser, never the server's memory.
 PARSER_MEMORY = 1536 * 1024 * 1024
+#: What one upload may hold once inflated: stricter than the library's default (512 MB, 40
+#: million readings), and enough for the largest real log used here (fr079: 9.5 MB, 1.7 million).
+UPLOAD_LIMITS = ReadLimits(max_bytes=32 * 1024 * 1024, max_readings=2_000_000)
 #: Wall time one parse may take (seconds); a slower one is killed and the upload refused.
 PARSER_SECONDS = 60.0
 
@@ -158,23 +164,24 @@ def parse_file(path: str, display: str, action: str) -> ParseOutcome:
     valid readings (all the map update needs: 2 of the 10 numbers a reading has, so a fifth of
     the log crosses back to the server process);
     ``"localize this scan"``: :func:`hecmap.io.load_scan`; ``"train a new map from this log"``:
-    the whole log. Runs in the parser process.
+    the whole log. All within :data:`UPLOAD_LIMITS`. Runs in the parser process.
     """
     from hecmap.io import load_log, load_scan
 
     try:
         if action == "add to map":
-            points = np.ascontiguousarray(load_log(path).points(), dtype=np.float64)
+            log = load_log(path, limits=UPLOAD_LIMITS)
+            points = np.ascontiguousarray(log.points(), dtype=np.float64)
             if points.shape[0] == 0:
                 raise ValueError("no valid readings in the file")
             return ParseOutcome(ParsedUpload(display, action, points=points))
         if action == "localize this scan":
-            scan = load_scan(path)
+            scan = load_scan(path, limits=UPLOAD_LIMITS)
             if scan.points.shape[0] < 3:
                 raise ValueError(f"only {scan.points.shape[0]} valid points, need at least 3")
             return ParseOutcome(ParsedUpload(display, action, scan=scan))
         if action == "train a new map from this log":
-            log = load_log(path)
+            log = load_log(path, limits=UPLOAD_LIMITS)
             if log.points().shape[0] == 0:
                 raise ValueError("no valid readings in the file")
             return ParseOutcome(ParsedUpload(display, action, log=log))

@@ -133,7 +133,7 @@ def _wait_for_parser(pid: int, timeout: float = 30.0) -> set[int]:
 
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGINT to the group"])
 def test_signal_stops_the_inspector_and_all_its_processes(how: str) -> None:
-    from app.headless import free_port
+    from benchmarks._browser import free_port
 
     port = free_port()
     proc = _start(port)
@@ -164,7 +164,7 @@ def test_signal_stops_the_inspector_and_all_its_processes(how: str) -> None:
 
 def test_parser_dies_with_a_killed_server() -> None:
     """``kill -9`` leaves no time for cleanup: the kernel's parent-death signal does it."""
-    from app.headless import free_port
+    from benchmarks._browser import free_port
 
     port = free_port()
     proc = _start(port)

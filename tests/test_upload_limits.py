@@ -90,3 +90,36 @@ def test_close_waits_for_the_parser_process_to_exit() -> None:
     assert procs and all(p.is_alive() for p in procs)
     parser.close()
     assert not [p for p in procs if p.is_alive()]
+
+
+# ------------------------------------------------------------------- inflated size and readings
+def _gz(payload: bytes, members: int = 1) -> bytes:
+    import gzip
+
+    return b"".join(gzip.compress(payload, 9) for _ in range(members))
+
+
+@pytest.mark.usefixtures("children")
+def test_uploads_are_bounded_when_inflated_and_in_readings() -> None:
+    """The reported uploads: a 58 KB .gz added 4,980,736 points, a 935 KB one 33 million."""
+    from app.upload import UPLOAD_LIMITS
+
+    parser = UploadParser()
+    try:
+        line = b"1.0 2.0\n"
+        bomb = _gz(line * (UPLOAD_LIMITS.max_bytes // len(line) + 1))  # just over, ~100 KB
+        assert len(bomb) < 200_000
+        out = _parse(parser, "bomb.txt.gz", bomb)
+        assert out.parsed is None
+        assert (
+            out.message
+            == "bomb.txt.gz: inflates to more than the 32 MB limit on one input; refused"
+        )
+        many = _gz(b"1 2\n" * (UPLOAD_LIMITS.max_readings + 1))  # 8 MB inflated: under 32 MB
+        out = _parse(parser, "many.txt.gz", many)
+        assert out.parsed is None
+        assert "2,000,001 readings is over the 2,000,000 limit; refused" in out.message
+        ok = _parse(parser, "ok.txt.gz", _gz(SMALL))
+        assert ok.parsed is not None and ok.parsed.points.shape == (200, 2)
+    finally:
+        parser.close()

@@ -518,9 +518,12 @@ def _check_scalars(header: dict[str, Any], path: str | Path) -> None:
         )
 
 
-#: Work-driving parameters a stored map may carry, at most (a file from anywhere must not make
-#: ``update`` or a refit run for ever): epochs and counts of points and nodes.
-STORED_PARAMETER_LIMITS = {
+#: The most a stored map's parameters may be (a file from anywhere must not make ``update`` or a
+#: refit run for ever or overflow): epochs, counts of points and nodes, and sizes in metres.
+STORED_PARAMETER_LIMITS: dict[str, float] = {
+    "eps": 1e100,
+    "split_radius": 1e3,
+    "bin_size": 1e100,
     "epochs": 100_000,
     "update_epochs": 100_000,
     "neighbourhood_epochs": 100_000,
@@ -544,9 +547,9 @@ def _check_stored_params(params: dict[str, Any], arrays: dict[str, np.ndarray], 
 
     for name, top in STORED_PARAMETER_LIMITS.items():
         value = params.get(name)
-        if isinstance(value, int) and value > top:
+        if isinstance(value, int | float) and not isinstance(value, bool) and value > top:
             raise MapFileError(
-                path, f"stored parameter {name}={value} is over {top:,}; refused (absurd)"
+                path, f"stored parameter {name}={value} is over {top:,g}; refused (absurd)"
             )
     pts = [arrays["means_"]]
     if "retained_points_" in arrays and arrays["retained_points_"].size:
