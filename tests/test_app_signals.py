@@ -16,6 +16,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -131,8 +133,10 @@ def _wait_for_parser(pid: int, timeout: float = 30.0) -> set[int]:
     raise AssertionError(f"the parser process never started (descendants {_descendants(pid)})")
 
 
-@pytest.mark.parametrize("how", ["SIGTERM", "SIGINT to the group"])
-def test_signal_stops_the_inspector_and_all_its_processes(how: str) -> None:
+@contextmanager
+def _inspector_with_parser() -> Iterator[tuple[subprocess.Popen[str], set[int]]]:
+    """A running inspector whose parser process exists: ``(process, its descendants)``; every
+    process of it still alive on the way out is killed (they are all ours)."""
     from benchmarks._browser import free_port
 
     port = free_port()
@@ -141,7 +145,26 @@ def test_signal_stops_the_inspector_and_all_its_processes(how: str) -> None:
     try:
         _read_line(proc, "hecmap inspector:", timeout=120)
         _upload_through_a_client(port)
-        kids = _wait_for_parser(proc.pid)
+        kids |= _wait_for_parser(proc.pid)
+        yield proc, kids
+    finally:
+        for pid in [proc.pid, *kids]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+
+
+def _gone(kids: set[int], within: float = 10.0) -> list[int]:
+    """The processes of ``kids`` still alive after ``within`` seconds."""
+    end = time.monotonic() + within
+    while time.monotonic() < end and any(_alive(k) for k in kids):
+        time.sleep(0.1)
+    return sorted(k for k in kids if _alive(k))
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGINT to the group"])
+def test_signal_stops_the_inspector_and_all_its_processes(how: str) -> None:
+    with _inspector_with_parser() as (proc, kids):
         if how == "SIGTERM":
             proc.send_signal(signal.SIGTERM)
         else:
@@ -150,37 +173,12 @@ def test_signal_stops_the_inspector_and_all_its_processes(how: str) -> None:
         _, err = proc.communicate(timeout=5)
         assert code == 0, err
         assert "Traceback" not in err, err
-        end = time.monotonic() + 10
-        while time.monotonic() < end and any(_alive(k) for k in kids):
-            time.sleep(0.1)
-        left = sorted(k for k in kids if _alive(k))
-        assert not left, f"orphans after {how}: {left}"
-    finally:
-        for pid in [proc.pid, *kids]:
-            if _alive(pid):
-                os.kill(pid, signal.SIGKILL)
-        proc.wait(timeout=10)
+        assert not _gone(kids), f"orphans after {how}"
 
 
 def test_parser_dies_with_a_killed_server() -> None:
     """``kill -9`` leaves no time for cleanup: the kernel's parent-death signal does it."""
-    from benchmarks._browser import free_port
-
-    port = free_port()
-    proc = _start(port)
-    kids: set[int] = set()
-    try:
-        _read_line(proc, "hecmap inspector:", timeout=120)
-        _upload_through_a_client(port)
-        kids = _wait_for_parser(proc.pid)
+    with _inspector_with_parser() as (proc, kids):
         proc.kill()
         proc.wait(timeout=10)
-        end = time.monotonic() + 10
-        while time.monotonic() < end and any(_alive(k) for k in kids):
-            time.sleep(0.1)
-        assert not [k for k in kids if _alive(k)]
-    finally:
-        for pid in [proc.pid, *kids]:
-            if _alive(pid):
-                os.kill(pid, signal.SIGKILL)
-        proc.wait(timeout=10)
+        assert not _gone(kids), "orphans after kill -9"

@@ -18,13 +18,11 @@ from __future__ import annotations
 import gzip
 import os
 import resource
-import socket
 import stat
 import subprocess
 import sys
 import zlib
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +30,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from special_files import KINDS, mknod_or_skip, special_file
 
 from hecmap.cli import main
 from hecmap.errors import HecmapError, LogFormatError, MapFileError, PlanFormatError
@@ -87,39 +86,6 @@ def cli_cases(good: Path, bad: str) -> dict[str, list[str]]:
 CLI_ARGS = list(cli_cases(Path("."), "x"))
 
 
-def _mknod(path: Path, kind: int, device: tuple[int, int]) -> None:
-    try:
-        os.mknod(path, 0o600 | kind, os.makedev(*device))
-    except (PermissionError, AttributeError) as exc:
-        pytest.skip(f"cannot create device nodes here ({exc}); needs root / CAP_MKNOD")
-
-
-@contextmanager
-def special(kind: str, path: Path) -> Iterator[None]:
-    """A special file of ``kind`` at ``path`` (our own nodes, in the test's folder)."""
-    if kind == "char":
-        _mknod(path, stat.S_IFCHR, (1, 3))  # reads as empty: harmless if a reader regressed
-        yield
-    elif kind == "block":
-        _mknod(path, stat.S_IFBLK, (7, 0))  # never opened by a correct reader
-        yield
-    elif kind == "fifo":
-        os.mkfifo(path)  # no writer: a reader that opened it normally would block forever
-        yield
-    elif kind == "socket":
-        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        try:
-            sock.bind(str(path))
-            yield
-        finally:
-            sock.close()
-    elif kind == "folder":
-        path.mkdir()
-        yield
-    else:  # pragma: no cover
-        raise AssertionError(kind)
-
-
 def _aliases(tmp: Path, target: Path, depth: int) -> Path:
     prev = target
     for i in range(depth):
@@ -127,9 +93,6 @@ def _aliases(tmp: Path, target: Path, depth: int) -> Path:
         link.symlink_to(prev)
         prev = link
     return prev
-
-
-KINDS = ["fifo", "char", "block", "socket", "folder"]
 
 
 @pytest.mark.timeout(60)
@@ -140,7 +103,7 @@ def test_library_readers_refuse_special_files(
     reader: str, kind: str, depth: int, tmp_path: Path
 ) -> None:
     node = tmp_path / "node.log"
-    with special(kind, node):
+    with special_file(kind, node):
         given_path = _aliases(tmp_path, node, depth)
         error, call = READERS[reader]
         with pytest.raises(error) as info:
@@ -164,7 +127,7 @@ def test_cli_file_arguments_refuse_special_files(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     node = tmp_path / "node.log"
-    with special(kind, node):
+    with special_file(kind, node):
         bad = str(_aliases(tmp_path, node, depth))
         capsys.readouterr()
         assert main(cli_cases(good, bad)[argument]) == 2
@@ -201,7 +164,7 @@ def test_symlinks_to_endless_devices_are_refused_unread(
     """The reported examples: a map or log that is a symlink to /dev/zero or /dev/urandom (our
     own copies of those device numbers, in a subprocess capped at 1 GiB)."""
     node = tmp_path / ("zero" if device == (1, 5) else "urandom")
-    _mknod(node, stat.S_IFCHR, device)
+    mknod_or_skip(node, stat.S_IFCHR, device)
     link = tmp_path / "room.map"
     link.symlink_to(node)
     run = _run_capped([command, str(link)])

@@ -14,15 +14,15 @@ input's bytes are unchanged.
 from __future__ import annotations
 
 import os
-import socket
 import stat
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from special_files import KINDS, special_file
 
 from hecmap.cli import main
 from hecmap.io import save_log
@@ -87,55 +87,6 @@ def _kind(path: Path) -> str:
     return "other"
 
 
-def _mknod(path: Path, kind: int, device: tuple[int, int]) -> None:
-    try:
-        os.mknod(path, 0o600 | kind, os.makedev(*device))
-    except (PermissionError, AttributeError) as exc:
-        pytest.skip(f"cannot create device nodes here ({exc}); needs root / CAP_MKNOD")
-
-
-def _make(kind: str, path: Path) -> Iterator[None]:
-    """Create a special file of ``kind`` at ``path`` for the duration of the block."""
-    if kind == "char":
-        _mknod(path, stat.S_IFCHR, (1, 3))  # the null device's numbers, in our own folder
-        try:
-            with open(path, "wb") as fh:
-                fh.write(b"probe")
-        except PermissionError as exc:
-            pytest.skip(f"device nodes cannot be opened on this filesystem (nodev?): {exc}")
-        yield
-    elif kind == "block":
-        _mknod(path, stat.S_IFBLK, (7, 0))  # never opened: the writers must refuse it unopened
-        yield
-    elif kind == "fifo":
-        os.mkfifo(path)
-        # A reader end, so a writer that wrongly opens the FIFO cannot block the test forever.
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
-        try:
-            yield
-            try:
-                leaked = os.read(fd, 1 << 16)
-            except BlockingIOError:
-                leaked = b""
-            assert leaked == b"", "a writer wrote into the FIFO"
-        finally:
-            os.close(fd)
-    elif kind == "socket":
-        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        try:
-            sock.bind(str(path))
-            yield
-        finally:
-            sock.close()
-    elif kind == "folder":
-        path.mkdir()
-        (path / "keep").write_text("x")
-        yield
-        assert [p.name for p in path.iterdir()] == ["keep"]
-    else:  # pragma: no cover
-        raise AssertionError(kind)
-
-
 def _one_error_line(err: str) -> str:
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
@@ -145,7 +96,7 @@ def _one_error_line(err: str) -> str:
 
 
 @pytest.mark.parametrize("via_link", [False, True], ids=["direct", "symlink"])
-@pytest.mark.parametrize("kind", ["char", "block", "fifo", "socket", "folder"])
+@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("writer", sorted(WRITERS))
 def test_writer_against_special_target(
     writer: str,
@@ -159,11 +110,10 @@ def test_writer_against_special_target(
     out = tmp_path / "out.link" if via_link else node
     if via_link:
         out.symlink_to(node)
-    gen = _make(kind, node)
-    next(gen)
-    capsys.readouterr()
-    code = main(WRITERS[writer](inputs, str(out)))
-    captured = capsys.readouterr()
+    with special_file(kind, node):
+        capsys.readouterr()
+        code = main(WRITERS[writer](inputs, str(out)))
+        captured = capsys.readouterr()
     assert _kind(node) == kind  # never renamed over, never replaced
     if via_link:
         assert _kind(out) == "link"
@@ -177,8 +127,6 @@ def test_writer_against_special_target(
         assert "not a regular file" in line or "folder" in line
     left = sorted(p.name for p in tmp_path.iterdir())
     assert left == sorted(["node", *(["out.link"] if via_link else [])]), left  # no temp files
-    for _ in gen:
-        pass
 
 
 @pytest.mark.parametrize("writer", sorted(WRITERS))
