@@ -557,7 +557,7 @@ _PARAMETER_CONSTRAINTS: dict[str, _Constraint] = {
     "epochs": _Interval(int, 1),
     "rho_step": _Interval(float, 0.0),
     "rho_min": _Interval(float, 0.0, 1.0),
-    "eps": _Interval(float, 0.0, open_low=True),
+    "eps": _Interval(float, 0.0, 1e100, open_low=True),  # m²; above, squares overflow
     "learning_rate": _Interval(float, 0.0, 1.0, open_low=True),
     "neighbours": _Interval(int, 0),
     "neighbour_rate": _Interval(float, 0.0, 1.0),
@@ -566,7 +566,7 @@ _PARAMETER_CONSTRAINTS: dict[str, _Constraint] = {
     "calibrated": _BOOL,
     "law": _Options(LAWS),
     "mitosis": _BOOL,
-    "split_radius": _Interval(float, 0.0, open_low=True),
+    "split_radius": _Interval(float, 0.0, 100.0, open_low=True),
     "maturity": _Interval(int, 0),
     "ks_min_points": _Interval(int, 0),
     "ks_max_points": _Interval(int, 3),
@@ -574,7 +574,7 @@ _PARAMETER_CONSTRAINTS: dict[str, _Constraint] = {
     "prune": _BOOL,
     "prune_below": _Interval(int, 1),
     "retained_per_node": _Interval(int, 0),
-    "update_epochs": _Interval(int, 0),
+    "update_epochs": _Interval(int, 0, 100_000),  # a map file must not make update() endless
     "chunk_size": _Interval(int, 1),
     "bin_size": _Interval(float, 0.0, open_low=True, or_none=True),
     "levels": _Sizes(3),

@@ -355,8 +355,8 @@ def test_wrong_feature_count_after_fit() -> None:
 @pytest.mark.parametrize(
     ("kw", "needle"),
     [
-        ({"eps": 0.0}, "eps must be a float > 0, got 0.0"),
-        ({"eps": float("inf")}, "eps must be a float > 0, got inf"),
+        ({"eps": 0.0}, "eps must be a float in (0, 1e+100], got 0.0"),
+        ({"eps": float("inf")}, "eps must be a float in (0, 1e+100], got inf"),
         ({"alpha": 1.0}, "alpha must be a float in (0, 1), got 1.0"),
         ({"rho_min": 2.0}, "rho_min must be a float in [0, 1], got 2.0"),
         ({"n_nodes": 0}, "n_nodes must be an int >= 1, got 0"),

@@ -518,39 +518,12 @@ def _check_scalars(header: dict[str, Any], path: str | Path) -> None:
         )
 
 
-#: The most a stored map's parameters may be (a file from anywhere must not make ``update`` or a
-#: refit run for ever or overflow): epochs, counts of points and nodes, and sizes in metres.
-STORED_PARAMETER_LIMITS: dict[str, float] = {
-    "eps": 1e100,
-    "split_radius": 1e3,
-    "bin_size": 1e100,
-    "epochs": 100_000,
-    "update_epochs": 100_000,
-    "neighbourhood_epochs": 100_000,
-    "maturity": 100_000,
-    "n_nodes": 10_000_000,
-    "max_nodes": 10_000_000,
-    "neighbours": 10_000,
-    "chunk_size": 1 << 31,
-    "ks_min_points": 1 << 31,
-    "ks_max_points": 1 << 31,
-    "retained_per_node": 1 << 31,
-    "prune_below": 1 << 31,
-}
-
-
 def _check_stored_params(params: dict[str, Any], arrays: dict[str, np.ndarray], path: str) -> None:
-    """Refuse stored hyper-parameters that pass the model's own rules but would make this map
-    hang or fail in :meth:`~hecmap.model.HECKohonen.update`: absurd epoch or point counts, a
-    ``bin_size`` too small for the map's extent, an ``eps`` too small for it."""
+    """Refuse stored hyper-parameters that pass the model's own rules (its constraints table,
+    checked just before) but not for this map: a ``bin_size`` or an ``eps`` too small for the
+    map's extent would make :meth:`~hecmap.model.HECKohonen.update` fail or overflow."""
     from hecmap.model import MAX_CELLS_ACROSS, max_span
 
-    for name, top in STORED_PARAMETER_LIMITS.items():
-        value = params.get(name)
-        if isinstance(value, int | float) and not isinstance(value, bool) and value > top:
-            raise MapFileError(
-                path, f"stored parameter {name}={value} is over {top:,g}; refused (absurd)"
-            )
     pts = [arrays["means_"]]
     if "retained_points_" in arrays and arrays["retained_points_"].size:
         pts.append(arrays["retained_points_"])
