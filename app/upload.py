@@ -141,7 +141,8 @@ def check_upload(name: str, size: int, action: str) -> str:
 
 
 def _write_private(display: str, content: bytes) -> Path:
-    """Write ``content`` once into a fresh private directory, under a name of our own making.
+    """Write ``content`` once into a fresh private directory (mode 0700, from ``mkdtemp``) as a
+    file of mode 0600, under a name of our own making.
 
     Only the sanitized, known suffix of the user's name survives (the loaders sniff formats from
     it). Returns the file; the caller removes its parent directory.
@@ -150,7 +151,11 @@ def _write_private(display: str, content: bytes) -> Path:
     tmp = Path(tempfile.mkdtemp(prefix="hecmap-upload-"))
     path = tmp / f"upload{suffixes.lower()}"
     try:
-        path.write_bytes(content)
+        fd = os.open(
+            path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o600
+        )
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(content)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -123,3 +123,27 @@ def test_uploads_are_bounded_when_inflated_and_in_readings() -> None:
         assert ok.parsed is not None and ok.parsed.points.shape == (200, 2)
     finally:
         parser.close()
+
+
+def test_the_private_copy_is_owner_only_and_removed(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What the README says: one private temporary file (0600 in a 0700 folder), then gone."""
+    import os
+    import stat
+    import tempfile
+
+    import app.upload as upload
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    path = upload._write_private("x.txt", SMALL)
+    try:
+        assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
+        assert stat.S_IMODE(os.stat(path.parent).st_mode) == 0o700
+        assert path.read_bytes() == SMALL
+    finally:
+        import shutil
+
+        shutil.rmtree(path.parent)
+    upload.parse_upload("y.txt", SMALL, "add to map")
+    assert list(tmp_path.iterdir()) == []
