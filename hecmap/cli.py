@@ -91,13 +91,18 @@ def _bundled_plan(name: str) -> Any:
 
 
 def _distinct_outputs(inputs: dict[str, list[Any]], outputs: dict[str, Any]) -> None:
-    """Refuse, before any work, an output that is one of the command's inputs or another output.
+    """Refuse, before any work, an output that cannot be written (:func:`check_target`) or that
+    is one of the command's inputs or another output.
 
     Names are compared as files (symlinks, hard links, ``./`` and ``..`` all see through);
     character devices (``/dev/null``) are exempt: writing one twice harms nothing.
     """
+    from hecmap._atomic import check_target
     from hecmap.errors import shown
 
+    for out in outputs.values():  # a folder, FIFO, socket or block device: refused before work
+        if out is not None:
+            check_target(out)
     seen: dict[tuple[object, ...], str] = {}
     for flag, files in inputs.items():
         for f in files:

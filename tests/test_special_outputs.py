@@ -59,7 +59,17 @@ WRITERS: dict[str, Argv] = {
     "plan-geojson": lambda d, out: [
         "plan", str(d / "m.map"), "--start=-3,-3", "--goal", "3,6", "--geojson", out
     ],
+    "export-nav2": lambda d, out: [
+        "export", str(d / "m.map"), "--nav2", out, "--log", str(d / "pts.txt")
+    ],
+    "export-mcap": lambda d, out: [
+        "export", str(d / "m.map"), "--mcap", out, "--log", str(d / "pts.txt")
+    ],
 }  # fmt: skip
+#: The suffix a writer's output needs (Nav2 writes OUT.yaml and OUT.pgm beside it).
+SUFFIX = {"export-nav2": ".yaml", "export-mcap": ".mcap"}
+#: Writers that add a file beside a target they write through (the Nav2 image).
+BESIDE = {"export-nav2"}
 #: The input each writer reads (simulate reads a bundled plan: it is checked in its own test).
 READS = {
     "train": "pts.txt",
@@ -68,6 +78,8 @@ READS = {
     "export-glb": "m.map",
     "export-geojson": "m.map",
     "plan-geojson": "m.map",
+    "export-nav2": "m.map",  # copied as m.yaml, the only name --nav2 takes
+    "export-mcap": "m.map",  # copied as m.mcap
 }
 
 
@@ -106,8 +118,9 @@ def test_writer_against_special_target(
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    node = tmp_path / "node"
-    out = tmp_path / "out.link" if via_link else node
+    suffix = SUFFIX.get(writer, "")
+    node = tmp_path / f"node{suffix}"
+    out = tmp_path / f"out{suffix}" if via_link else node
     if via_link:
         out.symlink_to(node)
     with special_file(kind, node):
@@ -125,33 +138,37 @@ def test_writer_against_special_target(
         line = _one_error_line(captured.err)
         assert str(out) in line
         assert "not a regular file" in line or "folder" in line
-    left = sorted(p.name for p in tmp_path.iterdir())
-    assert left == sorted(["node", *(["out.link"] if via_link else [])]), left  # no temp files
+    expected = {node.name, out.name}
+    if kind == "char" and writer in BESIDE:  # written through: the Nav2 image beside the YAML
+        expected.add(out.with_suffix(".pgm").name)
+    assert {p.name for p in tmp_path.iterdir()} == expected  # no temporary files left
 
 
 @pytest.mark.parametrize("writer", sorted(WRITERS))
 def test_symlink_target_is_written_through(
     writer: str, inputs: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    real = tmp_path / "sub" / "real.out"
+    sfx = SUFFIX.get(writer, ".out")
+    real = tmp_path / "sub" / f"real{sfx}"
     real.parent.mkdir()
     real.write_bytes(b"old")
-    link = tmp_path / "link.out"
-    link.symlink_to(Path("sub") / "real.out")  # relative, as users make them
+    link = tmp_path / f"link{sfx}"
+    link.symlink_to(Path("sub") / real.name)  # relative, as users make them
     assert main(WRITERS[writer](inputs, str(link))) in (0, 1), capsys.readouterr().err
-    assert link.is_symlink() and os.readlink(link) == str(Path("sub") / "real.out")
+    assert link.is_symlink() and os.readlink(link) == str(Path("sub") / real.name)
     assert real.read_bytes() not in (b"", b"old")
-    assert sorted(p.name for p in real.parent.iterdir()) == ["real.out"]  # temp file renamed
+    assert sorted(p.name for p in real.parent.iterdir()) == [real.name]  # temp file renamed
 
 
 @pytest.mark.parametrize("writer", sorted(WRITERS))
 def test_dangling_symlink_creates_its_target(
     writer: str, inputs: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    link = tmp_path / "link.out"
-    link.symlink_to(tmp_path / "new.out")
+    sfx = SUFFIX.get(writer, ".out")
+    link = tmp_path / f"link{sfx}"
+    link.symlink_to(tmp_path / f"new{sfx}")
     assert main(WRITERS[writer](inputs, str(link))) in (0, 1), capsys.readouterr().err
-    assert link.is_symlink() and (tmp_path / "new.out").stat().st_size > 0
+    assert link.is_symlink() and (tmp_path / f"new{sfx}").stat().st_size > 0
 
 
 # -------------------------------------------------------------------- writing onto the input
@@ -165,14 +182,15 @@ SPELLINGS: dict[str, Callable[[Path, Path], str]] = {
 
 
 def _alias(tmp: Path, target: Path, how: str, n: int) -> str:
-    """A new name for ``target``: a symlink chain of length ``n`` or a hard link."""
+    """A new name for ``target`` (with its suffix): a symlink chain of length ``n`` or a hard
+    link."""
     if how == "hardlink":
-        alias = tmp / f"hard{n}"
+        alias = tmp / f"hard{n}{target.suffix}"
         os.link(target, alias)
         return str(alias)
     prev = target
     for i in range(n):
-        link = tmp / f"chain{n}_{i}"
+        link = tmp / f"chain{n}_{i}{target.suffix}"
         link.symlink_to(prev)
         prev = link
     return str(prev)
@@ -201,7 +219,7 @@ def test_writer_refuses_its_own_input(
     tmp = tmp_path_factory.mktemp("self")
     (tmp / "x").mkdir()
     source = inputs / READS[writer]
-    victim = tmp / source.name
+    victim = tmp / (source.stem + SUFFIX.get(writer, source.suffix))
     victim.write_bytes(source.read_bytes())
     before = victim.read_bytes()
     if how == "spelling":

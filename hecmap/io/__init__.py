@@ -115,7 +115,11 @@ def load_log(
         ``limits``, or any fault in the contents (with the line).
     """
     folder = resolve_log(path_or_name)
-    if folder.is_dir():  # a ROS 2 bag folder (resolve_log refuses any other folder)
+    try:
+        is_folder = folder.is_dir()
+    except OSError:  # a name too long, a symlink loop: open_log names the error
+        is_folder = False
+    if is_folder:  # a ROS 2 bag folder (resolve_log refuses any other folder)
         log = load_bag(
             folder,
             max_range=max_range,

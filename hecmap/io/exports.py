@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 from shapely.geometry import LineString, Polygon, mapping
 
-from hecmap._atomic import atomic_write
+from hecmap._atomic import atomic_write, check_target
 from hecmap.contours import map_scene
 from hecmap.nodes import MapLike, as_nodes
 from hecmap.occupancy import OccupancyGrid
@@ -138,6 +138,8 @@ def save_nav2(grid: OccupancyGrid, path: str | os.PathLike[str]) -> tuple[Path, 
     if target.suffix.lower() not in (".yaml", ".yml"):
         raise ValueError(f"{target}: a Nav2 map file ends in .yaml")
     image = nav2_image_path(target)
+    check_target(image)  # both refused before either is written (a FIFO, a folder, ...)
+    check_target(target)
     atomic_write(image, nav2_pgm(grid))
     atomic_write(target, nav2_yaml(grid, image.name).encode("utf-8"))
     return target, image
