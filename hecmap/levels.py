@@ -108,13 +108,18 @@ def _moments(
     d = X.shape[1]
     cnt = np.bincount(lab, w, k).astype(np.float64)
     safe = np.maximum(cnt, 1e-300)
-    mean = np.stack([np.bincount(lab, w * X[:, i], k) for i in range(d)], axis=1) / safe[:, None]
-    diff = X - mean[lab]
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    ref = lo + 0.5 * (hi - lo)  # sums about the data's centre: no overflow far out
+    Z = X - ref
+    mean = np.stack([np.bincount(lab, w * Z[:, i], k) for i in range(d)], axis=1) / safe[:, None]
+    diff = Z - mean[lab]
+    mean = mean + ref
     cov = np.empty((k, d, d))
     for i in range(d):
         for j in range(i, d):
             cov[:, i, j] = cov[:, j, i] = np.bincount(lab, w * diff[:, i] * diff[:, j], k) / safe
-    return cnt, np.asarray(mean, dtype=np.float64), cov + eps * np.eye(d)
+    ridge = eps + 1e-12 * np.trace(cov, axis1=1, axis2=2)  # as the model's: resolvable minor axes
+    return cnt, np.asarray(mean, dtype=np.float64), cov + ridge[:, None, None] * np.eye(d)
 
 
 def _divide(
@@ -207,8 +212,9 @@ def refine_level(
             if by_size:
                 urgency = cnt / float(min_points)  # the largest nodes divide first
             else:
-                stat, crit = grouped_ks(
-                    pts, lab, k, alpha=alpha, calibrated=calibrated, law=law, eps=eps,
+                centre = pts.min(axis=0) + 0.5 * (pts.max(axis=0) - pts.min(axis=0))
+                stat, crit = grouped_ks(  # about the points' centre: no rounding far out
+                    pts - centre, lab, k, alpha=alpha, calibrated=calibrated, law=law, eps=eps,
                     min_points=min_points,
                 )  # fmt: skip
                 urgency = stat / np.maximum(crit, 1e-300)  # the least compact first

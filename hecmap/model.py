@@ -339,11 +339,17 @@ def max_span(eps: float) -> float:
     return min(MAX_SPAN, math.sqrt(1e250 * eps))
 
 
-def _check_span(X: FloatArray, eps: float, name: str = "X") -> None:
+#: How far beyond the data's extent a fitted map's nodes may reach (a daughter born in the last
+#: epoch sits at a focus of its parent): spans of data plus nodes are checked against this times
+#: :func:`max_span`.
+NODE_SLACK = 4.0
+
+
+def _check_span(X: FloatArray, eps: float, name: str = "X", slack: float = 1.0) -> None:
     """Refuse points whose extent would overflow the squared distances (see :data:`MAX_SPAN`)."""
     with np.errstate(over="ignore"):
         span = float(np.max(X.max(axis=0) - X.min(axis=0)))
-    limit = max_span(eps)
+    limit = slack * max_span(eps)
     if not span <= limit:
         raise ValueError(
             f"{name} spans {span:.3g} m, more than hecmap can square without overflow "
@@ -1034,7 +1040,7 @@ class HECKohonen:
         else:
             self.validate()
             X = _check_X(X, self.n_features_in_)
-            _check_span(np.concatenate([X, self.means_]), float(self.eps))
+            _check_span(np.concatenate([X, self.means_]), float(self.eps), slack=NODE_SLACK)
             self._ensure_private()
         self._epoch(self._bind_data(X))
         return self
@@ -1056,7 +1062,9 @@ class HECKohonen:
         per = np.bincount(lab, minlength=k).astype(np.float64)
         w_old = np.asarray(self.counts_, np.float64)[lab] / np.maximum(per[lab], 1.0)
         X = np.concatenate([X_new, old], axis=0)
-        _check_span(np.concatenate([X, self.means_]), float(self.eps), "X_new with the map")
+        _check_span(
+            np.concatenate([X, self.means_]), float(self.eps), "X_new with the map", NODE_SLACK
+        )
         weights = np.concatenate([np.ones(X_new.shape[0]), np.maximum(w_old, 1.0)])
         self._data = None
         data = self._bind_data(X, weights)
@@ -1421,7 +1429,8 @@ class HECKohonen:
         A = _metric(
             nodes.eigenvalues, nodes.eigenvectors, float(getattr(self, "rho_", self.rho_min))
         )
-        origin = self.means_.mean(axis=0)
+        lo, hi = self.means_.min(axis=0), self.means_.max(axis=0)
+        origin = lo + 0.5 * (hi - lo)  # the nodes' centre, without overflow far out
         coef = _quadratic_coefficients(self.means_, A, origin)
         win = np.empty(X.shape[0], dtype=np.int64)
         step = _score_rows(coef.shape[1], int(self.chunk_size))

@@ -659,7 +659,14 @@ def _in_local_frame(
     is below it and fails with a TopologyException, while the same map at the origin is fine.
     """
     nodes = as_nodes(model)
-    local = _LocalNodes(nodes.means - origin, nodes.covariances, nodes.counts, origin)
+    local = _LocalNodes(
+        nodes.means - origin,
+        nodes.covariances,
+        nodes.counts,
+        parents=nodes.parents,
+        calibration=nodes.calibration,
+        frame_origin=origin,
+    )
     if isinstance(bounds, Polygon | MultiPolygon):
         bounds = _shift(bounds, -origin)
     elif bounds is not None and not isinstance(bounds, str):

@@ -21,8 +21,12 @@ from hecmap.nodes import Nodes
 from hecmap.planning import max_robot_radius, plan
 
 
-def Shifted(means: np.ndarray, covariances: np.ndarray) -> Nodes:
-    return Nodes(means, covariances, np.ones(len(means), dtype=np.int64))
+def Shifted(model: HECKohonen, offset: np.ndarray) -> Nodes:
+    """The model's nodes (calibration included) moved by ``offset``."""
+    nodes = model.nodes_
+    return Nodes(
+        nodes.means + offset, nodes.covariances, nodes.counts, calibration=nodes.calibration
+    )
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +56,7 @@ def test_a_far_map_plans_like_the_same_map_at_the_origin(
     bounds: str | None,
 ) -> None:
     off = np.asarray(offset)
-    far = Shifted(room.means_ + off, room.covariances_)
+    far = Shifted(room, off)
     box = (-1.0, -1.0, 9.0, 8.0)
     near_bounds = box if bounds == "box" else bounds
     far_bounds = tuple(np.add(box, np.tile(off, 2))) if bounds == "box" else bounds
@@ -76,7 +80,7 @@ def test_a_far_map_plans_like_the_same_map_at_the_origin(
 def test_the_reported_offset_with_a_robot_radius(room: HECKohonen) -> None:
     """(5e6, 5e7) with a 0.2 m robot raised GEOS 'side location conflict' before."""
     off = np.array([5e6, 5e7])
-    far = Shifted(room.means_ + off, room.covariances_)
+    far = Shifted(room, off)
     near = plan(room, (1.0, 1.0), (6.5, 5.0), robot_radius=0.2)
     s, g = np.add(off, (1.0, 1.0)), np.add(off, (6.5, 5.0))
     got = plan(far, s, g, robot_radius=0.2, bounds="map")

@@ -522,7 +522,7 @@ def _check_stored_params(params: dict[str, Any], arrays: dict[str, np.ndarray], 
     """Refuse stored hyper-parameters that pass the model's own rules (its constraints table,
     checked just before) but not for this map: a ``bin_size`` or an ``eps`` too small for the
     map's extent would make :meth:`~hecmap.model.HECKohonen.update` fail or overflow."""
-    from hecmap.model import MAX_CELLS_ACROSS, max_span
+    from hecmap.model import MAX_CELLS_ACROSS, NODE_SLACK, max_span
 
     pts = [arrays["means_"]]
     if "retained_points_" in arrays and arrays["retained_points_"].size:
@@ -531,7 +531,7 @@ def _check_stored_params(params: dict[str, Any], arrays: dict[str, np.ndarray], 
     with np.errstate(over="ignore"):
         extent = float(np.max(np.ptp(X, axis=0))) if X.size else 0.0
     eps, bin_size = params.get("eps"), params.get("bin_size")
-    if isinstance(eps, int | float) and not extent <= max_span(float(eps)):
+    if isinstance(eps, int | float) and not extent <= NODE_SLACK * max_span(float(eps)):
         raise MapFileError(
             path, f"stored eps={eps:g} is too small for a map {extent:.3g} m across; refused"
         )
