@@ -45,6 +45,90 @@ def _plan_arg(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     return _floats(ends[0], 2, "--plan"), _floats(ends[1], 2, "--plan")
 
 
+def _file_identity(path: Any) -> tuple[object, ...]:
+    """What makes two names one file: device and inode when it exists, else the real path."""
+    import os
+
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return ("path", os.path.realpath(path))
+    return ("inode", st.st_dev, st.st_ino)
+
+
+def _is_char_device(path: Any) -> bool:
+    import os
+    import stat
+
+    try:
+        return stat.S_ISCHR(os.stat(path).st_mode)
+    except (OSError, ValueError):
+        return False
+
+
+def _input_files(arg: Any, bundled: Callable[[str], Any] | None = None) -> list[Any]:
+    """The file(s) an input argument may name: itself, and the bundled file of that name."""
+    from pathlib import Path
+
+    files: list[Any] = [Path(str(arg))]
+    if bundled is not None:
+        extra = bundled(str(arg))
+        if extra is not None:
+            files.append(Path(extra))
+    return files
+
+
+def _bundled_log(name: str) -> Any:
+    from hecmap.data import bundled
+
+    return bundled().get(name)
+
+
+def _bundled_plan(name: str) -> Any:
+    from hecmap.data import bundled_plan
+
+    return bundled_plan(name)
+
+
+def _distinct_outputs(inputs: dict[str, list[Any]], outputs: dict[str, Any]) -> None:
+    """Refuse, before any work, an output that cannot be written (:func:`check_target`) or that
+    is one of the command's inputs or another output.
+
+    Names are compared as files (symlinks, hard links, ``./`` and ``..`` all see through);
+    character devices (``/dev/null``) are exempt: writing one twice harms nothing.
+    """
+    from hecmap._atomic import check_target
+    from hecmap.errors import shown
+
+    for out in outputs.values():  # a folder, FIFO, socket or block device: refused before work
+        if out is not None:
+            check_target(out)
+    seen: dict[tuple[object, ...], str] = {}
+    for flag, files in inputs.items():
+        for f in files:
+            seen.setdefault(_file_identity(f), flag)
+    for flag, out in outputs.items():
+        if out is None or _is_char_device(out):
+            continue
+        ident = _file_identity(out)
+        if ident in seen:
+            other = seen[ident]
+            role = "input" if other in inputs else "output"
+            raise CLIError(
+                f"{flag} {shown(out)} is the same file as the {role} {other}; "
+                "refusing to overwrite it (choose another name)"
+            )
+        seen[ident] = flag
+
+
+def _say(text: str, **kwargs: Any) -> None:
+    """Print one line of human output with file names and file contents escaped
+    (:func:`hecmap.errors.shown`): nothing raw from a name or a file reaches the terminal."""
+    from hecmap.errors import shown
+
+    print(shown(text), **kwargs)
+
+
 def _print_json(obj: Any) -> None:
     json.dump(obj, sys.stdout, indent=None, separators=(",", ": "))
     sys.stdout.write("\n")
@@ -144,7 +228,21 @@ def _run_render(args: argparse.Namespace) -> int:
     start = goal = None
     if args.plan is not None:
         start, goal = _plan_arg(args.plan)
+
+        ends = args.plan.split(":")
+        if len(ends) != 2:
+            raise CLIError(f"--plan needs START:GOAL as X,Y:X,Y, got {args.plan!r}")
+        start, goal = (_floats(e, 2, "--plan") for e in ends)
+    _distinct_outputs(
+        {
+            "MAP": _input_files(args.map),
+            "--log": _input_files(args.log, _bundled_log) if args.log else [],
+            "--walls": _input_files(args.walls, _bundled_plan) if args.walls else [],
+        },
+        {"--svg": args.svg},
+    )
     model = load_map(args.map)
+    _check_robot_radius(args.robot_radius, model)
     points = None
     if args.log is not None:
         from hecmap.io import load_log
@@ -168,7 +266,7 @@ def _run_render(args: argparse.Namespace) -> int:
             note = f"path {result.length:.2f} m at p = {result.confidence:.3g}"
         else:
             note = f"no path: {result.reason}"
-        print(f"hecmap: {note}", file=sys.stderr)
+        _say(f"hecmap: {note}", file=sys.stderr)
         caption = caption or note
     svg = render_svg(
         model,
@@ -182,7 +280,7 @@ def _run_render(args: argparse.Namespace) -> int:
         width=args.width,
     )
     out = save_svg(svg, args.svg)
-    print(f"wrote {out} ({len(svg.encode()):,} bytes, {len(model.means_)} nodes)")
+    _say(f"wrote {out} ({len(svg.encode()):,} bytes, {len(model.means_)} nodes)")
     return 0
 
 
@@ -249,6 +347,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if not 1 <= args.transducers <= 1024:
         raise CLIError(f"--transducers must be between 1 and 1024, got {args.transducers}")
     noise = _floats(args.noise, 2, "--noise")
+    _distinct_outputs({"PLAN": _input_files(args.plan, _bundled_plan)}, {"--out": args.out})
     plan = load_plan(args.plan)
     log = simulate_log(
         plan,
@@ -265,7 +364,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     )
     out = save_log(log, args.out)
     pts = log.points()
-    print(
+    _say(
         f"wrote {out}: {len(log)} readings in {log.n_scans} ring readings, "
         f"{len(pts)} valid points, plan {plan.name!r}"
     )
@@ -328,22 +427,22 @@ def _run_points(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(summary)
         return 0
-    print(f"{args.log}: {summary['kind']} log (source {summary['source']})")
-    print(f"  scans     {summary['scans']:,}")
-    print(f"  readings  {summary['readings']:,}")
-    print(
+    _say(f"{args.log}: {summary['kind']} log (source {summary['source']})")
+    _say(f"  scans     {summary['scans']:,}")
+    _say(f"  readings  {summary['readings']:,}")
+    _say(
         f"  points    {summary['points']:,} "
         f"({summary['min_range']:g} < r < {summary['max_range']:g} m)"
     )
     if summary["bbox"] is not None:
         x0, y0, x1, y1 = summary["bbox"]
-        print(f"  bbox      x [{x0:.3f}, {x1:.3f}]  y [{y0:.3f}, {y1:.3f}] m")
+        _say(f"  bbox      x [{x0:.3f}, {x1:.3f}]  y [{y0:.3f}, {y1:.3f}] m")
     per = summary["per_transducer"]
     if per and len(per) <= 32:
         cells = " ".join(f"{t['transducer']}:{t['points']}/{t['readings']}" for t in per)
-        print(f"  per transducer (points/readings)  {cells}")
+        _say(f"  per transducer (points/readings)  {cells}")
     elif per:
-        print(f"  {len(per)} transducers/beams (use --json for the per-beam counts)")
+        _say(f"  {len(per)} transducers/beams (use --json for the per-beam counts)")
     return 0
 
 
@@ -398,6 +497,9 @@ def _run_convert(args: argparse.Namespace) -> int:
     if not args.to_sonar and (args.max_range is not None):
         raise CLIError("--max-range applies to --to-sonar only")
     log = load_log(args.log, **_topics(args))
+
+    _distinct_outputs({"LOG": _input_files(args.log, _bundled_log)}, {"--out": args.out})
+    log = load_log(args.log)
     if args.to_sonar:
         log = emulate_sonar(
             log,
@@ -406,7 +508,7 @@ def _run_convert(args: argparse.Namespace) -> int:
             max_range=args.max_range,
         )
     out = save_log(log, args.out)
-    print(
+    _say(
         f"wrote {out}: {log.kind} log, {len(log):,} readings in {log.n_scans:,} scans, "
         f"{len(log.points()):,} valid points"
     )
@@ -490,14 +592,14 @@ def _run_localize(args: argparse.Namespace) -> int:
         return 0
     x, y, th = (float(v) for v in result.pose)
     where = f" in {out['map']}" if args.global_ else ""
-    print(f"pose{where}: x={x:.3f} m  y={y:.3f} m  theta={th:.4f} rad ({math.degrees(th):.2f} deg)")
-    print(
+    _say(f"pose{where}: x={x:.3f} m  y={y:.3f} m  theta={th:.4f} rad ({math.degrees(th):.2f} deg)")
+    _say(
         f"score {result.score:.4f}  confidence {result.confidence:.2f}  moves {result.moves}  "
         f"evaluations {result.evaluations}  {1e3 * result.seconds:.1f} ms"
     )
     if args.global_:
         runner = out["runner_up_map"] or "-"
-        print(
+        _say(
             f"margin over runner-up {g.margin:.4f} (runner-up in {runner}; "
             f"{'another map' if g.runner_up_other_map else 'same map'}), {g.climbs} climbs from "
             f"{g.candidates} candidates, {g.seconds:.2f} s"
@@ -610,7 +712,7 @@ def _run_train(args: argparse.Namespace) -> int:
     from hecmap.explored import attach
     from hecmap.grid import grid_nbytes
     from hecmap.io import load_log
-    from hecmap.io.mapfile import save_map
+    from hecmap.io.mapfile import encode_map, save_map
     from hecmap.metrics import heldout_loglik, holdout_split
     from hecmap.model import HECKohonen
 
@@ -632,10 +734,18 @@ def _run_train(args: argparse.Namespace) -> int:
         raise CLIError(f"--holdout must be a fraction in [0, 0.9], got {args.holdout}")
     out = _train_out(args)
     log = load_log(args.log, **_topics(args))
+
+    _distinct_outputs({"LOG": _input_files(args.log, _bundled_log)}, {"--out": out})
+    log = load_log(args.log)
     points = log.points()
     if points.shape[0] < 2:
         raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
     train, heldout = holdout_split(points, args.holdout, seed=args.seed)
+    if model.n_nodes > train.shape[0]:
+        raise CLIError(
+            f"--nodes {model.n_nodes} is more than the {train.shape[0]:,} training points of "
+            f"{args.log}; a node needs at least one point to start from"
+        )
     bar = _ProgressBar(model.epochs, enabled=not args.quiet)
     seconds = 0.0
     done = 0
@@ -647,6 +757,8 @@ def _run_train(args: argparse.Namespace) -> int:
                 stats = next(steps)
             except StopIteration:
                 break
+            except ValueError as exc:  # the model refused the data (e.g. a span too large)
+                raise CLIError(f"{args.log}: {exc}") from None
             seconds += time.perf_counter() - t0
             done += 1
             bar.update(done, stats.n_nodes, seconds)
@@ -656,7 +768,10 @@ def _run_train(args: argparse.Namespace) -> int:
     loglik = heldout_loglik(model, heldout) if heldout.shape[0] else None
     if loglik is not None and not math.isfinite(loglik):  # JSON has no -inf; report "none"
         loglik = None
-    grid_bytes = grid_nbytes(log, 0.05)
+    try:
+        grid_bytes: int | None = grid_nbytes(log, 0.05)
+    except (ValueError, OverflowError):  # all points in one spot, or a span beyond any grid
+        grid_bytes = None
     summary: dict[str, Any] = {
         "log": str(args.log),
         "out": str(out),
@@ -672,25 +787,27 @@ def _run_train(args: argparse.Namespace) -> int:
         "explored_m2": None if model.explored_ is None else float(model.explored_.area),
     }
     extra = {k: summary[k] for k in ("points", "heldout_points", "seconds", "heldout_loglik")}
-    save_map(model, out, source=log.source or str(args.log), extra={**extra, "seed": args.seed})
-    summary["map_bytes"] = out.stat().st_size
-    summary["grid_ratio"] = grid_bytes / summary["map_bytes"]
+    source, extra = log.source or str(args.log), {**extra, "seed": args.seed}
+    save_map(model, out, source=source, extra=extra)
+    summary["map_bytes"] = len(encode_map(model, source=source, extra=extra))  # out: /dev/null?
+    summary["grid_ratio"] = None if grid_bytes is None else grid_bytes / summary["map_bytes"]
     if args.json:
         _print_json(summary)
         return 0
     held = f" ({summary['heldout_points']:,} held out)" if summary["heldout_points"] else ""
-    print(
+    _say(
         f"{args.log}: {summary['train_points']:,} training points{held}, "
         f"{summary['epochs']} epochs in {seconds:.2f} s"
     )
-    print(f"  nodes                    {summary['nodes']}")
-    print(f"  map file                 {out}  {summary['map_bytes']:,} bytes")
-    print(
-        f"  5 cm certainty grid      {grid_bytes:,} bytes "
-        f"({summary['grid_ratio']:.1f}x the map file)"
-    )
+    _say(f"  nodes                    {summary['nodes']}")
+    _say(f"  map file                 {out}  {summary['map_bytes']:,} bytes")
+    if grid_bytes is not None:
+        _say(
+            f"  5 cm certainty grid      {grid_bytes:,} bytes "
+            f"({summary['grid_ratio']:.1f}x the map file)"
+        )
     if loglik is not None:
-        print(f"  held-out log-likelihood  {loglik:.3f} per point")
+        _say(f"  held-out log-likelihood  {loglik:.3f} per point")
     return 0
 
 
@@ -739,31 +856,31 @@ def _run_info(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(info)
         return 0
-    print(
+    _say(
         f"{info['path']}: {info['bytes']:,} bytes, {info['format']} v{info['version']} "
         f"(hecmap {info['hecmap']}, {info['date']})"
     )
-    print(
+    _say(
         f"  model     {info['model']}: {info['nodes']} nodes in {info['dims']}-D, "
         f"{info['epochs']} epochs, {info['points']:,} points"
     )
-    print(f"  source    {info['source'] or '(unknown)'}")
+    _say(f"  source    {info['source'] or '(unknown)'}")
     for lv in info["levels"]:
         cal = "calibrated" if lv["calibrated"] else "chi-square"
-        print(
+        _say(
             f"  level {lv['level']}   {lv['nodes']} nodes, {lv['points_per_node']:.0f} "
             f"points/node, {cal} contours (r0.9 = {lv['radius_90']:.3f})"
         )
-    print(f"  retained  {info['retained_points']:,} points")
+    _say(f"  retained  {info['retained_points']:,} points")
     explored = info["explored_m2"]
     none = "none (plans treat unknown space as free)"
-    print(f"  explored  {none if explored is None else f'{explored:g} m²'}")
-    print("  params    " + " ".join(f"{k}={v}" for k, v in info["params"].items()))
+    _say(f"  explored  {none if explored is None else f'{explored:g} m²'}")
+    _say("  params    " + " ".join(f"{k}={v}" for k, v in info["params"].items()))
     if info["extra"]:
         extra = " ".join(
             f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in info["extra"].items()
         )
-        print("  extra     " + extra)
+        _say("  extra     " + extra)
     return 0
 
 
@@ -771,6 +888,18 @@ _register(_add_info)
 
 
 # --- plan, export (owner: PLAN) ------------------------------------------------------------------
+
+
+def _check_robot_radius(value: float, model: Any) -> None:
+    """``--robot-radius`` bounded by the map's size (a larger robot fits nowhere)."""
+    from hecmap.planning import max_robot_radius
+
+    limit = max_robot_radius(model)
+    if value > limit:
+        raise CLIError(
+            f"--robot-radius {value:g} m is larger than the map ({limit:.4g} m across); "
+            "a robot that size fits nowhere"
+        )
 
 
 def _confidence_arg(value: float, name: str = "--confidence") -> float:
@@ -849,7 +978,9 @@ def _run_plan(args: argparse.Namespace) -> int:
     bounds: object = None
     if args.bounds is not None:
         bounds = "map" if args.bounds == "map" else _floats(args.bounds, 4, "--bounds")
+    _distinct_outputs({"MAP": _input_files(args.map)}, {"--geojson": args.geojson})
     model = load_map(args.map)
+    _check_robot_radius(args.robot_radius, model)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnexploredWarning)
         result = plan(
@@ -864,7 +995,7 @@ def _run_plan(args: argparse.Namespace) -> int:
             explored=not args.unexplored,
         )
     for w in caught[:1]:
-        print(f"hecmap: note: {w.message}", file=sys.stderr)
+        _say(f"hecmap: note: {w.message}", file=sys.stderr)
     if args.geojson is not None:
         polygons_geojson(
             result.polygons,
@@ -881,16 +1012,16 @@ def _run_plan(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(plan_summary(result))
     elif result.found:
-        print(f"length {result.length:.3f} m at confidence {result.confidence:.4g}", end="")
-        print(f" (relaxed from {p:g})" if result.relaxed else "")
+        _say(f"length {result.length:.3f} m at confidence {result.confidence:.4g}", end="")
+        _say(f" (relaxed from {p:g})" if result.relaxed else "")
         for x, y in result.path:
-            print(f"{x:.4f},{y:.4f}")
+            _say(f"{x:.4f},{y:.4f}")
         if result.reason:
-            print(f"hecmap: {result.reason}", file=sys.stderr)
+            _say(f"hecmap: {result.reason}", file=sys.stderr)
     else:
-        print(f"no path: {result.reason}")
+        _say(f"no path: {result.reason}")
     if args.geojson is not None:
-        print(f"wrote {args.geojson}", file=sys.stderr)
+        _say(f"wrote {args.geojson}", file=sys.stderr)
     return 0 if result.found else 1
 
 
@@ -977,10 +1108,23 @@ def _run_export(args: argparse.Namespace) -> int:
     if args.log is None and (args.scan_topic or args.pose_topic):
         raise CLIError("--scan-topic/--pose-topic go with --log")
     ends = None if args.plan is None else _plan_arg(args.plan)
+    _distinct_outputs(
+        {
+            "MAP": _input_files(args.map),
+            "--log": _input_files(args.log, _bundled_log) if args.log else [],
+        },
+        {
+            "--glb": args.glb,
+            "--geojson": args.geojson,
+            "--mcap": args.mcap,
+            **_nav2_outputs(args.nav2, args.keepout),
+        },
+    )
     model = load_map(args.map)
+    _check_robot_radius(args.robot_radius, model)
     if args.glb is not None:
         out = export_glb(model, args.glb, p, height=args.height)
-        print(f"wrote {out} ({out.stat().st_size:,} bytes, {len(model.means_)} nodes)")
+        _say(f"wrote {out} ({out.stat().st_size:,} bytes, {len(model.means_)} nodes)")
     if args.geojson is not None:
         if model.means_.shape[1] != 2:
             raise CLIError("--geojson needs a 2-D map")
@@ -992,10 +1136,26 @@ def _run_export(args: argparse.Namespace) -> int:
             out=args.geojson,
             explored=explored_space(model),
         )
-        print(f"wrote {args.geojson} ({len(polys)} polygons)")
+        _say(f"wrote {args.geojson} ({len(polys)} polygons)")
     if args.nav2 is not None or args.mcap is not None:
         _export_ros(args, model, p, ends)
     return 0
+
+
+def _nav2_outputs(nav2: str | None, keepout: bool) -> dict[str, Any]:
+    """The files ``--nav2 OUT.yaml`` writes: the YAML and its image, and the keepout pair."""
+    if nav2 is None:
+        return {}
+    from pathlib import Path
+
+    from hecmap.io.exports import nav2_image_path
+
+    yaml_path = Path(nav2)
+    files = {"--nav2": yaml_path, "--nav2 (image)": nav2_image_path(yaml_path)}
+    if keepout:
+        keep = yaml_path.with_name(f"{yaml_path.stem}_keepout{yaml_path.suffix}")
+        files |= {"--keepout": keep, "--keepout (image)": nav2_image_path(keep)}
+    return files
 
 
 def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> None:
@@ -1014,7 +1174,7 @@ def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> No
 
         log = load_log(args.log, **_topics(args))
     if explored is None and log is None:
-        print(
+        _say(
             "hecmap: no free cells: this map stores no explored space and no --log was given, so "
             "every cell outside the polygons is unknown (give --log LOG, the training log)",
             file=sys.stderr,
@@ -1026,14 +1186,14 @@ def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> No
     what += f"{counts[FREE]:,} free, {h * w - counts[OCCUPIED] - counts[FREE]:,} unknown"
     if args.nav2 is not None:
         yaml_path, image = save_nav2(grid, args.nav2)
-        print(f"wrote {yaml_path} and {image} ({what})")
+        _say(f"wrote {yaml_path} and {image} ({what})")
         if args.keepout:
             from pathlib import Path
 
             target = Path(args.nav2)
             keep = target.with_name(f"{target.stem}_keepout{target.suffix}")
             yaml_path, image = save_nav2(keepout_grid(model, grid, p=p), keep)
-            print(f"wrote {yaml_path} and {image} (keepout mask)")
+            _say(f"wrote {yaml_path} and {image} (keepout mask)")
     if args.mcap is not None:
         from hecmap.io.mcap import log_messages, map_messages, save_mcap
 
@@ -1044,15 +1204,15 @@ def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> No
             result = plan(model, ends[0], ends[1], p=p)
             if result.found:
                 path = result.path
-                print(f"hecmap: path {result.length:.2f} m at p = {result.confidence:.3g}")
+                _say(f"hecmap: path {result.length:.2f} m at p = {result.confidence:.3g}")
             else:
-                print(f"hecmap: no path: {result.reason}", file=sys.stderr)
+                _say(f"hecmap: no path: {result.reason}", file=sys.stderr)
         t0 = float(log.time.min()) if log is not None and len(log) else 0.0
         messages = map_messages(grid, model, p, path, t0)
         if log is not None:
             messages += list(log_messages(log))
         out = save_mcap(args.mcap, messages)
-        print(f"wrote {out} ({out.stat().st_size:,} bytes, {len(messages):,} messages; {what})")
+        _say(f"wrote {out} ({out.stat().st_size:,} bytes, {len(messages):,} messages; {what})")
 
 
 _register(_add_export)
@@ -1100,11 +1260,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except CLIError as exc:
-        print(f"hecmap: error: {exc}", file=sys.stderr)
+        _say(f"hecmap: error: {exc}", file=sys.stderr)
     except USER_ERRORS as exc:
-        print(f"hecmap: error: {exc}", file=sys.stderr)
+        _say(f"hecmap: error: {exc}", file=sys.stderr)
     except KeyboardInterrupt:
-        print("hecmap: interrupted", file=sys.stderr)
+        _say("hecmap: interrupted", file=sys.stderr)
     return EXIT_USAGE
 
 

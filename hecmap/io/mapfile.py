@@ -32,6 +32,7 @@ import numpy as np
 
 from hecmap._atomic import atomic_write
 from hecmap.errors import MapFileError
+from hecmap.io._files import ReadLimits, read_bounded
 
 __all__ = [
     "MAP_FORMAT",
@@ -186,6 +187,22 @@ def encode_map(
         Store the retained points (default). Without them the file holds only the nodes: smaller,
         but :meth:`HECKohonen.update` then has no memory of the old data to bias it.
     """
+    data = _encode(model, source=source, extra=extra, retained=retained)
+    try:  # what is saved must load: run every check the reader runs (a few ms for a map)
+        decode_map(data, source or "<model>")
+    except MapFileError as exc:
+        raise ValueError(f"this model cannot be saved, it would not load: {exc.reason}") from None
+    return data
+
+
+def _encode(
+    model: Any,
+    *,
+    source: str = "",
+    extra: dict[str, Any] | None = None,
+    retained: bool = True,
+) -> bytes:
+    """:func:`encode_map` without the final check (tests use it to build hostile files)."""
     arrays, scalars = _learned_state(model)
     if not retained:
         for name in ("retained_points_", "retained_labels_"):
@@ -254,8 +271,13 @@ def save_map(
     ValueError
         If ``model`` is not fitted or ``extra`` is not JSON-serialisable.
     """
-    data = encode_map(model, source=source, extra=extra, retained=retained)
     target = Path(path)
+    try:
+        data = encode_map(model, source=source, extra=extra, retained=retained)
+    except MapFileError:
+        raise
+    except ValueError as exc:
+        raise MapFileError(target, f"not written: {exc}") from None
     if target.is_dir():
         raise MapFileError(target, "is a folder; give a file name for the map")
     try:
@@ -266,19 +288,9 @@ def save_map(
 
 # ---------------------------------------------------------------------------------- reading
 def _read_bytes(path: Path) -> bytes:
-    try:
-        if path.is_dir():
-            raise MapFileError(path, "is a folder, not a map file")
-        size = path.stat().st_size
-        if size > MAX_BODY_BYTES:
-            raise MapFileError(path, f"{size:,} bytes is too large for a map file; refused")
-        return path.read_bytes()
-    except MapFileError:
-        raise
-    except FileNotFoundError:
-        raise MapFileError(path, "no such map file") from None
-    except OSError as exc:
-        raise MapFileError(path, f"cannot read: {exc.strerror or exc}") from None
+    """The file's bytes: a regular file only, at most :data:`MAX_BODY_BYTES`."""
+    limits = ReadLimits(max_bytes=MAX_BODY_BYTES)
+    return read_bounded(path, MapFileError, limits, what="map file", inflate=False)
 
 
 class _Inflater:
@@ -516,6 +528,31 @@ def _check_scalars(header: dict[str, Any], path: str | Path) -> None:
         )
 
 
+def _check_stored_params(params: dict[str, Any], arrays: dict[str, np.ndarray], path: str) -> None:
+    """Refuse stored hyper-parameters that pass the model's own rules (its constraints table,
+    checked just before) but not for this map: a ``bin_size`` or an ``eps`` too small for the
+    map's extent would make :meth:`~hecmap.model.HECKohonen.update` fail or overflow."""
+    from hecmap.model import MAX_CELLS_ACROSS, NODE_SLACK, max_span
+
+    pts = [arrays["means_"]]
+    if "retained_points_" in arrays and arrays["retained_points_"].size:
+        pts.append(arrays["retained_points_"])
+    X = np.concatenate(pts)
+    with np.errstate(over="ignore"):
+        extent = float(np.max(np.ptp(X, axis=0))) if X.size else 0.0
+    eps, bin_size = params.get("eps"), params.get("bin_size")
+    if isinstance(eps, int | float) and not extent <= NODE_SLACK * max_span(float(eps)):
+        raise MapFileError(
+            path, f"stored eps={eps:g} is too small for a map {extent:.3g} m across; refused"
+        )
+    if isinstance(bin_size, int | float) and not extent / float(bin_size) < MAX_CELLS_ACROSS:
+        raise MapFileError(
+            path,
+            f"stored bin_size={bin_size:g} m is too small for a map {extent:.3g} m across "
+            f"(at most 2**40 cells); refused",
+        )
+
+
 def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The checked JSON header of a map file (format, version, provenance, params, arrays).
 
@@ -553,6 +590,7 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
     explored = _explored(arrays, path)
     _check_arrays(arrays, header, path)
     _check_scalars(header, path)
+    _check_stored_params(params, arrays, path)
     from hecmap.levels import LEVEL_ARRAYS, attach_levels, unpack_levels
     from hecmap.nodes import Nodes
 
