@@ -37,7 +37,9 @@ from hecmap.planning import plan
 
 def _Explored(region: shapely.Geometry) -> Nodes:
     """A map with no nodes whose explored space is ``region``."""
-    return Nodes(np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, dtype=np.int64), explored=region)
+    return Nodes(
+        np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, dtype=np.int64), explored=region
+    )
 
 
 @lru_cache(maxsize=1)
