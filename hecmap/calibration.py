@@ -13,8 +13,8 @@ Gaussian (an arc smeared over a 25° cone is flatter than a bell), so on real lo
   more tightly than it holds a new return: without it the finest levels hold 3-7 % too few
   held-out points;
 * the radius for p is the p-quantile of those distances, stored on a fixed grid of p
-  (:data:`GRID`) as a ratio to the chi-square radius and interpolated in between (so it is smooth,
-  increasing, and falls back to the chi-square shape outside the grid).
+  (:data:`GRID`), its square interpolated linearly in between (so it is increasing and
+  :meth:`Calibration.level` is its exact inverse) and beyond the grid the chi-square tail.
 
 One calibration per level holds up on held-out scans within about 0.02 (per node overfits small
 nodes; one for the whole map cannot follow the levels' different shapes): see
@@ -35,7 +35,7 @@ __all__ = ["GRID", "Calibration", "calibrate", "loo_distances"]
 FloatArray = npt.NDArray[np.float64]
 
 #: The confidences at which a calibration stores its radius (0.01 ... 0.99 by 0.01, then 0.995,
-#: 0.999): fine enough that linear interpolation of the ratio to chi-square is exact to 1e-3.
+#: 0.999): fine enough that interpolating r² linearly in p between them is exact to 1e-3.
 GRID: FloatArray = np.concatenate([np.round(np.arange(1, 100) / 100.0, 2), [0.995, 0.999]])
 GRID.setflags(write=False)
 
@@ -77,23 +77,28 @@ class Calibration:
         object.__setattr__(self, "radii", r)
         object.__setattr__(self, "dim", int(self.dim))
 
+    def _knots(self) -> tuple[FloatArray, FloatArray, float]:
+        """The piecewise law shared by :meth:`radius` and :meth:`level`, so each is the exact
+        inverse of the other: r² linear in p between the grid's confidences (from 0 at p = 0),
+        and beyond the last one the chi-square tail scaled to meet it there."""
+        p = np.concatenate([[0.0], self.p])
+        r2 = np.concatenate([[0.0], self.radii**2])
+        return p, r2, float(r2[-1] / chi2.ppf(self.p[-1], self.dim))
+
     def radius(self, p: float | npt.ArrayLike) -> Any:
         """The calibrated whitened radius of the p-contour (scalar in, scalar out)."""
         arr = _check_p(p)
-        base = np.sqrt(chi2.ppf(arr, self.dim))
-        ratio = self.radii / np.sqrt(chi2.ppf(self.p, self.dim))
-        r = base * np.interp(arr, self.p, ratio)
+        grid, r2, scale = self._knots()
+        tail = scale * chi2.ppf(np.maximum(arr, self.p[-1]), self.dim)
+        r = np.sqrt(np.where(arr <= self.p[-1], np.interp(arr, grid, r2), tail))
         return float(r) if r.ndim == 0 else r
 
     def level(self, d2: npt.ArrayLike) -> FloatArray:
         """The confidence p whose calibrated contour passes at squared whitened distance ``d2``
         (the inverse of :meth:`radius`; 0 at the mean, toward 1 far away)."""
         d2 = np.maximum(np.asarray(d2, dtype=np.float64), 0.0)
-        p = np.concatenate([[0.0], self.p])
-        r2 = np.concatenate([[0.0], self.radii**2])
-        inside = np.interp(d2, r2, p)
-        # Beyond the last radius: the chi-square tail, scaled to meet it there.
-        scale = r2[-1] / float(chi2.ppf(self.p[-1], self.dim))
+        grid, r2, scale = self._knots()
+        inside = np.interp(d2, r2, grid)
         tail = chi2.cdf(d2 / scale, self.dim)
         return np.asarray(np.where(d2 <= r2[-1], inside, np.maximum(tail, self.p[-1])))
 

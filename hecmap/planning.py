@@ -802,13 +802,6 @@ def _frame_origin(model: MapLike) -> npt.NDArray[np.float64] | None:
     return origin if origin.any() else None
 
 
-@dataclass(frozen=True, eq=False)
-class _LocalNodes(Nodes):
-    """A map's nodes in a local frame whose origin is ``frame_origin`` (world metres)."""
-
-    frame_origin: npt.NDArray[np.float64] = field(default_factory=lambda: np.zeros(2))
-
-
 def _shift(geom: Any, by: npt.NDArray[np.float64]) -> Any:
     return shapely.transform(geom, lambda xy: xy + by)
 
@@ -830,13 +823,13 @@ def _in_local_frame(
     is below it and fails with a TopologyException, while the same map at the origin is fine.
     """
     nodes = as_nodes(model)
-    local = _LocalNodes(
+    local = Nodes(
         nodes.means - origin,
         nodes.covariances,
         nodes.counts,
         parents=nodes.parents,
         calibration=nodes.calibration,
-        frame_origin=origin,
+        explored=None if nodes.explored is None else _shift(nodes.explored, -origin),
     )
     if isinstance(bounds, Polygon | MultiPolygon):
         bounds = _shift(bounds, -origin)
@@ -848,18 +841,17 @@ def _in_local_frame(
             bounds = arr - origin
     if options.get("polygons") is not None:
         options["polygons"] = [_shift(poly, -origin) for poly in options["polygons"]]
-    res = plan(
-        local,
-        _as_point(start, "start") - origin,
-        _as_point(goal, "goal") - origin,
-        p,
-        robot_radius,
-        bounds,
-        p_floor,
-        **options,
-    )
+    s, g = _as_point(start, "start"), _as_point(goal, "goal")
+    res = plan(local, s - origin, g - origin, p, robot_radius, bounds, p_floor, **options)
     polygons = tuple(_shift(poly, origin) for poly in res.polygons)
-    return replace(res, path=res.path + origin, polygons=polygons)
+    # The reasons name the start and goal: in the world's coordinates, as the caller gave them.
+    reason = res.reason
+    for world in (s, g):
+        here = world - origin
+        reason = reason.replace(
+            f"({here[0]:.3f}, {here[1]:.3f})", f"({world[0]:.3f}, {world[1]:.3f})"
+        )
+    return replace(res, path=res.path + origin, polygons=polygons, reason=reason)
 
 
 def max_robot_radius(model: MapLike) -> float:
@@ -910,8 +902,7 @@ def _explain(
         blocking = _blocking_nodes(nodes, pt, p, robot_radius, convention, n, atol)
         if blocking:
             desc = ", ".join(f"node {k} (free below p={q:.4f})" for k, q in blocking)
-            x, y = pt + getattr(nodes, "frame_origin", 0.0)  # world coordinates, as given
-            parts.append(f"{name} ({x:.3f}, {y:.3f}) is inside {desc}")
+            parts.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is inside {desc}")
     if parts:
         return "; ".join(parts)
     return fallback

@@ -68,6 +68,10 @@ def test_wheel_ships_the_bundled_environments(tmp_path: Path) -> None:
         for file in ("sonar.log", "plan.geojson", "RECIPE.md"):
             assert f"hecmap/_static_data/{env}/{file}" in names, (env, file)
     assert "hecmap/io/__init__.py" in names and "app/__main__.py" in names
+    # Every module of the source tree is in the wheel (the package list is explicit).
+    for name in ("app", "hecmap"):
+        for module in (ROOT / name).rglob("*.py"):
+            assert module.relative_to(ROOT).as_posix() in names, module
 
     # Installed from the wheel (here: unpacked onto the path), from another folder.
     code = (
