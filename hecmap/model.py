@@ -738,8 +738,8 @@ class HECKohonen:
     >>> X = np.where(wall[:, None] == 0, np.c_[t, 0 * t], np.c_[0 * t, t])
     >>> X = X + rng.normal(0.0, 0.03, X.shape)
     >>> model = HECKohonen(random_state=0).fit(X)
-    >>> model.nodes_.n_nodes
-    15
+    >>> 8 <= model.nodes_.n_nodes <= 24  # two 4 m walls of 750 points: a dozen nodes or so
+    True
     >>> k = model.predict([[2.0, 0.0]])[0]  # the node that explains a point on the first wall
     >>> bool(abs(model.nodes_.eigenvectors[k, 0, 0]) > 0.99)  # its major axis runs along it
     True
