@@ -40,28 +40,24 @@ class LogFormatError(HecmapError):
         return (type(self), (self.path, self.reason, self.line), self.__dict__)
 
 
-class MapFileError(HecmapError):
+class FileError(HecmapError):
+    """A fault of one file, shown as ``path: reason`` (``path`` and ``reason`` kept, picklable)."""
+
+    def __init__(self, path: str | os.PathLike[str], message: str) -> None:
+        self.path = str(path)
+        self.reason = message
+        super().__init__(f"{shown(self.path)}: {message}")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path, self.reason), self.__dict__)
+
+
+class MapFileError(FileError):
     """A map file could not be read or written (truncated, foreign, newer version, bad contents)."""
 
-    def __init__(self, path: str | os.PathLike[str], message: str) -> None:
-        self.path = str(path)
-        self.reason = message
-        super().__init__(f"{shown(self.path)}: {message}")
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (type(self), (self.path, self.reason), self.__dict__)
-
-
-class OutputFileError(HecmapError):
+class OutputFileError(FileError):
     """An output hecmap will not write: a folder, FIFO, socket or block device, or the input."""
-
-    def __init__(self, path: str | os.PathLike[str], message: str) -> None:
-        self.path = str(path)
-        self.reason = message
-        super().__init__(f"{shown(self.path)}: {message}")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (type(self), (self.path, self.reason), self.__dict__)
 
 
 class PlanFormatError(HecmapError):

@@ -11,6 +11,7 @@ import pytest
 
 import hecmap.errors as errors
 from hecmap.errors import (
+    FileError,
     HecmapError,
     LogFormatError,
     MapFileError,
@@ -23,6 +24,7 @@ CASES = [
     HecmapError("room.map: bad"),
     LogFormatError("a/room.log", "not a number: 'x'", 12),
     LogFormatError(Path("b.bag"), "unreadable ROS bag"),
+    FileError("room.map", "truncated file"),
     MapFileError("room.map", "truncated file"),
     PlanFormatError("plan.geojson", "a path must be a LineString", 3),
     PlanFormatError("<geojson text>", "not JSON"),
