@@ -120,6 +120,20 @@ _WATCH = """
 """
 
 
+def _confidence_to_text_ms(page: Any, value: float, pattern: str) -> float:
+    """Type ``value`` into the Confidence number box; milliseconds (page clock) until a panel
+    text matches ``pattern`` (NaN if none within 15 s)."""
+    page.evaluate(_WATCH, pattern)
+    box = number_box(page, "Confidence")
+    box.fill(f"{value:.2f}")
+    box.press("Enter")
+    end = time.monotonic() + 15
+    while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+        time.sleep(0.005)
+    t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
+    return float("nan") if t1 is None or t0 is None else float(t1 - t0)
+
+
 def _browser_tables(quick: bool) -> list[Table]:
     from app.server import Inspector
 
@@ -177,15 +191,7 @@ def _browser_tables(quick: bool) -> list[Table]:
                 values = [0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.7, 0.8, 0.9, 0.95]
             times: list[float] = []
             for v in values:
-                page.evaluate(_WATCH, rf"^(Path \d+\.\d+ m · p {v:.2f}|No path)")
-                box = number_box(page, "Confidence")
-                box.fill(f"{v:.2f}")
-                box.press("Enter")
-                end = time.monotonic() + 15
-                while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
-                    time.sleep(0.01)
-                t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
-                ms = float("nan") if t1 is None or t0 is None else t1 - t0
+                ms = _confidence_to_text_ms(page, v, rf"^(Path \d+\.\d+ m · p {v:.2f}|No path)")
                 times.append(ms)
                 plan = f.planning.state.plan
                 desc = f"{plan.length:.2f} m" if plan is not None and plan.found else "none"
@@ -286,19 +292,11 @@ def _slider_table(quick: bool) -> Table:
                     while v == current:
                         v = round(float(rng.uniform(0.55, 0.98)), 2)
                     current = v
-                    page.evaluate(
-                        _WATCH,
+                    pattern = (
                         rf"^(Path \d+\.\d+ m · p {v:.2f} |Path .*relaxed from {v:.2f}\)|"
-                        rf"No path: no path at p={v:g}:)",
+                        rf"No path: no path at p={v:g}:)"
                     )
-                    box = number_box(page, "Confidence")
-                    box.fill(f"{v:.2f}")
-                    box.press("Enter")
-                    end = time.monotonic() + 15
-                    while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
-                        time.sleep(0.005)
-                    t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
-                    times.append(float("nan") if t1 is None or t0 is None else t1 - t0)
+                    times.append(_confidence_to_text_ms(page, v, pattern))
                     result = f.planning.state.plan
                     relaxed += bool(result is not None and result.relaxed and result.found)
                     missing += bool(result is None or not result.found)
