@@ -75,6 +75,34 @@ class FloorPlan:
         seg = np.vstack(rows)
         return seg[np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) > 0]
 
+    def edited(
+        self,
+        add: list[Polygon] | tuple[Polygon, ...] = (),
+        remove: list[Polygon] | tuple[Polygon, ...] = (),
+        name: str | None = None,
+    ) -> FloorPlan:
+        """A new plan with obstacles ``add``-ed and the areas ``remove`` cleared (this one is
+        unchanged): the world of a second run after furniture moved.
+
+        Each added polygon must lie in the free space (it becomes a new obstacle, a hole or a
+        bite out of the free space); each removed one must lie inside the building (the filled
+        outline) and cover some obstacle, whose part inside it becomes free. The path stays.
+        """
+        filled = shapely.union_all([Polygon(p.exterior) for p in _parts(self.free)])
+        free = self.free
+        for i, poly in enumerate(remove):
+            if not filled.buffer(1e-9).contains(poly):
+                raise ValueError(f"remove[{i}] reaches outside the building's outline")
+            if free.buffer(1e-9).contains(poly):
+                raise ValueError(f"remove[{i}] covers no obstacle (it is all free space already)")
+            free = free.union(poly)
+        for i, poly in enumerate(add):
+            if not free.buffer(1e-9).contains(poly):
+                raise ValueError(f"add[{i}] is not inside the free space")
+        return FloorPlan.from_polygons(
+            free, list(add), self.path, self.name if name is None else name
+        )
+
     @property
     def bounds(self) -> tuple[float, float, float, float]:
         """``(xmin, ymin, xmax, ymax)`` of the walls."""
@@ -103,6 +131,10 @@ def _polygonal(geom: Any) -> Polygon | MultiPolygon:
     for g in polys:
         flat.extend(g.geoms if isinstance(g, MultiPolygon) else [g])
     return MultiPolygon(flat) if len(flat) != 1 else flat[0]
+
+
+def _parts(geom: Polygon | MultiPolygon) -> list[Polygon]:
+    return list(geom.geoms) if isinstance(geom, MultiPolygon) else [geom]
 
 
 def _as_multiline(boundary: Any) -> MultiLineString:

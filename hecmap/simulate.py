@@ -31,16 +31,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from shapely.geometry import Polygon, box
 
 from hecmap import se2
 from hecmap.floorplan import FloorPlan, path_fault
 from hecmap.log import Scan, SonarLog
 from hecmap.sonar import ring_bearings
 
-__all__ = ["path_poses", "ring_ranges", "simulate_log", "simulate_scan"]
+__all__ = [
+    "ChangedWorld",
+    "changed_world",
+    "path_poses",
+    "ring_ranges",
+    "simulate_log",
+    "simulate_scan",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -437,3 +446,73 @@ def simulate_scan(
     turned = np.column_stack((np.zeros(turns), np.zeros(turns), dtheta))
     pts = se2.apply(turned[:, None, :], local)[ok]
     return Scan(points=pts, pose=p.copy(), source=plan.name)
+
+
+# --- a changed world -----------------------------------------------------------------------------
+
+#: The bundled floor's edit (:func:`changed_world`): a 0.6 m box in room D, clear of the path ...
+FLOOR_ADDED = (box(6.7, 11.5, 7.3, 12.1),)
+#: ... and room A's table taken away (the robot's path loops around it).
+FLOOR_REMOVED = (box(1.5, 1.5, 3.0, 2.5),)
+
+
+@dataclass(frozen=True, eq=False)
+class ChangedWorld:
+    """A bundled world, the same world after furniture moved, and a run through each.
+
+    ``log`` is the bundled log of ``plan`` (what the map is trained on); ``new_log`` is a second
+    run of the same simulator along the same path through ``edited``. ``added`` and ``removed``
+    are the edit's polygons, ``added_centers`` and ``removed_centers`` ``(n, 2)`` their centroids.
+    """
+
+    plan: FloorPlan
+    edited: FloorPlan
+    log: SonarLog
+    new_log: SonarLog
+    added: tuple[Polygon, ...]
+    removed: tuple[Polygon, ...]
+
+    @property
+    def added_centers(self) -> FloatArray:
+        return _centers(self.added)
+
+    @property
+    def removed_centers(self) -> FloatArray:
+        return _centers(self.removed)
+
+
+def _centers(polys: tuple[Polygon, ...]) -> FloatArray:
+    return np.array([[p.centroid.x, p.centroid.y] for p in polys], dtype=np.float64).reshape(-1, 2)
+
+
+def changed_world(
+    name: str = "floor",
+    *,
+    add: tuple[Polygon, ...] | None = None,
+    remove: tuple[Polygon, ...] | None = None,
+    seed: int | None = 1,
+    **simulate: Any,
+) -> ChangedWorld:
+    """The bundled world ``name`` edited in memory (``static_data`` is never touched), with a
+    second sonar log of the edited world.
+
+    ``add`` / ``remove`` default, for ``"floor"``, to :data:`FLOOR_ADDED` (one 0.6 m box) and
+    :data:`FLOOR_REMOVED` (one table); other worlds must name theirs. The new log comes from
+    :func:`simulate_log` with the bundled logs' settings (``spacing=0.2`` as in the floor's
+    recipe) and ``seed`` (a different seed: a different run's noise); any other
+    :func:`simulate_log` keyword (``odometry_drift=0.02``, ``waypoints=...``) passes through.
+    """
+    from hecmap.io import load_log
+    from hecmap.io.floorplan import load_plan
+
+    if name != "floor" and (add is None or remove is None):
+        raise ValueError(
+            f"changed_world({name!r}): only 'floor' has a default edit; pass add and remove"
+        )
+    added = tuple(FLOOR_ADDED if add is None else add)
+    removed = tuple(FLOOR_REMOVED if remove is None else remove)
+    plan = load_plan(name)
+    edited = plan.edited(add=added, remove=removed, name=f"{plan.name} (edited)")
+    options: dict[str, Any] = {"spacing": 0.2, **simulate}
+    new_log = simulate_log(edited, seed=seed, **options)
+    return ChangedWorld(plan, edited, load_log(name), new_log, added, removed)
