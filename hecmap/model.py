@@ -71,14 +71,20 @@ from hecmap.nodes import Nodes, principal_axes
 _MAX_FAILED_SPLITS = 2
 
 __all__ = [
+    "FAR_LEVEL",
     "EpochStats",
     "EuclideanKohonen",
     "HECKohonen",
+    "UpdateStats",
     "regularized_distances",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+
+#: :meth:`HECKohonen.update` gives new nodes to the points outside every node's calibrated
+#: contour at this level (the map's own points: about 1 % lie there, and those are sparse).
+FAR_LEVEL = 0.99
 
 
 # --- the maths: small module-level functions ----------------------------------------------------
@@ -386,10 +392,199 @@ class _Data:
     n_raw: FloatArray  # (M,) raw points behind each representative
     key: FloatArray  # (N,) uniform [0, 1), fixed per point
     signature: tuple[Any, ...]
+    #: (M,) the node each representative belongs to for good (an update's stand-ins for the
+    #: old points: they never compete, they follow their node through a division), or -1
+    pin: npt.NDArray[np.intp] | None = None
 
     def point_labels(self, rep_labels: npt.NDArray[np.intp]) -> npt.NDArray[np.intp]:
         """Labels of the raw points from labels of the representatives."""
         return rep_labels if self.cell is None else rep_labels[self.cell]
+
+
+def _build_data(
+    X: FloatArray,
+    weights: FloatArray | None,
+    bin_size: float | None,
+    origin: FloatArray,
+    key: FloatArray,
+) -> _Data:
+    """Bind points ``X (N, d)`` (with optional ``weights``) as training data about ``origin``:
+    each point its own representative, or with ``bin_size`` one per occupied grid cell."""
+    F = _features(X - origin)
+    cell = None
+    within: FloatArray | None = None
+    if bin_size is None:
+        reps = X
+        Zm = X - origin
+        FT = np.ascontiguousarray(F.T)
+        if weights is not None:
+            FT *= weights[None, :]
+    else:
+        lo, hi = X.min(axis=0), X.max(axis=0)
+        with np.errstate(over="ignore"):
+            cells = (hi - lo) / float(bin_size)
+        if not np.all(cells < MAX_CELLS_ACROSS):
+            raise ValueError(
+                f"bin_size={bin_size:g} m is too small for points spanning "
+                f"{float(np.max(hi - lo)):.3g} m (at most 2**40 cells per axis)"
+            )
+        q = np.floor((X - lo) / float(bin_size)).astype(np.int64)
+        span = q.max(axis=0) + 1
+        flat = np.ravel_multi_index(q.T, span) if np.prod(span.astype(float)) < 2**62 else None
+        if flat is None:
+            _, cell = np.unique(q, axis=0, return_inverse=True)
+        else:
+            _, cell = np.unique(flat, return_inverse=True)
+        cell = cell.ravel().astype(np.intp)
+        m = int(cell.max()) + 1
+        w = np.ones(X.shape[0]) if weights is None else weights
+        FT = np.stack([np.bincount(cell, f * w, m) for f in F.T])
+        cnt = np.bincount(cell, minlength=m).astype(np.float64)
+        Z = X - origin
+        reps_z = np.stack([np.bincount(cell, z, m) for z in Z.T], axis=1) / cnt[:, None]
+        reps = reps_z + origin
+        F = _features(reps_z)
+        Zm = np.stack([np.bincount(cell, w * z, m) for z in Z.T], axis=1)
+        Zm /= np.maximum(FT[-1], 1e-300)[:, None]
+        dz = Z - Zm[cell]
+        pairs = zip(*_triu(X.shape[1]), strict=True)
+        within = np.stack([np.bincount(cell, w * dz[:, i] * dz[:, j], m) for i, j in pairs], 1)
+    return _Data(
+        X=reps,
+        origin=origin,
+        F=F,
+        FT=FT,
+        Zm=Zm,
+        within=within,
+        lock=np.full((reps.shape[0], 2), -1, dtype=np.intp),
+        points=X,
+        cell=cell,
+        n_raw=np.ones(X.shape[0]) if cell is None else np.bincount(cell).astype(np.float64),
+        key=key,
+        signature=(),
+    )
+
+
+def _join(a: _Data, b: _Data) -> _Data:
+    """One training set from two bound about the same origin (``b``'s rows after ``a``'s)."""
+    q = (
+        a.within.shape[1]
+        if a.within is not None
+        else (b.within.shape[1] if b.within is not None else 0)
+    )
+
+    def within(x: _Data) -> FloatArray:
+        return x.within if x.within is not None else np.zeros((x.X.shape[0], q))
+
+    def cell(x: _Data) -> npt.NDArray[np.intp]:
+        return x.cell if x.cell is not None else np.arange(x.points.shape[0], dtype=np.intp)
+
+    def pin(x: _Data) -> npt.NDArray[np.intp]:
+        return x.pin if x.pin is not None else np.full(x.X.shape[0], -1, dtype=np.intp)
+
+    both_plain = a.cell is None and b.cell is None
+    return _Data(
+        X=np.concatenate([a.X, b.X]),
+        origin=a.origin,
+        F=np.concatenate([a.F, b.F]),
+        FT=np.concatenate([a.FT, b.FT], axis=1),
+        Zm=np.concatenate([a.Zm, b.Zm]),
+        within=None
+        if a.within is None and b.within is None
+        else np.concatenate([within(a), within(b)]),
+        lock=np.concatenate([a.lock, b.lock]),
+        points=np.concatenate([a.points, b.points]),
+        cell=None if both_plain else np.concatenate([cell(a), cell(b) + a.X.shape[0]]),
+        n_raw=np.concatenate([a.n_raw, b.n_raw]),
+        key=np.concatenate([a.key, b.key]),
+        signature=(),
+        pin=np.concatenate([pin(a), pin(b)]),
+    )
+
+
+def _stand_ins(
+    means: FloatArray,
+    covs: FloatArray,
+    counts: FloatArray,
+    retained: FloatArray,
+    labels: IntArray,
+    eps: float,
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.intp], FloatArray]:
+    """Weighted points that stand for the old points of each node in an update.
+
+    A node's retained points are moved by the affine map that gives them exactly the node's
+    mean and covariance (``m + T^1/2 S^-1/2 (x - x̄)``, ``S`` their own covariance, ``T`` the
+    node's without ``eps``), each weighing ``counts / r`` for its ``r`` retained points. Their
+    weighted sums are then the node's own sufficient statistics: a node that wins no new point
+    comes out of an update as it went in. A node with fewer than ``d + 1`` retained points (or
+    collinear ones) stands in as its ``2d`` sigma points ``m ± sqrt(d λ_i) e_i`` instead.
+
+    Returns ``(reps, raw, node, weight)``: the stand-ins ``(S, d)``, the points behind them
+    (the retained points themselves, for the KS test and the next retained subsample; the
+    sigma points for the others), the node of each and its weight.
+    """
+    k, d = means.shape
+    iu, ju = _triu(d)
+    r = np.bincount(labels, minlength=k).astype(np.float64)
+    sums = np.stack([np.bincount(labels, x, k) for x in retained.T], axis=1)
+    xbar = sums / np.maximum(r, 1.0)[:, None]
+    dx = retained - xbar[labels]
+    s2 = np.stack(
+        [np.bincount(labels, dx[:, i] * dx[:, j], k) for i, j in zip(iu, ju, strict=True)], 1
+    )
+    S = np.empty((k, d, d))
+    S[:, iu, ju] = s2
+    S[:, ju, iu] = s2
+    S /= np.maximum(r, 1.0)[:, None, None]
+    t, V = np.linalg.eigh(covs - eps * np.eye(d))
+    t = np.maximum(t, 0.0)
+    sv, U = np.linalg.eigh(S)
+    ok = (r >= d + 1) & (sv[:, 0] > 1e-9 * np.maximum(sv[:, -1], 1e-300)) & (sv[:, -1] > 0.0)
+    A = np.zeros((k, d, d))
+    root_t = np.einsum("kij,kj,klj->kil", V[ok], np.sqrt(t[ok]), V[ok])
+    inv_root_s = np.einsum("kij,kj,klj->kil", U[ok], 1.0 / np.sqrt(sv[ok]), U[ok])
+    A[ok] = root_t @ inv_root_s
+    use = ok[labels]
+    lab = labels[use]
+    moved = means[lab] + np.einsum("nij,nj->ni", A[lab], dx[use])
+    raw = retained[use]
+    weight = np.maximum(counts[lab], r[lab]) / r[lab]
+    sig = np.flatnonzero(~ok)  # the sigma points of the other nodes
+    if sig.size:
+        off = np.sqrt(d * t[sig])[:, :, None] * np.swapaxes(V[sig], 1, 2)  # (n, d, d): rows ±
+        pts = np.concatenate([means[sig, None, :] + off, means[sig, None, :] - off], axis=1)
+        pts = pts.reshape(-1, d)
+        node = np.repeat(sig, 2 * d)
+        moved = np.concatenate([moved, pts])
+        raw = np.concatenate([raw, pts])
+        lab = np.concatenate([lab, node])
+        weight = np.concatenate([weight, np.maximum(counts[node], 2 * d) / (2 * d)])
+    return moved, raw, lab.astype(np.intp), np.asarray(weight, dtype=np.float64)
+
+
+def _node_mask(gone: Any, k: int) -> npt.NDArray[np.bool_]:
+    """``gone`` (node indices or a boolean mask over ``k`` nodes) as a mask, or a ValueError."""
+    arr = np.asarray(gone)
+    if arr.dtype == np.bool_:
+        if arr.shape != (k,):
+            raise ValueError(
+                f"gone: a boolean mask needs one entry per node ({k}), got shape {arr.shape}"
+            )
+        return arr.copy()
+    if arr.size == 0:
+        return np.zeros(k, dtype=bool)
+    if not np.issubdtype(arr.dtype, np.integer) or arr.ndim > 1:
+        raise ValueError(
+            f"gone must be node indices (ints) or a boolean mask over the {k} nodes, got "
+            f"{arr.dtype} array of shape {arr.shape}"
+        )
+    idx = arr.reshape(-1)
+    bad = idx[(idx < 0) | (idx >= k)]
+    if bad.size:
+        raise ValueError(f"gone names node {int(bad[0])}, but the map's nodes are 0..{k - 1}")
+    mask = np.zeros(k, dtype=bool)
+    mask[idx] = True
+    return mask
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -451,6 +646,47 @@ class EpochStats:
     def nodes(self) -> Nodes:
         """The map after the epoch as a :class:`~hecmap.nodes.Nodes` (what consumers take)."""
         return Nodes(self.means, self.covariances, self.counts)
+
+
+@dataclass(frozen=True)
+class UpdateStats:
+    """What one :meth:`HECKohonen.update` did with its points (``model.last_update_``).
+
+    Attributes
+    ----------
+    points : int
+        New points given.
+    near : int
+        Points inside some node's calibrated :data:`FAR_LEVEL` contour: trained into the nodes
+        they fall in (with the old points' weight, so those move a little).
+    far : int
+        Points outside every node's contour.
+    seeded : int
+        Far points dense enough to make nodes of their own (see :meth:`HECKohonen.update`).
+    ignored : int
+        Far points too sparse to make a node: outliers, not learned.
+    removed : int
+        Nodes removed by ``gone=``.
+    nodes_before, nodes_after : int
+        Level-0 node counts before and after the update.
+    seconds : float
+        Wall time of the update (levels of detail included).
+    """
+
+    points: int
+    near: int
+    far: int
+    seeded: int
+    ignored: int
+    removed: int
+    nodes_before: int
+    nodes_after: int
+    seconds: float
+
+    @property
+    def added(self) -> int:
+        """Nodes the update made (seeded, and divisions), net of those it pruned again."""
+        return self.nodes_after - self.nodes_before + self.removed
 
 
 # --- the parameters: one declarative table ------------------------------------------------------
@@ -953,60 +1189,8 @@ class HECKohonen:
             return self._data
         lo, hi = X.min(axis=0), X.max(axis=0)
         origin = lo + 0.5 * (hi - lo)
-        key = self._rng.random(X.shape[0])
-        F = _features(X - origin)
-        bin_size = self.bin_size
-        cell = None
-        within: FloatArray | None = None
-        if bin_size is None:
-            reps = X
-            Zm = X - origin
-            FT = np.ascontiguousarray(F.T)
-            if weights is not None:
-                FT *= weights[None, :]
-        else:
-            with np.errstate(over="ignore"):
-                cells = (hi - lo) / float(bin_size)
-            if not np.all(cells < MAX_CELLS_ACROSS):
-                raise ValueError(
-                    f"bin_size={bin_size:g} m is too small for points spanning "
-                    f"{float(np.max(hi - lo)):.3g} m (at most 2**40 cells per axis)"
-                )
-            q = np.floor((X - lo) / float(bin_size)).astype(np.int64)
-            span = q.max(axis=0) + 1
-            flat = np.ravel_multi_index(q.T, span) if np.prod(span.astype(float)) < 2**62 else None
-            if flat is None:
-                _, cell = np.unique(q, axis=0, return_inverse=True)
-            else:
-                _, cell = np.unique(flat, return_inverse=True)
-            cell = cell.ravel().astype(np.intp)
-            m = int(cell.max()) + 1
-            w = np.ones(X.shape[0]) if weights is None else weights
-            FT = np.stack([np.bincount(cell, f * w, m) for f in F.T])
-            cnt = np.bincount(cell, minlength=m).astype(np.float64)
-            Z = X - origin
-            reps_z = np.stack([np.bincount(cell, z, m) for z in Z.T], axis=1) / cnt[:, None]
-            reps = reps_z + origin
-            F = _features(reps_z)
-            Zm = np.stack([np.bincount(cell, w * z, m) for z in Z.T], axis=1)
-            Zm /= np.maximum(FT[-1], 1e-300)[:, None]
-            dz = Z - Zm[cell]
-            pairs = zip(*_triu(X.shape[1]), strict=True)
-            within = np.stack([np.bincount(cell, w * dz[:, i] * dz[:, j], m) for i, j in pairs], 1)
-        self._data = _Data(
-            X=reps,
-            origin=origin,
-            F=F,
-            FT=FT,
-            Zm=Zm,
-            within=within,
-            lock=np.full((reps.shape[0], 2), -1, dtype=np.intp),
-            points=X,
-            cell=cell,
-            n_raw=np.ones(X.shape[0]) if cell is None else np.bincount(cell).astype(np.float64),
-            key=key,
-            signature=sig,
-        )
+        self._data = _build_data(X, weights, self.bin_size, origin, self._rng.random(X.shape[0]))
+        self._data.signature = sig
         self._still = None
         return self._data
 
@@ -1056,32 +1240,58 @@ class HECKohonen:
         self._epoch(self._bind_data(X))
         return self
 
-    def update(self, X_new: npt.ArrayLike, *, explored: Any = None) -> HECKohonen:
-        """Incremental learning (paper §2.3): a few epochs on new points plus retained ones.
+    def update(self, X_new: npt.ArrayLike, *, explored: Any = None, gone: Any = None) -> HECKohonen:
+        """Incremental learning (paper §2.3) that grows where the points are new and keeps the
+        rest: a few epochs on the new points plus the old ones' stand-ins.
 
-        Each retained point stands for ``counts_[k] / retained_k`` old points of its node (that
-        weight enters the means and covariances), so the map adapts to ``X_new`` without
-        forgetting the rest. ``rho`` stays at its final value and there is no neighbourhood;
-        mitosis and pruning work as in training.
+        1. ``gone``: node indices (ints) or a boolean mask over the current nodes that the new
+           data shows to be gone (the tracker decides that: beams seeing through a node again
+           and again); they and their retained points are removed first. Nothing else is ever
+           pruned by an update: a node keeps its old points' weight whether or not new ones
+           reach it.
+        2. **Far points make new nodes.** A new point outside every node's calibrated
+           :data:`FAR_LEVEL` contour is *far*. Far points with at least ``prune_below`` far
+           points (themselves included) within one typical node size (the median major standard
+           deviation of the nodes) are seeded: the usual training (``fit`` with these
+           parameters, levels off) runs on them alone and its nodes of ``prune_below`` points or
+           more are appended. Sparser far points are outliers: a node made of them would be
+           pruned at once, so they are not learned (``last_update_.ignored``).
+        3. **The usual training, keeping.** ``update_epochs`` epochs (``rho`` at its final value,
+           no neighbourhood) on the new points plus, for each old node, its retained points
+           moved to carry exactly its mean and covariance and weighted by ``counts_ / r``
+           (:func:`_stand_ins`). The stand-ins never change node, so the new points compete,
+           an old node is its old statistics plus the new points it wins, and a node no new
+           point reaches keeps its mean and covariance (to rounding). Mitosis works as in
+           training; pruning only removes nodes born in this update.
 
-        ``explored``: the readings ``X_new`` came from (a :class:`hecmap.log.SonarLog`) or
-        their swept area (a shapely polygon): it is added to the map's ``explored_`` space.
+        ``X_new`` may be empty (``(0, d)``: only ``gone`` and ``explored`` apply). ``explored``:
+        the readings ``X_new`` came from (a :class:`hecmap.log.SonarLog`) or their swept area (a
+        shapely polygon), added to the map's ``explored_`` space. The levels of detail are
+        rebuilt from the same data; ``last_update_`` (an :class:`UpdateStats`) says what
+        happened to the points.
         """
+        t0 = time.perf_counter()
         self._check_fitted()
         self.validate()
-        X_new = _check_X(X_new, self.n_features_in_, "X_new")
+        X_new = self._check_new(X_new)
         self._ensure_private()
-        old, lab = self.retained_points_, self.retained_labels_
-        k = self.means_.shape[0]
-        per = np.bincount(lab, minlength=k).astype(np.float64)
-        w_old = np.asarray(self.counts_, np.float64)[lab] / np.maximum(per[lab], 1.0)
-        X = np.concatenate([X_new, old], axis=0)
+        before = int(self.means_.shape[0])
+        removed = 0
+        if gone is not None:
+            removed = self._remove_nodes(_node_mask(gone, before))
         _check_span(
-            np.concatenate([X, self.means_]), float(self.eps), "X_new with the map", NODE_SLACK
+            np.concatenate([X_new, self.means_]), float(self.eps), "X_new with the map", NODE_SLACK
         )
-        weights = np.concatenate([np.ones(X_new.shape[0]), np.maximum(w_old, 1.0)])
-        self._data = None
-        data = self._bind_data(X, weights)
+        far = self._far(X_new)
+        seed = np.zeros(far.shape, dtype=bool)
+        if far.sum() >= int(self.prune_below):
+            seed[far] = self._dense(X_new[far])
+        k_old = int(self.means_.shape[0])
+        kept = self._seed(X_new[seed]) if seed.any() else np.zeros(0, dtype=bool)
+        seeded = np.zeros_like(seed)
+        seeded[seed] = kept
+        train = X_new[~far | seeded]
+        data = self._bind_update(train, k_old)
         rho = float(self.rho_)
         for _ in range(int(self.update_epochs)):
             self._epoch(data, rho=rho, beta=0.0)
@@ -1092,13 +1302,141 @@ class HECKohonen:
             if not isinstance(explored, Polygon | MultiPolygon):
                 more = explored_module.swept_area(explored)
             self.explored_ = explored_module.grow(getattr(self, "explored_", None), more)
-        self._fit_levels(data)
+        labels = self.predict(data.X)
+        pin = cast(npt.NDArray[np.intp], data.pin)
+        labels[pin >= 0] = pin[pin >= 0]
+        self._fit_levels(data, labels)
+        n_far = int(far.sum())
+        self.last_update_ = UpdateStats(
+            points=int(X_new.shape[0]),
+            near=int(X_new.shape[0]) - n_far,
+            far=n_far,
+            seeded=int(seeded.sum()),
+            ignored=n_far - int(seeded.sum()),
+            removed=removed,
+            nodes_before=before,
+            nodes_after=int(self.means_.shape[0]),
+            seconds=time.perf_counter() - t0,
+        )
         return self
+
+    def _check_new(self, X_new: npt.ArrayLike) -> FloatArray:
+        """``X_new`` checked like ``X``, except that it may have no rows."""
+        arr = np.asarray(X_new, dtype=np.float64) if isinstance(X_new, np.ndarray) else None
+        d = int(self.n_features_in_)
+        if arr is not None and arr.ndim == 2 and arr.shape == (0, d):
+            return np.empty((0, d))
+        return _check_X(X_new, d, "X_new")
+
+    def _remove_nodes(self, gone: npt.NDArray[np.bool_]) -> int:
+        """Remove the nodes of the mask ``gone`` and their retained points; returns how many."""
+        n = int(gone.sum())
+        if n == 0:
+            return 0
+        if gone.all():
+            raise ValueError(f"gone names all {gone.size} nodes; a map keeps at least one")
+        keep = ~gone
+        remap = np.cumsum(keep) - 1
+        remap[gone] = -1
+        self.means_ = self.means_[keep]
+        self.covariances_ = self.covariances_[keep]
+        self.counts_ = self.counts_[keep]
+        stays = keep[self.retained_labels_]
+        self.retained_points_ = self.retained_points_[stays]
+        self.retained_labels_ = remap[self.retained_labels_[stays]].astype(np.int64)
+        sib = self._sib
+        self._sib = np.where(sib >= 0, remap[np.maximum(sib, 0)], -1)[keep]
+        self._age, self._ks_pass, self._fails = (
+            self._age[keep],
+            self._ks_pass[keep],
+            self._fails[keep],
+        )
+        return n
+
+    def _far(self, X: FloatArray) -> npt.NDArray[np.bool_]:
+        """Which points lie outside every node's :data:`FAR_LEVEL` contour (calibrated once the
+        levels are built, else chi²(d))."""
+        if X.shape[0] == 0:
+            return np.zeros(0, dtype=bool)
+        nodes = self.nodes_
+        A = _metric(nodes.eigenvalues, nodes.eigenvectors, 0.0)
+        lo, hi = self.means_.min(axis=0), self.means_.max(axis=0)
+        origin = lo + 0.5 * (hi - lo)
+        coef = _quadratic_coefficients(self.means_, A, origin)
+        d2 = np.empty(X.shape[0])
+        step = _score_rows(coef.shape[1], int(self.chunk_size))
+        for s in range(0, X.shape[0], step):
+            d2[s : s + step] = _winners(_features(X[s : s + step] - origin), coef, step)[1]
+        cal = nodes.calibration
+        level = special.chdtr(X.shape[1], d2) if cal is None else cal.level(d2)
+        return np.asarray(level > FAR_LEVEL)
+
+    def _dense(self, X: FloatArray) -> npt.NDArray[np.bool_]:
+        """Which far points have ``prune_below`` far points (themselves included) within the
+        nodes' median major standard deviation: enough company to make a node that lasts."""
+        from scipy.spatial import cKDTree
+
+        radius = float(np.median(np.sqrt(self.nodes_.eigenvalues[:, 0])))
+        near = cKDTree(X).query_ball_point(X, radius, return_length=True)
+        return np.asarray(near >= int(self.prune_below))
+
+    def _seed(self, X: FloatArray) -> npt.NDArray[np.bool_]:
+        """Train a map of these parameters on ``X`` alone (no levels) and append its nodes of
+        ``prune_below`` points or more; returns which points of ``X`` those nodes hold."""
+        params = self.get_params()
+        params["random_state"] = self._rng
+        params["n_nodes"] = max(1, min(int(self.n_nodes), X.shape[0] // int(self.prune_below)))
+        for name, off in (("levels", ()), ("detail_points", None)):
+            if name in params:
+                params[name] = off
+        sub = type(self)(**params).fit(X)
+        good = np.asarray(sub.counts_) >= int(self.prune_below)
+        if not good.any():
+            return np.zeros(X.shape[0], dtype=bool)
+        k, d = sub.means_[good].shape
+        self.means_ = np.concatenate([self.means_, sub.means_[good]])
+        self.covariances_ = np.concatenate([self.covariances_, sub.covariances_[good]])
+        self.counts_ = np.concatenate([self.counts_, np.asarray(sub.counts_)[good]])
+        self._age = np.concatenate([self._age, np.full(k, int(self.maturity) + 1, np.int64)])
+        self._ks_pass = np.concatenate([self._ks_pass, np.full((k, _n_features(d)), np.nan)])
+        self._sib = np.concatenate([self._sib, np.full(k, -1, dtype=np.intp)])
+        self._fails = np.concatenate([self._fails, np.asarray(sub._fails)[good]])
+        return np.asarray(good[sub.predict(X)])
+
+    def _bind_update(self, X: FloatArray, k_old: int) -> _Data:
+        """An update's training data: the new points ``X``, then the stand-ins of the first
+        ``k_old`` nodes' old points (:func:`_stand_ins`), pinned to their nodes."""
+        eps = float(self.eps)
+        labels = np.asarray(self.retained_labels_, dtype=np.intp)
+        ok = (labels >= 0) & (labels < k_old)
+        reps, raw, node, weight = _stand_ins(
+            self.means_[:k_old],
+            self.covariances_[:k_old],
+            np.asarray(self.counts_[:k_old], dtype=np.float64),
+            self.retained_points_[ok],
+            labels[ok],
+            eps,
+        )
+        every = np.concatenate([X, reps, self.means_])
+        lo, hi = every.min(axis=0), every.max(axis=0)
+        origin = lo + 0.5 * (hi - lo)
+        old = _build_data(reps, weight, None, origin, self._rng.random(reps.shape[0]))
+        old.points, old.pin = raw, node
+        if X.shape[0]:
+            new = _build_data(X, None, self.bin_size, origin, self._rng.random(X.shape[0]))
+            data = _join(new, old)
+        else:
+            data = old
+        data.signature = ("update", self.n_epochs_)
+        self._data = data
+        self._still = None
+        return data
 
     # -- levels of detail ---------------------------------------------------------------------
 
-    def _fit_levels(self, data: _Data) -> None:
-        """Build every level of detail from the bound data (its representatives, weighted)."""
+    def _fit_levels(self, data: _Data, labels: npt.NDArray[np.intp] | None = None) -> None:
+        """Build every level of detail from the bound data (its representatives, weighted),
+        each in its level-0 node ``labels`` (default: its winner)."""
         from hecmap.levels import attach_levels, fit_levels
 
         level0 = Nodes(self.means_, self.covariances_, self.counts_)
@@ -1108,7 +1446,7 @@ class HECKohonen:
         weights = data.FT[-1]
         levels, _ = fit_levels(
             data.X,
-            self.predict(data.X),
+            self.predict(data.X) if labels is None else labels,
             level0,
             sizes,
             detail,
@@ -1199,11 +1537,22 @@ class HECKohonen:
         coef = _quadratic_coefficients(self.means_, A, data.origin)
         if not immature.any():
             lock[:] = -1
-            return _winners(data.F, coef, int(self.chunk_size))
-        live = lock[:, 0] >= 0
-        live[live] = immature[lock[live, 0]] & immature[lock[live, 1]]
-        lock[~live] = -1
-        return _winners(data.F, coef, int(self.chunk_size), immature, lock)
+            win, dist = _winners(data.F, coef, int(self.chunk_size))
+        else:
+            live = lock[:, 0] >= 0
+            live[live] = immature[lock[live, 0]] & immature[lock[live, 1]]
+            lock[~live] = -1
+            win, dist = _winners(data.F, coef, int(self.chunk_size), immature, lock)
+        pin = data.pin
+        if pin is not None:  # an update's stand-ins stay with their node (or its daughter)
+            held = pin >= 0
+            locked = held & (lock[:, 0] >= 0)
+            pin[locked] = win[locked]
+            fixed = np.flatnonzero(held & ~locked)
+            win[fixed] = pin[fixed]
+            own = np.einsum("np,pn->n", data.F[fixed], coef[:, pin[fixed]])
+            dist[fixed] = np.maximum(own, 0.0)
+        return win, dist
 
     def _batch_update(
         self, data: _Data, win: npt.NDArray[np.intp], dist: FloatArray, beta: float
@@ -1353,6 +1702,10 @@ class HECKohonen:
         (never the last one); their points' winners become -1."""
         maturity = int(self.maturity)
         dormant = (work.counts < int(self.prune_below)) & (work.age > maturity)
+        k = work.means.shape[0]
+        pin = data.pin
+        if pin is not None:  # in an update, a node with old points is never dormant
+            dormant &= np.bincount(pin[pin >= 0], minlength=k) == 0
         if dormant.all():
             dormant[np.argmax(work.age)] = False
         if not dormant.any():
@@ -1378,6 +1731,8 @@ class HECKohonen:
         lock = data.lock
         ok = lock[:, 0] >= 0
         lock[ok] = remap[lock[ok]]
+        if pin is not None:
+            pin[pin >= 0] = remap[pin[pin >= 0]]
         work.pruned = int(dormant.sum())
         work.win = remap[work.win]  # points of nodes pruned below prune_below map to -1
 
