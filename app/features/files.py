@@ -33,6 +33,7 @@ from app.upload import (
     safe_display_name,
 )
 from app.upload_notices import quiet_upload_notices
+from hecmap.model import UpdateStats
 
 __all__ = ["Files"]
 
@@ -275,7 +276,8 @@ class Files:
         )
         s.canvas.notify(
             "Map updated",
-            f"{parsed.name}: {new.shape[0]} points added; {before} -> {after} nodes",
+            f"{parsed.name}: {new.shape[0]} points added; {before} -> {after} nodes"
+            + _growth(getattr(s.model, "last_update_", None)),
             client_id,
             False,
         )
@@ -304,3 +306,16 @@ class Files:
     def close(self) -> None:
         """Stop the parser process."""
         self.parser.close()
+
+
+def _growth(stats: UpdateStats | None) -> str:
+    """What the update did with the points, for the notice: " (12 near the map, 2947 far ones
+    seeded new nodes, 3 sparse far ones not learned)"."""
+    if stats is None:
+        return ""
+    parts = [f"{stats.near} near the map"] if stats.near else []
+    if stats.seeded:
+        parts.append(f"{stats.seeded} far ones seeded new nodes")
+    if stats.ignored:
+        parts.append(f"{stats.ignored} sparse far ones not learned")
+    return f" ({', '.join(parts)})" if parts else ""
