@@ -667,6 +667,10 @@ class UpdateStats:
         Far points too sparse to make a node: outliers, not learned.
     removed : int
         Nodes removed by ``gone=``.
+    seeded_nodes, divided, pruned : int
+        Nodes the far points made, divisions during the update's epochs, and nodes born in
+        this update that were pruned again (``nodes_after = nodes_before - removed +
+        seeded_nodes + divided - pruned``).
     nodes_before, nodes_after : int
         Level-0 node counts before and after the update.
     seconds : float
@@ -679,6 +683,9 @@ class UpdateStats:
     seeded: int
     ignored: int
     removed: int
+    seeded_nodes: int
+    divided: int
+    pruned: int
     nodes_before: int
     nodes_after: int
     seconds: float
@@ -1240,7 +1247,14 @@ class HECKohonen:
         self._epoch(self._bind_data(X))
         return self
 
-    def update(self, X_new: npt.ArrayLike, *, explored: Any = None, gone: Any = None) -> HECKohonen:
+    def update(
+        self,
+        X_new: npt.ArrayLike,
+        *,
+        explored: Any = None,
+        gone: Any = None,
+        far: float = FAR_LEVEL,
+    ) -> HECKohonen:
         """Incremental learning (paper §2.3) that grows where the points are new and keeps the
         rest: a few epochs on the new points plus the old ones' stand-ins.
 
@@ -1249,20 +1263,23 @@ class HECKohonen:
            and again); they and their retained points are removed first. Nothing else is ever
            pruned by an update: a node keeps its old points' weight whether or not new ones
            reach it.
-        2. **Far points make new nodes.** A new point outside every node's calibrated
-           :data:`FAR_LEVEL` contour is *far*. Far points with at least ``prune_below`` far
-           points (themselves included) within one typical node size (the median major standard
-           deviation of the nodes) are seeded: the usual training (``fit`` with these
-           parameters, levels off) runs on them alone and its nodes of ``prune_below`` points or
-           more are appended. Sparser far points are outliers: a node made of them would be
+        2. **Far points make new nodes.** A new point outside every node's calibrated ``far``
+           contour (default :data:`FAR_LEVEL`; a tracker passes its novelty level) is *far*.
+           Far points with at least ``prune_below`` far points (themselves included) within
+           one typical node size (the median major standard deviation of the nodes) are
+           seeded: the usual training (``fit`` with these parameters, levels off) runs on them
+           alone and its nodes of ``prune_below`` points or more are appended, each holding the
+           points it won there. Sparser far points are outliers: a node made of them would be
            pruned at once, so they are not learned (``last_update_.ignored``).
         3. **The usual training, keeping.** ``update_epochs`` epochs (``rho`` at its final value,
            no neighbourhood) on the new points plus, for each old node, its retained points
            moved to carry exactly its mean and covariance and weighted by ``counts_ / r``
-           (:func:`_stand_ins`). The stand-ins never change node, so the new points compete,
-           an old node is its old statistics plus the new points it wins, and a node no new
-           point reaches keeps its mean and covariance (to rounding). Mitosis works as in
-           training; pruning only removes nodes born in this update.
+           (:func:`_stand_ins`). The stand-ins and the seeded points never change node (a
+           division shares them out between the daughters); the near points compete for every
+           node. So an old node is its old statistics plus the near points it wins, far points
+           never drag an old node, and a node no near point reaches keeps its mean and
+           covariance (to rounding). Mitosis works as in training; pruning only removes nodes
+           born in this update that lost their points.
 
         ``X_new`` may be empty (``(0, d)``: only ``gone`` and ``explored`` apply). ``explored``:
         the readings ``X_new`` came from (a :class:`hecmap.log.SonarLog`) or their swept area (a
@@ -1274,6 +1291,8 @@ class HECKohonen:
         self._check_fitted()
         self.validate()
         X_new = self._check_new(X_new)
+        if not (isinstance(far, numbers.Real) and 0.0 < float(far) < 1.0):
+            raise ValueError(f"far must be a contour level strictly between 0 and 1, got {far!r}")
         self._ensure_private()
         before = int(self.means_.shape[0])
         removed = 0
@@ -1282,19 +1301,17 @@ class HECKohonen:
         _check_span(
             np.concatenate([X_new, self.means_]), float(self.eps), "X_new with the map", NODE_SLACK
         )
-        far = self._far(X_new)
-        seed = np.zeros(far.shape, dtype=bool)
-        if far.sum() >= int(self.prune_below):
-            seed[far] = self._dense(X_new[far])
+        away = self._far(X_new, float(far))
+        seed = np.zeros(away.shape, dtype=bool)
+        if away.sum() >= int(self.prune_below):
+            seed[away] = self._dense(X_new[away])
         k_old = int(self.means_.shape[0])
-        kept = self._seed(X_new[seed]) if seed.any() else np.zeros(0, dtype=bool)
+        owner = self._seed(X_new[seed]) if seed.any() else np.zeros(0, dtype=np.intp)
         seeded = np.zeros_like(seed)
-        seeded[seed] = kept
-        train = X_new[~far | seeded]
-        data = self._bind_update(train, k_old)
+        seeded[seed] = owner >= 0
+        data = self._bind_update(X_new[~away], X_new[seed][owner >= 0], owner[owner >= 0], k_old)
         rho = float(self.rho_)
-        for _ in range(int(self.update_epochs)):
-            self._epoch(data, rho=rho, beta=0.0)
+        epochs = [self._epoch(data, rho=rho, beta=0.0) for _ in range(int(self.update_epochs))]
         if explored is not None:
             from hecmap import explored as explored_module
 
@@ -1306,7 +1323,7 @@ class HECKohonen:
         pin = cast(npt.NDArray[np.intp], data.pin)
         labels[pin >= 0] = pin[pin >= 0]
         self._fit_levels(data, labels)
-        n_far = int(far.sum())
+        n_far = int(away.sum())
         self.last_update_ = UpdateStats(
             points=int(X_new.shape[0]),
             near=int(X_new.shape[0]) - n_far,
@@ -1314,6 +1331,9 @@ class HECKohonen:
             seeded=int(seeded.sum()),
             ignored=n_far - int(seeded.sum()),
             removed=removed,
+            seeded_nodes=int(np.unique(owner[owner >= 0]).size),
+            divided=sum(e.split for e in epochs),
+            pruned=sum(e.pruned for e in epochs),
             nodes_before=before,
             nodes_after=int(self.means_.shape[0]),
             seconds=time.perf_counter() - t0,
@@ -1353,9 +1373,9 @@ class HECKohonen:
         )
         return n
 
-    def _far(self, X: FloatArray) -> npt.NDArray[np.bool_]:
-        """Which points lie outside every node's :data:`FAR_LEVEL` contour (calibrated once the
-        levels are built, else chi²(d))."""
+    def _far(self, X: FloatArray, p: float = FAR_LEVEL) -> npt.NDArray[np.bool_]:
+        """Which points lie outside every node's ``p``-contour (calibrated once the levels are
+        built, else chi²(d))."""
         if X.shape[0] == 0:
             return np.zeros(0, dtype=bool)
         nodes = self.nodes_
@@ -1369,7 +1389,7 @@ class HECKohonen:
             d2[s : s + step] = _winners(_features(X[s : s + step] - origin), coef, step)[1]
         cal = nodes.calibration
         level = special.chdtr(X.shape[1], d2) if cal is None else cal.level(d2)
-        return np.asarray(level > FAR_LEVEL)
+        return np.asarray(level > p)
 
     def _dense(self, X: FloatArray) -> npt.NDArray[np.bool_]:
         """Which far points have ``prune_below`` far points (themselves included) within the
@@ -1380,9 +1400,10 @@ class HECKohonen:
         near = cKDTree(X).query_ball_point(X, radius, return_length=True)
         return np.asarray(near >= int(self.prune_below))
 
-    def _seed(self, X: FloatArray) -> npt.NDArray[np.bool_]:
+    def _seed(self, X: FloatArray) -> npt.NDArray[np.intp]:
         """Train a map of these parameters on ``X`` alone (no levels) and append its nodes of
-        ``prune_below`` points or more; returns which points of ``X`` those nodes hold."""
+        ``prune_below`` points or more; returns the node of each point of ``X`` (-1: its node
+        was too small)."""
         params = self.get_params()
         params["random_state"] = self._rng
         params["n_nodes"] = max(1, min(int(self.n_nodes), X.shape[0] // int(self.prune_below)))
@@ -1391,8 +1412,10 @@ class HECKohonen:
                 params[name] = off
         sub = type(self)(**params).fit(X)
         good = np.asarray(sub.counts_) >= int(self.prune_below)
+        k_old = int(self.means_.shape[0])
+        slot = np.where(good, k_old + np.cumsum(good) - 1, -1)
         if not good.any():
-            return np.zeros(X.shape[0], dtype=bool)
+            return np.asarray(slot[sub.predict(X)], dtype=np.intp)
         k, d = sub.means_[good].shape
         self.means_ = np.concatenate([self.means_, sub.means_[good]])
         self.covariances_ = np.concatenate([self.covariances_, sub.covariances_[good]])
@@ -1401,11 +1424,14 @@ class HECKohonen:
         self._ks_pass = np.concatenate([self._ks_pass, np.full((k, _n_features(d)), np.nan)])
         self._sib = np.concatenate([self._sib, np.full(k, -1, dtype=np.intp)])
         self._fails = np.concatenate([self._fails, np.asarray(sub._fails)[good]])
-        return np.asarray(good[sub.predict(X)])
+        return np.asarray(slot[sub.predict(X)], dtype=np.intp)
 
-    def _bind_update(self, X: FloatArray, k_old: int) -> _Data:
-        """An update's training data: the new points ``X``, then the stand-ins of the first
-        ``k_old`` nodes' old points (:func:`_stand_ins`), pinned to their nodes."""
+    def _bind_update(
+        self, near: FloatArray, seeded: FloatArray, owner: npt.NDArray[np.intp], k_old: int
+    ) -> _Data:
+        """An update's training data: the ``near`` new points (free to win any node), the
+        ``seeded`` far ones pinned to the new nodes ``owner`` they made, then the stand-ins of
+        the first ``k_old`` nodes' old points (:func:`_stand_ins`), pinned to their nodes."""
         eps = float(self.eps)
         labels = np.asarray(self.retained_labels_, dtype=np.intp)
         ok = (labels >= 0) & (labels < k_old)
@@ -1417,16 +1443,18 @@ class HECKohonen:
             labels[ok],
             eps,
         )
-        every = np.concatenate([X, reps, self.means_])
+        every = np.concatenate([near, seeded, reps, self.means_])
         lo, hi = every.min(axis=0), every.max(axis=0)
         origin = lo + 0.5 * (hi - lo)
-        old = _build_data(reps, weight, None, origin, self._rng.random(reps.shape[0]))
-        old.points, old.pin = raw, node
-        if X.shape[0]:
-            new = _build_data(X, None, self.bin_size, origin, self._rng.random(X.shape[0]))
-            data = _join(new, old)
-        else:
-            data = old
+        data = _build_data(reps, weight, None, origin, self._rng.random(reps.shape[0]))
+        data.points, data.pin = raw, node
+        if seeded.shape[0]:
+            part = _build_data(seeded, None, None, origin, self._rng.random(seeded.shape[0]))
+            part.pin = owner.astype(np.intp)
+            data = _join(part, data)
+        if near.shape[0]:
+            part = _build_data(near, None, self.bin_size, origin, self._rng.random(near.shape[0]))
+            data = _join(part, data)
         data.signature = ("update", self.n_epochs_)
         self._data = data
         self._still = None
@@ -1704,7 +1732,7 @@ class HECKohonen:
         dormant = (work.counts < int(self.prune_below)) & (work.age > maturity)
         k = work.means.shape[0]
         pin = data.pin
-        if pin is not None:  # in an update, a node with old points is never dormant
+        if pin is not None:  # in an update, a node with old (or seeded) points never is
             dormant &= np.bincount(pin[pin >= 0], minlength=k) == 0
         if dormant.all():
             dormant[np.argmax(work.age)] = False

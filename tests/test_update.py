@@ -229,3 +229,28 @@ def test_inspector_upload_reports_growth(room_points: np.ndarray, tmp_path: Path
     after = f.session.n_nodes
     assert title == "Map updated" and after > before
     assert f"{before} -> {after} nodes" in body and "far ones seeded new nodes" in body, body
+
+
+def test_far_must_be_a_level(room_map: HECKohonen, room_points: np.ndarray) -> None:
+    for bad in (0.0, 1.0, -0.5, "high", float("nan")):
+        with pytest.raises(ValueError, match="far must be a contour level"):
+            copy.deepcopy(room_map).update(room_points[:5], far=bad)  # type: ignore[arg-type]
+
+
+def test_changed_floor_novelty_makes_nodes_at_the_new_box_and_drags_no_wall() -> None:
+    from hecmap.simulate import changed_world
+
+    world = changed_world()
+    m = HECKohonen(random_state=0).fit(world.log.points())
+    new = world.new_log.points()
+    x0, y0, x1, y1 = world.added[0].buffer(0.1).bounds
+    at_box = (new[:, 0] > x0) & (new[:, 0] < x1) & (new[:, 1] > y0) & (new[:, 1] < y1)
+    assert (m.confidence(new[at_box]) <= 0.9).mean() < 0.1  # the old map does not explain it
+    novel = new[m.confidence(new) > 0.9]  # what a tracker would call novelty at p = 0.9
+    u = copy.deepcopy(m).update(novel, far=0.9)
+    assert u.last_update_.seeded_nodes >= 1 and u.last_update_.near == 0
+    assert (u.confidence(new[at_box]) <= 0.9).mean() > 0.9  # the new box is modelled
+    k = m.nodes_.n_nodes
+    assert np.linalg.norm(u.means_[:k] - m.means_, axis=1).max() < 1e-6  # no wall moved
+    born = u.means_[k:]
+    assert np.min(np.linalg.norm(born - world.added_centers, axis=1)) < 0.5
