@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.stats import chi2
 
-__all__ = ["GRID", "Calibration", "calibrate", "loo_distances"]
+__all__ = ["GRID", "Calibration", "blend", "calibrate", "loo_distances"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -150,3 +150,25 @@ def calibrate(nodes: Any, X: npt.ArrayLike, labels: npt.ArrayLike) -> Calibratio
     r2 = np.quantile(np.where(np.isfinite(q), q, finite.max()), GRID)
     r = np.maximum.accumulate(np.sqrt(np.maximum(r2, 1e-12)))
     return Calibration(GRID, r, nodes.dim)
+
+
+def blend(calibrations: list[Calibration], weights: npt.ArrayLike) -> Calibration:
+    """One calibration for points of which a share ``weights[i]`` follows ``calibrations[i]``.
+
+    The share inside squared radius ``r²`` is the weighted mean of each one's
+    :meth:`Calibration.level`; that mixture is piecewise linear in ``r²`` between their knots, so
+    inverting it on the grid there is exact. An update uses it: nodes it did not change keep the
+    calibration measured on all their training points, the rest are measured on the new data.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    if len(calibrations) != w.size or not np.all(w >= 0) or not w.sum() > 0:
+        raise ValueError("blend needs one non-negative weight per calibration, not all zero")
+    w = w / w.sum()
+    dim = calibrations[0].dim
+    tail = 1.0 - np.geomspace(1e-3, 1e-6, 16)
+    knots = [c.radius(np.concatenate([c.p, tail])) ** 2 for c in calibrations]
+    d2 = np.unique(np.concatenate(knots))
+    share = sum(wi * c.level(d2) for wi, c in zip(w, calibrations, strict=True))
+    share = np.maximum.accumulate(np.asarray(share, dtype=np.float64))
+    r = np.sqrt(np.interp(GRID, share, d2))
+    return Calibration(GRID.copy(), np.maximum.accumulate(np.maximum(r, 1e-6)), dim)

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from hecmap.calibration import calibrate
+from hecmap.calibration import blend, calibrate
 from hecmap.compactness import grouped_ks
 from hecmap.nodes import Nodes
 
@@ -52,6 +52,7 @@ __all__ = [
     "pack_levels",
     "refine_level",
     "unpack_levels",
+    "update_levels",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -274,6 +275,112 @@ def fit_levels(
         levels.append(_calibrated(nodes, pts, lab))
         owners.append(lab)
     return tuple(levels), owners
+
+
+def update_levels(
+    old: Sequence[Nodes],
+    level0: Nodes,
+    same: npt.ArrayLike,
+    X: npt.ArrayLike,
+    labels: npt.ArrayLike,
+    min_points: Sequence[int] = DEFAULT_LEVELS,
+    detail_points: int | None = DEFAULT_DETAIL_POINTS,
+    *,
+    weights: npt.ArrayLike | None = None,
+    **options: Any,
+) -> tuple[Nodes, ...]:
+    """The levels of a map after an update, keeping what did not change.
+
+    ``same (K,)`` gives, for each node of the new ``level0``, the index of the node of
+    ``old[0]`` it is unchanged from, or -1. The finer levels inside an unchanged node are kept
+    as they were (they were fitted on all its points; an update only has stand-ins for them);
+    the other nodes are refined from ``X`` (their ``labels`` are level-0 nodes) as
+    :func:`fit_levels` does. Every level is then recalibrated on ``X``. When ``old`` has a
+    different number of levels, everything is refitted.
+    """
+    pts = np.asarray(X, dtype=np.float64)
+    lab = np.asarray(labels, dtype=np.intp)
+    same = np.asarray(same, dtype=np.intp)
+    w = None if weights is None else np.asarray(weights, dtype=np.float64)
+    old = check_levels(old)
+    n_levels = 1 + len(min_points) + (detail_points is not None)
+    changed = np.flatnonzero(same < 0)
+    pos = np.full(level0.n_nodes, -1, dtype=np.intp)
+    pos[changed] = np.arange(changed.size)
+    mine = pos[lab] >= 0
+    if len(old) != n_levels or (changed.size and not mine.any()):
+        return fit_levels(pts, lab, level0, min_points, detail_points, weights=w, **options)[0]
+    sub: tuple[Nodes, ...] = ()
+    if changed.size:
+        sub, _ = fit_levels(
+            pts[mine],
+            pos[lab[mine]],
+            level0.subset(changed),
+            min_points,
+            detail_points,
+            weights=None if w is None else w[mine],
+            **options,
+        )
+    old_share = float(level0.counts[same >= 0].sum()) / max(float(level0.counts.sum()), 1.0)
+
+    def calibrated(nodes: Nodes, was: Nodes, owner: IntArray) -> Nodes:
+        """Unchanged nodes keep their calibration (measured on all their points), the others
+        are measured on ``X``, blended by their shares of the points."""
+        if was.calibration is None or not changed.size:
+            return _calibrated(nodes, pts, owner) if was.calibration is None else _with(nodes, was)
+        fresh = calibrate(nodes, pts[mine], owner[mine])
+        cal = blend([was.calibration, fresh], [old_share, 1.0 - old_share])
+        return Nodes(nodes.means, nodes.covariances, nodes.counts, nodes.parents, cal)
+
+    levels = [calibrated(level0, old[0], lab)]
+    owner = lab
+    new_of_old = np.full(old[0].n_nodes, -1, dtype=np.intp)  # old node -> its index now
+    new_of_old[same[same >= 0]] = np.flatnonzero(same >= 0)
+    offset = 0  # where the refitted part of the level above starts
+    for depth in range(1, n_levels):
+        was = old[depth]
+        par = _parents_of(was)
+        kept = np.flatnonzero(new_of_old[par] >= 0)
+        parts_m, parts_c = [was.means[kept]], [was.covariances[kept]]
+        parts_n, parts_p = [was.counts[kept]], [new_of_old[par[kept]]]
+        if sub:
+            s = sub[depth]
+            sp = _parents_of(s)
+            parts_m.append(s.means)
+            parts_c.append(s.covariances)
+            parts_n.append(s.counts)
+            parts_p.append(changed[sp] if depth == 1 else offset + sp)
+        parents = np.concatenate(parts_p).astype(np.int64)
+        nodes = Nodes(
+            np.concatenate(parts_m),
+            np.concatenate(parts_c),
+            np.concatenate(parts_n),
+            parents,
+        )
+        owner = _nearest_child(
+            pts,
+            owner,
+            _families(parents.astype(np.intp), levels[-1].n_nodes),
+            nodes.means,
+            _whiteners(nodes.covariances),
+        )
+        levels.append(calibrated(nodes, was, owner))
+        new_of_old = np.full(was.n_nodes, -1, dtype=np.intp)
+        new_of_old[kept] = np.arange(kept.size)
+        offset = kept.size
+    return check_levels(levels)
+
+
+def _with(nodes: Nodes, was: Nodes) -> Nodes:
+    """``nodes`` with the calibration of ``was``."""
+    return Nodes(nodes.means, nodes.covariances, nodes.counts, nodes.parents, was.calibration)
+
+
+def _parents_of(nodes: Nodes) -> IntArray:
+    """The ``parents`` of a finer level as an index array (a finer level always has them)."""
+    if nodes.parents is None:
+        raise ValueError("a finer level needs its parents")
+    return np.asarray(nodes.parents, dtype=np.intp)
 
 
 def _calibrated(nodes: Nodes, X: FloatArray, labels: IntArray) -> Nodes:

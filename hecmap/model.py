@@ -1295,9 +1295,14 @@ class HECKohonen:
             raise ValueError(f"far must be a contour level strictly between 0 and 1, got {far!r}")
         self._ensure_private()
         before = int(self.means_.shape[0])
+        old_levels = self._current_levels()
+        origin = np.arange(before)  # each node's index in old_levels
         removed = 0
         if gone is not None:
-            removed = self._remove_nodes(_node_mask(gone, before))
+            mask = _node_mask(gone, before)
+            removed = self._remove_nodes(mask)
+            origin = origin[~mask]
+        ref = (self.means_, self.covariances_, self.counts_)
         _check_span(
             np.concatenate([X_new, self.means_]), float(self.eps), "X_new with the map", NODE_SLACK
         )
@@ -1319,10 +1324,15 @@ class HECKohonen:
             if not isinstance(explored, Polygon | MultiPolygon):
                 more = explored_module.swept_area(explored)
             self.explored_ = explored_module.grow(getattr(self, "explored_", None), more)
+        same = self._restore_unchanged(*ref)
         labels = self.predict(data.X)
         pin = cast(npt.NDArray[np.intp], data.pin)
         labels[pin >= 0] = pin[pin >= 0]
-        self._fit_levels(data, labels)
+        if old_levels is not None:  # unchanged nodes keep their finer levels
+            same = np.where(same >= 0, origin[np.maximum(same, 0)], -1)
+            self._fit_levels(data, labels, (old_levels, same))
+        else:
+            self._fit_levels(data, labels)
         n_far = int(away.sum())
         self.last_update_ = UpdateStats(
             points=int(X_new.shape[0]),
@@ -1339,6 +1349,27 @@ class HECKohonen:
             seconds=time.perf_counter() - t0,
         )
         return self
+
+    def _restore_unchanged(
+        self, means: FloatArray, covs: FloatArray, counts: IntArray
+    ) -> npt.NDArray[np.intp]:
+        """After an update's epochs: the old nodes (the first ``len(means)`` slots, where they
+        stay) that came back with their count and, to rounding (1e-6 of their size), their
+        mean and covariance get their old values back exactly. Returns, for every node, the
+        old node it is unchanged from, or -1."""
+        k = means.shape[0]
+        scale = np.sqrt(np.trace(covs, axis1=1, axis2=2))
+        dm = np.linalg.norm(self.means_[:k] - means, axis=1)
+        dc = np.linalg.norm(self.covariances_[:k] - covs, axis=(1, 2))
+        same_k = (np.asarray(self.counts_[:k]) == counts) & (dm <= 1e-6 * scale)
+        same_k &= dc <= 1e-6 * scale**2
+        if same_k.any():
+            self.means_, self.covariances_ = self.means_.copy(), self.covariances_.copy()
+            self.means_[:k][same_k] = means[same_k]
+            self.covariances_[:k][same_k] = covs[same_k]
+        out = np.full(self.means_.shape[0], -1, dtype=np.intp)
+        out[:k][same_k] = np.flatnonzero(same_k)
+        return out
 
     def _check_new(self, X_new: npt.ArrayLike) -> FloatArray:
         """``X_new`` checked like ``X``, except that it may have no rows."""
@@ -1462,30 +1493,37 @@ class HECKohonen:
 
     # -- levels of detail ---------------------------------------------------------------------
 
-    def _fit_levels(self, data: _Data, labels: npt.NDArray[np.intp] | None = None) -> None:
+    def _fit_levels(
+        self,
+        data: _Data,
+        labels: npt.NDArray[np.intp] | None = None,
+        keep: tuple[tuple[Nodes, ...], npt.NDArray[np.intp]] | None = None,
+    ) -> None:
         """Build every level of detail from the bound data (its representatives, weighted),
-        each in its level-0 node ``labels`` (default: its winner)."""
-        from hecmap.levels import attach_levels, fit_levels
+        each in its level-0 node ``labels`` (default: its winner). With ``keep = (old levels,
+        same)`` the nodes unchanged since those levels keep their finer levels
+        (:func:`hecmap.levels.update_levels`)."""
+        from hecmap.levels import attach_levels, fit_levels, update_levels
 
         level0 = Nodes(self.means_, self.covariances_, self.counts_)
         grows = self.mitosis and self._fixed_rho is None
         sizes = tuple(int(m) for m in self.levels) if grows else ()
         detail = None if not grows or self.detail_points is None else int(self.detail_points)
         weights = data.FT[-1]
-        levels, _ = fit_levels(
-            data.X,
-            self.predict(data.X) if labels is None else labels,
-            level0,
-            sizes,
-            detail,
-            weights=None if np.all(weights == 1.0) else weights,
-            eps=float(self.eps),
-            alpha=float(self.alpha),
-            calibrated=bool(self.calibrated),
-            law=str(self.law),
-            split_radius=float(self.split_radius),
-            max_nodes=4 * int(self.max_nodes),
-        )
+        options: dict[str, Any] = {
+            "weights": None if np.all(weights == 1.0) else weights,
+            "eps": float(self.eps),
+            "alpha": float(self.alpha),
+            "calibrated": bool(self.calibrated),
+            "law": str(self.law),
+            "split_radius": float(self.split_radius),
+            "max_nodes": 4 * int(self.max_nodes),
+        }
+        lab = self.predict(data.X) if labels is None else labels
+        if keep is None:
+            levels, _ = fit_levels(data.X, lab, level0, sizes, detail, **options)
+        else:
+            levels = update_levels(keep[0], level0, keep[1], data.X, lab, sizes, detail, **options)
         attach_levels(self, levels)
 
     @property

@@ -254,3 +254,48 @@ def test_changed_floor_novelty_makes_nodes_at_the_new_box_and_drags_no_wall() ->
     assert np.linalg.norm(u.means_[:k] - m.means_, axis=1).max() < 1e-6  # no wall moved
     born = u.means_[k:]
     assert np.min(np.linalg.norm(born - world.added_centers, axis=1)) < 0.5
+
+
+def _ancestors(levels: tuple, depth: int) -> np.ndarray:
+    from hecmap.levels import level_labels
+
+    return level_labels(levels, np.arange(levels[depth].n_nodes), depth)
+
+
+@pytest.mark.parametrize("case", ["one point", "shifted room"])
+def test_unchanged_nodes_keep_their_finer_levels(
+    room_map: HECKohonen,
+    updated: HECKohonen,
+    room_points: np.ndarray,
+    case: str,
+) -> None:
+    m = copy.deepcopy(room_map).update(room_points[:1]) if case == "one point" else updated
+    old, new = room_map.levels_, m.levels_
+    k = room_map.nodes_.n_nodes
+    same = np.flatnonzero(
+        np.all(m.means_[:k] == room_map.means_, axis=1)
+        & np.all(m.covariances_[:k] == room_map.covariances_, axis=(1, 2))
+    )
+    assert same.size >= k - 1  # bit for bit: the nodes no point reached got their values back
+    for depth in range(1, len(old)):
+        mine = np.isin(_ancestors(old, depth), same)
+        kept = {tuple(p) for p in new[depth].means}
+        assert all(tuple(p) in kept for p in old[depth].means[mine])  # the same finer nodes
+        assert np.isin(_ancestors(new, depth), same).sum() == mine.sum()
+    # the calibration moves only by the changed nodes' share
+    for a, b in zip(old, new, strict=True):
+        assert abs(b.calibration.radius(0.9) - a.calibration.radius(0.9)) < 0.2
+
+
+def test_blend_mixes_calibrations_by_share() -> None:
+    from hecmap.calibration import GRID, Calibration, blend
+
+    a = Calibration(GRID, np.sqrt(-2.0 * np.log1p(-GRID)))  # chi-square in 2-D
+    b = Calibration(GRID, 2.0 * a.radii)  # twice as wide
+    np.testing.assert_allclose(blend([a, a], [0.3, 0.7]).radii, a.radii, rtol=1e-9)
+    mixed = blend([a, b], [0.5, 0.5])
+    r = float(mixed.radius(0.6))
+    share = 0.5 * a.level(r**2) + 0.5 * b.level(r**2)
+    assert abs(float(share) - 0.6) < 1e-3 and a.radius(0.6) < r < b.radius(0.6)
+    with pytest.raises(ValueError, match="one non-negative weight per calibration"):
+        blend([a, b], [1.0])
