@@ -286,22 +286,28 @@ def update_levels(
     min_points: Sequence[int] = DEFAULT_LEVELS,
     detail_points: int | None = DEFAULT_DETAIL_POINTS,
     *,
+    fresh: npt.ArrayLike | None = None,
     weights: npt.ArrayLike | None = None,
     **options: Any,
 ) -> tuple[Nodes, ...]:
-    """The levels of a map after an update, keeping what did not change.
+    """The levels of a map after an update, keeping what the update did not remake.
 
-    ``same (K,)`` gives, for each node of the new ``level0``, the index of the node of
-    ``old[0]`` it is unchanged from, or -1. The finer levels inside an unchanged node are kept
-    as they were (they were fitted on all its points; an update only has stand-ins for them);
-    the other nodes are refined from ``X`` (their ``labels`` are level-0 nodes) as
-    :func:`fit_levels` does. Every level is then recalibrated on ``X``. When ``old`` has a
-    different number of levels, everything is refitted.
+    ``same (K,)`` gives, for each node of the new ``level0``, the node of ``old[0]`` it
+    continues (the same node, perhaps with new points), or -1 for a node the update made (seeded,
+    or a daughter). The finer levels inside a continued node are kept (they were fitted on all
+    its points; an update only has stand-ins for those), and the ``fresh`` points of ``X`` in it
+    (default: all) are added to the finer nodes they fall in, down the tree, as the model adds
+    them to level 0 (old statistics plus the new points). Nodes the update made are refined from
+    their points of ``X`` (``labels`` are level-0 nodes) as :func:`fit_levels` does. Each level's
+    calibration is the old one for the continued nodes, blended by share
+    (:func:`hecmap.calibration.blend`) with one measured on the remade nodes' points. When
+    ``old`` has a different number of levels, everything is refitted.
     """
     pts = np.asarray(X, dtype=np.float64)
     lab = np.asarray(labels, dtype=np.intp)
     same = np.asarray(same, dtype=np.intp)
     w = None if weights is None else np.asarray(weights, dtype=np.float64)
+    new_pts = np.ones(pts.shape[0], dtype=bool) if fresh is None else np.asarray(fresh, bool)
     old = check_levels(old)
     n_levels = 1 + len(min_points) + (detail_points is not None)
     changed = np.flatnonzero(same < 0)
@@ -332,6 +338,8 @@ def update_levels(
         cal = blend([was.calibration, fresh], [old_share, 1.0 - old_share])
         return Nodes(nodes.means, nodes.covariances, nodes.counts, nodes.parents, cal)
 
+    eps = float(options.get("eps", 1e-4))
+    grow = ~mine & new_pts  # new points in continued nodes
     levels = [calibrated(level0, old[0], lab)]
     owner = lab
     new_of_old = np.full(old[0].n_nodes, -1, dtype=np.intp)  # old node -> its index now
@@ -351,24 +359,57 @@ def update_levels(
             parts_n.append(s.counts)
             parts_p.append(changed[sp] if depth == 1 else offset + sp)
         parents = np.concatenate(parts_p).astype(np.int64)
-        nodes = Nodes(
-            np.concatenate(parts_m),
-            np.concatenate(parts_c),
-            np.concatenate(parts_n),
-            parents,
-        )
-        owner = _nearest_child(
-            pts,
-            owner,
-            _families(parents.astype(np.intp), levels[-1].n_nodes),
-            nodes.means,
-            _whiteners(nodes.covariances),
-        )
+        means, covs = np.concatenate(parts_m), np.concatenate(parts_c)
+        counts = np.concatenate(parts_n)
+        families = _families(parents.astype(np.intp), levels[-1].n_nodes)
+        owner = _nearest_child(pts, owner, families, means, _whiteners(covs))
+        if grow.any():
+            means, covs, counts = _absorb(
+                means, covs, counts, pts[grow], None if w is None else w[grow], owner[grow], eps
+            )
+        nodes = Nodes(means, covs, counts, parents)
         levels.append(calibrated(nodes, was, owner))
         new_of_old = np.full(was.n_nodes, -1, dtype=np.intp)
         new_of_old[kept] = np.arange(kept.size)
         offset = kept.size
     return check_levels(levels)
+
+
+def _absorb(
+    means: FloatArray,
+    covs: FloatArray,
+    counts: npt.NDArray[np.int64],
+    X: FloatArray,
+    w: FloatArray | None,
+    lab: IntArray,
+    eps: float,
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64]]:
+    """Nodes ``(means, covs (eps I included), counts)`` with the points ``X`` (weights ``w``)
+    added to the nodes ``lab``: the exact pooled mean and covariance of old and new points."""
+    k, d = means.shape
+    w = np.ones(X.shape[0]) if w is None else w
+    n0 = counts.astype(np.float64)
+    add = np.bincount(lab, w, k)
+    n = n0 + add
+    has = add > 0
+    dx = X - means[lab]  # about the old mean: exact far from the origin
+    sums = np.stack([np.bincount(lab, w * dx[:, i], k) for i in range(d)], axis=1)
+    shift = sums / np.maximum(n, 1e-300)[:, None]
+    dev = dx - shift[lab]  # about the new mean
+    iu, ju = np.triu_indices(d)
+    pairs = zip(iu, ju, strict=True)
+    s2 = np.stack([np.bincount(lab, w * dev[:, i] * dev[:, j], k) for i, j in pairs], 1)
+    scatter = np.zeros((k, d, d))
+    scatter[:, iu, ju] = s2
+    scatter[:, ju, iu] = s2
+    scatter += n0[:, None, None] * (covs - eps * np.eye(d))
+    scatter += n0[:, None, None] * shift[:, :, None] * shift[:, None, :]
+    out_m, out_c = means.copy(), covs.copy()
+    out_m[has] = means[has] + shift[has]
+    out_c[has] = scatter[has] / n[has, None, None] + eps * np.eye(d)
+    out_n = counts.copy()
+    out_n[has] = np.rint(n[has]).astype(np.int64)
+    return out_m, out_c, out_n
 
 
 def _with(nodes: Nodes, was: Nodes) -> Nodes:

@@ -1316,6 +1316,7 @@ class HECKohonen:
         seeded[seed] = owner >= 0
         data = self._bind_update(X_new[~away], X_new[seed][owner >= 0], owner[owner >= 0], k_old)
         rho = float(self.rho_)
+        pin0 = cast(npt.NDArray[np.intp], data.pin).copy()
         epochs = [self._epoch(data, rho=rho, beta=0.0) for _ in range(int(self.update_epochs))]
         if explored is not None:
             from hecmap import explored as explored_module
@@ -1324,13 +1325,17 @@ class HECKohonen:
             if not isinstance(explored, Polygon | MultiPolygon):
                 more = explored_module.swept_area(explored)
             self.explored_ = explored_module.grow(getattr(self, "explored_", None), more)
-        same = self._restore_unchanged(*ref)
+        self._restore_unchanged(*ref)
         labels = self.predict(data.X)
         pin = cast(npt.NDArray[np.intp], data.pin)
         labels[pin >= 0] = pin[pin >= 0]
-        if old_levels is not None:  # unchanged nodes keep their finer levels
-            same = np.where(same >= 0, origin[np.maximum(same, 0)], -1)
-            self._fit_levels(data, labels, (old_levels, same))
+        if old_levels is not None:  # the old nodes that did not divide keep their finer levels
+            stand_in = (pin0 >= 0) & (pin0 < k_old)
+            divided = np.zeros(k_old, dtype=bool)
+            divided[pin0[stand_in & (pin != pin0)]] = True
+            same = np.full(self.means_.shape[0], -1, dtype=np.intp)
+            same[:k_old] = np.where(divided, -1, origin)
+            self._fit_levels(data, labels, (old_levels, same, ~stand_in))
         else:
             self._fit_levels(data, labels)
         n_far = int(away.sum())
@@ -1350,13 +1355,10 @@ class HECKohonen:
         )
         return self
 
-    def _restore_unchanged(
-        self, means: FloatArray, covs: FloatArray, counts: IntArray
-    ) -> npt.NDArray[np.intp]:
+    def _restore_unchanged(self, means: FloatArray, covs: FloatArray, counts: IntArray) -> None:
         """After an update's epochs: the old nodes (the first ``len(means)`` slots, where they
         stay) that came back with their count and, to rounding (1e-6 of their size), their
-        mean and covariance get their old values back exactly. Returns, for every node, the
-        old node it is unchanged from, or -1."""
+        mean and covariance get their old values back exactly."""
         k = means.shape[0]
         scale = np.sqrt(np.trace(covs, axis1=1, axis2=2))
         dm = np.linalg.norm(self.means_[:k] - means, axis=1)
@@ -1367,9 +1369,6 @@ class HECKohonen:
             self.means_, self.covariances_ = self.means_.copy(), self.covariances_.copy()
             self.means_[:k][same_k] = means[same_k]
             self.covariances_[:k][same_k] = covs[same_k]
-        out = np.full(self.means_.shape[0], -1, dtype=np.intp)
-        out[:k][same_k] = np.flatnonzero(same_k)
-        return out
 
     def _check_new(self, X_new: npt.ArrayLike) -> FloatArray:
         """``X_new`` checked like ``X``, except that it may have no rows."""
@@ -1497,12 +1496,12 @@ class HECKohonen:
         self,
         data: _Data,
         labels: npt.NDArray[np.intp] | None = None,
-        keep: tuple[tuple[Nodes, ...], npt.NDArray[np.intp]] | None = None,
+        keep: tuple[tuple[Nodes, ...], npt.NDArray[np.intp], npt.NDArray[np.bool_]] | None = None,
     ) -> None:
         """Build every level of detail from the bound data (its representatives, weighted),
         each in its level-0 node ``labels`` (default: its winner). With ``keep = (old levels,
-        same)`` the nodes unchanged since those levels keep their finer levels
-        (:func:`hecmap.levels.update_levels`)."""
+        same, fresh)`` the nodes that continue old ones keep their finer levels, grown by the
+        fresh points (:func:`hecmap.levels.update_levels`)."""
         from hecmap.levels import attach_levels, fit_levels, update_levels
 
         level0 = Nodes(self.means_, self.covariances_, self.counts_)
@@ -1523,7 +1522,10 @@ class HECKohonen:
         if keep is None:
             levels, _ = fit_levels(data.X, lab, level0, sizes, detail, **options)
         else:
-            levels = update_levels(keep[0], level0, keep[1], data.X, lab, sizes, detail, **options)
+            old, same, fresh = keep
+            levels = update_levels(
+                old, level0, same, data.X, lab, sizes, detail, fresh=fresh, **options
+            )
         attach_levels(self, levels)
 
     @property

@@ -282,6 +282,9 @@ def test_unchanged_nodes_keep_their_finer_levels(
         kept = {tuple(p) for p in new[depth].means}
         assert all(tuple(p) in kept for p in old[depth].means[mine])  # the same finer nodes
         assert np.isin(_ancestors(new, depth), same).sum() == mine.sum()
+        if case == "one point":  # the touched node keeps its finer nodes, one grows by it
+            assert new[depth].n_nodes == old[depth].n_nodes
+            assert new[depth].counts.sum() == old[depth].counts.sum() + 1
     # the calibration moves only by the changed nodes' share
     for a, b in zip(old, new, strict=True):
         assert abs(b.calibration.radius(0.9) - a.calibration.radius(0.9)) < 0.2
