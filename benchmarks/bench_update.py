@@ -9,7 +9,9 @@
 2. *Small updates*: one point, five points, four scattered far points, and a second run of the
    whole room: what happened to the points (near, far, seeded, ignored), node counts (target:
    one point changes none), divisions, the largest old-node displacement, the time.
-3. *The changed floor* (:func:`hecmap.simulate.changed_world`: a 0.6 m box added in room D,
+3. *Repeated small updates* (a tracker's pattern): 30 updates of 3 of the map's own points on
+   the room and the floor maps: levels and the detail level's calibration kept, time each.
+4. *The changed floor* (:func:`hecmap.simulate.changed_world`: a 0.6 m box added in room D,
    room A's table removed): the floor's map updated with the whole new run, or with its
    novelty at p = 0.9 only (``far=0.9``, what a tracker feeds), then the nodes on the removed
    table taken away with ``gone=`` (chosen here by the table's known outline; the tracker
@@ -172,6 +174,53 @@ def _small(repeats: int) -> Table:
     return table
 
 
+def _repeated(n_updates: int) -> Table:
+    """A tracker's pattern: many updates of a few points each, on the room and the floor."""
+    from hecmap.io import load_log
+    from hecmap.model import HECKohonen
+
+    table = Table(
+        title=f"update: {n_updates} updates of 3 points each (a tracker's pattern)",
+        columns=[
+            "map",
+            "nodes per level before",
+            "after",
+            "detail level 0.9 radius before",
+            "after",
+            "largest node move (m)",
+            "median s per update",
+        ],
+    )
+    for name in ("room", "floor"):
+        X = load_log(name).points()
+        m = HECKohonen(random_state=0).fit(X)
+        before = [lv.n_nodes for lv in m.levels_]
+        r0 = float(m.levels_[-1].radius(0.9))
+        u = copy.deepcopy(m)
+        pick = np.random.default_rng(0).permutation(X.shape[0])[: 3 * n_updates]
+        times = []
+        for i in range(n_updates):
+            t0 = time.perf_counter()
+            u.update(X[pick[3 * i : 3 * i + 3]])
+            times.append(time.perf_counter() - t0)
+        dm, _, _ = _moved(m, u)
+        table.add(
+            name,
+            "/".join(map(str, before)),
+            "/".join(str(lv.n_nodes) for lv in u.levels_),
+            round(r0, 3),
+            round(float(u.levels_[-1].radius(0.9)), 3),
+            dm,
+            round(float(np.median(times)), 3),
+        )
+    table.notes.append(
+        "The points are the map's own (random ones): near, so they join the nodes and the finer "
+        "nodes they fall in; nothing is refitted. Before the finer levels were kept, 30 such "
+        "updates took the room's level 1 from 42 to 36 nodes and the detail radius to 4.31."
+    )
+    return table
+
+
 def _changed_floor(repeats: int) -> Table:
     from shapely.geometry import Point
 
@@ -255,11 +304,17 @@ def _changed_floor(repeats: int) -> Table:
 
 
 def run(quick: bool, data: Path) -> list[Table]:
-    """Three tables; ``data`` is unused (the bundled room and floor only)."""
+    """Four tables; ``data`` is unused (the bundled room and floor only)."""
     del data
     seeds = [0] if quick else [0, 1, 2, 3, 4]
     repeats = 1 if quick else 3
-    return [_shifted(seeds, repeats), _small(repeats), _changed_floor(repeats)]
+    n_updates = 10 if quick else 30
+    return [
+        _shifted(seeds, repeats),
+        _small(repeats),
+        _repeated(n_updates),
+        _changed_floor(repeats),
+    ]
 
 
 if __name__ == "__main__":

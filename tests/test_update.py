@@ -302,3 +302,13 @@ def test_blend_mixes_calibrations_by_share() -> None:
     assert abs(float(share) - 0.6) < 1e-3 and a.radius(0.6) < r < b.radius(0.6)
     with pytest.raises(ValueError, match="one non-negative weight per calibration"):
         blend([a, b], [1.0])
+
+
+def test_many_small_updates_keep_the_levels(room_map: HECKohonen, room_points: np.ndarray) -> None:
+    m = copy.deepcopy(room_map)
+    for i in range(20):  # a tracker's pattern: a few points per window
+        m.update(room_points[3 * i : 3 * i + 3])
+    assert [lv.n_nodes for lv in m.levels_] == [lv.n_nodes for lv in room_map.levels_]
+    for a, b in zip(room_map.levels_, m.levels_, strict=True):
+        assert abs(b.calibration.radius(0.9) / a.calibration.radius(0.9) - 1.0) < 0.05
+    assert int(m.levels_[-1].counts.sum()) == int(room_map.levels_[-1].counts.sum()) + 60
