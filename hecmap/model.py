@@ -923,7 +923,8 @@ class HECKohonen:
     retained_per_node : int, default 32
         Points kept per node (a seeded subsample) for :meth:`update`.
     update_epochs : int, default 5
-        Epochs :meth:`update` runs on new plus retained points.
+        Epochs :meth:`update` runs on the new points plus the retained ones (which stand for
+        the old points of their nodes).
     chunk_size : int, default 65536
         Points per block when scoring distances (bounds memory on big logs).
     bin_size : float or None, default None
@@ -961,6 +962,8 @@ class HECKohonen:
     retained_labels_ : (R,) int64
     n_features_in_ : int
     history_ : list of EpochStats
+    last_update_ : UpdateStats
+        What the last :meth:`update` did with its points (set by :meth:`update`).
     nodes_ : hecmap.nodes.Nodes
         Level 0 (the same nodes as ``means_``, ``covariances_``, ``counts_``), calibrated.
     levels_ : tuple of hecmap.nodes.Nodes
@@ -1283,9 +1286,10 @@ class HECKohonen:
 
         ``X_new`` may be empty (``(0, d)``: only ``gone`` and ``explored`` apply). ``explored``:
         the readings ``X_new`` came from (a :class:`hecmap.log.SonarLog`) or their swept area (a
-        shapely polygon), added to the map's ``explored_`` space. The levels of detail are
-        rebuilt from the same data; ``last_update_`` (an :class:`UpdateStats`) says what
-        happened to the points.
+        shapely polygon), added to the map's ``explored_`` space. The levels of detail of every
+        old node that did not divide are kept, grown by its new points; new nodes and daughters
+        get theirs from the update's data (:func:`hecmap.levels.update_levels`).
+        ``last_update_`` (an :class:`UpdateStats`) says what happened to the points.
         """
         t0 = time.perf_counter()
         self._check_fitted()
