@@ -62,6 +62,7 @@ import numpy.typing as npt
 from scipy import special
 from shapely.geometry import MultiPolygon, Polygon
 
+from hecmap.calibration import Calibration
 from hecmap.compactness import LAWS, grouped_ks
 from hecmap.levels import DEFAULT_DETAIL_POINTS, DEFAULT_LEVELS
 from hecmap.nodes import Nodes, principal_axes
@@ -1299,18 +1300,20 @@ class HECKohonen:
             raise ValueError(f"far must be a contour level strictly between 0 and 1, got {far!r}")
         self._ensure_private()
         before = int(self.means_.shape[0])
-        old_levels = self._current_levels()
-        origin = np.arange(before)  # each node's index in old_levels
-        removed = 0
-        if gone is not None:
-            mask = _node_mask(gone, before)
-            removed = self._remove_nodes(mask)
-            origin = origin[~mask]
-        ref = (self.means_, self.covariances_, self.counts_)
+        mask = None if gone is None else _node_mask(gone, before)
         _check_span(
             np.concatenate([X_new, self.means_]), float(self.eps), "X_new with the map", NODE_SLACK
         )
-        away = self._far(X_new, float(far))
+        # everything is checked: from here on the map changes
+        old_levels = self._current_levels()
+        calibration = self.nodes_.calibration
+        origin = np.arange(before)  # each node's index in old_levels
+        removed = 0
+        if mask is not None:
+            removed = self._remove_nodes(mask)
+            origin = origin[~mask]
+        ref = (self.means_, self.covariances_, self.counts_)
+        away = self._far(X_new, float(far), calibration)
         seed = np.zeros(away.shape, dtype=bool)
         if away.sum() >= int(self.prune_below):
             seed[away] = self._dense(X_new[away])
@@ -1407,9 +1410,11 @@ class HECKohonen:
         )
         return n
 
-    def _far(self, X: FloatArray, p: float = FAR_LEVEL) -> npt.NDArray[np.bool_]:
-        """Which points lie outside every node's ``p``-contour (calibrated once the levels are
-        built, else chi²(d))."""
+    def _far(
+        self, X: FloatArray, p: float = FAR_LEVEL, calibration: Calibration | None = None
+    ) -> npt.NDArray[np.bool_]:
+        """Which points lie outside every node's ``p``-contour (with ``calibration``, default the
+        map's own once its levels are built, else chi²(d))."""
         if X.shape[0] == 0:
             return np.zeros(0, dtype=bool)
         nodes = self.nodes_
@@ -1421,7 +1426,7 @@ class HECKohonen:
         step = _score_rows(coef.shape[1], int(self.chunk_size))
         for s in range(0, X.shape[0], step):
             d2[s : s + step] = _winners(_features(X[s : s + step] - origin), coef, step)[1]
-        cal = nodes.calibration
+        cal = nodes.calibration if calibration is None else calibration
         level = special.chdtr(X.shape[1], d2) if cal is None else cal.level(d2)
         return np.asarray(level > p)
 

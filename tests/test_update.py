@@ -312,3 +312,11 @@ def test_many_small_updates_keep_the_levels(room_map: HECKohonen, room_points: n
     for a, b in zip(room_map.levels_, m.levels_, strict=True):
         assert abs(b.calibration.radius(0.9) / a.calibration.radius(0.9) - 1.0) < 0.05
     assert int(m.levels_[-1].counts.sum()) == int(room_map.levels_[-1].counts.sum()) + 60
+
+
+def test_a_refused_update_changes_nothing(room_map: HECKohonen) -> None:
+    m = copy.deepcopy(room_map)
+    with pytest.raises(ValueError, match="X_new with the map spans"):
+        m.update(np.full((5, 2), 1e200), gone=[0, 1])  # checked before anything is removed
+    np.testing.assert_array_equal(m.means_, room_map.means_)
+    assert m.retained_points_.shape == room_map.retained_points_.shape
