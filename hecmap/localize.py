@@ -46,6 +46,9 @@ Example::
     g = global_localize({"room": m1, "floor": m2}, scan)
     g.map, g.pose, g.margin                        # which room, where, how far ahead
 
+Following a robot along a whole run (a window of readings at a time, predicted from odometry and
+corrected by this climb) is :func:`track` (it lives in :mod:`hecmap.tracking`, re-exported here).
+
 """
 
 from __future__ import annotations
@@ -1222,3 +1225,14 @@ def global_localize(
         seconds=seconds,
         per_map=per_map,
     )
+
+
+def __getattr__(name: str) -> Any:
+    """``track``, ``iter_track`` and ``Tracker`` live in :mod:`hecmap.tracking` (which imports
+    this module): they are looked up there on first use, so either module can be imported
+    first."""
+    if name in ("track", "iter_track", "Tracker"):
+        from hecmap import tracking
+
+        return getattr(tracking, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

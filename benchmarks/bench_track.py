@@ -1,0 +1,369 @@
+"""Follow a robot through its map (issue 15): drift correction, a changed world, real drift.
+
+**Drift correction** (intel-lab and fr079, laser logs turned into 16-transducer sonar by
+:func:`hecmap.sonar.emulate_sonar`; their poses are SLAM-corrected, the best truth there is).
+The log is split in time: the map is built from the first half (``HECKohonen().fit`` with
+defaults; a 5 cm ``CertaintyGrid``; the raw points as a ``PointMap``); the second half is
+tracked from its true first pose with its odometry replaced by a seeded drifting one
+(:func:`drifted`): every increment between consecutive readings is scaled by 1.05 in
+translation (5 % of distance), turned by 2° per metre driven, plus Gaussian noise of 1 % of the
+distance in translation and 0.5° per metre (and 1 % of the turn) in heading. The same tracker
+(:func:`hecmap.tracking.track`, defaults) runs on the three maps. ATE is the RMSE of the
+position and heading errors of the window poses against the true poses of the windows' reference
+readings, with no alignment (the run starts in the map's frame; ``evo_ape`` without ``-a``);
+"windows/s" is windows tracked per second of wall time (the machine is shared: an upper bound
+of the cost), "x real time" the log's seconds per wall second.
+
+**Changed world** (the bundled floor, plan edited here, not in ``static_data``): the cabinet of
+room E removed and a 0.6 m x 0.5 m box added in room C (:func:`changed_floor`); a new run is
+simulated with drifting odometry and tracked through the map of the original floor log, then
+again with ``update=True``. Reported: distance of the nearest "added" change to the box, the
+"removed" change to the cabinet, false changes (any other), the share of the box's points
+explained (inside a node's 0.9 contour) by the updated map, and how far the nodes modelling
+unchanged walls moved (level-0 nodes farther than 1.5 m from both edits, matched to the nearest
+updated node).
+
+**Real drift** (the Crazyflie bag, 4 ToF beams; its poses are its own drifting odometry): the map
+of its first half in time, the second half tracked with its own odometry from its first pose.
+Only odometry exists, so "ATE vs log" measures how far the tracker pulls the run from its own
+odometry onto the first half's map, not an error against truth; the share of windows matched is
+the figure that matters.
+
+Run: ``python -m benchmarks.bench_track [--quick] [--json OUT]``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import Table, main_for
+from hecmap import se2
+
+#: The drift of the benchmark (and of the tracking test): scale, heading bias, noises.
+SCALE = 0.05
+HEADING_PER_M = math.radians(2.0)
+NOISE_XY = 0.01
+NOISE_HEADING_PER_M = math.radians(0.5)
+NOISE_TURN = 0.01
+
+#: The edits of the changed floor: the removed feature's label and the added box (m).
+REMOVED_LABEL = "cabinet, room E"
+ADDED_BOX = (16.0, 3.7, 16.6, 4.2)
+
+
+def drifted(
+    poses: np.ndarray,
+    seed: int = 0,
+    *,
+    scale: float = SCALE,
+    heading_per_m: float = HEADING_PER_M,
+    noise_xy: float = NOISE_XY,
+    noise_heading_per_m: float = NOISE_HEADING_PER_M,
+    noise_turn: float = NOISE_TURN,
+) -> np.ndarray:
+    """Drifting odometry ``(N, 3)`` of true ``poses (N, 3)``: each increment between consecutive
+    poses (in the robot frame) scaled by ``1 + scale``, turned by ``heading_per_m`` per metre,
+    plus seeded Gaussian noise (``noise_xy`` x distance; ``noise_heading_per_m`` x distance +
+    ``noise_turn`` x |turn|), then integrated from the first pose. Equal consecutive poses (the
+    readings of one ring) stay equal."""
+    p = np.asarray(poses, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    inc = se2.between(p[:-1], p[1:])
+    d = np.hypot(inc[:, 0], inc[:, 1])
+    n = inc.shape[0]
+    xy = inc[:, :2] * (1.0 + scale) + rng.standard_normal((n, 2)) * (noise_xy * d)[:, None]
+    turn = (
+        inc[:, 2]
+        + heading_per_m * d
+        + rng.standard_normal(n) * (noise_heading_per_m * d + noise_turn * np.abs(inc[:, 2]))
+    )
+    # Integrate: heading first (a cumulative sum), then each step turned by the heading before it.
+    theta = p[0, 2] + np.concatenate(([0.0], np.cumsum(turn)))
+    steps = se2.apply(np.column_stack((np.zeros(n), np.zeros(n), theta[:-1])), xy)
+    out = np.empty_like(p)
+    out[:, :2] = p[0, :2] + np.vstack((np.zeros((1, 2)), np.cumsum(steps, axis=0)))
+    out[:, 2] = se2.wrap(theta)
+    return out
+
+
+def with_poses(log: Any, poses: np.ndarray) -> Any:
+    import dataclasses
+
+    return dataclasses.replace(log, pose=np.asarray(poses, dtype=np.float64))
+
+
+def changed_floor() -> tuple[Any, Any, Any]:
+    """The bundled floor with the cabinet of room E removed and a box added in room C:
+    ``(plan, added polygon, removed polygon)``."""
+    from shapely.geometry import box, shape
+
+    from hecmap.data import bundled_plan
+    from hecmap.io.floorplan import plan_from_geojson
+
+    path = bundled_plan("floor")
+    assert path is not None
+    doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    removed = [f for f in doc["features"] if f["properties"].get("label") == REMOVED_LABEL]
+    doc["features"] = [f for f in doc["features"] if f not in removed]
+    added = box(*ADDED_BOX)
+    doc["features"].append(
+        {
+            "type": "Feature",
+            "properties": {"role": "obstacle", "label": "added box, room C"},
+            "geometry": {
+                "type": "Polygon",
+                "coordinates": [list(map(list, added.exterior.coords))],
+            },
+        }
+    )
+    doc["name"] = "floor (changed)"
+    return plan_from_geojson(json.dumps(doc)), added, shape(removed[0]["geometry"])
+
+
+def ate(track: Any, truth: np.ndarray) -> tuple[float, float]:
+    """RMSE of position (m) and heading (deg) of the window poses against ``truth (N, 3)``,
+    the log's true poses (indexed by reading) at the windows' reference readings."""
+    ref = np.array([w.stop - 1 for w in track.windows], dtype=np.intp)
+    return pose_rmse(track.poses, truth[ref])
+
+
+def pose_rmse(poses: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    if poses.shape[0] == 0:
+        return math.nan, math.nan
+    e = np.hypot(*(poses[:, :2] - truth[:, :2]).T)
+    h = np.degrees(se2.angle_diff(poses[:, 2], truth[:, 2]))
+    return float(np.sqrt(np.mean(e**2))), float(np.sqrt(np.mean(h**2)))
+
+
+def split_in_time(log: Any) -> tuple[Any, Any]:
+    """The readings of the first and the second half of ``log``'s time span (whole scans)."""
+    t_mid = 0.5 * (float(log.time.min()) + float(log.time.max()))
+    first_scan_time = np.zeros(len(log))
+    ids, start = np.unique(log.scan, return_index=True)
+    first_scan_time = log.time[start][np.searchsorted(ids, log.scan)]
+    early = first_scan_time < t_mid
+    return log.subset(early), log.subset(~early)
+
+
+# --- (a) drift correction ------------------------------------------------------------------
+
+
+def drift_rows(name: str, log: Any, seed: int, max_windows: int | None) -> list[list[Any]]:
+    from hecmap.grid import CertaintyGrid
+    from hecmap.localize import PointMap
+    from hecmap.model import HECKohonen
+    from hecmap.tracking import track
+
+    first, second = split_in_time(log)
+    if max_windows is not None:
+        from hecmap.tracking import default_window, window_bounds
+
+        b = window_bounds(second, default_window(second))
+        stop = int(b[min(max_windows, b.size - 1)])
+        second = second.subset(np.arange(len(second)) < stop)
+    truth = second.pose.copy()
+    run = with_poses(second, drifted(truth, seed))
+    pts = first.points()
+    maps: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    maps["hec"] = HECKohonen(random_state=seed).fit(pts)
+    build = {"hec": time.perf_counter() - t0}
+    t0 = time.perf_counter()
+    maps["grid"] = CertaintyGrid.from_log(first, resolution=0.05)
+    build["grid"] = time.perf_counter() - t0
+    maps["points"] = PointMap(pts)
+    build["points"] = 0.0
+    rows: list[list[Any]] = []
+    odo_xy = odo_deg = math.nan
+    span = float(second.time.max() - second.time.min()) if len(second) else math.nan
+    for kind, m in maps.items():
+        r = track(m, run, start=truth[0])
+        xy, deg = ate(r, truth)
+        if kind == "hec":
+            ref = np.array([w.stop - 1 for w in r.windows], dtype=np.intp)
+            odo_xy, odo_deg = pose_rmse(r.odometry, truth[ref])
+            rows.append([name, "odometry (drifting)", len(r.windows), r.window, round(odo_xy, 3),
+                         round(odo_deg, 2), "", "", "", ""])  # fmt: skip
+        label = {"hec": "HEC tracking", "grid": "same tracker, grid", "points": "same, point map"}
+        rows.append(
+            [
+                name,
+                label[kind],
+                len(r.windows),
+                r.window,
+                round(xy, 3),
+                round(deg, 2),
+                f"{100 * r.matched_share:.0f}%",
+                round(r.windows_per_second, 1),
+                round(span / r.seconds, 1) if r.seconds > 0 else "",
+                round(build[kind], 2),
+            ]
+        )
+    return rows
+
+
+def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
+    from benchmarks.bench_localize import _sonar
+    from hecmap.io import load_log
+
+    t = Table(
+        "Drift correction: map of the first half, track the second half from its true first pose "
+        "with drifting odometry (5 %, 2°/m, noise)",
+        ["log", "poses", "windows", "window", "ATE (m)", "ATE (°)", "matched", "windows/s",
+         "x real time", "map build s"],
+    )  # fmt: skip
+    logs = [
+        ("intel-lab (emulated sonar)", data / "intel-lab" / "intel-corrected.log"),
+        ("fr079 (emulated sonar)", data / "fr079" / "freiburg-079-corrected.log"),
+    ]
+    for name, path in logs:
+        if not path.is_file():
+            t.notes.append(f"{name}: {path} not found, skipped")
+            continue
+        if quick and "fr079" in name:
+            t.notes.append("--quick: fr079 left out (the full run has it)")
+            continue
+        for row in drift_rows(name, _sonar(load_log(path)), seed, 20 if quick else None):
+            t.add(*row)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    t.notes.append(
+        "Targets: HEC ATE < 0.15 m on both logs, no worse than either baseline, >= 10 windows/s. "
+        f"Load average {load:.1f} on {os.cpu_count()} cores during the run (shared machine: "
+        "windows/s are lower bounds of the speed)."
+    )
+    if quick:
+        t.notes.append("--quick: the first 20 windows of the second half only")
+    return t
+
+
+# --- (b) a changed world -------------------------------------------------------------------
+
+
+def changed_table(seed: int = 7) -> Table:
+    from shapely.geometry import Point
+
+    from hecmap import load_log
+    from hecmap.model import HECKohonen
+    from hecmap.simulate import simulate_log
+    from hecmap.tracking import track
+
+    plan, added, removed = changed_floor()
+    model = HECKohonen(random_state=0).fit(load_log("floor").points())
+    true_log = simulate_log(plan, seed=seed, spacing=0.2)
+    truth = true_log.pose.copy()
+    run = with_poses(true_log, drifted(truth, seed))
+    t = Table(
+        "A changed world: the floor with a cabinet removed and a box added, tracked through "
+        "the original floor's map",
+        ["run", "windows", "ATE (m)", "added found (m from box)", "removed found (m from "
+         "cabinet)", "false changes", "box points explained", "wall nodes moved (median / max "
+         "cm)", "nodes", "seconds"],
+    )  # fmt: skip
+    box_pts = true_log.points()
+    near_box = np.array([added.distance(Point(*q)) < 0.1 for q in box_pts])
+    box_pts = box_pts[near_box]
+    for update in (False, True):
+        r = track(model, run, start=truth[0], update=update)
+        xy, _ = ate(r, truth)
+        adds = [c for c in r.changes if c.kind == "added"]
+        rems = [c for c in r.changes if c.kind == "removed"]
+        d_add = [added.distance(Point(*c.center)) for c in adds]
+        d_rem = [removed.distance(Point(*c.center)) for c in rems]
+        hit_add = [d for d in d_add if d <= 0.5]
+        hit_rem = [d for d in d_rem if d <= 1.0]
+        false = (len(d_add) - min(1, len(hit_add))) + (len(d_rem) - min(1, len(hit_rem)))
+        explained = moved = "-"
+        nodes = f"{model.nodes_.n_nodes}"
+        if update and r.model is not None:
+            from hecmap.localize import make_scorer
+
+            new = r.model
+            fine = make_scorer(new)
+            explained = f"{100 * float(np.mean(fine.explained(box_pts))):.0f}%"
+            m0 = model.nodes_.means
+            keep = np.array(
+                [added.distance(Point(*q)) > 1.5 and removed.distance(Point(*q)) > 1.5 for q in m0]
+            )
+            d = np.hypot(*(m0[keep, None, :] - new.nodes_.means[None, :, :]).transpose(2, 0, 1))
+            shift = 100 * d.min(axis=1)
+            moved = f"{np.median(shift):.2f} / {shift.max():.2f}"
+            nodes = f"{model.nodes_.n_nodes} -> {new.nodes_.n_nodes}"
+        t.add(
+            "update=True" if update else "track only",
+            len(r.windows),
+            round(xy, 3),
+            round(min(d_add), 3) if d_add else "not found",
+            round(min(d_rem), 3) if d_rem else "not found",
+            false,
+            explained,
+            moved,
+            nodes,
+            round(r.seconds, 1),
+        )
+    t.notes.append(
+        "Targets: the added box reported within 0.5 m; no false change (counted: changes that are "
+        "neither the box within 0.5 m nor the cabinet within 1 m); after update the box's points "
+        "explained at p = 0.9 and unchanged-wall nodes moving < 5 cm. Box points: the run's "
+        "returns within 0.1 m of the box; explained by the updated map's finest level (the "
+        "scorer localization uses)."
+    )
+    return t
+
+
+# --- (c) real drift ----------------------------------------------------------------------------
+
+
+def drone_table(data: Path) -> Table:
+    from hecmap.io import load_log
+    from hecmap.model import HECKohonen
+    from hecmap.tracking import track
+
+    t = Table(
+        "Real drift: the Crazyflie bag's second half tracked through the map of its first half, "
+        "on its own odometry",
+        ["log", "windows", "window", "matched", "ATE vs log (m)", "ATE vs log (°)", "windows/s"],
+    )
+    path = data / "crazyflie-multiranger" / "rice.bag"
+    if not path.is_file():
+        t.notes.append(f"{path} not found, skipped")
+        return t
+    log = load_log(path)
+    first, second = split_in_time(log)
+    model = HECKohonen(random_state=0).fit(first.points())
+    r = track(model, second)
+    xy, deg = ate(r, second.pose)
+    t.add("crazyflie rice (4-beam ToF)", len(r.windows), r.window, f"{100 * r.matched_share:.0f}%",
+          round(xy, 3), round(deg, 2), round(r.windows_per_second, 1))  # fmt: skip
+    reasons: dict[str, int] = {}
+    for w in r.windows:
+        if w.reason:
+            key = w.reason.split(" ")[0] if "points" in w.reason else "low confidence"
+            key = "too few points" if "points" in w.reason else key
+            reasons[key] = reasons.get(key, 0) + 1
+    if reasons:
+        t.notes.append("unmatched windows: " + ", ".join(f"{k} {v}" for k, v in reasons.items()))
+    t.notes.append(
+        "The log's poses are its own drifting odometry (the only poses it has): the ATE is the "
+        "correction the tracker applies, not an error against truth."
+    )
+    return t
+
+
+def run(quick: bool, data: Path) -> list[Table]:
+    return [drift_table(data, quick), changed_table(), drone_table(data)]
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    main_for(run, argv)
+
+
+if __name__ == "__main__":
+    main()

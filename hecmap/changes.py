@@ -1,0 +1,486 @@
+"""Change detection: what a tracked run sees that its map does not, and what it no longer sees.
+
+A tracker (:mod:`hecmap.tracking`) places each window of readings in the map; this module judges
+the placed points against the map's nodes, window after window, and keeps the evidence.
+
+*Added* (something new in the world). A point is *novel* when it lies outside every node's
+calibrated contour at a high confidence (:data:`NOVELTY_P` = 0.99; the whitened distance of
+:meth:`hecmap.nodes.Nodes.radius`): even a node's far tail would not produce it. One novel point
+is nothing (a sonar echo off a corner, a residual pose error); novelty that comes back *at the
+same place* in several windows is a change. The evidence is binned on a fixed lattice of
+``cell`` metres: a cell is a candidate when novel points are at least ``min_share`` of all the
+tracked points that fell in it (a wall the map explains, seen with some stray echoes beside it,
+stays unchanged); 8-connected candidate cells form a cluster, and a cluster whose novel points
+came from at least ``persist`` distinct windows and number at least ``min_points`` is reported as
+an ``"added"`` :class:`Change` (centre, extent, the windows that saw it).
+
+*Removed* (something gone). A return at range ``r`` says the beam found nothing nearer: the
+segment from the sensor to ``margin`` metres short of the point crossed free space. A node whose
+*core* (its calibrated contour at :data:`CORE_P` = 0.5) such segments cross again and again,
+while it explains hardly any of the points (``hits``: points whose nearest node, by whitened
+distance, it is and that lie inside its :data:`~hecmap.localize.EXPLAINED_P` contour), has lost
+its support: at least ``min_passes`` crossings, from at least ``persist`` windows, and
+``hits <= hit_share * passes``. Such nodes, grouped where their 2-sigma boxes touch, are
+reported as a ``"removed"`` change naming them (indices into the map's nodes).
+
+Rays and nodes are tested in one batch per window (numpy, rays x nodes, chunked); the cell
+evidence is a dense grid that grows as the run leaves it. Nothing here knows about poses: the
+caller gives world points and the sensor positions they were measured from.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from hecmap.nodes import Nodes
+
+__all__ = [
+    "CELL",
+    "CORE_P",
+    "NOVELTY_P",
+    "Change",
+    "ChangeDetector",
+]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: A point outside every node's contour at this confidence is novel (the map cannot explain it).
+NOVELTY_P = 0.99
+#: A beam crossing a node inside this contour crosses its core (the node's body, not its tail).
+CORE_P = 0.5
+#: Side of the evidence lattice (m): about a sonar return's placement error after tracking.
+CELL = 0.25
+
+# Rays x nodes per batch in the removal test (three float64 arrays of this many pairs x 2).
+_CHUNK = 400_000
+# Cells added around the run when the evidence grid grows (so it grows rarely).
+_GROW = 16
+
+
+@dataclass(frozen=True, eq=False)
+class Change:
+    """One detected change of the world.
+
+    Attributes
+    ----------
+    kind : str
+        ``"added"`` (novel points persisting at one place) or ``"removed"`` (nodes the beams see
+        through).
+    center : (2,)
+        Where (m): the mean of the cluster's novel points, or of the removed nodes' means.
+    size : (2,)
+        Extent in x and y (m): of the novel points, or of the removed nodes' 2-sigma boxes.
+    windows : tuple of int
+        The windows that saw it (novel points there, or beams through the nodes).
+    n_points : int
+        Novel points in the cluster (``"added"``), beams through the nodes (``"removed"``).
+    nodes : tuple of int
+        The removed nodes (indices into the map's nodes); empty for ``"added"``.
+    """
+
+    kind: str
+    center: FloatArray
+    size: FloatArray
+    windows: tuple[int, ...]
+    n_points: int
+    nodes: tuple[int, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values."""
+        return {
+            "kind": self.kind,
+            "center": [float(v) for v in self.center],
+            "size": [float(v) for v in self.size],
+            "windows": list(self.windows),
+            "n_points": int(self.n_points),
+            "nodes": list(self.nodes),
+        }
+
+
+class _Cells:
+    """Per-cell sums on a fixed lattice of ``cell`` metres, stored densely and grown on demand.
+
+    Cells are named by their integer lattice coordinates ``floor(xy / cell)``, so a cell keeps its
+    name when the dense block grows.
+    """
+
+    _FIELDS = ("n_all", "n_novel", "learned")
+
+    def __init__(self, cell: float) -> None:
+        self.cell = float(cell)
+        self.lo = np.zeros(2, dtype=np.int64)  # lattice coordinates of block[0, 0] (x, y)
+        self.shape = (0, 0)  # (nx, ny)
+        self.n_all = np.zeros((0, 0), dtype=np.int64)
+        self.n_novel = np.zeros((0, 0), dtype=np.int64)
+        self.learned = np.zeros((0, 0), dtype=bool)
+
+    def keys(self, world: FloatArray) -> IntArray:
+        """Lattice coordinates ``(M, 2)`` of world points, the block grown to hold them."""
+        keys = np.floor(world / self.cell).astype(np.int64)
+        if keys.shape[0]:
+            self._cover(keys.min(axis=0), keys.max(axis=0))
+        return keys
+
+    def _cover(self, kmin: IntArray, kmax: IntArray) -> None:
+        hi = self.lo + np.array(self.shape, dtype=np.int64)  # exclusive
+        if self.shape[0] and np.all(kmin >= self.lo) and np.all(kmax < hi):
+            return
+        new_lo = np.minimum(self.lo, kmin - _GROW) if self.shape[0] else kmin - _GROW
+        new_hi = np.maximum(hi, kmax + 1 + _GROW) if self.shape[0] else kmax + 1 + _GROW
+        shape = (int(new_hi[0] - new_lo[0]), int(new_hi[1] - new_lo[1]))
+        off = self.lo - new_lo
+        for name in self._FIELDS:
+            old = getattr(self, name)
+            grown = np.zeros(shape, dtype=old.dtype)
+            if old.size:
+                grown[off[0] : off[0] + old.shape[0], off[1] : off[1] + old.shape[1]] = old
+            setattr(self, name, grown)
+        self.lo, self.shape = new_lo, shape
+
+    def index(self, keys: IntArray) -> tuple[IntArray, IntArray]:
+        """Block indices ``(i, j)`` of lattice coordinates (already covered)."""
+        return keys[:, 0] - self.lo[0], keys[:, 1] - self.lo[1]
+
+
+class ChangeDetector:
+    """The evidence of change over a tracked run (see the module docstring for the rules).
+
+    Parameters
+    ----------
+    nodes
+        The map's nodes (a :class:`~hecmap.nodes.Nodes`; nodes that won no point take no part),
+        or None for a map without nodes (a grid, a point map): then the caller says which points
+        are novel, and only ``"added"`` changes are found.
+    p : float
+        Novelty contour (default :data:`NOVELTY_P`).
+    core_p : float
+        The core a beam must cross to count against a node (default :data:`CORE_P`).
+    explained_p : float
+        A node explains a point inside this contour of it (default 0.9, as localization).
+    cell : float
+        Side of the evidence lattice, m (default :data:`CELL`).
+    persist : int
+        Distinct windows a change must be seen in (default 3: a robot driving past an obstacle
+        sees it in several consecutive windows; one or two windows of novelty are a bad match).
+    min_share : float
+        Share of a cell's tracked points that must be novel for it to be a candidate (default 0.5).
+    min_points : int
+        Novel points an added cluster needs (default 12, about one sonar ring's returns).
+    margin : float
+        Beams count as free up to this far short of their return (m, default 0.3: the sonar's
+        range noise and the tracker's placement error, so a beam ending on a node does not cross
+        its core).
+    min_passes : int
+        Crossings a node needs before it can be removed (default 8).
+    hit_share : float
+        A node is removed only while it explains at most this share of its crossings
+        (default 0.1).
+    """
+
+    def __init__(
+        self,
+        nodes: Nodes | None,
+        *,
+        p: float = NOVELTY_P,
+        core_p: float = CORE_P,
+        explained_p: float = 0.9,
+        cell: float = CELL,
+        persist: int = 3,
+        min_share: float = 0.5,
+        min_points: int = 12,
+        margin: float = 0.3,
+        min_passes: int = 8,
+        hit_share: float = 0.1,
+    ) -> None:
+        for name, value in (("p", p), ("core_p", core_p), ("explained_p", explained_p)):
+            if not 0.0 < value < 1.0:
+                raise ValueError(f"{name} must be in (0, 1), got {value}")
+        if not (cell > 0 and math.isfinite(cell)):
+            raise ValueError(f"cell must be a positive number of metres, got {cell}")
+        if persist < 1 or min_points < 1 or min_passes < 1:
+            raise ValueError("persist, min_points and min_passes must be >= 1")
+        if not 0.0 <= min_share <= 1.0 or not 0.0 <= hit_share <= 1.0:
+            raise ValueError("min_share and hit_share must be in [0, 1]")
+        if margin < 0:
+            raise ValueError(f"margin must be >= 0, got {margin}")
+        self.p, self.core_p, self.explained_p = float(p), float(core_p), float(explained_p)
+        self.persist, self.min_share, self.min_points = int(persist), float(min_share), min_points
+        self.margin, self.min_passes, self.hit_share = float(margin), min_passes, float(hit_share)
+        self._cells = _Cells(cell)
+        self._novel_pts: list[FloatArray] = []
+        self._novel_keys: list[IntArray] = []
+        self._novel_win: list[IntArray] = []
+        self._handed = np.zeros(0, dtype=bool)
+        self._settled: tuple[Change, ...] = ()
+        self._cache: tuple[Change, ...] | None = None
+        self.bind(nodes)
+
+    # -- the map --------------------------------------------------------------------------------
+
+    def bind(self, nodes: Nodes | None) -> None:
+        """Judge the coming windows against ``nodes`` (a new map after an update): the removal
+        evidence starts afresh (node indices change; removals found so far are kept, naming the
+        nodes of the map they were found in), the novelty evidence is kept."""
+        if hasattr(self, "_passes"):
+            self._settled = self._settled + self._removed()
+        self.nodes = nodes
+        if nodes is not None and (nodes.dim != 2 or nodes.n_nodes == 0):
+            shape = nodes.means.shape
+            raise ValueError(f"change detection needs a 2-D map with nodes, got means {shape}")
+        if nodes is not None:
+            live = nodes.counts > 0
+            self._ids = np.flatnonzero(live if live.any() else np.ones(nodes.n_nodes, dtype=bool))
+            self._means = nodes.means[self._ids]
+            self._whiteners = nodes.whiteners[self._ids]
+            self._sigma = nodes.sigmas[self._ids, 0]
+            self._r2_novel = float(nodes.radius(self.p, calibrated=True)) ** 2
+            self._r2_core = float(nodes.radius(self.core_p, calibrated=True)) ** 2
+            self._r2_hit = float(nodes.radius(self.explained_p, calibrated=True)) ** 2
+            k = self._ids.size
+        else:
+            self._ids = np.zeros(0, dtype=np.int64)
+            k = 0
+        self._passes = np.zeros(k, dtype=np.int64)
+        self._hits = np.zeros(k, dtype=np.int64)
+        self._pass_windows = np.zeros(k, dtype=np.int64)
+        self._last_pass = np.full(k, -1, dtype=np.int64)
+        self._pass_log: list[tuple[int, IntArray]] = []
+        self._cache = None
+
+    def _near(self, lo: FloatArray, hi: FloatArray) -> npt.NDArray[np.intp]:
+        """Live nodes (indices into the live arrays) whose 4-sigma box meets the box
+        ``[lo, hi]``: the only ones a window's points and beams can come near."""
+        r = 4.0 * self._sigma[:, None]
+        meets = np.all((self._means - r <= hi) & (self._means + r >= lo), axis=1)
+        return np.flatnonzero(meets)
+
+    def _whitened(self, world: FloatArray, near: npt.NDArray[np.intp]) -> FloatArray:
+        """Squared whitened distances ``(M, K')`` of world points to the live nodes ``near``."""
+        w, m = self._whiteners[near], self._means[near]
+        dx = world[:, 0, None] - m[None, :, 0]
+        dy = world[:, 1, None] - m[None, :, 1]
+        y0 = w[:, 0, 0] * dx + w[:, 0, 1] * dy
+        y1 = w[:, 1, 0] * dx + w[:, 1, 1] * dy
+        return np.asarray(y0 * y0 + y1 * y1)
+
+    def novelty(self, world: FloatArray) -> BoolArray:
+        """Which world points ``(M, 2)`` lie outside every node's ``p`` contour (all False
+        without nodes)."""
+        world = np.asarray(world, dtype=np.float64).reshape(-1, 2)
+        if self.nodes is None or world.shape[0] == 0:
+            return np.zeros(world.shape[0], dtype=bool)
+        near = self._near(world.min(axis=0), world.max(axis=0))
+        if near.size == 0:
+            return np.ones(world.shape[0], dtype=bool)
+        return np.asarray(self._whitened(world, near).min(axis=1) > self._r2_novel)
+
+    # -- one window -----------------------------------------------------------------------------
+
+    def observe(
+        self,
+        window: int,
+        world: FloatArray,
+        origins: FloatArray,
+        novel: BoolArray | None = None,
+    ) -> BoolArray:
+        """Add one tracked window's evidence; returns which of its points are novel.
+
+        ``world (M, 2)``: the window's points placed in the map; ``origins (M, 2)``: where each
+        was measured from (the transducer, in the world); ``novel``: which points are novel when
+        the detector has no nodes (else computed here, and this argument must be None).
+        """
+        world = np.asarray(world, dtype=np.float64).reshape(-1, 2)
+        origins = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
+        if origins.shape != world.shape:
+            raise ValueError(f"origins {origins.shape} do not match the points {world.shape}")
+        m = world.shape[0]
+        if self.nodes is not None and m:
+            both = np.vstack((world, origins))
+            near = self._near(both.min(axis=0), both.max(axis=0))
+            if near.size:
+                q = self._whitened(world, near)
+                nearest = q.argmin(axis=1)
+                q_min = q[np.arange(m), nearest]
+                flags = q_min > self._r2_novel
+                np.add.at(self._hits, near[nearest[q_min <= self._r2_hit]], 1)
+                self._count_passes(window, origins, world, near)
+            else:
+                flags = np.ones(m, dtype=bool)
+        elif novel is not None:
+            flags = np.asarray(novel, dtype=bool).reshape(m)
+        else:
+            flags = np.zeros(m, dtype=bool)
+        if m:
+            cells = self._cells
+            keys = cells.keys(world)
+            i, j = cells.index(keys)
+            # A learned cell keeps its verdict: the map there is the updated map's business.
+            count = ~cells.learned[i, j]
+            np.add.at(cells.n_all, (i[count], j[count]), 1)
+            new = flags & count
+            np.add.at(cells.n_novel, (i[new], j[new]), 1)
+            if new.any():
+                self._novel_pts.append(world[new])
+                self._novel_keys.append(keys[new])
+                self._novel_win.append(np.full(int(new.sum()), window, dtype=np.int64))
+        self._cache = None
+        return flags
+
+    def _count_passes(
+        self, window: int, origins: FloatArray, world: FloatArray, near: npt.NDArray[np.intp]
+    ) -> None:
+        """Beams (sensor to ``margin`` short of the return) crossing the cores of the nodes
+        ``near``: per beam and node, the closest point of the segment in whitened space."""
+        d = world - origins
+        length = np.hypot(d[:, 0], d[:, 1])
+        long = length > self.margin + 1e-9
+        if not long.any():
+            return
+        s = origins[long]
+        v = d[long] * ((length[long] - self.margin) / length[long])[:, None]
+        w, m = self._whiteners[near], self._means[near]
+        k = near.size
+        crossed = np.zeros(k, dtype=np.int64)
+        step = max(1, _CHUNK // max(k, 1))
+        for lo in range(0, s.shape[0], step):
+            dx = s[lo : lo + step, 0, None] - m[None, :, 0]
+            dy = s[lo : lo + step, 1, None] - m[None, :, 1]
+            a0 = w[:, 0, 0] * dx + w[:, 0, 1] * dy  # the segment's start, whitened (R, K)
+            a1 = w[:, 1, 0] * dx + w[:, 1, 1] * dy
+            vx, vy = v[lo : lo + step, 0, None], v[lo : lo + step, 1, None]
+            v0 = w[:, 0, 0] * vx + w[:, 0, 1] * vy  # its direction, whitened (R, K)
+            v1 = w[:, 1, 0] * vx + w[:, 1, 1] * vy
+            vv = np.maximum(v0 * v0 + v1 * v1, 1e-300)
+            t = np.clip(-(a0 * v0 + a1 * v1) / vv, 0.0, 1.0)
+            c0, c1 = a0 + t * v0, a1 + t * v1
+            crossed += (c0 * c0 + c1 * c1 <= self._r2_core).sum(axis=0)
+        hit = crossed > 0
+        if hit.any():
+            ids = near[hit]
+            self._passes[ids] += crossed[hit]
+            fresh = self._last_pass[ids] != window
+            self._pass_windows[ids[fresh]] += 1
+            self._last_pass[ids] = window
+            self._pass_log.append((window, ids))
+
+    # -- the verdict ----------------------------------------------------------------------------
+
+    @property
+    def changes(self) -> tuple[Change, ...]:
+        """The changes the evidence so far supports: added clusters, then removed node groups."""
+        if self._cache is None:
+            self._cache = self._added() + self._settled + self._removed()
+        return self._cache
+
+    def _added_labels(self) -> tuple[IntArray, int]:
+        from scipy import ndimage
+
+        cells = self._cells
+        n_all, n_novel = cells.n_all, cells.n_novel
+        candidate = (n_novel > 0) & (n_novel >= self.min_share * n_all)
+        labels, count = ndimage.label(candidate, structure=np.ones((3, 3), dtype=bool))
+        return np.asarray(labels, dtype=np.int64), int(count)
+
+    def _novel(self) -> tuple[FloatArray, IntArray, IntArray]:
+        if not self._novel_pts:
+            return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return (
+            np.concatenate(self._novel_pts),
+            np.concatenate(self._novel_keys),
+            np.concatenate(self._novel_win),
+        )
+
+    def _cluster_members(self) -> list[npt.NDArray[np.intp]]:
+        """Per qualifying added cluster, the indices of its novel points (in arrival order)."""
+        pts, keys, win = self._novel()
+        if pts.shape[0] == 0:
+            return []
+        labels, count = self._added_labels()
+        i, j = self._cells.index(keys)
+        lab = labels[i, j]
+        order = np.argsort(lab, kind="stable")
+        bounds = np.searchsorted(lab[order], np.arange(1, count + 2))
+        out = []
+        for c in range(count):
+            sel = order[bounds[c] : bounds[c + 1]]
+            if sel.size < self.min_points or np.unique(win[sel]).size < self.persist:
+                continue
+            out.append(np.sort(sel))
+        return out
+
+    def _added(self) -> tuple[Change, ...]:
+        all_pts, _, all_win = self._novel()
+        out = []
+        for sel in self._cluster_members():
+            pts, win = all_pts[sel], all_win[sel]
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            windows = tuple(int(w) for w in np.unique(win))
+            out.append(Change("added", pts.mean(axis=0), hi - lo, windows, int(pts.shape[0])))
+        return tuple(out)
+
+    def _gone(self) -> BoolArray:
+        """Which live nodes lost their support (crossed often, from enough windows, unused)."""
+        return np.asarray(
+            (self._passes >= self.min_passes)
+            & (self._pass_windows >= self.persist)
+            & (self._hits <= self.hit_share * self._passes)
+        )
+
+    def removed_nodes(self) -> IntArray:
+        """Indices (into the bound map's nodes) of the nodes that lost their support."""
+        return np.asarray(self._ids[self._gone()], dtype=np.int64)
+
+    def _removed(self) -> tuple[Change, ...]:
+        from scipy.sparse.csgraph import connected_components
+
+        if self.nodes is None:
+            return ()
+        local = np.flatnonzero(self._gone())
+        if local.size == 0:
+            return ()
+        m, r = self._means[local], 2.0 * self._sigma[local]
+        lo, hi = m - r[:, None], m + r[:, None]
+        touch = np.all(
+            (lo[:, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[:, None, :]), axis=2
+        )
+        count, group = connected_components(touch, directed=False)
+        out = []
+        for g in range(count):
+            members = local[group == g]
+            sel = group == g
+            windows = sorted({w for w, hit in self._pass_log if np.isin(members, hit).any()})
+            out.append(
+                Change(
+                    "removed",
+                    m[sel].mean(axis=0),
+                    hi[sel].max(axis=0) - lo[sel].min(axis=0),
+                    tuple(windows),
+                    int(self._passes[members].sum()),
+                    tuple(int(i) for i in self._ids[members]),
+                )
+            )
+        return tuple(out)
+
+    # -- learning the changes -------------------------------------------------------------------
+
+    def unlearned(self) -> tuple[FloatArray, IntArray]:
+        """Novel points of the added clusters not handed over yet, and the windows that saw
+        them; each point is handed over once (to :meth:`hecmap.model.HECKohonen.update`)."""
+        members = self._cluster_members()
+        n = sum(k.shape[0] for k in self._novel_keys)
+        if self._handed.size < n:
+            self._handed = np.concatenate((self._handed, np.zeros(n - self._handed.size, bool)))
+        picked = [sel[~self._handed[sel]] for sel in members]
+        fresh = np.concatenate(picked) if picked else np.zeros(0, dtype=np.intp)
+        pts, keys, win = self._novel()
+        self._handed[fresh] = True
+        i, j = self._cells.index(keys[fresh])
+        self._cells.learned[i, j] = True
+        return pts[fresh], win[fresh]

@@ -1,0 +1,535 @@
+"""Follow a robot through its map: predict from odometry, correct on the map, window by window.
+
+A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecutive ring readings
+(or laser scans). For each window in turn:
+
+1. **Points.** The window's returns are placed with the log's own odometry and expressed in the
+   robot frame of its *reference* reading (the last one): odometry drifts, but hardly within one
+   window, so the window is one rigid scan.
+2. **Predict.** The pose of the reference is the previous estimate composed with the odometry
+   increment since the previous reference (:func:`hecmap.se2.between` /
+   :func:`~hecmap.se2.compose`); the first window starts from ``start`` (default: the log's first
+   pose).
+3. **Correct.** The scan hill-climbs on the map from the prediction
+   (:func:`hecmap.localize.localize`: coarse-to-fine on an HEC map's levels of detail, the scorer
+   built once per map with :func:`~hecmap.localize.make_scorer`); its confidence is the fraction
+   of the points the map explains at the climbed pose.
+4. **Flag.** A window with fewer than ``min_points`` returns, or whose climbed confidence is below
+   ``min_confidence``, keeps the prediction and says why (``reason``); it is never an error, and
+   the next window predicts from there.
+5. **Changes.** The placed points go to a :class:`~hecmap.changes.ChangeDetector`: novelty,
+   added clusters, nodes the beams see through (see :mod:`hecmap.changes`). With
+   ``update=True`` the points of each newly confirmed added cluster, and only those, are learned
+   by the map (``model.update``, with the swept area of the windows that saw them as explored
+   space; removed nodes are named to it as ``gone=`` where the model accepts that); the next
+   windows match against the updated map.
+
+The default window holds about :data:`WINDOW_POINTS` returns (12 readings of a 16-transducer
+ring): the size at which the place-recognition benchmark found the HEC map ahead of a grid and
+the raw points on the real logs (``benchmarks/bench_localize.py``, its window sweep); fewer
+points leave a sonar scan's pose poorly fixed, more let odometry drift inside the window.
+
+:class:`Tracker` is the stepping object (one window per :meth:`Tracker.step` or ``next()``, its
+current map, pose and changes readable between steps, for the inspector);
+:func:`iter_track` returns one, :func:`track` runs it to the end. Example::
+
+    from hecmap.tracking import track
+    run = track(model, log, start=(1.0, 2.0, 0.0))
+    run.poses, run.matched_share, run.changes    # corrected poses (N, 3), share matched, changes
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import inspect
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from hecmap import se2
+from hecmap.changes import Change, ChangeDetector
+from hecmap.localize import Climb, localize, make_scorer
+from hecmap.log import SonarLog, reading_points
+from hecmap.nodes import Nodes
+
+__all__ = [
+    "MIN_CONFIDENCE",
+    "MIN_POINTS",
+    "WINDOW_POINTS",
+    "Track",
+    "TrackedWindow",
+    "Tracker",
+    "default_window",
+    "iter_track",
+    "track",
+    "window_bounds",
+]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+#: Returns a default window aims for (see the module docstring).
+WINDOW_POINTS = 192
+#: Fewer returns than this and a window is not matched: 3 degrees of freedom from a handful of
+#: sonar points is a guess.
+MIN_POINTS = 8
+#: A climbed pose explaining less than this share of its points is not trusted (the climb found
+#: a local maximum that fits the map badly: the prediction is kept instead).
+MIN_CONFIDENCE = 0.3
+
+
+def window_bounds(log: SonarLog, window: int) -> IntArray:
+    """Reading indices ``(n_windows + 1,)`` where the windows of ``window`` ring readings start
+    (the last entry is ``len(log)``; the last window may hold fewer readings)."""
+    if isinstance(window, bool) or not isinstance(window, int | np.integer) or window < 1:
+        raise ValueError(f"window must be a whole number of readings >= 1, got {window!r}")
+    n = len(log)
+    if n == 0:
+        return np.zeros(1, dtype=np.int64)
+    first = np.flatnonzero(np.r_[True, log.scan[1:] != log.scan[:-1]])
+    return np.asarray(np.r_[first[:: int(window)], n], dtype=np.int64)
+
+
+def default_window(log: SonarLog) -> int:
+    """The readings per window that give about :data:`WINDOW_POINTS` returns on this log
+    (between 1 and 96)."""
+    n_scans = max(1, int(np.count_nonzero(np.r_[True, log.scan[1:] != log.scan[:-1]])))
+    per_reading = max(1.0, float(np.count_nonzero(log.valid())) / n_scans) if len(log) else 1.0
+    return int(min(96, max(1, round(WINDOW_POINTS / per_reading))))
+
+
+@dataclass(frozen=True, eq=False)
+class TrackedWindow:
+    """One window of a tracked run.
+
+    Attributes
+    ----------
+    index : int
+        Window number (0 first).
+    time : float
+        Time of the window's reference (last) reading, s.
+    start, stop : int
+        Reading index range ``[start, stop)`` in the log.
+    odometry : (3,)
+        The odometry-only pose of the reference (dead reckoning from the start pose).
+    predicted : (3,)
+        The previous estimate composed with the log's odometry increment.
+    pose : (3,)
+        The corrected pose (equal to ``predicted`` when not matched).
+    score : float
+        The climbed score (NaN when no climb ran).
+    confidence : float
+        Fraction of the window's points the map explains at ``pose``.
+    matched : bool
+        Whether ``pose`` is the climbed pose.
+    reason : str
+        Empty when matched, else why not (``"2 points, fewer than 8"``, ...).
+    points : (M, 2)
+        The window's points in the world at ``pose``.
+    novelty : (M,) bool
+        Points the map does not explain (outside every node's calibrated contour at
+        :data:`~hecmap.changes.NOVELTY_P`; for maps without nodes: not explained).
+    origins : (M, 2)
+        Where each point was measured from (its transducer), in the world at ``pose``.
+    """
+
+    index: int
+    time: float
+    start: int
+    stop: int
+    odometry: FloatArray
+    predicted: FloatArray
+    pose: FloatArray
+    score: float
+    confidence: float
+    matched: bool
+    reason: str
+    points: FloatArray
+    novelty: BoolArray
+    origins: FloatArray
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points.shape[0])
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values (point arrays summarized by their counts)."""
+        return {
+            "index": self.index,
+            "time": self.time,
+            "start": self.start,
+            "stop": self.stop,
+            "odometry": [float(v) for v in self.odometry],
+            "predicted": [float(v) for v in self.predicted],
+            "pose": [float(v) for v in self.pose],
+            "score": None if math.isnan(self.score) else float(self.score),
+            "confidence": float(self.confidence),
+            "matched": self.matched,
+            "reason": self.reason,
+            "points": self.n_points,
+            "novel": int(np.count_nonzero(self.novelty)),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """A tracked run: every window, the changes found, and the map after learning them.
+
+    ``model`` is the updated model when tracking ran with ``update=True`` (else None);
+    ``window`` the readings per window; ``seconds`` the wall time of the run.
+    """
+
+    windows: tuple[TrackedWindow, ...]
+    changes: tuple[Change, ...]
+    model: Any
+    window: int
+    seconds: float
+    updates: int = 0
+
+    @property
+    def times(self) -> FloatArray:
+        """Reference times ``(N,)``."""
+        return np.array([w.time for w in self.windows], dtype=np.float64)
+
+    @property
+    def poses(self) -> FloatArray:
+        """Corrected poses ``(N, 3)``."""
+        return _stack([w.pose for w in self.windows])
+
+    @property
+    def odometry(self) -> FloatArray:
+        """Odometry-only poses ``(N, 3)``."""
+        return _stack([w.odometry for w in self.windows])
+
+    @property
+    def matched(self) -> BoolArray:
+        """Which windows were matched ``(N,)``."""
+        return np.array([w.matched for w in self.windows], dtype=bool)
+
+    @property
+    def matched_share(self) -> float:
+        """Fraction of the windows matched (NaN for an empty run)."""
+        return float(self.matched.mean()) if self.windows else math.nan
+
+    @property
+    def windows_per_second(self) -> float:
+        return len(self.windows) / self.seconds if self.seconds > 0 else math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values."""
+        return {
+            "window": self.window,
+            "windows": [w.to_dict() for w in self.windows],
+            "changes": [c.to_dict() for c in self.changes],
+            "matched_share": None if not self.windows else self.matched_share,
+            "seconds": self.seconds,
+            "updates": self.updates,
+        }
+
+
+def _stack(rows: list[FloatArray]) -> FloatArray:
+    return np.array(rows, dtype=np.float64).reshape(-1, 3)
+
+
+def _levels(map: Any) -> tuple[Nodes, ...] | None:
+    """An HEC map's levels of detail (coarsest first), or None for other maps."""
+    from hecmap.levels import as_levels
+
+    if (
+        isinstance(map, Nodes)
+        or hasattr(map, "nodes_")
+        or (isinstance(map, tuple) and map and isinstance(map[0], Nodes))
+    ):
+        try:
+            return as_levels(map)
+        except ValueError:
+            return None
+    return None
+
+
+class Tracker:
+    """Tracks ``log`` through ``map``, one window per :meth:`step` (also an iterator).
+
+    Parameters
+    ----------
+    map
+        An HEC map (fitted model, loaded map, ``Nodes``), a ``CertaintyGrid``, a ``PointMap``,
+        or a scorer from :func:`~hecmap.localize.make_scorer` (changes are then found with
+        ``~explained`` as novelty, and no removals).
+    log
+        The run to follow (readings in time order, ``scan`` non-decreasing).
+    start : (3,), optional
+        The robot's pose in the map at the log's first reading (default: the log's own first
+        pose, for a run recorded in the map's frame).
+    window : int, optional
+        Ring readings (laser scans) per window; default :func:`default_window`.
+    min_points, min_confidence
+        When a window is matched (see the module docstring).
+    climb
+        The climb's steps (:class:`~hecmap.localize.Climb`; default the paper's).
+    update : bool
+        Learn confirmed added changes as they come (needs a fitted model with ``update``; the
+        caller's model is copied, never changed: :attr:`map` is the updated copy).
+    detect : dict, optional
+        Options of the :class:`~hecmap.changes.ChangeDetector`.
+    """
+
+    def __init__(
+        self,
+        map: Any,
+        log: SonarLog,
+        *,
+        start: npt.ArrayLike | None = None,
+        window: int | None = None,
+        min_points: int = MIN_POINTS,
+        min_confidence: float = MIN_CONFIDENCE,
+        climb: Climb | None = None,
+        update: bool = False,
+        detect: dict[str, Any] | None = None,
+        level: int = 0,
+    ) -> None:
+        if not isinstance(log, SonarLog):
+            raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
+        if min_points < 3:
+            raise ValueError(f"min_points must be >= 3 (a pose has 3 unknowns), got {min_points}")
+        if not 0.0 <= min_confidence <= 1.0:
+            raise ValueError(f"min_confidence must be in [0, 1], got {min_confidence}")
+        if update and not callable(getattr(map, "update", None)):
+            raise ValueError(
+                f"update=True needs a fitted HEC model (with update()), got {type(map).__name__}"
+            )
+        self.log = log
+        self.level = int(level)
+        self.window = int(window) if window is not None else default_window(log)
+        self.bounds = window_bounds(log, self.window)
+        self.min_points, self.min_confidence = int(min_points), float(min_confidence)
+        self.climb, self.update = climb or Climb(), bool(update)
+        self.map = copy.deepcopy(map) if update else map
+        self.scorer = make_scorer(self.map)
+        self._detect = dict(detect or {})
+        self.detector = ChangeDetector(self._nodes(), **self._detect)
+        finite = np.all(np.isfinite(log.pose), axis=1)
+        if start is None:
+            first = np.flatnonzero(finite)
+            start = log.pose[first[0]] if first.size else np.zeros(3)
+        s = np.asarray(start, dtype=np.float64).reshape(-1)
+        if s.shape != (3,) or not np.all(np.isfinite(s)):
+            raise ValueError(f"start must be 3 finite numbers (x, y, theta), got {start!r}")
+        self.start = s.copy()
+        # Odometry of the last reference: the log's first finite pose to start with.
+        first = np.flatnonzero(finite)
+        self._odo_ref = log.pose[first[0]].astype(np.float64) if first.size else None
+        self._odo_origin = self._odo_ref
+        self.pose = self.start.copy()
+        self.updates = 0
+        self.windows: list[TrackedWindow] = []
+        self._next = 0
+        self._t0: float | None = None
+        self.seconds = 0.0
+        self._valid = log.valid()
+
+    def _nodes(self) -> Nodes | None:
+        levels = _levels(self.map)
+        if levels is None:
+            return None
+        if not -len(levels) <= self.level < len(levels):
+            raise ValueError(f"level {self.level} out of range: the map has {len(levels)} level(s)")
+        return levels[self.level]
+
+    # -- the stepping interface -----------------------------------------------------------------
+
+    @property
+    def n_windows(self) -> int:
+        return int(self.bounds.size - 1)
+
+    @property
+    def done(self) -> bool:
+        return self._next >= self.n_windows
+
+    @property
+    def changes(self) -> tuple[Change, ...]:
+        """The changes the run supports so far."""
+        return self.detector.changes
+
+    def __iter__(self) -> Iterator[TrackedWindow]:
+        return self
+
+    def __next__(self) -> TrackedWindow:
+        if self.done:
+            raise StopIteration
+        return self.step()
+
+    def step(self) -> TrackedWindow:
+        """Track the next window; raises ``StopIteration`` after the last."""
+        if self.done:
+            raise StopIteration
+        t0 = time.perf_counter()
+        w = self._track(self._next)
+        self._next += 1
+        self.windows.append(w)
+        if self.update:
+            self._learn()
+        self.seconds += time.perf_counter() - t0
+        return w
+
+    def result(self) -> Track:
+        """Track the remaining windows and return the whole run."""
+        for _ in self:
+            pass
+        return Track(
+            windows=tuple(self.windows),
+            changes=self.changes,
+            model=self.map if self.update else None,
+            window=self.window,
+            seconds=self.seconds,
+            updates=self.updates,
+        )
+
+    # -- one window -----------------------------------------------------------------------------
+
+    def _track(self, i: int) -> TrackedWindow:
+        log = self.log
+        lo, hi = int(self.bounds[i]), int(self.bounds[i + 1])
+        poses = log.pose[lo:hi]
+        finite = np.all(np.isfinite(poses), axis=1)
+        if not finite.any() or self._odo_ref is None or self._odo_origin is None:
+            return self._unmatched(i, lo, hi, "no odometry pose in this window")
+        ref_at = lo + int(np.flatnonzero(finite)[-1])
+        odo_ref = log.pose[ref_at].astype(np.float64)
+        predicted = se2.compose(self.pose, se2.between(self._odo_ref, odo_ref))
+        odometry = se2.compose(self.start, se2.between(self._odo_origin, odo_ref))
+        keep = self._valid[lo:hi] & finite
+        sel = slice(lo, hi)
+        world_odo = reading_points(
+            poses[keep], log.range[sel][keep], log.bearing[sel][keep], log.offset[sel][keep]
+        )
+        mount_odo = se2.apply(poses[keep], log.offset[sel][keep])
+        local = se2.world_to_robot(world_odo, odo_ref)
+        mounts = se2.world_to_robot(mount_odo, odo_ref)
+        self._odo_ref = odo_ref
+        n = local.shape[0]
+        pose, score, matched, reason = predicted, math.nan, False, ""
+        if n < self.min_points:
+            reason = f"{n} points, fewer than {self.min_points}"
+            confidence = self._confidence(local, predicted)
+        else:
+            r = localize(self.scorer, local, predicted, climb=self.climb)
+            if r.confidence < self.min_confidence:
+                reason = f"confidence {r.confidence:.2f} below {self.min_confidence:g}"
+                confidence = self._confidence(local, predicted)
+            else:
+                pose, score, matched, confidence = r.pose, r.score, True, r.confidence
+        self.pose = np.asarray(pose, dtype=np.float64).copy()
+        world = se2.robot_to_world(local, self.pose)
+        origins = se2.robot_to_world(mounts, self.pose)
+        novelty = self._observe(i, world, origins)
+        return TrackedWindow(
+            index=i,
+            time=float(log.time[ref_at]),
+            start=lo,
+            stop=hi,
+            odometry=odometry,
+            predicted=predicted,
+            pose=self.pose.copy(),
+            score=float(score),
+            confidence=float(confidence),
+            matched=matched,
+            reason=reason,
+            points=world,
+            novelty=novelty,
+            origins=origins,
+        )
+
+    def _unmatched(self, i: int, lo: int, hi: int, reason: str) -> TrackedWindow:
+        t = self.log.time[lo:hi]
+        empty = np.zeros((0, 2))
+        return TrackedWindow(
+            index=i,
+            time=float(t[-1]) if t.size else math.nan,
+            start=lo,
+            stop=hi,
+            odometry=self.pose.copy() if self._odo_origin is None else self._dead_reckoning(),
+            predicted=self.pose.copy(),
+            pose=self.pose.copy(),
+            score=math.nan,
+            confidence=0.0,
+            matched=False,
+            reason=reason,
+            points=empty,
+            novelty=np.zeros(0, dtype=bool),
+            origins=empty.copy(),
+        )
+
+    def _dead_reckoning(self) -> FloatArray:
+        assert self._odo_origin is not None and self._odo_ref is not None
+        return np.asarray(se2.compose(self.start, se2.between(self._odo_origin, self._odo_ref)))
+
+    def _confidence(self, local: FloatArray, pose: FloatArray) -> float:
+        if local.shape[0] == 0:
+            return 0.0
+        return float(np.mean(self.scorer.explained(se2.robot_to_world(local, pose))))
+
+    def _observe(self, i: int, world: FloatArray, origins: FloatArray) -> BoolArray:
+        if self.detector.nodes is not None:
+            return self.detector.observe(i, world, origins)
+        unexplained = ~np.asarray(self.scorer.explained(world), dtype=bool)
+        return self.detector.observe(i, world, origins, novel=unexplained)
+
+    # -- learning -------------------------------------------------------------------------------
+
+    def corrected_log(self, windows: Any = None) -> SonarLog:
+        """The readings of the tracked ``windows`` (indices; default all tracked so far) with
+        their poses corrected: each reading's odometry pose moved with its window's reference."""
+        chosen = range(len(self.windows)) if windows is None else windows
+        parts, pose_parts = [], []
+        for k in chosen:
+            w = self.windows[int(k)]
+            idx = np.arange(w.start, w.stop)
+            odo = self.log.pose[idx].astype(np.float64)
+            finite = np.all(np.isfinite(odo), axis=1)
+            if not finite.any():
+                continue
+            ref = odo[np.flatnonzero(finite)[-1]]
+            parts.append(idx[finite])
+            pose_parts.append(se2.compose(w.pose, se2.between(ref, odo[finite])))
+        mask = np.zeros(len(self.log), dtype=bool)
+        poses = np.zeros((len(self.log), 3))
+        if parts:
+            idx = np.concatenate(parts)
+            mask[idx] = True
+            poses[idx] = np.concatenate(pose_parts)
+        return dataclasses.replace(self.log.subset(mask), pose=poses[mask])
+
+    def _learn(self) -> None:
+        """Hand the points of newly confirmed added changes (and removed nodes) to the map."""
+        pts, wins = self.detector.unlearned()
+        gone = self.detector.removed_nodes()
+        if pts.shape[0] == 0:
+            return
+        kwargs: dict[str, Any] = {"explored": self.corrected_log(np.unique(wins))}
+        if gone.size and "gone" in inspect.signature(self.map.update).parameters:
+            kwargs["gone"] = gone
+        self.map.update(pts, **kwargs)
+        self.updates += 1
+        self.scorer = make_scorer(self.map)
+        self.detector.bind(self._nodes())
+
+
+def iter_track(map: Any, log: SonarLog, **options: Any) -> Tracker:
+    """A :class:`Tracker` of ``log`` through ``map``: iterate it for one
+    :class:`TrackedWindow` per ``next()``; its ``changes``, ``map`` and ``pose`` are readable
+    between steps. Options as :class:`Tracker`."""
+    return Tracker(map, log, **options)
+
+
+def track(map: Any, log: SonarLog, **options: Any) -> Track:
+    """Track ``log`` through ``map`` to the end (options as :class:`Tracker`); see the module
+    docstring for the method."""
+    return Tracker(map, log, **options).result()

@@ -1,0 +1,270 @@
+"""Tracking a run through its map (hecmap.tracking), change detection (hecmap.changes), TUM."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import Point
+
+from benchmarks.bench_track import ate, changed_floor, drifted, pose_rmse, with_poses
+from hecmap import load_log, load_plan, se2
+from hecmap.changes import ChangeDetector
+from hecmap.grid import CertaintyGrid
+from hecmap.io.tum import encode_tum, read_tum, write_tum
+from hecmap.localize import PointMap, make_scorer
+from hecmap.model import HECKohonen
+from hecmap.nodes import Nodes
+from hecmap.simulate import simulate_log
+from hecmap.tracking import Track, Tracker, default_window, iter_track, track, window_bounds
+
+TARGET_ATE = 0.15  # m, the issue's target
+
+
+@pytest.fixture(scope="module")
+def room_model() -> HECKohonen:
+    return HECKohonen(random_state=0).fit(load_log("room").points())
+
+
+@pytest.fixture(scope="module")
+def room_run():
+    """A new run of the room (another seed) and its drifting odometry (5 %, 2°/m, noise)."""
+    truth = simulate_log(load_plan("room"), seed=3)
+    return with_poses(truth, drifted(truth.pose, seed=3)), truth.pose.copy()
+
+
+@pytest.fixture(scope="module")
+def floor_model() -> HECKohonen:
+    return HECKohonen(random_state=0).fit(load_log("floor").points())
+
+
+@pytest.fixture(scope="module")
+def changed_run():
+    plan, added, removed = changed_floor()
+    truth = simulate_log(plan, seed=7, spacing=0.2)
+    return with_poses(truth, drifted(truth.pose, seed=7)), truth.pose.copy(), added, removed
+
+
+def test_tracking_a_drifting_run_recovers_the_truth(room_model, room_run) -> None:
+    run, truth = room_run
+    r = track(room_model, run, start=truth[0])
+    assert isinstance(r, Track) and len(r.windows) == window_bounds(run, r.window).size - 1
+    xy, deg = ate(r, truth)
+    ref = np.array([w.stop - 1 for w in r.windows])
+    odo_xy, _ = pose_rmse(r.odometry, truth[ref])
+    assert xy < TARGET_ATE, f"tracked ATE {xy:.3f} m"
+    assert deg < 3.0
+    assert odo_xy > 2 * xy, f"odometry ATE {odo_xy:.3f} m hardly worse than tracking {xy:.3f} m"
+    assert r.matched_share == 1.0
+    assert r.poses.shape == (len(r.windows), 3) and r.times.shape == (len(r.windows),)
+    assert np.all(np.diff(r.times) >= 0)
+    for w in r.windows:
+        assert w.matched and w.reason == "" and w.confidence >= 0.3
+        assert w.points.shape == w.origins.shape == (w.novelty.size, 2)
+
+
+def test_the_window_holds_about_192_points_by_default(room_run) -> None:
+    run, _ = room_run
+    w = default_window(run)
+    assert w == 12  # a 16-transducer ring returns ~16 points a reading
+    bounds = window_bounds(run, w)
+    assert bounds[0] == 0 and bounds[-1] == len(run) and np.all(np.diff(bounds) > 0)
+    with pytest.raises(ValueError, match="window"):
+        window_bounds(run, 0)
+
+
+def test_predicted_pose_composes_the_odometry_increment(room_model, room_run) -> None:
+    run, truth = room_run
+    tracker = iter_track(room_model, run, start=truth[0])
+    first = next(tracker)
+    second = next(tracker)
+    odo = run.pose
+    step = se2.between(odo[first.stop - 1], odo[second.stop - 1])
+    assert np.allclose(second.predicted, se2.compose(first.pose, step))
+    first_step = se2.between(odo[0], odo[first.stop - 1])
+    assert np.allclose(first.predicted, se2.compose(truth[0], first_step))
+
+
+def test_a_window_without_points_is_flagged_not_fatal(room_model, room_run) -> None:
+    run, truth = room_run
+    bounds = window_bounds(run, 12)
+    silent = (np.arange(len(run)) >= bounds[2]) & (np.arange(len(run)) < bounds[3])
+    quiet = dataclasses.replace(run, range=np.where(silent, run.max_range, run.range))
+    r = track(room_model, quiet, start=truth[0], window=12)
+    w = r.windows[2]
+    assert not w.matched and w.reason == "0 points, fewer than 8"
+    assert np.allclose(w.pose, w.predicted) and math.isnan(w.score)
+    assert w.points.shape == (0, 2)
+    assert r.windows[3].matched  # the next window predicts from the kept pose and matches
+    assert ate(r, truth)[0] < TARGET_ATE
+
+
+def test_a_wrong_map_gives_low_confidence_windows_not_errors(room_model) -> None:
+    far = simulate_log(load_plan("floor"), seed=1, spacing=0.2)
+    r = track(room_model, far.subset(far.scan < 120), start=(40.0, 40.0, 0.0))
+    assert r.windows and not r.matched.any()
+    assert all(w.reason.startswith("confidence") for w in r.windows)
+    assert all(np.allclose(w.pose, w.predicted) for w in r.windows)
+
+
+def test_an_empty_log_tracks_to_nothing(room_model, room_run) -> None:
+    run, _ = room_run
+    r = track(room_model, run.subset(np.zeros(len(run), dtype=bool)), start=(1.0, 1.0, 0.0))
+    assert r.windows == () and math.isnan(r.matched_share) and r.to_dict()["windows"] == []
+
+
+def test_the_tracker_steps_one_window_at_a_time(room_model, room_run) -> None:
+    run, truth = room_run
+    tracker = Tracker(room_model, run, start=truth[0])
+    assert tracker.n_windows > 3 and not tracker.done
+    w0 = tracker.step()
+    assert w0.index == 0 and len(tracker.windows) == 1
+    assert np.allclose(tracker.pose, w0.pose) and tracker.map is room_model
+    rest = list(tracker)
+    assert tracker.done and len(rest) == tracker.n_windows - 1
+    with pytest.raises(StopIteration):
+        tracker.step()
+    whole = track(room_model, run, start=truth[0])
+    assert np.allclose(whole.poses, np.array([w0.pose] + [w.pose for w in rest]))
+    d = whole.to_dict()
+    assert d["window"] == whole.window and len(d["windows"]) == len(whole.windows)
+
+
+@pytest.mark.parametrize("kind", ["grid", "points"])
+def test_the_same_tracker_runs_on_the_baselines(kind, room_run) -> None:
+    run, truth = room_run
+    room = load_log("room")
+    m = CertaintyGrid.from_log(room, resolution=0.05) if kind == "grid" else PointMap(room.points())
+    r = track(m, run, start=truth[0])
+    assert r.matched_share > 0.5
+    assert ate(r, truth)[0] < 0.5
+    assert make_scorer(m).kind == kind
+
+
+def test_the_localize_module_re_exports_track() -> None:
+    import hecmap.localize as loc
+    import hecmap.tracking as tr
+
+    assert loc.track is tr.track and loc.iter_track is tr.iter_track
+    with pytest.raises(AttributeError):
+        loc.no_such_name  # noqa: B018
+
+
+def test_bad_arguments_are_named(room_model, room_run) -> None:
+    run, _ = room_run
+    with pytest.raises(ValueError, match="start"):
+        Tracker(room_model, run, start=(0.0, math.nan, 0.0))
+    with pytest.raises(ValueError, match="update=True"):
+        Tracker(PointMap(np.ones((5, 2)) * np.arange(5)[:, None]), run, update=True)
+    with pytest.raises(ValueError, match="SonarLog"):
+        Tracker(room_model, np.zeros((4, 2)))  # type: ignore[arg-type]
+
+
+# --- change detection ------------------------------------------------------------------------
+
+
+def test_changes_are_found_on_the_edited_floor(floor_model, changed_run) -> None:
+    run, truth, added, removed = changed_run
+    r = track(floor_model, run, start=truth[0])
+    assert ate(r, truth)[0] < TARGET_ATE
+    adds = [c for c in r.changes if c.kind == "added"]
+    rems = [c for c in r.changes if c.kind == "removed"]
+    assert len(adds) == 1 and added.distance(Point(*adds[0].center)) < 0.5
+    assert len(adds[0].windows) >= 3 and adds[0].n_points >= 12
+    assert len(rems) == 1 and removed.distance(Point(*rems[0].center)) < 1.0
+    assert rems[0].nodes and all(0 <= k < floor_model.nodes_.n_nodes for k in rems[0].nodes)
+    # the removed nodes sat on the cabinet
+    for k in rems[0].nodes:
+        assert removed.distance(Point(*floor_model.nodes_.means[k])) < 0.5
+    assert sum(np.count_nonzero(w.novelty) for w in r.windows) > adds[0].n_points
+
+
+def test_an_unchanged_run_finds_no_change(floor_model) -> None:
+    truth = simulate_log(load_plan("floor"), seed=5, spacing=0.2)
+    run = with_poses(truth, drifted(truth.pose, seed=5))
+    r = track(floor_model, run, start=truth.pose[0])
+    assert r.changes == ()
+
+
+def test_update_learns_the_added_obstacle_only(floor_model, changed_run) -> None:
+    run, truth, added, _ = changed_run
+    before = floor_model.nodes_.means.copy()
+    r = track(floor_model, run, start=truth[0], update=True)
+    assert np.array_equal(floor_model.nodes_.means, before)  # the caller's map is untouched
+    assert r.model is not None and r.model is not floor_model and r.updates >= 1
+    pts = simulate_log(changed_floor()[0], seed=7, spacing=0.2).points()  # at the true poses
+    on_box = pts[[added.distance(Point(*q)) < 0.1 for q in pts]]
+    assert on_box.shape[0] > 20
+    old = np.mean(make_scorer(floor_model).explained(on_box))
+    new = np.mean(make_scorer(r.model).explained(on_box))
+    assert new > old and new > 0.5, (old, new)
+    assert any(c.kind == "added" for c in r.changes)
+
+
+def test_the_detector_judges_rays_through_a_node() -> None:
+    # One thin wall node along y = 0 from x = -1 to 1; a sensor at (0, -2).
+    nodes = Nodes(np.array([[0.0, 0.0]]), np.array([[[0.25, 0.0], [0.0, 0.0004]]]), np.array([50]))
+    det = ChangeDetector(nodes, persist=2, min_passes=3)
+    sensor = np.array([[0.0, -2.0]])
+    through = np.array([[0.1, 2.0], [-0.2, 2.5], [0.3, 1.5]])  # beams ending beyond the wall
+    for i in range(3):
+        novel = det.observe(i, through, np.repeat(sensor, 3, axis=0))
+        assert novel.all()  # returns 2 m behind a thin wall: far outside its contour
+    assert det.removed_nodes().tolist() == [0]
+    rem = [c for c in det.changes if c.kind == "removed"]
+    assert len(rem) == 1 and rem[0].nodes == (0,) and rem[0].windows == (0, 1, 2)
+    # a node that explains the returns is kept
+    det2 = ChangeDetector(nodes, persist=2, min_passes=3)
+    on_wall = np.array([[0.1, 0.0], [-0.2, 0.01], [0.3, -0.01]])
+    for i in range(3):
+        assert not det2.observe(i, on_wall, np.repeat(sensor, 3, axis=0)).any()
+    assert det2.removed_nodes().size == 0 and det2.changes == ()
+
+
+def test_novelty_must_persist_to_be_a_change() -> None:
+    nodes = Nodes(np.array([[0.0, 0.0]]), np.array([np.eye(2) * 0.01]), np.array([50]))
+    det = ChangeDetector(nodes, persist=3, min_points=12)
+    blob = np.random.default_rng(0).normal([3.0, 3.0], 0.05, (8, 2))
+    sensor = np.tile([3.0, 1.0], (8, 1))
+    det.observe(0, blob, sensor)
+    det.observe(1, blob + 0.01, sensor)
+    assert det.changes == ()  # two windows: not yet
+    det.observe(2, blob - 0.01, sensor)
+    (c,) = det.changes
+    assert c.kind == "added" and c.windows == (0, 1, 2) and c.n_points == 24
+    assert np.hypot(*(c.center - [3.0, 3.0])) < 0.05 and np.all(c.size < 0.5)
+    pts, wins = det.unlearned()
+    assert pts.shape == (24, 2) and set(wins.tolist()) == {0, 1, 2}
+    assert det.unlearned()[0].shape == (0, 2)  # handed over once
+
+
+# --- TUM trajectories ------------------------------------------------------------------------
+
+
+def test_tum_round_trip(tmp_path) -> None:
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.05, 0.2, 30))
+    poses = np.column_stack((rng.uniform(-5, 5, (30, 2)), rng.uniform(-math.pi, math.pi, 30)))
+    path = write_tum(tmp_path / "run.txt", t, poses, comment="tracked by hecmap")
+    lines = path.read_text().splitlines()
+    assert lines[0] == "# t x y z qx qy qz qw" and lines[1] == "# tracked by hecmap"
+    assert len(lines[2].split()) == 8
+    t2, p2 = read_tum(path)
+    assert np.allclose(t2, t, atol=1e-6) and np.allclose(p2[:, :2], poses[:, :2], atol=1e-6)
+    assert np.allclose(se2.angle_diff(p2[:, 2], poses[:, 2]), 0.0, atol=1e-8)
+
+
+def test_tum_errors_name_the_line(tmp_path) -> None:
+    from hecmap.errors import LogFormatError
+
+    bad = tmp_path / "bad.txt"
+    bad.write_text("# t x y z qx qy qz qw\n0 1 2 0 0 0 0 1\n1 2 3 0 0 0\n")
+    with pytest.raises(LogFormatError, match=r"bad.txt:3: expected 8 fields"):
+        read_tum(bad)
+    bad.write_text("0 1 2 0 0 0 0 0\n")
+    with pytest.raises(LogFormatError, match="zero quaternion"):
+        read_tum(bad)
+    with pytest.raises(ValueError, match="NaN"):
+        encode_tum([0.0], [[math.nan, 0.0, 0.0]])
