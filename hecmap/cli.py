@@ -1218,6 +1218,111 @@ def _export_ros(args: argparse.Namespace, model: Any, p: float, ends: Any) -> No
 _register(_add_export)
 
 
+# --- track (owner: TRACK) ---------------------------------------------------------------------
+
+
+def _add_track(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "track",
+        help="follow a log through a map window by window: corrected poses, changes, updates",
+        formatter_class=_formatter,
+        epilog=(
+            "examples:\n"
+            "  hecmap track floor.map run.log --tum tracked.txt\n"
+            "  hecmap track floor.map run.log --update --out-map floor-new.map --json\n"
+            "Each window of W ring readings is predicted from the log's odometry and climbed on\n"
+            "the map; unmatched windows keep the prediction and say why. --tum writes the\n"
+            "trajectory for evo (`evo_ape tum truth.txt tracked.txt`). START is the robot's pose\n"
+            "in the map at the log's first reading (default: the log's own pose)."
+        ),
+    )
+    p.add_argument("map", help="a map file (from `hecmap train`)")
+    p.add_argument("log", help="the run to follow: any log (or a bundled name)")
+    p.add_argument(
+        "--window", type=int, default=None, metavar="W", help="ring readings per window "
+        "(default: about 192 returns' worth)",
+    )  # fmt: skip
+    p.add_argument("--start", default=None, metavar="X,Y,THETA", help="start pose (m, m, rad)")
+    p.add_argument("--tum", default=None, metavar="OUT.txt", help="write the tracked trajectory")
+    p.add_argument(
+        "--update", action="store_true", help="learn the changes found (needs --out-map)"
+    )
+    p.add_argument("--out-map", default=None, metavar="NEW.map", help="where --update saves")
+    p.add_argument("--json", action="store_true", help="print the run as one JSON object")
+    _add_topic_args(p)
+    p.set_defaults(run=_run_track)
+
+
+def _run_track(args: argparse.Namespace) -> int:
+    import math
+
+    from hecmap.io import load_log
+    from hecmap.io.mapfile import load_map, save_map
+    from hecmap.io.tum import write_tum
+    from hecmap.tracking import track
+
+    if args.update != (args.out_map is not None):
+        raise CLIError(
+            "--update needs --out-map NEW.map (where to save the updated map)"
+            if args.update
+            else "--out-map only makes sense with --update"
+        )
+    if args.window is not None and args.window < 1:
+        raise CLIError(f"--window must be a whole number of readings >= 1, got {args.window}")
+    start = None if args.start is None else _floats(args.start, 3, "--start")
+    _distinct_outputs(
+        {"MAP": _input_files(args.map), "LOG": _input_files(args.log, _bundled_log)},
+        {"--tum": args.tum, "--out-map": args.out_map},
+    )
+    model = load_map(args.map)
+    log = load_log(args.log, **_topics(args))
+    run = track(model, log, start=start, window=args.window, update=args.update)
+    if args.tum is not None:
+        write_tum(args.tum, run.times, run.poses, comment=f"hecmap track {args.map} {args.log}")
+    if args.update and run.model is not None:
+        save_map(run.model, args.out_map, source=log.source or str(args.log))
+    if args.json:
+        _print_json(run.to_dict())
+        return 0
+    n = len(run.windows)
+    matched = int(run.matched.sum())
+    share = f"{100 * matched / n:.0f}%" if n else "n/a"
+    _say(
+        f"{n} windows of {run.window} readings, {matched} matched ({share}), "
+        f"{run.seconds:.2f} s ({run.windows_per_second:.1f} windows/s)"
+    )
+    _say(f"{'window':>6} {'t (s)':>9} {'x (m)':>9} {'y (m)':>9} {'theta':>8} {'conf':>5} "
+         f"{'points':>6} {'novel':>5}  status")  # fmt: skip
+    for w in run.windows:
+        x, y, th = (float(v) for v in w.pose)
+        _say(
+            f"{w.index:>6} {w.time:>9.2f} {x:>9.3f} {y:>9.3f} {math.degrees(th):>7.1f}° "
+            f"{w.confidence:>5.2f} {w.n_points:>6} {int(w.novelty.sum()):>5}  "
+            f"{'matched' if w.matched else w.reason}"
+        )
+    if not run.changes:
+        _say("no changes found")
+    for c in run.changes:
+        cx, cy = (float(v) for v in c.center)
+        sx, sy = (float(v) for v in c.size)
+        what = f"nodes {', '.join(map(str, c.nodes))}" if c.nodes else f"{c.n_points} points"
+        _say(
+            f"{c.kind} at ({cx:.2f}, {cy:.2f}) m, {sx:.2f} x {sy:.2f} m, seen in "
+            f"{len(c.windows)} windows; {what}"
+        )
+    if args.tum is not None:
+        _say(f"wrote {args.tum} (TUM: t x y z qx qy qz qw)")
+    if args.update and run.model is not None:
+        _say(
+            f"learned {run.updates} change(s): {model.nodes_.n_nodes} -> "
+            f"{run.model.nodes_.n_nodes} nodes; wrote {args.out_map}"
+        )
+    return 0
+
+
+_register(_add_track)
+
+
 # --- entry point --------------------------------------------------------------------------------
 
 
@@ -1237,7 +1342,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     # List the commands in the order the data flows, whatever order they were registered in.
-    flow = ["simulate", "points", "convert", "train", "info", "plan", "export", "localize"]
+    flow = ["simulate", "points", "convert", "train", "info", "plan", "export", "localize", "track"]
     rank = {f"_add_{name}": i for i, name in enumerate(flow)}
     for add in sorted(_COMMANDS, key=lambda f: rank.get(f.__name__, len(flow))):
         add(sub)

@@ -183,7 +183,9 @@ class Track:
     """A tracked run: every window, the changes found, and the map after learning them.
 
     ``model`` is the updated model when tracking ran with ``update=True`` (else None);
-    ``window`` the readings per window; ``seconds`` the wall time of the run.
+    ``window`` the readings per window; ``seconds`` the wall time of the run and
+    ``cpu_seconds`` its process CPU time (on a shared machine the wall time inflates with load);
+    ``updates`` how many times the map learned.
     """
 
     windows: tuple[TrackedWindow, ...]
@@ -191,6 +193,7 @@ class Track:
     model: Any
     window: int
     seconds: float
+    cpu_seconds: float = math.nan
     updates: int = 0
 
     @property
@@ -230,6 +233,7 @@ class Track:
             "changes": [c.to_dict() for c in self.changes],
             "matched_share": None if not self.windows else self.matched_share,
             "seconds": self.seconds,
+            "cpu_seconds": self.cpu_seconds,
             "updates": self.updates,
         }
 
@@ -332,7 +336,7 @@ class Tracker:
         self.windows: list[TrackedWindow] = []
         self._next = 0
         self._t0: float | None = None
-        self.seconds = 0.0
+        self.seconds = self.cpu_seconds = 0.0
         self._valid = log.valid()
 
     def _nodes(self) -> Nodes | None:
@@ -370,13 +374,14 @@ class Tracker:
         """Track the next window; raises ``StopIteration`` after the last."""
         if self.done:
             raise StopIteration
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         w = self._track(self._next)
         self._next += 1
         self.windows.append(w)
         if self.update:
             self._learn()
         self.seconds += time.perf_counter() - t0
+        self.cpu_seconds += time.process_time() - c0
         return w
 
     def result(self) -> Track:
@@ -389,6 +394,7 @@ class Tracker:
             model=self.map if self.update else None,
             window=self.window,
             seconds=self.seconds,
+            cpu_seconds=self.cpu_seconds,
             updates=self.updates,
         )
 

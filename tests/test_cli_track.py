@@ -1,0 +1,123 @@
+"""``hecmap track``: the table, JSON, the TUM file, ``--update --out-map``, one-line errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString
+
+from benchmarks.bench_track import changed_floor, drifted, with_poses
+from hecmap import load_log, load_plan
+from hecmap.cli import main
+from hecmap.explored import attach
+from hecmap.io.mapfile import load_map, save_map
+from hecmap.io.native import save_log
+from hecmap.io.tum import read_tum
+from hecmap.model import HECKohonen
+from hecmap.simulate import simulate_log
+
+
+def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse usage errors
+        code = int(exc.code) if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def room_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, np.ndarray]:
+    folder = tmp_path_factory.mktemp("track-room")
+    save_map(HECKohonen(random_state=0).fit(load_log("room").points()), folder / "room.map")
+    truth = simulate_log(load_plan("room"), seed=3)
+    save_log(with_poses(truth, drifted(truth.pose, seed=3)), folder / "run.log")
+    return folder / "room.map", folder / "run.log", truth.pose.copy()
+
+
+def test_track_prints_a_table_and_writes_tum(room_files, tmp_path, capsys) -> None:
+    map_path, log_path, truth = room_files
+    tum = tmp_path / "tracked.txt"
+    start = ",".join(f"{v:.6f}" for v in truth[0])
+    code, out, err = _run(
+        ["track", str(map_path), str(log_path), "--start", start, "--tum", str(tum)], capsys
+    )
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith("16 windows of 12 readings, 16 matched (100%)")
+    assert lines[1].split()[:3] == ["window", "t", "(s)"]
+    assert sum(line.rstrip().endswith("matched") for line in lines) == 16
+    assert "no changes found" in out and f"wrote {tum}" in out
+    times, poses = read_tum(tum)
+    assert times.shape == (16,) and poses.shape == (16, 3)
+    assert np.all(np.diff(times) > 0)
+
+
+def test_track_json_is_one_object(room_files, capsys) -> None:
+    map_path, log_path, truth = room_files
+    start = ",".join(f"{v:.6f}" for v in truth[0])
+    code, out, err = _run(
+        ["track", str(map_path), str(log_path), "--start", start, "--window", "8", "--json"],
+        capsys,
+    )
+    assert code == 0, err
+    assert out.count("\n") == 1
+    run = json.loads(out)
+    assert run["window"] == 8 and run["matched_share"] == 1.0 and run["changes"] == []
+    assert len(run["windows"]) > 16 and {"pose", "odometry", "reason"} <= set(run["windows"][0])
+
+
+def test_update_leaves_a_map_that_loads_and_plans(tmp_path, capsys) -> None:
+    plan, added, _ = changed_floor()
+    floor = load_log("floor")
+    model = attach(HECKohonen(random_state=0).fit(floor.points()), floor)  # as `hecmap train`
+    save_map(model, tmp_path / "floor.map")
+    truth = simulate_log(plan, seed=7, spacing=0.2)
+    save_log(with_poses(truth, drifted(truth.pose, seed=7)), tmp_path / "changed.log")
+    start = ",".join(f"{v:.6f}" for v in truth.pose[0])
+    new_map = tmp_path / "floor-new.map"
+    code, out, err = _run(
+        ["track", str(tmp_path / "floor.map"), str(tmp_path / "changed.log"), "--start", start,
+         "--update", "--out-map", str(new_map)],
+        capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    assert "added at (16." in out and "removed at" in out and f"wrote {new_map}" in out
+    model = load_map(new_map)
+    assert model.nodes_.n_nodes > 0
+    code, out, err = _run(
+        ["plan", str(new_map), "--start", "14.6,1.1", "--goal", "17.5,4.6", "--json"], capsys
+    )
+    assert code == 0, out + err
+    path = np.array(json.loads(out)["path"], dtype=float)
+    assert path.shape[0] >= 2
+    assert not LineString(path).intersects(added)  # the plan goes round the learned box
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--update"], "--update needs --out-map"),
+        (["--out-map", "x.map"], "--out-map only makes sense with --update"),
+        (["--window", "0"], "--window must be"),
+        (["--start", "1,2"], "--start needs 3"),
+    ],
+)
+def test_track_errors_are_one_line(room_files, capsys, extra, message) -> None:
+    map_path, log_path, _ = room_files
+    code, out, err = _run(["track", str(map_path), str(log_path), *extra], capsys)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("hecmap: error: ") and message in err
+
+
+def test_track_refuses_to_overwrite_its_input(room_files, capsys) -> None:
+    map_path, log_path, _ = room_files
+    before = map_path.read_bytes()
+    code, _, err = _run(
+        ["track", str(map_path), str(log_path), "--update", "--out-map", str(map_path)], capsys
+    )
+    assert code == 2 and "is the same file as the input MAP" in err
+    assert map_path.read_bytes() == before
