@@ -1247,7 +1247,9 @@ def _add_track(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--update", action="store_true", help="learn the changes found (needs --out-map)"
     )
-    p.add_argument("--out-map", default=None, metavar="NEW.map", help="where --update saves")
+    p.add_argument(
+        "--out-map", default=None, metavar="NEW.map", help="save the updated map (implies --update)"
+    )
     p.add_argument("--json", action="store_true", help="print the run as one JSON object")
     _add_topic_args(p)
     p.set_defaults(run=_run_track)
@@ -1261,12 +1263,9 @@ def _run_track(args: argparse.Namespace) -> int:
     from hecmap.io.tum import write_tum
     from hecmap.tracking import track
 
-    if args.update != (args.out_map is not None):
-        raise CLIError(
-            "--update needs --out-map NEW.map (where to save the updated map)"
-            if args.update
-            else "--out-map only makes sense with --update"
-        )
+    if args.update and args.out_map is None:
+        raise CLIError("--update needs --out-map NEW.map (where to save the updated map)")
+    args.update = args.out_map is not None
     if args.window is not None and args.window < 1:
         raise CLIError(f"--window must be a whole number of readings >= 1, got {args.window}")
     start = None if args.start is None else _floats(args.start, 3, "--start")

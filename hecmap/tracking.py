@@ -69,6 +69,7 @@ __all__ = [
     "iter_track",
     "track",
     "window_bounds",
+    "window_ranges",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -97,6 +98,26 @@ def window_bounds(log: SonarLog, window: int) -> IntArray:
     return np.asarray(np.r_[first[:: int(window)], n], dtype=np.int64)
 
 
+def window_ranges(log: SonarLog, window: int, stride: int | None = None) -> IntArray:
+    """Windows of ``window`` ring readings whose references are ``stride`` readings apart
+    (default ``window``: back to back), as reading indices ``(n_windows, 3)``: each row
+    ``(start, first_new, stop)``, the window ``[start, stop)`` and the readings
+    ``[first_new, stop)`` no earlier window held. The first windows may be shorter (there are
+    no readings before the log's first)."""
+    bounds = window_bounds(log, 1)  # the first reading of every ring reading, and len(log)
+    step = int(window) if stride is None else stride
+    if isinstance(step, bool) or not isinstance(step, int | np.integer) or step < 1:
+        raise ValueError(f"stride must be a whole number of readings >= 1, got {stride!r}")
+    window_bounds(log, window)  # validates window
+    n_scans = bounds.size - 1
+    if n_scans == 0:
+        return np.zeros((0, 3), dtype=np.int64)
+    ends = np.minimum(np.arange(step, n_scans + step, step), n_scans)
+    new = np.r_[0, ends[:-1]]
+    starts = np.maximum(ends - int(window), 0)
+    return np.column_stack((bounds[starts], bounds[new], bounds[ends])).astype(np.int64)
+
+
 def default_window(log: SonarLog) -> int:
     """The readings per window that give about :data:`WINDOW_POINTS` returns on this log
     (between 1 and 96)."""
@@ -117,6 +138,9 @@ class TrackedWindow:
         Time of the window's reference (last) reading, s.
     start, stop : int
         Reading index range ``[start, stop)`` in the log.
+    first_new : int
+        Readings ``[first_new, stop)`` are new in this window (with a ``stride`` shorter than
+        the window, the others were in earlier windows too).
     odometry : (3,)
         The odometry-only pose of the reference (dead reckoning from the start pose).
     predicted : (3,)
@@ -138,12 +162,15 @@ class TrackedWindow:
         :data:`~hecmap.changes.NOVELTY_P`; for maps without nodes: not explained).
     origins : (M, 2)
         Where each point was measured from (its transducer), in the world at ``pose``.
+    fresh : (M,) bool
+        Points of the new readings (the only ones change detection counts, once each).
     """
 
     index: int
     time: float
     start: int
     stop: int
+    first_new: int
     odometry: FloatArray
     predicted: FloatArray
     pose: FloatArray
@@ -154,6 +181,7 @@ class TrackedWindow:
     points: FloatArray
     novelty: BoolArray
     origins: FloatArray
+    fresh: BoolArray
 
     @property
     def n_points(self) -> int:
@@ -165,6 +193,7 @@ class TrackedWindow:
             "index": self.index,
             "time": self.time,
             "start": self.start,
+            "first_new": self.first_new,
             "stop": self.stop,
             "odometry": [float(v) for v in self.odometry],
             "predicted": [float(v) for v in self.predicted],
@@ -274,6 +303,10 @@ class Tracker:
         pose, for a run recorded in the map's frame).
     window : int, optional
         Ring readings (laser scans) per window; default :func:`default_window`.
+    stride : int, optional
+        Readings from one window's reference to the next (default: the window, windows back to
+        back). A shorter stride re-matches overlapping windows: each prediction then spans
+        fewer readings of odometry.
     min_points, min_confidence
         When a window is matched (see the module docstring).
     climb
@@ -292,6 +325,7 @@ class Tracker:
         *,
         start: npt.ArrayLike | None = None,
         window: int | None = None,
+        stride: int | None = None,
         min_points: int = MIN_POINTS,
         min_confidence: float = MIN_CONFIDENCE,
         climb: Climb | None = None,
@@ -312,7 +346,8 @@ class Tracker:
         self.log = log
         self.level = int(level)
         self.window = int(window) if window is not None else default_window(log)
-        self.bounds = window_bounds(log, self.window)
+        self.ranges = window_ranges(log, self.window, stride)
+        self.stride = self.window if stride is None else int(stride)
         self.min_points, self.min_confidence = int(min_points), float(min_confidence)
         self.climb, self.update = climb or Climb(), bool(update)
         self.map = copy.deepcopy(map) if update else map
@@ -351,7 +386,7 @@ class Tracker:
 
     @property
     def n_windows(self) -> int:
-        return int(self.bounds.size - 1)
+        return int(self.ranges.shape[0])
 
     @property
     def done(self) -> bool:
@@ -402,11 +437,11 @@ class Tracker:
 
     def _track(self, i: int) -> TrackedWindow:
         log = self.log
-        lo, hi = int(self.bounds[i]), int(self.bounds[i + 1])
+        lo, new, hi = (int(v) for v in self.ranges[i])
         poses = log.pose[lo:hi]
         finite = np.all(np.isfinite(poses), axis=1)
         if not finite.any() or self._odo_ref is None or self._odo_origin is None:
-            return self._unmatched(i, lo, hi, "no odometry pose in this window")
+            return self._unmatched(i, lo, new, hi, "no odometry pose in this window")
         ref_at = lo + int(np.flatnonzero(finite)[-1])
         odo_ref = log.pose[ref_at].astype(np.float64)
         predicted = se2.compose(self.pose, se2.between(self._odo_ref, odo_ref))
@@ -417,6 +452,7 @@ class Tracker:
             poses[keep], log.range[sel][keep], log.bearing[sel][keep], log.offset[sel][keep]
         )
         mount_odo = se2.apply(poses[keep], log.offset[sel][keep])
+        fresh = np.arange(lo, hi)[keep] >= new
         local = se2.world_to_robot(world_odo, odo_ref)
         mounts = se2.world_to_robot(mount_odo, odo_ref)
         self._odo_ref = odo_ref
@@ -435,12 +471,13 @@ class Tracker:
         self.pose = np.asarray(pose, dtype=np.float64).copy()
         world = se2.robot_to_world(local, self.pose)
         origins = se2.robot_to_world(mounts, self.pose)
-        novelty = self._observe(i, world, origins)
+        novelty = self._observe(i, world, origins, fresh)
         return TrackedWindow(
             index=i,
             time=float(log.time[ref_at]),
             start=lo,
             stop=hi,
+            first_new=new,
             odometry=odometry,
             predicted=predicted,
             pose=self.pose.copy(),
@@ -451,9 +488,10 @@ class Tracker:
             points=world,
             novelty=novelty,
             origins=origins,
+            fresh=fresh,
         )
 
-    def _unmatched(self, i: int, lo: int, hi: int, reason: str) -> TrackedWindow:
+    def _unmatched(self, i: int, lo: int, new: int, hi: int, reason: str) -> TrackedWindow:
         t = self.log.time[lo:hi]
         empty = np.zeros((0, 2))
         return TrackedWindow(
@@ -461,6 +499,7 @@ class Tracker:
             time=float(t[-1]) if t.size else math.nan,
             start=lo,
             stop=hi,
+            first_new=new,
             odometry=self.pose.copy() if self._odo_origin is None else self._dead_reckoning(),
             predicted=self.pose.copy(),
             pose=self.pose.copy(),
@@ -471,6 +510,7 @@ class Tracker:
             points=empty,
             novelty=np.zeros(0, dtype=bool),
             origins=empty.copy(),
+            fresh=np.zeros(0, dtype=bool),
         )
 
     def _dead_reckoning(self) -> FloatArray:
@@ -482,11 +522,19 @@ class Tracker:
             return 0.0
         return float(np.mean(self.scorer.explained(se2.robot_to_world(local, pose))))
 
-    def _observe(self, i: int, world: FloatArray, origins: FloatArray) -> BoolArray:
-        if self.detector.nodes is not None:
-            return self.detector.observe(i, world, origins)
-        unexplained = ~np.asarray(self.scorer.explained(world), dtype=bool)
-        return self.detector.observe(i, world, origins, novel=unexplained)
+    def _observe(
+        self, i: int, world: FloatArray, origins: FloatArray, fresh: BoolArray
+    ) -> BoolArray:
+        """Novelty of all the window's points; only the fresh ones go to the detector."""
+        det = self.detector
+        if det.nodes is None:
+            novelty = ~np.asarray(self.scorer.explained(world), dtype=bool)
+            det.observe(i, world[fresh], origins[fresh], novel=novelty[fresh])
+            return novelty
+        novelty = np.empty(world.shape[0], dtype=bool)
+        novelty[fresh] = det.observe(i, world[fresh], origins[fresh])
+        novelty[~fresh] = det.novelty(world[~fresh])
+        return novelty
 
     # -- learning -------------------------------------------------------------------------------
 
@@ -497,7 +545,7 @@ class Tracker:
         parts, pose_parts = [], []
         for k in chosen:
             w = self.windows[int(k)]
-            idx = np.arange(w.start, w.stop)
+            idx = np.arange(w.first_new, w.stop)
             odo = self.log.pose[idx].astype(np.float64)
             finite = np.all(np.isfinite(odo), axis=1)
             if not finite.any():

@@ -101,7 +101,6 @@ def test_update_leaves_a_map_that_loads_and_plans(tmp_path, capsys) -> None:
     ("extra", "message"),
     [
         (["--update"], "--update needs --out-map"),
-        (["--out-map", "x.map"], "--out-map only makes sense with --update"),
         (["--window", "0"], "--window must be"),
         (["--start", "1,2"], "--start needs 3"),
     ],

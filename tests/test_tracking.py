@@ -18,7 +18,15 @@ from hecmap.localize import PointMap, make_scorer
 from hecmap.model import HECKohonen
 from hecmap.nodes import Nodes
 from hecmap.simulate import simulate_log
-from hecmap.tracking import Track, Tracker, default_window, iter_track, track, window_bounds
+from hecmap.tracking import (
+    Track,
+    Tracker,
+    default_window,
+    iter_track,
+    track,
+    window_bounds,
+    window_ranges,
+)
 
 TARGET_ATE = 0.15  # m, the target
 
@@ -73,6 +81,19 @@ def test_the_window_holds_about_192_points_by_default(room_run) -> None:
     assert bounds[0] == 0 and bounds[-1] == len(run) and np.all(np.diff(bounds) > 0)
     with pytest.raises(ValueError, match="window"):
         window_bounds(run, 0)
+
+
+def test_overlapping_windows_count_each_reading_once(room_model, room_run) -> None:
+    run, truth = room_run
+    ranges = window_ranges(run, 12, stride=4)
+    assert np.all(ranges[:, 2] - ranges[:, 1] > 0) and np.all(ranges[1:, 1] == ranges[:-1, 2])
+    assert ranges[0, 0] == 0 and ranges[-1, 2] == len(run)
+    r = track(room_model, run, start=truth[0], window=12, stride=4)
+    assert len(r.windows) == ranges.shape[0] and r.matched_share == 1.0
+    assert sum(int(w.fresh.sum()) for w in r.windows) == int(run.valid().sum())
+    assert ate(r, truth)[0] < TARGET_ATE
+    with pytest.raises(ValueError, match="stride"):
+        window_ranges(run, 12, stride=0)
 
 
 def test_predicted_pose_composes_the_odometry_increment(room_model, room_run) -> None:
