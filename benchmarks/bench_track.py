@@ -14,14 +14,16 @@ readings, with no alignment (the run starts in the map's frame; ``evo_ape`` with
 "windows/s" is windows tracked per second of wall time (the machine is shared: an upper bound
 of the cost), "x real time" the log's seconds per wall second.
 
-**Changed world** (the bundled floor, plan edited here, not in ``static_data``): the cabinet of
-room E removed and a 0.6 m x 0.5 m box added in room C (:func:`changed_floor`); a new run is
-simulated with drifting odometry and tracked through the map of the original floor log, then
-again with ``update=True``. Reported: distance of the nearest "added" change to the box, the
-"removed" change to the cabinet, false changes (any other), the share of the box's points
-explained (inside a node's 0.9 contour) by the updated map, and how far the nodes modelling
-unchanged walls moved (level-0 nodes farther than 1.5 m from both edits, matched to the nearest
-updated node).
+**Changed world** (:func:`hecmap.simulate.changed_world`: the bundled floor edited in memory,
+``static_data`` untouched: the table of room A removed, a 0.6 m box added in room D, and a new
+run of the edited floor simulated): the run's odometry is drifted as above and it is tracked
+through the map of the original floor log, then again with ``update=True``. Reported: distance of
+the nearest "added" change to the box, of the nearest "removed" change to the table, the other
+changes (those within 1 m of an edit are consequences of it, e.g. the wall behind the removed
+table now seen; the rest are false), the share of the box's returns (the new run's points within
+0.1 m of it, at the true poses) that the updated map explains (inside a node's 0.9 contour, the
+finest level, as localization), and how far the nodes modelling unchanged walls moved (level-0
+nodes farther than 1.5 m from both edits, each against its nearest updated node).
 
 **Real drift** (the Crazyflie bag, 4 ToF beams; its poses are its own drifting odometry): the map
 of its first half in time, the second half tracked with its own odometry from its first pose.
@@ -34,7 +36,6 @@ Run: ``python -m benchmarks.bench_track [--quick] [--json OUT]``.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -53,10 +54,6 @@ HEADING_PER_M = math.radians(2.0)
 NOISE_XY = 0.01
 NOISE_HEADING_PER_M = math.radians(0.5)
 NOISE_TURN = 0.01
-
-#: The edits of the changed floor: the removed feature's label and the added box (m).
-REMOVED_LABEL = "cabinet, room E"
-ADDED_BOX = (16.0, 3.7, 16.6, 4.2)
 
 
 def drifted(
@@ -98,34 +95,6 @@ def with_poses(log: Any, poses: np.ndarray) -> Any:
     import dataclasses
 
     return dataclasses.replace(log, pose=np.asarray(poses, dtype=np.float64))
-
-
-def changed_floor() -> tuple[Any, Any, Any]:
-    """The bundled floor with the cabinet of room E removed and a box added in room C:
-    ``(plan, added polygon, removed polygon)``."""
-    from shapely.geometry import box, shape
-
-    from hecmap.data import bundled_plan
-    from hecmap.io.floorplan import plan_from_geojson
-
-    path = bundled_plan("floor")
-    assert path is not None
-    doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    removed = [f for f in doc["features"] if f["properties"].get("label") == REMOVED_LABEL]
-    doc["features"] = [f for f in doc["features"] if f not in removed]
-    added = box(*ADDED_BOX)
-    doc["features"].append(
-        {
-            "type": "Feature",
-            "properties": {"role": "obstacle", "label": "added box, room C"},
-            "geometry": {
-                "type": "Polygon",
-                "coordinates": [list(map(list, added.exterior.coords))],
-            },
-        }
-    )
-    doc["name"] = "floor (changed)"
-    return plan_from_geojson(json.dumps(doc)), added, shape(removed[0]["geometry"])
 
 
 def ate(track: Any, truth: np.ndarray) -> tuple[float, float]:
@@ -247,29 +216,28 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
 # --- (b) a changed world -------------------------------------------------------------------
 
 
-def changed_table(seed: int = 7) -> Table:
+def changed_table(seed: int = 1) -> Table:
     from shapely.geometry import Point
 
-    from hecmap import load_log
+    from hecmap.localize import make_scorer
     from hecmap.model import HECKohonen
-    from hecmap.simulate import simulate_log
+    from hecmap.simulate import changed_world
     from hecmap.tracking import track
 
-    plan, added, removed = changed_floor()
-    model = HECKohonen(random_state=0).fit(load_log("floor").points())
-    true_log = simulate_log(plan, seed=seed, spacing=0.2)
-    truth = true_log.pose.copy()
-    run = with_poses(true_log, drifted(truth, seed))
+    world = changed_world(seed=seed)
+    added, removed = world.added[0], world.removed[0]
+    model = HECKohonen(random_state=0).fit(world.log.points())
+    truth = world.new_log.pose.copy()
+    run = with_poses(world.new_log, drifted(truth, seed))
     t = Table(
-        "A changed world: the floor with a cabinet removed and a box added, tracked through "
+        "A changed world: the floor with a table removed and a box added, tracked through "
         "the original floor's map",
         ["run", "windows", "ATE (m)", "added found (m from box)", "removed found (m from "
-         "cabinet)", "false changes", "box points explained", "wall nodes moved (median / max "
-         "cm)", "nodes", "seconds"],
+         "table)", "near the edits", "false changes", "box returns explained",
+         "wall nodes moved (median / max cm)", "nodes", "seconds"],
     )  # fmt: skip
-    box_pts = true_log.points()
-    near_box = np.array([added.distance(Point(*q)) < 0.1 for q in box_pts])
-    box_pts = box_pts[near_box]
+    pts = world.new_log.points()
+    box_pts = pts[np.array([added.distance(Point(*q)) < 0.1 for q in pts])]
     for update in (False, True):
         r = track(model, run, start=truth[0], update=update)
         xy, _ = ate(r, truth)
@@ -277,43 +245,50 @@ def changed_table(seed: int = 7) -> Table:
         rems = [c for c in r.changes if c.kind == "removed"]
         d_add = [added.distance(Point(*c.center)) for c in adds]
         d_rem = [removed.distance(Point(*c.center)) for c in rems]
-        hit_add = [d for d in d_add if d <= 0.5]
-        hit_rem = [d for d in d_rem if d <= 1.0]
-        false = (len(d_add) - min(1, len(hit_add))) + (len(d_rem) - min(1, len(hit_rem)))
+        near = [
+            c
+            for c in r.changes
+            if min(added.distance(Point(*c.center)), removed.distance(Point(*c.center))) <= 1.0
+        ]
+        found = int(any(d <= 0.5 for d in d_add)) + int(any(d <= 1.0 for d in d_rem))
         explained = moved = "-"
         nodes = f"{model.nodes_.n_nodes}"
         if update and r.model is not None:
-            from hecmap.localize import make_scorer
-
             new = r.model
-            fine = make_scorer(new)
-            explained = f"{100 * float(np.mean(fine.explained(box_pts))):.0f}%"
+            explained = f"{100 * float(np.mean(make_scorer(new).explained(box_pts))):.0f}%"
             m0 = model.nodes_.means
             keep = np.array(
                 [added.distance(Point(*q)) > 1.5 and removed.distance(Point(*q)) > 1.5 for q in m0]
             )
             d = np.hypot(*(m0[keep, None, :] - new.nodes_.means[None, :, :]).transpose(2, 0, 1))
             shift = 100 * d.min(axis=1)
-            moved = f"{np.median(shift):.2f} / {shift.max():.2f}"
-            nodes = f"{model.nodes_.n_nodes} -> {new.nodes_.n_nodes}"
+            moved = f"{np.median(shift):.2g} / {shift.max():.2g}"
+            nodes = f"{model.nodes_.n_nodes} -> {new.nodes_.n_nodes} ({r.updates} updates)"
         t.add(
             "update=True" if update else "track only",
             len(r.windows),
             round(xy, 3),
             round(min(d_add), 3) if d_add else "not found",
             round(min(d_rem), 3) if d_rem else "not found",
-            false,
+            len(near) - found,
+            len(r.changes) - len(near),
             explained,
             moved,
             nodes,
             round(r.seconds, 1),
         )
+        for c in r.changes:
+            if c not in near:
+                t.notes.append(
+                    f"{'update' if update else 'track'}: false {c.kind} at "
+                    f"({c.center[0]:.2f}, {c.center[1]:.2f}), {len(c.windows)} windows, "
+                    f"{c.n_points} {'beams' if c.kind == 'removed' else 'points'}"
+                    + (f", nodes {list(c.nodes)}" if c.nodes else "")
+                )
     t.notes.append(
-        "Targets: the added box reported within 0.5 m; no false change (counted: changes that are "
-        "neither the box within 0.5 m nor the cabinet within 1 m); after update the box's points "
-        "explained at p = 0.9 and unchanged-wall nodes moving < 5 cm. Box points: the run's "
-        "returns within 0.1 m of the box; explained by the updated map's finest level (the "
-        "scorer localization uses)."
+        "Targets: the added box reported within 0.5 m; no false change elsewhere; after update "
+        "the box's returns explained at p = 0.9 and unchanged-wall nodes moving < 5 cm. "
+        "'near the edits': further changes within 1 m of an edit (not counted as false)."
     )
     return t
 

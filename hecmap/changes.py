@@ -224,12 +224,15 @@ class ChangeDetector:
 
     # -- the map --------------------------------------------------------------------------------
 
-    def bind(self, nodes: Nodes | None) -> None:
+    def bind(self, nodes: Nodes | None, pruned: npt.ArrayLike = ()) -> None:
         """Judge the coming windows against ``nodes`` (a new map after an update): the removal
-        evidence starts afresh (node indices change; removals found so far are kept, naming the
-        nodes of the map they were found in), the novelty evidence is kept."""
-        if hasattr(self, "_passes"):
-            self._settled = self._settled + self._removed()
+        evidence starts afresh (node indices change), the novelty evidence is kept. The
+        removals naming any of the ``pruned`` nodes (indices into the previous nodes: the ones
+        the update removed) stay reported, naming the nodes of the map they were found in."""
+        gone = {int(k) for k in np.asarray(pruned, dtype=np.int64).reshape(-1)}
+        if hasattr(self, "_passes") and gone:
+            kept = tuple(c for c in self._removed() if gone.intersection(c.nodes))
+            self._settled = self._settled + kept
         self.nodes = nodes
         if nodes is not None and (nodes.dim != 2 or nodes.n_nodes == 0):
             shape = nodes.means.shape
@@ -309,7 +312,9 @@ class ChangeDetector:
                 nearest = q.argmin(axis=1)
                 q_min = q[np.arange(m), nearest]
                 flags = q_min > self._r2_novel
-                np.add.at(self._hits, near[nearest[q_min <= self._r2_hit]], 1)
+                # every node whose contour holds a point explains it (overlapping nodes at a
+                # corner or a door jamb share their points)
+                self._hits[near] += (q <= self._r2_hit).sum(axis=0)
                 self._count_passes(window, origins, world, near)
             else:
                 flags = np.ones(m, dtype=bool)
@@ -433,9 +438,13 @@ class ChangeDetector:
             & (self._hits <= self.hit_share * self._passes)
         )
 
-    def removed_nodes(self) -> IntArray:
-        """Indices (into the bound map's nodes) of the nodes that lost their support."""
-        return np.asarray(self._ids[self._gone()], dtype=np.int64)
+    def removed_nodes(self, before: int | None = None) -> IntArray:
+        """Indices (into the bound map's nodes) of the nodes that lost their support (with
+        ``before``: only those no beam of a window from ``before`` on crossed)."""
+        gone = self._gone()
+        if before is not None:
+            gone &= self._last_pass < before
+        return np.asarray(self._ids[gone], dtype=np.int64)
 
     def _removed(self) -> tuple[Change, ...]:
         from scipy.sparse.csgraph import connected_components
@@ -470,10 +479,17 @@ class ChangeDetector:
 
     # -- learning the changes -------------------------------------------------------------------
 
-    def unlearned(self) -> tuple[FloatArray, IntArray]:
+    def unlearned(self, before: int | None = None) -> tuple[FloatArray, IntArray]:
         """Novel points of the added clusters not handed over yet, and the windows that saw
-        them; each point is handed over once (to :meth:`hecmap.model.HECKohonen.update`)."""
+        them; each point is handed over once (to :meth:`hecmap.model.HECKohonen.update`).
+
+        ``before``: only clusters no window from ``before`` on added novelty to (the robot has
+        moved on: the change is seen whole); None: every cluster.
+        """
         members = self._cluster_members()
+        if before is not None:
+            win = self._novel()[2]
+            members = [sel for sel in members if win[sel].max() < before]
         n = sum(k.shape[0] for k in self._novel_keys)
         if self._handed.size < n:
             self._handed = np.concatenate((self._handed, np.zeros(n - self._handed.size, bool)))

@@ -316,6 +316,14 @@ class Tracker:
         caller's model is copied, never changed: :attr:`map` is the updated copy).
     detect : dict, optional
         Options of the :class:`~hecmap.changes.ChangeDetector`.
+    level : int
+        The level of detail change detection judges against (default 0: the map's own nodes,
+        the ones ``update`` trains and ``gone=`` names; the finest level's small nodes include
+        sonar-artefact nodes that beams cross in an unchanged world).
+    settle : int
+        With ``update``, a change is learned once ``settle`` windows have passed without adding
+        to it (the robot has moved on and seen it whole; one update per change), and whatever
+        is left at the end of the run.
     """
 
     def __init__(
@@ -332,6 +340,7 @@ class Tracker:
         update: bool = False,
         detect: dict[str, Any] | None = None,
         level: int = 0,
+        settle: int = 3,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -350,6 +359,7 @@ class Tracker:
         self.stride = self.window if stride is None else int(stride)
         self.min_points, self.min_confidence = int(min_points), float(min_confidence)
         self.climb, self.update = climb or Climb(), bool(update)
+        self.settle = int(settle)
         self.map = copy.deepcopy(map) if update else map
         self.scorer = make_scorer(self.map)
         self._detect = dict(detect or {})
@@ -562,18 +572,26 @@ class Tracker:
         return dataclasses.replace(self.log.subset(mask), pose=poses[mask])
 
     def _learn(self) -> None:
-        """Hand the points of newly confirmed added changes (and removed nodes) to the map."""
-        pts, wins = self.detector.unlearned()
-        gone = self.detector.removed_nodes()
-        if pts.shape[0] == 0:
-            return
-        kwargs: dict[str, Any] = {"explored": self.corrected_log(np.unique(wins))}
-        if gone.size and "gone" in inspect.signature(self.map.update).parameters:
+        """Hand the points of newly confirmed added changes, and the nodes found removed, to
+        the map's ``update`` (as ``gone=`` and with the novelty level as ``far=``, where the
+        model takes them), then match against the updated map."""
+        before = None if self.done else self._next - self.settle
+        pts, wins = self.detector.unlearned(before)
+        gone = self.detector.removed_nodes(before)
+        params = inspect.signature(self.map.update).parameters
+        kwargs: dict[str, Any] = {}
+        if gone.size and "gone" in params:
             kwargs["gone"] = gone
+        if pts.shape[0] == 0 and not kwargs:
+            return
+        if wins.size:
+            kwargs["explored"] = self.corrected_log(np.unique(wins))
+        if "far" in params:
+            kwargs["far"] = self.detector.p
         self.map.update(pts, **kwargs)
         self.updates += 1
         self.scorer = make_scorer(self.map)
-        self.detector.bind(self._nodes())
+        self.detector.bind(self._nodes(), kwargs.get("gone", ()))
 
 
 def iter_track(map: Any, log: SonarLog, **options: Any) -> Tracker:

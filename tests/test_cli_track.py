@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString
 
-from benchmarks.bench_track import changed_floor, drifted, with_poses
+from benchmarks.bench_track import drifted, with_poses
 from hecmap import load_log, load_plan
 from hecmap.cli import main
 from hecmap.explored import attach
@@ -17,7 +17,7 @@ from hecmap.io.mapfile import load_map, save_map
 from hecmap.io.native import save_log
 from hecmap.io.tum import read_tum
 from hecmap.model import HECKohonen
-from hecmap.simulate import simulate_log
+from hecmap.simulate import changed_world, simulate_log
 
 
 def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -71,12 +71,13 @@ def test_track_json_is_one_object(room_files, capsys) -> None:
 
 
 def test_update_leaves_a_map_that_loads_and_plans(tmp_path, capsys) -> None:
-    plan, added, _ = changed_floor()
-    floor = load_log("floor")
+    world = changed_world()
+    added = world.added[0]
+    floor = world.log
     model = attach(HECKohonen(random_state=0).fit(floor.points()), floor)  # as `hecmap train`
     save_map(model, tmp_path / "floor.map")
-    truth = simulate_log(plan, seed=7, spacing=0.2)
-    save_log(with_poses(truth, drifted(truth.pose, seed=7)), tmp_path / "changed.log")
+    truth = world.new_log
+    save_log(with_poses(truth, drifted(truth.pose, seed=1)), tmp_path / "changed.log")
     start = ",".join(f"{v:.6f}" for v in truth.pose[0])
     new_map = tmp_path / "floor-new.map"
     code, out, err = _run(
@@ -85,11 +86,11 @@ def test_update_leaves_a_map_that_loads_and_plans(tmp_path, capsys) -> None:
         capsys,
     )  # fmt: skip
     assert code == 0, err
-    assert "added at (16." in out and "removed at" in out and f"wrote {new_map}" in out
+    assert "added at (7." in out and "removed at" in out and f"wrote {new_map}" in out
     model = load_map(new_map)
     assert model.nodes_.n_nodes > 0
     code, out, err = _run(
-        ["plan", str(new_map), "--start", "14.6,1.1", "--goal", "17.5,4.6", "--json"], capsys
+        ["plan", str(new_map), "--start", "6.0,13.0", "--goal", "8.0,11.0", "--json"], capsys
     )
     assert code == 0, out + err
     path = np.array(json.loads(out)["path"], dtype=float)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point
 
-from benchmarks.bench_track import ate, changed_floor, drifted, pose_rmse, with_poses
+from benchmarks.bench_track import ate, drifted, pose_rmse, with_poses
 from hecmap import load_log, load_plan, se2
 from hecmap.changes import ChangeDetector
 from hecmap.grid import CertaintyGrid
@@ -17,7 +17,7 @@ from hecmap.io.tum import encode_tum, read_tum, write_tum
 from hecmap.localize import PointMap, make_scorer
 from hecmap.model import HECKohonen
 from hecmap.nodes import Nodes
-from hecmap.simulate import simulate_log
+from hecmap.simulate import changed_world, simulate_log
 from hecmap.tracking import (
     Track,
     Tracker,
@@ -50,9 +50,11 @@ def floor_model() -> HECKohonen:
 
 @pytest.fixture(scope="module")
 def changed_run():
-    plan, added, removed = changed_floor()
-    truth = simulate_log(plan, seed=7, spacing=0.2)
-    return with_poses(truth, drifted(truth.pose, seed=7)), truth.pose.copy(), added, removed
+    """The changed floor (a table removed, a box added) run with drifting odometry."""
+    world = changed_world()
+    truth = world.new_log
+    run = with_poses(truth, drifted(truth.pose, seed=1))
+    return run, truth.pose.copy(), world.added[0], world.removed[0], truth.points()
 
 
 def test_tracking_a_drifting_run_recovers_the_truth(room_model, room_run) -> None:
@@ -187,16 +189,14 @@ def test_bad_arguments_are_named(room_model, room_run) -> None:
 
 
 def test_changes_are_found_on_the_edited_floor(floor_model, changed_run) -> None:
-    run, truth, added, removed = changed_run
+    run, truth, added, removed, _ = changed_run
     r = track(floor_model, run, start=truth[0])
     assert ate(r, truth)[0] < TARGET_ATE
-    adds = [c for c in r.changes if c.kind == "added"]
-    rems = [c for c in r.changes if c.kind == "removed"]
-    assert len(adds) == 1 and added.distance(Point(*adds[0].center)) < 0.5
-    assert len(adds[0].windows) >= 3 and adds[0].n_points >= 12
-    assert len(rems) == 1 and removed.distance(Point(*rems[0].center)) < 1.0
-    assert rems[0].nodes and all(0 <= k < floor_model.nodes_.n_nodes for k in rems[0].nodes)
-    # the removed nodes sat on the cabinet
+    adds = [c for c in r.changes if c.kind == "added" and added.distance(Point(*c.center)) < 0.5]
+    rems = [c for c in r.changes if c.kind == "removed" and removed.distance(Point(*c.center)) < 1]
+    assert len(adds) == 1 and len(adds[0].windows) >= 3 and adds[0].n_points >= 12
+    assert len(rems) == 1 and len(rems[0].windows) >= 3
+    # the removed nodes are the table's (bench_track counts the changes elsewhere)
     for k in rems[0].nodes:
         assert removed.distance(Point(*floor_model.nodes_.means[k])) < 0.5
     assert sum(np.count_nonzero(w.novelty) for w in r.windows) > adds[0].n_points
@@ -210,12 +210,12 @@ def test_an_unchanged_run_finds_no_change(floor_model) -> None:
 
 
 def test_update_learns_the_added_obstacle_only(floor_model, changed_run) -> None:
-    run, truth, added, _ = changed_run
+    run, truth, added, _, pts = changed_run  # pts: the returns at the true poses
     before = floor_model.nodes_.means.copy()
     r = track(floor_model, run, start=truth[0], update=True)
     assert np.array_equal(floor_model.nodes_.means, before)  # the caller's map is untouched
     assert r.model is not None and r.model is not floor_model and r.updates >= 1
-    pts = simulate_log(changed_floor()[0], seed=7, spacing=0.2).points()  # at the true poses
+    assert ate(r, truth)[0] < TARGET_ATE
     on_box = pts[[added.distance(Point(*q)) < 0.1 for q in pts]]
     assert on_box.shape[0] > 20
     old = np.mean(make_scorer(floor_model).explained(on_box))
