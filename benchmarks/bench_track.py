@@ -45,8 +45,11 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._common import Table, main_for
+from benchmarks._common import ROOT, Table, main_for
 from hecmap import se2
+
+#: The picture of the changed-floor run (odometry, tracked, truth, changes) for the README.
+SVG = ROOT / "docs" / "track.svg"
 
 #: The drift of the benchmark (and of the tracking test): scale, heading bias, noises.
 SCALE = 0.05
@@ -100,7 +103,7 @@ def with_poses(log: Any, poses: np.ndarray) -> Any:
 def ate(track: Any, truth: np.ndarray) -> tuple[float, float]:
     """RMSE of position (m) and heading (deg) of the window poses against ``truth (N, 3)``,
     the log's true poses (indexed by reading) at the windows' reference readings."""
-    ref = np.array([w.stop - 1 for w in track.windows], dtype=np.intp)
+    ref = np.array([w.ref for w in track.windows], dtype=np.intp)
     return pose_rmse(track.poses, truth[ref])
 
 
@@ -125,16 +128,39 @@ def split_in_time(log: Any) -> tuple[Any, Any]:
 # --- (a) drift correction ------------------------------------------------------------------
 
 
-def drift_rows(name: str, log: Any, seed: int, max_windows: int | None) -> list[list[Any]]:
+def coverage(scorer: Any, log: Any, window: int) -> float:
+    """Median share of a window's returns the map explains at the TRUE poses: how much of the
+    tracked run the map covers at all (no tracker can match what the map never saw)."""
+    from hecmap.tracking import window_ranges
+
+    index = np.arange(len(log))
+    shares = []
+    for lo, _, hi in window_ranges(log, window):
+        pts = log.points((index >= lo) & (index < hi))
+        if pts.shape[0] >= 8:
+            shares.append(float(np.mean(scorer.explained(pts))))
+    return float(np.median(shares)) if shares else math.nan
+
+
+def drift_rows(
+    name: str, log: Any, seed: int, max_windows: int | None, protocol: str = "first half"
+) -> list[list[Any]]:
+    """The rows of one log: odometry and the three maps, under ``protocol``: ``"first half"``
+    (the issue's: map of the first half in time, track the second) or ``"even readings"`` (the
+    control: map of the even-numbered ring readings of the whole log, as bench_localize, track
+    the odd readings of the second half; every place is mapped)."""
     from hecmap.grid import CertaintyGrid
-    from hecmap.localize import PointMap
+    from hecmap.localize import PointMap, make_scorer
     from hecmap.model import HECKohonen
-    from hecmap.tracking import track
+    from hecmap.tracking import default_window, track, window_bounds
 
     first, second = split_in_time(log)
+    if protocol == "even readings":
+        ids = np.unique(log.scan)
+        even = np.searchsorted(ids, log.scan) % 2 == 0
+        t_mid = float(second.time.min())
+        first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
     if max_windows is not None:
-        from hecmap.tracking import default_window, window_bounds
-
         b = window_bounds(second, default_window(second))
         stop = int(b[min(max_windows, b.size - 1)])
         second = second.subset(np.arange(len(second)) < stop)
@@ -151,27 +177,31 @@ def drift_rows(name: str, log: Any, seed: int, max_windows: int | None) -> list[
     maps["points"] = PointMap(pts)
     build["points"] = 0.0
     rows: list[list[Any]] = []
-    odo_xy = odo_deg = math.nan
     span = float(second.time.max() - second.time.min()) if len(second) else math.nan
+    label = {"hec": "HEC tracking", "grid": "same tracker, grid", "points": "same, point map"}
     for kind, m in maps.items():
         r = track(m, run, start=truth[0])
         xy, deg = ate(r, truth)
         if kind == "hec":
-            ref = np.array([w.stop - 1 for w in r.windows], dtype=np.intp)
+            ref = np.array([w.ref for w in r.windows], dtype=np.intp)
             odo_xy, odo_deg = pose_rmse(r.odometry, truth[ref])
-            rows.append([name, "odometry (drifting)", len(r.windows), r.window, round(odo_xy, 3),
-                         round(odo_deg, 2), "", "", "", ""])  # fmt: skip
-        label = {"hec": "HEC tracking", "grid": "same tracker, grid", "points": "same, point map"}
+            cover = coverage(make_scorer(m), second, r.window)
+            rows.append([name, protocol, "odometry (drifting)", len(r.windows), r.window,
+                         f"{100 * cover:.0f}%", round(odo_xy, 3), round(odo_deg, 2), "", "",
+                         "", "", ""])  # fmt: skip
         rows.append(
             [
                 name,
+                protocol,
                 label[kind],
                 len(r.windows),
                 r.window,
+                "",
                 round(xy, 3),
                 round(deg, 2),
                 f"{100 * r.matched_share:.0f}%",
                 round(r.windows_per_second, 1),
+                round(len(r.windows) / r.cpu_seconds, 1) if r.cpu_seconds > 0 else "",
                 round(span / r.seconds, 1) if r.seconds > 0 else "",
                 round(build[kind], 2),
             ]
@@ -186,8 +216,8 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
     t = Table(
         "Drift correction: map of the first half, track the second half from its true first pose "
         "with drifting odometry (5 %, 2°/m, noise)",
-        ["log", "poses", "windows", "window", "ATE (m)", "ATE (°)", "matched", "windows/s",
-         "x real time", "map build s"],
+        ["log", "map of", "poses", "windows", "window", "map covers", "ATE (m)", "ATE (°)",
+         "matched", "windows/s", "windows/CPU s", "x real time", "map build s"],
     )  # fmt: skip
     logs = [
         ("intel-lab (emulated sonar)", data / "intel-lab" / "intel-corrected.log"),
@@ -200,13 +230,22 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         if quick and "fr079" in name:
             t.notes.append("--quick: fr079 left out (the full run has it)")
             continue
-        for row in drift_rows(name, _sonar(load_log(path)), seed, 20 if quick else None):
-            t.add(*row)
+        log = _sonar(load_log(path))
+        for protocol in ("first half", "even readings"):
+            for row in drift_rows(name, log, seed, 20 if quick else None, protocol):
+                t.add(*row)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     t.notes.append(
         "Targets: HEC ATE < 0.15 m on both logs, no worse than either baseline, >= 10 windows/s. "
         f"Load average {load:.1f} on {os.cpu_count()} cores during the run (shared machine: "
         "windows/s are lower bounds of the speed)."
+    )
+    t.notes.append(
+        "'map of': 'first half' is the issue's protocol (map of the first half in time); "
+        "'even readings' is a control (map of the even ring readings of the whole log, as "
+        "bench_localize; the odd readings of the second half tracked), where every place the "
+        "run visits is mapped. 'map covers': the median share of a window's returns the HEC "
+        "map explains at the TRUE poses."
     )
     if quick:
         t.notes.append("--quick: the first 20 windows of the second half only")
@@ -216,7 +255,7 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
 # --- (b) a changed world -------------------------------------------------------------------
 
 
-def changed_table(seed: int = 1) -> Table:
+def changed_table(seed: int = 1, svg: Path | None = None) -> Table:
     from shapely.geometry import Point
 
     from hecmap.localize import make_scorer
@@ -241,6 +280,11 @@ def changed_table(seed: int = 1) -> Table:
     for update in (False, True):
         r = track(model, run, start=truth[0], update=update)
         xy, _ = ate(r, truth)
+        if svg is not None and not update:
+            draw_svg(world, truth, r, svg)
+            t.notes.append(
+                f"Drawn as {svg.relative_to(ROOT) if svg.is_relative_to(ROOT) else svg}."
+            )
         adds = [c for c in r.changes if c.kind == "added"]
         rems = [c for c in r.changes if c.kind == "removed"]
         d_add = [added.distance(Point(*c.center)) for c in adds]
@@ -293,6 +337,51 @@ def changed_table(seed: int = 1) -> Table:
     return t
 
 
+def draw_svg(world: Any, truth: np.ndarray, r: Any, path: Path) -> None:
+    """The changed floor's walls, the true path, the drifting odometry, the tracked poses and
+    the changes found, as an SVG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    ref = np.array([w.ref for w in r.windows], dtype=np.intp)
+    fig, ax = plt.subplots(figsize=(8.0, 6.4))
+    for line in world.edited.walls.geoms:
+        x, y = line.xy
+        ax.plot(x, y, color="0.55", lw=1.0)
+    for poly, color in ((world.added[0], "C2"), (world.removed[0], "C3")):
+        x, y = poly.exterior.xy
+        ax.fill(x, y, color=color, alpha=0.25, lw=0)
+    ax.plot(truth[:, 0], truth[:, 1], color="k", lw=1.2, label="truth")
+    odo = r.odometry
+    ax.plot(odo[:, 0], odo[:, 1], "--", color="C1", lw=1.2, label="odometry (drifting)")
+    ax.plot(r.poses[:, 0], r.poses[:, 1], "o-", color="C0", ms=3, lw=1.0, label="tracked")
+    ax.plot(truth[ref, 0], truth[ref, 1], ".", color="k", ms=2)
+    for c in r.changes:
+        color = "C2" if c.kind == "added" else "C3"
+        lo = c.center - c.size / 2
+        ax.add_patch(Rectangle(tuple(lo), *c.size, fill=False, ec=color, lw=1.5, ls="-"))
+        above = (float(c.center[0]), float(c.center[1] + c.size[1] / 2 + 0.15))
+        ax.annotate(c.kind, above, color=color, ha="center", fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlim(-0.5, 20.5)
+    ax.set_ylim(-0.5, 15.5)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(
+        "hecmap track: the changed floor (box added: green, table removed: red) through the "
+        "original map",
+        fontsize=9,
+    )
+    ax.legend(fontsize=8, loc="upper right", framealpha=0.9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="svg", metadata={"Date": None})
+    plt.close(fig)
+
+
 # --- (c) real drift ----------------------------------------------------------------------------
 
 
@@ -332,8 +421,8 @@ def drone_table(data: Path) -> Table:
     return t
 
 
-def run(quick: bool, data: Path) -> list[Table]:
-    return [drift_table(data, quick), changed_table(), drone_table(data)]
+def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
+    return [drift_table(data, quick), changed_table(svg=None if quick else svg), drone_table(data)]
 
 
 def main(argv: Sequence[str] | None = None) -> None:

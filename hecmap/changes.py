@@ -24,7 +24,7 @@ its support: at least ``min_passes`` crossings, from at least ``persist`` window
 reported as a ``"removed"`` change naming them (indices into the map's nodes).
 
 Rays and nodes are tested in one batch per window (numpy, rays x nodes, chunked); the cell
-evidence is a dense grid that grows as the run leaves it. Nothing here knows about poses: the
+evidence is a sparse table of the cells the run touched. Nothing here knows about poses: the
 caller gives world points and the sensor positions they were measured from.
 """
 
@@ -60,8 +60,6 @@ CELL = 0.25
 
 # Rays x nodes per batch in the removal test (three float64 arrays of this many pairs x 2).
 _CHUNK = 400_000
-# Cells added around the run when the evidence grid grows (so it grows rarely).
-_GROW = 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,48 +103,78 @@ class Change:
 
 
 class _Cells:
-    """Per-cell sums on a fixed lattice of ``cell`` metres, stored densely and grown on demand.
+    """Per-cell counts on a fixed lattice of ``cell`` metres, kept sparse.
 
-    Cells are named by their integer lattice coordinates ``floor(xy / cell)``, so a cell keeps its
-    name when the dense block grows.
+    A cell is named by its integer lattice coordinates ``floor(xy / cell)`` (clipped to
+    ``±2**30``), packed into one int64 code; the codes of the cells seen so far are kept sorted,
+    with their counts beside them, so memory follows the cells the run touched, not the extent
+    of its bounding box (a stray point a kilometre away costs one cell).
     """
 
-    _FIELDS = ("n_all", "n_novel", "learned")
+    _OFF = 2**30
 
     def __init__(self, cell: float) -> None:
         self.cell = float(cell)
-        self.lo = np.zeros(2, dtype=np.int64)  # lattice coordinates of block[0, 0] (x, y)
-        self.shape = (0, 0)  # (nx, ny)
-        self.n_all = np.zeros((0, 0), dtype=np.int64)
-        self.n_novel = np.zeros((0, 0), dtype=np.int64)
-        self.learned = np.zeros((0, 0), dtype=bool)
+        self.codes = np.zeros(0, dtype=np.int64)
+        self.n_all = np.zeros(0, dtype=np.int64)
+        self.n_novel = np.zeros(0, dtype=np.int64)
+        self.learned = np.zeros(0, dtype=bool)
 
     def keys(self, world: FloatArray) -> IntArray:
-        """Lattice coordinates ``(M, 2)`` of world points, the block grown to hold them."""
-        keys = np.floor(world / self.cell).astype(np.int64)
-        if keys.shape[0]:
-            self._cover(keys.min(axis=0), keys.max(axis=0))
-        return keys
+        """Lattice coordinates ``(M, 2)`` of world points."""
+        k = np.floor(np.clip(world / self.cell, -self._OFF, self._OFF - 1))
+        return np.asarray(k, dtype=np.int64)
 
-    def _cover(self, kmin: IntArray, kmax: IntArray) -> None:
-        hi = self.lo + np.array(self.shape, dtype=np.int64)  # exclusive
-        if self.shape[0] and np.all(kmin >= self.lo) and np.all(kmax < hi):
-            return
-        new_lo = np.minimum(self.lo, kmin - _GROW) if self.shape[0] else kmin - _GROW
-        new_hi = np.maximum(hi, kmax + 1 + _GROW) if self.shape[0] else kmax + 1 + _GROW
-        shape = (int(new_hi[0] - new_lo[0]), int(new_hi[1] - new_lo[1]))
-        off = self.lo - new_lo
-        for name in self._FIELDS:
-            old = getattr(self, name)
-            grown = np.zeros(shape, dtype=old.dtype)
-            if old.size:
-                grown[off[0] : off[0] + old.shape[0], off[1] : off[1] + old.shape[1]] = old
-            setattr(self, name, grown)
-        self.lo, self.shape = new_lo, shape
+    def code(self, keys: IntArray) -> IntArray:
+        return np.asarray((keys[:, 0] + self._OFF) * (2 * self._OFF) + (keys[:, 1] + self._OFF))
 
-    def index(self, keys: IntArray) -> tuple[IntArray, IntArray]:
-        """Block indices ``(i, j)`` of lattice coordinates (already covered)."""
-        return keys[:, 0] - self.lo[0], keys[:, 1] - self.lo[1]
+    def index(self, keys: IntArray) -> IntArray:
+        """Positions of known cells ``keys`` in the sorted tables."""
+        return np.asarray(np.searchsorted(self.codes, self.code(keys)), dtype=np.int64)
+
+    def add(self, keys: IntArray, novel: BoolArray) -> BoolArray:
+        """Count points (and their novel ones) in their cells; returns which points counted
+        (those of learned cells do not)."""
+        c = self.code(keys)
+        fresh = np.setdiff1d(c, self.codes)
+        if fresh.size:
+            codes = np.concatenate((self.codes, fresh))
+            order = np.argsort(codes, kind="stable")
+            self.codes = codes[order]
+            pad = fresh.size
+            self.n_all = np.concatenate((self.n_all, np.zeros(pad, np.int64)))[order]
+            self.n_novel = np.concatenate((self.n_novel, np.zeros(pad, np.int64)))[order]
+            self.learned = np.concatenate((self.learned, np.zeros(pad, bool)))[order]
+        idx = np.searchsorted(self.codes, c)
+        counted = ~self.learned[idx]
+        np.add.at(self.n_all, idx[counted], 1)
+        np.add.at(self.n_novel, idx[counted & novel], 1)
+        return np.asarray(counted)
+
+    def components(self, candidate: BoolArray) -> tuple[IntArray, int]:
+        """Label ``(cells,)`` of each cell's 8-connected component of ``candidate`` cells
+        (-1 for the others), and the number of components."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        labels = np.full(self.codes.size, -1, dtype=np.int64)
+        cand = np.flatnonzero(candidate)
+        if cand.size == 0:
+            return labels, 0
+        ck = self.codes[cand]  # sorted
+        kx, ky = ck // (2 * self._OFF) - self._OFF, ck % (2 * self._OFF) - self._OFF
+        rows, cols = [np.arange(cand.size)], [np.arange(cand.size)]
+        for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
+            nc = self.code(np.column_stack((kx + dx, ky + dy)))
+            j = np.minimum(np.searchsorted(ck, nc), ck.size - 1)
+            hit = ck[j] == nc
+            rows.append(np.flatnonzero(hit))
+            cols.append(j[hit])
+        r, c = np.concatenate(rows), np.concatenate(cols)
+        graph = coo_matrix((np.ones(r.size), (r, c)), shape=(cand.size, cand.size))
+        count, group = connected_components(graph, directed=False)
+        labels[cand] = group
+        return labels, int(count)
 
 
 class ChangeDetector:
@@ -323,14 +351,9 @@ class ChangeDetector:
         else:
             flags = np.zeros(m, dtype=bool)
         if m:
-            cells = self._cells
-            keys = cells.keys(world)
-            i, j = cells.index(keys)
+            keys = self._cells.keys(world)
             # A learned cell keeps its verdict: the map there is the updated map's business.
-            count = ~cells.learned[i, j]
-            np.add.at(cells.n_all, (i[count], j[count]), 1)
-            new = flags & count
-            np.add.at(cells.n_novel, (i[new], j[new]), 1)
+            new = flags & self._cells.add(keys, flags)
             if new.any():
                 self._novel_pts.append(world[new])
                 self._novel_keys.append(keys[new])
@@ -385,13 +408,10 @@ class ChangeDetector:
         return self._cache
 
     def _added_labels(self) -> tuple[IntArray, int]:
-        from scipy import ndimage
-
+        """Each cell's candidate component (-1: not a candidate) and the number of them."""
         cells = self._cells
-        n_all, n_novel = cells.n_all, cells.n_novel
-        candidate = (n_novel > 0) & (n_novel >= self.min_share * n_all)
-        labels, count = ndimage.label(candidate, structure=np.ones((3, 3), dtype=bool))
-        return np.asarray(labels, dtype=np.int64), int(count)
+        candidate = (cells.n_novel > 0) & (cells.n_novel >= self.min_share * cells.n_all)
+        return cells.components(candidate)
 
     def _novel(self) -> tuple[FloatArray, IntArray, IntArray]:
         if not self._novel_pts:
@@ -408,10 +428,9 @@ class ChangeDetector:
         if pts.shape[0] == 0:
             return []
         labels, count = self._added_labels()
-        i, j = self._cells.index(keys)
-        lab = labels[i, j]
+        lab = labels[self._cells.index(keys)]
         order = np.argsort(lab, kind="stable")
-        bounds = np.searchsorted(lab[order], np.arange(1, count + 2))
+        bounds = np.searchsorted(lab[order], np.arange(0, count + 1))
         out = []
         for c in range(count):
             sel = order[bounds[c] : bounds[c + 1]]
@@ -497,6 +516,5 @@ class ChangeDetector:
         fresh = np.concatenate(picked) if picked else np.zeros(0, dtype=np.intp)
         pts, keys, win = self._novel()
         self._handed[fresh] = True
-        i, j = self._cells.index(keys[fresh])
-        self._cells.learned[i, j] = True
+        self._cells.learned[self._cells.index(keys[fresh])] = True
         return pts[fresh], win[fresh]

@@ -4,8 +4,11 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
 (or laser scans). For each window in turn:
 
 1. **Points.** The window's returns are placed with the log's own odometry and expressed in the
-   robot frame of its *reference* reading (the last one): odometry drifts, but hardly within one
-   window, so the window is one rigid scan.
+   robot frame of its *reference* reading, the middle one: odometry drifts, but little within
+   one window, so the window is one rigid scan. What drift there is bends the window about its
+   reference; with the reference in the middle the bend is symmetric and the climbed pose is
+   that reading's (with the last reading as reference, the 2°/m drift of the benchmark left a
+   steady 3-7° heading error on fr079 that the next prediction carried on).
 2. **Predict.** The pose of the reference is the previous estimate composed with the odometry
    increment since the previous reference (:func:`hecmap.se2.between` /
    :func:`~hecmap.se2.compose`); the first window starts from ``start`` (default: the log's first
@@ -135,7 +138,10 @@ class TrackedWindow:
     index : int
         Window number (0 first).
     time : float
-        Time of the window's reference (last) reading, s.
+        Time of the window's reference reading, s.
+    ref : int
+        Index in the log of the reference reading (the window's middle one): ``pose`` is the
+        robot's pose at it.
     start, stop : int
         Reading index range ``[start, stop)`` in the log.
     first_new : int
@@ -168,6 +174,7 @@ class TrackedWindow:
 
     index: int
     time: float
+    ref: int
     start: int
     stop: int
     first_new: int
@@ -192,6 +199,7 @@ class TrackedWindow:
         return {
             "index": self.index,
             "time": self.time,
+            "ref": self.ref,
             "start": self.start,
             "first_new": self.first_new,
             "stop": self.stop,
@@ -452,7 +460,8 @@ class Tracker:
         finite = np.all(np.isfinite(poses), axis=1)
         if not finite.any() or self._odo_ref is None or self._odo_origin is None:
             return self._unmatched(i, lo, new, hi, "no odometry pose in this window")
-        ref_at = lo + int(np.flatnonzero(finite)[-1])
+        at = np.flatnonzero(finite)
+        ref_at = lo + int(at[at.size // 2])  # the middle reading: see the module docstring
         odo_ref = log.pose[ref_at].astype(np.float64)
         predicted = se2.compose(self.pose, se2.between(self._odo_ref, odo_ref))
         odometry = se2.compose(self.start, se2.between(self._odo_origin, odo_ref))
@@ -485,6 +494,7 @@ class Tracker:
         return TrackedWindow(
             index=i,
             time=float(log.time[ref_at]),
+            ref=ref_at,
             start=lo,
             stop=hi,
             first_new=new,
@@ -502,11 +512,12 @@ class Tracker:
         )
 
     def _unmatched(self, i: int, lo: int, new: int, hi: int, reason: str) -> TrackedWindow:
-        t = self.log.time[lo:hi]
+        mid = (lo + hi - 1) // 2
         empty = np.zeros((0, 2))
         return TrackedWindow(
             index=i,
-            time=float(t[-1]) if t.size else math.nan,
+            time=float(self.log.time[mid]) if hi > lo else math.nan,
+            ref=mid,
             start=lo,
             stop=hi,
             first_new=new,
@@ -560,7 +571,7 @@ class Tracker:
             finite = np.all(np.isfinite(odo), axis=1)
             if not finite.any():
                 continue
-            ref = odo[np.flatnonzero(finite)[-1]]
+            ref = self.log.pose[w.ref].astype(np.float64)
             parts.append(idx[finite])
             pose_parts.append(se2.compose(w.pose, se2.between(ref, odo[finite])))
         mask = np.zeros(len(self.log), dtype=bool)

@@ -62,7 +62,7 @@ def test_tracking_a_drifting_run_recovers_the_truth(room_model, room_run) -> Non
     r = track(room_model, run, start=truth[0])
     assert isinstance(r, Track) and len(r.windows) == window_bounds(run, r.window).size - 1
     xy, deg = ate(r, truth)
-    ref = np.array([w.stop - 1 for w in r.windows])
+    ref = np.array([w.ref for w in r.windows])
     odo_xy, _ = pose_rmse(r.odometry, truth[ref])
     assert xy < TARGET_ATE, f"tracked ATE {xy:.3f} m"
     assert deg < 3.0
@@ -104,9 +104,9 @@ def test_predicted_pose_composes_the_odometry_increment(room_model, room_run) ->
     first = next(tracker)
     second = next(tracker)
     odo = run.pose
-    step = se2.between(odo[first.stop - 1], odo[second.stop - 1])
+    step = se2.between(odo[first.ref], odo[second.ref])
     assert np.allclose(second.predicted, se2.compose(first.pose, step))
-    first_step = se2.between(odo[0], odo[first.stop - 1])
+    first_step = se2.between(odo[0], odo[first.ref])
     assert np.allclose(first.predicted, se2.compose(truth[0], first_step))
 
 
