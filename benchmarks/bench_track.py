@@ -1,0 +1,433 @@
+"""Follow a robot through its map (issue 15): drift correction, a changed world, real drift.
+
+**Drift correction** (intel-lab and fr079, laser logs turned into 16-transducer sonar by
+:func:`hecmap.sonar.emulate_sonar`; their poses are SLAM-corrected, the best truth there is).
+The log is split in time: the map is built from the first half (``HECKohonen().fit`` with
+defaults; a 5 cm ``CertaintyGrid``; the raw points as a ``PointMap``); the second half is
+tracked from its true first pose with its odometry replaced by a seeded drifting one
+(:func:`drifted`): every increment between consecutive readings is scaled by 1.05 in
+translation (5 % of distance), turned by 2° per metre driven, plus Gaussian noise of 1 % of the
+distance in translation and 0.5° per metre (and 1 % of the turn) in heading. The same tracker
+(:func:`hecmap.tracking.track`, defaults) runs on the three maps. ATE is the RMSE of the
+position and heading errors of the window poses against the true poses of the windows' reference
+readings, with no alignment (the run starts in the map's frame; ``evo_ape`` without ``-a``);
+"windows/s" is windows tracked per second of wall time (the machine is shared: an upper bound
+of the cost), "x real time" the log's seconds per wall second.
+
+**Changed world** (:func:`hecmap.simulate.changed_world`: the bundled floor edited in memory,
+``static_data`` untouched: the table of room A removed, a 0.6 m box added in room D, and a new
+run of the edited floor simulated): the run's odometry is drifted as above and it is tracked
+through the map of the original floor log, then again with ``update=True``. Reported: distance of
+the nearest "added" change to the box, of the nearest "removed" change to the table, the other
+changes (those within 1 m of an edit are consequences of it, e.g. the wall behind the removed
+table now seen; the rest are false), the share of the box's returns (the new run's points within
+0.1 m of it, at the true poses) that the updated map explains (inside a node's 0.9 contour, the
+finest level, as localization), and how far the nodes modelling unchanged walls moved (level-0
+nodes farther than 1.5 m from both edits, each against its nearest updated node).
+
+**Real drift** (the Crazyflie bag, 4 ToF beams; its poses are its own drifting odometry): the map
+of its first half in time, the second half tracked with its own odometry from its first pose.
+Only odometry exists, so "ATE vs log" measures how far the tracker pulls the run from its own
+odometry onto the first half's map, not an error against truth; the share of windows matched is
+the figure that matters.
+
+Run: ``python -m benchmarks.bench_track [--quick] [--json OUT]``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks._common import ROOT, Table, main_for
+from hecmap import se2
+
+#: The picture of the changed-floor run (odometry, tracked, truth, changes) for the README.
+SVG = ROOT / "docs" / "track.svg"
+
+#: The drift of the benchmark (and of the tracking test): scale, heading bias, noises.
+SCALE = 0.05
+HEADING_PER_M = math.radians(2.0)
+NOISE_XY = 0.01
+NOISE_HEADING_PER_M = math.radians(0.5)
+NOISE_TURN = 0.01
+
+
+def drifted(
+    poses: np.ndarray,
+    seed: int = 0,
+    *,
+    scale: float = SCALE,
+    heading_per_m: float = HEADING_PER_M,
+    noise_xy: float = NOISE_XY,
+    noise_heading_per_m: float = NOISE_HEADING_PER_M,
+    noise_turn: float = NOISE_TURN,
+) -> np.ndarray:
+    """Drifting odometry ``(N, 3)`` of true ``poses (N, 3)``: each increment between consecutive
+    poses (in the robot frame) scaled by ``1 + scale``, turned by ``heading_per_m`` per metre,
+    plus seeded Gaussian noise (``noise_xy`` x distance; ``noise_heading_per_m`` x distance +
+    ``noise_turn`` x |turn|), then integrated from the first pose. Equal consecutive poses (the
+    readings of one ring) stay equal."""
+    p = np.asarray(poses, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    inc = se2.between(p[:-1], p[1:])
+    d = np.hypot(inc[:, 0], inc[:, 1])
+    n = inc.shape[0]
+    xy = inc[:, :2] * (1.0 + scale) + rng.standard_normal((n, 2)) * (noise_xy * d)[:, None]
+    turn = (
+        inc[:, 2]
+        + heading_per_m * d
+        + rng.standard_normal(n) * (noise_heading_per_m * d + noise_turn * np.abs(inc[:, 2]))
+    )
+    # Integrate: heading first (a cumulative sum), then each step turned by the heading before it.
+    theta = p[0, 2] + np.concatenate(([0.0], np.cumsum(turn)))
+    steps = se2.apply(np.column_stack((np.zeros(n), np.zeros(n), theta[:-1])), xy)
+    out = np.empty_like(p)
+    out[:, :2] = p[0, :2] + np.vstack((np.zeros((1, 2)), np.cumsum(steps, axis=0)))
+    out[:, 2] = se2.wrap(theta)
+    return out
+
+
+def with_poses(log: Any, poses: np.ndarray) -> Any:
+    import dataclasses
+
+    return dataclasses.replace(log, pose=np.asarray(poses, dtype=np.float64))
+
+
+def ate(track: Any, truth: np.ndarray) -> tuple[float, float]:
+    """RMSE of position (m) and heading (deg) of the window poses against ``truth (N, 3)``,
+    the log's true poses (indexed by reading) at the windows' reference readings."""
+    ref = np.array([w.ref for w in track.windows], dtype=np.intp)
+    return pose_rmse(track.poses, truth[ref])
+
+
+def pose_rmse(poses: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    if poses.shape[0] == 0:
+        return math.nan, math.nan
+    e = np.hypot(*(poses[:, :2] - truth[:, :2]).T)
+    h = np.degrees(se2.angle_diff(poses[:, 2], truth[:, 2]))
+    return float(np.sqrt(np.mean(e**2))), float(np.sqrt(np.mean(h**2)))
+
+
+def split_in_time(log: Any) -> tuple[Any, Any]:
+    """The readings of the first and the second half of ``log``'s time span (whole scans)."""
+    t_mid = 0.5 * (float(log.time.min()) + float(log.time.max()))
+    first_scan_time = np.zeros(len(log))
+    ids, start = np.unique(log.scan, return_index=True)
+    first_scan_time = log.time[start][np.searchsorted(ids, log.scan)]
+    early = first_scan_time < t_mid
+    return log.subset(early), log.subset(~early)
+
+
+# --- (a) drift correction ------------------------------------------------------------------
+
+
+def coverage(scorer: Any, log: Any, window: int) -> float:
+    """Median share of a window's returns the map explains at the TRUE poses: how much of the
+    tracked run the map covers at all (no tracker can match what the map never saw)."""
+    from hecmap.tracking import window_ranges
+
+    index = np.arange(len(log))
+    shares = []
+    for lo, _, hi in window_ranges(log, window):
+        pts = log.points((index >= lo) & (index < hi))
+        if pts.shape[0] >= 8:
+            shares.append(float(np.mean(scorer.explained(pts))))
+    return float(np.median(shares)) if shares else math.nan
+
+
+def drift_rows(
+    name: str, log: Any, seed: int, max_windows: int | None, protocol: str = "first half"
+) -> list[list[Any]]:
+    """The rows of one log: odometry and the three maps, under ``protocol``: ``"first half"``
+    (the issue's: map of the first half in time, track the second) or ``"even readings"`` (the
+    control: map of the even-numbered ring readings of the whole log, as bench_localize, track
+    the odd readings of the second half; every place is mapped)."""
+    from hecmap.grid import CertaintyGrid
+    from hecmap.localize import PointMap, make_scorer
+    from hecmap.model import HECKohonen
+    from hecmap.tracking import default_window, track, window_bounds
+
+    first, second = split_in_time(log)
+    if protocol == "even readings":
+        ids = np.unique(log.scan)
+        even = np.searchsorted(ids, log.scan) % 2 == 0
+        t_mid = float(second.time.min())
+        first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
+    if max_windows is not None:
+        b = window_bounds(second, default_window(second))
+        stop = int(b[min(max_windows, b.size - 1)])
+        second = second.subset(np.arange(len(second)) < stop)
+    truth = second.pose.copy()
+    run = with_poses(second, drifted(truth, seed))
+    pts = first.points()
+    maps: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    maps["hec"] = HECKohonen(random_state=seed).fit(pts)
+    build = {"hec": time.perf_counter() - t0}
+    t0 = time.perf_counter()
+    maps["grid"] = CertaintyGrid.from_log(first, resolution=0.05)
+    build["grid"] = time.perf_counter() - t0
+    maps["points"] = PointMap(pts)
+    build["points"] = 0.0
+    rows: list[list[Any]] = []
+    span = float(second.time.max() - second.time.min()) if len(second) else math.nan
+    label = {"hec": "HEC tracking", "grid": "same tracker, grid", "points": "same, point map"}
+    for kind, m in maps.items():
+        r = track(m, run, start=truth[0])
+        xy, deg = ate(r, truth)
+        if kind == "hec":
+            ref = np.array([w.ref for w in r.windows], dtype=np.intp)
+            odo_xy, odo_deg = pose_rmse(r.odometry, truth[ref])
+            cover = coverage(make_scorer(m), second, r.window)
+            rows.append([name, protocol, "odometry (drifting)", len(r.windows), r.window,
+                         f"{100 * cover:.0f}%", round(odo_xy, 3), round(odo_deg, 2), "", "",
+                         "", "", ""])  # fmt: skip
+        rows.append(
+            [
+                name,
+                protocol,
+                label[kind],
+                len(r.windows),
+                r.window,
+                "",
+                round(xy, 3),
+                round(deg, 2),
+                f"{100 * r.matched_share:.0f}%",
+                round(r.windows_per_second, 1),
+                round(len(r.windows) / r.cpu_seconds, 1) if r.cpu_seconds > 0 else "",
+                round(span / r.seconds, 1) if r.seconds > 0 else "",
+                round(build[kind], 2),
+            ]
+        )
+    return rows
+
+
+def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
+    from benchmarks.bench_localize import _sonar
+    from hecmap.io import load_log
+
+    t = Table(
+        "Drift correction: map of the first half, track the second half from its true first pose "
+        "with drifting odometry (5 %, 2°/m, noise)",
+        ["log", "map of", "poses", "windows", "window", "map covers", "ATE (m)", "ATE (°)",
+         "matched", "windows/s", "windows/CPU s", "x real time", "map build s"],
+    )  # fmt: skip
+    logs = [
+        ("intel-lab (emulated sonar)", data / "intel-lab" / "intel-corrected.log"),
+        ("fr079 (emulated sonar)", data / "fr079" / "freiburg-079-corrected.log"),
+    ]
+    for name, path in logs:
+        if not path.is_file():
+            t.notes.append(f"{name}: {path} not found, skipped")
+            continue
+        if quick and "fr079" in name:
+            t.notes.append("--quick: fr079 left out (the full run has it)")
+            continue
+        log = _sonar(load_log(path))
+        for protocol in ("first half", "even readings"):
+            for row in drift_rows(name, log, seed, 20 if quick else None, protocol):
+                t.add(*row)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    t.notes.append(
+        "Targets: HEC ATE < 0.15 m on both logs, no worse than either baseline, >= 10 windows/s. "
+        f"Load average {load:.1f} on {os.cpu_count()} cores during the run (shared machine: "
+        "windows/s are lower bounds of the speed)."
+    )
+    t.notes.append(
+        "'map of': 'first half' is the issue's protocol (map of the first half in time); "
+        "'even readings' is a control (map of the even ring readings of the whole log, as "
+        "bench_localize; the odd readings of the second half tracked), where every place the "
+        "run visits is mapped. 'map covers': the median share of a window's returns the HEC "
+        "map explains at the TRUE poses."
+    )
+    if quick:
+        t.notes.append("--quick: the first 20 windows of the second half only")
+    return t
+
+
+# --- (b) a changed world -------------------------------------------------------------------
+
+
+def changed_table(seed: int = 1, svg: Path | None = None) -> Table:
+    from shapely.geometry import Point
+
+    from hecmap.localize import make_scorer
+    from hecmap.model import HECKohonen
+    from hecmap.simulate import changed_world
+    from hecmap.tracking import track
+
+    world = changed_world(seed=seed)
+    added, removed = world.added[0], world.removed[0]
+    model = HECKohonen(random_state=0).fit(world.log.points())
+    truth = world.new_log.pose.copy()
+    run = with_poses(world.new_log, drifted(truth, seed))
+    t = Table(
+        "A changed world: the floor with a table removed and a box added, tracked through "
+        "the original floor's map",
+        ["run", "windows", "ATE (m)", "added found (m from box)", "removed found (m from "
+         "table)", "near the edits", "false changes", "box returns explained",
+         "wall nodes moved (median / max cm)", "nodes", "seconds"],
+    )  # fmt: skip
+    pts = world.new_log.points()
+    box_pts = pts[np.array([added.distance(Point(*q)) < 0.1 for q in pts])]
+    for update in (False, True):
+        r = track(model, run, start=truth[0], update=update)
+        xy, _ = ate(r, truth)
+        if svg is not None and not update:
+            draw_svg(world, truth, r, svg)
+            t.notes.append(
+                f"Drawn as {svg.relative_to(ROOT) if svg.is_relative_to(ROOT) else svg}."
+            )
+        adds = [c for c in r.changes if c.kind == "added"]
+        rems = [c for c in r.changes if c.kind == "removed"]
+        d_add = [added.distance(Point(*c.center)) for c in adds]
+        d_rem = [removed.distance(Point(*c.center)) for c in rems]
+        near = [
+            c
+            for c in r.changes
+            if min(added.distance(Point(*c.center)), removed.distance(Point(*c.center))) <= 1.0
+        ]
+        found = int(any(d <= 0.5 for d in d_add)) + int(any(d <= 1.0 for d in d_rem))
+        explained = moved = "-"
+        nodes = f"{model.nodes_.n_nodes}"
+        if update and r.model is not None:
+            new = r.model
+            explained = f"{100 * float(np.mean(make_scorer(new).explained(box_pts))):.0f}%"
+            m0 = model.nodes_.means
+            keep = np.array(
+                [added.distance(Point(*q)) > 1.5 and removed.distance(Point(*q)) > 1.5 for q in m0]
+            )
+            d = np.hypot(*(m0[keep, None, :] - new.nodes_.means[None, :, :]).transpose(2, 0, 1))
+            shift = 100 * d.min(axis=1)
+            moved = f"{np.median(shift):.2g} / {shift.max():.2g}"
+            nodes = f"{model.nodes_.n_nodes} -> {new.nodes_.n_nodes} ({r.updates} updates)"
+        t.add(
+            "update=True" if update else "track only",
+            len(r.windows),
+            round(xy, 3),
+            round(min(d_add), 3) if d_add else "not found",
+            round(min(d_rem), 3) if d_rem else "not found",
+            len(near) - found,
+            len(r.changes) - len(near),
+            explained,
+            moved,
+            nodes,
+            round(r.seconds, 1),
+        )
+        for c in r.changes:
+            if c not in near:
+                t.notes.append(
+                    f"{'update' if update else 'track'}: false {c.kind} at "
+                    f"({c.center[0]:.2f}, {c.center[1]:.2f}), {len(c.windows)} windows, "
+                    f"{c.n_points} {'beams' if c.kind == 'removed' else 'points'}"
+                    + (f", nodes {list(c.nodes)}" if c.nodes else "")
+                )
+    t.notes.append(
+        "Targets: the added box reported within 0.5 m; no false change elsewhere; after update "
+        "the box's returns explained at p = 0.9 and unchanged-wall nodes moving < 5 cm. "
+        "'near the edits': further changes within 1 m of an edit (not counted as false)."
+    )
+    return t
+
+
+def draw_svg(world: Any, truth: np.ndarray, r: Any, path: Path) -> None:
+    """The changed floor's walls, the true path, the drifting odometry, the tracked poses and
+    the changes found, as an SVG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    ref = np.array([w.ref for w in r.windows], dtype=np.intp)
+    fig, ax = plt.subplots(figsize=(8.0, 6.4))
+    for line in world.edited.walls.geoms:
+        x, y = line.xy
+        ax.plot(x, y, color="0.55", lw=1.0)
+    for poly, color in ((world.added[0], "C2"), (world.removed[0], "C3")):
+        x, y = poly.exterior.xy
+        ax.fill(x, y, color=color, alpha=0.25, lw=0)
+    ax.plot(truth[:, 0], truth[:, 1], color="k", lw=1.2, label="truth")
+    odo = r.odometry
+    ax.plot(odo[:, 0], odo[:, 1], "--", color="C1", lw=1.2, label="odometry (drifting)")
+    ax.plot(r.poses[:, 0], r.poses[:, 1], "o-", color="C0", ms=3, lw=1.0, label="tracked")
+    ax.plot(truth[ref, 0], truth[ref, 1], ".", color="k", ms=2)
+    for c in r.changes:
+        color = "C2" if c.kind == "added" else "C3"
+        lo = c.center - c.size / 2
+        ax.add_patch(Rectangle(tuple(lo), *c.size, fill=False, ec=color, lw=1.5, ls="-"))
+        above = (float(c.center[0]), float(c.center[1] + c.size[1] / 2 + 0.15))
+        ax.annotate(c.kind, above, color=color, ha="center", fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlim(-0.5, 20.5)
+    ax.set_ylim(-0.5, 15.5)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(
+        "hecmap track: the changed floor (box added: green, table removed: red) through the "
+        "original map",
+        fontsize=9,
+    )
+    ax.legend(fontsize=8, loc="upper right", framealpha=0.9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="svg", metadata={"Date": None})
+    plt.close(fig)
+
+
+# --- (c) real drift ----------------------------------------------------------------------------
+
+
+def drone_table(data: Path) -> Table:
+    from hecmap.io import load_log
+    from hecmap.model import HECKohonen
+    from hecmap.tracking import track
+
+    t = Table(
+        "Real drift: the Crazyflie bag's second half tracked through the map of its first half, "
+        "on its own odometry",
+        ["log", "windows", "window", "matched", "ATE vs log (m)", "ATE vs log (°)", "windows/s"],
+    )
+    path = data / "crazyflie-multiranger" / "rice.bag"
+    if not path.is_file():
+        t.notes.append(f"{path} not found, skipped")
+        return t
+    log = load_log(path)
+    first, second = split_in_time(log)
+    model = HECKohonen(random_state=0).fit(first.points())
+    r = track(model, second)
+    xy, deg = ate(r, second.pose)
+    t.add("crazyflie rice (4-beam ToF)", len(r.windows), r.window, f"{100 * r.matched_share:.0f}%",
+          round(xy, 3), round(deg, 2), round(r.windows_per_second, 1))  # fmt: skip
+    reasons: dict[str, int] = {}
+    for w in r.windows:
+        if w.reason:
+            key = w.reason.split(" ")[0] if "points" in w.reason else "low confidence"
+            key = "too few points" if "points" in w.reason else key
+            reasons[key] = reasons.get(key, 0) + 1
+    if reasons:
+        t.notes.append("unmatched windows: " + ", ".join(f"{k} {v}" for k, v in reasons.items()))
+    t.notes.append(
+        "The log's poses are its own drifting odometry (the only poses it has): the ATE is the "
+        "correction the tracker applies, not an error against truth."
+    )
+    return t
+
+
+def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
+    return [drift_table(data, quick), changed_table(svg=None if quick else svg), drone_table(data)]
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    main_for(run, argv)
+
+
+if __name__ == "__main__":
+    main()
