@@ -88,8 +88,9 @@ def test_one_point_or_a_handful_changes_no_node_count(
         assert m.nodes_.n_nodes == k
         moved = np.linalg.norm(m.means_ - room_map.means_, axis=1)
         assert moved.max() < 0.01  # a few points among hundreds move a node by millimetres
-        assert int(m.counts_.sum()) == int(room_map.counts_.sum()) + X.shape[0]
-        assert m.last_update_.near == X.shape[0]
+        st = m.last_update_
+        assert st.near + st.ignored == X.shape[0] and st.seeded == 0
+        assert int(m.counts_.sum()) == int(room_map.counts_.sum()) + st.near
 
 
 def test_a_handful_of_far_points_is_not_learned(room_map: HECKohonen) -> None:
@@ -139,7 +140,8 @@ def test_gone_removes_exactly_those_nodes_and_their_retained_points(
         check_levels(m.levels_)
     # with new points too: the gone nodes go first, the points are then learned
     m = copy.deepcopy(room_map).update(room_points[:3], gone=[0])
-    assert m.nodes_.n_nodes == k - 1 and m.last_update_.near == 3
+    assert m.nodes_.n_nodes == k - 1 and m.last_update_.removed == 1
+    assert m.last_update_.near + m.last_update_.ignored == 3
 
 
 @pytest.mark.parametrize(
