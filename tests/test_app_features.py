@@ -215,6 +215,13 @@ def test_planning_pick_start_and_goal() -> None:
     assert np.allclose(pl.state.goal, [5.2, 4.6])
     with pytest.raises(ValueError, match="unknown pick mode"):
         f.session.pick("treasure")
+    # Points added to this log keep start, goal and plan; a new log clears them.
+    f.session.set_data(f.session.data)
+    assert pl.state.plan.found and rec.count("start") == 1
+    gui["Environment"].set("floor")
+    assert pl.state.start is None and pl.state.goal is None and pl.state.plan is None
+    assert rec.count("start") == rec.count("goal") == rec.count("path") == 0
+    assert pl.plan_text.content == "No path yet: press *Pick start & goal*."
 
 
 # --- localize ----------------------------------------------------------------------------------

@@ -58,7 +58,9 @@ class Planning:
     def __init__(self, session: Session) -> None:
         self.session = session
         self.state = PlanningState()
+        self._log: Any = None  # the log start and goal were picked on
         session.map_changed.connect(self._on_map)
+        session.data_changed.connect(self._on_data)
         session.pick_changed.connect(lambda _mode: show_text(self.plan_text, self._plan_text()))
         session.add_pick("start", "Click the start on the map", self._start_at)
         session.add_pick("goal", "Click the goal on the map", self._goal_at)
@@ -219,6 +221,22 @@ class Planning:
                 self._show_map_text()  # the node count changed, the polygons not yet
         else:
             self.refresh()
+
+    def _on_data(self, data: Any) -> None:
+        """A new log (not points added to this one): its start and goal and the plan go."""
+        if data.log is self._log:
+            return
+        self._log = data.log
+        st, c = self.state, self.session.canvas
+        if st.start is None and st.goal is None and st.plan is None:
+            return
+        st.start = st.goal = st.plan = None
+        st.replan_due = 0.0
+        for name, paint in (("start", style.START), ("goal", style.GOAL)):
+            c.points(name, draw.lift(np.zeros((1, 2)), style.HIDDEN_Z), paint)
+        c.segments("path", draw.EMPTY_SEGMENTS, style.PATH)
+        show_text(self.plan_text, self._plan_text())
+        show_text(self.relaxed_text, "")
 
     def _start_at(self, xy: FloatArray, client_id: int | None) -> None:
         st, c = self.state, self.session.canvas
