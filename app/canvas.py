@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -49,6 +49,7 @@ class ViserCanvas:
         self.handles: dict[str, Any] = {}
         self.robot: viser.TransformControlsHandle | None = None
         self.bounds: tuple[float, float, float, float] | None = None
+        self._labels: dict[str, list[viser.LabelHandle]] = {}  # label groups, by name
         self._visible: dict[str, bool] = {}  # what the View folder asked for
         self._empty: set[str] = set()  # meshes with nothing to fill: kept, but hidden
         self._lock = threading.Lock()
@@ -138,6 +139,28 @@ class ViserCanvas:
             receive_shadow=False,
             visible=self._visible_of(name),
         )
+
+    def labels(self, name: str, texts: Sequence[str], xyz: npt.NDArray[np.float32]) -> None:
+        """One text label per row of ``xyz (n, 3)``, replacing the group ``name``'s previous
+        labels (existing ones are moved and re-texted in place, the surplus removed)."""
+        group = self._labels.setdefault(name, [])
+        with self.server.atomic():
+            for i, (text, at) in enumerate(zip(texts, np.asarray(xyz, np.float64), strict=True)):
+                pos = (float(at[0]), float(at[1]), float(at[2]))
+                if i < len(group):
+                    group[i].text, group[i].position = text, pos
+                    continue
+                group.append(
+                    self.server.scene.add_label(
+                        f"/{name}/{i}",
+                        text,
+                        position=pos,
+                        anchor="center-center",
+                        font_screen_scale=style.LABEL_FONT,
+                    )
+                )
+            while len(group) > len(texts):
+                group.pop().remove()
 
     def show(self, name: str, visible: bool) -> None:
         self._visible[name] = bool(visible)

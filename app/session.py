@@ -15,7 +15,7 @@ nothing here needs a lock. The GUI side sees the session only through a :data:`P
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Generic, Literal, Protocol, TypeVar
 
@@ -58,6 +58,7 @@ class Canvas(Protocol):
         faces: npt.NDArray[np.uint32],
         paint: style.Fill,
     ) -> None: ...
+    def labels(self, name: str, texts: Sequence[str], xyz: npt.NDArray[np.float32]) -> None: ...
     def show(self, name: str, visible: bool) -> None: ...
     def frame(self, bounds: tuple[float, float, float, float]) -> None: ...
     def add_robot(self, on_release: Callable[[FloatArray, int | None], None]) -> None: ...

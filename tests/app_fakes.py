@@ -225,6 +225,9 @@ class Recorder:
         self.nodes[name] = faces
         self.paints[name] = paint
 
+    def labels(self, name: str, texts: Any, xyz: Any) -> None:
+        self.nodes[f"labels:{name}"] = list(zip(texts, np.asarray(xyz).tolist(), strict=True))
+
     def show(self, name: str, visible: bool) -> None:
         self.visible[name] = visible
 

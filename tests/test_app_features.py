@@ -342,7 +342,7 @@ def test_replay_slider_draws_any_past_epoch_and_live_returns() -> None:
 
 
 def test_node_click_shows_its_points_axes_ks_and_age_and_follows_epochs() -> None:
-    from app.features.node_info import NO_SELECTION
+    from app.features.node_info import MAX_IDS, NO_SELECTION, level_points
     from hecmap.compactness import ks_compactness
 
     f, rec, gui = built("room")
@@ -378,13 +378,45 @@ def test_node_click_shows_its_points_axes_ks_and_age_and_follows_epochs() -> Non
     assert rec.count("selected_points") == 0 and rec.count("selected") == 0
     s.click(s.nodes.means[0])
     assert node.selected == 0
+    # The selected node's id is written beside it; Node ids labels every node of the level.
+    assert [t for t, _ in rec.nodes["labels:selected_id"]] == ["node 0"]
+    gui["Node ids"].set(True)
+    assert [t for t, _ in rec.nodes["labels:node_ids"]] == [str(i) for i in range(s.n_nodes)]
     gui["Run"].click("Reset")
     assert node.selected is None and node.text.content == NO_SELECTION
-    # An armed click goes to its mode, not to the inspector.
+    assert rec.nodes["labels:selected_id"] == []
+    # After training: the family in the levels of detail, and finer levels can be selected.
     f.training.run_to_end()
+    levels = s.model.levels_
+    assert len(levels) == 3
+    s.click(s.nodes.means[0])
+    kids = tuple(int(c) for c in np.flatnonzero(levels[1].parents == 0))
+    assert node.info.parent is None and node.info.children == kids
+    assert f"{len(kids)} child" in node.text.content and "no parent (level 0)" in node.text.content
+    gui["Detail level"].set(2)
+    f.session.tick()  # the ids follow the drawn level
+    assert len(rec.nodes["labels:node_ids"]) == min(levels[2].n_nodes, MAX_IDS)
+    k2 = int(np.argmax(levels[2].counts))
+    s.click(levels[2].means[k2])
+    assert node.selected == k2 and node.level == 2 and node.info.children is None
+    parent = int(levels[2].parents[k2])
+    assert node.info.parent == parent and f"parent node {parent} (level 1)" in node.text.content
+    assert node.text.content.startswith(f"**Node {k2}** · level 2 ·")
+    # Its points: those of its level-0 ancestor, nearest (Mahalanobis) among siblings below.
+    lab0 = s.model.predict(s.data.points)
+    pts = level_points(levels, 2, k2, s.data.points, lab0)
+    assert pts.shape[0] == node.info.n_points == rec.count("selected_points") > 0
+    member = np.zeros(levels[2].n_nodes, int)
+    for j in range(levels[2].n_nodes):
+        member[j] = level_points(levels, 2, j, s.data.points, lab0).shape[0]
+    assert member.sum() == s.data.points.shape[0]  # every point in exactly one finest node
+    gui["Node ids"].set(False)
+    assert rec.nodes["labels:node_ids"] == []
+    gui["Detail level"].set(0)
+    # An armed click goes to its mode, not to the inspector.
     gui["Pick start & goal"].click()
     s.click(s.nodes.means[0])
-    assert node.selected is None and f.planning.state.start is not None
+    assert node.level == 2 and f.planning.state.start is not None
 
 
 # --- files -------------------------------------------------------------------------------------

@@ -63,7 +63,7 @@ class Features:
         self.planning = Planning(self.session)
         self.localize = Localize(self.session)
         self.view = View(self.session)
-        self.node = NodeInspector(self.session)
+        self.node = NodeInspector(self.session, self.training)
         self.pictures = Pictures(self.session)
         self.files = Files(self.session, self.training, self.planning, self.localize)
         self.keys = Keys(self.session, self.training)

@@ -232,6 +232,12 @@ class Training:
         levels = self._levels()
         return levels[min(self.state.detail, len(levels) - 1)] if levels else None
 
+    def shown_levels(self) -> tuple[tuple[Nodes, ...], int]:
+        """The map's levels of detail (only the current nodes while training) and the index of
+        the one the ellipses show."""
+        levels = self._levels()
+        return levels, min(self.state.detail, len(levels) - 1) if levels else 0
+
     def panel_params(self) -> dict[str, Any]:
         """The parameter boxes' values, for the next Reset (read on the GUI thread)."""
         return {name: box.value for name, box in self.boxes.items()}
