@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -325,9 +325,36 @@ class ViserCanvas:
                 with_close_button=True,
             )
 
-    def snapshot(self) -> bytes:
-        """The scene as it is now, as a ``.viser`` file (viser's scene serializer)."""
-        return bytes(self.server.get_scene_serializer().serialize())
+    def snapshot(self, timeline: Sequence[Mapping[str, Any]] = (), seconds: float = 0.1) -> bytes:
+        """The scene as a ``.viser`` file (viser's scene serializer): as it is now, then each
+        frame of ``timeline`` (layer name -> line segments) ``seconds`` apart, which viser's
+        player steps through on its timeline; it ends on the scene as it is now.
+
+        The frames are written into the file only, never sent to a tab: each is the update
+        message a layer's handle would send (``SceneNodeUpdateMessage``), inserted through the
+        serializer's ``_insert_message`` (viser internals, like :mod:`app.upload_notices`).
+        """
+        from viser import _messages
+
+        serializer = self.server.get_scene_serializer()
+        if timeline:
+            now: dict[str, Any] = {}
+            for frame in timeline:
+                for name, seg in frame.items():
+                    h = self.handles.get(name)
+                    if not isinstance(h, viser.LineSegmentsHandle):
+                        continue
+                    now.setdefault(name, np.array(h.points))
+                    pts = np.asarray(seg if len(seg) else draw.EMPTY_SEGMENTS, np.float32)
+                    serializer._insert_message(
+                        _messages.SceneNodeUpdateMessage(h.name, {"points": pts})
+                    )
+                serializer.insert_sleep(seconds)
+            for name, pts in now.items():  # the end: the scene as it is
+                serializer._insert_message(
+                    _messages.SceneNodeUpdateMessage(self.handles[name].name, {"points": pts})
+                )
+        return bytes(serializer.serialize())
 
     def download(self, client_id: int | None, filename: str, content: bytes) -> None:
         for client in self._targets(client_id):

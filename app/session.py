@@ -15,7 +15,7 @@ nothing here needs a lock. The GUI side sees the session only through a :data:`P
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Generic, Literal, Protocol, TypeVar
 
@@ -65,7 +65,9 @@ class Canvas(Protocol):
     def show_robot(self, pose: FloatArray) -> None: ...
     def notify(self, title: str, body: str, client_id: int | None, error: bool) -> None: ...
     def download(self, client_id: int | None, filename: str, content: bytes) -> None: ...
-    def snapshot(self) -> bytes: ...
+    def snapshot(
+        self, timeline: Sequence[Mapping[str, Any]] = (), seconds: float = 0.1
+    ) -> bytes: ...
 
 
 class Post(Protocol):

@@ -327,9 +327,184 @@ def _slider_table(quick: bool) -> Table:
     return t
 
 
+def lapped_log(env: str, max_bytes: int, seed: int = 0) -> tuple[bytes, int]:
+    """A native sonar log of whole laps of a bundled environment's route, as large as fits in
+    ``max_bytes``: each lap's ranges with fresh 1 cm noise, times and scan ids running on.
+    Returns ``(file bytes, laps)``."""
+    import dataclasses
+    import tempfile
+
+    from hecmap.io import load_log, save_log
+
+    log = load_log(env)
+    rng = np.random.default_rng(seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        one = Path(save_log(log, Path(tmp) / "lap.log")).stat().st_size
+        laps = max(1, max_bytes // one)
+        while True:
+            n = log.range.shape[0]
+            span = float(log.time[-1] - log.time[0]) + 1.0
+            scans = int(log.scan.max()) + 1
+            tiled = dataclasses.replace(
+                log,
+                time=np.concatenate([log.time + i * span for i in range(laps)]),
+                scan=np.concatenate([log.scan + i * scans for i in range(laps)]),
+                transducer=np.tile(log.transducer, laps),
+                pose=np.tile(log.pose, (laps, 1)),
+                range=np.tile(log.range, laps) + rng.normal(0.0, 0.01, n * laps),
+                bearing=np.tile(log.bearing, laps),
+                offset=np.tile(log.offset, (laps, 1)),
+            )
+            tiled = dataclasses.replace(tiled, range=np.clip(tiled.range, log.min_range, None))
+            content = Path(save_log(tiled, Path(tmp) / "laps.log")).read_bytes()
+            if len(content) <= max_bytes or laps == 1:
+                return content, laps
+            laps -= 1
+
+
+_WATCH_EVENT = """
+([pattern, event]) => {
+  window.__t0 = null; window.__t1 = null;
+  const re = new RegExp(pattern, 'm');
+  document.addEventListener(event, () => {
+    if (window.__t0 === null) window.__t0 = performance.now();
+  }, {capture: true, once: true});
+  const obs = new MutationObserver(() => {
+    if (window.__t0 !== null && window.__t1 === null && re.test(document.body.innerText)) {
+      window.__t1 = performance.now(); obs.disconnect();
+    }
+  });
+  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+}
+"""
+
+
+def _open_log_table(quick: bool, data: Path) -> Table:
+    """Open a log from the page ("train a new map from this log") to its first drawn epoch."""
+    import re
+
+    from app.server import Inspector
+    from app.upload import MAX_UPLOAD_BYTES
+
+    t = Table(
+        "Inspector in the browser: open a log from the page to its first drawn epoch",
+        [
+            "log",
+            "MB",
+            "readings",
+            "points",
+            "transfer s",
+            "parse s",
+            "load s",
+            "to page s",
+            "Step -> epoch 1 s",
+            "total s",
+            "target",
+        ],
+    )
+    if not CHROMIUM.exists():
+        t.notes.append("skipped: /usr/bin/chromium not found")
+        return t
+    from playwright.sync_api import sync_playwright
+
+    from hecmap.io.floorplan import load_plan  # noqa: F401 - the laps need the bundled data
+
+    cases: list[tuple[str, bytes, str]] = []
+    laps, n_laps = lapped_log("floor", MAX_UPLOAD_BYTES)
+    cases.append((f"floor-{n_laps}-laps.log", laps, f"native sonar, floor route x {n_laps}"))
+    fr079 = data / "fr079/freiburg-079-corrected.log"
+    if fr079.is_file():
+        cases.append(("freiburg-079-corrected.log", fr079.read_bytes(), "CARMEN laser (fr079)"))
+    else:
+        t.notes.append(f"fr079 skipped: {fr079} not found")
+    app = Inspector("room", port=free_port())
+    f = app.features
+    marks: dict[str, float] = {}
+    upload, apply = f.files.upload, f.files.apply
+
+    def timed_upload(*args: Any, **kw: Any) -> Any:
+        marks["received"] = time.perf_counter()
+        return upload(*args, **kw)
+
+    def timed_apply(*args: Any, **kw: Any) -> Any:
+        marks["parsed"] = time.perf_counter()
+        try:
+            return apply(*args, **kw)
+        finally:
+            marks["loaded"] = time.perf_counter()
+
+    f.files.upload, f.files.apply = timed_upload, timed_apply  # type: ignore[method-assign]
+    try:
+        with sync_playwright() as p:
+            browser = launch(p)
+            page = open_inspector(browser, app.server.get_port())
+            lab = page.locator("label", has_text=re.compile("^Upload does$")).first
+            page.locator(f"input[id='{lab.get_attribute('for')}']").click()
+            page.get_by_role("option", name="train a new map from this log", exact=True).click()
+            wait_for(lambda: f.files.upload_action.value.startswith("train"), timeout=5)
+            for name, content, kind in cases:
+                marks.clear()
+                page.evaluate(_WATCH_EVENT, [rf"{re.escape(name)} · .* \d+ points", "change"])
+                sent = time.perf_counter()
+                page.locator("input[type=file]").first.set_input_files(
+                    files=[{"name": name, "mimeType": "text/plain", "buffer": content}]
+                )
+                end = time.monotonic() + 120
+                while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                    time.sleep(0.01)
+                t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
+                if t1 is None or "loaded" not in marks:
+                    t.add(name, len(content) / 1e6, "-", "-", "-", "-", "-", "-", "-", "failed", "")
+                    continue
+                shown = time.perf_counter()
+                page.evaluate(_WATCH_EVENT, [r"^Epoch 1/", "click"])
+                page.get_by_role("button", name="Step", exact=True).click()
+                end = time.monotonic() + 120
+                while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                    time.sleep(0.01)
+                s0, s1 = page.evaluate("() => [window.__t0, window.__t1]")
+                step_s = math.nan if s1 is None or s0 is None else (s1 - s0) / 1000.0
+                open_s = (t1 - t0) / 1000.0
+                d = f.session.data
+                t.add(
+                    f"{name} ({kind})",
+                    len(content) / 1e6,
+                    int(d.log.range.shape[0]) if d.log is not None else "-",
+                    int(d.points.shape[0]),
+                    marks["received"] - sent,
+                    marks["parsed"] - marks["received"],
+                    marks["loaded"] - marks["parsed"],
+                    shown - marks["loaded"],
+                    step_s,
+                    open_s + step_s,
+                    "< 5 s",
+                )
+            browser.close()
+    finally:
+        app.close()
+    t.notes += [
+        "'Upload does: train a new map from this log', the file given to the page's upload "
+        "input; transfer: from handing the file to the page to the server holding every byte; "
+        "parse: the parser process (and the wait for the worker); load: the worker replacing "
+        "the data (sonar emulated from a laser log, explored space, scene), training reset; "
+        "to page: until the page shows the new log's source line; Step -> epoch 1: the Step "
+        "click to 'Epoch 1/' on the page (one epoch on every point, ellipses drawn). total: "
+        "the page clock from the file input's change event to the source line, plus Step.",
+        "the 20 MiB upload limit holds at most 2 million readings (UPLOAD_LIMITS), so a 20 MB "
+        "log is a sonar log (~76 bytes a reading): the floor's route driven lap after lap; "
+        "fr079 (1.7 million laser readings in 9.5 MB) is the densest real log that fits.",
+    ]
+    return t
+
+
 def run(quick: bool, data: Path) -> list[Table]:
     load = os.getloadavg()[0]
-    tables = [_epoch_table(quick), *_browser_tables(quick), _slider_table(quick)]
+    tables = [
+        _epoch_table(quick),
+        *_browser_tables(quick),
+        _slider_table(quick),
+        _open_log_table(quick, data),
+    ]
     for t in tables:
         t.notes.append(
             f"load average at start {load:.1f} on {os.cpu_count()} cores (other jobs share them)"

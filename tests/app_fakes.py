@@ -246,9 +246,15 @@ class Recorder:
     def download(self, client_id: int | None, filename: str, content: bytes) -> None:
         self.downloads.append((client_id, filename, content))
 
-    def snapshot(self) -> bytes:
-        """What a scene file would hold: the layers' names and sizes (a stand-in, not viser's)."""
-        return repr(sorted((k, int(np.asarray(v).size)) for k, v in self.nodes.items())).encode()
+    def snapshot(self, timeline: Any = (), seconds: float = 0.1) -> bytes:
+        """What a scene file would hold: the layers' names and sizes, then each timeline frame's
+        (a stand-in, not viser's); the frames are kept in ``timeline``."""
+        self.timeline = list(timeline)
+        now = sorted(
+            (k, int(np.asarray(v).size)) for k, v in self.nodes.items() if k[:7] != "labels:"
+        )
+        frames = [sorted((k, int(np.asarray(v).size)) for k, v in f.items()) for f in self.timeline]
+        return repr((now, seconds, frames)).encode()
 
     def count(self, name: str) -> int:
         return int(self.nodes[name].shape[0])
@@ -327,3 +333,37 @@ class Notifications:
     def errors(self) -> list[str]:
         """``"title: body"`` of every error notification."""
         return [f"{t}: {body}" for t, body, _, error in self.sent if error]
+
+
+def read_viser(content: bytes) -> tuple[float, list[tuple[float, dict[str, Any]]]]:
+    """A ``.viser`` scene file read back: ``(duration s, [(time s, message), ...])``, array
+    fields as flat numpy arrays.
+
+    The format viser's serializer writes (``viser.infra._infra.StateSerializer.serialize``): an
+    8-byte little-endian size, then zstd of [8-byte msgpack length, msgpack {durationSeconds,
+    messages, binaryBufferLengths, ...}, the binary buffers, each 8-byte aligned]; an array field
+    is a placeholder ``{"__binary_index": i, "dtype": ...}`` into those buffers.
+    """
+    import msgspec
+    import zstandard
+
+    size = int.from_bytes(content[:8], "little")
+    inner = zstandard.ZstdDecompressor().decompress(content[8:], max_output_size=size)
+    n = int.from_bytes(inner[:8], "little")
+    doc = msgspec.msgpack.decode(inner[8 : 8 + n])
+    buffers, at = [], 8 + n
+    for length in doc["binaryBufferLengths"]:
+        at += (8 - at % 8) % 8
+        buffers.append(inner[at : at + length])
+        at += length
+
+    def resolve(value: Any) -> Any:
+        if isinstance(value, dict):
+            if "__binary_index" in value:
+                return np.frombuffer(buffers[value["__binary_index"]], dtype=value["dtype"])
+            return {k: resolve(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [resolve(v) for v in value]
+        return value
+
+    return float(doc["durationSeconds"]), [(float(t), resolve(m)) for t, m in doc["messages"]]

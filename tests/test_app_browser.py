@@ -18,11 +18,13 @@ from typing import Any
 
 import numpy as np
 import pytest
-from app_fakes import Notifications, drawn
+from app_fakes import Notifications, drawn, read_viser
 
 from app.canvas import PANEL_PX
+from app.features.replay import SNAPSHOT_SECONDS
 from benchmarks._browser import (
     VIEWPORT,
+    dismiss_webgl_notice,
     launch,
     open_inspector,
     set_number,
@@ -297,7 +299,9 @@ def test_replay_slider_scrubs_the_epochs(page: Any, inspector: Any) -> None:
     )
 
 
-def test_save_png_and_snapshot_download(page: Any, inspector: Any, tmp_path: Path) -> None:
+def test_save_png_and_snapshot_download(
+    page: Any, inspector: Any, browser: Any, tmp_path: Path
+) -> None:
     page.get_by_text("Pictures", exact=True).click()  # the folder starts closed
     t0 = time.monotonic()
     with page.expect_download(timeout=30_000) as got:
@@ -315,7 +319,50 @@ def test_save_png_and_snapshot_download(page: Any, inspector: Any, tmp_path: Pat
     snap = Path(got.value.path()).read_bytes()
     assert got.value.suggested_filename == "room.viser" and len(snap) > 10_000
     (ARTIFACTS / "app-room.viser").write_bytes(snap)
+    # Reload it: the file holds the 100 epochs on viser's timeline, and viser's offline player
+    # (its client page with the file embedded, as StateSerializer.as_html writes it) plays it.
+    duration, messages = read_viser(snap)
+    history = inspector.features.replay.history
+    frames = [
+        m["updates"]["points"].size // 6
+        for t, m in messages
+        if t > 0 and m["type"] == "SceneNodeUpdateMessage" and m["name"] == "/ellipses"
+    ]
+    assert duration == pytest.approx(SNAPSHOT_SECONDS * len(history)) and len(history) == 100
+    assert frames[:-1] == [32 * h.nodes.n_nodes for h in history[1:]]
+    player = play_snapshot(browser, snap, tmp_path)
+    try:
+        shot(player, "04e-snapshot-replayed")
+    finally:
+        player.close()
     print(f"Save PNG -> download: {png_s:.2f} s; snapshot {len(snap) / 1e3:.0f} kB")
+
+
+def play_snapshot(browser: Any, content: bytes, folder: Path) -> Any:
+    """Open a ``.viser`` file in viser's offline player; wait until its timeline plays."""
+    import base64
+
+    import viser
+
+    html = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_text()
+    data = base64.b64encode(content).decode("ascii")
+    script = (
+        f'<script>window.__VISER_EMBED_DATA__="{data}";'
+        "window.__VISER_EMBED_CONFIG__={darkMode:false};</script>"
+    )
+    at = html.index("</head>")
+    page_file = folder / "snapshot.html"
+    page_file.write_text(html[:at] + script + html[at:])
+    pg = browser.new_page(viewport=VIEWPORT)
+    loaded: list[str] = []
+    pg.on("console", lambda m: loaded.append(m.text) if "Embedded data loaded" in m.text else None)
+    pg.goto(page_file.as_uri())
+    wait_for(lambda: pg.evaluate("() => true") and loaded, timeout=30)  # the call pumps events
+    clock = pg.locator("input[type=text]").first  # the player's time box (seconds)
+    first = wait_for(lambda: clock.input_value(), timeout=20)
+    wait_for(lambda: clock.input_value() != first, timeout=20)  # the timeline runs
+    dismiss_webgl_notice(pg)
+    return pg
 
 
 def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
@@ -361,6 +408,44 @@ def test_drop_robot_localizes_within_10_cm(page: Any, inspector: Any) -> None:
     assert np.hypot(*(st.truth[:2] - [5.0, 1.5])) < 0.25
     time.sleep(1.8)  # let the ghost robot finish its climb
     shot(page, "07-localized")
+
+
+def drag(page: Any, start: tuple[float, float], by: tuple[float, float], steps: int = 12) -> None:
+    """Press the left button at pixel ``start``, move by ``by`` pixels in ``steps``, release."""
+    page.mouse.move(*start)
+    page.mouse.down()
+    for i in range(1, steps + 1):
+        page.mouse.move(start[0] + by[0] * i / steps, start[1] + by[1] * i / steps)
+        time.sleep(0.03)
+    page.mouse.up()
+
+
+def test_drag_robot_marker_and_the_estimate_follows(page: Any, inspector: Any) -> None:
+    """Drag the robot by its x arrow, then by its y arrow (the marker's handles, in the robot's
+    frame): on each release the robot scans where it now stands and the estimate follows."""
+    from app.style import MARKER_SCALE
+
+    loc = inspector.features.localize
+    st = loc.state
+    run(inspector, lambda: loc.drop_robot([5.0, 1.5, 0.0]))  # heading 0: arrows along x and y
+    wait_for(lambda: not st.animation, timeout=10)
+    for axis, metres in ((0, 0.8), (1, 0.6)):
+        before, drops = np.array(st.marker[:2]), st.drops
+        unit = np.eye(2)[axis]
+        grab = before + 0.5 * MARKER_SCALE * unit  # halfway along the arrow
+        x0, y0 = world_to_screen(inspector, tuple(grab))
+        x1, y1 = world_to_screen(inspector, tuple(grab + metres * unit))
+        drag(page, (x0, y0), (x1 - x0, y1 - y0))
+        wait_for(lambda d=drops: st.drops > d, timeout=20)
+        moved = np.array(st.marker[:2]) - before
+        assert abs(moved[axis] - metres) < 0.15 and abs(moved[1 - axis]) < 0.05, moved
+        wait_for(lambda: np.allclose(st.truth[:2], st.marker[:2], atol=1e-6), timeout=20)
+        assert np.hypot(*(st.estimate.pose[:2] - st.truth[:2])) < 0.1  # the estimate followed
+        assert np.allclose(inspector.canvas.robot.position[:2], st.marker[:2], atol=1e-3)
+        line = wait_text(page, r"^Error \d+\.\d+ cm.*$", 20)
+        assert float(line.split()[1]) < 10.0
+    time.sleep(1.8)  # the ghost's climb
+    shot(page, "07b-dragged")
 
 
 def _upload(page: Any, name: str, content: bytes) -> None:

@@ -507,6 +507,15 @@ def test_pictures_save_png_from_the_tabs_render_and_a_snapshot() -> None:
     assert rec.notes[-1][:3] == ("Save PNG failed", "no tab to render from", 5)
     gui["Save snapshot (.viser)"].click(client_id=5)
     assert rec.downloads[-1][:2] == (5, "room.viser") and b"points" in rec.downloads[-1][2]
+    assert rec.timeline == []  # no epochs yet: the scene alone
+    for _ in range(7):
+        gui["Run"].click("Step")
+    gui["Save snapshot (.viser)"].click(client_id=5)
+    kept = [h.nodes.n_nodes for h in f.replay.history]
+    assert [len(fr["ellipses"]) for fr in rec.timeline] == [32 * k for k in kept]
+    # A long training is spread over at most SNAPSHOT_EPOCHS frames, the last epoch included.
+    three = f.replay.timeline(most=3)
+    assert [len(fr["ellipses"]) for fr in three] == [32 * kept[i] for i in (0, 3, 6)]
 
 
 # --- styles ------------------------------------------------------------------------------------

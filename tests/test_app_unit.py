@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 import shapely
-from app_fakes import Notifications, Recorder, built, drawn, model_refuses
+from app_fakes import Notifications, Recorder, built, drawn, model_refuses, read_viser
 
 from app import draw
 from app.features import Features
@@ -711,3 +711,39 @@ def test_tab_is_framed_left_of_the_panel_and_reframed_until_the_user_moves() -> 
         assert client.client_id not in canvas._framed
     finally:
         server.stop()
+
+
+def test_snapshot_file_replays_the_training_epoch_by_epoch() -> None:
+    """Save snapshot writes a .viser file that holds every kept epoch's ellipses on viser's
+    playback timeline, and ends on the map as it is; reading the file back finds them."""
+    from app.features.replay import SNAPSHOT_SECONDS
+    from app.server import Inspector
+
+    app = Inspector("room", port=free_port())
+    f = app.features
+    try:
+        for _ in range(12):
+            app.worker.call(f.training.step)
+        content = app.worker.call(lambda: f.pictures.save_snapshot(None))
+        kept = [h.nodes.n_nodes for h in f.replay.history]
+        live = drawn(app.canvas, "ellipses")
+    finally:
+        app.close()
+    duration, messages = read_viser(content)
+    assert duration == pytest.approx(SNAPSHOT_SECONDS * len(kept))
+    types = {m["type"] for _, m in messages}
+    assert {"LineSegmentsMessage", "PointCloudMessage", "ThemeConfigurationMessage"} <= types
+    updates = [
+        (t, m["updates"]["points"].size // 6)  # (N, 2, 3) float32 -> N segments
+        for t, m in messages
+        if m["type"] == "SceneNodeUpdateMessage"
+        and m["name"] == "/ellipses"
+        and "points" in m["updates"]
+    ]
+    # After the scene's own state: one frame per epoch, SNAPSHOT_SECONDS apart, then the end.
+    frames = updates[-(len(kept) + 1) :]
+    times = [t for t, _ in frames]
+    assert times == pytest.approx([SNAPSHOT_SECONDS * i for i in range(len(kept) + 1)])
+    assert [n for _, n in frames[:-1]] == [32 * k for k in kept]
+    assert frames[-1][1] == live == 32 * kept[-1]
+    assert len(set(kept)) > 1  # the map changed during those epochs: a replay, not a still

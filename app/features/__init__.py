@@ -64,7 +64,7 @@ class Features:
         self.localize = Localize(self.session)
         self.view = View(self.session)
         self.node = NodeInspector(self.session, self.training)
-        self.pictures = Pictures(self.session)
+        self.pictures = Pictures(self.session, self.replay)
         self.files = Files(self.session, self.training, self.planning, self.localize)
         self.keys = Keys(self.session, self.training)
 

@@ -2,9 +2,11 @@
 
 *Save PNG* asks the tab that pressed it to render its current view (viser's ``get_render``,
 lossless RGBA at the window's size) and sends it back as a download. *Save snapshot* sends
-the scene as it is now (every layer) as a ``.viser`` file, which viser's static viewer plays
-(its client page with ``?playbackPath=`` the file); the training history is not in it. The render
-waits on the browser, so it runs on the button's thread, never on the worker.
+the scene (every layer) as a ``.viser`` file with the training in it: the map of each kept epoch
+(:meth:`app.features.replay.Replay.timeline`, at most ``SNAPSHOT_EPOCHS`` of them,
+``SNAPSHOT_SECONDS`` apart), ending on the scene as it is. viser's static viewer plays it on
+its timeline (its client page with ``?playbackPath=`` the file). The render waits on the
+browser, so it runs on the button's thread, never on the worker.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from app.features.replay import SNAPSHOT_SECONDS, Replay
 from app.session import Post, Session, client_of
 from app.upload import safe_display_name
 
@@ -39,8 +42,9 @@ def png_bytes(image: Any) -> bytes:
 class Pictures:
     """The *Pictures* folder: Save PNG (button thread) and Save snapshot (worker)."""
 
-    def __init__(self, session: Session) -> None:
+    def __init__(self, session: Session, replay: Replay) -> None:
         self.session = session
+        self.replay = replay
 
     def build(self, gui: Any, post: Post) -> None:
         with gui.add_folder("Pictures", expand_by_default=False):
@@ -75,7 +79,7 @@ class Pictures:
         return content
 
     def save_snapshot(self, client_id: int | None) -> bytes:
-        """Send the scene as a ``.viser`` file to the tab that asked."""
-        content = self.session.canvas.snapshot()
+        """Send the scene, training replayable, as a ``.viser`` file to the tab that asked."""
+        content = self.session.canvas.snapshot(self.replay.timeline(), SNAPSHOT_SECONDS)
         self.session.canvas.download(client_id, f"{self._stem()}.viser", content)
         return content

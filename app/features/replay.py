@@ -24,10 +24,20 @@ from app.features.training import Training
 from app.session import MapChange, Post, Session, client_of, show_text
 from hecmap.nodes import Nodes
 
-__all__ = ["MAX_EPOCHS", "Replay", "Snapshot"]
+__all__ = [
+    "MAX_EPOCHS",
+    "SNAPSHOT_EPOCHS",
+    "SNAPSHOT_SECONDS",
+    "Replay",
+    "Snapshot",
+    "epoch_layers",
+]
 
 #: The most epochs kept for replay.
 MAX_EPOCHS = 2000
+#: A saved snapshot replays at most this many epochs (evenly spread), this long each (s).
+SNAPSHOT_EPOCHS = 200
+SNAPSHOT_SECONDS = 0.1
 
 
 @dataclass(frozen=True)
@@ -90,7 +100,7 @@ class Replay:
             self.training.set_playing(False)
         snap = self.history[epoch - first]
         self.shown = epoch
-        self._draw(snap.nodes, snap.nodes.means[snap.born])
+        self._draw(snap.nodes, snap.born)
         show_text(
             self.text,
             f"Showing epoch **{epoch}** of {last} · {snap.nodes.n_nodes} nodes · "
@@ -139,13 +149,31 @@ class Replay:
             f"({self.nbytes / 1e6:.2f} MB)",
         )
 
-    def _draw(self, nodes: Nodes, born: Any) -> None:
-        from hecmap.contours import ellipse_rings
+    def timeline(self, most: int = SNAPSHOT_EPOCHS) -> list[dict[str, Any]]:
+        """The kept epochs as scene frames (:func:`epoch_layers`), at most ``most`` of them
+        evenly spread, the last epoch always included; empty before any epoch."""
+        n = len(self.history)
+        if n == 0:
+            return []
+        picks = np.unique(np.linspace(0, n - 1, min(n, max(1, most))).round().astype(int))
+        p = self.session.confidence
+        return [epoch_layers(self.history[i].nodes, self.history[i].born, p) for i in picks]
 
+    def _draw(self, nodes: Nodes, born: Any) -> None:
         c = self.session.canvas
-        rings = ellipse_rings(nodes, self.session.confidence, style.ELLIPSE_VERTICES)
-        c.segments("ellipses", draw.ring_segments(rings, style.ELLIPSES.z), style.ELLIPSES)
-        seg = draw.EMPTY_SEGMENTS
-        if born is not None and len(born):
-            seg = draw.circle_segments(born, style.BORN_RADIUS, style.BORN_VERTICES, style.BORN.z)
-        c.segments("born", seg, style.BORN)
+        layers = epoch_layers(nodes, born, self.session.confidence)
+        c.segments("ellipses", layers["ellipses"], style.ELLIPSES)
+        c.segments("born", layers["born"], style.BORN)
+
+
+def epoch_layers(nodes: Nodes, born: Any, p: float) -> dict[str, Any]:
+    """One epoch on the scene: ``"ellipses"`` (every node's p-contour) and ``"born"`` (a ring
+    around each node born in it; ``born``: their indices, or None), as line segments."""
+    from hecmap.contours import ellipse_rings
+
+    rings = ellipse_rings(nodes, p, style.ELLIPSE_VERTICES)
+    seg = draw.EMPTY_SEGMENTS
+    if born is not None and len(born):
+        at = nodes.means[np.asarray(born, dtype=np.intp)]
+        seg = draw.circle_segments(at, style.BORN_RADIUS, style.BORN_VERTICES, style.BORN.z)
+    return {"ellipses": draw.ring_segments(rings, style.ELLIPSES.z), "born": seg}
