@@ -497,6 +497,101 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     return t
 
 
+def _scrub_table(quick: bool, data: Path) -> Table:
+    """Epoch shown slider -> that epoch drawn on the page, room and fr079, after training."""
+    from app.server import Inspector
+
+    moves = 15 if quick else 50
+    t = Table(
+        f"Inspector in the browser: {moves} moves of the Epoch shown slider -> that epoch drawn",
+        [
+            "log",
+            "points",
+            "nodes (last epoch)",
+            "epochs kept",
+            "history MB",
+            "median ms",
+            "p90 ms",
+            "max ms",
+            "server ms (median)",
+            "target",
+        ],
+    )
+    if not CHROMIUM.exists():
+        t.notes.append("skipped: /usr/bin/chromium not found")
+        return t
+    from playwright.sync_api import sync_playwright
+
+    fr079 = data / "fr079/freiburg-079-corrected.log"
+    cases = ["room"] + ([str(fr079)] if fr079.is_file() else [])
+    if not fr079.is_file():
+        t.notes.append(f"fr079 skipped: {fr079} not found")
+    rng = np.random.default_rng(3)
+    with sync_playwright() as p:
+        browser = launch(p)
+        for source in cases:
+            app = Inspector(source, port=free_port())
+            f = app.features
+            try:
+                app.worker.call(f.training.run_to_end, timeout=600)
+                server: list[float] = []
+                show = f.replay.show_epoch
+
+                def timed(epoch: int, show: Any = show, server: list[float] = server) -> None:
+                    t0 = time.perf_counter()
+                    show(epoch)
+                    server.append(time.perf_counter() - t0)
+
+                f.replay.show_epoch = timed  # type: ignore[method-assign]
+                page = open_inspector(browser, app.server.get_port())
+                last = f.replay.history[-1].epoch
+                times: list[float] = []
+                current = last
+                for _ in range(moves):
+                    epoch = current
+                    while epoch == current:
+                        epoch = int(rng.integers(1, last))  # a past epoch (the last is live)
+                    current = epoch
+                    page.evaluate(_WATCH, rf"^Showing epoch {epoch} of {last} ")
+                    box = number_box(page, "Epoch shown")
+                    box.fill(str(epoch))
+                    box.press("Enter")
+                    end = time.monotonic() + 15
+                    while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                        time.sleep(0.005)
+                    t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
+                    times.append(math.nan if t0 is None or t1 is None else float(t1 - t0))
+                ok = np.array([x for x in times if x == x])
+                name = "room" if source == "room" else "fr079 (sonar emulated)"
+                t.add(
+                    name,
+                    f.session.data.points.shape[0],
+                    f.replay.history[-1].nodes.n_nodes,
+                    len(f.replay.history),
+                    f.replay.nbytes / 1e6,
+                    float(np.median(ok)) if len(ok) else math.nan,
+                    float(np.percentile(ok, 90)) if len(ok) else math.nan,
+                    float(ok.max()) if len(ok) else math.nan,
+                    float(np.median(server) * 1000) if server else math.nan,
+                    "median < 100 ms",
+                )
+                if len(ok) < moves:
+                    t.notes.append(f"{name}: {moves - len(ok)} moves not drawn within 15 s")
+                page.close()
+            finally:
+                app.close()
+        browser.close()
+    t.notes += [
+        "after 100 epochs of training (default parameters); random past epochs typed into the "
+        "slider's number box; from the box's input event to 'Showing epoch N of 100' in the DOM "
+        "(chromium clock): that epoch's ellipses and births arrive in the same message batch. "
+        "server ms: Replay.show_epoch on the worker (rings built, scene messages queued).",
+        "history MB: the replay's kept epochs (means, covariances, counts, births: "
+        "Replay.nbytes), the memory scrubbing costs.",
+    ]
+    return t
+
+
 def run(quick: bool, data: Path) -> list[Table]:
     load = os.getloadavg()[0]
     tables = [
@@ -504,6 +599,7 @@ def run(quick: bool, data: Path) -> list[Table]:
         *_browser_tables(quick),
         _slider_table(quick),
         _open_log_table(quick, data),
+        _scrub_table(quick, data),
     ]
     for t in tables:
         t.notes.append(

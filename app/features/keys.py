@@ -45,6 +45,7 @@ MOUSE = (
     ("Right drag, or Shift + left drag", "pan"),
     ("Wheel", "zoom"),
     ("Click the floor", "after G: the start, then the goal; after P: where the robot drops"),
+    ("Click a node (nothing armed)", "select it: the Node folder shows what it is"),
     ("Drag the robot's arrows / ring", "move or turn it; it localizes when released"),
 )
 

@@ -6,9 +6,10 @@ draws any of them in place of the current map's ellipses, with that epoch's birt
 moving it pauses training. *Live* (or the slider at its right end, or the next epoch) shows the
 current map again.
 
-Memory: an epoch costs ``K × 56`` bytes (2 + 4 floats and one count per node), so 100 epochs
-of a 300-node fr079 map take about 1.7 MB; at most :data:`MAX_EPOCHS` are kept (the oldest
-are dropped first), and Reset or a new log clears them.
+Memory: an epoch costs ``K × 56`` bytes (2 + 4 floats and one count per node), more once it
+has been drawn (its axes and whiteners are kept with it; :attr:`Replay.nbytes` counts them);
+``benchmarks/bench_app.py`` measures it on fr079. At most :data:`MAX_EPOCHS` are kept (the
+oldest are dropped first), and Reset or a new log clears them.
 """
 
 from __future__ import annotations
@@ -51,8 +52,21 @@ class Snapshot:
 
     @property
     def nbytes(self) -> int:
-        n = self.nodes
-        return int(n.means.nbytes + n.covariances.nbytes + n.counts.nbytes + self.born.nbytes)
+        """Bytes of the arrays it holds, with those its nodes computed once drawn (axes,
+        whiteners: ``Nodes``' cached properties)."""
+        return _arrays_nbytes(vars(self.nodes)) + int(self.born.nbytes)
+
+
+def _arrays_nbytes(values: Any) -> int:
+    """Bytes of the numpy arrays among ``values`` (a dict's values, tuples followed)."""
+    items = values.values() if isinstance(values, dict) else values
+    total = 0
+    for v in items:
+        if isinstance(v, np.ndarray):
+            total += int(v.nbytes)
+        elif isinstance(v, tuple):
+            total += _arrays_nbytes(v)
+    return total
 
 
 class Replay:
