@@ -248,14 +248,17 @@ class ViserCanvas:
             self.frame_client(client)
 
     def _view_for(self, cam: viser.CameraHandle) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The top-down view of the map for one tab's window, left of the control panel."""
+        """The top-down view of the map for one tab's window, left of the control panel (above
+        it on a phone)."""
         assert self.bounds is not None
         aspect = cam.aspect if cam.image_height > 0 and cam.aspect > 0 else 1.6
+        below = draw.phone_panel_fraction(cam.image_width, cam.image_height)
         return draw.camera_for_bounds(
             draw.labelled_bounds(self.bounds),
             cam.fov,
             aspect,
-            draw.panel_fraction(cam.image_width, PANEL_PX),
+            0.0 if below else draw.panel_fraction(cam.image_width, PANEL_PX),
+            below,
         )
 
     def frame_client(self, client: viser.ClientHandle) -> None:

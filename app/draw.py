@@ -36,6 +36,7 @@ __all__ = [
     "lift",
     "node_palette",
     "panel_fraction",
+    "phone_panel_fraction",
     "point_colors",
     "polygon_mesh",
     "polyline_segments",
@@ -247,7 +248,11 @@ def grid_segments(
 
 
 def camera_for_bounds(
-    bounds: Sequence[float], fov: float = 0.9, aspect: float = 1.6, covered: float = 0.0
+    bounds: Sequence[float],
+    fov: float = 0.9,
+    aspect: float = 1.6,
+    covered: float = 0.0,
+    covered_below: float = 0.0,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """A top-down camera that frames ``bounds``: ``(position, look_at, up)``.
 
@@ -255,6 +260,7 @@ def camera_for_bounds(
     the map in the vertical field of view ``fov`` (radians) and the ``aspect`` (width / height)
     left over once the right-hand ``covered`` fraction of the view (the control panel) is taken
     out; it is shifted right by half that fraction so the map is centred in the free part.
+    ``covered_below`` is the same for a panel over the bottom of the view (a phone's).
     Looking exactly down the up axis makes the orbit controls pick an arbitrary heading, so the
     camera is offset by a tiny amount towards -y: +y then points up the screen and +x to the
     right, as on a paper map.
@@ -262,11 +268,13 @@ def camera_for_bounds(
     xmin, ymin, xmax, ymax = (float(b) for b in bounds)
     cx, cy = (xmin + xmax) / 2.0, (ymin + ymax) / 2.0
     covered = min(max(covered, 0.0), 0.8)
-    usable = max(aspect * (1.0 - covered), 1e-3)
-    half_h = max((ymax - ymin) / 2.0, (xmax - xmin) / 2.0 / usable, 0.5) * 1.08
+    below = min(max(covered_below, 0.0), 0.8)
+    usable = max(aspect * (1.0 - covered) / (1.0 - below), 1e-3)
+    half_h = max((ymax - ymin) / 2.0, (xmax - xmin) / 2.0 / usable, 0.5) * 1.08 / (1.0 - below)
     height = half_h / math.tan(fov / 2.0)
     view_width = 2.0 * height * math.tan(fov / 2.0) * aspect
     cx += covered / 2.0 * view_width
+    cy -= below * half_h  # the map's centre at the middle of the part above the panel
     position = np.array([cx, cy - 1e-3 * height, height])
     return position, np.array([cx, cy, 0.0]), np.array([0.0, 0.0, 1.0])
 
@@ -276,6 +284,14 @@ def labelled_bounds(bounds: Sequence[float]) -> tuple[float, float, float, float
     xmin, ymin, xmax, ymax = (float(b) for b in bounds)
     span = max(xmax - xmin, ymax - ymin, 1.0)
     return (xmin - 0.06 * span, ymin - 0.04 * span, xmax, ymax)
+
+
+def phone_panel_fraction(image_width: int, image_height: int, phone_px: int = 1152) -> float:
+    """Fraction of a portrait phone's view (at most ``phone_px`` wide, in the camera's pixels:
+    a 390 px phone at a device pixel ratio of 2 or more reports 780) that viser's control panel
+    covers from below: it floats from 40 % of the window's height down (measured in chromium at
+    390 x 844). 0 for any other window."""
+    return 0.6 if 0 < image_width < image_height and image_width <= phone_px else 0.0
 
 
 def panel_fraction(image_width: int, panel_px: int, mobile_px: int = 576) -> float:

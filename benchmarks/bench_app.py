@@ -382,6 +382,7 @@ _WATCH_EVENT = """
 def _open_log_table(quick: bool, data: Path) -> Table:
     """Open a log from the page ("train a new map from this log") to its first drawn epoch."""
     import re
+    import tempfile
 
     from app.server import Inspector
     from app.upload import MAX_UPLOAD_BYTES
@@ -434,8 +435,16 @@ def _open_log_table(quick: bool, data: Path) -> Table:
             marks["loaded"] = time.perf_counter()
 
     f.files.upload, f.files.apply = timed_upload, timed_apply  # type: ignore[method-assign]
+    notes: list[tuple[str, str]] = []
+    notify = app.canvas.notify
+
+    def heard(title: str, body: str, *rest: Any) -> None:
+        notes.append((title, body))
+        notify(title, body, *rest)
+
+    app.canvas.notify = heard  # type: ignore[method-assign]
     try:
-        with sync_playwright() as p:
+        with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
             browser = launch(p)
             page = open_inspector(browser, app.server.get_port())
             lab = page.locator("label", has_text=re.compile("^Upload does$")).first
@@ -445,20 +454,23 @@ def _open_log_table(quick: bool, data: Path) -> Table:
             for name, content, kind in cases:
                 marks.clear()
                 page.evaluate(_WATCH_EVENT, [rf"{re.escape(name)} · .* \d+ points", "change"])
+                path = Path(tmp) / name  # a file on disk: the browser reads it itself
+                path.write_bytes(content)
                 sent = time.perf_counter()
-                page.locator("input[type=file]").first.set_input_files(
-                    files=[{"name": name, "mimeType": "text/plain", "buffer": content}]
-                )
+                page.locator("input[type=file]").first.set_input_files(path, timeout=120_000)
                 end = time.monotonic() + 120
                 while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
                     time.sleep(0.01)
                 t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
                 if t1 is None or "loaded" not in marks:
+                    said = [n[:2] for n in notes[-3:]]
                     t.add(name, len(content) / 1e6, "-", "-", "-", "-", "-", "-", "-", "failed", "")
+                    t.notes.append(f"{name}: not shown within 120 s ({sorted(marks)}; {said})")
                     continue
                 shown = time.perf_counter()
                 page.evaluate(_WATCH_EVENT, [r"^Epoch 1/", "click"])
-                page.get_by_role("button", name="Step", exact=True).click()
+                step = page.get_by_role("button", name="Step", exact=True)
+                step.click(no_wait_after=True, timeout=120_000)
                 end = time.monotonic() + 120
                 while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
                     time.sleep(0.01)
@@ -483,8 +495,8 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     finally:
         app.close()
     t.notes += [
-        "'Upload does: train a new map from this log', the file given to the page's upload "
-        "input; transfer: from handing the file to the page to the server holding every byte; "
+        "'Upload does: train a new map from this log', a file on disk given to the page's "
+        "upload input; transfer: from choosing the file to the server holding every byte; "
         "parse: the parser process (and the wait for the worker); load: the worker replacing "
         "the data (sonar emulated from a laser log, explored space, scene), training reset; "
         "to page: until the page shows the new log's source line; Step -> epoch 1: the Step "

@@ -446,35 +446,46 @@ def drag(page: Any, start: tuple[float, float], by: tuple[float, float], steps: 
     time.sleep(0.3)
 
 
-def test_drag_robot_marker_and_the_estimate_follows(page: Any, inspector: Any) -> None:
+def test_drag_robot_marker_and_the_estimate_follows(inspector: Any, browser: Any) -> None:
     """Drag the robot by its x arrow (a handle of the marker, in the robot's frame) to the right,
     then back part of the way: on each release the robot scans where it now stands and the
-    estimate follows. (In headless chromium, a press on the marker's other arrow right after a
-    drag is missed by viser's transform controls, so both drags use the same arrow.)"""
+    estimate follows. In a tab of its own: in the session's long-used tab, and after a drag on
+    one arrow, viser's transform controls in headless chromium miss a press on a handle now and
+    then (the release comes, the marker has not moved)."""
     from app.style import MARKER_SCALE
 
     loc = inspector.features.localize
     st = loc.state
-    run(inspector, lambda: loc.drop_robot([5.0, 1.5, 0.0]))  # heading 0: arrows along x and y
-    wait_for(lambda: not st.animation, timeout=10)
-    unit = np.array([1.0, 0.0])  # the x arrow, heading 0
-    for metres in (0.8, -0.5):
-        before, drops = np.array(st.marker[:2]), st.drops
-        grab = before + 0.5 * MARKER_SCALE * unit  # halfway along the arrow
-        x0, y0 = world_to_screen(inspector, tuple(grab))
-        x1, y1 = world_to_screen(inspector, tuple(grab + metres * unit))
-        drag(page, (x0, y0), (x1 - x0, y1 - y0))
-        wait_for(lambda d=drops: st.drops > d, timeout=20)
-        moved = np.array(st.marker[:2]) - before
-        assert abs(moved[0] - metres) < 0.15 and abs(moved[1]) < 0.05, moved  # along the arrow
-        assert abs(st.marker[2]) < 0.02  # moved, not turned
-        wait_for(lambda: np.allclose(st.truth[:2], st.marker[:2], atol=1e-6), timeout=20)
-        assert np.hypot(*(st.estimate.pose[:2] - st.truth[:2])) < 0.1  # the estimate followed
-        assert np.allclose(inspector.canvas.robot.position[:2], st.marker[:2], atol=1e-3)
-        line = wait_text(page, r"^Error \d+\.\d+ cm.*$", 20)
-        assert float(line.split()[1]) < 10.0
-    time.sleep(1.8)  # the ghost's climb
-    shot(page, "07b-dragged")
+    before_tabs = set(inspector.server.get_clients())
+    pg = open_inspector(browser, inspector.server.get_port())
+    try:
+        tab = wait_for(
+            lambda: [c for i, c in inspector.server.get_clients().items() if i not in before_tabs]
+        )[0]
+        wait_for(lambda: room_in_view(inspector, tab), timeout=10)
+        run(inspector, lambda: loc.drop_robot([5.0, 1.5, 0.0]))  # heading 0: the x arrow along x
+        wait_for(lambda: not st.animation, timeout=10)
+        time.sleep(1.0)
+        unit = np.array([1.0, 0.0])
+        for metres in (0.8, -0.5):
+            before, drops = np.array(st.marker[:2]), st.drops
+            grab = before + 0.5 * MARKER_SCALE * unit  # halfway along the arrow
+            x0, y0 = world_to_screen(inspector, tuple(grab), tab)
+            x1, y1 = world_to_screen(inspector, tuple(grab + metres * unit), tab)
+            drag(pg, (x0, y0), (x1 - x0, y1 - y0))
+            wait_for(lambda d=drops: st.drops > d, timeout=20)
+            moved = np.array(st.marker[:2]) - before
+            assert abs(moved[0] - metres) < 0.15 and abs(moved[1]) < 0.05, moved  # along it
+            assert abs(st.marker[2]) < 0.02  # moved, not turned
+            wait_for(lambda: np.allclose(st.truth[:2], st.marker[:2], atol=1e-6), timeout=20)
+            assert np.hypot(*(st.estimate.pose[:2] - st.truth[:2])) < 0.1  # the estimate followed
+            assert np.allclose(inspector.canvas.robot.position[:2], st.marker[:2], atol=1e-3)
+            line = wait_text(pg, r"^Error \d+\.\d+ cm.*$", 20)
+            assert float(line.split()[1]) < 10.0
+        time.sleep(1.8)  # the ghost's climb
+        shot(pg, "07b-dragged")
+    finally:
+        pg.close()
 
 
 def _upload(page: Any, name: str, content: bytes) -> None:
@@ -651,26 +662,55 @@ def test_open_a_log_trains_a_new_map_in_every_tab(
 
 
 @pytest.mark.parametrize(
-    ("name", "size"),
+    ("name", "size", "scale"),
     [
-        ("desktop-1280x720", {"width": 1280, "height": 720}),
-        ("phone-390x844", {"width": 390, "height": 844}),
+        ("desktop-1280x720", {"width": 1280, "height": 720}, 1),
+        ("phone-390x844", {"width": 390, "height": 844}, 1),
+        ("phone-390x844-3x", {"width": 390, "height": 844}, 3),
     ],
 )
 def test_layout_at_desktop_and_phone_sizes(
-    inspector: Any, browser: Any, name: str, size: dict[str, int]
+    inspector: Any, browser: Any, name: str, size: dict[str, int], scale: int
 ) -> None:
-    pg = open_inspector(browser, inspector.server.get_port(), viewport=size)
+    """The whole room in view and clear of the panel (left of it on a desktop, above it on a
+    phone, whose framing reserves no desktop panel width), at any pixel ratio; the panel folds
+    to its title bar."""
+    before = set(inspector.server.get_clients())
+    pg = browser.new_page(viewport=size, device_scale_factor=scale)
     try:
+        pg.goto(f"http://127.0.0.1:{inspector.server.get_port()}")
         line = pg.get_by_text(re.compile(r"^Epoch \d+/\d+")).first
+        wait_text(pg, r"^Epoch \d+/\d+", 30)
         box = line.bounding_box()
         assert box is not None and 0 <= box["x"] and box["x"] + box["width"] <= size["width"] + 1
         canvas = pg.locator("canvas").first.bounding_box()
         assert canvas is not None and canvas["width"] >= size["width"] * 0.9
+        tab = wait_for(
+            lambda: [c for i, c in inspector.server.get_clients().items() if i not in before]
+        )[0]
+        title = pg.get_by_text("hecmap", exact=True).first
+        panel_top = title.bounding_box()["y"]
+        x0, y0, x1, y1 = inspector.features.session.data.floor.bounds
+        corners = [(x0, y0), (x1, y0), (x0, y1), (x1, y1)]
+
+        def clear_of_panel() -> bool:
+            px = [world_to_screen(inspector, c, tab, size) for c in corners]
+            if size["width"] > 576:
+                return all(
+                    0 < u < size["width"] - PANEL_PX and 0 < v < size["height"] for u, v in px
+                )
+            us = [u for u, _ in px]
+            fills = max(us) - min(us) > 0.6 * size["width"]  # no desktop panel width kept free
+            return fills and all(0 < u < size["width"] and 0 < v < panel_top for u, v in px)
+
+        wait_for(clear_of_panel, timeout=15)
+        time.sleep(1.0)
+        dismiss_webgl_notice(pg)
         shot(pg, f"13-{name}")
         # The panel folds away to its title bar (viser's floating panel), leaving the map.
-        pg.get_by_text("hecmap", exact=True).first.click()
+        title.click()
         wait_for(lambda: not pg.get_by_text(re.compile(r"^Epoch \d+/\d+")).first.is_visible(), 5)
+        assert clear_of_panel()
         shot(pg, f"13-{name}-panel-folded")
     finally:
         pg.close()

@@ -85,6 +85,16 @@ def test_palette_status_camera_ray() -> None:
     # With a covered right part the camera shifts right (the map moves left on screen).
     pos2, _, _ = draw.camera_for_bounds((0, 0, 8, 6), fov=1.0, aspect=1.5, covered=0.3)
     assert pos2[0] > pos[0] and pos2[2] >= pos[2]
+    # A phone's panel covers the bottom 60 %: the map fills the width above it.
+    aspect = 390 / 844
+    pos3, look3, _ = draw.camera_for_bounds((0, 0, 8, 6), 1.0, aspect, covered_below=0.6)
+    half_h3 = pos3[2] * math.tan(0.5)
+    top, bottom = look3[1] + half_h3, look3[1] - half_h3
+    free_bottom = bottom + 0.6 * 2 * half_h3  # the panel's top edge, in metres
+    assert free_bottom <= 0.0 and top >= 6.0 and half_h3 * aspect >= 4.0  # all of it above
+    assert pos3[0] == pytest.approx(4.0)  # no desktop panel width reserved: centred
+    assert draw.phone_panel_fraction(390, 844) == draw.phone_panel_fraction(780, 1688) == 0.6
+    assert draw.phone_panel_fraction(1200, 720) == draw.phone_panel_fraction(1600, 1700) == 0.0
     np.testing.assert_allclose(draw.ray_ground_point((1, 2, 10), (0, 0, -1)), [1, 2])
     np.testing.assert_allclose(draw.ray_ground_point((0, 0, 4), (1, 0, -2)), [2, 0])
     assert draw.ray_ground_point((0, 0, 4), (1, 0, 0)) is None
