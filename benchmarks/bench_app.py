@@ -411,8 +411,11 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     from hecmap.io.floorplan import load_plan  # noqa: F401 - the laps need the bundled data
 
     cases: list[tuple[str, bytes, str]] = []
-    laps, n_laps = lapped_log("floor", MAX_UPLOAD_BYTES)
-    cases.append((f"floor-{n_laps}-laps.log", laps, f"native sonar, floor route x {n_laps}"))
+    # The upload limit (20 MiB) only in a full run: its explored space alone takes minutes.
+    sizes = [1_300_000, 5_200_000] + ([] if quick else [MAX_UPLOAD_BYTES])
+    for size in sizes:
+        laps, n_laps = lapped_log("floor", size)
+        cases.append((f"floor-{n_laps}-laps.log", laps, f"native sonar, floor route x {n_laps}"))
     fr079 = data / "fr079/freiburg-079-corrected.log"
     if fr079.is_file():
         cases.append(("freiburg-079-corrected.log", fr079.read_bytes(), "CARMEN laser (fr079)"))
@@ -458,14 +461,14 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                 path.write_bytes(content)
                 sent = time.perf_counter()
                 page.locator("input[type=file]").first.set_input_files(path, timeout=120_000)
-                end = time.monotonic() + 120
+                end = time.monotonic() + 900
                 while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
-                    time.sleep(0.01)
+                    time.sleep(0.05)
                 t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
                 if t1 is None or "loaded" not in marks:
                     said = [n[:2] for n in notes[-3:]]
                     t.add(name, len(content) / 1e6, "-", "-", "-", "-", "-", "-", "-", "failed", "")
-                    t.notes.append(f"{name}: not shown within 120 s ({sorted(marks)}; {said})")
+                    t.notes.append(f"{name}: not shown within 900 s ({sorted(marks)}; {said})")
                     continue
                 shown = time.perf_counter()
                 page.evaluate(_WATCH_EVENT, [r"^Epoch 1/", "click"])
@@ -503,8 +506,12 @@ def _open_log_table(quick: bool, data: Path) -> Table:
         "click to 'Epoch 1/' on the page (one epoch on every point, ellipses drawn). total: "
         "the page clock from the file input's change event to the source line, plus Step.",
         "the 20 MiB upload limit holds at most 2 million readings (UPLOAD_LIMITS), so a 20 MB "
-        "log is a sonar log (~76 bytes a reading): the floor's route driven lap after lap; "
-        "fr079 (1.7 million laser readings in 9.5 MB) is the densest real log that fits.",
+        "log is a sonar log (~94 bytes a reading): the floor's route driven lap after lap "
+        "(--quick: 1 and 4 laps; a full run adds the 17 laps of 20 MB); fr079 (1.7 million "
+        "laser readings in 9.5 MB, sonar emulated on loading) is the densest real log that fits.",
+        "where the time goes: 'load' is almost all hecmap.explored.swept_area (the union of "
+        "every reading's beam sectors, shapely.union_all), which grows faster than linearly "
+        "with the readings.",
     ]
     return t
 

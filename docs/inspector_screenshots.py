@@ -17,7 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks._browser import free_port, launch, open_inspector, wait_text
+from benchmarks._browser import (
+    dismiss_webgl_notice,
+    free_port,
+    launch,
+    open_inspector,
+    wait_text,
+)
 
 DOCS = Path(__file__).resolve().parent
 
@@ -50,6 +56,7 @@ def main() -> None:
             app.worker.call(lambda: s.click(s.nodes.means[k]))  # as a click on the node
             wait_text(page, rf"^Node {k} · level 0", 10)
             page.get_by_text("Clear selection").scroll_into_view_if_needed()
+            dismiss_webgl_notice(page)
             time.sleep(1.0)
             size = save_small(page.screenshot(), DOCS / "inspector-node.png")
             print(f"docs/inspector-node.png: node {k}, {size / 1e3:.0f} kB")
@@ -66,6 +73,8 @@ def main() -> None:
             wait_text(page, r"^Error \d+\.\d+ cm", 20)
             page.get_by_role("button", name="Drop robot").scroll_into_view_if_needed()
             time.sleep(2.0)  # the ghost robot's climb
+            dismiss_webgl_notice(page)
+            time.sleep(0.5)
             size = save_small(page.screenshot(), DOCS / "inspector-path.png")
             print(f"docs/inspector-path.png: {size / 1e3:.0f} kB")
             browser.close()
