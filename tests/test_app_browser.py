@@ -271,6 +271,7 @@ def test_click_a_node_selects_it_and_highlights_its_points(page: Any, inspector:
     assert node.selected == k and drawn(inspector.canvas, "selected_points") == node.info.n_points
     wait_text(page, rf"^Node {k} · level 0 · {node.info.n_points} points · age \d+", 10)
     wait_text(page, r"^KS \d\.\d+ vs critical \d\.\d+", 5)
+    wait_text(page, r"^no parent \(level 0\) · \d+ child(ren)? \(level 1\)", 5)  # its family
     shot(page, "04b-node-selected")
     print(f"click a node -> its points drawn (server side): {select_s * 1000:.0f} ms")
     page.get_by_role("button", name="Clear selection").click()
@@ -647,6 +648,9 @@ def test_open_a_log_trains_a_new_map_in_every_tab(
         wait_text(other, r"^Epoch 1/100", 20)
         first_epoch_s = time.monotonic() - t0
         assert s.data.floor is None and drawn(inspector.canvas, "walls") == 0
+        # The old log's start, goal and plan are gone with it.
+        assert planning(inspector).start is None and planning(inspector).plan is None
+        assert drawn(inspector.canvas, "path") == 0
         assert drawn(inspector.canvas, "ellipses") > 0
         shot(page, "11-opened-log")
         choose(page, "Environment", "floor")
