@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -49,6 +49,7 @@ class ViserCanvas:
         self.handles: dict[str, Any] = {}
         self.robot: viser.TransformControlsHandle | None = None
         self.bounds: tuple[float, float, float, float] | None = None
+        self._labels: dict[str, list[viser.LabelHandle]] = {}  # label groups, by name
         self._visible: dict[str, bool] = {}  # what the View folder asked for
         self._empty: set[str] = set()  # meshes with nothing to fill: kept, but hidden
         self._lock = threading.Lock()
@@ -139,6 +140,28 @@ class ViserCanvas:
             visible=self._visible_of(name),
         )
 
+    def labels(self, name: str, texts: Sequence[str], xyz: npt.NDArray[np.float32]) -> None:
+        """One text label per row of ``xyz (n, 3)``, replacing the group ``name``'s previous
+        labels (existing ones are moved and re-texted in place, the surplus removed)."""
+        group = self._labels.setdefault(name, [])
+        with self.server.atomic():
+            for i, (text, at) in enumerate(zip(texts, np.asarray(xyz, np.float64), strict=True)):
+                pos = (float(at[0]), float(at[1]), float(at[2]))
+                if i < len(group):
+                    group[i].text, group[i].position = text, pos
+                    continue
+                group.append(
+                    self.server.scene.add_label(
+                        f"/{name}/{i}",
+                        text,
+                        position=pos,
+                        anchor="center-center",
+                        font_screen_scale=style.LABEL_FONT,
+                    )
+                )
+            while len(group) > len(texts):
+                group.pop().remove()
+
     def show(self, name: str, visible: bool) -> None:
         self._visible[name] = bool(visible)
         h = self.handles.get(name)
@@ -225,14 +248,17 @@ class ViserCanvas:
             self.frame_client(client)
 
     def _view_for(self, cam: viser.CameraHandle) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The top-down view of the map for one tab's window, left of the control panel."""
+        """The top-down view of the map for one tab's window, left of the control panel (above
+        it on a phone)."""
         assert self.bounds is not None
         aspect = cam.aspect if cam.image_height > 0 and cam.aspect > 0 else 1.6
+        below = draw.phone_panel_fraction(cam.image_width, cam.image_height)
         return draw.camera_for_bounds(
             draw.labelled_bounds(self.bounds),
             cam.fov,
             aspect,
-            draw.panel_fraction(cam.image_width, PANEL_PX),
+            0.0 if below else draw.panel_fraction(cam.image_width, PANEL_PX),
+            below,
         )
 
     def frame_client(self, client: viser.ClientHandle) -> None:
@@ -302,9 +328,36 @@ class ViserCanvas:
                 with_close_button=True,
             )
 
-    def snapshot(self) -> bytes:
-        """The scene as it is now, as a ``.viser`` file (viser's scene serializer)."""
-        return bytes(self.server.get_scene_serializer().serialize())
+    def snapshot(self, timeline: Sequence[Mapping[str, Any]] = (), seconds: float = 0.1) -> bytes:
+        """The scene as a ``.viser`` file (viser's scene serializer): as it is now, then each
+        frame of ``timeline`` (layer name -> line segments) ``seconds`` apart, which viser's
+        player steps through on its timeline; it ends on the scene as it is now.
+
+        The frames are written into the file only, never sent to a tab: each is the update
+        message a layer's handle would send (``SceneNodeUpdateMessage``), inserted through the
+        serializer's ``_insert_message`` (viser internals, like :mod:`app.upload_notices`).
+        """
+        from viser import _messages
+
+        serializer = self.server.get_scene_serializer()
+        if timeline:
+            now: dict[str, Any] = {}
+            for frame in timeline:
+                for name, seg in frame.items():
+                    h = self.handles.get(name)
+                    if not isinstance(h, viser.LineSegmentsHandle):
+                        continue
+                    now.setdefault(name, np.array(h.points))
+                    pts = np.asarray(seg if len(seg) else draw.EMPTY_SEGMENTS, np.float32)
+                    serializer._insert_message(
+                        _messages.SceneNodeUpdateMessage(h.name, {"points": pts})
+                    )
+                serializer.insert_sleep(seconds)
+            for name, pts in now.items():  # the end: the scene as it is
+                serializer._insert_message(
+                    _messages.SceneNodeUpdateMessage(self.handles[name].name, {"points": pts})
+                )
+        return bytes(serializer.serialize())
 
     def download(self, client_id: int | None, filename: str, content: bytes) -> None:
         for client in self._targets(client_id):

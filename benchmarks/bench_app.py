@@ -327,9 +327,299 @@ def _slider_table(quick: bool) -> Table:
     return t
 
 
+def lapped_log(env: str, max_bytes: int, seed: int = 0) -> tuple[bytes, int]:
+    """A native sonar log of whole laps of a bundled environment's route, as large as fits in
+    ``max_bytes``: each lap's ranges with fresh 1 cm noise, times and scan ids running on.
+    Returns ``(file bytes, laps)``."""
+    import dataclasses
+    import tempfile
+
+    from hecmap.io import load_log, save_log
+
+    log = load_log(env)
+    rng = np.random.default_rng(seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        one = Path(save_log(log, Path(tmp) / "lap.log")).stat().st_size
+        laps = max(1, max_bytes // one)
+        while True:
+            n = log.range.shape[0]
+            span = float(log.time[-1] - log.time[0]) + 1.0
+            scans = int(log.scan.max()) + 1
+            tiled = dataclasses.replace(
+                log,
+                time=np.concatenate([log.time + i * span for i in range(laps)]),
+                scan=np.concatenate([log.scan + i * scans for i in range(laps)]),
+                transducer=np.tile(log.transducer, laps),
+                pose=np.tile(log.pose, (laps, 1)),
+                range=np.tile(log.range, laps) + rng.normal(0.0, 0.01, n * laps),
+                bearing=np.tile(log.bearing, laps),
+                offset=np.tile(log.offset, (laps, 1)),
+            )
+            tiled = dataclasses.replace(tiled, range=np.clip(tiled.range, log.min_range, None))
+            content = Path(save_log(tiled, Path(tmp) / "laps.log")).read_bytes()
+            if len(content) <= max_bytes or laps == 1:
+                return content, laps
+            laps -= 1
+
+
+_WATCH_EVENT = """
+([pattern, event]) => {
+  window.__t0 = null; window.__t1 = null;
+  const re = new RegExp(pattern, 'm');
+  document.addEventListener(event, () => {
+    if (window.__t0 === null) window.__t0 = performance.now();
+  }, {capture: true, once: true});
+  const obs = new MutationObserver(() => {
+    if (window.__t0 !== null && window.__t1 === null && re.test(document.body.innerText)) {
+      window.__t1 = performance.now(); obs.disconnect();
+    }
+  });
+  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+}
+"""
+
+
+def _open_log_table(quick: bool, data: Path) -> Table:
+    """Open a log from the page ("train a new map from this log") to its first drawn epoch."""
+    import re
+    import tempfile
+
+    from app.server import Inspector
+    from app.upload import MAX_UPLOAD_BYTES
+
+    t = Table(
+        "Inspector in the browser: open a log from the page to its first drawn epoch",
+        [
+            "log",
+            "MB",
+            "readings",
+            "points",
+            "transfer s",
+            "parse s",
+            "load s",
+            "to page s",
+            "Step -> epoch 1 s",
+            "total s",
+            "target",
+        ],
+    )
+    if not CHROMIUM.exists():
+        t.notes.append("skipped: /usr/bin/chromium not found")
+        return t
+    from playwright.sync_api import sync_playwright
+
+    from hecmap.io.floorplan import load_plan  # noqa: F401 - the laps need the bundled data
+
+    cases: list[tuple[str, bytes, str]] = []
+    # The upload limit (20 MiB) only in a full run: its explored space alone takes minutes.
+    sizes = [1_300_000, 5_200_000] + ([] if quick else [MAX_UPLOAD_BYTES])
+    for size in sizes:
+        laps, n_laps = lapped_log("floor", size)
+        cases.append((f"floor-{n_laps}-laps.log", laps, f"native sonar, floor route x {n_laps}"))
+    fr079 = data / "fr079/freiburg-079-corrected.log"
+    if fr079.is_file():
+        cases.append(("freiburg-079-corrected.log", fr079.read_bytes(), "CARMEN laser (fr079)"))
+    else:
+        t.notes.append(f"fr079 skipped: {fr079} not found")
+    app = Inspector("room", port=free_port())
+    f = app.features
+    marks: dict[str, float] = {}
+    upload, apply = f.files.upload, f.files.apply
+
+    def timed_upload(*args: Any, **kw: Any) -> Any:
+        marks["received"] = time.perf_counter()
+        return upload(*args, **kw)
+
+    def timed_apply(*args: Any, **kw: Any) -> Any:
+        marks["parsed"] = time.perf_counter()
+        try:
+            return apply(*args, **kw)
+        finally:
+            marks["loaded"] = time.perf_counter()
+
+    f.files.upload, f.files.apply = timed_upload, timed_apply  # type: ignore[method-assign]
+    notes: list[tuple[str, str]] = []
+    notify = app.canvas.notify
+
+    def heard(title: str, body: str, *rest: Any) -> None:
+        notes.append((title, body))
+        notify(title, body, *rest)
+
+    app.canvas.notify = heard  # type: ignore[method-assign]
+    try:
+        with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
+            browser = launch(p)
+            page = open_inspector(browser, app.server.get_port())
+            lab = page.locator("label", has_text=re.compile("^Upload does$")).first
+            page.locator(f"input[id='{lab.get_attribute('for')}']").click()
+            page.get_by_role("option", name="train a new map from this log", exact=True).click()
+            wait_for(lambda: f.files.upload_action.value.startswith("train"), timeout=5)
+            for name, content, kind in cases:
+                marks.clear()
+                page.evaluate(_WATCH_EVENT, [rf"{re.escape(name)} · .* \d+ points", "change"])
+                path = Path(tmp) / name  # a file on disk: the browser reads it itself
+                path.write_bytes(content)
+                sent = time.perf_counter()
+                page.locator("input[type=file]").first.set_input_files(path, timeout=120_000)
+                end = time.monotonic() + 900
+                while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                    time.sleep(0.05)
+                t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
+                if t1 is None or "loaded" not in marks:
+                    said = [n[:2] for n in notes[-3:]]
+                    t.add(name, len(content) / 1e6, "-", "-", "-", "-", "-", "-", "-", "failed", "")
+                    t.notes.append(f"{name}: not shown within 900 s ({sorted(marks)}; {said})")
+                    continue
+                shown = time.perf_counter()
+                page.evaluate(_WATCH_EVENT, [r"^Epoch 1/", "click"])
+                step = page.get_by_role("button", name="Step", exact=True)
+                step.click(no_wait_after=True, timeout=120_000)
+                end = time.monotonic() + 120
+                while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                    time.sleep(0.01)
+                s0, s1 = page.evaluate("() => [window.__t0, window.__t1]")
+                step_s = math.nan if s1 is None or s0 is None else (s1 - s0) / 1000.0
+                open_s = (t1 - t0) / 1000.0
+                d = f.session.data
+                t.add(
+                    f"{name} ({kind})",
+                    len(content) / 1e6,
+                    int(d.log.range.shape[0]) if d.log is not None else "-",
+                    int(d.points.shape[0]),
+                    marks["received"] - sent,
+                    marks["parsed"] - marks["received"],
+                    marks["loaded"] - marks["parsed"],
+                    shown - marks["loaded"],
+                    step_s,
+                    open_s + step_s,
+                    "< 5 s",
+                )
+            browser.close()
+    finally:
+        app.close()
+    t.notes += [
+        "'Upload does: train a new map from this log', a file on disk given to the page's "
+        "upload input; transfer: from choosing the file to the server holding every byte; "
+        "parse: the parser process (and the wait for the worker); load: the worker replacing "
+        "the data (sonar emulated from a laser log, explored space, scene), training reset; "
+        "to page: until the page shows the new log's source line; Step -> epoch 1: the Step "
+        "click to 'Epoch 1/' on the page (one epoch on every point, ellipses drawn). total: "
+        "the page clock from the file input's change event to the source line, plus Step.",
+        "the 20 MiB upload limit holds at most 2 million readings (UPLOAD_LIMITS), so a 20 MB "
+        "log is a sonar log (~94 bytes a reading): the floor's route driven lap after lap "
+        "(--quick: 1 and 4 laps; a full run adds the 17 laps of 20 MB); fr079 (1.7 million "
+        "laser readings in 9.5 MB, sonar emulated on loading) is the densest real log that fits.",
+        "where the time goes: 'load' is almost all hecmap.explored.swept_area (the union of "
+        "every reading's beam sectors, shapely.union_all), which grows faster than linearly "
+        "with the readings.",
+    ]
+    return t
+
+
+def _scrub_table(quick: bool, data: Path) -> Table:
+    """Epoch shown slider -> that epoch drawn on the page, room and fr079, after training."""
+    from app.server import Inspector
+
+    moves = 15 if quick else 50
+    t = Table(
+        f"Inspector in the browser: {moves} moves of the Epoch shown slider -> that epoch drawn",
+        [
+            "log",
+            "points",
+            "nodes (last epoch)",
+            "epochs kept",
+            "history MB",
+            "median ms",
+            "p90 ms",
+            "max ms",
+            "server ms (median)",
+            "target",
+        ],
+    )
+    if not CHROMIUM.exists():
+        t.notes.append("skipped: /usr/bin/chromium not found")
+        return t
+    from playwright.sync_api import sync_playwright
+
+    fr079 = data / "fr079/freiburg-079-corrected.log"
+    cases = ["room"] + ([str(fr079)] if fr079.is_file() else [])
+    if not fr079.is_file():
+        t.notes.append(f"fr079 skipped: {fr079} not found")
+    rng = np.random.default_rng(3)
+    with sync_playwright() as p:
+        browser = launch(p)
+        for source in cases:
+            app = Inspector(source, port=free_port())
+            f = app.features
+            try:
+                app.worker.call(f.training.run_to_end, timeout=600)
+                server: list[float] = []
+                show = f.replay.show_epoch
+
+                def timed(epoch: int, show: Any = show, server: list[float] = server) -> None:
+                    t0 = time.perf_counter()
+                    show(epoch)
+                    server.append(time.perf_counter() - t0)
+
+                f.replay.show_epoch = timed  # type: ignore[method-assign]
+                page = open_inspector(browser, app.server.get_port())
+                last = f.replay.history[-1].epoch
+                times: list[float] = []
+                current = last
+                for _ in range(moves):
+                    epoch = current
+                    while epoch == current:
+                        epoch = int(rng.integers(1, last))  # a past epoch (the last is live)
+                    current = epoch
+                    page.evaluate(_WATCH, rf"^Showing epoch {epoch} of {last} ")
+                    box = number_box(page, "Epoch shown")
+                    box.fill(str(epoch))
+                    box.press("Enter")
+                    end = time.monotonic() + 15
+                    while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                        time.sleep(0.005)
+                    t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
+                    times.append(math.nan if t0 is None or t1 is None else float(t1 - t0))
+                ok = np.array([x for x in times if x == x])
+                name = "room" if source == "room" else "fr079 (sonar emulated)"
+                t.add(
+                    name,
+                    f.session.data.points.shape[0],
+                    f.replay.history[-1].nodes.n_nodes,
+                    len(f.replay.history),
+                    f.replay.nbytes / 1e6,
+                    float(np.median(ok)) if len(ok) else math.nan,
+                    float(np.percentile(ok, 90)) if len(ok) else math.nan,
+                    float(ok.max()) if len(ok) else math.nan,
+                    float(np.median(server) * 1000) if server else math.nan,
+                    "median < 100 ms",
+                )
+                if len(ok) < moves:
+                    t.notes.append(f"{name}: {moves - len(ok)} moves not drawn within 15 s")
+                page.close()
+            finally:
+                app.close()
+        browser.close()
+    t.notes += [
+        "after 100 epochs of training (default parameters); random past epochs typed into the "
+        "slider's number box; from the box's input event to 'Showing epoch N of 100' in the DOM "
+        "(chromium clock): that epoch's ellipses and births arrive in the same message batch. "
+        "server ms: Replay.show_epoch on the worker (rings built, scene messages queued).",
+        "history MB: the replay's kept epochs (means, covariances, counts, births: "
+        "Replay.nbytes), the memory scrubbing costs.",
+    ]
+    return t
+
+
 def run(quick: bool, data: Path) -> list[Table]:
     load = os.getloadavg()[0]
-    tables = [_epoch_table(quick), *_browser_tables(quick), _slider_table(quick)]
+    tables = [
+        _epoch_table(quick),
+        *_browser_tables(quick),
+        _slider_table(quick),
+        _open_log_table(quick, data),
+        _scrub_table(quick, data),
+    ]
     for t in tables:
         t.notes.append(
             f"load average at start {load:.1f} on {os.cpu_count()} cores (other jobs share them)"

@@ -18,11 +18,13 @@ from typing import Any
 
 import numpy as np
 import pytest
-from app_fakes import Notifications, drawn
+from app_fakes import Notifications, drawn, read_viser
 
 from app.canvas import PANEL_PX
+from app.features.replay import SNAPSHOT_SECONDS
 from benchmarks._browser import (
     VIEWPORT,
+    dismiss_webgl_notice,
     launch,
     open_inspector,
     set_number,
@@ -269,6 +271,7 @@ def test_click_a_node_selects_it_and_highlights_its_points(page: Any, inspector:
     assert node.selected == k and drawn(inspector.canvas, "selected_points") == node.info.n_points
     wait_text(page, rf"^Node {k} · level 0 · {node.info.n_points} points · age \d+", 10)
     wait_text(page, r"^KS \d\.\d+ vs critical \d\.\d+", 5)
+    wait_text(page, r"^no parent \(level 0\) · \d+ child(ren)? \(level 1\)", 5)  # its family
     shot(page, "04b-node-selected")
     print(f"click a node -> its points drawn (server side): {select_s * 1000:.0f} ms")
     page.get_by_role("button", name="Clear selection").click()
@@ -297,7 +300,9 @@ def test_replay_slider_scrubs_the_epochs(page: Any, inspector: Any) -> None:
     )
 
 
-def test_save_png_and_snapshot_download(page: Any, inspector: Any, tmp_path: Path) -> None:
+def test_save_png_and_snapshot_download(
+    page: Any, inspector: Any, browser: Any, tmp_path: Path
+) -> None:
     page.get_by_text("Pictures", exact=True).click()  # the folder starts closed
     t0 = time.monotonic()
     with page.expect_download(timeout=30_000) as got:
@@ -315,7 +320,52 @@ def test_save_png_and_snapshot_download(page: Any, inspector: Any, tmp_path: Pat
     snap = Path(got.value.path()).read_bytes()
     assert got.value.suggested_filename == "room.viser" and len(snap) > 10_000
     (ARTIFACTS / "app-room.viser").write_bytes(snap)
+    # Reload it: the file holds the 100 epochs on viser's timeline, and viser's offline player
+    # (its client page with the file embedded, as StateSerializer.as_html writes it) plays it.
+    duration, messages = read_viser(snap)
+    history = inspector.features.replay.history
+    frames = [
+        m["updates"]["points"].size // 6
+        for t, m in messages
+        if t > 0 and m["type"] == "SceneNodeUpdateMessage" and m["name"] == "/ellipses"
+    ]
+    assert duration == pytest.approx(SNAPSHOT_SECONDS * len(history)) and len(history) == 100
+    assert frames[:-1] == [32 * h.nodes.n_nodes for h in history[1:]]
+    player = play_snapshot(browser, snap, tmp_path)
+    try:
+        shot(player, "04e-snapshot-replayed")
+    finally:
+        player.close()
+        page.bring_to_front()  # a page in the background renders no frames: drags stall
     print(f"Save PNG -> download: {png_s:.2f} s; snapshot {len(snap) / 1e3:.0f} kB")
+
+
+def play_snapshot(browser: Any, content: bytes, folder: Path) -> Any:
+    """Open a ``.viser`` file in viser's offline player; wait until its timeline plays."""
+    import base64
+
+    import viser
+
+    html = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_text()
+    data = base64.b64encode(content).decode("ascii")
+    script = (
+        f'<script>window.__VISER_EMBED_DATA__="{data}";'
+        "window.__VISER_EMBED_CONFIG__={darkMode:false};</script>"
+    )
+    at = html.index("</head>")
+    page_file = folder / "snapshot.html"
+    page_file.write_text(html[:at] + script + html[at:])
+    pg = browser.new_page(viewport=VIEWPORT)
+    loaded: list[str] = []
+    pg.on("console", lambda m: loaded.append(m.text) if "Embedded data loaded" in m.text else None)
+    pg.goto(page_file.as_uri())
+    wait_for(lambda: pg.evaluate("() => true") and loaded, timeout=30)  # the call pumps events
+    clock = pg.locator("input[type=text]").first  # the player's time box (seconds)
+    first = wait_for(lambda: clock.input_value(), timeout=20)
+    wait_for(lambda: clock.input_value() != first, timeout=20)  # the timeline runs
+    dismiss_webgl_notice(pg)
+    time.sleep(0.5)
+    return pg
 
 
 def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
@@ -361,6 +411,82 @@ def test_drop_robot_localizes_within_10_cm(page: Any, inspector: Any) -> None:
     assert np.hypot(*(st.truth[:2] - [5.0, 1.5])) < 0.25
     time.sleep(1.8)  # let the ghost robot finish its climb
     shot(page, "07-localized")
+
+
+def hovered(page: Any, xy: tuple[float, float], timeout: float = 10.0) -> bool:
+    """Move the pointer onto a transform-control handle at pixel ``xy`` and wait until the page
+    shows it hovered (drawn in the controls' yellow): a press before that frame is missed."""
+    import imageio.v3 as iio
+
+    end = time.monotonic() + timeout
+    nudge = 0
+    while time.monotonic() < end:
+        page.mouse.move(xy[0] + (nudge % 3) - 1, xy[1])
+        nudge += 1
+        time.sleep(0.15)
+        clip = {"x": xy[0] - 5, "y": xy[1] - 5, "width": 10, "height": 10}
+        rgb = iio.imread(page.screenshot(clip=clip))[..., :3].astype(int)
+        if ((rgb[..., 0] > 200) & (rgb[..., 1] > 200) & (rgb[..., 2] < 140)).any():
+            return True
+    return False
+
+
+def drag(page: Any, start: tuple[float, float], by: tuple[float, float], steps: int = 12) -> None:
+    """Hover the handle at pixel ``start``, press, move by ``by`` pixels in ``steps``, release,
+    and leave (so that the next press starts from nothing hovered)."""
+    assert hovered(page, start), f"no handle under the pointer at {start}"
+    page.mouse.down()
+    time.sleep(0.2)
+    for i in range(1, steps + 1):
+        page.mouse.move(start[0] + by[0] * i / steps, start[1] + by[1] * i / steps)
+        time.sleep(0.05)
+    time.sleep(0.2)
+    page.mouse.up()
+    time.sleep(0.2)
+    page.mouse.move(5, 5)
+    time.sleep(0.3)
+
+
+def test_drag_robot_marker_and_the_estimate_follows(inspector: Any, browser: Any) -> None:
+    """Drag the robot by its x arrow (a handle of the marker, in the robot's frame) to the right,
+    then back part of the way: on each release the robot scans where it now stands and the
+    estimate follows. In a tab of its own: in the session's long-used tab, and after a drag on
+    one arrow, viser's transform controls in headless chromium miss a press on a handle now and
+    then (the release comes, the marker has not moved)."""
+    from app.style import MARKER_SCALE
+
+    loc = inspector.features.localize
+    st = loc.state
+    before_tabs = set(inspector.server.get_clients())
+    pg = open_inspector(browser, inspector.server.get_port())
+    try:
+        tab = wait_for(
+            lambda: [c for i, c in inspector.server.get_clients().items() if i not in before_tabs]
+        )[0]
+        wait_for(lambda: room_in_view(inspector, tab), timeout=10)
+        run(inspector, lambda: loc.drop_robot([5.0, 1.5, 0.0]))  # heading 0: the x arrow along x
+        wait_for(lambda: not st.animation, timeout=10)
+        time.sleep(1.0)
+        unit = np.array([1.0, 0.0])
+        for metres in (0.8, -0.5):
+            before, drops = np.array(st.marker[:2]), st.drops
+            grab = before + 0.5 * MARKER_SCALE * unit  # halfway along the arrow
+            x0, y0 = world_to_screen(inspector, tuple(grab), tab)
+            x1, y1 = world_to_screen(inspector, tuple(grab + metres * unit), tab)
+            drag(pg, (x0, y0), (x1 - x0, y1 - y0))
+            wait_for(lambda d=drops: st.drops > d, timeout=20)
+            moved = np.array(st.marker[:2]) - before
+            assert abs(moved[0] - metres) < 0.15 and abs(moved[1]) < 0.05, moved  # along it
+            assert abs(st.marker[2]) < 0.02  # moved, not turned
+            wait_for(lambda: np.allclose(st.truth[:2], st.marker[:2], atol=1e-6), timeout=20)
+            assert np.hypot(*(st.estimate.pose[:2] - st.truth[:2])) < 0.1  # the estimate followed
+            assert np.allclose(inspector.canvas.robot.position[:2], st.marker[:2], atol=1e-3)
+            line = wait_text(pg, r"^Error \d+\.\d+ cm.*$", 20)
+            assert float(line.split()[1]) < 10.0
+        time.sleep(1.8)  # the ghost's climb
+        shot(pg, "07b-dragged")
+    finally:
+        pg.close()
 
 
 def _upload(page: Any, name: str, content: bytes) -> None:
@@ -522,6 +648,9 @@ def test_open_a_log_trains_a_new_map_in_every_tab(
         wait_text(other, r"^Epoch 1/100", 20)
         first_epoch_s = time.monotonic() - t0
         assert s.data.floor is None and drawn(inspector.canvas, "walls") == 0
+        # The old log's start, goal and plan are gone with it.
+        assert planning(inspector).start is None and planning(inspector).plan is None
+        assert drawn(inspector.canvas, "path") == 0
         assert drawn(inspector.canvas, "ellipses") > 0
         shot(page, "11-opened-log")
         choose(page, "Environment", "floor")
@@ -537,26 +666,55 @@ def test_open_a_log_trains_a_new_map_in_every_tab(
 
 
 @pytest.mark.parametrize(
-    ("name", "size"),
+    ("name", "size", "scale"),
     [
-        ("desktop-1280x720", {"width": 1280, "height": 720}),
-        ("phone-390x844", {"width": 390, "height": 844}),
+        ("desktop-1280x720", {"width": 1280, "height": 720}, 1),
+        ("phone-390x844", {"width": 390, "height": 844}, 1),
+        ("phone-390x844-3x", {"width": 390, "height": 844}, 3),
     ],
 )
 def test_layout_at_desktop_and_phone_sizes(
-    inspector: Any, browser: Any, name: str, size: dict[str, int]
+    inspector: Any, browser: Any, name: str, size: dict[str, int], scale: int
 ) -> None:
-    pg = open_inspector(browser, inspector.server.get_port(), viewport=size)
+    """The whole room in view and clear of the panel (left of it on a desktop, above it on a
+    phone, whose framing reserves no desktop panel width), at any pixel ratio; the panel folds
+    to its title bar."""
+    before = set(inspector.server.get_clients())
+    pg = browser.new_page(viewport=size, device_scale_factor=scale)
     try:
+        pg.goto(f"http://127.0.0.1:{inspector.server.get_port()}")
         line = pg.get_by_text(re.compile(r"^Epoch \d+/\d+")).first
+        wait_text(pg, r"^Epoch \d+/\d+", 30)
         box = line.bounding_box()
         assert box is not None and 0 <= box["x"] and box["x"] + box["width"] <= size["width"] + 1
         canvas = pg.locator("canvas").first.bounding_box()
         assert canvas is not None and canvas["width"] >= size["width"] * 0.9
+        tab = wait_for(
+            lambda: [c for i, c in inspector.server.get_clients().items() if i not in before]
+        )[0]
+        title = pg.get_by_text("hecmap", exact=True).first
+        panel_top = title.bounding_box()["y"]
+        x0, y0, x1, y1 = inspector.features.session.data.floor.bounds
+        corners = [(x0, y0), (x1, y0), (x0, y1), (x1, y1)]
+
+        def clear_of_panel() -> bool:
+            px = [world_to_screen(inspector, c, tab, size) for c in corners]
+            if size["width"] > 576:
+                return all(
+                    0 < u < size["width"] - PANEL_PX and 0 < v < size["height"] for u, v in px
+                )
+            us = [u for u, _ in px]
+            fills = max(us) - min(us) > 0.6 * size["width"]  # no desktop panel width kept free
+            return fills and all(0 < u < size["width"] and 0 < v < panel_top for u, v in px)
+
+        wait_for(clear_of_panel, timeout=15)
+        time.sleep(1.0)
+        dismiss_webgl_notice(pg)
         shot(pg, f"13-{name}")
         # The panel folds away to its title bar (viser's floating panel), leaving the map.
-        pg.get_by_text("hecmap", exact=True).first.click()
+        title.click()
         wait_for(lambda: not pg.get_by_text(re.compile(r"^Epoch \d+/\d+")).first.is_visible(), 5)
+        assert clear_of_panel()
         shot(pg, f"13-{name}-panel-folded")
     finally:
         pg.close()

@@ -6,9 +6,10 @@ draws any of them in place of the current map's ellipses, with that epoch's birt
 moving it pauses training. *Live* (or the slider at its right end, or the next epoch) shows the
 current map again.
 
-Memory: an epoch costs ``K × 56`` bytes (2 + 4 floats and one count per node), so 100 epochs
-of a 300-node fr079 map take about 1.7 MB; at most :data:`MAX_EPOCHS` are kept (the oldest
-are dropped first), and Reset or a new log clears them.
+Memory: an epoch costs ``K × 56`` bytes (2 + 4 floats and one count per node), more once it
+has been drawn (its axes and whiteners are kept with it; :attr:`Replay.nbytes` counts them);
+``benchmarks/bench_app.py`` measures it on fr079. At most :data:`MAX_EPOCHS` are kept (the
+oldest are dropped first), and Reset or a new log clears them.
 """
 
 from __future__ import annotations
@@ -24,10 +25,20 @@ from app.features.training import Training
 from app.session import MapChange, Post, Session, client_of, show_text
 from hecmap.nodes import Nodes
 
-__all__ = ["MAX_EPOCHS", "Replay", "Snapshot"]
+__all__ = [
+    "MAX_EPOCHS",
+    "SNAPSHOT_EPOCHS",
+    "SNAPSHOT_SECONDS",
+    "Replay",
+    "Snapshot",
+    "epoch_layers",
+]
 
 #: The most epochs kept for replay.
 MAX_EPOCHS = 2000
+#: A saved snapshot replays at most this many epochs (evenly spread), this long each (s).
+SNAPSHOT_EPOCHS = 200
+SNAPSHOT_SECONDS = 0.1
 
 
 @dataclass(frozen=True)
@@ -41,8 +52,21 @@ class Snapshot:
 
     @property
     def nbytes(self) -> int:
-        n = self.nodes
-        return int(n.means.nbytes + n.covariances.nbytes + n.counts.nbytes + self.born.nbytes)
+        """Bytes of the arrays it holds, with those its nodes computed once drawn (axes,
+        whiteners: ``Nodes``' cached properties)."""
+        return _arrays_nbytes(vars(self.nodes)) + int(self.born.nbytes)
+
+
+def _arrays_nbytes(values: Any) -> int:
+    """Bytes of the numpy arrays among ``values`` (a dict's values, tuples followed)."""
+    items = values.values() if isinstance(values, dict) else values
+    total = 0
+    for v in items:
+        if isinstance(v, np.ndarray):
+            total += int(v.nbytes)
+        elif isinstance(v, tuple):
+            total += _arrays_nbytes(v)
+    return total
 
 
 class Replay:
@@ -90,7 +114,7 @@ class Replay:
             self.training.set_playing(False)
         snap = self.history[epoch - first]
         self.shown = epoch
-        self._draw(snap.nodes, snap.nodes.means[snap.born])
+        self._draw(snap.nodes, snap.born)
         show_text(
             self.text,
             f"Showing epoch **{epoch}** of {last} · {snap.nodes.n_nodes} nodes · "
@@ -139,13 +163,31 @@ class Replay:
             f"({self.nbytes / 1e6:.2f} MB)",
         )
 
-    def _draw(self, nodes: Nodes, born: Any) -> None:
-        from hecmap.contours import ellipse_rings
+    def timeline(self, most: int = SNAPSHOT_EPOCHS) -> list[dict[str, Any]]:
+        """The kept epochs as scene frames (:func:`epoch_layers`), at most ``most`` of them
+        evenly spread, the last epoch always included; empty before any epoch."""
+        n = len(self.history)
+        if n == 0:
+            return []
+        picks = np.unique(np.linspace(0, n - 1, min(n, max(1, most))).round().astype(int))
+        p = self.session.confidence
+        return [epoch_layers(self.history[i].nodes, self.history[i].born, p) for i in picks]
 
+    def _draw(self, nodes: Nodes, born: Any) -> None:
         c = self.session.canvas
-        rings = ellipse_rings(nodes, self.session.confidence, style.ELLIPSE_VERTICES)
-        c.segments("ellipses", draw.ring_segments(rings, style.ELLIPSES.z), style.ELLIPSES)
-        seg = draw.EMPTY_SEGMENTS
-        if born is not None and len(born):
-            seg = draw.circle_segments(born, style.BORN_RADIUS, style.BORN_VERTICES, style.BORN.z)
-        c.segments("born", seg, style.BORN)
+        layers = epoch_layers(nodes, born, self.session.confidence)
+        c.segments("ellipses", layers["ellipses"], style.ELLIPSES)
+        c.segments("born", layers["born"], style.BORN)
+
+
+def epoch_layers(nodes: Nodes, born: Any, p: float) -> dict[str, Any]:
+    """One epoch on the scene: ``"ellipses"`` (every node's p-contour) and ``"born"`` (a ring
+    around each node born in it; ``born``: their indices, or None), as line segments."""
+    from hecmap.contours import ellipse_rings
+
+    rings = ellipse_rings(nodes, p, style.ELLIPSE_VERTICES)
+    seg = draw.EMPTY_SEGMENTS
+    if born is not None and len(born):
+        at = nodes.means[np.asarray(born, dtype=np.intp)]
+        seg = draw.circle_segments(at, style.BORN_RADIUS, style.BORN_VERTICES, style.BORN.z)
+    return {"ellipses": draw.ring_segments(rings, style.ELLIPSES.z), "born": seg}
