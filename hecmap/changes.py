@@ -17,11 +17,11 @@ an ``"added"`` :class:`Change` (centre, extent, the windows that saw it).
 *Removed* (something gone). A return at range ``r`` says the beam found nothing nearer: the
 segment from the sensor to ``margin`` metres short of the point crossed free space. A node whose
 *core* (its calibrated contour at :data:`CORE_P` = 0.5) such segments cross again and again,
-while it explains hardly any of the points (``hits``: points whose nearest node, by whitened
-distance, it is and that lie inside its :data:`~hecmap.localize.EXPLAINED_P` contour), has lost
-its support: at least ``min_passes`` crossings, from at least ``persist`` windows, and
-``hits <= hit_share * passes``. Such nodes, grouped where their 2-sigma boxes touch, are
-reported as a ``"removed"`` change naming them (indices into the map's nodes).
+while it explains hardly any of the points (``hits``: points inside its 0.9 contour, the
+:data:`~hecmap.localize.EXPLAINED_P` of localization), has lost its support: at least
+``min_passes`` crossings, from at least ``persist`` windows, and ``hits <= hit_share * passes``.
+Such nodes, grouped where their 2-sigma boxes touch, are reported as a ``"removed"`` change
+naming them (indices into the map's nodes).
 
 Rays and nodes are tested in one batch per window (numpy, rays x nodes, chunked); the cell
 evidence is a sparse table of the cells the run touched. Nothing here knows about poses: the

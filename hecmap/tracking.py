@@ -22,10 +22,11 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    the next window predicts from there.
 5. **Changes.** The placed points go to a :class:`~hecmap.changes.ChangeDetector`: novelty,
    added clusters, nodes the beams see through (see :mod:`hecmap.changes`). With
-   ``update=True`` the points of each newly confirmed added cluster, and only those, are learned
-   by the map (``model.update``, with the swept area of the windows that saw them as explored
-   space; removed nodes are named to it as ``gone=`` where the model accepts that); the next
-   windows match against the updated map.
+   ``update=True`` each change is learned once the robot has moved on from it (``settle``
+   windows without new evidence there): the novel points of an added cluster, and only those,
+   go to ``model.update`` with the swept area of the windows that saw them as explored space
+   and the detector's novelty level as ``far=``; removed nodes are named to it as ``gone=``
+   (where the model accepts these); the next windows match against the updated map.
 
 The default window holds about :data:`WINDOW_POINTS` returns (12 readings of a 16-transducer
 ring): the size at which the place-recognition benchmark found the HEC map ahead of a grid and
