@@ -231,7 +231,7 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
             t.notes.append("--quick: fr079 left out (the full run has it)")
             continue
         log = _sonar(load_log(path))
-        for protocol in ("first half", "even readings"):
+        for protocol in ("first half",) if quick else ("first half", "even readings"):
             for row in drift_rows(name, log, seed, 20 if quick else None, protocol):
                 t.add(*row)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
@@ -248,7 +248,9 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         "map explains at the TRUE poses."
     )
     if quick:
-        t.notes.append("--quick: the first 20 windows of the second half only")
+        t.notes.append(
+            "--quick: the first 20 windows of the second half only, no 'even readings' control"
+        )
     return t
 
 
