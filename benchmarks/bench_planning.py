@@ -38,7 +38,7 @@ from shapely.geometry import LineString, Point, Polygon, box
 from benchmarks._common import Table, main_for
 from hecmap.contours import path_polygons
 from hecmap.nodes import Nodes
-from hecmap.planning import Obstacles, plan
+from hecmap.planning import Obstacles, Planner, plan
 
 ROBOT_RADIUS = 0.2
 SIDE = 10.0
@@ -486,11 +486,15 @@ def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[An
 
     inside = explored_space(m).buffer(-ROBOT_RADIUS, join_style="mitre")
     pts = _points_in(inside, 2 * count, np.random.default_rng(seed)).reshape(count, 2, 2)
-    times, cpu, bisect, relaxed_t, found, relaxed, equal, leave = [], [], [], [], 0, 0, 0, 0
+    t0, c0 = time.perf_counter(), time.process_time()
+    planner = Planner(m, ROBOT_RADIUS)
+    planner.plan(pts[0, 0], pts[0, 1], 0.9)  # the first query builds what the planner keeps
+    prepare = (time.perf_counter() - t0, time.process_time() - c0)
+    times, cpu, bisect, relaxed_t, cold = [], [], [], [], []
+    found = relaxed = equal = leave = 0
     for k, (s, g) in enumerate(pts):
-        plan(m, s, g, 0.9, ROBOT_RADIUS)  # warm (first call per map builds caches)
         t0, c0 = time.perf_counter(), time.process_time()
-        r = plan(m, s, g, 0.9, ROBOT_RADIUS)
+        r = planner.plan(s, g, 0.9)
         dt = time.perf_counter() - t0
         cpu.append(time.process_time() - c0)
         times.append(dt)
@@ -502,14 +506,21 @@ def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[An
             leave += 1
         if k < check:
             t0 = time.perf_counter()
+            one = plan(m, s, g, 0.9, ROBOT_RADIUS)  # one-shot: nothing kept between queries
+            cold.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
             ref = plan(m, s, g, 0.9, ROBOT_RADIUS, relax="bisection")
             bisect.append(time.perf_counter() - t0)
-            same = ref.found == r.found and (
-                not r.found
-                or (
-                    abs(ref.confidence - r.confidence) <= 1e-3
-                    and abs(ref.length - r.length) <= 1e-6 * ref.length
+            same = all(
+                ref.found == x.found
+                and (
+                    not x.found
+                    or (
+                        abs(ref.confidence - x.confidence) <= 1e-3
+                        and abs(ref.length - x.length) <= 1e-6 * ref.length
+                    )
                 )
+                for x in (r, one)
             )
             equal += same
     ms = 1e3
@@ -525,6 +536,8 @@ def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[An
         max(times) * ms,
         statistics.median(cpu) * ms,
         float(np.percentile(cpu, 99)) * ms,
+        f"{prepare[0] * ms:.0f} / {prepare[1] * ms:.0f}",
+        statistics.median(cold) * ms,
         f"{equal}/{min(check, count)}",
         statistics.median(bisect) * ms,
         leave,
@@ -546,6 +559,8 @@ def queries(quick: bool) -> Table:
             "max ms",
             "median CPU ms",
             "p99 CPU ms",
+            "first query ms (wall / CPU)",
+            "one-shot plan() median ms",
             "equal to bisection",
             "bisection median ms",
             "leave explored",
@@ -559,9 +574,13 @@ def queries(quick: bool) -> Table:
     t.add(*_query_rows("floor, 500 nodes", big, 40 if quick else 200, 15 if quick else 200, 22))
     t.notes += [
         "start and goal uniform in the map's explored space eroded by the robot radius; "
-        "plan(map, s, g, 0.9, 0.2) with the exact relaxation (one closed-form threshold, one "
-        "search); 'equal': same found, p within 1e-3 and length within 1e-6 relative as "
-        "relax='bisection' (the reference, ~9 polygon rebuilds).",
+        "Planner(map, 0.2).plan(s, g, 0.9), one planner per map as the inspector keeps it (its "
+        "first query, which builds the touching graph and the region, is timed apart and also "
+        "counted in the columns): the exact relaxation (one closed-form threshold, one search "
+        "among the unmerged node polygons). 'one-shot': plan(map, s, g, 0.9, 0.2), nothing kept. "
+        "'equal': the planner's and the one-shot answer both have the same found, p within 1e-3 "
+        "and length within 1e-6 relative as relax='bisection' (the reference, ~9 polygon "
+        "rebuilds and merges).",
         "targets: room median < 5 ms, p99 < 20 ms; 500 nodes median < 50 ms, p99 < 150 ms. "
         f"Shared 2-core machine (load average {os.getloadavg()[0]:.1f} at the end): wall "
         "times are upper bounds, the CPU columns (process time of the same calls) less so.",

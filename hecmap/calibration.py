@@ -24,6 +24,7 @@ nodes; one for the whole map cannot follow the levels' different shapes): see
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -77,30 +78,40 @@ class Calibration:
         object.__setattr__(self, "radii", r)
         object.__setattr__(self, "dim", int(self.dim))
 
-    def _knots(self) -> tuple[FloatArray, FloatArray, float]:
+    @cached_property
+    def _law(self) -> tuple[FloatArray, FloatArray, float]:
         """The piecewise law shared by :meth:`radius` and :meth:`level`, so each is the exact
         inverse of the other: r² linear in p between the grid's confidences (from 0 at p = 0),
-        and beyond the last one the chi-square tail scaled to meet it there."""
+        and beyond the last one the chi-square tail scaled to meet it there (computed once:
+        planning asks for radii on every query)."""
         p = np.concatenate([[0.0], self.p])
         r2 = np.concatenate([[0.0], self.radii**2])
+        for a in (p, r2):
+            a.setflags(write=False)
         return p, r2, float(r2[-1] / chi2.ppf(self.p[-1], self.dim))
 
     def radius(self, p: float | npt.ArrayLike) -> Any:
         """The calibrated whitened radius of the p-contour (scalar in, scalar out)."""
         arr = _check_p(p)
-        grid, r2, scale = self._knots()
-        tail = scale * chi2.ppf(np.maximum(arr, self.p[-1]), self.dim)
-        r = np.sqrt(np.where(arr <= self.p[-1], np.interp(arr, grid, r2), tail))
+        grid, r2, scale = self._law
+        r2_at = np.interp(arr, grid, r2)
+        beyond = arr > self.p[-1]
+        if np.any(beyond):  # the chi-square tail only where it is needed (ppf is slow)
+            r2_at = np.where(beyond, scale * chi2.ppf(np.maximum(arr, self.p[-1]), self.dim), r2_at)
+        r = np.sqrt(r2_at)
         return float(r) if r.ndim == 0 else r
 
     def level(self, d2: npt.ArrayLike) -> FloatArray:
         """The confidence p whose calibrated contour passes at squared whitened distance ``d2``
         (the inverse of :meth:`radius`; 0 at the mean, toward 1 far away)."""
         d2 = np.maximum(np.asarray(d2, dtype=np.float64), 0.0)
-        grid, r2, scale = self._knots()
-        inside = np.interp(d2, r2, grid)
-        tail = chi2.cdf(d2 / scale, self.dim)
-        return np.asarray(np.where(d2 <= r2[-1], inside, np.maximum(tail, self.p[-1])))
+        grid, r2, scale = self._law
+        out = np.interp(d2, r2, grid)
+        beyond = d2 > r2[-1]
+        if np.any(beyond):
+            tail = np.maximum(chi2.cdf(d2 / scale, self.dim), self.p[-1])
+            out = np.where(beyond, tail, out)
+        return np.asarray(out)
 
 
 #: Nodes (nearest by mean) a point's distance to "any other node" is taken over: the nearest

@@ -28,12 +28,11 @@ free space the search uses) and the search runs once, at the result: the highest
 
 from __future__ import annotations
 
-import functools
 import heapq
 import math
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, TypeAlias
 
@@ -83,7 +82,8 @@ class Plan:
     seconds
         Wall time of the whole query, relaxation included.
     polygons
-        The C-space obstacles at ``confidence`` (merged shapely Polygons).
+        The C-space obstacles at ``confidence`` (merged shapely Polygons; a property, merged on
+        first access).
     requested
         The confidence asked for.
     expanded
@@ -101,10 +101,22 @@ class Plan:
     graph_nodes: int
     graph_edges: int
     seconds: float
-    polygons: tuple[Polygon, ...] = field(repr=False)
+    _polygons: tuple[Polygon, ...] | Callable[[], tuple[Polygon, ...]] = field(
+        repr=False, compare=False
+    )
     requested: float = math.nan
     expanded: int = 0
     explored: bool = False
+
+    @property
+    def polygons(self) -> tuple[Polygon, ...]:
+        """The C-space obstacles at ``confidence`` (merged shapely Polygons), merged when first
+        asked for: the search itself does not need them merged."""
+        value = self._polygons
+        if callable(value):
+            value = tuple(value())
+            object.__setattr__(self, "_polygons", value)
+        return value
 
 
 def _as_point(xy: npt.ArrayLike, name: str) -> npt.NDArray[np.float64]:
@@ -281,14 +293,14 @@ class Obstacles:
             graph_nodes=nodes,
             graph_edges=n_edges,
             seconds=time.perf_counter() - t0,
-            polygons=polys,
+            _polygons=polys,
             expanded=expanded,
         )
 
 
 def _no_path(
     reason: str,
-    polys: tuple[Polygon, ...],
+    polys: tuple[Polygon, ...] | Callable[[], tuple[Polygon, ...]],
     nodes: int,
     edges: int,
     t0: float,
@@ -304,7 +316,7 @@ def _no_path(
         graph_nodes=nodes,
         graph_edges=edges,
         seconds=time.perf_counter() - t0,
-        polygons=polys,
+        _polygons=polys,
         expanded=expanded,
     )
 
@@ -505,6 +517,9 @@ def _blocking_nodes(
 
 #: How :func:`plan` finds the highest confidence with a path.
 RELAX_METHODS: tuple[str, ...] = ("exact", "bisection")
+#: Confidences whose obstacles a :class:`Planner` keeps (a slider's recent positions, the
+#: relaxed confidences of recent queries).
+KEEP_OBSTACLES = 16
 
 
 def plan(
@@ -525,6 +540,9 @@ def plan(
     relax: str = "exact",
 ) -> Plan:
     """Plan the shortest path on a map at confidence p, relaxing p if needed.
+
+    One query; for many on the same map (an inspector, a benchmark) build a :class:`Planner`
+    once and call its :meth:`Planner.plan`, which keeps what does not depend on the query.
 
     Parameters
     ----------
@@ -563,154 +581,276 @@ def plan(
         (:mod:`hecmap.relaxation`), then a single search. ``"bisection"``: the reference, which
         rebuilds and merges the polygons at each of ~9 bisection steps (also used for the
         inscribed convention with a robot radius, whose polygons the closed form does not
-        cover). Both return the same p: the highest point of the bisection's grid
-        ``p_floor + i (p - p_floor) / 2^k`` (spacing <= p_tol) that has a path.
+        cover). Both return the same p:
+        the highest point of the bisection's grid ``p_floor + i (p - p_floor) / 2^k`` (spacing
+        <= p_tol) that has a path.
     """
-    origin = _frame_origin(model)
-    if origin is not None:  # far from (0, 0): plan in a local frame (GEOS needs small numbers)
-        return _in_local_frame(origin, model, start, goal, p, robot_radius, bounds, p_floor,
-                               convention=convention, n=n, p_tol=p_tol, atol=atol,
-                               polygons=polygons)  # fmt: skip
-    t0 = time.perf_counter()
-    s = _as_point(start, "start")
-    g = _as_point(goal, "goal")
-    _check_robot_radius(model, robot_radius, s, g, bounds)
-    if not (0.0 < p < 1.0):
-        raise ValueError(f"confidence p must lie in (0, 1), got {p!r}")
-    if not (0.0 < p_floor <= p):
-        raise ValueError(f"p_floor must lie in (0, p], got {p_floor!r} with p={p!r}")
-    if not (p_tol > 0.0):
-        raise ValueError(f"p_tol must be > 0, got {p_tol!r}")
-    if relax not in RELAX_METHODS:
-        raise ValueError(f"unknown relax {relax!r}; valid: {', '.join(RELAX_METHODS)}")
-    nodes = as_nodes(model)
-    if nodes.dim != 2:
-        raise ValueError(f"planning needs a 2-D map (means (K, 2)), got {nodes.means.shape}")
+    planner = Planner(
+        model, robot_radius, bounds, convention=convention, n=n, atol=atol, explored=explored
+    )
+    return planner._query(start, goal, p, p_floor, p_tol, polygons, relax, stacklevel=4)
 
-    cache: dict[float, list[Polygon]] = {}
-    if polygons is not None:
-        cache[p] = list(polygons)
 
-    parts: list[tuple[np.ndarray, np.ndarray]] = []
+class Planner:
+    """A map prepared for planning queries: :func:`plan`'s arguments that are not the query.
 
-    def ring_shapes() -> tuple[np.ndarray, np.ndarray]:
-        if not parts:
-            parts.append(ring_parts(nodes, n, convention, robot_radius))
-        return parts[0]
+    Keeps, between queries, what only the map, the robot radius, the bounds and the explored
+    space decide: the nodes' ring parts, the allowed region (eroded by the robot radius), the
+    closed-form touching graph of :mod:`hecmap.relaxation` and the obstacles of the last
+    :data:`KEEP_OBSTACLES` confidences. A query is then the threshold (a few vectorised passes
+    over the touching pairs) and one search. The map must not change while a planner holds it
+    (build a new one for a new map). Maps far from (0, 0) are planned in a local frame (see
+    :data:`FRAME_STEP`); results come back in world coordinates.
+    """
 
-    def polys_at(q: float) -> list[Polygon]:
-        if q not in cache:
-            shape, grow = ring_shapes()
-            r = float(nodes.radius(q))
-            cache[q] = merged_rings(nodes.means[:, None, :] + r * shape + grow)
-        return cache[q]
+    def __init__(
+        self,
+        model: MapLike,
+        robot_radius: float = 0.0,
+        bounds: Bounds = None,
+        *,
+        convention: Convention = "circumscribed",
+        n: int = 16,
+        atol: float = ATOL,
+        explored: bool = True,
+    ) -> None:
+        nodes = as_nodes(model)
+        self.origin = _frame_origin(nodes)
+        if self.origin is not None:  # far from (0, 0): GEOS needs small numbers
+            nodes, bounds = _to_local(nodes, bounds, self.origin)
+        self.nodes = nodes
+        self.robot_radius = robot_radius
+        self.bounds = bounds
+        self.convention: Convention = convention
+        self.n = n
+        self.atol = atol
+        self.explored = explored
+        self._parts: tuple[np.ndarray, np.ndarray] | None = None
+        self._merged: dict[float, list[Polygon]] = {}
+        self._regions: dict[float | None, Polygon | MultiPolygon | None] = {}
+        self._shapes: dict[int, tuple[Any, ShapeSet]] = {}
+        self._obstacles: dict[tuple[float, int], Obstacles] = {}
+        self._inner: Any = None
 
-    region = bounds_polygon(bounds, polys_at(p) if isinstance(bounds, str) else ())
-    space = explored_space(model) if explored else None
-    confined = space is not None
-    if not confined and explored:
-        warnings.warn(NO_EXPLORED_SPACE, UnexploredWarning, stacklevel=2)
-    if space is not None:
-        region = space if region is None else region.intersection(space)
-    if region is not None and robot_radius > 0.0:
-        # The robot's body stays inside: its centre keeps robot_radius from the boundary (a
-        # mitred erosion, which is on the safe side at the region's inner corners).
-        region = _eroded(region, robot_radius)
-    if region is not None and (region.is_empty or region.area <= 0.0):
-        raise ValueError(
-            f"the bounds{' and explored space' if confined else ''} leave no room for a robot "
-            f"of radius {robot_radius:g} m"
+    # -- the query ---------------------------------------------------------------------------
+    def plan(
+        self,
+        start: npt.ArrayLike,
+        goal: npt.ArrayLike,
+        p: float = 0.9,
+        p_floor: float = 0.5,
+        *,
+        p_tol: float = 1e-3,
+        polygons: Sequence[Polygon] | None = None,
+        relax: str = "exact",
+    ) -> Plan:
+        """Plan start -> goal at confidence p (see :func:`plan` for every argument)."""
+        return self._query(start, goal, p, p_floor, p_tol, polygons, relax, stacklevel=4)
+
+    def _query(
+        self,
+        start: npt.ArrayLike,
+        goal: npt.ArrayLike,
+        p: float,
+        p_floor: float,
+        p_tol: float,
+        polygons: Sequence[Polygon] | None,
+        relax: str,
+        stacklevel: int,
+    ) -> Plan:
+        origin = self.origin
+        if origin is None:
+            return self._plan_local(start, goal, p, p_floor, p_tol, polygons, relax, stacklevel)
+        s, g = _as_point(start, "start"), _as_point(goal, "goal")
+        if polygons is not None:
+            polygons = [_shift(poly, -origin) for poly in polygons]
+        res = self._plan_local(
+            s - origin, g - origin, p, p_floor, p_tol, polygons, relax, stacklevel
         )
+        # The reasons name the start and goal: in the world's coordinates, as the caller gave them.
+        reason = res.reason
+        for world in (s, g):
+            here = world - origin
+            reason = reason.replace(
+                f"({here[0]:.3f}, {here[1]:.3f})", f"({world[0]:.3f}, {world[1]:.3f})"
+            )
+        local = res
 
-    def obstacles(q: float) -> Obstacles:
-        return Obstacles(polys_at(q), region, atol, merged=True)
+        def world_polygons() -> tuple[Polygon, ...]:
+            return tuple(_shift(poly, origin) for poly in local.polygons)
 
-    def finish(res: Plan, q: float, relaxed: bool, reason: str) -> Plan:
-        seconds = time.perf_counter() - t0
-        return replace(
-            res,
-            confidence=q,
-            relaxed=relaxed,
-            reason=reason,
-            seconds=seconds,
-            requested=p,
-            explored=confined,
-        )
+        return replace(res, path=res.path + origin, _polygons=world_polygons, reason=reason)
 
-    if region is not None:
-        outside = _outside(space, region, robot_radius, s, g, atol)
-        if outside:  # no confidence helps: say so at once
-            polys = tuple(polys_at(p))
-            return finish(_no_path(outside, polys, 0, 0, t0), p, False, outside)
+    def _plan_local(
+        self,
+        start: npt.ArrayLike,
+        goal: npt.ArrayLike,
+        p: float,
+        p_floor: float,
+        p_tol: float,
+        polygons: Sequence[Polygon] | None,
+        relax: str,
+        stacklevel: int,
+    ) -> Plan:
+        t0 = time.perf_counter()
+        s = _as_point(start, "start")
+        g = _as_point(goal, "goal")
+        nodes, robot_radius, atol = self.nodes, self.robot_radius, self.atol
+        _check_robot_radius(nodes, robot_radius, s, g, self.bounds)
+        if not (0.0 < p < 1.0):
+            raise ValueError(f"confidence p must lie in (0, 1), got {p!r}")
+        if not (0.0 < p_floor <= p):
+            raise ValueError(f"p_floor must lie in (0, p], got {p_floor!r} with p={p!r}")
+        if not (p_tol > 0.0):
+            raise ValueError(f"p_tol must be > 0, got {p_tol!r}")
+        if relax not in RELAX_METHODS:
+            raise ValueError(f"unknown relax {relax!r}; valid: {', '.join(RELAX_METHODS)}")
+        if nodes.dim != 2:
+            raise ValueError(f"planning needs a 2-D map (means (K, 2)), got {nodes.means.shape}")
+        if not (math.isfinite(atol) and atol >= 0.0):
+            raise ValueError(f"atol must be finite and >= 0, got {atol!r}")
+        if polygons is not None:
+            self._merged[p] = list(polygons)
+        region, confined = self._region(p)
+        if not confined and self.explored:
+            warnings.warn(NO_EXPLORED_SPACE, UnexploredWarning, stacklevel=stacklevel)
 
-    exact = relax == "exact" and (convention == "circumscribed" or robot_radius == 0.0)
-    if not exact:
-        return _plan_by_bisection(
-            nodes, s, g, p, p_floor, p_tol, robot_radius, convention, n, atol, obstacles, finish
-        )
-    shape, grow = ring_shapes()
-    shapes = ShapeSet(nodes.means, shape, grow, region, atol)
-    r_req, r_floor = (float(r) for r in nodes.radius(np.array([p, p_floor])))
-    th = shapes.threshold(s, g, r_req)
-    if r_req < th.radius:
-        first = obstacles(p).shortest_path(s, g, connected=True)
-        if first.found:
-            return finish(first, p, False, "")
-        # Topology and search disagree (a passage narrower than atol): step down and search.
-        return _step_down(obstacles, s, g, p, p_floor, p_tol, first.reason, finish)
-    why = _explain_exact(shapes, nodes, s, g, r_req)
-    if not (r_floor < th.radius):
-        # No search: the threshold already proves there is no path down to the floor.
-        floor = _no_path("", tuple(polys_at(p_floor)), 0, 0, t0)
-        why_floor = _explain_exact(shapes, nodes, s, g, r_floor)
-        return finish(
-            floor,
-            p_floor,
-            p_floor < p,
-            f"no path at p={p:g}: {why}; none down to the floor p={p_floor:g} either: {why_floor}",
-        )
-    # The point of the bisection's grid that the bisection itself would reach (feasible iff
-    # below the threshold, which radius's monotonicity turns into p < confidence(r*)).
-    p_star = float(nodes.confidence(th.radius))
-    lo, hi = p_floor, p
-    while hi - lo > p_tol:
-        mid = 0.5 * (lo + hi)
-        if mid < p_star:
-            lo = mid
+        def finish(res: Plan, q: float, relaxed: bool, reason: str) -> Plan:
+            seconds = time.perf_counter() - t0
+            return replace(
+                res,
+                confidence=q,
+                relaxed=relaxed,
+                reason=reason,
+                seconds=seconds,
+                requested=p,
+                explored=confined,
+            )
+
+        def merged_at(q: float) -> Any:
+            return lambda: tuple(self._merged_at(q))
+
+        if region is not None:
+            outside = self._outside(region, s, g)
+            if outside:  # no confidence helps: say so at once
+                return finish(_no_path(outside, merged_at(p), 0, 0, t0), p, False, outside)
+
+        def obstacles(q: float) -> Obstacles:
+            return self._obstacles_at(q, region)
+
+        exact = relax == "exact" and (self.convention == "circumscribed" or robot_radius == 0.0)
+        if not exact:
+            return _plan_by_bisection(
+                nodes, s, g, p, p_floor, p_tol, robot_radius, self.convention, self.n, atol,
+                obstacles, finish,
+            )  # fmt: skip
+        shapes = self._shape_set(region)
+        r_req, r_floor = (float(r) for r in nodes.radius(np.array([p, p_floor])))
+        th = shapes.threshold(s, g, r_req)
+        if r_req < th.radius:
+            first = obstacles(p).shortest_path(s, g, connected=True)
+            if first.found:
+                return finish(first, p, False, "")
+            # Topology and search disagree (a passage narrower than atol): step down and search.
+            return _step_down(obstacles, s, g, p, p_floor, p_tol, first.reason, finish)
+        why = _explain_exact(shapes, nodes, s, g, r_req)
+        if not (r_floor < th.radius):
+            # No search: the threshold already proves there is no path down to the floor.
+            floor = _no_path("", merged_at(p_floor), 0, 0, t0)
+            why_floor = _explain_exact(shapes, nodes, s, g, r_floor)
+            return finish(
+                floor,
+                p_floor,
+                p_floor < p,
+                f"no path at p={p:g}: {why}; none down to the floor p={p_floor:g} either: "
+                f"{why_floor}",
+            )
+        # The point of the bisection's grid that the bisection itself would reach (feasible iff
+        # below the threshold, which radius's monotonicity turns into p < confidence(r*)).
+        p_star = float(nodes.confidence(th.radius))
+        lo, hi = p_floor, p
+        while hi - lo > p_tol:
+            mid = 0.5 * (lo + hi)
+            if mid < p_star:
+                lo = mid
+            else:
+                hi = mid
+        best = obstacles(lo).shortest_path(s, g, connected=True)
+        return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p, first=best)
+
+    # -- what the planner keeps ----------------------------------------------------------------
+    def _ring_parts(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._parts is None:
+            self._parts = ring_parts(self.nodes, self.n, self.convention, self.robot_radius)
+        return self._parts
+
+    def _merged_at(self, q: float) -> list[Polygon]:
+        """The merged path polygons at q (what the bisection searches and a Plan shows)."""
+        if q not in self._merged:
+            shape, grow = self._ring_parts()
+            r = float(self.nodes.radius(q))
+            if len(self._merged) >= 4 * KEEP_OBSTACLES:
+                self._merged.pop(next(iter(self._merged)))
+            self._merged[q] = merged_rings(self.nodes.means[:, None, :] + r * shape + grow)
+        return self._merged[q]
+
+    def _region(self, p: float) -> tuple[Polygon | MultiPolygon | None, bool]:
+        """The region the robot's centre stays in (bounds and explored space, eroded by the
+        robot radius), and whether the explored space is part of it."""
+        key = p if isinstance(self.bounds, str) else None  # bounds="map" follow the polygons
+        space = explored_space(self.nodes) if self.explored else None
+        if key not in self._regions:
+            region = bounds_polygon(self.bounds, self._merged_at(p) if key is not None else ())
+            if space is not None:
+                region = space if region is None else region.intersection(space)
+            if region is not None and self.robot_radius > 0.0:
+                # The robot's body stays inside: its centre keeps robot_radius from the boundary
+                # (a mitred erosion, which is on the safe side at the region's inner corners).
+                region = region.buffer(-self.robot_radius, join_style="mitre")
+            if region is not None and (region.is_empty or region.area <= 0.0):
+                raise ValueError(
+                    f"the bounds{' and explored space' if space is not None else ''} leave no "
+                    f"room for a robot of radius {self.robot_radius:g} m"
+                )
+            if region is not None:
+                shapely.prepare(region)
+            self._regions[key] = region
+        return self._regions[key], space is not None
+
+    def _outside(self, region: Polygon | MultiPolygon, s: np.ndarray, g: np.ndarray) -> str:
+        """Say which of start and goal lie outside the explored space or the bounds (the
+        robot's body must fit inside: both are eroded by its radius)."""
+        space = explored_space(self.nodes) if self.explored else None
+        if space is not None and self._inner is None:
+            r = self.robot_radius
+            self._inner = space.buffer(-r, join_style="mitre") if r > 0 else space
+            shapely.prepare(self._inner)
+        out = []
+        for name, pt in (("start", s), ("goal", g)):
+            here = Point(pt)
+            if space is not None and not shapely.dwithin(self._inner, here, self.atol):
+                out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the explored space")
+            elif not shapely.dwithin(region, here, self.atol):
+                out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the bounds")
+        return "; ".join(out)
+
+    def _shape_set(self, region: Polygon | MultiPolygon | None) -> ShapeSet:
+        key = id(region)
+        if key not in self._shapes:
+            shape, grow = self._ring_parts()
+            self._shapes[key] = (region, ShapeSet(self.nodes.means, shape, grow, region, self.atol))
+        return self._shapes[key][1]
+
+    def _obstacles_at(self, q: float, region: Polygon | MultiPolygon | None) -> Obstacles:
+        """The merged obstacles at q inside the region (the last KEEP_OBSTACLES kept)."""
+        key = (q, id(region))
+        if key in self._obstacles:
+            self._obstacles[key] = self._obstacles.pop(key)  # most recently used last
         else:
-            hi = mid
-    best = obstacles(lo).shortest_path(s, g, connected=True)
-    return _step_down(obstacles, s, g, lo, p_floor, p_tol, why, finish, requested=p, first=best)
-
-
-def _outside(
-    space: Polygon | MultiPolygon | None,
-    region: Polygon | MultiPolygon,
-    robot_radius: float,
-    s: np.ndarray,
-    g: np.ndarray,
-    atol: float,
-) -> str:
-    """Say which of start and goal lie outside the explored space or the bounds (the robot's
-    body must fit inside: both are eroded by its radius)."""
-    inner = None
-    if space is not None:
-        inner = _eroded(space, robot_radius) if robot_radius > 0 else space
-    out = []
-    for name, pt in (("start", s), ("goal", g)):
-        here = Point(pt)
-        if inner is not None and not shapely.dwithin(inner, here, atol):
-            out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the explored space")
-        elif not shapely.dwithin(region, here, atol):
-            out.append(f"{name} ({pt[0]:.3f}, {pt[1]:.3f}) is outside the bounds")
-    return "; ".join(out)
-
-
-@functools.lru_cache(maxsize=16)
-def _eroded(region: Polygon | MultiPolygon, radius: float) -> Polygon | MultiPolygon:
-    """``region`` eroded by ``radius`` (mitred), memoised: a map's explored space is eroded by
-    the same robot radius on every query."""
-    return region.buffer(-radius, join_style="mitre")
+            if len(self._obstacles) >= KEEP_OBSTACLES:
+                self._obstacles.pop(next(iter(self._obstacles)))
+            self._obstacles[key] = Obstacles(self._merged_at(q), region, self.atol, merged=True)
+        return self._obstacles[key]
 
 
 def _step_down(
@@ -806,23 +946,14 @@ def _shift(geom: Any, by: npt.NDArray[np.float64]) -> Any:
     return shapely.transform(geom, lambda xy: xy + by)
 
 
-def _in_local_frame(
-    origin: npt.NDArray[np.float64],
-    model: MapLike,
-    start: npt.ArrayLike,
-    goal: npt.ArrayLike,
-    p: float,
-    robot_radius: float,
-    bounds: Bounds,
-    p_floor: float,
-    **options: Any,
-) -> Plan:
-    """:func:`plan` with every coordinate moved by ``-origin``, and the result moved back.
+def _to_local(
+    nodes: Nodes, bounds: Bounds, origin: npt.NDArray[np.float64]
+) -> tuple[Nodes, Bounds]:
+    """The map and the bounds moved by ``-origin`` (a :class:`Planner`'s local frame).
 
     Shapely/GEOS work to a fixed relative precision: at 5e7 m a centimetre-scale buffer or union
     is below it and fails with a TopologyException, while the same map at the origin is fine.
     """
-    nodes = as_nodes(model)
     local = Nodes(
         nodes.means - origin,
         nodes.covariances,
@@ -839,19 +970,7 @@ def _in_local_frame(
             bounds = arr - np.tile(origin, 2)
         elif arr.ndim == 2 and arr.shape[1] == 2:
             bounds = arr - origin
-    if options.get("polygons") is not None:
-        options["polygons"] = [_shift(poly, -origin) for poly in options["polygons"]]
-    s, g = _as_point(start, "start"), _as_point(goal, "goal")
-    res = plan(local, s - origin, g - origin, p, robot_radius, bounds, p_floor, **options)
-    polygons = tuple(_shift(poly, origin) for poly in res.polygons)
-    # The reasons name the start and goal: in the world's coordinates, as the caller gave them.
-    reason = res.reason
-    for world in (s, g):
-        here = world - origin
-        reason = reason.replace(
-            f"({here[0]:.3f}, {here[1]:.3f})", f"({world[0]:.3f}, {world[1]:.3f})"
-        )
-    return replace(res, path=res.path + origin, polygons=polygons, reason=reason)
+    return local, bounds
 
 
 def max_robot_radius(model: MapLike) -> float:

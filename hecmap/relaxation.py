@@ -141,6 +141,9 @@ class ShapeSet:
         lo_v, hi_v = v.min(axis=1), v.max(axis=1)
         lo_u, hi_u = u.min(axis=1), u.max(axis=1)
         self._box = (c, lo_v, hi_v, lo_u, hi_u)
+        self._graph: _Graph | None = None
+        #: Touching points found again by an overlap in the last threshold query (ties).
+        self.fallbacks = 0
 
     # -- points ----------------------------------------------------------------------------------
     def point_radii(self, x: npt.ArrayLike) -> FloatArray:
@@ -287,48 +290,95 @@ class ShapeSet:
     def _barrier(
         self, s: FloatArray, g: FloatArray, cap: float
     ) -> tuple[float, tuple[int, int], tuple[float, float]]:
-        pairs = self._pairs(cap if math.isfinite(cap) else 1e6)
-        tau, w = self.touching_radii(pairs) if len(pairs) else (np.zeros(0), np.zeros((0, 2)))
-        use = tau < cap
-        pairs, tau, w = pairs[use], tau[use], w[use]
+        graph = self._graph_to(cap)
+        pairs, tau, w = graph.pairs, graph.tau, graph.w
+        used = tau < cap
         # A touching point that is not in both (ties between parallel edges): take a point of
         # the two polygons' overlap halfway between the touching radius and the cap instead.
-        slack = 1e-9 * (1.0 + np.abs(w).max(axis=1, initial=0.0)) if len(w) else np.zeros(0)
-        ok = np.ones(len(pairs), dtype=bool)
-        at = np.maximum(tau, 0.0)
-        if len(pairs):
-            ok = self.element_radii(pairs[:, 0], w) <= at + slack
-            ok &= self.element_radii(pairs[:, 1], w) <= at + slack
-        self.fallbacks = int(np.sum(~ok))
-        for p in np.flatnonzero(~ok).tolist():
-            w[p] = self._overlap_point(pairs[p], 0.5 * (at[p] + min(cap, at[p] + 1.0)))
-        # The region's rings are cycles of segments (consecutive ones touch at every radius):
-        # join each ring into one set at once, its parities the running crossing count.
-        n_el = self.n_nodes + len(self._seg_a)
-        parent = np.arange(n_el)
-        parity = np.zeros(n_el, dtype=np.int64)
-        if len(self._seg_a):
-            cross = _crossings(self._seg_a, self._seg_b, s, g).astype(np.int64)
-            first = self._ring_first
-            run = np.cumsum(cross)
-            before = run - cross  # crossings of the ring's earlier segments (from its first)
-            base = before[first][self._ring_of]
-            parent[self.n_nodes :] = first[self._ring_of] + self.n_nodes
-            parity[self.n_nodes :] = (before - base) % 2
-            total = np.add.reduceat(cross, first) % 2 if len(first) else np.zeros(0, int)
-            odd = np.flatnonzero(total)
-            if len(odd):  # start and goal in different parts of the region
-                e = int(first[odd[0]]) + self.n_nodes
-                return -math.inf, (e, e), tuple(self._seg_a[e - self.n_nodes].tolist())
-        label = _crossings(self.centres(pairs[:, 0]), w, s, g)
-        label ^= _crossings(w, self.centres(pairs[:, 1]), s, g)
-        order = np.argsort(tau, kind="stable")
-        hit = _first_odd_cycle(pairs[order], label[order], parent, parity)
-        if hit < 0:
+        redo = np.flatnonzero(graph.fallback & used)
+        self.fallbacks = len(redo)
+        if len(redo):
+            w = w.copy()
+            for e in redo.tolist():
+                at = max(float(tau[e]), 0.0)
+                w[e] = self._overlap_point(pairs[e], 0.5 * (at + min(cap, at + 1.0)))
+        # Each edge's label: does its realisation (segment e of a region ring; c_i -> w -> c_j
+        # for a touching pair) cross the segment start-goal? A cycle's parity is the sum of its
+        # labels; for an edge outside the forest that is its label plus the forest paths of its
+        # ends to their root, and every forest path is a prefix sum over the Euler tour.
+        n_ring = graph.n_ring
+        label = np.empty(len(tau), dtype=bool)
+        label[:n_ring] = _crossings(self._seg_a, self._seg_b, s, g)
+        pc = pairs[n_ring:]
+        label[n_ring:] = _crossings(self.centres(pc[:, 0]), w[n_ring:], s, g)
+        label[n_ring:] ^= _crossings(w[n_ring:], self.centres(pc[:, 1]), s, g)
+        tree = graph.tree_edges
+        child = graph.tree_child
+        lab = label[tree].astype(np.int64)
+        n_el = len(graph.tin)
+        flips = np.bincount(graph.tin[child], weights=lab, minlength=n_el + 1)
+        flips += np.bincount(graph.tout[child], weights=lab, minlength=n_el + 1)
+        to_root = (np.cumsum(flips).astype(np.int64) % 2)[graph.tin]
+        loops = graph.loop_edges[used[graph.loop_edges]]
+        i, j = pairs[loops, 0], pairs[loops, 1]
+        odd = np.flatnonzero(label[loops] ^ (to_root[i] != to_root[j]))
+        if len(odd) == 0:
             return math.inf, (-1, -1), (math.nan, math.nan)
-        k = int(order[hit])
+        k = int(loops[odd[0]])  # loop edges are in increasing tau: the first odd one
+        if k < n_ring:  # start and goal in different parts of the region
+            e = int(pairs[k, 0])
+            return -math.inf, (e, e), tuple(self._seg_a[e - self.n_nodes].tolist())
         a, b = pairs[k].tolist()
         return float(tau[k]), (a, b), (float(w[k, 0]), float(w[k, 1]))
+
+    def _graph_to(self, cap: float) -> _Graph:
+        """The touching graph of every pair that meets below ``cap`` (built once and kept:
+        it does not depend on start and goal; rebuilt only for a larger radius)."""
+        r = cap if math.isfinite(cap) else 1e6
+        if self._graph is None or self._graph.radius < r:
+            self._graph = self._build_graph(max(r, 0.0))
+        return self._graph
+
+    def _build_graph(self, r: float) -> _Graph:
+        pairs = self._pairs(r)
+        tau, w = self.touching_radii(pairs) if len(pairs) else (np.zeros(0), np.zeros((0, 2)))
+        use = tau < r
+        pairs, tau, w = pairs[use], tau[use], w[use]
+        slack = 1e-9 * (1.0 + np.abs(w).max(axis=1, initial=0.0)) if len(w) else np.zeros(0)
+        at = np.maximum(tau, 0.0)
+        fallback = np.zeros(len(pairs), dtype=bool)
+        if len(pairs):
+            fallback = self.element_radii(pairs[:, 0], w) > at + slack
+            fallback |= self.element_radii(pairs[:, 1], w) > at + slack
+        order = np.argsort(tau, kind="stable")
+        pairs, tau, w, fallback = pairs[order], tau[order], w[order], fallback[order]
+        # The region's rings: segment e touches the next one of its ring at every radius (the
+        # edge realised along segment e itself).
+        n_seg = len(self._seg_a)
+        seg = np.arange(n_seg)
+        if n_seg:
+            last = np.r_[self._ring_first[1:], n_seg] - 1
+            nxt = np.where(np.isin(seg, last), self._ring_first[self._ring_of], seg + 1)
+        else:
+            nxt = seg
+        ring = np.stack([seg, nxt], axis=1) + self.n_nodes
+        all_pairs = np.vstack([ring, pairs]).astype(np.int64)
+        n_el = self.n_nodes + n_seg
+        tree, loops = _spanning_forest(all_pairs, n_el)
+        tin, tout, child = _euler_tour(all_pairs, tree, n_el)
+        return _Graph(
+            radius=r,
+            pairs=all_pairs,
+            tau=np.r_[np.full(n_seg, -math.inf), tau],
+            w=np.vstack([self._seg_b, w]) if n_seg else w,
+            fallback=np.r_[np.zeros(n_seg, dtype=bool), fallback],
+            n_ring=n_seg,
+            tree_edges=tree,
+            tree_child=child,
+            loop_edges=loops,
+            tin=tin,
+            tout=tout,
+        )
 
     def _overlap_point(self, pair: IntArray, r: float) -> FloatArray:
         polys = [shapely.convex_hull(self._polygon(int(e), r)) for e in pair]
@@ -388,41 +438,81 @@ def _crossings(a: FloatArray, b: FloatArray, s: FloatArray, g: FloatArray) -> np
     return diff & (t > 0.0) & (t < 1.0)
 
 
-def _first_odd_cycle(
-    pairs: IntArray, label: npt.NDArray[np.bool_], parent0: IntArray, parity0: IntArray
-) -> int:
-    """Index of the first edge (in the given order) that closes a cycle of odd label sum, or -1.
+@dataclass(frozen=True)
+class _Graph:
+    """The touching graph up to a radius, in increasing touching radius, and its spanning forest.
 
-    A union-find in which every element keeps its parity relative to its parent, starting from
-    the forest ``parent0`` / ``parity0`` (elements already joined, e.g. the region's rings).
+    ``pairs (E, 2)`` element pairs (first the ``n_ring`` region-ring edges, then touching pairs
+    in increasing ``tau``), ``w (E, 2)`` their witness points (``fallback``: not in both, found
+    again per query), ``tree_edges``/``loop_edges`` the edges Kruskal's algorithm keeps / finds
+    closing a cycle (both in order), ``tin``/``tout`` each element's Euler-tour interval and
+    ``tree_child`` the deeper end of each tree edge.
     """
-    parent = parent0.tolist()
-    parity = parity0.tolist()
 
-    def find(x: int) -> tuple[int, int]:
-        p = 0
-        path = []
+    radius: float
+    pairs: IntArray
+    tau: FloatArray
+    w: FloatArray
+    fallback: npt.NDArray[np.bool_]
+    n_ring: int
+    tree_edges: IntArray
+    tree_child: IntArray
+    loop_edges: IntArray
+    tin: IntArray
+    tout: IntArray
+
+
+def _spanning_forest(pairs: IntArray, n: int) -> tuple[IntArray, IntArray]:
+    """Kruskal on edges already in order: the indices of the edges that join two trees, and
+    of those that close a cycle (a union-find with path halving)."""
+    parent = list(range(n))
+
+    def find(x: int) -> int:
         while parent[x] != x:
-            path.append(x)
-            p ^= parity[x]
+            parent[x] = parent[parent[x]]
             x = parent[x]
-        # Path compression: point every visited element at the root with its total parity.
-        acc = p
-        for y in path:
-            q = parity[y]
-            parent[y] = x
-            parity[y] = acc
-            acc ^= q
-        return x, p
+        return x
 
-    edges = zip(pairs[:, 0].tolist(), pairs[:, 1].tolist(), label.tolist(), strict=True)
-    for idx, (i, j, lab) in enumerate(edges):
-        ri, pi = find(i)
-        rj, pj = find(j)
+    tree: list[int] = []
+    loops: list[int] = []
+    for e, (i, j) in enumerate(zip(pairs[:, 0].tolist(), pairs[:, 1].tolist(), strict=True)):
+        ri, rj = find(i), find(j)
         if ri == rj:
-            if pi ^ pj ^ int(lab):
-                return idx
+            loops.append(e)
+        else:
+            parent[ri] = rj
+            tree.append(e)
+    return np.asarray(tree, dtype=np.int64), np.asarray(loops, dtype=np.int64)
+
+
+def _euler_tour(pairs: IntArray, tree: IntArray, n: int) -> tuple[IntArray, IntArray, IntArray]:
+    """Each element's interval ``[tin, tout)`` in a depth-first order of the forest (a subtree
+    is a contiguous run) and the child end of each tree edge."""
+    ends = pairs[tree]
+    adj: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+    for k, (i, j) in enumerate(ends.tolist()):
+        adj[i].append((j, k))
+        adj[j].append((i, k))
+    tin = np.full(n, -1, dtype=np.int64)
+    tout = np.zeros(n, dtype=np.int64)
+    child = np.zeros(len(tree), dtype=np.int64)
+    clock = 0
+    for root in range(n):
+        if tin[root] >= 0:
             continue
-        parent[ri] = rj
-        parity[ri] = pi ^ pj ^ int(lab)
-    return -1
+        tin[root] = clock
+        clock += 1
+        stack = [(root, iter(adj[root]))]
+        while stack:
+            v, it = stack[-1]
+            for u, k in it:
+                if tin[u] < 0:
+                    tin[u] = clock
+                    clock += 1
+                    child[k] = u
+                    stack.append((u, iter(adj[u])))
+                    break
+            else:
+                tout[v] = clock
+                stack.pop()
+    return tin, tout, child
