@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from hecmap.contours import path_polygons, ring_parts
 from hecmap.nodes import Nodes
-from hecmap.planning import Obstacles, plan
+from hecmap.planning import Obstacles, Planner, plan
 from hecmap.relaxation import ShapeSet
 
 warnings.filterwarnings("ignore", message="this map has no explored space")
@@ -142,3 +142,38 @@ def test_confidence_inverts_radius() -> None:
     p = np.array([0.01, 0.5, 0.9, 0.999])
     np.testing.assert_allclose(nodes.confidence(nodes.radius(p)), p, rtol=1e-12)
     assert nodes.confidence(0.0) == 0.0
+
+
+@given(
+    seed=st.integers(0, 10_000),
+    queries=st.lists(
+        st.tuples(st.lists(st.floats(-0.5, 6.5), min_size=4, max_size=4), st.floats(0.55, 0.99)),
+        min_size=2,
+        max_size=6,
+    ),
+    radius=st.sampled_from([0.0, 0.1, 0.25]),
+)
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_a_planner_answers_a_sequence_of_queries_like_one_shot_plans(seed, queries, radius):
+    """What a Planner keeps between queries (the touching graph, rebuilt for a higher p; the
+    obstacles of recent confidences) never changes an answer: each equals plan() and the
+    bisection."""
+    m = _random_map(seed, 12)
+    planner = Planner(m, radius, (-0.5, -0.5, 6.5, 6.5), explored=False)
+    for xy, p in queries:
+        s, g = np.array(xy[:2]), np.array(xy[2:])
+        args = dict(p=p, robot_radius=radius, bounds=(-0.5, -0.5, 6.5, 6.5), explored=False)
+        got = planner.plan(s, g, p)
+        _same(got, plan(m, s, g, **args))
+        _same(got, plan(m, s, g, relax="bisection", **args))
+
+
+def test_a_planner_on_the_room_keeps_the_explored_space_and_the_polygons() -> None:
+    m = _room()
+    planner = Planner(m, 0.2)
+    first = planner.plan((1.2, 1.2), (6.6, 4.9), 0.9)
+    again = planner.plan((1.2, 1.2), (6.6, 4.9), 0.9)
+    assert first.found and first.explored and again.length == first.length
+    merged = path_polygons(m, first.confidence, 0.2)
+    assert len(first.polygons) == len(merged)  # merged on demand, as path_polygons merges
+    assert sum(p.area for p in first.polygons) == pytest.approx(sum(p.area for p in merged))

@@ -50,6 +50,9 @@ class PlanningState:
     polygons_for: tuple[int, float, float] | None = None  # (nodes id, confidence, radius)
     explored_nodes: Any = None  # the nodes with the log's explored space, and their key
     explored_key: tuple[int, int] | None = None
+    planner: Any = None  # hecmap.planning.Planner for that map, radius and bounds, and its key
+    planner_key: tuple[Any, ...] | None = None
+    planner_nodes: Any = None  # the nodes it was built for (compared by identity)
 
 
 class Planning:
@@ -128,7 +131,6 @@ class Planning:
         """Plan start -> goal at the confidence (the planner relaxes it if it must); with
         ``announce``, a failure is also a notification to ``client_id``."""
         from hecmap.explored import UnexploredWarning
-        from hecmap.planning import plan
 
         st, s = self.state, self.session
         if st.start is None or st.goal is None or s.nodes is None:
@@ -141,14 +143,9 @@ class Planning:
         fresh = st.polygons_for == (id(s.nodes), s.confidence, st.robot_radius)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UnexploredWarning)  # the plan text says so
-            result = plan(
-                self._explored_nodes(),
-                st.start,
-                st.goal,
-                p=s.confidence,
-                robot_radius=st.robot_radius,
-                bounds=(xmin - 1.0, ymin - 1.0, xmax + 1.0, ymax + 1.0),
-                polygons=st.polygons if fresh else None,
+            planner = self._planner((xmin - 1.0, ymin - 1.0, xmax + 1.0, ymax + 1.0))
+            result = planner.plan(
+                st.start, st.goal, p=s.confidence, polygons=st.polygons if fresh else None
             )
         st.plan = result
         seg = draw.polyline_segments(result.path, style.PATH.z) if result.found else None
@@ -160,6 +157,19 @@ class Planning:
         )
         if not result.found and announce:
             s.canvas.notify("No path", str(result.reason or "no path found"), client_id, True)
+
+    def _planner(self, bounds: tuple[float, float, float, float]) -> Any:
+        """The planner of the current map, robot radius and bounds (one per change of any: it
+        keeps the map's touching graph and recent obstacles between slider moves)."""
+        from hecmap.planning import Planner
+
+        st = self.state
+        nodes = self._explored_nodes()
+        key = (st.robot_radius, bounds)
+        if st.planner is None or st.planner_key != key or st.planner_nodes is not nodes:
+            st.planner = Planner(nodes, st.robot_radius, bounds)
+            st.planner_key, st.planner_nodes = key, nodes
+        return st.planner
 
     def _explored_nodes(self) -> Nodes:
         """The map's nodes carrying the log's explored space (one copy per map change)."""
