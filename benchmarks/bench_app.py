@@ -238,6 +238,25 @@ def _connected_pair(path: Path, env: str, rng: np.random.Generator) -> tuple[tup
     raise RuntimeError("no connected start/goal pair found")
 
 
+def _timed_confidence(planning: Any) -> list[tuple[float, float]]:
+    """(wall, thread CPU) seconds of every ``set_confidence`` the worker runs from now on:
+    ellipses, polygons, the replan and their scene messages, server side."""
+    times: list[tuple[float, float]] = []
+    inner = planning.set_confidence
+
+    def timed(p: float) -> None:
+        t0, c0 = time.perf_counter(), time.thread_time()
+        inner(p)
+        times.append((time.perf_counter() - t0, time.thread_time() - c0))
+
+    planning.set_confidence = timed
+    return times
+
+
+def _median_ms(times: list[tuple[float, float]], column: int) -> float:
+    return statistics.median(t[column] for t in times) * 1e3 if times else math.nan
+
+
 def _slider_table(quick: bool) -> Table:
     """Slider -> path on the page over many confidence moves, room and a 500-node floor."""
     import tempfile
@@ -247,7 +266,19 @@ def _slider_table(quick: bool) -> Table:
     moves = 30 if quick else 100
     t = Table(
         f"Inspector in the browser: {moves} confidence moves -> new path on the page",
-        ["map", "nodes", "moves", "median ms", "p90 ms", "max ms", "relaxed", "no path", "target"],
+        [
+            "map",
+            "nodes",
+            "moves",
+            "median ms",
+            "p90 ms",
+            "max ms",
+            "relaxed",
+            "no path",
+            "server median ms (wall)",
+            "server median ms (thread CPU)",
+            "target",
+        ],
     )
     if not CHROMIUM.exists():
         t.notes.append("skipped: /usr/bin/chromium not found")
@@ -284,6 +315,7 @@ def _slider_table(quick: bool) -> Table:
 
                 app.worker.call(place)
                 wait_text(page, r"^(Path \d|No path)", 20)
+                server = _timed_confidence(f.planning)
                 times: list[float] = []
                 relaxed = missing = 0
                 current = round(f.session.confidence, 2)
@@ -310,6 +342,8 @@ def _slider_table(quick: bool) -> Table:
                     float(ok.max()) if len(ok) else math.nan,
                     relaxed,
                     missing,
+                    _median_ms(server, 0),
+                    _median_ms(server, 1),
                     target,
                 )
                 page.close()
@@ -320,7 +354,9 @@ def _slider_table(quick: bool) -> Table:
         "random confidences in [0.55, 0.98] typed into the slider's number box, robot radius "
         "0.2 m, start and goal fixed; from the box's input event to the plan's text for that "
         "confidence in the DOM (chromium clock; polygons, plan and their scene messages): "
-        "the path's segments arrive in the same batch.",
+        "the path's segments arrive in the same batch. 'server': the worker's set_confidence "
+        "(ellipses, path polygons, the replan by the map's Planner, scene messages), its wall "
+        "time and its thread's CPU time.",
         "maps: HECKohonen(random_state=0) on the room; HECKohonen(n_nodes=500, mitosis=False, "
         "prune=False) on the floor; both with the log's explored space, loaded from a map file.",
     ]

@@ -621,8 +621,9 @@ def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]
     for explored in (True, False):
         found = leave = 0
         why: dict[str, int] = {}
+        planner = Planner(m, ROBOT_RADIUS, explored=explored)
         for s, g in pairs:
-            r = plan(m, s, g, 0.9, ROBOT_RADIUS, explored=explored)
+            r = planner.plan(s, g, 0.9)
             if r.found:
                 found += 1
                 leave += not margin.covers(LineString(r.path))
@@ -665,7 +666,50 @@ def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]
             ]
         )
     notes = [f"{env}: closed {v}x: {k}" for k, v in sorted(closed.items(), key=lambda kv: -kv[1])]
+    planner = Planner(m, ROBOT_RADIUS)
+    for p_floor in FLOORS:
+        found = leave = below = 0
+        for s, g in pairs:
+            r = planner.plan(s, g, 0.9, p_floor)
+            if r.found:
+                found += 1
+                leave += not margin.covers(LineString(r.path))
+                below += r.confidence < 0.5
+        _FLOOR_ROWS.append(
+            [env, p_floor, len(pairs), found, f"{100 * found / len(pairs):.0f} %", below, leave]
+        )
     return rows, notes
+
+
+#: Relaxation floors the ground-truth pairs are also planned with (0.5 is plan()'s default).
+FLOORS = (0.5, 0.3, 0.2, 0.1)
+_FLOOR_ROWS: list[list[Any]] = []
+
+
+def floors(quick: bool) -> Table:
+    """The ground-truth pairs (explored space on) with lower relaxation floors: what a lower
+    floor would buy in found paths, and what it costs in paths through the plan's walls."""
+    t = Table(
+        "Floor-plan pairs against the relaxation floor (p = 0.9, radius 0.2 m, explored space on)",
+        [
+            "env",
+            "p_floor",
+            "pairs",
+            "found",
+            "pairs with a path",
+            "relaxed below 0.5",
+            "leave the plan's free space (+5 cm)",
+        ],
+    )
+    for row in _FLOOR_ROWS:
+        t.add(*row)
+    t.notes.append(
+        "same pairs and maps as the table above; plan(..., p_floor=...) with each floor. "
+        "Lower floors free starts and goals that a wall node's grown contour covers, and open "
+        "gaps between wall nodes: on the floor, paths then cross the 0.2 m wall at y = 8.5 m "
+        "where the explored space runs across it."
+    )
+    return t
 
 
 def ground_truth(quick: bool) -> Table:
@@ -702,6 +746,7 @@ def run(quick: bool, data: Path) -> list[Table]:
     return [
         queries(quick),
         ground_truth(quick),
+        floors(quick),
         replanning(quick),
         relaxation(quick),
         peers(quick),

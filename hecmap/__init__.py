@@ -6,7 +6,7 @@ The data flows one way, and each arrow is one function::
     SonarLog.points()       -> (N, 2) points
     HECKohonen().fit(X)     -> model.nodes_: Nodes (hecmap.model, hecmap.nodes)
     path_polygons(model, p) -> C-space polygons (hecmap.contours)
-    plan(model, start, goal)-> Plan            (hecmap.planning)
+    plan(model, start, goal)-> Plan            (hecmap.planning; Planner for many queries)
     localize(model, scan, guess) -> pose       (hecmap.localize.localize)
     save_map / load_map                        (hecmap.io.mapfile)
 
@@ -50,6 +50,7 @@ _EXPORTS: dict[str, str] = {
     "path_polygons": "contours",
     "plan": "planning",
     "Plan": "planning",
+    "Planner": "planning",
     "Climb": "localize",
     "iter_localize": "localize",
     "global_localize": "localize",
@@ -101,6 +102,6 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from hecmap.log import Scan, SonarLog, scan_from_log
     from hecmap.model import EpochStats, EuclideanKohonen, HECKohonen
     from hecmap.nodes import Nodes
-    from hecmap.planning import Plan, plan
+    from hecmap.planning import Plan, Planner, plan
     from hecmap.simulate import simulate_log, simulate_scan
     from hecmap.sonar import emulate_sonar

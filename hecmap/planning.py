@@ -28,6 +28,7 @@ free space the search uses) and the search runs once, at the result: the highest
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 import time
@@ -806,14 +807,12 @@ class Planner:
             if region is not None and self.robot_radius > 0.0:
                 # The robot's body stays inside: its centre keeps robot_radius from the boundary
                 # (a mitred erosion, which is on the safe side at the region's inner corners).
-                region = region.buffer(-self.robot_radius, join_style="mitre")
+                region = _eroded(region, float(self.robot_radius))
             if region is not None and (region.is_empty or region.area <= 0.0):
                 raise ValueError(
                     f"the bounds{' and explored space' if space is not None else ''} leave no "
                     f"room for a robot of radius {self.robot_radius:g} m"
                 )
-            if region is not None:
-                shapely.prepare(region)
             self._regions[key] = region
         return self._regions[key], space is not None
 
@@ -822,9 +821,8 @@ class Planner:
         robot's body must fit inside: both are eroded by its radius)."""
         space = explored_space(self.nodes) if self.explored else None
         if space is not None and self._inner is None:
-            r = self.robot_radius
-            self._inner = space.buffer(-r, join_style="mitre") if r > 0 else space
-            shapely.prepare(self._inner)
+            r = float(self.robot_radius)
+            self._inner = _eroded(space, r) if r > 0 else space
         out = []
         for name, pt in (("start", s), ("goal", g)):
             here = Point(pt)
@@ -851,6 +849,15 @@ class Planner:
                 self._obstacles.pop(next(iter(self._obstacles)))
             self._obstacles[key] = Obstacles(self._merged_at(q), region, self.atol, merged=True)
         return self._obstacles[key]
+
+
+@functools.lru_cache(maxsize=16)
+def _eroded(region: Polygon | MultiPolygon, radius: float) -> Polygon | MultiPolygon:
+    """``region`` eroded by ``radius`` (mitred) and prepared, memoised: a map's explored space is
+    eroded by the same robot radius on every query (one-shot :func:`plan` calls share it)."""
+    out = region.buffer(-radius, join_style="mitre")
+    shapely.prepare(out)
+    return out
 
 
 def _step_down(
