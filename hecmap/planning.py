@@ -19,11 +19,13 @@ boundary (or within ``atol`` inside it) is free; collinear vertices are simply n
 (they are not convex) while segments may run through them.
 
 When no path exists at the requested confidence p (a start or goal inside an obstacle, or the two
-in different free regions), :func:`plan` lowers p by bisection: contours are nested in p, so the
-obstacles shrink monotonically as p falls and feasibility is monotone. Each step tests
-feasibility topologically (are start and goal in one region of the eroded free space, the same
-free space the search uses) and the search runs once, at the result: the highest p within
-``p_tol`` of the true threshold that has a path, or, below ``p_floor``, no path and the reason.
+in different free regions), :func:`plan` lowers p: contours are nested in p, so the obstacles
+shrink monotonically as p falls and feasibility is monotone. The highest feasible p comes from
+one closed-form threshold (:mod:`hecmap.relaxation`), snapped to the grid the reference bisection
+(``relax="bisection"``: each step tests feasibility topologically on rebuilt polygons) would
+reach, and the search runs once, at the result: the highest p within ``p_tol`` of the true
+threshold that has a path, or, below ``p_floor``, no path and the reason. A :class:`Planner`
+keeps, between queries on one map, everything that does not depend on the query.
 """
 
 from __future__ import annotations

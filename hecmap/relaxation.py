@@ -20,15 +20,19 @@ smallest of three kinds of event, each in closed form:
   goal iff it crosses the segment start-goal an odd number of times (Alexander duality, mod 2).
   Realise edge (i, j) as the polyline ``c_i -> w_ij -> c_j`` (a point inside each obstacle and
   the touching point, which stays in both for every larger r) and label it with the parity of
-  its crossings with the segment; adding edges in increasing ``tau`` to a union-find that keeps
-  each element's parity relative to its root, the first edge that closes an odd cycle is the
-  barrier's radius.
+  its crossings with the segment; adding edges in increasing ``tau``, the first edge that closes
+  an odd cycle is the barrier's radius. The edges that close cycles, and the cycles they close,
+  do not depend on start and goal: Kruskal's spanning forest (in increasing ``tau``) is built once
+  per map, and an edge outside it closes the cycle made of it and the forest path between its
+  ends (all of smaller ``tau``). A query only labels the edges: the forest path's parity is the
+  xor of its ends' parities to their root, a prefix sum over an Euler tour of the forest.
 
 The labels do not depend on the chosen witnesses: two realisations of an edge differ by a loop
 inside ``P_i u P_j``, which is contractible and holds neither start nor goal (for r below their
 leaving radii), so it crosses the segment an even number of times. Obstacles are eroded by the
-planner's ``atol`` (so touching at a point leaves a passage, as in the search). Cost: one
-vectorised pass over the pairs whose bounding boxes overlap at the requested p, and a union-find.
+planner's ``atol`` (so touching at a point leaves a passage, as in the search). Cost, once per
+map (and again for a higher p): one vectorised pass over the pairs whose bounding boxes overlap,
+Kruskal and the tour; per query: the points' radii and a few vectorised passes over the edges.
 """
 
 from __future__ import annotations
