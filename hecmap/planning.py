@@ -394,17 +394,20 @@ def _astar(
     Node 0 is the start, node 1 the goal, nodes 2.. the convex vertices. Expanding node u tests,
     in one vectorised call, the segments to every open node v that is tangent at both ends, taut
     at u (the path bends around u's obstacle, given u's final parent), whose cost would improve
-    (g[u] + |uv| < g[v]) and that could still beat the best path to the goal found so far.
+    (g[u] + |uv| < g[v]) and that could still beat the best path to the goal found so far. The
+    angle tests work on the segments' components (sines times length), u's first.
     """
     pts = np.vstack([start, goal, obs.vertices])
     # Unit vectors to each vertex's ring neighbours (zero for start and goal: no tangency test).
     zero = np.zeros((2, 2))
     to_prev = np.vstack([zero, _unit(obs.prev - obs.vertices)])
     to_next = np.vstack([zero, _unit(obs.next - obs.vertices)])
+    ax, ay = to_prev[:, 0].copy(), to_prev[:, 1].copy()
+    bx, by = to_next[:, 0].copy(), to_next[:, 1].copy()
     is_vertex = np.r_[False, False, np.ones(len(obs.vertices), dtype=bool)]
     px, py = pts[:, 0].copy(), pts[:, 1].copy()
     n = len(pts)
-    h = np.hypot(pts[:, 0] - goal[0], pts[:, 1] - goal[1])
+    h = np.hypot(px - goal[0], py - goal[1])
     g = np.full(n, np.inf)
     g[0] = 0.0
     parent = np.full(n, -1, dtype=np.int64)
@@ -423,25 +426,34 @@ def _astar(
         # Only edges that improve v, and (once the goal is reached) could still beat that path.
         dx = px - px[u]
         dy = py - py[u]
-        reach = g[u] + np.hypot(dx, dy)
+        dist = np.hypot(dx, dy)
+        reach = g[u] + dist
         ok = reach < g
-        ok &= reach + h < g[1]
-        ok[closed] = False
+        ok &= ~closed
+        if g[1] < np.inf:
+            ok &= reach + h < g[1]
         cand = np.flatnonzero(ok)
-        dist = reach[cand] - g[u]
-        dh = np.stack([dx[cand], dy[cand]], axis=1) / np.maximum(dist, 1e-300)[:, None]
-        # Tangent at both ends: each end's ring neighbours not strictly on opposite sides.
-        ok = _tangent(_cross(dh, to_prev[u]), _cross(dh, to_next[u]))
-        ok &= _tangent(_cross(dh, to_prev[cand]), _cross(dh, to_next[cand]))
-        w = parent[u]
-        if w >= 0 and is_vertex[u]:
-            # Taut: a shortest path bends around u's obstacle, so it turns towards the side
-            # the obstacle lies on (seen along the incoming edge), or goes straight on.
-            din = _unit((pts[u] - pts[w])[None])[0]
-            side = _cross(din, to_prev[u]) + _cross(din, to_next[u])
-            if abs(side) > _ANGLE_EPS:
-                ok &= np.sign(side) * _cross(din, dh) >= -_ANGLE_EPS
-        cand, dist = cand[ok], dist[ok]
+        if is_vertex[u] and len(cand):
+            # Tangent at u: its ring neighbours not strictly on opposite sides of the line.
+            cx, cy, tol = dx[cand], dy[cand], _ANGLE_EPS * dist[cand]
+            sp, sn = cx * ay[u] - cy * ax[u], cx * by[u] - cy * bx[u]
+            keep = ~(((sp < -tol) & (sn > tol)) | ((sp > tol) & (sn < -tol)))
+            w = parent[u]
+            if w >= 0:
+                # Taut: a shortest path bends around u's obstacle, so it turns towards the side
+                # the obstacle lies on (seen along the incoming edge), or goes straight on.
+                din = _unit((pts[u] - pts[w])[None])[0]
+                side = _cross(din, to_prev[u]) + _cross(din, to_next[u])
+                if abs(side) > _ANGLE_EPS:
+                    keep &= np.sign(side) * (din[0] * cy - din[1] * cx) >= -tol
+            cand = cand[keep]
+        if len(cand) == 0:
+            continue
+        # Tangent at v.
+        cx, cy, tol = dx[cand], dy[cand], _ANGLE_EPS * dist[cand]
+        sp = cx * ay[cand] - cy * ax[cand]
+        sn = cx * by[cand] - cy * bx[cand]
+        cand = cand[~(((sp < -tol) & (sn > tol)) | ((sp > tol) & (sn < -tol)))]
         if len(cand) == 0:
             continue
         seg = np.empty((len(cand), 2, 2))
