@@ -38,7 +38,7 @@ from shapely.geometry import LineString, Point, Polygon, box
 from benchmarks._common import Table, main_for
 from hecmap.contours import path_polygons
 from hecmap.nodes import Nodes
-from hecmap.planning import Obstacles, plan
+from hecmap.planning import Obstacles, Planner, plan
 
 ROBOT_RADIUS = 0.2
 SIDE = 10.0
@@ -486,11 +486,15 @@ def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[An
 
     inside = explored_space(m).buffer(-ROBOT_RADIUS, join_style="mitre")
     pts = _points_in(inside, 2 * count, np.random.default_rng(seed)).reshape(count, 2, 2)
-    times, cpu, bisect, relaxed_t, found, relaxed, equal, leave = [], [], [], [], 0, 0, 0, 0
+    t0, c0 = time.perf_counter(), time.process_time()
+    planner = Planner(m, ROBOT_RADIUS)
+    planner.plan(pts[0, 0], pts[0, 1], 0.9)  # the first query builds what the planner keeps
+    prepare = (time.perf_counter() - t0, time.process_time() - c0)
+    times, cpu, bisect, relaxed_t, cold = [], [], [], [], []
+    found = relaxed = equal = leave = 0
     for k, (s, g) in enumerate(pts):
-        plan(m, s, g, 0.9, ROBOT_RADIUS)  # warm (first call per map builds caches)
         t0, c0 = time.perf_counter(), time.process_time()
-        r = plan(m, s, g, 0.9, ROBOT_RADIUS)
+        r = planner.plan(s, g, 0.9)
         dt = time.perf_counter() - t0
         cpu.append(time.process_time() - c0)
         times.append(dt)
@@ -502,14 +506,21 @@ def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[An
             leave += 1
         if k < check:
             t0 = time.perf_counter()
+            one = plan(m, s, g, 0.9, ROBOT_RADIUS)  # one-shot: nothing kept between queries
+            cold.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
             ref = plan(m, s, g, 0.9, ROBOT_RADIUS, relax="bisection")
             bisect.append(time.perf_counter() - t0)
-            same = ref.found == r.found and (
-                not r.found
-                or (
-                    abs(ref.confidence - r.confidence) <= 1e-3
-                    and abs(ref.length - r.length) <= 1e-6 * ref.length
+            same = all(
+                ref.found == x.found
+                and (
+                    not x.found
+                    or (
+                        abs(ref.confidence - x.confidence) <= 1e-3
+                        and abs(ref.length - x.length) <= 1e-6 * ref.length
+                    )
                 )
+                for x in (r, one)
             )
             equal += same
     ms = 1e3
@@ -525,6 +536,8 @@ def _query_rows(name: str, m: Any, count: int, check: int, seed: int) -> list[An
         max(times) * ms,
         statistics.median(cpu) * ms,
         float(np.percentile(cpu, 99)) * ms,
+        f"{prepare[0] * ms:.0f} / {prepare[1] * ms:.0f}",
+        statistics.median(cold) * ms,
         f"{equal}/{min(check, count)}",
         statistics.median(bisect) * ms,
         leave,
@@ -546,6 +559,8 @@ def queries(quick: bool) -> Table:
             "max ms",
             "median CPU ms",
             "p99 CPU ms",
+            "first query ms (wall / CPU)",
+            "one-shot plan() median ms",
             "equal to bisection",
             "bisection median ms",
             "leave explored",
@@ -559,9 +574,13 @@ def queries(quick: bool) -> Table:
     t.add(*_query_rows("floor, 500 nodes", big, 40 if quick else 200, 15 if quick else 200, 22))
     t.notes += [
         "start and goal uniform in the map's explored space eroded by the robot radius; "
-        "plan(map, s, g, 0.9, 0.2) with the exact relaxation (one closed-form threshold, one "
-        "search); 'equal': same found, p within 1e-3 and length within 1e-6 relative as "
-        "relax='bisection' (the reference, ~9 polygon rebuilds).",
+        "Planner(map, 0.2).plan(s, g, 0.9), one planner per map as the inspector keeps it (its "
+        "first query, which builds the touching graph and the region, is timed apart and also "
+        "counted in the columns): the exact relaxation (one closed-form threshold, one search "
+        "among the unmerged node polygons). 'one-shot': plan(map, s, g, 0.9, 0.2), nothing kept. "
+        "'equal': the planner's and the one-shot answer both have the same found, p within 1e-3 "
+        "and length within 1e-6 relative as relax='bisection' (the reference, ~9 polygon "
+        "rebuilds and merges).",
         "targets: room median < 5 ms, p99 < 20 ms; 500 nodes median < 50 ms, p99 < 150 ms. "
         f"Shared 2-core machine (load average {os.getloadavg()[0]:.1f} at the end): wall "
         "times are upper bounds, the CPU columns (process time of the same calls) less so.",
@@ -602,8 +621,9 @@ def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]
     for explored in (True, False):
         found = leave = 0
         why: dict[str, int] = {}
+        planner = Planner(m, ROBOT_RADIUS, explored=explored)
         for s, g in pairs:
-            r = plan(m, s, g, 0.9, ROBOT_RADIUS, explored=explored)
+            r = planner.plan(s, g, 0.9)
             if r.found:
                 found += 1
                 leave += not margin.covers(LineString(r.path))
@@ -646,7 +666,50 @@ def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]
             ]
         )
     notes = [f"{env}: closed {v}x: {k}" for k, v in sorted(closed.items(), key=lambda kv: -kv[1])]
+    planner = Planner(m, ROBOT_RADIUS)
+    for p_floor in FLOORS:
+        found = leave = below = 0
+        for s, g in pairs:
+            r = planner.plan(s, g, 0.9, p_floor)
+            if r.found:
+                found += 1
+                leave += not margin.covers(LineString(r.path))
+                below += r.confidence < 0.5
+        _FLOOR_ROWS.append(
+            [env, p_floor, len(pairs), found, f"{100 * found / len(pairs):.0f} %", below, leave]
+        )
     return rows, notes
+
+
+#: Relaxation floors the ground-truth pairs are also planned with (0.5 is plan()'s default).
+FLOORS = (0.5, 0.3, 0.2, 0.1)
+_FLOOR_ROWS: list[list[Any]] = []
+
+
+def floors(quick: bool) -> Table:
+    """The ground-truth pairs (explored space on) with lower relaxation floors: what a lower
+    floor would buy in found paths, and what it costs in paths through the plan's walls."""
+    t = Table(
+        "Floor-plan pairs against the relaxation floor (p = 0.9, radius 0.2 m, explored space on)",
+        [
+            "env",
+            "p_floor",
+            "pairs",
+            "found",
+            "pairs with a path",
+            "relaxed below 0.5",
+            "leave the plan's free space (+5 cm)",
+        ],
+    )
+    for row in _FLOOR_ROWS:
+        t.add(*row)
+    t.notes.append(
+        "same pairs and maps as the table above; plan(..., p_floor=...) with each floor. "
+        "Lower floors free starts and goals that a wall node's grown contour covers, and open "
+        "gaps between wall nodes: on the floor, paths then cross the 0.2 m wall at y = 8.5 m "
+        "where the explored space runs across it."
+    )
+    return t
 
 
 def ground_truth(quick: bool) -> Table:
@@ -683,6 +746,7 @@ def run(quick: bool, data: Path) -> list[Table]:
     return [
         queries(quick),
         ground_truth(quick),
+        floors(quick),
         replanning(quick),
         relaxation(quick),
         peers(quick),
