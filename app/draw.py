@@ -26,10 +26,12 @@ UInt8Array = npt.NDArray[np.uint8]
 
 __all__ = [
     "EMPTY_SEGMENTS",
+    "box_segments",
     "camera_for_bounds",
     "circle_segments",
     "cross_segments",
     "format_status",
+    "format_track_status",
     "grid_for_bounds",
     "grid_segments",
     "labelled_bounds",
@@ -135,6 +137,17 @@ def cross_segments(centres: npt.ArrayLike, size: float, z: float = 0.0) -> Float
     return seg.reshape(-1, 2, 3)
 
 
+def box_segments(centres: npt.ArrayLike, sizes: npt.ArrayLike, z: float = 0.0) -> Float32Array:
+    """Axis-aligned rectangles, C centres (C, 2) and their sizes ``(width, height)`` (C, 2)
+    -> (4C, 2, 3) segments (a change's outline)."""
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    half = np.asarray(sizes, dtype=np.float64).reshape(-1, 2) / 2.0
+    if half.shape != c.shape:
+        raise ValueError(f"sizes must have shape {c.shape}, got {half.shape}")
+    corners = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    return ring_segments(c[:, None, :] + half[:, None, :] * corners[None], z)
+
+
 def robot_segments(pose: npt.ArrayLike, radius: float, z: float = 0.0) -> Float32Array:
     """A robot glyph in the world: a circle of ``radius`` and a heading line from its centre.
 
@@ -201,6 +214,14 @@ def point_colors(labels: npt.ArrayLike, k: int) -> UInt8Array:
 def format_status(epoch: int, epochs: int, rho: float, nodes: int) -> str:
     """The status line: ``Epoch 12/100 · rho 0.40 · 23 nodes``."""
     return f"Epoch {epoch}/{epochs} · rho {rho:.2f} · {nodes} node{'s' if nodes != 1 else ''}"
+
+
+def format_track_status(shown: int, windows: int, matched: float, changes: int) -> str:
+    """The tracking status line: ``Window 12/100 · matched 92% · 1 change``."""
+    return (
+        f"Window {shown}/{windows} · matched {100.0 * matched:.0f}% · "
+        f"{changes} change{'s' if changes != 1 else ''}"
+    )
 
 
 def grid_for_bounds(

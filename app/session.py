@@ -6,8 +6,9 @@ the current map (the model and its :class:`~hecmap.nodes.Nodes`), the confidence
 scene click. A feature that changes one of these emits a :class:`Signal`; the features that
 depend on it connect to that signal, so no feature reaches into another. (Only *Files* calls
 other features, through their public commands: it hands the loaded log to *Training*, a
-scan to *Localize*, and asks *Planning* for its polygons; *Replay* pauses *Training* while it
-shows a past epoch, and *Keys* posts *Training*'s commands.)
+scan to *Localize*, a log to track to *Tracking*, and asks *Planning* for its polygons;
+*Replay* pauses *Training* while it shows a past epoch, *Tracking* pauses it and shows the map
+it learned through it, and *Keys* posts *Training*'s and *Tracking*'s commands.)
 
 Only the worker thread (:mod:`app.worker`) runs commands, emits signals or reads a session, so
 nothing here needs a lock. The GUI side sees the session only through a :data:`Post` callable.

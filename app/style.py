@@ -14,6 +14,9 @@ __all__ = [
     "BORN",
     "BORN_RADIUS",
     "BORN_VERTICES",
+    "CHANGE_ADDED",
+    "CHANGE_MARGIN",
+    "CHANGE_REMOVED",
     "ELLIPSES",
     "ELLIPSE_VERTICES",
     "EXPLORED",
@@ -26,6 +29,9 @@ __all__ = [
     "LABEL_OFFSET",
     "LEGEND",
     "MARKER_SCALE",
+    "NOVELTY",
+    "ODOMETRY",
+    "ODOMETRY_TRAIL",
     "PATH",
     "PLOT_ERROR",
     "PLOT_NODES",
@@ -39,6 +45,12 @@ __all__ = [
     "ROBOT_RADIUS",
     "SCAN",
     "START",
+    "TRACKED",
+    "TRACK_LEGEND",
+    "TRACK_SCAN",
+    "TRACK_TRAIL",
+    "UNMATCHED",
+    "UNMATCHED_SIZE",
     "WALLS",
     "Dots",
     "Fill",
@@ -95,6 +107,16 @@ GOAL         = Dots((220, 40, 40),      0.18,               0.01)
 ROBOT        = Lines((30, 30, 30),      0.03,               0.01)    # the draggable robot
 SELECTED     = Lines((140, 40, 200),    0.045,              0.005)   # the inspected node
 SELECTED_POINTS = Dots((140, 40, 200),  0.05,               0.0015)  # its points
+# Tracking a log (the *Tracking* folder): above the map, below the dropped robot.
+TRACK_SCAN   = Dots((0, 150, 150),      0.045,              0.0052)  # window points, explained
+NOVELTY      = Dots((220, 0, 150),      0.08,               0.0054)  # ... and not explained
+CHANGE_ADDED = Lines((220, 0, 150),     0.05,               0.0056)  # boxes: changes found
+CHANGE_REMOVED = Lines((110, 110, 110), 0.05,               0.0056)
+ODOMETRY_TRAIL = Lines((185, 150, 0),   0.025,              0.0058)  # odometry only
+ODOMETRY     = Lines((185, 150, 0),     0.04,               0.006)
+TRACK_TRAIL  = Lines((0, 130, 130),     0.03,               0.0062)  # the tracked poses
+TRACKED      = Lines((0, 130, 130),     0.05,               0.0064)
+UNMATCHED    = Lines((200, 30, 30),     0.035,              0.0066)  # crosses: not matched
 # fmt: on
 
 #: A point put here is out of sight (below everything the camera frames): a hidden goal dot.
@@ -106,6 +128,10 @@ BORN_RADIUS = 0.25
 BORN_VERTICES = 20
 PRUNED_SIZE = 0.2
 ELLIPSE_VERTICES = 32
+#: A cross at an unmatched window's pose (half-width, m); a change's box is drawn this much
+#: outside the points it holds (m).
+UNMATCHED_SIZE = 0.12
+CHANGE_MARGIN = 0.1
 #: The draggable robot's gizmo size (viser's scale units) and the metre labels' font.
 MARKER_SCALE = 0.8
 LABEL_OFFSET = 0.12
@@ -122,4 +148,11 @@ LEGEND = (
     "grey: floor plan · green/red dots: start/goal · thick blue: planned path · "
     "black: the dropped robot (drag it) · orange: its scan and the estimate · "
     "purple: the selected node and its points*"
+)
+
+#: The *Tracking* folder's own legend (its layers only show while a log is tracked).
+TRACK_LEGEND = (
+    "*teal: tracked pose and trail · gold: odometry only · small teal dots: the window's points "
+    "the map explains · magenta dots: novelty (it does not) · magenta / grey boxes: changes "
+    "found (added / removed) · red ×: windows not matched*"
 )

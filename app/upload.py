@@ -53,6 +53,7 @@ __all__ = [
     "PARSER_MEMORY",
     "PARSER_SECONDS",
     "UPLOAD_LIMITS",
+    "WHOLE_LOG_ACTIONS",
     "ParseOutcome",
     "ParsedUpload",
     "UploadParser",
@@ -63,7 +64,14 @@ __all__ = [
 ]
 
 #: What an upload can be used for (the "Upload does" dropdown).
-ACTIONS = ("add to map", "localize this scan", "train a new map from this log")
+ACTIONS = (
+    "add to map",
+    "localize this scan",
+    "train a new map from this log",
+    "track this log through the map",
+)
+#: The actions that need the whole log (its poses and times, not only its points).
+WHOLE_LOG_ACTIONS = ("train a new map from this log", "track this log through the map")
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 #: The suffixes the library's log readers claim, plus gzip's (``hecmap.io.SUFFIXES``).
@@ -99,7 +107,8 @@ class ParsedUpload:
 
     ``points (M, 2)``: the world points of its valid readings (``action == "add to map"``);
     ``scan``: a :class:`hecmap.log.Scan` (``action == "localize this scan"``);
-    ``log``: the whole :class:`hecmap.log.SonarLog` (``"train a new map from this log"``).
+    ``log``: the whole :class:`hecmap.log.SonarLog` (``"train a new map from this log"``,
+    ``"track this log through the map"``).
     """
 
     name: str
@@ -169,8 +178,9 @@ def parse_file(path: str, display: str, action: str) -> ParseOutcome:
     ``action == "add to map"``: :func:`hecmap.io.load_log`, keeping only the world points of the
     valid readings (all the map update needs: 2 of the 10 numbers a reading has, so a fifth of
     the log crosses back to the server process);
-    ``"localize this scan"``: :func:`hecmap.io.load_scan`; ``"train a new map from this log"``:
-    the whole log. All within :data:`UPLOAD_LIMITS`. Runs in the parser process.
+    ``"localize this scan"``: :func:`hecmap.io.load_scan`; ``"train a new map from this log"``
+    and ``"track this log through the map"``: the whole log. All within :data:`UPLOAD_LIMITS`.
+    Runs in the parser process.
     """
     from hecmap.io import load_log, load_scan
 
@@ -189,7 +199,7 @@ def parse_file(path: str, display: str, action: str) -> ParseOutcome:
             if scan.points.shape[0] < 3:
                 raise ValueError(f"only {scan.points.shape[0]} valid points, need at least 3")
             return ParseOutcome(ParsedUpload(display, action, scan=scan))
-        if action == "train a new map from this log":
+        if action in WHOLE_LOG_ACTIONS:
             log = load_log(path, limits=UPLOAD_LIMITS)
             if log.points().shape[0] == 0:
                 raise ValueError("no valid readings in the file")

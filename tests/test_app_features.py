@@ -53,6 +53,7 @@ def test_the_page_keeps_its_labels_and_order() -> None:
         "Replay",
         "Confidence & planning",
         "Localize",
+        "Tracking",
         "View",
         "Node",
         "Files",

@@ -9,6 +9,7 @@ and the commands themselves, which run on the worker thread:
 :mod:`.replay`             scrub back through the epochs (the map as it was)
 :mod:`.planning`           confidence, robot radius, start & goal, polygons, the path
 :mod:`.localize`           drop or drag the robot, scan, localize, the ghost's climb
+:mod:`.tracking`           track the log through the map: poses, novelty, changes, learning
 :mod:`.view`               the legend, layer checkboxes, colour points by node
 :mod:`.node_info`          click a node: its points, axes, KS test, age
 :mod:`.files`              load a log (and a map), uploads, downloads
@@ -32,6 +33,7 @@ from app.features.node_info import NodeInspector
 from app.features.pictures import Pictures
 from app.features.planning import Planning
 from app.features.replay import Replay
+from app.features.tracking import Tracking
 from app.features.training import Training
 from app.features.view import View
 from app.session import Canvas, Post, Session
@@ -46,6 +48,7 @@ __all__ = [
     "Pictures",
     "Planning",
     "Replay",
+    "Tracking",
     "Training",
     "View",
 ]
@@ -62,11 +65,12 @@ class Features:
         self.replay = Replay(self.session, self.training)
         self.planning = Planning(self.session)
         self.localize = Localize(self.session)
+        self.tracking = Tracking(self.session, self.training)
         self.view = View(self.session)
         self.node = NodeInspector(self.session)
         self.pictures = Pictures(self.session)
-        self.files = Files(self.session, self.training, self.planning, self.localize)
-        self.keys = Keys(self.session, self.training)
+        self.files = Files(self.session, self.training, self.planning, self.localize, self.tracking)
+        self.keys = Keys(self.session, self.training, self.tracking)
 
     def build(self, gui: Any, post: Post) -> None:
         """The panel: title, source line and help, one folder per feature, the pick hint."""
@@ -79,6 +83,7 @@ class Features:
             self.replay,
             self.planning,
             self.localize,
+            self.tracking,
             self.view,
             self.node,
             self.files,

@@ -3,7 +3,8 @@
 Loading the log to learn from (a bundled environment or any log :func:`hecmap.io.load_log`
 reads, optionally with a saved map to start from), also from the page: a bundled environment
 from the *Environment* list, or an upload that trains a new map; uploads, either added to the
-map or localized as one scan; downloads of the map file and of the path polygons as GeoJSON.
+map, localized as one scan or tracked through the map (handed to *Tracking*); downloads of the
+map file and of the path polygons as GeoJSON.
 
 An upload is parsed off the server process (:class:`app.upload.UploadParser`) and only then
 applied on the worker, so a bad file never touches the map, and a large one never stalls the
@@ -22,6 +23,7 @@ import viser
 
 from app.features.localize import Localize
 from app.features.planning import Planning
+from app.features.tracking import Tracking
 from app.features.training import Training
 from app.session import LoadedData, Post, Session, client_of
 from app.upload import (
@@ -46,12 +48,18 @@ class Files:
     :meth:`upload` runs on a viser thread and posts its result."""
 
     def __init__(
-        self, session: Session, training: Training, planning: Planning, localize: Localize
+        self,
+        session: Session,
+        training: Training,
+        planning: Planning,
+        localize: Localize,
+        tracking: Tracking,
     ) -> None:
         self.session = session
         self.training = training
         self.planning = planning
         self.localize = localize
+        self.tracking = tracking
         self.parser = UploadParser()  # its process starts with the first upload
         self._post: Post | None = None
         self.emulate = True  # turn a laser log into sonar (as the server was started)
@@ -247,10 +255,25 @@ class Files:
             notify("Upload rejected", f"{exc} (the map is unchanged)", client_id, True)
 
     def apply(self, parsed: ParsedUpload, client_id: int | None = None) -> None:
-        """Use a parsed upload: add its points to the map, or localize it as a scan."""
+        """Use a parsed upload: add its points to the map, localize it as a scan, or track it."""
         s = self.session
         if parsed.action == "train a new map from this log":
             self.open_log(parsed.name, client_id, parsed.log)
+            return
+        if parsed.action == "track this log through the map":
+            if not s.fitted:
+                raise ValueError("no map yet: train one before tracking a log through it")
+            from hecmap.sonar import emulate_sonar
+
+            log = parsed.log
+            if log.kind == "laser" and self.emulate:  # as the map's own log was
+                log = emulate_sonar(log)
+            self.tracking.set_log(parsed.name, log)  # raises, nothing changed, if untrackable
+            self.tracking.start()
+            s.canvas.notify(
+                "Tracking", f"{parsed.name}: {self.tracking.state.n_windows} windows", client_id,
+                False,
+            )  # fmt: skip
             return
         if parsed.action == "localize this scan":
             if s.nodes is None:

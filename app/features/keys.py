@@ -1,9 +1,10 @@
 """Keys: the shortcuts robotics tools share, and a help dialog listing them and the mouse.
 
 Space plays / pauses training (Gazebo), ``s`` steps, ``r`` resets, ``g`` arms *Pick start &
-goal* and ``p`` *Drop robot* (rviz's goal and pose tools); ``?`` (or the *Keys & mouse*
-button) opens the help. The keys are viser commands (``gui.add_command(hotkey=...)``), so they
-also show in viser's command palette (Ctrl+K); viser ignores them while a text box has focus.
+goal* and ``p`` *Drop robot* (rviz's goal and pose tools), ``t`` tracks the log (or pauses /
+resumes the run); ``?`` (or the *Keys & mouse* button) opens the help. The keys are viser
+commands (``gui.add_command(hotkey=...)``), so they also show in viser's command palette
+(Ctrl+K); viser ignores them while a text box has focus.
 Each key posts the same command as its button.
 """
 
@@ -14,6 +15,7 @@ from typing import Any, NamedTuple
 
 import viser
 
+from app.features.tracking import Tracking
 from app.features.training import Training
 from app.session import Post, Session, client_of
 
@@ -36,6 +38,7 @@ KEYS = (
     Key("R", None, "R", "Reset training (with the parameters)"),
     Key("G", None, "G", "Pick start & goal (then click twice)"),
     Key("P", None, "P", "Drop robot (then click)"),
+    Key("T", None, "T", "Track the log / pause / resume the run"),
     Key("?", "shift", "?", "Keys & mouse (this help)"),
 )
 
@@ -65,9 +68,10 @@ def help_markdown() -> str:
 class Keys:
     """The shortcuts (viser commands) and the help dialog; they post the panel's own commands."""
 
-    def __init__(self, session: Session, training: Training) -> None:
+    def __init__(self, session: Session, training: Training, tracking: Tracking) -> None:
         self.session = session
         self.training = training
+        self.tracking = tracking
         self.commands: dict[str, Any] = {}
 
     def build(self, gui: Any, post: Post) -> None:
@@ -80,6 +84,7 @@ class Keys:
             "R": lambda cid: self._reset(post, cid),
             "G": lambda cid: post(lambda: s.pick("start"), "plan", cid),
             "P": lambda cid: post(lambda: s.pick("robot"), "drop robot", cid),
+            "T": lambda cid: post(self.tracking.toggle, "track the log", cid),
         }
         for key in KEYS:
             handle = gui.add_command(

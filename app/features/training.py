@@ -368,11 +368,18 @@ class Training:
         except Exception:
             s.model = backup  # the map stays as it was
             raise
-        s.nodes = s.model.nodes_
-        self._draw_map(None, None)
-        s.map_changed.emit(MapChange("settled"))
-        self._status()
+        self.show_model(s.model)
         return before, s.n_nodes
+
+    def show_model(self, model: Any, playing: bool = False) -> None:
+        """Make ``model``, a fitted update of the map (an upload added, changes learned while
+        tracking), the map, and draw it; ``playing``: more updates follow (an ``"epoch"``)."""
+        s = self.session
+        s.model = model
+        s.nodes = model.nodes_
+        self._draw_map(None, None)
+        s.map_changed.emit(MapChange("epoch", playing=True) if playing else MapChange("settled"))
+        self._status()
 
     def tick(self) -> float | None:
         """Play epochs at the set pace; clear the born / pruned marks when their time is up."""
