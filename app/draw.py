@@ -37,6 +37,7 @@ __all__ = [
     "labelled_bounds",
     "lift",
     "node_palette",
+    "padded",
     "panel_fraction",
     "point_colors",
     "polygon_mesh",
@@ -57,6 +58,23 @@ def lift(xy: npt.ArrayLike, z: float = 0.0) -> Float32Array:
     out = np.empty((a.shape[0], 3), dtype=np.float32)
     out[:, :2] = a
     out[:, 2] = z
+    return out
+
+
+def padded(xyz: npt.ArrayLike, minimum: int = 64, hidden_z: float = -1e3) -> Float32Array:
+    """Points (N, 3) padded to the next power of two (at least ``minimum``) with points out of
+    sight at height ``hidden_z``.
+
+    A viser point cloud is updated in place only while its shape stays the same; a layer whose
+    size changes every frame (a window's points) is otherwise rebuilt every frame, a new buffer
+    and material in the browser. Padded, it is rebuilt only when it outgrows its capacity.
+    """
+    a = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)
+    n = a.shape[0]
+    size = max(int(minimum), 1 << max(0, (n - 1).bit_length()))
+    out = np.zeros((size, 3), dtype=np.float32)
+    out[:n] = a
+    out[n:, 2] = hidden_z
     return out
 
 

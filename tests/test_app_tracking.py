@@ -20,9 +20,6 @@ from app import draw, style
 from app.features.tracking import IDLE_TEXT, SPEEDS
 from app.session import MapChange
 
-# Until the track branch (hecmap.tracking, issue 15) is merged, there is nothing to track with.
-pytest.importorskip("hecmap.tracking", reason="hecmap.tracking (the track branch) not merged yet")
-
 TRACK_LAYERS = {
     "track_trail": style.TRACK_TRAIL,
     "odometry_trail": style.ODOMETRY_TRAIL,
@@ -65,6 +62,8 @@ def test_the_button_waits_for_a_map_and_the_folder_reads_back() -> None:
     assert f.tracking.source_text.content == "Log to track: **room** (the loaded log)"
     with pytest.raises(ValueError, match="no map yet"):
         gui["Track the log"].click()  # (a real page cannot: the button is disabled)
+    gui["Epochs"].set(10)
+    gui["Run"].click("Reset")
     f.training.run_to_end()
     assert not gui["Track the log"].disabled
     assert f.tracking.status.content == "Press *Track the log*."
@@ -166,7 +165,12 @@ def test_pause_resume_the_key_and_training_pausing_the_run() -> None:
     assert st.tracker is None and not st.playing and gui["Track the log"].disabled
 
 
-def test_a_new_log_is_the_one_to_track_and_clears_the_run() -> None:
+def test_a_new_log_is_the_one_to_track_and_clears_the_run(tmp_path: Path) -> None:
+    from app.upload import parse_upload
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
+
     f, rec, gui = trained()
     st = f.tracking.state
     gui["Track speed"].set("max")
@@ -174,11 +178,13 @@ def test_a_new_log_is_the_one_to_track_and_clears_the_run() -> None:
     for _ in range(4):
         f.session.tick()
     assert rec.count("track_trail") > 0
-    gui["Environment"].set("floor")
-    assert st.source == "floor" and st.log is f.session.data.log and st.tracker is None
+    log = simulate_log(load_plan("room"), np.array([[1.5, 4.8], [6.5, 4.8]]), seed=2)
+    content = Path(save_log(log, tmp_path / "hall.log")).read_bytes()
+    f.files.apply(parse_upload("hall.log", content, "train a new map from this log"))
+    assert st.source == "hall.log" and st.log is f.session.data.log and st.tracker is None
     assert all(rec.count(name) == 0 for name in TRACK_LAYERS)
-    assert gui["Track the log"].disabled  # the floor has no map yet
-    assert f.tracking.source_text.content == "Log to track: **floor** (the loaded log)"
+    assert gui["Track the log"].disabled  # the new log has no map yet
+    assert f.tracking.source_text.content == "Log to track: **hall.log** (the loaded log)"
 
 
 def test_an_uploaded_log_is_tracked_and_a_bad_one_changes_nothing(tmp_path: Path) -> None:
@@ -222,6 +228,89 @@ def test_an_uploaded_log_is_tracked_and_a_bad_one_changes_nothing(tmp_path: Path
     assert st.uploaded and st.source == "run2.log"
 
 
+def changed_room() -> Any:
+    """The bundled room with a box added between the table and the pillar (a changed world)."""
+    import json
+
+    from hecmap.data import bundled_plan
+    from hecmap.io.floorplan import plan_from_geojson
+
+    doc = json.loads(Path(str(bundled_plan("room"))).read_text(encoding="utf-8"))
+    ring = [[4.2, 1.9], [5.0, 1.9], [5.0, 2.5], [4.2, 2.5], [4.2, 1.9]]
+    doc["features"].append(
+        {
+            "type": "Feature",
+            "properties": {"role": "obstacle", "label": "new box"},
+            "geometry": {"type": "Polygon", "coordinates": [ring]},
+        }
+    )
+    return plan_from_geojson(json.dumps(doc))
+
+
+def test_learn_changes_outlines_the_new_box_and_redraws_the_map_it_learns() -> None:
+    from shapely.geometry import box
+
+    from hecmap.simulate import simulate_log
+
+    f, rec, gui = trained()
+    s, st = f.session, f.tracking.state
+    before = s.model
+    means = before.means_.copy()
+    run = simulate_log(changed_room(), seed=4)
+    heard: list[MapChange] = []
+    s.map_changed.connect(heard.append)
+    f.tracking.set_log("changed.log", run)
+    gui["Track speed"].set("max")
+    gui["Learn changes"].set(True)
+    gui["Track the log"].click()
+    play_out(f)
+    added = [c for c in st.changes if c.kind == "added"]
+    assert added, st.changes
+    new_box = box(4.2, 1.9, 5.0, 2.5)
+    from shapely.geometry import Point
+
+    assert min(new_box.distance(Point(*c.center)) for c in added) < 0.5
+    assert rec.count("changes_added") == 4 * len(added)
+    # The map learned: the tracker's updated copy is the session's map, drawn and settled.
+    assert st.map_updates >= 1 and s.model is st.tracker.map and s.model is not before
+    assert np.array_equal(before.means_, means)  # the model it started from is untouched
+    assert rec.count("ellipses") == style.ELLIPSE_VERTICES * s.n_nodes
+    assert [c.kind for c in heard][-1] == "settled" and "epoch" in [c.kind for c in heard]
+    assert "map learned" in f.tracking.status.content
+    # Without learning, the same run leaves the map as it is.
+    gui["Learn changes"].set(False)
+    learned = s.model
+    gui["Track the log"].click()
+    play_out(f)
+    assert s.model is learned and st.map_updates == 0
+    assert not f.tracking.status.content.count("map learned")
+
+
+def test_a_drifting_run_shows_odometry_wander_off_while_tracking_holds() -> None:
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
+
+    f, rec, gui = trained()
+    st = f.tracking.state
+    plan = load_plan("room")
+    truth = simulate_log(plan, seed=3)
+    drifting = simulate_log(plan, odometry_drift=0.05, seed=3)  # the same run, drifting poses
+    assert np.allclose(truth.range, drifting.range)
+    f.tracking.set_log("drift.log", drifting)
+    gui["Track speed"].set("max")
+    gui["Track the log"].click()
+    play_out(f)
+    ends = np.array([w.stop - 1 for w in st.tracker.windows])
+    tracked = np.hypot(*(np.asarray(st.poses)[:, :2] - truth.pose[ends, :2]).T)
+    odometry = np.hypot(*(np.asarray(st.odometry)[:, :2] - truth.pose[ends, :2]).T)
+    assert odometry.max() > 0.3  # the drift shows ...
+    assert np.sqrt(np.mean(tracked**2)) < 0.5 * np.sqrt(np.mean(odometry**2))  # ... corrected
+    # The two trails on the scene are these two runs.
+    np.testing.assert_allclose(
+        rec.nodes["odometry_trail"][:, 1, :2], np.asarray(st.odometry)[1:, :2], atol=1e-5
+    )
+
+
 def test_the_run_never_holds_the_worker() -> None:
     """At max speed one window is matched per worker turn: a command posted mid-run waits at
     most about one window, not the run."""
@@ -261,5 +350,8 @@ def test_box_segments_outline_each_change() -> None:
     assert draw.box_segments(np.zeros((0, 2)), np.zeros((0, 2))).shape == (0, 2, 3)
     with pytest.raises(ValueError, match="sizes"):
         draw.box_segments([[0.0, 0.0]], [[1.0, 1.0], [2.0, 2.0]])
+    pts = draw.padded(draw.lift([[1.0, 2.0]] * 70, 0.5), hidden_z=-1e3)
+    assert pts.shape == (128, 3) and np.all(pts[:70, 2] == 0.5) and np.all(pts[70:, 2] == -1e3)
+    assert draw.padded(np.zeros((0, 3))).shape == (64, 3)
     assert draw.format_track_status(3, 40, 0.925, 1) == "Window 3/40 · matched 92% · 1 change"
     assert draw.format_track_status(0, 0, 0.0, 2).endswith("0% · 2 changes")

@@ -2,8 +2,9 @@
 
 Its own inspector on the floor (the main browser module's runs on the room), driven like a user:
 train a short map, press *Track the log*, watch the tracked pose move and the status line
-advance at x4, pause, then finish at full speed, with a second tab following. Screenshots go to
-``test-artifacts/`` as the other browser tests' do.
+advance at x4, pause, then finish at full speed. (Every tab shows the same panel and scene: the
+folder is built on the server's GUI, as every other; ``test_app_browser.py`` checks a second
+tab.) Screenshots go to ``test-artifacts/`` as the other browser tests' do.
 """
 
 from __future__ import annotations
@@ -22,9 +23,6 @@ from conftest import skip_without_chromium
 from benchmarks._browser import launch, open_inspector, set_number, wait_for, wait_text
 
 pytestmark = pytest.mark.browser
-# Until the track branch (hecmap.tracking, issue 15) is merged, there is nothing to track with.
-pytest.importorskip("hecmap.tracking", reason="hecmap.tracking (the track branch) not merged yet")
-
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 WINDOW = re.compile(r"^Window (\d+)/(\d+) · matched (\d+)% · (\d+) changes?")
 
@@ -74,7 +72,6 @@ def choose(page: Any, label: str, option: str) -> None:
 
 def test_train_the_floor_then_track_its_log(floor_app: Any, browser: Any) -> None:
     page = open_inspector(browser, floor_app.server.get_port(), settle=2.0)
-    other = None
     try:
         wait_text(page, r"floor · sonar · \d+ points", 20)
         track = page.get_by_role("button", name="Track the log")
@@ -97,22 +94,20 @@ def test_train_the_floor_then_track_its_log(floor_app: Any, browser: Any) -> Non
         first, n = wait_for(lambda: window_of(page) if window_of(page)[0] >= 1 else None, 60)
         first_s = time.monotonic() - t0
         before = pose_drawn(floor_app)
-        wait_for(lambda: window_of(page)[0] >= first + 2, timeout=30)
-        after = pose_drawn(floor_app)
-        assert n > 20 and before.shape == after.shape
-        moved = float(np.hypot(*(after[0, 0, :2] - before[0, 0, :2])))
-        assert moved > 0.05, moved
+        # The robot glyph moves (or turns) with the next window, and the page says so.
+        wait_for(lambda: float(np.abs(pose_drawn(floor_app) - before).max()) > 0.05, 30)
+        wait_for(lambda: window_of(page)[0] > first, timeout=30)
+        assert n > 20
         assert drawn(floor_app.canvas, "track_trail") >= first + 1
         assert drawn(floor_app.canvas, "odometry_pose") > 0
         shot(page, "01-x4")
-        # Pause holds the run; another tab shows the same line.
-        page.get_by_role("button", name="Pause track", exact=True).click()
+        # Pause (the T key) holds the run.
+        page.locator("body").click(position={"x": 5, "y": 5})  # the keyboard to the page
+        page.keyboard.press("t")
         wait_text(page, r"^Window \d+/\d+ .*· paused", 10)
         held = window_of(page)[0]
         time.sleep(1.0)
         assert window_of(page)[0] == held
-        other = open_inspector(browser, floor_app.server.get_port(), settle=1.0)
-        wait_text(other, rf"^Window {held}/{n} .*· paused", 20)
         # Full speed to the end.
         choose(page, "Track speed", "max")
         wait_for(lambda: floor_app.features.tracking.state.speed == float("inf"), timeout=5)
@@ -120,7 +115,6 @@ def test_train_the_floor_then_track_its_log(floor_app: Any, browser: Any) -> Non
         page.get_by_role("button", name="Play track", exact=True).click()
         line = wait_text(page, rf"^Window {n}/{n} · matched \d+% .*· done", 180)
         rest_s = time.monotonic() - t1
-        wait_text(other, rf"^Window {n}/{n} · matched \d+% .*· done", 20)
         matched = int(WINDOW.match(line).group(3))  # type: ignore[union-attr]
         assert matched >= 80, line  # the floor's own log through its own map
         assert drawn(floor_app.canvas, "track_trail") == n - 1
@@ -130,6 +124,4 @@ def test_train_the_floor_then_track_its_log(floor_app: Any, browser: Any) -> Non
             f"{n - held} windows at max in {rest_s:.1f} s ({line})"
         )
     finally:
-        if other is not None:
-            other.close()
         page.close()

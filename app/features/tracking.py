@@ -16,7 +16,7 @@ never waits for the run. The status line gives ``Window i/N · matched ... · ch
 
 from __future__ import annotations
 
-import copy
+import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -86,6 +86,7 @@ class Tracking:
         self.state = TrackingState()
         self._emitting = False  # this feature is announcing a map it learned
         self._data_log: Any = None  # the session's log, as last seen
+        self._sent: dict[str, Any] = {}  # what the rarely changing layers last showed
         session.data_changed.connect(self._on_data)
         session.map_changed.connect(self._on_map)
         session.add_ticker(self.tick)
@@ -159,7 +160,9 @@ class Tracking:
             t.run_to_end()  # learning updates a finished model (as an upload does)
         self._stop_run()
         self._clear_scene()
-        target = copy.deepcopy(s.model) if st.learn else self._map()
+        # Learning: the tracker learns on its own copy of the model (its ``map``), shown as it
+        # changes; the model it started from is left as it was.
+        target = s.model if st.learn else self._map()
         st.tracker = iter_track(target, st.log, update=st.learn)
         st.n_windows = int(st.tracker.n_windows)
         st.learning = st.learn
@@ -174,8 +177,7 @@ class Tracking:
             self.start()
             return
         if playing and not st.playing:
-            st.clock_wall = time.perf_counter()
-            st.clock_log = float(st.last.time) if st.last is not None else _first_time(st.log)
+            st.clock_wall, st.clock_log = time.perf_counter(), self._shown_time()
         was = st.playing
         st.playing = bool(playing)
         if was and not st.playing and st.map_updates:
@@ -224,11 +226,15 @@ class Tracking:
         if not np.isfinite(st.speed):
             self._show(st.pending, draw_now=now - st.last_draw_at >= 1.0 / MAX_REDRAW_HZ)
             return 0.0
-        due = st.clock_wall + (float(st.pending.time) - st.clock_log) / st.speed
+        at = float(st.pending.time)
+        if not np.isfinite(at):  # a window without a time (no readings): show it at once
+            self._show(st.pending, draw_now=True)
+            return 0.0
+        due = st.clock_wall + (at - st.clock_log) / st.speed
         if now < due:
             return due - now
         if now - due > MAX_LAG_SECONDS:  # matching is slower than the clock: go on from here
-            st.clock_wall, st.clock_log = now, float(st.pending.time)
+            st.clock_wall, st.clock_log = now, at
         self._show(st.pending, draw_now=True)
         return 0.0
 
@@ -276,21 +282,18 @@ class Tracking:
         )
 
     def _follow_map(self, playing: bool) -> None:
-        """While learning: when the tracker's map changed, make it the session's map."""
-        model = self.state.tracker.map
-        nodes = model.nodes_
-        current = self.session.nodes
-        if current is not None and nodes.means.shape == current.means.shape:
-            if np.array_equal(nodes.means, current.means) and np.array_equal(
-                nodes.covariances, current.covariances
-            ):
-                if not playing and self.state.map_updates:
-                    self._announce_map(playing=False)
-                return
-        self.state.map_updates += 1
+        """While learning: when the tracker updated its map, make that the session's map (drawn
+        by *Training*); at the end (``playing`` False) the followers hear it has settled."""
+        st = self.state
+        updates = int(st.tracker.updates)
+        if updates == st.map_updates:
+            if not playing and updates:
+                self._announce_map(playing=False)
+            return
+        st.map_updates = updates
         self._emitting = True
         try:
-            self.training.show_model(model, playing=playing)
+            self.training.show_model(st.tracker.map, playing=playing)
         finally:
             self._emitting = False
 
@@ -304,48 +307,45 @@ class Tracking:
 
     # -- drawing -------------------------------------------------------------------------------
     def _draw(self) -> None:
+        """The run so far on the scene; the layers that rarely change (the crosses, the changes'
+        boxes) are only sent when they did."""
         st, c = self.state, self.session.canvas
         st.last_draw_at = time.perf_counter()
         w = st.last
         if w is None:
             return
-        poses, odo = np.asarray(st.poses), np.asarray(st.odometry)
-        c.segments(
-            "track_trail", draw.polyline_segments(poses[:, :2], style.TRACK_TRAIL.z),
-            style.TRACK_TRAIL,
-        )  # fmt: skip
-        c.segments(
-            "odometry_trail", draw.polyline_segments(odo[:, :2], style.ODOMETRY_TRAIL.z),
-            style.ODOMETRY_TRAIL,
-        )  # fmt: skip
-        c.segments(
-            "track_pose", draw.robot_segments(w.pose, style.ROBOT_RADIUS, style.TRACKED.z),
-            style.TRACKED,
-        )  # fmt: skip
-        c.segments(
-            "odometry_pose", draw.robot_segments(w.odometry, style.ROBOT_RADIUS, style.ODOMETRY.z),
-            style.ODOMETRY,
-        )  # fmt: skip
+        for name, poses, lines in (
+            ("track_trail", st.poses, style.TRACK_TRAIL),
+            ("odometry_trail", st.odometry, style.ODOMETRY_TRAIL),
+        ):
+            c.segments(name, draw.polyline_segments(np.asarray(poses)[:, :2], lines.z), lines)
+        for name, pose, lines in (
+            ("track_pose", w.pose, style.TRACKED),
+            ("odometry_pose", w.odometry, style.ODOMETRY),
+        ):
+            c.segments(name, draw.robot_segments(pose, style.ROBOT_RADIUS, lines.z), lines)
         points = np.asarray(w.points, dtype=np.float64).reshape(-1, 2)
         explained = points[~np.asarray(w.novelty, dtype=bool)]
-        c.points("track_scan", draw.lift(explained, style.TRACK_SCAN.z), style.TRACK_SCAN)
         novelty = np.concatenate(list(st.novelty), axis=0) if st.novelty else np.zeros((0, 2))
-        c.points("novelty", draw.lift(novelty, style.NOVELTY.z), style.NOVELTY)
-        c.segments(
-            "unmatched",
-            draw.cross_segments(np.asarray(st.unmatched).reshape(-1, 2), style.UNMATCHED_SIZE,
-                                style.UNMATCHED.z),
-            style.UNMATCHED,
-        )  # fmt: skip
-        for kind, paint in (("added", style.CHANGE_ADDED), ("removed", style.CHANGE_REMOVED)):
-            mine = [ch for ch in st.changes if ch.kind == kind]
-            centres = np.asarray([ch.center for ch in mine], dtype=np.float64).reshape(-1, 2)
-            sizes = np.asarray([ch.size for ch in mine], dtype=np.float64).reshape(-1, 2)
-            c.segments(
-                f"changes_{kind}",
-                draw.box_segments(centres, sizes + 2 * style.CHANGE_MARGIN, paint.z),
-                paint,
-            )
+        for name, xy, dots in (
+            ("track_scan", explained, style.TRACK_SCAN),
+            ("novelty", novelty, style.NOVELTY),
+        ):
+            c.points(name, draw.padded(draw.lift(xy, dots.z), hidden_z=style.HIDDEN_Z), dots)
+        if self._sent.get("unmatched") != len(st.unmatched):
+            self._sent["unmatched"] = len(st.unmatched)
+            crosses = np.asarray(st.unmatched).reshape(-1, 2)
+            seg = draw.cross_segments(crosses, style.UNMATCHED_SIZE, style.UNMATCHED.z)
+            c.segments("unmatched", seg, style.UNMATCHED)
+        key = tuple((ch.kind, *map(float, ch.center), *map(float, ch.size)) for ch in st.changes)
+        if self._sent.get("changes") != key:
+            self._sent["changes"] = key
+            for kind, paint in (("added", style.CHANGE_ADDED), ("removed", style.CHANGE_REMOVED)):
+                mine = [ch for ch in st.changes if ch.kind == kind]
+                centres = np.asarray([ch.center for ch in mine], dtype=np.float64).reshape(-1, 2)
+                sizes = np.asarray([ch.size for ch in mine], dtype=np.float64).reshape(-1, 2)
+                seg = draw.box_segments(centres, sizes + 2 * style.CHANGE_MARGIN, paint.z)
+                c.segments(f"changes_{kind}", seg, paint)
 
     def _clear_scene(self) -> None:
         st, c = self.state, self.session.canvas
@@ -353,10 +353,11 @@ class Tracking:
         st.last, st.pending, st.changes = None, None, ()
         st.poses, st.odometry, st.unmatched = [], [], []
         st.novelty.clear()
+        self._sent.clear()
         for name, lines in _LINE_LAYERS:
             c.segments(name, draw.EMPTY_SEGMENTS, lines)
         for name, dots in _DOT_LAYERS:
-            c.points(name, draw.lift(np.zeros((0, 2)), style.HIDDEN_Z), dots)
+            c.points(name, draw.padded(np.zeros((0, 3)), hidden_z=style.HIDDEN_Z), dots)
 
     # -- the panel's text ----------------------------------------------------------------------
     def _summary(self) -> str:
@@ -384,7 +385,7 @@ class Tracking:
             return
         line = self._summary()
         if st.last is not None:
-            line += f" · t {float(st.last.time) - _first_time(st.log):.1f} s"
+            line += f" · t {self._shown_time() - _first_time(st.log):.1f} s"
         line += " · done" if st.finished else " · playing" if st.playing else " · paused"
         if st.last is not None and not st.last.matched:
             line += f"\n\nWindow {st.last.index} not matched: {st.last.reason}"
@@ -427,10 +428,17 @@ class Tracking:
         return s.nodes
 
     def _clock_now(self) -> float:
+        """Where the playback clock stands (log seconds)."""
         st = self.state
         if not np.isfinite(st.speed):
-            return float(st.last.time) if st.last is not None else _first_time(st.log)
+            return self._shown_time()
         return st.clock_log + (time.perf_counter() - st.clock_wall) * st.speed
+
+    def _shown_time(self) -> float:
+        """The log time of the last window shown (the log's start before the first)."""
+        st = self.state
+        t = float(st.last.time) if st.last is not None else math.nan
+        return t if math.isfinite(t) else _first_time(st.log)
 
 
 _LINE_LAYERS = (
