@@ -20,7 +20,14 @@ import pytest
 from app_fakes import drawn
 from conftest import skip_without_chromium
 
-from benchmarks._browser import launch, open_inspector, set_number, wait_for, wait_text
+from benchmarks._browser import (
+    dismiss_webgl_notice,
+    launch,
+    open_inspector,
+    set_number,
+    wait_for,
+    wait_text,
+)
 
 pytestmark = pytest.mark.browser
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
@@ -50,6 +57,7 @@ def browser() -> Iterator[Any]:
 
 def shot(page: Any, name: str) -> None:
     ARTIFACTS.mkdir(exist_ok=True)
+    dismiss_webgl_notice(page)  # it can come late on a loaded machine
     page.screenshot(path=str(ARTIFACTS / f"app-track-{name}.png"))
 
 
