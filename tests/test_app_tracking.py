@@ -201,8 +201,15 @@ def test_an_uploaded_log_is_tracked_and_a_bad_one_changes_nothing(tmp_path: Path
     with pytest.raises(ValueError, match="no map yet"):
         f.files.apply(parse_upload("run2.log", content, action), 2)
     assert st.log is f.session.data.log and not st.uploaded
+    gui["Epochs"].set(30)
+    gui["Run"].click("Reset")
     f.training.run_to_end()
     means = f.session.nodes.means.copy()
+    gui["Track speed"].set("max")
+    gui["Track the log"].click()  # a run of the loaded log in progress
+    for _ in range(3):
+        f.session.tick()
+    tracker, shown = st.tracker, st.shown
     # Bad files: refused by the parser, or by the tracker's check; the map and the run stay.
     with pytest.raises(ValueError, match=r"^evil\.log"):
         parse_upload("../x/evil.log", b"\x00\xff not a log" * 40, action)
@@ -210,22 +217,37 @@ def test_an_uploaded_log_is_tracked_and_a_bad_one_changes_nothing(tmp_path: Path
     points.write_text("".join(f"{x} {x / 2}\n" for x in range(50)))
     with pytest.raises(ValueError, match="no robot poses"):
         f.files.apply(parse_upload("flat.xy", points.read_bytes(), action), 2)
-    assert st.log is f.session.data.log and st.tracker is None
+    assert st.log is f.session.data.log and st.source == "room" and not st.uploaded
+    assert st.tracker is tracker and st.shown == shown and st.playing
     assert np.array_equal(f.session.nodes.means, means)
     # A good one: tracked at once, through the map (which does not change).
-    gui["Track speed"].set("max")
     f.files.apply(parse_upload("run2.log", content, action), 2)
     assert st.uploaded and st.source == "run2.log" and st.playing
     assert f.tracking.source_text.content == "Log to track: **run2.log** (uploaded to track)"
     assert rec.notes[-1][:3] == ("Tracking", f"run2.log: {st.n_windows} windows", 2)
     play_out(f)
     assert st.finished and st.shown == st.n_windows and st.matched / st.shown > 0.8
-    truth = run.pose[np.minimum(np.asarray([w.stop - 1 for w in [st.last]]), len(run) - 1)][0]
+    truth = run.pose[st.last.stop - 1]  # the run's own poses are exact
     assert np.hypot(*(st.last.pose[:2] - truth[:2])) < 0.3
     assert np.array_equal(f.session.nodes.means, means) and f.session.data.points.shape[0] > 0
     # Points added to the map keep the uploaded log as the one to track.
     f.files.apply(parse_upload("run2.log", content, "add to map"), 2)
     assert st.uploaded and st.source == "run2.log"
+
+
+def test_a_tracker_error_stops_the_run_and_is_reported_once() -> None:
+    f, _, gui = trained()
+    st = f.tracking.state
+    gui["Track the log"].click()
+
+    class Broken:
+        def __next__(self) -> Any:
+            raise ValueError("window 0: broken on purpose")
+
+    st.tracker = Broken()
+    with pytest.raises(ValueError, match="broken on purpose"):
+        f.tracking.tick()  # the worker makes it one notification
+    assert not st.playing and f.tracking.tick() is None  # and does not hear it again
 
 
 def changed_room() -> Any:
@@ -259,10 +281,9 @@ def test_learn_changes_outlines_the_new_box_and_redraws_the_map_it_learns() -> N
     run = simulate_log(changed_room(), seed=4)
     heard: list[MapChange] = []
     s.map_changed.connect(heard.append)
-    f.tracking.set_log("changed.log", run)
     gui["Track speed"].set("max")
     gui["Learn changes"].set(True)
-    gui["Track the log"].click()
+    f.tracking.track_log("changed.log", run)
     play_out(f)
     added = [c for c in st.changes if c.kind == "added"]
     assert added, st.changes
@@ -296,9 +317,8 @@ def test_a_drifting_run_shows_odometry_wander_off_while_tracking_holds() -> None
     truth = simulate_log(plan, seed=3)
     drifting = simulate_log(plan, odometry_drift=0.05, seed=3)  # the same run, drifting poses
     assert np.allclose(truth.range, drifting.range)
-    f.tracking.set_log("drift.log", drifting)
     gui["Track speed"].set("max")
-    gui["Track the log"].click()
+    f.tracking.track_log("drift.log", drifting)
     play_out(f)
     ends = np.array([w.stop - 1 for w in st.tracker.windows])
     tracked = np.hypot(*(np.asarray(st.poses)[:, :2] - truth.pose[ends, :2]).T)

@@ -268,8 +268,7 @@ class Files:
             log = parsed.log
             if log.kind == "laser" and self.emulate:  # as the map's own log was
                 log = emulate_sonar(log)
-            self.tracking.set_log(parsed.name, log)  # raises, nothing changed, if untrackable
-            self.tracking.start()
+            self.tracking.track_log(parsed.name, log)  # raises, nothing changed, if untrackable
             s.canvas.notify(
                 "Tracking", f"{parsed.name}: {self.tracking.state.n_windows} windows", client_id,
                 False,

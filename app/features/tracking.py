@@ -133,41 +133,40 @@ class Tracking:
             post(lambda: self.set_learn(on), "learn changes", client_of(event), "learn")
 
     # -- commands ------------------------------------------------------------------------------
-    def set_log(self, source: str, log: Any) -> None:
-        """Track ``log`` (named ``source``, e.g. an upload) from now on, instead of the loaded
-        log; raises, changing nothing, for a log with nothing to track."""
-        _check_trackable(source, log)
-        self._stop_run()
-        st = self.state
-        st.source, st.log, st.uploaded = source, log, True
-        self._clear_scene()
-        self._refresh()
-
     def start(self) -> None:
-        """Track the log from its first window (a run in progress starts over)."""
+        """*Track the log*: track the log to track from its first window (a run in progress
+        starts over)."""
+        self._begin(self.state.source, self.state.log, self.state.uploaded)
+
+    def track_log(self, source: str, log: Any) -> None:
+        """Track ``log`` (named ``source``: an upload) now, and from now on instead of the
+        loaded log; raises before any change when there is no map or nothing to track."""
+        self._begin(source, log, True)
+
+    def _begin(self, source: str, log: Any, uploaded: bool) -> None:
         from hecmap.tracking import iter_track
 
         st, s = self.state, self.session
         if not s.fitted or s.nodes is None:
             raise ValueError("no map yet: train one (Play or Step) before tracking a log")
-        if st.log is None:
+        if log is None:
             raise ValueError("no log to track: load or upload one")
-        _check_trackable(st.source, st.log)
+        _check_trackable(source, log)
         t = self.training
         if t.state.playing:
             t.set_playing(False)  # the map holds still while the run is matched against it
         if st.learn and t.state.fit_iter is not None:
             t.run_to_end()  # learning updates a finished model (as an upload does)
-        self._stop_run()
-        self._clear_scene()
         # Learning: the tracker learns on its own copy of the model (its ``map``), shown as it
         # changes; the model it started from is left as it was.
-        target = s.model if st.learn else self._map()
-        st.tracker = iter_track(target, st.log, update=st.learn)
-        st.n_windows = int(st.tracker.n_windows)
+        tracker = iter_track(s.model if st.learn else self._map(), log, update=st.learn)
+        self._stop_run()
+        self._clear_scene()
+        st.source, st.log, st.uploaded = source, log, uploaded
+        st.tracker, st.n_windows = tracker, int(tracker.n_windows)
         st.learning = st.learn
         st.playing, st.finished = True, False
-        st.clock_wall, st.clock_log = time.perf_counter(), _first_time(st.log)
+        st.clock_wall, st.clock_log = time.perf_counter(), _first_time(log)
         self._refresh()
 
     def set_playing(self, playing: bool) -> None:
@@ -201,19 +200,6 @@ class Tracking:
         self.state.learn = bool(on)
         self._refresh()
 
-    def run_to_end(self) -> int:
-        """Match and show every remaining window at once (no pacing); returns how many."""
-        n = 0
-        self.state.playing = self.state.tracker is not None and not self.state.finished
-        while self.state.playing:
-            if self._advance() is None:
-                break
-            self._show(self.state.pending, draw_now=False)
-            n += 1
-        self._draw()
-        self._refresh()
-        return n
-
     # -- playback ------------------------------------------------------------------------------
     def tick(self) -> float | None:
         """One window per worker turn: match the next one ahead, show it when the clock says."""
@@ -246,6 +232,10 @@ class Tracking:
         except StopIteration:
             self._finish()
             return None
+        except Exception:  # reported once (a notification), not on every turn after
+            st.playing = False
+            self._refresh()
+            raise
         return st.pending
 
     def _show(self, window: Any, draw_now: bool) -> None:
