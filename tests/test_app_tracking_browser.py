@@ -99,6 +99,8 @@ def test_train_the_floor_then_track_its_log(floor_app: Any, browser: Any) -> Non
         wait_for(lambda: floor_app.features.tracking.state.speed == 4.0, timeout=5)
         t0 = time.monotonic()
         track.click()
+        wait_for(lambda: floor_app.features.tracking.state.shown >= 1, timeout=60)
+        server_s = time.monotonic() - t0
         first, n = wait_for(lambda: window_of(page) if window_of(page)[0] >= 1 else None, 60)
         first_s = time.monotonic() - t0
         before = pose_drawn(floor_app)
@@ -128,7 +130,8 @@ def test_train_the_floor_then_track_its_log(floor_app: Any, browser: Any) -> Non
         assert drawn(floor_app.canvas, "track_trail") == n - 1
         shot(page, "02-done")
         print(
-            f"track the floor: first window shown {first_s:.2f} s after the click; "
+            f"track the floor: first window drawn {server_s:.2f} s (server), shown "
+            f"{first_s:.2f} s (page) after the click; "
             f"{n - held} windows at max in {rest_s:.1f} s ({line})"
         )
     finally:
