@@ -33,6 +33,7 @@ APP = Path(__file__).resolve().parent.parent / "app"
         ("training", ["Training", "Parameters (applied on Reset)"]),
         ("planning", ["Confidence & planning"]),
         ("localize", ["Localize"]),
+        ("tracking", ["Tracking"]),
         ("view", ["View"]),
         ("files", ["Files"]),
     ],
