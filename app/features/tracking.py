@@ -5,7 +5,10 @@ uploaded with *Upload does: track this log through the map*) and plays the run o
 tracked pose and the odometry-only pose side by side (two robots and their trails), each window's
 points (the ones the map does not explain, the novelty, highlighted), the changes found so far
 outlined, and windows that could not be matched crossed. With *Learn changes* the tracker updates
-the map with the changed points as it goes (``update=True``) and the ellipses are redrawn.
+its own copy of the map with the changed points as it goes (``update=True``); that copy becomes
+the session's map, drawn by *Training* (:meth:`~app.features.training.Training.show_model`), and
+the followers hear of it (``"epoch"`` while playing, ``"settled"`` at a pause or the end). The
+map holds still during a run: *Track the log* pauses training, and an epoch pauses the run.
 
 Playback: *Play track* / *Pause track* and a speed, real time (x1: a window is shown when the
 log's clock reaches its time), x4, or as fast as the windows are matched (max, drawn at most 30
