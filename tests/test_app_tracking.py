@@ -227,7 +227,7 @@ def test_an_uploaded_log_is_tracked_and_a_bad_one_changes_nothing(tmp_path: Path
     assert rec.notes[-1][:3] == ("Tracking", f"run2.log: {st.n_windows} windows", 2)
     play_out(f)
     assert st.finished and st.shown == st.n_windows and st.matched / st.shown > 0.8
-    truth = run.pose[st.last.stop - 1]  # the run's own poses are exact
+    truth = run.pose[st.last.ref]  # the run's own poses are exact
     assert np.hypot(*(st.last.pose[:2] - truth[:2])) < 0.3
     assert np.array_equal(f.session.nodes.means, means) and f.session.data.points.shape[0] > 0
     # Points added to the map keep the uploaded log as the one to track.
@@ -320,7 +320,7 @@ def test_a_drifting_run_shows_odometry_wander_off_while_tracking_holds() -> None
     gui["Track speed"].set("max")
     f.tracking.track_log("drift.log", drifting)
     play_out(f)
-    ends = np.array([w.stop - 1 for w in st.tracker.windows])
+    ends = np.array([w.ref for w in st.tracker.windows])
     tracked = np.hypot(*(np.asarray(st.poses)[:, :2] - truth.pose[ends, :2]).T)
     odometry = np.hypot(*(np.asarray(st.odometry)[:, :2] - truth.pose[ends, :2]).T)
     assert odometry.max() > 0.3  # the drift shows ...
