@@ -62,6 +62,7 @@ import numpy.typing as npt
 from scipy import special
 from shapely.geometry import MultiPolygon, Polygon
 
+from hecmap.calibration import Calibration
 from hecmap.compactness import LAWS, grouped_ks
 from hecmap.levels import DEFAULT_DETAIL_POINTS, DEFAULT_LEVELS
 from hecmap.nodes import Nodes, principal_axes
@@ -923,7 +924,8 @@ class HECKohonen:
     retained_per_node : int, default 32
         Points kept per node (a seeded subsample) for :meth:`update`.
     update_epochs : int, default 5
-        Epochs :meth:`update` runs on new plus retained points.
+        Epochs :meth:`update` runs on the new points plus the retained ones (which stand for
+        the old points of their nodes).
     chunk_size : int, default 65536
         Points per block when scoring distances (bounds memory on big logs).
     bin_size : float or None, default None
@@ -961,6 +963,8 @@ class HECKohonen:
     retained_labels_ : (R,) int64
     n_features_in_ : int
     history_ : list of EpochStats
+    last_update_ : UpdateStats
+        What the last :meth:`update` did with its points (set by :meth:`update`).
     nodes_ : hecmap.nodes.Nodes
         Level 0 (the same nodes as ``means_``, ``covariances_``, ``counts_``), calibrated.
     levels_ : tuple of hecmap.nodes.Nodes
@@ -1283,9 +1287,10 @@ class HECKohonen:
 
         ``X_new`` may be empty (``(0, d)``: only ``gone`` and ``explored`` apply). ``explored``:
         the readings ``X_new`` came from (a :class:`hecmap.log.SonarLog`) or their swept area (a
-        shapely polygon), added to the map's ``explored_`` space. The levels of detail are
-        rebuilt from the same data; ``last_update_`` (an :class:`UpdateStats`) says what
-        happened to the points.
+        shapely polygon), added to the map's ``explored_`` space. The levels of detail of every
+        old node that did not divide are kept, grown by its new points; new nodes and daughters
+        get theirs from the update's data (:func:`hecmap.levels.update_levels`).
+        ``last_update_`` (an :class:`UpdateStats`) says what happened to the points.
         """
         t0 = time.perf_counter()
         self._check_fitted()
@@ -1295,13 +1300,20 @@ class HECKohonen:
             raise ValueError(f"far must be a contour level strictly between 0 and 1, got {far!r}")
         self._ensure_private()
         before = int(self.means_.shape[0])
-        removed = 0
-        if gone is not None:
-            removed = self._remove_nodes(_node_mask(gone, before))
+        mask = None if gone is None else _node_mask(gone, before)
         _check_span(
             np.concatenate([X_new, self.means_]), float(self.eps), "X_new with the map", NODE_SLACK
         )
-        away = self._far(X_new, float(far))
+        # everything is checked: from here on the map changes
+        old_levels = self._current_levels()
+        calibration = self.nodes_.calibration
+        origin = np.arange(before)  # each node's index in old_levels
+        removed = 0
+        if mask is not None:
+            removed = self._remove_nodes(mask)
+            origin = origin[~mask]
+        ref = (self.means_, self.covariances_, self.counts_)
+        away = self._far(X_new, float(far), calibration)
         seed = np.zeros(away.shape, dtype=bool)
         if away.sum() >= int(self.prune_below):
             seed[away] = self._dense(X_new[away])
@@ -1311,6 +1323,7 @@ class HECKohonen:
         seeded[seed] = owner >= 0
         data = self._bind_update(X_new[~away], X_new[seed][owner >= 0], owner[owner >= 0], k_old)
         rho = float(self.rho_)
+        pin0 = cast(npt.NDArray[np.intp], data.pin).copy()
         epochs = [self._epoch(data, rho=rho, beta=0.0) for _ in range(int(self.update_epochs))]
         if explored is not None:
             from hecmap import explored as explored_module
@@ -1319,10 +1332,19 @@ class HECKohonen:
             if not isinstance(explored, Polygon | MultiPolygon):
                 more = explored_module.swept_area(explored)
             self.explored_ = explored_module.grow(getattr(self, "explored_", None), more)
+        self._restore_unchanged(*ref)
         labels = self.predict(data.X)
         pin = cast(npt.NDArray[np.intp], data.pin)
         labels[pin >= 0] = pin[pin >= 0]
-        self._fit_levels(data, labels)
+        if old_levels is not None:  # the old nodes that did not divide keep their finer levels
+            stand_in = (pin0 >= 0) & (pin0 < k_old)
+            divided = np.zeros(k_old, dtype=bool)
+            divided[pin0[stand_in & (pin != pin0)]] = True
+            same = np.full(self.means_.shape[0], -1, dtype=np.intp)
+            same[:k_old] = np.where(divided, -1, origin)
+            self._fit_levels(data, labels, (old_levels, same, ~stand_in))
+        else:
+            self._fit_levels(data, labels)
         n_far = int(away.sum())
         self.last_update_ = UpdateStats(
             points=int(X_new.shape[0]),
@@ -1339,6 +1361,21 @@ class HECKohonen:
             seconds=time.perf_counter() - t0,
         )
         return self
+
+    def _restore_unchanged(self, means: FloatArray, covs: FloatArray, counts: IntArray) -> None:
+        """After an update's epochs: the old nodes (the first ``len(means)`` slots, where they
+        stay) that came back with their count and, to rounding (1e-6 of their size), their
+        mean and covariance get their old values back exactly."""
+        k = means.shape[0]
+        scale = np.sqrt(np.trace(covs, axis1=1, axis2=2))
+        dm = np.linalg.norm(self.means_[:k] - means, axis=1)
+        dc = np.linalg.norm(self.covariances_[:k] - covs, axis=(1, 2))
+        same_k = (np.asarray(self.counts_[:k]) == counts) & (dm <= 1e-6 * scale)
+        same_k &= dc <= 1e-6 * scale**2
+        if same_k.any():
+            self.means_, self.covariances_ = self.means_.copy(), self.covariances_.copy()
+            self.means_[:k][same_k] = means[same_k]
+            self.covariances_[:k][same_k] = covs[same_k]
 
     def _check_new(self, X_new: npt.ArrayLike) -> FloatArray:
         """``X_new`` checked like ``X``, except that it may have no rows."""
@@ -1373,9 +1410,11 @@ class HECKohonen:
         )
         return n
 
-    def _far(self, X: FloatArray, p: float = FAR_LEVEL) -> npt.NDArray[np.bool_]:
-        """Which points lie outside every node's ``p``-contour (calibrated once the levels are
-        built, else chi²(d))."""
+    def _far(
+        self, X: FloatArray, p: float = FAR_LEVEL, calibration: Calibration | None = None
+    ) -> npt.NDArray[np.bool_]:
+        """Which points lie outside every node's ``p``-contour (with ``calibration``, default the
+        map's own once its levels are built, else chi²(d))."""
         if X.shape[0] == 0:
             return np.zeros(0, dtype=bool)
         nodes = self.nodes_
@@ -1387,7 +1426,7 @@ class HECKohonen:
         step = _score_rows(coef.shape[1], int(self.chunk_size))
         for s in range(0, X.shape[0], step):
             d2[s : s + step] = _winners(_features(X[s : s + step] - origin), coef, step)[1]
-        cal = nodes.calibration
+        cal = nodes.calibration if calibration is None else calibration
         level = special.chdtr(X.shape[1], d2) if cal is None else cal.level(d2)
         return np.asarray(level > p)
 
@@ -1462,30 +1501,40 @@ class HECKohonen:
 
     # -- levels of detail ---------------------------------------------------------------------
 
-    def _fit_levels(self, data: _Data, labels: npt.NDArray[np.intp] | None = None) -> None:
+    def _fit_levels(
+        self,
+        data: _Data,
+        labels: npt.NDArray[np.intp] | None = None,
+        keep: tuple[tuple[Nodes, ...], npt.NDArray[np.intp], npt.NDArray[np.bool_]] | None = None,
+    ) -> None:
         """Build every level of detail from the bound data (its representatives, weighted),
-        each in its level-0 node ``labels`` (default: its winner)."""
-        from hecmap.levels import attach_levels, fit_levels
+        each in its level-0 node ``labels`` (default: its winner). With ``keep = (old levels,
+        same, fresh)`` the nodes that continue old ones keep their finer levels, grown by the
+        fresh points (:func:`hecmap.levels.update_levels`)."""
+        from hecmap.levels import attach_levels, fit_levels, update_levels
 
         level0 = Nodes(self.means_, self.covariances_, self.counts_)
         grows = self.mitosis and self._fixed_rho is None
         sizes = tuple(int(m) for m in self.levels) if grows else ()
         detail = None if not grows or self.detail_points is None else int(self.detail_points)
         weights = data.FT[-1]
-        levels, _ = fit_levels(
-            data.X,
-            self.predict(data.X) if labels is None else labels,
-            level0,
-            sizes,
-            detail,
-            weights=None if np.all(weights == 1.0) else weights,
-            eps=float(self.eps),
-            alpha=float(self.alpha),
-            calibrated=bool(self.calibrated),
-            law=str(self.law),
-            split_radius=float(self.split_radius),
-            max_nodes=4 * int(self.max_nodes),
-        )
+        options: dict[str, Any] = {
+            "weights": None if np.all(weights == 1.0) else weights,
+            "eps": float(self.eps),
+            "alpha": float(self.alpha),
+            "calibrated": bool(self.calibrated),
+            "law": str(self.law),
+            "split_radius": float(self.split_radius),
+            "max_nodes": 4 * int(self.max_nodes),
+        }
+        lab = self.predict(data.X) if labels is None else labels
+        if keep is None:
+            levels, _ = fit_levels(data.X, lab, level0, sizes, detail, **options)
+        else:
+            old, same, fresh = keep
+            levels = update_levels(
+                old, level0, same, data.X, lab, sizes, detail, fresh=fresh, **options
+            )
         attach_levels(self, levels)
 
     @property
