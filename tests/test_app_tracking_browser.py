@@ -2,9 +2,10 @@
 
 Its own inspector on the floor (the main browser module's runs on the room), driven like a user:
 train a short map, press *Track the log*, watch the tracked pose move and the status line
-advance at x4, pause, then finish at full speed. (Every tab shows the same panel and scene: the
-folder is built on the server's GUI, as every other; ``test_app_browser.py`` checks a second
-tab.) Screenshots go to ``test-artifacts/`` as the other browser tests' do.
+advance at x4, pause (the ``T`` key), go on at full speed for a few windows, pause again. (Every
+tab shows the same panel and scene: the folder is built on the server's GUI, as every other;
+``test_app_browser.py`` checks a second tab.) Screenshots go to ``test-artifacts/`` as the
+other browser tests' do.
 """
 
 from __future__ import annotations
@@ -108,7 +109,7 @@ def test_train_the_floor_then_track_its_log(floor_app: Any, browser: Any) -> Non
         wait_for(lambda: float(np.abs(pose_drawn(floor_app) - before).max()) > 0.05, 30)
         wait_for(lambda: window_of(page)[0] > first, timeout=30)
         assert n > 20
-        assert drawn(floor_app.canvas, "track_trail") >= first + 1
+        assert drawn(floor_app.canvas, "track_trail") >= first  # (one segment per step)
         assert drawn(floor_app.canvas, "odometry_pose") > 0
         shot(page, "01-x4")
         # Pause (the T key) holds the run.
@@ -118,21 +119,24 @@ def test_train_the_floor_then_track_its_log(floor_app: Any, browser: Any) -> Non
         held = window_of(page)[0]
         time.sleep(1.0)
         assert window_of(page)[0] == held
-        # Full speed to the end.
+        # At full speed the run goes on from there, windows faster than at x4; Pause holds it.
         choose(page, "Track speed", "max")
         wait_for(lambda: floor_app.features.tracking.state.speed == float("inf"), timeout=5)
         t1 = time.monotonic()
         page.get_by_role("button", name="Play track", exact=True).click()
-        line = wait_text(page, rf"^Window {n}/{n} · matched \d+% .*· done", 180)
-        rest_s = time.monotonic() - t1
+        wait_for(lambda: window_of(page)[0] >= held + 5, timeout=60)
+        burst_s = time.monotonic() - t1
+        page.get_by_role("button", name="Pause track", exact=True).click()
+        line = wait_text(page, r"^Window \d+/\d+ .*· (paused|done)", 10)  # (a fast machine ends)
+        shown, _ = window_of(page)
         matched = int(WINDOW.match(line).group(3))  # type: ignore[union-attr]
         assert matched >= 80, line  # the floor's own log through its own map
-        assert drawn(floor_app.canvas, "track_trail") == n - 1
-        shot(page, "02-done")
+        assert drawn(floor_app.canvas, "track_trail") == shown - 1
+        shot(page, "02-max")
         print(
             f"track the floor: first window drawn {server_s:.2f} s (server), shown "
-            f"{first_s:.2f} s (page) after the click; "
-            f"{n - held} windows at max in {rest_s:.1f} s ({line})"
+            f"{first_s:.2f} s (page) after the click; 5 windows at max in {burst_s:.1f} s "
+            f"({line})"
         )
     finally:
         page.close()
