@@ -154,9 +154,9 @@ def _pacing_row(t: Table) -> None:
             time.sleep(0.05)
         seconds = time.perf_counter() - t0
         log = app.features.session.data.log
-        span = float(log.time[-1] - log.time[0])
+        span = float(tr.state.last.time - log.time[0])  # to the last window's reference
         t.add(
-            f"room at x4: {span:.0f} s of log in {seconds:.1f} s (ideal {span / 4:.1f} s)",
+            f"room at x4: {span:.1f} s of log in {seconds:.1f} s (ideal {span / 4:.1f} s)",
             tr.state.shown,
             round(seconds, 2),
             round(tr.state.shown / seconds, 1),
