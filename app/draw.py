@@ -26,15 +26,18 @@ UInt8Array = npt.NDArray[np.uint8]
 
 __all__ = [
     "EMPTY_SEGMENTS",
+    "box_segments",
     "camera_for_bounds",
     "circle_segments",
     "cross_segments",
     "format_status",
+    "format_track_status",
     "grid_for_bounds",
     "grid_segments",
     "labelled_bounds",
     "lift",
     "node_palette",
+    "padded",
     "panel_fraction",
     "phone_panel_fraction",
     "point_colors",
@@ -56,6 +59,23 @@ def lift(xy: npt.ArrayLike, z: float = 0.0) -> Float32Array:
     out = np.empty((a.shape[0], 3), dtype=np.float32)
     out[:, :2] = a
     out[:, 2] = z
+    return out
+
+
+def padded(xyz: npt.ArrayLike, minimum: int = 64, hidden_z: float = -1e3) -> Float32Array:
+    """Points (N, 3) padded to the next power of two (at least ``minimum``) with points out of
+    sight at height ``hidden_z``.
+
+    A viser point cloud is updated in place only while its shape stays the same; a layer whose
+    size changes every frame (a window's points) is otherwise rebuilt every frame, a new buffer
+    and material in the browser. Padded, it is rebuilt only when it outgrows its capacity.
+    """
+    a = np.asarray(xyz, dtype=np.float32).reshape(-1, 3)
+    n = a.shape[0]
+    size = max(int(minimum), 1 << max(0, (n - 1).bit_length()))
+    out = np.zeros((size, 3), dtype=np.float32)
+    out[:n] = a
+    out[n:, 2] = hidden_z
     return out
 
 
@@ -136,6 +156,17 @@ def cross_segments(centres: npt.ArrayLike, size: float, z: float = 0.0) -> Float
     return seg.reshape(-1, 2, 3)
 
 
+def box_segments(centres: npt.ArrayLike, sizes: npt.ArrayLike, z: float = 0.0) -> Float32Array:
+    """Axis-aligned rectangles, C centres (C, 2) and their sizes ``(width, height)`` (C, 2)
+    -> (4C, 2, 3) segments (a change's outline)."""
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    half = np.asarray(sizes, dtype=np.float64).reshape(-1, 2) / 2.0
+    if half.shape != c.shape:
+        raise ValueError(f"sizes must have shape {c.shape}, got {half.shape}")
+    corners = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    return ring_segments(c[:, None, :] + half[:, None, :] * corners[None], z)
+
+
 def robot_segments(pose: npt.ArrayLike, radius: float, z: float = 0.0) -> Float32Array:
     """A robot glyph in the world: a circle of ``radius`` and a heading line from its centre.
 
@@ -202,6 +233,14 @@ def point_colors(labels: npt.ArrayLike, k: int) -> UInt8Array:
 def format_status(epoch: int, epochs: int, rho: float, nodes: int) -> str:
     """The status line: ``Epoch 12/100 · rho 0.40 · 23 nodes``."""
     return f"Epoch {epoch}/{epochs} · rho {rho:.2f} · {nodes} node{'s' if nodes != 1 else ''}"
+
+
+def format_track_status(shown: int, windows: int, matched: float, changes: int) -> str:
+    """The tracking status line: ``Window 12/100 · matched 92% · 1 change``."""
+    return (
+        f"Window {shown}/{windows} · matched {100.0 * matched:.0f}% · "
+        f"{changes} change{'s' if changes != 1 else ''}"
+    )
 
 
 def grid_for_bounds(
