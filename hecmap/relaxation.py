@@ -437,7 +437,8 @@ def _crossings(a: FloatArray, b: FloatArray, s: FloatArray, g: FloatArray) -> np
     d = g - s
     e = b - a
     den = d[0] * e[:, 1] - d[1] * e[:, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # A start and goal a denormal apart overflow t: +-inf is outside (0, 1), as it should be.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t = ((a[:, 0] - s[0]) * e[:, 1] - (a[:, 1] - s[1]) * e[:, 0]) / den
     return diff & (t > 0.0) & (t < 1.0)
 

@@ -9,7 +9,7 @@ from functools import lru_cache
 import numpy as np
 import pytest
 import shapely
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from hecmap.contours import path_polygons, ring_parts
@@ -152,6 +152,11 @@ def test_confidence_inverts_radius() -> None:
         max_size=6,
     ),
     radius=st.sampled_from([0.0, 0.1, 0.25]),
+)
+@example(  # a start and goal a denormal apart (the crossing test overflowed)
+    seed=0,
+    queries=[([0.0, 0.0, 0.0, 0.0], 0.75), ([0.0, 0.0, 0.0, 1.1125369292536007e-308], 0.75)],
+    radius=0.0,
 )
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 def test_a_planner_answers_a_sequence_of_queries_like_one_shot_plans(seed, queries, radius):
