@@ -920,6 +920,14 @@ def _stages(scorer: Any, climb: Climb) -> list[tuple[Any, Climb]]:
     return out
 
 
+def explained_share(scorer: Scorer, points: FloatArray, pose: FloatArray) -> float:
+    """The share of robot-frame ``points`` the scorer's map explains at ``pose`` (a match's
+    confidence); 0 for no points."""
+    if points.shape[0] == 0:
+        return 0.0
+    return float(np.mean(scorer.explained(robot_to_world(points, pose))))
+
+
 def localize(
     map: Any, scan: Any, guess: npt.ArrayLike, *, climb: Climb = Climb()
 ) -> LocalizeResult:
@@ -953,7 +961,7 @@ def localize(
             evaluations, capped = stop.value
             break
     last = steps[-1]
-    confidence = float(np.mean(scorer.explained(robot_to_world(pts, last.pose))))
+    confidence = explained_share(scorer, pts, last.pose)
     seconds = time.perf_counter() - t0
     return LocalizeResult(
         pose=last.pose,

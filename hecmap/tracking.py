@@ -58,7 +58,7 @@ import numpy.typing as npt
 
 from hecmap import se2
 from hecmap.changes import Change, ChangeDetector
-from hecmap.localize import Climb, localize, make_scorer
+from hecmap.localize import Climb, explained_share, localize, make_scorer
 from hecmap.log import SonarLog, reading_points
 from hecmap.nodes import Nodes
 
@@ -540,9 +540,7 @@ class Tracker:
         return np.asarray(se2.compose(self.start, se2.between(self._odo_origin, self._odo_ref)))
 
     def _confidence(self, local: FloatArray, pose: FloatArray) -> float:
-        if local.shape[0] == 0:
-            return 0.0
-        return float(np.mean(self.scorer.explained(se2.robot_to_world(local, pose))))
+        return explained_share(self.scorer, local, pose)
 
     def _observe(
         self, i: int, world: FloatArray, origins: FloatArray, fresh: BoolArray
