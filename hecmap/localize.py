@@ -83,6 +83,7 @@ __all__ = [
     "Scorer",
     "as_scan_points",
     "coarse_scorer",
+    "explained_share",
     "global_localize",
     "iter_localize",
     "localize",
