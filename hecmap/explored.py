@@ -153,10 +153,9 @@ def swept_area(log: Any, tolerance: float = TOLERANCE) -> Region | None:
         # (apex, lower arc, centre arc, higher arc) is their union, and a third of the polygons
         # with no shared edges to merge makes the union below 3-4x faster.
         rings = np.concatenate([centre[:, :1], lower[:, 1:], centre[:, 1:], higher[:, 1:]], 1)
-        wide = width > 0.0
     else:
         rings = sectors(pose, rng, bearing, offset, width)
-        wide = width > 0.0
+    wide = width > 0.0
     if not np.any(wide):
         return None
     polys = shapely.polygons(rings[wide])
