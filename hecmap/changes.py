@@ -308,9 +308,7 @@ class ChangeDetector:
         if self.nodes is None or world.shape[0] == 0:
             return np.zeros(world.shape[0], dtype=bool)
         near = self._near(world.min(axis=0), world.max(axis=0))
-        if near.size == 0:
-            return np.ones(world.shape[0], dtype=bool)
-        return np.asarray(self._whitened(world, near).min(axis=1) > self._r2_novel)
+        return self.nodes.subset(self._ids[near]).outside(world, self.p)
 
     # -- one window -----------------------------------------------------------------------------
 

@@ -1415,20 +1415,10 @@ class HECKohonen:
     ) -> npt.NDArray[np.bool_]:
         """Which points lie outside every node's ``p``-contour (with ``calibration``, default the
         map's own once its levels are built, else chi²(d))."""
-        if X.shape[0] == 0:
-            return np.zeros(0, dtype=bool)
         nodes = self.nodes_
-        A = _metric(nodes.eigenvalues, nodes.eigenvectors, 0.0)
-        lo, hi = self.means_.min(axis=0), self.means_.max(axis=0)
-        origin = lo + 0.5 * (hi - lo)
-        coef = _quadratic_coefficients(self.means_, A, origin)
-        d2 = np.empty(X.shape[0])
-        step = _score_rows(coef.shape[1], int(self.chunk_size))
-        for s in range(0, X.shape[0], step):
-            d2[s : s + step] = _winners(_features(X[s : s + step] - origin), coef, step)[1]
-        cal = nodes.calibration if calibration is None else calibration
-        level = special.chdtr(X.shape[1], d2) if cal is None else cal.level(d2)
-        return np.asarray(level > p)
+        if calibration is not None:
+            nodes = dataclasses.replace(nodes, calibration=calibration)
+        return nodes.outside(X, p)
 
     def _dense(self, X: FloatArray) -> npt.NDArray[np.bool_]:
         """Which far points have ``prune_below`` far points (themselves included) within the

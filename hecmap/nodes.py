@@ -48,6 +48,7 @@ __all__ = [
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
 
 #: The one floor on a node's variances (squared metres), applied to its eigenvalues: the larger
 #: of this absolute floor and ``1e-12`` of the node's major variance. A degenerate node (all its
@@ -264,6 +265,31 @@ class Nodes:
             y = np.einsum("kij,ckj->cki", self.whiteners, diff)
             out[s : s + step] = np.einsum("cki,cki->ck", y, y)
         return out
+
+    def nearest(self, X: npt.ArrayLike, chunk: int = 65536) -> tuple[IntArray, FloatArray]:
+        """Each point's nearest node ``(N,)`` by Mahalanobis distance, and that squared
+        distance ``(N,)``, without holding the whole ``(N, K)`` table."""
+        pts = np.asarray(X, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != self.dim:
+            raise ValueError(f"points must have shape (N, {self.dim}), got {pts.shape}")
+        index = np.zeros(pts.shape[0], dtype=np.int64)
+        d2 = np.full(pts.shape[0], np.inf)
+        if self.n_nodes == 0:
+            return index, d2
+        step = max(1, min(int(chunk), 4_000_000 // max(1, self.n_nodes * self.dim)))
+        for s in range(0, pts.shape[0], step):
+            table = self.mahalanobis(pts[s : s + step], chunk)
+            index[s : s + step] = table.argmin(axis=1)
+            d2[s : s + step] = np.take_along_axis(table, index[s : s + step, None], axis=1)[:, 0]
+        return index, d2
+
+    def outside(
+        self, X: npt.ArrayLike, p: float, *, calibrated: bool = True, chunk: int = 65536
+    ) -> BoolArray:
+        """Which points ``(N,)`` lie outside every node's p-confidence contour: what the map
+        does not explain at confidence p (all of them when there are no nodes)."""
+        r = float(self.radius(p, calibrated=calibrated))
+        return np.asarray(self.nearest(X, chunk)[1] > r * r)
 
     def log_density(self, X: npt.ArrayLike, chunk: int = 65536) -> FloatArray:
         """Log-likelihood ``(N,)`` of points ``X (N, d)`` under the nodes read as a Gaussian

@@ -51,6 +51,24 @@ def test_frames_agree_with_the_covariances() -> None:
     assert nodes.subset([1, 4]).n_nodes == 2
 
 
+def test_nearest_and_outside_are_the_closest_contour_in_any_dimension() -> None:
+    rng = np.random.default_rng(3)
+    for d in (1, 2, 3):
+        means = rng.normal(size=(6, d)) * 4
+        a = rng.normal(size=(6, d, d))
+        nodes = Nodes(means, np.einsum("kij,klj->kil", a, a) + 0.1 * np.eye(d), np.ones(6))
+        X = rng.normal(size=(200, d)) * 5
+        table = nodes.mahalanobis(X)
+        index, d2 = nodes.nearest(X, chunk=7)  # chunked: the same as the whole table
+        np.testing.assert_array_equal(index, table.argmin(axis=1))
+        np.testing.assert_allclose(d2, table.min(axis=1))
+        r = nodes.radius(0.9)
+        np.testing.assert_array_equal(nodes.outside(X, 0.9), table.min(axis=1) > r * r)
+        assert not nodes.outside(means, 0.5).any()  # a node's mean is inside its own contour
+    empty = Nodes(np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0))
+    assert empty.outside(np.ones((3, 2)), 0.9).all()
+
+
 def test_degenerate_nodes_get_the_one_floor() -> None:
     nodes = Nodes([[0.0, 0.0], [1.0, 1.0]], [[[1.0, 0.0], [0.0, 0.0]], np.zeros((2, 2))], [3, 1])
     assert nodes.eigenvalues[0, 1] == VARIANCE_FLOOR and nodes.eigenvalues[1, 0] == VARIANCE_FLOOR
