@@ -1067,6 +1067,25 @@ def _start_poses(
     return np.column_stack((gx.ravel(), gy.ravel(), gt.ravel()))
 
 
+def _region_poses(
+    around: FloatArray, radius_xy: float, radius_theta: float, grid_step: float, headings: int
+) -> FloatArray:
+    """A lattice of poses near ``around (3,)``: positions every ``grid_step`` m within
+    ``radius_xy`` of it (a disc), ``headings`` angles evenly over ``±radius_theta`` of its
+    heading (its own heading among them when ``headings`` is odd; just its own when
+    ``radius_theta`` is 0)."""
+    n = max(0, math.floor(radius_xy / grid_step))
+    g = grid_step * np.arange(-n, n + 1)
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    disc = gx**2 + gy**2 <= radius_xy**2 + 1e-12
+    offsets = np.column_stack((gx[disc], gy[disc]))
+    one = headings <= 1 or radius_theta <= 0
+    turns = np.zeros(1) if one else np.linspace(-radius_theta, radius_theta, headings)
+    xy = np.repeat(offsets + around[:2], turns.size, axis=0)
+    theta = wrap(around[2] + np.tile(turns, offsets.shape[0]))
+    return np.column_stack((xy, theta))
+
+
 def coarse_scorer(scorer: Scorer, *, resolution: float = 0.1, blur: float = 0.2) -> GridScorer:
     """A cheap, smooth stand-in for ``scorer`` to rank many starting poses at once.
 
@@ -1135,6 +1154,8 @@ def global_localize(
     seed: int = 0,
     climb: Climb = Climb(),
     finish: int = 3,
+    around: npt.ArrayLike | None = None,
+    radius: tuple[float, float] = (2.0, math.radians(30.0)),
 ) -> GlobalResult:
     """Where is the robot, and in which map? Climbs from a coarse lattice of poses over each map.
 
@@ -1151,6 +1172,11 @@ def global_localize(
     ``maps`` is one map (or scorer) or a mapping ``name -> map``; for scorer options pass scorers
     from :func:`make_scorer`. Maps of different kinds give scores in different units; compare
     maps of one kind.
+
+    With ``around`` (a pose ``(3,)``), the search is a *local* one: the lattice covers only the
+    disc of ``radius[0]`` m about it and headings within ``radius[1]`` rad of its heading
+    (``headings`` of them, evenly spread), the re-localization of a tracker that knows roughly
+    where it is.
     """
     t0 = time.perf_counter()
     named: dict[str, Any] = dict(maps) if isinstance(maps, Mapping) else {"": maps}
@@ -1159,6 +1185,9 @@ def global_localize(
     if not grid_step > 0 or headings < 1 or climbs < 1 or coarse_points < 3:
         raise ValueError("grid_step > 0, headings >= 1, climbs >= 1, coarse_points >= 3 needed")
     pts = as_scan_points(scan)
+    near = None if around is None else _as_pose(around, "around")
+    if near is not None and not (radius[0] >= 0 and radius[1] >= 0):
+        raise ValueError(f"radius must be two numbers >= 0 (m, rad), got {radius!r}")
     rng = np.random.default_rng(seed)
     sub = (
         pts
@@ -1170,7 +1199,11 @@ def global_localize(
     n_candidates = 0
     for name, m in named.items():
         scorer = make_scorer(m)
-        starts = _start_poses(getattr(scorer, "start_bounds", scorer.bounds), grid_step, headings)
+        if near is None:
+            bounds = getattr(scorer, "start_bounds", scorer.bounds)
+            starts = _start_poses(bounds, grid_step, headings)
+        else:
+            starts = _region_poses(near, float(radius[0]), float(radius[1]), grid_step, headings)
         n_candidates += starts.shape[0]
         rough = coarse_scorer(scorer, resolution=coarse_resolution, blur=coarse_blur)
         coarse = _nearest_scores(rough, sub, starts)

@@ -55,10 +55,11 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from scipy.stats import chi2
 
-from hecmap import se2
+from hecmap import odometry, se2
 from hecmap.changes import Change, ChangeDetector
-from hecmap.localize import Climb, explained_share, localize, make_scorer
+from hecmap.localize import Climb, explained_share, global_localize, localize, make_scorer
 from hecmap.log import SonarLog, reading_points
 from hecmap.nodes import Nodes
 
@@ -88,6 +89,23 @@ MIN_POINTS = 8
 #: A climbed pose explaining less than this share of its points is not trusted (the climb found
 #: a local maximum that fits the map badly: the prediction is kept instead).
 MIN_CONFIDENCE = 0.3
+#: A climbed pose farther from the prediction than the odometry's error model allows at this
+#: probability (chi-square, 3 degrees of freedom) is suspect ...
+GATE = 0.99
+#: ... and believed only when it explains this much more of the window than the prediction does.
+GATE_MARGIN = 0.2
+#: A match explaining at least this share of its window is *trusted*: it anchors the prediction's
+#: uncertainty and teaches the odometry calibration. Weaker matches still give the pose.
+TRUST = 0.7
+#: After this many windows without a trusted match, search around the prediction (re-localize);
+#: each search that finds nothing doubles the wait for the next (1, 2, 4, ... windows), so a run
+#: through unmapped space costs a few searches, not one per window.
+RELOCALIZE = 1
+#: The re-localization lattice: positions this far apart (the global search's coarse field is
+#: blurred to match), headings this far apart, over at most this radius (m) around the prediction.
+RELOCALIZE_STEP = 0.5
+RELOCALIZE_HEADING_STEP = math.radians(10.0)
+RELOCALIZE_XY = 10.0
 
 
 def window_bounds(log: SonarLog, window: int) -> IntArray:
@@ -171,6 +189,11 @@ class TrackedWindow:
         Where each point was measured from (its transducer), in the world at ``pose``.
     fresh : (M,) bool
         Points of the new readings (the only ones change detection counts, once each).
+    trusted : bool
+        Whether the match explained at least the tracker's ``trust`` share (an anchor: it
+        taught the odometry calibration).
+    relocalized : bool
+        Whether ``pose`` came from the wider search around the prediction (re-localization).
     """
 
     index: int
@@ -190,6 +213,8 @@ class TrackedWindow:
     novelty: BoolArray
     origins: FloatArray
     fresh: BoolArray
+    trusted: bool = False
+    relocalized: bool = False
 
     @property
     def n_points(self) -> int:
@@ -213,6 +238,8 @@ class TrackedWindow:
             "reason": self.reason,
             "points": self.n_points,
             "novel": int(np.count_nonzero(self.novelty)),
+            "trusted": self.trusted,
+            "relocalized": self.relocalized,
         }
 
 
@@ -350,6 +377,12 @@ class Tracker:
         detect: dict[str, Any] | None = None,
         level: int = 0,
         settle: int = 3,
+        calibrate: bool = True,
+        calibration: dict[str, Any] | None = None,
+        gate: float | None = GATE,
+        gate_margin: float = GATE_MARGIN,
+        trust: float = TRUST,
+        relocalize: int | None = RELOCALIZE,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -381,10 +414,27 @@ class Tracker:
         if s.shape != (3,) or not np.all(np.isfinite(s)):
             raise ValueError(f"start must be 3 finite numbers (x, y, theta), got {start!r}")
         self.start = s.copy()
-        # Odometry of the last reference: the log's first finite pose to start with.
+        # The last reference reading: the log's first finite pose to start with.
         first = np.flatnonzero(finite)
-        self._odo_ref = log.pose[first[0]].astype(np.float64) if first.size else None
-        self._odo_origin = self._odo_ref
+        self._ref_idx: int | None = int(first[0]) if first.size else None
+        self._odo_origin = log.pose[first[0]].astype(np.float64) if first.size else None
+        # The last matched reference (the start pose is known: the first anchor).
+        self._anchor_idx = self._ref_idx or 0
+        self._anchor_pose = s.copy()
+        model = odometry.OdometryCalibrator(**dict(calibration or {}))
+        self.calibrator = model if calibrate else None
+        self._gate_model = model
+        if gate is not None and not 0.0 < gate < 1.0:
+            raise ValueError(f"gate must be a probability in (0, 1) or None, got {gate!r}")
+        self.gate, self.gate_margin = gate, float(gate_margin)
+        self._gate_m2 = math.nan if gate is None else float(chi2.ppf(gate, 3))
+        if not 0.0 <= trust <= 1.0:
+            raise ValueError(f"trust must be in [0, 1], got {trust}")
+        if relocalize is not None and (isinstance(relocalize, bool) or relocalize < 1):
+            raise ValueError(f"relocalize must be a whole number >= 1 or None, got {relocalize!r}")
+        self.trust, self.relocalize = float(trust), relocalize
+        self._untrusted = 0  # windows since the last trusted match
+        self._next_search, self._backoff = relocalize or 0, 1  # when to search, and its back-off
         self.pose = self.start.copy()
         self.updates = 0
         self.windows: list[TrackedWindow] = []
@@ -459,23 +509,30 @@ class Tracker:
         lo, new, hi = (int(v) for v in self.ranges[i])
         poses = log.pose[lo:hi]
         finite = np.all(np.isfinite(poses), axis=1)
-        if not finite.any() or self._odo_ref is None or self._odo_origin is None:
+        if not finite.any() or self._ref_idx is None or self._odo_origin is None:
             return self._unmatched(i, lo, new, hi, "no odometry pose in this window")
         at = np.flatnonzero(finite)
         ref_at = lo + int(at[at.size // 2])  # the middle reading: see the module docstring
         odo_ref = log.pose[ref_at].astype(np.float64)
-        predicted = se2.compose(self.pose, se2.between(self._odo_ref, odo_ref))
         odometry = se2.compose(self.start, se2.between(self._odo_origin, odo_ref))
+        # De-biased odometry of every reading from the previous reference to the window's end,
+        # in the frame of this window's reference (the raw odometry when not calibrating).
+        span = np.arange(min(lo, self._ref_idx), hi)
+        span = span[np.all(np.isfinite(log.pose[span]), axis=1)]
+        chain = self._chain(log.pose[span])
+        at_ref = chain[int(np.searchsorted(span, ref_at))]
+        rel = se2.between(at_ref, chain)  # (len(span), 3): each reading seen from the reference
+        prev = rel[int(np.searchsorted(span, self._ref_idx))]
+        predicted = se2.compose(self.pose, se2.between(prev, np.zeros(3)))
         keep = self._valid[lo:hi] & finite
         sel = slice(lo, hi)
-        world_odo = reading_points(
-            poses[keep], log.range[sel][keep], log.bearing[sel][keep], log.offset[sel][keep]
+        in_window = rel[np.searchsorted(span, np.arange(lo, hi)[keep])]
+        local = reading_points(
+            in_window, log.range[sel][keep], log.bearing[sel][keep], log.offset[sel][keep]
         )
-        mount_odo = se2.apply(poses[keep], log.offset[sel][keep])
+        mounts = se2.apply(in_window, log.offset[sel][keep])
         fresh = np.arange(lo, hi)[keep] >= new
-        local = se2.world_to_robot(world_odo, odo_ref)
-        mounts = se2.world_to_robot(mount_odo, odo_ref)
-        self._odo_ref = odo_ref
+        self._ref_idx = ref_at
         n = local.shape[0]
         pose, score, matched, reason = predicted, math.nan, False, ""
         if n < self.min_points:
@@ -487,8 +544,34 @@ class Tracker:
                 reason = f"confidence {r.confidence:.2f} below {self.min_confidence:g}"
                 confidence = self._confidence(local, predicted)
             else:
-                pose, score, matched, confidence = r.pose, r.score, True, r.confidence
+                reason = self._implausible(r, local, predicted, ref_at)
+                if reason:
+                    confidence = self._confidence(local, predicted)
+                else:
+                    pose, score, matched, confidence = r.pose, r.score, True, r.confidence
+        relocalized = False
+        weak = not matched or confidence < self.trust
+        if (
+            weak
+            and n >= self.min_points
+            and self.relocalize is not None
+            and self._untrusted + 1 >= self._next_search
+        ):
+            g = self._relocalized(local, predicted, ref_at, confidence)
+            if g is not None:
+                pose, score, matched, confidence, reason = g.pose, g.score, True, g.confidence, ""
+                relocalized = True
+            else:  # back off: each failed search waits twice as long for the next
+                self._next_search = self._untrusted + 1 + 2 * self._backoff
+                self._backoff *= 2
+        trusted = matched and confidence >= self.trust
         self.pose = np.asarray(pose, dtype=np.float64).copy()
+        if trusted:
+            self._matched_at(ref_at)
+            self._untrusted, self._backoff = 0, 1
+            self._next_search = self.relocalize or 0
+        else:
+            self._untrusted += 1
         world = se2.robot_to_world(local, self.pose)
         origins = se2.robot_to_world(mounts, self.pose)
         novelty = self._observe(i, world, origins, fresh)
@@ -510,7 +593,82 @@ class Tracker:
             novelty=novelty,
             origins=origins,
             fresh=fresh,
+            trusted=trusted,
+            relocalized=relocalized,
         )
+
+    # -- odometry calibration and the plausibility gate ----------------------------------------
+
+    def _chain(self, raw: FloatArray) -> FloatArray:
+        """Raw odometry poses ``(M, 3)`` re-chained with the current bias removed (unchanged
+        without calibration; any common frame: callers take relative poses)."""
+        if self.calibrator is None or raw.shape[0] < 2:
+            return raw.astype(np.float64)
+        inc = odometry.debias(odometry.increments(raw), self.calibrator.bias)
+        return odometry.integrate(inc, raw[0])
+
+    def _since_anchor(self, ref_at: int) -> FloatArray:
+        """The raw odometry poses (finite) from the last matched reference to ``ref_at``."""
+        span = self.log.pose[self._anchor_idx : ref_at + 1].astype(np.float64)
+        return span[np.all(np.isfinite(span), axis=1)]
+
+    def _implausible(self, r: Any, local: FloatArray, predicted: FloatArray, ref_at: int) -> str:
+        """Why the climbed pose of ``r`` is not believed (empty when it is): it lies beyond the
+        odometry's ``gate`` bound from the prediction (the calibrator's error model over the
+        distance driven since the last match) and explains less than ``gate_margin`` more of
+        the window than the prediction does."""
+        if self.gate is None:
+            return ""
+        cal = self.calibrator or self._gate_model
+        cov = cal.prediction_covariance(self._since_anchor(ref_at))
+        a = self._anchor_pose
+        d = se2.between(a, r.pose) - se2.between(a, predicted)
+        d[2] = se2.angle_diff(se2.between(a, r.pose)[2], se2.between(a, predicted)[2])
+        m2 = float(d @ np.linalg.solve(cov, d))
+        if m2 <= self._gate_m2:
+            return ""
+        c_pred = self._confidence(local, predicted)
+        if r.confidence >= c_pred + self.gate_margin:
+            return ""
+        jump = float(np.hypot(d[0], d[1]))
+        return (
+            f"implausible: {jump:.2f} m, {math.degrees(abs(d[2])):.1f} deg from the prediction "
+            f"(beyond the odometry's {self.gate:g} bound), confidence {r.confidence:.2f} vs "
+            f"{c_pred:.2f} there"
+        )
+
+    def _relocalized(
+        self, local: FloatArray, predicted: FloatArray, ref_at: int, confidence: float
+    ) -> Any:
+        """Re-localization: :func:`~hecmap.localize.global_localize` over the region the
+        odometry's error model allows around the prediction (the ``gate`` bound since the last
+        trusted match); its winner when it explains at least ``trust`` of the window and
+        ``gate_margin`` more than the pose already chosen (``confidence``), else None."""
+        cal = self.calibrator or self._gate_model
+        cov = cal.prediction_covariance(self._since_anchor(ref_at))
+        k = math.sqrt(self._gate_m2 if self.gate is not None else chi2.ppf(GATE, 3))
+        r_xy = min(k * math.sqrt(float(np.linalg.eigvalsh(cov[:2, :2])[-1])), RELOCALIZE_XY)
+        r_th = min(k * math.sqrt(float(cov[2, 2])), math.pi)
+        headings = 2 * math.ceil(r_th / RELOCALIZE_HEADING_STEP) + 1
+        g = global_localize(
+            self.scorer,
+            local,
+            around=predicted,
+            radius=(r_xy, r_th),
+            grid_step=RELOCALIZE_STEP,
+            headings=headings,
+            climb=self.climb,
+        )
+        if g.confidence >= max(self.trust, confidence + self.gate_margin):
+            return g
+        return None
+
+    def _matched_at(self, ref_at: int) -> None:
+        """A match: teach the calibrator the segment since the last match; anchor here."""
+        if self.calibrator is not None and ref_at > self._anchor_idx:
+            raw = self._since_anchor(ref_at)
+            self.calibrator.add(raw, se2.between(self._anchor_pose, self.pose))
+        self._anchor_idx, self._anchor_pose = ref_at, self.pose.copy()
 
     def _unmatched(self, i: int, lo: int, new: int, hi: int, reason: str) -> TrackedWindow:
         mid = (lo + hi - 1) // 2
@@ -536,8 +694,9 @@ class Tracker:
         )
 
     def _dead_reckoning(self) -> FloatArray:
-        assert self._odo_origin is not None and self._odo_ref is not None
-        return np.asarray(se2.compose(self.start, se2.between(self._odo_origin, self._odo_ref)))
+        assert self._odo_origin is not None and self._ref_idx is not None
+        odo_ref = self.log.pose[self._ref_idx]
+        return np.asarray(se2.compose(self.start, se2.between(self._odo_origin, odo_ref)))
 
     def _confidence(self, local: FloatArray, pose: FloatArray) -> float:
         return explained_share(self.scorer, local, pose)

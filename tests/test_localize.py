@@ -232,6 +232,24 @@ def test_global_localize_finds_the_room_and_the_pose(room) -> None:
     assert pose_error(single.pose, truth)[0] < 0.1
 
 
+def test_global_localize_around_a_pose_searches_only_near_it(room) -> None:
+    """The tracker's re-localization: a search over a disc of poses about a rough guess."""
+    truth = np.array([5.0, 1.5, -2.0])
+    scan = simulate_scan(room.plan, truth, turns=4, transducers=32, beam_width_deg=2.0, seed=7)
+    guess = truth + np.array([1.2, -0.6, math.radians(20)])
+    near = global_localize(room.map, scan, around=guess, radius=(2.0, math.radians(40)))
+    dxy, dth = pose_error(near.pose, truth)
+    assert dxy < 0.1 and dth < 2.0, (dxy, dth)
+    whole = global_localize(room.map, scan)
+    assert near.candidates < whole.candidates
+    # a disc of radius 0 and no heading range is the guess alone
+    assert global_localize(room.map, scan, around=guess, radius=(0.0, 0.0)).candidates == 1
+    with pytest.raises(ValueError, match="radius"):
+        global_localize(room.map, scan, around=guess, radius=(-1.0, 0.1))
+    with pytest.raises(ValueError, match="around"):
+        global_localize(room.map, scan, around=(0.0, math.nan, 0.0))
+
+
 @pytest.mark.parametrize(
     ("bad", "match"),
     [

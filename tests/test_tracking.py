@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point
 
-from benchmarks.bench_track import ate, drifted, pose_rmse, with_poses
+from benchmarks.bench_track import HEADING_PER_M, SCALE, ate, drifted, pose_rmse, with_poses
 from hecmap import load_log, load_plan, se2
 from hecmap.changes import ChangeDetector
 from hecmap.grid import CertaintyGrid
@@ -17,6 +17,7 @@ from hecmap.io.tum import encode_tum, read_tum, write_tum
 from hecmap.localize import PointMap, make_scorer
 from hecmap.model import HECKohonen
 from hecmap.nodes import Nodes
+from hecmap.odometry import OdometryBias, OdometryCalibrator, debias, increments, integrate
 from hecmap.simulate import changed_world, simulate_log
 from hecmap.tracking import (
     Track,
@@ -100,7 +101,7 @@ def test_overlapping_windows_count_each_reading_once(room_model, room_run) -> No
 
 def test_predicted_pose_composes_the_odometry_increment(room_model, room_run) -> None:
     run, truth = room_run
-    tracker = iter_track(room_model, run, start=truth[0])
+    tracker = iter_track(room_model, run, start=truth[0], calibrate=False)
     first = next(tracker)
     second = next(tracker)
     odo = run.pose
@@ -183,6 +184,83 @@ def test_bad_arguments_are_named(room_model, room_run) -> None:
         Tracker(PointMap(np.ones((5, 2)) * np.arange(5)[:, None]), run, update=True)
     with pytest.raises(ValueError, match="SonarLog"):
         Tracker(room_model, np.zeros((4, 2)))  # type: ignore[arg-type]
+
+
+# --- odometry calibration, the plausibility gate, re-localization ------------------------------
+
+
+def test_debias_inverts_the_benchmarks_drift(room_run) -> None:
+    _, truth = room_run
+    odo = drifted(truth, seed=0, noise_xy=0.0, noise_heading_per_m=0.0, noise_turn=0.0)
+    bias = OdometryBias(scale=SCALE, heading_per_m=HEADING_PER_M)
+    back = integrate(debias(increments(odo), bias), truth[0])
+    assert np.abs(back[:, :2] - truth[:, :2]).max() < 1e-9
+    assert np.abs(se2.angle_diff(back[:, 2], truth[:, 2])).max() < 1e-9
+    assert np.allclose(debias(increments(odo), OdometryBias()), increments(odo))
+    with pytest.raises(ValueError, match="scale"):
+        OdometryBias(scale=-1.0)
+
+
+def test_the_calibrator_recovers_the_drift_from_true_segments(room_run) -> None:
+    run, truth = room_run
+    _, first = np.unique(run.scan, return_index=True)
+    odo, true = run.pose[first], truth[first]
+    cal = OdometryCalibrator()
+    assert cal.bias == OdometryBias()
+    for a in range(0, first.size - 12, 12):
+        cal.add(odo[a : a + 13], se2.between(true[a], true[a + 12]))
+    assert abs(cal.bias.scale - SCALE) < 0.01, cal.bias
+    assert abs(cal.bias.heading_per_m - HEADING_PER_M) < math.radians(0.6), cal.bias
+    sd = np.sqrt(np.diag(cal.covariance))  # the posterior: narrower than the prior ...
+    assert np.all(sd < cal.prior / 2), sd
+    err = np.abs([cal.bias.scale - SCALE, cal.bias.heading_per_m - HEADING_PER_M])
+    assert np.all(err < 2 * sd), (err, sd)  # ... and honest about the error
+    # one bad segment (a wrong match 3 m off) pulls the estimate only boundedly
+    cal.add(odo[:13], se2.compose(se2.between(true[0], true[12]), [3.0, 0.0, 0.5]))
+    assert abs(cal.bias.scale - SCALE) < 0.03 and abs(cal.bias.heading_per_m) < math.radians(4)
+
+
+def test_tracking_learns_the_odometrys_bias(room_model, room_run) -> None:
+    run, truth = room_run
+    tracker = iter_track(room_model, run, start=truth[0])
+    r = tracker.result()
+    assert tracker.calibrator is not None
+    bias = tracker.calibrator.bias
+    assert 0.02 < bias.scale < 0.08 and math.radians(1) < bias.heading_per_m < math.radians(3)
+    assert ate(r, truth)[0] < TARGET_ATE and all(w.trusted for w in r.windows)
+    off = iter_track(room_model, run, start=truth[0], calibrate=False)
+    off.result()
+    assert off.calibrator is None
+
+
+def test_a_jump_beyond_the_odometrys_bound_is_refused(room_model, room_run) -> None:
+    """True odometry, a start 0.6 m off: the climb's 0.6 m correction is beyond what the error
+    model allows for the first window's distance; with a margin no match can reach it is
+    refused (kept at the prediction, flagged), without the gate accepted."""
+    run, truth = room_run
+    exact = with_poses(run, truth)
+    start = se2.compose(truth[0], [0.6, 0.0, 0.0])
+    r = track(room_model, exact, start=start, gate_margin=1.0, relocalize=None)
+    w = r.windows[0]
+    assert not w.matched and w.reason.startswith("implausible") and np.allclose(w.pose, w.predicted)
+    free = track(room_model, exact, start=start, gate=None, relocalize=None)
+    assert free.windows[0].matched
+    with pytest.raises(ValueError, match="gate"):
+        Tracker(room_model, run, gate=1.5)
+
+
+def test_relocalization_finds_a_robot_started_2_m_off(room_model, room_run) -> None:
+    run, truth = room_run
+    start = se2.compose(truth[0], [2.0, 0.0, 0.0])
+    ref = lambda r: truth[[w.ref for w in r.windows]]  # noqa: E731
+    r = track(room_model, run, start=start)
+    err = np.hypot(*(r.poses[:, :2] - ref(r)[:, :2]).T)
+    assert r.windows[0].relocalized and r.windows[0].trusted
+    assert err.max() < TARGET_ATE
+    lost = track(room_model, run, start=start, relocalize=None)
+    assert np.hypot(*(lost.poses[0, :2] - ref(lost)[0, :2])) > 1.0
+    with pytest.raises(ValueError, match="relocalize"):
+        Tracker(room_model, run, relocalize=0)
 
 
 # --- change detection ------------------------------------------------------------------------
