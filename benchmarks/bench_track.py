@@ -8,7 +8,9 @@ tracked from its true first pose with its odometry replaced by a seeded drifting
 (:func:`drifted`): every increment between consecutive readings is scaled by 1.05 in
 translation (5 % of distance), turned by 2° per metre driven, plus Gaussian noise of 1 % of the
 distance in translation and 0.5° per metre (and 1 % of the turn) in heading. The same tracker
-(:func:`hecmap.tracking.track`, defaults) runs on the three maps. ATE is the RMSE of the
+(:func:`hecmap.tracking.track`, defaults: odometry calibration, plausibility gate and
+re-localization; without --quick also two HEC ablations, without calibration and without all
+three) runs on the three maps. ATE is the RMSE of the
 position and heading errors of the window poses against the true poses of the windows' reference
 readings, with no alignment (the run starts in the map's frame; ``evo_ape`` without ``-a``);
 "windows/s" is windows tracked per second of wall time (the machine is shared: an upper bound
@@ -128,22 +130,38 @@ def split_in_time(log: Any) -> tuple[Any, Any]:
 # --- (a) drift correction ------------------------------------------------------------------
 
 
-def coverage(scorer: Any, log: Any, window: int) -> float:
-    """Median share of a window's returns the map explains at the TRUE poses: how much of the
-    tracked run the map covers at all (no tracker can match what the map never saw)."""
+def window_coverage(scorer: Any, log: Any, window: int) -> np.ndarray:
+    """Per window (``window_ranges(log, window)``), the share of its returns the map explains at
+    the TRUE poses (NaN for windows of fewer than 8 returns): where the map covers the run at
+    all (no tracker can match what the map never saw)."""
     from hecmap.tracking import window_ranges
 
     index = np.arange(len(log))
     shares = []
     for lo, _, hi in window_ranges(log, window):
         pts = log.points((index >= lo) & (index < hi))
-        if pts.shape[0] >= 8:
-            shares.append(float(np.mean(scorer.explained(pts))))
-    return float(np.median(shares)) if shares else math.nan
+        shares.append(float(np.mean(scorer.explained(pts))) if pts.shape[0] >= 8 else math.nan)
+    return np.array(shares, dtype=np.float64)
+
+
+def coverage(scorer: Any, log: Any, window: int) -> float:
+    """Median share of a window's returns the map explains at the TRUE poses."""
+    shares = window_coverage(scorer, log, window)
+    return float(np.nanmedian(shares)) if np.isfinite(shares).any() else math.nan
+
+
+#: A window is "covered" when the HEC map explains at least this share of its returns at the
+#: true poses (the extra "ATE where covered" column; the target's figure is the plain ATE).
+COVERED = 0.5
 
 
 def drift_rows(
-    name: str, log: Any, seed: int, max_windows: int | None, protocol: str = "first half"
+    name: str,
+    log: Any,
+    seed: int,
+    max_windows: int | None,
+    protocol: str = "first half",
+    ablations: bool = False,
 ) -> list[list[Any]]:
     """The rows of one log: odometry and the three maps, under ``protocol``: ``"first half"``
     (the issue's: map of the first half in time, track the second) or ``"even readings"`` (the
@@ -179,26 +197,44 @@ def drift_rows(
     rows: list[list[Any]] = []
     span = float(second.time.max() - second.time.min()) if len(second) else math.nan
     label = {"hec": "HEC tracking", "grid": "same tracker, grid", "points": "same, point map"}
-    for kind, m in maps.items():
-        r = track(m, run, start=truth[0])
+    runs: list[tuple[str, Any, dict[str, Any]]] = [(k, m, {}) for k, m in maps.items()]
+    if ablations:
+        runs[1:1] = [
+            ("hec", maps["hec"], {"calibrate": False}),
+            ("hec", maps["hec"], {"calibrate": False, "gate": None, "relocalize": None}),
+        ]
+    ablation = {
+        "calibrate": "HEC, no calibration",
+        "calibrate gate relocalize": "HEC, none of the three (the tracker before)",
+    }
+    covered: np.ndarray | None = None
+    for kind, m, opts in runs:
+        r = track(m, run, start=truth[0], **opts)
         xy, deg = ate(r, truth)
-        if kind == "hec":
-            ref = np.array([w.ref for w in r.windows], dtype=np.intp)
+        ref = np.array([w.ref for w in r.windows], dtype=np.intp)
+        if covered is None:
+            shares = window_coverage(make_scorer(maps["hec"]), second, r.window)
+            covered = shares >= COVERED
             odo_xy, odo_deg = pose_rmse(r.odometry, truth[ref])
-            cover = coverage(make_scorer(m), second, r.window)
+            odo_cov = pose_rmse(r.odometry[covered], truth[ref][covered])[0]
+            cover = float(np.nanmedian(shares))
             rows.append([name, protocol, "odometry (drifting)", len(r.windows), r.window,
-                         f"{100 * cover:.0f}%", round(odo_xy, 3), round(odo_deg, 2), "", "",
-                         "", "", ""])  # fmt: skip
+                         f"{100 * cover:.0f}%", round(odo_xy, 3), round(odo_deg, 2),
+                         f"{round(odo_cov, 3)} ({int(covered.sum())})", "", "", "", "",
+                         ""])  # fmt: skip
+        xy_cov = pose_rmse(r.poses[covered], truth[ref][covered])[0]
+        what = ablation[" ".join(opts)] if opts else label[kind]
         rows.append(
             [
                 name,
                 protocol,
-                label[kind],
+                what,
                 len(r.windows),
                 r.window,
                 "",
                 round(xy, 3),
                 round(deg, 2),
+                f"{round(xy_cov, 3)} ({int(covered.sum())})",
                 f"{100 * r.matched_share:.0f}%",
                 round(r.windows_per_second, 1),
                 round(len(r.windows) / r.cpu_seconds, 1) if r.cpu_seconds > 0 else "",
@@ -217,7 +253,8 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         "Drift correction: map of the first half, track the second half from its true first pose "
         "with drifting odometry (5 %, 2°/m, noise)",
         ["log", "map of", "poses", "windows", "window", "map covers", "ATE (m)", "ATE (°)",
-         "matched", "windows/s", "windows/CPU s", "x real time", "map build s"],
+         "ATE where covered (m, windows)", "matched", "windows/s", "windows/CPU s",
+         "x real time", "map build s"],
     )  # fmt: skip
     logs = [
         ("intel-lab (emulated sonar)", data / "intel-lab" / "intel-corrected.log"),
@@ -232,7 +269,8 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
             continue
         log = _sonar(load_log(path))
         for protocol in ("first half",) if quick else ("first half", "even readings"):
-            for row in drift_rows(name, log, seed, 20 if quick else None, protocol):
+            rows = drift_rows(name, log, seed, 20 if quick else None, protocol, not quick)
+            for row in rows:
                 t.add(*row)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     t.notes.append(
@@ -247,6 +285,20 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         "run visits is mapped. 'map covers': the median share of a window's returns the HEC "
         "map explains at the TRUE poses."
     )
+    t.notes.append(
+        f"'ATE where covered': an extra figure, not the target's: the position RMSE over the "
+        f"windows (their count in brackets) of which the HEC map explains at least "
+        f"{COVERED:.0%} of the returns at the true poses, the only places a map-matcher can "
+        "correct anything; the same windows for every row of a log and protocol."
+    )
+    if not quick:
+        t.notes.append(
+            "HEC tracking runs with the tracker's defaults (odometry calibration, plausibility "
+            "gate, re-localization); 'no calibration' is calibrate=False (gate and "
+            "re-localization kept); 'none of the three' is calibrate=False, gate=None, "
+            "relocalize=None, the tracker as it was before them. The grid and point-map rows "
+            "use the same defaults."
+        )
     if quick:
         t.notes.append(
             "--quick: the first 20 windows of the second half only, no 'even readings' control"

@@ -107,7 +107,9 @@ class OdometryCalibrator:
         Standard deviations of the Gaussian prior at zero: how large a bias is believed before
         any segment (default 10 % and 3°/m, beyond what a working odometry shows).
     bound_scale, bound_heading_per_m : float
-        The estimate is clipped to ``±`` these (default 30 % and 10°/m).
+        The estimate is clipped to ``±`` these (default 15 % and 5°/m: an odometry worse than
+        that is broken rather than biased, and a bias learnt from wrong matches must not turn
+        dead reckoning into circles while the tracker is lost).
     match_xy, match_theta : float
         Standard deviation of one matched pose (m, rad): a segment's two ends each err by that.
     noise_xy, noise_heading : float
@@ -125,8 +127,8 @@ class OdometryCalibrator:
         *,
         prior_scale: float = 0.1,
         prior_heading_per_m: float = math.radians(3.0),
-        bound_scale: float = 0.3,
-        bound_heading_per_m: float = math.radians(10.0),
+        bound_scale: float = 0.15,
+        bound_heading_per_m: float = math.radians(5.0),
         match_xy: float = 0.1,
         match_theta: float = math.radians(5.0),
         noise_xy: float = 0.02,

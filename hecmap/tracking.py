@@ -106,6 +106,9 @@ RELOCALIZE = 1
 RELOCALIZE_STEP = 0.5
 RELOCALIZE_HEADING_STEP = math.radians(10.0)
 RELOCALIZE_XY = 10.0
+#: Starts the re-localization climbs (the best of the lattice, then the best of those finishes):
+#: a search is accepted only when it explains the window well, so a few suffice.
+RELOCALIZE_CLIMBS = 3
 
 
 def window_bounds(log: SonarLog, window: int) -> IntArray:
@@ -657,6 +660,8 @@ class Tracker:
             radius=(r_xy, r_th),
             grid_step=RELOCALIZE_STEP,
             headings=headings,
+            climbs=RELOCALIZE_CLIMBS,
+            finish=1,
             climb=self.climb,
         )
         if g.confidence >= max(self.trust, confidence + self.gate_margin):
