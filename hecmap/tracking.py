@@ -19,8 +19,15 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    of the points the map explains at the climbed pose.
 4. **Flag.** A window with fewer than ``min_points`` returns, or whose climbed confidence is below
    ``min_confidence``, keeps the prediction and says why (``reason``); it is never an error, and
-   the next window predicts from there.
-5. **Changes.** The placed points go to a :class:`~hecmap.changes.ChangeDetector`: novelty,
+   the next window predicts from there. So does a climbed pose the odometry cannot explain (the
+   *plausibility gate*: farther from the prediction than the calibrator's error model allows for
+   the distance driven since the last trusted match, without explaining clearly more).
+5. **Calibrate, re-localize.** A *trusted* match (explaining at least ``trust`` of its window)
+   teaches the :class:`~hecmap.odometry.OdometryCalibrator` the segment since the previous one;
+   its scale and heading-per-metre bias are removed from the increments of steps 1 and 2. A
+   window without a trusted match searches around the prediction, over the gate's bound
+   (:func:`hecmap.localize.global_localize` with ``around=``: re-localization).
+6. **Changes.** The placed points go to a :class:`~hecmap.changes.ChangeDetector`: novelty,
    added clusters, nodes the beams see through (see :mod:`hecmap.changes`). With
    ``update=True`` each change is learned once the robot has moved on from it (``settle``
    windows without new evidence there): the novel points of an added cluster, and only those,
@@ -363,6 +370,25 @@ class Tracker:
         With ``update``, a change is learned once ``settle`` windows have passed without adding
         to it (the robot has moved on and seen it whole; one update per change), and whatever
         is left at the end of the run.
+    calibrate : bool
+        Learn the odometry's scale and heading-per-metre bias from the trusted matches and
+        remove them from the increments, for the prediction and for placing each window's
+        returns (:class:`~hecmap.odometry.OdometryCalibrator`; :attr:`calibrator`, None when
+        off). Default True.
+    calibration : dict, optional
+        Options of the :class:`~hecmap.odometry.OdometryCalibrator` (its priors, bounds and
+        error model; the gate uses that error model whether or not ``calibrate``).
+    gate, gate_margin
+        The plausibility gate: a climbed pose beyond the odometry's error model at probability
+        ``gate`` (chi-square, 3 degrees of freedom) is kept only when it explains
+        ``gate_margin`` more of the window than the prediction (None: no gate).
+    trust : float
+        A match explaining at least this share of its window is trusted: it anchors the
+        gate's error model and teaches the calibration.
+    relocalize : int or None
+        After this many windows without a trusted match, search around the prediction
+        (:func:`~hecmap.localize.global_localize` with ``around=``), over the gate's bound;
+        a search that finds nothing doubles the wait for the next. None: never.
     """
 
     def __init__(
