@@ -98,6 +98,34 @@ def _end(inc: FloatArray, bias: OdometryBias) -> FloatArray:
     return integrate(debias(inc, bias), np.zeros(3))[-1]
 
 
+def _ends(
+    inc: FloatArray, starts: npt.NDArray[np.int_], sizes: npt.NDArray[np.int_], bias: OdometryBias
+) -> FloatArray:
+    """End poses ``(S, 3)`` of segments whose increments lie end to end in ``inc`` (segment
+    ``s`` is ``inc[starts[s]:starts[s] + sizes[s]]``), each de-biased and chained from the
+    origin."""
+    d = debias(inc, bias)
+    total = np.cumsum(d[:, 2])
+    before = total - d[:, 2]  # heading before each step, counted from the first segment's start
+    before -= np.repeat(before[starts], sizes)  # ... from its own segment's start
+    steps = se2.apply(np.column_stack((np.zeros_like(before), np.zeros_like(before), before)),
+                      d[:, :2])  # fmt: skip
+    xy = np.add.reduceat(steps, starts, axis=0)
+    turn = np.add.reduceat(d[:, 2], starts)
+    return np.column_stack((xy, turn))
+
+
+def _polar(e: FloatArray) -> FloatArray:
+    """Relative poses ``(S, 3)`` as (translation length, its direction, heading change)."""
+    return np.column_stack((np.hypot(e[:, 0], e[:, 1]), np.arctan2(e[:, 1], e[:, 0]), e[:, 2]))
+
+
+def _polar_diff(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.column_stack(
+        (a[:, 0] - b[:, 0], se2.angle_diff(a[:, 1], b[:, 1]), se2.angle_diff(a[:, 2], b[:, 2]))
+    )
+
+
 class OdometryCalibrator:
     """Estimates an :class:`OdometryBias` online from matched segments (see the module docstring).
 
@@ -145,7 +173,8 @@ class OdometryCalibrator:
         self.bound = np.array([bound_scale, bound_heading_per_m], dtype=np.float64)
         self.match = (float(match_xy), float(match_theta))
         self.noise = (float(noise_xy), float(noise_heading))
-        self.segments: deque[tuple[FloatArray, FloatArray]] = deque(maxlen=int(memory))
+        #: The kept segments: increments ``(M, 3)``, measured end ``(3,)``, residual sigmas.
+        self.segments: deque[tuple[FloatArray, FloatArray, FloatArray]] = deque(maxlen=int(memory))
         self._theta = np.zeros(2)
         self._cov = np.diag(self.prior**2)
 
@@ -181,7 +210,7 @@ class OdometryCalibrator:
         if float(np.hypot(inc[:, 0], inc[:, 1]).sum()) < 1e-6:
             return self.bias
         m = np.asarray(measured, dtype=np.float64).reshape(3)
-        self.segments.append((inc, m))
+        self.segments.append((inc, m, self._segment_sigmas(inc, m)))
         self._solve()
         return self.bias
 
@@ -198,31 +227,6 @@ class OdometryCalibrator:
             jac[:, k] = diff / h
         return base, jac
 
-    def _segment_residual(
-        self, inc: FloatArray, m: FloatArray, theta: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        """Residuals ``(3,)`` of a segment's measured end ``m`` against its de-biased odometry
-        at ``theta``, and their Jacobian ``(3, 2)`` in ``theta`` (forward differences).
-
-        The residuals are the translation's length, its direction and the heading change: the
-        first end's heading error turns the measured translation without changing its length,
-        so the length sees the scale at the accuracy of positions, not of headings."""
-
-        def polar(e: FloatArray) -> FloatArray:
-            return np.array([math.hypot(e[0], e[1]), math.atan2(e[1], e[0]), e[2]])
-
-        def diff(a: FloatArray, b: FloatArray) -> FloatArray:
-            return np.array([a[0] - b[0], se2.angle_diff(a[1], b[1]), se2.angle_diff(a[2], b[2])])
-
-        base = polar(_end(inc, OdometryBias(*theta)))
-        r = diff(polar(m), base)
-        jac = np.empty((3, 2))
-        for k, h in enumerate((1e-4, 1e-5)):
-            t = theta.copy()
-            t[k] += h
-            jac[:, k] = diff(polar(_end(inc, OdometryBias(*t))), base) / h
-        return r, jac
-
     def _segment_sigmas(self, inc: FloatArray, m: FloatArray) -> FloatArray:
         """Standard deviations ``(3,)`` of a segment's residuals (length m, direction rad,
         heading rad): both matched ends and the odometry's noise over the distance."""
@@ -235,22 +239,37 @@ class OdometryCalibrator:
         return np.array([length, direction, heading])
 
     def _solve(self, iterations: int = 4, huber: float = 2.0) -> None:
+        """Gauss-Newton over every kept segment at once (their increments end to end, one
+        vectorized chaining per parameter set).
+
+        The residuals are the translation's length, its direction and the heading change: the
+        first end's heading error turns the measured translation without changing its length,
+        so the length sees the scale at the accuracy of positions, not of headings."""
+        inc = np.concatenate([seg[0] for seg in self.segments])
+        sizes = np.array([seg[0].shape[0] for seg in self.segments])
+        starts = np.r_[0, np.cumsum(sizes)[:-1]]
+        measured = _polar(np.array([seg[1] for seg in self.segments]))
+        w0 = 1.0 / np.array([seg[2] for seg in self.segments]) ** 2  # (S, 3)
         theta = self._theta.copy()
         prior_info = np.diag(1.0 / self.prior**2)
         info = prior_info
         for _ in range(iterations):
-            h = prior_info.copy()
-            g = -prior_info @ theta
-            for inc, m in self.segments:
-                r, jac = self._segment_residual(inc, m, theta)
-                w = 1.0 / self._segment_sigmas(inc, m) ** 2
-                z = math.sqrt(float(np.sum(r**2 * w)))
-                w = w * (1.0 if z <= huber else huber / z)  # Huber: a bad match pulls boundedly
-                h += jac.T @ (w[:, None] * jac)
-                g += jac.T @ (w * r)
-            step = np.linalg.solve(h, g)
+            base = _polar(_ends(inc, starts, sizes, OdometryBias(*theta)))
+            r = _polar_diff(measured, base)  # (S, 3)
+            jac = np.empty((r.shape[0], 3, 2))
+            for k, h in enumerate((1e-4, 1e-5)):
+                t = theta.copy()
+                t[k] += h
+                jac[:, :, k] = (
+                    _polar_diff(_polar(_ends(inc, starts, sizes, OdometryBias(*t))), base) / h
+                )
+            z = np.sqrt(np.sum(r**2 * w0, axis=1))
+            w = w0 * np.minimum(1.0, huber / np.maximum(z, 1e-300))[:, None]  # Huber
+            h_mat = prior_info + np.einsum("sik,si,sil->kl", jac, w, jac)
+            g = -prior_info @ theta + np.einsum("sik,si,si->k", jac, w, r)
+            step = np.linalg.solve(h_mat, g)
             theta = np.clip(theta + step, -self.bound, self.bound)
-            info = h
+            info = h_mat
             if np.all(np.abs(step) < [1e-5, 1e-6]):
                 break
         self._theta = theta
