@@ -380,7 +380,7 @@ class Tracker:
         error model; the gate uses that error model whether or not ``calibrate``).
     gate, gate_margin
         The plausibility gate: a climbed pose beyond the odometry's error model at probability
-        ``gate`` (chi-square, 3 degrees of freedom) is kept only when it explains
+        ``gate`` (chi-square, 3 degrees of freedom) is kept only when it is trusted and explains
         ``gate_margin`` more of the window than the prediction (None: no gate).
     trust : float
         A match explaining at least this share of its window is trusted: it anchors the
@@ -644,8 +644,10 @@ class Tracker:
     def _implausible(self, r: Any, local: FloatArray, predicted: FloatArray, ref_at: int) -> str:
         """Why the climbed pose of ``r`` is not believed (empty when it is): it lies beyond the
         odometry's ``gate`` bound from the prediction (the calibrator's error model over the
-        distance driven since the last match) and explains less than ``gate_margin`` more of
-        the window than the prediction does."""
+        distance driven since the last trusted match) and is not a trusted match explaining
+        ``gate_margin`` more of the window than the prediction does (where the map does not
+        cover the true pose the prediction explains little, and "more than it" alone is no
+        bar)."""
         if self.gate is None:
             return ""
         cal = self.calibrator or self._gate_model
@@ -657,7 +659,7 @@ class Tracker:
         if m2 <= self._gate_m2:
             return ""
         c_pred = self._confidence(local, predicted)
-        if r.confidence >= c_pred + self.gate_margin:
+        if r.confidence >= max(self.trust, c_pred + self.gate_margin):
             return ""
         jump = float(np.hypot(d[0], d[1]))
         return (
