@@ -589,21 +589,59 @@ def queries(quick: bool) -> Table:
 
 
 def _narrow_parts(free: Any, width: float) -> list[Any]:
-    """Passages of the plan narrower than ``width`` (doorways among them): what a morphological
-    opening by width/2 removes."""
-    opened = free.buffer(-width / 2).buffer(width / 2)
-    gaps = shapely.get_parts(free.difference(opened).buffer(-0.02))
+    """Passages of the plan narrower than ``width`` (doorways among them): the free space a
+    morphological closing of the walls by width/2 fills (mitred, so corners stay square)."""
+    walls = box(*free.bounds).buffer(1.0, join_style="mitre").difference(free)
+    closed = walls.buffer(width / 2, join_style="mitre").buffer(-width / 2, join_style="mitre")
+    gaps = shapely.get_parts(free.intersection(closed).buffer(-0.02))
     return [g for g in gaps if g.area > 0.02]
+
+
+#: Why a floor-plan pair gets no path, in the order they are tested (the first that applies).
+WHY = (
+    "start/goal outside the explored space",
+    "start/goal inside a node at every p >= p_floor",
+    "explored space splits them (no corridor)",
+    "nodes close a passage the plan has open",
+    "nodes close the way elsewhere",
+)
+
+
+def _why_no_path(
+    r: Any, s: np.ndarray, g: np.ndarray, inner: Any, shapes: Any, r_floor: float, doors: list
+) -> tuple[str, str]:
+    """The class of a failed ground-truth query (one of :data:`WHY`) and a detail: the node
+    pair (or node and explored-space edge) whose touching closes the way at the floor, and where."""
+    if "outside the explored" in r.reason:
+        return WHY[0], ""
+    if "is inside node" in r.reason.split("either:")[-1]:
+        return WHY[1], ""
+    if inner is not None and not any(
+        part.covers(Point(s)) and part.covers(Point(g)) for part in shapely.get_parts(inner)
+    ):
+        return WHY[2], ""
+    th = shapes.threshold(s, g, r_floor)
+    pt = Point(th.barrier_point)
+    i, j = th.barrier_pair
+    k = shapes.n_nodes
+    pair = f"node {i} meets " + (f"node {j}" if j < k else "the explored space's edge")
+    near = min(doors, key=lambda d: d.distance(pt)) if doors else None
+    if near is not None and near.distance(pt) < 0.5:
+        c = near.centroid
+        return WHY[3], f"passage at ({c.x:.1f}, {c.y:.1f}): {pair} at ({pt.x:.2f}, {pt.y:.2f})"
+    return WHY[4], f"at ({pt.x:.1f}, {pt.y:.1f}): {pair}"
 
 
 def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]]:
     from hecmap.contours import ring_parts
-    from hecmap.explored import explored_space
+    from hecmap.explored import explored_space, swept_area
+    from hecmap.io import load_log
     from hecmap.io.floorplan import load_plan
-    from hecmap.nodes import Nodes
     from hecmap.relaxation import ShapeSet
 
     m = _explored_map(env)
+    stopped = m.explored_
+    uncut = swept_area(load_log(env))  # fans not stopped at grazing walls (the inspector's)
     free = load_plan(env).free
     clear = free.buffer(-0.25)
     robot = free.buffer(-ROBOT_RADIUS)
@@ -616,56 +654,70 @@ def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]
             pairs.append((s, g))
     margin = free.buffer(0.05)
     doors = _narrow_parts(free, 1.2)
-    closed: dict[str, int] = {}
-    rows = []
-    for explored in (True, False):
+    walls = free.boundary
+    nodes = m.nodes_
+    r_floor = float(nodes.radius(0.5))
+    shape, grow = ring_parts(nodes, 16, "circumscribed", ROBOT_RADIUS)
+    bare = ShapeSet(nodes.means, *ring_parts(nodes, 16, "circumscribed", 0.0), None, 1e-9)
+    rows, notes = [], []
+    for label, space in (("stopped fans", stopped), ("uncut fans", uncut), ("no", None)):
+        m.explored_ = space
+        inner = (
+            None if space is None else explored_space(m).buffer(-ROBOT_RADIUS, join_style="mitre")
+        )
+        shapes = ShapeSet(nodes.means, shape, grow, inner, 1e-9)
         found = leave = 0
         why: dict[str, int] = {}
-        planner = Planner(m, ROBOT_RADIUS, explored=explored)
+        detail: dict[str, int] = {}
+        covered: list[float] = []  # wall distance of the start/goal a node covers
+        bare_free = 0
+        planner = Planner(m, ROBOT_RADIUS, explored=space is not None)
         for s, g in pairs:
             r = planner.plan(s, g, 0.9)
             if r.found:
                 found += 1
                 leave += not margin.covers(LineString(r.path))
                 continue
-            key = (
-                "start or goal inside a node down to p = 0.5"
-                if "is inside node" in r.reason.split("either:")[-1]
-                else "outside the explored space"
-                if "outside the explored" in r.reason
-                else "nodes separate them down to p = 0.5"
-            )
+            key, more = _why_no_path(r, s, g, inner, shapes, r_floor, doors)
             why[key] = why.get(key, 0) + 1
-            if explored and key.startswith("nodes separate"):
-                nodes = Nodes(m.means_, m.covariances_, m.counts_)
-                shape, grow = ring_parts(nodes, 16, "circumscribed", ROBOT_RADIUS)
-                region = explored_space(m).buffer(-ROBOT_RADIUS, join_style="mitre")
-                th = ShapeSet(nodes.means, shape, grow, region, 1e-9).threshold(
-                    s, g, float(nodes.radius(0.5))
-                )
-                pt = Point(th.barrier_point)
-                near = min(range(len(doors)), key=lambda i: doors[i].distance(pt)) if doors else -1
-                if near >= 0 and doors[near].distance(pt) < 0.5:
-                    c = doors[near].centroid
-                    label = f"passage at ({c.x:.1f}, {c.y:.1f})"
-                else:
-                    label = f"elsewhere, at ({pt.x:.1f}, {pt.y:.1f})"
-                i, j = th.barrier_pair
-                kind = "node" if j < len(nodes) else "explored-space edge"
-                label += f" (node {i} meets {kind} {j if j < len(nodes) else j - len(nodes)})"
-                closed[label] = closed.get(label, 0) + 1
+            if more:
+                detail[more] = detail.get(more, 0) + 1
+            if key == WHY[1]:
+                for x in (s, g):
+                    if shapes.point_radii(x).min() <= r_floor:
+                        covered.append(float(walls.distance(Point(x))))
+                        bare_free += bool(bare.point_radii(x).min() > r_floor)
         rows.append(
             [
                 env,
-                "yes" if explored else "no",
+                label,
                 len(pairs),
                 found,
                 f"{100 * found / len(pairs):.0f} %",
                 leave,
-                "; ".join(f"{v} {k}" for k, v in sorted(why.items(), key=lambda kv: -kv[1])),
+                *(why.get(k, 0) for k in WHY),
             ]
         )
-    notes = [f"{env}: closed {v}x: {k}" for k, v in sorted(closed.items(), key=lambda kv: -kv[1])]
+        tag = f"{env}, explored {label}"
+        if covered:
+            c = np.asarray(covered)
+            notes.append(
+                f"{tag}: the {len(c)} covered starts/goals lie {c.min():.2f}-{c.max():.2f} m "
+                f"(median {np.median(c):.2f}) from the plan's walls, {np.mean(c < 0.5):.0%} "
+                f"within 0.5 m; {bare_free} of them are outside every node's ungrown p = 0.5 "
+                "contour (covered only by the 0.2 m growth)"
+            )
+        for k, v in sorted(detail.items(), key=lambda kv: -kv[1])[:4]:
+            notes.append(f"{tag}: {v}x {k}")
+        if space is not None:
+            eroded = space.buffer(-ROBOT_RADIUS, join_style="mitre")
+            notes.append(
+                f"{tag}: eroded explored space outside the plan's free space (+5 cm) "
+                f"{eroded.difference(margin).area:.3f} m2 (leaks through walls); free space "
+                f"0.25 m from walls not in it {clear.difference(eroded).area:.3f} m2 of "
+                f"{clear.area:.1f} (too tight)"
+            )
+    m.explored_ = stopped
     planner = Planner(m, ROBOT_RADIUS)
     for p_floor in FLOORS:
         found = leave = below = 0
@@ -714,7 +766,7 @@ def floors(quick: bool) -> Table:
 
 def ground_truth(quick: bool) -> Table:
     t = Table(
-        "Paths against the floor plan (p = 0.9, radius 0.2 m, default maps)",
+        "Paths against the floor plan (p = 0.9, radius 0.2 m, p_floor 0.5, default maps)",
         [
             "env",
             "explored",
@@ -722,22 +774,27 @@ def ground_truth(quick: bool) -> Table:
             "found",
             "pairs with a path",
             "leave the plan's free space (+5 cm)",
-            "no path because",
+            *(f"no path: {k}" for k in WHY),
         ],
     )
     for env in ("room", "floor"):
         rows, notes = _ground_truth_rows(env, 300)
         for row in rows:
             t.add(*row)
-        t.notes += notes[:8]
+        t.notes += notes
     t.notes += [
         "pairs: uniform in the plan's free space at least 0.25 m from any wall, that the plan's "
         "free space connects for a 0.2 m robot; the map is HECKohonen(random_state=0) on the "
-        "bundled log, its explored space from the same log. Targets: no path leaves the free "
-        "space, >= 80 % of pairs get a path.",
-        "'closed' notes: where the nodes close the passage between a pair that the plan "
-        "connects (the touching point of the barrier's last edge at the floor p = 0.5, matched "
-        "to the plan's passages narrower than 1.2 m).",
+        "bundled log. Explored 'stopped fans': attach(model, log), the sonar fans' rays "
+        "stopped at the nodes they graze (what `hecmap train` stores); 'uncut fans': "
+        "swept_area(log) without the map (what the inspector computes on opening a log); "
+        "'no': explored=False. Targets: no path leaves the free space, >= 80 % of pairs get a "
+        "path.",
+        "no-path classes, the first that applies: the planner's reason names a start/goal "
+        "outside the explored space (eroded by the robot radius); or inside a node's grown "
+        "contour down to the floor p = 0.5; both inside the eroded explored space but in "
+        "different parts of it; else the closed-form barrier at the floor (the two elements "
+        "whose touching closes it, matched to the plan's passages narrower than 1.2 m).",
     ]
     return t
 

@@ -9,6 +9,17 @@ between them. The explored space is the union of all these sectors, simplified (
 ``tolerance`` metres) to a compact polygon that planning can stay inside
 (:func:`hecmap.planning.plan`, ``explored=True``) and the map file can store.
 
+A specular surface met at a grazing angle returns nothing, so a cone can also pass *through* a
+wall that runs along it and report a farther surface (a corridor's end): its sector then covers
+the wall and the room behind it. Given the map (``surfaces``, :func:`attach` passes the model
+trained on the same log), every ray of a fan stops where it enters a node's core (its calibrated
+:data:`CORE_P` contour) when it meets that node at a grazing angle (within
+:data:`GRAZING_ANGLE` of the node's major axis, which runs along the surface) and crosses the
+node's whole :data:`FAR_P` contour before its range: a surface there, seen edge-on, that could
+not echo. A beam that crosses an elongated node squarely, or a round one, would have echoed off a
+real surface there, so it passes (a phantom arc in front of a doorway, from the jambs' corner
+echoes, does not close the doorway's explored space).
+
 Readings without a return (at or beyond ``max_range``) are left out: a missing echo (specular
 reflection, dropout) says nothing reliable about free space. Point files have no sensor poses,
 so they have no explored space. A map carries its explored space as ``explored`` on a
@@ -18,6 +29,7 @@ trained on by :func:`attach`, grown by ``HECKohonen.update(..., explored=...)``)
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any, TypeAlias
 
@@ -25,6 +37,8 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
+
+from hecmap.nodes import MapLike, as_nodes
 
 Region: TypeAlias = "Polygon | MultiPolygon"
 
@@ -40,6 +54,17 @@ ARC_POINTS = 5
 #: such a wall more squarely). On the bundled floor whole cones let 46 of 300 paths out through
 #: walls; this, none (bench_planning's floor-plan table).
 CONE_FRACTION = 0.5
+#: A ray within this angle of a node's major axis meets the surface the node lies along at a
+#: grazing angle: specular surfaces do not echo beyond a critical incidence of about 65 degrees
+#: from their normal (the simulator's default, typical of smooth walls for ultrasound).
+GRAZING_ANGLE = np.deg2rad(25.0)
+#: A ray stops where it enters this contour of a grazing node (its core: half its returns).
+CORE_P = 0.5
+#: ... provided it leaves this contour (the node's whole extent) before its range.
+FAR_P = 0.99
+#: Nodes rounder than this ratio of standard deviations (major / minor) have no surface
+#: direction: no ray is stopped by them.
+ELONGATION = 3.0
 #: What plan() says (once, as a warning) about a map that has no explored space.
 NO_EXPLORED_SPACE = (
     "this map has no explored space (a version-1 map file or a point file): planning treats "
@@ -120,12 +145,15 @@ def _neighbour_ranges(log: Any) -> tuple[npt.NDArray[np.float64], npt.NDArray[np
     return lower, higher
 
 
-def swept_area(log: Any, tolerance: float = TOLERANCE) -> Region | None:
+def swept_area(
+    log: Any, tolerance: float = TOLERANCE, surfaces: MapLike | None = None
+) -> Region | None:
     """The explored space of a log (a :class:`hecmap.log.SonarLog`), or None without poses.
 
     The union of the returned readings' sectors, simplified by ``tolerance`` metres (holes
-    and parts smaller than a square of that side are dropped). None for point logs and logs
-    with no returned reading.
+    and parts smaller than a square of that side are dropped). With ``surfaces`` (a map of the
+    same place), the sonar fans' rays stop at the grazing surfaces its nodes mark (see the
+    module notes). None for point logs and logs with no returned reading.
     """
     if getattr(log, "kind", "sonar") == "points" or len(log.range) == 0:
         return None
@@ -153,6 +181,8 @@ def swept_area(log: Any, tolerance: float = TOLERANCE) -> Region | None:
         # (apex, lower arc, centre arc, higher arc) is their union, and a third of the polygons
         # with no shared edges to merge makes the union below 3-4x faster.
         rings = np.concatenate([centre[:, :1], lower[:, 1:], centre[:, 1:], higher[:, 1:]], 1)
+        if surfaces is not None:
+            rings = stop_at_grazing(rings, surfaces)
     else:
         rings = sectors(pose, rng, bearing, offset, width)
     wide = width > 0.0
@@ -162,6 +192,63 @@ def swept_area(log: Any, tolerance: float = TOLERANCE) -> Region | None:
     polys = polys[shapely.is_valid(polys) & (shapely.area(polys) > 0.0)]
     union = shapely.union_all(polys)
     return compact(union, tolerance)
+
+
+def stop_at_grazing(rings: npt.NDArray[np.float64], surfaces: MapLike) -> npt.NDArray[np.float64]:
+    """Fans (N, 1 + k, 2) (vertex 0 the apex, the others the ends of its rays) with every ray
+    shortened to where it enters the core of a node it grazes and crosses (module notes).
+
+    Rays and nodes are paired by their bounding boxes (an STRtree), then tested in chunks of
+    pairs in whitened space: the ray's entry and exit of a node's contour are the roots of a
+    quadratic.
+    """
+    nodes = as_nodes(surfaces)
+    out = np.array(rings, dtype=np.float64, copy=True)
+    if nodes.dim != 2 or nodes.n_nodes == 0 or len(out) == 0:
+        return out
+    sig = nodes.sigmas
+    live = np.flatnonzero(nodes.counts > 0)
+    if len(live) == 0:
+        return out
+    r_core, r_far = (float(x) for x in nodes.radius(np.array([CORE_P, FAR_P])))
+    means, whiten = nodes.means[live], nodes.whiteners[live]
+    major = nodes.eigenvectors[live][:, :, 0]  # (K', 2) unit vectors along the surface
+    reach = r_far * np.sqrt(np.diagonal(nodes.covariances[live], axis1=1, axis2=2))
+    boxes = shapely.box(*(means - reach).T, *(means + reach).T)
+    lo, hi = out.min(axis=1), out.max(axis=1)
+    tree = shapely.STRtree(boxes)
+    fan, node = tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]), "intersects")
+    if len(fan) == 0:
+        return out
+    apex = out[:, 0, :]
+    ray = out[:, 1:, :] - apex[:, None, :]  # (N, k, 2)
+    length = np.linalg.norm(ray, axis=-1)
+    unit = ray / np.maximum(length, 1e-300)[..., None]
+    stop = length.copy()
+    cos_graze = math.cos(GRAZING_ANGLE)
+    chunk = max(1, 2_000_000 // max(ray.shape[1], 1))
+    for s0 in range(0, len(fan), chunk):
+        f, k = fan[s0 : s0 + chunk], node[s0 : s0 + chunk]
+        w = whiten[k]  # (P, 2, 2)
+        a = np.einsum("pij,pj->pi", w, apex[f] - means[k])  # apex, whitened (P, 2)
+        v = np.einsum("pij,pkj->pki", w, unit[f])  # ray directions, whitened (P, k, 2)
+        vv = np.maximum(np.einsum("pki,pki->pk", v, v), 1e-300)
+        av = np.einsum("pi,pki->pk", a, v)
+        aa = np.einsum("pi,pi->p", a, a)[:, None]
+        graze = np.abs(unit[f] @ major[k][:, :, None])[..., 0] >= cos_graze
+        graze |= (sig[live[k], 0] < ELONGATION * sig[live[k], 1])[:, None]
+        disc = av * av - vv * (aa - r_core**2)
+        with np.errstate(invalid="ignore"):
+            enter = (-av - np.sqrt(disc)) / vv
+            leave = (-av + np.sqrt(disc)) / vv
+        end = a[:, None, :] + length[f][..., None] * v  # the ray's end, whitened (P, k, 2)
+        beyond = np.einsum("pki,pki->pk", end, end) > r_far**2
+        cut = graze & (disc > 0.0) & (enter > 0.0) & (leave < length[f]) & beyond
+        if np.any(cut):
+            pf, pk = np.nonzero(cut)
+            np.minimum.at(stop, (f[pf], pk), enter[pf, pk])
+    out[:, 1:, :] = apex[:, None, :] + unit * np.maximum(stop, 1e-3)[..., None]
+    return out
 
 
 def compact(region: Any, tolerance: float = TOLERANCE) -> Region | None:
@@ -201,8 +288,9 @@ def explored_space(map: Any) -> Region | None:
 
 
 def attach(model: Any, log: Any, tolerance: float = TOLERANCE) -> Any:
-    """Set ``model.explored_`` to the swept area of the log it was trained on; returns model."""
-    model.explored_ = swept_area(log, tolerance)
+    """Set ``model.explored_`` to the swept area of the log it was trained on, its rays stopped
+    at the grazing surfaces the model's nodes mark; returns model."""
+    model.explored_ = swept_area(log, tolerance, surfaces=model)
     return model
 
 

@@ -68,6 +68,33 @@ def test_a_sonar_reading_sweeps_its_cone_up_to_the_range() -> None:
     assert 0.95 * exact < area.area <= exact
 
 
+def _node(mean: tuple[float, float], sx: float, sy: float) -> Nodes:
+    """One axis-aligned node (standard deviations sx along x, sy along y)."""
+    return Nodes(np.array([mean]), np.array([np.diag([sx**2, sy**2])]), np.array([50]))
+
+
+def test_a_fan_stops_at_a_wall_it_grazes_but_not_at_a_phantom_it_crosses_squarely() -> None:
+    # A beam along +x from 0.5 m below a wall at y = 1 reports a far return (8 m): its central
+    # half-cone's upper edge (6.25 degrees) crosses the wall from x = 4.6 m on, unseen.
+    log = scan_log([8.0], [0.0], pose=(0.0, 0.5, 0.0), max_range=10.0)
+    behind = Point(7.85, 1.25)  # beyond the wall, inside the uncut fan
+    assert swept_area(log, tolerance=1e-3).covers(behind)
+    wall = _node((5.0, 1.0), 1.0, 0.05)  # the wall's node, elongated along it
+    cut = swept_area(log, tolerance=1e-3, surfaces=wall)
+    assert cut is not None and not cut.covers(behind)
+    assert cut.covers(Point(3.0, 0.6)) and cut.covers(Point(7.5, 0.5))  # the corridor stays
+    # An arc across the beam (a phantom from corner echoes) is crossed squarely: a surface
+    # there would have echoed, so the fan passes; a round node has no direction and stops it.
+    beyond = Point(6.0, 0.5)
+    across = swept_area(log, tolerance=1e-3, surfaces=_node((3.0, 0.5), 0.03, 0.3))
+    assert across is not None and across.covers(beyond)
+    blob = swept_area(log, tolerance=1e-3, surfaces=_node((3.0, 0.5), 0.1, 0.1))
+    assert blob is not None and not blob.covers(beyond) and blob.covers(Point(2.0, 0.5))
+    # A ray that ends inside the node (its own return) is not stopped.
+    own = swept_area(scan_log([3.0], [0.0], max_range=10.0), 1e-3, _node((3.0, 0.0), 0.1, 0.1))
+    assert own is not None and own.covers(Point(2.9, 0.0))
+
+
 def test_no_return_readings_and_point_logs_explore_nothing() -> None:
     assert swept_area(scan_log([6.0, 7.0], [0.0, 1.0], max_range=6.0)) is None
     log = scan_log([1.0, 1.0, 1.0], [0.0, 0.01, 0.02], beam_deg=0.0)  # a laser: rays tile a fan
@@ -83,6 +110,19 @@ def test_the_room_log_explores_the_room() -> None:
     assert space.area > 0.9 * free.area
     assert free.difference(space).area < 0.03 * free.area  # the sensor saw (almost) all of it
     assert len(shapely.get_coordinates(space)) < 1000  # compact
+
+
+def test_the_floor_explored_space_stays_out_of_its_walls() -> None:
+    """Beams along the corridor graze its walls and report its far end: stopped at the wall
+    nodes, the explored space (eroded by a 0.2 m robot) no longer runs through the walls."""
+    from hecmap.io.floorplan import load_plan
+
+    log = load_log("floor")
+    model = attach(HECKohonen(random_state=0).fit(log.points()), log)
+    free = load_plan("floor").free
+    inner = model.explored_.buffer(-0.2, join_style="mitre")
+    assert inner.difference(free.buffer(0.05)).area < 0.15  # 0.79 m2 with uncut fans
+    assert free.buffer(-0.25).difference(inner).area < 0.01 * free.area  # still all seen
 
 
 def test_explored_space_round_trips_through_the_map_file(tmp_path) -> None:
