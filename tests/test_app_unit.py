@@ -294,6 +294,42 @@ def test_confidence_plan_and_relaxation(trained: tuple[Features, Recorder]) -> N
         assert plan.relaxed and "relaxed" in pl.relaxed_text.content
 
 
+def test_a_confidence_move_reaches_the_page_in_one_batch() -> None:
+    """Ellipses, polygons, path and texts of one slider move are sent inside one atomic block
+    of the server (one window for the page: no frame is rendered between them)."""
+    f, rec, _ = built("room")
+    f.training.run_to_end()
+
+    class Server:
+        depth = 0
+
+        @contextlib.contextmanager
+        def atomic(self) -> Any:
+            self.depth += 1
+            try:
+                yield
+            finally:
+                self.depth -= 1
+
+    server = Server()
+    seen: list[tuple[str, int]] = []
+    seg, mesh = rec.segments, rec.mesh
+    rec.server = server  # type: ignore[attr-defined]
+    rec.segments = lambda n, *a: (seen.append((n, server.depth)), seg(n, *a))[1]  # type: ignore[method-assign]
+    rec.mesh = lambda n, *a: (seen.append((n, server.depth)), mesh(n, *a))[1]  # type: ignore[method-assign]
+    f.session.pick("start")
+    f.session.click([1.3, 1.3])
+    f.session.click([5.2, 4.6])
+    seen.clear()
+    f.planning.set_confidence(0.7)
+    names = {n for n, _ in seen}
+    assert {"ellipses", "polygons", "path"} <= names
+    assert all(depth == 1 for _, depth in seen) and server.depth == 0
+    seen.clear()
+    f.planning.set_robot_radius(0.1)
+    assert {"polygons", "path"} <= {n for n, _ in seen} and all(d == 1 for _, d in seen)
+
+
 def test_localizes_dropped_robot(trained: tuple[Features, Recorder]) -> None:
     f, rec = trained
     loc = f.localize

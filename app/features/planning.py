@@ -9,6 +9,7 @@ the path replanned a little later (debounced); when the map settles, both at onc
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import time
@@ -97,18 +98,32 @@ class Planning:
 
     # -- commands ------------------------------------------------------------------------------
     def set_confidence(self, p: float) -> None:
-        """New confidence: ellipses redrawn, polygons regenerated, the path replanned at once."""
+        """New confidence: ellipses redrawn, polygons regenerated, the path replanned at once,
+        all sent to the page as one batch."""
         if not 0.5 <= p <= 0.99:
             raise ValueError(f"confidence must be in [0.50, 0.99], got {p}")
-        self.session.confidence = float(p)
-        self.session.confidence_changed.emit(float(p))
-        self.refresh()
+        with self._one_batch():
+            self.session.confidence = float(p)
+            self.session.confidence_changed.emit(float(p))
+            self.refresh()
 
     def set_robot_radius(self, r: float) -> None:
         if not 0.0 <= r <= 2.0:
             raise ValueError(f"robot radius must be in [0, 2] m, got {r}")
-        self.state.robot_radius = float(r)
-        self.refresh()
+        with self._one_batch():
+            self.state.robot_radius = float(r)
+            self.refresh()
+
+    def _one_batch(self) -> contextlib.AbstractContextManager[None]:
+        """Group every scene and panel message of one command into one window for the page.
+
+        Each canvas call is atomic on its own, so a move's ellipses, polygons, path and texts
+        would reach the page in several windows, and the page (software WebGL in headless
+        chromium) renders a frame of ~200 ms between two of them: the text and the path then
+        wait for it. In one window they are applied together, before the next frame.
+        """
+        server = getattr(self.session.canvas, "server", None)
+        return server.atomic() if server is not None else contextlib.nullcontext()
 
     def refresh(self, replan_now: bool = True) -> None:
         """Regenerate the path polygons; replan now, or soon (debounced, see :meth:`tick`)."""
