@@ -120,6 +120,16 @@ _WATCH = """
 """
 
 
+#: Records the gaps between the page's animation frames (how long each frame took to come).
+_FRAMES = """
+() => {
+  window.__frames = []; let last = performance.now();
+  const loop = (t) => { window.__frames.push(t - last); last = t; requestAnimationFrame(loop); };
+  requestAnimationFrame(loop);
+}
+"""
+
+
 def _confidence_to_text_ms(page: Any, value: float, pattern: str) -> float:
     """Type ``value`` into the Confidence number box; milliseconds (page clock) until a panel
     text matches ``pattern`` (NaN if none within 15 s)."""
@@ -315,6 +325,7 @@ def _slider_table(quick: bool) -> Table:
 
                 app.worker.call(place)
                 wait_text(page, r"^(Path \d|No path)", 20)
+                page.evaluate(_FRAMES)
                 server = _timed_confidence(f.planning)
                 times: list[float] = []
                 relaxed = missing = 0
@@ -332,6 +343,14 @@ def _slider_table(quick: bool) -> Table:
                     result = f.planning.state.plan
                     relaxed += bool(result is not None and result.relaxed and result.found)
                     missing += bool(result is None or not result.found)
+                frames = np.asarray(page.evaluate("() => window.__frames.splice(0)"), float)
+                if len(frames):
+                    t.notes.append(
+                        f"{env}: page frames during the moves (requestAnimationFrame gaps): "
+                        f"median {np.median(frames):.0f} ms, p90 {np.percentile(frames, 90):.0f}, "
+                        f"max {frames.max():.0f}; a move whose input lands in a long frame (the "
+                        "software-WebGL redraw of the previous move) waits for it"
+                    )
                 ok = np.array([x for x in times if x == x])
                 t.add(
                     env,
@@ -354,7 +373,8 @@ def _slider_table(quick: bool) -> Table:
         "random confidences in [0.55, 0.98] typed into the slider's number box, robot radius "
         "0.2 m, start and goal fixed; from the box's input event to the plan's text for that "
         "confidence in the DOM (chromium clock; polygons, plan and their scene messages): "
-        "the path's segments arrive in the same batch. 'server': the worker's set_confidence "
+        "the path's segments arrive in the same batch (the feature sends one move's ellipses, "
+        "polygons, path and texts in one atomic window). 'server': the worker's set_confidence "
         "(ellipses, path polygons, the replan by the map's Planner, scene messages), its wall "
         "time and its thread's CPU time.",
         "maps: HECKohonen(random_state=0) on the room; HECKohonen(n_nodes=500, mitosis=False, "

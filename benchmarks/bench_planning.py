@@ -88,10 +88,10 @@ def _replan_rows(name: str, m: Nodes, pairs: list, sweep: tuple[float, ...]) -> 
     relaxed = found = 0
     nodes = edges = 0
     for s, g in pairs:
-        plan(m, s, g, sweep[0], ROBOT_RADIUS)  # warm-up
+        plan(m, s, g, sweep[0], ROBOT_RADIUS, explored=False)  # warm-up (maps without one)
         for p in sweep:
             t0, c0 = time.perf_counter(), time.process_time()
-            r = plan(m, s, g, p, ROBOT_RADIUS)
+            r = plan(m, s, g, p, ROBOT_RADIUS, explored=False)
             totals.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
             found += r.found
@@ -183,7 +183,7 @@ def relaxation(quick: bool) -> Table:
         times, ps, found = [], [], 0
         for s, g in pairs:
             t0 = time.perf_counter()
-            r = plan(m, s, g, 0.95, ROBOT_RADIUS, p_floor=0.5)
+            r = plan(m, s, g, 0.95, ROBOT_RADIUS, p_floor=0.5, explored=False)
             times.append(time.perf_counter() - t0)
             found += r.found
             ps.append(r.confidence)
@@ -758,8 +758,8 @@ def floors(quick: bool) -> Table:
     t.notes.append(
         "same pairs and maps as the table above; plan(..., p_floor=...) with each floor. "
         "Lower floors free starts and goals that a wall node's grown contour covers, and open "
-        "gaps between wall nodes: on the floor, paths then cross the 0.2 m wall at y = 8.5 m "
-        "where the explored space runs across it."
+        "gaps between wall nodes; with the fans stopped at grazing walls no path then crosses "
+        "a wall (with uncut fans the floor's paths crossed the y = 8.5 m wall: 5 at 0.2)."
     )
     return t
 
