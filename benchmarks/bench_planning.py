@@ -718,6 +718,7 @@ def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]
                 f"{clear.area:.1f} (too tight)"
             )
     m.explored_ = stopped
+    notes.append(_unbiased_note(env, m, free, pairs, margin))
     planner = Planner(m, ROBOT_RADIUS)
     for p_floor in FLOORS:
         found = leave = below = 0
@@ -731,6 +732,33 @@ def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]
             [env, p_floor, len(pairs), found, f"{100 * found / len(pairs):.0f} %", below, leave]
         )
     return rows, notes
+
+
+def _unbiased_note(env: str, m: Any, free: Any, pairs: list, margin: Any) -> str:
+    """A diagnostic, not a planner option: the same pairs with every node mean that lies in
+    the free space within 0.3 m of a wall moved onto the wall (the sonar's bias, returns in
+    front of the surface, taken out with the plan's help): what a fit without that bias could
+    reach."""
+    from hecmap.nodes import Nodes
+
+    n = m.nodes_
+    pts = shapely.points(n.means)
+    onto = shapely.get_coordinates(shapely.shortest_line(free.boundary, pts))[0::2]
+    near = (np.hypot(*(onto - n.means).T) < 0.3) & shapely.contains_xy(free, *n.means.T)
+    means = np.where(near[:, None], onto, n.means)
+    moved = Nodes(means, n.covariances, n.counts, calibration=n.calibration, explored=m.explored_)
+    planner = Planner(moved, ROBOT_RADIUS)
+    found = leave = 0
+    for s, g in pairs:
+        r = planner.plan(s, g, 0.9)
+        if r.found:
+            found += 1
+            leave += not margin.covers(LineString(r.path))
+    return (
+        f"{env}, diagnostic: the {int(near.sum())} node means within 0.3 m in front of a wall "
+        f"moved onto it (stopped fans, p_floor 0.5): {found} pairs with a path "
+        f"({100 * found / len(pairs):.0f} %), {leave} leaving the plan"
+    )
 
 
 #: Relaxation floors the ground-truth pairs are also planned with (0.5 is plan()'s default).
