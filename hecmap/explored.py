@@ -33,14 +33,15 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any, TypeAlias
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
-from hecmap.nodes import MapLike, as_nodes
+if TYPE_CHECKING:  # hecmap.nodes imports scipy: the upload parser's child imports this module
+    from hecmap.nodes import MapLike
 
 Region: TypeAlias = "Polygon | MultiPolygon"
 
@@ -204,6 +205,8 @@ def stop_at_grazing(rings: npt.NDArray[np.float64], surfaces: MapLike) -> npt.ND
     pairs in whitened space: the ray's entry and exit of a node's contour are the roots of a
     quadratic.
     """
+    from hecmap.nodes import as_nodes
+
     nodes = as_nodes(surfaces)
     out = np.array(rings, dtype=np.float64, copy=True)
     if nodes.dim != 2 or nodes.n_nodes == 0 or len(out) == 0:
