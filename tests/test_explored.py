@@ -95,6 +95,27 @@ def test_a_fan_stops_at_a_wall_it_grazes_but_not_at_a_phantom_it_crosses_squarel
     assert own is not None and own.covers(Point(2.9, 0.0))
 
 
+@given(
+    xy=st.lists(st.tuples(st.floats(-4, 4), st.floats(-4, 4)), min_size=1, max_size=6),
+    sig=st.lists(st.tuples(st.floats(0.02, 0.8), st.floats(0.02, 0.8)), min_size=6, max_size=6),
+    ranges=st.lists(st.floats(0.3, 5.5), min_size=8, max_size=8),
+)
+@settings(max_examples=40, deadline=None)
+def test_stopping_fans_only_ever_takes_space_away(xy, sig, ranges) -> None:
+    log = scan_log(ranges, np.linspace(0.0, 2 * math.pi, 8, endpoint=False), beam_deg=30.0)
+    k = len(xy)
+    nodes = Nodes(
+        np.array(xy, dtype=float),
+        np.array([np.diag([a * a, b * b]) for a, b in sig[:k]]),
+        np.full(k, 20),
+    )
+    uncut = swept_area(log, tolerance=1e-3)
+    cut = swept_area(log, tolerance=1e-3, surfaces=nodes)
+    assert uncut is not None
+    if cut is not None:
+        assert cut.difference(uncut.buffer(2e-3)).area < 1e-9
+
+
 def test_no_return_readings_and_point_logs_explore_nothing() -> None:
     assert swept_area(scan_log([6.0, 7.0], [0.0, 1.0], max_range=6.0)) is None
     log = scan_log([1.0, 1.0, 1.0], [0.0, 0.01, 0.02], beam_deg=0.0)  # a laser: rays tile a fan
