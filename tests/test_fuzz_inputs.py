@@ -28,13 +28,14 @@ from typing import Any
 import numpy as np
 import pytest
 from conftest import shared_file
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from timing import assert_linear_time
 
 from hecmap.data import bundled
 from hecmap.errors import HecmapError
 from hecmap.io import load_log, load_scan
+from hecmap.io._text import to_float
 from hecmap.io.floorplan import load_plan
 from hecmap.io.mapfile import load_map
 
@@ -213,11 +214,14 @@ EXTREME = st.one_of(
 
 @FUZZ
 @given(rows=st.lists(st.tuples(EXTREME, EXTREME), min_size=1, max_size=30))
+@example(rows=[("0x10", "0x10"), (0.0, 0.0)])  # found by hypothesis: a header, then a point
 def test_point_files_with_extreme_numbers(tmp_path: Path, rows: list[tuple[Any, Any]]) -> None:
     text = "".join(f"{x} {y}\n" for x, y in rows)
     path = _write(tmp_path, "extreme.txt", text.encode())
     log = _check(load_log, path)
     if log is not None:  # every value was a finite number: the points are those numbers
+        if all(to_float(str(v)) is None for v in rows[0]):
+            rows = rows[1:]  # a first line of two words ("0x10 0x10") is the allowed header
         expected = np.array([[float(x), float(y)] for x, y in rows])
         assert np.isfinite(expected).all()
         np.testing.assert_array_equal(log.points(), expected)
