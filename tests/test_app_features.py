@@ -340,6 +340,26 @@ def test_replay_slider_draws_any_past_epoch_and_live_returns() -> None:
     assert MAX_EPOCHS >= 1000
 
 
+def test_replay_live_returns_to_the_detail_level_shown() -> None:
+    """*Live* after a past epoch draws the map at the *Detail level* the slider picks (it used
+    to draw level 0); a confidence change while a past epoch is shown keeps that epoch."""
+    f, rec, gui = built("room")
+    r, t = f.replay, f.training
+    t.run_to_end()
+    gui["Detail level"].set(2)
+    levels, shown = t.shown_levels()
+    fine = levels[shown].n_nodes
+    assert shown == 2 and fine > levels[0].n_nodes and rec.count("ellipses") == 32 * fine
+    gui["Epoch shown"].set(10)
+    tenth = r.history[9].nodes.n_nodes
+    assert r.shown == 10 and rec.count("ellipses") == 32 * tenth
+    f.planning.set_confidence(0.7)
+    assert r.shown == 10 and rec.count("ellipses") == 32 * tenth
+    gui["Live"].click()
+    assert r.shown is None and rec.count("ellipses") == 32 * fine
+    assert rec.count("born") == 0
+
+
 # --- node inspector ----------------------------------------------------------------------------
 
 

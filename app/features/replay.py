@@ -79,6 +79,8 @@ class Replay:
         self.shown: int | None = None  # the epoch drawn (None: the live map)
         session.epoch_done.connect(self._record)
         session.map_changed.connect(self._on_map)
+        # Training redraws the live map on a confidence change; a past epoch shown stays shown.
+        session.confidence_changed.connect(self._on_confidence)
 
     def build(self, gui: Any, post: Post) -> None:
         with gui.add_folder("Replay"):
@@ -123,14 +125,21 @@ class Replay:
 
     def go_live(self) -> None:
         """Show the current map again."""
-        s = self.session
         was = self.shown
         self.shown = None
-        if was is not None and s.nodes is not None:
-            self._draw(s.nodes, None)
+        if was is not None:
+            # The live map at the level of detail the *Detail level* slider picks (not level 0),
+            # without the past epoch's birth rings.
+            self.session.canvas.segments("born", draw.EMPTY_SEGMENTS, style.BORN)
+            self.training.redraw()
         self._describe()
 
     # -- following training --------------------------------------------------------------------
+    def _on_confidence(self, _p: float) -> None:
+        if self.shown is not None and self.history:
+            snap = self.history[self.shown - self.history[0].epoch]
+            self._draw(snap.nodes, snap.born)
+
     def _record(self, stats: Any) -> None:
         nodes = Nodes(np.array(stats.means), np.array(stats.covariances), np.array(stats.counts))
         born = np.asarray(stats.born, dtype=np.intp).reshape(-1)

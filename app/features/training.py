@@ -217,6 +217,11 @@ class Training:
         self._draw_map(None, None)
         self._status()
 
+    def redraw(self) -> None:
+        """Draw the current map's ellipses again, at the level of detail the slider picks (what
+        *Replay*'s *Live* goes back to)."""
+        self._draw_map(None, None)
+
     def _levels(self) -> tuple[Nodes, ...]:
         """The map's levels of detail once training has finished (else just the drawn nodes)."""
         s = self.session
