@@ -46,6 +46,7 @@ __all__ = [
     "ray_ground_point",
     "ring_segments",
     "robot_segments",
+    "thinned",
     "wall_segments",
 ]
 
@@ -60,6 +61,12 @@ def lift(xy: npt.ArrayLike, z: float = 0.0) -> Float32Array:
     out[:, :2] = a
     out[:, 2] = z
     return out
+
+
+def thinned(n: int, most: int) -> slice:
+    """Which of ``n`` points to draw when at most ``most`` may be: every k-th (an even
+    subsample along the log, so each part of the route keeps its share); all when n <= most."""
+    return slice(None, None, max(1, -(-int(n) // max(int(most), 1))))
 
 
 def padded(xyz: npt.ArrayLike, minimum: int = 64, hidden_z: float = -1e3) -> Float32Array:

@@ -57,7 +57,7 @@ class Inspector:
         self.server = viser.ViserServer(host=host, port=port, label="hecmap", verbose=verbose)
         self.server.scene.set_up_direction("+z")
         self.canvas = ViserCanvas(self.server)
-        self.features = Features(self.canvas)
+        self.features = Features(self.canvas, background=True)
         self.worker = Worker(self._on_error, idle=self.features.session.tick)
         self.features.build(self.server.gui, self.post)
 

@@ -17,7 +17,7 @@ nothing here needs a lock. The GUI side sees the session only through a :data:`P
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Generic, Literal, Protocol, TypeVar
 
 import numpy as np
@@ -129,10 +129,17 @@ class LoadedData:
     uploads: int = 0
     uploaded_points: int = 0
     explored: Any = None  # the space the log's beams swept (hecmap.explored), grown by uploads
+    explored_pending: bool = False  # still being computed (app.background), or given up
+    explored_note: str = ""  # why there is none, when computing it failed
 
     @property
     def robot_path(self) -> FloatArray:
         return self.scan_poses[:, :2]
+
+    @property
+    def drawn(self) -> slice:
+        """Which of :attr:`points` the scene shows (all up to ``style.MAX_DRAWN_POINTS``)."""
+        return draw.thinned(self.points.shape[0], style.MAX_DRAWN_POINTS)
 
     def describe(self) -> str:
         """The panel's source line: ``**room** · sonar · 2959 points · 188 scans · floor plan``."""
@@ -140,9 +147,17 @@ class LoadedData:
         plan = "floor plan" if self.floor is not None else "no floor plan"
         n = self.uploads
         added = f" ({self.uploaded_points} from {n} upload{'s' if n > 1 else ''})" if n else ""
+        shown = self.points[self.drawn].shape[0]
+        if shown < self.points.shape[0]:
+            added += f" ({shown} drawn)"
+        explored = ""
+        if self.explored_pending:
+            explored = " · explored space: computing…"
+        elif self.explored_note:
+            explored = f" · no explored space ({self.explored_note})"
         return (
             f"**{safe_display_name(self.source)}** · {kind} · {self.points.shape[0]} points"
-            f"{added} · {self.scan_poses.shape[0]} scans · {plan}"
+            f"{added} · {self.scan_poses.shape[0]} scans · {plan}{explored}"
         )
 
 
@@ -184,6 +199,7 @@ class Session:
         self.pick_changed: Signal[str | None] = Signal()
         self.floor_clicked: Signal[FloatArray] = Signal()  # a click with nothing armed
         self.epoch_done: Signal[Any] = Signal()  # every epoch's EpochStats, drawn or not
+        self.explored_changed: Signal[Any] = Signal()  # the log's explored space arrived
         self._picks: dict[str, _Pick] = {}
         self._tickers: list[Callable[[], float | None]] = []
         self.source_text: Any = None  # the panel's source line and pick hint, once built
@@ -203,7 +219,7 @@ class Session:
         """Show ``data``: its points, the robot's path, the floor plan, the source line."""
         self.data = data
         c = self.canvas
-        c.points("points", draw.lift(data.points, style.POINTS.z), style.POINTS)
+        c.points("points", draw.lift(data.points[data.drawn], style.POINTS.z), style.POINTS)
         c.segments(
             "robot_path",
             draw.polyline_segments(data.robot_path, style.ROBOT_PATH.z),
@@ -221,6 +237,16 @@ class Session:
         )
         show_text(self.source_text, data.describe())
         self.data_changed.emit(data)
+
+    def set_explored(self, region: Any, note: str = "") -> None:
+        """The log's explored space has arrived (computed after the log was shown): draw it and
+        tell the followers (planning replans inside it). ``note``: why ``region`` is None."""
+        self.data = replace(self.data, explored=region, explored_pending=False, explored_note=note)
+        self.canvas.segments(
+            "explored", draw.region_segments(region, style.EXPLORED.z), style.EXPLORED
+        )
+        show_text(self.source_text, self.data.describe())
+        self.explored_changed.emit(region)
 
     # -- the armed scene click -----------------------------------------------------------------
     def add_pick(

@@ -29,6 +29,7 @@ __all__ = [
     "LABEL_OFFSET",
     "LEGEND",
     "MARKER_SCALE",
+    "MAX_DRAWN_POINTS",
     "NOVELTY",
     "ODOMETRY",
     "ODOMETRY_TRAIL",
@@ -128,6 +129,10 @@ BORN_RADIUS = 0.25
 BORN_VERTICES = 20
 PRUNED_SIZE = 0.2
 ELLIPSE_VERTICES = 32
+#: The scene shows at most this many of a log's points (an even subsample beyond; the map
+#: learns from all of them): software WebGL redraws 200,000 points in ~0.7-1 s a frame, which
+#: would stall every redraw of the page (a step, a slider move, an upload's parts).
+MAX_DRAWN_POINTS = 50_000
 #: A cross at an unmatched window's pose (half-width, m); a change's box is drawn this much
 #: outside the points it holds (m).
 UNMATCHED_SIZE = 0.12

@@ -54,6 +54,7 @@ __all__ = [
     "PARSER_SECONDS",
     "UPLOAD_LIMITS",
     "WHOLE_LOG_ACTIONS",
+    "ChildProcess",
     "ParseOutcome",
     "ParsedUpload",
     "UploadParser",
@@ -281,25 +282,31 @@ def _parser_setup(parent: int, memory: int) -> None:
             resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
 
 
-class UploadParser:
-    """One spawned process that parses uploads, one at a time, off the server process.
+class ChildProcess:
+    """One spawned process that runs jobs, one at a time, off the server process.
 
-    The process is started on first use (:meth:`warm` or :meth:`submit`) and stopped by
-    :meth:`close`. If it dies (out of memory on a hostile file, a crash in an extension), the
-    upload in flight is rejected and the next one starts a fresh process.
+    The process is started on first use (:meth:`warm` or :meth:`run`) and stopped by
+    :meth:`close`; it is capped in memory (``memory`` bytes beyond its idle size) and each job
+    in time (``seconds``: a slower one is killed). If it dies (out of memory on a hostile file,
+    a crash in an extension), the job in flight fails and the next one starts a fresh process.
     """
 
-    def __init__(self, memory: int = PARSER_MEMORY, seconds: float = PARSER_SECONDS) -> None:
+    def __init__(
+        self, memory: int = PARSER_MEMORY, seconds: float = PARSER_SECONDS, role: str = "child"
+    ) -> None:
+        self.role = role  # what its messages call it
         self._pool: ProcessPoolExecutor | None = None
         self._lock = threading.Lock()
         self._closed = False
         self.memory = memory
         self.seconds = seconds
+        # The newest job: its future and its "abandoned" flag (see cancel).
+        self._job: tuple[Future[Any], threading.Event] | None = None
 
     def _executor(self) -> ProcessPoolExecutor:
         with self._lock:
             if self._closed:
-                raise RuntimeError("the upload parser is closed")
+                raise RuntimeError("the child process is closed")
             if self._pool is not None and not _healthy(self._pool):
                 self._pool.shutdown(wait=False, cancel_futures=True)
                 self._pool = None
@@ -315,40 +322,43 @@ class UploadParser:
             return self._pool
 
     def warm(self) -> None:
-        """Start the parser process now (an upload has been announced) if it is not running."""
+        """Start the process now (a job is coming) if it is not running."""
         with self._lock:
             started = self._pool is not None or self._closed
         if not started:
             self._executor().submit(_warm)
 
-    def submit(
-        self, name: str, content: bytes, action: str, done: Callable[[ParseOutcome], None]
+    def run(
+        self,
+        fn: Callable[..., Any],
+        args: tuple[Any, ...],
+        done: Callable[[Any], None],
+        failed: Callable[[str, str, str], None],
+        cleanup: Callable[[], None] | None = None,
     ) -> None:
-        """Check ``content``, write it to a private file, and parse it in the parser process.
+        """Run ``fn(*args)`` (a picklable top-level function) in the process.
 
-        Raises ``ValueError`` at once for an empty or oversized file, an unknown action, or a
-        file that cannot be written (nothing is started then). Otherwise ``done(outcome)`` is
-        called later on a thread of the pool; the private file is removed before that.
+        Later, on a thread of the pool, either ``done(result)`` or ``failed(kind, detail,
+        traceback)`` is called, ``kind`` being ``"expired"`` (over :attr:`seconds`; the process
+        is killed), ``"died"`` (the process stopped) or ``"error"`` (``fn`` raised); neither
+        once :meth:`close` has been called. ``cleanup()`` runs first, whatever happened.
         """
-        display = check_upload(name, len(content), action)
-        try:
-            path = _write_private(display, content)
-        except OSError as exc:
-            raise ValueError(f"{display}: could not be stored for parsing ({exc})") from None
         try:
             try:
                 pool = self._executor()
-                future = pool.submit(parse_file, str(path), display, action)
+                future = pool.submit(fn, *args)
             except BrokenProcessPool:  # the process died while idle: start a fresh one
                 self._discard(pool)
                 pool = self._executor()
-                future = pool.submit(parse_file, str(path), display, action)
+                future = pool.submit(fn, *args)
         except BaseException:
-            shutil.rmtree(path.parent, ignore_errors=True)
+            if cleanup is not None:
+                cleanup()
             raise
-        expired = threading.Event()
+        expired, cancelled = threading.Event(), threading.Event()
+        self._job = (future, cancelled)
 
-        def expire() -> None:  # the time cap: kill the parse, the next upload gets a new process
+        def expire() -> None:  # the time cap: kill the job, the next one gets a new process
             if not future.done():
                 expired.set()
                 self._discard(pool, kill=True)
@@ -357,25 +367,23 @@ class UploadParser:
         timer.daemon = True
         timer.start()
 
-        def finished(f: Future[ParseOutcome]) -> None:
+        def finished(f: Future[Any]) -> None:
             timer.cancel()
-            shutil.rmtree(path.parent, ignore_errors=True)
-            if f.cancelled() or self._closed:
-                return  # closed before or while it ran: nobody is waiting
+            if cleanup is not None:
+                cleanup()
+            if f.cancelled() or self._closed or cancelled.is_set():
+                return  # closed or abandoned before or while it ran: nobody is waiting
             exc = f.exception()
             if exc is None:
-                outcome = f.result()
+                done(f.result())
             elif expired.is_set():
-                outcome = ParseOutcome(
-                    None, f"{display}: parsing took over {self.seconds:g} s; refused"
-                )
+                failed("expired", f"took over {self.seconds:g} s", "")
             elif isinstance(exc, BrokenProcessPool):
                 self._discard(pool)
-                outcome = ParseOutcome(None, f"{display}: the parser process stopped ({exc})")
+                failed("died", f"the {self.role} process stopped ({exc})", "")
             else:
                 tb = "".join(traceback.format_exception(exc))
-                outcome = ParseOutcome(None, f"{display}: {exc or type(exc).__name__}", tb)
-            done(outcome)
+                failed("error", str(exc) or type(exc).__name__, tb)
 
         future.add_done_callback(finished)
 
@@ -390,9 +398,22 @@ class UploadParser:
                     p.kill()
         pool.shutdown(wait=False, cancel_futures=True)
 
+    def cancel(self) -> None:
+        """Abandon the newest job: neither of its callbacks will be called, and if it is still
+        running its process is killed (the next job starts a fresh one)."""
+        job, self._job = self._job, None
+        if job is None:
+            return
+        future, cancelled = job
+        cancelled.set()
+        with self._lock:
+            pool = self._pool
+        if pool is not None and not future.done():
+            self._discard(pool, kill=True)
+
     def close(self) -> None:
-        """Cancel queued uploads and stop the parser process (a parse in progress is killed);
-        returns once it has exited (at most a few seconds)."""
+        """Cancel queued jobs and stop the process (a job in progress is killed); returns
+        once it has exited (at most a few seconds)."""
         with self._lock:
             self._closed = True
             pool, self._pool = self._pool, None
@@ -408,6 +429,42 @@ class UploadParser:
             if p.is_alive():
                 p.kill()
                 p.join(timeout=1.0)
+
+
+class UploadParser(ChildProcess):
+    """The process that parses uploads (:func:`parse_file`), one at a time, off the server."""
+
+    def __init__(self, memory: int = PARSER_MEMORY, seconds: float = PARSER_SECONDS) -> None:
+        super().__init__(memory, seconds, role="parser")
+
+    def submit(
+        self, name: str, content: bytes, action: str, done: Callable[[ParseOutcome], None]
+    ) -> None:
+        """Check ``content``, write it to a private file, and parse it in the parser process.
+
+        Raises ``ValueError`` at once for an empty or oversized file, an unknown action, or a
+        file that cannot be written (nothing is started then). Otherwise ``done(outcome)`` is
+        called later on a thread of the pool; the private file is removed before that.
+        """
+        display = check_upload(name, len(content), action)
+        try:
+            path = _write_private(display, content)
+        except OSError as exc:
+            raise ValueError(f"{display}: could not be stored for parsing ({exc})") from None
+
+        def failed(kind: str, detail: str, tb: str) -> None:
+            if kind == "expired":
+                done(ParseOutcome(None, f"{display}: parsing {detail}; refused"))
+            else:
+                done(ParseOutcome(None, f"{display}: {detail}", tb))
+
+        self.run(
+            parse_file,
+            (str(path), display, action),
+            done,
+            failed,
+            lambda: shutil.rmtree(path.parent, ignore_errors=True),
+        )
 
 
 def _processes(pool: ProcessPoolExecutor) -> list[Any]:

@@ -12,15 +12,26 @@ browser has already removed is not brought back by the acknowledgement); the app
 websocket interface and reads viser's transfer table, both viser internals: when they are
 missing, nothing is changed and the two messages show as before.
 
+It also forwards at most one acknowledgement every :data:`ACK_SECONDS` (and the last one):
+each one the browser gets asks it to redraw the 3-D scene for a quarter of a second (viser
+does not count it among the panel-only messages), and with software WebGL those frames
+starve the page's upload loop. With an acknowledgement for every 512 kB part a 20 MB upload
+took 7-12 s on this machine, with none but the last about 1 s (``benchmarks/bench_app.py``,
+open-a-log table). A slow upload (a remote tab) still sees its progress move.
+
 (An empty file is the exception: the browser marks it uploaded before anything is sent; the
 app's rejection replaces that notification about one round trip later.)
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
-__all__ = ["quiet_upload_notices", "upload_notification_id"]
+__all__ = ["ACK_SECONDS", "quiet_upload_notices", "upload_notification_id"]
+
+#: The uploading tab hears of its progress at most this often (s).
+ACK_SECONDS = 2.0
 
 
 def upload_notification_id(transfer_uuid: str) -> str:
@@ -43,18 +54,26 @@ def quiet_upload_notices(gui: Any) -> bool:
     except AttributeError:
         return False
 
+    told: dict[str, float] = {}  # transfer -> when its tab last heard of its progress
+
     def queue_message(message: Any) -> None:
         if not isinstance(message, ack_type):
             send_all(message)
             return
-        state = transfers.get(message.transfer_uuid)
+        uuid = message.transfer_uuid
+        state = transfers.get(uuid)
         client = resolve(state["client_id"]) if state is not None else None
         if client is None:  # the tab is gone (or the transfer was dropped): nobody to tell
+            told.pop(uuid, None)
             return
+        now = time.monotonic()
         if message.transferred_bytes >= message.total_bytes:
-            client._websock_connection.queue_message(
-                remove_type(uuid=upload_notification_id(message.transfer_uuid))
-            )
+            told.pop(uuid, None)
+            client._websock_connection.queue_message(remove_type(uuid=upload_notification_id(uuid)))
+        elif now - told.setdefault(uuid, now) < ACK_SECONDS:
+            return
+        else:
+            told[uuid] = now
         client._websock_connection.queue_message(message)
 
     ws.queue_message = queue_message

@@ -437,6 +437,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
             "Step -> epoch 1 s",
             "total s",
             "target",
+            "explored s (after)",
         ],
     )
     if not CHROMIUM.exists():
@@ -447,8 +448,8 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     from hecmap.io.floorplan import load_plan  # noqa: F401 - the laps need the bundled data
 
     cases: list[tuple[str, bytes, str]] = []
-    # The upload limit (20 MiB) only in a full run: its explored space alone takes minutes.
-    sizes = [1_300_000, 5_200_000] + ([] if quick else [MAX_UPLOAD_BYTES])
+    # One lap of the floor's route, and as many as the upload limit (20 MiB) holds.
+    sizes = [1_300_000] + ([] if quick else [5_200_000]) + [MAX_UPLOAD_BYTES]
     for size in sizes:
         laps, n_laps = lapped_log("floor", size)
         cases.append((f"floor-{n_laps}-laps.log", laps, f"native sonar, floor route x {n_laps}"))
@@ -460,7 +461,15 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     app = Inspector("room", port=free_port())
     f = app.features
     marks: dict[str, float] = {}
-    upload, apply = f.files.upload, f.files.apply
+    upload, apply, arrived = f.files.upload, f.files.apply, f.files._explored_arrived
+
+    def timed_arrived(log: Any, *args: Any) -> Any:
+        current = log is f.session.data.log  # else it is dropped: another log came since
+        try:
+            return arrived(log, *args)
+        finally:
+            if current:
+                marks["explored"] = time.perf_counter()
 
     def timed_upload(*args: Any, **kw: Any) -> Any:
         marks["received"] = time.perf_counter()
@@ -474,6 +483,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
             marks["loaded"] = time.perf_counter()
 
     f.files.upload, f.files.apply = timed_upload, timed_apply  # type: ignore[method-assign]
+    f.files._explored_arrived = timed_arrived  # type: ignore[method-assign]
     notes: list[tuple[str, str]] = []
     notify = app.canvas.notify
 
@@ -490,6 +500,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
             page.locator(f"input[id='{lab.get_attribute('for')}']").click()
             page.get_by_role("option", name="train a new map from this log", exact=True).click()
             wait_for(lambda: f.files.upload_action.value.startswith("train"), timeout=5)
+            wait_for(lambda: not f.session.data.explored_pending, timeout=60)  # the room's
             for name, content, kind in cases:
                 marks.clear()
                 page.evaluate(_WATCH_EVENT, [rf"{re.escape(name)} · .* \d+ points", "change"])
@@ -503,7 +514,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                 t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
                 if t1 is None or "loaded" not in marks:
                     said = [n[:2] for n in notes[-3:]]
-                    t.add(name, len(content) / 1e6, "-", "-", "-", "-", "-", "-", "-", "failed", "")
+                    t.add(name, len(content) / 1e6, *["-"] * 7, "failed", "", "-")
                     t.notes.append(f"{name}: not shown within 900 s ({sorted(marks)}; {said})")
                     continue
                 shown = time.perf_counter()
@@ -516,6 +527,9 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                 s0, s1 = page.evaluate("() => [window.__t0, window.__t1]")
                 step_s = math.nan if s1 is None or s0 is None else (s1 - s0) / 1000.0
                 open_s = (t1 - t0) / 1000.0
+                # The explored space follows in the background: wait for it (the next log
+                # would abandon it), timed from the end of the load.
+                wait_for(lambda: "explored" in marks, timeout=600, every=0.1)
                 d = f.session.data
                 t.add(
                     f"{name} ({kind})",
@@ -529,6 +543,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                     step_s,
                     open_s + step_s,
                     "< 5 s",
+                    marks["explored"] - marks["loaded"],
                 )
             browser.close()
     finally:
@@ -537,17 +552,17 @@ def _open_log_table(quick: bool, data: Path) -> Table:
         "'Upload does: train a new map from this log', a file on disk given to the page's "
         "upload input; transfer: from choosing the file to the server holding every byte; "
         "parse: the parser process (and the wait for the worker); load: the worker replacing "
-        "the data (sonar emulated from a laser log, explored space, scene), training reset; "
-        "to page: until the page shows the new log's source line; Step -> epoch 1: the Step "
-        "click to 'Epoch 1/' on the page (one epoch on every point, ellipses drawn). total: "
-        "the page clock from the file input's change event to the source line, plus Step.",
+        "the data (sonar emulated from a laser log, scene), training reset; to page: until "
+        "the page shows the new log's source line; Step -> epoch 1: the Step click to "
+        "'Epoch 1/' on the page (one epoch on every point, ellipses drawn). total: the page "
+        "clock from the file input's change event to the source line, plus Step.",
+        "explored s (after): the log's explored space (hecmap.explored.swept_area), computed "
+        "in a child process started by the first drawn epoch (app.background), from the end "
+        "of the load to its arrival on the worker: off the critical path, not in total.",
         "the 20 MiB upload limit holds at most 2 million readings (UPLOAD_LIMITS), so a 20 MB "
         "log is a sonar log (~94 bytes a reading): the floor's route driven lap after lap "
-        "(--quick: 1 and 4 laps; a full run adds the 17 laps of 20 MB); fr079 (1.7 million "
-        "laser readings in 9.5 MB, sonar emulated on loading) is the densest real log that fits.",
-        "where the time goes: 'load' is almost all hecmap.explored.swept_area (the union of "
-        "every reading's beam sectors, shapely.union_all), which grows faster than linearly "
-        "with the readings.",
+        "(1 lap, and the 17 laps of 20 MB; a full run adds 4 laps); fr079 (1.7 million laser "
+        "readings in 9.5 MB, sonar emulated on loading) is the densest real log that fits.",
     ]
     return t
 

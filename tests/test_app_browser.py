@@ -156,11 +156,14 @@ def test_page_connects(page: Any, inspector: Any) -> None:
 
 
 def test_explored_space_is_drawn(page: Any, inspector: Any) -> None:
-    """The log's explored space is on the scene from the start, toggled by its checkbox."""
+    """The log's explored space arrives from its child process a moment after the log is shown
+    (the first epoch does not wait for it), is drawn and toggled by its checkbox."""
     from app import draw
 
-    explored = inspector.features.session.data.explored
-    assert explored is not None and explored.area > 40.0  # the 8 m x 6 m room, mostly
+    data = wait_for(lambda: (d := inspector.features.session.data).explored is not None and d)
+    explored = data.explored
+    assert explored.area > 40.0 and not data.explored_pending  # the 8 m x 6 m room, mostly
+    wait_text(page, r"^room · sonar · \d+ points · \d+ scans · floor plan$")  # not "computing"
     n = len(draw.region_segments(explored))
     assert drawn(inspector.canvas, "explored") == n > 20
     page.get_by_text("Explored space", exact=True).click()

@@ -229,6 +229,64 @@ def test_load_and_step() -> None:
     assert t.hint.content == "" and t.step()
 
 
+def test_explored_space_follows_the_first_epoch_from_a_child_process() -> None:
+    """With ``background=True`` (the running inspector) a loaded log is shown and trained at
+    once; its explored space is computed in a child process once the first epoch is drawn,
+    then drawn, and planning replans inside it. A log loaded meanwhile abandons it."""
+    from app_fakes import FakeGui, run_now
+
+    from hecmap.explored import swept_area
+    from hecmap.io import load_log
+
+    rec, gui = Recorder(), FakeGui()
+    f = Features(rec, background=True)
+    f.build(gui, run_now)
+    s = f.session
+    try:
+        f.files.load("floor")
+        f.files.open_log("room")  # abandons the floor's, which has not started yet
+        assert s.data.explored is None and s.data.explored_pending
+        assert s.source_text.content.endswith("· explored space: computing…")
+        assert rec.count("explored") == 0 and rec.count("points") == s.data.points.shape[0]
+        with pytest.raises(ValueError, match="no map yet"):
+            f.files.download_map()
+        gui["Run"].click("Step")  # the first drawn epoch starts the job
+        assert f.files.explored_job is not None and not f.files.explored_job.waiting
+        f.planning.set_robot_radius(0.2)
+        s.pick("start")
+        s.click([1.3, 1.3])
+        s.click([5.2, 4.6])
+        assert f.planning.state.plan is not None and not f.planning.state.plan.explored
+        with pytest.raises(ValueError, match="still being computed"):
+            f.files.download_map()
+        wait_for(lambda: not s.data.explored_pending, timeout=120)
+        region = s.data.explored
+        assert region is not None and s.data.source == "room"
+        want = swept_area(load_log("room"))
+        assert want is not None and region.symmetric_difference(want).area < 1e-6 * want.area
+        assert rec.count("explored") == len(draw.region_segments(region)) > 20
+        assert "computing" not in s.source_text.content
+        assert f.planning.state.plan.explored  # replanned inside it
+        assert f.files.download_map()  # now it can be saved, with its explored space
+    finally:
+        f.close()
+
+
+def test_a_large_log_draws_an_even_subsample_of_its_points() -> None:
+    from app import style
+    from app.session import LoadedData
+
+    n = 3 * style.MAX_DRAWN_POINTS + 7
+    points = np.column_stack((np.arange(n, dtype=float), np.zeros(n)))
+    data = LoadedData(source="big.log", points=points)
+    shown = points[data.drawn]
+    assert style.MAX_DRAWN_POINTS // 2 < shown.shape[0] <= style.MAX_DRAWN_POINTS
+    assert np.ptp(np.diff(shown[:, 0])) == 0 and shown[0, 0] == 0  # every k-th, evenly
+    assert f"{n} points ({shown.shape[0]} drawn)" in data.describe()
+    small = LoadedData(points=points[:100])
+    assert small.points[small.drawn].shape[0] == 100 and "drawn" not in small.describe()
+
+
 class FakeClock:
     """Stands in for the ``time`` module of the features: ``perf_counter`` is advanced by hand."""
 

@@ -59,7 +59,9 @@ TITLE = "**hecmap inspector** — a self-organizing sonar map"
 class Features:
     """Every feature on one session, and the page that shows them."""
 
-    def __init__(self, canvas: Canvas) -> None:
+    def __init__(self, canvas: Canvas, background: bool = False) -> None:
+        """``background``: compute a loaded log's explored space in a child process after its
+        first epoch (:mod:`app.background`), as the running inspector does; else at once."""
         self.session = Session(canvas)
         self.training = Training(self.session)
         self.replay = Replay(self.session, self.training)
@@ -69,7 +71,9 @@ class Features:
         self.view = View(self.session)
         self.node = NodeInspector(self.session, self.training)
         self.pictures = Pictures(self.session, self.replay)
-        self.files = Files(self.session, self.training, self.planning, self.localize, self.tracking)
+        self.files = Files(
+            self.session, self.training, self.planning, self.localize, self.tracking, background
+        )
         self.keys = Keys(self.session, self.training, self.tracking)
 
     def build(self, gui: Any, post: Post) -> None:

@@ -9,6 +9,9 @@ map file and of the path polygons as GeoJSON.
 An upload is parsed off the server process (:class:`app.upload.UploadParser`) and only then
 applied on the worker, so a bad file never touches the map, and a large one never stalls the
 page. Its size is checked as soon as the browser announces it, before any part is buffered.
+A loaded log's explored space is computed after its first epoch is drawn, in another process
+(:mod:`app.background`), when the feature is built with ``background=True`` (the running
+inspector); otherwise (the unit tests) at once, on the worker.
 """
 
 from __future__ import annotations
@@ -21,11 +24,12 @@ from typing import Any
 import numpy as np
 import viser
 
+from app.background import ExploredJob
 from app.features.localize import Localize
 from app.features.planning import Planning
 from app.features.tracking import Tracking
 from app.features.training import Training
-from app.session import LoadedData, Post, Session, client_of
+from app.session import LoadedData, MapChange, Post, Session, client_of
 from app.upload import (
     ACTIONS,
     MAX_UPLOAD_BYTES,
@@ -55,6 +59,7 @@ class Files:
         planning: Planning,
         localize: Localize,
         tracking: Tracking,
+        background: bool = False,
     ) -> None:
         self.session = session
         self.training = training
@@ -64,6 +69,11 @@ class Files:
         self.parser = UploadParser()  # its process starts with the first upload
         self._post: Post | None = None
         self.emulate = True  # turn a laser log into sonar (as the server was started)
+        # The loaded log's explored space, computed in a child process (None: at once).
+        self.explored_job = ExploredJob(self._explored_done) if background else None
+        if self.explored_job is not None:
+            session.map_changed.connect(self._on_map)
+            session.add_ticker(self.explored_job.tick)
 
     # -- the panel -----------------------------------------------------------------------------
     def build(self, gui: Any, post: Post) -> None:
@@ -190,6 +200,7 @@ class Files:
         from hecmap.explored import swept_area
         from hecmap.sonar import emulate_sonar
 
+        job = self.explored_job
         emulated = log.kind == "laser" and self.emulate
         if emulated:
             log = emulate_sonar(log)
@@ -206,6 +217,9 @@ class Files:
         if floor is not None:
             fb = np.asarray(floor.bounds, dtype=np.float64)
             lo, hi = np.minimum(lo, fb[:2]), np.maximum(hi, fb[2:])
+        later = explored is None and job is not None
+        if explored is None and not later:
+            explored = swept_area(log)
         data = LoadedData(
             source=source,
             log=log,
@@ -214,10 +228,43 @@ class Files:
             scan_poses=log.pose[first],
             floor=floor,
             bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
-            explored=swept_area(log) if explored is None else explored,
+            explored=explored,
+            explored_pending=later,
         )
         self.session.canvas.frame(data.bounds)
         self.session.set_data(data)
+        if job is not None and later:
+            job.expect(log)
+        elif job is not None:
+            job.forget()
+
+    # -- the explored space, computed after the first epoch ------------------------------------
+    def _on_map(self, change: MapChange) -> None:
+        """The first drawn epoch starts the waiting explored-space job."""
+        if change.kind == "epoch" and self.explored_job is not None:
+            self.explored_job.start()
+
+    def _explored_done(self, log: Any, region: Any, message: str) -> None:
+        """The child process is done (on a thread of its pool): apply it on the worker."""
+        assert self._post is not None, "build() comes before any load"
+        self._post(lambda: self._explored_arrived(log, region, message), "explored space")
+
+    def _explored_arrived(self, log: Any, region: Any, message: str) -> None:
+        """Show the explored space of ``log`` if it is still the loaded one, with whatever the
+        uploads added to it meanwhile; planning replans inside it."""
+        from hecmap.explored import grow
+
+        s = self.session
+        if s.data.log is not log:
+            return  # another log was loaded meanwhile
+        if message:
+            s.canvas.notify(
+                "No explored space",
+                f"{message}: planning treats unknown space as free",
+                None,
+                True,
+            )
+        s.set_explored(grow(region, s.data.explored), message)
 
     # -- uploads -------------------------------------------------------------------------------
     def upload(self, name: str, content: bytes, action: str, client_id: int | None) -> None:
@@ -313,6 +360,11 @@ class Files:
         s, t = self.session, self.training.state
         if not s.fitted:
             raise ValueError("no map yet: press Step or Play to train one first")
+        if s.data.explored_pending:
+            raise ValueError(
+                "the log's explored space is still being computed (see the source line): "
+                "download the map again in a few seconds"
+            )
         name = safe_display_name(s.data.source)
         s.model.explored_ = s.data.explored  # the log's (and uploads') explored space
         content = encode_map(s.model, source=name, extra={"epoch": t.epoch, "finished": t.finished})
@@ -326,8 +378,10 @@ class Files:
         return content
 
     def close(self) -> None:
-        """Stop the parser process."""
+        """Stop the parser process and the explored space's."""
         self.parser.close()
+        if self.explored_job is not None:
+            self.explored_job.close()
 
 
 def _growth(stats: UpdateStats | None) -> str:

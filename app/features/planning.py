@@ -64,6 +64,7 @@ class Planning:
         self._log: Any = None  # the log start and goal were picked on
         session.map_changed.connect(self._on_map)
         session.data_changed.connect(self._on_data)
+        session.explored_changed.connect(lambda _region: self.replan())  # computed after loading
         session.pick_changed.connect(lambda _mode: show_text(self.plan_text, self._plan_text()))
         session.add_pick("start", "Click the start on the map", self._start_at)
         session.add_pick("goal", "Click the goal on the map", self._goal_at)

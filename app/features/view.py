@@ -92,9 +92,10 @@ class View:
 
     def _color_points(self) -> None:
         s = self.session
-        xyz = draw.lift(s.data.points, style.POINTS.z)
+        points = s.data.points[s.data.drawn]  # the points the scene shows
+        xyz = draw.lift(points, style.POINTS.z)
         if not (self.state.color_by_node and s.nodes is not None and s.fitted):
             s.canvas.points("points", xyz, style.POINTS)
             return
-        labels = np.asarray(s.model.predict(s.data.points), dtype=np.int64)
+        labels = np.asarray(s.model.predict(points), dtype=np.int64)
         s.canvas.points("points", xyz, style.POINTS, draw.point_colors(labels, s.nodes.n_nodes))
