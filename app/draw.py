@@ -45,6 +45,7 @@ __all__ = [
     "polyline_segments",
     "ray_ground_point",
     "ring_segments",
+    "ring_vertices",
     "robot_segments",
     "thinned",
     "wall_segments",
@@ -103,6 +104,12 @@ def ring_segments(rings: npt.ArrayLike, z: float = 0.0) -> Float32Array:
     seg[:, :, 1, :2] = np.roll(r, -1, axis=1)
     seg[..., 2] = z
     return seg.reshape(k * n, 2, 3)
+
+
+def ring_vertices(k: int, most: int, budget: int, least: int) -> int:
+    """Vertices per ring when ``k`` rings are drawn: ``most``, fewer when ``k`` rings of ``most``
+    would be over ``budget`` segments in all, never fewer than ``least``."""
+    return int(min(most, max(least, budget // max(int(k), 1))))
 
 
 def region_segments(region: Any, z: float = 0.0) -> Float32Array:

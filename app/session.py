@@ -220,11 +220,11 @@ class Session:
         self.data = data
         c = self.canvas
         c.points("points", draw.lift(data.points[data.drawn], style.POINTS.z), style.POINTS)
-        c.segments(
-            "robot_path",
-            draw.polyline_segments(data.robot_path, style.ROBOT_PATH.z),
-            style.ROBOT_PATH,
-        )
+        path = data.robot_path
+        path = path[draw.thinned(path.shape[0], style.MAX_PATH_SEGMENTS)]
+        if path.shape[0] and not np.array_equal(path[-1], data.robot_path[-1]):
+            path = np.concatenate((path, data.robot_path[-1:]))  # it ends where the log ends
+        c.segments("robot_path", draw.polyline_segments(path, style.ROBOT_PATH.z), style.ROBOT_PATH)
         if data.floor is not None:
             c.segments(
                 "walls", draw.wall_segments(data.floor.segments(), style.WALLS.z), style.WALLS

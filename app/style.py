@@ -18,6 +18,8 @@ __all__ = [
     "CHANGE_MARGIN",
     "CHANGE_REMOVED",
     "ELLIPSES",
+    "ELLIPSE_MIN_VERTICES",
+    "ELLIPSE_SEGMENTS",
     "ELLIPSE_VERTICES",
     "EXPLORED",
     "GHOST",
@@ -30,6 +32,7 @@ __all__ = [
     "LEGEND",
     "MARKER_SCALE",
     "MAX_DRAWN_POINTS",
+    "MAX_PATH_SEGMENTS",
     "NOVELTY",
     "ODOMETRY",
     "ODOMETRY_TRAIL",
@@ -129,10 +132,18 @@ BORN_RADIUS = 0.25
 BORN_VERTICES = 20
 PRUNED_SIZE = 0.2
 ELLIPSE_VERTICES = 32
+#: All the ellipses together get about this many segments: a map of more than 125 nodes draws
+#: each with fewer vertices (never fewer than ELLIPSE_MIN_VERTICES). Software WebGL spends
+#: ~50 µs of every frame on each line segment (fr079's 412 nodes x 32: ~0.7 s a frame).
+ELLIPSE_SEGMENTS = 4000
+ELLIPSE_MIN_VERTICES = 12
+#: The log's robot path is drawn with at most this many segments (every k-th scan's pose).
+MAX_PATH_SEGMENTS = 2000
 #: The scene shows at most this many of a log's points (an even subsample beyond; the map
-#: learns from all of them): software WebGL redraws 200,000 points in ~0.7-1 s a frame, which
-#: would stall every redraw of the page (a step, a slider move, an upload's parts).
-MAX_DRAWN_POINTS = 50_000
+#: learns from all of them): software WebGL spends ~7 µs of every frame on each point (fr079's
+#: 43,000: 0.3 s), and a slow frame delays every redraw of the page (a step, a slider move, an
+#: upload's parts).
+MAX_DRAWN_POINTS = 25_000
 #: A cross at an unmatched window's pose (half-width, m); a change's box is drawn this much
 #: outside the points it holds (m).
 UNMATCHED_SIZE = 0.12

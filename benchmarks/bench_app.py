@@ -567,6 +567,42 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     return t
 
 
+_WATCH_DRAWN = """
+(pattern) => {
+  window.__t0 = null; window.__t1 = null; window.__t2 = null;
+  const re = new RegExp(pattern, 'm');
+  document.addEventListener('input', () => {
+    if (window.__t0 === null) window.__t0 = performance.now();
+  }, {capture: true, once: true});
+  const obs = new MutationObserver(() => {
+    if (window.__t0 !== null && window.__t1 === null && re.test(document.body.innerText)) {
+      window.__t1 = performance.now(); obs.disconnect();
+      // Reading a pixel back waits until the GPU process has drawn what was sent before it.
+      const canvas = document.querySelector('canvas[data-engine]');
+      const gl = canvas && (canvas.getContext('webgl2') || canvas.getContext('webgl'));
+      if (gl) gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+      window.__t2 = performance.now();
+    }
+  });
+  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+}
+"""
+
+_FRAMES = """
+() => {
+  window.__frames = []; let last = performance.now();
+  const tick = () => { const now = performance.now(); window.__frames.push(now - last);
+    last = now; requestAnimationFrame(tick); };
+  requestAnimationFrame(tick);
+}
+"""
+
+
+def _median_p90(ms: list[float]) -> str:
+    a = np.array([x for x in ms if x == x])
+    return f"{np.median(a):.0f} / {np.percentile(a, 90):.0f}" if len(a) else "-"
+
+
 def _scrub_table(quick: bool, data: Path) -> Table:
     """Epoch shown slider -> that epoch drawn on the page, room and fr079, after training."""
     from app.server import Inspector
@@ -583,7 +619,9 @@ def _scrub_table(quick: bool, data: Path) -> Table:
             "median ms",
             "p90 ms",
             "max ms",
+            "drawn ms (median / p90)",
             "server ms (median)",
+            "page frame ms (median / max)",
             "target",
         ],
     )
@@ -614,24 +652,29 @@ def _scrub_table(quick: bool, data: Path) -> Table:
 
                 f.replay.show_epoch = timed  # type: ignore[method-assign]
                 page = open_inspector(browser, app.server.get_port())
+                page.evaluate(_FRAMES)
                 last = f.replay.history[-1].epoch
                 times: list[float] = []
+                drawn: list[float] = []  # to the frame's pixels (a read-back after the text)
                 current = last
                 for _ in range(moves):
                     epoch = current
                     while epoch == current:
                         epoch = int(rng.integers(1, last))  # a past epoch (the last is live)
                     current = epoch
-                    page.evaluate(_WATCH, rf"^Showing epoch {epoch} of {last} ")
+                    page.evaluate(_WATCH_DRAWN, rf"^Showing epoch {epoch} of {last} ")
                     box = number_box(page, "Epoch shown")
                     box.fill(str(epoch))
                     box.press("Enter")
                     end = time.monotonic() + 15
-                    while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                    while page.evaluate("() => window.__t2") is None and time.monotonic() < end:
                         time.sleep(0.005)
-                    t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
+                    t0, t1, t2 = page.evaluate("() => [window.__t0, window.__t1, window.__t2]")
                     times.append(math.nan if t0 is None or t1 is None else float(t1 - t0))
+                    drawn.append(math.nan if t0 is None or t2 is None else float(t2 - t0))
                 ok = np.array([x for x in times if x == x])
+                frames = np.array(page.evaluate("() => window.__frames"), dtype=float)
+                frames = frames[frames > 20.0]  # the rendered ones (an idle tick is ~16 ms)
                 name = "room" if source == "room" else "fr079 (sonar emulated)"
                 t.add(
                     name,
@@ -642,7 +685,9 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     float(np.median(ok)) if len(ok) else math.nan,
                     float(np.percentile(ok, 90)) if len(ok) else math.nan,
                     float(ok.max()) if len(ok) else math.nan,
+                    _median_p90(drawn),
                     float(np.median(server) * 1000) if server else math.nan,
+                    f"{np.median(frames):.0f} / {frames.max():.0f}" if len(frames) else "-",
                     "median < 100 ms",
                 )
                 if len(ok) < moves:
@@ -655,9 +700,16 @@ def _scrub_table(quick: bool, data: Path) -> Table:
         "after 100 epochs of training (default parameters); random past epochs typed into the "
         "slider's number box; from the box's input event to 'Showing epoch N of 100' in the DOM "
         "(chromium clock): that epoch's ellipses and births arrive in the same message batch. "
+        "drawn ms: to the end of a one-pixel read-back of the scene's WebGL canvas made as "
+        "the text appears, which returns once the GPU process has drawn the frame. "
         "server ms: Replay.show_epoch on the worker (rings built, scene messages queued).",
         "history MB: the replay's kept epochs (means, covariances, counts, births: "
         "Replay.nbytes), the memory scrubbing costs.",
+        "page frame ms: the gaps between the page's animation frames over the moves that are "
+        "longer than 20 ms, i.e. frames the software-WebGL scene was redrawn in. A move is "
+        "applied at the start of the next frame, so it waits for a frame in progress: the "
+        "tail of the latency is about one frame. The DOM text is set as that frame's "
+        "commands are issued; chromium's GPU process rasterizes them after it (drawn ms).",
     ]
     return t
 

@@ -343,21 +343,31 @@ def test_replay_slider_draws_any_past_epoch_and_live_returns() -> None:
 def test_replay_live_returns_to_the_detail_level_shown() -> None:
     """*Live* after a past epoch draws the map at the *Detail level* the slider picks (it used
     to draw level 0); a confidence change while a past epoch is shown keeps that epoch."""
+    from app import draw, style
+
+    def segments(k: int) -> int:  # a ring per node, fewer vertices each on a fine level
+        n = draw.ring_vertices(
+            k, style.ELLIPSE_VERTICES, style.ELLIPSE_SEGMENTS, style.ELLIPSE_MIN_VERTICES
+        )
+        return k * n
+
     f, rec, gui = built("room")
     r, t = f.replay, f.training
     t.run_to_end()
     gui["Detail level"].set(2)
     levels, shown = t.shown_levels()
     fine = levels[shown].n_nodes
-    assert shown == 2 and fine > levels[0].n_nodes and rec.count("ellipses") == 32 * fine
+    assert shown == 2 and fine > levels[0].n_nodes and rec.count("ellipses") == segments(fine)
     gui["Epoch shown"].set(10)
     tenth = r.history[9].nodes.n_nodes
-    assert r.shown == 10 and rec.count("ellipses") == 32 * tenth
+    assert r.shown == 10 and rec.count("ellipses") == segments(tenth) == 32 * tenth
     f.planning.set_confidence(0.7)
-    assert r.shown == 10 and rec.count("ellipses") == 32 * tenth
+    assert r.shown == 10 and rec.count("ellipses") == segments(tenth)
     gui["Live"].click()
-    assert r.shown is None and rec.count("ellipses") == 32 * fine
+    assert r.shown is None and rec.count("ellipses") == segments(fine)
     assert rec.count("born") == 0
+    # A map of many nodes draws each ring with fewer vertices, about ELLIPSE_SEGMENTS in all.
+    assert segments(26) == 32 * 26 and segments(412) == 12 * 412 and segments(170) == 23 * 170
 
 
 # --- node inspector ----------------------------------------------------------------------------

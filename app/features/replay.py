@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from app import draw, style
-from app.features.training import Training
+from app.features.training import Training, ellipse_segments
 from app.session import MapChange, Post, Session, client_of, show_text
 from hecmap.nodes import Nodes
 
@@ -192,11 +192,8 @@ class Replay:
 def epoch_layers(nodes: Nodes, born: Any, p: float) -> dict[str, Any]:
     """One epoch on the scene: ``"ellipses"`` (every node's p-contour) and ``"born"`` (a ring
     around each node born in it; ``born``: their indices, or None), as line segments."""
-    from hecmap.contours import ellipse_rings
-
-    rings = ellipse_rings(nodes, p, style.ELLIPSE_VERTICES)
     seg = draw.EMPTY_SEGMENTS
     if born is not None and len(born):
         at = nodes.means[np.asarray(born, dtype=np.intp)]
         seg = draw.circle_segments(at, style.BORN_RADIUS, style.BORN_VERTICES, style.BORN.z)
-    return {"ellipses": draw.ring_segments(rings, style.ELLIPSES.z), "born": seg}
+    return {"ellipses": ellipse_segments(nodes, p), "born": seg}

@@ -33,6 +33,7 @@ __all__ = [
     "Parameter",
     "Training",
     "TrainingState",
+    "ellipse_segments",
     "model_defaults",
 ]
 
@@ -92,6 +93,18 @@ def fit_sample(points: FloatArray, seed: int = 0) -> FloatArray:
         return points
     pick = np.random.default_rng(seed).choice(points.shape[0], FIT_SAMPLE, replace=False)
     return points[np.sort(pick)]
+
+
+def ellipse_segments(nodes: Nodes, p: float) -> npt.NDArray[np.float32]:
+    """Every node's p-contour as line segments for one scene node, each ring with
+    ``style.ELLIPSE_VERTICES`` vertices, fewer on a map of many nodes (``style.ELLIPSE_SEGMENTS``
+    in all: what the page redraws every frame)."""
+    from hecmap.contours import ellipse_rings
+
+    n = draw.ring_vertices(
+        nodes.n_nodes, style.ELLIPSE_VERTICES, style.ELLIPSE_SEGMENTS, style.ELLIPSE_MIN_VERTICES
+    )
+    return draw.ring_segments(ellipse_rings(nodes, p, n), style.ELLIPSES.z)
 
 
 def model_defaults() -> dict[str, Any]:
@@ -427,14 +440,11 @@ class Training:
 
     def _draw_map(self, born: FloatArray | None, pruned: FloatArray | None) -> None:
         """All nodes as their confidence ellipses (one scene node), plus born / pruned marks."""
-        from hecmap.contours import ellipse_rings
-
         s = self.session
         nodes = self._drawn()
         if nodes is None:
             return
-        rings = ellipse_rings(nodes, s.confidence, style.ELLIPSE_VERTICES)
-        s.canvas.segments("ellipses", draw.ring_segments(rings, style.ELLIPSES.z), style.ELLIPSES)
+        s.canvas.segments("ellipses", ellipse_segments(nodes, s.confidence), style.ELLIPSES)
         marked = False
         seg = draw.EMPTY_SEGMENTS
         if born is not None and born.shape[0]:
