@@ -118,6 +118,7 @@ class ParsedUpload:
     scan: Any = None
     log: Any = None
     explored: Any = None  # the space the upload's beams swept (None for point files)
+    emulated: bool = False  # ``log`` is sonar emulated from the uploaded laser log
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,15 +174,16 @@ def _write_private(display: str, content: bytes) -> Path:
     return path
 
 
-def parse_file(path: str, display: str, action: str) -> ParseOutcome:
+def parse_file(path: str, display: str, action: str, emulate: bool = False) -> ParseOutcome:
     """Parse the private upload file ``path`` with the library's loaders; never raises.
 
     ``action == "add to map"``: :func:`hecmap.io.load_log`, keeping only the world points of the
     valid readings (all the map update needs: 2 of the 10 numbers a reading has, so a fifth of
     the log crosses back to the server process);
     ``"localize this scan"``: :func:`hecmap.io.load_scan`; ``"train a new map from this log"``
-    and ``"track this log through the map"``: the whole log. All within :data:`UPLOAD_LIMITS`.
-    Runs in the parser process.
+    and ``"track this log through the map"``: the whole log, a laser log turned into sonar
+    when ``emulate`` (here, so that a fiftieth of fr079's 138 MB crosses back to the server).
+    All within :data:`UPLOAD_LIMITS`. Runs in the parser process.
     """
     from hecmap.io import load_log, load_scan
 
@@ -204,7 +206,12 @@ def parse_file(path: str, display: str, action: str) -> ParseOutcome:
             log = load_log(path, limits=UPLOAD_LIMITS)
             if log.points().shape[0] == 0:
                 raise ValueError("no valid readings in the file")
-            return ParseOutcome(ParsedUpload(display, action, log=log))
+            emulated = emulate and log.kind == "laser"
+            if emulated:
+                from hecmap.sonar import emulate_sonar
+
+                log = emulate_sonar(log)
+            return ParseOutcome(ParsedUpload(display, action, log=log, emulated=emulated))
         return ParseOutcome(None, f"unknown upload action {action!r}")
     except _FILE_ERRORS as exc:
         return ParseOutcome(None, _user_message(exc, path, display))
@@ -220,7 +227,7 @@ def _user_message(exc: BaseException, path: str, display: str) -> str:
     return message if message.startswith(display) else f"{display}: {message}"
 
 
-def parse_upload(name: str, content: bytes, action: str) -> ParsedUpload:
+def parse_upload(name: str, content: bytes, action: str, emulate: bool = False) -> ParsedUpload:
     """Parse an upload in this process (what :class:`UploadParser` does in its own).
 
     Raises ``ValueError`` naming the user's file, never the temporary path.
@@ -228,7 +235,7 @@ def parse_upload(name: str, content: bytes, action: str) -> ParsedUpload:
     display = check_upload(name, len(content), action)
     path = _write_private(display, content)
     try:
-        outcome = parse_file(str(path), display, action)
+        outcome = parse_file(str(path), display, action, emulate)
     finally:
         shutil.rmtree(path.parent, ignore_errors=True)
     if outcome.parsed is None:
@@ -438,9 +445,15 @@ class UploadParser(ChildProcess):
         super().__init__(memory, seconds, role="parser")
 
     def submit(
-        self, name: str, content: bytes, action: str, done: Callable[[ParseOutcome], None]
+        self,
+        name: str,
+        content: bytes,
+        action: str,
+        done: Callable[[ParseOutcome], None],
+        emulate: bool = False,
     ) -> None:
-        """Check ``content``, write it to a private file, and parse it in the parser process.
+        """Check ``content``, write it to a private file, and parse it in the parser process
+        (:func:`parse_file`, with ``emulate``).
 
         Raises ``ValueError`` at once for an empty or oversized file, an unknown action, or a
         file that cannot be written (nothing is started then). Otherwise ``done(outcome)`` is
@@ -460,7 +473,7 @@ class UploadParser(ChildProcess):
 
         self.run(
             parse_file,
-            (str(path), display, action),
+            (str(path), display, action, emulate),
             done,
             failed,
             lambda: shutil.rmtree(path.parent, ignore_errors=True),

@@ -438,6 +438,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
             "total s",
             "target",
             "explored s (after)",
+            "worker wait ms meanwhile (median / max)",
         ],
     )
     if not CHROMIUM.exists():
@@ -514,7 +515,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                 t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
                 if t1 is None or "loaded" not in marks:
                     said = [n[:2] for n in notes[-3:]]
-                    t.add(name, len(content) / 1e6, *["-"] * 7, "failed", "", "-")
+                    t.add(name, len(content) / 1e6, *["-"] * 7, "failed", "", "-", "-")
                     t.notes.append(f"{name}: not shown within 900 s ({sorted(marks)}; {said})")
                     continue
                 shown = time.perf_counter()
@@ -528,8 +529,15 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                 step_s = math.nan if s1 is None or s0 is None else (s1 - s0) / 1000.0
                 open_s = (t1 - t0) / 1000.0
                 # The explored space follows in the background: wait for it (the next log
-                # would abandon it), timed from the end of the load.
-                wait_for(lambda: "explored" in marks, timeout=600, every=0.1)
+                # would abandon it), timed from the end of the load, posting a no-op to the
+                # worker every 0.1 s meanwhile (as clicks would be) to time how long it waits.
+                waits: list[float] = []
+                end = time.monotonic() + 600
+                while "explored" not in marks and time.monotonic() < end:
+                    c0 = time.perf_counter()
+                    app.worker.call(lambda: None)
+                    waits.append(time.perf_counter() - c0)
+                    time.sleep(0.1)
                 d = f.session.data
                 t.add(
                     f"{name} ({kind})",
@@ -543,7 +551,8 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                     step_s,
                     open_s + step_s,
                     "< 5 s",
-                    marks["explored"] - marks["loaded"],
+                    marks["explored"] - marks["loaded"] if "explored" in marks else "-",
+                    f"{np.median(waits) * 1e3:.1f} / {max(waits) * 1e3:.0f}" if waits else "-",
                 )
             browser.close()
     finally:
@@ -558,7 +567,9 @@ def _open_log_table(quick: bool, data: Path) -> Table:
         "clock from the file input's change event to the source line, plus Step.",
         "explored s (after): the log's explored space (hecmap.explored.swept_area), computed "
         "in a child process started by the first drawn epoch (app.background), from the end "
-        "of the load to its arrival on the worker: off the critical path, not in total.",
+        "of the load to its arrival on the worker: off the critical path, not in total. "
+        "worker wait: a no-op command posted every 0.1 s meanwhile, from posting to done "
+        "(what a click waits for while the explored space is computed).",
         "the 20 MiB upload limit holds at most 2 million readings (UPLOAD_LIMITS), so a 20 MB "
         "log is a sonar log (~94 bytes a reading): the floor's route driven lap after lap "
         "(1 lap, and the 17 laps of 20 MB; a full run adds 4 laps); fr079 (1.7 million laser "

@@ -272,6 +272,30 @@ def test_explored_space_follows_the_first_epoch_from_a_child_process() -> None:
         f.close()
 
 
+def test_an_uploaded_laser_log_is_turned_into_sonar_by_the_parser(intel_log: Any) -> None:
+    """The parser emulates the sonar (a fiftieth of a laser log's arrays cross back to the
+    server); the new map says it is emulated, as a laser log given on the command line does."""
+    from conftest import shared_file
+
+    from hecmap.sonar import emulate_sonar
+
+    content = shared_file("intel-lab/intel-corrected.log").read_bytes()
+    action = "train a new map from this log"
+    parsed = parse_upload("intel.log", content, action, emulate=True)
+    assert parsed.emulated and parsed.log.kind == "sonar"
+    want = emulate_sonar(intel_log).points()
+    np.testing.assert_allclose(parsed.log.points(), want)
+    raw = parse_upload("intel.log", content, action)  # not asked to: the laser log as it is
+    assert not raw.emulated and raw.log.kind == "laser"
+    f, _, _ = built("room")
+    f.files.apply(parsed, 2)
+    s = f.session
+    assert s.data.emulated and s.data.points.shape == want.shape
+    assert "sonar emulated from laser" in s.source_text.content
+    f.files.apply(raw, 2)  # the server emulates it itself then: the same map data
+    assert s.data.emulated and s.data.points.shape == want.shape
+
+
 def test_a_large_log_draws_an_even_subsample_of_its_points() -> None:
     from app import style
     from app.session import LoadedData

@@ -174,8 +174,11 @@ class Files:
         else:
             self.training.reset()
 
-    def open_log(self, source: str, client_id: int | None = None, log: Any = None) -> None:
-        """A new map from a log: a bundled environment's name, or an uploaded ``log`` (parsed).
+    def open_log(
+        self, source: str, client_id: int | None = None, log: Any = None, emulated: bool = False
+    ) -> None:
+        """A new map from a log: a bundled environment's name, or an uploaded ``log`` (parsed;
+        ``emulated``: sonar the parser emulated from a laser log).
         The data are replaced, training starts over and every tab is re-framed on the new log;
         a log that cannot be read raises and changes nothing."""
         from hecmap.data import bundled
@@ -184,7 +187,7 @@ class Files:
         if log is None:
             self._show_log(source, load_log(source), source in bundled())
         else:
-            self._show_log(source, log, False)
+            self._show_log(source, log, False, emulated=emulated)
         self.training.reset()
         if self.environment.value != NO_ENVIRONMENT:
             self.environment.value = NO_ENVIRONMENT  # so that choosing it again reloads it
@@ -192,18 +195,19 @@ class Files:
             "New map", f"{safe_display_name(source)}: press Play or Step to train", client_id, False
         )
 
-    def _show_log(self, source: str, log: Any, plan: bool, explored: Any = None) -> None:
+    def _show_log(
+        self, source: str, log: Any, plan: bool, explored: Any = None, emulated: bool = False
+    ) -> None:
         """Check ``log`` and make it the session's data (framed, drawn), with the bundled
         environment's floor plan when ``plan`` and the explored space ``explored`` (default: the
-        space the log's beams swept); raises before any change when it has nothing to learn
-        from."""
+        space the log's beams swept); a laser log is turned into sonar (``emulated``: it was,
+        by the parser); raises before any change when it has nothing to learn from."""
         from hecmap.explored import swept_area
         from hecmap.sonar import emulate_sonar
 
         job = self.explored_job
-        emulated = log.kind == "laser" and self.emulate
-        if emulated:
-            log = emulate_sonar(log)
+        if log.kind == "laser" and self.emulate:
+            log, emulated = emulate_sonar(log), True
         floor = None
         if plan:
             from hecmap.io.floorplan import load_plan
@@ -298,7 +302,7 @@ class Files:
             self._post(lambda: self.apply(parsed, client_id), "upload", client_id)
 
         try:
-            self.parser.submit(name, content, action, done)
+            self.parser.submit(name, content, action, done, self.emulate)
         except ValueError as exc:  # empty, unknown action, cannot be stored
             notify("Upload rejected", f"{exc} (the map is unchanged)", client_id, True)
 
@@ -306,7 +310,7 @@ class Files:
         """Use a parsed upload: add its points to the map, localize it as a scan, or track it."""
         s = self.session
         if parsed.action == "train a new map from this log":
-            self.open_log(parsed.name, client_id, parsed.log)
+            self.open_log(parsed.name, client_id, parsed.log, parsed.emulated)
             return
         if parsed.action == "track this log through the map":
             if not s.fitted:
