@@ -560,8 +560,8 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     t.notes += [
         "'Upload does: train a new map from this log', a file on disk given to the page's "
         "upload input; transfer: from choosing the file to the server holding every byte; "
-        "parse: the parser process (and the wait for the worker); load: the worker replacing "
-        "the data (sonar emulated from a laser log, scene), training reset; to page: until "
+        "parse: the parser process (sonar emulated there from a laser log) and the wait for "
+        "the worker; load: the worker replacing the data (scene), training reset; to page: until "
         "the page shows the new log's source line; Step -> epoch 1: the Step click to "
         "'Epoch 1/' on the page (one epoch on every point, ellipses drawn). total: the page "
         "clock from the file input's change event to the source line, plus Step.",
