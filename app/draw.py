@@ -45,7 +45,9 @@ __all__ = [
     "polyline_segments",
     "ray_ground_point",
     "ring_segments",
+    "ring_vertices",
     "robot_segments",
+    "thinned",
     "wall_segments",
 ]
 
@@ -60,6 +62,12 @@ def lift(xy: npt.ArrayLike, z: float = 0.0) -> Float32Array:
     out[:, :2] = a
     out[:, 2] = z
     return out
+
+
+def thinned(n: int, most: int) -> slice:
+    """Which of ``n`` points to draw when at most ``most`` may be: every k-th (an even
+    subsample along the log, so each part of the route keeps its share); all when n <= most."""
+    return slice(None, None, max(1, -(-int(n) // max(int(most), 1))))
 
 
 def padded(xyz: npt.ArrayLike, minimum: int = 64, hidden_z: float = -1e3) -> Float32Array:
@@ -96,6 +104,12 @@ def ring_segments(rings: npt.ArrayLike, z: float = 0.0) -> Float32Array:
     seg[:, :, 1, :2] = np.roll(r, -1, axis=1)
     seg[..., 2] = z
     return seg.reshape(k * n, 2, 3)
+
+
+def ring_vertices(k: int, most: int, budget: int, least: int) -> int:
+    """Vertices per ring when ``k`` rings are drawn: ``most``, fewer when ``k`` rings of ``most``
+    would be over ``budget`` segments in all, never fewer than ``least``."""
+    return int(min(most, max(least, budget // max(int(k), 1))))
 
 
 def region_segments(region: Any, z: float = 0.0) -> Float32Array:

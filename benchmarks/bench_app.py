@@ -457,6 +457,8 @@ def _open_log_table(quick: bool, data: Path) -> Table:
             "Step -> epoch 1 s",
             "total s",
             "target",
+            "explored s (after)",
+            "worker wait ms meanwhile (median / max)",
         ],
     )
     if not CHROMIUM.exists():
@@ -467,8 +469,8 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     from hecmap.io.floorplan import load_plan  # noqa: F401 - the laps need the bundled data
 
     cases: list[tuple[str, bytes, str]] = []
-    # The upload limit (20 MiB) only in a full run: its explored space alone takes minutes.
-    sizes = [1_300_000, 5_200_000] + ([] if quick else [MAX_UPLOAD_BYTES])
+    # One lap of the floor's route, and as many as the upload limit (20 MiB) holds.
+    sizes = [1_300_000] + ([] if quick else [5_200_000]) + [MAX_UPLOAD_BYTES]
     for size in sizes:
         laps, n_laps = lapped_log("floor", size)
         cases.append((f"floor-{n_laps}-laps.log", laps, f"native sonar, floor route x {n_laps}"))
@@ -480,7 +482,15 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     app = Inspector("room", port=free_port())
     f = app.features
     marks: dict[str, float] = {}
-    upload, apply = f.files.upload, f.files.apply
+    upload, apply, arrived = f.files.upload, f.files.apply, f.files._explored_arrived
+
+    def timed_arrived(log: Any, *args: Any) -> Any:
+        current = log is f.session.data.log  # else it is dropped: another log came since
+        try:
+            return arrived(log, *args)
+        finally:
+            if current:
+                marks["explored"] = time.perf_counter()
 
     def timed_upload(*args: Any, **kw: Any) -> Any:
         marks["received"] = time.perf_counter()
@@ -494,6 +504,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
             marks["loaded"] = time.perf_counter()
 
     f.files.upload, f.files.apply = timed_upload, timed_apply  # type: ignore[method-assign]
+    f.files._explored_arrived = timed_arrived  # type: ignore[method-assign]
     notes: list[tuple[str, str]] = []
     notify = app.canvas.notify
 
@@ -510,6 +521,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
             page.locator(f"input[id='{lab.get_attribute('for')}']").click()
             page.get_by_role("option", name="train a new map from this log", exact=True).click()
             wait_for(lambda: f.files.upload_action.value.startswith("train"), timeout=5)
+            wait_for(lambda: not f.session.data.explored_pending, timeout=60)  # the room's
             for name, content, kind in cases:
                 marks.clear()
                 page.evaluate(_WATCH_EVENT, [rf"{re.escape(name)} · .* \d+ points", "change"])
@@ -523,7 +535,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                 t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
                 if t1 is None or "loaded" not in marks:
                     said = [n[:2] for n in notes[-3:]]
-                    t.add(name, len(content) / 1e6, "-", "-", "-", "-", "-", "-", "-", "failed", "")
+                    t.add(name, len(content) / 1e6, *["-"] * 7, "failed", "", "-", "-")
                     t.notes.append(f"{name}: not shown within 900 s ({sorted(marks)}; {said})")
                     continue
                 shown = time.perf_counter()
@@ -536,6 +548,16 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                 s0, s1 = page.evaluate("() => [window.__t0, window.__t1]")
                 step_s = math.nan if s1 is None or s0 is None else (s1 - s0) / 1000.0
                 open_s = (t1 - t0) / 1000.0
+                # The explored space follows in the background: wait for it (the next log
+                # would abandon it), timed from the end of the load, posting a no-op to the
+                # worker every 0.1 s meanwhile (as clicks would be) to time how long it waits.
+                waits: list[float] = []
+                end = time.monotonic() + 600
+                while "explored" not in marks and time.monotonic() < end:
+                    c0 = time.perf_counter()
+                    app.worker.call(lambda: None)
+                    waits.append(time.perf_counter() - c0)
+                    time.sleep(0.1)
                 d = f.session.data
                 t.add(
                     f"{name} ({kind})",
@@ -549,6 +571,8 @@ def _open_log_table(quick: bool, data: Path) -> Table:
                     step_s,
                     open_s + step_s,
                     "< 5 s",
+                    marks["explored"] - marks["loaded"] if "explored" in marks else "-",
+                    f"{np.median(waits) * 1e3:.1f} / {max(waits) * 1e3:.0f}" if waits else "-",
                 )
             browser.close()
     finally:
@@ -556,20 +580,58 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     t.notes += [
         "'Upload does: train a new map from this log', a file on disk given to the page's "
         "upload input; transfer: from choosing the file to the server holding every byte; "
-        "parse: the parser process (and the wait for the worker); load: the worker replacing "
-        "the data (sonar emulated from a laser log, explored space, scene), training reset; "
-        "to page: until the page shows the new log's source line; Step -> epoch 1: the Step "
-        "click to 'Epoch 1/' on the page (one epoch on every point, ellipses drawn). total: "
-        "the page clock from the file input's change event to the source line, plus Step.",
+        "parse: the parser process (sonar emulated there from a laser log) and the wait for "
+        "the worker; load: the worker replacing the data (scene), training reset; to page: until "
+        "the page shows the new log's source line; Step -> epoch 1: the Step click to "
+        "'Epoch 1/' on the page (one epoch on every point, ellipses drawn). total: the page "
+        "clock from the file input's change event to the source line, plus Step.",
+        "explored s (after): the log's explored space (hecmap.explored.swept_area), computed "
+        "in a child process started by the first drawn epoch (app.background), from the end "
+        "of the load to its arrival on the worker: off the critical path, not in total. "
+        "worker wait: a no-op command posted every 0.1 s meanwhile, from posting to done "
+        "(what a click waits for while the explored space is computed).",
         "the 20 MiB upload limit holds at most 2 million readings (UPLOAD_LIMITS), so a 20 MB "
         "log is a sonar log (~94 bytes a reading): the floor's route driven lap after lap "
-        "(--quick: 1 and 4 laps; a full run adds the 17 laps of 20 MB); fr079 (1.7 million "
-        "laser readings in 9.5 MB, sonar emulated on loading) is the densest real log that fits.",
-        "where the time goes: 'load' is almost all hecmap.explored.swept_area (the union of "
-        "every reading's beam sectors, shapely.union_all), which grows faster than linearly "
-        "with the readings.",
+        "(1 lap, and the 17 laps of 20 MB; a full run adds 4 laps); fr079 (1.7 million laser "
+        "readings in 9.5 MB, sonar emulated on loading) is the densest real log that fits.",
     ]
     return t
+
+
+_WATCH_DRAWN = """
+(pattern) => {
+  window.__t0 = null; window.__t1 = null; window.__t2 = null;
+  const re = new RegExp(pattern, 'm');
+  document.addEventListener('input', () => {
+    if (window.__t0 === null) window.__t0 = performance.now();
+  }, {capture: true, once: true});
+  const obs = new MutationObserver(() => {
+    if (window.__t0 !== null && window.__t1 === null && re.test(document.body.innerText)) {
+      window.__t1 = performance.now(); obs.disconnect();
+      // Reading a pixel back waits until the GPU process has drawn what was sent before it.
+      const canvas = document.querySelector('canvas[data-engine]');
+      const gl = canvas && (canvas.getContext('webgl2') || canvas.getContext('webgl'));
+      if (gl) gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+      window.__t2 = performance.now();
+    }
+  });
+  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+}
+"""
+
+_FRAMES = """
+() => {
+  window.__frames = []; let last = performance.now();
+  const tick = () => { const now = performance.now(); window.__frames.push(now - last);
+    last = now; requestAnimationFrame(tick); };
+  requestAnimationFrame(tick);
+}
+"""
+
+
+def _median_p90(ms: list[float]) -> str:
+    a = np.array([x for x in ms if x == x])
+    return f"{np.median(a):.0f} / {np.percentile(a, 90):.0f}" if len(a) else "-"
 
 
 def _scrub_table(quick: bool, data: Path) -> Table:
@@ -588,7 +650,9 @@ def _scrub_table(quick: bool, data: Path) -> Table:
             "median ms",
             "p90 ms",
             "max ms",
+            "drawn ms (median / p90)",
             "server ms (median)",
+            "page frame ms (median / max)",
             "target",
         ],
     )
@@ -619,24 +683,29 @@ def _scrub_table(quick: bool, data: Path) -> Table:
 
                 f.replay.show_epoch = timed  # type: ignore[method-assign]
                 page = open_inspector(browser, app.server.get_port())
+                page.evaluate(_FRAMES)
                 last = f.replay.history[-1].epoch
                 times: list[float] = []
+                drawn: list[float] = []  # to the frame's pixels (a read-back after the text)
                 current = last
                 for _ in range(moves):
                     epoch = current
                     while epoch == current:
                         epoch = int(rng.integers(1, last))  # a past epoch (the last is live)
                     current = epoch
-                    page.evaluate(_WATCH, rf"^Showing epoch {epoch} of {last} ")
+                    page.evaluate(_WATCH_DRAWN, rf"^Showing epoch {epoch} of {last} ")
                     box = number_box(page, "Epoch shown")
                     box.fill(str(epoch))
                     box.press("Enter")
                     end = time.monotonic() + 15
-                    while page.evaluate("() => window.__t1") is None and time.monotonic() < end:
+                    while page.evaluate("() => window.__t2") is None and time.monotonic() < end:
                         time.sleep(0.005)
-                    t0, t1 = page.evaluate("() => [window.__t0, window.__t1]")
+                    t0, t1, t2 = page.evaluate("() => [window.__t0, window.__t1, window.__t2]")
                     times.append(math.nan if t0 is None or t1 is None else float(t1 - t0))
+                    drawn.append(math.nan if t0 is None or t2 is None else float(t2 - t0))
                 ok = np.array([x for x in times if x == x])
+                frames = np.array(page.evaluate("() => window.__frames"), dtype=float)
+                frames = frames[frames > 20.0]  # the rendered ones (an idle tick is ~16 ms)
                 name = "room" if source == "room" else "fr079 (sonar emulated)"
                 t.add(
                     name,
@@ -647,7 +716,9 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     float(np.median(ok)) if len(ok) else math.nan,
                     float(np.percentile(ok, 90)) if len(ok) else math.nan,
                     float(ok.max()) if len(ok) else math.nan,
+                    _median_p90(drawn),
                     float(np.median(server) * 1000) if server else math.nan,
+                    f"{np.median(frames):.0f} / {frames.max():.0f}" if len(frames) else "-",
                     "median < 100 ms",
                 )
                 if len(ok) < moves:
@@ -660,9 +731,16 @@ def _scrub_table(quick: bool, data: Path) -> Table:
         "after 100 epochs of training (default parameters); random past epochs typed into the "
         "slider's number box; from the box's input event to 'Showing epoch N of 100' in the DOM "
         "(chromium clock): that epoch's ellipses and births arrive in the same message batch. "
+        "drawn ms: to the end of a one-pixel read-back of the scene's WebGL canvas made as "
+        "the text appears, which returns once the GPU process has drawn the frame. "
         "server ms: Replay.show_epoch on the worker (rings built, scene messages queued).",
         "history MB: the replay's kept epochs (means, covariances, counts, births: "
         "Replay.nbytes), the memory scrubbing costs.",
+        "page frame ms: the gaps between the page's animation frames over the moves that are "
+        "longer than 20 ms, i.e. frames the software-WebGL scene was redrawn in. A move is "
+        "applied at the start of the next frame, so it waits for a frame in progress: the "
+        "tail of the latency is about one frame. The DOM text is set as that frame's "
+        "commands are issued; chromium's GPU process rasterizes them after it (drawn ms).",
     ]
     return t
 

@@ -9,6 +9,9 @@ map file and of the path polygons as GeoJSON.
 An upload is parsed off the server process (:class:`app.upload.UploadParser`) and only then
 applied on the worker, so a bad file never touches the map, and a large one never stalls the
 page. Its size is checked as soon as the browser announces it, before any part is buffered.
+A loaded log's explored space is computed after its first epoch is drawn, in another process
+(:mod:`app.background`), when the feature is built with ``background=True`` (the running
+inspector); otherwise (the unit tests) at once, on the worker.
 """
 
 from __future__ import annotations
@@ -21,11 +24,12 @@ from typing import Any
 import numpy as np
 import viser
 
+from app.background import ExploredJob
 from app.features.localize import Localize
 from app.features.planning import Planning
 from app.features.tracking import Tracking
 from app.features.training import Training
-from app.session import LoadedData, Post, Session, client_of
+from app.session import LoadedData, MapChange, Post, Session, client_of
 from app.upload import (
     ACTIONS,
     MAX_UPLOAD_BYTES,
@@ -55,6 +59,7 @@ class Files:
         planning: Planning,
         localize: Localize,
         tracking: Tracking,
+        background: bool = False,
     ) -> None:
         self.session = session
         self.training = training
@@ -64,6 +69,11 @@ class Files:
         self.parser = UploadParser()  # its process starts with the first upload
         self._post: Post | None = None
         self.emulate = True  # turn a laser log into sonar (as the server was started)
+        # The loaded log's explored space, computed in a child process (None: at once).
+        self.explored_job = ExploredJob(self._explored_done) if background else None
+        if self.explored_job is not None:
+            session.map_changed.connect(self._on_map)
+            session.add_ticker(self.explored_job.tick)
 
     # -- the panel -----------------------------------------------------------------------------
     def build(self, gui: Any, post: Post) -> None:
@@ -164,8 +174,11 @@ class Files:
         else:
             self.training.reset()
 
-    def open_log(self, source: str, client_id: int | None = None, log: Any = None) -> None:
-        """A new map from a log: a bundled environment's name, or an uploaded ``log`` (parsed).
+    def open_log(
+        self, source: str, client_id: int | None = None, log: Any = None, emulated: bool = False
+    ) -> None:
+        """A new map from a log: a bundled environment's name, or an uploaded ``log`` (parsed;
+        ``emulated``: sonar the parser emulated from a laser log).
         The data are replaced, training starts over and every tab is re-framed on the new log;
         a log that cannot be read raises and changes nothing."""
         from hecmap.data import bundled
@@ -174,7 +187,7 @@ class Files:
         if log is None:
             self._show_log(source, load_log(source), source in bundled())
         else:
-            self._show_log(source, log, False)
+            self._show_log(source, log, False, emulated=emulated)
         self.training.reset()
         if self.environment.value != NO_ENVIRONMENT:
             self.environment.value = NO_ENVIRONMENT  # so that choosing it again reloads it
@@ -182,17 +195,19 @@ class Files:
             "New map", f"{safe_display_name(source)}: press Play or Step to train", client_id, False
         )
 
-    def _show_log(self, source: str, log: Any, plan: bool, explored: Any = None) -> None:
+    def _show_log(
+        self, source: str, log: Any, plan: bool, explored: Any = None, emulated: bool = False
+    ) -> None:
         """Check ``log`` and make it the session's data (framed, drawn), with the bundled
         environment's floor plan when ``plan`` and the explored space ``explored`` (default: the
-        space the log's beams swept); raises before any change when it has nothing to learn
-        from."""
+        space the log's beams swept); a laser log is turned into sonar (``emulated``: it was,
+        by the parser); raises before any change when it has nothing to learn from."""
         from hecmap.explored import swept_area
         from hecmap.sonar import emulate_sonar
 
-        emulated = log.kind == "laser" and self.emulate
-        if emulated:
-            log = emulate_sonar(log)
+        job = self.explored_job
+        if log.kind == "laser" and self.emulate:
+            log, emulated = emulate_sonar(log), True
         floor = None
         if plan:
             from hecmap.io.floorplan import load_plan
@@ -206,6 +221,9 @@ class Files:
         if floor is not None:
             fb = np.asarray(floor.bounds, dtype=np.float64)
             lo, hi = np.minimum(lo, fb[:2]), np.maximum(hi, fb[2:])
+        later = explored is None and job is not None
+        if explored is None and not later:
+            explored = swept_area(log)
         data = LoadedData(
             source=source,
             log=log,
@@ -214,10 +232,43 @@ class Files:
             scan_poses=log.pose[first],
             floor=floor,
             bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
-            explored=swept_area(log) if explored is None else explored,
+            explored=explored,
+            explored_pending=later,
         )
         self.session.canvas.frame(data.bounds)
         self.session.set_data(data)
+        if job is not None and later:
+            job.expect(log)
+        elif job is not None:
+            job.forget()
+
+    # -- the explored space, computed after the first epoch ------------------------------------
+    def _on_map(self, change: MapChange) -> None:
+        """The first drawn epoch starts the waiting explored-space job."""
+        if change.kind == "epoch" and self.explored_job is not None:
+            self.explored_job.start()
+
+    def _explored_done(self, log: Any, region: Any, message: str) -> None:
+        """The child process is done (on a thread of its pool): apply it on the worker."""
+        assert self._post is not None, "build() comes before any load"
+        self._post(lambda: self._explored_arrived(log, region, message), "explored space")
+
+    def _explored_arrived(self, log: Any, region: Any, message: str) -> None:
+        """Show the explored space of ``log`` if it is still the loaded one, with whatever the
+        uploads added to it meanwhile; planning replans inside it."""
+        from hecmap.explored import grow
+
+        s = self.session
+        if s.data.log is not log:
+            return  # another log was loaded meanwhile
+        if message:
+            s.canvas.notify(
+                "No explored space",
+                f"{message}: planning treats unknown space as free",
+                None,
+                True,
+            )
+        s.set_explored(grow(region, s.data.explored), message)
 
     # -- uploads -------------------------------------------------------------------------------
     def upload(self, name: str, content: bytes, action: str, client_id: int | None) -> None:
@@ -251,7 +302,7 @@ class Files:
             self._post(lambda: self.apply(parsed, client_id), "upload", client_id)
 
         try:
-            self.parser.submit(name, content, action, done)
+            self.parser.submit(name, content, action, done, self.emulate)
         except ValueError as exc:  # empty, unknown action, cannot be stored
             notify("Upload rejected", f"{exc} (the map is unchanged)", client_id, True)
 
@@ -259,7 +310,7 @@ class Files:
         """Use a parsed upload: add its points to the map, localize it as a scan, or track it."""
         s = self.session
         if parsed.action == "train a new map from this log":
-            self.open_log(parsed.name, client_id, parsed.log)
+            self.open_log(parsed.name, client_id, parsed.log, parsed.emulated)
             return
         if parsed.action == "track this log through the map":
             if not s.fitted:
@@ -313,6 +364,11 @@ class Files:
         s, t = self.session, self.training.state
         if not s.fitted:
             raise ValueError("no map yet: press Step or Play to train one first")
+        if s.data.explored_pending:
+            raise ValueError(
+                "the log's explored space is still being computed (see the source line): "
+                "download the map again in a few seconds"
+            )
         name = safe_display_name(s.data.source)
         s.model.explored_ = s.data.explored  # the log's (and uploads') explored space
         content = encode_map(s.model, source=name, extra={"epoch": t.epoch, "finished": t.finished})
@@ -326,8 +382,10 @@ class Files:
         return content
 
     def close(self) -> None:
-        """Stop the parser process."""
+        """Stop the parser process and the explored space's."""
         self.parser.close()
+        if self.explored_job is not None:
+            self.explored_job.close()
 
 
 def _growth(stats: UpdateStats | None) -> str:
