@@ -104,8 +104,8 @@ def _epoch_table(quick: bool) -> Table:
 
 
 _WATCH = """
-(pattern) => {
-  window.__t0 = null; window.__t1 = null;
+([pattern, drawn]) => {
+  window.__t0 = null; window.__t1 = null; window.__t2 = null;
   const re = new RegExp(pattern, 'm');
   document.addEventListener('input', () => {
     if (window.__t0 === null) window.__t0 = performance.now();
@@ -113,6 +113,12 @@ _WATCH = """
   const obs = new MutationObserver(() => {
     if (window.__t0 !== null && window.__t1 === null && re.test(document.body.innerText)) {
       window.__t1 = performance.now(); obs.disconnect();
+      if (!drawn) return;
+      // Reading a pixel back waits until the GPU process has drawn what was sent before it.
+      const canvas = document.querySelector('canvas[data-engine]');
+      const gl = canvas && (canvas.getContext('webgl2') || canvas.getContext('webgl'));
+      if (gl) gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+      window.__t2 = performance.now();
     }
   });
   obs.observe(document.body, {subtree: true, childList: true, characterData: true});
@@ -133,7 +139,7 @@ _FRAMES = """
 def _confidence_to_text_ms(page: Any, value: float, pattern: str) -> float:
     """Type ``value`` into the Confidence number box; milliseconds (page clock) until a panel
     text matches ``pattern`` (NaN if none within 15 s)."""
-    page.evaluate(_WATCH, pattern)
+    page.evaluate(_WATCH, [pattern, False])
     box = number_box(page, "Confidence")
     box.fill(f"{value:.2f}")
     box.press("Enter")
@@ -598,37 +604,6 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     return t
 
 
-_WATCH_DRAWN = """
-(pattern) => {
-  window.__t0 = null; window.__t1 = null; window.__t2 = null;
-  const re = new RegExp(pattern, 'm');
-  document.addEventListener('input', () => {
-    if (window.__t0 === null) window.__t0 = performance.now();
-  }, {capture: true, once: true});
-  const obs = new MutationObserver(() => {
-    if (window.__t0 !== null && window.__t1 === null && re.test(document.body.innerText)) {
-      window.__t1 = performance.now(); obs.disconnect();
-      // Reading a pixel back waits until the GPU process has drawn what was sent before it.
-      const canvas = document.querySelector('canvas[data-engine]');
-      const gl = canvas && (canvas.getContext('webgl2') || canvas.getContext('webgl'));
-      if (gl) gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
-      window.__t2 = performance.now();
-    }
-  });
-  obs.observe(document.body, {subtree: true, childList: true, characterData: true});
-}
-"""
-
-_FRAMES = """
-() => {
-  window.__frames = []; let last = performance.now();
-  const tick = () => { const now = performance.now(); window.__frames.push(now - last);
-    last = now; requestAnimationFrame(tick); };
-  requestAnimationFrame(tick);
-}
-"""
-
-
 def _median_p90(ms: list[float]) -> str:
     a = np.array([x for x in ms if x == x])
     return f"{np.median(a):.0f} / {np.percentile(a, 90):.0f}" if len(a) else "-"
@@ -693,7 +668,7 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     while epoch == current:
                         epoch = int(rng.integers(1, last))  # a past epoch (the last is live)
                     current = epoch
-                    page.evaluate(_WATCH_DRAWN, rf"^Showing epoch {epoch} of {last} ")
+                    page.evaluate(_WATCH, [rf"^Showing epoch {epoch} of {last} ", True])
                     box = number_box(page, "Epoch shown")
                     box.fill(str(epoch))
                     box.press("Enter")
