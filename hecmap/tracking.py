@@ -452,7 +452,8 @@ class Tracker:
         self._anchor_pose = s.copy()
         model = odometry.OdometryCalibrator(**dict(calibration or {}))
         self.calibrator = model if calibrate else None
-        self._gate_model = model
+        self._gate_model = model  # the calibrator, learning or not: its error model is the gate's
+        self._cov_at: tuple[tuple[int, int], FloatArray] | None = None  # see _prediction_cov
         if gate is not None and not 0.0 < gate < 1.0:
             raise ValueError(f"gate must be a probability in (0, 1) or None, got {gate!r}")
         self.gate, self.gate_margin = gate, float(gate_margin)
@@ -573,9 +574,9 @@ class Tracker:
                 reason = f"confidence {r.confidence:.2f} below {self.min_confidence:g}"
                 confidence = self._confidence(local, predicted)
             else:
-                reason = self._implausible(r, local, predicted, ref_at)
+                reason, at_prediction = self._implausible(r, local, predicted, ref_at)
                 if reason:
-                    confidence = self._confidence(local, predicted)
+                    confidence = at_prediction
                 else:
                     pose, score, matched, confidence = r.pose, r.score, True, r.confidence
         relocalized = False
@@ -641,32 +642,45 @@ class Tracker:
         span = self.log.pose[self._anchor_idx : ref_at + 1].astype(np.float64)
         return span[np.all(np.isfinite(span), axis=1)]
 
-    def _implausible(self, r: Any, local: FloatArray, predicted: FloatArray, ref_at: int) -> str:
-        """Why the climbed pose of ``r`` is not believed (empty when it is): it lies beyond the
+    def _prediction_cov(self, ref_at: int) -> FloatArray:
+        """The gate's error model at ``ref_at``: the calibrator's covariance of the odometry since
+        the last trusted match, computed once per window (the gate and the re-localization both
+        ask; the calibrator only learns when the anchor moves, so the pair is the key)."""
+        key = (self._anchor_idx, ref_at)
+        if self._cov_at is None or self._cov_at[0] != key:
+            raw = self._since_anchor(ref_at)
+            self._cov_at = (key, self._gate_model.prediction_covariance(raw))
+        return self._cov_at[1]
+
+    def _implausible(
+        self, r: Any, local: FloatArray, predicted: FloatArray, ref_at: int
+    ) -> tuple[str, float]:
+        """Why the climbed pose of ``r`` is not believed (empty when it is), and the share of the
+        window the prediction explains when that was needed (else NaN): it lies beyond the
         odometry's ``gate`` bound from the prediction (the calibrator's error model over the
         distance driven since the last trusted match) and is not a trusted match explaining
         ``gate_margin`` more of the window than the prediction does (where the map does not
         cover the true pose the prediction explains little, and "more than it" alone is no
         bar)."""
         if self.gate is None:
-            return ""
-        cal = self.calibrator or self._gate_model
-        cov = cal.prediction_covariance(self._since_anchor(ref_at))
+            return "", math.nan
+        cov = self._prediction_cov(ref_at)
         a = self._anchor_pose
-        d = se2.between(a, r.pose) - se2.between(a, predicted)
-        d[2] = se2.angle_diff(se2.between(a, r.pose)[2], se2.between(a, predicted)[2])
+        climbed, expected = se2.between(a, r.pose), se2.between(a, predicted)
+        d = climbed - expected
+        d[2] = se2.angle_diff(climbed[2], expected[2])
         m2 = float(d @ np.linalg.solve(cov, d))
         if m2 <= self._gate_m2:
-            return ""
+            return "", math.nan
         c_pred = self._confidence(local, predicted)
         if r.confidence >= max(self.trust, c_pred + self.gate_margin):
-            return ""
+            return "", c_pred
         jump = float(np.hypot(d[0], d[1]))
         return (
             f"implausible: {jump:.2f} m, {math.degrees(abs(d[2])):.1f} deg from the prediction "
             f"(beyond the odometry's {self.gate:g} bound), confidence {r.confidence:.2f} vs "
             f"{c_pred:.2f} there"
-        )
+        ), c_pred
 
     def _relocalized(
         self, local: FloatArray, predicted: FloatArray, ref_at: int, confidence: float
@@ -675,8 +689,7 @@ class Tracker:
         odometry's error model allows around the prediction (the ``gate`` bound since the last
         trusted match); its winner when it explains at least ``trust`` of the window and
         ``gate_margin`` more than the pose already chosen (``confidence``), else None."""
-        cal = self.calibrator or self._gate_model
-        cov = cal.prediction_covariance(self._since_anchor(ref_at))
+        cov = self._prediction_cov(ref_at)
         k = math.sqrt(self._gate_m2 if self.gate is not None else chi2.ppf(GATE, 3))
         r_xy = min(k * math.sqrt(float(np.linalg.eigvalsh(cov[:2, :2])[-1])), RELOCALIZE_XY)
         r_th = min(k * math.sqrt(float(cov[2, 2])), math.pi)
