@@ -16,7 +16,8 @@ an ``"added"`` :class:`Change` (centre, extent, the windows that saw it).
 
 *Removed* (something gone). A return at range ``r`` says the beam found nothing nearer: the
 segment from the sensor to ``margin`` metres short of the point crossed free space. A node whose
-*core* (its calibrated contour at :data:`CORE_P` = 0.5) such segments cross again and again,
+*core* (its calibrated contour at :data:`~hecmap.confidence.CORE_P` = 0.5) such segments cross
+again and again,
 while it explains hardly any of the points (``hits``: points inside its 0.9 contour, the
 :data:`~hecmap.localize.EXPLAINED_P` of localization), has lost its support: at least
 ``min_passes`` crossings, from at least ``persist`` windows, and ``hits <= hit_share * passes``.
@@ -37,6 +38,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from hecmap.confidence import CORE_P, EXTENT_P
 from hecmap.nodes import Nodes
 
 __all__ = [
@@ -52,9 +54,7 @@ IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
 #: A point outside every node's contour at this confidence is novel (the map cannot explain it).
-NOVELTY_P = 0.99
-#: A beam crossing a node inside this contour crosses its core (the node's body, not its tail).
-CORE_P = 0.5
+NOVELTY_P = EXTENT_P
 #: Side of the evidence lattice (m): about a sonar return's placement error after tracking.
 CELL = 0.25
 

@@ -9,18 +9,17 @@ between them. The explored space is the union of all these sectors, simplified (
 ``tolerance`` metres) to a compact polygon that planning can stay inside
 (:func:`hecmap.planning.plan`, ``explored=True``) and the map file can store.
 
-A specular surface met at a grazing angle returns nothing, so a cone can also pass *through* a
-wall that runs along it and report a farther surface (a corridor's end): its sector then covers
-the wall and the room behind it. Given the map (``surfaces``, :func:`attach` passes the model
-trained on the same log), every ray of a fan that crosses a node's core (its calibrated
-:data:`CORE_P` contour) and ends beyond the node's whole :data:`FAR_P` contour (the return is
-not this node's) stops where it enters the core, when it meets the node at a grazing angle
-(within :data:`GRAZING_ANGLE` of the node's major axis, which runs along the surface): a
+A specular surface met at a grazing angle returns nothing, so a cone can also pass *through* a wall
+that runs along it and report a farther surface (a corridor's end): its sector then covers the wall
+and the room behind it. Given the map (``surfaces``, :func:`attach` passes the model trained on the
+same log), every ray of a fan that crosses a node's core (its calibrated
+:data:`~hecmap.confidence.CORE_P` contour) and ends beyond the node's whole :data:`FAR_P` contour
+(the return is not this node's) stops where it enters the core, when it meets the node at a grazing
+angle (within :data:`GRAZING_ANGLE` of the node's major axis, which runs along the surface): a
 surface there, seen edge-on, that could not echo. A round node (major/minor below
 :data:`ELONGATION`) has no surface direction and stops every such ray. A ray that crosses an
-elongated node squarely would have echoed off a real surface there, so it passes: a phantom
-arc in front of a doorway, from the jambs' corner echoes, does not close the doorway's
-explored space.
+elongated node squarely would have echoed off a real surface there, so it passes: a phantom arc in
+front of a doorway, from the jambs' corner echoes, does not close the doorway's explored space.
 
 Readings without a return (at or beyond ``max_range``) are left out: a missing echo (specular
 reflection, dropout) says nothing reliable about free space. Point files have no sensor poses,
@@ -39,6 +38,8 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
+
+from hecmap.confidence import CORE_P, EXTENT_P
 
 if TYPE_CHECKING:  # hecmap.nodes imports scipy: the upload parser's child imports this module
     from hecmap.nodes import MapLike
@@ -61,10 +62,9 @@ CONE_FRACTION = 0.5
 #: grazing angle: specular surfaces do not echo beyond a critical incidence of about 65 degrees
 #: from their normal (the simulator's default, typical of smooth walls for ultrasound).
 GRAZING_ANGLE = np.deg2rad(25.0)
-#: A ray stops where it enters this contour of a grazing node (its core: half its returns).
-CORE_P = 0.5
-#: ... provided the ray ends beyond this contour (the node's whole extent: not its own return).
-FAR_P = 0.99
+#: A ray stops where it enters a grazing node's core (:data:`~hecmap.confidence.CORE_P`) provided
+#: it ends beyond the node's whole extent (this contour): the return is not the node's own.
+FAR_P = EXTENT_P
 #: Nodes rounder than this ratio of standard deviations (major / minor) have no surface
 #: direction: every ray crossing their core is stopped, at any angle.
 ELONGATION = 3.0

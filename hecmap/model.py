@@ -64,6 +64,7 @@ from shapely.geometry import MultiPolygon, Polygon
 
 from hecmap.calibration import Calibration
 from hecmap.compactness import LAWS, grouped_ks
+from hecmap.confidence import EXTENT_P
 from hecmap.levels import DEFAULT_DETAIL_POINTS, DEFAULT_LEVELS
 from hecmap.nodes import Nodes, principal_axes
 
@@ -85,7 +86,7 @@ IntArray = npt.NDArray[np.int64]
 
 #: :meth:`HECKohonen.update` gives new nodes to the points outside every node's calibrated
 #: contour at this level (the map's own points: about 1 % lie there, and those are sparse).
-FAR_LEVEL = 0.99
+FAR_LEVEL = EXTENT_P
 
 
 # --- the maths: small module-level functions ----------------------------------------------------
