@@ -71,8 +71,12 @@ def _sonar(log: Any) -> Any:
     return emulate_sonar(log) if log.kind == "laser" else log
 
 
-def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0) -> Case:
-    """Split ``log`` into map / test readings and build the three maps from the map half."""
+def build_case(
+    log: Any, name: str, *, window: int | None = None, seed: int = 0, carve: bool = False
+) -> Case:
+    """Split ``log`` into map / test readings and build the three maps from the map half (the
+    HEC map and the point map from the returns placed on their arcs with ``carve``)."""
+    from hecmap.arcs import carved_points
     from hecmap.grid import CertaintyGrid
     from hecmap.model import HECKohonen
 
@@ -81,7 +85,7 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
     rank = np.searchsorted(ids, log.scan)
     map_log = log.subset(rank % 2 == 0)
     test_log = log.subset(rank % 2 == 1)
-    pts = map_log.points()
+    pts = carved_points(map_log) if carve else map_log.points()
     builds: dict[str, float] = {}
     t0 = time.perf_counter()
     model = HECKohonen(random_state=seed).fit(pts)
@@ -129,8 +133,11 @@ def build_case(log: Any, name: str, *, window: int | None = None, seed: int = 0)
     )
 
 
-def test_scans(case: Case, window: int, count: int, min_points: int = 8) -> list[Any]:
-    """Up to ``count`` test scans: windows of ``window`` odd readings, spread over the log."""
+def test_scans(
+    case: Case, window: int, count: int, min_points: int = 8, carve: bool = False
+) -> list[Any]:
+    """Up to ``count`` test scans: windows of ``window`` odd readings, spread over the log (each
+    window's returns placed on their arcs with ``carve``: ``scan_from_log(..., carve=True)``)."""
     from hecmap.log import scan_from_log
 
     n = case.test_log.n_scans
@@ -139,7 +146,7 @@ def test_scans(case: Case, window: int, count: int, min_points: int = 8) -> list
     starts = np.unique(np.linspace(0, n - window - 1, count).astype(int))
     scans = []
     for s in starts:
-        sc = scan_from_log(case.test_log, int(s), window)
+        sc = scan_from_log(case.test_log, int(s), window, carve=carve)
         if sc.points.shape[0] >= min_points and np.all(np.isfinite(sc.pose)):
             scans.append(sc)
     return scans

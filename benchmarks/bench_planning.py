@@ -459,15 +459,18 @@ def grid(quick: bool) -> Table:
 # --- issue 13: every query, relaxed ones included; explored space against the floor plan -------
 
 
-def _explored_map(env: str, **params: Any) -> Any:
+def _explored_map(env: str, carve: bool = False, **params: Any) -> Any:
     """``HECKohonen(random_state=0, **params)`` fitted on a bundled log, with its explored space
-    from the same log (what ``hecmap train`` stores)."""
+    from the same log (what ``hecmap train`` stores); with ``carve`` fitted on the returns
+    placed on their arcs (:func:`hecmap.arcs.carved_points`, ``hecmap train --carve``)."""
+    from hecmap.arcs import carved_points
     from hecmap.explored import attach
     from hecmap.io import load_log
     from hecmap.model import HECKohonen
 
     log = load_log(env)
-    return attach(HECKohonen(random_state=0, **params).fit(log.points()), log)
+    points = carved_points(log) if carve else log.points()
+    return attach(HECKohonen(random_state=0, **params).fit(points), log)
 
 
 def _points_in(region: Any, count: int, rng: np.random.Generator) -> np.ndarray:
@@ -632,26 +635,42 @@ def _why_no_path(
     return WHY[4], f"at ({pt.x:.1f}, {pt.y:.1f}): {pair}"
 
 
-def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]]:
+def floor_plan_pairs(env: str, count: int, seed: int = 13) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``count`` random start/goal pairs in a bundled plan's free space at least 0.25 m from any
+    wall, that the free space connects for a robot of :data:`ROBOT_RADIUS` (issue 13)."""
+    from hecmap.io.floorplan import load_plan
+
+    free = load_plan(env).free
+    clear = free.buffer(-0.25)
+    robot = free.buffer(-ROBOT_RADIUS)
+    parts = [g for g in shapely.get_parts(robot) if g.area > 0]
+    rng = np.random.default_rng(seed)
+    pairs: list[tuple[np.ndarray, np.ndarray]] = []
+    while len(pairs) < count:
+        s, g = _points_in(clear, 2, rng)
+        if any(p.covers(Point(s)) and p.covers(Point(g)) for p in parts):
+            pairs.append((s, g))
+    return pairs
+
+
+def _ground_truth_rows(
+    env: str, count: int, carve: bool = False, floor_rows: list[list[Any]] | None = None
+) -> tuple[list[list[Any]], list[str]]:
+    """The rows and notes of :func:`ground_truth` for one environment (maps fitted on carved
+    returns with ``carve``); the relaxation-floor rows go to ``floor_rows`` (default the
+    :func:`floors` table's)."""
     from hecmap.contours import ring_parts
     from hecmap.explored import explored_space, swept_area
     from hecmap.io import load_log
     from hecmap.io.floorplan import load_plan
     from hecmap.relaxation import ShapeSet
 
-    m = _explored_map(env)
+    m = _explored_map(env, carve)
     stopped = m.explored_
     uncut = swept_area(load_log(env))  # fans not stopped at grazing walls (the inspector's)
     free = load_plan(env).free
     clear = free.buffer(-0.25)
-    robot = free.buffer(-ROBOT_RADIUS)
-    parts = [g for g in shapely.get_parts(robot) if g.area > 0]
-    rng = np.random.default_rng(13)
-    pairs: list[tuple[np.ndarray, np.ndarray]] = []
-    while len(pairs) < count:
-        s, g = _points_in(clear, 2, rng)
-        if any(p.covers(Point(s)) and p.covers(Point(g)) for p in parts):
-            pairs.append((s, g))
+    pairs = floor_plan_pairs(env, count)
     margin = free.buffer(0.05)
     doors = _narrow_parts(free, 1.2)
     walls = free.boundary
@@ -728,7 +747,7 @@ def _ground_truth_rows(env: str, count: int) -> tuple[list[list[Any]], list[str]
                 found += 1
                 leave += not margin.covers(LineString(r.path))
                 below += r.confidence < 0.5
-        _FLOOR_ROWS.append(
+        (_FLOOR_ROWS if floor_rows is None else floor_rows).append(
             [env, p_floor, len(pairs), found, f"{100 * found / len(pairs):.0f} %", below, leave]
         )
     return rows, notes

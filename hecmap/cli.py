@@ -641,6 +641,13 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         default=0.1,
         help="fraction of points held out for the log-likelihood (default 0.1; 0 for none)",
     )
+    p.add_argument(
+        "--carve",
+        action="store_true",
+        help="place each wide-beam sonar return on its arc where the other readings leave its "
+        "echo possible (hecmap.arcs), not on the beam axis: wall nodes on the walls; localize "
+        "against such a map with carved scans",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     _add_topic_args(p)
@@ -737,7 +744,12 @@ def _run_train(args: argparse.Namespace) -> int:
 
     _distinct_outputs({"LOG": _input_files(args.log, _bundled_log)}, {"--out": out})
     log = load_log(args.log)
-    points = log.points()
+    if args.carve:
+        from hecmap.arcs import carved_points
+
+        points = carved_points(log)
+    else:
+        points = log.points()
     if points.shape[0] < 2:
         raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
     train, heldout = holdout_split(points, args.holdout, seed=args.seed)
@@ -785,8 +797,11 @@ def _run_train(args: argparse.Namespace) -> int:
         "heldout_loglik": loglik,
         "grid_bytes_5cm": grid_bytes,
         "explored_m2": None if model.explored_ is None else float(model.explored_.area),
+        "returns": "carved" if args.carve else "axis",
     }
-    extra = {k: summary[k] for k in ("points", "heldout_points", "seconds", "heldout_loglik")}
+    extra = {
+        k: summary[k] for k in ("points", "heldout_points", "seconds", "heldout_loglik", "returns")
+    }
     source, extra = log.source or str(args.log), {**extra, "seed": args.seed}
     save_map(model, out, source=source, extra=extra)
     summary["map_bytes"] = len(encode_map(model, source=source, extra=extra))  # out: /dev/null?

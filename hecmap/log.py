@@ -197,12 +197,14 @@ class Scan:
         return se2.robot_to_world(self.points, self.pose)
 
 
-def scan_from_log(log: SonarLog, start: int = 0, count: int = 1) -> Scan:
+def scan_from_log(log: SonarLog, start: int = 0, count: int = 1, *, carve: bool = False) -> Scan:
     """The valid readings of scans ``start .. start+count-1`` as one robot-frame :class:`Scan`.
 
     ``start`` counts distinct scans in order (the ``start``-th ring reading / laser scan of the
     log, whatever its ``scan`` id). The points are expressed in the robot frame of the pose of the
-    first reading of scan ``start``, which becomes :attr:`Scan.pose`.
+    first reading of scan ``start``, which becomes :attr:`Scan.pose`. With ``carve`` a wide-beam
+    window's returns are placed on their arcs against the window's own swept space
+    (:func:`hecmap.arcs.carved_points`), as a map fitted to carved points expects them.
     """
     ids = np.unique(log.scan)
     if count < 1:
@@ -215,5 +217,10 @@ def scan_from_log(log: SonarLog, start: int = 0, count: int = 1) -> Scan:
     in_scans = (log.scan >= chosen[0]) & (log.scan <= chosen[-1])
     first = int(np.argmax(log.scan == chosen[0]))
     pose = log.pose[first].astype(np.float64).copy()
-    world = log.points(in_scans)
+    if carve:
+        from hecmap.arcs import carved_points
+
+        world = carved_points(log.subset(in_scans))
+    else:
+        world = log.points(in_scans)
     return Scan(points=se2.world_to_robot(world, pose), pose=pose, source=log.source)

@@ -14,6 +14,7 @@ from hecmap.grid import grid_nbytes
 from hecmap.io import load_log
 from hecmap.io.mapfile import load_map, read_header
 from hecmap.metrics import heldout_loglik, holdout_split
+from hecmap.model import HECKohonen
 
 
 def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -51,6 +52,25 @@ def test_train_json_summary_matches_the_written_map(
     head = read_header(out)
     assert head["source"] == "room" and head["params"]["random_state"] == 3
     assert head["extra"]["heldout_points"] == len(heldout)
+
+
+def test_train_carve_fits_the_returns_placed_on_their_arcs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hecmap.arcs import carved_points
+
+    out = tmp_path / "room.map"
+    argv = ["train", "room", "--out", str(out), "--epochs", "6", "--holdout", "0", "--json"]
+    code, stdout, stderr = _run([*argv, "--carve"], capsys)
+    assert code == 0, stderr
+    summary = json.loads(stdout)
+    assert summary["returns"] == "carved" and read_header(out)["extra"]["returns"] == "carved"
+    carved = carved_points(load_log("room"))
+    assert summary["points"] == len(carved)
+    want = HECKohonen(random_state=0, epochs=6).fit(carved)
+    np.testing.assert_allclose(load_map(out).means_, want.means_)
+    code, stdout, _ = _run(argv, capsys)
+    assert code == 0 and json.loads(stdout)["returns"] == "axis"
 
 
 def test_train_is_reproducible_and_text_summary(

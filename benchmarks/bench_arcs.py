@@ -1,0 +1,212 @@
+"""Arc carving (issue 13): sonar returns placed where their echo came from, and what it changes.
+
+Four questions, each against the returns plotted on the beam axis (the log as recorded):
+
+1. **Where the returns land**: distance of each valid return of the bundled room and floor to
+   the nearest wall of the floor plan (their ground truth), on the axis and carved
+   (:func:`hecmap.arcs.carved_points`), and the seconds carving took.
+2. **Found rate**: the floor-plan pairs of ``bench_planning`` (300 per environment, at least
+   0.25 m from any wall, that the plan connects for a 0.2 m robot; p = 0.9, radius 0.2 m,
+   p_floor 0.5) planned on ``HECKohonen(random_state=0)`` fitted on axis or carved returns, each
+   map's explored space from its log as ``hecmap train`` stores it (fans stopped at the grazing
+   surfaces of that map), also with uncut fans (the inspector's) and explored=False; the same
+   no-path classes as ``bench_planning``. Target: >= 80 % with a path, none leaving the plan.
+3. **Localization** (``bench_localize``'s protocol: map of the even ring readings, test windows
+   of odd ones, climbs from the truth moved up to 0.5 m / 10°): the map and the scans each on
+   the axis or carved (``scan_from_log(..., carve=True)`` carves a window against its own swept
+   space); the HEC map with all levels (``hec``) and level 0 alone.
+4. **Tracking** (``bench_track``'s drift protocol on intel-lab as emulated sonar, the control
+   "even readings" map): today's tracker scores its windows' returns on the axis; how it fares
+   on a map of axis and of carved returns.
+
+Run: ``python -m benchmarks.bench_arcs [--quick]``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+
+from benchmarks._common import Table, main_for
+
+
+def placement(quick: bool) -> Table:
+    from hecmap.arcs import carved_points
+    from hecmap.io import load_log
+    from hecmap.io.floorplan import load_plan
+
+    t = Table(
+        "Where sonar returns land: distance to the floor plan's nearest wall",
+        ["env", "returns", "points", "median (m)", "p75 (m)", "p90 (m)", "within 5 cm",
+         "seconds"],
+    )  # fmt: skip
+    for env in ("room", "floor"):
+        log = load_log(env)
+        walls = load_plan(env).free.boundary
+        t0 = time.perf_counter()
+        carved = carved_points(log)
+        seconds = time.perf_counter() - t0
+        for label, pts, s in (("axis", log.points(), ""), ("carved", carved, round(seconds, 2))):
+            d = shapely.distance(walls, shapely.points(pts))
+            t.add(
+                env,
+                label,
+                len(pts),
+                round(float(np.median(d)), 3),
+                round(float(np.percentile(d, 75)), 3),
+                round(float(np.percentile(d, 90)), 3),
+                f"{100 * np.mean(d <= 0.05):.0f} %",
+                s,
+            )
+    t.notes.append(
+        "carved: hecmap.arcs.carved_points(log) with its defaults (13 bearings across the 25° "
+        "cone, 2 cm tolerance, the log's uncut swept fans as the seen space); seconds include "
+        "that swept-area union. Walls: every edge of the plan's free space (outline and "
+        "obstacles)."
+    )
+    return t
+
+
+def found_rate(quick: bool) -> Table:
+    from benchmarks.bench_planning import WHY, _ground_truth_rows
+
+    t = Table(
+        "Floor-plan pairs with a path, maps of axis or carved returns (p = 0.9, radius 0.2 m, "
+        "p_floor 0.5)",
+        ["env", "returns", "explored", "pairs", "found", "pairs with a path",
+         "leave the plan's free space (+5 cm)", *(f"no path: {k}" for k in WHY)],
+    )  # fmt: skip
+    floor_rows: list[list[Any]] = []
+    for env in ("room", "floor"):
+        for carve in (False, True):
+            rows, notes = _ground_truth_rows(env, 300, carve, floor_rows)
+            label = "carved" if carve else "axis"
+            for row in rows:
+                t.add(row[0], label, *row[1:])
+            t.notes += [f"{label}: {n}" for n in notes if "diagnostic" not in n]
+    for row in floor_rows:
+        if row[1] != 0.5:
+            t.notes.append(
+                f"p_floor {row[1]} ({row[0]}): {row[3]} of {row[2]} with a path, "
+                f"{row[6]} leaving the plan"
+            )
+    t.notes.append(
+        "explored 'stopped fans': attach(model, log), what `hecmap train` stores; 'uncut fans': "
+        "swept_area(log), what the inspector computes on opening a log; 'no': explored=False. "
+        "The p_floor notes alternate axis and carved maps (room axis, room carved, floor axis, "
+        "floor carved), stopped fans."
+    )
+    return t
+
+
+def localization(quick: bool, data: Path) -> Table:
+    from benchmarks.bench_localize import build_case, offsets, run_localizer, test_scans
+    from hecmap.io import load_log
+
+    count = 12 if quick else 40
+    t = Table(
+        f"Localization with axis and carved returns ({count} scans per log, offsets up to "
+        "0.5 m / 10°)",
+        ["log", "map returns", "scan returns", "localizer", "scans", "ok (0.25 m, 5°)",
+         "ok (0.10 m, 2°)", "median err (m)", "median err (°)", "median ms/climb",
+         "scan carving ms"],
+    )  # fmt: skip
+    logs: list[tuple[str, Any]] = [("room", "room"), ("floor", "floor")]
+    intel = data / "intel-lab" / "intel-corrected.log"
+    if not quick and intel.is_file():
+        logs.append(("intel-lab (emulated sonar)", intel))
+    for name, src in logs:
+        log = load_log(src)
+        for map_carve, scan_carve in ((False, False), (True, False), (True, True)):
+            case = build_case(log, name, carve=map_carve)
+            t0 = time.perf_counter()
+            scans = test_scans(case, case.default_window, count, carve=scan_carve)
+            per_scan = 1e3 * (time.perf_counter() - t0) / max(1, len(scans))
+            offs = offsets(len(scans), 0.5, 10.0, seed=1)
+            for loc in ("hec", "hec-L0"):
+                o = run_localizer(case.scorers[loc], scans, offs)
+                t.add(
+                    name,
+                    "carved" if map_carve else "axis",
+                    "carved" if scan_carve else "axis",
+                    loc,
+                    o.n,
+                    f"{100 * o.ok_loose:.0f}%",
+                    f"{100 * o.ok_tight:.0f}%",
+                    round(o.med_xy, 3),
+                    round(o.med_deg, 2),
+                    round(o.med_ms, 1),
+                    round(per_scan, 1),
+                )
+    t.notes.append(
+        "bench_localize's split, windows and offsets (seed 1); 'scan carving ms': building one "
+        "test scan (scan_from_log) including the carving of its window, per scan."
+    )
+    if quick:
+        t.notes.append("--quick: intel-lab left out (the full run has it)")
+    return t
+
+
+def tracking(quick: bool, data: Path) -> Table:
+    from benchmarks.bench_localize import _sonar
+    from benchmarks.bench_track import ate, drifted, split_in_time, with_poses
+    from hecmap.arcs import carved_points
+    from hecmap.io import load_log
+    from hecmap.model import HECKohonen
+    from hecmap.tracking import default_window, track, window_bounds
+
+    t = Table(
+        "Tracking (today's tracker: windows on the axis) through maps of axis and carved returns",
+        ["log", "map returns", "windows", "ATE (m)", "ATE (°)", "matched", "windows/s"],
+    )
+    path = data / "intel-lab" / "intel-corrected.log"
+    if not path.is_file():
+        t.notes.append(f"{path} not found, skipped")
+        return t
+    log = _sonar(load_log(path))
+    ids = np.unique(log.scan)
+    even = np.searchsorted(ids, log.scan) % 2 == 0
+    t_mid = float(split_in_time(log)[1].time.min())
+    first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
+    if quick:
+        b = window_bounds(second, default_window(second))
+        second = second.subset(np.arange(len(second)) < int(b[min(20, b.size - 1)]))
+    truth = second.pose.copy()
+    run = with_poses(second, drifted(truth, 0))
+    for carve in (False, True):
+        model = HECKohonen(random_state=0).fit(carved_points(first) if carve else first.points())
+        r = track(model, run, start=truth[0])
+        xy, deg = ate(r, truth)
+        t.add(
+            "intel-lab (emulated sonar)",
+            "carved" if carve else "axis",
+            len(r.windows),
+            round(xy, 3),
+            round(deg, 2),
+            f"{100 * r.matched_share:.0f}%",
+            round(r.windows_per_second, 1),
+        )
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    t.notes.append(
+        "bench_track's 'even readings' control: map of the even ring readings of the whole log, "
+        "the odd readings of the second half tracked from the true first pose with drifting "
+        "odometry (seed 0); track() with its defaults, which place each window's returns on "
+        f"the beam axis. Load average {load:.1f}."
+    )
+    if quick:
+        t.notes.append("--quick: the first 20 windows only")
+    return t
+
+
+def run(quick: bool, data: Path) -> list[Table]:
+    return [placement(quick), found_rate(quick), localization(quick, data), tracking(quick, data)]
+
+
+if __name__ == "__main__":
+    main_for(run)

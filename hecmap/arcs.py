@@ -1,0 +1,166 @@
+"""Arc carving: each wide-beam sonar return placed where its echo can have come from.
+
+A wide-beam sonar reports the range ``r`` of the *nearest* echo inside its cone, and a log
+plots it on the beam axis. The echo came from somewhere on the arc of radius ``r`` across the
+cone; for a wall seen obliquely that is the point where the arc touches the wall, and the axis
+point lies in front of the wall (by ``r (1/cos a - 1)`` for a wall at ``a`` from square, if no
+other surface is nearer). Maps fitted to axis points put wall nodes on the free side of the
+walls, where the planner's robot would want to be.
+
+*Arc carving* (Konolige 1997, "Improved occupancy grids for map building"; MURIEL) uses the
+other readings to say which part of the arc is possible: a point that another reading's cone
+saw through (inside its swept, free sector, nearer than its range) cannot have echoed. Here
+each return's arc is sampled at ``samples`` bearings across the cone and every sample gets its
+depth in the log's explored space (:func:`hecmap.explored.swept_area`, the union of the
+readings' free fans; signed distance to its edge, negative outside). The echo lies among the
+least contradicted samples, those within ``tolerance`` of the shallowest (or outside the seen
+space): of their runs along the arc, the one nearest the axis is kept and the return placed at
+its centre, at the measured range. A reading whose whole arc is equally possible (a wall seen
+squarely, or a reading no other cone crossed) stays on its axis, and so do laser rays and
+point files (no beam width: nothing to carve).
+
+The explored space includes the reading's own fan, but the arc is that fan's rim (depth 0), so
+it carves nothing of its own; ``tolerance`` absorbs the other fans' range noise and the
+explored polygon's simplification (a few centimetres). The cost is one explored-space union and
+one point-to-boundary distance per sample: linear in readings (times ``samples``), no loop over
+readings.
+
+Arcs are 2-D sensing: a cone in the plane and its circular arc. A 3-D sonar would carve
+spherical caps against a swept volume; nothing here generalizes to ``d`` dimensions, and
+:func:`carved_points` only takes the planar logs :class:`hecmap.log.SonarLog` holds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+
+from hecmap.explored import Region, sectors, swept_area
+from hecmap.log import SonarLog
+
+__all__ = ["SAMPLES", "TOLERANCE", "arc_depths", "arc_shifts", "carved_log", "carved_points"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Bearings sampled across a cone (odd, so the axis is one of them): 13 across 25 degrees is
+#: about 2 degrees apart, finer than the simulator's 9 sub-rays; at 3 m a sample step is 0.1 m
+#: along the arc and 2 mm off it at the touching point.
+SAMPLES = 13
+#: Samples this much deeper in the seen space than the shallowest still count as possible
+#: (metres): range noise of the other readings (1 cm + 1 % of the range on the bundled logs)
+#: and the explored polygon's 2 cm simplification.
+TOLERANCE = 0.02
+
+
+def arc_depths(
+    pose: npt.ArrayLike,
+    rng: npt.ArrayLike,
+    bearing: npt.ArrayLike,
+    offset: npt.ArrayLike,
+    width: float,
+    seen: Region,
+    samples: int = SAMPLES,
+) -> tuple[FloatArray, FloatArray]:
+    """Each reading's arc samples (N, samples, 2) and their depths (N, samples) in ``seen``.
+
+    ``pose`` (N, 3), ``rng`` (N,), ``bearing`` (N,) and ``offset`` (N, 2) as in a
+    :class:`~hecmap.log.SonarLog`; ``width`` the full cone angle (radians). Sample ``k`` lies at
+    ``bearing + width * (k / (samples - 1) - 1/2)``, at the reading's range. The depth is the
+    distance to the edge of ``seen``, positive inside it (seen free) and negative outside.
+    """
+    if int(samples) != samples or samples < 1 or samples % 2 == 0:
+        raise ValueError(f"samples must be a positive odd integer, got {samples!r}")
+    arcs = sectors(pose, rng, bearing, offset, width, int(samples))[:, 1:, :]
+    flat = arcs.reshape(-1, 2)
+    edge = seen.boundary
+    shapely.prepare(edge)
+    shapely.prepare(seen)
+    dist = shapely.distance(edge, shapely.points(flat))
+    inside = shapely.contains_xy(seen, flat[:, 0], flat[:, 1])
+    return arcs, np.where(inside, dist, -dist).reshape(arcs.shape[:2])
+
+
+def arc_shifts(
+    pose: npt.ArrayLike,
+    rng: npt.ArrayLike,
+    bearing: npt.ArrayLike,
+    offset: npt.ArrayLike,
+    width: float,
+    seen: Region,
+    *,
+    samples: int = SAMPLES,
+    tolerance: float = TOLERANCE,
+) -> FloatArray:
+    """How far (radians, within ``±width/2``) each reading's return moves from its axis along
+    its arc: to the centre of the run of possible samples nearest the axis (module notes).
+
+    Readings as in :func:`arc_depths`, all of them returns (no max-range readings).
+    """
+    if not (np.isfinite(tolerance) and tolerance >= 0.0):
+        raise ValueError(f"tolerance must be a non-negative number of metres, got {tolerance!r}")
+    _, depth = arc_depths(pose, rng, bearing, offset, width, seen, samples)
+    k = depth.shape[1]
+    if k == 1:
+        return np.zeros(depth.shape[0])
+    idx = np.arange(k)
+    possible = depth <= (np.maximum(depth.min(axis=1), 0.0) + tolerance)[:, None]
+    # The possible run nearest the axis: its nearest sample, then the impossible samples that
+    # bound the run on either side.
+    near = np.where(possible, np.abs(idx - k // 2), k).argmin(axis=1)
+    blocked = ~possible
+    lo = np.where(blocked & (idx < near[:, None]), idx, -1).max(axis=1) + 1
+    hi = np.where(blocked & (idx > near[:, None]), idx, k).min(axis=1) - 1
+    return np.asarray(width * (0.5 * (lo + hi) / (k - 1) - 0.5), dtype=np.float64)
+
+
+def carved_log(
+    log: SonarLog,
+    seen: Region | None = None,
+    *,
+    samples: int = SAMPLES,
+    tolerance: float = TOLERANCE,
+) -> SonarLog:
+    """``log`` with every return's bearing moved along its arc to where the other readings leave
+    its echo possible (module notes); ranges, poses and every other field unchanged, so
+    ``carved_log(log).points()`` are the carved points, row for row those of ``log.points()``.
+
+    ``seen`` is the space the log's readings saw free; default
+    :func:`hecmap.explored.swept_area` of ``log`` (its fans not stopped at any map). Logs without
+    a beam width (laser, point files) and logs with no explored space come back unchanged.
+    """
+    width = float(log.beam_width)
+    if width <= 0.0 or log.kind == "points":
+        return log
+    if seen is None:
+        seen = swept_area(log)
+    keep = log.valid()
+    if seen is None or seen.is_empty or not np.any(keep):
+        return log
+    shift = arc_shifts(
+        log.pose[keep],
+        log.range[keep],
+        log.bearing[keep],
+        log.offset[keep],
+        width,
+        seen,
+        samples=samples,
+        tolerance=tolerance,
+    )
+    bearing = log.bearing.astype(np.float64, copy=True)
+    bearing[keep] += shift
+    return replace(log, bearing=bearing)
+
+
+def carved_points(
+    log: SonarLog,
+    seen: Region | None = None,
+    *,
+    samples: int = SAMPLES,
+    tolerance: float = TOLERANCE,
+) -> FloatArray:
+    """World points (M, 2) of a log's valid readings placed on their arcs:
+    ``carved_log(log, seen, ...).points()``."""
+    return carved_log(log, seen, samples=samples, tolerance=tolerance).points()

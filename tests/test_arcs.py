@@ -1,0 +1,125 @@
+"""Arc carving: sonar returns moved along their arcs to where the echo can have come from."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from fakes import scan_log
+from shapely.geometry import box
+
+from hecmap.arcs import arc_depths, arc_shifts, carved_log, carved_points
+from hecmap.explored import swept_area
+from hecmap.floorplan import FloorPlan
+from hecmap.io import load_log
+from hecmap.io.floorplan import load_plan
+from hecmap.log import points_log, scan_from_log
+from hecmap.simulate import simulate_log
+
+
+def _wall_distances(plan: FloorPlan, pts: np.ndarray) -> np.ndarray:
+    return np.asarray(shapely.distance(plan.free.boundary, shapely.points(pts)))
+
+
+def test_a_wall_seen_obliquely_is_carved_onto_the_wall() -> None:
+    # A 10 m x 3 m corridor driven along its axis: the ring's diagonal transducers see the long
+    # walls obliquely, and their axis points lie ~0.2 m in front of the walls.
+    plan = FloorPlan.from_polygons(box(0, 0, 10, 3), path=[(1, 1.5), (9, 1.5)])
+    log = simulate_log(plan, seed=0)
+    axis = _wall_distances(plan, log.points())
+    carved = _wall_distances(plan, carved_points(log))
+    oblique = axis > 0.05
+    assert oblique.sum() > 0.5 * len(axis)
+    assert np.median(axis[oblique]) > 0.15
+    assert np.median(carved[oblique]) < 0.03  # within a few cm of the wall
+    assert np.percentile(carved[oblique], 90) < 0.07
+    assert np.median(carved) < np.median(axis) / 4
+
+
+def test_the_bundled_room_returns_move_onto_its_walls() -> None:
+    log = load_log("room")
+    plan = load_plan("room")
+    axis = _wall_distances(plan, log.points())
+    carved = _wall_distances(plan, carved_points(log))
+    assert np.median(carved) < 0.03 < 0.1 < np.median(axis)
+
+
+def test_carving_keeps_each_range_and_stays_inside_the_cone() -> None:
+    log = load_log("room")
+    moved = carved_log(log)
+    keep = log.valid()
+    np.testing.assert_array_equal(moved.range, log.range)
+    np.testing.assert_array_equal(moved.pose, log.pose)
+    shift = moved.bearing - log.bearing
+    assert np.all(np.abs(shift) <= 0.5 * log.beam_width + 1e-12)
+    assert np.all(shift[~keep] == 0.0)  # no-return readings are not returns: untouched
+    assert np.any(shift[keep] != 0.0)
+    pts = carved_points(log)
+    apex = log.pose[keep, :2] + log.offset[keep]  # the room's transducers: no mount offset
+    if np.allclose(log.offset, 0.0):
+        np.testing.assert_allclose(np.hypot(*(pts - apex).T), log.range[keep], rtol=1e-12)
+    assert pts.shape == log.points().shape
+
+
+def test_a_reading_nothing_else_saw_through_stays_on_its_axis() -> None:
+    log = scan_log([2.0], [0.3])
+    np.testing.assert_allclose(carved_points(log), log.points(), atol=1e-12)
+
+
+def test_a_return_moves_away_from_the_part_of_its_arc_another_cone_saw_through() -> None:
+    # Reading 0 (2 m) overlaps the cone of reading 1 (4 m) on its upper side: that side of its
+    # arc was seen free by reading 1, so its echo came from the lower side.
+    log = scan_log([2.0, 4.0], [0.0, 0.3])
+    shift = carved_log(log).bearing - log.bearing
+    assert shift[0] < -0.01
+    assert shift[1] == 0.0  # its arc lies beyond everything the other cone saw
+
+
+def test_arc_depths_are_signed_by_the_seen_space() -> None:
+    log = scan_log([2.0], [0.0], beam_deg=30.0)
+    seen = box(0.0, -5.0, 1.8, 5.0)  # stops short of the arc (2 cos 15° = 1.93 m)
+    arcs, depth = arc_depths(log.pose, log.range, log.bearing, log.offset, log.beam_width, seen)
+    assert arcs.shape == (1, 13, 2) and depth.shape == (1, 13)
+    assert np.all(depth < 0.0)
+    far = box(-5.0, -5.0, 5.0, 5.0)
+    _, inside = arc_depths(log.pose, log.range, log.bearing, log.offset, log.beam_width, far)
+    assert np.all(inside > 0.0)
+    assert arc_shifts(log.pose, log.range, log.bearing, log.offset, log.beam_width, far)[0] == 0
+
+
+def test_logs_without_a_beam_width_are_not_carved() -> None:
+    laser = scan_log([2.0, 3.0], [0.0, 0.1], beam_deg=0.0)
+    np.testing.assert_array_equal(carved_points(laser), laser.points())
+    pts = points_log([[1.0, 2.0], [3.0, 4.0]])
+    assert carved_log(pts) is pts
+
+
+def test_bad_parameters_are_refused() -> None:
+    log = scan_log([2.0, 3.0], [0.0, 0.3])
+    with pytest.raises(ValueError, match="odd"):
+        carved_points(log, samples=4)
+    with pytest.raises(ValueError, match="tolerance"):
+        carved_points(log, tolerance=-0.1)
+    with pytest.raises(ValueError, match="tolerance"):
+        carved_points(log, tolerance=math.nan)
+
+
+def test_a_carved_scan_is_its_window_carved_against_its_own_fans() -> None:
+    log = load_log("room")
+    axis = scan_from_log(log, 10, 12)
+    carved = scan_from_log(log, 10, 12, carve=True)
+    assert carved.points.shape == axis.points.shape
+    np.testing.assert_array_equal(carved.pose, axis.pose)
+    ids = np.unique(log.scan)[10:22]
+    window = log.subset((log.scan >= ids[0]) & (log.scan <= ids[-1]))
+    np.testing.assert_allclose(carved.world_points(), carved_points(window), atol=1e-9)
+    assert not np.allclose(carved.points, axis.points)
+
+
+def test_an_explicit_seen_space_is_used() -> None:
+    log = load_log("room")
+    seen = swept_area(log)
+    assert seen is not None
+    np.testing.assert_array_equal(carved_points(log, seen), carved_points(log))
