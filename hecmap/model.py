@@ -1287,10 +1287,12 @@ class HECKohonen:
            born in this update that lost their points.
 
         ``X_new`` may be empty (``(0, d)``: only ``gone`` and ``explored`` apply). ``explored``:
-        the readings ``X_new`` came from (a :class:`hecmap.log.SonarLog`) or their swept area (a
-        shapely polygon), added to the map's ``explored_`` space. The levels of detail of every
-        old node that did not divide are kept, grown by its new points; new nodes and daughters
-        get theirs from the update's data (:func:`hecmap.levels.update_levels`).
+        the readings ``X_new`` came from (a :class:`hecmap.log.SonarLog`: its fans stopped at
+        the grazing surfaces of the updated map, as :func:`hecmap.explored.attach` does after
+        ``fit``) or their swept area (a shapely polygon), added to the map's ``explored_``
+        space. The levels of detail of every old node that did not divide are kept, grown by its
+        new points; new nodes and daughters get theirs from the update's data
+        (:func:`hecmap.levels.update_levels`).
         ``last_update_`` (an :class:`UpdateStats`) says what happened to the points.
         """
         t0 = time.perf_counter()
@@ -1331,7 +1333,8 @@ class HECKohonen:
 
             more = explored
             if not isinstance(explored, Polygon | MultiPolygon):
-                more = explored_module.swept_area(explored)
+                # as attach() after fit: the fans stop at the grazing surfaces the map marks
+                more = explored_module.swept_area(explored, surfaces=self)
             self.explored_ = explored_module.grow(getattr(self, "explored_", None), more)
         self._restore_unchanged(*ref)
         labels = self.predict(data.X)

@@ -199,6 +199,23 @@ def test_update_grows_the_explored_space() -> None:
     assert model.explored_.covers(Point(5.5, 3.0))
 
 
+def test_update_stops_the_new_fans_at_the_maps_grazing_surfaces() -> None:
+    log = load_log("room")
+    ids = np.unique(log.scan)
+    first = log.subset(log.scan < ids[len(ids) // 2])
+    second = log.subset(log.scan >= ids[len(ids) // 2])
+    model = attach(HECKohonen(random_state=0).fit(first.points()), first)
+    before = model.explored_
+    model.update(second.points(), explored=second)
+    want = swept_area(second, surfaces=model)
+    uncut = swept_area(second)
+    assert want is not None and uncut is not None
+    grown = model.explored_.buffer(0.03)  # the union is simplified by 2 cm
+    assert want.difference(grown).area < 1e-6  # the stopped fans are grown in ...
+    assert uncut.difference(grown).area > 0.05  # ... not the uncut ones (grazing rays stopped)
+    assert before.difference(grown).area < 1e-6
+
+
 def test_planning_refuses_a_goal_outside_the_explored_space() -> None:
     m = _Explored(box(0, 0, 4, 4))
     r = plan(m, (1, 1), (6, 1), robot_radius=0.2)
