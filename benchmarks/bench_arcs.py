@@ -84,7 +84,7 @@ def found_rate(quick: bool) -> Table:
     )  # fmt: skip
     floor_rows: list[list[Any]] = []
     for env in ("room", "floor"):
-        for carve in (False, True):
+        for carve in (True,) if quick else (False, True):
             rows, notes = _ground_truth_rows(env, 300, carve, floor_rows)
             label = "carved" if carve else "axis"
             for row in rows:
@@ -96,13 +96,47 @@ def found_rate(quick: bool) -> Table:
                 f"p_floor {row[1]} ({row[0]}): {row[3]} of {row[2]} with a path, "
                 f"{row[6]} leaving the plan"
             )
+    t.notes += doorway_notes()
     t.notes.append(
         "explored 'stopped fans': attach(model, log), what `hecmap train` stores; 'uncut fans': "
         "swept_area(log), what the inspector computes on opening a log; 'no': explored=False. "
-        "The p_floor notes alternate axis and carved maps (room axis, room carved, floor axis, "
-        "floor carved), stopped fans."
+        "The p_floor notes follow the rows' order (environment, then axis before carved), "
+        "stopped fans."
     )
+    if quick:
+        t.notes.append("--quick: carved maps only (bench_planning --quick has the axis rows)")
     return t
+
+
+#: Room B's door on the bundled floor (the passage the axis map's nodes close): its centre.
+DOOR = (10.0, 6.5)
+
+
+def doorway_notes() -> list[str]:
+    """The nodes within 0.9 m of room B's door on the floor's axis and carved maps: where they
+    sit (in the plan's free space or in a wall, and how far from the walls) and their shapes."""
+    from benchmarks.bench_planning import _explored_map
+    from hecmap.io.floorplan import load_plan
+
+    free = load_plan("floor").free
+    notes = []
+    for carve in (False, True):
+        n = _explored_map("floor", carve).nodes_
+        near = np.flatnonzero(np.hypot(*(n.means - np.asarray(DOOR)).T) < 0.9)
+        pts = shapely.points(n.means[near])
+        inside = shapely.contains(free, pts)
+        wall = shapely.distance(free.boundary, pts)
+        parts = [
+            f"node {i} at ({n.means[i, 0]:.2f}, {n.means[i, 1]:.2f}), σ {n.sigmas[i, 0]:.3f} x "
+            f"{n.sigmas[i, 1]:.3f} m, {int(n.counts[i])} points, "
+            f"{'in the free space' if f else 'in a wall'} {w:.2f} m from the walls"
+            for i, f, w in zip(near, inside, wall, strict=True)
+        ]
+        label = "carved" if carve else "axis"
+        notes.append(
+            f"{label}: floor nodes within 0.9 m of room B's door {DOOR}: " + "; ".join(parts)
+        )
+    return notes
 
 
 def localization(quick: bool, data: Path) -> Table:
