@@ -53,6 +53,8 @@ SAMPLES = 13
 #: (metres): range noise of the other readings (1 cm + 1 % of the range on the bundled logs)
 #: and the explored polygon's 2 cm simplification.
 TOLERANCE = 0.02
+#: Arc samples measured per batch (their shapely points take ~100 bytes each).
+CHUNK = 1 << 18
 
 
 def arc_depths(
@@ -75,12 +77,23 @@ def arc_depths(
         raise ValueError(f"samples must be a positive odd integer, got {samples!r}")
     arcs = sectors(pose, rng, bearing, offset, width, int(samples))[:, 1:, :]
     flat = arcs.reshape(-1, 2)
-    edge = seen.boundary
-    shapely.prepare(edge)
+    # The edge as its segments in an STRtree: a nearest-segment query per sample is logarithmic
+    # in the edge's vertices (GEOS's distance to the whole edge is linear: 2.4x slower on fr079).
+    xy, part = shapely.get_coordinates(shapely.get_parts(seen.boundary), return_index=True)
+    same = part[1:] == part[:-1]
+    tree = shapely.STRtree(shapely.linestrings(np.stack([xy[:-1][same], xy[1:][same]], axis=1)))
     shapely.prepare(seen)
-    dist = shapely.distance(edge, shapely.points(flat))
-    inside = shapely.contains_xy(seen, flat[:, 0], flat[:, 1])
-    return arcs, np.where(inside, dist, -dist).reshape(arcs.shape[:2])
+    depth = np.empty(len(flat))
+    for c0 in range(0, len(flat), CHUNK):  # shapely points are objects: a bounded batch at once
+        batch = flat[c0 : c0 + CHUNK]
+        (which, _), dist = tree.query_nearest(
+            shapely.points(batch), return_distance=True, all_matches=False
+        )
+        inside = shapely.contains_xy(seen, batch[:, 0], batch[:, 1])
+        out = np.empty(len(batch))
+        out[which] = dist
+        depth[c0 : c0 + CHUNK] = np.where(inside, out, -out)
+    return arcs, depth.reshape(arcs.shape[:2])
 
 
 def arc_shifts(

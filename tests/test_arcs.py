@@ -89,6 +89,20 @@ def test_arc_depths_are_signed_by_the_seen_space() -> None:
     assert arc_shifts(log.pose, log.range, log.bearing, log.offset, log.beam_width, far)[0] == 0
 
 
+def test_arc_depths_are_the_signed_distance_to_the_seen_spaces_edge() -> None:
+    log = load_log("room")
+    seen = swept_area(log)
+    assert seen is not None
+    k = log.valid()
+    arcs, depth = arc_depths(
+        log.pose[k], log.range[k], log.bearing[k], log.offset[k], log.beam_width, seen
+    )
+    flat = arcs.reshape(-1, 2)
+    dist = shapely.distance(seen.boundary, shapely.points(flat))
+    sign = np.where(shapely.contains_xy(seen, flat[:, 0], flat[:, 1]), 1.0, -1.0)
+    np.testing.assert_allclose(depth.ravel(), sign * dist, atol=1e-12)
+
+
 def test_logs_without_a_beam_width_are_not_carved() -> None:
     laser = scan_log([2.0, 3.0], [0.0, 0.1], beam_deg=0.0)
     np.testing.assert_array_equal(carved_points(laser), laser.points())
