@@ -551,6 +551,14 @@ def _add_localize(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_localize)
 
 
+def _carved_map(path: str) -> bool:
+    """Whether the map file at ``path`` was fitted on carved returns (``hecmap train --carve``
+    writes ``extra.returns``); False for files without the note."""
+    from hecmap.io.mapfile import read_header
+
+    return bool(read_header(path).get("extra", {}).get("returns") == "carved")
+
+
 def _run_localize(args: argparse.Namespace) -> int:
     import math
     from pathlib import Path
@@ -563,7 +571,8 @@ def _run_localize(args: argparse.Namespace) -> int:
         raise CLIError("--also only makes sense with --global")
     if args.global_ and args.guess is not None:
         raise CLIError("give either --guess or --global, not both")
-    scan = load_scan(args.scan, **_topics(args))
+    # A map of carved returns is matched by a carved scan (README, Q4: "Arc carving").
+    scan = load_scan(args.scan, **_topics(args), carve=_carved_map(args.map))
     if args.global_:
         maps = {}
         for path in [args.map, *args.also]:
@@ -1290,6 +1299,13 @@ def _run_track(args: argparse.Namespace) -> int:
     )
     model = load_map(args.map)
     log = load_log(args.log, **_topics(args))
+    if _carved_map(args.map):
+        _say(
+            f"hecmap: warning: {args.map} was fitted on carved returns (train --carve); the "
+            "tracker matches its windows' returns on the beam axis, which such a map does not "
+            "expect (README, Q4: 'Arc carving')",
+            file=sys.stderr,
+        )
     run = track(model, log, start=start, window=args.window, update=args.update)
     if args.tum is not None:
         write_tum(args.tum, run.times, run.poses, comment=f"hecmap track {args.map} {args.log}")

@@ -73,6 +73,33 @@ def test_train_carve_fits_the_returns_placed_on_their_arcs(
     assert code == 0 and json.loads(stdout)["returns"] == "axis"
 
 
+def test_a_carved_map_localizes_carved_scans_and_warns_the_tracker(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hecmap.io.native import save_log
+    from hecmap.localize import localize
+    from hecmap.log import scan_from_log
+
+    out = tmp_path / "room.map"
+    code, _, stderr = _run(["train", "room", "--out", str(out), "--carve", "--quiet"], capsys)
+    assert code == 0, stderr
+    log = load_log("room")
+    ids = np.unique(log.scan)
+    window = log.subset((log.scan >= ids[40]) & (log.scan < ids[52]))
+    save_log(window, tmp_path / "scan.log")
+    code, stdout, stderr = _run(
+        ["localize", str(out), str(tmp_path / "scan.log"), "--json"], capsys
+    )
+    assert code == 0, stderr
+    got = json.loads(stdout)
+    scan = scan_from_log(load_log(tmp_path / "scan.log"), 0, 12, carve=True)
+    want = localize(load_map(out), scan, tuple(scan.pose))
+    np.testing.assert_allclose(got["pose"], want.pose, atol=1e-9)
+    assert got["points"] == len(scan)
+    code, _, stderr = _run(["track", str(out), str(tmp_path / "scan.log"), "--json"], capsys)
+    assert code == 0 and "fitted on carved returns" in stderr
+
+
 def test_train_is_reproducible_and_text_summary(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -147,13 +147,15 @@ def load_scan(
     scan_topic: str | None = None,
     pose_topic: str | None = None,
     limits: ReadLimits = DEFAULT_LIMITS,
+    carve: bool = False,
 ) -> Scan:
     """A :class:`Scan` from a file: a point file's points are taken as robot-frame points (pose
-    unknown, NaN); any other log gives :func:`scan_from_log` over the whole log. The topics choose
-    among a ROS bag's scans and poses (:func:`load_log`)."""
+    unknown, NaN); any other log gives :func:`scan_from_log` over the whole log (its wide-beam
+    returns placed on their arcs with ``carve``, for a map fitted on carved returns). The topics
+    choose among a ROS bag's scans and poses (:func:`load_log`)."""
     log = load_log(path, scan_topic=scan_topic, pose_topic=pose_topic, limits=limits)
     if len(log) == 0:
         raise LogFormatError(path, "no readings: a scan needs at least one")
     if log.kind == "points":
         return Scan(points=log.points(), pose=np.full(3, np.nan), source=log.source)
-    return scan_from_log(log, 0, log.n_scans)
+    return scan_from_log(log, 0, log.n_scans, carve=carve)
