@@ -178,13 +178,49 @@ def localization(quick: bool, data: Path) -> Table:
                     round(o.med_ms, 1),
                     round(per_scan, 1),
                 )
+        t.add(*two_climbs(case, count))
     t.notes.append(
         "bench_localize's split, windows and offsets (seed 1); 'scan carving ms': building one "
-        "test scan (scan_from_log) including the carving of its window, per scan."
+        "test scan (scan_from_log) including the carving of its window, per scan. 'two climbs': "
+        "hecmap.arcs.localize_window, the window carved against its own fans and climbed, then "
+        "carved against the map's explored space (its log's fans stopped at the map, as `hecmap "
+        "train` stores) at the pose found and climbed again; its ms are both climbs and both "
+        "carvings."
     )
     if quick:
         t.notes.append("--quick: intel-lab left out (the full run has it)")
     return t
+
+
+def two_climbs(case: Any, count: int) -> list[Any]:
+    """The row of :func:`hecmap.arcs.localize_window` on ``case``'s test windows (the windows
+    and offsets of ``test_scans`` / ``offsets``), its map of carved returns."""
+    from benchmarks.bench_localize import TOL_LOOSE, TOL_TIGHT, errors, offsets, test_scans
+    from hecmap.arcs import localize_window
+    from hecmap.explored import swept_area
+
+    seen = swept_area(case.map_log, surfaces=case.maps["hec"])
+    log, w = case.test_log, case.default_window
+    ids = np.unique(log.scan)
+    firsts = {tuple(sc.pose) for sc in test_scans(case, w, count)}
+    windows = []
+    for s0 in np.unique(np.linspace(0, ids.size - w - 1, count).astype(int)):
+        win = log.subset((log.scan >= ids[s0]) & (log.scan <= ids[s0 + w - 1]))
+        if len(win) and tuple(win.pose[0]) in firsts:
+            windows.append(win)
+    offs = offsets(len(windows), 0.5, 10.0, seed=1)
+    e, ms = [], []
+    for win, off in zip(windows, offs, strict=True):
+        t0 = time.perf_counter()
+        r = localize_window(case.scorers["hec"], win, win.pose[0] + off, seen=seen)
+        ms.append(1e3 * (time.perf_counter() - t0))
+        e.append(errors(r.pose, win.pose[0]))
+    a = np.array(e).reshape(-1, 2)
+    loose = np.mean((a[:, 0] <= TOL_LOOSE[0]) & (a[:, 1] <= TOL_LOOSE[1]))
+    tight = np.mean((a[:, 0] <= TOL_TIGHT[0]) & (a[:, 1] <= TOL_TIGHT[1]))
+    return [case.name, "carved", "carved, two climbs", "hec", len(windows),
+            f"{100 * loose:.0f}%", f"{100 * tight:.0f}%", round(float(np.median(a[:, 0])), 3),
+            round(float(np.median(a[:, 1])), 2), round(float(np.median(ms)), 1), ""]  # fmt: skip
 
 
 def tracking(quick: bool, data: Path) -> Table:

@@ -33,15 +33,29 @@ spherical caps against a swept volume; nothing here generalizes to ``d`` dimensi
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 import shapely
 
-from hecmap.explored import Region, sectors, swept_area
-from hecmap.log import SonarLog
+from hecmap import se2
+from hecmap.explored import Region, explored_space, sectors, swept_area
+from hecmap.log import Scan, SonarLog
 
-__all__ = ["SAMPLES", "TOLERANCE", "arc_depths", "arc_shifts", "carved_log", "carved_points"]
+if TYPE_CHECKING:
+    from hecmap.localize import Climb, LocalizeResult
+
+__all__ = [
+    "SAMPLES",
+    "TOLERANCE",
+    "arc_depths",
+    "arc_shifts",
+    "carved_log",
+    "carved_points",
+    "carved_scan",
+    "localize_window",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -177,3 +191,68 @@ def carved_points(
     """World points (M, 2) of a log's valid readings placed on their arcs:
     ``carved_log(log, seen, ...).points()``."""
     return carved_log(log, seen, samples=samples, tolerance=tolerance).points()
+
+
+def carved_scan(
+    window: SonarLog,
+    seen: Region | None = None,
+    at: npt.ArrayLike | None = None,
+    *,
+    samples: int = SAMPLES,
+    tolerance: float = TOLERANCE,
+) -> Scan:
+    """The returns of ``window`` (a few ring readings) carved, as a :class:`~hecmap.log.Scan` in
+    the robot frame of its first reading (``Scan.pose`` that reading's logged pose).
+
+    By default the window is carved against its own swept space (what
+    ``scan_from_log(..., carve=True)`` gives). With ``at``, the first reading's pose in the frame
+    of ``seen`` (a map's explored space; ``at`` e.g. a localization result), the window's readings
+    are placed there and carved against ``seen``: the map saw free what the window's few fans did
+    not, so its returns land closer to where the map's carved returns are.
+    """
+    if len(window) == 0:
+        raise ValueError("the window has no readings")
+    first = window.pose[0].astype(np.float64).copy()
+    if at is None:
+        return Scan(
+            points=se2.world_to_robot(
+                carved_points(window, seen, samples=samples, tolerance=tolerance), first
+            ),
+            pose=first,
+            source=window.source,
+        )
+    here = np.asarray(at, dtype=np.float64).reshape(3)
+    placed = replace(window, pose=se2.compose(here, se2.between(first, window.pose)))
+    pts = carved_points(placed, seen, samples=samples, tolerance=tolerance)
+    return Scan(points=se2.world_to_robot(pts, here), pose=first, source=window.source)
+
+
+def localize_window(
+    map: Any,
+    window: SonarLog,
+    guess: npt.ArrayLike,
+    *,
+    seen: Region | None = None,
+    climb: Climb | None = None,
+) -> LocalizeResult:
+    """The pose of ``window``'s first reading in a map fitted on carved returns, in two climbs.
+
+    First the window carved against its own fans (:func:`carved_scan`) is climbed from ``guess``;
+    then it is carved again against the map's explored space placed at the pose found, and
+    climbed from there: its result is returned (``seconds`` and ``evaluations`` of both climbs).
+    ``seen`` is that explored space; default :func:`hecmap.explored.explored_space` of ``map``
+    (pass it when ``map`` is a scorer); a map without one gets the first climb only.
+    """
+    from hecmap.localize import Climb, localize
+
+    steps = Climb() if climb is None else climb
+    first = localize(map, carved_scan(window), guess, climb=steps)
+    space = explored_space(map) if seen is None else seen
+    if space is None:
+        return first
+    again = localize(map, carved_scan(window, space, first.pose), first.pose, climb=steps)
+    return replace(
+        again,
+        seconds=first.seconds + again.seconds,
+        evaluations=first.evaluations + again.evaluations,
+    )

@@ -10,7 +10,14 @@ import shapely
 from fakes import scan_log
 from shapely.geometry import box
 
-from hecmap.arcs import arc_depths, arc_shifts, carved_log, carved_points
+from hecmap.arcs import (
+    arc_depths,
+    arc_shifts,
+    carved_log,
+    carved_points,
+    carved_scan,
+    localize_window,
+)
 from hecmap.explored import swept_area
 from hecmap.floorplan import FloorPlan
 from hecmap.io import load_log
@@ -137,3 +144,44 @@ def test_an_explicit_seen_space_is_used() -> None:
     seen = swept_area(log)
     assert seen is not None
     np.testing.assert_array_equal(carved_points(log, seen), carved_points(log))
+
+
+def test_a_carved_scan_placed_at_its_pose_is_carved_against_the_given_space() -> None:
+    log = load_log("room")
+    ids = np.unique(log.scan)
+    window = log.subset((log.scan >= ids[30]) & (log.scan < ids[42]))
+    own = carved_scan(window)
+    np.testing.assert_allclose(own.points, scan_from_log(window, 0, 12, carve=True).points)
+    seen = swept_area(log)
+    assert seen is not None
+    at = window.pose[0]  # the logged pose is the map frame here: the whole log's carving
+    placed = carved_scan(window, seen, at)
+    np.testing.assert_array_equal(placed.pose, window.pose[0])
+    in_window = (log.scan >= ids[30]) & (log.scan < ids[42])
+    whole = carved_points(log, seen)[in_window[log.valid()]]  # rows: the valid readings
+    np.testing.assert_allclose(placed.world_points(), whole, atol=1e-9)
+    moved = carved_scan(window, seen, at + np.array([0.3, -0.2, 0.1]))
+    assert moved.points.shape == placed.points.shape
+
+
+def test_localize_window_refines_a_carved_maps_pose_with_its_explored_space() -> None:
+    from hecmap.explored import attach
+    from hecmap.localize import localize
+    from hecmap.model import HECKohonen
+
+    log = load_log("room")
+    ids = np.unique(log.scan)
+    even = np.isin(log.scan, ids[::2])
+    model = attach(
+        HECKohonen(random_state=0).fit(carved_points(log.subset(even))), log.subset(even)
+    )
+    errors = []
+    for s0 in (21, 61, 101, 141):
+        window = log.subset(np.isin(log.scan, ids[s0 : s0 + 24 : 2]))
+        truth = window.pose[0]
+        guess = truth + np.array([0.3, -0.2, np.radians(6.0)])
+        r = localize_window(model, window, guess)
+        first = localize(model, carved_scan(window), guess)
+        assert r.evaluations > first.evaluations  # two climbs
+        errors.append(np.hypot(*(r.pose[:2] - truth[:2])))
+    assert np.median(errors) < 0.05
