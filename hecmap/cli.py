@@ -563,6 +563,7 @@ def _run_localize(args: argparse.Namespace) -> int:
     import math
     from pathlib import Path
 
+    from hecmap.explored import explored_space
     from hecmap.io import load_scan
     from hecmap.io.mapfile import load_map
     from hecmap.localize import global_localize, localize
@@ -572,7 +573,8 @@ def _run_localize(args: argparse.Namespace) -> int:
     if args.global_ and args.guess is not None:
         raise CLIError("give either --guess or --global, not both")
     # A map of carved returns is matched by a carved scan (README, Q4: "Arc carving").
-    scan = load_scan(args.scan, **_topics(args), carve=_carved_map(args.map))
+    carved = _carved_map(args.map)
+    scan = load_scan(args.scan, **_topics(args), carve=carved)
     if args.global_:
         maps = {}
         for path in [args.map, *args.also]:
@@ -592,7 +594,15 @@ def _run_localize(args: argparse.Namespace) -> int:
             raise CLIError(
                 "this scan has no pose to start from: give --guess X,Y,THETA or --global"
             )
-        result = localize(load_map(args.map), scan, guess)
+        model = load_map(args.map)
+        if carved and explored_space(model) is not None and math.isfinite(scan.pose[0]):
+            from hecmap.arcs import localize_window
+            from hecmap.io import load_log
+
+            # the scan's readings, carved again against the map's explored space (two climbs)
+            result = localize_window(model, load_log(args.scan, **_topics(args)), guess)
+        else:
+            result = localize(model, scan, guess)
         out = result.to_dict()
         out["guess"] = list(guess)
     out["points"] = int(scan.points.shape[0])
@@ -654,8 +664,8 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         "--carve",
         action="store_true",
         help="place each wide-beam sonar return on its arc where the other readings leave its "
-        "echo possible (hecmap.arcs), not on the beam axis: wall nodes on the walls; localize "
-        "against such a map with carved scans",
+        "echo possible (hecmap.arcs), not on the beam axis: wall nodes on the walls (the map "
+        "file says so; `hecmap localize` then carves its scans too, `hecmap track` does not)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")

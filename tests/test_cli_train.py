@@ -76,6 +76,7 @@ def test_train_carve_fits_the_returns_placed_on_their_arcs(
 def test_a_carved_map_localizes_carved_scans_and_warns_the_tracker(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    from hecmap.arcs import localize_window
     from hecmap.io.native import save_log
     from hecmap.localize import localize
     from hecmap.log import scan_from_log
@@ -93,9 +94,12 @@ def test_a_carved_map_localizes_carved_scans_and_warns_the_tracker(
     assert code == 0, stderr
     got = json.loads(stdout)
     scan = scan_from_log(load_log(tmp_path / "scan.log"), 0, 12, carve=True)
-    want = localize(load_map(out), scan, tuple(scan.pose))
+    model = load_map(out)
+    want = localize_window(model, load_log(tmp_path / "scan.log"), scan.pose)
     np.testing.assert_allclose(got["pose"], want.pose, atol=1e-9)
     assert got["points"] == len(scan)
+    one = localize(model, scan, tuple(scan.pose))  # the first of its two climbs
+    assert got["evaluations"] > one.evaluations
     code, _, stderr = _run(["track", str(out), str(tmp_path / "scan.log"), "--json"], capsys)
     assert code == 0 and "fitted on carved returns" in stderr
 
