@@ -21,9 +21,17 @@ point files (no beam width: nothing to carve).
 
 The explored space includes the reading's own fan, but the arc is that fan's rim (depth 0), so
 it carves nothing of its own; ``tolerance`` absorbs the other fans' range noise and the
-explored polygon's simplification (a few centimetres). The cost is one explored-space union and
-one point-to-boundary distance per sample: linear in readings (times ``samples``), no loop over
-readings.
+explored polygon's simplification (a few centimetres). The seen space defaults to the log's
+fans not stopped at any map: a fan that passed through a wall met edge-on (no echo) counts that
+wall as seen free and can carve true returns on it; give ``seen`` (e.g. a map's explored space)
+to carve against something better. The cost is one explored-space union and one nearest-edge
+query per sample (an STRtree of the edge's segments): linear in readings (times ``samples``), no
+loop over readings.
+
+A map fitted on carved returns expects carved scans: :func:`carved_scan` carves a window of
+readings against its own fans, or, placed at a pose, against a map's explored space, and
+:func:`localize_window` climbs with both in turn. A scan left on the axis lies ~0.1 m in front
+of such a map's walls (measured in ``benchmarks/bench_arcs.py``).
 
 Arcs are 2-D sensing: a cone in the plane and its circular arc. A 3-D sonar would carve
 spherical caps against a swept volume; nothing here generalizes to ``d`` dimensions, and
