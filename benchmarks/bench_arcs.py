@@ -85,7 +85,7 @@ def found_rate(quick: bool) -> Table:
     floor_rows: list[list[Any]] = []
     for env in ("room", "floor"):
         for carve in (True,) if quick else (False, True):
-            rows, notes = _ground_truth_rows(env, 300, carve, floor_rows)
+            rows, notes = _ground_truth_rows(env, 300, carve, floor_rows, full=not quick)
             label = "carved" if carve else "axis"
             for row in rows:
                 t.add(row[0], label, *row[1:])
@@ -104,7 +104,10 @@ def found_rate(quick: bool) -> Table:
         "stopped fans."
     )
     if quick:
-        t.notes.append("--quick: carved maps only (bench_planning --quick has the axis rows)")
+        t.notes.append(
+            "--quick: carved maps and their stored explored space only, no relaxation floors "
+            "(the full run has the rest; bench_planning --quick has the axis rows)"
+        )
     return t
 
 

@@ -654,11 +654,16 @@ def floor_plan_pairs(env: str, count: int, seed: int = 13) -> list[tuple[np.ndar
 
 
 def _ground_truth_rows(
-    env: str, count: int, carve: bool = False, floor_rows: list[list[Any]] | None = None
+    env: str,
+    count: int,
+    carve: bool = False,
+    floor_rows: list[list[Any]] | None = None,
+    full: bool = True,
 ) -> tuple[list[list[Any]], list[str]]:
     """The rows and notes of :func:`ground_truth` for one environment (maps fitted on carved
     returns with ``carve``); the relaxation-floor rows go to ``floor_rows`` (default the
-    :func:`floors` table's)."""
+    :func:`floors` table's). Without ``full`` only the stored explored space (stopped fans) is
+    planned in, with no diagnostic and no relaxation floors."""
     from hecmap.contours import ring_parts
     from hecmap.explored import explored_space, swept_area
     from hecmap.io import load_log
@@ -679,7 +684,8 @@ def _ground_truth_rows(
     shape, grow = ring_parts(nodes, 16, "circumscribed", ROBOT_RADIUS)
     bare = ShapeSet(nodes.means, *ring_parts(nodes, 16, "circumscribed", 0.0), None, 1e-9)
     rows, notes = [], []
-    for label, space in (("stopped fans", stopped), ("uncut fans", uncut), ("no", None)):
+    spaces = (("stopped fans", stopped), ("uncut fans", uncut), ("no", None))
+    for label, space in spaces if full else spaces[:1]:
         m.explored_ = space
         inner = (
             None if space is None else explored_space(m).buffer(-ROBOT_RADIUS, join_style="mitre")
@@ -737,6 +743,8 @@ def _ground_truth_rows(
                 f"{clear.area:.1f} (too tight)"
             )
     m.explored_ = stopped
+    if not full:
+        return rows, notes
     notes.append(_unbiased_note(env, m, free, pairs, margin))
     planner = Planner(m, ROBOT_RADIUS)
     for p_floor in FLOORS:
