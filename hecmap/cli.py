@@ -763,7 +763,9 @@ def _run_train(args: argparse.Namespace) -> int:
 
     _distinct_outputs({"LOG": _input_files(args.log, _bundled_log)}, {"--out": out})
     log = load_log(args.log)
-    if args.carve:
+    # only wide-beam returns have arcs: a laser log or a point file is fitted as it is
+    carve = bool(args.carve) and float(log.beam_width) > 0.0 and log.kind != "points"
+    if carve:
         from hecmap.arcs import carved_points
 
         points = carved_points(log)
@@ -816,7 +818,7 @@ def _run_train(args: argparse.Namespace) -> int:
         "heldout_loglik": loglik,
         "grid_bytes_5cm": grid_bytes,
         "explored_m2": None if model.explored_ is None else float(model.explored_.area),
-        "returns": "carved" if args.carve else "axis",
+        "returns": "carved" if carve else "axis",
     }
     extra = {
         k: summary[k] for k in ("points", "heldout_points", "seconds", "heldout_loglik", "returns")

@@ -71,6 +71,12 @@ def test_train_carve_fits_the_returns_placed_on_their_arcs(
     np.testing.assert_allclose(load_map(out).means_, want.means_)
     code, stdout, _ = _run(argv, capsys)
     assert code == 0 and json.loads(stdout)["returns"] == "axis"
+    points = tmp_path / "pts.txt"  # no beam: nothing to carve, and the map says so
+    np.savetxt(points, load_log("room").points()[::10])
+    code, stdout, stderr = _run(["train", str(points), "--out", str(tmp_path / "p.map"),
+                                 "--epochs", "3", "--carve", "--json"], capsys)  # fmt: skip
+    assert code == 0, stderr
+    assert json.loads(stdout)["returns"] == "axis"
 
 
 def test_a_carved_map_localizes_carved_scans_and_warns_the_tracker(
