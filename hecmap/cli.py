@@ -1291,6 +1291,23 @@ def _add_track(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_track)
 
 
+def _warn_if_carved(path: str) -> None:
+    """A map of carved returns does not expect the tracker's windows, which are on the axis."""
+    from hecmap.errors import HecmapError
+
+    try:
+        carved = _carved_map(path)
+    except (HecmapError, OSError):  # load_map reports a bad map file, in its words
+        return
+    if carved:
+        _say(
+            f"hecmap: warning: {path} was fitted on carved returns (train --carve); the "
+            "tracker matches its windows' returns on the beam axis, which such a map does not "
+            "expect (README, Q4: 'Arc carving')",
+            file=sys.stderr,
+        )
+
+
 def _run_track(args: argparse.Namespace) -> int:
     import math
 
@@ -1309,15 +1326,9 @@ def _run_track(args: argparse.Namespace) -> int:
         {"MAP": _input_files(args.map), "LOG": _input_files(args.log, _bundled_log)},
         {"--tum": args.tum, "--out-map": args.out_map},
     )
+    _warn_if_carved(args.map)
     model = load_map(args.map)
     log = load_log(args.log, **_topics(args))
-    if _carved_map(args.map):
-        _say(
-            f"hecmap: warning: {args.map} was fitted on carved returns (train --carve); the "
-            "tracker matches its windows' returns on the beam axis, which such a map does not "
-            "expect (README, Q4: 'Arc carving')",
-            file=sys.stderr,
-        )
     run = track(model, log, start=start, window=args.window, update=args.update)
     if args.tum is not None:
         write_tum(args.tum, run.times, run.poses, comment=f"hecmap track {args.map} {args.log}")
