@@ -97,6 +97,8 @@ def arc_depths(
     """
     if int(samples) != samples or samples < 1 or samples % 2 == 0:
         raise ValueError(f"samples must be a positive odd integer, got {samples!r}")
+    if seen.is_empty:
+        raise ValueError("the seen space is empty: there is nothing to carve against")
     arcs = sectors(pose, rng, bearing, offset, width, int(samples))[:, 1:, :]
     flat = arcs.reshape(-1, 2)
     # The edge as its segments in an STRtree: a nearest-segment query per sample is logarithmic

@@ -125,6 +125,8 @@ def test_bad_parameters_are_refused() -> None:
         carved_points(log, tolerance=-0.1)
     with pytest.raises(ValueError, match="tolerance"):
         carved_points(log, tolerance=math.nan)
+    with pytest.raises(ValueError, match="empty"):
+        arc_depths(log.pose, log.range, log.bearing, log.offset, 0.4, shapely.Polygon())
 
 
 def test_a_carved_scan_is_its_window_carved_against_its_own_fans() -> None:
