@@ -759,10 +759,8 @@ def _run_train(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.holdout) and 0.0 <= args.holdout <= 0.9):
         raise CLIError(f"--holdout must be a fraction in [0, 0.9], got {args.holdout}")
     out = _train_out(args)
-    log = load_log(args.log, **_topics(args))
-
     _distinct_outputs({"LOG": _input_files(args.log, _bundled_log)}, {"--out": out})
-    log = load_log(args.log)
+    log = load_log(args.log, **_topics(args))
     # only wide-beam returns have arcs: a laser log or a point file is fitted as it is
     carve = bool(args.carve) and float(log.beam_width) > 0.0 and log.kind != "points"
     if carve:

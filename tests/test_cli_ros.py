@@ -17,12 +17,19 @@ def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]
     return code, out, err
 
 
-def test_points_of_a_bag_folder_and_the_topic_flags(capsys, intel_tf_cloud: Path) -> None:
+def test_points_of_a_bag_folder_and_the_topic_flags(
+    capsys, intel_tf_cloud: Path, tmp_path: Path
+) -> None:
     code, _, err = _run(capsys, "points", str(intel_tf_cloud))
     assert code == 2 and err.count("\n") == 1
     assert err.startswith("hecmap: error: ") and "--pose-topic" in err and "/amcl_pose" in err
     code, out, _ = _run(capsys, "points", str(intel_tf_cloud), "--pose-topic", "/tf", "--json")
     assert code == 0 and json.loads(out)["kind"] == "laser"
+    # train reads the log once, with the flags (it used to read it again without them)
+    out_map = tmp_path / "tf.map"
+    argv = ["train", str(intel_tf_cloud), "--pose-topic", "/tf", "--out", str(out_map)]
+    code, _, err = _run(capsys, *argv, "--epochs", "2", "--quiet")
+    assert code == 0 and out_map.is_file(), err
     code, _, err = _run(capsys, "points", "room", "--scan-topic", "/scan")
     assert code == 2 and "ROS bags only" in err
 
