@@ -324,6 +324,11 @@ class HECScorer(_FieldScorer):
         self._k = min(int(neighbours), n)
         if n > dense_limit:
             self._tree = cKDTree(self.means)
+            # For the focus cache (see _near_pairs): nodes by their widened major sd.
+            sd = 1.0 / np.minimum(self._frames[:, 2], self._frames[:, 3])
+            cut = float(np.quantile(sd, 0.95))
+            narrow = np.flatnonzero(sd <= cut)
+            self._narrow = (narrow, np.flatnonzero(sd > cut), cut, cKDTree(self.means[narrow]))
 
     @property
     def n_nodes(self) -> int:
@@ -372,29 +377,52 @@ class HECScorer(_FieldScorer):
         """
         world = robot_to_world(scan.samples, pose)
         n, k = world.shape[0], self.means.shape[0]
-        keep_lists = []
         s_w = slack * self._sqrt_lam  # slack in each node's whitened units (K,)
         floor = self._log_out - self._log_in
-        chunk = max(1, 200_000 // max(k, 1))
-        for lo in range(0, n, chunk):
-            w = world[lo : lo + chunk]
-            dx = w[:, 0, None] - self.means[None, :, 0]
-            dy = w[:, 1, None] - self.means[None, :, 1]
-            r = np.sqrt(_frame_q(dx, dy, *self._frames.T))
-            upper = self._logc - 0.5 * np.maximum(r - s_w, 0.0) ** 2
-            lower = self._logc - 0.5 * (r + s_w) ** 2
-            bar = np.maximum(lower.max(axis=1), floor) - (_SOFT_MARGIN if self.soft else 1e-9)
-            keep_lists.append(upper >= bar[:, None])
-        keep = np.vstack(keep_lists)
-        width = max(1, int(keep.sum(axis=1).max()))
-        # Indices of the kept nodes first in each row, padded with the dummy node ``k``.
-        order = np.argsort(~keep, axis=1, kind="stable")[:, :width]
-        idx = np.where(np.take_along_axis(keep, order, axis=1), order, k)
+        margin = _SOFT_MARGIN if self.soft else 1e-9
+        if self._tree is None:
+            rows, cols = np.divmod(np.arange(n * k), k)
+        else:
+            rows, cols = self._near_pairs(world, slack, floor - margin)
+        dx = world[rows, 0] - self.means[cols, 0]
+        dy = world[rows, 1] - self.means[cols, 1]
+        r = np.sqrt(_frame_q(dx, dy, *self._frames[cols].T))
+        upper = self._logc[cols] - 0.5 * np.maximum(r - s_w[cols], 0.0) ** 2
+        lower = self._logc[cols] - 0.5 * (r + s_w[cols]) ** 2
+        bar = np.full(n, floor)
+        np.maximum.at(bar, rows, lower)
+        keep = upper >= bar[rows] - margin
+        rows, cols = rows[keep], cols[keep]
+        # Each sample's kept nodes in a row, padded with the dummy node ``k``.
+        order = np.lexsort((cols, rows))
+        rows, cols = rows[order], cols[order]
+        counts = np.bincount(rows, minlength=n)
+        width = max(1, int(counts.max()) if n else 1)
+        slot = np.arange(rows.size) - np.repeat(np.cumsum(counts) - counts, counts)
+        idx = np.full((n, width), k, dtype=np.intp)
+        idx[rows, slot] = cols
         means = np.vstack((self.means, np.zeros(2)))[idx]
         frames = np.vstack((self._frames, [1.0, 0.0, 0.0, 0.0]))[idx]
         logc = np.append(self._logc, -1e300)[idx]  # the dummy node: never the best
         reach = float(np.hypot(scan.samples[:, 0], scan.samples[:, 1]).max())
         return _Focus(self, scan, pose.copy(), slack, reach, means, frames, logc)
+
+    def _near_pairs(
+        self, world: FloatArray, slack: float, bar: float
+    ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+        """Pairs ``(sample, node)`` of ``world (S, 2)`` and the nodes that can score above
+        ``bar`` anywhere within ``slack`` m of the sample: node ``j`` scores at most
+        ``logc_j - z²/2`` at ``z`` of its (widened) standard deviations, and its ``z``-contour
+        reaches at most ``z * sd_major_j`` m from its mean, so a sample farther than ``slack + z *
+        sd_major_j`` cannot reach it. The few widest nodes (above the 95th percentile of
+        ``sd_major``) pair with every sample; the others come from a KD-tree over their means."""
+        z = math.sqrt(2.0 * max(float(self._logc.max()) - bar, 0.0))
+        narrow, wide, cut, tree = self._narrow
+        pairs = cKDTree(world).sparse_distance_matrix(tree, slack + z * cut, output_type="ndarray")
+        n = world.shape[0]
+        rows = np.concatenate((pairs["i"].astype(np.intp), np.repeat(np.arange(n), wide.size)))
+        cols = np.concatenate((narrow[pairs["j"]], np.tile(wide, n))).astype(np.intp)
+        return rows, cols
 
     def explained(self, world: FloatArray) -> BoolArray:
         """Points inside at least one node's ``EXPLAINED_P`` confidence contour (unwidened)."""
@@ -438,6 +466,10 @@ class _Focus:
 
     def score(self, poses: FloatArray) -> FloatArray:
         """Scores ``(P,)`` of poses near the focus pose (equal to the scorer's ``score``)."""
+        return np.asarray(self.values(poses) @ self.scan.weights, dtype=np.float64)
+
+    def values(self, poses: FloatArray) -> FloatArray:
+        """Per-sample fields ``(P, S)`` of poses near the focus pose (``score`` sums them)."""
         s = self.scorer
         world = robot_to_world(self.scan.samples, np.atleast_2d(poses))
         dx = world[:, None, :, 0] - self._mx  # (P, k, S)
@@ -459,7 +491,7 @@ class _Focus:
             values = np.log(s._w_in * ll.sum(axis=1) + s._w_out)
         else:
             values = np.logaddexp(s._log_in + ll.max(axis=1), s._log_out)
-        return np.asarray(values @ self.scan.weights, dtype=np.float64)
+        return np.asarray(values, dtype=np.float64)
 
 
 @dataclass(frozen=True, eq=False)

@@ -387,3 +387,24 @@ def test_cli_localize_local_global_and_errors(tmp_path, capsys) -> None:
     bad.write_text("1 2\n")
     assert main(["localize", str(map_path), str(bad), "--guess", "0,0,0"]) == 2
     assert "at least 3" in capsys.readouterr().err
+
+
+def test_focus_through_the_kd_tree_equals_the_dense_focus(room, scan) -> None:
+    """A large map's focus pairs each sample only with the nodes whose contour can reach it
+    (a KD-tree over the means): it must score like the dense focus, which pairs every sample
+    with every node (the same map, dense_limit above and below its node count)."""
+    rng = np.random.default_rng(1)
+    for soft in (False, True):
+        dense = HECScorer(room.map, soft=soft, dense_limit=100_000)
+        tree = HECScorer(room.map, soft=soft, dense_limit=4)
+        assert dense._tree is None and tree._tree is not None
+        prepared = dense.prepare(as_scan_points(scan))
+        a, b = dense.focus(prepared, TRUE, slack=0.5), tree.focus(prepared, TRUE, slack=0.5)
+        assert b._logc.shape[0] <= a._logc.shape[0]  # never more nodes per sample
+        reach = np.hypot(*scan.points.T).max()
+        shift = rng.uniform(0, 0.25, 40)
+        turn = rng.uniform(-1, 1, 40) * 0.24 / reach
+        ang = rng.uniform(0, 2 * np.pi, 40)
+        poses = TRUE + np.column_stack((shift * np.cos(ang), shift * np.sin(ang), turn))
+        tol = 1e-4 if soft else 1e-10
+        np.testing.assert_allclose(b.score(poses), a.score(poses), rtol=tol, atol=tol)
