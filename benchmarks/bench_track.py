@@ -8,9 +8,11 @@ tracked from its true first pose with its odometry replaced by a seeded drifting
 (:func:`drifted`): every increment between consecutive readings is scaled by 1.05 in
 translation (5 % of distance), turned by 2° per metre driven, plus Gaussian noise of 1 % of the
 distance in translation and 0.5° per metre (and 1 % of the turn) in heading. The same tracker
-(:func:`hecmap.tracking.track`, defaults: odometry calibration, plausibility gate and
-re-localization; without --quick also two HEC ablations, without calibration and without all
-three) runs on the three maps. ATE is the RMSE of the
+(:func:`hecmap.tracking.track`, defaults: odometry calibration, plausibility gate,
+re-localization and the known-space rule) runs on the three maps, and on the HEC map once more
+with ``learn=True`` (mapping while tracking); without --quick also three HEC ablations (without
+the known-space rule, without calibration, without all of calibration, gate and
+re-localization). ATE is the RMSE of the
 position and heading errors of the window poses against the true poses of the windows' reference
 readings, with no alignment (the run starts in the map's frame; ``evo_ape`` without ``-a``);
 "windows/s" is windows tracked per second of wall time (the machine is shared: an upper bound
@@ -198,14 +200,18 @@ def drift_rows(
     span = float(second.time.max() - second.time.min()) if len(second) else math.nan
     label = {"hec": "HEC tracking", "grid": "same tracker, grid", "points": "same, point map"}
     runs: list[tuple[str, Any, dict[str, Any]]] = [(k, m, {}) for k, m in maps.items()]
+    runs[1:1] = [("hec", maps["hec"], {"learn": True})]
     if ablations:
-        runs[1:1] = [
+        runs[2:2] = [
+            ("hec", maps["hec"], {"known": None}),
             ("hec", maps["hec"], {"calibrate": False}),
             ("hec", maps["hec"], {"calibrate": False, "gate": None, "relocalize": None}),
         ]
     ablation = {
+        "learn": "HEC tracking + learning",
+        "known": "HEC, no known-space rule (last session's)",
         "calibrate": "HEC, no calibration",
-        "calibrate gate relocalize": "HEC, none of the three (the tracker before)",
+        "calibrate gate relocalize": "HEC, none of the three (before them)",
     }
     covered: np.ndarray | None = None
     for kind, m, opts in runs:
@@ -291,13 +297,20 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         f"{COVERED:.0%} of the returns at the true poses, the only places a map-matcher can "
         "correct anything; the same windows for every row of a log and protocol."
     )
+    t.notes.append(
+        "HEC tracking runs with the tracker's defaults (odometry calibration, plausibility "
+        "gate, re-localization, the known-space rule: no far correction or re-localization "
+        "where the map is silent); '+ learning' is learn=True (mapping while tracking: the "
+        "returns the map does not explain join a point map scored beside it, "
+        "hecmap/mapping.py). The grid and point-map rows use the same defaults."
+    )
     if not quick:
         t.notes.append(
-            "HEC tracking runs with the tracker's defaults (odometry calibration, plausibility "
-            "gate, re-localization); 'no calibration' is calibrate=False (gate and "
-            "re-localization kept); 'none of the three' is calibrate=False, gate=None, "
-            "relocalize=None, the tracker as it was before them. The grid and point-map rows "
-            "use the same defaults."
+            "Ablations: 'no known-space rule' is known=None (the tracker of the last session); "
+            "'no calibration' is calibrate=False (gate, re-localization and known-space rule "
+            "kept); 'none of the three' is calibrate=False, gate=None, relocalize=None, the "
+            "tracker as it was before them (the known-space rule acts only through the gate "
+            "and the re-localization)."
         )
     if quick:
         t.notes.append(

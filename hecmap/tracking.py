@@ -27,6 +27,11 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    its scale and heading-per-metre bias are removed from the increments of steps 1 and 2. A
    window without a trusted match searches around the prediction, over the gate's bound
    (:func:`hecmap.localize.global_localize` with ``around=``: re-localization).
+   *Where the map is silent* (most of the window's returns, at the prediction, far from every
+   surface the map models: :class:`~hecmap.mapping.KnownSpace`) neither a far correction nor a
+   re-localization is believed: the prediction explains little there because nothing is
+   mapped, and a pose that explains more is a look-alike place; the tracker coasts on the
+   calibrated odometry until a window sees mapped surfaces again.
 6. **Changes.** The placed points go to a :class:`~hecmap.changes.ChangeDetector`: novelty,
    added clusters, nodes the beams see through (see :mod:`hecmap.changes`). With
    ``update=True`` each change is learned once the robot has moved on from it (``settle``
@@ -34,6 +39,10 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    go to ``model.update`` with the swept area of the windows that saw them as explored space
    and the detector's novelty level as ``far=``; removed nodes are named to it as ``gone=``
    (where the model accepts these); the next windows match against the updated map.
+7. **Mapping while tracking** (``learn=True``, off by default): every window's returns the
+   map does not explain, at the chosen pose, join a point map scored beside the map
+   (:mod:`hecmap.mapping`), so windows out of the map match against what the last ones saw
+   (scan-to-map odometry) and count as known space.
 
 The default window holds about :data:`WINDOW_POINTS` returns (12 readings of a 16-transducer
 ring): the size at which the place-recognition benchmark found the HEC map ahead of a grid and
@@ -68,6 +77,7 @@ from hecmap import odometry, se2
 from hecmap.changes import Change, ChangeDetector
 from hecmap.localize import Climb, explained_share, global_localize, localize, make_scorer
 from hecmap.log import SonarLog, reading_points
+from hecmap.mapping import KnownSpace, LearnedPoints, with_points
 from hecmap.nodes import Nodes
 
 __all__ = [
@@ -116,6 +126,14 @@ RELOCALIZE_XY = 10.0
 #: Starts the re-localization climbs (the best of the lattice, then the best of those finishes):
 #: a search is accepted only when it explains the window well, so a few suffice.
 RELOCALIZE_CLIMBS = 3
+#: A far correction (beyond the gate) or a re-localization needs at least this share of the
+#: window's returns, at the prediction, in the map's known space (:class:`~hecmap.mapping.
+#: KnownSpace`): where the map is silent the prediction explains little because nothing is
+#: mapped there, not because the robot is lost, and a pose that explains more is an alias (a
+#: look-alike room). Until the first trusted match the start pose is all the tracker has, so
+#: re-localization is then allowed anyway (a wrong start is told from an unmapped one only by
+#: a match).
+KNOWN = 0.7
 
 
 def window_bounds(log: SonarLog, window: int) -> IntArray:
@@ -204,6 +222,9 @@ class TrackedWindow:
         taught the odometry calibration).
     relocalized : bool
         Whether ``pose`` came from the wider search around the prediction (re-localization).
+    known : float
+        Share of the window's returns, at ``predicted``, in the map's known space (NaN when the
+        tracker does not judge it; see the tracker's ``known``).
     """
 
     index: int
@@ -225,6 +246,7 @@ class TrackedWindow:
     fresh: BoolArray
     trusted: bool = False
     relocalized: bool = False
+    known: float = math.nan
 
     @property
     def n_points(self) -> int:
@@ -250,6 +272,7 @@ class TrackedWindow:
             "novel": int(np.count_nonzero(self.novelty)),
             "trusted": self.trusted,
             "relocalized": self.relocalized,
+            "known": None if math.isnan(self.known) else float(self.known),
         }
 
 
@@ -389,6 +412,17 @@ class Tracker:
         After this many windows without a trusted match, search around the prediction
         (:func:`~hecmap.localize.global_localize` with ``around=``), over the gate's bound;
         a search that finds nothing doubles the wait for the next. None: never.
+    learn : bool
+        Mapping while tracking: each window's returns the map does not explain join a point map
+        of learned returns (:attr:`learned`, :class:`~hecmap.mapping.LearnedPoints`) scored
+        beside the map (:func:`~hecmap.mapping.with_points`; HEC maps and point maps). Change
+        detection still judges against the map alone. Default False.
+    known : float or None
+        The share of a window's returns, at the prediction, that must lie in the map's known
+        space (:class:`~hecmap.mapping.KnownSpace`, within
+        :data:`~hecmap.mapping.KNOWN_REACH` of a modelled surface or a learned return) for a
+        correction beyond the gate or a re-localization to be believed (default
+        :data:`KNOWN`; None: no such rule). Windows carry their ``known`` share.
     """
 
     def __init__(
@@ -412,6 +446,8 @@ class Tracker:
         gate_margin: float = GATE_MARGIN,
         trust: float = TRUST,
         relocalize: int | None = RELOCALIZE,
+        learn: bool = False,
+        known: float | None = KNOWN,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -432,7 +468,16 @@ class Tracker:
         self.climb, self.update = climb or Climb(), bool(update)
         self.settle = int(settle)
         self.map = copy.deepcopy(map) if update else map
-        self.scorer = make_scorer(self.map)
+        self._base_scorer = make_scorer(self.map)
+        self.scorer = self._base_scorer
+        self.learn = bool(learn)
+        self.learned = LearnedPoints()
+        if self.learn:
+            with_points(self._base_scorer, np.zeros((1, 2)))  # raises for maps that cannot learn
+        if known is not None and not 0.0 <= known <= 1.0:
+            raise ValueError(f"known must be in [0, 1] or None, got {known!r}")
+        self.known = known
+        self._known = KnownSpace(self._base_scorer) if known is not None else None
         self._detect = dict(detect or {})
         self.detector = ChangeDetector(self._nodes(), **self._detect)
         finite = np.all(np.isfinite(log.pose), axis=1)
@@ -464,6 +509,7 @@ class Tracker:
             raise ValueError(f"relocalize must be a whole number >= 1 or None, got {relocalize!r}")
         self.trust, self.relocalize = float(trust), relocalize
         self._untrusted = 0  # windows since the last trusted match
+        self._anchored = False  # whether any window was a trusted match (else the start is all)
         self._next_search, self._backoff = relocalize or 0, 1  # when to search, and its back-off
         self.pose = self.start.copy()
         self.updates = 0
@@ -514,6 +560,8 @@ class Tracker:
         self.windows.append(w)
         if self.update:
             self._learn()
+        if self.learn:
+            self._map_window(w)
         self.seconds += time.perf_counter() - t0
         self.cpu_seconds += time.process_time() - c0
         return w
@@ -564,7 +612,9 @@ class Tracker:
         fresh = np.arange(lo, hi)[keep] >= new
         self._ref_idx = ref_at
         n = local.shape[0]
+        known = self._known_share(local, predicted)
         pose, score, matched, reason = predicted, math.nan, False, ""
+        silent = self.known is not None and known < self.known
         if n < self.min_points:
             reason = f"{n} points, fewer than {self.min_points}"
             confidence = self._confidence(local, predicted)
@@ -574,7 +624,7 @@ class Tracker:
                 reason = f"confidence {r.confidence:.2f} below {self.min_confidence:g}"
                 confidence = self._confidence(local, predicted)
             else:
-                reason, at_prediction = self._implausible(r, local, predicted, ref_at)
+                reason, at_prediction = self._implausible(r, local, predicted, ref_at, known)
                 if reason:
                     confidence = at_prediction
                 else:
@@ -586,6 +636,7 @@ class Tracker:
             and n >= self.min_points
             and self.relocalize is not None
             and self._untrusted + 1 >= self._next_search
+            and not (silent and self._anchored)
         ):
             g = self._relocalized(local, predicted, ref_at, confidence)
             if g is not None:
@@ -597,6 +648,7 @@ class Tracker:
         trusted = matched and confidence >= self.trust
         self.pose = np.asarray(pose, dtype=np.float64).copy()
         if trusted:
+            self._anchored = True
             self._matched_at(ref_at)
             self._untrusted, self._backoff = 0, 1
             self._next_search = self.relocalize or 0
@@ -625,6 +677,7 @@ class Tracker:
             fresh=fresh,
             trusted=trusted,
             relocalized=relocalized,
+            known=known,
         )
 
     # -- odometry calibration and the plausibility gate ----------------------------------------
@@ -652,8 +705,15 @@ class Tracker:
             self._cov_at = (key, self._gate_model.prediction_covariance(raw))
         return self._cov_at[1]
 
+    def _known_share(self, local: FloatArray, pose: FloatArray) -> float:
+        """The share of the window's returns at ``pose`` in the map's known space (NaN when
+        not judged)."""
+        if self._known is None:
+            return math.nan
+        return self._known.share(se2.robot_to_world(local, pose))
+
     def _implausible(
-        self, r: Any, local: FloatArray, predicted: FloatArray, ref_at: int
+        self, r: Any, local: FloatArray, predicted: FloatArray, ref_at: int, known: float
     ) -> tuple[str, float]:
         """Why the climbed pose of ``r`` is not believed (empty when it is), and the share of the
         window the prediction explains when that was needed (else NaN): it lies beyond the
@@ -673,9 +733,16 @@ class Tracker:
         if m2 <= self._gate_m2:
             return "", math.nan
         c_pred = self._confidence(local, predicted)
-        if r.confidence >= max(self.trust, c_pred + self.gate_margin):
+        silent = self.known is not None and known < self.known
+        if not silent and r.confidence >= max(self.trust, c_pred + self.gate_margin):
             return "", c_pred
         jump = float(np.hypot(d[0], d[1]))
+        if silent:
+            return (
+                f"implausible: {jump:.2f} m, {math.degrees(abs(d[2])):.1f} deg from the "
+                f"prediction (beyond the odometry's {self.gate:g} bound) where the map is silent "
+                f"(at the prediction {known:.0%} of the window in known space)"
+            ), c_pred
         return (
             f"implausible: {jump:.2f} m, {math.degrees(abs(d[2])):.1f} deg from the prediction "
             f"(beyond the odometry's {self.gate:g} bound), confidence {r.confidence:.2f} vs "
@@ -753,7 +820,7 @@ class Tracker:
         """Novelty of all the window's points; only the fresh ones go to the detector."""
         det = self.detector
         if det.nodes is None:
-            novelty = ~np.asarray(self.scorer.explained(world), dtype=bool)
+            novelty = ~np.asarray(self._base_scorer.explained(world), dtype=bool)
             det.observe(i, world[fresh], origins[fresh], novel=novelty[fresh])
             return novelty
         novelty = np.empty(world.shape[0], dtype=bool)
@@ -762,6 +829,18 @@ class Tracker:
         return novelty
 
     # -- learning -------------------------------------------------------------------------------
+
+    def _map_window(self, w: TrackedWindow) -> None:
+        """Mapping while tracking: the window's new returns the map does not explain, at the
+        chosen pose, join the learned points the next windows are scored against."""
+        pts = w.points[w.fresh]
+        if pts.shape[0] == 0:
+            return
+        pts = pts[~np.asarray(self._base_scorer.explained(pts), dtype=bool)]
+        if self.learned.add(pts):
+            self.scorer = with_points(self._base_scorer, self.learned.points)
+            if self._known is not None:
+                self._known.add(self.learned.points)
 
     def corrected_log(self, windows: Any = None) -> SonarLog:
         """The readings of the tracked ``windows`` (indices; default all tracked so far) with
@@ -805,7 +884,11 @@ class Tracker:
             kwargs["far"] = self.detector.p
         self.map.update(pts, **kwargs)
         self.updates += 1
-        self.scorer = make_scorer(self.map)
+        self._base_scorer = make_scorer(self.map)
+        self.scorer = with_points(self._base_scorer, self.learned.points)
+        if self._known is not None:
+            self._known = KnownSpace(self._base_scorer)
+            self._known.add(self.learned.points)
         self.detector.bind(self._nodes(), kwargs.get("gone", ()))
 
 
