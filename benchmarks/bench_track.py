@@ -301,8 +301,9 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         "HEC tracking runs with the tracker's defaults (odometry calibration, plausibility "
         "gate, re-localization, the known-space rule: no far correction or re-localization "
         "where the map is silent); '+ learning' is learn=True (mapping while tracking: the "
-        "returns the map does not explain join a point map scored beside it, "
-        "hecmap/mapping.py). The grid and point-map rows use the same defaults."
+        "returns the map does not explain, in windows where it is silent, join a point map "
+        "scored beside it, hecmap/mapping.py). The grid and point-map rows use the same "
+        "defaults."
     )
     if not quick:
         t.notes.append(

@@ -39,10 +39,10 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    go to ``model.update`` with the swept area of the windows that saw them as explored space
    and the detector's novelty level as ``far=``; removed nodes are named to it as ``gone=``
    (where the model accepts these); the next windows match against the updated map.
-7. **Mapping while tracking** (``learn=True``, off by default): every window's returns the
-   map does not explain, at the chosen pose, join a point map scored beside the map
-   (:mod:`hecmap.mapping`), so windows out of the map match against what the last ones saw
-   (scan-to-map odometry) and count as known space.
+7. **Mapping while tracking** (``learn=True``, off by default): where the map is silent, the
+   window's returns the map does not explain, at the chosen pose, join a point map scored
+   beside the map (:mod:`hecmap.mapping`), so the next windows out of the map match against
+   what the last ones saw (scan-to-map odometry) and count as known space.
 
 The default window holds about :data:`WINDOW_POINTS` returns (12 readings of a 16-transducer
 ring): the size at which the place-recognition benchmark found the HEC map ahead of a grid and
@@ -413,10 +413,11 @@ class Tracker:
         (:func:`~hecmap.localize.global_localize` with ``around=``), over the gate's bound;
         a search that finds nothing doubles the wait for the next. None: never.
     learn : bool
-        Mapping while tracking: each window's returns the map does not explain join a point map
-        of learned returns (:attr:`learned`, :class:`~hecmap.mapping.LearnedPoints`) scored
-        beside the map (:func:`~hecmap.mapping.with_points`; HEC maps and point maps). Change
-        detection still judges against the map alone. Default False.
+        Mapping while tracking: where the map is silent (see ``known``), each window's returns
+        the map does not explain join a point map of learned returns (:attr:`learned`,
+        :class:`~hecmap.mapping.LearnedPoints`) scored beside the map
+        (:func:`~hecmap.mapping.with_points`; HEC maps and point maps). Change detection still
+        judges against the map alone. Default False.
     known : float or None
         The share of a window's returns, at the prediction, that must lie in the map's known
         space (:class:`~hecmap.mapping.KnownSpace`, within
@@ -831,8 +832,13 @@ class Tracker:
     # -- learning -------------------------------------------------------------------------------
 
     def _map_window(self, w: TrackedWindow) -> None:
-        """Mapping while tracking: the window's new returns the map does not explain, at the
-        chosen pose, join the learned points the next windows are scored against."""
+        """Mapping while tracking: where the map is silent (the window's known share below
+        ``known``; every window when ``known`` is None), the window's new returns the map does
+        not explain, at the chosen pose, join the learned points the next windows are scored
+        against. Where the map covers the window its unexplained returns are sonar clutter and
+        arcs seen from a new place: learned, they compete with the map's own surfaces."""
+        if self.known is not None and not w.known < self.known:
+            return
         pts = w.points[w.fresh]
         if pts.shape[0] == 0:
             return

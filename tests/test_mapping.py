@@ -103,13 +103,22 @@ def test_leaving_the_map_the_tracker_coasts_instead_of_jumping(west_floor) -> No
 
 
 def test_learning_maps_the_returns_the_map_does_not_explain(west_floor) -> None:
+    """learn=True: the returns of the windows where the map is silent that the map does not
+    explain become a point map scored beside it."""
     model, run, truth = west_floor
     tracker = Tracker(model, run, start=truth[0], learn=True)
     r = tracker.result()
     assert len(tracker.learned) > 0 and r.windows
     base = make_scorer(model)
     assert not base.explained(tracker.learned.points).any()
-    # the learned returns lie where the tracked windows saw them, mostly east of the map
-    seen = np.vstack([w.points for w in r.windows])
-    assert np.isin(tracker.learned.points.view("f8,f8"), seen.view("f8,f8")).all()
+    # the learned returns are returns of windows where the map was silent, where they were seen
+    silent = np.vstack([w.points for w in r.windows if w.known < KNOWN])
+    covered = np.vstack([w.points for w in r.windows if w.known >= KNOWN])
+    learned = tracker.learned.points.view("f8,f8").ravel()
+    assert np.isin(learned, silent.view("f8,f8").ravel()).all()
+    assert not np.isin(learned, covered.view("f8,f8").ravel()).any()
+    # out of the map the tracker follows its own returns and is not pulled onto the look-alike
+    # room 10 m away (it drifts more than coasting does here, ~2 m against ~1 m: README)
+    err = np.hypot(*(r.poses[:, :2] - truth[[w.ref for w in r.windows], :2]).T)
+    assert err.max() < 3.0
     assert isinstance(tracker.scorer.stages[-1][0], UnionScorer)
