@@ -29,6 +29,10 @@ table now seen; the rest are false), the share of the box's returns (the new run
 finest level, as localization), and how far the nodes modelling unchanged walls moved (level-0
 nodes farther than 1.5 m from both edits, each against its nearest updated node).
 
+**Leaving the map** (not with --quick): the bundled floor mapped from the readings taken west of
+x = 10 m, a new simulated run of the whole floor (drifting odometry as above) tracked through it,
+with the tracker's defaults, with ``learn=True`` and without the known-space rule.
+
 **Real drift** (the Crazyflie bag, 4 ToF beams; its poses are its own drifting odometry): the map
 of its first half in time, the second half tracked with its own odometry from its first pose.
 Only odometry exists, so "ATE vs log" measures how far the tracker pulls the run from its own
@@ -450,6 +454,52 @@ def draw_svg(world: Any, truth: np.ndarray, r: Any, path: Path) -> None:
     plt.close(fig)
 
 
+# --- (b2) leaving the map ------------------------------------------------------------------
+
+
+def leave_table(seed: int = 3, west_of: float = 10.0) -> Table:
+    """The bundled floor mapped from the readings taken west of ``west_of`` m only, a new run of
+    the whole floor (drifting odometry) tracked through it: the robot leaves the map eastwards,
+    into rooms that look like the mapped ones, and comes back."""
+    from hecmap import load_log, load_plan
+    from hecmap.localize import make_scorer
+    from hecmap.model import HECKohonen
+    from hecmap.simulate import simulate_log
+    from hecmap.tracking import track
+
+    log = load_log("floor")
+    model = HECKohonen(random_state=0).fit(log.subset(log.pose[:, 0] < west_of).points())
+    truth_log = simulate_log(load_plan("floor"), seed=seed)
+    truth = truth_log.pose.copy()
+    run = with_poses(truth_log, drifted(truth, seed))
+    t = Table(
+        f"Leaving the map: the floor mapped west of x = {west_of:g} m, a whole run of it tracked",
+        ["run", "windows", "out of the map", "ATE (m)", "ATE (°)", "ATE out of the map (m)",
+         "max error (m)", "matched", "windows/s"],
+    )  # fmt: skip
+    out: np.ndarray | None = None
+    for what, opts in (
+        ("HEC tracking", {}),
+        ("HEC tracking + learning", {"learn": True}),
+        ("HEC, no known-space rule", {"known": None}),
+    ):
+        r = track(model, run, start=truth[0], **opts)
+        ref = np.array([w.ref for w in r.windows], dtype=np.intp)
+        if out is None:
+            out = window_coverage(make_scorer(model), truth_log, r.window) < COVERED
+        e = np.hypot(*(r.poses[:, :2] - truth[ref, :2]).T)
+        xy, deg = ate(r, truth)
+        t.add(what, len(r.windows), int(out.sum()), round(xy, 3), round(deg, 2),
+              round(pose_rmse(r.poses[out], truth[ref][out])[0], 3), round(float(e.max()), 2),
+              f"{100 * r.matched_share:.0f}%", round(r.windows_per_second, 1))  # fmt: skip
+    t.notes.append(
+        f"'out of the map': windows of which the map explains less than {COVERED:.0%} of the "
+        "returns at the true poses. Drift as in the first table (seed "
+        f"{seed}); the run is simulated from the floor plan (hecmap.simulate, seed {seed})."
+    )
+    return t
+
+
 # --- (c) real drift ----------------------------------------------------------------------------
 
 
@@ -490,7 +540,10 @@ def drone_table(data: Path) -> Table:
 
 
 def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
-    return [drift_table(data, quick), changed_table(svg=None if quick else svg), drone_table(data)]
+    tables = [drift_table(data, quick), changed_table(svg=None if quick else svg)]
+    if not quick:
+        tables.append(leave_table())
+    return [*tables, drone_table(data)]
 
 
 def main(argv: Sequence[str] | None = None) -> None:
