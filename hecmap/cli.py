@@ -1250,6 +1250,10 @@ def _add_track(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out-map", default=None, metavar="NEW.map", help="save the updated map (implies --update)"
     )
+    p.add_argument(
+        "--learn", action="store_true", help="map while tracking: where the map is silent, "
+        "the returns it does not explain are matched by the next windows too",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the run as one JSON object")
     _add_topic_args(p)
     p.set_defaults(run=_run_track)
@@ -1275,7 +1279,7 @@ def _run_track(args: argparse.Namespace) -> int:
     )
     model = load_map(args.map)
     log = load_log(args.log, **_topics(args))
-    run = track(model, log, start=start, window=args.window, update=args.update)
+    run = track(model, log, start=start, window=args.window, update=args.update, learn=args.learn)
     if args.tum is not None:
         write_tum(args.tum, run.times, run.poses, comment=f"hecmap track {args.map} {args.log}")
     if args.update and run.model is not None:

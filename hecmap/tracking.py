@@ -283,7 +283,8 @@ class Track:
     ``model`` is the updated model when tracking ran with ``update=True`` (else None);
     ``window`` the readings per window; ``seconds`` the wall time of the run and
     ``cpu_seconds`` its process CPU time (on a shared machine the wall time inflates with load);
-    ``updates`` how many times the map learned.
+    ``updates`` how many times the map learned; ``learned`` how many returns mapping while
+    tracking (``learn=True``) added.
     """
 
     windows: tuple[TrackedWindow, ...]
@@ -293,6 +294,7 @@ class Track:
     seconds: float
     cpu_seconds: float = math.nan
     updates: int = 0
+    learned: int = 0
 
     @property
     def times(self) -> FloatArray:
@@ -333,6 +335,7 @@ class Track:
             "seconds": self.seconds,
             "cpu_seconds": self.cpu_seconds,
             "updates": self.updates,
+            "learned": self.learned,
         }
 
 
@@ -579,6 +582,7 @@ class Tracker:
             seconds=self.seconds,
             cpu_seconds=self.cpu_seconds,
             updates=self.updates,
+            learned=len(self.learned),
         )
 
     # -- one window -----------------------------------------------------------------------------

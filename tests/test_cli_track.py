@@ -70,6 +70,23 @@ def test_track_json_is_one_object(room_files, capsys) -> None:
     assert len(run["windows"]) > 16 and {"pose", "odometry", "reason"} <= set(run["windows"][0])
 
 
+def test_track_learn_maps_only_where_the_map_is_silent(room_files, capsys) -> None:
+    map_path, log_path, truth = room_files
+    start = ",".join(f"{v:.6f}" for v in truth[0])
+    code, out, err = _run(
+        ["track", str(map_path), str(log_path), "--start", start, "--learn", "--json"], capsys
+    )
+    assert code == 0, err
+    run = json.loads(out)
+    assert run["learned"] == 0 and run["matched_share"] == 1.0  # the map covers the whole run
+    code, out, err = _run(
+        ["track", str(map_path), str(log_path), "--start", "40,40,0", "--learn", "--json"], capsys
+    )
+    assert code == 0, err
+    run = json.loads(out)  # 40 m away the map is silent: the run maps its own returns
+    assert run["learned"] > 100 and all(w["known"] < 0.7 for w in run["windows"][:1])
+
+
 def test_update_leaves_a_map_that_loads_and_plans(tmp_path, capsys) -> None:
     world = changed_world()
     added = world.added[0]
