@@ -551,10 +551,19 @@ def _add_localize(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_localize)
 
 
+def _carved_map(path: str) -> bool:
+    """Whether the map file at ``path`` was fitted on carved returns (``hecmap train --carve``
+    writes ``extra.returns``); False for files without the note."""
+    from hecmap.io.mapfile import read_header
+
+    return bool(read_header(path).get("extra", {}).get("returns") == "carved")
+
+
 def _run_localize(args: argparse.Namespace) -> int:
     import math
     from pathlib import Path
 
+    from hecmap.explored import explored_space
     from hecmap.io import load_scan
     from hecmap.io.mapfile import load_map
     from hecmap.localize import global_localize, localize
@@ -563,7 +572,9 @@ def _run_localize(args: argparse.Namespace) -> int:
         raise CLIError("--also only makes sense with --global")
     if args.global_ and args.guess is not None:
         raise CLIError("give either --guess or --global, not both")
-    scan = load_scan(args.scan, **_topics(args))
+    # A map of carved returns is matched by a carved scan (README, Q4: "Arc carving").
+    carved = _carved_map(args.map)
+    scan = load_scan(args.scan, **_topics(args), carve=carved)
     if args.global_:
         maps = {}
         for path in [args.map, *args.also]:
@@ -583,7 +594,15 @@ def _run_localize(args: argparse.Namespace) -> int:
             raise CLIError(
                 "this scan has no pose to start from: give --guess X,Y,THETA or --global"
             )
-        result = localize(load_map(args.map), scan, guess)
+        model = load_map(args.map)
+        if carved and explored_space(model) is not None and math.isfinite(scan.pose[0]):
+            from hecmap.arcs import localize_window
+            from hecmap.io import load_log
+
+            # the scan's readings, carved again against the map's explored space (two climbs)
+            result = localize_window(model, load_log(args.scan, **_topics(args)), guess)
+        else:
+            result = localize(model, scan, guess)
         out = result.to_dict()
         out["guess"] = list(guess)
     out["points"] = int(scan.points.shape[0])
@@ -640,6 +659,13 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=0.1,
         help="fraction of points held out for the log-likelihood (default 0.1; 0 for none)",
+    )
+    p.add_argument(
+        "--carve",
+        action="store_true",
+        help="place each wide-beam sonar return on its arc where the other readings leave its "
+        "echo possible (hecmap.arcs), not on the beam axis: wall nodes on the walls (the map "
+        "file says so; `hecmap localize` then carves its scans too, `hecmap track` does not)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
@@ -737,7 +763,14 @@ def _run_train(args: argparse.Namespace) -> int:
 
     _distinct_outputs({"LOG": _input_files(args.log, _bundled_log)}, {"--out": out})
     log = load_log(args.log)
-    points = log.points()
+    # only wide-beam returns have arcs: a laser log or a point file is fitted as it is
+    carve = bool(args.carve) and float(log.beam_width) > 0.0 and log.kind != "points"
+    if carve:
+        from hecmap.arcs import carved_points
+
+        points = carved_points(log)
+    else:
+        points = log.points()
     if points.shape[0] < 2:
         raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
     train, heldout = holdout_split(points, args.holdout, seed=args.seed)
@@ -785,8 +818,11 @@ def _run_train(args: argparse.Namespace) -> int:
         "heldout_loglik": loglik,
         "grid_bytes_5cm": grid_bytes,
         "explored_m2": None if model.explored_ is None else float(model.explored_.area),
+        "returns": "carved" if carve else "axis",
     }
-    extra = {k: summary[k] for k in ("points", "heldout_points", "seconds", "heldout_loglik")}
+    extra = {
+        k: summary[k] for k in ("points", "heldout_points", "seconds", "heldout_loglik", "returns")
+    }
     source, extra = log.source or str(args.log), {**extra, "seed": args.seed}
     save_map(model, out, source=source, extra=extra)
     summary["map_bytes"] = len(encode_map(model, source=source, extra=extra))  # out: /dev/null?
@@ -1259,6 +1295,23 @@ def _add_track(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_track)
 
 
+def _warn_if_carved(path: str) -> None:
+    """A map of carved returns does not expect the tracker's windows, which are on the axis."""
+    from hecmap.errors import HecmapError
+
+    try:
+        carved = _carved_map(path)
+    except (HecmapError, OSError):  # load_map reports a bad map file, in its words
+        return
+    if carved:
+        _say(
+            f"hecmap: warning: {path} was fitted on carved returns (train --carve); the "
+            "tracker matches its windows' returns on the beam axis, which such a map does not "
+            "expect (README, Q4: 'Arc carving')",
+            file=sys.stderr,
+        )
+
+
 def _run_track(args: argparse.Namespace) -> int:
     import math
 
@@ -1277,6 +1330,7 @@ def _run_track(args: argparse.Namespace) -> int:
         {"MAP": _input_files(args.map), "LOG": _input_files(args.log, _bundled_log)},
         {"--tum": args.tum, "--out-map": args.out_map},
     )
+    _warn_if_carved(args.map)
     model = load_map(args.map)
     log = load_log(args.log, **_topics(args))
     run = track(model, log, start=start, window=args.window, update=args.update, learn=args.learn)

@@ -14,6 +14,7 @@ from hecmap.grid import grid_nbytes
 from hecmap.io import load_log
 from hecmap.io.mapfile import load_map, read_header
 from hecmap.metrics import heldout_loglik, holdout_split
+from hecmap.model import HECKohonen
 
 
 def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -51,6 +52,62 @@ def test_train_json_summary_matches_the_written_map(
     head = read_header(out)
     assert head["source"] == "room" and head["params"]["random_state"] == 3
     assert head["extra"]["heldout_points"] == len(heldout)
+
+
+def test_train_carve_fits_the_returns_placed_on_their_arcs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hecmap.arcs import carved_points
+
+    out = tmp_path / "room.map"
+    argv = ["train", "room", "--out", str(out), "--epochs", "6", "--holdout", "0", "--json"]
+    code, stdout, stderr = _run([*argv, "--carve"], capsys)
+    assert code == 0, stderr
+    summary = json.loads(stdout)
+    assert summary["returns"] == "carved" and read_header(out)["extra"]["returns"] == "carved"
+    carved = carved_points(load_log("room"))
+    assert summary["points"] == len(carved)
+    want = HECKohonen(random_state=0, epochs=6).fit(carved)
+    np.testing.assert_allclose(load_map(out).means_, want.means_)
+    code, stdout, _ = _run(argv, capsys)
+    assert code == 0 and json.loads(stdout)["returns"] == "axis"
+    points = tmp_path / "pts.txt"  # no beam: nothing to carve, and the map says so
+    np.savetxt(points, load_log("room").points()[::10])
+    code, stdout, stderr = _run(["train", str(points), "--out", str(tmp_path / "p.map"),
+                                 "--epochs", "3", "--carve", "--json"], capsys)  # fmt: skip
+    assert code == 0, stderr
+    assert json.loads(stdout)["returns"] == "axis"
+
+
+def test_a_carved_map_localizes_carved_scans_and_warns_the_tracker(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hecmap.arcs import localize_window
+    from hecmap.io.native import save_log
+    from hecmap.localize import localize
+    from hecmap.log import scan_from_log
+
+    out = tmp_path / "room.map"
+    code, _, stderr = _run(["train", "room", "--out", str(out), "--carve", "--quiet"], capsys)
+    assert code == 0, stderr
+    log = load_log("room")
+    ids = np.unique(log.scan)
+    window = log.subset((log.scan >= ids[40]) & (log.scan < ids[52]))
+    save_log(window, tmp_path / "scan.log")
+    code, stdout, stderr = _run(
+        ["localize", str(out), str(tmp_path / "scan.log"), "--json"], capsys
+    )
+    assert code == 0, stderr
+    got = json.loads(stdout)
+    scan = scan_from_log(load_log(tmp_path / "scan.log"), 0, 12, carve=True)
+    model = load_map(out)
+    want = localize_window(model, load_log(tmp_path / "scan.log"), scan.pose)
+    np.testing.assert_allclose(got["pose"], want.pose, atol=1e-9)
+    assert got["points"] == len(scan)
+    one = localize(model, scan, tuple(scan.pose))  # the first of its two climbs
+    assert got["evaluations"] > one.evaluations
+    code, _, stderr = _run(["track", str(out), str(tmp_path / "scan.log"), "--json"], capsys)
+    assert code == 0 and "fitted on carved returns" in stderr
 
 
 def test_train_is_reproducible_and_text_summary(
