@@ -8,9 +8,11 @@ tracked from its true first pose with its odometry replaced by a seeded drifting
 (:func:`drifted`): every increment between consecutive readings is scaled by 1.05 in
 translation (5 % of distance), turned by 2° per metre driven, plus Gaussian noise of 1 % of the
 distance in translation and 0.5° per metre (and 1 % of the turn) in heading. The same tracker
-(:func:`hecmap.tracking.track`, defaults: odometry calibration, plausibility gate and
-re-localization; without --quick also two HEC ablations, without calibration and without all
-three) runs on the three maps. ATE is the RMSE of the
+(:func:`hecmap.tracking.track`, defaults: odometry calibration, plausibility gate,
+re-localization and the known-space rule) runs on the three maps, and on the HEC map once more
+with ``learn=True`` (mapping while tracking); without --quick also three HEC ablations (without
+the known-space rule, without calibration, without all of calibration, gate and
+re-localization). ATE is the RMSE of the
 position and heading errors of the window poses against the true poses of the windows' reference
 readings, with no alignment (the run starts in the map's frame; ``evo_ape`` without ``-a``);
 "windows/s" is windows tracked per second of wall time (the machine is shared: an upper bound
@@ -26,6 +28,10 @@ table now seen; the rest are false), the share of the box's returns (the new run
 0.1 m of it, at the true poses) that the updated map explains (inside a node's 0.9 contour, the
 finest level, as localization), and how far the nodes modelling unchanged walls moved (level-0
 nodes farther than 1.5 m from both edits, each against its nearest updated node).
+
+**Leaving the map** (not with --quick): the bundled floor mapped from the readings taken west of
+x = 10 m, a new simulated run of the whole floor (drifting odometry as above) tracked through it,
+with the tracker's defaults, with ``learn=True`` and without the known-space rule.
 
 **Real drift** (the Crazyflie bag, 4 ToF beams; its poses are its own drifting odometry): the map
 of its first half in time, the second half tracked with its own odometry from its first pose.
@@ -198,14 +204,18 @@ def drift_rows(
     span = float(second.time.max() - second.time.min()) if len(second) else math.nan
     label = {"hec": "HEC tracking", "grid": "same tracker, grid", "points": "same, point map"}
     runs: list[tuple[str, Any, dict[str, Any]]] = [(k, m, {}) for k, m in maps.items()]
+    runs[1:1] = [("hec", maps["hec"], {"learn": True})]
     if ablations:
-        runs[1:1] = [
+        runs[2:2] = [
+            ("hec", maps["hec"], {"known": None}),
             ("hec", maps["hec"], {"calibrate": False}),
             ("hec", maps["hec"], {"calibrate": False, "gate": None, "relocalize": None}),
         ]
     ablation = {
+        "learn": "HEC tracking + learning",
+        "known": "HEC, no known-space rule (last session's)",
         "calibrate": "HEC, no calibration",
-        "calibrate gate relocalize": "HEC, none of the three (the tracker before)",
+        "calibrate gate relocalize": "HEC, none of the three (before them)",
     }
     covered: np.ndarray | None = None
     for kind, m, opts in runs:
@@ -291,13 +301,21 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         f"{COVERED:.0%} of the returns at the true poses, the only places a map-matcher can "
         "correct anything; the same windows for every row of a log and protocol."
     )
+    t.notes.append(
+        "HEC tracking runs with the tracker's defaults (odometry calibration, plausibility "
+        "gate, re-localization, the known-space rule: no far correction or re-localization "
+        "where the map is silent); '+ learning' is learn=True (mapping while tracking: the "
+        "returns the map does not explain, in windows where it is silent, join a point map "
+        "scored beside it, hecmap/mapping.py). The grid and point-map rows use the same "
+        "defaults."
+    )
     if not quick:
         t.notes.append(
-            "HEC tracking runs with the tracker's defaults (odometry calibration, plausibility "
-            "gate, re-localization); 'no calibration' is calibrate=False (gate and "
-            "re-localization kept); 'none of the three' is calibrate=False, gate=None, "
-            "relocalize=None, the tracker as it was before them. The grid and point-map rows "
-            "use the same defaults."
+            "Ablations: 'no known-space rule' is known=None (the tracker of the last session); "
+            "'no calibration' is calibrate=False (gate, re-localization and known-space rule "
+            "kept); 'none of the three' is calibrate=False, gate=None, relocalize=None, the "
+            "tracker as it was before them (the known-space rule acts only through the gate "
+            "and the re-localization)."
         )
     if quick:
         t.notes.append(
@@ -436,6 +454,52 @@ def draw_svg(world: Any, truth: np.ndarray, r: Any, path: Path) -> None:
     plt.close(fig)
 
 
+# --- (b2) leaving the map ------------------------------------------------------------------
+
+
+def leave_table(seed: int = 3, west_of: float = 10.0) -> Table:
+    """The bundled floor mapped from the readings taken west of ``west_of`` m only, a new run of
+    the whole floor (drifting odometry) tracked through it: the robot leaves the map eastwards,
+    into rooms that look like the mapped ones, and comes back."""
+    from hecmap import load_log, load_plan
+    from hecmap.localize import make_scorer
+    from hecmap.model import HECKohonen
+    from hecmap.simulate import simulate_log
+    from hecmap.tracking import track
+
+    log = load_log("floor")
+    model = HECKohonen(random_state=0).fit(log.subset(log.pose[:, 0] < west_of).points())
+    truth_log = simulate_log(load_plan("floor"), seed=seed)
+    truth = truth_log.pose.copy()
+    run = with_poses(truth_log, drifted(truth, seed))
+    t = Table(
+        f"Leaving the map: the floor mapped west of x = {west_of:g} m, a whole run of it tracked",
+        ["run", "windows", "out of the map", "ATE (m)", "ATE (°)", "ATE out of the map (m)",
+         "max error (m)", "matched", "windows/s"],
+    )  # fmt: skip
+    out: np.ndarray | None = None
+    for what, opts in (
+        ("HEC tracking", {}),
+        ("HEC tracking + learning", {"learn": True}),
+        ("HEC, no known-space rule", {"known": None}),
+    ):
+        r = track(model, run, start=truth[0], **opts)
+        ref = np.array([w.ref for w in r.windows], dtype=np.intp)
+        if out is None:
+            out = window_coverage(make_scorer(model), truth_log, r.window) < COVERED
+        e = np.hypot(*(r.poses[:, :2] - truth[ref, :2]).T)
+        xy, deg = ate(r, truth)
+        t.add(what, len(r.windows), int(out.sum()), round(xy, 3), round(deg, 2),
+              round(pose_rmse(r.poses[out], truth[ref][out])[0], 3), round(float(e.max()), 2),
+              f"{100 * r.matched_share:.0f}%", round(r.windows_per_second, 1))  # fmt: skip
+    t.notes.append(
+        f"'out of the map': windows of which the map explains less than {COVERED:.0%} of the "
+        "returns at the true poses. Drift as in the first table (seed "
+        f"{seed}); the run is simulated from the floor plan (hecmap.simulate, seed {seed})."
+    )
+    return t
+
+
 # --- (c) real drift ----------------------------------------------------------------------------
 
 
@@ -476,7 +540,10 @@ def drone_table(data: Path) -> Table:
 
 
 def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
-    return [drift_table(data, quick), changed_table(svg=None if quick else svg), drone_table(data)]
+    tables = [drift_table(data, quick), changed_table(svg=None if quick else svg)]
+    if not quick:
+        tables.append(leave_table())
+    return [*tables, drone_table(data)]
 
 
 def main(argv: Sequence[str] | None = None) -> None:
