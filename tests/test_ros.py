@@ -124,12 +124,16 @@ def test_a_folder_without_metadata_is_refused(tmp_path: Path) -> None:
         load_log(tmp_path)
 
 
-def test_upload_accepts_a_lone_mcap_and_db3(intel_mcap, intel_db3, tmp_path: Path) -> None:
+def test_upload_accepts_a_lone_mcap_and_db3(
+    intel_mcap, intel_db3, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import tempfile
 
     from app.upload import parse_upload
 
     folder = load_log(intel_mcap).points()
+    # a temporary folder of this test's own: other processes' uploads do not show up in it
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     before = set(Path(tempfile.gettempdir()).glob("hecmap-upload-*"))
     for bag, name in ((intel_mcap, "intel_0.mcap"), (intel_db3, "intel_0.db3")):
         data = next(bag.glob(f"*{Path(name).suffix}")).read_bytes()
