@@ -1,9 +1,11 @@
 """The viser scene the features draw on: :class:`ViserCanvas` (see :class:`app.session.Canvas`).
 
 Every layer is one named scene node, updated in place (a new node would make the browser build
-a new material and shader), in the style :mod:`app.style` gives it. The scene is shared by all
-tabs; each tab's camera is framed top-down over the map, left of the control panel, until its
-user moves it.
+a new material and shader), in the style :mod:`app.style` gives it. Line layers are flat meshes
+of strips (:func:`app.draw.ribbon_mesh`), the cheapest thing software WebGL draws: every frame
+redraws the whole scene, and a change reaches the screen only after two frames. The scene is
+shared by all tabs; each tab's camera is framed top-down over the map, left of the control
+panel, until its user moves it.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -38,6 +40,23 @@ def _near(a: npt.ArrayLike, b: npt.ArrayLike, tol: float = 5e-3) -> bool:
     return bool(np.all(np.abs(np.asarray(a, dtype=np.float64) - np.asarray(b)) <= tol))
 
 
+def _in_sight(seg: npt.ArrayLike) -> npt.NDArray[np.float32]:
+    """Segments (N, 2, 3) without the out-of-sight filler (:data:`app.draw.EMPTY_SEGMENTS`)."""
+    s = np.asarray(seg, dtype=np.float32).reshape(-1, 2, 3)
+    return s[s[:, :, 2].max(axis=1) > style.HIDDEN_Z / 2]
+
+
+def _facing_up(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> npt.NDArray[np.uint32]:
+    """Triangles ``faces`` (F, 3) of ``vertices`` (V, 3), each wound counter-clockwise seen
+    from above (the clockwise ones flipped)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.array(faces, dtype=np.uint32).reshape(-1, 3)
+    a, b, c = v[f[:, 0], :2], v[f[:, 1], :2], v[f[:, 2], :2]
+    cw = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]) < 0
+    f[cw] = f[cw][:, ::-1]
+    return f
+
+
 class ViserCanvas:
     """Draws on a viser server's shared scene; frames each tab's camera; talks to tabs.
 
@@ -47,6 +66,8 @@ class ViserCanvas:
     def __init__(self, server: viser.ViserServer) -> None:
         self.server = server
         self.handles: dict[str, Any] = {}
+        self.lines: dict[str, npt.NDArray[np.float32]] = {}  # line layers: the segments shown
+        self._widths: dict[str, float] = {}  # line layers: their strips' width (m)
         self.robot: viser.TransformControlsHandle | None = None
         self.bounds: tuple[float, float, float, float] | None = None
         self._labels: dict[str, list[viser.LabelHandle]] = {}  # label groups, by name
@@ -61,20 +82,14 @@ class ViserCanvas:
         return self._visible.get(name, True) and name not in self._empty
 
     def segments(self, name: str, seg: npt.NDArray[np.float32], paint: style.Lines) -> None:
-        if seg.shape[0] == 0:
-            seg = draw.EMPTY_SEGMENTS
-        h = self.handles.get(name)
-        rgb = np.asarray(paint.color, dtype=np.uint8)
-        if isinstance(h, viser.LineSegmentsHandle):
-            with self.server.atomic():
-                h.points = seg
-                h.colors = rgb
-                if h.thickness != paint.width:
-                    h.thickness = paint.width
-            return
-        self.handles[name] = self.server.scene.add_line_segments(
-            f"/{name}", seg, rgb, thickness=paint.width, visible=self._visible_of(name)
-        )
+        """Line segments (N, 2, 3) as one flat mesh of ``paint.width`` (m) wide strips
+        (:func:`app.draw.ribbon_mesh`): software WebGL draws two triangles a segment several
+        times faster than viser's line segments. :attr:`lines` keeps the segments shown."""
+        seg = _in_sight(seg)
+        self.lines[name] = seg
+        self._widths[name] = paint.width
+        vertices, faces = draw.ribbon_mesh(seg, paint.width)
+        self._mesh(name, vertices, faces, paint.color, None)
 
     def points(
         self, name: str, xyz: npt.NDArray[np.float32], paint: style.Dots, colors: Any = None
@@ -105,7 +120,26 @@ class ViserCanvas:
         faces: npt.NDArray[np.uint32],
         paint: style.Fill,
     ) -> None:
+        self._mesh(name, vertices, faces, paint.color, paint.opacity)
+
+    def _mesh(
+        self,
+        name: str,
+        vertices: npt.NDArray[np.float32],
+        faces: npt.NDArray[np.uint32],
+        color: style.RGB,
+        opacity: float | None,
+    ) -> None:
+        """One flat mesh layer, updated in place; ``opacity`` None: opaque.
+
+        three.js draws a see-through double-sided mesh twice (back faces, then front), so a
+        see-through layer has its triangles turned to face up (+z, the top-down camera) and is
+        drawn front side only: one blended pass over its area, not two.
+        """
         h = self.handles.get(name)
+        side: Literal["front", "double"] = "double" if opacity is None else "front"
+        if opacity is not None and faces.shape[0]:
+            faces = _facing_up(vertices, faces)
         if faces.shape[0] == 0:
             # Keep the node (and its compiled material) and just hide it.
             self._empty.add(name)
@@ -119,19 +153,19 @@ class ViserCanvas:
             with self.server.atomic():
                 h.vertices = vertices.astype(np.float32)
                 h.faces = faces.astype(np.uint32)
-                if tuple(h.color) != tuple(paint.color):
-                    h.color = paint.color
-                if h.opacity != paint.opacity:
-                    h.opacity = paint.opacity
+                if tuple(h.color) != tuple(color):
+                    h.color = color
+                if h.opacity != opacity:
+                    h.opacity = opacity
                 h.visible = self._visible_of(name)
             return
         self.handles[name] = self.server.scene.add_mesh_simple(
             f"/{name}",
             vertices,
             faces,
-            color=paint.color,
-            opacity=paint.opacity,
-            side="double",
+            color=color,
+            opacity=opacity,
+            side=side,
             # toon3, not standard: the PBR material with its environment light costs software
             # WebGL (headless chromium, VMs) a full second per frame when it fills the screen.
             material="toon3",
@@ -330,8 +364,8 @@ class ViserCanvas:
 
     def snapshot(self, timeline: Sequence[Mapping[str, Any]] = (), seconds: float = 0.1) -> bytes:
         """The scene as a ``.viser`` file (viser's scene serializer): as it is now, then each
-        frame of ``timeline`` (layer name -> line segments) ``seconds`` apart, which viser's
-        player steps through on its timeline; it ends on the scene as it is now.
+        frame of ``timeline`` (line layer name -> line segments) ``seconds`` apart, which
+        viser's player steps through on its timeline; it ends on the scene as it is now.
 
         The frames are written into the file only, never sent to a tab: each is the update
         message a layer's handle would send (``SceneNodeUpdateMessage``), inserted through the
@@ -340,23 +374,27 @@ class ViserCanvas:
         from viser import _messages
 
         serializer = self.server.get_scene_serializer()
+
+        def insert(name: str, seg: npt.NDArray[np.float32]) -> None:
+            vertices, faces = draw.ribbon_mesh(_in_sight(seg), self._widths[name])
+            if faces.shape[0] == 0:
+                vertices, faces = _EMPTY_VERTICES, _EMPTY_FACES
+            update = {"vertices": vertices, "faces": faces}
+            serializer._insert_message(
+                _messages.SceneNodeUpdateMessage(self.handles[name].name, update)
+            )
+
         if timeline:
-            now: dict[str, Any] = {}
+            now: dict[str, npt.NDArray[np.float32]] = {}
             for frame in timeline:
                 for name, seg in frame.items():
-                    h = self.handles.get(name)
-                    if not isinstance(h, viser.LineSegmentsHandle):
+                    if name not in self.lines or name not in self.handles:
                         continue
-                    now.setdefault(name, np.array(h.points))
-                    pts = np.asarray(seg if len(seg) else draw.EMPTY_SEGMENTS, np.float32)
-                    serializer._insert_message(
-                        _messages.SceneNodeUpdateMessage(h.name, {"points": pts})
-                    )
+                    now.setdefault(name, self.lines[name])
+                    insert(name, seg)
                 serializer.insert_sleep(seconds)
-            for name, pts in now.items():  # the end: the scene as it is
-                serializer._insert_message(
-                    _messages.SceneNodeUpdateMessage(self.handles[name].name, {"points": pts})
-                )
+            for name, seg in now.items():  # the end: the scene as it is
+                insert(name, seg)
         return bytes(serializer.serialize())
 
     def download(self, client_id: int | None, filename: str, content: bytes) -> None:

@@ -2,9 +2,9 @@
 
 Nothing here touches a server. Every function takes plain numpy arrays or shapely geometry
 (what the ``hecmap`` library returns) and gives back the ``(N, 2, 3)`` segment arrays,
-``(N, 3)`` point arrays, ``(V, 3)``/``(F, 3)`` meshes and ``uint8`` colours that viser's
-``add_line_segments``, ``add_point_cloud`` and ``add_mesh_simple`` take, so they can be tested
-without a browser and timed on their own.
+``(N, 3)`` point arrays, ``(V, 3)``/``(F, 3)`` meshes and ``uint8`` colours that the canvas
+(:mod:`app.canvas`) hands to viser (segments as strips: :func:`ribbon_mesh`), so they can be
+tested without a browser and timed on their own.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ __all__ = [
     "polygon_mesh",
     "polyline_segments",
     "ray_ground_point",
+    "ribbon_mesh",
     "ring_segments",
     "ring_vertices",
     "robot_segments",
@@ -91,7 +92,7 @@ def ring_segments(rings: npt.ArrayLike, z: float = 0.0) -> Float32Array:
     """Closed rings (K, n, 2) -> (K*n, 2, 3) segments, each ring joined back to its start.
 
     ``rings`` is what :func:`hecmap.contours.ellipse_rings` returns; the result is one array for
-    one ``add_line_segments`` node, so all K ellipses are drawn (and updated) as one scene node.
+    one line layer (one scene node), so all K ellipses are drawn (and updated) together.
     """
     r = np.asarray(rings, dtype=np.float64)
     if r.ndim != 3 or r.shape[-1] != 2:
@@ -104,6 +105,39 @@ def ring_segments(rings: npt.ArrayLike, z: float = 0.0) -> Float32Array:
     seg[:, :, 1, :2] = np.roll(r, -1, axis=1)
     seg[..., 2] = z
     return seg.reshape(k * n, 2, 3)
+
+
+def ribbon_mesh(
+    segments: npt.ArrayLike, width: float
+) -> tuple[Float32Array, npt.NDArray[np.uint32]]:
+    """Line segments (N, 2, 3) -> a flat mesh drawing each as a ``width`` (m) wide strip:
+    ``(4N, 3)`` vertices and ``(2N, 3)`` triangles, wound counter-clockwise seen from above.
+
+    Each strip runs ``width / 2`` past both ends (square caps), so consecutive segments of a
+    polyline or ring overlap at their joint instead of leaving a notch; a zero-length segment
+    becomes a ``width`` square. Two plain triangles a segment are what software WebGL draws
+    cheaply: viser's own line segments are instanced quads with a ray-distance fragment shader,
+    drawn twice (an opaque core and a blended anti-aliasing fringe).
+    """
+    s = np.asarray(segments, dtype=np.float64).reshape(-1, 2, 3)
+    n = s.shape[0]
+    a, b = s[:, 0, :2], s[:, 1, :2]
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    unit = np.where(length[:, None] > 0, d / np.maximum(length, 1e-300)[:, None], [1.0, 0.0])
+    along = unit * (0.5 * float(width))
+    side = np.column_stack((-along[:, 1], along[:, 0]))  # unit turned left, half a width
+    v = np.empty((n, 4, 3), dtype=np.float32)
+    v[:, 0, :2] = a - along - side
+    v[:, 1, :2] = b + along - side
+    v[:, 2, :2] = b + along + side
+    v[:, 3, :2] = a - along + side
+    v[:, [0, 3], 2] = s[:, :1, 2]  # a's height at a's end, b's at b's
+    v[:, [1, 2], 2] = s[:, 1:, 2]
+    first = 4 * np.arange(n, dtype=np.uint32)[:, None]
+    corners = np.array([0, 1, 2, 0, 2, 3], dtype=np.uint32)  # two triangles sharing 0-2
+    faces = first + corners[None, :]
+    return v.reshape(4 * n, 3), faces.reshape(2 * n, 3)
 
 
 def ring_vertices(k: int, most: int, budget: int, least: int) -> int:
@@ -277,7 +311,7 @@ def grid_segments(
     """Grid lines over ``bounds`` (see :func:`grid_for_bounds`): ``(minor, major)`` segments.
 
     Major lines fall on whole metres (the metre scale), minor lines every ``minor`` metres between
-    them. Each is an (M, 2, 3) array for one ``add_line_segments`` node.
+    them. Each is an (M, 2, 3) array for one line layer.
     """
     (cx, cy), w, h = grid_for_bounds(bounds, margin)
     x0, y0, x1, y1 = cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2

@@ -66,7 +66,7 @@ RGB = tuple[int, int, int]
 
 @dataclass(frozen=True)
 class Lines:
-    """A layer of line segments (one ``add_line_segments`` node)."""
+    """A layer of line segments (one scene node: a mesh of strips ``width`` metres wide)."""
 
     color: RGB
     width: float

@@ -125,14 +125,21 @@ def dismiss_webgl_notice(page: Any) -> None:
 
 
 def open_inspector(
-    browser: Any, port: int, viewport: dict[str, int] | None = None, settle: float = 2.0
+    browser: Any,
+    port: int,
+    viewport: dict[str, int] | None = None,
+    settle: float = 2.0,
+    init_script: str | None = None,
 ) -> Any:
     """A new page on the inspector at ``127.0.0.1:port``, connected and framed.
 
     Waits for the training status line, closes the software-WebGL notice and lets the first
-    frames (scene fade-in, camera framing) pass for ``settle`` seconds.
+    frames (scene fade-in, camera framing) pass for ``settle`` seconds. ``init_script`` runs in
+    the page before viser's own scripts (a benchmark's instruments).
     """
     page = browser.new_page(viewport=viewport or VIEWPORT)
+    if init_script:
+        page.add_init_script(init_script)
     page.goto(f"http://127.0.0.1:{port}")
     wait_text(page, r"^Epoch \d+/\d+", 30)
     time.sleep(settle / 2)

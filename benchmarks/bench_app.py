@@ -104,8 +104,8 @@ def _epoch_table(quick: bool) -> Table:
 
 
 _WATCH = """
-([pattern, drawn]) => {
-  window.__t0 = null; window.__t1 = null; window.__t2 = null;
+([pattern]) => {
+  window.__t0 = null; window.__t1 = null;
   const re = new RegExp(pattern, 'm');
   document.addEventListener('input', () => {
     if (window.__t0 === null) window.__t0 = performance.now();
@@ -113,16 +113,50 @@ _WATCH = """
   const obs = new MutationObserver(() => {
     if (window.__t0 !== null && window.__t1 === null && re.test(document.body.innerText)) {
       window.__t1 = performance.now(); obs.disconnect();
-      if (!drawn) return;
-      // Reading a pixel back waits until the GPU process has drawn what was sent before it.
-      const canvas = document.querySelector('canvas[data-engine]');
-      const gl = canvas && (canvas.getContext('webgl2') || canvas.getContext('webgl'));
-      if (gl) gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
-      window.__t2 = performance.now();
     }
   });
   obs.observe(document.body, {subtree: true, childList: true, characterData: true});
 }
+"""
+
+
+#: Runs in the page before viser (``open_inspector(init_script=...)``): when WebGL is handed a
+#: vertex array of ``window.__want = {n, x, y}`` (its length and first vertex), the frame doing
+#: so is the first to draw it; at the end of that frame a one-pixel read-back waits until the
+#: GPU process has rasterized it, and ``window.__drawn`` is the time then (page clock).
+_DRAWN = """
+(() => {
+  window.__want = null; window.__drawn = null;
+  const hit = (ctx, data) => {
+    const w = window.__want;
+    if (w && w.gl === undefined && data instanceof Float32Array && data.length === w.n
+        && data[0] === w.x && data[1] === w.y) w.gl = ctx;
+  };
+  const getContext = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (type, attrs) {
+    const ctx = getContext.call(this, type, attrs);
+    if (ctx && (type === 'webgl2' || type === 'webgl') && !ctx.__watched) {
+      ctx.__watched = true;
+      const bufferData = ctx.bufferData.bind(ctx), bufferSubData = ctx.bufferSubData.bind(ctx);
+      ctx.bufferData = (t, data, ...rest) => {
+        hit(ctx, data); return bufferData(t, data, ...rest);
+      };
+      ctx.bufferSubData = (t, at, data, ...rest) => {
+        hit(ctx, data); return bufferSubData(t, at, data, ...rest);
+      };
+    }
+    return ctx;
+  };
+  const raf = window.requestAnimationFrame.bind(window);
+  window.requestAnimationFrame = (cb) => raf((t) => {
+    cb(t);
+    const w = window.__want;
+    if (w && w.gl && window.__drawn === null) {
+      w.gl.readPixels(0, 0, 1, 1, w.gl.RGBA, w.gl.UNSIGNED_BYTE, new Uint8Array(4));
+      window.__drawn = performance.now();
+    }
+  });
+})();
 """
 
 
@@ -139,7 +173,7 @@ _FRAMES = """
 def _confidence_to_text_ms(page: Any, value: float, pattern: str) -> float:
     """Type ``value`` into the Confidence number box; milliseconds (page clock) until a panel
     text matches ``pattern`` (NaN if none within 15 s)."""
-    page.evaluate(_WATCH, [pattern, False])
+    page.evaluate(_WATCH, [pattern])
     box = number_box(page, "Confidence")
     box.fill(f"{value:.2f}")
     box.press("Enter")
@@ -611,6 +645,8 @@ def _median_p90(ms: list[float]) -> str:
 
 def _scrub_table(quick: bool, data: Path) -> Table:
     """Epoch shown slider -> that epoch drawn on the page, room and fr079, after training."""
+    from app import draw, style
+    from app.features.replay import epoch_layers
     from app.server import Inspector
 
     moves = 15 if quick else 50
@@ -657,25 +693,33 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     server.append(time.perf_counter() - t0)
 
                 f.replay.show_epoch = timed  # type: ignore[method-assign]
-                page = open_inspector(browser, app.server.get_port())
+                page = open_inspector(browser, app.server.get_port(), init_script=_DRAWN)
                 page.evaluate(_FRAMES)
-                last = f.replay.history[-1].epoch
+                history = f.replay.history
+                last = history[-1].epoch
                 times: list[float] = []
-                drawn: list[float] = []  # to the frame's pixels (a read-back after the text)
+                drawn: list[float] = []  # to the first frame with the epoch's ellipses, rasterized
                 current = last
                 for _ in range(moves):
                     epoch = current
                     while epoch == current:
                         epoch = int(rng.integers(1, last))  # a past epoch (the last is live)
                     current = epoch
-                    page.evaluate(_WATCH, [rf"^Showing epoch {epoch} of {last} ", True])
+                    snap = history[epoch - history[0].epoch]
+                    seg = epoch_layers(snap.nodes, snap.born, f.session.confidence)["ellipses"]
+                    v, _ = draw.ribbon_mesh(seg, style.ELLIPSES.width)  # what the page is sent
+                    page.evaluate(
+                        "([n, x, y]) => { window.__want = {n, x, y}; window.__drawn = null; }",
+                        [int(v.size), float(v[0, 0]), float(v[0, 1])],
+                    )
+                    page.evaluate(_WATCH, [rf"^Showing epoch {epoch} of {last} "])
                     box = number_box(page, "Epoch shown")
                     box.fill(str(epoch))
                     box.press("Enter")
                     end = time.monotonic() + 15
-                    while page.evaluate("() => window.__t2") is None and time.monotonic() < end:
+                    while page.evaluate("() => window.__drawn") is None and time.monotonic() < end:
                         time.sleep(0.005)
-                    t0, t1, t2 = page.evaluate("() => [window.__t0, window.__t1, window.__t2]")
+                    t0, t1, t2 = page.evaluate("() => [window.__t0, window.__t1, window.__drawn]")
                     times.append(math.nan if t0 is None or t1 is None else float(t1 - t0))
                     drawn.append(math.nan if t0 is None or t2 is None else float(t2 - t0))
                 ok = np.array([x for x in times if x == x])
@@ -704,18 +748,19 @@ def _scrub_table(quick: bool, data: Path) -> Table:
         browser.close()
     t.notes += [
         "after 100 epochs of training (default parameters); random past epochs typed into the "
-        "slider's number box; from the box's input event to 'Showing epoch N of 100' in the DOM "
-        "(chromium clock): that epoch's ellipses and births arrive in the same message batch. "
-        "drawn ms: to the end of a one-pixel read-back of the scene's WebGL canvas made as "
-        "the text appears, which returns once the GPU process has drawn the frame. "
+        "slider's number box; median / p90 / max ms: from the box's input event to 'Showing "
+        "epoch N of 100' in the DOM (chromium clock), set when the page applies the message "
+        "batch that also carries the epoch's ellipses and births. drawn ms: to the end of the "
+        "first frame that hands WebGL the epoch's ellipse vertices (found by their length and "
+        "first vertex), after a one-pixel read-back that returns once the GPU process has "
+        "rasterized that frame. viser applies a batch at the start of a frame and React commits "
+        "the new geometry after it, so the frame that applies the batch still draws the old "
+        "map: drawn = waiting for a frame + that frame + the next. "
         "server ms: Replay.show_epoch on the worker (rings built, scene messages queued).",
         "history MB: the replay's kept epochs (means, covariances, counts, births: "
         "Replay.nbytes), the memory scrubbing costs.",
         "page frame ms: the gaps between the page's animation frames over the moves that are "
-        "longer than 20 ms, i.e. frames the software-WebGL scene was redrawn in. A move is "
-        "applied at the start of the next frame, so it waits for a frame in progress: the "
-        "tail of the latency is about one frame. The DOM text is set as that frame's "
-        "commands are issued; chromium's GPU process rasterizes them after it (drawn ms).",
+        "longer than 20 ms, i.e. frames the software-WebGL scene was redrawn in.",
     ]
     return t
 

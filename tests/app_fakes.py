@@ -299,6 +299,8 @@ def drawn(canvas: Any, name: str) -> int:
     h = canvas.handles.get(name)
     if h is None or not h.visible:
         return 0
+    if name in canvas.lines:  # a line layer (a mesh of strips): its segments
+        return int(canvas.lines[name].shape[0])
     if isinstance(h, viser.LineSegmentsHandle):
         pts = np.asarray(h.points)
         return 0 if pts.shape[0] == 1 and pts[0, 0, 2] < -100 else int(pts.shape[0])

@@ -328,7 +328,7 @@ def test_save_png_and_snapshot_download(
     duration, messages = read_viser(snap)
     history = inspector.features.replay.history
     frames = [
-        m["updates"]["points"].size // 6
+        m["updates"]["faces"].size // 6  # two triangles a segment
         for t, m in messages
         if t > 0 and m["type"] == "SceneNodeUpdateMessage" and m["name"] == "/ellipses"
     ]

@@ -70,7 +70,7 @@ def window_of(page: Any) -> tuple[int, int]:
 
 
 def pose_drawn(app: Any) -> np.ndarray:
-    return np.asarray(app.canvas.handles["track_pose"].points).copy()
+    return np.asarray(app.canvas.lines["track_pose"]).copy()
 
 
 def choose(page: Any, label: str, option: str) -> None:

@@ -37,6 +37,37 @@ def test_ring_segments_close_each_ring() -> None:
         draw.ring_segments(np.zeros((3, 2)))
 
 
+def test_ribbon_mesh_draws_each_segment_as_a_strip_facing_up() -> None:
+    """Two triangles a segment, ``width`` wide, running width/2 past both ends (so a ring's
+    joints close), counter-clockwise seen from above, at the segments' heights; a zero-length
+    segment is a square, none gives an empty mesh."""
+    rng = np.random.default_rng(0)
+    seg = rng.uniform(-5, 5, (50, 2, 3)).astype(np.float32)
+    seg[0, 1] = seg[0, 0]  # zero length
+    w = 0.1
+    v, f = draw.ribbon_mesh(seg, w)
+    assert v.shape == (200, 3) and v.dtype == np.float32
+    assert f.shape == (100, 3) and f.dtype == np.uint32 and f.max() == 199
+    tri = v[f].astype(np.float64)
+    cross = np.cross(tri[:, 1, :2] - tri[:, 0, :2], tri[:, 2, :2] - tri[:, 0, :2])
+    assert np.all(cross > 0)  # facing +z, the top-down camera
+    quad = v.reshape(50, 4, 3).astype(np.float64)
+    a, b = seg[:, 0].astype(np.float64), seg[:, 1].astype(np.float64)
+    length = np.hypot(*(b - a)[:, :2].T)
+    np.testing.assert_allclose(np.hypot(*(quad[:, 1] - quad[:, 0])[:, :2].T), length + w, atol=1e-5)
+    np.testing.assert_allclose(np.hypot(*(quad[:, 3] - quad[:, 0])[:, :2].T), w, atol=1e-5)
+    np.testing.assert_allclose(quad[:, [0, 3], 2], a[:, [2, 2]], atol=1e-6)
+    np.testing.assert_allclose(quad[:, [1, 2], 2], b[:, [2, 2]], atol=1e-6)
+    # Each segment's ends lie on its strip's centre line, width/2 inside the caps.
+    mid_start = (quad[:, 0] + quad[:, 3]) / 2
+    mid_end = (quad[:, 1] + quad[:, 2]) / 2
+    along = (mid_end - mid_start)[:, :2] / (length + w)[:, None]
+    np.testing.assert_allclose(mid_start[:, :2] + along * w / 2, a[:, :2], atol=1e-5)
+    np.testing.assert_allclose(mid_end[:, :2] - along * w / 2, b[:, :2], atol=1e-5)
+    v0, f0 = draw.ribbon_mesh(np.zeros((0, 2, 3), np.float32), w)
+    assert v0.shape == (0, 3) and f0.shape == (0, 3)
+
+
 def test_polyline_and_walls() -> None:
     seg = draw.polyline_segments([[0, 0], [1, 0], [1, 2]])
     assert seg.shape == (2, 2, 3)
@@ -860,13 +891,13 @@ def test_snapshot_file_replays_the_training_epoch_by_epoch() -> None:
     duration, messages = read_viser(content)
     assert duration == pytest.approx(SNAPSHOT_SECONDS * len(kept))
     types = {m["type"] for _, m in messages}
-    assert {"LineSegmentsMessage", "PointCloudMessage", "ThemeConfigurationMessage"} <= types
+    assert {"MeshMessage", "PointCloudMessage", "ThemeConfigurationMessage"} <= types
     updates = [
-        (t, m["updates"]["points"].size // 6)  # (N, 2, 3) float32 -> N segments
+        (t, m["updates"]["faces"].size // 6)  # (2N, 3) triangles: N segments drawn as strips
         for t, m in messages
         if m["type"] == "SceneNodeUpdateMessage"
         and m["name"] == "/ellipses"
-        and "points" in m["updates"]
+        and "faces" in m["updates"]
     ]
     # After the scene's own state: one frame per epoch, SNAPSHOT_SECONDS apart, then the end.
     frames = updates[-(len(kept) + 1) :]
