@@ -638,6 +638,133 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     return t
 
 
+#: In a watching tab: every animation frame's time and gap, and each new epoch on the status
+#: line (time, epoch), on the page clock.
+_TAB_WATCH = """
+() => {
+  window.__fr = []; window.__ep = [];
+  let last = performance.now(), el = null, prev = null;
+  const loop = (t) => { window.__fr.push([t, t - last]); last = t; requestAnimationFrame(loop); };
+  requestAnimationFrame(loop);
+  const re = /^Epoch (\\d+)\\//;
+  new MutationObserver(() => {
+    if (!el || !el.isConnected)
+      el = [...document.querySelectorAll('p')].find((p) => re.test(p.textContent)) || null;
+    const m = el && re.exec(el.textContent);
+    if (m && m[1] !== prev) { prev = m[1]; window.__ep.push([performance.now(), +m[1]]); }
+  }).observe(document.body, {subtree: true, childList: true, characterData: true});
+}
+"""
+
+
+def _tab_rates(frames: np.ndarray, epochs: np.ndarray, t0: float, t1: float) -> list[str]:
+    """A watching tab over [t0, t1] ms (page clock): its animation frames per second and
+    longest frame gap (ms), and the epochs per second its status line advanced and the longest
+    time without a new epoch (s)."""
+    f = frames[(frames[:, 0] > t0) & (frames[:, 0] <= t1)]
+    e = epochs[(epochs[:, 0] > t0) & (epochs[:, 0] <= t1)]
+    seconds = (t1 - t0) / 1000.0
+    steps = np.diff(np.concatenate(([t0], e[:, 0], [t1])))
+    prior = epochs[epochs[:, 0] <= t0, 1][-1:]  # the epoch shown at t0, if any
+    advanced = int(np.clip(np.diff(np.concatenate((prior, e[:, 1]))), 0, None).sum())
+    return [
+        f"{seconds:.1f}",
+        f"{len(f) / seconds:.1f}",
+        f"{f[:, 1].max():.0f}" if len(f) else "-",
+        f"{advanced / seconds:.1f}",
+        f"{steps.max() / 1000.0:.2f}",
+    ]
+
+
+def _other_tab_table(quick: bool) -> Table:
+    """Another tab's frame rate while one tab opens a 20 MB log and trains it (issue 16)."""
+    import re
+    import tempfile
+
+    from app.server import Inspector
+    from app.upload import MAX_UPLOAD_BYTES
+
+    t = Table(
+        "Inspector in the browser: another tab while one tab opens a 20 MB log and trains it",
+        ["phase", "seconds", "frames/s", "longest frame ms", "epochs/s shown", "longest s"],
+    )
+    if not CHROMIUM.exists():
+        t.notes.append("skipped: /usr/bin/chromium not found")
+        return t
+    from playwright.sync_api import sync_playwright
+
+    content, laps = lapped_log("floor", MAX_UPLOAD_BYTES)
+    name = f"floor-{laps}-laps.log"
+    app = Inspector("room", port=free_port())
+    f = app.features
+
+    def play(epochs: int) -> None:  # as Reset (with that many epochs), 30 / s and Play do
+        f.training.reset({"epochs": epochs})
+        f.training.set_speed(30.0)
+        f.training.set_playing(True)
+
+    try:
+        with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
+            browser = launch(p)
+            tab = open_inspector(browser, app.server.get_port())  # the one opening the log
+            other = open_inspector(browser, app.server.get_port())
+            lab = tab.locator("label", has_text=re.compile("^Upload does$")).first
+            tab.locator(f"input[id='{lab.get_attribute('for')}']").click()
+            tab.get_by_role("option", name="train a new map from this log", exact=True).click()
+            wait_for(lambda: f.files.upload_action.value.startswith("train"), timeout=5)
+            wait_for(lambda: not f.session.data.explored_pending, timeout=60)
+            path = Path(tmp) / name
+            path.write_bytes(content)
+            other.bring_to_front()  # a tab in the background renders no frames
+            other.evaluate(_TAB_WATCH)
+            app.worker.call(lambda: play(10_000))
+            time.sleep(4.0)
+            t_send = float(other.evaluate("() => performance.now()"))
+            tab.locator("input[type=file]").first.set_input_files(path, timeout=120_000)
+            wait_for(lambda: f.session.data.points.shape[0] > 100_000, timeout=300)
+            wait_text(other, rf"{re.escape(name)} · ", 60)
+            # Shown in the other tab when its epoch counter went back (training reset).
+            seen = np.array(other.evaluate("() => window.__ep"), dtype=float).reshape(-1, 2)
+            back = np.flatnonzero((np.diff(seen[:, 1]) < 0) & (seen[1:, 0] > t_send))
+            t_shown = float(seen[back[0] + 1, 0]) if len(back) else math.nan
+            time.sleep(1.0)
+            t_play = float(other.evaluate("() => performance.now()"))
+            app.worker.call(lambda: play(10_000))  # the new log trained, watched by the tab
+            time.sleep(5.0)
+            t_end = float(other.evaluate("() => performance.now()"))
+            frames = np.array(other.evaluate("() => window.__fr"), dtype=float).reshape(-1, 2)
+            epochs = np.array(other.evaluate("() => window.__ep"), dtype=float).reshape(-1, 2)
+            app.worker.call(lambda: f.training.set_playing(False))
+            n = f.session.data.points.shape[0]
+            t.add("room training (before)", *_tab_rates(frames, epochs, t_send - 3000, t_send))
+            if t_shown == t_shown:
+                t.add(
+                    f"{len(content) / 1e6:.1f} MB log sent, parsed, loaded, shown (room training)",
+                    *_tab_rates(frames, epochs, t_send, t_shown),
+                )
+            else:
+                t.notes.append("the other tab's epoch counter never went back: no log shown")
+            t.add(
+                f"the new log ({n} points) training at 30 / s",
+                *_tab_rates(frames, epochs, t_play, t_end),
+            )
+            browser.close()
+    finally:
+        app.close()
+    t.notes += [
+        "two tabs of one headless chromium on the same inspector; training plays at 30 "
+        "epochs/s (10,000 epochs, so it never ends) while the first tab opens the log with "
+        "'Upload does: train a new map from this log'; the other tab's animation frames "
+        "(requestAnimationFrame; an idle page ticks at 60 / s, a frame the scene is redrawn in "
+        "takes longer) and its status line's epoch counter, on its own clock (the page applies "
+        "every queued message in a frame, so the counter jumps when frames are slow). The "
+        "second row runs from choosing the file to the other tab's epoch counter going back "
+        "(the new log applied and shown there: every tab follows); the third trains the new "
+        "log (214,014 points, one epoch ~0.17 s of CPU: slower than 30 / s by itself).",
+    ]
+    return t
+
+
 def _median_p90(ms: list[float]) -> str:
     a = np.array([x for x in ms if x == x])
     return f"{np.median(a):.0f} / {np.percentile(a, 90):.0f}" if len(a) else "-"
@@ -772,6 +899,7 @@ def run(quick: bool, data: Path) -> list[Table]:
         *_browser_tables(quick),
         _slider_table(quick),
         _open_log_table(quick, data),
+        _other_tab_table(quick),
         _scrub_table(quick, data),
     ]
     for t in tables:
