@@ -41,6 +41,7 @@ __all__ = [
     "launch",
     "number_box",
     "open_inspector",
+    "screen_point",
     "set_number",
     "wait_for",
     "wait_text",
@@ -122,6 +123,29 @@ def dismiss_webgl_notice(page: Any) -> None:
             notice.nth(i).locator(".mantine-Notification-closeButton").click(timeout=2000)
         except Exception:  # cosmetic only: a notice that went away (or moved) is no failure
             pass
+
+
+def screen_point(
+    camera: Any, xy: tuple[float, float], viewport: dict[str, int] = VIEWPORT
+) -> tuple[float, float]:
+    """Pixel of a floor point in a tab's view (a viser ``CameraHandle``): a pinhole camera
+    from its pose."""
+    import math
+
+    import numpy as np
+
+    pos, look = np.asarray(camera.position), np.asarray(camera.look_at)
+    up = np.asarray(camera.up_direction)
+    fwd = (look - pos) / np.linalg.norm(look - pos)
+    right = np.cross(fwd, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, fwd)
+    d = np.array([xy[0], xy[1], 0.0]) - pos
+    zc = d @ fwd
+    t = math.tan(camera.fov / 2.0)
+    nx = (d @ right) / (zc * t * camera.aspect)
+    ny = (d @ true_up) / (zc * t)
+    return (nx + 1.0) / 2.0 * viewport["width"], (1.0 - ny) / 2.0 * viewport["height"]
 
 
 def open_inspector(

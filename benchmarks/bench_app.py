@@ -25,6 +25,7 @@ from benchmarks._browser import (
     launch,
     number_box,
     open_inspector,
+    screen_point,
     set_number,
     wait_for,
     wait_text,
@@ -770,6 +771,52 @@ def _median_p90(ms: list[float]) -> str:
     return f"{np.median(a):.0f} / {np.percentile(a, 90):.0f}" if len(a) else "-"
 
 
+def _select_times(app: Any, page: Any, n: int) -> list[float]:
+    """Click the ``n`` nodes with the most points at their means, one after another: ms (page
+    clock) from the pointerdown to the end of the first frame that hands WebGL the node's
+    highlighted points, rasterized (``page`` opened with ``init_script=_DRAWN``)."""
+    from app import draw, style
+    from app.features.node_info import level_points
+
+    f = app.features
+    s = f.session
+
+    def targets() -> list[tuple[int, tuple[float, float], Any]]:  # what each click will draw
+        levels, level = f.training.shown_levels()
+        nodes, pts = levels[level], s.data.points
+        win = np.asarray(s.model.predict(pts))
+        order = np.argsort(-np.asarray(nodes.counts), kind="stable")[:n]
+        z = style.SELECTED_POINTS.z
+        return [
+            (
+                int(k),
+                (float(nodes.means[k, 0]), float(nodes.means[k, 1])),
+                draw.padded(draw.lift(level_points(levels, level, int(k), pts, win), z)),
+            )
+            for k in order
+        ]
+
+    (client,) = app.server.get_clients().values()
+    out: list[float] = []
+    for k, centre, xyz in app.worker.call(targets):
+        if xyz.shape[0] == 0:
+            continue
+        page.evaluate(
+            "([n, x, y]) => { window.__want = {n, x, y}; window.__drawn = null; }",
+            [int(xyz.size), float(xyz[0, 0]), float(xyz[0, 1])],
+        )
+        page.evaluate(_WATCH_EVENT, [rf"^Node {k} · ", "pointerdown"])
+        page.mouse.click(*screen_point(client.camera, centre))
+        end = time.monotonic() + 15
+        while page.evaluate("() => window.__drawn") is None and time.monotonic() < end:
+            time.sleep(0.005)
+        t0, t2 = page.evaluate("() => [window.__t0, window.__drawn]")
+        out.append(math.nan if t0 is None or t2 is None else float(t2 - t0))
+        time.sleep(0.3)
+    app.worker.call(f.node.clear)
+    return out
+
+
 def _scrub_table(quick: bool, data: Path) -> Table:
     """Epoch shown slider -> that epoch drawn on the page, room and fr079, after training."""
     from app import draw, style
@@ -792,6 +839,8 @@ def _scrub_table(quick: bool, data: Path) -> Table:
             "server ms (median)",
             "page frame ms (median / max)",
             "target",
+            "select -> points drawn ms (median / p90)",
+            "target (select)",
         ],
     )
     if not CHROMIUM.exists():
@@ -852,6 +901,9 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                 ok = np.array([x for x in times if x == x])
                 frames = np.array(page.evaluate("() => window.__frames"), dtype=float)
                 frames = frames[frames > 20.0]  # the rendered ones (an idle tick is ~16 ms)
+                app.worker.call(f.replay.go_live)
+                time.sleep(1.0)
+                selects = _select_times(app, page, 5 if quick else 15)
                 name = "room" if source == "room" else "fr079 (sonar emulated)"
                 t.add(
                     name,
@@ -866,6 +918,8 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     float(np.median(server) * 1000) if server else math.nan,
                     f"{np.median(frames):.0f} / {frames.max():.0f}" if len(frames) else "-",
                     "median < 100 ms",
+                    _median_p90(selects),
+                    "< 100 ms",
                 )
                 if len(ok) < moves:
                     t.notes.append(f"{name}: {moves - len(ok)} moves not drawn within 15 s")
@@ -888,6 +942,9 @@ def _scrub_table(quick: bool, data: Path) -> Table:
         "Replay.nbytes), the memory scrubbing costs.",
         "page frame ms: the gaps between the page's animation frames over the moves that are "
         "longer than 20 ms, i.e. frames the software-WebGL scene was redrawn in.",
+        "select -> points drawn: then, on the live map, the nodes with the most points clicked "
+        "at their means one after another (5; 15 in a full run), from the pointerdown to the "
+        "end of the first frame that hands WebGL the node's highlighted points, rasterized.",
     ]
     return t
 

@@ -9,7 +9,6 @@ inspector (its scene handles and state).
 
 from __future__ import annotations
 
-import math
 import re
 import time
 from collections.abc import Callable, Iterator
@@ -27,6 +26,7 @@ from benchmarks._browser import (
     dismiss_webgl_notice,
     launch,
     open_inspector,
+    screen_point,
     set_number,
     wait_for,
     wait_text,
@@ -86,21 +86,8 @@ def client_of(inspector: Any) -> Any:
 def world_to_screen(
     inspector: Any, xy: tuple[float, float], client: Any = None, viewport: dict[str, int] = VIEWPORT
 ) -> tuple[float, float]:
-    """Pixel of a floor point in a client's view (the first one's by default): a pinhole camera
-    from its pose."""
-    cam = (client or client_of(inspector)).camera
-    pos, look = np.asarray(cam.position), np.asarray(cam.look_at)
-    up = np.asarray(cam.up_direction)
-    fwd = (look - pos) / np.linalg.norm(look - pos)
-    right = np.cross(fwd, up)
-    right /= np.linalg.norm(right)
-    true_up = np.cross(right, fwd)
-    d = np.array([xy[0], xy[1], 0.0]) - pos
-    zc = d @ fwd
-    t = math.tan(cam.fov / 2.0)
-    nx = (d @ right) / (zc * t * cam.aspect)
-    ny = (d @ true_up) / (zc * t)
-    return (nx + 1.0) / 2.0 * viewport["width"], (1.0 - ny) / 2.0 * viewport["height"]
+    """Pixel of a floor point in a client's view (the first one's by default)."""
+    return screen_point((client or client_of(inspector)).camera, xy, viewport)
 
 
 def room_in_view(inspector: Any, client: Any = None, viewport: dict[str, int] = VIEWPORT) -> bool:

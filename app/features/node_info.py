@@ -175,7 +175,7 @@ class NodeInspector:
         show_text(self.text, NO_SELECTION)
         c = self.session.canvas
         c.segments("selected", draw.EMPTY_SEGMENTS, style.SELECTED)
-        c.points("selected_points", np.zeros((0, 3), np.float32), style.SELECTED_POINTS)
+        c.points("selected_points", draw.padded(np.zeros((0, 3))), style.SELECTED_POINTS)
         c.labels("selected_id", [], np.zeros((0, 3), np.float32))
 
     def set_show_ids(self, on: bool) -> None:
@@ -277,7 +277,11 @@ class NodeInspector:
         ring = ellipse_rings(nodes.subset([k]), s.confidence, style.ELLIPSE_VERTICES)
         s.canvas.segments("selected", draw.ring_segments(ring, style.SELECTED.z), style.SELECTED)
         s.canvas.points(
-            "selected_points", draw.lift(mine, style.SELECTED_POINTS.z), style.SELECTED_POINTS
+            # Padded: the page updates the cloud in place instead of building a new one (and
+            # its shader) for each node's number of points.
+            "selected_points",
+            draw.padded(draw.lift(mine, style.SELECTED_POINTS.z)),
+            style.SELECTED_POINTS,
         )
         top = ring[0][np.argmax(ring[0][:, 1])]  # the id just above the contour
         s.canvas.labels(
