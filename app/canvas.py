@@ -73,13 +73,14 @@ class ViserCanvas:
         self._labels: dict[str, list[viser.LabelHandle]] = {}  # label groups, by name
         self._visible: dict[str, bool] = {}  # what the View folder asked for
         self._empty: set[str] = set()  # meshes with nothing to fill: kept, but hidden
+        self._held: set[str] = set()  # layers a feature keeps out of sight for now (hold)
         self._lock = threading.Lock()
         # Per tab: the camera pose this canvas last set, and the window size it was fitted to.
         self._framed: dict[int, tuple[FloatArray, FloatArray, tuple[int, int]]] = {}
 
     # -- layers --------------------------------------------------------------------------------
     def _visible_of(self, name: str) -> bool:
-        return self._visible.get(name, True) and name not in self._empty
+        return self._visible.get(name, True) and name not in self._empty | self._held
 
     def segments(self, name: str, seg: npt.NDArray[np.float32], paint: style.Lines) -> None:
         """Line segments (N, 2, 3) as one flat mesh of ``paint.width`` (m) wide strips
@@ -201,6 +202,16 @@ class ViserCanvas:
         h = self.handles.get(name)
         if h is not None:
             h.visible = self._visible_of(name)
+
+    def hold(self, names: Sequence[str], held: bool) -> None:
+        """Keep layers out of sight (``held``) or let them show again, apart from what the
+        *View* folder asks for (:meth:`show`); a held layer is still updated when drawn."""
+        with self.server.atomic():
+            for name in names:
+                (self._held.add if held else self._held.discard)(name)
+                h = self.handles.get(name)
+                if h is not None and h.visible != self._visible_of(name):
+                    h.visible = self._visible_of(name)
 
     # -- the draggable robot -------------------------------------------------------------------
     def add_robot(self, on_release: Callable[[FloatArray, int | None], None]) -> None:

@@ -923,6 +923,9 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                 )
                 if len(ok) < moves:
                     t.notes.append(f"{name}: {moves - len(ok)} moves not drawn within 15 s")
+                missed = sum(1 for x in selects if x != x)
+                if missed or not selects:
+                    t.notes.append(f"{name}: {missed} of {len(selects)} clicks not drawn in 15 s")
                 page.close()
             finally:
                 app.close()

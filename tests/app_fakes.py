@@ -206,6 +206,7 @@ class Recorder:
         self.nodes: dict[str, Any] = {}
         self.paints: dict[str, Any] = {}
         self.visible: dict[str, bool] = {}
+        self.held: dict[str, bool] = {}
         self.notes: list[tuple[str, str, int | None, bool]] = []
         self.downloads: list[tuple[int | None, str, bytes]] = []
         self.robot_pose: Any = None
@@ -230,6 +231,10 @@ class Recorder:
 
     def show(self, name: str, visible: bool) -> None:
         self.visible[name] = visible
+
+    def hold(self, names: Any, held: bool) -> None:
+        for name in names:
+            self.held[name] = held
 
     def frame(self, bounds: Any) -> None:
         self.bounds = bounds

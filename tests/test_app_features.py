@@ -17,6 +17,7 @@ from app_fakes import FakeGui, Recorder, built, model_refuses, run_now
 
 from app import style
 from app.features import Features
+from app.features.replay import LIVE_ONLY
 from app.features.training import FINISHED_HINT, PARAMETERS
 from app.session import Session
 from hecmap.nodes import Nodes
@@ -317,9 +318,12 @@ def test_replay_slider_draws_any_past_epoch_and_live_returns() -> None:
     assert np.ptp(rec.nodes["ellipses"][..., 0]) > 0
     assert r.text.content.startswith("Showing epoch **5** of 30")
     np.testing.assert_array_equal(r.history[4].nodes.means, fifth.means)
+    # The live map's path polygons and path are kept out of sight while epoch 5 is shown.
+    assert all(rec.held[name] for name in LIVE_ONLY)
     live = f.session.n_nodes
     gui["Live"].click()
     assert r.shown is None and rec.count("ellipses") == 32 * live
+    assert not any(rec.held[name] for name in LIVE_ONLY)
     assert r.text.content.startswith("Live: epoch 30 · 30 epochs kept")
     assert 0 < r.nbytes < 30 * 56 * max(s.means.shape[0] for s in seen) + 30 * 8 * 64
     # Scrubbing pauses training; the next epoch brings the live map back.

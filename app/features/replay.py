@@ -3,8 +3,8 @@
 Every epoch's map is kept as the model reported it (:class:`~hecmap.model.EpochStats`: means,
 covariances, counts, the daughters born, how many nodes were pruned). The *Epoch shown* slider
 draws any of them in place of the current map's ellipses, with that epoch's births ringed;
-moving it pauses training. *Live* (or the slider at its right end, or the next epoch) shows the
-current map again.
+moving it pauses training and hides the live map's path polygons and path meanwhile. *Live*
+(or the slider at its right end, or the next epoch) shows the current map again.
 
 Memory: an epoch costs ``K × 56`` bytes (2 + 4 floats and one count per node), more once it
 has been drawn (its axes and whiteners are kept with it; :attr:`Replay.nbytes` counts them);
@@ -26,6 +26,7 @@ from app.session import MapChange, Post, Session, client_of, show_text
 from hecmap.nodes import Nodes
 
 __all__ = [
+    "LIVE_ONLY",
     "MAX_EPOCHS",
     "SNAPSHOT_EPOCHS",
     "SNAPSHOT_SECONDS",
@@ -36,6 +37,10 @@ __all__ = [
 
 #: The most epochs kept for replay.
 MAX_EPOCHS = 2000
+#: The live map's layers hidden while a past epoch is shown: its path polygons and path belong
+#: to the current map, not to that epoch (and the see-through polygons are the costliest fill
+#: of a frame in software WebGL).
+LIVE_ONLY = ("polygons", "path")
 #: A saved snapshot replays at most this many epochs (evenly spread), this long each (s).
 SNAPSHOT_EPOCHS = 200
 SNAPSHOT_SECONDS = 0.1
@@ -116,6 +121,7 @@ class Replay:
             self.training.set_playing(False)
         snap = self.history[epoch - first]
         self.shown = epoch
+        self.session.canvas.hold(LIVE_ONLY, True)
         self._draw(snap.nodes, snap.born)
         show_text(
             self.text,
@@ -127,6 +133,7 @@ class Replay:
         """Show the current map again."""
         was = self.shown
         self.shown = None
+        self.session.canvas.hold(LIVE_ONLY, False)
         if was is not None:
             # The live map at the level of detail the *Detail level* slider picks (not level 0),
             # without the past epoch's birth rings.
@@ -151,8 +158,10 @@ class Replay:
     def _on_map(self, change: MapChange) -> None:
         if change.kind == "cleared":
             self.history, self.shown = [], None
+            self.session.canvas.hold(LIVE_ONLY, False)
         elif self.shown is not None and change.kind == "epoch":
             self.shown = None  # training moved on: the live map is drawn again
+            self.session.canvas.hold(LIVE_ONLY, False)
         if self.history:
             self.slider.max = max(self.history[-1].epoch, 1)
             self.slider.min = self.history[0].epoch
