@@ -41,6 +41,7 @@ __all__ = [
     "launch",
     "number_box",
     "open_inspector",
+    "screen_point",
     "set_number",
     "wait_for",
     "wait_text",
@@ -124,15 +125,45 @@ def dismiss_webgl_notice(page: Any) -> None:
             pass
 
 
+def screen_point(
+    camera: Any, xy: tuple[float, float], viewport: dict[str, int] = VIEWPORT
+) -> tuple[float, float]:
+    """Pixel of a floor point in a tab's view (a viser ``CameraHandle``): a pinhole camera
+    from its pose."""
+    import math
+
+    import numpy as np
+
+    pos, look = np.asarray(camera.position), np.asarray(camera.look_at)
+    up = np.asarray(camera.up_direction)
+    fwd = (look - pos) / np.linalg.norm(look - pos)
+    right = np.cross(fwd, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, fwd)
+    d = np.array([xy[0], xy[1], 0.0]) - pos
+    zc = d @ fwd
+    t = math.tan(camera.fov / 2.0)
+    nx = (d @ right) / (zc * t * camera.aspect)
+    ny = (d @ true_up) / (zc * t)
+    return (nx + 1.0) / 2.0 * viewport["width"], (1.0 - ny) / 2.0 * viewport["height"]
+
+
 def open_inspector(
-    browser: Any, port: int, viewport: dict[str, int] | None = None, settle: float = 2.0
+    browser: Any,
+    port: int,
+    viewport: dict[str, int] | None = None,
+    settle: float = 2.0,
+    init_script: str | None = None,
 ) -> Any:
     """A new page on the inspector at ``127.0.0.1:port``, connected and framed.
 
     Waits for the training status line, closes the software-WebGL notice and lets the first
-    frames (scene fade-in, camera framing) pass for ``settle`` seconds.
+    frames (scene fade-in, camera framing) pass for ``settle`` seconds. ``init_script`` runs in
+    the page before viser's own scripts (a benchmark's instruments).
     """
     page = browser.new_page(viewport=viewport or VIEWPORT)
+    if init_script:
+        page.add_init_script(init_script)
     page.goto(f"http://127.0.0.1:{port}")
     wait_text(page, r"^Epoch \d+/\d+", 30)
     time.sleep(settle / 2)

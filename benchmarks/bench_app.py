@@ -25,6 +25,7 @@ from benchmarks._browser import (
     launch,
     number_box,
     open_inspector,
+    screen_point,
     set_number,
     wait_for,
     wait_text,
@@ -104,8 +105,8 @@ def _epoch_table(quick: bool) -> Table:
 
 
 _WATCH = """
-([pattern, drawn]) => {
-  window.__t0 = null; window.__t1 = null; window.__t2 = null;
+([pattern]) => {
+  window.__t0 = null; window.__t1 = null;
   const re = new RegExp(pattern, 'm');
   document.addEventListener('input', () => {
     if (window.__t0 === null) window.__t0 = performance.now();
@@ -113,16 +114,50 @@ _WATCH = """
   const obs = new MutationObserver(() => {
     if (window.__t0 !== null && window.__t1 === null && re.test(document.body.innerText)) {
       window.__t1 = performance.now(); obs.disconnect();
-      if (!drawn) return;
-      // Reading a pixel back waits until the GPU process has drawn what was sent before it.
-      const canvas = document.querySelector('canvas[data-engine]');
-      const gl = canvas && (canvas.getContext('webgl2') || canvas.getContext('webgl'));
-      if (gl) gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
-      window.__t2 = performance.now();
     }
   });
   obs.observe(document.body, {subtree: true, childList: true, characterData: true});
 }
+"""
+
+
+#: Runs in the page before viser (``open_inspector(init_script=...)``): when WebGL is handed a
+#: vertex array of ``window.__want = {n, x, y}`` (its length and first vertex), the frame doing
+#: so is the first to draw it; at the end of that frame a one-pixel read-back waits until the
+#: GPU process has rasterized it, and ``window.__drawn`` is the time then (page clock).
+_DRAWN = """
+(() => {
+  window.__want = null; window.__drawn = null;
+  const hit = (ctx, data) => {
+    const w = window.__want;
+    if (w && w.gl === undefined && data instanceof Float32Array && data.length === w.n
+        && data[0] === w.x && data[1] === w.y) w.gl = ctx;
+  };
+  const getContext = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (type, attrs) {
+    const ctx = getContext.call(this, type, attrs);
+    if (ctx && (type === 'webgl2' || type === 'webgl') && !ctx.__watched) {
+      ctx.__watched = true;
+      const bufferData = ctx.bufferData.bind(ctx), bufferSubData = ctx.bufferSubData.bind(ctx);
+      ctx.bufferData = (t, data, ...rest) => {
+        hit(ctx, data); return bufferData(t, data, ...rest);
+      };
+      ctx.bufferSubData = (t, at, data, ...rest) => {
+        hit(ctx, data); return bufferSubData(t, at, data, ...rest);
+      };
+    }
+    return ctx;
+  };
+  const raf = window.requestAnimationFrame.bind(window);
+  window.requestAnimationFrame = (cb) => raf((t) => {
+    cb(t);
+    const w = window.__want;
+    if (w && w.gl && window.__drawn === null) {
+      w.gl.readPixels(0, 0, 1, 1, w.gl.RGBA, w.gl.UNSIGNED_BYTE, new Uint8Array(4));
+      window.__drawn = performance.now();
+    }
+  });
+})();
 """
 
 
@@ -139,7 +174,7 @@ _FRAMES = """
 def _confidence_to_text_ms(page: Any, value: float, pattern: str) -> float:
     """Type ``value`` into the Confidence number box; milliseconds (page clock) until a panel
     text matches ``pattern`` (NaN if none within 15 s)."""
-    page.evaluate(_WATCH, [pattern, False])
+    page.evaluate(_WATCH, [pattern])
     box = number_box(page, "Confidence")
     box.fill(f"{value:.2f}")
     box.press("Enter")
@@ -604,13 +639,188 @@ def _open_log_table(quick: bool, data: Path) -> Table:
     return t
 
 
+#: In a watching tab: every animation frame's time and gap, and each new epoch on the status
+#: line (time, epoch), on the page clock.
+_TAB_WATCH = """
+() => {
+  window.__fr = []; window.__ep = [];
+  let last = performance.now(), el = null, prev = null;
+  const loop = (t) => { window.__fr.push([t, t - last]); last = t; requestAnimationFrame(loop); };
+  requestAnimationFrame(loop);
+  const re = /^Epoch (\\d+)\\//;
+  new MutationObserver(() => {
+    if (!el || !el.isConnected)
+      el = [...document.querySelectorAll('p')].find((p) => re.test(p.textContent)) || null;
+    const m = el && re.exec(el.textContent);
+    if (m && m[1] !== prev) { prev = m[1]; window.__ep.push([performance.now(), +m[1]]); }
+  }).observe(document.body, {subtree: true, childList: true, characterData: true});
+}
+"""
+
+
+def _tab_rates(frames: np.ndarray, epochs: np.ndarray, t0: float, t1: float) -> list[str]:
+    """A watching tab over [t0, t1] ms (page clock): its animation frames per second and
+    longest frame gap (ms), and the epochs per second its status line advanced and the longest
+    time without a new epoch (s)."""
+    f = frames[(frames[:, 0] > t0) & (frames[:, 0] <= t1)]
+    e = epochs[(epochs[:, 0] > t0) & (epochs[:, 0] <= t1)]
+    seconds = (t1 - t0) / 1000.0
+    steps = np.diff(np.concatenate(([t0], e[:, 0], [t1])))
+    prior = epochs[epochs[:, 0] <= t0, 1][-1:]  # the epoch shown at t0, if any
+    advanced = int(np.clip(np.diff(np.concatenate((prior, e[:, 1]))), 0, None).sum())
+    return [
+        f"{seconds:.1f}",
+        f"{len(f) / seconds:.1f}",
+        f"{f[:, 1].max():.0f}" if len(f) else "-",
+        f"{advanced / seconds:.1f}",
+        f"{steps.max() / 1000.0:.2f}",
+    ]
+
+
+def _other_tab_table(quick: bool) -> Table:
+    """Another tab's frame rate while one tab opens a 20 MB log and trains it (issue 16)."""
+    import re
+    import tempfile
+
+    from app.server import Inspector
+    from app.upload import MAX_UPLOAD_BYTES
+
+    t = Table(
+        "Inspector in the browser: another tab while one tab opens a 20 MB log and trains it",
+        ["phase", "seconds", "frames/s", "longest frame ms", "epochs/s shown", "longest s"],
+    )
+    if not CHROMIUM.exists():
+        t.notes.append("skipped: /usr/bin/chromium not found")
+        return t
+    from playwright.sync_api import sync_playwright
+
+    content, laps = lapped_log("floor", MAX_UPLOAD_BYTES)
+    name = f"floor-{laps}-laps.log"
+    app = Inspector("room", port=free_port())
+    f = app.features
+
+    def play(epochs: int) -> None:  # as Reset (with that many epochs), 30 / s and Play do
+        f.training.reset({"epochs": epochs})
+        f.training.set_speed(30.0)
+        f.training.set_playing(True)
+
+    try:
+        with tempfile.TemporaryDirectory() as tmp, sync_playwright() as p:
+            browser = launch(p)
+            tab = open_inspector(browser, app.server.get_port())  # the one opening the log
+            other = open_inspector(browser, app.server.get_port())
+            lab = tab.locator("label", has_text=re.compile("^Upload does$")).first
+            tab.locator(f"input[id='{lab.get_attribute('for')}']").click()
+            tab.get_by_role("option", name="train a new map from this log", exact=True).click()
+            wait_for(lambda: f.files.upload_action.value.startswith("train"), timeout=5)
+            wait_for(lambda: not f.session.data.explored_pending, timeout=60)
+            path = Path(tmp) / name
+            path.write_bytes(content)
+            other.bring_to_front()  # a tab in the background renders no frames
+            other.evaluate(_TAB_WATCH)
+            app.worker.call(lambda: play(10_000))
+            time.sleep(4.0)
+            t_send = float(other.evaluate("() => performance.now()"))
+            tab.locator("input[type=file]").first.set_input_files(path, timeout=120_000)
+            wait_for(lambda: f.session.data.points.shape[0] > 100_000, timeout=300)
+            wait_text(other, rf"{re.escape(name)} · ", 60)
+            # Shown in the other tab when its epoch counter went back (training reset).
+            seen = np.array(other.evaluate("() => window.__ep"), dtype=float).reshape(-1, 2)
+            back = np.flatnonzero((np.diff(seen[:, 1]) < 0) & (seen[1:, 0] > t_send))
+            t_shown = float(seen[back[0] + 1, 0]) if len(back) else math.nan
+            time.sleep(1.0)
+            t_play = float(other.evaluate("() => performance.now()"))
+            app.worker.call(lambda: play(10_000))  # the new log trained, watched by the tab
+            time.sleep(5.0)
+            t_end = float(other.evaluate("() => performance.now()"))
+            frames = np.array(other.evaluate("() => window.__fr"), dtype=float).reshape(-1, 2)
+            epochs = np.array(other.evaluate("() => window.__ep"), dtype=float).reshape(-1, 2)
+            app.worker.call(lambda: f.training.set_playing(False))
+            n = f.session.data.points.shape[0]
+            t.add("room training (before)", *_tab_rates(frames, epochs, t_send - 3000, t_send))
+            if t_shown == t_shown:
+                t.add(
+                    f"{len(content) / 1e6:.1f} MB log sent, parsed, loaded, shown (room training)",
+                    *_tab_rates(frames, epochs, t_send, t_shown),
+                )
+            else:
+                t.notes.append("the other tab's epoch counter never went back: no log shown")
+            t.add(
+                f"the new log ({n} points) training at 30 / s",
+                *_tab_rates(frames, epochs, t_play, t_end),
+            )
+            browser.close()
+    finally:
+        app.close()
+    t.notes += [
+        "two tabs of one headless chromium on the same inspector; training plays at 30 "
+        "epochs/s (10,000 epochs, so it never ends) while the first tab opens the log with "
+        "'Upload does: train a new map from this log'; the other tab's animation frames "
+        "(requestAnimationFrame; an idle page ticks at 60 / s, a frame the scene is redrawn in "
+        "takes longer) and its status line's epoch counter, on its own clock (the page applies "
+        "every queued message in a frame, so the counter jumps when frames are slow). The "
+        "second row runs from choosing the file to the other tab's epoch counter going back "
+        "(the new log applied and shown there: every tab follows); the third trains the new "
+        "log (214,014 points, one epoch ~0.17 s of CPU: slower than 30 / s by itself).",
+    ]
+    return t
+
+
 def _median_p90(ms: list[float]) -> str:
     a = np.array([x for x in ms if x == x])
     return f"{np.median(a):.0f} / {np.percentile(a, 90):.0f}" if len(a) else "-"
 
 
+def _select_times(app: Any, page: Any, n: int) -> list[float]:
+    """Click the ``n`` nodes with the most points at their means, one after another: ms (page
+    clock) from the pointerdown to the end of the first frame that hands WebGL the node's
+    highlighted points, rasterized (``page`` opened with ``init_script=_DRAWN``)."""
+    from app import draw, style
+    from app.features.node_info import level_points
+
+    f = app.features
+    s = f.session
+
+    def targets() -> list[tuple[int, tuple[float, float], Any]]:  # what each click will draw
+        levels, level = f.training.shown_levels()
+        nodes, pts = levels[level], s.data.points
+        win = np.asarray(s.model.predict(pts))
+        order = np.argsort(-np.asarray(nodes.counts), kind="stable")[:n]
+        z = style.SELECTED_POINTS.z
+        return [
+            (
+                int(k),
+                (float(nodes.means[k, 0]), float(nodes.means[k, 1])),
+                draw.padded(draw.lift(level_points(levels, level, int(k), pts, win), z)),
+            )
+            for k in order
+        ]
+
+    (client,) = app.server.get_clients().values()
+    out: list[float] = []
+    for k, centre, xyz in app.worker.call(targets):
+        if xyz.shape[0] == 0:
+            continue
+        page.evaluate(
+            "([n, x, y]) => { window.__want = {n, x, y}; window.__drawn = null; }",
+            [int(xyz.size), float(xyz[0, 0]), float(xyz[0, 1])],
+        )
+        page.evaluate(_WATCH_EVENT, [rf"^Node {k} · ", "pointerdown"])
+        page.mouse.click(*screen_point(client.camera, centre))
+        end = time.monotonic() + 15
+        while page.evaluate("() => window.__drawn") is None and time.monotonic() < end:
+            time.sleep(0.005)
+        t0, t2 = page.evaluate("() => [window.__t0, window.__drawn]")
+        out.append(math.nan if t0 is None or t2 is None else float(t2 - t0))
+        time.sleep(0.3)
+    app.worker.call(f.node.clear)
+    return out
+
+
 def _scrub_table(quick: bool, data: Path) -> Table:
     """Epoch shown slider -> that epoch drawn on the page, room and fr079, after training."""
+    from app import draw, style
+    from app.features.replay import epoch_layers
     from app.server import Inspector
 
     moves = 15 if quick else 50
@@ -629,6 +839,8 @@ def _scrub_table(quick: bool, data: Path) -> Table:
             "server ms (median)",
             "page frame ms (median / max)",
             "target",
+            "select -> points drawn ms (median / p90)",
+            "target (select)",
         ],
     )
     if not CHROMIUM.exists():
@@ -657,30 +869,41 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     server.append(time.perf_counter() - t0)
 
                 f.replay.show_epoch = timed  # type: ignore[method-assign]
-                page = open_inspector(browser, app.server.get_port())
+                page = open_inspector(browser, app.server.get_port(), init_script=_DRAWN)
                 page.evaluate(_FRAMES)
-                last = f.replay.history[-1].epoch
+                history = f.replay.history
+                last = history[-1].epoch
                 times: list[float] = []
-                drawn: list[float] = []  # to the frame's pixels (a read-back after the text)
+                drawn: list[float] = []  # to the first frame with the epoch's ellipses, rasterized
                 current = last
                 for _ in range(moves):
                     epoch = current
                     while epoch == current:
                         epoch = int(rng.integers(1, last))  # a past epoch (the last is live)
                     current = epoch
-                    page.evaluate(_WATCH, [rf"^Showing epoch {epoch} of {last} ", True])
+                    snap = history[epoch - history[0].epoch]
+                    seg = epoch_layers(snap.nodes, snap.born, f.session.confidence)["ellipses"]
+                    v, _ = draw.ribbon_mesh(seg, style.ELLIPSES.width)  # what the page is sent
+                    page.evaluate(
+                        "([n, x, y]) => { window.__want = {n, x, y}; window.__drawn = null; }",
+                        [int(v.size), float(v[0, 0]), float(v[0, 1])],
+                    )
+                    page.evaluate(_WATCH, [rf"^Showing epoch {epoch} of {last} "])
                     box = number_box(page, "Epoch shown")
                     box.fill(str(epoch))
                     box.press("Enter")
                     end = time.monotonic() + 15
-                    while page.evaluate("() => window.__t2") is None and time.monotonic() < end:
+                    while page.evaluate("() => window.__drawn") is None and time.monotonic() < end:
                         time.sleep(0.005)
-                    t0, t1, t2 = page.evaluate("() => [window.__t0, window.__t1, window.__t2]")
+                    t0, t1, t2 = page.evaluate("() => [window.__t0, window.__t1, window.__drawn]")
                     times.append(math.nan if t0 is None or t1 is None else float(t1 - t0))
                     drawn.append(math.nan if t0 is None or t2 is None else float(t2 - t0))
                 ok = np.array([x for x in times if x == x])
                 frames = np.array(page.evaluate("() => window.__frames"), dtype=float)
                 frames = frames[frames > 20.0]  # the rendered ones (an idle tick is ~16 ms)
+                app.worker.call(f.replay.go_live)
+                time.sleep(1.0)
+                selects = _select_times(app, page, 5 if quick else 15)
                 name = "room" if source == "room" else "fr079 (sonar emulated)"
                 t.add(
                     name,
@@ -695,27 +918,36 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     float(np.median(server) * 1000) if server else math.nan,
                     f"{np.median(frames):.0f} / {frames.max():.0f}" if len(frames) else "-",
                     "median < 100 ms",
+                    _median_p90(selects),
+                    "< 100 ms",
                 )
                 if len(ok) < moves:
                     t.notes.append(f"{name}: {moves - len(ok)} moves not drawn within 15 s")
+                missed = sum(1 for x in selects if x != x)
+                if missed or not selects:
+                    t.notes.append(f"{name}: {missed} of {len(selects)} clicks not drawn in 15 s")
                 page.close()
             finally:
                 app.close()
         browser.close()
     t.notes += [
         "after 100 epochs of training (default parameters); random past epochs typed into the "
-        "slider's number box; from the box's input event to 'Showing epoch N of 100' in the DOM "
-        "(chromium clock): that epoch's ellipses and births arrive in the same message batch. "
-        "drawn ms: to the end of a one-pixel read-back of the scene's WebGL canvas made as "
-        "the text appears, which returns once the GPU process has drawn the frame. "
+        "slider's number box; median / p90 / max ms: from the box's input event to 'Showing "
+        "epoch N of 100' in the DOM (chromium clock), set when the page applies the message "
+        "batch that also carries the epoch's ellipses and births. drawn ms: to the end of the "
+        "first frame that hands WebGL the epoch's ellipse vertices (found by their length and "
+        "first vertex), after a one-pixel read-back that returns once the GPU process has "
+        "rasterized that frame. viser applies a batch at the start of a frame and React commits "
+        "the new geometry after it, so the frame that applies the batch still draws the old "
+        "map: drawn = waiting for a frame + that frame + the next. "
         "server ms: Replay.show_epoch on the worker (rings built, scene messages queued).",
         "history MB: the replay's kept epochs (means, covariances, counts, births: "
         "Replay.nbytes), the memory scrubbing costs.",
         "page frame ms: the gaps between the page's animation frames over the moves that are "
-        "longer than 20 ms, i.e. frames the software-WebGL scene was redrawn in. A move is "
-        "applied at the start of the next frame, so it waits for a frame in progress: the "
-        "tail of the latency is about one frame. The DOM text is set as that frame's "
-        "commands are issued; chromium's GPU process rasterizes them after it (drawn ms).",
+        "longer than 20 ms, i.e. frames the software-WebGL scene was redrawn in.",
+        "select -> points drawn: then, on the live map, the nodes with the most points clicked "
+        "at their means one after another (5; 15 in a full run), from the pointerdown to the "
+        "end of the first frame that hands WebGL the node's highlighted points, rasterized.",
     ]
     return t
 
@@ -727,6 +959,7 @@ def run(quick: bool, data: Path) -> list[Table]:
         *_browser_tables(quick),
         _slider_table(quick),
         _open_log_table(quick, data),
+        _other_tab_table(quick),
         _scrub_table(quick, data),
     ]
     for t in tables:
