@@ -31,7 +31,9 @@ loop over readings.
 A map fitted on carved returns expects carved scans: :func:`carved_scan` carves a window of
 readings against its own fans, or, placed at a pose, against a map's explored space, and
 :func:`localize_window` climbs with both in turn. A scan left on the axis lies ~0.1 m in front
-of such a map's walls (measured in ``benchmarks/bench_arcs.py``).
+of such a map's walls (measured in ``benchmarks/bench_arcs.py``). Such a map records it
+(:func:`fitted_on_carved`), and the tracker (:mod:`hecmap.tracking`) then carves each window
+against its own fans.
 
 Arcs are 2-D sensing: a cone in the plane and its circular arc. A 3-D sonar would carve
 spherical caps against a swept volume; nothing here generalizes to ``d`` dimensions, and
@@ -62,6 +64,7 @@ __all__ = [
     "carved_log",
     "carved_points",
     "carved_scan",
+    "fitted_on_carved",
     "localize_window",
 ]
 
@@ -77,6 +80,16 @@ SAMPLES = 13
 TOLERANCE = 0.02
 #: Arc samples measured per batch (their shapely points take ~100 bytes each).
 CHUNK = 1 << 18
+#: The attribute a model fitted on carved returns carries, set to ``"carved"``
+#: (``hecmap train --carve`` sets it; a map file keeps it, beside its ``extra.returns`` note).
+RETURNS = "returns_"
+
+
+def fitted_on_carved(map: Any) -> bool:
+    """Whether ``map`` records that it was fitted on carved returns (its ``returns_`` is
+    ``"carved"``). Maps without the record (``Nodes``, grids, point maps, scorers, files
+    written before the record) are axis maps: they expect returns on the beam axis."""
+    return getattr(map, RETURNS, None) == "carved"
 
 
 def arc_depths(

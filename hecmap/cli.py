@@ -553,10 +553,13 @@ def _add_localize(sub: argparse._SubParsersAction) -> None:
 
 def _carved_map(path: str) -> bool:
     """Whether the map file at ``path`` was fitted on carved returns (``hecmap train --carve``
-    writes ``extra.returns``); False for files without the note."""
+    writes ``extra.returns`` and the model's ``returns_``, which ``track --out-map`` keeps);
+    False for files without either note."""
     from hecmap.io.mapfile import read_header
 
-    return bool(read_header(path).get("extra", {}).get("returns") == "carved")
+    head = read_header(path)
+    notes = (head.get("extra", {}).get("returns"), head.get("attributes", {}).get("returns_"))
+    return "carved" in notes
 
 
 def _run_localize(args: argparse.Namespace) -> int:
@@ -665,7 +668,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="place each wide-beam sonar return on its arc where the other readings leave its "
         "echo possible (hecmap.arcs), not on the beam axis: wall nodes on the walls (the map "
-        "file says so; `hecmap localize` then carves its scans too, `hecmap track` does not)",
+        "file says so; `hecmap localize` and `hecmap track` then carve their scans too)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
@@ -798,6 +801,10 @@ def _run_train(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     attach(model, log)  # the explored space, from the same log
+    if carve:  # the model says so (hecmap.arcs.fitted_on_carved): the tracker carves its windows
+        from hecmap.arcs import RETURNS
+
+        setattr(model, RETURNS, "carved")
     loglik = heldout_loglik(model, heldout) if heldout.shape[0] else None
     if loglik is not None and not math.isfinite(loglik):  # JSON has no -inf; report "none"
         loglik = None
@@ -1295,23 +1302,6 @@ def _add_track(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_track)
 
 
-def _warn_if_carved(path: str) -> None:
-    """A map of carved returns does not expect the tracker's windows, which are on the axis."""
-    from hecmap.errors import HecmapError
-
-    try:
-        carved = _carved_map(path)
-    except (HecmapError, OSError):  # load_map reports a bad map file, in its words
-        return
-    if carved:
-        _say(
-            f"hecmap: warning: {path} was fitted on carved returns (train --carve); the "
-            "tracker matches its windows' returns on the beam axis, which such a map does not "
-            "expect (README, Q4: 'Arc carving')",
-            file=sys.stderr,
-        )
-
-
 def _run_track(args: argparse.Namespace) -> int:
     import math
 
@@ -1330,16 +1320,22 @@ def _run_track(args: argparse.Namespace) -> int:
         {"MAP": _input_files(args.map), "LOG": _input_files(args.log, _bundled_log)},
         {"--tum": args.tum, "--out-map": args.out_map},
     )
-    _warn_if_carved(args.map)
     model = load_map(args.map)
+    if _carved_map(args.map):  # also a file written before the model kept the note
+        from hecmap.arcs import RETURNS
+
+        setattr(model, RETURNS, "carved")  # the tracker then carves its windows (hecmap.arcs)
     log = load_log(args.log, **_topics(args))
     run = track(model, log, start=start, window=args.window, update=args.update, learn=args.learn)
     if args.tum is not None:
         write_tum(args.tum, run.times, run.poses, comment=f"hecmap track {args.map} {args.log}")
     if args.update and run.model is not None:
         save_map(run.model, args.out_map, source=log.source or str(args.log))
+    from hecmap.arcs import fitted_on_carved
+
+    returns = "carved" if fitted_on_carved(model) else "axis"  # how the windows were placed
     if args.json:
-        _print_json(run.to_dict())
+        _print_json({**run.to_dict(), "returns": returns})
         return 0
     n = len(run.windows)
     matched = int(run.matched.sum())
@@ -1347,6 +1343,7 @@ def _run_track(args: argparse.Namespace) -> int:
     _say(
         f"{n} windows of {run.window} readings, {matched} matched ({share}), "
         f"{run.seconds:.2f} s ({run.windows_per_second:.1f} windows/s)"
+        + ("; returns carved on their arcs, as the map's were" if returns == "carved" else "")
     )
     _say(f"{'window':>6} {'t (s)':>9} {'x (m)':>9} {'y (m)':>9} {'theta':>8} {'conf':>5} "
          f"{'points':>6} {'novel':>5}  status")  # fmt: skip

@@ -9,6 +9,8 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    reference; with the reference in the middle the bend is symmetric and the climbed pose is
    that reading's (with the last reading as reference, the 2°/m drift of the benchmark left a
    steady 3-7° heading error on fr079 that the next prediction carried on).
+   On a map fitted on carved returns (``carve``) each return is placed on its arc against the
+   window's own fans (:func:`hecmap.arcs.carved_points`), where the map's own returns were.
 2. **Predict.** The pose of the reference is the previous estimate composed with the odometry
    increment since the previous reference (:func:`hecmap.se2.between` /
    :func:`~hecmap.se2.compose`); the first window starts from ``start`` (default: the log's first
@@ -74,6 +76,7 @@ import numpy.typing as npt
 from scipy.stats import chi2
 
 from hecmap import odometry, se2
+from hecmap.arcs import carved_points, fitted_on_carved
 from hecmap.changes import Change, ChangeDetector
 from hecmap.localize import Climb, explained_share, global_localize, localize, make_scorer
 from hecmap.log import SonarLog, reading_points
@@ -427,6 +430,12 @@ class Tracker:
         :data:`~hecmap.mapping.KNOWN_REACH` of a modelled surface or a learned return) for a
         correction beyond the gate or a re-localization to be believed (default
         :data:`KNOWN`; None: no such rule). Windows carry their ``known`` share.
+    carve : bool, optional
+        Place each window's returns on their arcs (:func:`hecmap.arcs.carved_points` of the
+        window's readings at their in-window poses, against the window's own fans) instead of
+        on the beam axis: what a map fitted on carved returns expects. Default: what the map
+        records (:func:`hecmap.arcs.fitted_on_carved`; a map without the record is an axis
+        map). Change detection and learning then use the carved points too.
     """
 
     def __init__(
@@ -452,6 +461,7 @@ class Tracker:
         relocalize: int | None = RELOCALIZE,
         learn: bool = False,
         known: float | None = KNOWN,
+        carve: bool | None = None,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -464,6 +474,7 @@ class Tracker:
                 f"update=True needs a fitted HEC model (with update()), got {type(map).__name__}"
             )
         self.log = log
+        self.carve = fitted_on_carved(map) if carve is None else bool(carve)
         self.level = int(level)
         self.window = int(window) if window is not None else default_window(log)
         self.ranges = window_ranges(log, self.window, stride)
@@ -610,9 +621,13 @@ class Tracker:
         keep = self._valid[lo:hi] & finite
         sel = slice(lo, hi)
         in_window = rel[np.searchsorted(span, np.arange(lo, hi)[keep])]
-        local = reading_points(
-            in_window, log.range[sel][keep], log.bearing[sel][keep], log.offset[sel][keep]
-        )
+        if self.carve:  # the window's returns on their arcs, against the window's own fans
+            placed = dataclasses.replace(log.subset(np.arange(lo, hi)[keep]), pose=in_window)
+            local = carved_points(placed)
+        else:
+            local = reading_points(
+                in_window, log.range[sel][keep], log.bearing[sel][keep], log.offset[sel][keep]
+            )
         mounts = se2.apply(in_window, log.offset[sel][keep])
         fresh = np.arange(lo, hi)[keep] >= new
         self._ref_idx = ref_at

@@ -187,3 +187,63 @@ def test_localize_window_refines_a_carved_maps_pose_with_its_explored_space() ->
         assert r.evaluations > first.evaluations  # two climbs
         errors.append(np.hypot(*(r.pose[:2] - truth[:2])))
     assert np.median(errors) < 0.05
+
+
+@pytest.fixture(scope="module")
+def room_run():
+    """A new run of the room (another seed than the bundled log) with drifting odometry."""
+    from benchmarks.bench_track import drifted, with_poses
+
+    truth = simulate_log(load_plan("room"), seed=3)
+    return with_poses(truth, drifted(truth.pose, seed=3)), truth.pose.copy()
+
+
+def test_a_carved_map_tracks_a_drifting_run_with_carved_windows(room_run) -> None:
+    from benchmarks.bench_track import ate
+    from hecmap.arcs import fitted_on_carved
+    from hecmap.model import HECKohonen
+    from hecmap.tracking import Tracker
+
+    run, truth = room_run
+    model = HECKohonen(random_state=0).fit(carved_points(load_log("room")))
+    assert not fitted_on_carved(model)  # no record: an axis map
+    model.returns_ = "carved"  # what `hecmap train --carve` records
+    tracker = Tracker(model, run, start=truth[0])
+    assert tracker.carve and fitted_on_carved(model)
+    r = tracker.result()
+    xy, deg = ate(r, truth)
+    assert xy < 0.15, f"tracked ATE {xy:.3f} m on the carved map"
+    assert deg < 3.0 and r.matched_share >= 0.95
+    w = r.windows[len(r.windows) // 2]
+    assert w.points.shape == w.origins.shape == (w.novelty.size, 2) == (w.fresh.size, 2)
+    # the window's returns are its readings carved at their in-window poses: same ranges from
+    # the sensors, other bearings than the axis
+    idx = np.arange(w.start, w.stop)[run.valid()[w.start : w.stop]]
+    assert w.points.shape[0] == idx.size
+    np.testing.assert_allclose(
+        np.hypot(*(w.points - w.origins).T), run.range[idx], rtol=1e-9, atol=1e-9
+    )
+    axis = Tracker(model, run, start=truth[0], carve=False)
+    a = axis.step()
+    assert not axis.carve and a.points.shape == r.windows[0].points.shape
+    assert not np.allclose(a.points, r.windows[0].points)
+
+
+def test_an_axis_map_tracks_on_the_axis(room_run) -> None:
+    from hecmap.log import reading_points
+    from hecmap.model import HECKohonen
+    from hecmap.tracking import Tracker
+
+    run, truth = room_run
+    model = HECKohonen(random_state=0, epochs=4).fit(load_log("room").points())
+    tracker = Tracker(model, run, start=truth[0])
+    assert not tracker.carve
+    for w in (tracker.step(), tracker.step()):
+        idx = np.arange(w.start, w.stop)[run.valid()[w.start : w.stop]]
+        k = int(np.searchsorted(idx, w.ref))
+        assert idx[k] == w.ref  # the reference reading is a return here
+        # at the chosen pose, the reference reading's return is its axis point
+        ref = reading_points(
+            w.pose[None], run.range[[w.ref]], run.bearing[[w.ref]], run.offset[[w.ref]]
+        )
+        np.testing.assert_allclose(w.points[k], ref[0], atol=1e-9)

@@ -79,7 +79,7 @@ def test_train_carve_fits_the_returns_placed_on_their_arcs(
     assert json.loads(stdout)["returns"] == "axis"
 
 
-def test_a_carved_map_localizes_carved_scans_and_warns_the_tracker(
+def test_a_carved_map_localizes_carved_scans(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from hecmap.arcs import localize_window
@@ -106,8 +106,36 @@ def test_a_carved_map_localizes_carved_scans_and_warns_the_tracker(
     assert got["points"] == len(scan)
     one = localize(model, scan, tuple(scan.pose))  # the first of its two climbs
     assert got["evaluations"] > one.evaluations
-    code, _, stderr = _run(["track", str(out), str(tmp_path / "scan.log"), "--json"], capsys)
-    assert code == 0 and "fitted on carved returns" in stderr
+    assert model.returns_ == "carved"  # the model keeps the record: the tracker carves
+
+
+def test_track_on_a_carved_map_carves_its_windows(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from benchmarks.bench_track import ate, drifted, with_poses
+    from hecmap.io.floorplan import load_plan
+    from hecmap.io.native import save_log
+    from hecmap.simulate import simulate_log
+    from hecmap.tracking import track
+
+    out = tmp_path / "room.map"
+    code, _, stderr = _run(["train", "room", "--out", str(out), "--carve", "--quiet"], capsys)
+    assert code == 0, stderr
+    truth = simulate_log(load_plan("room"), seed=3)
+    save_log(with_poses(truth, drifted(truth.pose, seed=3)), tmp_path / "run.log")
+    start = ",".join(f"{v:.6f}" for v in truth.pose[0])
+    argv = ["track", str(out), str(tmp_path / "run.log"), "--start", start]
+    code, stdout, stderr = _run([*argv, "--json"], capsys)
+    assert code == 0 and stderr == ""  # no warning: the windows are carved like the map
+    got = json.loads(stdout)
+    assert got["returns"] == "carved"
+    poses = np.array([w["pose"] for w in got["windows"]])
+    want = track(load_map(out), load_log(tmp_path / "run.log"), start=np.array(
+        [float(v) for v in start.split(",")]), carve=True)  # fmt: skip
+    np.testing.assert_allclose(poses, want.poses, atol=1e-9)
+    assert ate(want, truth.pose)[0] < 0.15 and want.matched_share >= 0.95
+    code, stdout, _ = _run(argv, capsys)
+    assert code == 0 and "returns carved on their arcs" in stdout
 
 
 def test_train_is_reproducible_and_text_summary(
