@@ -16,8 +16,10 @@ Four questions, each against the returns plotted on the beam axis (the log as re
    the axis or carved (``scan_from_log(..., carve=True)`` carves a window against its own swept
    space); the HEC map with all levels (``hec``) and level 0 alone.
 4. **Tracking** (``bench_track``'s drift protocol on intel-lab as emulated sonar, the control
-   "even readings" map): today's tracker scores its windows' returns on the axis; how it fares
-   on a map of axis and of carved returns.
+   "even readings" map; and a new simulated run of the bundled room and floor through the map
+   of their bundled log, as ``tests/test_tracking.py``): the tracker on a map of axis returns,
+   and on a map of carved returns with its windows' returns on the axis or carved
+   (``track(..., carve=)``).
 
 Run: ``python -m benchmarks.bench_arcs [--quick]``.
 """
@@ -226,54 +228,85 @@ def two_climbs(case: Any, count: int) -> list[Any]:
             round(float(np.median(a[:, 1])), 2), round(float(np.median(ms)), 1), ""]  # fmt: skip
 
 
-def tracking(quick: bool, data: Path) -> Table:
+def _tracking_runs(quick: bool, data: Path) -> tuple[list[tuple[str, Any, Any, Any]], list[str]]:
+    """(name, log the maps are fitted on, drifting run, its true poses) per case, and notes."""
     from benchmarks.bench_localize import _sonar
-    from benchmarks.bench_track import ate, drifted, split_in_time, with_poses
-    from hecmap.arcs import carved_points
+    from benchmarks.bench_track import drifted, split_in_time, with_poses
     from hecmap.io import load_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
+    from hecmap.tracking import default_window, window_bounds
+
+    def head(log: Any, windows: int | None) -> Any:
+        if windows is None:
+            return log
+        b = window_bounds(log, default_window(log))
+        return log.subset(np.arange(len(log)) < int(b[min(windows, b.size - 1)]))
+
+    cases, notes = [], []
+    path = data / "intel-lab" / "intel-corrected.log"
+    if path.is_file():
+        log = _sonar(load_log(path))
+        ids = np.unique(log.scan)
+        even = np.searchsorted(ids, log.scan) % 2 == 0
+        t_mid = float(split_in_time(log)[1].time.min())
+        first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
+        second = head(second, 20 if quick else None)
+        cases.append(("intel-lab (emulated sonar)", first, second, second.pose.copy()))
+    else:
+        notes.append(f"{path} not found, intel-lab skipped")
+    for name in ("room", "floor"):
+        sim = head(simulate_log(load_plan(name), seed=3), 40 if quick and name == "floor" else None)
+        cases.append((f"{name}, new run (seed 3)", load_log(name), sim, sim.pose.copy()))
+    return [
+        (n, m, with_poses(r, drifted(t, 0 if "intel" in n else 3)), t) for n, m, r, t in cases
+    ], notes
+
+
+def tracking(quick: bool, data: Path) -> Table:
+    from benchmarks.bench_track import ate
+    from hecmap.arcs import carved_points
     from hecmap.model import HECKohonen
-    from hecmap.tracking import default_window, track, window_bounds
+    from hecmap.tracking import track
 
     t = Table(
-        "Tracking (today's tracker: windows on the axis) through maps of axis and carved returns",
-        ["log", "map returns", "windows", "ATE (m)", "ATE (°)", "matched", "windows/s"],
-    )
-    path = data / "intel-lab" / "intel-corrected.log"
-    if not path.is_file():
-        t.notes.append(f"{path} not found, skipped")
-        return t
-    log = _sonar(load_log(path))
-    ids = np.unique(log.scan)
-    even = np.searchsorted(ids, log.scan) % 2 == 0
-    t_mid = float(split_in_time(log)[1].time.min())
-    first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
-    if quick:
-        b = window_bounds(second, default_window(second))
-        second = second.subset(np.arange(len(second)) < int(b[min(20, b.size - 1)]))
-    truth = second.pose.copy()
-    run = with_poses(second, drifted(truth, 0))
-    for carve in (False, True):
-        model = HECKohonen(random_state=0).fit(carved_points(first) if carve else first.points())
-        r = track(model, run, start=truth[0])
-        xy, deg = ate(r, truth)
-        t.add(
-            "intel-lab (emulated sonar)",
-            "carved" if carve else "axis",
-            len(r.windows),
-            round(xy, 3),
-            round(deg, 2),
-            f"{100 * r.matched_share:.0f}%",
-            round(r.windows_per_second, 1),
-        )
+        "Tracking through maps of axis and carved returns, windows on the axis or carved",
+        ["log", "map returns", "window returns", "windows", "ATE (m)", "ATE (°)", "matched",
+         "windows/s", "CPU ms/window"],
+    )  # fmt: skip
+    cases, t.notes = _tracking_runs(quick, data)
+    for name, mapped, run, truth in cases:
+        for carved_map in (False, True):
+            pts = carved_points(mapped) if carved_map else mapped.points()
+            model = HECKohonen(random_state=0).fit(pts)
+            for carve in (False, True) if carved_map else (False,):
+                r = track(model, run, start=truth[0], carve=carve)
+                xy, deg = ate(r, truth)
+                t.add(
+                    name,
+                    "carved" if carved_map else "axis",
+                    "carved" if carve else "axis",
+                    len(r.windows),
+                    round(xy, 3),
+                    round(deg, 2),
+                    f"{100 * r.matched_share:.0f}%",
+                    round(r.windows_per_second, 1),
+                    round(1e3 * r.cpu_seconds / max(len(r.windows), 1), 1),
+                )
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     t.notes.append(
-        "bench_track's 'even readings' control: map of the even ring readings of the whole log, "
-        "the odd readings of the second half tracked from the true first pose with drifting "
-        "odometry (seed 0); track() with its defaults, which place each window's returns on "
-        f"the beam axis. Load average {load:.1f}."
+        "intel-lab: bench_track's 'even readings' control (map of the even ring readings of the "
+        "whole log, the odd readings of the second half tracked from the true first pose with "
+        "drifting odometry, seed 0). room / floor: the map of the bundled log, a new simulated "
+        "run of the same plan (simulate_log seed 3) tracked with drifting odometry (seed 3), as "
+        "tests/test_tracking.py. track() with its defaults but carve= as the 'window returns' "
+        "column says: on the beam axis, or carved on their arcs against the window's own fans "
+        "(what track() does by default on a map that records carved returns, as `hecmap train "
+        "--carve` maps do). windows/s is wall time (inflates with load), CPU ms/window the "
+        f"tracker's process time per window. Load average {load:.1f}."
     )
     if quick:
-        t.notes.append("--quick: the first 20 windows only")
+        t.notes.append("--quick: intel-lab's first 20 windows, the floor's first 40 only")
     return t
 
 
