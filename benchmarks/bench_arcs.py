@@ -244,23 +244,25 @@ def _tracking_runs(quick: bool, data: Path) -> tuple[list[tuple[str, Any, Any, A
         return log.subset(np.arange(len(log)) < int(b[min(windows, b.size - 1)]))
 
     cases, notes = [], []
-    path = data / "intel-lab" / "intel-corrected.log"
-    if path.is_file():
+    logs = [("intel-lab", data / "intel-lab" / "intel-corrected.log")]
+    if not quick:
+        logs.append(("fr079", data / "fr079" / "freiburg-079-corrected.log"))
+    for name, path in logs:
+        if not path.is_file():
+            notes.append(f"{path} not found, {name} skipped")
+            continue
         log = _sonar(load_log(path))
         ids = np.unique(log.scan)
         even = np.searchsorted(ids, log.scan) % 2 == 0
         t_mid = float(split_in_time(log)[1].time.min())
         first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
         second = head(second, 20 if quick else None)
-        cases.append(("intel-lab (emulated sonar)", first, second, second.pose.copy()))
-    else:
-        notes.append(f"{path} not found, intel-lab skipped")
+        cases.append((f"{name} (emulated sonar)", first, second, 0))
     for name in ("room", "floor"):
         sim = head(simulate_log(load_plan(name), seed=3), 40 if quick and name == "floor" else None)
-        cases.append((f"{name}, new run (seed 3)", load_log(name), sim, sim.pose.copy()))
-    return [
-        (n, m, with_poses(r, drifted(t, 0 if "intel" in n else 3)), t) for n, m, r, t in cases
-    ], notes
+        cases.append((f"{name}, new run (seed 3)", load_log(name), sim, 3))
+    # each run with drifting odometry (bench_track's seed 0 on the real logs, 3 on the simulated)
+    return [(n, m, with_poses(r, drifted(r.pose, k)), r.pose.copy()) for n, m, r, k in cases], notes
 
 
 def tracking(quick: bool, data: Path) -> Table:
@@ -295,18 +297,19 @@ def tracking(quick: bool, data: Path) -> Table:
                 )
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     t.notes.append(
-        "intel-lab: bench_track's 'even readings' control (map of the even ring readings of the "
-        "whole log, the odd readings of the second half tracked from the true first pose with "
-        "drifting odometry, seed 0). room / floor: the map of the bundled log, a new simulated "
-        "run of the same plan (simulate_log seed 3) tracked with drifting odometry (seed 3), as "
-        "tests/test_tracking.py. track() with its defaults but carve= as the 'window returns' "
-        "column says: on the beam axis, or carved on their arcs against the window's own fans "
-        "(what track() does by default on a map that records carved returns, as `hecmap train "
-        "--carve` maps do). windows/s is wall time (inflates with load), CPU ms/window the "
+        "intel-lab, fr079: bench_track's 'even readings' control (map of the even ring "
+        "readings of the whole log, the odd readings of the second half tracked from the true "
+        "first pose with drifting odometry, seed 0). room / floor: the map of the bundled log, "
+        "a new simulated run of the same plan (simulate_log seed 3) tracked with drifting "
+        "odometry (seed 3), as tests/test_tracking.py. track() with its defaults but carve= as "
+        "the 'window returns' column says: on the beam axis, or carved on their arcs against "
+        "the window's own fans (what track() does by default on a map that records carved "
+        "returns, as `hecmap train --carve` maps do). windows/s is wall time (inflates with "
+        "load), CPU ms/window the "
         f"tracker's process time per window. Load average {load:.1f}."
     )
     if quick:
-        t.notes.append("--quick: intel-lab's first 20 windows, the floor's first 40 only")
+        t.notes.append("--quick: intel-lab's first 20 windows, the floor's first 40, no fr079")
     return t
 
 

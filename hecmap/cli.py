@@ -1320,11 +1320,7 @@ def _run_track(args: argparse.Namespace) -> int:
         {"MAP": _input_files(args.map), "LOG": _input_files(args.log, _bundled_log)},
         {"--tum": args.tum, "--out-map": args.out_map},
     )
-    model = load_map(args.map)
-    if _carved_map(args.map):  # also a file written before the model kept the note
-        from hecmap.arcs import RETURNS
-
-        setattr(model, RETURNS, "carved")  # the tracker then carves its windows (hecmap.arcs)
+    model = load_map(args.map)  # a map of carved returns says so: the tracker carves (arcs)
     log = load_log(args.log, **_topics(args))
     run = track(model, log, start=start, window=args.window, update=args.update, learn=args.learn)
     if args.tum is not None:

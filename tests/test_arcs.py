@@ -247,3 +247,22 @@ def test_an_axis_map_tracks_on_the_axis(room_run) -> None:
             w.pose[None], run.range[[w.ref]], run.bearing[[w.ref]], run.offset[[w.ref]]
         )
         np.testing.assert_allclose(w.points[k], ref[0], atol=1e-9)
+
+
+def test_a_map_file_says_whether_its_returns_were_carved(tmp_path) -> None:
+    from hecmap.arcs import fitted_on_carved
+    from hecmap.io.mapfile import load_map, save_map
+    from hecmap.model import HECKohonen
+
+    model = HECKohonen(random_state=0, epochs=2, n_nodes=6).fit(load_log("room").points())
+    save_map(model, tmp_path / "axis.map")
+    assert not fitted_on_carved(load_map(tmp_path / "axis.map"))  # no record: axis
+    # a file with train --carve's header note only (written before the model kept it)
+    save_map(model, tmp_path / "note.map", extra={"returns": "carved"})
+    assert fitted_on_carved(load_map(tmp_path / "note.map"))
+    model.returns_ = "carved"  # the model's own record round-trips
+    save_map(model, tmp_path / "carved.map")
+    again = load_map(tmp_path / "carved.map")
+    assert fitted_on_carved(again)
+    save_map(again, tmp_path / "resaved.map")
+    assert fitted_on_carved(load_map(tmp_path / "resaved.map"))

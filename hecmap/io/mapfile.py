@@ -610,6 +610,9 @@ def decode_map(data: bytes, path: str | os.PathLike[str] = "<bytes>") -> Any:
     model.n_features_in_ = int(header["n_features"])
     model.history_ = []
     model.explored_ = explored
+    extra = header.get("extra")
+    if isinstance(extra, dict) and extra.get("returns") == "carved":  # train --carve's note,
+        model.returns_ = "carved"  # also in files written before the model kept it (arcs.RETURNS)
     if levels is not None:
         attach_levels(model, levels)
     return model
