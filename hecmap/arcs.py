@@ -81,14 +81,16 @@ TOLERANCE = 0.02
 #: Arc samples measured per batch (their shapely points take ~100 bytes each).
 CHUNK = 1 << 18
 #: The attribute a model fitted on carved returns carries, set to ``"carved"``
-#: (``hecmap train --carve`` sets it; a map file keeps it, beside its ``extra.returns`` note).
+#: (``hecmap train --carve`` sets it; a map file keeps it, and ``load_map`` also sets it from the
+#: file's ``extra.returns`` note).
 RETURNS = "returns_"
 
 
 def fitted_on_carved(map: Any) -> bool:
     """Whether ``map`` records that it was fitted on carved returns (its ``returns_`` is
-    ``"carved"``). Maps without the record (``Nodes``, grids, point maps, scorers, files
-    written before the record) are axis maps: they expect returns on the beam axis."""
+    ``"carved"``). Maps without the record (``Nodes``, grids, point maps, scorers, a model
+    fitted on carved points without setting it) are axis maps: they expect returns on the beam
+    axis."""
     return getattr(map, RETURNS, None) == "carved"
 
 
