@@ -173,6 +173,7 @@ def drift_rows(
     (the issue's: map of the first half in time, track the second) or ``"even readings"`` (the
     control: map of the even-numbered ring readings of the whole log, as bench_localize, track
     the odd readings of the second half; every place is mapped)."""
+    from hecmap.arcs import RETURNS, carved_points
     from hecmap.grid import CertaintyGrid
     from hecmap.localize import PointMap, make_scorer
     from hecmap.model import HECKohonen
@@ -195,6 +196,12 @@ def drift_rows(
     t0 = time.perf_counter()
     maps["hec"] = HECKohonen(random_state=seed).fit(pts)
     build = {"hec": time.perf_counter() - t0}
+    # the same fit on the returns placed on their arcs (`hecmap train --carve`): the tracker
+    # then carves its windows too (issue 13's arcs)
+    t0 = time.perf_counter()
+    maps["carved"] = HECKohonen(random_state=seed).fit(carved_points(first))
+    setattr(maps["carved"], RETURNS, "carved")
+    build["carved"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     maps["grid"] = CertaintyGrid.from_log(first, resolution=0.05)
     build["grid"] = time.perf_counter() - t0
@@ -202,7 +209,12 @@ def drift_rows(
     build["points"] = 0.0
     rows: list[list[Any]] = []
     span = float(second.time.max() - second.time.min()) if len(second) else math.nan
-    label = {"hec": "HEC tracking", "grid": "same tracker, grid", "points": "same, point map"}
+    label = {
+        "hec": "HEC tracking",
+        "carved": "HEC tracking, carved map",
+        "grid": "same tracker, grid",
+        "points": "same, point map",
+    }
     runs: list[tuple[str, Any, dict[str, Any]]] = [(k, m, {}) for k, m in maps.items()]
     runs[1:1] = [("hec", maps["hec"], {"learn": True})]
     if ablations:
