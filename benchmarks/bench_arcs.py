@@ -268,6 +268,7 @@ def _tracking_runs(quick: bool, data: Path) -> tuple[list[tuple[str, Any, Any, A
 def tracking(quick: bool, data: Path) -> Table:
     from benchmarks.bench_track import ate
     from hecmap.arcs import carved_points
+    from hecmap.explored import attach
     from hecmap.model import HECKohonen
     from hecmap.tracking import track
 
@@ -280,14 +281,15 @@ def tracking(quick: bool, data: Path) -> Table:
     for name, mapped, run, truth in cases:
         for carved_map in (False, True):
             pts = carved_points(mapped) if carved_map else mapped.points()
-            model = HECKohonen(random_state=0).fit(pts)
-            for carve in (False, True) if carved_map else (False,):
-                r = track(model, run, start=truth[0], carve=carve)
+            model = attach(HECKohonen(random_state=0).fit(pts), mapped)  # as `hecmap train`
+            ways = ("axis", "carved", "carved, two climbs") if carved_map else ("axis",)
+            for way in ways:
+                r = track(model, run, start=truth[0], carve=way != "axis", recarve="two" in way)
                 xy, deg = ate(r, truth)
                 t.add(
                     name,
                     "carved" if carved_map else "axis",
-                    "carved" if carve else "axis",
+                    way,
                     len(r.windows),
                     round(xy, 3),
                     round(deg, 2),
@@ -304,8 +306,10 @@ def tracking(quick: bool, data: Path) -> Table:
         "odometry (seed 3), as tests/test_tracking.py. track() with its defaults but carve= as "
         "the 'window returns' column says: on the beam axis, or carved on their arcs against "
         "the window's own fans (what track() does by default on a map that records carved "
-        "returns, as `hecmap train --carve` maps do). windows/s is wall time (inflates with "
-        "load), CPU ms/window the "
+        "returns, as `hecmap train --carve` maps do); 'two climbs': recarve=True, carved again "
+        "against the map's explored space (the swept area of the log it was fitted on) plus "
+        "the window's fans at the climbed pose and climbed again. windows/s is wall time "
+        "(inflates with load), CPU ms/window the "
         f"tracker's process time per window. Load average {load:.1f}."
     )
     if quick:

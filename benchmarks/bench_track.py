@@ -174,6 +174,7 @@ def drift_rows(
     control: map of the even-numbered ring readings of the whole log, as bench_localize, track
     the odd readings of the second half; every place is mapped)."""
     from hecmap.arcs import RETURNS, carved_points
+    from hecmap.explored import attach
     from hecmap.grid import CertaintyGrid
     from hecmap.localize import PointMap, make_scorer
     from hecmap.model import HECKohonen
@@ -201,6 +202,7 @@ def drift_rows(
     t0 = time.perf_counter()
     maps["carved"] = HECKohonen(random_state=seed).fit(carved_points(first))
     setattr(maps["carved"], RETURNS, "carved")
+    attach(maps["carved"], first)  # its explored space, as `hecmap train` attaches
     build["carved"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     maps["grid"] = CertaintyGrid.from_log(first, resolution=0.05)
@@ -217,6 +219,7 @@ def drift_rows(
     }
     runs: list[tuple[str, Any, dict[str, Any]]] = [(k, m, {}) for k, m in maps.items()]
     runs[1:1] = [("hec", maps["hec"], {"learn": True})]
+    runs[3:3] = [("carved", maps["carved"], {"recarve": True})]
     if ablations:
         runs[2:2] = [
             ("hec", maps["hec"], {"known": None}),
@@ -228,6 +231,7 @@ def drift_rows(
         "known": "HEC, no known-space rule (last session's)",
         "calibrate": "HEC, no calibration",
         "calibrate gate relocalize": "HEC, none of the three (before them)",
+        "recarve": "HEC tracking, carved map, two climbs (recarve=True)",
     }
     covered: np.ndarray | None = None
     for kind, m, opts in runs:

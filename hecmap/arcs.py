@@ -61,6 +61,7 @@ __all__ = [
     "TOLERANCE",
     "arc_depths",
     "arc_shifts",
+    "carved_at",
     "carved_log",
     "carved_points",
     "carved_scan",
@@ -247,9 +248,33 @@ def carved_scan(
             source=window.source,
         )
     here = np.asarray(at, dtype=np.float64).reshape(3)
-    placed = replace(window, pose=se2.compose(here, se2.between(first, window.pose)))
+    local = replace(window, pose=se2.between(first, window.pose))
+    pts = carved_at(local, here, seen, samples=samples, tolerance=tolerance)
+    return Scan(points=pts, pose=first, source=window.source)
+
+
+def carved_at(
+    local: SonarLog,
+    at: npt.ArrayLike,
+    seen: Region | None,
+    *,
+    own: bool = False,
+    samples: int = SAMPLES,
+    tolerance: float = TOLERANCE,
+) -> FloatArray:
+    """The returns of ``local`` (readings whose poses are in a robot frame) carved with that
+    frame placed at ``at`` in the frame of ``seen`` (a map's explored space), as points in the
+    robot frame: the second carving of :func:`localize_window` and of the tracker's windows.
+    ``own`` adds the readings' own fans, placed at ``at``, to ``seen`` (None: their fans alone).
+    """
+    here = np.asarray(at, dtype=np.float64).reshape(3)
+    placed = replace(local, pose=se2.compose(here, local.pose))
+    if own and seen is not None:
+        fans = swept_area(placed)
+        if fans is not None and not fans.is_empty:
+            seen = shapely.union(seen, fans)
     pts = carved_points(placed, seen, samples=samples, tolerance=tolerance)
-    return Scan(points=se2.world_to_robot(pts, here), pose=first, source=window.source)
+    return se2.world_to_robot(pts, here)
 
 
 def localize_window(

@@ -76,8 +76,9 @@ import numpy.typing as npt
 from scipy.stats import chi2
 
 from hecmap import odometry, se2
-from hecmap.arcs import carved_points, fitted_on_carved
+from hecmap.arcs import carved_at, carved_points, fitted_on_carved
 from hecmap.changes import Change, ChangeDetector
+from hecmap.explored import explored_space
 from hecmap.localize import Climb, explained_share, global_localize, localize, make_scorer
 from hecmap.log import SonarLog, reading_points
 from hecmap.mapping import KnownSpace, LearnedPoints, with_points
@@ -436,6 +437,14 @@ class Tracker:
         on the beam axis: what a map fitted on carved returns expects. Default: what the map
         records (:func:`hecmap.arcs.fitted_on_carved`; a map without the record is an axis
         map). Change detection and learning then use the carved points too.
+    recarve : bool
+        On a carved map with an explored space (:func:`hecmap.explored.explored_space`), after
+        the climb on the own-fan carving, carve the window again against that space plus its
+        own fans at the pose found (:func:`hecmap.arcs.carved_at`, as
+        :func:`hecmap.arcs.localize_window`) and climb again from there; the second result is
+        kept when its confidence is at least the first's, and the gates, trust and known-space
+        rules then judge it. Default False: it helps where the map covers the run and hurts
+        where the run leaves it (measured in ``benchmarks/bench_arcs.py``).
     """
 
     def __init__(
@@ -462,6 +471,7 @@ class Tracker:
         learn: bool = False,
         known: float | None = KNOWN,
         carve: bool | None = None,
+        recarve: bool = False,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -475,6 +485,7 @@ class Tracker:
             )
         self.log = log
         self.carve = fitted_on_carved(map) if carve is None else bool(carve)
+        self.recarve = self.carve and bool(recarve)
         self.level = int(level)
         self.window = int(window) if window is not None else default_window(log)
         self.ranges = window_ranges(log, self.window, stride)
@@ -640,6 +651,14 @@ class Tracker:
             confidence = self._confidence(local, predicted)
         else:
             r = localize(self.scorer, local, predicted, climb=self.climb)
+            space = explored_space(self.map) if self.recarve else None
+            if space is not None:  # carved again against the map's explored space, climbed again
+                again_local = carved_at(placed, r.pose, space, own=True)
+                again = localize(self.scorer, again_local, r.pose, climb=self.climb)
+                if again.confidence >= r.confidence:  # at least as good: the gates judge it
+                    local, r = again_local, again
+                    known = self._known_share(local, predicted)
+                    silent = self.known is not None and known < self.known
             if r.confidence < self.min_confidence:
                 reason = f"confidence {r.confidence:.2f} below {self.min_confidence:g}"
                 confidence = self._confidence(local, predicted)

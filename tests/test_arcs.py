@@ -249,6 +249,54 @@ def test_an_axis_map_tracks_on_the_axis(room_run) -> None:
         np.testing.assert_allclose(w.points[k], ref[0], atol=1e-9)
 
 
+def test_recarving_on_the_maps_explored_space_climbs_twice_within_target(room_run) -> None:
+    from benchmarks.bench_track import ate
+    from hecmap.explored import attach
+    from hecmap.model import HECKohonen
+    from hecmap.tracking import Tracker
+
+    run, truth = room_run
+    log = load_log("room")
+    model = attach(HECKohonen(random_state=0).fit(carved_points(log)), log)
+    model.returns_ = "carved"
+    once = Tracker(model, run, start=truth[0]).result()
+    twice = Tracker(model, run, start=truth[0], recarve=True).result()
+    xy, deg = ate(twice, truth)
+    assert xy < 0.15 and deg < 3.0 and twice.matched_share >= 0.95
+    assert xy <= ate(once, truth)[0] + 0.01  # no worse than the own-fan carving alone
+    # the windows that kept the second climb carry its carving: other points than the first
+    moved = [
+        not np.allclose(a.points, b.points)
+        for a, b in zip(once.windows, twice.windows, strict=True)
+    ]
+    assert any(moved)
+    # the second carving is carved_at of the window's readings, placed at the climbed pose
+    w = next(w for w, m in zip(twice.windows, moved, strict=True) if m)
+    idx = np.arange(w.start, w.stop)[run.valid()[w.start : w.stop]]
+    np.testing.assert_allclose(
+        np.hypot(*(w.points - w.origins).T), run.range[idx], rtol=1e-9, atol=1e-9
+    )
+
+
+def test_recarve_leaves_axis_maps_and_maps_without_explored_space_alone(room_run) -> None:
+    from hecmap.explored import attach
+    from hecmap.model import HECKohonen
+    from hecmap.tracking import Tracker
+
+    run, truth = room_run
+    log = load_log("room")
+    axis = attach(HECKohonen(random_state=0, epochs=4).fit(log.points()), log)
+    a = Tracker(axis, run, start=truth[0]).result()
+    b = Tracker(axis, run, start=truth[0], recarve=True)
+    assert not b.recarve  # an axis map: nothing to carve, the same poses
+    np.testing.assert_array_equal(b.result().poses, a.poses)
+    bare = HECKohonen(random_state=0, epochs=4).fit(carved_points(log))
+    bare.returns_ = "carved"  # no explored space: the first climb only
+    c = Tracker(bare, run, start=truth[0]).result()
+    d = Tracker(bare, run, start=truth[0], recarve=True).result()
+    np.testing.assert_array_equal(d.poses, c.poses)
+
+
 def test_a_map_file_says_whether_its_returns_were_carved(tmp_path) -> None:
     from hecmap.arcs import fitted_on_carved
     from hecmap.io.mapfile import load_map, save_map
