@@ -325,6 +325,12 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         "scored beside it, hecmap/mapping.py). The grid and point-map rows use the same "
         "defaults."
     )
+    t.notes.append(
+        "'carved map': the same fit on the returns carved on their arcs, carrying its explored "
+        "space (as `hecmap train --carve`); the tracker carves each window against its own fans. "
+        "'two climbs' (recarve=True): then carves it again against the map's explored space "
+        "plus its fans at the climbed pose and climbs again, kept when at least as confident."
+    )
     if not quick:
         t.notes.append(
             "Ablations: 'no known-space rule' is known=None (the tracker of the last session); "
