@@ -444,7 +444,7 @@ class Tracker:
         :func:`hecmap.arcs.localize_window`) and climb again from there; the second result is
         kept when its confidence is at least the first's, and the gates, trust and known-space
         rules then judge it. Default False: it helps where the map covers the run and hurts
-        where the run leaves it (measured in ``benchmarks/bench_arcs.py``).
+        where the run leaves it (``benchmarks/bench_arcs.py``, ``benchmarks/bench_track.py``).
     """
 
     def __init__(
