@@ -551,21 +551,11 @@ def _add_localize(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_localize)
 
 
-def _carved_map(path: str) -> bool:
-    """Whether the map file at ``path`` was fitted on carved returns (``hecmap train --carve``
-    writes ``extra.returns`` and the model's ``returns_``, which ``track --out-map`` keeps);
-    False for files without either note."""
-    from hecmap.io.mapfile import read_header
-
-    head = read_header(path)
-    notes = (head.get("extra", {}).get("returns"), head.get("attributes", {}).get("returns_"))
-    return "carved" in notes
-
-
 def _run_localize(args: argparse.Namespace) -> int:
     import math
     from pathlib import Path
 
+    from hecmap.arcs import fitted_on_carved
     from hecmap.explored import explored_space
     from hecmap.io import load_scan
     from hecmap.io.mapfile import load_map
@@ -575,16 +565,18 @@ def _run_localize(args: argparse.Namespace) -> int:
         raise CLIError("--also only makes sense with --global")
     if args.global_ and args.guess is not None:
         raise CLIError("give either --guess or --global, not both")
-    # A map of carved returns is matched by a carved scan (README, Q4: "Arc carving").
-    carved = _carved_map(args.map)
+    # A map of carved returns (its record, or train --carve's note in older files: load_map sets
+    # it) is matched by a carved scan (README, Q4: "Arc carving").
+    model = load_map(args.map)
+    carved = fitted_on_carved(model)
     scan = load_scan(args.scan, **_topics(args), carve=carved)
     if args.global_:
         maps = {}
-        for path in [args.map, *args.also]:
+        for i, path in enumerate([args.map, *args.also]):
             name = Path(path).stem
             if name in maps:
                 name = str(path)
-            maps[name] = load_map(path)
+            maps[name] = model if i == 0 else load_map(path)
         g = global_localize(maps, scan)
         out = g.to_dict()
         result = g.result
@@ -597,7 +589,6 @@ def _run_localize(args: argparse.Namespace) -> int:
             raise CLIError(
                 "this scan has no pose to start from: give --guess X,Y,THETA or --global"
             )
-        model = load_map(args.map)
         if carved and explored_space(model) is not None and math.isfinite(scan.pose[0]):
             from hecmap.arcs import localize_window
             from hecmap.io import load_log

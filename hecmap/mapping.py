@@ -60,16 +60,19 @@ class LearnedPoints:
     window's world points and returns how many were new.
     """
 
+    #: Cell indices are clipped to +-2**30 so that one int64 codes both (5 cm cells: 5e7 m).
+    _OFF = 2**30
+
     def __init__(self, cell: float = 0.05) -> None:
         if not cell > 0:
             raise ValueError(f"cell must be > 0 m, got {cell!r}")
         self.cell = float(cell)
-        self._keys: set[tuple[int, int]] = set()
+        self._codes = np.zeros(0, dtype=np.int64)  # the learned cells, sorted
         self._parts: list[FloatArray] = []
         self._points: FloatArray = np.zeros((0, 2))
 
     def __len__(self) -> int:
-        return int(self._points.shape[0])
+        return int(self.points.shape[0])
 
     @property
     def points(self) -> FloatArray:
@@ -84,14 +87,13 @@ class LearnedPoints:
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         if pts.shape[0] == 0:
             return 0
-        cells = np.floor(pts / self.cell).astype(np.int64)
-        _, first = np.unique(cells, axis=0, return_index=True)
-        first.sort()
-        new = [i for i in first if (int(cells[i, 0]), int(cells[i, 1])) not in self._keys]
-        if not new:
+        cells = np.clip(np.floor(pts / self.cell), -self._OFF, self._OFF - 1).astype(np.int64)
+        codes = (cells[:, 0] + self._OFF) * (2 * self._OFF) + (cells[:, 1] + self._OFF)
+        _, first = np.unique(codes, return_index=True)
+        idx = np.sort(first[~np.isin(codes[first], self._codes)])
+        if idx.size == 0:
             return 0
-        idx = np.asarray(new, dtype=np.intp)
-        self._keys.update((int(a), int(b)) for a, b in cells[idx])
+        self._codes = np.union1d(self._codes, codes[idx])
         self._parts.append(pts[idx])
         return int(idx.size)
 

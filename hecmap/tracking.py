@@ -645,7 +645,7 @@ class Tracker:
         n = local.shape[0]
         known = self._known_share(local, predicted)
         pose, score, matched, reason = predicted, math.nan, False, ""
-        silent = self.known is not None and known < self.known
+        silent = self._silent(known)
         if n < self.min_points:
             reason = f"{n} points, fewer than {self.min_points}"
             confidence = self._confidence(local, predicted)
@@ -658,7 +658,7 @@ class Tracker:
                 if again.confidence >= r.confidence:  # at least as good: the gates judge it
                     local, r = again_local, again
                     known = self._known_share(local, predicted)
-                    silent = self.known is not None and known < self.known
+                    silent = self._silent(known)
             if r.confidence < self.min_confidence:
                 reason = f"confidence {r.confidence:.2f} below {self.min_confidence:g}"
                 confidence = self._confidence(local, predicted)
@@ -751,6 +751,10 @@ class Tracker:
             return math.nan
         return self._known.share(se2.robot_to_world(local, pose))
 
+    def _silent(self, known: float) -> bool:
+        """Whether the map is silent for a window with ``known`` of its returns in known space."""
+        return self.known is not None and known < self.known
+
     def _implausible(
         self, r: Any, local: FloatArray, predicted: FloatArray, ref_at: int, known: float
     ) -> tuple[str, float]:
@@ -772,7 +776,7 @@ class Tracker:
         if m2 <= self._gate_m2:
             return "", math.nan
         c_pred = self._confidence(local, predicted)
-        silent = self.known is not None and known < self.known
+        silent = self._silent(known)
         if not silent and r.confidence >= max(self.trust, c_pred + self.gate_margin):
             return "", c_pred
         jump = float(np.hypot(d[0], d[1]))
@@ -875,7 +879,7 @@ class Tracker:
         not explain, at the chosen pose, join the learned points the next windows are scored
         against. Where the map covers the window its unexplained returns are sonar clutter and
         arcs seen from a new place: learned, they compete with the map's own surfaces."""
-        if self.known is not None and not w.known < self.known:
+        if self.known is not None and not self._silent(w.known):
             return
         pts = w.points[w.fresh]
         if pts.shape[0] == 0:
