@@ -427,6 +427,7 @@ class ChildProcess:
         if pool is None:
             return
         processes = _processes(pool)
+        manager = getattr(pool, "_executor_manager_thread", None)  # shutdown() forgets both
         pool.shutdown(wait=False, cancel_futures=True)
         for p in processes:
             if p.is_alive():
@@ -436,6 +437,11 @@ class ChildProcess:
             if p.is_alive():
                 p.kill()
                 p.join(timeout=1.0)
+        # Wait for the pool's manager thread too: at interpreter exit concurrent.futures wakes
+        # every manager thread still registered, and one that closes its wake-up pipe meanwhile
+        # makes that call fail ("Bad file descriptor" printed on the way out; CPython 3.11).
+        if manager is not None:
+            manager.join(timeout=3.0)
 
 
 class UploadParser(ChildProcess):

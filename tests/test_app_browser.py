@@ -9,6 +9,7 @@ inspector (its scene handles and state).
 
 from __future__ import annotations
 
+import contextlib
 import re
 import time
 from collections.abc import Callable, Iterator
@@ -442,7 +443,7 @@ def test_drag_robot_marker_and_the_estimate_follows(inspector: Any, browser: Any
     then back part of the way: on each release the robot scans where it now stands and the
     estimate follows. In a tab of its own: in the session's long-used tab, and after a drag on
     one arrow, viser's transform controls in headless chromium miss a press on a handle now and
-    then (the release comes, the marker has not moved)."""
+    then (the release comes, the marker has not moved): such a drag is tried again, twice."""
     from app.style import MARKER_SCALE
 
     loc = inspector.features.localize
@@ -463,8 +464,12 @@ def test_drag_robot_marker_and_the_estimate_follows(inspector: Any, browser: Any
             grab = before + 0.5 * MARKER_SCALE * unit  # halfway along the arrow
             x0, y0 = world_to_screen(inspector, tuple(grab), tab)
             x1, y1 = world_to_screen(inspector, tuple(grab + metres * unit), tab)
-            drag(pg, (x0, y0), (x1 - x0, y1 - y0))
-            wait_for(lambda d=drops: st.drops > d, timeout=20)
+            for _attempt in range(3):  # a press the controls missed: the marker never moved
+                drag(pg, (x0, y0), (x1 - x0, y1 - y0))
+                with contextlib.suppress(TimeoutError):
+                    wait_for(lambda d=drops: st.drops > d, timeout=8)
+                    break
+            assert st.drops > drops, "three drags along the x arrow, and the robot never moved"
             moved = np.array(st.marker[:2]) - before
             assert abs(moved[0] - metres) < 0.15 and abs(moved[1]) < 0.05, moved  # along it
             assert abs(st.marker[2]) < 0.02  # moved, not turned
