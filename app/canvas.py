@@ -1,7 +1,8 @@
 """The viser scene the features draw on: :class:`ViserCanvas` (see :class:`app.session.Canvas`).
 
 Every layer is one named scene node, updated in place (a new node would make the browser build
-a new material and shader), in the style :mod:`app.style` gives it. Line layers are flat meshes
+a new material and shader), in the style :mod:`app.style` gives it, lit flat by one ambient
+light (:func:`flat_lighting`). Line layers are flat meshes
 of strips (:func:`app.draw.ribbon_mesh`), the cheapest thing software WebGL draws: every frame
 redraws the whole scene, and a change reaches the screen only after two frames. The scene is
 shared by all tabs; each tab's camera is framed top-down over the map, left of the control
@@ -22,12 +23,15 @@ import viser.transforms as tf
 
 from app import draw, style
 
-__all__ = ["PANEL_PX", "ViserCanvas"]
+__all__ = ["AMBIENT", "PANEL_PX", "ViserCanvas", "flat_lighting"]
 
 FloatArray = npt.NDArray[np.float64]
 
 #: Width (px) of viser's control panel with ``control_width="large"``, for framing the map.
 PANEL_PX = 420
+
+#: The one (ambient) light's intensity: pi shows a mesh's colour as it is (see flat_lighting).
+AMBIENT = math.pi
 
 #: A stand-in for an empty mesh (viser needs a triangle): out of sight, and hidden too.
 _EMPTY_VERTICES = np.array([[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]], np.float32)
@@ -57,6 +61,18 @@ def _facing_up(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> npt.NDArray[np.
     return f
 
 
+def flat_lighting(scene: viser.SceneApi) -> None:
+    """Light ``scene`` so every mesh shows its own colour flat, at the least cost per pixel.
+
+    The map is flat and seen from above: viser's default lights (two directional lights with
+    shadow cascades) and its environment map only shade it, and every pixel of every layer
+    pays for them in software WebGL. One white ambient light of intensity pi instead (three.js's
+    diffuse term divides by pi) gives each toon mesh exactly its colour, with no light loop."""
+    scene.configure_environment_map(hdri=None)
+    scene.configure_default_lights(enabled=False)
+    scene.add_light_ambient("/ambient", intensity=AMBIENT)
+
+
 class ViserCanvas:
     """Draws on a viser server's shared scene; frames each tab's camera; talks to tabs.
 
@@ -65,6 +81,7 @@ class ViserCanvas:
 
     def __init__(self, server: viser.ViserServer) -> None:
         self.server = server
+        flat_lighting(server.scene)
         self.handles: dict[str, Any] = {}
         self.lines: dict[str, npt.NDArray[np.float32]] = {}  # line layers: the segments shown
         self._widths: dict[str, float] = {}  # line layers: their strips' width (m)
@@ -108,7 +125,7 @@ class ViserCanvas:
             xyz.astype(np.float32),
             c,
             point_size=paint.size,
-            point_shape="circle",
+            point_shape="circle" if paint.round else "square",
             precision="float32",
             point_shading="flat",
             visible=self._visible_of(name),

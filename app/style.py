@@ -75,11 +75,17 @@ class Lines:
 
 @dataclass(frozen=True)
 class Dots:
-    """A layer of points (one ``add_point_cloud`` node); ``color`` unless coloured per point."""
+    """A layer of points (one ``add_point_cloud`` node); ``color`` unless coloured per point.
+
+    ``round``: drawn as discs. Square points are the cheaper default for layers of many small
+    points (a disc costs each of its pixels a distance test and a discard in software WebGL,
+    and at a few pixels across the two look alike); the few large dots (start, goal, a scan)
+    stay round."""
 
     color: RGB
     size: float
     z: float
+    round: bool = False
 
 
 @dataclass(frozen=True)
@@ -104,16 +110,16 @@ ELLIPSES     = Lines((200, 60, 40),     0.02,               0.003)   # node cont
 BORN         = Lines((20, 170, 60),     0.035,              0.004)   # rings: born this epoch
 PRUNED       = Lines((90, 90, 90),      0.035,              0.004)   # crosses: pruned
 GHOST        = Lines((230, 120, 0),     0.03,               0.006)   # the climbing estimate
-SCAN         = Dots((230, 120, 0),      0.06,               0.007)   # the scan at the estimate
+SCAN         = Dots((230, 120, 0),      0.06,               0.007, round=True)  # its scan
 PATH         = Lines((20, 90, 220),     0.06,               0.008)   # the planned path
-START        = Dots((20, 170, 60),      0.18,               0.01)
-GOAL         = Dots((220, 40, 40),      0.18,               0.01)
+START        = Dots((20, 170, 60),      0.18,               0.01, round=True)
+GOAL         = Dots((220, 40, 40),      0.18,               0.01, round=True)
 ROBOT        = Lines((30, 30, 30),      0.03,               0.01)    # the draggable robot
 SELECTED     = Lines((140, 40, 200),    0.045,              0.005)   # the inspected node
 SELECTED_POINTS = Dots((140, 40, 200),  0.05,               0.0015)  # its points
 # Tracking a log (the *Tracking* folder): above the map, below the dropped robot.
 TRACK_SCAN   = Dots((0, 150, 150),      0.045,              0.0052)  # window points, explained
-NOVELTY      = Dots((220, 0, 150),      0.08,               0.0054)  # ... and not explained
+NOVELTY      = Dots((220, 0, 150),      0.08,               0.0054, round=True)  # ... not explained
 CHANGE_ADDED = Lines((220, 0, 150),     0.05,               0.0056)  # boxes: changes found
 CHANGE_REMOVED = Lines((110, 110, 110), 0.05,               0.0056)
 ODOMETRY_TRAIL = Lines((185, 150, 0),   0.025,              0.0058)  # odometry only

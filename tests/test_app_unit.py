@@ -15,7 +15,7 @@ import pytest
 import shapely
 from app_fakes import Notifications, Recorder, built, drawn, model_refuses, read_viser
 
-from app import draw
+from app import draw, style
 from app.features import Features
 from app.features.training import FINISHED_HINT
 from app.upload import MAX_UPLOAD_BYTES, ParsedUpload, parse_upload, safe_display_name
@@ -328,7 +328,6 @@ def test_an_uploaded_laser_log_is_turned_into_sonar_by_the_parser(intel_log: Any
 
 
 def test_a_large_log_draws_an_even_subsample_of_its_points() -> None:
-    from app import style
     from app.session import LoadedData
 
     n = 3 * style.MAX_DRAWN_POINTS + 7
@@ -906,3 +905,34 @@ def test_snapshot_file_replays_the_training_epoch_by_epoch() -> None:
     assert [n for _, n in frames[:-1]] == [32 * k for k in kept]
     assert frames[-1][1] == live == 32 * kept[-1]
     assert len(set(kept)) > 1  # the map changed during those epochs: a replay, not a still
+
+
+def test_canvas_lights_the_map_flat_and_draws_many_points_square() -> None:
+    """The scene viser serializes for a new tab: no environment map, no default lights, one
+    ambient light that shows each mesh's own colour (pi); the sonar points square, the few
+    large dots (start, goal) round."""
+    import viser
+
+    from app.canvas import AMBIENT, ViserCanvas
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        canvas = ViserCanvas(server)
+        canvas.points("points", draw.lift(np.zeros((5, 2))), style.POINTS)
+        canvas.points("start", draw.lift(np.zeros((1, 2))), style.START)
+        _, messages = read_viser(bytes(server.get_scene_serializer().serialize()))
+    finally:
+        server.stop()
+    last = {m["type"]: m for _, m in messages}  # the latest message of each type
+    assert last["EnvironmentMapMessage"]["hdri_data"] is None
+    assert last["EnableLightsMessage"]["enabled"] is False
+    ambient = [m for _, m in messages if m["type"] == "AmbientLightMessage"]
+    assert [m["props"]["intensity"] for m in ambient] == [pytest.approx(math.pi)]
+    assert AMBIENT == pytest.approx(math.pi)
+    shapes = {
+        m["name"]: m["props"]["point_shape"]
+        for _, m in messages
+        if m["type"] == "PointCloudMessage"
+    }
+    assert shapes == {"/points": "square", "/start": "circle"}
+    assert not style.POINTS.round and not style.SELECTED_POINTS.round and style.GOAL.round
