@@ -91,6 +91,9 @@ class ViserCanvas:
         self._visible: dict[str, bool] = {}  # what the View folder asked for
         self._empty: set[str] = set()  # meshes with nothing to fill: kept, but hidden
         self._held: set[str] = set()  # layers a feature keeps out of sight for now (hold)
+        self._stills: dict[str, list[viser.MeshHandle]] = {}  # still -> its meshes (hidden)
+        self._still_shown: str | None = None
+        self._still_instead: tuple[str, ...] = ()  # the layers the shown still stands in for
         self._lock = threading.Lock()
         # Per tab: the camera pose this canvas last set, and the window size it was fitted to.
         self._framed: dict[int, tuple[FloatArray, FloatArray, tuple[int, int]]] = {}
@@ -229,6 +232,72 @@ class ViserCanvas:
                 h = self.handles.get(name)
                 if h is not None and h.visible != self._visible_of(name):
                     h.visible = self._visible_of(name)
+
+    # -- stills: pictures kept out of sight, shown by a visibility switch ----------------------
+    def still(
+        self, name: str, layers: Mapping[str, tuple[npt.NDArray[np.float32], style.Lines]]
+    ) -> None:
+        """Keep a picture ``name`` of line layers (layer -> its segments and style), built now
+        and hidden, to be shown at once by :meth:`show_still` (replacing a still of that name).
+
+        The page applies a change of visibility in the frame that receives it, while new
+        geometry is drawn only one frame later (viser hands it to React, which commits it after
+        that frame): in software WebGL a still costs one frame less to show than redrawing the
+        layers it stands in for. Its meshes stay in every tab's memory until dropped."""
+        with self.server.atomic():
+            self.drop_stills([name])
+            meshes = []
+            for layer, (seg, paint) in layers.items():
+                vertices, faces = draw.ribbon_mesh(_in_sight(seg), paint.width)
+                if faces.shape[0] == 0:
+                    continue
+                meshes.append(
+                    self.server.scene.add_mesh_simple(
+                        f"/stills/{name}/{layer}",
+                        vertices,
+                        faces,
+                        color=paint.color,
+                        side="double",
+                        material="toon3",
+                        cast_shadow=False,
+                        receive_shadow=False,
+                        visible=name == self._still_shown,
+                    )
+                )
+            self._stills[name] = meshes
+
+    @property
+    def stills(self) -> tuple[str, ...]:
+        """The stills kept, by name."""
+        return tuple(self._stills)
+
+    def show_still(self, name: str | None, instead_of: Sequence[str] = ()) -> None:
+        """Show the still ``name`` in place of the layers ``instead_of`` (held out of sight
+        while it shows, see :meth:`hold`), hiding the one shown before; None: no still, and
+        the layers it stood in for show again. One batch: the page switches in one frame."""
+        if name is not None and name not in self._stills:
+            raise KeyError(f"no still named {name!r}")
+        with self.server.atomic():
+            if self._still_shown in self._stills and self._still_shown != name:
+                for h in self._stills[self._still_shown]:
+                    h.visible = False
+            released = [n for n in self._still_instead if n not in instead_of]
+            self.hold(released, False)
+            self._still_shown, self._still_instead = name, tuple(instead_of) if name else ()
+            self.hold(self._still_instead, True)
+            for h in self._stills.get(name or "", []):
+                if not h.visible:
+                    h.visible = True
+
+    def drop_stills(self, names: Sequence[str] | None = None) -> None:
+        """Remove the stills ``names`` (None: all) from every tab; a shown one is shown no more
+        and the layers it stood in for come back."""
+        with self.server.atomic():
+            for name in list(self._stills) if names is None else names:
+                if name == self._still_shown:
+                    self.show_still(None)
+                for h in self._stills.pop(name, []):
+                    h.remove()
 
     # -- the draggable robot -------------------------------------------------------------------
     def add_robot(self, on_release: Callable[[FloatArray, int | None], None]) -> None:
@@ -401,7 +470,7 @@ class ViserCanvas:
         """
         from viser import _messages
 
-        serializer = self.server.get_scene_serializer()
+        serializer = self._serializer_without_stills()
 
         def insert(name: str, seg: npt.NDArray[np.float32]) -> None:
             vertices, faces = draw.ribbon_mesh(_in_sight(seg), self._widths[name])
@@ -424,6 +493,27 @@ class ViserCanvas:
             for name, seg in now.items():  # the end: the scene as it is
                 insert(name, seg)
         return bytes(serializer.serialize())
+
+    def _serializer_without_stills(self) -> Any:
+        """viser's scene serializer (``get_scene_serializer``, the same recipe) without the
+        stills: they are out of sight, and a file of every kept epoch's still would be
+        megabytes larger than the map it shows (the timeline carries the epochs anyway)."""
+        ws = getattr(self.server, "_websock_server", None)
+        buffer = getattr(ws, "_broadcast_buffer", None)
+        if ws is None or buffer is None:  # another viser: the scene as it is, stills and all
+            return self.server.get_scene_serializer()
+
+        def keep(message: Any) -> bool:
+            name = str(getattr(message, "name", ""))
+            return bool(message.include_in_scene_serialization) and not name.startswith("/stills/")
+
+        with ws._record_lock:
+            serializer = ws.get_message_serializer(filter=keep)
+            with buffer.buffer_lock:
+                messages = list(buffer.message_from_id.values())
+            for message in messages:
+                serializer._insert_message(message)
+        return serializer
 
     def download(self, client_id: int | None, filename: str, content: bytes) -> None:
         for client in self._targets(client_id):

@@ -16,6 +16,7 @@ nothing here needs a lock. The GUI side sees the session only through a :data:`P
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Generic, Literal, Protocol, TypeVar
@@ -38,6 +39,7 @@ __all__ = [
     "Session",
     "Signal",
     "client_of",
+    "one_batch",
     "show_text",
 ]
 
@@ -62,6 +64,11 @@ class Canvas(Protocol):
     def labels(self, name: str, texts: Sequence[str], xyz: npt.NDArray[np.float32]) -> None: ...
     def show(self, name: str, visible: bool) -> None: ...
     def hold(self, names: Sequence[str], held: bool) -> None: ...
+    def still(
+        self, name: str, layers: Mapping[str, tuple[npt.NDArray[np.float32], style.Lines]]
+    ) -> None: ...
+    def show_still(self, name: str | None, instead_of: Sequence[str] = ()) -> None: ...
+    def drop_stills(self, names: Sequence[str] | None = None) -> None: ...
     def frame(self, bounds: tuple[float, float, float, float]) -> None: ...
     def add_robot(self, on_release: Callable[[FloatArray, int | None], None]) -> None: ...
     def show_robot(self, pose: FloatArray) -> None: ...
@@ -285,6 +292,18 @@ class Session:
         """The worker's idle hook: every ticker in turn; the soonest wait they ask for."""
         waits = [w for w in (tick() for tick in self._tickers) if w is not None]
         return min(waits) if waits else None
+
+
+def one_batch(canvas: Canvas) -> contextlib.AbstractContextManager[None]:
+    """Group every scene and panel message sent inside it into one window for the page.
+
+    Each canvas call is atomic on its own, so one command's layers and texts would reach the
+    page in several windows, and the page (software WebGL in headless chromium) renders a frame
+    of ~200 ms between two of them: the rest then waits for it. In one window they are applied
+    together, before the next frame. (A canvas without a viser ``server``: no grouping.)
+    """
+    server = getattr(canvas, "server", None)
+    return server.atomic() if server is not None else contextlib.nullcontext()
 
 
 def show_text(handle: Any, value: str) -> None:

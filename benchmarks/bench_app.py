@@ -121,29 +121,64 @@ _WATCH = """
 """
 
 
-#: Runs in the page before viser (``open_inspector(init_script=...)``): when WebGL is handed a
-#: vertex array of ``window.__want = {n, x, y}`` (its length and first vertex), the frame doing
-#: so is the first to draw it; at the end of that frame a one-pixel read-back waits until the
-#: GPU process has rasterized it, and ``window.__drawn`` is the time then (page clock).
+#: Runs in the page before viser (``open_inspector(init_script=...)``): the first frame that
+#: draws a vertex array ``window.__want = {n, x, y}`` (its length and first vertex), whether it
+#: hands WebGL that array in the frame (new geometry) or draws a buffer that holds it already (a
+#: still made visible: every vertex buffer's signature is kept, and each vertex array object's
+#: buffers); at the end of that frame a one-pixel read-back waits until the GPU process has
+#: rasterized it, and ``window.__drawn`` is the time then (page clock).
 _DRAWN = """
 (() => {
   window.__want = null; window.__drawn = null;
+  const same = (w, n, x, y) => w && w.gl === undefined && n === w.n && x === w.x && y === w.y;
   const hit = (ctx, data) => {
-    const w = window.__want;
-    if (w && w.gl === undefined && data instanceof Float32Array && data.length === w.n
-        && data[0] === w.x && data[1] === w.y) w.gl = ctx;
+    if (data instanceof Float32Array && same(window.__want, data.length, data[0], data[1]))
+      window.__want.gl = ctx;
   };
   const getContext = HTMLCanvasElement.prototype.getContext;
   HTMLCanvasElement.prototype.getContext = function (type, attrs) {
     const ctx = getContext.call(this, type, attrs);
     if (ctx && (type === 'webgl2' || type === 'webgl') && !ctx.__watched) {
       ctx.__watched = true;
-      const bufferData = ctx.bufferData.bind(ctx), bufferSubData = ctx.bufferSubData.bind(ctx);
+      const sig = new WeakMap(), vaoBuffers = new WeakMap();
+      let bound = null, vao = null;
+      const f = (name) => ctx[name].bind(ctx);
+      const bindBuffer = f('bindBuffer'), bufferData = f('bufferData');
+      const bufferSubData = f('bufferSubData'), attrib = f('vertexAttribPointer');
+      const drawElements = f('drawElements');
+      const bindVertexArray = ctx.bindVertexArray ? f('bindVertexArray') : null;
+      const keep = (data) => {
+        if (bound && data instanceof Float32Array) sig.set(bound, [data.length, data[0], data[1]]);
+      };
+      ctx.bindBuffer = (t, b) => {
+        if (t === ctx.ARRAY_BUFFER) bound = b;
+        return bindBuffer(t, b);
+      };
       ctx.bufferData = (t, data, ...rest) => {
+        if (t === ctx.ARRAY_BUFFER) keep(data);
         hit(ctx, data); return bufferData(t, data, ...rest);
       };
       ctx.bufferSubData = (t, at, data, ...rest) => {
+        if (t === ctx.ARRAY_BUFFER && at === 0) keep(data);
         hit(ctx, data); return bufferSubData(t, at, data, ...rest);
+      };
+      if (bindVertexArray) ctx.bindVertexArray = (v) => { vao = v; return bindVertexArray(v); };
+      ctx.vertexAttribPointer = (...a) => {
+        if (vao && bound) {
+          if (!vaoBuffers.has(vao)) vaoBuffers.set(vao, new Set());
+          vaoBuffers.get(vao).add(bound);
+        }
+        return attrib(...a);
+      };
+      ctx.drawElements = (...a) => {
+        const w = window.__want;
+        if (w && w.gl === undefined && vao && vaoBuffers.has(vao)) {
+          for (const b of vaoBuffers.get(vao)) {
+            const g = sig.get(b);
+            if (g && same(w, g[0], g[1], g[2])) { w.gl = ctx; break; }
+          }
+        }
+        return drawElements(...a);
       };
     }
     return ctx;
@@ -841,6 +876,8 @@ def _scrub_table(quick: bool, data: Path) -> Table:
             "target",
             "select -> points drawn ms (median / p90)",
             "target (select)",
+            "first move drawn ms (no stills yet)",
+            "stills (epochs / MB / built in s)",
         ],
     )
     if not CHROMIUM.exists():
@@ -873,17 +910,14 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                 page.evaluate(_FRAMES)
                 history = f.replay.history
                 last = history[-1].epoch
-                times: list[float] = []
-                drawn: list[float] = []  # to the first frame with the epoch's ellipses, rasterized
-                current = last
-                for _ in range(moves):
-                    epoch = current
-                    while epoch == current:
-                        epoch = int(rng.integers(1, last))  # a past epoch (the last is live)
-                    current = epoch
-                    snap = history[epoch - history[0].epoch]
+
+                def move(
+                    epoch: int, page: Any = page, f: Any = f, last: int = last
+                ) -> tuple[float, float]:
+                    """Type ``epoch`` into the slider's box: ms to its text, ms to it drawn."""
+                    snap = f.replay.history[epoch - f.replay.history[0].epoch]
                     seg = epoch_layers(snap.nodes, snap.born, f.session.confidence)["ellipses"]
-                    v, _ = draw.ribbon_mesh(seg, style.ELLIPSES.width)  # what the page is sent
+                    v, _ = draw.ribbon_mesh(seg, style.ELLIPSES.width)  # what the page draws
                     page.evaluate(
                         "([n, x, y]) => { window.__want = {n, x, y}; window.__drawn = null; }",
                         [int(v.size), float(v[0, 0]), float(v[0, 1])],
@@ -896,8 +930,38 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     while page.evaluate("() => window.__drawn") is None and time.monotonic() < end:
                         time.sleep(0.005)
                     t0, t1, t2 = page.evaluate("() => [window.__t0, window.__t1, window.__drawn]")
-                    times.append(math.nan if t0 is None or t1 is None else float(t1 - t0))
-                    drawn.append(math.nan if t0 is None or t2 is None else float(t2 - t0))
+                    return (
+                        math.nan if t0 is None or t1 is None else float(t1 - t0),
+                        math.nan if t0 is None or t2 is None else float(t2 - t0),
+                    )
+
+                # The first move draws in place and starts the stills; time their building.
+                _, first = move(last // 2)
+                t_build = time.perf_counter()
+                kept = len(history) - 1  # all but the live one
+                previous, stable_at = -1, time.perf_counter()
+                while time.perf_counter() - t_build < 120:
+                    n_stills = app.worker.call(lambda r=f.replay: len(r.stills))
+                    if n_stills != previous:
+                        previous, stable_at = n_stills, time.perf_counter()
+                    if n_stills >= kept or time.perf_counter() - stable_at > 2.0:
+                        break
+                    time.sleep(0.05)
+                built_s = stable_at - t_build
+                time.sleep(1.0)
+                n_stills = len(f.replay.stills)
+                page.evaluate("() => window.__frames.splice(0)")
+                times: list[float] = []
+                drawn: list[float] = []  # to the first frame drawing the epoch's ellipses
+                current = last // 2
+                for _ in range(moves):
+                    epoch = current
+                    while epoch == current:
+                        epoch = int(rng.integers(1, last))  # a past epoch (the last is live)
+                    current = epoch
+                    text_ms, drawn_ms = move(epoch)
+                    times.append(text_ms)
+                    drawn.append(drawn_ms)
                 ok = np.array([x for x in times if x == x])
                 frames = np.array(page.evaluate("() => window.__frames"), dtype=float)
                 frames = frames[frames > 20.0]  # the rendered ones (an idle tick is ~16 ms)
@@ -920,6 +984,8 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     "median < 100 ms",
                     _median_p90(selects),
                     "< 100 ms",
+                    f"{first:.0f}",
+                    f"{n_stills} / {f.replay.still_segments * 72 / 1e6:.1f} / {built_s:.1f}",
                 )
                 if len(ok) < moves:
                     t.notes.append(f"{name}: {moves - len(ok)} moves not drawn within 15 s")
@@ -941,6 +1007,12 @@ def _scrub_table(quick: bool, data: Path) -> Table:
         "the new geometry after it, so the frame that applies the batch still draws the old "
         "map: drawn = waiting for a frame + that frame + the next. "
         "server ms: Replay.show_epoch on the worker (rings built, scene messages queued).",
+        "stills: the first move (to the middle epoch) is drawn in place and starts the "
+        "stills (every kept past epoch's ellipses and births, built hidden on the idle worker, "
+        "a few a turn, and shown by a switch of visibility: one frame sooner than new "
+        "geometry); the timed moves start once they are built (epochs with one, their size "
+        "in every tab at 72 bytes a segment, seconds from the first move until the last was "
+        "built). drawn ms then finds the frame that draws the still's buffer.",
         "history MB: the replay's kept epochs (means, covariances, counts, births: "
         "Replay.nbytes), the memory scrubbing costs.",
         "page frame ms: the gaps between the page's animation frames over the moves that are "
@@ -948,6 +1020,178 @@ def _scrub_table(quick: bool, data: Path) -> Table:
         "select -> points drawn: then, on the live map, the nodes with the most points clicked "
         "at their means one after another (5; 15 in a full run), from the pointerdown to the "
         "end of the first frame that hands WebGL the node's highlighted points, rasterized.",
+    ]
+    return t
+
+
+#: In the page: per animation frame that drew something, the time its callbacks took and the
+#: time a one-pixel read-back then waited for the GPU process to rasterize it (ms).
+_FRAME_COST = """
+(() => {
+  window.__cost = [];
+  const getContext = HTMLCanvasElement.prototype.getContext;
+  HTMLCanvasElement.prototype.getContext = function (type, attrs) {
+    const ctx = getContext.call(this, type, attrs);
+    if (ctx && (type === 'webgl2' || type === 'webgl') && !ctx.__costed) {
+      ctx.__costed = true; window.__costGl = ctx; window.__draws = 0;
+      for (const name of ['drawElements', 'drawArrays']) {
+        const f = ctx[name].bind(ctx);
+        ctx[name] = (...a) => { window.__draws += 1; return f(...a); };
+      }
+    }
+    return ctx;
+  };
+  const raf = window.requestAnimationFrame.bind(window);
+  window.requestAnimationFrame = (cb) => raf((t) => {
+    window.__draws = 0;
+    const a = performance.now(); cb(t); const b = performance.now();
+    const gl = window.__costGl;
+    if (!gl || !window.__draws) return;
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(4));
+    window.__cost.push([b - a, performance.now() - b, gl.canvas.width]);
+  });
+})();
+"""
+
+
+def _gpu_process_seconds() -> float:
+    """CPU seconds (user + system) of the chromium GPU processes started by this process (the
+    software-WebGL rasterizer): a frame's cost that other jobs' load does not stretch."""
+    kids: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            kids.setdefault(int(stat[stat.rfind(")") + 2 :].split()[1]), []).append(int(entry))
+    total, todo = 0.0, [os.getpid()]
+    while todo:
+        pid = todo.pop()
+        todo += kids.get(pid, [])
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_text().replace("\0", " ")
+            stat = Path(f"/proc/{pid}/stat").read_text()
+        except OSError:
+            continue
+        if "--type=gpu-process" in cmd:
+            fields = stat[stat.rfind(")") + 2 :].split()
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
+def _frame_rows(t: Table, browser: Any, source: str, seconds: float) -> None:
+    """Rows of :func:`_frame_table` for one log: the trained map's frame, layer by layer."""
+    from app.canvas import AMBIENT
+    from app.server import Inspector
+
+    app = Inspector(source, port=free_port())
+    f, canvas, scene = app.features, app.canvas, app.server.scene
+    name = "room" if source == "room" else "fr079 (sonar emulated)"
+    try:
+        app.worker.call(f.training.run_to_end, timeout=600)
+        wait_for(lambda: not f.session.data.explored_pending, timeout=120)
+        ticker = scene.add_frame("/bench_ticker", show_axes=False, visible=False)
+        page = open_inspector(browser, app.server.get_port(), init_script=_FRAME_COST)
+        order = ("grid_minor", "grid", "walls", "robot_path", "explored", "points", "ellipses")
+        layers = [
+            n
+            for n in (*order, "polygons", "path")
+            if n in canvas.handles and canvas.handles[n].visible
+        ]
+
+        def frames(label: str) -> None:
+            page.evaluate("() => { window.__cost = []; }")
+            c0, w0, i = _gpu_process_seconds(), time.perf_counter(), 0
+            while time.perf_counter() - w0 < seconds:  # each move: ~250 ms of frames
+                ticker.position = (1e-3 * (i % 2), 0.0, 0.0)
+                i += 1
+                time.sleep(0.15)
+            time.sleep(0.3)
+            cpu = _gpu_process_seconds() - c0
+            cost = np.array(page.evaluate("() => window.__cost"), float).reshape(-1, 3)
+            if not len(cost):
+                t.notes.append(f"{name}, {label}: no frame drawn")
+                return
+            t.add(
+                name,
+                label,
+                len(cost),
+                f"{np.median(cost[:, 1]):.0f} / {np.percentile(cost[:, 1], 90):.0f}",
+                1000.0 * cpu / len(cost),
+                f"{cost[:, 2].min():.0f}-{cost[:, 2].max():.0f}",
+            )
+
+        def only(keep: list[str]) -> None:
+            for n in layers:
+                app.worker.call(lambda n=n: canvas.show(n, n in keep))
+            time.sleep(0.5)
+
+        frames("all (as the inspector draws them)")
+        with app.server.atomic():  # viser's defaults, as the inspector had them before
+            scene.configure_environment_map(hdri="city")
+            scene.configure_default_lights(enabled=True)
+            scene.add_light_ambient("/ambient", intensity=0.0)
+            canvas.handles["points"].point_shape = "circle"
+        time.sleep(1.0)
+        frames("all, lit by viser's default lights + environment map, round points")
+        with app.server.atomic():
+            scene.configure_environment_map(hdri=None)
+            scene.configure_default_lights(enabled=False)
+            scene.add_light_ambient("/ambient", intensity=AMBIENT)
+            canvas.handles["points"].point_shape = "square"
+        time.sleep(1.0)
+        only([])
+        frames("none (labels only)")
+        for n in layers:
+            only([n])
+            frames(f"{n} alone")
+        only(layers)
+        frames("all again")
+        page.close()
+    finally:
+        app.close()
+
+
+def _frame_table(quick: bool, data: Path) -> Table:
+    """What one frame of the trained map costs the page, layer by layer (issue 16)."""
+    t = Table(
+        "Inspector in the browser: one frame of the trained map, by layer (software WebGL)",
+        [
+            "log",
+            "layers drawn",
+            "frames",
+            "raster ms (median / p90)",
+            "GPU-process CPU ms per frame",
+            "canvas px wide",
+        ],
+    )
+    if not CHROMIUM.exists():
+        t.notes.append("skipped: /usr/bin/chromium not found")
+        return t
+    from playwright.sync_api import sync_playwright
+
+    fr079 = data / "fr079/freiburg-079-corrected.log"
+    cases = ["room"] + ([str(fr079)] if fr079.is_file() else [])
+    seconds = 2.0 if quick else 5.0
+    with sync_playwright() as p:
+        browser = launch(p)
+        for source in cases:
+            _frame_rows(t, browser, source, seconds)
+        browser.close()
+    t.notes += [
+        "after 100 epochs (default parameters), nothing armed, the explored space drawn; the "
+        "page is made to draw frames by moving a hidden empty node every 0.15 s (each move "
+        "asks viser for ~250 ms of frames), for "
+        f"{seconds:g} s per row. raster ms: per frame that drew, how long a one-pixel "
+        "read-back at its end waited for the GPU process (software WebGL) to rasterize it; "
+        "GPU-process CPU ms per frame: the CPU time chromium's GPU process spent over the "
+        "row, per frame drawn (the rasterizer's threads; another job's load does not stretch "
+        "it the way it stretches wall time). canvas px: viser lowers the canvas' pixel ratio "
+        "when frames come slowly (1200 px: ratio 1, 900: 0.75), so compare rows at one width.",
+        "The 'viser's default lights' row puts back what the inspector drew before this "
+        "change (two directional lights with cascades and the 'city' environment map, toon "
+        "meshes lit by them, round points) on the same page.",
     ]
     return t
 
@@ -961,6 +1205,7 @@ def run(quick: bool, data: Path) -> list[Table]:
         _open_log_table(quick, data),
         _other_tab_table(quick),
         _scrub_table(quick, data),
+        _frame_table(quick, data),
     ]
     for t in tables:
         t.notes.append(

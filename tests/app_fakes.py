@@ -207,6 +207,9 @@ class Recorder:
         self.paints: dict[str, Any] = {}
         self.visible: dict[str, bool] = {}
         self.held: dict[str, bool] = {}
+        self.stills: dict[str, dict[str, Any]] = {}  # still -> layer -> its segments
+        self.still_shown: str | None = None
+        self.still_instead: tuple[str, ...] = ()
         self.notes: list[tuple[str, str, int | None, bool]] = []
         self.downloads: list[tuple[int | None, str, bytes]] = []
         self.robot_pose: Any = None
@@ -235,6 +238,22 @@ class Recorder:
     def hold(self, names: Any, held: bool) -> None:
         for name in names:
             self.held[name] = held
+
+    def still(self, name: str, layers: Any) -> None:
+        self.stills[name] = {k: seg[seg[:, 0, 2] > -100] for k, (seg, _paint) in layers.items()}
+
+    def show_still(self, name: str | None, instead_of: Any = ()) -> None:
+        if name is not None and name not in self.stills:
+            raise KeyError(name)
+        self.hold(self.still_instead, False)
+        self.still_shown, self.still_instead = name, tuple(instead_of) if name else ()
+        self.hold(self.still_instead, True)
+
+    def drop_stills(self, names: Any = None) -> None:
+        for name in list(self.stills) if names is None else names:
+            if name == self.still_shown:
+                self.show_still(None)
+            self.stills.pop(name, None)
 
     def frame(self, bounds: Any) -> None:
         self.bounds = bounds

@@ -344,6 +344,71 @@ def test_replay_slider_draws_any_past_epoch_and_live_returns() -> None:
     assert MAX_EPOCHS >= 1000
 
 
+def test_replay_builds_stills_while_idle_and_shows_epochs_by_visibility(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Once an epoch is asked for, the idle worker builds every past epoch's still (ellipses
+    and births, newest first, a few a turn); an epoch with a still is then shown in place of
+    the live layers, which are not redrawn; a new confidence or Reset drops them."""
+    from app.features import replay
+    from app.features.replay import EPOCH_LAYERS, STILLS_PER_TICK
+
+    f, rec, gui = built("room")
+    r, t = f.replay, f.training
+
+    def idle() -> None:  # the worker's idle turns, until the stills are all built
+        for _ in range(40):
+            f.session.tick()
+
+    gui["Epochs"].set(12)
+    gui["Run"].click("Reset")
+    t.run_to_end()
+    idle()
+    assert rec.stills == {}  # nothing asked for: nothing built
+    gui["Epoch shown"].set(10)  # no still yet: drawn in place, over the live layer
+    tenth = r.history[9]
+    assert rec.still_shown is None and rec.count("ellipses") == 32 * tenth.nodes.n_nodes
+    f.session.tick()
+    assert set(rec.stills) == {f"epoch{e}" for e in range(11, 11 - STILLS_PER_TICK, -1)}
+    idle()
+    assert set(rec.stills) == {f"epoch{e}" for e in range(1, 12)}  # 12 is the live map
+    fifth = r.history[4]
+    still = rec.stills["epoch5"]
+    assert still["ellipses"].shape[0] == 32 * fifth.nodes.n_nodes
+    assert still["born"].shape[0] == style.BORN_VERTICES * fifth.born.size
+    before = rec.nodes["ellipses"].copy()
+    gui["Epoch shown"].set(5)
+    assert r.shown == 5 and rec.still_shown == "epoch5"
+    assert all(rec.held[name] for name in EPOCH_LAYERS + replay.LIVE_ONLY)
+    np.testing.assert_array_equal(rec.nodes["ellipses"], before)  # not redrawn
+    assert r.text.content.startswith("Showing epoch **5** of 12")
+    gui["Live"].click()  # epoch 10 was drawn over the live layer: redrawn
+    assert rec.still_shown is None and not any(rec.held[n] for n in EPOCH_LAYERS)
+    live = rec.nodes["ellipses"].copy()
+    assert live.shape[0] == 32 * f.session.n_nodes
+    gui["Epoch shown"].set(3)
+    gui["Live"].click()  # only a still was shown: the live layers just come back
+    assert rec.still_shown is None and rec.nodes["ellipses"] is not None
+    np.testing.assert_array_equal(rec.nodes["ellipses"], live)
+    assert not any(rec.held[n] for n in EPOCH_LAYERS + replay.LIVE_ONLY)
+    # Another confidence: the stills (drawn at the old one) go, and are built again.
+    gui["Epoch shown"].set(4)
+    f.planning.set_confidence(0.7)
+    assert rec.stills == {} and r.shown == 4 and rec.still_shown is None
+    assert all(rec.held[name] for name in replay.LIVE_ONLY)
+    idle()
+    assert len(rec.stills) == 11
+    gui["Run"].click("Reset")
+    idle()
+    assert rec.stills == {}
+    # A budget of line segments: the newest epochs get stills, the rest are drawn in place.
+    t.run_to_end()
+    monkeypatch.setattr(replay, "STILL_SEGMENTS", 3 * 32 * f.session.n_nodes)
+    gui["Epoch shown"].set(2)
+    idle()
+    assert 1 <= len(rec.stills) <= 3 and "epoch11" in rec.stills
+
+
 def test_replay_live_returns_to_the_detail_level_shown() -> None:
     """*Live* after a past epoch draws the map at the *Detail level* the slider picks (it used
     to draw level 0); a confidence change while a past epoch is shown keeps that epoch."""

@@ -936,3 +936,40 @@ def test_canvas_lights_the_map_flat_and_draws_many_points_square() -> None:
     }
     assert shapes == {"/points": "square", "/start": "circle"}
     assert not style.POINTS.round and not style.SELECTED_POINTS.round and style.GOAL.round
+
+
+def test_canvas_stills_are_kept_hidden_and_switched_by_visibility() -> None:
+    """A still is built hidden, shown in place of the layers it stands for (held meanwhile)
+    and hidden again by the next one; dropping it brings them back; a snapshot leaves the
+    stills out of the file."""
+    import viser
+
+    from app.canvas import ViserCanvas
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        canvas = ViserCanvas(server)
+        ring = draw.circle_segments([[1.0, 1.0]], 0.5, 16, style.ELLIPSES.z)
+        canvas.segments("ellipses", ring, style.ELLIPSES)
+        for i in (1, 2):
+            canvas.still(f"e{i}", {"ellipses": (ring * i, style.ELLIPSES)})
+        meshes = {n: canvas._stills[n] for n in canvas.stills}
+        assert canvas.stills == ("e1", "e2")
+        assert [h.visible for hs in meshes.values() for h in hs] == [False, False]
+        assert meshes["e1"][0].faces.shape == (2 * 16, 3)  # a strip of 2 triangles a segment
+        canvas.show_still("e1", ["ellipses"])
+        assert meshes["e1"][0].visible and not canvas.handles["ellipses"].visible
+        canvas.show_still("e2", ["ellipses"])
+        assert not meshes["e1"][0].visible and meshes["e2"][0].visible
+        assert not canvas.handles["ellipses"].visible
+        with pytest.raises(KeyError, match="e3"):
+            canvas.show_still("e3")
+        _, messages = read_viser(canvas.snapshot())
+        names = {str(m.get("name", "")) for _, m in messages}
+        assert "/ellipses" in names and not any(n.startswith("/stills/") for n in names)
+        canvas.drop_stills(["e2"])  # the one shown: the layer it stood in for comes back
+        assert canvas.stills == ("e1",) and canvas.handles["ellipses"].visible
+        canvas.drop_stills()
+        assert canvas.stills == ()
+    finally:
+        server.stop()

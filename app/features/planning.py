@@ -23,7 +23,7 @@ import numpy.typing as npt
 import viser
 
 from app import draw, style
-from app.session import MapChange, Post, Session, client_of, show_text
+from app.session import MapChange, Post, Session, client_of, one_batch, show_text
 from app.upload import safe_display_name
 from hecmap.nodes import Nodes
 
@@ -116,15 +116,9 @@ class Planning:
             self.refresh()
 
     def _one_batch(self) -> contextlib.AbstractContextManager[None]:
-        """Group every scene and panel message of one command into one window for the page.
-
-        Each canvas call is atomic on its own, so a move's ellipses, polygons, path and texts
-        would reach the page in several windows, and the page (software WebGL in headless
-        chromium) renders a frame of ~200 ms between two of them: the text and the path then
-        wait for it. In one window they are applied together, before the next frame.
-        """
-        server = getattr(self.session.canvas, "server", None)
-        return server.atomic() if server is not None else contextlib.nullcontext()
+        """A move's ellipses, polygons, path and texts in one window for the page
+        (:func:`app.session.one_batch`)."""
+        return one_batch(self.session.canvas)
 
     def refresh(self, replan_now: bool = True) -> None:
         """Regenerate the path polygons; replan now, or soon (debounced, see :meth:`tick`)."""

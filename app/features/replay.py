@@ -6,6 +6,14 @@ draws any of them in place of the current map's ellipses, with that epoch's birt
 moving it pauses training and hides the live map's path polygons and path meanwhile. *Live*
 (or the slider at its right end, or the next epoch) shows the current map again.
 
+Once an epoch has been asked for, every kept epoch's ellipses and birth rings are also built as
+a *still* (:meth:`app.canvas.ViserCanvas.still`), a few at a time while the worker is idle; an
+epoch that has one is shown by switching visibility, which the page draws one frame sooner
+than new geometry (the first epochs asked for are drawn in place, as before their stills
+exist). The stills hold at most :data:`STILL_SEGMENTS` line segments in all (every tab keeps
+them in memory), are drawn at the confidence of the time (a new confidence drops them) and
+go with Reset or a new log.
+
 Memory: an epoch costs ``K × 56`` bytes (2 + 4 floats and one count per node), more once it
 has been drawn (its axes and whiteners are kept with it; :attr:`Replay.nbytes` counts them);
 ``benchmarks/bench_app.py`` measures it on fr079. At most :data:`MAX_EPOCHS` are kept (the
@@ -22,14 +30,17 @@ import numpy.typing as npt
 
 from app import draw, style
 from app.features.training import Training, ellipse_segments
-from app.session import MapChange, Post, Session, client_of, show_text
+from app.session import MapChange, Post, Session, client_of, one_batch, show_text
 from hecmap.nodes import Nodes
 
 __all__ = [
+    "EPOCH_LAYERS",
     "LIVE_ONLY",
     "MAX_EPOCHS",
     "SNAPSHOT_EPOCHS",
     "SNAPSHOT_SECONDS",
+    "STILLS_PER_TICK",
+    "STILL_SEGMENTS",
     "Replay",
     "Snapshot",
     "epoch_layers",
@@ -41,6 +52,13 @@ MAX_EPOCHS = 2000
 #: to the current map, not to that epoch (and the see-through polygons are the costliest fill
 #: of a frame in software WebGL).
 LIVE_ONLY = ("polygons", "path")
+#: The live layers a past epoch's still is shown in place of.
+EPOCH_LAYERS = ("ellipses", "born")
+#: The stills of all kept epochs hold at most this many line segments (each one is 2 triangles,
+#: 72 bytes, in every tab): fr079's 100 epochs take ~370,000.
+STILL_SEGMENTS = 600_000
+#: Stills built per idle turn of the worker (a command waits at most for these).
+STILLS_PER_TICK = 4
 #: A saved snapshot replays at most this many epochs (evenly spread), this long each (s).
 SNAPSHOT_EPOCHS = 200
 SNAPSHOT_SECONDS = 0.1
@@ -82,7 +100,12 @@ class Replay:
         self.training = training
         self.history: list[Snapshot] = []
         self.shown: int | None = None  # the epoch drawn (None: the live map)
+        self._overdrawn = False  # a past epoch was drawn over the live layers (not a still)
+        self._want_stills = False  # an epoch was asked for: build every kept epoch's still
+        self._stills: dict[int, int] = {}  # epoch -> line segments of its still
+        self._still_p: float | None = None  # the confidence the stills are drawn at
         session.epoch_done.connect(self._record)
+        session.add_ticker(self._build_stills)
         session.map_changed.connect(self._on_map)
         # Training redraws the live map on a confidence change; a past epoch shown stays shown.
         session.confidence_changed.connect(self._on_confidence)
@@ -106,6 +129,16 @@ class Replay:
     def nbytes(self) -> int:
         return sum(s.nbytes for s in self.history)
 
+    @property
+    def stills(self) -> tuple[int, ...]:
+        """The epochs that have a still (shown by a switch of visibility), ascending."""
+        return tuple(sorted(self._stills))
+
+    @property
+    def still_segments(self) -> int:
+        """Line segments the stills hold in all (at most :data:`STILL_SEGMENTS`)."""
+        return sum(self._stills.values())
+
     # -- commands ------------------------------------------------------------------------------
     def show_epoch(self, epoch: int) -> None:
         """Draw the map as it was after ``epoch`` (pausing training); the last epoch: live."""
@@ -117,12 +150,26 @@ class Replay:
         if epoch == last:
             self.go_live()
             return
+        with one_batch(self.session.canvas):
+            self._show(epoch, last)
+
+    def _show(self, epoch: int, last: int) -> None:
         if self.training.state.playing:
             self.training.set_playing(False)
-        snap = self.history[epoch - first]
+        snap = self.history[epoch - self.history[0].epoch]
         self.shown = epoch
-        self.session.canvas.hold(LIVE_ONLY, True)
-        self._draw(snap.nodes, snap.born)
+        self._want_stills = True
+        if self._still_p != self.session.confidence:
+            self._drop_stills()
+        c = self.session.canvas
+        if epoch in self._stills:
+            c.show_still(_still_name(epoch), EPOCH_LAYERS + LIVE_ONLY)
+        else:
+            c.hold(LIVE_ONLY, True)
+            self._draw(snap.nodes, snap.born)
+            self._overdrawn = True
+            c.show_still(None)
+            c.hold(LIVE_ONLY, True)
         show_text(
             self.text,
             f"Showing epoch **{epoch}** of {last} · {snap.nodes.n_nodes} nodes · "
@@ -131,10 +178,11 @@ class Replay:
 
     def go_live(self) -> None:
         """Show the current map again."""
-        was = self.shown
-        self.shown = None
+        was, overdrawn = self.shown, self._overdrawn
+        self.shown, self._overdrawn = None, False
+        self.session.canvas.show_still(None)
         self.session.canvas.hold(LIVE_ONLY, False)
-        if was is not None:
+        if was is not None and overdrawn:
             # The live map at the level of detail the *Detail level* slider picks (not level 0),
             # without the past epoch's birth rings.
             self.session.canvas.segments("born", draw.EMPTY_SEGMENTS, style.BORN)
@@ -143,9 +191,52 @@ class Replay:
 
     # -- following training --------------------------------------------------------------------
     def _on_confidence(self, _p: float) -> None:
+        self._drop_stills()  # drawn at the old confidence
         if self.shown is not None and self.history:
             snap = self.history[self.shown - self.history[0].epoch]
+            self.session.canvas.hold(LIVE_ONLY, True)
             self._draw(snap.nodes, snap.born)
+            self._overdrawn = True
+
+    # -- stills --------------------------------------------------------------------------------
+    def _drop_stills(self, epochs: Any = None) -> None:
+        gone = list(self._stills) if epochs is None else [e for e in epochs if e in self._stills]
+        if gone:
+            self.session.canvas.drop_stills([_still_name(e) for e in gone])
+        for e in gone:
+            del self._stills[e]
+        if epochs is None:
+            self._still_p = self.session.confidence
+
+    def _build_stills(self) -> float | None:
+        """Idle ticker: build the next few kept epochs' stills (newest first) while one is
+        wanted and training is paused; 0 (call again) until they are all built or the budget
+        is spent."""
+        if not self._want_stills or self.training.state.playing or not self.history:
+            return None
+        if self._still_p != self.session.confidence:
+            self._drop_stills()
+        built, total = 0, sum(self._stills.values())
+        for snap in reversed(self.history[:-1]):  # the last epoch is the live map
+            if snap.epoch in self._stills:
+                continue
+            layers = epoch_layers(snap.nodes, snap.born, self.session.confidence)
+            n = sum(int(seg.shape[0]) for seg in layers.values())
+            if total + n > STILL_SEGMENTS:
+                continue
+            self.session.canvas.still(
+                _still_name(snap.epoch),
+                {
+                    "ellipses": (layers["ellipses"], style.ELLIPSES),
+                    "born": (layers["born"], style.BORN),
+                },
+            )
+            self._stills[snap.epoch] = n
+            total += n
+            built += 1
+            if built >= STILLS_PER_TICK:
+                return 0.0
+        return None
 
     def _record(self, stats: Any) -> None:
         nodes = Nodes(np.array(stats.means), np.array(stats.covariances), np.array(stats.counts))
@@ -153,14 +244,17 @@ class Replay:
         born = born[(born >= 0) & (born < nodes.n_nodes)]
         self.history.append(Snapshot(len(self.history) + 1, nodes, born, int(stats.pruned)))
         if len(self.history) > MAX_EPOCHS:
+            self._drop_stills([self.history[0].epoch])
             del self.history[0]
 
     def _on_map(self, change: MapChange) -> None:
         if change.kind == "cleared":
-            self.history, self.shown = [], None
+            self._drop_stills()
+            self.history, self.shown, self._overdrawn, self._want_stills = [], None, False, False
             self.session.canvas.hold(LIVE_ONLY, False)
         elif self.shown is not None and change.kind == "epoch":
-            self.shown = None  # training moved on: the live map is drawn again
+            self.shown, self._overdrawn = None, False  # training moved on: the live map again
+            self.session.canvas.show_still(None)
             self.session.canvas.hold(LIVE_ONLY, False)
         if self.history:
             self.slider.max = max(self.history[-1].epoch, 1)
@@ -196,6 +290,10 @@ class Replay:
         layers = epoch_layers(nodes, born, self.session.confidence)
         c.segments("ellipses", layers["ellipses"], style.ELLIPSES)
         c.segments("born", layers["born"], style.BORN)
+
+
+def _still_name(epoch: int) -> str:
+    return f"epoch{epoch}"
 
 
 def epoch_layers(nodes: Nodes, born: Any, p: float) -> dict[str, Any]:
