@@ -2,11 +2,12 @@
 
 Every layer is one named scene node, updated in place (a new node would make the browser build
 a new material and shader), in the style :mod:`app.style` gives it, lit flat by one ambient
-light (:func:`flat_lighting`). Line layers are flat meshes
-of strips (:func:`app.draw.ribbon_mesh`), the cheapest thing software WebGL draws: every frame
-redraws the whole scene, and a change reaches the screen only after two frames. The scene is
-shared by all tabs; each tab's camera is framed top-down over the map, left of the control
-panel, until its user moves it.
+light (:func:`flat_lighting`). Line layers are flat meshes of strips
+(:func:`app.draw.ribbon_mesh`), the cheapest thing software WebGL draws: every frame redraws
+the whole scene, and new geometry reaches the screen only after two frames (a change of
+visibility after one: hence the *stills*, pictures kept hidden and switched on,
+:meth:`ViserCanvas.still`). The scene is shared by all tabs; each tab's camera is framed
+top-down over the map, left of the control panel, until its user moves it.
 """
 
 from __future__ import annotations
@@ -91,7 +92,7 @@ class ViserCanvas:
         self._visible: dict[str, bool] = {}  # what the View folder asked for
         self._empty: set[str] = set()  # meshes with nothing to fill: kept, but hidden
         self._held: set[str] = set()  # layers a feature keeps out of sight for now (hold)
-        self._stills: dict[str, list[viser.MeshHandle]] = {}  # still -> its meshes (hidden)
+        self._stills: dict[str, dict[str, viser.MeshHandle]] = {}  # still -> layer -> mesh
         self._still_shown: str | None = None
         self._still_instead: tuple[str, ...] = ()  # the layers the shown still stands in for
         self._lock = threading.Lock()
@@ -246,23 +247,21 @@ class ViserCanvas:
         layers it stands in for. Its meshes stay in every tab's memory until dropped."""
         with self.server.atomic():
             self.drop_stills([name])
-            meshes = []
+            meshes: dict[str, viser.MeshHandle] = {}
             for layer, (seg, paint) in layers.items():
                 vertices, faces = draw.ribbon_mesh(_in_sight(seg), paint.width)
                 if faces.shape[0] == 0:
                     continue
-                meshes.append(
-                    self.server.scene.add_mesh_simple(
-                        f"/stills/{name}/{layer}",
-                        vertices,
-                        faces,
-                        color=paint.color,
-                        side="double",
-                        material="toon3",
-                        cast_shadow=False,
-                        receive_shadow=False,
-                        visible=name == self._still_shown,
-                    )
+                meshes[layer] = self.server.scene.add_mesh_simple(
+                    f"/stills/{name}/{layer}",
+                    vertices,
+                    faces,
+                    color=paint.color,
+                    side="double",
+                    material="toon3",
+                    cast_shadow=False,
+                    receive_shadow=False,
+                    visible=name == self._still_shown,
                 )
             self._stills[name] = meshes
 
@@ -270,6 +269,15 @@ class ViserCanvas:
     def stills(self) -> tuple[str, ...]:
         """The stills kept, by name."""
         return tuple(self._stills)
+
+    @property
+    def still_shown(self) -> str | None:
+        """The still shown now, if any."""
+        return self._still_shown
+
+    def still_layers(self, name: str) -> Mapping[str, viser.MeshHandle]:
+        """The meshes of the still ``name``, by layer (a layer with nothing to draw has none)."""
+        return dict(self._stills[name])
 
     def show_still(self, name: str | None, instead_of: Sequence[str] = ()) -> None:
         """Show the still ``name`` in place of the layers ``instead_of`` (held out of sight
@@ -279,13 +287,13 @@ class ViserCanvas:
             raise KeyError(f"no still named {name!r}")
         with self.server.atomic():
             if self._still_shown in self._stills and self._still_shown != name:
-                for h in self._stills[self._still_shown]:
+                for h in self._stills[self._still_shown].values():
                     h.visible = False
             released = [n for n in self._still_instead if n not in instead_of]
             self.hold(released, False)
             self._still_shown, self._still_instead = name, tuple(instead_of) if name else ()
             self.hold(self._still_instead, True)
-            for h in self._stills.get(name or "", []):
+            for h in self._stills.get(name or "", {}).values():
                 if not h.visible:
                     h.visible = True
 
@@ -296,7 +304,7 @@ class ViserCanvas:
             for name in list(self._stills) if names is None else names:
                 if name == self._still_shown:
                     self.show_still(None)
-                for h in self._stills.pop(name, []):
+                for h in self._stills.pop(name, {}).values():
                     h.remove()
 
     # -- the draggable robot -------------------------------------------------------------------

@@ -319,7 +319,11 @@ def model_refuses(**params: object) -> str:
 
 def drawn(canvas: Any, name: str) -> int:
     """Primitives a :class:`app.canvas.ViserCanvas` layer shows (segments, points, triangles):
-    0 when the layer is hidden or holds only viser's out-of-sight placeholder."""
+    0 when the layer is hidden or holds only viser's out-of-sight placeholder. While a still
+    stands in for the layer (:meth:`~app.canvas.ViserCanvas.show_still`), the still's."""
+    shown = getattr(canvas, "still_shown", None) if hasattr(canvas, "still_layers") else None
+    if shown is not None and name in canvas.still_layers(shown):
+        return int(np.asarray(canvas.still_layers(shown)[name].faces).shape[0] // 2)
     h = canvas.handles.get(name)
     if h is None or not h.visible:
         return 0

@@ -953,15 +953,16 @@ def test_canvas_stills_are_kept_hidden_and_switched_by_visibility() -> None:
         canvas.segments("ellipses", ring, style.ELLIPSES)
         for i in (1, 2):
             canvas.still(f"e{i}", {"ellipses": (ring * i, style.ELLIPSES)})
-        meshes = {n: canvas._stills[n] for n in canvas.stills}
-        assert canvas.stills == ("e1", "e2")
-        assert [h.visible for hs in meshes.values() for h in hs] == [False, False]
-        assert meshes["e1"][0].faces.shape == (2 * 16, 3)  # a strip of 2 triangles a segment
+        meshes = {n: canvas.still_layers(n)["ellipses"] for n in canvas.stills}
+        assert canvas.stills == ("e1", "e2") and canvas.still_shown is None
+        assert [h.visible for h in meshes.values()] == [False, False]
+        assert meshes["e1"].faces.shape == (2 * 16, 3)  # a strip of 2 triangles a segment
         canvas.show_still("e1", ["ellipses"])
-        assert meshes["e1"][0].visible and not canvas.handles["ellipses"].visible
+        assert meshes["e1"].visible and not canvas.handles["ellipses"].visible
+        assert drawn(canvas, "ellipses") == 16  # what the scene shows as the ellipses: the still
         canvas.show_still("e2", ["ellipses"])
-        assert not meshes["e1"][0].visible and meshes["e2"][0].visible
-        assert not canvas.handles["ellipses"].visible
+        assert not meshes["e1"].visible and meshes["e2"].visible
+        assert not canvas.handles["ellipses"].visible and canvas.still_shown == "e2"
         with pytest.raises(KeyError, match="e3"):
             canvas.show_still("e3")
         _, messages = read_viser(canvas.snapshot())
