@@ -15,7 +15,7 @@ import pytest
 import shapely
 from app_fakes import Notifications, Recorder, built, drawn, model_refuses, read_viser
 
-from app import draw
+from app import draw, style
 from app.features import Features
 from app.features.training import FINISHED_HINT
 from app.upload import MAX_UPLOAD_BYTES, ParsedUpload, parse_upload, safe_display_name
@@ -328,7 +328,6 @@ def test_an_uploaded_laser_log_is_turned_into_sonar_by_the_parser(intel_log: Any
 
 
 def test_a_large_log_draws_an_even_subsample_of_its_points() -> None:
-    from app import style
     from app.session import LoadedData
 
     n = 3 * style.MAX_DRAWN_POINTS + 7
@@ -906,3 +905,72 @@ def test_snapshot_file_replays_the_training_epoch_by_epoch() -> None:
     assert [n for _, n in frames[:-1]] == [32 * k for k in kept]
     assert frames[-1][1] == live == 32 * kept[-1]
     assert len(set(kept)) > 1  # the map changed during those epochs: a replay, not a still
+
+
+def test_canvas_lights_the_map_flat_and_draws_many_points_square() -> None:
+    """The scene viser serializes for a new tab: no environment map, no default lights, one
+    ambient light that shows each mesh's own colour (pi); the sonar points square, the few
+    large dots (start, goal) round."""
+    import viser
+
+    from app.canvas import AMBIENT, ViserCanvas
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        canvas = ViserCanvas(server)
+        canvas.points("points", draw.lift(np.zeros((5, 2))), style.POINTS)
+        canvas.points("start", draw.lift(np.zeros((1, 2))), style.START)
+        _, messages = read_viser(bytes(server.get_scene_serializer().serialize()))
+    finally:
+        server.stop()
+    last = {m["type"]: m for _, m in messages}  # the latest message of each type
+    assert last["EnvironmentMapMessage"]["hdri_data"] is None
+    assert last["EnableLightsMessage"]["enabled"] is False
+    ambient = [m for _, m in messages if m["type"] == "AmbientLightMessage"]
+    assert [m["props"]["intensity"] for m in ambient] == [pytest.approx(math.pi)]
+    assert AMBIENT == pytest.approx(math.pi)
+    shapes = {
+        m["name"]: m["props"]["point_shape"]
+        for _, m in messages
+        if m["type"] == "PointCloudMessage"
+    }
+    assert shapes == {"/points": "square", "/start": "circle"}
+    assert not style.POINTS.round and not style.SELECTED_POINTS.round and style.GOAL.round
+
+
+def test_canvas_stills_are_kept_hidden_and_switched_by_visibility() -> None:
+    """A still is built hidden, shown in place of the layers it stands for (held meanwhile)
+    and hidden again by the next one; dropping it brings them back; a snapshot leaves the
+    stills out of the file."""
+    import viser
+
+    from app.canvas import ViserCanvas
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        canvas = ViserCanvas(server)
+        ring = draw.circle_segments([[1.0, 1.0]], 0.5, 16, style.ELLIPSES.z)
+        canvas.segments("ellipses", ring, style.ELLIPSES)
+        for i in (1, 2):
+            canvas.still(f"e{i}", {"ellipses": (ring * i, style.ELLIPSES)})
+        meshes = {n: canvas.still_layers(n)["ellipses"] for n in canvas.stills}
+        assert canvas.stills == ("e1", "e2") and canvas.still_shown is None
+        assert [h.visible for h in meshes.values()] == [False, False]
+        assert meshes["e1"].faces.shape == (2 * 16, 3)  # a strip of 2 triangles a segment
+        canvas.show_still("e1", ["ellipses"])
+        assert meshes["e1"].visible and not canvas.handles["ellipses"].visible
+        assert drawn(canvas, "ellipses") == 16  # what the scene shows as the ellipses: the still
+        canvas.show_still("e2", ["ellipses"])
+        assert not meshes["e1"].visible and meshes["e2"].visible
+        assert not canvas.handles["ellipses"].visible and canvas.still_shown == "e2"
+        with pytest.raises(KeyError, match="e3"):
+            canvas.show_still("e3")
+        _, messages = read_viser(canvas.snapshot())
+        names = {str(m.get("name", "")) for _, m in messages}
+        assert "/ellipses" in names and not any(n.startswith("/stills/") for n in names)
+        canvas.drop_stills(["e2"])  # the one shown: the layer it stood in for comes back
+        assert canvas.stills == ("e1",) and canvas.handles["ellipses"].visible
+        canvas.drop_stills()
+        assert canvas.stills == ()
+    finally:
+        server.stop()
