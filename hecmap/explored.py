@@ -187,7 +187,12 @@ def swept_area(
         if surfaces is not None:
             rings = stop_at_grazing(rings, surfaces)
     else:
-        rings = sectors(pose, rng, bearing, offset, width)
+        wide = width > 0.0
+        if not np.any(wide):
+            return None
+        polys = _ray_fans(pose[wide], rng[wide], bearing[wide], offset[wide], width[wide])
+        polys = polys[shapely.is_valid(polys) & (shapely.area(polys) > 0.0)]
+        return compact(shapely.union_all(polys), tolerance)
     wide = width > 0.0
     if not np.any(wide):
         return None
@@ -195,6 +200,48 @@ def swept_area(
     polys = polys[shapely.is_valid(polys) & (shapely.area(polys) > 0.0)]
     union = shapely.union_all(polys)
     return compact(union, tolerance)
+
+
+def _ray_fans(
+    pose: npt.NDArray[np.float64],
+    rng: npt.NDArray[np.float64],
+    bearing: npt.NDArray[np.float64],
+    offset: npt.NDArray[np.float64],
+    width: npt.NDArray[np.float64],
+) -> npt.NDArray[Any]:
+    """The rays' sectors merged into one stepped fan per run of rays that tile each other.
+
+    Rays from one apex whose sectors meet edge to edge (a laser scan's neighbours, in bearing
+    order) form a star-shaped polygon (apex, then each ray's arc); a run is cut where sectors
+    leave a gap or overlap, or where the fan would turn through more than a quarter turn (so
+    it stays simple).
+    The union is the same, from about a hundredth as many polygons.
+    """
+    apex_x = pose[:, 0] + np.cos(pose[:, 2]) * offset[:, 0] - np.sin(pose[:, 2]) * offset[:, 1]
+    apex_y = pose[:, 1] + np.sin(pose[:, 2]) * offset[:, 0] + np.cos(pose[:, 2]) * offset[:, 1]
+    heading = pose[:, 2] + bearing
+    order = np.lexsort((heading, apex_y, apex_x))
+    ax, ay, h, w = apex_x[order], apex_y[order], heading[order], width[order]
+    same_apex = (ax[1:] == ax[:-1]) & (ay[1:] == ay[:-1])
+    # Edge to edge within a hundredth of a beam (bearings read from float32 clouds jitter).
+    tiles = np.abs((h[1:] - 0.5 * w[1:]) - (h[:-1] + 0.5 * w[:-1])) <= 0.01 * w[1:]
+    new_run = np.r_[True, ~(same_apex & tiles)]
+    run = np.cumsum(new_run) - 1
+    start = (h - 0.5 * w)[new_run][run]
+    quarter = np.floor((h + 0.5 * w - start) / (0.5 * np.pi)).astype(np.int64)  # cut every 90 deg
+    new_fan = new_run | np.r_[True, (quarter[1:] != quarter[:-1])]
+    fan = np.cumsum(new_fan) - 1
+    rings = sectors(pose[order], rng[order], bearing[order], offset[order], w)  # (N, 1 + k, 2)
+    n, k = rings.shape[0], rings.shape[1] - 1
+    # A fan's vertices: its apex once, then each ray's arc, in bearing order (rank within fan).
+    arcs = rings[:, 1:, :].reshape(-1, 2)
+    arc_fan = np.repeat(fan, k)
+    first = np.flatnonzero(new_fan)
+    coords = np.concatenate([rings[first, 0, :], arcs])
+    ids = np.concatenate([fan[first], arc_fan])
+    rank = np.concatenate([np.full(first.size, -1), np.arange(n * k)])
+    pick = np.lexsort((rank, ids))
+    return shapely.polygons(shapely.linearrings(coords[pick], indices=ids[pick]))
 
 
 def stop_at_grazing(rings: npt.NDArray[np.float64], surfaces: MapLike) -> npt.NDArray[np.float64]:

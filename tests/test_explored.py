@@ -123,6 +123,37 @@ def test_no_return_readings_and_point_logs_explore_nothing() -> None:
     assert fan is not None and fan.covers(Point(0.9 * math.cos(0.01), 0.9 * math.sin(0.01)))
 
 
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(st.floats(0.3, 5.0), min_size=2, max_size=400),
+    st.floats(0.2, 2.0),
+    st.floats(-math.pi, math.pi),
+    st.integers(0, 3),
+)
+def test_a_laser_scan_sweeps_the_union_of_its_rays(
+    ranges: list[float], spacing_deg: float, heading: float, gaps: int
+) -> None:
+    """One fan per run of rays that tile each other (past a full turn, and with gaps where
+    rays are missing) covers exactly what the rays' sectors cover one by one."""
+    from hecmap.explored import _beam_widths, sectors
+
+    n = len(ranges)
+    bearing = np.radians(spacing_deg) * (np.arange(n) - n / 2)
+    keep = np.ones(n, dtype=bool)
+    keep[np.linspace(0, n - 1, gaps + 2).astype(int)[1:-1]] = False  # missing rays
+    bearing = np.mod(bearing[keep] + math.pi, 2 * math.pi) - math.pi
+    log = scan_log(np.asarray(ranges)[keep], bearing, pose=(1.0, -2.0, heading), beam_deg=0.0)
+    fan = swept_area(log, tolerance=1e-6)
+    width = _beam_widths(log)
+    if not np.any(width > 0):  # a lone ray has no spacing, so no width
+        assert fan is None
+        return
+    rays = shapely.polygons(sectors(log.pose, log.range, log.bearing, log.offset, width)[width > 0])
+    one_by_one = shapely.union_all(rays[shapely.is_valid(rays)])
+    assert fan is not None and fan.is_valid
+    assert fan.symmetric_difference(one_by_one).area < 1e-6 * max(one_by_one.area, 1.0)
+
+
 def test_the_room_log_explores_the_room() -> None:
     from hecmap.io.floorplan import load_plan
 
