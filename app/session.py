@@ -132,6 +132,9 @@ class LoadedData:
     explored: Any = None  # the space the log's beams swept (hecmap.explored), grown by uploads
     explored_pending: bool = False  # still being computed (app.background), or given up
     explored_note: str = ""  # why there is none, when computing it failed
+    added_explored: Any = None  # the part of ``explored`` the uploads added
+    returns: str = "axis"  # how ``points`` place the log's returns: "axis", "carved" (on their
+    # arcs, hecmap.arcs: a wide-beam log's default) or "carving" (axis until the carving arrives)
 
     @property
     def robot_path(self) -> FloatArray:
@@ -143,7 +146,8 @@ class LoadedData:
         return draw.thinned(self.points.shape[0], style.MAX_DRAWN_POINTS)
 
     def describe(self) -> str:
-        """The panel's source line: ``**room** · sonar · 2959 points · 188 scans · floor plan``."""
+        """The panel's source line:
+        ``**room** · sonar · 2959 points · 188 scans · floor plan · returns carved``."""
         kind = "sonar emulated from laser" if self.emulated else getattr(self.log, "kind", "log")
         plan = "floor plan" if self.floor is not None else "no floor plan"
         n = self.uploads
@@ -151,11 +155,12 @@ class LoadedData:
         shown = self.points[self.drawn].shape[0]
         if shown < self.points.shape[0]:
             added += f" ({shown} drawn)"
-        explored = ""
+        returns = {"carved": " · returns carved", "carving": " · carving returns…"}
+        explored = returns.get(self.returns, "")
         if self.explored_pending:
-            explored = " · explored space: computing…"
+            explored += " · explored space: computing…"
         elif self.explored_note:
-            explored = f" · no explored space ({self.explored_note})"
+            explored += f" · no explored space ({self.explored_note})"
         return (
             f"**{safe_display_name(self.source)}** · {kind} · {self.points.shape[0]} points"
             f"{added} · {self.scan_poses.shape[0]} scans · {plan}{explored}"

@@ -459,18 +459,20 @@ def grid(quick: bool) -> Table:
 # --- issue 13: every query, relaxed ones included; explored space against the floor plan -------
 
 
-def _explored_map(env: str, carve: bool = False, **params: Any) -> Any:
-    """``HECKohonen(random_state=0, **params)`` fitted on a bundled log, with its explored space
-    from the same log (what ``hecmap train`` stores); with ``carve`` fitted on the returns
-    placed on their arcs (:func:`hecmap.arcs.carved_points`, ``hecmap train --carve``)."""
-    from hecmap.arcs import carved_points
+def _explored_map(env: str, carve: bool | None = None, **params: Any) -> Any:
+    """``HECKohonen(random_state=0, **params)`` fitted on a bundled log as ``hecmap train``
+    fits it, with its explored space from the same log (what it stores): by default on the
+    returns carved on their arcs (a wide-beam log, :func:`hecmap.arcs.training_points`);
+    ``carve`` True / False forces carved / axis returns (``--carve`` / ``--no-carve``)."""
+    from hecmap.arcs import record_returns, training_points
     from hecmap.explored import attach
     from hecmap.io import load_log
     from hecmap.model import HECKohonen
 
     log = load_log(env)
-    points = carved_points(log) if carve else log.points()
-    return attach(HECKohonen(random_state=0, **params).fit(points), log)
+    points, carved = training_points(log, carve)
+    model = record_returns(HECKohonen(random_state=0, **params).fit(points), carved)
+    return attach(model, log)
 
 
 def _points_in(region: Any, count: int, rng: np.random.Generator) -> np.ndarray:
@@ -656,12 +658,13 @@ def floor_plan_pairs(env: str, count: int, seed: int = 13) -> list[tuple[np.ndar
 def _ground_truth_rows(
     env: str,
     count: int,
-    carve: bool = False,
+    carve: bool | None = None,
     floor_rows: list[list[Any]] | None = None,
     full: bool = True,
 ) -> tuple[list[list[Any]], list[str]]:
-    """The rows and notes of :func:`ground_truth` for one environment (maps fitted on carved
-    returns with ``carve``); the relaxation-floor rows go to ``floor_rows`` (default the
+    """The rows and notes of :func:`ground_truth` for one environment (the default map, as
+    ``hecmap train``: carved returns; ``carve`` True / False forces them); the relaxation-floor
+    rows go to ``floor_rows`` (default the
     :func:`floors` table's). Without ``full`` only the stored explored space (stopped fans) is
     planned in, with no diagnostic and no relaxation floors."""
     from hecmap.contours import ring_parts
@@ -840,9 +843,11 @@ def ground_truth(quick: bool) -> Table:
     t.notes += [
         "pairs: uniform in the plan's free space at least 0.25 m from any wall, that the plan's "
         "free space connects for a 0.2 m robot; the map is HECKohonen(random_state=0) on the "
-        "bundled log. Explored 'stopped fans': attach(model, log), the sonar fans' rays "
-        "stopped at the nodes they graze (what `hecmap train` stores); 'uncut fans': "
-        "swept_area(log) without the map (what the inspector computes on opening a log); "
+        "bundled log's returns carved on their arcs (the default for a sonar log, as `hecmap "
+        "train`: hecmap.arcs.training_points; bench_arcs has the axis rows). Explored "
+        "'stopped fans': attach(model, log), the sonar fans' rays stopped at the nodes they "
+        "graze (what `hecmap train` stores, and the inspector once a map is trained); 'uncut "
+        "fans': swept_area(log) without the map (the inspector's until training ends); "
         "'no': explored=False. Targets: no path leaves the free space, >= 80 % of pairs get a "
         "path.",
         "no-path classes, the first that applies: the planner's reason names a start/goal "

@@ -35,6 +35,12 @@ of such a map's walls (measured in ``benchmarks/bench_arcs.py``). Such a map rec
 (:func:`fitted_on_carved`), and the tracker (:mod:`hecmap.tracking`) then carves each window
 against its own fans.
 
+Carving is the default for wide beams (:func:`carves_by_default`: a beam of at least
+:data:`MIN_BEAM_WIDTH`, which the emulated sonar of a laser log, the bundled environments and
+real sonar and ranger rings carry); :func:`training_points` gives the points a map of a log is
+fitted on and :func:`record_returns` marks the map, which ``hecmap train`` and the inspector
+both use (``carve=False`` keeps the axis).
+
 Arcs are 2-D sensing: a cone in the plane and its circular arc. A 3-D sonar would carve
 spherical caps against a swept volume; nothing here generalizes to ``d`` dimensions, and
 :func:`carved_points` only takes the planar logs :class:`hecmap.log.SonarLog` holds.
@@ -42,6 +48,7 @@ spherical caps against a swept volume; nothing here generalizes to ``d`` dimensi
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -57,6 +64,7 @@ if TYPE_CHECKING:
     from hecmap.localize import Climb, LocalizeResult
 
 __all__ = [
+    "MIN_BEAM_WIDTH",
     "SAMPLES",
     "TOLERANCE",
     "arc_depths",
@@ -65,8 +73,11 @@ __all__ = [
     "carved_log",
     "carved_points",
     "carved_scan",
+    "carves_by_default",
     "fitted_on_carved",
     "localize_window",
+    "record_returns",
+    "training_points",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -82,9 +93,14 @@ TOLERANCE = 0.02
 #: Arc samples measured per batch (their shapely points take ~100 bytes each).
 CHUNK = 1 << 18
 #: The attribute a model fitted on carved returns carries, set to ``"carved"``
-#: (``hecmap train --carve`` sets it; a map file keeps it, and ``load_map`` also sets it from the
-#: file's ``extra.returns`` note).
+#: (:func:`record_returns` sets it, ``"axis"`` otherwise; a map file keeps it, and ``load_map``
+#: also sets it from the file's ``extra.returns`` note).
 RETURNS = "returns_"
+#: Beams at least this wide (radians, full cone) are carved by default. Narrower, the arc is
+#: nearly a point: a wall met anywhere inside a 5° cone lies at most ``1/cos(2.5°) - 1``, under
+#: 0.1 %, of the range behind the axis point (5 mm at 5 m, within :data:`TOLERANCE`), while a
+#: 25° sonar cone leaves up to 2.4 % (12 cm at 5 m). Lasers carry no width (0) at all.
+MIN_BEAM_WIDTH = math.radians(5.0)
 
 
 def fitted_on_carved(map: Any) -> bool:
@@ -93,6 +109,36 @@ def fitted_on_carved(map: Any) -> bool:
     fitted on carved points without setting it) are axis maps: they expect returns on the beam
     axis."""
     return getattr(map, RETURNS, None) == "carved"
+
+
+def carves_by_default(log: SonarLog) -> bool:
+    """Whether a map of ``log`` is fitted on carved returns by default: a wide-beam log (its
+    ``beam_width`` at least :data:`MIN_BEAM_WIDTH`) that is not a point file."""
+    return log.kind != "points" and float(log.beam_width) >= MIN_BEAM_WIDTH
+
+
+def training_points(
+    log: SonarLog, carve: bool | None = None, seen: Region | None = None
+) -> tuple[FloatArray, bool]:
+    """The world points (M, 2) a map of ``log`` is fitted on, and whether they are carved.
+
+    ``carve`` None (the default) carves wide-beam logs (:func:`carves_by_default`); True carves
+    any log with a beam width (not a point file; laser rays have none), False keeps every
+    return on its beam axis (``log.points()``). Carving is :func:`carved_points` against
+    ``seen`` (default the log's own uncut fans). Rows are those of ``log.points()`` either way.
+    """
+    wide = carves_by_default(log) if carve is None else bool(carve)
+    if not wide or log.kind == "points" or float(log.beam_width) <= 0.0:
+        return log.points(), False
+    return carved_points(log, seen), True
+
+
+def record_returns(map: Any, carved: bool) -> Any:
+    """Record on a model whether it was fitted on carved returns: its ``returns_`` (what
+    :func:`fitted_on_carved` reads and a map file keeps) ``"carved"`` or ``"axis"``; returns
+    ``map``."""
+    setattr(map, RETURNS, "carved" if carved else "axis")
+    return map
 
 
 def arc_depths(

@@ -193,7 +193,12 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("map", help="a map file written by `hecmap train`")
-    p.add_argument("--log", default=None, help="also draw this log's points (path or bundled name)")
+    p.add_argument(
+        "--log",
+        default=None,
+        help="also draw this log's points (path or bundled name), carved on their arcs when the "
+        "map's returns were",
+    )
     p.add_argument(
         "--confidence", type=float, default=0.9, help="p of the drawn contours (default 0.9)"
     )
@@ -245,9 +250,12 @@ def _run_render(args: argparse.Namespace) -> int:
     _check_robot_radius(args.robot_radius, model)
     points = None
     if args.log is not None:
+        from hecmap.arcs import fitted_on_carved, training_points
         from hecmap.io import load_log
 
-        points = load_log(args.log, **_topics(args)).points()
+        # the log's returns as the map learned them: carved on their arcs on a carved map
+        log = load_log(args.log, **_topics(args))
+        points = training_points(log, fitted_on_carved(model))[0]
     walls = None
     if args.walls is not None:
         from hecmap.io.floorplan import load_plan
@@ -656,10 +664,13 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--carve",
-        action="store_true",
-        help="place each wide-beam sonar return on its arc where the other readings leave its "
-        "echo possible (hecmap.arcs), not on the beam axis: wall nodes on the walls (the map "
-        "file says so; `hecmap localize` and `hecmap track` then carve their scans too)",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="place each sonar return on its arc where the other readings leave its echo "
+        "possible (hecmap.arcs), not on the beam axis: wall nodes on the walls (the map file "
+        "says so; `hecmap localize` and `hecmap track` then carve their scans too). Default: "
+        "carve logs of wide beams (>= 5 deg: sonar, emulated sonar, ranger rings), keep laser "
+        "logs and point files on the axis; --no-carve keeps every return on its beam axis",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
@@ -729,6 +740,7 @@ def _run_train(args: argparse.Namespace) -> int:
     import math
     import time
 
+    from hecmap.arcs import record_returns, training_points
     from hecmap.explored import attach
     from hecmap.grid import grid_nbytes
     from hecmap.io import load_log
@@ -755,14 +767,8 @@ def _run_train(args: argparse.Namespace) -> int:
     out = _train_out(args)
     _distinct_outputs({"LOG": _input_files(args.log, _bundled_log)}, {"--out": out})
     log = load_log(args.log, **_topics(args))
-    # only wide-beam returns have arcs: a laser log or a point file is fitted as it is
-    carve = bool(args.carve) and float(log.beam_width) > 0.0 and log.kind != "points"
-    if carve:
-        from hecmap.arcs import carved_points
-
-        points = carved_points(log)
-    else:
-        points = log.points()
+    # wide-beam returns carved on their arcs by default; laser logs and point files as they are
+    points, carve = training_points(log, args.carve)
     if points.shape[0] < 2:
         raise CLIError(f"{args.log}: only {points.shape[0]} valid points; need at least 2")
     train, heldout = holdout_split(points, args.holdout, seed=args.seed)
@@ -790,10 +796,7 @@ def _run_train(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     attach(model, log)  # the explored space, from the same log
-    if carve:  # the model says so (hecmap.arcs.fitted_on_carved): the tracker carves its windows
-        from hecmap.arcs import RETURNS
-
-        setattr(model, RETURNS, "carved")
+    record_returns(model, carve)  # hecmap.arcs.fitted_on_carved: localize and track carve too
     loglik = heldout_loglik(model, heldout) if heldout.shape[0] else None
     if loglik is not None and not math.isfinite(loglik):  # JSON has no -inf; report "none"
         loglik = None

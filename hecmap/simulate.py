@@ -49,6 +49,7 @@ __all__ = [
     "ring_ranges",
     "simulate_log",
     "simulate_scan",
+    "simulate_window",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -401,6 +402,61 @@ def simulate_log(
     )
 
 
+def simulate_window(
+    plan: FloorPlan,
+    pose: npt.ArrayLike,
+    *,
+    turns: int = 4,
+    transducers: int = 16,
+    beam_width_deg: float = 25.0,
+    max_range: float = 6.0,
+    noise: tuple[float, float] = (0.01, 0.01),
+    critical_angle_deg: float = 65.0,
+    dropout: float = 0.01,
+    rays_per_beam: int = 9,
+    ring_radius: float = RING_RADIUS,
+    seed: int | None = 0,
+) -> SonarLog:
+    """The readings of one scan at ``pose``: ``turns`` ring readings while the robot turns in
+    place, as a :class:`~hecmap.log.SonarLog` (what arc carving needs: every reading's pose,
+    mount and beam width; the first reading's pose is ``pose``).
+
+    The robot turns by ``(360 / transducers) / turns`` degrees between readings, so the readings
+    interleave evenly between the transducer bearings.
+    """
+    sonar = _Sonar.checked(
+        beam_width_deg, max_range, critical_angle_deg, noise, dropout, rays_per_beam
+    )
+    p = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if p.shape != (3,) or not np.isfinite(p).all():
+        raise ValueError(f"pose must be three finite numbers (x, y, theta), got {pose!r}")
+    if turns < 1:
+        raise ValueError(f"turns must be >= 1, got {turns}")
+    if path_fault(plan.free, p[None, :2]):
+        raise ValueError(
+            f"pose ({p[0]:g}, {p[1]:g}) is not in the free space of plan {plan.name!r}"
+        )
+    bearing, offset = _ring(transducers, ring_radius)
+    dtheta = (2 * np.pi / transducers) / turns * np.arange(turns)
+    poses = np.column_stack((np.full(turns, p[0]), np.full(turns, p[1]), p[2] + dtheta))
+    ranges = _measure(plan, poses, bearing, offset, sonar, np.random.default_rng(seed))
+    n = bearing.size
+    return SonarLog(
+        time=np.zeros(turns * n),
+        scan=np.repeat(np.arange(turns, dtype=np.int64), n),
+        transducer=np.tile(np.arange(n, dtype=np.int64), turns),
+        pose=np.repeat(poses, n, axis=0),
+        range=ranges.ravel(),
+        bearing=np.tile(bearing, turns),
+        offset=np.tile(offset, (turns, 1)),
+        max_range=float(max_range),
+        min_range=MIN_RANGE,
+        beam_width=sonar.beam_width,
+        source=plan.name,
+        kind="sonar",
+    )
+
+
 def simulate_scan(
     plan: FloorPlan,
     pose: npt.ArrayLike,
@@ -416,36 +472,16 @@ def simulate_scan(
     ring_radius: float = RING_RADIUS,
     seed: int | None = 0,
 ) -> Scan:
-    """One scan at ``pose``: ``turns`` ring readings while the robot turns in place.
-
-    The robot turns by ``(360 / transducers) / turns`` degrees between readings, so the readings
-    interleave evenly between the transducer bearings. The valid points are returned in the robot
-    frame of ``pose`` (x forward), as a :class:`hecmap.log.Scan` with ``Scan.pose = pose``.
-    """
-    sonar = _Sonar.checked(
-        beam_width_deg, max_range, critical_angle_deg, noise, dropout, rays_per_beam
-    )
-    p = np.asarray(pose, dtype=np.float64).reshape(-1)
-    if p.shape != (3,) or not np.isfinite(p).all():
-        raise ValueError(f"pose must be three finite numbers (x, y, theta), got {pose!r}")
-    if turns < 1:
-        raise ValueError(f"turns must be >= 1, got {turns}")
-    if path_fault(plan.free, p[None, :2]):
-        raise ValueError(
-            f"pose ({p[0]:g}, {p[1]:g}) is not in the free space of plan {plan.name!r}"
-        )
-    bearing, offset = _ring(transducers, ring_radius)
-    # Robot-frame headings of the readings; measure in world coordinates at the rotated poses.
-    dtheta = (2 * np.pi / transducers) / turns * np.arange(turns)
-    poses = np.column_stack((np.full(turns, p[0]), np.full(turns, p[1]), p[2] + dtheta))
-    ranges = _measure(plan, poses, bearing, offset, sonar, np.random.default_rng(seed))
-    ok = (ranges > MIN_RANGE) & (ranges < max_range)  # (turns, n)
-    # Each return on its transducer's axis, in the ring's frame; reading k's ring is the robot
-    # turned by dtheta[k], a pose (0, 0, dtheta[k]) in the robot frame of `pose`.
-    local = offset + ranges[..., None] * np.column_stack((np.cos(bearing), np.sin(bearing)))
-    turned = np.column_stack((np.zeros(turns), np.zeros(turns), dtheta))
-    pts = se2.apply(turned[:, None, :], local)[ok]
-    return Scan(points=pts, pose=p.copy(), source=plan.name)
+    """One scan at ``pose``: the valid returns of :func:`simulate_window` (same parameters) on
+    their beam axes, in the robot frame of ``pose`` (x forward), as a :class:`hecmap.log.Scan`
+    with ``Scan.pose = pose``."""
+    window = simulate_window(
+        plan, pose, turns=turns, transducers=transducers, beam_width_deg=beam_width_deg,
+        max_range=max_range, noise=noise, critical_angle_deg=critical_angle_deg,
+        dropout=dropout, rays_per_beam=rays_per_beam, ring_radius=ring_radius, seed=seed,
+    )  # fmt: skip
+    p = window.pose[0].copy()
+    return Scan(points=se2.world_to_robot(window.points(), p), pose=p, source=plan.name)
 
 
 # --- a changed world -----------------------------------------------------------------------------

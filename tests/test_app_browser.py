@@ -150,7 +150,8 @@ def test_explored_space_is_drawn(page: Any, inspector: Any) -> None:
     data = wait_for(lambda: (d := inspector.features.session.data).explored is not None and d)
     explored = data.explored
     assert explored.area > 40.0 and not data.explored_pending  # the 8 m x 6 m room, mostly
-    wait_text(page, r"^room · sonar · \d+ points · \d+ scans · floor plan$")  # not "computing"
+    # not "computing"; the room's returns carved on their arcs (a sonar log's default)
+    wait_text(page, r"^room · sonar · \d+ points · \d+ scans · floor plan · returns carved$")
     n = len(draw.region_segments(explored))
     assert drawn(inspector.canvas, "explored") == n > 20
     page.get_by_text("Explored space", exact=True).click()

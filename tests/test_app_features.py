@@ -255,6 +255,65 @@ def test_localize_drop_button_click_and_marker_release() -> None:
     assert "global search" in loc.text.content
 
 
+def test_the_rooms_map_learns_carved_returns_and_localizes_in_two_climbs() -> None:
+    """A wide-beam log's map learns its returns carved on their arcs (as ``hecmap train``); a
+    robot dropped on it is localized by :func:`hecmap.arcs.localize_window`'s two climbs; the
+    trained map's explored space has its fans stopped at the map's grazing surfaces."""
+    from hecmap.arcs import carved_points, carved_scan, fitted_on_carved, localize_window
+    from hecmap.explored import swept_area
+    from hecmap.io import load_log
+    from hecmap.simulate import simulate_window
+
+    f, rec, _ = built("room")
+    s, log = f.session, load_log("room")
+    assert s.data.returns == "carved" and s.source_text.content.endswith("· returns carved")
+    np.testing.assert_allclose(s.data.points, carved_points(log), atol=1e-9)
+    assert fitted_on_carved(s.model)  # recorded on Reset: the map file says so too
+    assert s.data.explored.symmetric_difference(swept_area(log)).area < 1e-9  # uncut, at first
+    f.training.run_to_end()
+    stopped = swept_area(log, surfaces=s.model.nodes_)
+    assert s.data.explored.symmetric_difference(stopped).area < 1e-6 * stopped.area
+    assert not stopped.equals(swept_area(log))  # some fans did stop
+    loc = f.localize
+    loc.drop_robot([5.0, 1.5, 0.3])
+    assert "carved, two climbs" in loc.text.content and loc.text.content.startswith("Error ")
+    window = simulate_window(s.data.floor, [5.0, 1.5, 0.3], seed=loc.state.seed + 1)
+    want = localize_window(loc._map(), window, loc._guess(window.pose[0]), seen=stopped)
+    np.testing.assert_allclose(loc.state.estimate.pose, want.pose, atol=1e-9)
+    assert np.hypot(*(loc.state.estimate.pose[:2] - window.pose[0, :2])) < 0.1
+    drawn = carved_scan(window, stopped, want.pose).world_points()  # as the last climb placed it
+    assert rec.count("scan") == drawn.shape[0]
+    # the map file the page downloads records the carved returns
+
+
+def test_the_downloaded_map_of_carved_returns_says_so(tmp_path) -> None:
+    from hecmap.arcs import fitted_on_carved
+    from hecmap.io.mapfile import load_map, read_header
+
+    f, _, _ = built("room")
+    f.training.run_to_end()
+    path = tmp_path / "room.map"
+    path.write_bytes(f.files.download_map())
+    assert read_header(path)["extra"]["returns"] == "carved"
+    assert fitted_on_carved(load_map(path))
+    again, _, _ = built("room", map_path=str(path))  # loaded with its log: the same returns
+    assert again.session.data.returns == "carved" and fitted_on_carved(again.session.model)
+
+
+def test_a_laser_log_without_emulation_stays_on_the_axis(intel_log) -> None:
+    """No beam width, no arcs: the map learns the axis returns and localizes in one climb."""
+    from hecmap.arcs import fitted_on_carved
+
+    f, _, _ = built(None)
+    f.files.emulate = False
+    laser = intel_log.subset(intel_log.scan < intel_log.scan[0] + 60)
+    f.files._show_log("laser", laser, False)
+    f.training.reset()
+    assert f.session.data.returns == "axis" and "returns" not in f.session.source_text.content
+    np.testing.assert_array_equal(f.session.data.points, laser.points())
+    assert not fitted_on_carved(f.session.model)
+
+
 def test_localize_needs_a_map() -> None:
     f, _, _ = built("room")
     with pytest.raises(ValueError, match="no map yet"):

@@ -262,10 +262,14 @@ def test_load_and_step() -> None:
 
 def test_explored_space_follows_the_first_epoch_from_a_child_process() -> None:
     """With ``background=True`` (the running inspector) a loaded log is shown and trained at
-    once; its explored space is computed in a child process once the first epoch is drawn,
-    then drawn, and planning replans inside it. A log loaded meanwhile abandons it."""
+    once; its explored space and its carved returns are computed in a child process once the
+    first epoch is drawn, then drawn, and training starts again on the carved returns. When it
+    has finished, the explored space is computed again with the fans stopped at the map's
+    grazing surfaces (as ``hecmap train`` stores it), and planning replans inside it. A log
+    loaded meanwhile abandons it."""
     from app_fakes import FakeGui, run_now
 
+    from hecmap.arcs import carved_points, fitted_on_carved
     from hecmap.explored import swept_area
     from hecmap.io import load_log
 
@@ -290,14 +294,31 @@ def test_explored_space_follows_the_first_epoch_from_a_child_process() -> None:
         assert f.planning.state.plan is not None and not f.planning.state.plan.explored
         with pytest.raises(ValueError, match="still being computed"):
             f.files.download_map()
+        assert s.data.returns == "carving" and "carving returns…" in s.source_text.content
         wait_for(lambda: not s.data.explored_pending, timeout=120)
         region = s.data.explored
         assert region is not None and s.data.source == "room"
-        want = swept_area(load_log("room"))
+        log = load_log("room")
+        want = swept_area(log)
         assert want is not None and region.symmetric_difference(want).area < 1e-6 * want.area
         assert rec.count("explored") == len(draw.region_segments(region)) > 20
         assert "computing" not in s.source_text.content
-        assert f.planning.state.plan.explored  # replanned inside it
+        # the map learns the carved returns now: training started again on them
+        assert s.data.returns == "carved" and "returns carved" in s.source_text.content
+        np.testing.assert_allclose(s.data.points, carved_points(log), atol=1e-9)
+        t = f.training
+        assert t.state.epoch == 0 and fitted_on_carved(s.model) and s.nodes is None
+        assert t.run_to_end() > 0 and t.state.finished
+        # the trained map's own explored space: fans stopped at its grazing surfaces
+        assert s.data.explored_pending and "computing" in s.source_text.content
+        wait_for(lambda: not s.data.explored_pending, timeout=120)
+        stopped = swept_area(log, surfaces=s.model.nodes_)
+        assert stopped is not None
+        assert s.data.explored.symmetric_difference(stopped).area < 1e-6 * stopped.area
+        s.pick("start")
+        s.click([1.3, 1.3])
+        s.click([5.2, 4.6])
+        assert f.planning.state.plan is not None and f.planning.state.plan.explored
         assert f.files.download_map()  # now it can be saved, with its explored space
     finally:
         f.close()
@@ -676,7 +697,9 @@ def test_inspector_guards_uploads_and_localizes_on_marker_release() -> None:
             cb(0, msg)
         assert "t-1" not in app.server.gui._current_file_upload_states
         assert notes.last[0] == "Upload refused"
-        # Releasing the robot marker after a drag localizes at its pose.
+        # Releasing the robot marker after a drag localizes at its pose (on the map of the
+        # room's carved returns, once they have arrived from the child process).
+        wait_for(lambda: f.session.data.returns == "carved", timeout=120)
         app.worker.call(f.training.run_to_end)
         marker = app.canvas.robot
         assert marker is not None

@@ -11,18 +11,24 @@ from fakes import scan_log
 from shapely.geometry import box
 
 from hecmap.arcs import (
+    MIN_BEAM_WIDTH,
     arc_depths,
     arc_shifts,
     carved_log,
     carved_points,
     carved_scan,
+    carves_by_default,
+    fitted_on_carved,
     localize_window,
+    record_returns,
+    training_points,
 )
 from hecmap.explored import swept_area
 from hecmap.floorplan import FloorPlan
 from hecmap.io import load_log
 from hecmap.io.floorplan import load_plan
 from hecmap.log import points_log, scan_from_log
+from hecmap.model import HECKohonen
 from hecmap.simulate import simulate_log
 
 
@@ -115,6 +121,36 @@ def test_logs_without_a_beam_width_are_not_carved() -> None:
     np.testing.assert_array_equal(carved_points(laser), laser.points())
     pts = points_log([[1.0, 2.0], [3.0, 4.0]])
     assert carved_log(pts) is pts
+
+
+def test_wide_beams_are_carved_by_default_and_narrow_ones_stay_on_the_axis() -> None:
+    """The default map of a wide-beam log learns carved returns; a laser, a narrow beam or a
+    point file keeps its returns on the axis; ``carve=False`` is the opt-out."""
+    room = load_log("room")  # 25 degree cones
+    assert carves_by_default(room)
+    pts, carved = training_points(room)
+    assert carved
+    np.testing.assert_array_equal(pts, carved_points(room))
+    assert not np.allclose(pts, room.points())
+    pts, carved = training_points(room, carve=False)
+    assert not carved
+    np.testing.assert_array_equal(pts, room.points())
+    # a laser (no width) and a beam narrower than the threshold: axis by default
+    laser = scan_log([2.0, 3.0], [0.0, 0.1], beam_deg=0.0)
+    narrow = scan_log([2.0, 3.0, 2.5], [0.0, 0.3, 0.6], beam_deg=2.0)
+    assert narrow.beam_width < MIN_BEAM_WIDTH <= math.radians(25.0)
+    for log in (laser, narrow, points_log([[1.0, 2.0], [3.0, 4.0]])):
+        assert not carves_by_default(log)
+        pts, carved = training_points(log)
+        assert not carved
+        np.testing.assert_array_equal(pts, log.points())
+    # asked for explicitly, a narrow beam is carved; a laser or a point file has no arc
+    assert training_points(narrow, carve=True)[1]
+    assert not training_points(laser, carve=True)[1]
+    model = HECKohonen(random_state=0, epochs=2).fit(room.points())
+    assert not fitted_on_carved(model)
+    assert fitted_on_carved(record_returns(model, True)) and model.returns_ == "carved"
+    assert not fitted_on_carved(record_returns(model, False)) and model.returns_ == "axis"
 
 
 def test_bad_parameters_are_refused() -> None:

@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+from hecmap.arcs import carved_points, fitted_on_carved
 from hecmap.cli import main
 from hecmap.grid import grid_nbytes
 from hecmap.io import load_log
@@ -39,7 +41,8 @@ def test_train_json_summary_matches_the_written_map(
     assert "8/8 epochs" in stderr  # the progress bar's final state
     model = load_map(out)
     log = load_log("room")
-    points = log.points()
+    points = carved_points(log)  # a sonar log: its returns carved on their arcs by default
+    assert summary["returns"] == "carved" and fitted_on_carved(model)
     train, heldout = holdout_split(points, 0.1, seed=3)
     assert summary["points"] == len(points)
     assert summary["train_points"] == len(train) and summary["heldout_points"] == len(heldout)
@@ -54,29 +57,48 @@ def test_train_json_summary_matches_the_written_map(
     assert head["extra"]["heldout_points"] == len(heldout)
 
 
-def test_train_carve_fits_the_returns_placed_on_their_arcs(
+def test_train_carves_sonar_by_default_and_no_carve_keeps_the_axis(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from hecmap.arcs import carved_points
-
     out = tmp_path / "room.map"
     argv = ["train", "room", "--out", str(out), "--epochs", "6", "--holdout", "0", "--json"]
-    code, stdout, stderr = _run([*argv, "--carve"], capsys)
-    assert code == 0, stderr
-    summary = json.loads(stdout)
-    assert summary["returns"] == "carved" and read_header(out)["extra"]["returns"] == "carved"
     carved = carved_points(load_log("room"))
-    assert summary["points"] == len(carved)
     want = HECKohonen(random_state=0, epochs=6).fit(carved)
-    np.testing.assert_allclose(load_map(out).means_, want.means_)
-    code, stdout, _ = _run(argv, capsys)
+    for flags in ([], ["--carve"]):  # the default for a wide-beam (25 degree) sonar log
+        code, stdout, stderr = _run([*argv, *flags], capsys)
+        assert code == 0, stderr
+        summary = json.loads(stdout)
+        assert summary["returns"] == "carved" and read_header(out)["extra"]["returns"] == "carved"
+        assert summary["points"] == len(carved)
+        np.testing.assert_allclose(load_map(out).means_, want.means_)
+        assert fitted_on_carved(load_map(out))
+    code, stdout, _ = _run([*argv, "--no-carve"], capsys)  # the opt-out: the beam axis
     assert code == 0 and json.loads(stdout)["returns"] == "axis"
+    axis = HECKohonen(random_state=0, epochs=6).fit(load_log("room").points())
+    np.testing.assert_allclose(load_map(out).means_, axis.means_)
+    assert not fitted_on_carved(load_map(out)) and read_header(out)["extra"]["returns"] == "axis"
     points = tmp_path / "pts.txt"  # no beam: nothing to carve, and the map says so
     np.savetxt(points, load_log("room").points()[::10])
-    code, stdout, stderr = _run(["train", str(points), "--out", str(tmp_path / "p.map"),
-                                 "--epochs", "3", "--carve", "--json"], capsys)  # fmt: skip
+    for flags in ([], ["--carve"]):
+        code, stdout, stderr = _run([*argv[:1], str(points), "--out", str(tmp_path / "p.map"),
+                                     "--epochs", "3", "--json", *flags], capsys)  # fmt: skip
+        assert code == 0, stderr
+        assert json.loads(stdout)["returns"] == "axis"
+
+
+def test_train_keeps_a_laser_log_on_the_axis(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], intel_log: Any
+) -> None:
+    from hecmap.io.native import save_log
+
+    laser = intel_log.subset(intel_log.scan < intel_log.scan[0] + 30)  # 30 scans, rays
+    assert laser.kind == "laser" and laser.beam_width == 0.0
+    path = save_log(laser, tmp_path / "laser.log")
+    code, stdout, stderr = _run(["train", str(path), "--out", str(tmp_path / "l.map"),
+                                 "--epochs", "3", "--holdout", "0", "--json"], capsys)  # fmt: skip
     assert code == 0, stderr
     assert json.loads(stdout)["returns"] == "axis"
+    assert not fitted_on_carved(load_map(tmp_path / "l.map"))
 
 
 def test_a_carved_map_localizes_carved_scans(
@@ -87,8 +109,8 @@ def test_a_carved_map_localizes_carved_scans(
     from hecmap.localize import localize
     from hecmap.log import scan_from_log
 
-    out = tmp_path / "room.map"
-    code, _, stderr = _run(["train", "room", "--out", str(out), "--carve", "--quiet"], capsys)
+    out = tmp_path / "room.map"  # the default map of a sonar log: its returns carved
+    code, _, stderr = _run(["train", "room", "--out", str(out), "--quiet"], capsys)
     assert code == 0, stderr
     log = load_log("room")
     ids = np.unique(log.scan)

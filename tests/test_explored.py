@@ -259,3 +259,29 @@ def test_geojson_carries_the_explored_space() -> None:
     assert shapely.geometry.shape(doc["features"][0]["geometry"]).area == pytest.approx(
         model.explored_.area
     )
+
+
+@pytest.mark.parametrize("env", ["room", "floor"])
+def test_default_maps_plan_inside_the_floor_plan(env: str) -> None:
+    """Issue 13's ground truth on a small sample: the default map of a bundled sonar log (its
+    returns carved on their arcs, as ``hecmap train``; the explored space it stores) finds a
+    path for at least 80 % of floor-plan pairs, and none leaves the plan's free space."""
+    from shapely.geometry import LineString
+
+    from benchmarks.bench_planning import ROBOT_RADIUS, floor_plan_pairs
+    from hecmap.arcs import fitted_on_carved, record_returns, training_points
+    from hecmap.io.floorplan import load_plan
+    from hecmap.planning import Planner
+
+    log = load_log(env)
+    points, carved = training_points(log)
+    assert carved  # the default for a 25 degree sonar log
+    model = attach(record_returns(HECKohonen(random_state=0).fit(points), carved), log)
+    assert fitted_on_carved(model)
+    margin = load_plan(env).free.buffer(0.05)
+    planner = Planner(model, ROBOT_RADIUS)
+    pairs = floor_plan_pairs(env, 40)
+    paths = [r.path for r in (planner.plan(s, g, 0.9) for s, g in pairs) if r.found]
+    leaving = [p for p in paths if not margin.covers(LineString(p))]
+    assert not leaving, f"{len(leaving)} of {len(paths)} paths leave the {env}'s floor plan"
+    assert len(paths) >= 0.8 * len(pairs), f"{len(paths)} of {len(pairs)} pairs with a path"

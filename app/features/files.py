@@ -24,12 +24,12 @@ from typing import Any
 import numpy as np
 import viser
 
-from app.background import ExploredJob
+from app.background import ExploredJob, explored_of
 from app.features.localize import Localize
 from app.features.planning import Planning
 from app.features.tracking import Tracking
 from app.features.training import Training
-from app.session import LoadedData, MapChange, Post, Session, client_of
+from app.session import LoadedData, MapChange, Post, Session, client_of, show_text
 from app.upload import (
     ACTIONS,
     MAX_UPLOAD_BYTES,
@@ -69,10 +69,11 @@ class Files:
         self.parser = UploadParser()  # its process starts with the first upload
         self._post: Post | None = None
         self.emulate = True  # turn a laser log into sonar (as the server was started)
+        self._stopped_for: Any = None  # the trained map the explored space's fans stop at
         # The loaded log's explored space, computed in a child process (None: at once).
         self.explored_job = ExploredJob(self._explored_done) if background else None
+        session.map_changed.connect(self._on_map)
         if self.explored_job is not None:
-            session.map_changed.connect(self._on_map)
             session.add_ticker(self.explored_job.tick)
 
     # -- the panel -----------------------------------------------------------------------------
@@ -168,7 +169,12 @@ class Files:
 
             model = load_map(map_path)
         explored = None if model is None else model.explored_  # a version-2 file's own
-        self._show_log(source, load_log(source), source in bundled(), explored)
+        carve = None
+        if model is not None:
+            from hecmap.arcs import fitted_on_carved
+
+            carve = fitted_on_carved(model)  # the log's returns as the map learned them
+        self._show_log(source, load_log(source), source in bundled(), explored, carve=carve)
         if model is not None:
             self.training.start_from(model)
         else:
@@ -196,18 +202,30 @@ class Files:
         )
 
     def _show_log(
-        self, source: str, log: Any, plan: bool, explored: Any = None, emulated: bool = False
+        self,
+        source: str,
+        log: Any,
+        plan: bool,
+        explored: Any = None,
+        emulated: bool = False,
+        carve: bool | None = None,
     ) -> None:
         """Check ``log`` and make it the session's data (framed, drawn), with the bundled
         environment's floor plan when ``plan`` and the explored space ``explored`` (default: the
         space the log's beams swept); a laser log is turned into sonar (``emulated``: it was,
-        by the parser); raises before any change when it has nothing to learn from."""
-        from hecmap.explored import swept_area
+        by the parser); raises before any change when it has nothing to learn from.
+
+        The map learns the returns carved on their arcs when ``carve`` (default: a wide-beam
+        log, :func:`hecmap.arcs.carves_by_default`, as ``hecmap train``); in the running
+        inspector the carving comes from the child process (until then the axis returns).
+        """
+        from hecmap.arcs import carves_by_default
         from hecmap.sonar import emulate_sonar
 
         job = self.explored_job
         if log.kind == "laser" and self.emulate:
             log, emulated = emulate_sonar(log), True
+        carve = carves_by_default(log) if carve is None else bool(carve) and log.beam_width > 0
         floor = None
         if plan:
             from hecmap.io.floorplan import load_plan
@@ -222,8 +240,14 @@ class Files:
             fb = np.asarray(floor.bounds, dtype=np.float64)
             lo, hi = np.minimum(lo, fb[:2]), np.maximum(hi, fb[2:])
         later = explored is None and job is not None
-        if explored is None and not later:
-            explored = swept_area(log)
+        returns = "carving" if carve else "axis"
+        if job is None and (explored is None or carve):
+            space = explored_of(log, carve)  # at once, on the worker (the unit tests)
+            explored = space.explored if explored is None else explored
+            if space.carved is not None:
+                points, returns = space.carved, "carved"
+            elif carve:
+                returns = "axis"  # nothing to carve against: the returns stay on their axes
         data = LoadedData(
             source=source,
             log=log,
@@ -234,28 +258,55 @@ class Files:
             bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
             explored=explored,
             explored_pending=later,
+            returns=returns,
         )
+        self._stopped_for = None
         self.session.canvas.frame(data.bounds)
         self.session.set_data(data)
-        if job is not None and later:
-            job.expect(log)
+        if job is not None and (later or returns == "carving"):
+            job.expect(log, carve=returns == "carving")
         elif job is not None:
             job.forget()
 
-    # -- the explored space, computed after the first epoch ------------------------------------
+    # -- the explored space and the carved returns, computed after the first epoch -------------
     def _on_map(self, change: MapChange) -> None:
-        """The first drawn epoch starts the waiting explored-space job."""
+        """The first drawn epoch starts the waiting job; a map trained to its end gets its
+        explored space again, the fans stopped at its grazing surfaces (as ``hecmap train``)."""
         if change.kind == "epoch" and self.explored_job is not None:
             self.explored_job.start()
+        if change.kind == "settled":
+            self._stop_fans()
 
-    def _explored_done(self, log: Any, region: Any, message: str) -> None:
+    def _stop_fans(self) -> None:
+        """Once training has finished on the log's final returns, compute the log's explored
+        space with its fans stopped at the trained map's grazing surfaces
+        (:func:`hecmap.explored.attach`'s rule), once per trained map."""
+        s, t = self.session, self.training
+        d = s.data
+        if not (t.state.finished and s.fitted and t.state.trained_on is d.points):
+            return  # not trained (or a loaded map file: its own explored space came with it)
+        if d.log is None or d.returns == "carving" or self._stopped_for is s.model:
+            return
+        self._stopped_for = s.model
+        surfaces = s.model.nodes_
+        job = self.explored_job
+        if job is None:
+            self._explored_arrived(d.log, explored_of(d.log, surfaces=surfaces), "")
+            return
+        s.data = dataclasses.replace(d, explored_pending=True)  # the uncut one stays meanwhile
+        show_text(s.source_text, s.data.describe())
+        job.expect(d.log, 0.0, surfaces=surfaces)
+        job.start()
+
+    def _explored_done(self, log: Any, space: Any, message: str) -> None:
         """The child process is done (on a thread of its pool): apply it on the worker."""
         assert self._post is not None, "build() comes before any load"
-        self._post(lambda: self._explored_arrived(log, region, message), "explored space")
+        self._post(lambda: self._explored_arrived(log, space, message), "explored space")
 
-    def _explored_arrived(self, log: Any, region: Any, message: str) -> None:
+    def _explored_arrived(self, log: Any, space: Any, message: str) -> None:
         """Show the explored space of ``log`` if it is still the loaded one, with whatever the
-        uploads added to it meanwhile; planning replans inside it."""
+        uploads added to it meanwhile; planning replans inside it. Carved returns replace the
+        axis ones the map was learning from, and training starts again on them."""
         from hecmap.explored import grow
 
         s = self.session
@@ -268,7 +319,36 @@ class Files:
                 None,
                 True,
             )
-        s.set_explored(grow(region, s.data.explored), message)
+        region = None if space is None else space.explored
+        if s.data.returns == "carving" and not (space is not None and space.stopped):
+            self._carved_arrived(None if space is None else space.carved)
+        if s.data.explored_pending or (space is not None and space.stopped):
+            s.set_explored(grow(region, s.data.added_explored), message)
+
+    def _carved_arrived(self, carved: Any) -> None:
+        """The log's returns carved on their arcs (None: carving failed, the axis ones stay):
+        the map learns them instead, training starting again (still playing if it was)."""
+        s, t = self.session, self.training
+        d = s.data
+        if carved is None:
+            s.data = dataclasses.replace(d, returns="axis")
+            show_text(s.source_text, s.data.describe())
+            return
+        was = t.state.trained_on is d.points
+        new = np.concatenate((carved, d.points[d.points.shape[0] - d.uploaded_points :]))
+        s.set_data(dataclasses.replace(d, points=new, returns="carved"))
+        if was:  # the map was learning the axis returns: it learns the carved ones instead
+            going = t.state.playing or t.state.finished or t.state.epoch > 0
+            t.reset()
+            if going:  # a map was shown: it is trained again at once
+                t.set_playing(True)
+                s.canvas.notify(
+                    "Returns carved",
+                    f"{safe_display_name(d.source)}: the returns are placed on their arcs; "
+                    "the map is trained again on them",
+                    None,
+                    False,
+                )
 
     # -- uploads -------------------------------------------------------------------------------
     def upload(self, name: str, content: bytes, action: str, client_id: int | None) -> None:
@@ -345,6 +425,7 @@ class Files:
                 uploads=d.uploads + 1,
                 uploaded_points=d.uploaded_points + new.shape[0],
                 explored=grow(d.explored, parsed.explored),
+                added_explored=grow(d.added_explored, parsed.explored),
             )
         )
         s.canvas.notify(
@@ -371,7 +452,11 @@ class Files:
             )
         name = safe_display_name(s.data.source)
         s.model.explored_ = s.data.explored  # the log's (and uploads') explored space
-        content = encode_map(s.model, source=name, extra={"epoch": t.epoch, "finished": t.finished})
+        from hecmap.arcs import fitted_on_carved
+
+        returns = "carved" if fitted_on_carved(s.model) else "axis"  # as hecmap train notes it
+        extra = {"epoch": t.epoch, "finished": t.finished, "returns": returns}
+        content = encode_map(s.model, source=name, extra=extra)
         s.canvas.download(client_id, f"{Path(name).stem}{MAP_SUFFIX}", content)
         return content
 

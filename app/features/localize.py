@@ -21,6 +21,7 @@ import viser
 
 from app import draw, style
 from app.session import Post, Session, client_of, show_text
+from hecmap.log import scan_from_log
 from hecmap.se2 import angle_diff
 
 FloatArray = npt.NDArray[np.float64]
@@ -103,22 +104,45 @@ class Localize:
         s.canvas.show_robot(truth)
         if s.nodes is None:
             raise ValueError("no map yet: press Step or Play to train one first")
-        scan = self._scan_at(truth)
-        self.localize_scan(scan, np.asarray(scan.pose, dtype=np.float64), client_id)
+        window = self._window_at(truth)
+        first = window.pose[0].astype(np.float64).copy()
+        self.localize_scan(scan_from_log(window, 0, window.n_scans), first, client_id, window)
 
-    def localize_scan(self, scan: Any, truth: FloatArray | None, client_id: int | None) -> None:
+    def localize_scan(
+        self,
+        scan: Any,
+        truth: FloatArray | None,
+        client_id: int | None,
+        window: Any = None,
+    ) -> None:
         """Localize ``scan`` (a :class:`hecmap.log.Scan`) against the map and show the result;
-        ``truth`` is its true pose when known (then the error is shown), else a global search."""
+        ``truth`` is its true pose when known (then the error is shown), else a global search.
+
+        On a map of carved returns (:func:`hecmap.arcs.fitted_on_carved`) the scan's readings,
+        ``window`` (a :class:`~hecmap.log.SonarLog` whose first reading is at the scan's pose),
+        are carved: two climbs from a guess (:func:`hecmap.arcs.localize_window`, as ``hecmap
+        localize``), the own-fan carving for a global search. Without ``window`` (an uploaded
+        point scan) the scan is climbed as it is."""
+        from hecmap.arcs import carved_scan, fitted_on_carved, localize_window
         from hecmap.localize import global_localize, localize
 
         st, s = self.state, self.session
         known = truth is not None and bool(np.isfinite(truth).all())
         target = self._map()
+        carved = window is not None and fitted_on_carved(s.model)
         if st.global_search or not known:
-            result, how = global_localize(target, scan).result, "global search"
+            found = carved_scan(window) if carved else scan
+            result, how = global_localize(target, found).result, "global search"
+            how += ", carved" if carved else ""
+        elif carved:
+            guess = self._guess(truth)  # type: ignore[arg-type]
+            result = localize_window(target, window, guess, seen=s.data.explored)
+            how = f"carved, two climbs from a guess {st.offset_xy:.2f} m / {st.offset_deg:.1f}° off"
         else:
             result = localize(target, scan, self._guess(truth))  # type: ignore[arg-type]
             how = f"from a guess {st.offset_xy:.2f} m / {st.offset_deg:.1f}° off"
+        if carved:  # the returns as the last climb placed them
+            scan = carved_scan(window, s.data.explored, result.pose)
         st.estimate, st.truth = result, truth if known else None
         pose = np.asarray(result.pose, dtype=np.float64)
         path = np.asarray(result.path, dtype=np.float64).reshape(-1, 3)
@@ -176,13 +200,14 @@ class Localize:
         theta = 0.0 if self.state.marker is None else float(self.state.marker[2])
         self.drop_robot([xy[0], xy[1], theta], client_id)
 
-    def _scan_at(self, pose: FloatArray) -> Any:
-        """A scan from ``pose``: simulated in the floor plan, or the log's nearest scan(s)."""
+    def _window_at(self, pose: FloatArray) -> Any:
+        """The readings of a scan from ``pose`` (a :class:`~hecmap.log.SonarLog`): simulated in
+        the floor plan, or the log's readings nearest to that spot."""
         st, data = self.state, self.session.data
         if data.floor is not None:
             import shapely
 
-            from hecmap.simulate import simulate_scan
+            from hecmap.simulate import simulate_window
 
             if not data.floor.free.buffer(1e-9).contains(shapely.Point(pose[0], pose[1])):
                 raise ValueError(
@@ -190,9 +215,7 @@ class Localize:
                     "drop the robot in free space"
                 )
             st.drops += 1
-            return simulate_scan(data.floor, pose, seed=st.seed + st.drops)
-        from hecmap.log import scan_from_log
-
+            return simulate_window(data.floor, pose, seed=st.seed + st.drops)
         d = np.hypot(*(data.scan_poses[:, :2] - pose[:2]).T)
         i = int(np.argmin(d))
         # A laser reading is a scan; a ring's readings are few points each (4 on the drone):
@@ -201,7 +224,8 @@ class Localize:
         ring = max(1, min(96, round(SCAN_POINTS / per_reading)))
         count = 1 if getattr(data.log, "kind", "") == "laser" else ring
         count = max(1, min(count, data.scan_poses.shape[0] - i))
-        return scan_from_log(data.log, i, count)
+        ids = np.unique(data.log.scan)[i : i + count]
+        return data.log.subset((data.log.scan >= ids[0]) & (data.log.scan <= ids[-1]))
 
     def _guess(self, truth: FloatArray) -> FloatArray:
         """The start of the climb: ``offset_xy`` from the truth in a random direction, turned by

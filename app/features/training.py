@@ -142,6 +142,7 @@ class TrainingState:
     pending_pruned: list[FloatArray] = field(default_factory=list)
     last_draw_at: float = 0.0
     detail: int = 0  # the level of detail drawn (0: the compact map; finer once training ends)
+    trained_on: Any = None  # the data points the model learns (None: a loaded map file)
 
 
 class Training:
@@ -265,6 +266,7 @@ class Training:
         """A new untrained model; ``params`` (any of :data:`PARAMETERS`' names) change the
         current ones. The model validates them: a bad value raises its ``ValueError`` and
         nothing changes. Nothing is drawn until Step or Play."""
+        from hecmap.arcs import record_returns
         from hecmap.model import HECKohonen
 
         st, s = self.state, self.session
@@ -272,7 +274,10 @@ class Training:
         model = HECKohonen(**wanted)
         model.validate()  # the model's own rules and message, before anything changes
         st.params, s.model = wanted, model
-        st.fit_iter = model.iter_fit(s.data.points)
+        # on the returns the data place (carved on their arcs for a wide-beam log): the map says
+        # so (hecmap.arcs.fitted_on_carved), and localizing and tracking on it carve too
+        record_returns(model, s.data.returns == "carved")
+        st.fit_iter, st.trained_on = model.iter_fit(s.data.points), s.data.points
         s.nodes = None
         st.epoch, st.rho, st.finished, st.playing = 0, 1.0, False, False
         st.history_epoch, st.history_fit, st.history_nodes = [], [], []
@@ -288,7 +293,7 @@ class Training:
     def start_from(self, model: Any) -> None:
         """Show a fitted (loaded) model as the finished map."""
         st, s = self.state, self.session
-        s.model, st.fit_iter, st.finished = model, None, True
+        s.model, st.fit_iter, st.finished, st.trained_on = model, None, True, None
         s.nodes = model.nodes_
         st.epoch = int(getattr(model, "n_epochs_", 0))
         st.params["epochs"] = max(st.epoch, 1)
