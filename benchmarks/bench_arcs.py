@@ -200,19 +200,12 @@ def localization(quick: bool, data: Path) -> Table:
 def two_climbs(case: Any, count: int) -> list[Any]:
     """The row of :func:`hecmap.arcs.localize_window` on ``case``'s test windows (the windows
     and offsets of ``test_scans`` / ``offsets``), its map of carved returns."""
-    from benchmarks.bench_localize import TOL_LOOSE, TOL_TIGHT, errors, offsets, test_scans
+    from benchmarks.bench_localize import TOL_LOOSE, TOL_TIGHT, errors, offsets, test_windows
     from hecmap.arcs import localize_window
     from hecmap.explored import swept_area
 
     seen = swept_area(case.map_log, surfaces=case.maps["hec"])
-    log, w = case.test_log, case.default_window
-    ids = np.unique(log.scan)
-    firsts = {tuple(sc.pose) for sc in test_scans(case, w, count)}
-    windows = []
-    for s0 in np.unique(np.linspace(0, ids.size - w - 1, count).astype(int)):
-        win = log.subset((log.scan >= ids[s0]) & (log.scan <= ids[s0 + w - 1]))
-        if len(win) and tuple(win.pose[0]) in firsts:
-            windows.append(win)
+    windows = [win for _, win in test_windows(case, case.default_window, count, carve=False)]
     offs = offsets(len(windows), 0.5, 10.0, seed=1)
     e, ms = [], []
     for win, off in zip(windows, offs, strict=True):

@@ -10,7 +10,11 @@ random offset (uniform in a disc of 0.5 m, heading uniform in ±10°); the same 
 given to all three localizers:
 
 * ``hec``    the HEC map with defaults only (``HECKohonen().fit`` on the map points, then
-  ``localize(model, scan, guess)``: the coarse-to-fine climb over its levels of detail);
+  ``localize(model, scan, guess)``: the coarse-to-fine climb over its levels of detail). As
+  ``hecmap train`` does, a sonar log's map learns its returns carved on their arcs
+  (:func:`hecmap.arcs.training_points`); its test windows are then carved too (against their
+  own fans, for every localizer), and the HEC climbs are the two of
+  :func:`hecmap.arcs.localize_window` in the local, speed, offset and drop tables;
 * ``hec-L0`` the same climb on level 0 alone (the compact map; what a version-1 map file gives);
 * ``grid``   a Moravec–Elfes ``CertaintyGrid`` of the map readings (5 cm), :class:`GridScorer`;
 * ``points`` the raw map points in a KD-tree, :class:`PointMapScorer`.
@@ -63,6 +67,7 @@ class Case:
     levels: str
     n_nodes_l0: int
     default_window: int
+    carved: bool = False  # the HEC map learned carved returns (the default for a sonar log)
 
 
 def _sonar(log: Any) -> Any:
@@ -72,11 +77,14 @@ def _sonar(log: Any) -> Any:
 
 
 def build_case(
-    log: Any, name: str, *, window: int | None = None, seed: int = 0, carve: bool = False
+    log: Any, name: str, *, window: int | None = None, seed: int = 0, carve: bool | None = None
 ) -> Case:
     """Split ``log`` into map / test readings and build the three maps from the map half (the
-    HEC map and the point map from the returns placed on their arcs with ``carve``)."""
-    from hecmap.arcs import carved_points
+    HEC map and the point map from the returns placed on their arcs when ``carve``; default as
+    ``hecmap train``: carved for a wide-beam log, :func:`hecmap.arcs.training_points`; a carved
+    HEC map carries its explored space, as ``hecmap train`` stores it)."""
+    from hecmap.arcs import record_returns, training_points
+    from hecmap.explored import attach
     from hecmap.grid import CertaintyGrid
     from hecmap.model import HECKohonen
 
@@ -85,10 +93,12 @@ def build_case(
     rank = np.searchsorted(ids, log.scan)
     map_log = log.subset(rank % 2 == 0)
     test_log = log.subset(rank % 2 == 1)
-    pts = carved_points(map_log) if carve else map_log.points()
+    pts, carved = training_points(map_log, carve)
     builds: dict[str, float] = {}
     t0 = time.perf_counter()
-    model = HECKohonen(random_state=seed).fit(pts)
+    model = record_returns(HECKohonen(random_state=seed).fit(pts), carved)
+    if carved:  # its explored space, the second climb's (hecmap.arcs.localize_window)
+        attach(model, map_log)
     hec = make_scorer(model)
     builds["hec"] = time.perf_counter() - t0
     level0 = make_scorer(model.levels_[0])
@@ -130,26 +140,40 @@ def build_case(
         levels="/".join(str(k) for k in sizes),
         n_nodes_l0=sizes[0],
         default_window=window or auto,
+        carved=carved,
     )
 
 
 def test_scans(
-    case: Case, window: int, count: int, min_points: int = 8, carve: bool = False
+    case: Case, window: int, count: int, min_points: int = 8, carve: bool | None = None
 ) -> list[Any]:
     """Up to ``count`` test scans: windows of ``window`` odd readings, spread over the log (each
-    window's returns placed on their arcs with ``carve``: ``scan_from_log(..., carve=True)``)."""
+    window's returns placed on their arcs with ``carve``: ``scan_from_log(..., carve=True)``;
+    default: when the case's HEC map learned carved returns)."""
+    return [sc for sc, _ in test_windows(case, window, count, min_points, carve)]
+
+
+def test_windows(
+    case: Case, window: int, count: int, min_points: int = 8, carve: bool | None = None
+) -> list[tuple[Any, Any]]:
+    """The scans of :func:`test_scans` beside their readings (a :class:`~hecmap.log.SonarLog`
+    each, what :func:`hecmap.arcs.localize_window` carves)."""
     from hecmap.log import scan_from_log
 
-    n = case.test_log.n_scans
+    log = case.test_log
+    ids = np.unique(log.scan)
+    n = ids.size
     if n <= window:
         return []
+    carve = case.carved if carve is None else carve
     starts = np.unique(np.linspace(0, n - window - 1, count).astype(int))
-    scans = []
+    out = []
     for s in starts:
-        sc = scan_from_log(case.test_log, int(s), window, carve=carve)
+        win = log.subset((log.scan >= ids[s]) & (log.scan <= ids[s + window - 1]))
+        sc = scan_from_log(win, 0, window, carve=carve)
         if sc.points.shape[0] >= min_points and np.all(np.isfinite(sc.pose)):
-            scans.append(sc)
-    return scans
+            out.append((sc, win))
+    return out
 
 
 def offsets(n: int, radius: float, degrees: float, seed: int) -> np.ndarray:
@@ -180,12 +204,26 @@ class Outcome:
     n: int
 
 
-def run_localizer(scorer: Any, scans: Sequence[Any], offs: np.ndarray) -> Outcome:
-    """Climb every scan from its truth + offset; the success rates, median errors and time."""
+def run_localizer(
+    scorer: Any,
+    scans: Sequence[Any],
+    offs: np.ndarray,
+    windows: Sequence[Any] | None = None,
+    seen: Any = None,
+) -> Outcome:
+    """Climb every scan from its truth + offset; the success rates, median errors and time.
+    With ``windows`` (the scans' readings) each is localized by
+    :func:`hecmap.arcs.localize_window` instead (two climbs, the second carved against
+    ``seen``, a carved map's explored space), as ``hecmap localize`` and the inspector do."""
+    from hecmap.arcs import localize_window
+
     e, ts, cpu, ev, conf = [], [], [], [], []
-    for sc, off in zip(scans, offs, strict=False):
+    for i, (sc, off) in enumerate(zip(scans, offs, strict=False)):
         c0 = time.process_time()
-        r = localize(scorer, sc, sc.pose + off)
+        if windows is not None:
+            r = localize_window(scorer, windows[i], sc.pose + off, seen=seen)
+        else:
+            r = localize(scorer, sc, sc.pose + off)
         cpu.append(time.process_time() - c0)
         e.append(errors(r.pose, sc.pose))
         ts.append(r.seconds)
@@ -206,6 +244,17 @@ def run_localizer(scorer: Any, scans: Sequence[Any], offs: np.ndarray) -> Outcom
         confidence=float(np.mean(conf)),
         n=len(e),
     )
+
+
+def climb(case: Case, name: str, pairs: Sequence[tuple[Any, Any]], offs: np.ndarray) -> Outcome:
+    """:func:`run_localizer` of localizer ``name`` on ``pairs`` (:func:`test_windows`): on a
+    case whose HEC map learned carved returns, its climbs (``hec``, ``hec-L0``) are the two
+    of :func:`hecmap.arcs.localize_window`; every other one climbs the scans once."""
+    scans = [sc for sc, _ in pairs]
+    if case.carved and name in ("hec", "hec-L0"):
+        wins = [w for _, w in pairs]
+        return run_localizer(case.scorers[name], scans, offs, wins, case.maps["hec"].explored_)
+    return run_localizer(case.scorers[name], scans, offs)
 
 
 def _pct(x: float) -> str:
@@ -234,11 +283,11 @@ def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dic
     )
     out: dict[str, dict[str, Outcome]] = {}
     for case in cases:
-        scans = test_scans(case, case.default_window, count)
-        offs = offsets(len(scans), 0.5, 10.0, seed=1)
+        pairs = test_windows(case, case.default_window, count)
+        offs = offsets(len(pairs), 0.5, 10.0, seed=1)
         out[case.name] = {}
         for name in (*LOCALIZERS, "hec-L0", "grid-hits"):
-            o = run_localizer(case.scorers[name], scans, offs)
+            o = climb(case, name, pairs, offs)
             out[case.name][name] = o
             label = {
                 "hec": f"hec (levels {case.levels} nodes)",
@@ -261,6 +310,13 @@ def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dic
                 round(case.build_seconds.get(name, case.build_seconds.get("grid", 0.0)), 2),
             )
     t.notes.append(
+        "Default maps (as `hecmap train`): a sonar log's HEC map and point map learn its returns "
+        "carved on their arcs (hecmap.arcs.training_points), the test windows are carved against "
+        "their own fans for every localizer, and the HEC climbs are hecmap.arcs.localize_window's "
+        "two (carved again against the map's explored space at the first pose found), as "
+        "`hecmap localize` and the inspector do; bench_arcs has the axis maps beside them."
+    )
+    t.notes.append(
         "hec: HECKohonen() and localize() with defaults (coarse-to-fine: the finest level, wide "
         "then narrow); hec-L0: the same climb on level 0 only; grid: ELDEN-style evidence match "
         "(hits + free space along the beams); grid-hits: the same grid, hits only; points: "
@@ -271,10 +327,10 @@ def local_table(cases: Sequence[Case], count: int) -> tuple[Table, dict[str, dic
 
 def speed_table(case: Case, count: int) -> Table:
     """Median local climb time on one environment, same scans and offsets, and the ratios."""
-    scans = test_scans(case, case.default_window, count)
-    offs = offsets(len(scans), 0.5, 10.0, seed=2)
+    pairs = test_windows(case, case.default_window, count)
+    offs = offsets(len(pairs), 0.5, 10.0, seed=2)
     t = Table(
-        f"Speed of one local climb on {case.name} (scorer built once; median over {len(scans)})",
+        f"Speed of one local climb on {case.name} (scorer built once; median over {len(pairs)})",
         [
             "localizer",
             "median ms (wall)",
@@ -284,9 +340,7 @@ def speed_table(case: Case, count: int) -> Table:
             "grid CPU / this",
         ],
     )
-    res = {
-        n: run_localizer(case.scorers[n], scans, offs) for n in (*LOCALIZERS, "hec-L0", "grid-hits")
-    }
+    res = {n: climb(case, n, pairs, offs) for n in (*LOCALIZERS, "hec-L0", "grid-hits")}
     for name, o in res.items():
         t.add(
             name,
@@ -310,13 +364,13 @@ def offset_table(case: Case, count: int, radii: Sequence[float]) -> Table:
         f"Success at (0.25 m, 5°) / (0.10 m, 2°) as the initial offset grows ({case.name})",
         ["offset up to (m)", "heading up to (°)", *LOCALIZERS],
     )
-    scans = test_scans(case, case.default_window, count)
+    pairs = test_windows(case, case.default_window, count)
     rows = [(r, 10.0) for r in radii] + [(1.0, 15.0)]
     for i, (radius, deg) in enumerate(rows):
-        offs = offsets(len(scans), radius, deg, seed=10 + i)
+        offs = offsets(len(pairs), radius, deg, seed=10 + i)
         cells = []
         for n in LOCALIZERS:
-            o = run_localizer(case.scorers[n], scans, offs)
+            o = climb(case, n, pairs, offs)
             cells.append(f"{_pct(o.ok_loose)} / {_pct(o.ok_tight)}")
         t.add(radius, deg, *cells)
     t.notes.append(
@@ -327,6 +381,8 @@ def offset_table(case: Case, count: int, radii: Sequence[float]) -> Table:
 
 def drop_table(data: Path, drops: int) -> Table:
     """The inspector's Drop robot recipe on the real logs (see the module docstring)."""
+    from hecmap.arcs import localize_window, record_returns, training_points
+    from hecmap.explored import attach
     from hecmap.io import load_log
     from hecmap.log import scan_from_log
     from hecmap.model import HECKohonen
@@ -338,8 +394,11 @@ def drop_table(data: Path, drops: int) -> Table:
     )  # fmt: skip
     for name, path in real_logs(data, quick=drops < 60):
         log = _sonar(load_log(path))
-        pts = log.points()
-        model = HECKohonen(random_state=0).fit(pts)
+        pts, carved = training_points(log)  # the inspector's map: carved for wide beams
+        model = record_returns(HECKohonen(random_state=0).fit(pts), carved)
+        if carved:
+            attach(model, log)  # the inspector's explored space once the map is trained
+        ids = np.unique(log.scan)
         poses = log.pose[np.unique(log.scan, return_index=True)[1]]
         auto = int(min(96, max(4, round(POINTS_PER_SCAN / max(1.0, len(pts) / len(poses))))))
         plans = [
@@ -361,7 +420,12 @@ def drop_table(data: Path, drops: int) -> Table:
                 )
                 if scan.points.shape[0] < 3 or not np.all(np.isfinite(scan.pose)):
                     continue
-                r = localize(scorer, scan, guess)
+                if carved:  # the inspector's two climbs on a carved map
+                    k = max(1, min(window, len(poses) - i))
+                    win = log.subset((log.scan >= ids[i]) & (log.scan <= ids[i + k - 1]))
+                    r = localize_window(scorer, win, guess, seen=model.explored_)
+                else:
+                    r = localize(scorer, scan, guess)
                 errs.append(errors(r.pose, scan.pose))
                 ms.append(1e3 * r.seconds)
             a = np.array(errs)
@@ -380,9 +444,11 @@ def drop_table(data: Path, drops: int) -> Table:
             )
     t.notes.append(
         "Target: median error under 10 cm and 2° on intel-lab and the drone. The map is trained "
-        "on the whole log (as in the inspector); the scan is one of its own windows, so this "
-        "measures the climb's basin and precision, not generalisation (see the local table). "
-        "8 readings is the issue's recipe (the inspector's window before issue 12); the "
+        "on the whole log (as in the inspector: on its returns carved on their arcs, a sonar "
+        "log's default, and localized by hecmap.arcs.localize_window's two climbs); the scan "
+        "is one of its own windows, so this measures the climb's basin and precision, not "
+        "generalisation (see the local table). 8 readings is the issue's recipe (the "
+        "inspector's window before issue 12); the "
         f"inspector now sizes the window to about {POINTS_PER_SCAN} points, as the last row per "
         "log (the local table's window)."
     )

@@ -173,7 +173,7 @@ def drift_rows(
     (the issue's: map of the first half in time, track the second) or ``"even readings"`` (the
     control: map of the even-numbered ring readings of the whole log, as bench_localize, track
     the odd readings of the second half; every place is mapped)."""
-    from hecmap.arcs import RETURNS, carved_points
+    from hecmap.arcs import record_returns, training_points
     from hecmap.explored import attach
     from hecmap.grid import CertaintyGrid
     from hecmap.localize import PointMap, make_scorer
@@ -197,11 +197,12 @@ def drift_rows(
     t0 = time.perf_counter()
     maps["hec"] = HECKohonen(random_state=seed).fit(pts)
     build = {"hec": time.perf_counter() - t0}
-    # the same fit on the returns placed on their arcs (`hecmap train --carve`): the tracker
-    # then carves its windows too (issue 13's arcs)
+    # the default map (`hecmap train`): an emulated sonar log's returns placed on their arcs;
+    # the tracker then carves its windows too (issue 13's arcs)
     t0 = time.perf_counter()
-    maps["carved"] = HECKohonen(random_state=seed).fit(carved_points(first))
-    setattr(maps["carved"], RETURNS, "carved")
+    carved, did = training_points(first)
+    assert did, "an emulated sonar log is carved by default"
+    maps["carved"] = record_returns(HECKohonen(random_state=seed).fit(carved), did)
     attach(maps["carved"], first)  # its explored space, as `hecmap train` attaches
     build["carved"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -212,8 +213,8 @@ def drift_rows(
     rows: list[list[Any]] = []
     span = float(second.time.max() - second.time.min()) if len(second) else math.nan
     label = {
-        "hec": "HEC tracking",
-        "carved": "HEC tracking, carved map",
+        "hec": "HEC tracking, axis map (--no-carve)",
+        "carved": "HEC tracking, default map (carved)",
         "grid": "same tracker, grid",
         "points": "same, point map",
     }
@@ -227,11 +228,11 @@ def drift_rows(
             ("hec", maps["hec"], {"calibrate": False, "gate": None, "relocalize": None}),
         ]
     ablation = {
-        "learn": "HEC tracking + learning",
+        "learn": "HEC tracking + learning, axis map",
         "known": "HEC, no known-space rule (last session's)",
         "calibrate": "HEC, no calibration",
         "calibrate gate relocalize": "HEC, none of the three (before them)",
-        "recarve": "HEC tracking, carved map, two climbs (recarve=True)",
+        "recarve": "HEC tracking, default map, two climbs (recarve=True)",
     }
     covered: np.ndarray | None = None
     for kind, m, opts in runs:
@@ -326,8 +327,10 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         "defaults."
     )
     t.notes.append(
-        "'carved map': the same fit on the returns carved on their arcs, carrying its explored "
-        "space (as `hecmap train --carve`); the tracker carves each window against its own fans. "
+        "'default map': the fit `hecmap train` makes of an emulated sonar log, on its returns "
+        "carved on their arcs (hecmap.arcs.training_points), carrying its explored space; the "
+        "tracker carves each window against its own fans. 'axis map': the same fit on the "
+        "returns on their beam axes (`hecmap train --no-carve`; the default before). "
         "'two climbs' (recarve=True): then carves it again against the map's explored space "
         "plus its fans at the climbed pose and climbs again, kept when at least as confident."
     )
