@@ -106,7 +106,9 @@ def safe_display_name(name: str) -> str:
 class ParsedUpload:
     """An uploaded file, parsed by the library.
 
-    ``points (M, 2)``: the world points of its valid readings (``action == "add to map"``);
+    ``points (M, 2)``: the world points of its valid readings (``action == "add to map"``),
+    carved on their arcs for a wide-beam log (:func:`hecmap.arcs.training_points`), its axis
+    points then ``axis_points`` (for a map of axis returns);
     ``scan``: a :class:`hecmap.log.Scan` (``action == "localize this scan"``);
     ``log``: the whole :class:`hecmap.log.SonarLog` (``"train a new map from this log"``,
     ``"track this log through the map"``).
@@ -115,6 +117,7 @@ class ParsedUpload:
     name: str
     action: str
     points: FloatArray | None = None
+    axis_points: FloatArray | None = None  # the same readings on their beam axes, when carved
     scan: Any = None
     log: Any = None
     explored: Any = None  # the space the upload's beams swept (None for point files)
@@ -179,7 +182,8 @@ def parse_file(path: str, display: str, action: str, emulate: bool = False) -> P
 
     ``action == "add to map"``: :func:`hecmap.io.load_log`, keeping only the world points of the
     valid readings (all the map update needs: 2 of the 10 numbers a reading has, so a fifth of
-    the log crosses back to the server process);
+    the log crosses back to the server process; twice that for a wide-beam log, carved and on
+    the axis);
     ``"localize this scan"``: :func:`hecmap.io.load_scan`; ``"train a new map from this log"``
     and ``"track this log through the map"``: the whole log, a laser log turned into sonar
     when ``emulate`` (here, so that a fiftieth of fr079's 138 MB crosses back to the server).
@@ -189,14 +193,26 @@ def parse_file(path: str, display: str, action: str, emulate: bool = False) -> P
 
     try:
         if action == "add to map":
+            from hecmap.arcs import training_points
             from hecmap.explored import swept_area
 
             log = load_log(path, limits=UPLOAD_LIMITS)
-            points = np.ascontiguousarray(log.points(), dtype=np.float64)
-            if points.shape[0] == 0:
+            axis = np.ascontiguousarray(log.points(), dtype=np.float64)
+            if axis.shape[0] == 0:
                 raise ValueError("no valid readings in the file")
             explored = swept_area(log)
-            return ParseOutcome(ParsedUpload(display, action, points=points, explored=explored))
+            points, carved = (
+                (axis, False) if explored is None else training_points(log, seen=explored)
+            )
+            return ParseOutcome(
+                ParsedUpload(
+                    display,
+                    action,
+                    points=np.ascontiguousarray(points, dtype=np.float64),
+                    axis_points=axis if carved else None,
+                    explored=explored,
+                )
+            )
         if action == "localize this scan":
             scan = load_scan(path, limits=UPLOAD_LIMITS)
             if scan.points.shape[0] < 3:

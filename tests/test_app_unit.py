@@ -543,6 +543,12 @@ def test_upload_add_and_localize(trained: tuple[Features, Recorder], tmp_path: P
     n = f.session.data.points.shape[0]
     f.files.apply(parsed, client_id=2)
     assert f.session.data.points.shape[0] == n + log.points().shape[0]
+    # the room's map learned carved returns: so does the update (the parser carved them)
+    from hecmap.arcs import carved_points, fitted_on_carved
+
+    assert fitted_on_carved(f.session.model)
+    np.testing.assert_allclose(f.session.data.points[n:], carved_points(log), atol=1e-9)
+    np.testing.assert_array_equal(parsed.axis_points, log.points())
     assert rec.notes[-1][0] == "Map updated" and rec.notes[-1][2] == 2
     # The source line counts the uploaded points apart from the log's.
     m = log.points().shape[0]
@@ -590,6 +596,7 @@ def test_upload_parser_parses_in_its_own_process(
     import tempfile
 
     from app.upload import UploadParser
+    from hecmap.arcs import carved_points
     from hecmap.io import load_log, save_log
     from hecmap.io.floorplan import load_plan
     from hecmap.simulate import simulate_log
@@ -603,7 +610,9 @@ def test_upload_parser_parses_in_its_own_process(
     try:
         good = _parse_in_process(parser, "../more.log", data, "add to map")
         assert good.parsed is not None and good.parsed.name == "more.log" and not good.message
-        np.testing.assert_array_equal(good.parsed.points, load_log(tmp_path / "more.log").points())
+        more = load_log(tmp_path / "more.log")  # a sonar log: carved, and on the axis beside
+        np.testing.assert_allclose(good.parsed.points, carved_points(more), atol=1e-12)
+        np.testing.assert_array_equal(good.parsed.axis_points, more.points())
         children = [p for p in multiprocessing.active_children() if p.pid not in before]
         assert len(children) == 1 and children[0].pid != os.getpid()
         # A bad file comes back as a message naming the user's file (the library's exception

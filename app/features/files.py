@@ -413,9 +413,12 @@ class Files:
             self.localize.localize_scan(parsed.scan, truth, client_id)
             s.canvas.notify("Scan localized", f"{parsed.name}", client_id, False)
             return
+        from hecmap.arcs import fitted_on_carved
         from hecmap.explored import grow
 
-        new = np.asarray(parsed.points, dtype=np.float64)
+        new = np.asarray(parsed.points, dtype=np.float64)  # carved, for a wide-beam log
+        if parsed.axis_points is not None and not fitted_on_carved(s.model):
+            new = np.asarray(parsed.axis_points, dtype=np.float64)  # as the map's returns
         before, after = self.training.add_points(new)  # raises, map untouched, if refused
         d = s.data
         s.set_data(
