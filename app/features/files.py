@@ -9,9 +9,11 @@ map file and of the path polygons as GeoJSON.
 An upload is parsed off the server process (:class:`app.upload.UploadParser`) and only then
 applied on the worker, so a bad file never touches the map, and a large one never stalls the
 page. Its size is checked as soon as the browser announces it, before any part is buffered.
-A loaded log's explored space is computed after its first epoch is drawn, in another process
+A loaded log's explored space, and a wide-beam log's returns carved on their arcs (what its map
+learns, as ``hecmap train``), are computed after its first epoch is drawn, in another process
 (:mod:`app.background`), when the feature is built with ``background=True`` (the running
-inspector); otherwise (the unit tests) at once, on the worker.
+inspector); otherwise (the unit tests) at once, on the worker. A map trained to its end gets
+the log's explored space again, its fans stopped at the map's grazing surfaces.
 """
 
 from __future__ import annotations
