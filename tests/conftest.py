@@ -74,8 +74,15 @@ def inspector() -> Iterator[Any]:
     from benchmarks._browser import free_port
 
     app = Inspector("room", host="127.0.0.1", port=free_port())
-    yield app
-    app.close()
+    # the room's returns are carved in a child process a moment after it is shown, and a map
+    # trained before they arrive is trained again on them: the tests start from the carved log
+    from benchmarks._browser import wait_for
+
+    try:
+        wait_for(lambda: app.features.session.data.returns != "carving", timeout=120)
+        yield app
+    finally:
+        app.close()
 
 
 # CI runs property tests derandomized, so a green run is reproducible; locally they explore.

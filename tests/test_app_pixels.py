@@ -32,7 +32,7 @@ PATH_RGB = style.PATH.color  # the planned path
 GIZMO_RGB = ((249, 45, 104), (120, 216, 155))  # the robot marker's x (red) and y (green) arrows
 TOLERANCE = 30  # per channel: shading and anti-aliasing move a line's colour by up to ~15
 P = 0.9  # the confidence the ellipses are drawn at
-R_09 = math.sqrt(-2.0 * math.log(1.0 - P))  # the 0.9 contour's whitened radius, 2.146
+R_09 = math.sqrt(-2.0 * math.log(1.0 - P))  # the chi-square 0.9 contour's whitened radius, 2.146
 
 
 @pytest.fixture(scope="module")
@@ -149,18 +149,22 @@ def distance_to_polyline(q: np.ndarray, path: np.ndarray) -> float:
 
 
 def test_ellipses_are_drawn_on_every_nodes_contour(page: Any, inspector: Any) -> None:
-    """The ellipse colour at the four ends of each node's 0.9-contour axes (m ± 2.146·sqrt(λ)·e,
-    a hand computation from the node's covariance), and nowhere far from every node."""
+    """The ellipse colour at the four ends of each node's 0.9-contour axes (m ± r·sqrt(λ)·e,
+    a hand computation from the node's covariance and the map's calibrated 0.9 radius r, about
+    the chi-square 2.146: 2.03 on the room's map of carved returns, whose thin wall nodes put
+    the 5 % difference ~10 px along a 1 m axis), and nowhere far from every node."""
     f = trained(inspector)
     nodes = inspector.worker.call(lambda: f.session.nodes)
     means, covs = np.asarray(nodes.means), np.asarray(nodes.covariances)
+    r09 = float(nodes.radius(P))  # the calibrated contour the map documents (contours.py)
+    assert abs(r09 - R_09) < 0.15 * R_09  # calibrated, not some other radius
     ends = []  # (node, screen point)
     for k, (m, c) in enumerate(zip(means, covs, strict=True)):
         lam, vec = np.linalg.eigh(c)
         for i in range(2):
             for sign in (1.0, -1.0):
                 ends.append(
-                    (k, world_to_screen(inspector, m + sign * R_09 * math.sqrt(lam[i]) * vec[:, i]))
+                    (k, world_to_screen(inspector, m + sign * r09 * math.sqrt(lam[i]) * vec[:, i]))
                 )
 
     def drawn(img: np.ndarray) -> bool:
@@ -178,7 +182,7 @@ def test_ellipses_are_drawn_on_every_nodes_contour(page: Any, inspector: Any) ->
     assert us.size > 200
     scale = px_per_m(inspector, tuple(means.mean(axis=0)))
     centres = np.array([world_to_screen(inspector, m) for m in means])
-    reach = R_09 * np.sqrt(np.linalg.eigvalsh(covs)[:, 1]) * scale + 6.0
+    reach = r09 * np.sqrt(np.linalg.eigvalsh(covs)[:, 1]) * scale + 6.0
     d = np.hypot(us[:, None] - centres[None, :, 0], vs[:, None] - centres[None, :, 1])
     assert np.mean((d <= reach[None, :]).any(axis=1)) >= 0.99
 
