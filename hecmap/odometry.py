@@ -275,16 +275,17 @@ class OdometryCalibrator:
         self._theta = theta
         self._cov = np.linalg.inv(info)
 
-    def prediction_covariance(self, raw: npt.ArrayLike) -> FloatArray:
+    def prediction_covariance(self, raw: npt.ArrayLike, *, ends: int = 2) -> FloatArray:
         """Covariance ``(3, 3)`` of the end of raw odometry poses ``(M, 3)`` chained from the
         start's frame with the current estimate, against a match there: the estimate's own
         uncertainty carried through (its Jacobian), plus both ends' match error and the
         odometry's noise over the distance. The tracker's plausibility gate measures a
-        correction against it."""
+        correction against it. ``ends=0`` leaves the match error out (the odometry's own error,
+        which the tracker's Kalman update adds to its pose's covariance)."""
         inc = increments(raw)
         if inc.shape[0] == 0 or not np.all(np.isfinite(inc)):
             s = np.array([self.match[0], self.match[0], self.match[1]])
-            return np.diag(s**2)
+            return np.diag(s**2) * (ends / 2.0)
         _, jac = self._jacobian(inc, self._theta)
-        sig = self._sigmas(inc, ends=2)
+        sig = self._sigmas(inc, ends=ends)
         return np.asarray(jac @ self._cov @ jac.T + np.diag(sig**2), dtype=np.float64)

@@ -22,8 +22,23 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
 4. **Flag.** A window with fewer than ``min_points`` returns, or whose climbed confidence is below
    ``min_confidence``, keeps the prediction and says why (``reason``); it is never an error, and
    the next window predicts from there. So does a climbed pose the odometry cannot explain (the
-   *plausibility gate*: farther from the prediction than the calibrator's error model allows for
-   the distance driven since the last trusted match, without explaining clearly more).
+   *plausibility gate*: farther from the prediction than the two covariances below allow, at
+   probability ``gate``; however much more of the window it explains: a look-alike place
+   explains a window as well as the true one, and in a map built from another run, better).
+4b. **Fuse** (``fuse=True``, the default: an extended Kalman filter on SE(2)). The pose carries a
+   covariance in its robot frame (:attr:`Tracker.covariance`). The prediction's is the last
+   pose's carried through the odometry increment (:func:`propagate`) plus that increment's own
+   error (the calibrator's model: its bias uncertainty and random walk). A match is a
+   measurement with the calibrator's match error (``match_xy``, ``match_theta``, default 0.1 m
+   and 5°); the window's pose is the Kalman update of the prediction by it (:func:`fuse`), and
+   the gate above is the update's validation gate (the innovation's Mahalanobis distance under
+   the sum of both covariances). So a match moves a pose the odometry is sure of a little and a
+   lost one fully, and one match's error (a sonar window on a map of another run is matched
+   to a few degrees) no longer becomes the pose outright. A re-localization is a measurement
+   too (gated and fused), except before the first trusted match, where the start pose itself
+   may be wrong and the search's winner is taken. ``fuse=False`` is the tracker before it: the
+   match taken outright, gated against the calibrator's covariance since the last trusted match,
+   and a far match believed when it explains clearly more of the window.
 5. **Calibrate, re-localize.** A *trusted* match (explaining at least ``trust`` of its window)
    teaches the :class:`~hecmap.odometry.OdometryCalibrator` the segment since the previous one;
    its scale and heading-per-metre bias are removed from the increments of steps 1 and 2. A
@@ -138,6 +153,44 @@ RELOCALIZE_CLIMBS = 3
 #: re-localization is then allowed anyway (a wrong start is told from an unmapped one only by
 #: a match).
 KNOWN = 0.7
+
+
+def _adjoint(pose: FloatArray) -> FloatArray:
+    """The adjoint ``(3, 3)`` of an SE(2) pose: how a small motion ``e`` in the frame at the end
+    of ``pose`` looks in the frame at its start, ``pose ⊕ e = Ad·e ⊕ pose`` to first order."""
+    x, y, theta = (float(v) for v in pose)
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s, y], [s, c, -x], [0.0, 0.0, 1.0]])
+
+
+def propagate(cov: FloatArray, step: FloatArray, noise: FloatArray) -> FloatArray:
+    """The covariance ``(3, 3)`` of ``pose ⊕ step``, errors in each pose's own robot frame: the
+    pose's ``cov`` carried to the end of ``step`` (its inverse adjoint), plus the step's own
+    ``noise`` (given in the frame at its start, as the odometry error model reports it: its
+    translation turned into the end's frame)."""
+    a = np.linalg.inv(_adjoint(step))
+    r = np.eye(3)
+    r[:2, :2] = se2.rotation(-float(step[2]))
+    out = a @ cov @ a.T + r @ noise @ r.T
+    return np.asarray(0.5 * (out + out.T), dtype=np.float64)
+
+
+def fuse(
+    predicted: FloatArray, cov: FloatArray, measured: FloatArray, match_cov: FloatArray
+) -> tuple[FloatArray, FloatArray, float]:
+    """The Kalman update of a predicted pose by a measured one (both world poses ``(3,)``; the
+    covariances ``(3, 3)`` in the predicted pose's robot frame): the pose moved by the gain
+    ``K = P (P + R)^-1`` times the innovation (the measured pose seen from the predicted one),
+    its covariance (Joseph form), and the innovation's squared Mahalanobis distance. A match
+    weighs little where the prediction is already sure, and fully where it is lost."""
+    d = np.asarray(se2.between(predicted, measured), dtype=np.float64)
+    s = cov + match_cov
+    m2 = float(d @ np.linalg.solve(s, d))
+    gain = np.linalg.solve(s.T, cov.T).T  # P S^-1
+    pose = np.asarray(se2.compose(predicted, gain @ d), dtype=np.float64)
+    i_k = np.eye(3) - gain
+    new = i_k @ cov @ i_k.T + gain @ match_cov @ gain.T
+    return pose, np.asarray(0.5 * (new + new.T), dtype=np.float64), m2
 
 
 def window_bounds(log: SonarLog, window: int) -> IntArray:
@@ -410,8 +463,10 @@ class Tracker:
         error model; the gate uses that error model whether or not ``calibrate``).
     gate, gate_margin
         The plausibility gate: a climbed pose beyond the odometry's error model at probability
-        ``gate`` (chi-square, 3 degrees of freedom) is kept only when it is trusted and explains
-        ``gate_margin`` more of the window than the prediction (None: no gate).
+        ``gate`` (chi-square, 3 degrees of freedom) is not taken (None: no gate); with
+        ``fuse=False`` it is, when it is trusted and explains ``gate_margin`` more of the window
+        than the prediction. A re-localization must explain ``gate_margin`` more than the pose
+        chosen so far.
     trust : float
         A match explaining at least this share of its window is trusted: it anchors the
         gate's error model and teaches the calibration.
@@ -437,6 +492,10 @@ class Tracker:
         on the beam axis: what a map fitted on carved returns expects. Default: what the map
         records (:func:`hecmap.arcs.fitted_on_carved`; a map without the record is an axis
         map). Change detection and learning then use the carved points too.
+    fuse : bool
+        The Kalman update (module docstring, step 4b): the match weighed against the prediction
+        by their covariances, the gate the update's validation gate. Default True; False: the
+        match taken outright (the tracker before it).
     recarve : bool
         On a carved map with an explored space (:func:`hecmap.explored.explored_space`), after
         the climb on the own-fan carving, carve the window again against that space plus its
@@ -472,6 +531,7 @@ class Tracker:
         known: float | None = KNOWN,
         carve: bool | None = None,
         recarve: bool = False,
+        fuse: bool = True,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -529,6 +589,14 @@ class Tracker:
             raise ValueError(f"gate must be a probability in (0, 1) or None, got {gate!r}")
         self.gate, self.gate_margin = gate, float(gate_margin)
         self._gate_m2 = math.nan if gate is None else float(chi2.ppf(gate, 3))
+        self.fuse = bool(fuse)
+        mxy, mth = model.match
+        #: A match's covariance in the robot frame (the calibrator's error of one matched pose).
+        self._match_cov = np.diag([mxy**2, mxy**2, mth**2])
+        #: The pose's covariance ``(3, 3)`` in its robot frame (see :func:`propagate`); the start
+        #: is known as well as a match.
+        self.covariance = self._match_cov.copy()
+        self._cov_pred = self.covariance.copy()
         if not 0.0 <= trust <= 1.0:
             raise ValueError(f"trust must be in [0, 1], got {trust}")
         if relocalize is not None and (isinstance(relocalize, bool) or relocalize < 1):
@@ -641,6 +709,8 @@ class Tracker:
             )
         mounts = se2.apply(in_window, log.offset[sel][keep])
         fresh = np.arange(lo, hi)[keep] >= new
+        if self.fuse:
+            self._cov_pred = self._propagated(self._ref_idx, ref_at)
         self._ref_idx = ref_at
         n = local.shape[0]
         known = self._known_share(local, predicted)
@@ -668,6 +738,9 @@ class Tracker:
                     confidence = at_prediction
                 else:
                     pose, score, matched, confidence = r.pose, r.score, True, r.confidence
+        cov = self._cov_pred
+        if matched and self.fuse:  # the match and the prediction weighed by their covariances
+            pose, cov, _ = fuse(predicted, self._cov_pred, pose, self._match_cov)
         relocalized = False
         weak = not matched or confidence < self.trust
         if (
@@ -678,14 +751,25 @@ class Tracker:
             and not (silent and self._anchored)
         ):
             g = self._relocalized(local, predicted, ref_at, confidence)
+            fused: tuple[FloatArray, FloatArray, float] | None = None
+            if g is not None and self.fuse and self._anchored:
+                # a measurement like any match: gated and weighed against the prediction
+                fused = fuse(predicted, self._cov_pred, g.pose, self._match_cov)
+                if fused[2] > self._gate_m2:
+                    g = None
             if g is not None:
                 pose, score, matched, confidence, reason = g.pose, g.score, True, g.confidence, ""
                 relocalized = True
+                # before any trusted match the start pose may be wrong: found, not weighed
+                pose, cov = (g.pose, self._match_cov.copy()) if fused is None else fused[:2]
             else:  # back off: each failed search waits twice as long for the next
                 self._next_search = self._untrusted + 1 + 2 * self._backoff
                 self._backoff *= 2
         trusted = matched and confidence >= self.trust
         self.pose = np.asarray(pose, dtype=np.float64).copy()
+        self.covariance = cov
+        if matched and self.fuse:  # the share explained at the pose taken, not at the match's
+            confidence = self._confidence(local, self.pose)
         if trusted:
             self._anchored = True
             self._matched_at(ref_at)
@@ -744,6 +828,18 @@ class Tracker:
             self._cov_at = (key, self._gate_model.prediction_covariance(raw))
         return self._cov_at[1]
 
+    def _propagated(self, prev: int, ref_at: int) -> FloatArray:
+        """The covariance of the prediction at ``ref_at``: the last pose's, carried through the
+        odometry from ``prev`` (:func:`propagate`), plus that odometry's own error (the
+        calibrator's model without match ends: its bias uncertainty and random walk)."""
+        span = self.log.pose[min(prev, ref_at) : ref_at + 1].astype(np.float64)
+        raw = span[np.all(np.isfinite(span), axis=1)]
+        if raw.shape[0] < 2:
+            return self.covariance.copy()
+        step = se2.between(raw[0], raw[-1])
+        noise = self._gate_model.prediction_covariance(raw, ends=0)
+        return propagate(self.covariance, step, noise)
+
     def _known_share(self, local: FloatArray, pose: FloatArray) -> float:
         """The share of the window's returns at ``pose`` in the map's known space (NaN when
         not judged)."""
@@ -767,17 +863,22 @@ class Tracker:
         bar)."""
         if self.gate is None:
             return "", math.nan
-        cov = self._prediction_cov(ref_at)
-        a = self._anchor_pose
-        climbed, expected = se2.between(a, r.pose), se2.between(a, predicted)
-        d = climbed - expected
-        d[2] = se2.angle_diff(climbed[2], expected[2])
-        m2 = float(d @ np.linalg.solve(cov, d))
+        if self.fuse:
+            d = se2.between(predicted, r.pose)
+            m2 = float(d @ np.linalg.solve(self._cov_pred + self._match_cov, d))
+        else:
+            cov = self._prediction_cov(ref_at)
+            a = self._anchor_pose
+            climbed, expected = se2.between(a, r.pose), se2.between(a, predicted)
+            d = climbed - expected
+            d[2] = se2.angle_diff(climbed[2], expected[2])
+            m2 = float(d @ np.linalg.solve(cov, d))
         if m2 <= self._gate_m2:
             return "", math.nan
         c_pred = self._confidence(local, predicted)
         silent = self._silent(known)
-        if not silent and r.confidence >= max(self.trust, c_pred + self.gate_margin):
+        clearly = r.confidence >= max(self.trust, c_pred + self.gate_margin)
+        if not self.fuse and not silent and clearly:
             return "", c_pred
         jump = float(np.hypot(d[0], d[1]))
         if silent:
@@ -799,7 +900,7 @@ class Tracker:
         odometry's error model allows around the prediction (the ``gate`` bound since the last
         trusted match); its winner when it explains at least ``trust`` of the window and
         ``gate_margin`` more than the pose already chosen (``confidence``), else None."""
-        cov = self._prediction_cov(ref_at)
+        cov = self._cov_pred + self._match_cov if self.fuse else self._prediction_cov(ref_at)
         k = math.sqrt(self._gate_m2 if self.gate is not None else chi2.ppf(GATE, 3))
         r_xy = min(k * math.sqrt(float(np.linalg.eigvalsh(cov[:2, :2])[-1])), RELOCALIZE_XY)
         r_th = min(k * math.sqrt(float(cov[2, 2])), math.pi)

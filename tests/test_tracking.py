@@ -367,3 +367,57 @@ def test_tum_errors_name_the_line(tmp_path) -> None:
         read_tum(bad)
     with pytest.raises(ValueError, match="NaN"):
         encode_tum([0.0], [[math.nan, 0.0, 0.0]])
+
+
+# --- the Kalman update and its validation gate -------------------------------------------------
+
+
+@pytest.mark.parametrize("shift", [(0.6, 0.0), (0.0, 0.6), (0.5, 0.3)])
+def test_a_look_alike_window_is_gated_not_taken(room_model, shift) -> None:
+    """One window's readings are those of the same path shifted by ``shift`` m: the room as seen
+    from elsewhere, a match the map explains fully (a wrong but high-scoring match). The
+    odometry says the robot cannot be there: the window keeps its prediction, flagged."""
+    from hecmap.tracking import window_bounds
+
+    plan = load_plan("room")
+    truth_log = simulate_log(plan, seed=3)
+    alias = simulate_log(plan, np.asarray(plan.path) + np.asarray(shift), seed=3)
+    assert len(alias) == len(truth_log)
+    truth = truth_log.pose
+    run = with_poses(truth_log, drifted(truth, seed=3))
+    k, b = 8, window_bounds(run, 12)
+    inside = (np.arange(len(run)) >= b[k]) & (np.arange(len(run)) < b[k + 1])
+    phantom = dataclasses.replace(run, range=np.where(inside, alias.range, run.range))
+    errors = {}
+    for fuse in (True, False):
+        r = track(room_model, phantom, start=truth[0], window=12, fuse=fuse)
+        w = r.windows[k]
+        errors[fuse] = float(np.hypot(*(w.pose[:2] - truth[w.ref, :2])))
+        if fuse:
+            assert not w.matched and w.reason.startswith("implausible")
+            assert np.allclose(w.pose, w.predicted)
+            assert r.windows[k + 1].trusted and ate(r, truth)[0] < TARGET_ATE
+    assert errors[True] < 0.1
+    assert errors[False] > 0.4  # the tracker without the update took the look-alike
+
+
+def test_fuse_weighs_a_match_by_the_covariances() -> None:
+    from hecmap.tracking import fuse, propagate
+
+    pred = np.array([1.0, 2.0, 0.3])
+    meas = se2.compose(pred, [0.2, -0.1, 0.05])
+    big, small = np.eye(3) * 1e6, np.eye(3) * 1e-6
+    taken, cov, _ = fuse(pred, big, meas, small)  # a lost prediction: the match is taken
+    assert np.allclose(taken, meas, atol=1e-5) and np.all(np.diag(cov) < 2e-6)
+    kept, _, m2 = fuse(pred, small, meas, big)  # a sure prediction: the match barely moves it
+    assert np.allclose(kept, pred, atol=1e-5) and m2 < 1e-6
+    half, cov, m2 = fuse(pred, np.eye(3) * 0.01, meas, np.eye(3) * 0.01)
+    assert np.allclose(se2.between(pred, half), [0.1, -0.05, 0.025])
+    assert np.allclose(cov, np.eye(3) * 0.005) and math.isclose(m2, (0.04 + 0.01 + 0.0025) / 0.02)
+    # propagation: a heading error at the start swings the end sideways by the step's length
+    p = propagate(np.diag([0.0, 0.0, 0.01]), np.array([2.0, 0.0, 0.0]), np.zeros((3, 3)))
+    assert math.isclose(p[1, 1], 4 * 0.01) and math.isclose(p[2, 2], 0.01)
+    e = np.array([0.0, 0.0, 1e-4])  # the same by composing a small turn at the start
+    step = np.array([2.0, 0.0, 0.0])
+    end = se2.between(step, se2.compose(e, step)) / 1e-4  # the end's error, in its own frame
+    assert np.allclose(np.outer(end, end) * 0.01, p, atol=1e-5)
