@@ -161,37 +161,17 @@ def coverage(scorer: Any, log: Any, window: int) -> float:
 COVERED = 0.5
 
 
-def drift_rows(
-    name: str,
-    log: Any,
-    seed: int,
-    max_windows: int | None,
-    protocol: str = "first half",
-    ablations: bool = False,
-) -> list[list[Any]]:
-    """The rows of one log: odometry and the three maps, under ``protocol``: ``"first half"``
-    (the issue's: map of the first half in time, track the second) or ``"even readings"`` (the
-    control: map of the even-numbered ring readings of the whole log, as bench_localize, track
-    the odd readings of the second half; every place is mapped)."""
+def build_maps(first: Any, seed: int) -> tuple[dict[str, Any], dict[str, float]]:
+    """The four maps of ``first`` (the readings mapped) and their build times: the HEC map
+    (``HECKohonen(random_state=seed).fit``), the same fit on the returns carved on their arcs
+    carrying its explored space (as ``hecmap train --carve``), a 5 cm certainty grid, the raw
+    points."""
     from hecmap.arcs import RETURNS, carved_points
     from hecmap.explored import attach
     from hecmap.grid import CertaintyGrid
-    from hecmap.localize import PointMap, make_scorer
+    from hecmap.localize import PointMap
     from hecmap.model import HECKohonen
-    from hecmap.tracking import default_window, track, window_bounds
 
-    first, second = split_in_time(log)
-    if protocol == "even readings":
-        ids = np.unique(log.scan)
-        even = np.searchsorted(ids, log.scan) % 2 == 0
-        t_mid = float(second.time.min())
-        first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
-    if max_windows is not None:
-        b = window_bounds(second, default_window(second))
-        stop = int(b[min(max_windows, b.size - 1)])
-        second = second.subset(np.arange(len(second)) < stop)
-    truth = second.pose.copy()
-    run = with_poses(second, drifted(truth, seed))
     pts = first.points()
     maps: dict[str, Any] = {}
     t0 = time.perf_counter()
@@ -209,6 +189,37 @@ def drift_rows(
     build["grid"] = time.perf_counter() - t0
     maps["points"] = PointMap(pts)
     build["points"] = 0.0
+    return maps, build
+
+
+def drift_rows(
+    name: str,
+    log: Any,
+    seed: int,
+    max_windows: int | None,
+    protocol: str = "first half",
+    ablations: bool = False,
+) -> list[list[Any]]:
+    """The rows of one log: odometry and the three maps, under ``protocol``: ``"first half"``
+    (the issue's: map of the first half in time, track the second) or ``"even readings"`` (the
+    control: map of the even-numbered ring readings of the whole log, as bench_localize, track
+    the odd readings of the second half; every place is mapped)."""
+    from hecmap.localize import make_scorer
+    from hecmap.tracking import default_window, track, window_bounds
+
+    first, second = split_in_time(log)
+    if protocol == "even readings":
+        ids = np.unique(log.scan)
+        even = np.searchsorted(ids, log.scan) % 2 == 0
+        t_mid = float(second.time.min())
+        first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
+    if max_windows is not None:
+        b = window_bounds(second, default_window(second))
+        stop = int(b[min(max_windows, b.size - 1)])
+        second = second.subset(np.arange(len(second)) < stop)
+    truth = second.pose.copy()
+    run = with_poses(second, drifted(truth, seed))
+    maps, build = build_maps(first, seed)
     rows: list[list[Any]] = []
     span = float(second.time.max() - second.time.min()) if len(second) else math.nan
     label = {
@@ -222,16 +233,20 @@ def drift_rows(
     runs[3:3] = [("carved", maps["carved"], {"recarve": True})]
     if ablations:
         runs[2:2] = [
+            ("hec", maps["hec"], {"fuse": False}),
             ("hec", maps["hec"], {"known": None}),
             ("hec", maps["hec"], {"calibrate": False}),
             ("hec", maps["hec"], {"calibrate": False, "gate": None, "relocalize": None}),
         ]
+        runs[7:7] = [("carved", maps["carved"], {"fuse": False})]
     ablation = {
-        "learn": "HEC tracking + learning",
-        "known": "HEC, no known-space rule (last session's)",
-        "calibrate": "HEC, no calibration",
-        "calibrate gate relocalize": "HEC, none of the three (before them)",
-        "recarve": "HEC tracking, carved map, two climbs (recarve=True)",
+        "hec learn": "HEC tracking + learning",
+        "hec fuse": "HEC, no Kalman update (fuse=False: last session's tracker)",
+        "hec known": "HEC, no known-space rule",
+        "hec calibrate": "HEC, no calibration",
+        "hec calibrate gate relocalize": "HEC, none of the three (before them)",
+        "carved fuse": "HEC tracking, carved map, no Kalman update (fuse=False)",
+        "carved recarve": "HEC tracking, carved map, two climbs (recarve=True)",
     }
     covered: np.ndarray | None = None
     for kind, m, opts in runs:
@@ -249,7 +264,7 @@ def drift_rows(
                          f"{round(odo_cov, 3)} ({int(covered.sum())})", "", "", "", "",
                          ""])  # fmt: skip
         xy_cov = pose_rmse(r.poses[covered], truth[ref][covered])[0]
-        what = ablation[" ".join(opts)] if opts else label[kind]
+        what = ablation[" ".join((kind, *opts))] if opts else label[kind]
         rows.append(
             [
                 name,
@@ -344,6 +359,130 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
             "--quick: the first 20 windows of the second half only, no 'even readings' control"
         )
     return t
+
+
+# --- (a2) drift seeds, and the true odometry ----------------------------------------------------
+
+#: The seeds of the sweep (each seeds both the HEC fits and the drift, as the first table).
+SEEDS = (0, 1, 2)
+
+#: A window is "lost" (the diagnosis of the true-odometry runs) when this far (m) from the truth.
+LOST = 0.5
+
+#: The trackers of the sweep: (label, map kind, tracker options).
+SWEEP: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("HEC tracking", "hec", {}),
+    ("HEC tracking, carved map", "carved", {}),
+    ("same tracker, grid", "grid", {}),
+    ("same, point map", "points", {}),
+    ("HEC, fuse=False (last session's)", "hec", {"fuse": False}),
+    ("HEC, carved map, fuse=False", "carved", {"fuse": False}),
+)
+
+
+def _logs(data: Path) -> list[tuple[str, Path]]:
+    return [
+        ("intel-lab (emulated sonar)", data / "intel-lab" / "intel-corrected.log"),
+        ("fr079 (emulated sonar)", data / "fr079" / "freiburg-079-corrected.log"),
+    ]
+
+
+def lost_at(r: Any, truth: np.ndarray, scorer: Any) -> str:
+    """Where a run first goes wrong: the first window farther than :data:`LOST` from the truth,
+    whether it was matched (and trusted), its confidence against the share explained at the
+    true pose, its known share, the jump it took; '-' when none."""
+    from hecmap.localize import explained_share
+
+    for w in r.windows:
+        t = truth[w.ref]
+        if float(np.hypot(*(w.pose[:2] - t[:2]))) <= LOST or w.n_points == 0:
+            continue
+        local = se2.world_to_robot(w.points, w.pose)
+        at_truth = explained_share(scorer, local, t)
+        jump = float(np.hypot(*(w.pose[:2] - w.predicted[:2])))
+        turn = abs(math.degrees(se2.angle_diff(w.pose[2], w.predicted[2])))
+        how = "trusted match" if w.trusted else "match" if w.matched else "kept prediction"
+        return (
+            f"window {w.index}: {how}, explains {w.confidence:.2f} vs {at_truth:.2f} at the "
+            f"truth, known {w.known:.2f}, moved {jump:.2f} m {turn:.0f} deg from the prediction "
+            f"(predicted {float(np.hypot(*(w.predicted[:2] - t[:2]))):.2f} m off)"
+        )
+    return "-"
+
+
+def seed_tables(data: Path, quick: bool) -> list[Table]:
+    """The first-half protocol over drift seeds (:data:`SEEDS`; --quick: seed 0, intel-lab's
+    first 20 windows), and the same trackers on the TRUE odometry (the seed-0 maps), with the
+    window where each first goes wrong."""
+    from benchmarks.bench_localize import _sonar
+    from hecmap.io import load_log
+    from hecmap.localize import make_scorer
+    from hecmap.tracking import default_window, track, window_bounds
+
+    seeds = SEEDS[:1] if quick else SEEDS
+    sweep = Table(
+        "Drift correction over seeds: map of the first half, track the second half (ATE, m)",
+        ["log", "poses", *[f"seed {s}" for s in seeds], "mean", "worst", "windows/s (mean)"],
+    )
+    true = Table(
+        "The same trackers on the TRUE odometry (map of the first half, seed 0): where they go "
+        "wrong",
+        ["log", "tracker", "ATE (m)", "matched", f"windows > {LOST} m off", "first goes wrong"],
+    )
+    for name, path in _logs(data):
+        if not path.is_file():
+            sweep.notes.append(f"{name}: {path} not found, skipped")
+            continue
+        if quick and "fr079" in name:
+            continue
+        log = _sonar(load_log(path))
+        first, second = split_in_time(log)
+        if quick:
+            b = window_bounds(second, default_window(second))
+            second = second.subset(np.arange(len(second)) < int(b[min(20, b.size - 1)]))
+        truth = second.pose.copy()
+        ates: dict[str, list[float]] = {"odometry (drifting)": []}
+        speed: dict[str, list[float]] = {}
+        seed0: dict[str, Any] = {}
+        for seed in seeds:
+            maps, _ = build_maps(first, seed)
+            seed0 = seed0 or maps
+            run = with_poses(second, drifted(truth, seed))
+            for what, kind, opts in SWEEP:
+                r = track(maps[kind], run, start=truth[0], **opts)
+                if what == SWEEP[0][0]:
+                    ref = np.array([w.ref for w in r.windows], dtype=np.intp)
+                    ates["odometry (drifting)"].append(pose_rmse(r.odometry, truth[ref])[0])
+                ates.setdefault(what, []).append(ate(r, truth)[0])
+                speed.setdefault(what, []).append(r.windows_per_second)
+        for what, values in ates.items():
+            v = np.array(values)
+            rate = round(float(np.mean(speed[what])), 1) if what in speed else ""
+            sweep.add(name, what, *[round(float(x), 3) for x in v], round(float(v.mean()), 3),
+                      round(float(v.max()), 3), rate)  # fmt: skip
+        for what, kind, opts in SWEEP:
+            r = track(seed0[kind], second, start=truth[0], **opts)
+            ref = np.array([w.ref for w in r.windows], dtype=np.intp)
+            off = np.hypot(*(r.poses[:, :2] - truth[ref, :2]).T) > LOST
+            true.add(name, what, round(ate(r, truth)[0], 3), f"{100 * r.matched_share:.0f}%",
+                     f"{int(off.sum())} of {len(r.windows)}",
+                     lost_at(r, truth, make_scorer(seed0[kind])))  # fmt: skip
+    sweep.notes.append(
+        "Each seed seeds both the HEC fits (random_state) and the drift (as the first table's "
+        "seed 0 row); the grid and the point map do not depend on it. HEC tracking is the "
+        "tracker's defaults (the Kalman update, fuse=True); 'fuse=False' is the tracker that "
+        "took each match outright (last session's). Target: < 0.15 m on every seed."
+    )
+    true.notes.append(
+        "The log's own poses (the SLAM-corrected truth) as the odometry: dead reckoning alone "
+        f"would be exact, so every error is the tracker's. 'first goes wrong': the first window "
+        f"farther than {LOST} m from the truth, what the tracker did there, the share of its "
+        "returns explained at the chosen pose against at the true pose, its known share (at the "
+        "prediction), and how far the pose moved from the prediction."
+    )
+    if quick:
+        sweep.notes.append("--quick: seed 0, intel-lab's first 20 windows only")
+    return [sweep, true]
 
 
 # --- (b) a changed world -------------------------------------------------------------------
@@ -562,7 +701,8 @@ def drone_table(data: Path) -> Table:
 
 
 def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
-    tables = [drift_table(data, quick), changed_table(svg=None if quick else svg)]
+    tables = [drift_table(data, quick), *seed_tables(data, quick)]
+    tables.append(changed_table(svg=None if quick else svg))
     if not quick:
         tables.append(leave_table())
     return [*tables, drone_table(data)]

@@ -34,16 +34,22 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    the gate above is the update's validation gate (the innovation's Mahalanobis distance under
    the sum of both covariances). So a match moves a pose the odometry is sure of a little and a
    lost one fully, and one match's error (a sonar window on a map of another run is matched
-   to a few degrees) no longer becomes the pose outright. A re-localization is a measurement
-   too (gated and fused), except before the first trusted match, where the start pose itself
-   may be wrong and the search's winner is taken. ``fuse=False`` is the tracker before it: the
-   match taken outright, gated against the calibrator's covariance since the last trusted match,
-   and a far match believed when it explains clearly more of the window.
+   to a few degrees) no longer becomes the pose outright. ``fuse=False`` is the tracker before
+   it: the match taken outright, gated against the calibrator's covariance since the last
+   trusted match, and a far match believed when it explains clearly more of the window.
 5. **Calibrate, re-localize.** A *trusted* match (explaining at least ``trust`` of its window)
    teaches the :class:`~hecmap.odometry.OdometryCalibrator` the segment since the previous one;
    its scale and heading-per-metre bias are removed from the increments of steps 1 and 2. A
    window without a trusted match searches around the prediction, over the gate's bound
-   (:func:`hecmap.localize.global_localize` with ``around=``: re-localization).
+   (:func:`hecmap.localize.global_localize` with ``around=``: re-localization). Its winner
+   (explaining ``trust`` of the window and ``gate_margin`` more than the pose chosen) is taken
+   outright: the prediction is doubted. Except, with ``fuse``, in a window whose match the gate
+   has just refused where the map covers it: one window that explains a far pose well is what
+   a look-alike place looks like, so the winner is gated like that match and, refused, put on
+   probation: the next window climbs from it too (carried by the same odometry), and it becomes
+   the pose (flagged ``relocalized``) only if it explains that window at least as well as the
+   pose the tracker would choose, and at least ``trust`` of it. A look-alike fails the next
+   window; a true correction the prediction missed passes it.
    *Where the map is silent* (most of the window's returns, at the prediction, far from every
    surface the map models: :class:`~hecmap.mapping.KnownSpace`) neither a far correction nor a
    re-localization is believed: the prediction explains little there because nothing is
@@ -603,6 +609,7 @@ class Tracker:
             raise ValueError(f"relocalize must be a whole number >= 1 or None, got {relocalize!r}")
         self.trust, self.relocalize = float(trust), relocalize
         self._untrusted = 0  # windows since the last trusted match
+        self._challenger: FloatArray | None = None  # a refused re-localization, on probation
         self._anchored = False  # whether any window was a trusted match (else the start is all)
         self._next_search, self._backoff = relocalize or 0, 1  # when to search, and its back-off
         self.pose = self.start.copy()
@@ -696,7 +703,8 @@ class Tracker:
         at_ref = chain[int(np.searchsorted(span, ref_at))]
         rel = se2.between(at_ref, chain)  # (len(span), 3): each reading seen from the reference
         prev = rel[int(np.searchsorted(span, self._ref_idx))]
-        predicted = se2.compose(self.pose, se2.between(prev, np.zeros(3)))
+        step = se2.between(prev, np.zeros(3))  # the odometry since the previous reference
+        predicted = se2.compose(self.pose, step)
         keep = self._valid[lo:hi] & finite
         sel = slice(lo, hi)
         in_window = rel[np.searchsorted(span, np.arange(lo, hi)[keep])]
@@ -742,9 +750,19 @@ class Tracker:
         if matched and self.fuse:  # the match and the prediction weighed by their covariances
             pose, cov, _ = fuse(predicted, self._cov_pred, pose, self._match_cov)
         relocalized = False
+        challenger, self._challenger = self._challenger, None
+        if challenger is not None and n >= self.min_points:
+            # last window's refused re-localization, carried by the same odometry: it becomes
+            # the pose when it explains this window too, at least as well as the pose chosen
+            rc = localize(self.scorer, local, se2.compose(challenger, step), climb=self.climb)
+            if rc.confidence >= max(self.trust, confidence):
+                pose, score, matched, confidence = rc.pose, rc.score, True, rc.confidence
+                reason, relocalized, cov = "", True, self._match_cov.copy()
         weak = not matched or confidence < self.trust
+        disagrees = reason.startswith("implausible") and not silent
         if (
             weak
+            and not relocalized
             and n >= self.min_points
             and self.relocalize is not None
             and self._untrusted + 1 >= self._next_search
@@ -752,15 +770,17 @@ class Tracker:
         ):
             g = self._relocalized(local, predicted, ref_at, confidence)
             fused: tuple[FloatArray, FloatArray, float] | None = None
-            if g is not None and self.fuse and self._anchored:
-                # a measurement like any match: gated and weighed against the prediction
+            if g is not None and self.fuse and self._anchored and disagrees:
+                # the gate just refused this window's match where the map covers it: the
+                # search's winner is a measurement like it, gated and weighed
                 fused = fuse(predicted, self._cov_pred, g.pose, self._match_cov)
-                if fused[2] > self._gate_m2:
-                    g = None
+                if fused[2] > self._gate_m2:  # refused; the next window may confirm it
+                    self._challenger, g = g.pose.copy(), None
             if g is not None:
                 pose, score, matched, confidence, reason = g.pose, g.score, True, g.confidence, ""
                 relocalized = True
-                # before any trusted match the start pose may be wrong: found, not weighed
+                # else the prediction is doubted (no trusted match, and the winner explains
+                # clearly more; before any trusted match the start itself may be wrong): taken
                 pose, cov = (g.pose, self._match_cov.copy()) if fused is None else fused[:2]
             else:  # back off: each failed search waits twice as long for the next
                 self._next_search = self._untrusted + 1 + 2 * self._backoff

@@ -92,16 +92,12 @@ def test_leaving_the_map_the_tracker_coasts_instead_of_jumping(west_floor) -> No
     assert len(silent) >= 5, "the run should leave the map"
     assert any("map is silent" in w.reason for w in silent)
     assert not any(w.relocalized for w in silent)
-
-    def worst(r):
-        return np.hypot(*(r.poses[:, :2] - truth[[w.ref for w in r.windows], :2]).T).max()
-
+    free = track(model, run, start=truth[0], known=None)
+    err_free = np.hypot(*(free.poses[:, :2] - truth[[w.ref for w in free.windows], :2]).T)
     # the run starts uncalibrated at window 60: coasting drifts about 1 m by its end; the
-    # look-alike room is 10 m away. Without the rule the Kalman update's gate alone refuses the
-    # jump; the tracker that took matches outright (fuse=False) jumps
+    # look-alike room is 10 m away
     assert err.max() < 1.5
-    assert worst(track(model, run, start=truth[0], known=None)) < 1.5
-    assert worst(track(model, run, start=truth[0], known=None, fuse=False)) > 5.0
+    assert err_free.max() > 5.0
     with pytest.raises(ValueError, match="known"):
         Tracker(model, run, known=1.5)
 
