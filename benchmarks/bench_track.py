@@ -333,10 +333,11 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
         "correct anything; the same windows for every row of a log and protocol."
     )
     t.notes.append(
-        "HEC tracking runs with the tracker's defaults (odometry calibration, plausibility "
-        "gate, re-localization, the known-space rule: no far correction or re-localization "
-        "where the map is silent); '+ learning' is learn=True (mapping while tracking: the "
-        "returns the map does not explain, in windows where it is silent, join a point map "
+        "HEC tracking runs with the tracker's defaults (odometry calibration, the Kalman "
+        "update and its gate, re-localization, the known-space rule: no far correction or "
+        "re-localization where the map is silent); '+ learning' is learn=True (mapping while "
+        "tracking: the returns the map does not explain, in windows where it is silent, join a "
+        "point map "
         "scored beside it, hecmap/mapping.py). The grid and point-map rows use the same "
         "defaults."
     )
@@ -348,11 +349,11 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
     )
     if not quick:
         t.notes.append(
-            "Ablations: 'no known-space rule' is known=None (the tracker of the last session); "
-            "'no calibration' is calibrate=False (gate, re-localization and known-space rule "
-            "kept); 'none of the three' is calibrate=False, gate=None, relocalize=None, the "
-            "tracker as it was before them (the known-space rule acts only through the gate "
-            "and the re-localization)."
+            "Ablations: 'no Kalman update' is fuse=False (each match taken outright, the "
+            "tracker of the last session); 'no known-space rule' is known=None; 'no "
+            "calibration' is calibrate=False (gate, re-localization and known-space rule kept); "
+            "'none of the three' is calibrate=False, gate=None, relocalize=None (the known-space "
+            "rule acts only through the gate and the re-localization)."
         )
     if quick:
         t.notes.append(
