@@ -599,8 +599,8 @@ class Tracker:
         mxy, mth = model.match
         #: A match's covariance in the robot frame (the calibrator's error of one matched pose).
         self._match_cov = np.diag([mxy**2, mxy**2, mth**2])
-        #: The pose's covariance ``(3, 3)`` in its robot frame (see :func:`propagate`); the start
-        #: is known as well as a match.
+        #: The pose's covariance ``(3, 3)`` in its robot frame (see :func:`propagate`; kept with
+        #: ``fuse`` only); the start is known as well as a match.
         self.covariance = self._match_cov.copy()
         self._cov_pred = self.covariance.copy()
         if not 0.0 <= trust <= 1.0:
@@ -876,11 +876,11 @@ class Tracker:
     ) -> tuple[str, float]:
         """Why the climbed pose of ``r`` is not believed (empty when it is), and the share of the
         window the prediction explains when that was needed (else NaN): it lies beyond the
-        odometry's ``gate`` bound from the prediction (the calibrator's error model over the
-        distance driven since the last trusted match) and is not a trusted match explaining
-        ``gate_margin`` more of the window than the prediction does (where the map does not
-        cover the true pose the prediction explains little, and "more than it" alone is no
-        bar)."""
+        ``gate`` bound from the prediction. With ``fuse`` the bound is the Kalman update's
+        (the prediction's covariance plus the match's); without, the calibrator's error model
+        over the distance driven since the last trusted match, and a trusted match explaining
+        ``gate_margin`` more of the window than the prediction does is believed anyway where the
+        map is not silent."""
         if self.gate is None:
             return "", math.nan
         if self.fuse:
