@@ -640,8 +640,13 @@ def test_open_a_log_trains_a_new_map_in_every_tab(
             wait_text(pg, rf"corridor\.log · sonar · {log.points().shape[0]} points", 10)
         focus_page(page)  # out of the dropdown: keys do nothing in a text box
         page.keyboard.press("s")
-        wait_text(page, r"^Epoch 1/100", 20)
-        wait_text(other, r"^Epoch 1/100", 20)
+        # The first epoch starts the carving; when it lands, the stepped map starts again, paused.
+        wait_text(page, r"corridor\.log · sonar · .* · returns carved", 30)
+        run(inspector, lambda: None)
+        if inspector.features.training.state.epoch == 0:
+            page.keyboard.press("s")
+        for pg in (page, other):
+            wait_text(pg, r"^Epoch 1/100", 20)
         first_epoch_s = time.monotonic() - t0
         assert s.data.floor is None and drawn(inspector.canvas, "walls") == 0
         # The old log's start, goal and plan are gone with it.

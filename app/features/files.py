@@ -329,7 +329,8 @@ class Files:
 
     def _carved_arrived(self, carved: Any) -> None:
         """The log's returns carved on their arcs (None: carving failed, the axis ones stay):
-        the map learns them instead, training starting again (still playing if it was)."""
+        the map learns them instead, training starting again: at once if it was playing or had
+        finished, else paused at epoch 0 (a map stepped by hand is not played on its own)."""
         s, t = self.session, self.training
         d = s.data
         if carved is None:
@@ -340,14 +341,16 @@ class Files:
         new = np.concatenate((carved, d.points[d.points.shape[0] - d.uploaded_points :]))
         s.set_data(dataclasses.replace(d, points=new, returns="carved"))
         if was:  # the map was learning the axis returns: it learns the carved ones instead
-            going = t.state.playing or t.state.finished or t.state.epoch > 0
+            playing, stepped = t.state.playing or t.state.finished, t.state.epoch > 0
             t.reset()
-            if going:  # a map was shown: it is trained again at once
+            if playing:  # a map was being trained or shown: it is trained again at once
                 t.set_playing(True)
+            if playing or stepped:
+                again = "trained again on them" if playing else "starts again on them: Step or Play"
                 s.canvas.notify(
                     "Returns carved",
                     f"{safe_display_name(d.source)}: the returns are placed on their arcs; "
-                    "the map is trained again on them",
+                    f"the map {again}",
                     None,
                     False,
                 )
