@@ -41,6 +41,7 @@ __all__ = [
     "launch",
     "number_box",
     "open_inspector",
+    "returns_placed",
     "screen_point",
     "set_number",
     "wait_for",
@@ -191,3 +192,11 @@ def set_number(page: Any, label: str, value: str) -> None:
     box.click()
     box.fill(value)
     box.press("Enter")
+
+
+def returns_placed(app: Any, timeout: float = 300.0) -> Any:
+    """Wait until the inspector ``app`` has placed its log's returns (a wide-beam log's are
+    carved in a child process a moment after it loads, and a map trained before they land is
+    trained again on them); returns ``app``. Measure a trained map only after this."""
+    wait_for(lambda: app.features.session.data.returns != "carving", timeout=timeout)
+    return app

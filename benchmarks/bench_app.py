@@ -25,6 +25,7 @@ from benchmarks._browser import (
     launch,
     number_box,
     open_inspector,
+    returns_placed,
     screen_point,
     set_number,
     wait_for,
@@ -60,7 +61,7 @@ def _epoch_table(quick: bool) -> Table:
         "Inspector: one epoch + redraw on the bundled room (real viser server, no browser)",
         ["what", "epochs", "median ms", "p90 ms", "max ms", "target"],
     )
-    app = Inspector("room", port=free_port())
+    app = returns_placed(Inspector("room", port=free_port()))
     try:
         s, tr = app.features.session, app.features.training
         times = _timed_epochs(tr)
@@ -237,7 +238,7 @@ def _browser_tables(quick: bool) -> list[Table]:
         return [slider, train]
     from playwright.sync_api import sync_playwright
 
-    app = Inspector("room", port=free_port())
+    app = returns_placed(Inspector("room", port=free_port()))
     f = app.features
     try:
         with sync_playwright() as p:
@@ -555,7 +556,7 @@ def _open_log_table(quick: bool, data: Path) -> Table:
         cases.append(("freiburg-079-corrected.log", fr079.read_bytes(), "CARMEN laser (fr079)"))
     else:
         t.notes.append(f"fr079 skipped: {fr079} not found")
-    app = Inspector("room", port=free_port())
+    app = returns_placed(Inspector("room", port=free_port()))
     f = app.features
     marks: dict[str, float] = {}
     upload, apply, arrived = f.files.upload, f.files.apply, f.files._explored_arrived
@@ -731,7 +732,7 @@ def _other_tab_table(quick: bool) -> Table:
 
     content, laps = lapped_log("floor", MAX_UPLOAD_BYTES)
     name = f"floor-{laps}-laps.log"
-    app = Inspector("room", port=free_port())
+    app = returns_placed(Inspector("room", port=free_port()))
     f = app.features
 
     def play(epochs: int) -> None:  # as Reset (with that many epochs), 30 / s and Play do
@@ -893,7 +894,7 @@ def _scrub_table(quick: bool, data: Path) -> Table:
     with sync_playwright() as p:
         browser = launch(p)
         for source in cases:
-            app = Inspector(source, port=free_port())
+            app = returns_placed(Inspector(source, port=free_port()))
             f = app.features
             try:
                 app.worker.call(f.training.run_to_end, timeout=600)
@@ -1085,7 +1086,7 @@ def _frame_rows(t: Table, browser: Any, source: str, seconds: float) -> None:
     from app.canvas import AMBIENT
     from app.server import Inspector
 
-    app = Inspector(source, port=free_port())
+    app = returns_placed(Inspector(source, port=free_port()))
     f, canvas, scene = app.features, app.canvas, app.server.scene
     name = "room" if source == "room" else "fr079 (sonar emulated)"
     try:

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks._browser import free_port
+from benchmarks._browser import free_port, returns_placed
 from benchmarks._common import Table, main_for
 
 #: Epochs of the map tracked against (a short fit: the run, not the map, is measured).
@@ -36,7 +36,7 @@ EPOCHS = 30
 def _trained(source: str) -> Any:
     from app.server import Inspector
 
-    app = Inspector(source, port=free_port())
+    app = returns_placed(Inspector(source, port=free_port()))
     f = app.features
     app.worker.call(lambda: f.training.reset({"epochs": EPOCHS}))
     app.worker.call(f.training.run_to_end, timeout=600)
