@@ -382,15 +382,32 @@ def simulate_log(
     bearing, offset = _ring(transducers, ring_radius)
     ranges = _measure(plan, poses, bearing, offset, sonar, rng)
     logged = _drifted(poses, odometry_drift, rng) if odometry_drift > 0 else poses
-    n_scans, n = ranges.shape
     d = np.hypot(*np.diff(poses[:, :2], axis=0).T)
     dth = np.abs(np.diff(np.unwrap(poses[:, 2])))
     t_scan = np.concatenate(([0.0], np.cumsum(d / speed + dth / turn_rate)))
+    return _ring_log(
+        np.round(t_scan, 3), np.round(logged, 6), ranges, bearing, offset, max_range, sonar, plan
+    )
+
+
+def _ring_log(
+    times: npt.NDArray[np.float64],
+    poses: npt.NDArray[np.float64],
+    ranges: npt.NDArray[np.float64],
+    bearing: npt.NDArray[np.float64],
+    offset: npt.NDArray[np.float64],
+    max_range: float,
+    sonar: _Sonar,
+    plan: FloorPlan,
+) -> SonarLog:
+    """The log of ring readings ``ranges`` (scans, transducers) taken at ``times`` and
+    ``poses`` (one per scan) by the ring of ``bearing`` / ``offset``."""
+    n_scans, n = ranges.shape
     return SonarLog(
-        time=np.repeat(np.round(t_scan, 3), n),
+        time=np.repeat(times, n),
         scan=np.repeat(np.arange(n_scans, dtype=np.int64), n),
         transducer=np.tile(np.arange(n, dtype=np.int64), n_scans),
-        pose=np.repeat(np.round(logged, 6), n, axis=0),
+        pose=np.repeat(poses, n, axis=0),
         range=ranges.ravel(),
         bearing=np.tile(bearing, n_scans),
         offset=np.tile(offset, (n_scans, 1)),
@@ -440,21 +457,7 @@ def simulate_window(
     dtheta = (2 * np.pi / transducers) / turns * np.arange(turns)
     poses = np.column_stack((np.full(turns, p[0]), np.full(turns, p[1]), p[2] + dtheta))
     ranges = _measure(plan, poses, bearing, offset, sonar, np.random.default_rng(seed))
-    n = bearing.size
-    return SonarLog(
-        time=np.zeros(turns * n),
-        scan=np.repeat(np.arange(turns, dtype=np.int64), n),
-        transducer=np.tile(np.arange(n, dtype=np.int64), turns),
-        pose=np.repeat(poses, n, axis=0),
-        range=ranges.ravel(),
-        bearing=np.tile(bearing, turns),
-        offset=np.tile(offset, (turns, 1)),
-        max_range=float(max_range),
-        min_range=MIN_RANGE,
-        beam_width=sonar.beam_width,
-        source=plan.name,
-        kind="sonar",
-    )
+    return _ring_log(np.zeros(turns), poses, ranges, bearing, offset, max_range, sonar, plan)
 
 
 def simulate_scan(
