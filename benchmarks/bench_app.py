@@ -298,15 +298,20 @@ def _browser_tables(quick: bool) -> list[Table]:
 
 
 def _map_file(env: str, folder: Path, **params: object) -> Path:
-    """A map of a bundled log with its explored space, saved as ``hecmap train`` would."""
+    """A map of a bundled log with its explored space, saved as ``hecmap train`` would (on the
+    returns carved on their arcs: the bundled logs are wide-beam sonar)."""
+    from hecmap.arcs import record_returns, training_points
     from hecmap.explored import attach
     from hecmap.io import load_log
     from hecmap.io.mapfile import save_map
     from hecmap.model import HECKohonen
 
     log = load_log(env)
-    model = attach(HECKohonen(random_state=0, **params).fit(log.points()), log)  # type: ignore[arg-type]
-    return save_map(model, folder / f"{env}.map", source=env)
+    points, carved = training_points(log)
+    model = HECKohonen(random_state=0, **params).fit(points)  # type: ignore[arg-type]
+    record_returns(attach(model, log), carved)
+    returns = "carved" if carved else "axis"
+    return save_map(model, folder / f"{env}.map", source=env, extra={"returns": returns})
 
 
 def _connected_pair(path: Path, env: str, rng: np.random.Generator) -> tuple[tuple, tuple]:
@@ -455,7 +460,8 @@ def _slider_table(quick: bool) -> Table:
         "(ellipses, path polygons, the replan by the map's Planner, scene messages), its wall "
         "time and its thread's CPU time.",
         "maps: HECKohonen(random_state=0) on the room; HECKohonen(n_nodes=500, mitosis=False, "
-        "prune=False) on the floor; both with the log's explored space, loaded from a map file.",
+        "prune=False) on the floor; both fitted on the returns carved on their arcs and with the "
+        "log's explored space (as `hecmap train`), loaded from a map file.",
     ]
     return t
 
