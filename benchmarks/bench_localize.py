@@ -158,18 +158,17 @@ def test_windows(
 ) -> list[tuple[Any, Any]]:
     """The scans of :func:`test_scans` beside their readings (a :class:`~hecmap.log.SonarLog`
     each, what :func:`hecmap.arcs.localize_window` carves)."""
-    from hecmap.log import scan_from_log
+    from hecmap.log import scan_from_log, scan_readings
 
     log = case.test_log
-    ids = np.unique(log.scan)
-    n = ids.size
+    n = log.n_scans
     if n <= window:
         return []
     carve = case.carved if carve is None else carve
     starts = np.unique(np.linspace(0, n - window - 1, count).astype(int))
     out = []
     for s in starts:
-        win = log.subset((log.scan >= ids[s]) & (log.scan <= ids[s + window - 1]))
+        win = scan_readings(log, int(s), window)
         sc = scan_from_log(win, 0, window, carve=carve)
         if sc.points.shape[0] >= min_points and np.all(np.isfinite(sc.pose)):
             out.append((sc, win))

@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from hecmap import se2
 
-__all__ = ["Scan", "SonarLog", "points_log", "reading_points", "scan_from_log"]
+__all__ = ["Scan", "SonarLog", "points_log", "reading_points", "scan_from_log", "scan_readings"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -206,6 +206,21 @@ def scan_from_log(log: SonarLog, start: int = 0, count: int = 1, *, carve: bool 
     window's returns are placed on their arcs against the window's own swept space
     (:func:`hecmap.arcs.carved_points`), as a map fitted to carved points expects them.
     """
+    window = scan_readings(log, start, count)
+    first = int(np.argmax(window.scan == window.scan.min()))  # scan ``start``'s first reading
+    pose = window.pose[first].astype(np.float64).copy()
+    if carve:
+        from hecmap.arcs import carved_points
+
+        world = carved_points(window)
+    else:
+        world = window.points()
+    return Scan(points=se2.world_to_robot(world, pose), pose=pose, source=log.source)
+
+
+def scan_readings(log: SonarLog, start: int = 0, count: int = 1) -> SonarLog:
+    """The readings of scans ``start .. start+count-1`` (counted as :func:`scan_from_log` counts
+    them) as a log of their own: what a scan is made of, for carving it on its arcs."""
     ids = np.unique(log.scan)
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
@@ -214,13 +229,4 @@ def scan_from_log(log: SonarLog, start: int = 0, count: int = 1, *, carve: bool 
             f"start must be in [0, {ids.size}) for a log of {ids.size} scans, got {start}"
         )
     chosen = ids[start : start + count]
-    in_scans = (log.scan >= chosen[0]) & (log.scan <= chosen[-1])
-    first = int(np.argmax(log.scan == chosen[0]))
-    pose = log.pose[first].astype(np.float64).copy()
-    if carve:
-        from hecmap.arcs import carved_points
-
-        world = carved_points(log.subset(in_scans))
-    else:
-        world = log.points(in_scans)
-    return Scan(points=se2.world_to_robot(world, pose), pose=pose, source=log.source)
+    return log.subset((log.scan >= chosen[0]) & (log.scan <= chosen[-1]))

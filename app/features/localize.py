@@ -21,7 +21,7 @@ import viser
 
 from app import draw, style
 from app.session import Post, Session, client_of, show_text
-from hecmap.log import scan_from_log
+from hecmap.log import scan_from_log, scan_readings
 from hecmap.se2 import angle_diff
 
 FloatArray = npt.NDArray[np.float64]
@@ -224,8 +224,7 @@ class Localize:
         ring = max(1, min(96, round(SCAN_POINTS / per_reading)))
         count = 1 if getattr(data.log, "kind", "") == "laser" else ring
         count = max(1, min(count, data.scan_poses.shape[0] - i))
-        ids = np.unique(data.log.scan)[i : i + count]
-        return data.log.subset((data.log.scan >= ids[0]) & (data.log.scan <= ids[-1]))
+        return scan_readings(data.log, i, count)
 
     def _guess(self, truth: FloatArray) -> FloatArray:
         """The start of the climb: ``offset_xy`` from the truth in a random direction, turned by
