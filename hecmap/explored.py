@@ -160,10 +160,11 @@ def swept_area(
     """
     if getattr(log, "kind", "sonar") == "points" or len(log.range) == 0:
         return None
-    keep = log.valid()
-    width = _beam_widths(log)[keep]
+    widths = _beam_widths(log)
+    keep = log.valid() & (widths > 0.0)  # a lone laser ray has no spacing, so no width
     if not np.any(keep):
         return None
+    width = widths[keep]
     pose, rng, bearing, offset = (
         log.pose[keep],
         log.range[keep],
@@ -186,20 +187,11 @@ def swept_area(
         rings = np.concatenate([centre[:, :1], lower[:, 1:], centre[:, 1:], higher[:, 1:]], 1)
         if surfaces is not None:
             rings = stop_at_grazing(rings, surfaces)
+        polys = shapely.polygons(rings)
     else:
-        wide = width > 0.0
-        if not np.any(wide):
-            return None
-        polys = _ray_fans(pose[wide], rng[wide], bearing[wide], offset[wide], width[wide])
-        polys = polys[shapely.is_valid(polys) & (shapely.area(polys) > 0.0)]
-        return compact(shapely.union_all(polys), tolerance)
-    wide = width > 0.0
-    if not np.any(wide):
-        return None
-    polys = shapely.polygons(rings[wide])
+        polys = _ray_fans(pose, rng, bearing, offset, width)
     polys = polys[shapely.is_valid(polys) & (shapely.area(polys) > 0.0)]
-    union = shapely.union_all(polys)
-    return compact(union, tolerance)
+    return compact(shapely.union_all(polys), tolerance)
 
 
 def _ray_fans(
