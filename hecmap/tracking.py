@@ -181,6 +181,16 @@ def propagate(cov: FloatArray, step: FloatArray, noise: FloatArray) -> FloatArra
     return np.asarray(0.5 * (out + out.T), dtype=np.float64)
 
 
+def _innovation(
+    predicted: FloatArray, measured: FloatArray, s: FloatArray
+) -> tuple[FloatArray, float]:
+    """The measured pose seen from the predicted one ``(3,)`` and its squared Mahalanobis
+    distance under ``s`` (the sum of both covariances): what the update weighs and the
+    validation gate judges."""
+    d = np.asarray(se2.between(predicted, measured), dtype=np.float64)
+    return d, float(d @ np.linalg.solve(s, d))
+
+
 def fuse(
     predicted: FloatArray, cov: FloatArray, measured: FloatArray, match_cov: FloatArray
 ) -> tuple[FloatArray, FloatArray, float]:
@@ -189,9 +199,8 @@ def fuse(
     ``K = P (P + R)^-1`` times the innovation (the measured pose seen from the predicted one),
     its covariance (Joseph form), and the innovation's squared Mahalanobis distance. A match
     weighs little where the prediction is already sure, and fully where it is lost."""
-    d = np.asarray(se2.between(predicted, measured), dtype=np.float64)
     s = cov + match_cov
-    m2 = float(d @ np.linalg.solve(s, d))
+    d, m2 = _innovation(predicted, measured, s)
     gain = np.linalg.solve(s.T, cov.T).T  # P S^-1
     pose = np.asarray(se2.compose(predicted, gain @ d), dtype=np.float64)
     i_k = np.eye(3) - gain
@@ -777,10 +786,11 @@ class Tracker:
                 if fused[2] > self._gate_m2:  # refused; the next window may confirm it
                     self._challenger, g = g.pose.copy(), None
             if g is not None:
-                pose, score, matched, confidence, reason = g.pose, g.score, True, g.confidence, ""
+                score, matched, confidence, reason = g.score, True, g.confidence, ""
                 relocalized = True
-                # else the prediction is doubted (no trusted match, and the winner explains
-                # clearly more; before any trusted match the start itself may be wrong): taken
+                # gated above: weighed like a match; else the prediction is doubted (no trusted
+                # match, and the winner explains clearly more; before any trusted match the
+                # start itself may be wrong): taken outright
                 pose, cov = (g.pose, self._match_cov.copy()) if fused is None else fused[:2]
             else:  # back off: each failed search waits twice as long for the next
                 self._next_search = self._untrusted + 1 + 2 * self._backoff
@@ -884,8 +894,7 @@ class Tracker:
         if self.gate is None:
             return "", math.nan
         if self.fuse:
-            d = se2.between(predicted, r.pose)
-            m2 = float(d @ np.linalg.solve(self._cov_pred + self._match_cov, d))
+            d, m2 = _innovation(predicted, r.pose, self._cov_pred + self._match_cov)
         else:
             cov = self._prediction_cov(ref_at)
             a = self._anchor_pose
