@@ -73,6 +73,7 @@ __all__ = [
     "carved_log",
     "carved_points",
     "carved_scan",
+    "carves",
     "carves_by_default",
     "fitted_on_carved",
     "localize_window",
@@ -117,6 +118,15 @@ def carves_by_default(log: SonarLog) -> bool:
     return log.kind != "points" and float(log.beam_width) >= MIN_BEAM_WIDTH
 
 
+def carves(log: SonarLog, carve: bool | None = None) -> bool:
+    """Whether a map of ``log`` is fitted on carved returns: ``carve`` None (the default) for a
+    wide-beam log (:func:`carves_by_default`), True for any log with a beam width (not a point
+    file; laser rays have none), False never."""
+    if log.kind == "points" or float(log.beam_width) <= 0.0:
+        return False
+    return carves_by_default(log) if carve is None else bool(carve)
+
+
 def training_points(
     log: SonarLog, carve: bool | None = None, seen: Region | None = None
 ) -> tuple[FloatArray, bool]:
@@ -127,8 +137,7 @@ def training_points(
     return on its beam axis (``log.points()``). Carving is :func:`carved_points` against
     ``seen`` (default the log's own uncut fans). Rows are those of ``log.points()`` either way.
     """
-    wide = carves_by_default(log) if carve is None else bool(carve)
-    if not wide or log.kind == "points" or float(log.beam_width) <= 0.0:
+    if not carves(log, carve):
         return log.points(), False
     return carved_points(log, seen), True
 

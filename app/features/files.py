@@ -218,16 +218,16 @@ class Files:
         by the parser); raises before any change when it has nothing to learn from.
 
         The map learns the returns carved on their arcs when ``carve`` (default: a wide-beam
-        log, :func:`hecmap.arcs.carves_by_default`, as ``hecmap train``); in the running
+        log, :func:`hecmap.arcs.carves`, as ``hecmap train``); in the running
         inspector the carving comes from the child process (until then the axis returns).
         """
-        from hecmap.arcs import carves_by_default
+        from hecmap.arcs import carves
         from hecmap.sonar import emulate_sonar
 
         job = self.explored_job
         if log.kind == "laser" and self.emulate:
             log, emulated = emulate_sonar(log), True
-        carve = carves_by_default(log) if carve is None else bool(carve) and log.beam_width > 0
+        carve = carves(log, carve)
         floor = None
         if plan:
             from hecmap.io.floorplan import load_plan
