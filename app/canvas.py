@@ -181,8 +181,23 @@ class ViserCanvas:
                     h.opacity = opacity
                 h.visible = self._visible_of(name)
             return
-        self.handles[name] = self.server.scene.add_mesh_simple(
-            f"/{name}",
+        self.handles[name] = self._add_mesh(
+            f"/{name}", vertices, faces, color, opacity, side, self._visible_of(name)
+        )
+
+    def _add_mesh(
+        self,
+        path: str,
+        vertices: npt.NDArray[np.float32],
+        faces: npt.NDArray[np.uint32],
+        color: style.RGB,
+        opacity: float | None,
+        side: Literal["front", "double"],
+        visible: bool,
+    ) -> viser.MeshHandle:
+        """A new flat mesh node of the scene: toon-shaded, casting and receiving no shadow."""
+        return self.server.scene.add_mesh_simple(
+            path,
             vertices,
             faces,
             color=color,
@@ -193,7 +208,7 @@ class ViserCanvas:
             material="toon3",
             cast_shadow=False,
             receive_shadow=False,
-            visible=self._visible_of(name),
+            visible=visible,
         )
 
     def labels(self, name: str, texts: Sequence[str], xyz: npt.NDArray[np.float32]) -> None:
@@ -252,16 +267,14 @@ class ViserCanvas:
                 vertices, faces = draw.ribbon_mesh(_in_sight(seg), paint.width)
                 if faces.shape[0] == 0:
                     continue
-                meshes[layer] = self.server.scene.add_mesh_simple(
+                meshes[layer] = self._add_mesh(
                     f"/stills/{name}/{layer}",
                     vertices,
                     faces,
-                    color=paint.color,
-                    side="double",
-                    material="toon3",
-                    cast_shadow=False,
-                    receive_shadow=False,
-                    visible=name == self._still_shown,
+                    paint.color,
+                    None,
+                    "double",
+                    name == self._still_shown,
                 )
             self._stills[name] = meshes
 
