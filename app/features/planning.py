@@ -9,7 +9,6 @@ the path replanned a little later (debounced); when the map settles, both at onc
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import time
@@ -103,7 +102,7 @@ class Planning:
         all sent to the page as one batch."""
         if not 0.5 <= p <= 0.99:
             raise ValueError(f"confidence must be in [0.50, 0.99], got {p}")
-        with self._one_batch():
+        with one_batch(self.session.canvas):
             self.session.confidence = float(p)
             self.session.confidence_changed.emit(float(p))
             self.refresh()
@@ -111,14 +110,9 @@ class Planning:
     def set_robot_radius(self, r: float) -> None:
         if not 0.0 <= r <= 2.0:
             raise ValueError(f"robot radius must be in [0, 2] m, got {r}")
-        with self._one_batch():
+        with one_batch(self.session.canvas):
             self.state.robot_radius = float(r)
             self.refresh()
-
-    def _one_batch(self) -> contextlib.AbstractContextManager[None]:
-        """A move's ellipses, polygons, path and texts in one window for the page
-        (:func:`app.session.one_batch`)."""
-        return one_batch(self.session.canvas)
 
     def refresh(self, replan_now: bool = True) -> None:
         """Regenerate the path polygons; replan now, or soon (debounced, see :meth:`tick`)."""
