@@ -859,6 +859,20 @@ def _select_times(app: Any, page: Any, n: int) -> list[float]:
     return out
 
 
+def _room_and_fr079(t: Table, data: Path) -> list[str]:
+    """The inspector sources of the scrub and frame tables: the bundled room and fr079 (its
+    path under ``data``; left out, with a note on ``t``, when it is not there)."""
+    fr079 = data / "fr079/freiburg-079-corrected.log"
+    if not fr079.is_file():
+        t.notes.append(f"fr079 skipped: {fr079} not found")
+        return ["room"]
+    return ["room", str(fr079)]
+
+
+def _row_name(source: str) -> str:
+    return "room" if source == "room" else "fr079 (sonar emulated)"
+
+
 def _scrub_table(quick: bool, data: Path) -> Table:
     """Epoch shown slider -> that epoch drawn on the page, room and fr079, after training."""
     from app import draw, style
@@ -892,10 +906,7 @@ def _scrub_table(quick: bool, data: Path) -> Table:
         return t
     from playwright.sync_api import sync_playwright
 
-    fr079 = data / "fr079/freiburg-079-corrected.log"
-    cases = ["room"] + ([str(fr079)] if fr079.is_file() else [])
-    if not fr079.is_file():
-        t.notes.append(f"fr079 skipped: {fr079} not found")
+    cases = _room_and_fr079(t, data)
     rng = np.random.default_rng(3)
     with sync_playwright() as p:
         browser = launch(p)
@@ -975,7 +986,7 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                 app.worker.call(f.replay.go_live)
                 time.sleep(1.0)
                 selects = _select_times(app, page, 5 if quick else 15)
-                name = "room" if source == "room" else "fr079 (sonar emulated)"
+                name = _row_name(source)
                 t.add(
                     name,
                     f.session.data.points.shape[0],
@@ -1094,7 +1105,7 @@ def _frame_rows(t: Table, browser: Any, source: str, seconds: float) -> None:
 
     app = returns_placed(Inspector(source, port=free_port()))
     f, canvas, scene = app.features, app.canvas, app.server.scene
-    name = "room" if source == "room" else "fr079 (sonar emulated)"
+    name = _row_name(source)
     try:
         app.worker.call(f.training.run_to_end, timeout=600)
         wait_for(lambda: not f.session.data.explored_pending, timeout=120)
@@ -1178,8 +1189,7 @@ def _frame_table(quick: bool, data: Path) -> Table:
         return t
     from playwright.sync_api import sync_playwright
 
-    fr079 = data / "fr079/freiburg-079-corrected.log"
-    cases = ["room"] + ([str(fr079)] if fr079.is_file() else [])
+    cases = _room_and_fr079(t, data)
     seconds = 2.0 if quick else 5.0
     with sync_playwright() as p:
         browser = launch(p)
