@@ -118,6 +118,7 @@ class _Cells:
         self.codes = np.zeros(0, dtype=np.int64)
         self.n_all = np.zeros(0, dtype=np.int64)
         self.n_novel = np.zeros(0, dtype=np.int64)
+        self.n_unexplained = np.zeros(0, dtype=np.int64)
         self.learned = np.zeros(0, dtype=bool)
 
     def keys(self, world: FloatArray) -> IntArray:
@@ -132,23 +133,24 @@ class _Cells:
         """Positions of known cells ``keys`` in the sorted tables."""
         return np.asarray(np.searchsorted(self.codes, self.code(keys)), dtype=np.int64)
 
-    def add(self, keys: IntArray, novel: BoolArray) -> BoolArray:
-        """Count points (and their novel ones) in their cells; returns which points counted
-        (those of learned cells do not)."""
+    def add(self, keys: IntArray, novel: BoolArray, unexplained: BoolArray) -> BoolArray:
+        """Count points (and their novel and unexplained ones) in their cells; returns which
+        points counted (those of learned cells do not)."""
         c = self.code(keys)
         fresh = np.setdiff1d(c, self.codes)
         if fresh.size:
             codes = np.concatenate((self.codes, fresh))
             order = np.argsort(codes, kind="stable")
             self.codes = codes[order]
-            pad = fresh.size
-            self.n_all = np.concatenate((self.n_all, np.zeros(pad, np.int64)))[order]
-            self.n_novel = np.concatenate((self.n_novel, np.zeros(pad, np.int64)))[order]
-            self.learned = np.concatenate((self.learned, np.zeros(pad, bool)))[order]
+            for name in ("n_all", "n_novel", "n_unexplained", "learned"):
+                old = getattr(self, name)
+                grown = np.concatenate((old, np.zeros(fresh.size, old.dtype)))
+                setattr(self, name, grown[order])
         idx = np.searchsorted(self.codes, c)
         counted = ~self.learned[idx]
         np.add.at(self.n_all, idx[counted], 1)
         np.add.at(self.n_novel, idx[counted & novel], 1)
+        np.add.at(self.n_unexplained, idx[counted & unexplained], 1)
         return np.asarray(counted)
 
     def components(self, candidate: BoolArray) -> tuple[IntArray, int]:
@@ -242,9 +244,12 @@ class ChangeDetector:
         self.persist, self.min_share, self.min_points = int(persist), float(min_share), min_points
         self.margin, self.min_passes, self.hit_share = float(margin), min_passes, float(hit_share)
         self._cells = _Cells(cell)
+        # every unexplained point (outside every node's explained_p contour), and which of
+        # them are novel: novel points decide where a change is, unexplained ones are learned
         self._novel_pts: list[FloatArray] = []
         self._novel_keys: list[IntArray] = []
         self._novel_win: list[IntArray] = []
+        self._novel_flag: list[BoolArray] = []
         self._handed = np.zeros(0, dtype=bool)
         self._settled: tuple[Change, ...] = ()
         self._cache: tuple[Change, ...] | None = None
@@ -338,24 +343,27 @@ class ChangeDetector:
                 nearest = q.argmin(axis=1)
                 q_min = q[np.arange(m), nearest]
                 flags = q_min > self._r2_novel
+                unexplained = q_min > self._r2_hit
                 # every node whose contour holds a point explains it (overlapping nodes at a
                 # corner or a door jamb share their points)
                 self._hits[near] += (q <= self._r2_hit).sum(axis=0)
                 self._count_passes(window, origins, world, near)
             else:
-                flags = np.ones(m, dtype=bool)
+                flags = unexplained = np.ones(m, dtype=bool)
         elif novel is not None:
-            flags = np.asarray(novel, dtype=bool).reshape(m)
+            flags = unexplained = np.asarray(novel, dtype=bool).reshape(m)
         else:
-            flags = np.zeros(m, dtype=bool)
+            flags = unexplained = np.zeros(m, dtype=bool)
         if m:
             keys = self._cells.keys(world)
             # A learned cell keeps its verdict: the map there is the updated map's business.
-            new = flags & self._cells.add(keys, flags)
+            unexplained = unexplained | flags
+            new = unexplained & self._cells.add(keys, flags, unexplained)
             if new.any():
                 self._novel_pts.append(world[new])
                 self._novel_keys.append(keys[new])
                 self._novel_win.append(np.full(int(new.sum()), window, dtype=np.int64))
+                self._novel_flag.append(flags[new])
         self._cache = None
         return flags
 
@@ -411,17 +419,25 @@ class ChangeDetector:
         candidate = (cells.n_novel > 0) & (cells.n_novel >= self.min_share * cells.n_all)
         return cells.components(candidate)
 
-    def _novel(self) -> tuple[FloatArray, IntArray, IntArray]:
+    def _unexplained(self) -> tuple[FloatArray, IntArray, IntArray, BoolArray]:
+        """The kept points, their cells, their windows and which of them are novel."""
         if not self._novel_pts:
-            return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
+            z = np.zeros(0, dtype=np.int64)
+            return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64), z, z.astype(bool)
         return (
             np.concatenate(self._novel_pts),
             np.concatenate(self._novel_keys),
             np.concatenate(self._novel_win),
+            np.concatenate(self._novel_flag),
         )
 
+    def _novel(self) -> tuple[FloatArray, IntArray, IntArray]:
+        pts, keys, win, novel = self._unexplained()
+        return pts[novel], keys[novel], win[novel]
+
     def _cluster_members(self) -> list[npt.NDArray[np.intp]]:
-        """Per qualifying added cluster, the indices of its novel points (in arrival order)."""
+        """Per qualifying added cluster, the indices of its novel points (in arrival order,
+        among :meth:`_novel`'s)."""
         pts, keys, win = self._novel()
         if pts.shape[0] == 0:
             return []
@@ -497,22 +513,49 @@ class ChangeDetector:
     # -- learning the changes -------------------------------------------------------------------
 
     def unlearned(self, before: int | None = None) -> tuple[FloatArray, IntArray]:
-        """Novel points of the added clusters not handed over yet, and the windows that saw
-        them; each point is handed over once (to :meth:`hecmap.model.HECKohonen.update`).
+        """Points of the added clusters not handed over yet, and the windows that saw them; each
+        point is handed over once (to :meth:`hecmap.model.HECKohonen.update`).
+
+        A cluster's novel points say where the change is; what is learned there is every point
+        the map does not explain (outside every node's ``explained_p`` contour) in the cluster's
+        cells, and in the cells touching them where such points are at least ``min_share`` of
+        the cell's (the test a candidate cell passes with novel points): the face of a new box
+        that lies in a wall node's far tail is not novel, yet the box is not modelled without
+        it, while the wall beside it, explained, stays out. A cluster hands over its points when
+        at least ``min_points`` of them are new (the evidence a new cluster needs): a learned
+        change does not update the map again for every straggler.
 
         ``before``: only clusters no window from ``before`` on added novelty to (the robot has
         moved on: the change is seen whole); None: every cluster.
         """
         members = self._cluster_members()
+        _, nkeys, nwin = self._novel()
         if before is not None:
-            win = self._novel()[2]
-            members = [sel for sel in members if win[sel].max() < before]
-        n = sum(k.shape[0] for k in self._novel_keys)
-        if self._handed.size < n:
-            self._handed = np.concatenate((self._handed, np.zeros(n - self._handed.size, bool)))
-        picked = [sel[~self._handed[sel]] for sel in members]
-        fresh = np.concatenate(picked) if picked else np.zeros(0, dtype=np.intp)
-        pts, keys, win = self._novel()
-        self._handed[fresh] = True
-        self._cells.learned[self._cells.index(keys[fresh])] = True
+            members = [sel for sel in members if nwin[sel].max() < before]
+        pts, keys, win, _ = self._unexplained()
+        if self._handed.size < pts.shape[0]:
+            pad = pts.shape[0] - self._handed.size
+            self._handed = np.concatenate((self._handed, np.zeros(pad, dtype=bool)))
+        cells, codes = self._cells, self._cells.code(keys)
+        out: list[npt.NDArray[np.intp]] = []
+        for sel in members:
+            taken = self._learned_cells(np.unique(nkeys[sel], axis=0))
+            fresh = np.flatnonzero(np.isin(codes, taken) & ~self._handed)
+            if fresh.size >= self.min_points:
+                self._handed[fresh] = True
+                cells.learned[np.searchsorted(cells.codes, taken)] = True
+                out.append(fresh)
+        fresh = np.concatenate(out) if out else np.zeros(0, dtype=np.intp)
         return pts[fresh], win[fresh]
+
+    def _learned_cells(self, core: IntArray) -> IntArray:
+        """Codes of the cells a cluster of cells ``core`` (lattice keys) learns: its own, and
+        those touching it where most tracked points are unexplained (and not learned yet)."""
+        cells = self._cells
+        steps = np.array([(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
+        around = np.unique((core[:, None, :] + steps[None]).reshape(-1, 2), axis=0)
+        code = cells.code(around)
+        j = np.minimum(np.searchsorted(cells.codes, code), cells.codes.size - 1)
+        j = j[cells.codes[j] == code]
+        unexplained = cells.n_unexplained[j] >= self.min_share * cells.n_all[j]
+        return np.union1d(cells.code(core), cells.codes[j[unexplained & ~cells.learned[j]]])

@@ -1269,7 +1269,7 @@ class HECKohonen:
            pruned by an update: a node keeps its old points' weight whether or not new ones
            reach it.
         2. **Far points make new nodes.** A new point outside every node's calibrated ``far``
-           contour (default :data:`FAR_LEVEL`; a tracker passes its novelty level) is *far*.
+           contour (default :data:`FAR_LEVEL`; a tracker passes its explained level) is *far*.
            Far points with at least ``prune_below`` far points (themselves included) within
            one typical node size (the median major standard deviation of the nodes) are
            seeded: the usual training (``fit`` with these parameters, levels off) runs on them

@@ -58,9 +58,11 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
 6. **Changes.** The placed points go to a :class:`~hecmap.changes.ChangeDetector`: novelty,
    added clusters, nodes the beams see through (see :mod:`hecmap.changes`). With
    ``update=True`` each change is learned once the robot has moved on from it (``settle``
-   windows without new evidence there): the novel points of an added cluster, and only those,
-   go to ``model.update`` with the swept area of the windows that saw them as explored space
-   and the detector's novelty level as ``far=``; removed nodes are named to it as ``gone=``
+   windows without new evidence there): the points of an added cluster the map does not explain
+   (:meth:`~hecmap.changes.ChangeDetector.unlearned`), and only those, go to ``model.update``
+   with the swept area of the windows that saw them as explored space and the detector's
+   explained level as ``far=`` (so none of them drags an old node); removed nodes are named to
+   it as ``gone=``
    (where the model accepts these); the next windows match against the updated map.
 7. **Mapping while tracking** (``learn=True``, off by default): where the map is silent, the
    window's returns the map does not explain, at the chosen pose, join a point map scored
@@ -1045,7 +1047,7 @@ class Tracker:
 
     def _learn(self) -> None:
         """Hand the points of newly confirmed added changes, and the nodes found removed, to
-        the map's ``update`` (as ``gone=`` and with the novelty level as ``far=``, where the
+        the map's ``update`` (as ``gone=`` and with the explained level as ``far=``, where the
         model takes them), then match against the updated map."""
         before = None if self.done else self._next - self.settle
         pts, wins = self.detector.unlearned(before)
@@ -1059,7 +1061,7 @@ class Tracker:
         if wins.size:
             kwargs["explored"] = self.corrected_log(np.unique(wins))
         if "far" in params:
-            kwargs["far"] = self.detector.p
+            kwargs["far"] = self.detector.explained_p
         self.map.update(pts, **kwargs)
         self.updates += 1
         self._base_scorer = make_scorer(self.map)

@@ -288,7 +288,7 @@ def test_an_unchanged_run_finds_no_change(floor_model) -> None:
 
 
 def test_update_learns_the_added_obstacle_only(floor_model, changed_run) -> None:
-    run, truth, added, _, pts = changed_run  # pts: the returns at the true poses
+    run, truth, added, removed, pts = changed_run  # pts: the returns at the true poses
     before = floor_model.nodes_.means.copy()
     r = track(floor_model, run, start=truth[0], update=True)
     assert np.array_equal(floor_model.nodes_.means, before)  # the caller's map is untouched
@@ -298,8 +298,12 @@ def test_update_learns_the_added_obstacle_only(floor_model, changed_run) -> None
     assert on_box.shape[0] > 20
     old = np.mean(make_scorer(floor_model).explained(on_box))
     new = np.mean(make_scorer(r.model).explained(on_box))
-    assert new > old and new > 0.5, (old, new)
+    assert new > old and new >= 0.9, (old, new)  # the issue: its points explained at p = 0.9
     assert any(c.kind == "added" for c in r.changes)
+    assert any(c.kind == "removed" for c in r.changes)  # updates do not hide the removal
+    far_off = [min(added.distance(Point(*m)), removed.distance(Point(*m))) > 1.5 for m in before]
+    moved = np.hypot(*(before[far_off, None] - r.model.nodes_.means[None]).transpose(2, 0, 1))
+    assert moved.min(axis=1).max() < 0.05  # unchanged walls keep their nodes
 
 
 def test_the_detector_judges_rays_through_a_node() -> None:
@@ -337,6 +341,36 @@ def test_novelty_must_persist_to_be_a_change() -> None:
     pts, wins = det.unlearned()
     assert pts.shape == (24, 2) and set(wins.tolist()) == {0, 1, 2}
     assert det.unlearned()[0].shape == (0, 2)  # handed over once
+
+
+def test_a_change_learns_its_unexplained_points_not_only_its_novel_ones() -> None:
+    # a long wall node along x (sigma 1 m x 0.1 m) and a small node beside it
+    wall = np.diag([1.0, 0.01])
+    nodes = Nodes(
+        np.array([[0.0, 0.0], [3.0, -0.15]]), np.array([wall, np.eye(2) * 0.01]), np.array([50, 50])
+    )
+    det = ChangeDetector(nodes, persist=3, min_points=12)
+    rng = np.random.default_rng(1)
+    # the new box's face beyond the wall's end: novel (outside every 0.99 contour) ...
+    novel = np.column_stack((rng.uniform(3.0, 3.2, 6), np.full(6, 0.2)))
+    # ... and in the cell beside it, in the wall node's far tail: unexplained, not novel
+    tail = np.column_stack((np.full(3, 2.8), np.full(3, 0.1)))
+    assert math.hypot(2.8, 1.0) ** 2 > det._r2_hit
+    # the small node's cell touches the cluster: mostly explained, so it stays out
+    small = np.array([[2.95, -0.15], [3.0, -0.1], [3.05, -0.2], [3.2, -0.24]])
+    pts = np.vstack((novel, tail, small))
+    assert det.novelty(pts).tolist() == [True] * 6 + [False] * 7
+    sensor = np.tile([3.0, 3.0], (pts.shape[0], 1))
+    for i in range(3):
+        det.observe(i, pts + 0.001 * i, sensor)
+    (c,) = det.changes
+    assert c.kind == "added" and c.n_points == 18  # the change is its novel points
+    learned, wins = det.unlearned()
+    assert learned.shape == (27, 2) and set(wins.tolist()) == {0, 1, 2}  # novel + tail
+    assert np.all(learned[:, 1] > 0.0)  # none of the small node's cell
+    # a straggler beside a learned change does not update the map again
+    det.observe(3, np.array([[3.3, 0.1]]), np.array([[3.0, 3.0]]))
+    assert det.unlearned()[0].shape == (0, 2)
 
 
 # --- TUM trajectories ------------------------------------------------------------------------
