@@ -109,7 +109,8 @@ class ParsedUpload:
     ``points (M, 2)``: the world points of its valid readings (``action == "add to map"``),
     carved on their arcs for a wide-beam log (:func:`hecmap.arcs.training_points`), its axis
     points then ``axis_points`` (for a map of axis returns);
-    ``scan``: a :class:`hecmap.log.Scan` (``action == "localize this scan"``);
+    ``scan``: a :class:`hecmap.log.Scan` (``action == "localize this scan"``), with its readings
+    as ``log`` when they have beams (a map of carved returns carves them);
     ``log``: the whole :class:`hecmap.log.SonarLog` (``"train a new map from this log"``,
     ``"track this log through the map"``).
     """
@@ -184,12 +185,13 @@ def parse_file(path: str, display: str, action: str, emulate: bool = False) -> P
     valid readings (all the map update needs: 2 of the 10 numbers a reading has, so a fifth of
     the log crosses back to the server process; twice that for a wide-beam log, carved and on
     the axis);
-    ``"localize this scan"``: :func:`hecmap.io.load_scan`; ``"train a new map from this log"``
+    ``"localize this scan"``: :func:`hecmap.io.load_scan`'s scan and the readings;
+    ``"train a new map from this log"``
     and ``"track this log through the map"``: the whole log, a laser log turned into sonar
     when ``emulate`` (here, so that a fiftieth of fr079's 138 MB crosses back to the server).
     All within :data:`UPLOAD_LIMITS`. Runs in the parser process.
     """
-    from hecmap.io import load_log, load_scan
+    from hecmap.io import load_log, log_as_scan
 
     try:
         if action == "add to map":
@@ -214,10 +216,15 @@ def parse_file(path: str, display: str, action: str, emulate: bool = False) -> P
                 )
             )
         if action == "localize this scan":
-            scan = load_scan(path, limits=UPLOAD_LIMITS)
+            from hecmap.arcs import carves
+
+            log = load_log(path, limits=UPLOAD_LIMITS)
+            scan = log_as_scan(log, path)
             if scan.points.shape[0] < 3:
                 raise ValueError(f"only {scan.points.shape[0]} valid points, need at least 3")
-            return ParseOutcome(ParsedUpload(display, action, scan=scan))
+            # its readings too, when they have beams: a map of carved returns carves them
+            window = log if carves(log, True) else None
+            return ParseOutcome(ParsedUpload(display, action, scan=scan, log=window))
         if action in WHOLE_LOG_ACTIONS:
             log = load_log(path, limits=UPLOAD_LIMITS)
             if log.points().shape[0] == 0:

@@ -530,7 +530,7 @@ def test_parse_upload_rejects_bad_files_with_the_users_name() -> None:
 
 
 def test_upload_add_and_localize(trained: tuple[Features, Recorder], tmp_path: Path) -> None:
-    from hecmap.io import save_log
+    from hecmap.io import load_log, save_log
     from hecmap.io.floorplan import load_plan
     from hecmap.simulate import simulate_log, simulate_scan
 
@@ -559,6 +559,18 @@ def test_upload_add_and_localize(trained: tuple[Features, Recorder], tmp_path: P
     f.files.apply(parsed, client_id=2)
     assert f.localize.text.content.startswith("Estimate (")
     assert np.hypot(*(f.localize.state.estimate.pose[:2] - [2.0, 1.5])) < 0.3
+    # A sonar log uploaded as a scan keeps its readings: on the carved map they are carved and
+    # climbed twice from a guess near its logged pose, as a dropped robot's.
+    from hecmap.log import scan_readings
+
+    window = scan_readings(load_log("room"), 40, 12)
+    data = Path(save_log(window, tmp_path / "scan.log")).read_bytes()
+    parsed = parse_upload("scan.log", data, "localize this scan")
+    assert parsed.log is not None and len(parsed.log) == len(window)
+    f.files.apply(parsed, client_id=2)
+    assert "carved, two climbs" in f.localize.text.content
+    err = np.hypot(*(f.localize.state.estimate.pose[:2] - window.pose[0, :2]))
+    assert err < 0.1, f.localize.text.content
 
 
 def test_failed_update_leaves_map_untouched(trained: tuple[Features, Recorder]) -> None:

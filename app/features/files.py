@@ -415,7 +415,7 @@ class Files:
             if s.nodes is None:
                 raise ValueError("no map yet: train one before localizing a scan")
             truth = np.asarray(parsed.scan.pose, dtype=np.float64)
-            self.localize.localize_scan(parsed.scan, truth, client_id)
+            self.localize.localize_scan(parsed.scan, truth, client_id, parsed.log)
             s.canvas.notify("Scan localized", f"{parsed.name}", client_id, False)
             return
         from hecmap.arcs import fitted_on_carved

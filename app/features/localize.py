@@ -122,7 +122,7 @@ class Localize:
         ``window`` (a :class:`~hecmap.log.SonarLog` whose first reading is at the scan's pose),
         are carved: two climbs from a guess (:func:`hecmap.arcs.localize_window`, as ``hecmap
         localize``), the own-fan carving for a global search. Without ``window`` (an uploaded
-        point scan) the scan is climbed as it is."""
+        point file: no beams to carve) the scan is climbed as it is."""
         from hecmap.arcs import carved_scan, fitted_on_carved, localize_window
         from hecmap.localize import global_localize, localize
 

@@ -48,6 +48,7 @@ __all__ = [
     "load_carmen",
     "load_log",
     "load_scan",
+    "log_as_scan",
     "open_log",
     "reader_for",
     "save_log",
@@ -154,6 +155,12 @@ def load_scan(
     returns placed on their arcs with ``carve``, for a map fitted on carved returns). The topics
     choose among a ROS bag's scans and poses (:func:`load_log`)."""
     log = load_log(path, scan_topic=scan_topic, pose_topic=pose_topic, limits=limits)
+    return log_as_scan(log, path, carve=carve)
+
+
+def log_as_scan(log: SonarLog, path: str | os.PathLike[str], *, carve: bool = False) -> Scan:
+    """The :class:`Scan` :func:`load_scan` makes of ``log``, read from ``path`` (named in the
+    error when the log has no readings)."""
     if len(log) == 0:
         raise LogFormatError(path, "no readings: a scan needs at least one")
     if log.kind == "points":
