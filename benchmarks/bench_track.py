@@ -161,13 +161,26 @@ def coverage(scorer: Any, log: Any, window: int) -> float:
 COVERED = 0.5
 
 
+def default_map(log: Any, seed: int = 0) -> Any:
+    """The map `hecmap train` makes of ``log``: fitted on its returns carved on their arcs when
+    its beams are wide (hecmap.arcs.training_points), recording that, carrying its explored
+    space."""
+    from hecmap.arcs import record_returns, training_points
+    from hecmap.explored import attach
+    from hecmap.model import HECKohonen
+
+    pts, carved = training_points(log)
+    model = record_returns(HECKohonen(random_state=seed).fit(pts), carved)
+    attach(model, log)
+    return model
+
+
 def build_maps(first: Any, seed: int) -> tuple[dict[str, Any], dict[str, float]]:
     """The four maps of ``first`` (the readings mapped) and their build times: the HEC map of
     the returns on their beam axes (``HECKohonen(random_state=seed).fit``, as ``hecmap train
     --no-carve``), the default map (the same fit on the returns carved on their arcs, carrying its
     explored space, as ``hecmap train``), a 5 cm certainty grid, the raw points."""
-    from hecmap.arcs import record_returns, training_points
-    from hecmap.explored import attach
+    from hecmap.arcs import carves_by_default
     from hecmap.grid import CertaintyGrid
     from hecmap.localize import PointMap
     from hecmap.model import HECKohonen
@@ -180,10 +193,8 @@ def build_maps(first: Any, seed: int) -> tuple[dict[str, Any], dict[str, float]]
     # the default map (`hecmap train`): an emulated sonar log's returns placed on their arcs;
     # the tracker then carves its windows too (issue 13's arcs)
     t0 = time.perf_counter()
-    carved, did = training_points(first)
-    assert did, "an emulated sonar log is carved by default"
-    maps["carved"] = record_returns(HECKohonen(random_state=seed).fit(carved), did)
-    attach(maps["carved"], first)  # its explored space, as `hecmap train` attaches
+    assert carves_by_default(first), "an emulated sonar log is carved by default"
+    maps["carved"] = default_map(first, seed)
     build["carved"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     maps["grid"] = CertaintyGrid.from_log(first, resolution=0.05)
@@ -503,25 +514,39 @@ def changed_table(seed: int = 1, svg: Path | None = None) -> Table:
 
     world = changed_world(seed=seed)
     added, removed = world.added[0], world.removed[0]
-    model = HECKohonen(random_state=0).fit(world.log.points())
+    maps = {
+        "default map (carved)": default_map(world.log),
+        "axis map (--no-carve)": HECKohonen(random_state=0).fit(world.log.points()),
+    }
     truth = world.new_log.pose.copy()
     run = with_poses(world.new_log, drifted(truth, seed))
     t = Table(
         "A changed world: the floor with a table removed and a box added, tracked through "
         "the original floor's map",
-        ["run", "windows", "ATE (m)", "added found (m from box)", "removed found (m from "
+        ["map", "run", "windows", "ATE (m)", "added found (m from box)", "removed found (m from "
          "table)", "near the edits", "false changes", "box returns explained",
          "wall nodes moved (median / max cm)", "nodes", "seconds"],
     )  # fmt: skip
     pts = world.new_log.points()
     box_pts = pts[np.array([added.distance(Point(*q)) < 0.1 for q in pts])]
-    for update in (False, True):
-        r = track(model, run, start=truth[0], update=update)
+    runs = [
+        (name, what, opts)
+        for name in maps
+        for what, opts in (("track only", {}), ("update=True", {"update": True}))
+    ]
+    runs[2:2] = [
+        ("default map (carved)", f"{what}, two climbs (recarve=True)", {**opts, "recarve": True})
+        for what, opts in (("track only", {}), ("update=True", {"update": True}))
+    ]
+    for name, what, opts in runs:
+        model = maps[name]
+        r = track(model, run, start=truth[0], **opts)
         xy, _ = ate(r, truth)
-        if svg is not None and not update:
+        if svg is not None and name.startswith("axis") and not opts:
             draw_svg(world, truth, r, svg)
             t.notes.append(
-                f"Drawn as {svg.relative_to(ROOT) if svg.is_relative_to(ROOT) else svg}."
+                f"Drawn as {svg.relative_to(ROOT) if svg.is_relative_to(ROOT) else svg} (the "
+                "axis map, track only)."
             )
         adds = [c for c in r.changes if c.kind == "added"]
         rems = [c for c in r.changes if c.kind == "removed"]
@@ -535,7 +560,7 @@ def changed_table(seed: int = 1, svg: Path | None = None) -> Table:
         found = int(any(d <= 0.5 for d in d_add)) + int(any(d <= 1.0 for d in d_rem))
         explained = moved = "-"
         nodes = f"{model.nodes_.n_nodes}"
-        if update and r.model is not None:
+        if opts.get("update") and r.model is not None:
             new = r.model
             explained = f"{100 * float(np.mean(make_scorer(new).explained(box_pts))):.0f}%"
             m0 = model.nodes_.means
@@ -547,7 +572,8 @@ def changed_table(seed: int = 1, svg: Path | None = None) -> Table:
             moved = f"{np.median(shift):.2g} / {shift.max():.2g}"
             nodes = f"{model.nodes_.n_nodes} -> {new.nodes_.n_nodes} ({r.updates} updates)"
         t.add(
-            "update=True" if update else "track only",
+            name,
+            what,
             len(r.windows),
             round(xy, 3),
             round(min(d_add), 3) if d_add else "not found",
@@ -559,18 +585,22 @@ def changed_table(seed: int = 1, svg: Path | None = None) -> Table:
             nodes,
             round(r.seconds, 1),
         )
-        for c in r.changes:
-            if c not in near:
-                t.notes.append(
-                    f"{'update' if update else 'track'}: false {c.kind} at "
-                    f"({c.center[0]:.2f}, {c.center[1]:.2f}), {len(c.windows)} windows, "
-                    f"{c.n_points} {'beams' if c.kind == 'removed' else 'points'}"
-                    + (f", nodes {list(c.nodes)}" if c.nodes else "")
-                )
+        false = [c for c in r.changes if c not in near]
+        for c in false[:5]:
+            t.notes.append(
+                f"{name}, {what}: false {c.kind} at ({c.center[0]:.2f}, {c.center[1]:.2f}), "
+                f"{len(c.windows)} windows, {c.n_points} "
+                f"{'beams' if c.kind == 'removed' else 'points'}"
+                + (f", nodes {list(c.nodes)}" if c.nodes else "")
+            )
+        if len(false) > 5:
+            t.notes.append(f"{name}, {what}: {len(false) - 5} more false changes")
     t.notes.append(
         "Targets: the added box reported within 0.5 m; no false change elsewhere; after update "
         "the box's returns explained at p = 0.9 and unchanged-wall nodes moving < 5 cm. "
-        "'near the edits': further changes within 1 m of an edit (not counted as false)."
+        "'near the edits': further changes within 1 m of an edit (not counted as false). "
+        "'default map': `hecmap train floor` (its returns carved on their arcs; the tracker "
+        "carves each window against its own fans); 'axis map': `--no-carve`."
     )
     return t
 
@@ -634,7 +664,9 @@ def leave_table(seed: int = 3, west_of: float = 10.0) -> Table:
     from hecmap.tracking import track
 
     log = load_log("floor")
-    model = HECKohonen(random_state=0).fit(log.subset(log.pose[:, 0] < west_of).points())
+    west = log.subset(log.pose[:, 0] < west_of)
+    model = HECKohonen(random_state=0).fit(west.points())
+    carved = default_map(west)
     truth_log = simulate_log(load_plan("floor"), seed=seed)
     truth = truth_log.pose.copy()
     run = with_poses(truth_log, drifted(truth, seed))
@@ -644,12 +676,14 @@ def leave_table(seed: int = 3, west_of: float = 10.0) -> Table:
          "max error (m)", "matched", "windows/s"],
     )  # fmt: skip
     out: np.ndarray | None = None
-    for what, opts in (
-        ("HEC tracking", {}),
-        ("HEC tracking + learning", {"learn": True}),
-        ("HEC, no known-space rule", {"known": None}),
+    for what, m, opts in (
+        ("HEC tracking, default map (carved)", carved, {}),
+        ("HEC tracking, default map, two climbs (recarve=True)", carved, {"recarve": True}),
+        ("HEC tracking, axis map (--no-carve)", model, {}),
+        ("HEC tracking + learning, axis map", model, {"learn": True}),
+        ("HEC, no known-space rule, axis map", model, {"known": None}),
     ):
-        r = track(model, run, start=truth[0], **opts)
+        r = track(m, run, start=truth[0], **opts)
         ref = np.array([w.ref for w in r.windows], dtype=np.intp)
         if out is None:
             out = window_coverage(make_scorer(model), truth_log, r.window) < COVERED
@@ -661,7 +695,8 @@ def leave_table(seed: int = 3, west_of: float = 10.0) -> Table:
     t.notes.append(
         f"'out of the map': windows of which the map explains less than {COVERED:.0%} of the "
         "returns at the true poses. Drift as in the first table (seed "
-        f"{seed}); the run is simulated from the floor plan (hecmap.simulate, seed {seed})."
+        f"{seed}); the run is simulated from the floor plan (hecmap.simulate, seed {seed}). "
+        "'out of the map' is judged by the axis map for every row."
     )
     return t
 
@@ -685,19 +720,25 @@ def drone_table(data: Path) -> Table:
         return t
     log = load_log(path)
     first, second = split_in_time(log)
-    model = HECKohonen(random_state=0).fit(first.points())
-    r = track(model, second)
-    xy, deg = ate(r, second.pose)
-    t.add("crazyflie rice (4-beam ToF)", len(r.windows), r.window, f"{100 * r.matched_share:.0f}%",
-          round(xy, 3), round(deg, 2), round(r.windows_per_second, 1))  # fmt: skip
-    reasons: dict[str, int] = {}
-    for w in r.windows:
-        if w.reason:
-            key = w.reason.split(" ")[0] if "points" in w.reason else "low confidence"
-            key = "too few points" if "points" in w.reason else key
-            reasons[key] = reasons.get(key, 0) + 1
-    if reasons:
-        t.notes.append("unmatched windows: " + ", ".join(f"{k} {v}" for k, v in reasons.items()))
+    maps = {
+        "default map (carved)": default_map(first),
+        "axis map (--no-carve)": HECKohonen(random_state=0).fit(first.points()),
+    }
+    for name, model in maps.items():
+        r = track(model, second)
+        xy, deg = ate(r, second.pose)
+        t.add(f"crazyflie rice (4-beam ToF), {name}", len(r.windows), r.window,
+              f"{100 * r.matched_share:.0f}%", round(xy, 3), round(deg, 2),
+              round(r.windows_per_second, 1))  # fmt: skip
+        reasons: dict[str, int] = {}
+        for w in r.windows:
+            if w.reason:
+                key = "too few points" if "points" in w.reason else "low confidence"
+                reasons[key] = reasons.get(key, 0) + 1
+        if reasons:
+            t.notes.append(
+                f"{name}, unmatched windows: " + ", ".join(f"{k} {v}" for k, v in reasons.items())
+            )
     t.notes.append(
         "The log's poses are its own drifting odometry (the only poses it has): the ATE is the "
         "correction the tracker applies, not an error against truth."
