@@ -1,6 +1,6 @@
 """Arc carving (issue 13): sonar returns placed where their echo came from, and what it changes.
 
-Four questions, each against the returns plotted on the beam axis (the log as recorded):
+Five questions, each against the returns plotted on the beam axis (the log as recorded):
 
 1. **Where the returns land**: distance of each valid return of the bundled room and floor to
    the nearest wall of the floor plan (their ground truth), on the axis and carved
@@ -20,6 +20,10 @@ Four questions, each against the returns plotted on the beam axis (the log as re
    of their bundled log, as ``tests/test_tracking.py``): the tracker on a map of axis returns,
    and on a map of carved returns with its windows' returns on the axis or carved
    (``track(..., carve=)``).
+5. **Window match**: how a window of a new run meets a map of carved returns, at its true pose
+   and moved from it: carved against its own fans (the tracker's default), or tested along its
+   whole arc (explained when any point of the arc is), against the axis returns on the axis
+   map. A diagnosis, not a feature: the tracker does not score arcs yet.
 
 Run: ``python -m benchmarks.bench_arcs [--quick]``.
 """
@@ -310,8 +314,108 @@ def tracking(quick: bool, data: Path) -> Table:
     return t
 
 
+#: Pose offsets (robot frame: x, y m, heading rad) at which window_match scores a window.
+OFFSETS = ((0.0, 0.0, 0.0), (0.15, 0.0, 0.0), (0.3, 0.0, 0.0), (0.0, 0.3, 0.0),
+           (0.0, 0.0, math.radians(5.0)), (0.0, 0.0, math.radians(10.0)))  # fmt: skip
+
+
+def _window_shares(scorer: Any, axis_scorer: Any, window: Any, arc_samples: int) -> np.ndarray:
+    """Explained share of one window at each of :data:`OFFSETS` from its true middle pose: its
+    returns carved against its own fans on ``scorer``'s carved map, any of ``arc_samples``
+    points across each return's arc on that map, its axis returns on ``axis_scorer``."""
+    import dataclasses
+
+    from hecmap import se2
+    from hecmap.arcs import carved_points
+    from hecmap.log import reading_points
+
+    ref = window.pose[len(window) // 2].astype(np.float64)
+    rel = se2.between(ref, window.pose)
+    own = carved_points(dataclasses.replace(window, pose=rel))  # in the middle reading's frame
+    turn = np.linspace(-window.beam_width / 2, window.beam_width / 2, arc_samples)
+    out = np.zeros((3, len(OFFSETS)))
+    for j, offset in enumerate(OFFSETS):
+        at = se2.compose(ref, np.array(offset))
+        placed = se2.compose(at, rel)
+        arcs = np.stack(
+            [reading_points(placed, window.range, window.bearing + d, window.offset) for d in turn],
+            axis=1,
+        )
+        hit = scorer.explained(arcs.reshape(-1, 2)).reshape(-1, arc_samples).any(axis=1)
+        axis = reading_points(placed, window.range, window.bearing, window.offset)
+        out[0, j] = np.mean(scorer.explained(se2.robot_to_world(own, at)))
+        out[1, j] = np.mean(hit)
+        out[2, j] = np.mean(axis_scorer.explained(axis))
+    return out
+
+
+def window_match(quick: bool, data: Path, arc_samples: int = 7) -> Table:
+    """How a window of a new run meets the map at the truth and near it: the tracker's carving
+    of the window against its own fans on a carved map, an arc test on the same map (a return
+    is explained when any point of its arc is), the axis returns on the axis map."""
+    from benchmarks.bench_localize import _sonar
+    from benchmarks.bench_track import default_map, split_in_time
+    from hecmap.io import load_log
+    from hecmap.localize import make_scorer
+    from hecmap.model import HECKohonen
+    from hecmap.simulate import changed_world
+    from hecmap.tracking import default_window, window_ranges
+
+    t = Table(
+        "A window's returns against a map of carved returns: own-fan carving or the whole arc "
+        "(median explained share of the windows, at the true pose and moved from it)",
+        ["run", "map", "window returns", "windows", "at the truth", "x +0.15 m", "x +0.3 m",
+         "y +0.3 m", "+5°", "+10°"],
+    )  # fmt: skip
+    world = changed_world(seed=1)
+    cases = [("changed floor, new run (seed 1)", world.log, world.new_log)]
+    logs = [("intel-lab", data / "intel-lab" / "intel-corrected.log")]
+    if not quick:
+        logs.append(("fr079", data / "fr079" / "freiburg-079-corrected.log"))
+    for name, path in logs:
+        if not path.is_file():
+            t.notes.append(f"{path} not found, {name} skipped")
+            continue
+        first, second = split_in_time(_sonar(load_log(path)))
+        cases.append((f"{name} (emulated sonar), second half", first, second))
+    for name, mapped, run in cases:
+        carved = make_scorer(default_map(mapped))
+        axis = make_scorer(HECKohonen(random_state=0).fit(mapped.points()))
+        valid = run.valid()
+        shares = []
+        for lo, _, hi in window_ranges(run, default_window(run))[:: 4 if quick else 1]:
+            keep = np.zeros(len(run), dtype=bool)
+            keep[lo:hi] = valid[lo:hi]
+            if keep.sum() >= 8:
+                shares.append(_window_shares(carved, axis, run.subset(keep), arc_samples))
+        med = np.median(np.array(shares), axis=0)
+        ways = (("carved", "carved against its own fans (the tracker's default)"),
+                ("carved", f"any of {arc_samples} points across the arc"),
+                ("axis", "on the beam axis"))  # fmt: skip
+        for (map_kind, way), row in zip(ways, med, strict=True):
+            t.add(name, map_kind, way, len(shares), *(f"{100 * v:.0f}%" for v in row))
+    t.notes.append(
+        "Maps: 'carved' is bench_track.default_map (what `hecmap train` makes: fitted on the "
+        "returns carved on their arcs against the whole log's fans), 'axis' the same fit on the "
+        "beam axes; of the bundled floor (the changed-world table's original map) and of each "
+        "real log's first half in time. A return counts as explained inside some node's "
+        "calibrated 0.9 contour (the localizer's test). 'x', 'y', heading: the window placed "
+        "that far from its true middle pose (robot frame). A good matcher explains much at the "
+        "truth and loses it fast away from it."
+    )
+    if quick:
+        t.notes.append("--quick: every 4th window, no fr079")
+    return t
+
+
 def run(quick: bool, data: Path) -> list[Table]:
-    return [placement(quick), found_rate(quick), localization(quick, data), tracking(quick, data)]
+    return [
+        placement(quick),
+        found_rate(quick),
+        localization(quick, data),
+        tracking(quick, data),
+        window_match(quick, data),
+    ]
 
 
 if __name__ == "__main__":
