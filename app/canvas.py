@@ -92,9 +92,10 @@ class ViserCanvas:
         self._visible: dict[str, bool] = {}  # what the View folder asked for
         self._empty: set[str] = set()  # meshes with nothing to fill: kept, but hidden
         self._held: set[str] = set()  # layers a feature keeps out of sight for now (hold)
-        self._stills: dict[str, dict[str, viser.MeshHandle]] = {}  # still -> layer -> mesh
-        self._still_shown: str | None = None
-        self._still_instead: tuple[str, ...] = ()  # the layers the shown still stands in for
+        self._stills: dict[str, dict[str, Any]] = {}  # still -> layer -> mesh (or cloud)
+        self._still_group: dict[str, str] = {}  # still -> its group
+        self._still_shown: dict[str, str] = {}  # group -> the still it shows
+        self._still_instead: dict[str, tuple[str, ...]] = {}  # group -> layers it stands in for
         self._lock = threading.Lock()
         # Per tab: the camera pose this canvas last set, and the window size it was fitted to.
         self._framed: dict[int, tuple[FloatArray, FloatArray, tuple[int, int]]] = {}
@@ -124,15 +125,21 @@ class ViserCanvas:
                 h.colors = c
                 h.point_size = paint.size
             return
-        self.handles[name] = self.server.scene.add_point_cloud(
-            f"/{name}",
-            xyz.astype(np.float32),
-            c,
+        self.handles[name] = self._add_points(f"/{name}", xyz, c, paint, self._visible_of(name))
+
+    def _add_points(
+        self, path: str, xyz: npt.ArrayLike, colors: Any, paint: style.Dots, visible: bool
+    ) -> viser.PointCloudHandle:
+        """A new point cloud node of the scene in the style ``paint`` (flat, float32)."""
+        return self.server.scene.add_point_cloud(
+            path,
+            np.asarray(xyz, dtype=np.float32),
+            colors,
             point_size=paint.size,
             point_shape="circle" if paint.round else "square",
             precision="float32",
             point_shading="flat",
-            visible=self._visible_of(name),
+            visible=visible,
         )
 
     def mesh(
@@ -251,32 +258,40 @@ class ViserCanvas:
 
     # -- stills: pictures kept out of sight, shown by a visibility switch ----------------------
     def still(
-        self, name: str, layers: Mapping[str, tuple[npt.NDArray[np.float32], style.Lines]]
+        self,
+        name: str,
+        layers: Mapping[str, tuple[npt.NDArray[np.float32], style.Lines | style.Dots]],
+        group: str = "",
     ) -> None:
-        """Keep a picture ``name`` of line layers (layer -> its segments and style), built now
-        and hidden, to be shown at once by :meth:`show_still` (replacing a still of that name).
+        """Keep a picture ``name`` of layers (layer -> its line segments and :class:`Lines`
+        style, or its points (N, 3) and :class:`Dots` style), built now and hidden, to be shown
+        at once by :meth:`show_still` (replacing a still of that name). A ``group`` shows one
+        still at a time (the epochs replayed, the selected node: each its own group).
 
         The page applies a change of visibility in the frame that receives it, while new
         geometry is drawn only one frame later (viser hands it to React, which commits it after
         that frame): in software WebGL a still costs one frame less to show than redrawing the
         layers it stands in for. Its meshes stay in every tab's memory until dropped."""
         with self.server.atomic():
-            self.drop_stills([name])
-            meshes: dict[str, viser.MeshHandle] = {}
-            for layer, (seg, paint) in layers.items():
-                vertices, faces = draw.ribbon_mesh(_in_sight(seg), paint.width)
+            self.drop_stills([name])  # (shown, it is shown no more)
+            meshes: dict[str, Any] = {}
+            for layer, (data, paint) in layers.items():
+                path = f"/stills/{name}/{layer}"
+                if isinstance(paint, style.Dots):
+                    xyz = np.asarray(data, dtype=np.float32).reshape(-1, 3)
+                    xyz = xyz[xyz[:, 2] > style.HIDDEN_Z / 2]
+                    if xyz.shape[0]:
+                        c = np.asarray(paint.color, dtype=np.uint8)
+                        meshes[layer] = self._add_points(path, xyz, c, paint, False)
+                    continue
+                vertices, faces = draw.ribbon_mesh(_in_sight(data), paint.width)
                 if faces.shape[0] == 0:
                     continue
                 meshes[layer] = self._add_mesh(
-                    f"/stills/{name}/{layer}",
-                    vertices,
-                    faces,
-                    paint.color,
-                    None,
-                    "double",
-                    name == self._still_shown,
+                    path, vertices, faces, paint.color, None, "double", False
                 )
             self._stills[name] = meshes
+            self._still_group[name] = group
 
     @property
     def stills(self) -> tuple[str, ...]:
@@ -285,28 +300,42 @@ class ViserCanvas:
 
     @property
     def still_shown(self) -> str | None:
-        """The still shown now, if any."""
-        return self._still_shown
+        """The still of the default group (``""``) shown now, if any."""
+        return self._still_shown.get("")
 
-    def still_layers(self, name: str) -> Mapping[str, viser.MeshHandle]:
-        """The meshes of the still ``name``, by layer (a layer with nothing to draw has none)."""
+    @property
+    def shown_stills(self) -> Mapping[str, str]:
+        """The stills shown now, by group."""
+        return dict(self._still_shown)
+
+    def still_layers(self, name: str) -> Mapping[str, Any]:
+        """The scene nodes of the still ``name``, by layer (a layer with nothing to draw has
+        none): meshes of strips for line layers, point clouds for points."""
         return dict(self._stills[name])
 
-    def show_still(self, name: str | None, instead_of: Sequence[str] = ()) -> None:
+    def show_still(self, name: str | None, instead_of: Sequence[str] = (), group: str = "") -> None:
         """Show the still ``name`` in place of the layers ``instead_of`` (held out of sight
-        while it shows, see :meth:`hold`), hiding the one shown before; None: no still, and
-        the layers it stood in for show again. One batch: the page switches in one frame."""
-        if name is not None and name not in self._stills:
-            raise KeyError(f"no still named {name!r}")
+        while it shows, see :meth:`hold`), hiding the one its group showed before; None: no
+        still of ``group``, and the layers it stood in for show again. One batch: the page
+        switches in one frame."""
+        if name is not None:
+            if name not in self._stills:
+                raise KeyError(f"no still named {name!r}")
+            group = self._still_group[name]
         with self.server.atomic():
-            if self._still_shown in self._stills and self._still_shown != name:
-                for h in self._stills[self._still_shown].values():
+            was = self._still_shown.get(group)
+            if was in self._stills and was != name:
+                for h in self._stills[was].values():
                     h.visible = False
-            released = [n for n in self._still_instead if n not in instead_of]
+            released = [n for n in self._still_instead.get(group, ()) if n not in instead_of]
             self.hold(released, False)
-            self._still_shown, self._still_instead = name, tuple(instead_of) if name else ()
-            self.hold(self._still_instead, True)
-            for h in self._stills.get(name or "", {}).values():
+            if name is None:
+                self._still_shown.pop(group, None)
+                self._still_instead.pop(group, None)
+                return
+            self._still_shown[group], self._still_instead[group] = name, tuple(instead_of)
+            self.hold(self._still_instead[group], True)
+            for h in self._stills[name].values():
                 if not h.visible:
                     h.visible = True
 
@@ -315,8 +344,9 @@ class ViserCanvas:
         and the layers it stood in for come back."""
         with self.server.atomic():
             for name in list(self._stills) if names is None else names:
-                if name == self._still_shown:
-                    self.show_still(None)
+                group = self._still_group.pop(name, "")
+                if name == self._still_shown.get(group):
+                    self.show_still(None, group=group)
                 for h in self._stills.pop(name, {}).values():
                     h.remove()
 

@@ -126,8 +126,9 @@ _WATCH = """
 #: draws a vertex array ``window.__want = {n, x, y}`` (its length and first vertex), whether it
 #: hands WebGL that array in the frame (new geometry) or draws a buffer that holds it already (a
 #: still made visible: every vertex buffer's signature is kept, and each vertex array object's
-#: buffers); at the end of that frame a one-pixel read-back waits until the GPU process has
-#: rasterized it, and ``window.__drawn`` is the time then (page clock).
+#: buffers; meshes draw elements, point clouds arrays); at the end of that frame a one-pixel
+#: read-back waits until the GPU process has rasterized it, and ``window.__drawn`` is the time
+#: then (page clock).
 _DRAWN = """
 (() => {
   window.__want = null; window.__drawn = null;
@@ -146,7 +147,7 @@ _DRAWN = """
       const f = (name) => ctx[name].bind(ctx);
       const bindBuffer = f('bindBuffer'), bufferData = f('bufferData');
       const bufferSubData = f('bufferSubData'), attrib = f('vertexAttribPointer');
-      const drawElements = f('drawElements');
+      const drawElements = f('drawElements'), drawArrays = f('drawArrays');
       const bindVertexArray = ctx.bindVertexArray ? f('bindVertexArray') : null;
       const keep = (data) => {
         if (bound && data instanceof Float32Array) sig.set(bound, [data.length, data[0], data[1]]);
@@ -171,7 +172,7 @@ _DRAWN = """
         }
         return attrib(...a);
       };
-      ctx.drawElements = (...a) => {
+      const drawsKept = () => {
         const w = window.__want;
         if (w && w.gl === undefined && vao && vaoBuffers.has(vao)) {
           for (const b of vaoBuffers.get(vao)) {
@@ -179,8 +180,9 @@ _DRAWN = """
             if (g && same(w, g[0], g[1], g[2])) { w.gl = ctx; break; }
           }
         }
-        return drawElements(...a);
       };
+      ctx.drawElements = (...a) => { drawsKept(); return drawElements(...a); };
+      ctx.drawArrays = (...a) => { drawsKept(); return drawArrays(...a); };  // point clouds
     }
     return ctx;
   };
@@ -813,15 +815,21 @@ def _median_p90(ms: list[float]) -> str:
     return f"{np.median(a):.0f} / {np.percentile(a, 90):.0f}" if len(a) else "-"
 
 
-def _select_times(app: Any, page: Any, n: int) -> list[float]:
+def _select_times(app: Any, page: Any, n: int) -> tuple[list[float], int]:
     """Click the ``n`` nodes with the most points at their means, one after another: ms (page
     clock) from the pointerdown to the end of the first frame that hands WebGL the node's
-    highlighted points, rasterized (``page`` opened with ``init_script=_DRAWN``)."""
+    highlighted points, rasterized (``page`` opened with ``init_script=_DRAWN``), once the
+    nodes' prebuilt highlights are built (a node with one shows its points by a switch of
+    visibility; the others are drawn in place, padded); and how many had one."""
     from app import draw, style
     from app.features.node_info import level_points
 
     f = app.features
     s = f.session
+    wait_for(
+        lambda: app.worker.call(lambda: bool(f.node.highlights) and not f.node.highlights_pending),
+        timeout=120,
+    )
 
     def targets() -> list[tuple[int, tuple[float, float], Any]]:  # what each click will draw
         levels, level = f.training.shown_levels()
@@ -829,18 +837,19 @@ def _select_times(app: Any, page: Any, n: int) -> list[float]:
         win = np.asarray(s.model.predict(pts))
         order = np.argsort(-np.asarray(nodes.counts), kind="stable")[:n]
         z = style.SELECTED_POINTS.z
-        return [
-            (
-                int(k),
-                (float(nodes.means[k, 0]), float(nodes.means[k, 1])),
-                draw.padded(draw.lift(level_points(levels, level, int(k), pts, win), z)),
-            )
-            for k in order
-        ]
+        out = []
+        for k in order:
+            xyz = draw.lift(level_points(levels, level, int(k), pts, win), z)
+            if int(k) not in f.node.highlights:
+                xyz = draw.padded(xyz)  # drawn in place
+            out.append((int(k), (float(nodes.means[k, 0]), float(nodes.means[k, 1])), xyz))
+        return out
 
     (client,) = app.server.get_clients().values()
     out: list[float] = []
-    for k, centre, xyz in app.worker.call(targets):
+    clicks = app.worker.call(targets)
+    prebuilt = sum(1 for k, _, _ in clicks if k in f.node.highlights)
+    for k, centre, xyz in clicks:
         if xyz.shape[0] == 0:
             continue
         page.evaluate(
@@ -856,7 +865,7 @@ def _select_times(app: Any, page: Any, n: int) -> list[float]:
         out.append(math.nan if t0 is None or t2 is None else float(t2 - t0))
         time.sleep(0.3)
     app.worker.call(f.node.clear)
-    return out
+    return out, prebuilt
 
 
 def _room_and_fr079(t: Table, data: Path) -> list[str]:
@@ -985,7 +994,7 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                 frames = frames[frames > 20.0]  # the rendered ones (an idle tick is ~16 ms)
                 app.worker.call(f.replay.go_live)
                 time.sleep(1.0)
-                selects = _select_times(app, page, 5 if quick else 15)
+                selects, prebuilt = _select_times(app, page, 5 if quick else 15)
                 name = _row_name(source)
                 t.add(
                     name,
@@ -1007,6 +1016,10 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                 )
                 if len(ok) < moves:
                     t.notes.append(f"{name}: {moves - len(ok)} moves not drawn within 15 s")
+                t.notes.append(
+                    f"{name}: {prebuilt} of {len(selects)} clicked nodes shown by their "
+                    f"prebuilt highlight ({len(f.node.highlights)} nodes have one)"
+                )
                 missed = sum(1 for x in selects if x != x)
                 if missed or not selects:
                     t.notes.append(f"{name}: {missed} of {len(selects)} clicks not drawn in 15 s")
@@ -1035,9 +1048,11 @@ def _scrub_table(quick: bool, data: Path) -> Table:
         "Replay.nbytes), the memory scrubbing costs.",
         "page frame ms: the gaps between the page's animation frames over the moves that are "
         "longer than 20 ms, i.e. frames the software-WebGL scene was redrawn in.",
-        "select -> points drawn: then, on the live map, the nodes with the most points clicked "
-        "at their means one after another (5; 15 in a full run), from the pointerdown to the "
-        "end of the first frame that hands WebGL the node's highlighted points, rasterized.",
+        "select -> points drawn: then, on the live map, once every node's highlight is built "
+        "(hidden, on the idle worker), the nodes with the most points clicked at their means "
+        "one after another (5; 15 in a full run), from the pointerdown to the end of the first "
+        "frame that hands WebGL (or draws from a buffer holding) the node's highlighted "
+        "points, rasterized.",
     ]
     return t
 

@@ -207,9 +207,10 @@ class Recorder:
         self.paints: dict[str, Any] = {}
         self.visible: dict[str, bool] = {}
         self.held: dict[str, bool] = {}
-        self.stills: dict[str, dict[str, Any]] = {}  # still -> layer -> its segments
-        self.still_shown: str | None = None
-        self.still_instead: tuple[str, ...] = ()
+        self.stills: dict[str, dict[str, Any]] = {}  # still -> layer -> its segments or points
+        self.still_group: dict[str, str] = {}
+        self.shown_stills: dict[str, str] = {}  # group -> the still it shows
+        self.still_instead: dict[str, tuple[str, ...]] = {}  # group -> layers it stands in for
         self.notes: list[tuple[str, str, int | None, bool]] = []
         self.downloads: list[tuple[int | None, str, bytes]] = []
         self.robot_pose: Any = None
@@ -239,20 +240,35 @@ class Recorder:
         for name in names:
             self.held[name] = held
 
-    def still(self, name: str, layers: Any) -> None:
-        self.stills[name] = {k: seg[seg[:, 0, 2] > -100] for k, (seg, _paint) in layers.items()}
+    def still(self, name: str, layers: Any, group: str = "") -> None:
+        self.drop_stills([name])
+        self.stills[name] = {
+            k: data[data[..., 2].min(axis=-1) > -100] if data.ndim == 3 else data[data[:, 2] > -100]
+            for k, (data, _paint) in layers.items()
+        }
+        self.still_group[name] = group
 
-    def show_still(self, name: str | None, instead_of: Any = ()) -> None:
-        if name is not None and name not in self.stills:
-            raise KeyError(name)
-        self.hold(self.still_instead, False)
-        self.still_shown, self.still_instead = name, tuple(instead_of) if name else ()
-        self.hold(self.still_instead, True)
+    def show_still(self, name: str | None, instead_of: Any = (), group: str = "") -> None:
+        if name is not None:
+            if name not in self.stills:
+                raise KeyError(name)
+            group = self.still_group[name]
+        self.hold(self.still_instead.pop(group, ()), False)
+        self.shown_stills.pop(group, None)
+        if name is not None:
+            self.shown_stills[group], self.still_instead[group] = name, tuple(instead_of)
+            self.hold(instead_of, True)
+
+    @property
+    def still_shown(self) -> str | None:
+        """The default group's still shown (the replayed epoch's)."""
+        return self.shown_stills.get("")
 
     def drop_stills(self, names: Any = None) -> None:
         for name in list(self.stills) if names is None else names:
-            if name == self.still_shown:
-                self.show_still(None)
+            group = self.still_group.pop(name, "")
+            if self.shown_stills.get(group) == name:
+                self.show_still(None, group=group)
             self.stills.pop(name, None)
 
     def frame(self, bounds: Any) -> None:
@@ -282,6 +298,14 @@ class Recorder:
 
     def count(self, name: str) -> int:
         return int(self.nodes[name].shape[0])
+
+    def showing(self, name: str) -> int:
+        """:meth:`count` of what the page shows for a layer: a shown still's, while one stands
+        in for it."""
+        for still in self.shown_stills.values():
+            if name in self.still_instead.get(self.still_group[still], ()):
+                return int(self.stills[still][name].shape[0]) if name in self.stills[still] else 0
+        return self.count(name)
 
 
 def run_now(
@@ -321,9 +345,13 @@ def drawn(canvas: Any, name: str) -> int:
     """Primitives a :class:`app.canvas.ViserCanvas` layer shows (segments, points, triangles):
     0 when the layer is hidden or holds only viser's out-of-sight placeholder. While a still
     stands in for the layer (:meth:`~app.canvas.ViserCanvas.show_still`), the still's."""
-    shown = getattr(canvas, "still_shown", None) if hasattr(canvas, "still_layers") else None
-    if shown is not None and name in canvas.still_layers(shown):
-        return int(np.asarray(canvas.still_layers(shown)[name].faces).shape[0] // 2)
+    shown = canvas.shown_stills.values() if hasattr(canvas, "still_layers") else ()
+    for still in shown:
+        h = canvas.still_layers(still).get(name)
+        if isinstance(h, viser.PointCloudHandle):
+            return int(np.asarray(h.points).shape[0]) if h.visible else 0
+        if h is not None:
+            return int(np.asarray(h.faces).shape[0] // 2) if h.visible else 0
     h = canvas.handles.get(name)
     if h is None or not h.visible:
         return 0

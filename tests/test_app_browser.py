@@ -266,8 +266,27 @@ def test_click_a_node_selects_it_and_highlights_its_points(page: Any, inspector:
     wait_text(page, r"^no parent \(level 0\) · \d+ child(ren)? \(level 1\)", 5)  # its family
     shot(page, "04b-node-selected")
     print(f"click a node -> its points drawn (server side): {select_s * 1000:.0f} ms")
+    # Once a node was selected on the settled map, every node's highlight is built hidden (the
+    # clicks resting), and a click shows its own.
+    wait_for(
+        lambda: run(inspector, lambda: bool(node.highlights) and not node.highlights_pending),
+        timeout=30,
+    )
+    assert run(inspector, lambda: set(node.highlights)) >= {k}
+    canvas = inspector.canvas
+    cloud = canvas.still_layers(f"node{k}")["selected_points"]
+    j = run(inspector, lambda: int(np.argsort(-np.asarray(s.nodes.counts))[1]))
+    click_floor(page, inspector, tuple(float(v) for v in s.nodes.means[j]))
+    wait_for(lambda: node.selected == j, timeout=10)
+    assert not cloud.visible  # another node's highlight shows instead
+    click_floor(page, inspector, centre)
+    wait_for(lambda: canvas.shown_stills.get("node") == f"node{k}", timeout=10)
+    assert cloud.visible and not canvas.handles["selected_points"].visible
+    assert drawn(canvas, "selected_points") == node.info.n_points
+    wait_text(page, rf"^Node {k} · level 0 · {node.info.n_points} points", 10)
     page.get_by_role("button", name="Clear selection").click()
     wait_for(lambda: node.selected is None, timeout=5)
+    assert not cloud.visible and "node" not in canvas.shown_stills
 
 
 def test_replay_slider_scrubs_the_epochs(page: Any, inspector: Any) -> None:

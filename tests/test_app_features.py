@@ -414,6 +414,7 @@ def test_replay_builds_stills_while_idle_and_shows_epochs_by_visibility(
 
     f, rec, gui = built("room")
     r, t = f.replay, f.training
+    epochs = lambda: {n: v for n, v in rec.stills.items() if n.startswith("epoch")}  # noqa: E731
 
     def idle() -> None:  # the worker's idle turns, until the stills are all built
         for _ in range(40):
@@ -423,14 +424,18 @@ def test_replay_builds_stills_while_idle_and_shows_epochs_by_visibility(
     gui["Run"].click("Reset")
     t.run_to_end()
     idle()
-    assert rec.stills == {}  # nothing asked for: nothing built
+    assert epochs() == {}  # nothing asked for: nothing built
     gui["Epoch shown"].set(10)  # no still yet: drawn in place, over the live layer
     tenth = r.history[9]
     assert rec.still_shown is None and rec.count("ellipses") == 32 * tenth.nodes.n_nodes
+    # Not right behind the move: the slider must rest STILLS_DELAY first.
+    wait = f.session.tick()
+    assert epochs() == {} and wait is not None and 0 < wait <= replay.STILLS_DELAY
+    monkeypatch.setattr(replay, "STILLS_DELAY", 0.0)
     f.session.tick()
-    assert set(rec.stills) == {f"epoch{e}" for e in range(11, 11 - STILLS_PER_TICK, -1)}
+    assert set(epochs()) == {f"epoch{e}" for e in range(11, 11 - STILLS_PER_TICK, -1)}
     idle()
-    assert set(rec.stills) == {f"epoch{e}" for e in range(1, 12)}  # 12 is the live map
+    assert set(epochs()) == {f"epoch{e}" for e in range(1, 12)}  # 12 is the live map
     fifth = r.history[4]
     still = rec.stills["epoch5"]
     assert still["ellipses"].shape[0] == 32 * fifth.nodes.n_nodes
@@ -453,19 +458,19 @@ def test_replay_builds_stills_while_idle_and_shows_epochs_by_visibility(
     # Another confidence: the stills (drawn at the old one) go, and are built again.
     gui["Epoch shown"].set(4)
     f.planning.set_confidence(0.7)
-    assert rec.stills == {} and r.shown == 4 and rec.still_shown is None
+    assert epochs() == {} and r.shown == 4 and rec.still_shown is None
     assert all(rec.held[name] for name in replay.LIVE_ONLY)
     idle()
-    assert len(rec.stills) == 11
+    assert len(epochs()) == 11
     gui["Run"].click("Reset")
     idle()
-    assert rec.stills == {}
+    assert epochs() == {}
     # A budget of line segments: the newest epochs get stills, the rest are drawn in place.
     t.run_to_end()
     monkeypatch.setattr(replay, "STILL_SEGMENTS", 3 * 32 * f.session.n_nodes)
     gui["Epoch shown"].set(2)
     idle()
-    assert 1 <= len(rec.stills) <= 3 and "epoch11" in rec.stills
+    assert 1 <= len(epochs()) <= 3 and "epoch11" in epochs()
 
 
 def test_replay_live_returns_to_the_detail_level_shown() -> None:
@@ -501,6 +506,102 @@ def test_replay_live_returns_to_the_detail_level_shown() -> None:
 # --- node inspector ----------------------------------------------------------------------------
 
 
+def test_node_highlights_are_built_hidden_when_settled_and_shown_by_visibility(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Once the map is settled and a node has been selected, the idle worker builds every
+    node's highlight (its points and contour) as a hidden still, the largest nodes first, when
+    the clicks rest; selecting a node then shows its still in place of the in-place layers.
+    A new map, confidence, detail level or Reset drops them (the selection is drawn in place
+    until they are built again); none are built while training plays; a budget of points
+    leaves the smallest nodes drawn in place."""
+    from app.features import node_info
+    from app.features.node_info import HIGHLIGHT_LAYERS, level_points
+
+    f, rec, gui = built("room")
+    s, node, t = f.session, f.node, f.training
+    nodes_of = lambda: {n for n in rec.stills if n.startswith("node")}  # noqa: E731
+    in_place = lambda n: rec.count(n) if n in rec.nodes else 0  # noqa: E731
+
+    def idle() -> None:
+        for _ in range(40):
+            s.tick()
+
+    gui["Epochs"].set(12)
+    gui["Run"].click("Reset")
+    t.set_playing(True)
+    for _ in range(3):
+        t.step()
+    idle()  # playing: the map changes every epoch, nothing is built
+    assert nodes_of() == set() and node.highlights == ()
+    t.run_to_end()
+    idle()
+    assert nodes_of() == set()  # no node selected yet: none built
+    k = int(np.argmax(s.nodes.counts))
+    s.click(s.nodes.means[k])  # drawn in place; the highlights follow once the clicks rest
+    assert node.selected == k and in_place("selected_points") == node.info.n_points > 0
+    wait = s.tick()
+    assert nodes_of() == set() and wait is not None and 0 < wait <= node_info.HIGHLIGHT_DELAY
+    monkeypatch.setattr(node_info, "HIGHLIGHT_DELAY", 0.0)
+    s.tick()
+    assert len(nodes_of()) == min(s.n_nodes, node_info.HIGHLIGHTS_PER_TICK)
+    idle()
+    labels = np.asarray(s.model.predict(s.data.points))
+    have = [k for k in range(s.n_nodes) if np.any(labels == k)]
+    assert node.highlights == tuple(have) and node.highlights_pending == 0
+    still = rec.stills[f"node{k}"]
+    mine = level_points((s.nodes,), 0, k, s.data.points, labels)
+    np.testing.assert_allclose(still["selected_points"][:, :2], mine, atol=1e-6)
+    assert still["selected"].shape[0] == 32 and rec.still_group[f"node{k}"] == "node"
+    # Selecting shows its still (the in-place layers held out of sight), no new geometry.
+    s.click(s.nodes.means[k])
+    assert node.selected == k and rec.shown_stills["node"] == f"node{k}"
+    assert all(rec.held[n] for n in HIGHLIGHT_LAYERS) and in_place("selected_points") == 0
+    assert rec.showing("selected_points") == node.info.n_points == mine.shape[0]
+    # Another confidence: the highlights go, the selection is drawn in place, then rebuilt.
+    f.planning.set_confidence(0.7)
+    assert nodes_of() == set() and "node" not in rec.shown_stills
+    assert in_place("selected_points") == node.info.n_points and in_place("selected") == 32
+    idle()
+    assert node.highlights == tuple(have)
+    s.click(s.nodes.means[k])
+    assert rec.shown_stills["node"] == f"node{k}" and in_place("selected_points") == 0
+    # The drawn level changes: the finer level's nodes get theirs.
+    gui["Detail level"].set(2)
+    s.tick()  # the next idle turn drops them; the level-0 selection is drawn in place
+    assert "node" not in rec.shown_stills and len(nodes_of()) <= node_info.HIGHLIGHTS_PER_TICK
+    assert node.selected == k and in_place("selected_points") == node.info.n_points
+    idle()
+    fine = t.shown_levels()[0][2]
+    assert 0 < len(node.highlights) <= fine.n_nodes and max(node.highlights) < fine.n_nodes
+    # Reset: all gone, the selection too; the next map waits for a selection again.
+    gui["Detail level"].set(0)
+    gui["Run"].click("Reset")
+    idle()
+    assert nodes_of() == set() and node.selected is None and rec.shown_stills == {}
+    # A budget of points: the largest nodes only; a small node is drawn in place.
+    budget = s.data.points.shape[0] // 3
+    monkeypatch.setattr(node_info, "HIGHLIGHT_POINTS", budget)
+    t.run_to_end()
+    idle()
+    assert nodes_of() == set()
+    counts = np.bincount(np.asarray(s.model.predict(s.data.points)), minlength=s.n_nodes)
+    big, small = int(np.argmax(counts)), int(np.argmin(np.where(counts > 0, counts, 10**9)))
+    s.click(s.nodes.means[big])
+    idle()
+    assert big in node.highlights and small not in node.highlights
+    assert counts[list(node.highlights)].sum() <= budget
+    s.click(s.nodes.means[small])
+    if node.selected == small:
+        assert "node" not in rec.shown_stills and in_place("selected_points") == counts[small]
+    # A new map (an upload added to it) drops them; the selection follows, drawn in place.
+    s.click(s.nodes.means[big])
+    assert rec.shown_stills["node"] == f"node{big}"
+    t.add_points(s.data.points[:300] + 0.02)  # the map changes (as an upload added to it)
+    assert nodes_of() == set() and "node" not in rec.shown_stills
+    assert node.selected is not None and in_place("selected_points") > 0
+
+
 def test_node_click_shows_its_points_axes_ks_and_age_and_follows_epochs() -> None:
     from app.features.node_info import MAX_IDS, NO_SELECTION, level_points
     from hecmap.compactness import ks_compactness
@@ -516,14 +617,14 @@ def test_node_click_shows_its_points_axes_ks_and_age_and_follows_epochs() -> Non
     info = node.info
     mine = s.data.points[s.model.predict(s.data.points) == k]
     ks = ks_compactness(mine, s.model.alpha, eps=s.model.eps)
-    assert info.n_points == mine.shape[0] > 0 and rec.count("selected_points") == mine.shape[0]
+    assert info.n_points == mine.shape[0] > 0 and rec.showing("selected_points") == mine.shape[0]
     assert info.ks_statistic == pytest.approx(ks.statistic)
     assert info.ks_critical == pytest.approx(ks.critical)
     assert info.axes_m == pytest.approx(tuple(s.nodes.sigmas[k]))
     assert info.age == s.model._age[k] and info.level == 0
     assert -90.0 <= info.heading_deg < 90.0
     assert node.text.content.startswith(f"**Node {k}** · level 0 · {mine.shape[0]} points")
-    assert rec.count("selected") == 32
+    assert rec.showing("selected") == 32
     # The selection survives the next epochs while the node lives.
     for _ in range(3):
         gui["Run"].click("Step")
@@ -535,7 +636,7 @@ def test_node_click_shows_its_points_axes_ks_and_age_and_follows_epochs() -> Non
     # A click where no contour reaches clears it; so does Reset.
     s.click([100.0, 100.0])
     assert node.selected is None and node.text.content.startswith("No node at")
-    assert rec.count("selected_points") == 0 and rec.count("selected") == 0
+    assert rec.showing("selected_points") == 0 and rec.showing("selected") == 0
     s.click(s.nodes.means[0])
     assert node.selected == 0
     # The selected node's id is written beside it; Node ids labels every node of the level.
@@ -565,7 +666,7 @@ def test_node_click_shows_its_points_axes_ks_and_age_and_follows_epochs() -> Non
     # Its points: those of its level-0 ancestor, nearest (Mahalanobis) among siblings below.
     lab0 = s.model.predict(s.data.points)
     pts = level_points(levels, 2, k2, s.data.points, lab0)
-    assert pts.shape[0] == node.info.n_points == rec.count("selected_points") > 0
+    assert pts.shape[0] == node.info.n_points == rec.showing("selected_points") > 0
     member = np.zeros(levels[2].n_nodes, int)
     for j in range(levels[2].n_nodes):
         member[j] = level_points(levels, 2, j, s.data.points, lab0).shape[0]

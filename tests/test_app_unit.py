@@ -1000,8 +1000,26 @@ def test_canvas_stills_are_kept_hidden_and_switched_by_visibility() -> None:
         _, messages = read_viser(canvas.snapshot())
         names = {str(m.get("name", "")) for _, m in messages}
         assert "/ellipses" in names and not any(n.startswith("/stills/") for n in names)
+        # Another group (a node's highlight: its contour and points) shows beside the epoch's.
+        pts = draw.lift(np.array([[1.0, 1.0], [1.2, 0.9], [0.8, 1.1]]), style.SELECTED_POINTS.z)
+        canvas.points("selected_points", draw.padded(pts[:1]), style.SELECTED_POINTS)
+        canvas.still(
+            "n1",
+            {"selected": (ring, style.SELECTED), "selected_points": (pts, style.SELECTED_POINTS)},
+            "node",
+        )
+        cloud = canvas.still_layers("n1")["selected_points"]
+        assert isinstance(cloud, viser.PointCloudHandle) and not cloud.visible
+        assert cloud.points.shape == (3, 3) and cloud.point_size == style.SELECTED_POINTS.size
+        canvas.show_still("n1", ["selected", "selected_points"])
+        assert canvas.shown_stills == {"": "e2", "node": "n1"} and meshes["e2"].visible
+        assert cloud.visible and not canvas.handles["selected_points"].visible
+        assert drawn(canvas, "selected_points") == 3 and drawn(canvas, "ellipses") == 16
+        canvas.show_still(None, group="node")  # the epoch's still stays
+        assert not cloud.visible and canvas.handles["selected_points"].visible
+        assert canvas.shown_stills == {"": "e2"}
         canvas.drop_stills(["e2"])  # the one shown: the layer it stood in for comes back
-        assert canvas.stills == ("e1",) and canvas.handles["ellipses"].visible
+        assert canvas.stills == ("e1", "n1") and canvas.handles["ellipses"].visible
         canvas.drop_stills()
         assert canvas.stills == ()
     finally:

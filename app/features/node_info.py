@@ -14,6 +14,17 @@ stand in for a hover.)
 The model keeps no node identities across epochs, so the selection follows the node whose
 contour holds the selected node's previous centre; when none does (the node was pruned, or
 divided and moved away) the selection ends and the folder says so.
+
+Highlights: once the map is settled (training paused or finished, a map loaded), the idle worker
+sorts the log's points by their node of the drawn level (once: a click then costs no pass over
+the points) and, once a node has been selected and the clicks rest (:data:`HIGHLIGHT_DELAY`),
+builds every node's highlight (its points and contour) as a hidden *still*
+(:meth:`app.canvas.ViserCanvas.still`), a few dozen a turn, the nodes with the most points
+first; selecting such a node is then a switch of visibility, which the page draws one frame
+sooner than new geometry. They hold at most :data:`HIGHLIGHT_POINTS` points and
+:data:`MAX_HIGHLIGHTS` nodes in all (the others are drawn in place, as while training plays),
+and go when the map, its drawn level, the confidence or the log changes (a new map after
+Reset or a new log waits for a selection again).
 """
 
 from __future__ import annotations
@@ -28,11 +39,24 @@ import numpy.typing as npt
 
 from app import draw, style
 from app.features.training import Training
-from app.session import MapChange, Post, Session, client_of, show_text
+from app.session import MapChange, Post, Session, client_of, one_batch, show_text
 
 FloatArray = npt.NDArray[np.float64]
 
-__all__ = ["MAX_IDS", "NO_SELECTION", "NodeInfo", "NodeInspector", "level_points", "node_at"]
+__all__ = [
+    "HIGHLIGHTS_PER_TICK",
+    "HIGHLIGHT_DELAY",
+    "HIGHLIGHT_LAYERS",
+    "HIGHLIGHT_POINTS",
+    "MAX_HIGHLIGHTS",
+    "MAX_IDS",
+    "NO_SELECTION",
+    "NodeInfo",
+    "NodeInspector",
+    "level_owners",
+    "level_points",
+    "node_at",
+]
 
 NO_SELECTION = "Click a node on the map to inspect it."
 #: While training plays, the selection and the ids are redrawn at most this often (s).
@@ -41,6 +65,19 @@ FOLLOW_SECONDS = 0.5
 MAX_IDS = 400
 #: The folder lists at most this many children.
 MAX_CHILDREN = 12
+#: The prebuilt highlights hold at most this many points in all (12 bytes each in every tab,
+#: with ~2.3 kB of contour a node): a point is in one node's, so this is the log's size.
+HIGHLIGHT_POINTS = 250_000
+#: ... and at most this many nodes (two hidden scene nodes each).
+MAX_HIGHLIGHTS = 1000
+#: Highlights built per idle turn of the worker (a command waits at most for these).
+HIGHLIGHTS_PER_TICK = 32
+#: The highlights are built once no node has been selected for this long (s): sent right
+#: behind a click, they would hold up the page drawing it.
+HIGHLIGHT_DELAY = 0.5
+#: The layers a highlight stands in for (where a node without one is drawn in place).
+HIGHLIGHT_LAYERS = ("selected", "selected_points")
+_GROUP = "node"  # the canvas' still group of the highlights (one shown at a time)
 
 
 @dataclass(frozen=True)
@@ -96,24 +133,40 @@ def node_at(nodes: Any, xy: npt.ArrayLike, p: float) -> int | None:
     return k if d2[k] <= float(nodes.radius(p)) ** 2 else None
 
 
+def level_owners(
+    levels: Any, level: int, points: FloatArray, level0: npt.ArrayLike
+) -> npt.NDArray[np.intp]:
+    """Each point's node in level ``level``, as the levels of detail were fitted
+    (:mod:`hecmap.levels`): ``level0`` is each point's level-0 winner; on each finer level a
+    point goes to the nearest (Mahalanobis) child of its node (-1: its node has none).
+
+    One pass per level over the points, grouped by their node (a loop over nodes, not points).
+    """
+    own = np.asarray(level0, dtype=np.intp).copy()
+    for i in range(1, int(level) + 1):
+        parents = np.asarray(levels[i].parents, dtype=np.intp)
+        nxt = np.full(own.shape, -1, dtype=np.intp)
+        order = np.argsort(own, kind="stable")
+        bounds = np.searchsorted(own[order], np.arange(levels[i - 1].n_nodes + 1))
+        kids = np.argsort(parents, kind="stable")
+        kid_bounds = np.searchsorted(parents[kids], np.arange(levels[i - 1].n_nodes + 1))
+        for p in np.flatnonzero((np.diff(bounds) > 0) & (np.diff(kid_bounds) > 0)):
+            mine = order[bounds[p] : bounds[p + 1]]
+            siblings = kids[kid_bounds[p] : kid_bounds[p + 1]]
+            if siblings.size == 1:
+                nxt[mine] = siblings[0]
+                continue
+            d2 = levels[i].subset(siblings).mahalanobis(points[mine])
+            nxt[mine] = siblings[np.argmin(d2, axis=1)]
+        own = nxt
+    return own
+
+
 def level_points(
     levels: Any, level: int, k: int, points: FloatArray, level0: npt.ArrayLike
 ) -> FloatArray:
-    """The points node ``k`` of level ``level`` wins, as the levels of detail were fitted
-    (:mod:`hecmap.levels`): ``level0`` is each point's level-0 winner; on each finer level a
-    point goes to the nearest (Mahalanobis) child of its node."""
-    chain = [int(k)]
-    for i in range(int(level), 0, -1):
-        chain.append(int(levels[i].parents[chain[-1]]))
-    chain.reverse()  # the node's ancestors, level 0 first
-    mine = points[np.asarray(level0) == chain[0]]
-    for i in range(1, int(level) + 1):
-        siblings = np.flatnonzero(levels[i].parents == chain[i - 1])
-        if mine.shape[0] == 0 or siblings.size == 0:
-            return mine[:0]
-        nearest = siblings[np.argmin(levels[i].subset(siblings).mahalanobis(mine), axis=1)]
-        mine = mine[nearest == chain[i]]
-    return mine
+    """The points node ``k`` of level ``level`` wins (see :func:`level_owners`)."""
+    return points[level_owners(levels, level, points, level0) == int(k)]
 
 
 class NodeInspector:
@@ -129,10 +182,22 @@ class NodeInspector:
         self._centre: FloatArray | None = None
         self._drawn_at = 0.0
         self._ids_for: tuple[int, float] | None = None  # (drawn nodes' id, when) of the labels
+        # The points sorted by node for one level's nodes and points (see _membership).
+        self._members: tuple[Any, Any, npt.NDArray[np.intp], npt.NDArray[np.intp]] | None = None
+        # The highlights: built for (the drawn level's nodes, the confidence, the points) ...
+        self._hl_for: tuple[Any, float, Any] | None = None
+        self._hl_built: set[int] = set()  # ... for these nodes, ...
+        self._hl_todo: list[int] = []  # ... to be built for these, in this order
+        self._rings: Any = None  # (K, n, 2) the contours of the nodes they are built for
+        self._in_place = False  # the selection is drawn in place (no highlight)
+        self._via_highlight = False  # the selection shows through its highlight
+        self._want_highlights = False  # a node was selected: build every node's highlight
+        self._selected_at = 0.0  # when (perf_counter) a node was last selected
         session.floor_clicked.connect(self.select_at)
         session.map_changed.connect(self._on_map)
         session.confidence_changed.connect(lambda _p: self._draw())
         session.add_ticker(self.tick)
+        session.add_ticker(self._build_highlights)
 
     def build(self, gui: Any, post: Post) -> None:
         with gui.add_folder("Node"):
@@ -168,15 +233,25 @@ class NodeInspector:
             raise ValueError(f"no node {k} in level {level} of the map")
         self.selected, self.level = k, level
         self._centre = np.array(levels[level].means[k])
+        self._want_highlights, self._selected_at = True, time.perf_counter()
         self._draw()
 
     def clear(self) -> None:
         self.selected, self.info, self._centre = None, None, None
         show_text(self.text, NO_SELECTION)
         c = self.session.canvas
+        with one_batch(c):
+            c.show_still(None, group=_GROUP)
+            self._via_highlight = False
+            self._clear_in_place()
+            c.labels("selected_id", [], np.zeros((0, 3), np.float32))
+        self._sync_highlights()
+
+    def _clear_in_place(self) -> None:
+        c = self.session.canvas
         c.segments("selected", draw.EMPTY_SEGMENTS, style.SELECTED)
         c.points("selected_points", draw.padded(np.zeros((0, 3))), style.SELECTED_POINTS)
-        c.labels("selected_id", [], np.zeros((0, 3), np.float32))
+        self._in_place = False
 
     def set_show_ids(self, on: bool) -> None:
         """Label every node of the drawn level with its id (or remove the labels)."""
@@ -186,6 +261,8 @@ class NodeInspector:
 
     # -- following the map ---------------------------------------------------------------------
     def _on_map(self, change: MapChange) -> None:
+        if change.kind == "cleared":
+            self._want_highlights = False  # a new map: none until a node is selected again
         if self.selected is None or self._centre is None:
             return
         if change.kind == "cleared" or self.session.nodes is None:
@@ -230,12 +307,97 @@ class NodeInspector:
         )
         self._ids_for = (id(nodes), time.perf_counter())
 
+    # -- highlights ----------------------------------------------------------------------------
+    @property
+    def highlights(self) -> tuple[int, ...]:
+        """The nodes of the drawn level whose highlight is built (shown by a switch), ascending."""
+        return tuple(sorted(self._hl_built)) if self._hl_for == self._highlight_key() else ()
+
+    @property
+    def highlights_pending(self) -> int:
+        """Highlights still to build for the current map (0 once all are built)."""
+        return len(self._hl_todo) if self._hl_for == self._highlight_key() else 0
+
+    def _highlight_key(self) -> tuple[Any, float, Any] | None:
+        levels, drawn = self.training.shown_levels()
+        if not levels:
+            return None
+        return (levels[drawn], self.session.confidence, self.session.data.points)
+
+    def _sync_highlights(self) -> bool:
+        """Drop the highlights if they were built for another map, level, confidence or log
+        (and plan the new map's); whether the current ones may be built or shown."""
+        key = self._highlight_key()
+        if self._hl_for is not None and (
+            key is None or any(a is not b for a, b in zip(self._hl_for, key, strict=True))
+        ):
+            self.session.canvas.drop_stills([_highlight_name(k) for k in self._hl_built])
+            self._hl_for, self._hl_built, self._hl_todo = None, set(), []
+            if self._via_highlight:  # the selection showed through one: draw it in place
+                self._via_highlight = False
+                self._draw()
+        if key is None or self.training.state.playing:
+            return False  # while playing the map changes every epoch: nothing to keep
+        if self._hl_for is None:
+            nodes = key[0]
+            _, starts = self._membership(*self.training.shown_levels())
+            sizes = np.diff(starts)
+            order = np.argsort(-sizes, kind="stable")
+            order = order[sizes[order] > 0][:MAX_HIGHLIGHTS]
+            fits = np.cumsum(sizes[order]) <= HIGHLIGHT_POINTS
+            self._hl_for, self._hl_todo = key, [int(k) for k in order[fits]]
+            self._rings = None if nodes.n_nodes == 0 else self._contours(nodes)
+        return True
+
+    def _contours(self, nodes: Any) -> Any:
+        from hecmap.contours import ellipse_rings
+
+        return ellipse_rings(nodes, self.session.confidence, style.ELLIPSE_VERTICES)
+
+    def _build_highlights(self) -> float | None:
+        """Idle ticker, once the map is settled: sort the points by node (for the next click),
+        and once a node has been selected and the clicks rest :data:`HIGHLIGHT_DELAY`, build
+        the next few nodes' highlights; 0 (call again) until they are all built."""
+        if not self._sync_highlights():
+            return None
+        levels, drawn = self.training.shown_levels()
+        self._membership(levels, drawn)
+        if not self._want_highlights or not self._hl_todo:
+            return None
+        rest = HIGHLIGHT_DELAY - (time.perf_counter() - self._selected_at)
+        if rest > 0:
+            return rest
+        c = self.session.canvas
+        with one_batch(c):
+            for k in self._hl_todo[:HIGHLIGHTS_PER_TICK]:
+                c.still(
+                    _highlight_name(k),
+                    {
+                        "selected": (
+                            draw.ring_segments(self._rings[k : k + 1], style.SELECTED.z),
+                            style.SELECTED,
+                        ),
+                        "selected_points": (
+                            draw.lift(self._points_of(levels, drawn, k), style.SELECTED_POINTS.z),
+                            style.SELECTED_POINTS,
+                        ),
+                    },
+                    _GROUP,
+                )
+                self._hl_built.add(k)
+        del self._hl_todo[:HIGHLIGHTS_PER_TICK]
+        return 0.0 if self._hl_todo else None
+
     def _draw(self) -> None:
+        with one_batch(self.session.canvas):
+            self._draw_selected()
+
+    def _draw_selected(self) -> None:
         from hecmap.compactness import ks_compactness
         from hecmap.contours import ellipse_rings
 
         s, k = self.session, self.selected
-        levels, _ = self.training.shown_levels()
+        levels, drawn = self.training.shown_levels()
         if k is None or not levels or self.level >= len(levels):
             return
         level = self.level
@@ -275,14 +437,25 @@ class NodeInspector:
         self._drawn_at = time.perf_counter()
         show_text(self.text, self.info.markdown())
         ring = ellipse_rings(nodes.subset([k]), s.confidence, style.ELLIPSE_VERTICES)
-        s.canvas.segments("selected", draw.ring_segments(ring, style.SELECTED.z), style.SELECTED)
-        s.canvas.points(
-            # Padded: the page updates the cloud in place instead of building a new one (and
-            # its shader) for each node's number of points.
-            "selected_points",
-            draw.padded(draw.lift(mine, style.SELECTED_POINTS.z)),
-            style.SELECTED_POINTS,
-        )
+        if level == drawn and self._sync_highlights() and k in self._hl_built:
+            s.canvas.show_still(_highlight_name(k), HIGHLIGHT_LAYERS)
+            self._via_highlight = True
+            if self._in_place:  # not to flash the previous node when drawn in place again
+                self._clear_in_place()
+        else:
+            s.canvas.show_still(None, group=_GROUP)
+            self._via_highlight = False
+            s.canvas.segments(
+                "selected", draw.ring_segments(ring, style.SELECTED.z), style.SELECTED
+            )
+            s.canvas.points(
+                # Padded: the page updates the cloud in place instead of building a new one
+                # (and its shader) for each node's number of points.
+                "selected_points",
+                draw.padded(draw.lift(mine, style.SELECTED_POINTS.z)),
+                style.SELECTED_POINTS,
+            )
+            self._in_place = True
         top = ring[0][np.argmax(ring[0][:, 1])]  # the id just above the contour
         s.canvas.labels(
             "selected_id",
@@ -292,12 +465,31 @@ class NodeInspector:
 
     def _points_of(self, levels: Any, level: int, k: int) -> FloatArray:
         """The log's points node ``k`` of ``level`` wins (the model's own assignment)."""
+        order, starts = self._membership(levels, level)
+        return self.session.data.points[order[starts[k] : starts[k + 1]]]
+
+    def _membership(
+        self, levels: Any, level: int
+    ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+        """The points' indices sorted by their node of ``level`` (the model's own assignment,
+        :func:`level_owners`) and where each node's run starts (K + 1,): computed once per
+        level's nodes and log (one pass of the points over the nodes)."""
         s = self.session
-        pts = s.data.points
+        pts, nodes = s.data.points, levels[level]
+        if self._members is not None and self._members[0] is nodes and self._members[1] is pts:
+            return self._members[2], self._members[3]
         if pts.shape[0] == 0:
-            return np.zeros((0, 2))
-        if not s.fitted:
+            win = np.zeros(0, dtype=np.intp)
+        elif not s.fitted:
             win = np.argmin(levels[0].mahalanobis(pts), axis=1)
         else:
             win = np.asarray(s.model.predict(pts))
-        return level_points(levels, level, k, pts, win)
+        own = level_owners(levels, level, pts, win)
+        order = np.argsort(own, kind="stable")  # a node's points in the log's order
+        starts = np.searchsorted(own[order], np.arange(nodes.n_nodes + 1))
+        self._members = (nodes, pts, order, starts)
+        return order, starts
+
+
+def _highlight_name(k: int) -> str:
+    return f"node{k}"

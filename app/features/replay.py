@@ -7,7 +7,8 @@ moving it pauses training and hides the live map's path polygons and path meanwh
 (or the slider at its right end, or the next epoch) shows the current map again.
 
 Once an epoch has been asked for, every kept epoch's ellipses and birth rings are also built as
-a *still* (:meth:`app.canvas.ViserCanvas.still`), a few at a time while the worker is idle; an
+a *still* (:meth:`app.canvas.ViserCanvas.still`), a few at a time while the worker is idle and
+the slider rests (:data:`STILLS_DELAY`: not behind the move that asked); an
 epoch that has one is shown by switching visibility, which the page draws one frame sooner
 than new geometry (the first epochs asked for are drawn in place, as before their stills
 exist). The stills hold at most :data:`STILL_SEGMENTS` line segments in all (every tab keeps
@@ -22,6 +23,7 @@ oldest are dropped first), and Reset or a new log clears them.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +41,7 @@ __all__ = [
     "MAX_EPOCHS",
     "SNAPSHOT_EPOCHS",
     "SNAPSHOT_SECONDS",
+    "STILLS_DELAY",
     "STILLS_PER_TICK",
     "STILL_SEGMENTS",
     "Replay",
@@ -59,6 +62,9 @@ EPOCH_LAYERS = ("ellipses", "born")
 STILL_SEGMENTS = 600_000
 #: Stills built per idle turn of the worker (a command waits at most for these).
 STILLS_PER_TICK = 4
+#: The stills are built only once the slider has rested this long (s): sent right behind a
+#: move, their meshes (megabytes on a large map) hold up the page drawing that move.
+STILLS_DELAY = 0.5
 #: A saved snapshot replays at most this many epochs (evenly spread), this long each (s).
 SNAPSHOT_EPOCHS = 200
 SNAPSHOT_SECONDS = 0.1
@@ -102,6 +108,7 @@ class Replay:
         self.shown: int | None = None  # the epoch drawn (None: the live map)
         self._overdrawn = False  # a past epoch was drawn over the live layers (not a still)
         self._want_stills = False  # an epoch was asked for: build every kept epoch's still
+        self._asked_at = 0.0  # when (perf_counter) the last epoch was asked for
         self._stills: dict[int, int] = {}  # epoch -> line segments of its still
         self._still_p: float | None = None  # the confidence the stills are drawn at
         session.epoch_done.connect(self._record)
@@ -158,7 +165,7 @@ class Replay:
             self.training.set_playing(False)
         snap = self.history[epoch - self.history[0].epoch]
         self.shown = epoch
-        self._want_stills = True
+        self._want_stills, self._asked_at = True, time.perf_counter()
         if self._still_p != self.session.confidence:
             self._drop_stills()
         c = self.session.canvas
@@ -210,10 +217,13 @@ class Replay:
 
     def _build_stills(self) -> float | None:
         """Idle ticker: build the next few kept epochs' stills (newest first) while one is
-        wanted and training is paused; 0 (call again) until they are all built or the budget
-        is spent."""
+        wanted, training is paused and the slider has rested :data:`STILLS_DELAY`; 0 (call
+        again) until they are all built or the budget is spent."""
         if not self._want_stills or self.training.state.playing or not self.history:
             return None
+        rest = STILLS_DELAY - (time.perf_counter() - self._asked_at)
+        if rest > 0:
+            return rest
         if self._still_p != self.session.confidence:
             self._drop_stills()
         built, total = 0, sum(self._stills.values())
