@@ -815,30 +815,29 @@ def _median_p90(ms: list[float]) -> str:
     return f"{np.median(a):.0f} / {np.percentile(a, 90):.0f}" if len(a) else "-"
 
 
-def _select_times(app: Any, page: Any, n: int) -> tuple[list[float], int]:
+def _select_times(app: Any, page: Any, n: int) -> tuple[list[float], int, float, list[float]]:
     """Click the ``n`` nodes with the most points at their means, one after another: ms (page
     clock) from the pointerdown to the end of the first frame that hands WebGL the node's
-    highlighted points, rasterized (``page`` opened with ``init_script=_DRAWN``), once the
-    nodes' prebuilt highlights are built (a node with one shows its points by a switch of
-    visibility; the others are drawn in place, padded); and how many had one."""
+    highlighted points, rasterized (``page`` opened with ``init_script=_DRAWN``).
+
+    A first click (on the next largest node) is drawn in place and starts the prebuilt
+    highlights; the ``n`` clicks are timed once they are built (a node with one shows its
+    points by a switch of visibility). Returns their times, how many had a highlight, the
+    first click's time, and the timed clicks' ms to the node's text in the DOM."""
     from app import draw, style
     from app.features.node_info import level_points
 
     f = app.features
     s = f.session
-    wait_for(
-        lambda: app.worker.call(lambda: bool(f.node.highlights) and not f.node.highlights_pending),
-        timeout=120,
-    )
 
     def targets() -> list[tuple[int, tuple[float, float], Any]]:  # what each click will draw
         levels, level = f.training.shown_levels()
         nodes, pts = levels[level], s.data.points
         win = np.asarray(s.model.predict(pts))
-        order = np.argsort(-np.asarray(nodes.counts), kind="stable")[:n]
+        order = np.argsort(-np.asarray(nodes.counts), kind="stable")[: n + 1]
         z = style.SELECTED_POINTS.z
         out = []
-        for k in order:
+        for k in np.roll(order, 1):  # the (n+1)-th largest first
             xyz = draw.lift(level_points(levels, level, int(k), pts, win), z)
             if int(k) not in f.node.highlights:
                 xyz = draw.padded(xyz)  # drawn in place
@@ -846,12 +845,9 @@ def _select_times(app: Any, page: Any, n: int) -> tuple[list[float], int]:
         return out
 
     (client,) = app.server.get_clients().values()
-    out: list[float] = []
-    clicks = app.worker.call(targets)
-    prebuilt = sum(1 for k, _, _ in clicks if k in f.node.highlights)
-    for k, centre, xyz in clicks:
-        if xyz.shape[0] == 0:
-            continue
+    texts: list[float] = []  # ms to the node's text in the DOM (the batch applied)
+
+    def click(k: int, centre: tuple[float, float], xyz: Any) -> float:
         page.evaluate(
             "([n, x, y]) => { window.__want = {n, x, y}; window.__drawn = null; }",
             [int(xyz.size), float(xyz[0, 0]), float(xyz[0, 1])],
@@ -861,11 +857,26 @@ def _select_times(app: Any, page: Any, n: int) -> tuple[list[float], int]:
         end = time.monotonic() + 15
         while page.evaluate("() => window.__drawn") is None and time.monotonic() < end:
             time.sleep(0.005)
-        t0, t2 = page.evaluate("() => [window.__t0, window.__drawn]")
-        out.append(math.nan if t0 is None or t2 is None else float(t2 - t0))
+        t0, t1, t2 = page.evaluate("() => [window.__t0, window.__t1, window.__drawn]")
+        texts.append(math.nan if t0 is None or t1 is None else float(t1 - t0))
+        return math.nan if t0 is None or t2 is None else float(t2 - t0)
+
+    first = click(*app.worker.call(targets)[0])
+    wait_for(
+        lambda: app.worker.call(lambda: bool(f.node.highlights) and not f.node.highlights_pending),
+        timeout=120,
+    )
+    time.sleep(1.0)
+    out: list[float] = []
+    clicks = app.worker.call(targets)[1:]
+    prebuilt = sum(1 for k, _, _ in clicks if k in f.node.highlights)
+    for k, centre, xyz in clicks:
+        if xyz.shape[0] == 0:
+            continue
+        out.append(click(k, centre, xyz))
         time.sleep(0.3)
     app.worker.call(f.node.clear)
-    return out, prebuilt
+    return out, prebuilt, first, texts[1:]
 
 
 def _room_and_fr079(t: Table, data: Path) -> list[str]:
@@ -994,7 +1005,9 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                 frames = frames[frames > 20.0]  # the rendered ones (an idle tick is ~16 ms)
                 app.worker.call(f.replay.go_live)
                 time.sleep(1.0)
-                selects, prebuilt = _select_times(app, page, 5 if quick else 15)
+                selects, prebuilt, first_select, texts = _select_times(
+                    app, page, 5 if quick else 15
+                )
                 name = _row_name(source)
                 t.add(
                     name,
@@ -1018,7 +1031,9 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     t.notes.append(f"{name}: {moves - len(ok)} moves not drawn within 15 s")
                 t.notes.append(
                     f"{name}: {prebuilt} of {len(selects)} clicked nodes shown by their "
-                    f"prebuilt highlight ({len(f.node.highlights)} nodes have one)"
+                    f"prebuilt highlight ({len(f.node.highlights)} nodes have one); to the "
+                    f"node's text in the DOM {_median_p90(texts)} ms (median / p90); the first "
+                    f"click (drawn in place, before the highlights): {first_select:.0f} ms"
                 )
                 missed = sum(1 for x in selects if x != x)
                 if missed or not selects:
@@ -1048,11 +1063,11 @@ def _scrub_table(quick: bool, data: Path) -> Table:
         "Replay.nbytes), the memory scrubbing costs.",
         "page frame ms: the gaps between the page's animation frames over the moves that are "
         "longer than 20 ms, i.e. frames the software-WebGL scene was redrawn in.",
-        "select -> points drawn: then, on the live map, once every node's highlight is built "
-        "(hidden, on the idle worker), the nodes with the most points clicked at their means "
-        "one after another (5; 15 in a full run), from the pointerdown to the end of the first "
-        "frame that hands WebGL (or draws from a buffer holding) the node's highlighted "
-        "points, rasterized.",
+        "select -> points drawn: then, on the live map, a first click (drawn in place: it "
+        "starts the highlights), and once every node's highlight is built (hidden, on the idle "
+        "worker) the nodes with the most points clicked at their means one after another (5; "
+        "15 in a full run), from the pointerdown to the end of the first frame that hands "
+        "WebGL (or draws from a buffer holding) the node's highlighted points, rasterized.",
     ]
     return t
 

@@ -68,8 +68,9 @@ MAX_CHILDREN = 12
 #: The prebuilt highlights hold at most this many points in all (12 bytes each in every tab,
 #: with ~2.3 kB of contour a node): a point is in one node's, so this is the log's size.
 HIGHLIGHT_POINTS = 250_000
-#: ... and at most this many nodes (two hidden scene nodes each).
-MAX_HIGHLIGHTS = 1000
+#: ... and at most this many nodes: two hidden scene nodes each, and the page runs a callback
+#: for every scene node in every frame (fr079's 432 highlights: ~8 ms of script a frame).
+MAX_HIGHLIGHTS = 500
 #: Highlights built per idle turn of the worker (a command waits at most for these).
 HIGHLIGHTS_PER_TICK = 32
 #: The highlights are built once no node has been selected for this long (s): sent right
