@@ -574,11 +574,15 @@ def test_node_highlights_are_built_hidden_when_settled_and_shown_by_visibility(
     idle()
     fine = t.shown_levels()[0][2]
     assert 0 < len(node.highlights) <= fine.n_nodes and max(node.highlights) < fine.n_nodes
-    # Reset: all gone, the selection too; the next map waits for a selection again.
+    # Reset: all gone (also with no selection), the next map waits for a selection again.
     gui["Detail level"].set(0)
-    gui["Run"].click("Reset")
     idle()
-    assert nodes_of() == set() and node.selected is None and rec.shown_stills == {}
+    assert len(nodes_of()) == len(have)
+    gui["Clear selection"].click()
+    gui["Run"].click("Reset")
+    assert node.selected is None and rec.shown_stills == {}
+    idle()
+    assert nodes_of() == set()
     # A budget of points: the largest nodes only; a small node is drawn in place.
     budget = s.data.points.shape[0] // 3
     monkeypatch.setattr(node_info, "HIGHLIGHT_POINTS", budget)

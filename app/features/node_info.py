@@ -15,10 +15,10 @@ The model keeps no node identities across epochs, so the selection follows the n
 contour holds the selected node's previous centre; when none does (the node was pruned, or
 divided and moved away) the selection ends and the folder says so.
 
-Highlights: once the map is settled (training paused or finished, a map loaded), the idle worker
-sorts the log's points by their node of the drawn level (once: a click then costs no pass over
-the points) and, once a node has been selected and the clicks rest (:data:`HIGHLIGHT_DELAY`),
-builds every node's highlight (its points and contour) as a hidden *still*
+Highlights: the log's points are sorted by their node of the drawn level once per map (a click
+then costs no pass over the points). Once a node has been selected on a settled map (training
+paused or finished, a map loaded) and the clicks rest (:data:`HIGHLIGHT_DELAY`), the idle
+worker builds every node's highlight (its points and contour) as a hidden *still*
 (:meth:`app.canvas.ViserCanvas.still`), a few dozen a turn, the nodes with the most points
 first; selecting such a node is then a switch of visibility, which the page draws one frame
 sooner than new geometry. They hold at most :data:`HIGHLIGHT_POINTS` points and
@@ -325,9 +325,10 @@ class NodeInspector:
             return None
         return (levels[drawn], self.session.confidence, self.session.data.points)
 
-    def _sync_highlights(self) -> bool:
+    def _sync_highlights(self, plan: bool = True) -> bool:
         """Drop the highlights if they were built for another map, level, confidence or log
-        (and plan the new map's); whether the current ones may be built or shown."""
+        (and, with ``plan``, plan the new map's); whether the current ones may be built or
+        shown."""
         key = self._highlight_key()
         if self._hl_for is not None and (
             key is None or any(a is not b for a, b in zip(self._hl_for, key, strict=True))
@@ -339,6 +340,8 @@ class NodeInspector:
                 self._draw()
         if key is None or self.training.state.playing:
             return False  # while playing the map changes every epoch: nothing to keep
+        if self._hl_for is None and not plan:
+            return False
         if self._hl_for is None:
             nodes = key[0]
             _, starts = self._membership(*self.training.shown_levels())
@@ -356,18 +359,16 @@ class NodeInspector:
         return ellipse_rings(nodes, self.session.confidence, style.ELLIPSE_VERTICES)
 
     def _build_highlights(self) -> float | None:
-        """Idle ticker, once the map is settled: sort the points by node (for the next click),
-        and once a node has been selected and the clicks rest :data:`HIGHLIGHT_DELAY`, build
-        the next few nodes' highlights; 0 (call again) until they are all built."""
-        if not self._sync_highlights():
-            return None
-        levels, drawn = self.training.shown_levels()
-        self._membership(levels, drawn)
-        if not self._want_highlights or not self._hl_todo:
+        """Idle ticker, once the map is settled and a node has been selected: when the clicks
+        have rested :data:`HIGHLIGHT_DELAY`, build the next few nodes' highlights; 0 (call
+        again) until they are all built."""
+        ready = self._sync_highlights(plan=self._want_highlights)  # stale ones go at once
+        if not self._want_highlights or not ready or not self._hl_todo:
             return None
         rest = HIGHLIGHT_DELAY - (time.perf_counter() - self._selected_at)
         if rest > 0:
             return rest
+        levels, drawn = self.training.shown_levels()
         c = self.session.canvas
         with one_batch(c):
             for k in self._hl_todo[:HIGHLIGHTS_PER_TICK]:
