@@ -879,6 +879,18 @@ def _select_times(app: Any, page: Any, n: int) -> tuple[list[float], int, float,
     return out, prebuilt, first, texts[1:]
 
 
+def _highlight_bytes(app: Any) -> int:
+    """Bytes of the node highlights' vertex data on the scene (points, strip vertices and
+    faces): what each tab holds for them."""
+    total = 0
+    for name in app.canvas.stills:
+        if name.startswith("node"):
+            for h in app.canvas.still_layers(name).values():
+                for attr in ("points", "vertices", "faces"):
+                    total += int(np.asarray(getattr(h, attr, np.zeros(0))).nbytes)
+    return total
+
+
 def _room_and_fr079(t: Table, data: Path) -> list[str]:
     """The inspector sources of the scrub and frame tables: the bundled room and fr079 (its
     path under ``data``; left out, with a note on ``t``, when it is not there)."""
@@ -1031,7 +1043,8 @@ def _scrub_table(quick: bool, data: Path) -> Table:
                     t.notes.append(f"{name}: {moves - len(ok)} moves not drawn within 15 s")
                 t.notes.append(
                     f"{name}: {prebuilt} of {len(selects)} clicked nodes shown by their "
-                    f"prebuilt highlight ({len(f.node.highlights)} nodes have one); to the "
+                    f"prebuilt highlight ({len(f.node.highlights)} nodes have one, "
+                    f"{_highlight_bytes(app) / 1e6:.2f} MB in each tab); to the "
                     f"node's text in the DOM {_median_p90(texts)} ms (median / p90); the first "
                     f"click (drawn in place, before the highlights): {first_select:.0f} ms"
                 )
