@@ -598,6 +598,16 @@ def test_node_highlights_are_built_hidden_when_settled_and_shown_by_visibility(
     s.click(s.nodes.means[small])
     if node.selected == small:
         assert "node" not in rec.shown_stills and in_place("selected_points") == counts[small]
+    # A map that keeps changing (a tracking run learning changes) gets none.
+    s.model.update(s.data.points[:200] + 0.01)
+    t.show_model(s.model, playing=True)  # as a run shows each window's update
+    idle()
+    assert node.highlights == () and nodes_of() == set()
+    t.show_model(s.model)  # the run paused: settled
+    idle()
+    assert node.highlights and not node.highlights_pending
+    big = int(np.argmax(np.bincount(s.model.predict(s.data.points), minlength=s.n_nodes)))
+    assert big in node.highlights
     # A new map (an upload added to it) drops them; the selection follows, drawn in place.
     s.click(s.nodes.means[big])
     assert rec.shown_stills["node"] == f"node{big}"

@@ -22,9 +22,9 @@ worker builds every node's highlight (its points and contour) as a hidden *still
 (:meth:`app.canvas.ViserCanvas.still`), a few dozen a turn, the nodes with the most points
 first; selecting such a node is then a switch of visibility, which the page draws one frame
 sooner than new geometry. They hold at most :data:`HIGHLIGHT_POINTS` points and
-:data:`MAX_HIGHLIGHTS` nodes in all (the others are drawn in place, as while training plays),
-and go when the map, its drawn level, the confidence or the log changes (a new map after
-Reset or a new log waits for a selection again).
+:data:`MAX_HIGHLIGHTS` nodes in all (the others are drawn in place, as while training or a
+tracking run changes the map), and go when the map, its drawn level, the confidence or the
+log changes (a new map after Reset or a new log waits for a selection again).
 """
 
 from __future__ import annotations
@@ -194,6 +194,7 @@ class NodeInspector:
         self._via_highlight = False  # the selection shows through its highlight
         self._want_highlights = False  # a node was selected: build every node's highlight
         self._selected_at = 0.0  # when (perf_counter) a node was last selected
+        self._changing = False  # more map changes follow at once (training, a tracking run)
         session.floor_clicked.connect(self.select_at)
         session.map_changed.connect(self._on_map)
         session.confidence_changed.connect(lambda _p: self._draw())
@@ -262,6 +263,7 @@ class NodeInspector:
 
     # -- following the map ---------------------------------------------------------------------
     def _on_map(self, change: MapChange) -> None:
+        self._changing = change.kind == "epoch" and change.playing
         if change.kind == "cleared":
             self._want_highlights = False  # a new map: none until a node is selected again
         if self.selected is None or self._centre is None:
@@ -338,8 +340,8 @@ class NodeInspector:
             if self._via_highlight:  # the selection showed through one: draw it in place
                 self._via_highlight = False
                 self._draw()
-        if key is None or self.training.state.playing:
-            return False  # while playing the map changes every epoch: nothing to keep
+        if key is None or self.training.state.playing or self._changing:
+            return False  # while playing (or tracking) the map changes at once: nothing to keep
         if self._hl_for is None and not plan:
             return False
         if self._hl_for is None:
