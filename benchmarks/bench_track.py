@@ -239,7 +239,11 @@ def drift_rows(
             ("hec", maps["hec"], {"calibrate": False}),
             ("hec", maps["hec"], {"calibrate": False, "gate": None, "relocalize": None}),
         ]
-        runs[7:7] = [("carved", maps["carved"], {"fuse": False})]
+        runs[7:7] = [
+            ("carved", maps["carved"], {"fuse": False}),
+            ("carved", maps["carved"], {"distinct": True}),
+            ("carved", maps["carved"], {"probation": True}),
+        ]
     ablation = {
         "hec learn": "HEC tracking + learning, axis map",
         "hec fuse": "HEC, no Kalman update (fuse=False: last session's tracker)",
@@ -247,6 +251,8 @@ def drift_rows(
         "hec calibrate": "HEC, no calibration",
         "hec calibrate gate relocalize": "HEC, none of the three (before them)",
         "carved fuse": "HEC tracking, default map, no Kalman update (fuse=False)",
+        "carved distinct": "HEC tracking, default map, match covariance (distinct=True)",
+        "carved probation": "HEC tracking, default map, updates between modes on probation",
         "carved recarve": "HEC tracking, default map, two climbs (recarve=True)",
     }
     covered: np.ndarray | None = None
@@ -357,7 +363,11 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
             "tracker of the last session); 'no known-space rule' is known=None; 'no "
             "calibration' is calibrate=False (gate, re-localization and known-space rule kept); "
             "'none of the three' is calibrate=False, gate=None, relocalize=None (the known-space "
-            "rule acts only through the gate and the re-localization)."
+            "rule acts only through the gate and the re-localization). 'match covariance' is "
+            "distinct=True (each match weighed by what its scan constrains, "
+            "hecmap.tracking.match_covariance, floored at the match error); 'updates between "
+            "modes on probation' is probation=True (a match whose Kalman update explains clearly "
+            "less of the window than the match keeps the prediction, the match on probation)."
         )
     if quick:
         t.notes.append(
@@ -382,6 +392,8 @@ SWEEP: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("same, point map", "points", {}),
     ("HEC, fuse=False (last session's)", "hec", {"fuse": False}),
     ("HEC, default map, fuse=False", "carved", {"fuse": False}),
+    ("HEC, default map, distinct=True (match covariance)", "carved", {"distinct": True}),
+    ("HEC, default map, probation=True", "carved", {"probation": True}),
 )
 
 

@@ -37,6 +37,15 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    to a few degrees) no longer becomes the pose outright. ``fuse=False`` is the tracker before
    it: the match taken outright, gated against the calibrator's covariance since the last
    trusted match, and a far match believed when it explains clearly more of the window.
+   With ``distinct=True`` a match's covariance says what its scan constrains
+   (:func:`match_covariance`, the sandwich covariance of the climbed maximum floored at the
+   match error: long along a corridor, short across it), so a corridor window corrects the
+   pose across the corridor and leaves it to the odometry along it. With ``probation=True``
+   an update that explains clearly less of the window than its match (it fell between two
+   modes) keeps the prediction and puts the match on probation like a refused
+   re-localization (step 5). Both are off by default: on the real logs most large errors are
+   look-alike matches, not Gaussian ones, and a wider match covariance widens the gate that
+   lets them in (the README's "Follow a robot" has the figures).
 5. **Calibrate, re-localize.** A *trusted* match (explaining at least ``trust`` of its window)
    teaches the :class:`~hecmap.odometry.OdometryCalibrator` the segment since the previous one;
    its scale and heading-per-metre bias are removed from the increments of steps 1 and 2. A
@@ -206,6 +215,90 @@ def fuse(
     i_k = np.eye(3) - gain
     new = i_k @ cov @ i_k.T + gain @ match_cov @ gain.T
     return pose, np.asarray(0.5 * (new + new.T), dtype=np.float64), m2
+
+
+#: The match covariance's finite-difference step, in units of the match error (0.05 m and 2.5°
+#: at the calibrator's defaults): the curvature is measured at the scale the floor claims.
+DISTINCT_STEP = 0.5
+#: The largest variance of a match, in squared match errors (a standard deviation of 100 match
+#: errors: 10 m and more than a turn at the defaults): a direction the scan does not constrain
+#: (no curvature, or a saddle) gets it, and the Kalman gain there is nil.
+DISTINCT_CAP = 1e4
+
+_PAIRS = ((0, 1), (0, 2), (1, 2))
+
+
+def _stencil() -> FloatArray:
+    """The curvature's 19 offsets ``(19, 3)``: the centre, +-1 along each axis, then the four
+    corners (+,+), (+,-), (-,+), (-,-) of each pair of axes in :data:`_PAIRS`."""
+    rows = [np.zeros(3)]
+    for i in range(3):
+        for sign in (1.0, -1.0):
+            rows.append(sign * np.eye(3)[i])
+    for i, j in _PAIRS:
+        for a, b in ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)):
+            rows.append(a * np.eye(3)[i] + b * np.eye(3)[j])
+    return np.array(rows)
+
+
+_STEPS = _stencil()
+
+
+def match_covariance(
+    scorer: Any,
+    points: FloatArray,
+    pose: FloatArray,
+    floor: npt.ArrayLike,
+    *,
+    step: float = DISTINCT_STEP,
+) -> FloatArray:
+    """The covariance ``(3, 3)`` of a climbed ``pose`` in its robot frame, from what the scan
+    ``points (N, 2)`` (robot frame) constrain there, never below the match error ``floor``
+    (standard deviations ``(3,)``: m, m, rad).
+
+    The climbed pose maximizes a weighted sum of per-sample scores (the scorer's samples and
+    weights, :meth:`~hecmap.localize.Scorer.prepare`; a coarse-to-fine scorer's own score is its
+    wide first stage). Its error is the *sandwich* covariance of such an estimate,
+    ``H^-1 J H^-1``: ``H`` the curvature of the sum at the maximum and ``J`` the sum of the
+    outer products of the samples' weighted gradients there (how much each sample pulls, and
+    which way). Unlike the inverse curvature alone (a Laplace approximation) it does not need
+    the score to be a log-likelihood (the grid's is a correlation) nor the model to be right
+    (nodes widened by the scorer's spread), and its scale follows the samples' own
+    disagreement. Along a corridor the score hardly changes and the samples pull across it:
+    the covariance is long along the corridor and short across. Both come from central
+    differences of ``step`` match errors: 19 poses ``pose ⊕ e``, one batched evaluation.
+
+    It still takes the samples as independent, and a window's returns are not (they see the
+    same walls), so it can claim more than matches are worth: it is floored in every direction
+    at the calibrator's match error (its eigenvalues, in units of ``floor``, at least 1; the
+    calibrated error of a match where the scan constrains it). A direction of no or negative
+    curvature (a saddle: the climb's maximum is not one at this scale) is not constrained:
+    :data:`DISTINCT_CAP`."""
+    d = np.asarray(floor, dtype=np.float64).reshape(3)
+    h = float(step)
+    scan = scorer.prepare(points)
+    poses = se2.compose(np.asarray(pose, dtype=np.float64), _STEPS * (h * d))
+    world = se2.robot_to_world(scan.samples, poses).reshape(-1, 2)
+    values = np.asarray(scorer.field(world), dtype=np.float64).reshape(_STEPS.shape[0], -1)
+    f = values @ scan.weights
+    curv = np.empty((3, 3))
+    curv[[0, 1, 2], [0, 1, 2]] = (f[1:7:2] - 2.0 * f[0] + f[2:7:2]) / h**2
+    corners = f[7:].reshape(3, 4)  # (+,+), (+,-), (-,+), (-,-) of each pair
+    cross = (corners[:, 0] - corners[:, 1] - corners[:, 2] + corners[:, 3]) / (4.0 * h**2)
+    for (i, j), c in zip(_PAIRS, cross, strict=True):
+        curv[i, j] = curv[j, i] = c
+    grads = (values[1:7:2] - values[2:7:2]).T * (scan.weights / (2.0 * h))[:, None]  # (S, 3)
+    lam, vec = np.linalg.eigh(-curv)  # H in floor units: positive where the score peaks
+    ok = np.isfinite(lam) & (lam > 0.0)
+    inv = np.where(ok, 1.0 / np.where(ok, lam, 1.0), 0.0)
+    pull = vec.T @ (grads.T @ grads) @ vec  # J in H's eigenbasis
+    laplace = inv * float(np.sum(scan.weights**2))  # (n_eff H)^-1, n_eff = 1 / sum(w^2)
+    cov = inv[:, None] * pull * inv[None, :] + np.diag(np.where(ok, laplace, DISTINCT_CAP))
+    cov = vec @ cov @ vec.T
+    lam2, vec2 = np.linalg.eigh(0.5 * (cov + cov.T))
+    lam2 = np.clip(np.nan_to_num(lam2, nan=DISTINCT_CAP), 1.0, DISTINCT_CAP)
+    out = (vec2 * lam2) @ vec2.T * np.outer(d, d)
+    return np.asarray(0.5 * (out + out.T), dtype=np.float64)
 
 
 def window_bounds(log: SonarLog, window: int) -> IntArray:
@@ -511,6 +604,19 @@ class Tracker:
         The Kalman update (module docstring, step 4b): the match weighed against the prediction
         by their covariances, the gate the update's validation gate. Default True; False: the
         match taken outright (the tracker before it).
+    distinct : bool
+        Each match's covariance says what its window's scan constrains
+        (:func:`match_covariance`: long along a corridor, short across it; never below the
+        calibrator's match error) instead of the fixed match error. Default False: on the
+        real logs it lets more look-alike matches through the gate than it stops
+        (``benchmarks/bench_track.py``, README "Follow a robot").
+    probation : bool
+        A match whose Kalman update explains clearly less of the window (``gate_margin``) than
+        the match itself fell between two modes (the prediction and a look-alike, or a
+        correction its covariance does not allow for; one Gaussian cannot blend them): the
+        window keeps its prediction and the match is put on probation like a refused
+        re-localization (the next window climbs from it too and takes it only if it explains
+        that window at least as well, and at least ``trust``). Default False.
     recarve : bool
         On a carved map with an explored space (:func:`hecmap.explored.explored_space`), after
         the climb on the own-fan carving, carve the window again against that space plus its
@@ -547,6 +653,8 @@ class Tracker:
         carve: bool | None = None,
         recarve: bool = False,
         fuse: bool = True,
+        distinct: bool = False,
+        probation: bool = False,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -605,6 +713,8 @@ class Tracker:
         self.gate, self.gate_margin = gate, float(gate_margin)
         self._gate_m2 = math.nan if gate is None else float(chi2.ppf(gate, 3))
         self.fuse = bool(fuse)
+        self.distinct = bool(distinct)
+        self.probation = bool(probation)
         mxy, mth = model.match
         #: A match's covariance in the robot frame (the calibrator's error of one matched pose).
         self._match_cov = np.diag([mxy**2, mxy**2, mth**2])
@@ -612,6 +722,7 @@ class Tracker:
         #: ``fuse`` only); the start is known as well as a match.
         self.covariance = self._match_cov.copy()
         self._cov_pred = self.covariance.copy()
+        self._r_cov = self._match_cov.copy()  # this window's match covariance (prediction frame)
         if not 0.0 <= trust <= 1.0:
             raise ValueError(f"trust must be in [0, 1], got {trust}")
         if relocalize is not None and (isinstance(relocalize, bool) or relocalize < 1):
@@ -746,6 +857,7 @@ class Tracker:
                     local, r = again_local, again
                     known = self._known_share(local, predicted)
                     silent = self._silent(known)
+            self._r_cov = self._measured_cov(local, r.pose, predicted)
             if r.confidence < self.min_confidence:
                 reason = f"confidence {r.confidence:.2f} below {self.min_confidence:g}"
                 confidence = self._confidence(local, predicted)
@@ -755,9 +867,21 @@ class Tracker:
                     confidence = at_prediction
                 else:
                     pose, score, matched, confidence = r.pose, r.score, True, r.confidence
+        probation: FloatArray | None = None
         cov = self._cov_pred
         if matched and self.fuse:  # the match and the prediction weighed by their covariances
-            pose, cov, _ = fuse(predicted, self._cov_pred, pose, self._match_cov)
+            pose_match = np.asarray(pose, dtype=np.float64).copy()
+            pose, cov, _ = fuse(predicted, self._cov_pred, pose, self._r_cov)
+            if self.probation:
+                c_fused = self._confidence(local, pose)
+                if c_fused < confidence - self.gate_margin:  # between two modes: see the option
+                    probation = pose_match
+                    reason = (
+                        f"between modes: the update explains {c_fused:.2f} of the window, the "
+                        f"match {confidence:.2f}; the match on probation"
+                    )
+                    pose, cov, matched = predicted, self._cov_pred, False
+                    confidence = self._confidence(local, predicted)
         relocalized = False
         challenger, self._challenger = self._challenger, None
         if challenger is not None and n >= self.min_points:
@@ -766,7 +890,10 @@ class Tracker:
             rc = localize(self.scorer, local, se2.compose(challenger, step), climb=self.climb)
             if rc.confidence >= max(self.trust, confidence):
                 pose, score, matched, confidence = rc.pose, rc.score, True, rc.confidence
-                reason, relocalized, cov = "", True, self._match_cov.copy()
+                reason, relocalized = "", True
+                cov = self._measured_cov(local, rc.pose)
+        if probation is not None and self._challenger is None:
+            self._challenger = probation
         weak = not matched or confidence < self.trust
         disagrees = reason.startswith("implausible") and not silent
         if (
@@ -782,7 +909,9 @@ class Tracker:
             if g is not None and self.fuse and self._anchored and disagrees:
                 # the gate just refused this window's match where the map covers it: the
                 # search's winner is a measurement like it, gated and weighed
-                fused = fuse(predicted, self._cov_pred, g.pose, self._match_cov)
+                fused = fuse(
+                    predicted, self._cov_pred, g.pose, self._measured_cov(local, g.pose, predicted)
+                )
                 if fused[2] > self._gate_m2:  # refused; the next window may confirm it
                     self._challenger, g = g.pose.copy(), None
             if g is not None:
@@ -791,7 +920,10 @@ class Tracker:
                 # gated above: weighed like a match; else the prediction is doubted (no trusted
                 # match, and the winner explains clearly more; before any trusted match the
                 # start itself may be wrong): taken outright
-                pose, cov = (g.pose, self._match_cov.copy()) if fused is None else fused[:2]
+                if fused is None:
+                    pose, cov = g.pose, self._measured_cov(local, g.pose)
+                else:
+                    pose, cov = fused[:2]
             else:  # back off: each failed search waits twice as long for the next
                 self._next_search = self._untrusted + 1 + 2 * self._backoff
                 self._backoff *= 2
@@ -870,6 +1002,22 @@ class Tracker:
         noise = self._gate_model.prediction_covariance(raw, ends=0)
         return propagate(self.covariance, step, noise)
 
+    def _measured_cov(
+        self, local: FloatArray, pose: FloatArray, predicted: FloatArray | None = None
+    ) -> FloatArray:
+        """The covariance of a match at ``pose`` (:func:`match_covariance` of the window's
+        ``local`` points with ``distinct``, else the fixed match error), in the robot frame of
+        ``predicted`` (default: of ``pose`` itself)."""
+        if not self.distinct:
+            return self._match_cov.copy()
+        floor = np.sqrt(np.diag(self._match_cov))
+        cov = match_covariance(self.scorer, local, pose, floor)
+        if predicted is None:
+            return cov
+        turn = np.eye(3)  # the match's frame seen from the prediction's: turned by the innovation
+        turn[:2, :2] = se2.rotation(float(se2.angle_diff(pose[2], predicted[2])))
+        return np.asarray(turn @ cov @ turn.T, dtype=np.float64)
+
     def _known_share(self, local: FloatArray, pose: FloatArray) -> float:
         """The share of the window's returns at ``pose`` in the map's known space (NaN when
         not judged)."""
@@ -894,7 +1042,7 @@ class Tracker:
         if self.gate is None:
             return "", math.nan
         if self.fuse:
-            d, m2 = _innovation(predicted, r.pose, self._cov_pred + self._match_cov)
+            d, m2 = _innovation(predicted, r.pose, self._cov_pred + self._r_cov)
         else:
             cov = self._prediction_cov(ref_at)
             a = self._anchor_pose
