@@ -895,7 +895,7 @@ class Tracker:
         if probation is not None and self._challenger is None:
             self._challenger = probation
         weak = not matched or confidence < self.trust
-        disagrees = reason.startswith("implausible") and not silent
+        disagrees = reason.startswith(("implausible", "between modes")) and not silent
         if (
             weak
             and not relocalized

@@ -109,3 +109,40 @@ def test_a_corridor_run_is_tracked_without_sliding_along_it() -> None:
     weighed = ate(track(model, run, start=run.pose[0], distinct=True), run.pose)[0]
     assert weighed < 0.2, f"ATE {weighed:.3f} m with the match covariance"
     assert weighed < fixed, f"{weighed:.3f} m, no better than the fixed match error's {fixed:.3f}"
+
+
+@pytest.mark.parametrize("shift", [(0.6, 0.0), (0.5, 0.3)])
+def test_an_update_between_two_modes_keeps_the_prediction_on_probation(shift) -> None:
+    """Without the gate (and without re-localization), one window of a room run replaced by
+    the room seen from a path shifted by ``shift`` m is a match the Kalman update blends with
+    the prediction, to a pose 0.3 m off that explains less than either. With ``probation`` the
+    window keeps its prediction, flagged, and the next window (a real one) does not leave the
+    truth for the look-alike."""
+    import dataclasses
+
+    from benchmarks.bench_track import ate, drifted, with_poses
+    from hecmap import load_log, load_plan
+    from hecmap.simulate import simulate_log
+    from hecmap.tracking import track, window_bounds
+
+    model = HECKohonen(random_state=0).fit(load_log("room").points())
+    plan = load_plan("room")
+    truth_log = simulate_log(plan, seed=3)
+    alias = simulate_log(plan, np.asarray(plan.path) + np.asarray(shift), seed=3)
+    truth = truth_log.pose
+    run = with_poses(truth_log, drifted(truth, seed=3))
+    k, b = 8, window_bounds(run, 12)
+    inside = (np.arange(len(run)) >= b[k]) & (np.arange(len(run)) < b[k + 1])
+    phantom = dataclasses.replace(run, range=np.where(inside, alias.range, run.range))
+    off = {}
+    for probation in (False, True):
+        r = track(model, phantom, start=truth[0], window=12, gate=None, relocalize=None,
+                  probation=probation)  # fmt: skip
+        w = r.windows[k]
+        off[probation] = float(np.hypot(*(w.pose[:2] - truth[w.ref, :2])))
+    assert not w.matched and w.reason.startswith("between modes"), w.reason
+    assert np.allclose(w.pose, w.predicted)
+    nxt = r.windows[k + 1]  # climbed from the look-alike too, it lands on the truth again
+    assert nxt.matched and float(np.hypot(*(nxt.pose[:2] - truth[nxt.ref, :2]))) < 0.1
+    assert off[True] < 0.1 < 0.2 < off[False], off
+    assert ate(r, truth)[0] < 0.15  # the issue's target
