@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -89,3 +90,25 @@ def write(path: Path, text: str) -> Path:
     """Write ``text`` as UTF-8 to ``path``; returns the path."""
     path.write_text(text, encoding="utf-8")
     return path
+
+
+def look_alike_run(shift: npt.ArrayLike, window: int = 12, k: int = 8) -> tuple[SonarLog, Any]:
+    """A simulated room run (seed 3, drifting odometry) whose window ``k`` (of ``window`` ring
+    readings) holds the ranges of the same path shifted by ``shift`` m: the room seen from
+    elsewhere, a match the map explains fully though the robot is not there. Returns the run
+    and its true poses."""
+    import dataclasses
+
+    from benchmarks.bench_track import drifted, with_poses
+    from hecmap import load_plan
+    from hecmap.simulate import simulate_log
+    from hecmap.tracking import window_bounds
+
+    plan = load_plan("room")
+    truth_log = simulate_log(plan, seed=3)
+    alias = simulate_log(plan, np.asarray(plan.path) + np.asarray(shift), seed=3)
+    assert len(alias) == len(truth_log)
+    run = with_poses(truth_log, drifted(truth_log.pose, seed=3))
+    b = window_bounds(run, window)
+    inside = (np.arange(len(run)) >= b[k]) & (np.arange(len(run)) < b[k + 1])
+    return dataclasses.replace(run, range=np.where(inside, alias.range, run.range)), truth_log.pose

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from fakes import look_alike_run
 from shapely.geometry import Point
 
 from benchmarks.bench_track import HEADING_PER_M, SCALE, ate, drifted, pose_rmse, with_poses
@@ -411,17 +412,8 @@ def test_a_look_alike_window_is_gated_not_taken(room_model, shift) -> None:
     """One window's readings are those of the same path shifted by ``shift`` m: the room as seen
     from elsewhere, a match the map explains fully (a wrong but high-scoring match). The
     odometry says the robot cannot be there: the window keeps its prediction, flagged."""
-    from hecmap.tracking import window_bounds
-
-    plan = load_plan("room")
-    truth_log = simulate_log(plan, seed=3)
-    alias = simulate_log(plan, np.asarray(plan.path) + np.asarray(shift), seed=3)
-    assert len(alias) == len(truth_log)
-    truth = truth_log.pose
-    run = with_poses(truth_log, drifted(truth, seed=3))
-    k, b = 8, window_bounds(run, 12)
-    inside = (np.arange(len(run)) >= b[k]) & (np.arange(len(run)) < b[k + 1])
-    phantom = dataclasses.replace(run, range=np.where(inside, alias.range, run.range))
+    phantom, truth = look_alike_run(shift)
+    k = 8
     errors = {}
     for fuse in (True, False):
         r = track(room_model, phantom, start=truth[0], window=12, fuse=fuse)

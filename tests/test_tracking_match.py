@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from fakes import look_alike_run
 
 from hecmap import se2
 from hecmap.localize import PointMap, make_scorer
@@ -118,22 +119,13 @@ def test_an_update_between_two_modes_keeps_the_prediction_on_probation(shift) ->
     the prediction, to a pose 0.3 m off that explains less than either. With ``probation`` the
     window keeps its prediction, flagged, and the next window (a real one) does not leave the
     truth for the look-alike."""
-    import dataclasses
-
-    from benchmarks.bench_track import ate, drifted, with_poses
-    from hecmap import load_log, load_plan
-    from hecmap.simulate import simulate_log
-    from hecmap.tracking import track, window_bounds
+    from benchmarks.bench_track import ate
+    from hecmap import load_log
+    from hecmap.tracking import track
 
     model = HECKohonen(random_state=0).fit(load_log("room").points())
-    plan = load_plan("room")
-    truth_log = simulate_log(plan, seed=3)
-    alias = simulate_log(plan, np.asarray(plan.path) + np.asarray(shift), seed=3)
-    truth = truth_log.pose
-    run = with_poses(truth_log, drifted(truth, seed=3))
-    k, b = 8, window_bounds(run, 12)
-    inside = (np.arange(len(run)) >= b[k]) & (np.arange(len(run)) < b[k + 1])
-    phantom = dataclasses.replace(run, range=np.where(inside, alias.range, run.range))
+    phantom, truth = look_alike_run(shift)
+    k = 8
     off = {}
     for probation in (False, True):
         r = track(model, phantom, start=truth[0], window=12, gate=None, relocalize=None,
