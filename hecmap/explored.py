@@ -39,6 +39,7 @@ import numpy.typing as npt
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
+from hecmap import se2
 from hecmap.confidence import CORE_P, EXTENT_P
 
 if TYPE_CHECKING:  # hecmap.nodes imports scipy: the upload parser's child imports this module
@@ -98,8 +99,7 @@ def sectors(
     b = np.asarray(bearing, dtype=np.float64).reshape(-1)
     off = np.asarray(offset, dtype=np.float64).reshape(-1, 2)
     half = 0.5 * np.broadcast_to(np.asarray(width, dtype=np.float64), r.shape)
-    c, s = np.cos(pz[:, 2]), np.sin(pz[:, 2])
-    apex = pz[:, :2] + np.stack([c * off[:, 0] - s * off[:, 1], s * off[:, 0] + c * off[:, 1]], 1)
+    apex = se2.apply(pz, off)  # the transducers in the world
     frac = np.linspace(-1.0, 1.0, int(arc_points))
     ang = (pz[:, 2] + b)[:, None] + half[:, None] * frac[None, :]  # (N, k)
     arc = apex[:, None, :] + r[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
@@ -209,8 +209,7 @@ def _ray_fans(
     it stays simple).
     The union is the same, from about a hundredth as many polygons.
     """
-    apex_x = pose[:, 0] + np.cos(pose[:, 2]) * offset[:, 0] - np.sin(pose[:, 2]) * offset[:, 1]
-    apex_y = pose[:, 1] + np.sin(pose[:, 2]) * offset[:, 0] + np.cos(pose[:, 2]) * offset[:, 1]
+    apex_x, apex_y = se2.apply(pose, offset).T
     heading = pose[:, 2] + bearing
     order = np.lexsort((heading, apex_y, apex_x))
     ax, ay, h, w = apex_x[order], apex_y[order], heading[order], width[order]
