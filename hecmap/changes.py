@@ -246,10 +246,10 @@ class ChangeDetector:
         self._cells = _Cells(cell)
         # every unexplained point (outside every node's explained_p contour), and which of
         # them are novel: novel points decide where a change is, unexplained ones are learned
-        self._novel_pts: list[FloatArray] = []
-        self._novel_keys: list[IntArray] = []
-        self._novel_win: list[IntArray] = []
-        self._novel_flag: list[BoolArray] = []
+        self._kept_pts: list[FloatArray] = []
+        self._kept_keys: list[IntArray] = []
+        self._kept_win: list[IntArray] = []
+        self._kept_novel: list[BoolArray] = []
         self._handed = np.zeros(0, dtype=bool)
         self._settled: tuple[Change, ...] = ()
         self._cache: tuple[Change, ...] | None = None
@@ -360,10 +360,10 @@ class ChangeDetector:
             unexplained = unexplained | flags
             new = unexplained & self._cells.add(keys, flags, unexplained)
             if new.any():
-                self._novel_pts.append(world[new])
-                self._novel_keys.append(keys[new])
-                self._novel_win.append(np.full(int(new.sum()), window, dtype=np.int64))
-                self._novel_flag.append(flags[new])
+                self._kept_pts.append(world[new])
+                self._kept_keys.append(keys[new])
+                self._kept_win.append(np.full(int(new.sum()), window, dtype=np.int64))
+                self._kept_novel.append(flags[new])
         self._cache = None
         return flags
 
@@ -421,24 +421,26 @@ class ChangeDetector:
 
     def _unexplained(self) -> tuple[FloatArray, IntArray, IntArray, BoolArray]:
         """The kept points, their cells, their windows and which of them are novel."""
-        if not self._novel_pts:
+        if not self._kept_pts:
             z = np.zeros(0, dtype=np.int64)
             return np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64), z, z.astype(bool)
         return (
-            np.concatenate(self._novel_pts),
-            np.concatenate(self._novel_keys),
-            np.concatenate(self._novel_win),
-            np.concatenate(self._novel_flag),
+            np.concatenate(self._kept_pts),
+            np.concatenate(self._kept_keys),
+            np.concatenate(self._kept_win),
+            np.concatenate(self._kept_novel),
         )
 
     def _novel(self) -> tuple[FloatArray, IntArray, IntArray]:
         pts, keys, win, novel = self._unexplained()
         return pts[novel], keys[novel], win[novel]
 
-    def _cluster_members(self) -> list[npt.NDArray[np.intp]]:
+    def _cluster_members(
+        self, novel: tuple[FloatArray, IntArray, IntArray] | None = None
+    ) -> list[npt.NDArray[np.intp]]:
         """Per qualifying added cluster, the indices of its novel points (in arrival order,
-        among :meth:`_novel`'s)."""
-        pts, keys, win = self._novel()
+        among :meth:`_novel`'s, which ``novel`` is when the caller has them already)."""
+        pts, keys, win = self._novel() if novel is None else novel
         if pts.shape[0] == 0:
             return []
         labels, count = self._added_labels()
@@ -454,9 +456,10 @@ class ChangeDetector:
         return out
 
     def _added(self) -> tuple[Change, ...]:
-        all_pts, _, all_win = self._novel()
+        novel = self._novel()
+        all_pts, _, all_win = novel
         out = []
-        for sel in self._cluster_members():
+        for sel in self._cluster_members(novel):
             pts, win = all_pts[sel], all_win[sel]
             lo, hi = pts.min(axis=0), pts.max(axis=0)
             windows = tuple(int(w) for w in np.unique(win))
@@ -528,11 +531,12 @@ class ChangeDetector:
         ``before``: only clusters no window from ``before`` on added novelty to (the robot has
         moved on: the change is seen whole); None: every cluster.
         """
-        members = self._cluster_members()
-        _, nkeys, nwin = self._novel()
+        pts, keys, win, is_novel = self._unexplained()
+        novel = (pts[is_novel], keys[is_novel], win[is_novel])
+        members = self._cluster_members(novel)
+        _, nkeys, nwin = novel
         if before is not None:
             members = [sel for sel in members if nwin[sel].max() < before]
-        pts, keys, win, _ = self._unexplained()
         if self._handed.size < pts.shape[0]:
             pad = pts.shape[0] - self._handed.size
             self._handed = np.concatenate((self._handed, np.zeros(pad, dtype=bool)))
