@@ -565,7 +565,7 @@ def _run_localize(args: argparse.Namespace) -> int:
 
     from hecmap.arcs import fitted_on_carved
     from hecmap.explored import explored_space
-    from hecmap.io import load_scan
+    from hecmap.io import load_log, log_as_scan
     from hecmap.io.mapfile import load_map
     from hecmap.localize import global_localize, localize
 
@@ -577,7 +577,8 @@ def _run_localize(args: argparse.Namespace) -> int:
     # it) is matched by a carved scan (README, Q4: "Arc carving").
     model = load_map(args.map)
     carved = fitted_on_carved(model)
-    scan = load_scan(args.scan, **_topics(args), carve=carved)
+    readings = load_log(args.scan, **_topics(args))  # read once: the scan and its readings
+    scan = log_as_scan(readings, args.scan, carve=carved)
     if args.global_:
         maps = {}
         for i, path in enumerate([args.map, *args.also]):
@@ -599,10 +600,9 @@ def _run_localize(args: argparse.Namespace) -> int:
             )
         if carved and explored_space(model) is not None and math.isfinite(scan.pose[0]):
             from hecmap.arcs import localize_window
-            from hecmap.io import load_log
 
             # the scan's readings, carved again against the map's explored space (two climbs)
-            result = localize_window(model, load_log(args.scan, **_topics(args)), guess)
+            result = localize_window(model, readings, guess)
         else:
             result = localize(model, scan, guess)
         out = result.to_dict()
