@@ -398,7 +398,6 @@ class NodeInspector:
 
     def _draw_selected(self) -> None:
         from hecmap.compactness import ks_compactness
-        from hecmap.contours import ellipse_rings
 
         s, k = self.session, self.selected
         levels, drawn = self.training.shown_levels()
@@ -440,7 +439,7 @@ class NodeInspector:
         )
         self._drawn_at = time.perf_counter()
         show_text(self.text, self.info.markdown())
-        ring = ellipse_rings(nodes.subset([k]), s.confidence, style.ELLIPSE_VERTICES)
+        ring = self._contours(nodes.subset([k]))
         if level == drawn and self._sync_highlights() and k in self._hl_built:
             s.canvas.show_still(_highlight_name(k), HIGHLIGHT_LAYERS)
             self._via_highlight = True

@@ -171,12 +171,11 @@ class Replay:
         c = self.session.canvas
         if epoch in self._stills:
             c.show_still(_still_name(epoch), EPOCH_LAYERS + LIVE_ONLY)
-        else:
+        else:  # drawn over the live layers, which a still shown before gives back first
+            c.show_still(None)
             c.hold(LIVE_ONLY, True)
             self._draw(snap.nodes, snap.born)
             self._overdrawn = True
-            c.show_still(None)
-            c.hold(LIVE_ONLY, True)
         show_text(
             self.text,
             f"Showing epoch **{epoch}** of {last} · {snap.nodes.n_nodes} nodes · "
