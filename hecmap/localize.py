@@ -384,28 +384,32 @@ class HECScorer(_FieldScorer):
             rows, cols = np.divmod(np.arange(n * k), k)
         else:
             rows, cols = self._near_pairs(world, slack, floor - margin)
+        order = np.argsort(rows, kind="stable")  # each sample's pairs in one run, in order
+        rows, cols = rows[order], cols[order]
         dx = world[rows, 0] - self.means[cols, 0]
         dy = world[rows, 1] - self.means[cols, 1]
         r = np.sqrt(_frame_q(dx, dy, *self._frames[cols].T))
         upper = self._logc[cols] - 0.5 * np.maximum(r - s_w[cols], 0.0) ** 2
         lower = self._logc[cols] - 0.5 * (r + s_w[cols]) ** 2
+        counts = np.bincount(rows, minlength=n)
         bar = np.full(n, floor)
-        np.maximum.at(bar, rows, lower)
+        if rows.size:  # each sample's best worst case, at least the floor
+            seen = counts > 0
+            runs = (np.cumsum(counts) - counts)[seen]
+            bar[seen] = np.maximum(floor, np.maximum.reduceat(lower, runs))
         keep = upper >= bar[rows] - margin
         rows, cols = rows[keep], cols[keep]
-        # Each sample's kept nodes in a row, padded with the dummy node ``k``.
-        order = np.lexsort((cols, rows))
-        rows, cols = rows[order], cols[order]
-        counts = np.bincount(rows, minlength=n)
-        width = max(1, int(counts.max()) if n else 1)
-        slot = np.arange(rows.size) - np.repeat(np.cumsum(counts) - counts, counts)
-        idx = np.full((n, width), k, dtype=np.intp)
-        idx[rows, slot] = cols
-        means = np.vstack((self.means, np.zeros(2)))[idx]
-        frames = np.vstack((self._frames, [1.0, 0.0, 0.0, 0.0]))[idx]
-        logc = np.append(self._logc, -1e300)[idx]  # the dummy node: never the best
+        # A sample no node can reach scores the floor: it gets the dummy node ``k``.
+        lone = np.flatnonzero(np.bincount(rows, minlength=n) == 0)
+        if lone.size:
+            at = np.searchsorted(rows, lone)
+            rows, cols = np.insert(rows, at, lone), np.insert(cols, at, k)
+        starts = np.r_[0, np.flatnonzero(rows[1:] != rows[:-1]) + 1] if n else np.zeros(0, int)
+        means = np.vstack((self.means, np.zeros(2)))[cols]
+        frames = np.vstack((self._frames, [1.0, 0.0, 0.0, 0.0]))[cols]
+        logc = np.append(self._logc, -1e300)[cols]  # the dummy node: never the best
         reach = float(np.hypot(scan.samples[:, 0], scan.samples[:, 1]).max())
-        return _Focus(self, scan, pose.copy(), slack, reach, means, frames, logc)
+        return _Focus(self, scan, pose.copy(), slack, reach, rows, starts, means, frames, logc)
 
     def _near_pairs(
         self, world: FloatArray, slack: float, bar: float
@@ -433,7 +437,11 @@ class HECScorer(_FieldScorer):
 
 
 class _Focus:
-    """Per-sample node subsets of an :class:`HECScorer`, valid near one pose (see ``focus``)."""
+    """Per-sample node subsets of an :class:`HECScorer`, valid near one pose (see ``focus``).
+
+    The kept (sample, node) pairs lie flat, each sample's in one run (``starts``): a pose's
+    fields cost one term per pair and a reduction per run, not the widest sample's count for
+    every sample."""
 
     def __init__(
         self,
@@ -442,21 +450,21 @@ class _Focus:
         pose: FloatArray,
         slack: float,
         reach: float,
+        rows: npt.NDArray[np.intp],
+        starts: npt.NDArray[np.intp],
         means: FloatArray,
         frames: FloatArray,
         logc: FloatArray,
     ) -> None:
         self.scorer, self.scan, self.pose, self.slack, self.reach = scorer, scan, pose, slack, reach
-        # Node axis first, (k, S): reductions over nodes then run along contiguous rows.
-        self._mx, self._my = means[..., 0].T.copy(), means[..., 1].T.copy()
-        ux, uy, inv1, inv2 = (frames[..., i].T for i in range(4))
+        self._rows, self._starts = rows, starts
+        self._px, self._py = scan.samples[rows, 0].copy(), scan.samples[rows, 1].copy()
+        self._mx, self._my = means[:, 0].copy(), means[:, 1].copy()
+        ux, uy, inv1, inv2 = (frames[:, i] for i in range(4))
         # The whitened offsets are linear in (dx, dy); the 1/2 of the exponent is folded in.
         h = math.sqrt(0.5)
-        self._coef = tuple(
-            np.ascontiguousarray(v)
-            for v in (h * ux * inv1, h * uy * inv1, -h * uy * inv2, h * ux * inv2)
-        )
-        self._logc = logc.T.copy()
+        self._coef = (h * ux * inv1, h * uy * inv1, -h * uy * inv2, h * ux * inv2)
+        self._logc = logc
 
     def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
         """Whether every move of ``pose`` by the steps keeps each sample within the slack."""
@@ -471,10 +479,14 @@ class _Focus:
     def values(self, poses: FloatArray) -> FloatArray:
         """Per-sample fields ``(P, S)`` of poses near the focus pose (``score`` sums them)."""
         s = self.scorer
-        world = robot_to_world(self.scan.samples, np.atleast_2d(poses))
-        dx = world[:, None, :, 0] - self._mx  # (P, k, S)
-        dy = world[:, None, :, 1] - self._my
-        # In place, three (P, k, S) buffers: this is the climb's innermost loop.
+        poses = np.atleast_2d(poses)
+        c, sn = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+        px, py = self._px, self._py
+        dx = c * px - sn * py
+        dx += poses[:, 0, None] - self._mx  # (P, pairs)
+        dy = sn * px + c * py
+        dy += poses[:, 1, None] - self._my
+        # In place, three (P, pairs) buffers: this is the climb's innermost loop.
         a1, b1, a2, b2 = self._coef
         z1 = np.multiply(a1, dx)
         tmp = np.multiply(b1, dy)
@@ -488,9 +500,10 @@ class _Focus:
         ll = np.subtract(self._logc, z1, out=z1)
         if s.soft:
             np.exp(ll, out=ll)
-            values = np.log(s._w_in * ll.sum(axis=1) + s._w_out)
+            values = np.log(s._w_in * np.add.reduceat(ll, self._starts, axis=1) + s._w_out)
         else:
-            values = np.logaddexp(s._log_in + ll.max(axis=1), s._log_out)
+            best = np.maximum.reduceat(ll, self._starts, axis=1)
+            values = np.logaddexp(s._log_in + best, s._log_out)
         return np.asarray(values, dtype=np.float64)
 
 

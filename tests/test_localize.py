@@ -167,6 +167,23 @@ def test_focus_cache_equals_full_score(room, scan) -> None:
         )
 
 
+def test_focus_scores_samples_no_node_reaches_at_the_floor(room, scan) -> None:
+    """Samples 50 m away reach no node: the focus pairs them with nothing but still scores
+    them, at the outlier floor, exactly as the full score does (both score modes)."""
+    far = np.vstack((as_scan_points(scan), [[50.0, 50.0], [-60.0, 40.0]]))
+    poses = TRUE + np.array([[0.0, 0.0, 0.0], [0.05, -0.05, 0.01]])
+    for soft in (False, True):
+        scorer = HECScorer(room.map, soft=soft)
+        prepared = scorer.prepare(far)
+        focus = scorer.focus(prepared, TRUE, slack=0.5)
+        values = focus.values(poses)
+        np.testing.assert_allclose(values[:, -2:], scorer._log_out, rtol=1e-9)
+        tol = 1e-4 if soft else 1e-10
+        np.testing.assert_allclose(
+            focus.score(poses), scorer.score(prepared, poses), rtol=tol, atol=tol
+        )
+
+
 def test_no_overlap_gives_low_confidence(room, scan) -> None:
     good = localize(room.map, scan, TRUE)
     assert good.confidence > 0.8
