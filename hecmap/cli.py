@@ -1289,6 +1289,11 @@ def _add_track(sub: argparse._SubParsersAction) -> None:
         "--learn", action="store_true", help="map while tracking: where the map is silent, "
         "the returns it does not explain are matched by the next windows too",
     )  # fmt: skip
+    p.add_argument(
+        "--recarve", action="store_true", help="on a map of carved returns, carve each window "
+        "again against the map's explored space at the pose found and climb again (slower; "
+        "keeps a run whose windows' own fans carve them badly: README, Follow a robot)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the run as one JSON object")
     _add_topic_args(p)
     p.set_defaults(run=_run_track)
@@ -1314,7 +1319,8 @@ def _run_track(args: argparse.Namespace) -> int:
     )
     model = load_map(args.map)  # a map of carved returns says so: the tracker carves (arcs)
     log = load_log(args.log, **_topics(args))
-    run = track(model, log, start=start, window=args.window, update=args.update, learn=args.learn)
+    options = {"update": args.update, "learn": args.learn, "recarve": args.recarve}
+    run = track(model, log, start=start, window=args.window, **options)
     if args.tum is not None:
         write_tum(args.tum, run.times, run.poses, comment=f"hecmap track {args.map} {args.log}")
     if args.update and run.model is not None:
@@ -1323,7 +1329,7 @@ def _run_track(args: argparse.Namespace) -> int:
 
     returns = "carved" if fitted_on_carved(model) else "axis"  # how the windows were placed
     if args.json:
-        _print_json({**run.to_dict(), "returns": returns})
+        _print_json({**run.to_dict(), "returns": returns, "options": options})
         return 0
     n = len(run.windows)
     matched = int(run.matched.sum())

@@ -87,6 +87,31 @@ def test_track_learn_maps_only_where_the_map_is_silent(room_files, capsys) -> No
     assert run["learned"] > 100 and all(w["known"] < 0.7 for w in run["windows"][:1])
 
 
+def test_track_recarve_climbs_twice_on_a_carved_map(room_files, tmp_path, capsys) -> None:
+    """``--recarve`` reaches the tracker (the JSON records it) and, on the map `hecmap train`
+    makes (carved returns, explored space), follows the run as closely as one climb does."""
+    _, log_path, truth = room_files
+    carved = tmp_path / "room-carved.map"
+    code, out, err = _run(["train", "room", "--out", str(carved)], capsys)
+    assert code == 0, err
+    start = ",".join(f"{v:.6f}" for v in truth[0])
+    errors = {}
+    for extra in ([], ["--recarve"]):
+        code, out, err = _run(
+            ["track", str(carved), str(log_path), "--start", start, "--json", *extra], capsys
+        )
+        assert code == 0, err
+        run = json.loads(out)
+        assert run["returns"] == "carved" and run["options"]["recarve"] == bool(extra)
+        poses = np.array([w["pose"] for w in run["windows"]])
+        refs = np.array([w["ref"] for w in run["windows"]])
+        errors[bool(extra)] = float(
+            np.sqrt(np.mean(np.sum((poses[:, :2] - truth[refs, :2]) ** 2, 1)))
+        )
+        assert run["matched_share"] > 0.9
+    assert errors[True] < 0.15 and errors[True] <= errors[False] + 0.05, errors
+
+
 def test_update_leaves_a_map_that_loads_and_plans(tmp_path, capsys) -> None:
     world = changed_world()
     added = world.added[0]
