@@ -93,6 +93,8 @@ SAMPLES = 13
 TOLERANCE = 0.02
 #: Arc samples measured per batch (their shapely points take ~100 bytes each).
 CHUNK = 1 << 18
+#: An explored space's edge of at most this many vertices is measured without a tree.
+SMALL_EDGE = 300
 #: The attribute a model fitted on carved returns carries, set to ``"carved"``
 #: (:func:`record_returns` sets it, ``"axis"`` otherwise; a map file keeps it, and ``load_map``
 #: also sets it from the file's ``extra.returns`` note).
@@ -172,21 +174,29 @@ def arc_depths(
         raise ValueError("the seen space is empty: there is nothing to carve against")
     arcs = sectors(pose, rng, bearing, offset, width, int(samples))[:, 1:, :]
     flat = arcs.reshape(-1, 2)
-    # The edge as its segments in an STRtree: a nearest-segment query per sample is logarithmic
-    # in the edge's vertices (GEOS's distance to the whole edge is linear: 2.4x slower on fr079).
-    xy, part = shapely.get_coordinates(shapely.get_parts(seen.boundary), return_index=True)
-    same = part[1:] == part[:-1]
-    tree = shapely.STRtree(shapely.linestrings(np.stack([xy[:-1][same], xy[1:][same]], axis=1)))
+    edge = seen.boundary
+    tree = None
+    if shapely.get_num_coordinates(edge) > SMALL_EDGE:
+        # A long edge as its segments in an STRtree: a nearest-segment query per sample is
+        # logarithmic in the edge's vertices (GEOS's distance to the whole edge is linear: 2.4x
+        # slower on fr079's log); a short one (a tracking window's) is measured directly.
+        xy, part = shapely.get_coordinates(shapely.get_parts(edge), return_index=True)
+        same = part[1:] == part[:-1]
+        tree = shapely.STRtree(shapely.linestrings(np.stack([xy[:-1][same], xy[1:][same]], 1)))
+    else:
+        shapely.prepare(edge)
     shapely.prepare(seen)
     depth = np.empty(len(flat))
     for c0 in range(0, len(flat), CHUNK):  # shapely points are objects: a bounded batch at once
         batch = flat[c0 : c0 + CHUNK]
-        (which, _), dist = tree.query_nearest(
-            shapely.points(batch), return_distance=True, all_matches=False
-        )
+        points = shapely.points(batch)
+        if tree is None:
+            out = shapely.distance(edge, points)
+        else:
+            (which, _), dist = tree.query_nearest(points, return_distance=True, all_matches=False)
+            out = np.empty(len(batch))
+            out[which] = dist
         inside = shapely.contains_xy(seen, batch[:, 0], batch[:, 1])
-        out = np.empty(len(batch))
-        out[which] = dist
         depth[c0 : c0 + CHUNK] = np.where(inside, out, -out)
     return arcs, depth.reshape(arcs.shape[:2])
 
