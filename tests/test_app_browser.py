@@ -2,7 +2,9 @@
 
 One inspector runs in this process (on 127.0.0.1, a free port) and one page stays open for the
 module; the tests run in order and build on each other, like a user's session: connect, step,
-play/pause, train, plan, slide the confidence, localize, upload. Each saves a screenshot to
+play/pause, train, plan, slide the confidence, localize, upload; a test that needs an earlier
+one's state (a trained map, a path) makes it itself when run on its own (``given_trained``,
+``given_path``), so any ``-k`` subset runs. Each saves a screenshot to
 ``test-artifacts/``. The page is read through the DOM (the panel's text) and the in-process
 inspector (its scene handles and state).
 """
@@ -121,6 +123,33 @@ def planning(inspector: Any) -> Any:
 # --- the session ---------------------------------------------------------------------------------
 
 
+def given_trained(page: Any, inspector: Any) -> None:
+    """The trained room map the session has by now (test_full_speed_training_finishes); a
+    test run on its own (``-k``) trains it here (``page``, if any, then shows it)."""
+    if not training(inspector).finished:
+        run(inspector, inspector.features.training.run_to_end)
+    if page is not None:
+        wait_text(page, r"^Epoch 100/100 .* done", 60)
+
+
+def pick_start_and_goal(page: Any, inspector: Any) -> None:
+    """Pick the session's start (1.3, 1.3) and goal (5.2, 4.6) by clicks; waits for the path."""
+    page.get_by_role("button", name="Pick start & goal").click()
+    wait_text(page, re.escape("Click the start on the map"))
+    click_floor(page, inspector, (1.3, 1.3))
+    wait_text(page, re.escape("Click the goal on the map"))
+    click_floor(page, inspector, (5.2, 4.6))
+    wait_text(page, r"^Path \d+\.\d+ m · p ", 15)
+
+
+def given_path(page: Any, inspector: Any) -> None:
+    """The session's planned path (test_click_start_and_goal_gives_path), planned here when
+    the test runs on its own."""
+    given_trained(page, inspector)
+    if planning(inspector).plan is None:
+        pick_start_and_goal(page, inspector)
+
+
 def test_page_connects(page: Any, inspector: Any) -> None:
     assert re.match(r"Epoch 0/100 · rho 1\.00 · 0 nodes", status(page))
     wait_text(page, r"room · sonar · \d+ points")
@@ -237,6 +266,7 @@ def test_full_speed_training_finishes(page: Any, inspector: Any) -> None:
 def test_detail_control_draws_finer_levels(page: Any, inspector: Any) -> None:
     """After training, the Detail level slider draws level 2's ellipses and the status line
     gives K of the drawn level plus every level's count."""
+    given_trained(page, inspector)
     levels = run(inspector, lambda: [lv.n_nodes for lv in inspector.features.session.model.levels_])
     assert len(levels) == 3 and levels[0] < levels[1] < levels[2]
     before = drawn(inspector.canvas, "ellipses")
@@ -251,6 +281,7 @@ def test_detail_control_draws_finer_levels(page: Any, inspector: Any) -> None:
 
 
 def test_click_a_node_selects_it_and_highlights_its_points(page: Any, inspector: Any) -> None:
+    given_trained(page, inspector)
     s = inspector.features.session
     assert s.pick_mode is None
     k = run(inspector, lambda: int(np.argmax(s.nodes.counts)))
@@ -290,6 +321,7 @@ def test_click_a_node_selects_it_and_highlights_its_points(page: Any, inspector:
 
 
 def test_replay_slider_scrubs_the_epochs(page: Any, inspector: Any) -> None:
+    given_trained(page, inspector)
     r = inspector.features.replay
     assert len(r.history) == 100
     times = []
@@ -314,6 +346,7 @@ def test_replay_slider_scrubs_the_epochs(page: Any, inspector: Any) -> None:
 def test_save_png_and_snapshot_download(
     page: Any, inspector: Any, browser: Any, tmp_path: Path
 ) -> None:
+    given_trained(page, inspector)
     page.get_by_text("Pictures", exact=True).click()  # the folder starts closed
     t0 = time.monotonic()
     with page.expect_download(timeout=30_000) as got:
@@ -380,12 +413,8 @@ def play_snapshot(browser: Any, content: bytes, folder: Path) -> Any:
 
 
 def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
-    page.get_by_role("button", name="Pick start & goal").click()
-    wait_text(page, re.escape("Click the start on the map"))
-    click_floor(page, inspector, (1.3, 1.3))
-    wait_text(page, re.escape("Click the goal on the map"))
-    click_floor(page, inspector, (5.2, 4.6))
-    wait_text(page, r"^Path \d+\.\d+ m · p ", 15)
+    given_trained(page, inspector)
+    pick_start_and_goal(page, inspector)
     st = planning(inspector)
     assert st.plan is not None and st.plan.found
     assert np.hypot(*(st.start - [1.3, 1.3])) < 0.25 and np.hypot(*(st.goal - [5.2, 4.6])) < 0.25
@@ -394,6 +423,7 @@ def test_click_start_and_goal_gives_path(page: Any, inspector: Any) -> None:
 
 
 def test_slider_changes_polygons_and_path(page: Any, inspector: Any) -> None:
+    given_path(page, inspector)
     st = planning(inspector)
     before_area = sum(p.area for p in st.polygons)
     before_path = np.array(st.plan.path)
@@ -411,6 +441,7 @@ def test_slider_changes_polygons_and_path(page: Any, inspector: Any) -> None:
 
 
 def test_drop_robot_localizes_within_10_cm(page: Any, inspector: Any) -> None:
+    given_trained(page, inspector)
     page.get_by_role("button", name="Drop robot").click()
     wait_text(page, re.escape("Click where to drop the robot"))
     click_floor(page, inspector, (5.0, 1.5))
@@ -466,6 +497,7 @@ def test_drag_robot_marker_and_the_estimate_follows(inspector: Any, browser: Any
     then (the release comes, the marker has not moved): such a drag is tried again, twice."""
     from app.style import MARKER_SCALE
 
+    given_trained(None, inspector)
     loc = inspector.features.localize
     st = loc.state
     before_tabs = set(inspector.server.get_clients())
@@ -513,6 +545,7 @@ def _upload(page: Any, name: str, content: bytes) -> None:
 def test_bad_upload_shows_error_and_keeps_map(
     page: Any, inspector: Any, notes: Notifications
 ) -> None:
+    given_trained(page, inspector)
     s = inspector.features.session
     means = np.array(s.nodes.means)
     n_points = s.data.points.shape[0]
@@ -560,6 +593,7 @@ def test_viser_upload_notices_reach_no_tab(
 
 
 def test_good_upload_updates_map(page: Any, inspector: Any, tmp_path: Path) -> None:
+    given_trained(page, inspector)
     from hecmap.io import save_log
     from hecmap.io.floorplan import load_plan
     from hecmap.simulate import simulate_log
@@ -600,6 +634,7 @@ def test_lone_mcap_upload_updates_map(page: Any, inspector: Any, tmp_path: Path)
 
 
 def test_second_tab_sees_same_state(inspector: Any, browser: Any, page: Any) -> None:
+    given_path(page, inspector)
     first = set(inspector.server.get_clients())
     other = open_inspector(browser, inspector.server.get_port())
     try:
@@ -636,6 +671,7 @@ def choose(page: Any, label: str, option: str) -> None:
 def test_open_a_log_trains_a_new_map_in_every_tab(
     page: Any, inspector: Any, browser: Any, notes: Notifications, tmp_path: Path
 ) -> None:
+    given_trained(page, inspector)
     from hecmap.io import save_log
     from hecmap.io.floorplan import load_plan
     from hecmap.simulate import simulate_log
