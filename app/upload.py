@@ -178,13 +178,16 @@ def _write_private(display: str, content: bytes) -> Path:
     return path
 
 
-def parse_file(path: str, display: str, action: str, emulate: bool = False) -> ParseOutcome:
+def parse_file(
+    path: str, display: str, action: str, emulate: bool = False, surfaces: Any = None
+) -> ParseOutcome:
     """Parse the private upload file ``path`` with the library's loaders; never raises.
 
     ``action == "add to map"``: :func:`hecmap.io.load_log`, keeping only the world points of the
     valid readings (all the map update needs: 2 of the 10 numbers a reading has, so a fifth of
     the log crosses back to the server process; twice that for a wide-beam log, carved and on
-    the axis);
+    the axis), and the space its beams swept, the fans stopped at the grazing surfaces of
+    ``surfaces`` (the current map's nodes, as :func:`hecmap.explored.attach` does) when given;
     ``"localize this scan"``: :func:`hecmap.io.load_scan`'s scan and the readings;
     ``"train a new map from this log"``
     and ``"track this log through the map"``: the whole log, a laser log turned into sonar
@@ -202,9 +205,10 @@ def parse_file(path: str, display: str, action: str, emulate: bool = False) -> P
             axis = np.ascontiguousarray(log.points(), dtype=np.float64)
             if axis.shape[0] == 0:
                 raise ValueError("no valid readings in the file")
-            explored = swept_area(log)
-            points, carved = (
-                (axis, False) if explored is None else training_points(log, seen=explored)
+            fans = swept_area(log)  # carving places returns against the uncut fans
+            points, carved = (axis, False) if fans is None else training_points(log, seen=fans)
+            explored = (
+                fans if surfaces is None or fans is None else swept_area(log, surfaces=surfaces)
             )
             return ParseOutcome(
                 ParsedUpload(
@@ -250,7 +254,9 @@ def _user_message(exc: BaseException, path: str, display: str) -> str:
     return message if message.startswith(display) else f"{display}: {message}"
 
 
-def parse_upload(name: str, content: bytes, action: str, emulate: bool = False) -> ParsedUpload:
+def parse_upload(
+    name: str, content: bytes, action: str, emulate: bool = False, surfaces: Any = None
+) -> ParsedUpload:
     """Parse an upload in this process (what :class:`UploadParser` does in its own).
 
     Raises ``ValueError`` naming the user's file, never the temporary path.
@@ -258,7 +264,7 @@ def parse_upload(name: str, content: bytes, action: str, emulate: bool = False) 
     display = check_upload(name, len(content), action)
     path = _write_private(display, content)
     try:
-        outcome = parse_file(str(path), display, action, emulate)
+        outcome = parse_file(str(path), display, action, emulate, surfaces)
     finally:
         shutil.rmtree(path.parent, ignore_errors=True)
     if outcome.parsed is None:
@@ -267,8 +273,11 @@ def parse_upload(name: str, content: bytes, action: str, emulate: bool = False) 
 
 
 def _warm() -> None:
-    """Import the loaders in the parser process, so the first upload does not wait for it."""
-    import hecmap.io  # noqa: F401
+    """Import the loaders in the parser process, so the first upload does not wait for it
+    (and the explored space's, with the map's nodes an added log's fans stop at)."""
+    import hecmap.explored
+    import hecmap.io
+    import hecmap.nodes  # noqa: F401
 
 
 def _vm_bytes() -> int | None:
@@ -480,9 +489,10 @@ class UploadParser(ChildProcess):
         action: str,
         done: Callable[[ParseOutcome], None],
         emulate: bool = False,
+        surfaces: Any = None,
     ) -> None:
         """Check ``content``, write it to a private file, and parse it in the parser process
-        (:func:`parse_file`, with ``emulate``).
+        (:func:`parse_file`, with ``emulate`` and ``surfaces``).
 
         Raises ``ValueError`` at once for an empty or oversized file, an unknown action, or a
         file that cannot be written (nothing is started then). Otherwise ``done(outcome)`` is
@@ -502,7 +512,7 @@ class UploadParser(ChildProcess):
 
         self.run(
             parse_file,
-            (str(path), display, action, emulate),
+            (str(path), display, action, emulate, surfaces),
             done,
             failed,
             lambda: shutil.rmtree(path.parent, ignore_errors=True),

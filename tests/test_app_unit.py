@@ -599,6 +599,39 @@ def _parse_in_process(parser: Any, name: str, content: bytes, action: str) -> An
     return wait_for(lambda: got, timeout=60)[0]
 
 
+def test_an_added_logs_explored_space_stops_at_the_maps_surfaces(
+    trained: tuple[Features, Recorder], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """ "Add to map" sends the parser the map's nodes: the upload's explored space has its fans
+    stopped at the map's grazing surfaces (as the log's own, hecmap.explored.attach), while its
+    returns are still carved against the uncut fans."""
+    from hecmap.arcs import carved_points
+    from hecmap.explored import swept_area
+    from hecmap.io import save_log
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
+
+    f, _ = trained
+    log = simulate_log(load_plan("room"), np.array([[1.5, 4.8], [6.5, 4.8]]), seed=5)
+    data = Path(save_log(log, tmp_path / "more.log")).read_bytes()
+    sent: dict[str, Any] = {}
+
+    def submit(name: str, content: bytes, action: str, done: Any, *rest: Any) -> None:
+        sent.update(action=action, rest=rest)
+
+    monkeypatch.setattr(f.files.parser, "submit", submit)
+    f.files.upload("more.log", data, "add to map", 2)
+    assert sent["action"] == "add to map" and sent["rest"][1] is f.session.model.nodes_
+    f.files.upload("scan.log", data, "localize this scan", 2)
+    assert sent["rest"][1] is None  # only an added log's space joins the map's
+    nodes = f.session.model.nodes_
+    parsed = parse_upload("more.log", data, "add to map", surfaces=nodes)
+    cut, uncut = swept_area(log, surfaces=nodes), swept_area(log)
+    assert cut is not None and uncut is not None and cut.area < uncut.area
+    assert parsed.explored.symmetric_difference(cut).area < 1e-9
+    np.testing.assert_allclose(parsed.points, carved_points(log, uncut), atol=1e-9)
+
+
 def test_upload_parser_parses_in_its_own_process(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -664,19 +697,22 @@ def test_inspector_survives_bad_commands_and_refuses_big_uploads() -> None:
         assert notes.last[0] == "Localize failed" and notes.last[3] is True
         assert app.worker.alive
         assert app.worker.call(f.training.step) is True
+        # the first epoch starts the carving, whose arrival restarts training: let it land
+        wait_for(lambda: f.session.data.returns != "carving", timeout=60)
+        epoch, points = app.worker.call(lambda: (f.training.state.epoch, f.session.data.points))
         f.files.upload("big.log", b"0" * (MAX_UPLOAD_BYTES + 10), "add to map", None)
         assert notes.last[0] == "Upload refused"
         f.files.upload("../../bad.log", b"\x00garbage", "add to map", None)
         wait_for(lambda: notes.titled("Upload rejected"), timeout=20)
         assert "bad.log" in notes.titled("Upload rejected")[-1]
-        assert f.training.state.epoch == 1
+        assert f.training.state.epoch == epoch and f.session.data.points is points
         # A bad parameter typed into the panel: Reset shows the model's message, once.
         f.training.boxes["n_nodes"].value = 0
         before = len(notes.sent)
         app.post(lambda: f.training.reset({"n_nodes": 0}), "reset")
         app.worker.call(lambda: None)
         assert notes.sent[before:] == [("Reset failed", model_refuses(n_nodes=0), None, True)]
-        assert f.training.state.epoch == 1  # the map is as it was
+        assert f.training.state.epoch == epoch  # the map is as it was
     finally:
         app.close()
 

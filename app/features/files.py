@@ -386,8 +386,11 @@ class Files:
             assert self._post is not None, "build() wires the upload button"
             self._post(lambda: self.apply(parsed, client_id), "upload", client_id)
 
+        # an added log's explored space stops at the map's grazing surfaces, as the log's own
+        s = self.session
+        surfaces = s.model.nodes_ if action == "add to map" and s.fitted else None
         try:
-            self.parser.submit(name, content, action, done, self.emulate)
+            self.parser.submit(name, content, action, done, self.emulate, surfaces)
         except ValueError as exc:  # empty, unknown action, cannot be stored
             notify("Upload rejected", f"{exc} (the map is unchanged)", client_id, True)
 
