@@ -506,6 +506,37 @@ def test_replay_live_returns_to_the_detail_level_shown() -> None:
 # --- node inspector ----------------------------------------------------------------------------
 
 
+def test_a_settled_map_sorts_its_points_by_node_before_the_first_click(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Once the map has rested (here: trained to the end), the idle worker sorts the log's
+    points by node (one pass of the points over the nodes), so the first click only draws: it
+    makes no pass of its own. Nothing is sorted while training plays."""
+    from app.features import node_info
+
+    f, _, gui = built("room")
+    s, node, t = f.session, f.node, f.training
+    gui["Epochs"].set(6)
+    gui["Run"].click("Reset")
+    t.set_playing(True)
+    t.step()
+    for _ in range(5):
+        s.tick()
+    assert node._members is None  # playing: the map changes every epoch
+    t.run_to_end()
+    s.tick()
+    assert node._members is None  # not rested yet
+    monkeypatch.setattr(node_info, "HIGHLIGHT_DELAY", 0.0)
+    s.tick()
+    assert node._members is not None and node._members[0] is s.nodes
+    passes: list[int] = []
+    predict = s.model.predict
+    monkeypatch.setattr(s.model, "predict", lambda x: passes.append(len(x)) or predict(x))
+    k = int(np.argmax(s.nodes.counts))
+    s.click(s.nodes.means[k])
+    assert node.selected == k and node.info.n_points > 0 and passes == []
+
+
 def test_node_highlights_are_built_hidden_when_settled_and_shown_by_visibility(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

@@ -15,8 +15,9 @@ The model keeps no node identities across epochs, so the selection follows the n
 contour holds the selected node's previous centre; when none does (the node was pruned, or
 divided and moved away) the selection ends and the folder says so.
 
-Highlights: the log's points are sorted by their node of the drawn level once per map (a click
-then costs no pass over the points). Once a node has been selected on a settled map (training
+Highlights: the log's points are sorted by their node of the drawn level once per map, by the
+idle worker once the map has rested (:data:`HIGHLIGHT_DELAY`), so that no click, not even the
+first, makes a pass over the points. Once a node has been selected on a settled map (training
 paused or finished, a map loaded) and the clicks rest (:data:`HIGHLIGHT_DELAY`), the idle
 worker builds every node's highlight (its points and contour) as a hidden *still*
 (:meth:`app.canvas.ViserCanvas.still`), a few dozen a turn, the nodes with the most points
@@ -195,11 +196,13 @@ class NodeInspector:
         self._want_highlights = False  # a node was selected: build every node's highlight
         self._selected_at = 0.0  # when (perf_counter) a node was last selected
         self._changing = False  # more map changes follow at once (training, a tracking run)
+        self._map_at = 0.0  # when (perf_counter) the map last changed
         session.floor_clicked.connect(self.select_at)
         session.map_changed.connect(self._on_map)
         session.confidence_changed.connect(lambda _p: self._draw())
         session.add_ticker(self.tick)
         session.add_ticker(self._build_highlights)
+        session.add_ticker(self._sort_ahead)
 
     def build(self, gui: Any, post: Post) -> None:
         with gui.add_folder("Node"):
@@ -264,6 +267,7 @@ class NodeInspector:
     # -- following the map ---------------------------------------------------------------------
     def _on_map(self, change: MapChange) -> None:
         self._changing = change.kind == "epoch" and change.playing
+        self._map_at = time.perf_counter()
         if change.kind == "cleared":
             self._want_highlights = False  # a new map: none until a node is selected again
         if self.selected is None or self._centre is None:
@@ -465,6 +469,22 @@ class NodeInspector:
             [f"node {k}" + (f" · level {level}" if level else "")],
             draw.lift(top[None], style.SELECTED.z),
         )
+
+    def _sort_ahead(self) -> float | None:
+        """Idle ticker: once the map has rested :data:`HIGHLIGHT_DELAY` (paused, trained,
+        loaded), sort the log's points by node of the drawn level (:meth:`_membership`, one
+        pass of the points over the nodes), so that a first click only draws."""
+        levels, drawn = self.training.shown_levels()
+        if not levels or self.training.state.playing or self._changing:
+            return None
+        m = self._members
+        if m is not None and m[0] is levels[drawn] and m[1] is self.session.data.points:
+            return None
+        rest = HIGHLIGHT_DELAY - (time.perf_counter() - self._map_at)
+        if rest > 0:
+            return rest
+        self._membership(levels, drawn)
+        return None
 
     def _points_of(self, levels: Any, level: int, k: int) -> FloatArray:
         """The log's points node ``k`` of ``level`` wins (the model's own assignment)."""
