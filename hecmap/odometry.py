@@ -15,7 +15,9 @@ prior at zero (``prior_scale``, ``prior_heading_per_m``: no bias until the data 
 Huber-weighted residuals (a wrong match pulls, but boundedly), and the estimate clipped to
 ``bound_scale`` / ``bound_heading_per_m``. Its :attr:`~OdometryCalibrator.covariance` is the
 posterior of the two, from which the tracker sizes how far a prediction may be off
-(:meth:`OdometryCalibrator.prediction_covariance`).
+(:meth:`OdometryCalibrator.prediction_covariance`). A filter that carries the bias in its own
+state (the tracker's ``bias_state``) takes :func:`end_jacobian`, how a stretch of odometry's end
+moves with the bias, and the random walks from :meth:`OdometryCalibrator.motion` instead.
 
 Cost: linear in the readings of the last ``memory`` segments per solve, all vectorized.
 
@@ -41,6 +43,7 @@ __all__ = [
     "OdometryBias",
     "OdometryCalibrator",
     "debias",
+    "end_jacobian",
     "increments",
     "integrate",
 ]
@@ -96,6 +99,25 @@ def integrate(inc: npt.ArrayLike, start: npt.ArrayLike) -> FloatArray:
 def _end(inc: FloatArray, bias: OdometryBias) -> FloatArray:
     """The end pose of de-biased increments chained from the origin."""
     return integrate(debias(inc, bias), np.zeros(3))[-1]
+
+
+def end_jacobian(inc: npt.ArrayLike, bias: OdometryBias) -> tuple[FloatArray, FloatArray]:
+    """The end pose ``(3,)`` of increments ``(M, 3)`` de-biased by ``bias`` and chained from the
+    origin, and its Jacobian ``(3, 2)`` with respect to ``(scale, heading_per_m)`` (forward
+    differences; the translation's rows in the chain's start frame, the heading's wrapped): how
+    an error in the bias moves the end of a stretch of odometry."""
+    d = np.asarray(inc, dtype=np.float64).reshape(-1, 3)
+    theta = np.array([bias.scale, bias.heading_per_m], dtype=np.float64)
+    base = _end(d, bias)
+    jac = np.empty((3, 2))
+    for k, h in enumerate((1e-4, 1e-5)):
+        t = theta.copy()
+        t[k] += h
+        e = _end(d, OdometryBias(*t))
+        diff = e - base
+        diff[2] = se2.angle_diff(e[2], base[2])
+        jac[:, k] = diff / h
+    return base, jac
 
 
 def _ends(
@@ -214,19 +236,6 @@ class OdometryCalibrator:
         self._solve()
         return self.bias
 
-    def _jacobian(self, inc: FloatArray, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """End pose ``(3,)`` at ``theta`` and its Jacobian ``(3, 2)`` (forward differences)."""
-        base = _end(inc, OdometryBias(*theta))
-        jac = np.empty((3, 2))
-        for k, h in enumerate((1e-4, 1e-5)):
-            t = theta.copy()
-            t[k] += h
-            e = _end(inc, OdometryBias(*t))
-            diff = e - base
-            diff[2] = se2.angle_diff(e[2], base[2])
-            jac[:, k] = diff / h
-        return base, jac
-
     def _segment_sigmas(self, inc: FloatArray, m: FloatArray) -> FloatArray:
         """Standard deviations ``(3,)`` of a segment's residuals (length m, direction rad,
         heading rad): both matched ends and the odometry's noise over the distance."""
@@ -286,6 +295,29 @@ class OdometryCalibrator:
         if inc.shape[0] == 0 or not np.all(np.isfinite(inc)):
             s = np.array([self.match[0], self.match[0], self.match[1]])
             return np.diag(s**2) * (ends / 2.0)
-        _, jac = self._jacobian(inc, self._theta)
+        _, jac = end_jacobian(inc, self.bias)
         sig = self._sigmas(inc, ends=ends)
         return np.asarray(jac @ self._cov @ jac.T + np.diag(sig**2), dtype=np.float64)
+
+    @property
+    def prior_covariance(self) -> FloatArray:
+        """The prior's covariance ``(2, 2)`` of ``(scale, heading_per_m)``: the bias believed
+        before any data (what a filter carrying the bias in its state starts from)."""
+        return np.diag(self.prior**2)
+
+    def clip(self, theta: npt.ArrayLike) -> FloatArray:
+        """``(scale, heading_per_m)`` clipped to the bounds (``bound_scale``,
+        ``bound_heading_per_m``)."""
+        return np.clip(np.asarray(theta, dtype=np.float64).reshape(2), -self.bound, self.bound)
+
+    def motion(
+        self, raw: npt.ArrayLike, bias: OdometryBias
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """What a filter carrying the bias in its state needs of raw odometry poses ``(M, 3)``
+        (``M >= 2``): the end pose ``(3,)`` of their increments de-biased by ``bias`` (in the
+        first pose's frame), its Jacobian ``(3, 2)`` w.r.t. the bias (:func:`end_jacobian`),
+        and the odometry's random error over the distance ``(3, 3)`` (the random walks, no
+        match ends, no bias uncertainty: the filter carries that itself)."""
+        inc = increments(raw)
+        end, jac = end_jacobian(inc, bias)
+        return end, jac, np.diag(self._sigmas(inc, ends=0) ** 2)

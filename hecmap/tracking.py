@@ -46,6 +46,15 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    re-localization (step 5). Both are off by default: on the real logs most large errors are
    look-alike matches, not Gaussian ones, and a wider match covariance widens the gate that
    lets them in (the README's "Follow a robot" has the figures).
+4c. **The bias in the state** (``bias_state=True``, off by default). The odometry's bias is
+   then a part of the filter's state, a 5-D ``[pose, scale, heading_per_m]`` with a joint
+   covariance that starts at the calibrator's prior: the prediction carries the bias's error
+   into the pose through the Jacobian of the de-biased odometry w.r.t. the bias
+   (:func:`propagate` with ``bias_jacobian``, :func:`hecmap.odometry.end_jacobian`), so pose and
+   bias become correlated, and every fused match corrects both (:func:`condition`: the
+   augmented Kalman update). The prediction's covariance then holds the bias's posterior,
+   not its prior, from the first fused match on; the calibrator's segments (step 5) are not
+   used. A pose taken outright (a re-localization) keeps the bias and drops the correlation.
 5. **Calibrate, re-localize.** A *trusted* match (explaining at least ``trust`` of its window)
    teaches the :class:`~hecmap.odometry.OdometryCalibrator` the segment since the previous one;
    its scale and heading-per-metre bias are removed from the increments of steps 1 and 2. A
@@ -180,16 +189,60 @@ def _adjoint(pose: FloatArray) -> FloatArray:
     return np.array([[c, -s, y], [s, c, -x], [0.0, 0.0, 1.0]])
 
 
-def propagate(cov: FloatArray, step: FloatArray, noise: FloatArray) -> FloatArray:
+def propagate(
+    cov: FloatArray, step: FloatArray, noise: FloatArray, bias_jacobian: FloatArray | None = None
+) -> FloatArray:
     """The covariance ``(3, 3)`` of ``pose ⊕ step``, errors in each pose's own robot frame: the
     pose's ``cov`` carried to the end of ``step`` (its inverse adjoint), plus the step's own
     ``noise`` (given in the frame at its start, as the odometry error model reports it: its
-    translation turned into the end's frame)."""
+    translation turned into the end's frame).
+
+    With the odometry's bias in the state (``cov`` of ``(3 + k, 3 + k)``: the pose, then the
+    bias; ``bias_jacobian (3, k)`` how the step's end moves with the bias, in the step's start
+    frame, :func:`hecmap.odometry.end_jacobian`) the joint covariance ``(3 + k, 3 + k)``: the
+    bias's error moves the end through the Jacobian, and the bias itself is carried unchanged,
+    so the pose and the bias become correlated and a match that corrects the pose corrects the
+    bias too (:func:`condition`)."""
     a = np.linalg.inv(_adjoint(step))
     r = np.eye(3)
     r[:2, :2] = se2.rotation(-float(step[2]))
-    out = a @ cov @ a.T + r @ noise @ r.T
+    if bias_jacobian is None:
+        out = a @ cov @ a.T + r @ noise @ r.T
+    else:
+        k = cov.shape[0] - 3
+        f = np.eye(3 + k)
+        f[:3, :3] = a
+        f[:3, 3:] = r @ np.asarray(bias_jacobian, dtype=np.float64).reshape(3, k)
+        out = f @ cov @ f.T
+        out[:3, :3] += r @ noise @ r.T
     return np.asarray(0.5 * (out + out.T), dtype=np.float64)
+
+
+def condition(
+    joint: FloatArray, correction: FloatArray, pose_cov: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The bias's share of a pose update: given the prediction's ``joint (3 + k, 3 + k)``
+    covariance (pose, then bias) and the pose's update, its ``correction (3,)`` (the updated pose
+    seen from the predicted one) and its covariance ``pose_cov (3, 3)``, the bias's correction
+    ``(k,)`` and the updated joint covariance.
+
+    A match measures the pose alone, so the bias learns only through its correlation with the
+    pose: with ``A = C^T P^-1`` (``P`` the pose's predicted covariance, ``C`` the pose-bias
+    cross-covariance) the bias moves by ``A·correction``, its covariance becomes
+    ``B - A C + A P' A^T`` and the cross-covariance ``P' A^T`` (``P'`` the updated pose's). This
+    is exactly the Kalman update of the augmented state (pose and bias) for any linear Gaussian
+    measurement of the pose, so it composes with :func:`fuse` as it is; an unchanged pose
+    (the prediction kept) leaves the bias and the joint unchanged."""
+    j = np.asarray(joint, dtype=np.float64)
+    p, c, b = j[:3, :3], j[:3, 3:], j[3:, 3:]
+    a = np.linalg.solve(p, c).T  # C^T P^-1 (P symmetric)
+    out = np.empty_like(j)
+    out[:3, :3] = pose_cov
+    out[:3, 3:] = pose_cov @ a.T
+    out[3:, :3] = out[:3, 3:].T
+    out[3:, 3:] = b - a @ c + a @ pose_cov @ a.T
+    delta = np.asarray(a @ np.asarray(correction, dtype=np.float64), dtype=np.float64)
+    return delta, np.asarray(0.5 * (out + out.T), dtype=np.float64)
 
 
 def _innovation(
@@ -619,6 +672,14 @@ class Tracker:
         window keeps its prediction and the match is put on probation like a refused
         re-localization (the next window climbs from it too and takes it only if it explains
         that window at least as well, and at least ``trust``). Default False.
+    bias_state : bool
+        Carry the odometry's bias (scale, heading per metre) in the Kalman filter's state
+        beside the pose (module docstring, step 4c): every fused match, trusted or not,
+        corrects it through its correlation with the pose, and the prediction's covariance
+        narrows as soon as the bias is known. Replaces the calibrator's Gauss-Newton over
+        trusted segments (:attr:`calibrator` is then None; :attr:`bias` and
+        :attr:`bias_covariance` read the filter's). Needs ``calibrate`` and ``fuse``. Default
+        False.
     recarve : bool
         On a carved map with an explored space (:func:`hecmap.explored.explored_space`), after
         the climb on the own-fan carving, carve the window again against that space plus its
@@ -657,6 +718,7 @@ class Tracker:
         fuse: bool = True,
         distinct: bool = False,
         probation: bool = False,
+        bias_state: bool = False,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -707,7 +769,13 @@ class Tracker:
         self._anchor_idx = self._ref_idx or 0
         self._anchor_pose = s.copy()
         model = odometry.OdometryCalibrator(**dict(calibration or {}))
-        self.calibrator = model if calibrate else None
+        if bias_state and not (calibrate and fuse):
+            raise ValueError("bias_state=True learns the bias in the Kalman filter: it needs "
+                             "calibrate=True and fuse=True")  # fmt: skip
+        self.bias_state = bool(bias_state)
+        # with the bias in the filter's state the segments' Gauss-Newton does not run: the
+        # calibrator is the error model only (its priors, bounds, noise and match error)
+        self.calibrator = model if calibrate and not self.bias_state else None
         self._gate_model = model  # the calibrator, learning or not: its error model is the gate's
         self._cov_at: tuple[tuple[int, int], FloatArray] | None = None  # see _prediction_cov
         if gate is not None and not 0.0 < gate < 1.0:
@@ -724,6 +792,12 @@ class Tracker:
         #: ``fuse`` only); the start is known as well as a match.
         self.covariance = self._match_cov.copy()
         self._cov_pred = self.covariance.copy()
+        #: With ``bias_state``: the bias estimate ``(scale, heading_per_m)`` and the joint
+        #: covariance ``(5, 5)`` of the pose (robot frame) and the bias, now and as predicted.
+        self._bias = np.zeros(2)
+        self._joint = np.zeros((5, 5))
+        self._joint[:3, :3], self._joint[3:, 3:] = self.covariance, model.prior_covariance
+        self._joint_pred = self._joint.copy()
         self._r_cov = self._match_cov.copy()  # this window's match covariance (prediction frame)
         if not 0.0 <= trust <= 1.0:
             raise ValueError(f"trust must be in [0, 1], got {trust}")
@@ -870,7 +944,7 @@ class Tracker:
                 else:
                     pose, score, matched, confidence = r.pose, r.score, True, r.confidence
         probation: FloatArray | None = None
-        cov = self._cov_pred
+        cov, outright = self._cov_pred, False  # outright: the pose not from the prediction
         if matched and self.fuse:  # the match and the prediction weighed by their covariances
             pose_match = np.asarray(pose, dtype=np.float64).copy()
             pose, cov, _ = fuse(predicted, self._cov_pred, pose, self._r_cov)
@@ -893,7 +967,7 @@ class Tracker:
             if rc.confidence >= max(self.trust, confidence):
                 pose, score, matched, confidence = rc.pose, rc.score, True, rc.confidence
                 reason, relocalized = "", True
-                cov = self._measured_cov(local, rc.pose)
+                cov, outright = self._measured_cov(local, rc.pose), True
         if probation is not None and self._challenger is None:
             self._challenger = probation
         weak = not matched or confidence < self.trust
@@ -924,6 +998,7 @@ class Tracker:
                 # start itself may be wrong): taken outright
                 if fused is None:
                     pose, cov = g.pose, self._measured_cov(local, g.pose)
+                    outright = True
                 else:
                     pose, cov = fused[:2]
             else:  # back off: each failed search waits twice as long for the next
@@ -931,7 +1006,7 @@ class Tracker:
                 self._backoff *= 2
         trusted = matched and confidence >= self.trust
         self.pose = np.asarray(pose, dtype=np.float64).copy()
-        self.covariance = cov
+        self.covariance = self._believe(predicted, cov, outright)
         if matched and self.fuse:  # the share explained at the pose taken, not at the match's
             confidence = self._confidence(local, self.pose)
         if trusted:
@@ -969,12 +1044,35 @@ class Tracker:
 
     # -- odometry calibration and the plausibility gate ----------------------------------------
 
+    @property
+    def bias(self) -> odometry.OdometryBias:
+        """The odometry bias the tracker removes: the filter's estimate with ``bias_state``, the
+        calibrator's with ``calibrate``, else none."""
+        if self.bias_state:
+            return odometry.OdometryBias(float(self._bias[0]), float(self._bias[1]))
+        return self.calibrator.bias if self.calibrator is not None else odometry.OdometryBias()
+
+    @property
+    def bias_covariance(self) -> FloatArray:
+        """The covariance ``(2, 2)`` of :attr:`bias`: the filter's with ``bias_state``, else the
+        calibrator's posterior (its error model's prior without calibration)."""
+        if self.bias_state:
+            return self._joint[3:, 3:].copy()
+        model = self.calibrator if self.calibrator is not None else self._gate_model
+        return model.covariance
+
+    @property
+    def predicted_covariance(self) -> FloatArray:
+        """The covariance ``(3, 3)`` of the last window's prediction, in its robot frame (what
+        the gate and the Kalman update weighed the match against; kept with ``fuse``)."""
+        return self._cov_pred.copy()
+
     def _chain(self, raw: FloatArray) -> FloatArray:
         """Raw odometry poses ``(M, 3)`` re-chained with the current bias removed (unchanged
         without calibration; any common frame: callers take relative poses)."""
-        if self.calibrator is None or raw.shape[0] < 2:
+        if (self.calibrator is None and not self.bias_state) or raw.shape[0] < 2:
             return raw.astype(np.float64)
-        inc = odometry.debias(odometry.increments(raw), self.calibrator.bias)
+        inc = odometry.debias(odometry.increments(raw), self.bias)
         return odometry.integrate(inc, raw[0])
 
     def _since_anchor(self, ref_at: int) -> FloatArray:
@@ -999,10 +1097,31 @@ class Tracker:
         span = self.log.pose[min(prev, ref_at) : ref_at + 1].astype(np.float64)
         raw = span[np.all(np.isfinite(span), axis=1)]
         if raw.shape[0] < 2:
+            self._joint_pred = self._joint.copy()
             return self.covariance.copy()
+        if self.bias_state:  # the joint of pose and bias, through the de-biased step
+            step, jac, noise = self._gate_model.motion(raw, self.bias)
+            self._joint_pred = propagate(self._joint, step, noise, jac)
+            return self._joint_pred[:3, :3].copy()
         step = se2.between(raw[0], raw[-1])
         noise = self._gate_model.prediction_covariance(raw, ends=0)
         return propagate(self.covariance, step, noise)
+
+    def _believe(self, predicted: FloatArray, cov: FloatArray, outright: bool) -> FloatArray:
+        """The pose's covariance ``cov (3, 3)`` once :attr:`pose` is chosen; with ``bias_state``
+        the bias and the joint follow: a pose updated from the prediction (fused, or the
+        prediction kept) corrects the bias through their correlation (:func:`condition`); a pose
+        taken ``outright`` (the prediction doubted) is independent of the odometry: the bias
+        keeps its estimate and covariance, uncorrelated with the new pose."""
+        if not self.bias_state:
+            return cov
+        if outright:
+            self._joint = np.zeros((5, 5))
+            self._joint[:3, :3], self._joint[3:, 3:] = cov, self._joint_pred[3:, 3:]
+        else:
+            delta, self._joint = condition(self._joint_pred, se2.between(predicted, self.pose), cov)
+            self._bias = self._gate_model.clip(self._bias + delta)
+        return np.asarray(self._joint[:3, :3], dtype=np.float64).copy()
 
     def _measured_cov(
         self, local: FloatArray, pose: FloatArray, predicted: FloatArray | None = None
