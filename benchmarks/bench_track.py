@@ -254,6 +254,7 @@ def drift_rows(
             ("carved", maps["carved"], {"fuse": False}),
             ("carved", maps["carved"], {"distinct": True}),
             ("carved", maps["carved"], {"probation": True}),
+            ("carved", maps["carved"], {"bias_state": True}),
         ]
     ablation = {
         "hec learn": "HEC tracking + learning, axis map",
@@ -264,6 +265,7 @@ def drift_rows(
         "carved fuse": "HEC tracking, default map, no Kalman update (fuse=False)",
         "carved distinct": "HEC tracking, default map, match covariance (distinct=True)",
         "carved probation": "HEC tracking, default map, updates between modes on probation",
+        "carved bias_state": "HEC, default map, bias in the filter state (bias_state=True)",
         "carved recarve": "HEC tracking, default map, two climbs (recarve=True)",
     }
     covered: np.ndarray | None = None
@@ -378,7 +380,10 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
             "distinct=True (each match weighed by what its scan constrains, "
             "hecmap.tracking.match_covariance, floored at the match error); 'updates between "
             "modes on probation' is probation=True (a match whose Kalman update explains clearly "
-            "less of the window than the match keeps the prediction, the match on probation)."
+            "less of the window than the match keeps the prediction, the match on probation); "
+            "'bias in the filter state' is bias_state=True (the odometry's scale and heading "
+            "bias carried in the Kalman state beside the pose, corrected by every fused match "
+            "instead of the calibrator's segments of trusted matches)."
         )
     if quick:
         t.notes.append(
@@ -405,6 +410,11 @@ SWEEP: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("HEC, default map, fuse=False", "carved", {"fuse": False}),
     ("HEC, default map, distinct=True (match covariance)", "carved", {"distinct": True}),
     ("HEC, default map, probation=True", "carved", {"probation": True}),
+    (
+        "HEC, default map, bias_state=True (bias in the filter state)",
+        "carved",
+        {"bias_state": True},
+    ),
 )
 
 
@@ -499,7 +509,9 @@ def seed_tables(data: Path, quick: bool) -> list[Table]:
         "Each seed seeds both the HEC fits (random_state) and the drift (as the first table's "
         "seed 0 row); the grid and the point map do not depend on it. HEC tracking is the "
         "tracker's defaults (the Kalman update, fuse=True); 'fuse=False' is the tracker that "
-        "took each match outright (last session's). Target: < 0.15 m on every seed."
+        "took each match outright (last session's); 'bias_state=True' carries the odometry's "
+        "bias in the Kalman state (corrected by every fused match). Target: < 0.15 m on every "
+        "seed."
     )
     true.notes.append(
         "The log's own poses (the SLAM-corrected truth) as the odometry: dead reckoning alone "
@@ -548,6 +560,10 @@ def changed_table(seed: int = 1, svg: Path | None = None) -> Table:
     ]
     runs[2:2] = [
         ("default map (carved)", f"{what}, two climbs (recarve=True)", {**opts, "recarve": True})
+        for what, opts in (("track only", {}), ("update=True", {"update": True}))
+    ]
+    runs[4:4] = [
+        ("default map (carved)", f"{what}, bias_state=True", {**opts, "bias_state": True})
         for what, opts in (("track only", {}), ("update=True", {"update": True}))
     ]
     for name, what, opts in runs:
@@ -691,6 +707,7 @@ def leave_table(seed: int = 3, west_of: float = 10.0) -> Table:
     for what, m, opts in (
         ("HEC tracking, default map (carved)", carved, {}),
         ("HEC tracking, default map, two climbs (recarve=True)", carved, {"recarve": True}),
+        ("HEC tracking, default map, bias_state=True", carved, {"bias_state": True}),
         ("HEC tracking, axis map (--no-carve)", model, {}),
         ("HEC tracking + learning, axis map", model, {"learn": True}),
         ("HEC, no known-space rule, axis map", model, {"known": None}),
