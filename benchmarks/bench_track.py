@@ -254,6 +254,7 @@ def drift_rows(
             ("carved", maps["carved"], {"fuse": False}),
             ("carved", maps["carved"], {"distinct": True}),
             ("carved", maps["carved"], {"probation": True}),
+            ("carved", maps["carved"], {"void": True}),
         ]
     ablation = {
         "hec learn": "HEC tracking + learning, axis map",
@@ -264,6 +265,7 @@ def drift_rows(
         "carved fuse": "HEC tracking, default map, no Kalman update (fuse=False)",
         "carved distinct": "HEC tracking, default map, match covariance (distinct=True)",
         "carved probation": "HEC tracking, default map, updates between modes on probation",
+        "carved void": "HEC tracking, default map, no climb from a void prediction (void=True)",
         "carved recarve": "HEC tracking, default map, two climbs (recarve=True)",
     }
     covered: np.ndarray | None = None
@@ -378,7 +380,9 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
             "distinct=True (each match weighed by what its scan constrains, "
             "hecmap.tracking.match_covariance, floored at the match error); 'updates between "
             "modes on probation' is probation=True (a match whose Kalman update explains clearly "
-            "less of the window than the match keeps the prediction, the match on probation)."
+            "less of the window than the match keeps the prediction, the match on probation). "
+            "'no climb from a void prediction' is void=True (a window with fewer than 8 of its "
+            "returns in known space at the prediction is not climbed: it keeps the prediction)."
         )
     if quick:
         t.notes.append(
@@ -405,6 +409,7 @@ SWEEP: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("HEC, default map, fuse=False", "carved", {"fuse": False}),
     ("HEC, default map, distinct=True (match covariance)", "carved", {"distinct": True}),
     ("HEC, default map, probation=True", "carved", {"probation": True}),
+    ("HEC, default map, void=True (no climb from a void prediction)", "carved", {"void": True}),
 )
 
 

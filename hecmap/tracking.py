@@ -63,7 +63,11 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    surface the map models: :class:`~hecmap.mapping.KnownSpace`) neither a far correction nor a
    re-localization is believed: the prediction explains little there because nothing is
    mapped, and a pose that explains more is a look-alike place; the tracker coasts on the
-   calibrated odometry until a window sees mapped surfaces again.
+   calibrated odometry until a window sees mapped surfaces again. With ``void=True`` a window
+   with fewer than ``min_points`` of its returns in known space at the prediction is not
+   climbed at all: the climb would start where no mapped surface is near any return, and what
+   it reaches by following the nodes' far tails is a search result, not a correction (on a map
+   of another run, often a look-alike place metres away that explains half the window).
 6. **Changes.** The placed points go to a :class:`~hecmap.changes.ChangeDetector`: novelty,
    added clusters, nodes the beams see through (see :mod:`hecmap.changes`). With
    ``update=True`` each change is learned once the robot has moved on from it (``settle``
@@ -619,6 +623,14 @@ class Tracker:
         window keeps its prediction and the match is put on probation like a refused
         re-localization (the next window climbs from it too and takes it only if it explains
         that window at least as well, and at least ``trust``). Default False.
+    void : bool
+        Do not climb a window with fewer than ``min_points`` of its returns in known space at
+        the prediction (flagged ``void: ...``; it keeps the prediction and may still
+        re-localize where ``known`` allows it, before the first trusted match). The climb from
+        such a prediction has no mapped surface near any return to hold it: it follows the
+        nodes' far tails to wherever the window fits, a search result that the gate, built for
+        local corrections, lets through while the odometry's covariance is wide. Needs the
+        known-space rule (``known`` not None). Default False (``benchmarks/bench_track.py``).
     recarve : bool
         On a carved map with an explored space (:func:`hecmap.explored.explored_space`), after
         the climb on the own-fan carving, carve the window again against that space plus its
@@ -657,6 +669,7 @@ class Tracker:
         fuse: bool = True,
         distinct: bool = False,
         probation: bool = False,
+        void: bool = False,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -717,6 +730,7 @@ class Tracker:
         self.fuse = bool(fuse)
         self.distinct = bool(distinct)
         self.probation = bool(probation)
+        self.void = bool(void) and known is not None
         mxy, mth = model.match
         #: A match's covariance in the robot frame (the calibrator's error of one matched pose).
         self._match_cov = np.diag([mxy**2, mxy**2, mth**2])
@@ -848,6 +862,12 @@ class Tracker:
         silent = self._silent(known)
         if n < self.min_points:
             reason = f"{n} points, fewer than {self.min_points}"
+            confidence = self._confidence(local, predicted)
+        elif self.void and round(known * n) < self.min_points:  # nothing to climb on: see void
+            reason = (
+                f"void: {round(known * n)} of {n} returns in known space at the prediction, "
+                f"fewer than {self.min_points}"
+            )
             confidence = self._confidence(local, predicted)
         else:
             r = localize(self.scorer, local, predicted, climb=self.climb)
