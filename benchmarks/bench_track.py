@@ -555,6 +555,7 @@ def changed_table(seed: int = 1, svg: Path | None = None) -> Table:
         ("default map (carved)", f"{what}, two climbs (recarve=True)", {**opts, "recarve": True})
         for what, opts in (("track only", {}), ("update=True", {"update": True}))
     ]
+    runs[4:4] = [("default map (carved)", "track only, void=True", {"void": True})]
     for name, what, opts in runs:
         model = maps[name]
         r = track(model, run, start=truth[0], **opts)
@@ -696,6 +697,7 @@ def leave_table(seed: int = 3, west_of: float = 10.0) -> Table:
     for what, m, opts in (
         ("HEC tracking, default map (carved)", carved, {}),
         ("HEC tracking, default map, two climbs (recarve=True)", carved, {"recarve": True}),
+        ("HEC tracking, default map, void=True", carved, {"void": True}),
         ("HEC tracking, axis map (--no-carve)", model, {}),
         ("HEC tracking + learning, axis map", model, {"learn": True}),
         ("HEC, no known-space rule, axis map", model, {"known": None}),
