@@ -255,6 +255,7 @@ def drift_rows(
             ("carved", maps["carved"], {"distinct": True}),
             ("carved", maps["carved"], {"probation": True}),
             ("carved", maps["carved"], {"bias_state": True}),
+            ("carved", maps["carved"], {"void": True}),
         ]
     ablation = {
         "hec learn": "HEC tracking + learning, axis map",
@@ -266,6 +267,7 @@ def drift_rows(
         "carved distinct": "HEC tracking, default map, match covariance (distinct=True)",
         "carved probation": "HEC tracking, default map, updates between modes on probation",
         "carved bias_state": "HEC, default map, bias in the filter state (bias_state=True)",
+        "carved void": "HEC tracking, default map, no climb from a void prediction (void=True)",
         "carved recarve": "HEC tracking, default map, two climbs (recarve=True)",
     }
     covered: np.ndarray | None = None
@@ -383,7 +385,9 @@ def drift_table(data: Path, quick: bool, seed: int = 0) -> Table:
             "less of the window than the match keeps the prediction, the match on probation); "
             "'bias in the filter state' is bias_state=True (the odometry's scale and heading "
             "bias carried in the Kalman state beside the pose, corrected by every fused match "
-            "instead of the calibrator's segments of trusted matches)."
+            "instead of the calibrator's segments of trusted matches); "
+            "'no climb from a void prediction' is void=True (a window with fewer than 8 of its "
+            "returns in known space at the prediction is not climbed: it keeps the prediction)."
         )
     if quick:
         t.notes.append(
@@ -414,6 +418,12 @@ SWEEP: tuple[tuple[str, str, dict[str, Any]], ...] = (
         "HEC, default map, bias_state=True (bias in the filter state)",
         "carved",
         {"bias_state": True},
+    ),
+    ("HEC, default map, void=True (no climb from a void prediction)", "carved", {"void": True}),
+    (
+        "HEC, default map, bias_state=True and void=True",
+        "carved",
+        {"bias_state": True, "void": True},
     ),
 )
 
@@ -566,6 +576,7 @@ def changed_table(seed: int = 1, svg: Path | None = None) -> Table:
         ("default map (carved)", f"{what}, bias_state=True", {**opts, "bias_state": True})
         for what, opts in (("track only", {}), ("update=True", {"update": True}))
     ]
+    runs[4:4] = [("default map (carved)", "track only, void=True", {"void": True})]
     for name, what, opts in runs:
         model = maps[name]
         r = track(model, run, start=truth[0], **opts)
@@ -708,6 +719,7 @@ def leave_table(seed: int = 3, west_of: float = 10.0) -> Table:
         ("HEC tracking, default map (carved)", carved, {}),
         ("HEC tracking, default map, two climbs (recarve=True)", carved, {"recarve": True}),
         ("HEC tracking, default map, bias_state=True", carved, {"bias_state": True}),
+        ("HEC tracking, default map, void=True", carved, {"void": True}),
         ("HEC tracking, axis map (--no-carve)", model, {}),
         ("HEC tracking + learning, axis map", model, {"learn": True}),
         ("HEC, no known-space rule, axis map", model, {"known": None}),
