@@ -160,3 +160,13 @@ def rice_converted(ros_dir: Path) -> Path:
     from ros_bags import converted_rice
 
     return converted_rice(shared_file("crazyflie-multiranger/rice.bag"), ros_dir / "rice2")
+
+
+@pytest.fixture(scope="session")
+def room_model() -> Any:
+    """The bundled room's log fitted with ``HECKohonen(random_state=0)`` (the tracking tests'
+    map; a module may define its own ``room_model``)."""
+    from hecmap.io import load_log
+    from hecmap.model import HECKohonen
+
+    return HECKohonen(random_state=0).fit(load_log("room").points())

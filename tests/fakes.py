@@ -112,3 +112,14 @@ def look_alike_run(shift: npt.ArrayLike, window: int = 12, k: int = 8) -> tuple[
     b = window_bounds(run, window)
     inside = (np.arange(len(run)) >= b[k]) & (np.arange(len(run)) < b[k + 1])
     return dataclasses.replace(run, range=np.where(inside, alias.range, run.range)), truth_log.pose
+
+
+def drifting_room(seed: int = 3) -> tuple[SonarLog, SonarLog]:
+    """A new simulated run of the bundled room with the benchmark's drifting odometry (5 %,
+    2°/m, noise; ``benchmarks.bench_track.drifted``), and the same run with its true poses."""
+    from benchmarks.bench_track import drifted, with_poses
+    from hecmap.io.floorplan import load_plan
+    from hecmap.simulate import simulate_log
+
+    truth = simulate_log(load_plan("room"), seed=seed)
+    return with_poses(truth, drifted(truth.pose, seed=seed)), truth

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from fakes import look_alike_run
+from fakes import drifting_room, look_alike_run
 from shapely.geometry import Point
 
 from benchmarks.bench_track import HEADING_PER_M, SCALE, ate, drifted, pose_rmse, with_poses
@@ -34,15 +34,10 @@ TARGET_ATE = 0.15  # m, the issue's target
 
 
 @pytest.fixture(scope="module")
-def room_model() -> HECKohonen:
-    return HECKohonen(random_state=0).fit(load_log("room").points())
-
-
-@pytest.fixture(scope="module")
 def room_run():
     """A new run of the room (another seed) and its drifting odometry (5 %, 2°/m, noise)."""
-    truth = simulate_log(load_plan("room"), seed=3)
-    return with_poses(truth, drifted(truth.pose, seed=3)), truth.pose.copy()
+    run, truth = drifting_room()
+    return run, truth.pose.copy()
 
 
 @pytest.fixture(scope="module")

@@ -8,28 +8,20 @@ import math
 
 import numpy as np
 import pytest
-from fakes import look_alike_run
+from fakes import drifting_room, look_alike_run
 
-from benchmarks.bench_track import HEADING_PER_M, SCALE, ate, drifted, with_poses
-from hecmap import load_log, load_plan, se2
-from hecmap.model import HECKohonen
+from benchmarks.bench_track import HEADING_PER_M, SCALE, ate, with_poses
+from hecmap import se2
 from hecmap.odometry import OdometryBias, OdometryCalibrator, end_jacobian
-from hecmap.simulate import simulate_log
 from hecmap.tracking import Tracker, condition, fuse, iter_track, propagate, track
 
 TARGET_ATE = 0.15  # m, the issue's target
 
 
 @pytest.fixture(scope="module")
-def room_model() -> HECKohonen:
-    return HECKohonen(random_state=0).fit(load_log("room").points())
-
-
-@pytest.fixture(scope="module")
 def room_runs():
     """A new run of the room (seed 3): its drifting odometry (5 %, 2°/m, noise) and its truth."""
-    truth = simulate_log(load_plan("room"), seed=3)
-    return with_poses(truth, drifted(truth.pose, seed=3)), truth
+    return drifting_room()
 
 
 def _spd(rng: np.random.Generator, n: int) -> np.ndarray:
