@@ -787,11 +787,129 @@ def drone_table(data: Path) -> Table:
     return t
 
 
+# --- (d) combinations of the options over six seeds -----------------------------------------
+
+#: The seeds of the combinations table: one window decides a run's ATE, so six, not three.
+COMBO_SEEDS = (0, 1, 2, 3, 4, 5)
+
+#: The combinations of tracker options compared (label, options), all on the default map.
+COMBOS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("default", {}),
+    ("bias_state+void", {"bias_state": True, "void": True}),
+    ("bias_state+void+free_space", {"bias_state": True, "void": True, "free_space": True}),
+    ("free_space", {"free_space": True}),
+)
+
+#: The runs of the combinations table: (label, protocol, odometry).
+COMBO_RUNS = (
+    ("first half, drifting", "first half", "drifting"),
+    ("first half, true odometry", "first half", "true"),
+    ("even readings (control), drifting", "even readings", "drifting"),
+)
+
+
+def _halves(log: Any, protocol: str) -> tuple[Any, Any]:
+    """The mapped readings and the tracked run of ``protocol`` (as :func:`drift_rows`)."""
+    first, second = split_in_time(log)
+    if protocol == "even readings":
+        ids = np.unique(log.scan)
+        even = np.searchsorted(ids, log.scan) % 2 == 0
+        t_mid = float(second.time.min())
+        first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
+    return first, second
+
+
+def _combo_rows(
+    where: str, ates: dict[str, list[float]], seeds: Sequence[int], speed: dict[str, list[float]]
+) -> list[list[Any]]:
+    rows = []
+    for label, _ in COMBOS:
+        v = np.array(ates.get(label, []), dtype=np.float64)
+        if v.size == 0:
+            continue
+        rows.append([where, label, *[round(float(x), 3) for x in v],
+                     round(float(np.median(v)), 3), round(float(v.mean()), 3),
+                     round(float(v.max()), 3), round(float(np.mean(speed[label])), 1)])  # fmt: skip
+    return rows
+
+
+def combos_table(
+    data: Path,
+    seeds: Sequence[int] = COMBO_SEEDS,
+    logs: Sequence[str] | None = None,
+    runs: Sequence[str] | None = None,
+    changed: bool = True,
+) -> Table:
+    """ATE (m) of each of :data:`COMBOS` on the default map over ``seeds``: per log (``logs``:
+    names containing these, default both), per run of :data:`COMBO_RUNS` (``runs``: labels,
+    default all; each seed seeds the HEC fit and the drift, as :func:`seed_tables`), and the
+    changed world (:func:`changed_table`'s protocol, track only, each seed the world's run and
+    its drift) when ``changed``; with the median, mean and worst over the seeds."""
+    from benchmarks.bench_localize import _sonar
+    from hecmap.io import load_log
+    from hecmap.simulate import changed_world
+    from hecmap.tracking import track
+
+    t = Table(
+        f"Option combinations over {len(seeds)} seeds, default map (ATE, m)",
+        ["log", "run", "options", *[f"seed {s}" for s in seeds], "median", "mean", "worst",
+         "windows/s (mean)"],
+    )  # fmt: skip
+    for name, path in _logs(data):
+        if logs is not None and not any(k in name for k in logs):
+            continue
+        if not path.is_file():
+            t.notes.append(f"{name}: {path} not found, skipped")
+            continue
+        log = _sonar(load_log(path))
+        for label, protocol, odo in COMBO_RUNS:
+            if runs is not None and label not in runs:
+                continue
+            first, second = _halves(log, protocol)
+            truth = second.pose.copy()
+            ates: dict[str, list[float]] = {}
+            speed: dict[str, list[float]] = {}
+            for seed in seeds:
+                model = default_map(first, seed)
+                run = second if odo == "true" else with_poses(second, drifted(truth, seed))
+                for what, opts in COMBOS:
+                    r = track(model, run, start=truth[0], **opts)
+                    ates.setdefault(what, []).append(ate(r, truth)[0])
+                    speed.setdefault(what, []).append(r.windows_per_second)
+            for row in _combo_rows(label, ates, seeds, speed):
+                t.add(name, *row)
+    if changed:
+        ates, speed = {}, {}
+        for seed in seeds:
+            world = changed_world(seed=seed)
+            model = default_map(world.log)
+            truth = world.new_log.pose.copy()
+            run = with_poses(world.new_log, drifted(truth, seed))
+            for what, opts in COMBOS:
+                r = track(model, run, start=truth[0], **opts)
+                ates.setdefault(what, []).append(ate(r, truth)[0])
+                speed.setdefault(what, []).append(r.windows_per_second)
+        for row in _combo_rows("changed world, drifting (track only)", ates, seeds, speed):
+            t.add("floor (simulated)", *row)
+    t.notes.append(
+        "Every row: `track(default_map(mapped, seed), run, start=truth[0], **options)`; "
+        "'first half': map of the first half in time, the second tracked; 'even readings': "
+        "the control (map of the even ring readings, the odd ones of the second half "
+        "tracked); 'changed world': changed_table's protocol (the original floor's default "
+        "map, the edited floor's run, drifting), its world and drift seeded by the seed. "
+        "free_space: returns deeper than hecmap.freespace.MARGIN inside the map's explored "
+        "space have a FACTOR times lower outlier density in the climb's score. windows/s: "
+        "wall time on a shared machine (upper bounds of the cost)."
+    )
+    return t
+
+
 def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
     tables = [drift_table(data, quick), *seed_tables(data, quick)]
     tables.append(changed_table(svg=None if quick else svg))
     if not quick:
         tables.append(leave_table())
+        tables.append(combos_table(data))
     return [*tables, drone_table(data)]
 
 

@@ -165,12 +165,16 @@ class _UnionFocus:
     def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
         return bool(self.base.covers(pose, step_xy, step_theta))
 
-    def score(self, poses: FloatArray) -> FloatArray:
+    def values(self, poses: FloatArray) -> FloatArray:
+        """Per-sample fields ``(P, S)``: the larger of the nodes' and the learned points'."""
         poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
         node = self.base.values(poses)  # (P, S)
         world = robot_to_world(self.scan.samples, poses).reshape(-1, 2)
         learned = self.scorer.extra.field(world).reshape(node.shape)
-        return np.asarray(np.maximum(node, learned) @ self.scan.weights, dtype=np.float64)
+        return np.asarray(np.maximum(node, learned), dtype=np.float64)
+
+    def score(self, poses: FloatArray) -> FloatArray:
+        return np.asarray(self.values(poses) @ self.scan.weights, dtype=np.float64)
 
 
 def with_points(scorer: Any, points: npt.ArrayLike) -> Any:

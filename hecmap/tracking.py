@@ -124,6 +124,7 @@ from hecmap import odometry, se2
 from hecmap.arcs import carved_at, carved_points, fitted_on_carved
 from hecmap.changes import Change, ChangeDetector
 from hecmap.explored import explored_space
+from hecmap.freespace import FreeSpace, with_free_space
 from hecmap.localize import Climb, explained_share, global_localize, localize, make_scorer
 from hecmap.log import SonarLog, reading_points
 from hecmap.mapping import KnownSpace, LearnedPoints, with_points
@@ -732,6 +733,7 @@ class Tracker:
         probation: bool = False,
         bias_state: bool = False,
         void: bool = False,
+        free_space: bool = False,
     ) -> None:
         if not isinstance(log, SonarLog):
             raise ValueError(f"tracking needs a SonarLog, got {type(log).__name__}")
@@ -755,7 +757,17 @@ class Tracker:
         self.settle = int(settle)
         self.map = copy.deepcopy(map) if update else map
         self._base_scorer = make_scorer(self.map)
-        self.scorer = self._base_scorer
+        self.free_space = bool(free_space)
+        self._free: FreeSpace | None = None
+        if self.free_space:
+            region = explored_space(self.map)
+            if region is None:
+                raise ValueError(
+                    "free_space=True needs a map that carries its explored space (`hecmap "
+                    "train` keeps one; hecmap.explored.attach sets it); this map has none"
+                )
+            self._free = FreeSpace(region)
+        self.scorer = self._matching(self._base_scorer)
         self.learn = bool(learn)
         self.learned = LearnedPoints()
         if self.learn:
@@ -829,6 +841,11 @@ class Tracker:
         self._t0: float | None = None
         self.seconds = self.cpu_seconds = 0.0
         self._valid = log.valid()
+
+    def _matching(self, scorer: Any) -> Any:
+        """The scorer the climbs use: ``scorer``, with ``free_space`` its deep returns lowered
+        (:func:`hecmap.freespace.with_free_space`)."""
+        return scorer if self._free is None else with_free_space(scorer, self._free)
 
     def _nodes(self) -> Nodes | None:
         levels = _levels(self.map)
@@ -1305,7 +1322,7 @@ class Tracker:
             return
         pts = pts[~np.asarray(self._base_scorer.explained(pts), dtype=bool)]
         if self.learned.add(pts):
-            self.scorer = with_points(self._base_scorer, self.learned.points)
+            self.scorer = self._matching(with_points(self._base_scorer, self.learned.points))
             if self._known is not None:
                 self._known.add(self.learned.points)
 
@@ -1352,7 +1369,10 @@ class Tracker:
         self.map.update(pts, **kwargs)
         self.updates += 1
         self._base_scorer = make_scorer(self.map)
-        self.scorer = with_points(self._base_scorer, self.learned.points)
+        if self._free is not None:  # the updated map's explored space has grown
+            region = explored_space(self.map)
+            self._free = FreeSpace(region) if region is not None else self._free
+        self.scorer = self._matching(with_points(self._base_scorer, self.learned.points))
         if self._known is not None:
             self._known = KnownSpace(self._base_scorer)
             self._known.add(self.learned.points)
