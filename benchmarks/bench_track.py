@@ -904,9 +904,70 @@ def combos_table(
     return t
 
 
+def freespace_cost_table(data: Path, quick: bool, repeats: int = 200) -> Table:
+    """What ``free_space`` costs: the raster's build (once per map) and one evaluation of the
+    climb's six moves through the focus cache (its innermost loop), with and without it, over
+    the windows of the second half (seed 0's default map of the first half, true odometry,
+    each window's points at its tracked pose, every stage of the coarse-to-fine scorer)."""
+    from benchmarks.bench_localize import _sonar
+    from hecmap.explored import explored_space
+    from hecmap.freespace import FreeSpace, with_free_space
+    from hecmap.io import load_log
+    from hecmap.localize import _MOVES, FOOT, make_scorer
+    from hecmap.tracking import track
+
+    t = Table(
+        "What free_space costs: the raster once per map, the climb's evaluation per move",
+        ["log", "explored space (m²)", "deep (m²)", "raster cells", "raster build s",
+         "windows", "µs per 6-pose evaluation", "with free_space", "ratio"],
+    )  # fmt: skip
+    for name, path in _logs(data):
+        if not path.is_file():
+            t.notes.append(f"{name}: {path} not found, skipped")
+            continue
+        if quick and "fr079" in name:
+            continue
+        first, second = split_in_time(_sonar(load_log(path)))
+        model = default_map(first, 0)
+        region = explored_space(model)
+        t0 = time.perf_counter()
+        space = FreeSpace(region)
+        build = time.perf_counter() - t0
+        r = track(model, second, start=second.pose[0])
+        plain = make_scorer(model)
+        wrapped = with_free_space(plain, space)
+        cost = {"plain": 0.0, "free": 0.0}
+        windows = [w for w in r.windows if w.n_points >= 8][: 10 if quick else None]
+        for w in windows:
+            local = se2.world_to_robot(w.points, w.pose)
+            for key, scorer in (("plain", plain), ("free", wrapped)):
+                for sc, _ in scorer.stages:
+                    scan = sc.prepare(local)
+                    focus = sc.focus(scan, w.pose, 6.0 * FOOT)
+                    cands = w.pose + _MOVES * np.array([FOOT / 8, FOOT / 8, math.radians(0.125)])
+                    t0 = time.perf_counter()
+                    for _ in range(repeats):
+                        focus.score(cands)
+                    cost[key] += (time.perf_counter() - t0) / repeats
+        n = len(windows) * len(plain.stages)
+        t.add(name, round(float(region.area), 1), round(space.area, 1),
+              int(space.shape[0] * space.shape[1]), round(build, 3), len(windows),
+              round(1e6 * cost["plain"] / n, 1), round(1e6 * cost["free"] / n, 1),
+              round(cost["free"] / cost["plain"], 2))  # fmt: skip
+    t.notes.append(
+        "The evaluation: one focus.score of the six moves at the smallest steps, averaged over "
+        f"{repeats} repeats, every window and both stages; wall time on a shared machine "
+        "(upper bounds)."
+    )
+    if quick:
+        t.notes.append("--quick: intel-lab's first 10 windows only")
+    return t
+
+
 def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
     tables = [drift_table(data, quick), *seed_tables(data, quick)]
     tables.append(changed_table(svg=None if quick else svg))
+    tables.append(freespace_cost_table(data, quick))
     if not quick:
         tables.append(leave_table())
         tables.append(combos_table(data))

@@ -87,7 +87,7 @@ class FreeSpace:
         # One cell of False all round: every point off the raster looks up a False cell.
         self._mask = np.pad(mask, 1).ravel()
         self._w = w + 2
-        self._h = h + 2
+        self._top = np.array([w + 1.0, h + 1.0])  # the last cell coordinate (the far pad)
 
     @property
     def area(self) -> float:
@@ -96,11 +96,30 @@ class FreeSpace:
 
     def deep(self, world: FloatArray) -> BoolArray:
         """Which world points ``(..., 2)`` lie deep inside the explored space (shape ``(...)``)."""
-        u = np.floor((world[..., 0] - self.origin[0]) / self.resolution)
-        v = np.floor((world[..., 1] - self.origin[1]) / self.resolution)
-        iu = np.clip(u, -1, self._w - 2).astype(np.intp) + 1
-        iv = np.clip(v, -1, self._h - 2).astype(np.intp) + 1
-        return np.asarray(self._mask[iv * self._w + iu])
+        w = np.asarray(world, dtype=np.float64)
+        uv = np.moveaxis((w - self.origin) * (1.0 / self.resolution) + 1.0, -1, 0)
+        return self._lookup(np.ascontiguousarray(uv))
+
+    def deep_at(self, samples: FloatArray, poses: FloatArray) -> BoolArray:
+        """Which robot-frame ``samples (S, 2)`` lie deep at each of ``poses (P, 3)``: ``(P, S)``
+        (the world transform and the raster's cell coordinates in one product: the climb's
+        innermost loop)."""
+        k = 1.0 / self.resolution
+        c, s = k * np.cos(poses[:, 2]), k * np.sin(poses[:, 2])
+        rot = np.stack((np.stack((c, -s), -1), np.stack((s, c), -1)), 0)  # (2, P, 2)
+        uv = rot @ samples.T  # (2, P, S): cell coordinates, before the shift
+        uv += ((poses[:, :2] - self.origin) * k + 1.0).T[:, :, None]
+        return self._lookup(uv)
+
+    def _lookup(self, uv: FloatArray) -> BoolArray:
+        """The mask at cell coordinates ``uv (2, ...)`` (the pad counted; clipped into it, in
+        place): truncation floors them, and whatever is off the raster lands in the pad."""
+        np.maximum(uv, 0.0, out=uv)
+        np.minimum(uv, self._top.reshape((2,) + (1,) * (uv.ndim - 1)), out=uv)
+        cells = uv.astype(np.intp)
+        idx = cells[1] * self._w
+        idx += cells[0]
+        return np.asarray(self._mask[idx])
 
 
 def _outlier_density(scorer: Any) -> float:
@@ -142,9 +161,8 @@ class FreeSpaceScorer:
         scan: PreparedScan = self.base.prepare(points)
         return scan
 
-    def penalize(self, values: FloatArray, world: FloatArray) -> FloatArray:
-        """Base field ``values (...)`` of world points ``(..., 2)`` with the deep ones lowered."""
-        deep = self.space.deep(world)
+    def penalize(self, values: FloatArray, deep: BoolArray) -> FloatArray:
+        """Base field ``values (...)`` with those of the ``deep (...)`` returns lowered."""
         if not deep.any():
             return values
         v = values[deep]
@@ -154,7 +172,8 @@ class FreeSpaceScorer:
         return out
 
     def field(self, world: FloatArray) -> FloatArray:
-        return self.penalize(np.asarray(self.base.field(world), dtype=np.float64), world)
+        values = np.asarray(self.base.field(world), dtype=np.float64)
+        return self.penalize(values, self.space.deep(world))
 
     def score(self, scan: PreparedScan, poses: FloatArray) -> FloatArray:
         poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
@@ -199,8 +218,8 @@ class _FreeSpaceFocus:
 
     def values(self, poses: FloatArray) -> FloatArray:
         poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
-        world = robot_to_world(self.scan.samples, poses)  # (P, S, 2)
-        return self.scorer.penalize(np.asarray(self.base.values(poses)), world)
+        deep = self.scorer.space.deep_at(self.scan.samples, poses)  # (P, S)
+        return self.scorer.penalize(np.asarray(self.base.values(poses)), deep)
 
     def score(self, poses: FloatArray) -> FloatArray:
         return np.asarray(self.values(poses) @ self.scan.weights, dtype=np.float64)

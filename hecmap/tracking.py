@@ -77,6 +77,9 @@ A run (a :class:`~hecmap.log.SonarLog`) is cut into *windows* of ``W`` consecuti
    climbed at all: the climb would start where no mapped surface is near any return, and what
    it reaches by following the nodes' far tails is a search result, not a correction (on a map
    of another run, often a look-alike place metres away that explains half the window).
+   With ``free_space=True`` the climbs score the map's explored space too
+   (:mod:`hecmap.freespace`): a return deep inside space the map's own beams saw free is an
+   unlikely stray echo, so a look-alike pose that puts more of the window there scores lower.
 6. **Changes.** The placed points go to a :class:`~hecmap.changes.ChangeDetector`: novelty,
    added clusters, nodes the beams see through (see :mod:`hecmap.changes`). With
    ``update=True`` each change is learned once the robot has moved on from it (``settle``
@@ -693,6 +696,13 @@ class Tracker:
         nodes' far tails to wherever the window fits, a search result that the gate, built for
         local corrections, lets through while the odometry's covariance is wide. Needs the
         known-space rule (``known`` not None). Default False (``benchmarks/bench_track.py``).
+    free_space : bool
+        Score the climbs (and re-localization's search) with the map's explored space: a
+        return deeper than :data:`~hecmap.freespace.MARGIN` inside it has a
+        :data:`~hecmap.freespace.FACTOR` times lower outlier density
+        (:func:`hecmap.freespace.with_free_space`). Needs a map carrying its explored space
+        (``hecmap train``'s maps do; raises ``ValueError`` otherwise). Default False
+        (``benchmarks/bench_track.py``, ``combos_table``).
     recarve : bool
         On a carved map with an explored space (:func:`hecmap.explored.explored_space`), after
         the climb on the own-fan carving, carve the window again against that space plus its
