@@ -39,6 +39,13 @@ Only odometry exists, so "ATE vs log" measures how far the tracker pulls the run
 odometry onto the first half's map, not an error against truth; the share of windows matched is
 the figure that matters.
 
+**Option combinations** (not with --quick, :func:`combos_table`): the default map's tracker with
+its defaults, ``bias_state`` + ``void``, those + ``free_space``, and ``free_space`` alone, over
+six seeds (:data:`COMBO_SEEDS`) on both logs (drifting and true odometry, and the even-readings
+control) and the changed world; per row the median, mean and worst over the seeds, since one
+window decides a seed's ATE. **What free space costs** (:func:`freespace_cost_table`): the
+raster's build per map and the climb's evaluation with and without it.
+
 Run: ``python -m benchmarks.bench_track [--quick] [--json OUT]``.
 """
 

@@ -166,3 +166,18 @@ def test_the_tracker_climbs_on_the_free_space_score() -> None:
     b = track(m, run, window=8)
     assert np.allclose(a.poses, b.poses) and all(w.matched for w in a.windows)
     assert not Tracker(m, run, window=8)._free
+
+
+def test_learning_keeps_the_free_space_score() -> None:
+    """learn=True: once the tracker has learned returns where its map is silent, its climbs
+    score the map and the learned points together, still through free space."""
+    from test_tracking_void import corridor_run, offset_map
+
+    from hecmap.mapping import UnionScorer
+
+    m = dataclasses.replace(offset_map(), explored=CORRIDOR)
+    run = corridor_run()
+    t = Tracker(m, run, window=4, learn=True, void=True, relocalize=None, free_space=True)
+    t.result()
+    assert len(t.learned) > 0
+    assert isinstance(t.scorer, FreeSpaceScorer) and isinstance(t.scorer.base, UnionScorer)
