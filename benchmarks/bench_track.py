@@ -39,6 +39,13 @@ Only odometry exists, so "ATE vs log" measures how far the tracker pulls the run
 odometry onto the first half's map, not an error against truth; the share of windows matched is
 the figure that matters.
 
+**Option combinations** (not with --quick, :func:`combos_table`): the default map's tracker with
+its defaults, ``bias_state`` + ``void``, those + ``free_space``, and ``free_space`` alone, over
+six seeds (:data:`COMBO_SEEDS`) on both logs (drifting and true odometry, and the even-readings
+control) and the changed world; per row the median, mean and worst over the seeds, since one
+window decides a seed's ATE. **What free space costs** (:func:`freespace_cost_table`): the
+raster's build per map and the climb's evaluation with and without it.
+
 Run: ``python -m benchmarks.bench_track [--quick] [--json OUT]``.
 """
 
@@ -787,11 +794,190 @@ def drone_table(data: Path) -> Table:
     return t
 
 
+# --- (d) combinations of the options over six seeds -----------------------------------------
+
+#: The seeds of the combinations table: one window decides a run's ATE, so six, not three.
+COMBO_SEEDS = (0, 1, 2, 3, 4, 5)
+
+#: The combinations of tracker options compared (label, options), all on the default map.
+COMBOS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("default", {}),
+    ("bias_state+void", {"bias_state": True, "void": True}),
+    ("bias_state+void+free_space", {"bias_state": True, "void": True, "free_space": True}),
+    ("free_space", {"free_space": True}),
+)
+
+#: The runs of the combinations table: (label, protocol, odometry).
+COMBO_RUNS = (
+    ("first half, drifting", "first half", "drifting"),
+    ("first half, true odometry", "first half", "true"),
+    ("even readings (control), drifting", "even readings", "drifting"),
+)
+
+
+def _halves(log: Any, protocol: str) -> tuple[Any, Any]:
+    """The mapped readings and the tracked run of ``protocol`` (as :func:`drift_rows`)."""
+    first, second = split_in_time(log)
+    if protocol == "even readings":
+        ids = np.unique(log.scan)
+        even = np.searchsorted(ids, log.scan) % 2 == 0
+        t_mid = float(second.time.min())
+        first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
+    return first, second
+
+
+def _combo_rows(
+    where: str, ates: dict[str, list[float]], seeds: Sequence[int], speed: dict[str, list[float]]
+) -> list[list[Any]]:
+    rows = []
+    for label, _ in COMBOS:
+        v = np.array(ates.get(label, []), dtype=np.float64)
+        if v.size == 0:
+            continue
+        rows.append([where, label, *[round(float(x), 3) for x in v],
+                     round(float(np.median(v)), 3), round(float(v.mean()), 3),
+                     round(float(v.max()), 3), round(float(np.mean(speed[label])), 1)])  # fmt: skip
+    return rows
+
+
+def combos_table(
+    data: Path,
+    seeds: Sequence[int] = COMBO_SEEDS,
+    logs: Sequence[str] | None = None,
+    runs: Sequence[str] | None = None,
+    changed: bool = True,
+) -> Table:
+    """ATE (m) of each of :data:`COMBOS` on the default map over ``seeds``: per log (``logs``:
+    names containing these, default both), per run of :data:`COMBO_RUNS` (``runs``: labels,
+    default all; each seed seeds the HEC fit and the drift, as :func:`seed_tables`), and the
+    changed world (:func:`changed_table`'s protocol, track only, each seed the world's run and
+    its drift) when ``changed``; with the median, mean and worst over the seeds."""
+    from benchmarks.bench_localize import _sonar
+    from hecmap.io import load_log
+    from hecmap.simulate import changed_world
+    from hecmap.tracking import track
+
+    t = Table(
+        f"Option combinations over {len(seeds)} seeds, default map (ATE, m)",
+        ["log", "run", "options", *[f"seed {s}" for s in seeds], "median", "mean", "worst",
+         "windows/s (mean)"],
+    )  # fmt: skip
+    for name, path in _logs(data):
+        if logs is not None and not any(k in name for k in logs):
+            continue
+        if not path.is_file():
+            t.notes.append(f"{name}: {path} not found, skipped")
+            continue
+        log = _sonar(load_log(path))
+        for label, protocol, odo in COMBO_RUNS:
+            if runs is not None and label not in runs:
+                continue
+            first, second = _halves(log, protocol)
+            truth = second.pose.copy()
+            ates: dict[str, list[float]] = {}
+            speed: dict[str, list[float]] = {}
+            for seed in seeds:
+                model = default_map(first, seed)
+                run = second if odo == "true" else with_poses(second, drifted(truth, seed))
+                for what, opts in COMBOS:
+                    r = track(model, run, start=truth[0], **opts)
+                    ates.setdefault(what, []).append(ate(r, truth)[0])
+                    speed.setdefault(what, []).append(r.windows_per_second)
+            for row in _combo_rows(label, ates, seeds, speed):
+                t.add(name, *row)
+    if changed:
+        ates, speed = {}, {}
+        for seed in seeds:
+            world = changed_world(seed=seed)
+            model = default_map(world.log)
+            truth = world.new_log.pose.copy()
+            run = with_poses(world.new_log, drifted(truth, seed))
+            for what, opts in COMBOS:
+                r = track(model, run, start=truth[0], **opts)
+                ates.setdefault(what, []).append(ate(r, truth)[0])
+                speed.setdefault(what, []).append(r.windows_per_second)
+        for row in _combo_rows("changed world, drifting (track only)", ates, seeds, speed):
+            t.add("floor (simulated)", *row)
+    t.notes.append(
+        "Every row: `track(default_map(mapped, seed), run, start=truth[0], **options)`; "
+        "'first half': map of the first half in time, the second tracked; 'even readings': "
+        "the control (map of the even ring readings, the odd ones of the second half "
+        "tracked); 'changed world': changed_table's protocol (the original floor's default "
+        "map, the edited floor's run, drifting), its world and drift seeded by the seed. "
+        "free_space: returns deeper than hecmap.freespace.MARGIN inside the map's explored "
+        "space have a FACTOR times lower outlier density in the climb's score. windows/s: "
+        "wall time on a shared machine (upper bounds of the cost)."
+    )
+    return t
+
+
+def freespace_cost_table(data: Path, quick: bool, repeats: int = 200) -> Table:
+    """What ``free_space`` costs: the raster's build (once per map) and one evaluation of the
+    climb's six moves through the focus cache (its innermost loop), with and without it, over
+    the windows of the second half (seed 0's default map of the first half, true odometry,
+    each window's points at its tracked pose, every stage of the coarse-to-fine scorer)."""
+    from benchmarks.bench_localize import _sonar
+    from hecmap.explored import explored_space
+    from hecmap.freespace import FreeSpace, with_free_space
+    from hecmap.io import load_log
+    from hecmap.localize import _MOVES, FOOT, make_scorer
+    from hecmap.tracking import track
+
+    t = Table(
+        "What free_space costs: the raster once per map, the climb's evaluation per move",
+        ["log", "explored space (m²)", "deep (m²)", "raster cells", "raster build s",
+         "windows", "µs per 6-pose evaluation", "with free_space", "ratio"],
+    )  # fmt: skip
+    for name, path in _logs(data):
+        if not path.is_file():
+            t.notes.append(f"{name}: {path} not found, skipped")
+            continue
+        if quick and "fr079" in name:
+            continue
+        first, second = split_in_time(_sonar(load_log(path)))
+        model = default_map(first, 0)
+        region = explored_space(model)
+        t0 = time.perf_counter()
+        space = FreeSpace(region)
+        build = time.perf_counter() - t0
+        r = track(model, second, start=second.pose[0])
+        plain = make_scorer(model)
+        wrapped = with_free_space(plain, space)
+        cost = {"plain": 0.0, "free": 0.0}
+        windows = [w for w in r.windows if w.n_points >= 8][: 10 if quick else None]
+        for w in windows:
+            local = se2.world_to_robot(w.points, w.pose)
+            for key, scorer in (("plain", plain), ("free", wrapped)):
+                for sc, _ in scorer.stages:
+                    scan = sc.prepare(local)
+                    focus = sc.focus(scan, w.pose, 6.0 * FOOT)
+                    cands = w.pose + _MOVES * np.array([FOOT / 8, FOOT / 8, math.radians(0.125)])
+                    t0 = time.perf_counter()
+                    for _ in range(repeats):
+                        focus.score(cands)
+                    cost[key] += (time.perf_counter() - t0) / repeats
+        n = len(windows) * len(plain.stages)
+        t.add(name, round(float(region.area), 1), round(space.area, 1),
+              int(space.shape[0] * space.shape[1]), round(build, 3), len(windows),
+              round(1e6 * cost["plain"] / n, 1), round(1e6 * cost["free"] / n, 1),
+              round(cost["free"] / cost["plain"], 2))  # fmt: skip
+    t.notes.append(
+        "The evaluation: one focus.score of the six moves at the smallest steps, averaged over "
+        f"{repeats} repeats, every window and both stages; wall time on a shared machine "
+        "(upper bounds)."
+    )
+    if quick:
+        t.notes.append("--quick: intel-lab's first 10 windows only")
+    return t
+
+
 def run(quick: bool, data: Path, svg: Path | None = SVG) -> list[Table]:
     tables = [drift_table(data, quick), *seed_tables(data, quick)]
     tables.append(changed_table(svg=None if quick else svg))
+    tables.append(freespace_cost_table(data, quick))
     if not quick:
         tables.append(leave_table())
+        tables.append(combos_table(data))
     return [*tables, drone_table(data)]
 
 
