@@ -226,12 +226,7 @@ def drift_rows(
     from hecmap.localize import make_scorer
     from hecmap.tracking import default_window, track, window_bounds
 
-    first, second = split_in_time(log)
-    if protocol == "even readings":
-        ids = np.unique(log.scan)
-        even = np.searchsorted(ids, log.scan) % 2 == 0
-        t_mid = float(second.time.min())
-        first, second = log.subset(even), log.subset(~even & (log.time >= t_mid))
+    first, second = _halves(log, protocol)
     if max_windows is not None:
         b = window_bounds(second, default_window(second))
         stop = int(b[min(max_windows, b.size - 1)])

@@ -31,7 +31,13 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
-from hecmap.localize import OUTLIER_RANGE, PreparedScan, robot_to_world
+from hecmap.localize import (
+    OUTLIER_RANGE,
+    PreparedScan,
+    WholeFocus,
+    WrappedFocus,
+    WrapperScorer,
+)
 
 __all__ = ["FACTOR", "MARGIN", "RESOLUTION", "FreeSpace", "FreeSpaceScorer", "with_free_space"]
 
@@ -135,7 +141,7 @@ def _outlier_density(scorer: Any) -> float:
     return float(outlier) / OUTLIER_RANGE
 
 
-class FreeSpaceScorer:
+class FreeSpaceScorer(WrapperScorer):
     """``base`` (an HEC, point-map or union scorer) with the outlier density of every return
     that :class:`FreeSpace` ``space`` finds deep in explored space divided by ``factor``.
 
@@ -153,14 +159,6 @@ class FreeSpaceScorer:
         self.bounds = base.bounds
         self.start_bounds = getattr(base, "start_bounds", base.bounds)
 
-    @property
-    def n_nodes(self) -> int:
-        return int(getattr(self.base, "n_nodes", 0))
-
-    def prepare(self, points: FloatArray) -> PreparedScan:
-        scan: PreparedScan = self.base.prepare(points)
-        return scan
-
     def penalize(self, values: FloatArray, deep: BoolArray) -> FloatArray:
         """Base field ``values (...)`` with those of the ``deep (...)`` returns lowered."""
         if not deep.any():
@@ -175,12 +173,6 @@ class FreeSpaceScorer:
         values = np.asarray(self.base.field(world), dtype=np.float64)
         return self.penalize(values, self.space.deep(world))
 
-    def score(self, scan: PreparedScan, poses: FloatArray) -> FloatArray:
-        poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
-        world = robot_to_world(scan.samples, poses).reshape(-1, 2)
-        values = self.field(world).reshape(poses.shape[0], -1)
-        return np.asarray(values @ scan.weights, dtype=np.float64)
-
     def explained(self, world: FloatArray) -> BoolArray:
         return np.asarray(self.base.explained(world), dtype=bool)
 
@@ -189,40 +181,17 @@ class FreeSpaceScorer:
         make = getattr(self.base, "focus", None)
         base = None if make is None else make(scan, pose, slack)
         if base is None or not hasattr(base, "values"):
-            return _Plain(self, scan, pose, slack)
+            return WholeFocus(self, scan, pose, slack)
         return _FreeSpaceFocus(self, scan, base)
 
 
-class _Plain:
-    """A focus for a base without per-sample values: valid everywhere, scores via ``score``."""
-
-    def __init__(self, scorer: FreeSpaceScorer, scan: PreparedScan, pose: FloatArray, slack: float):
-        self.scorer, self.scan, self.pose, self.slack = scorer, scan, pose, slack
-
-    def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
-        return True
-
-    def score(self, poses: FloatArray) -> FloatArray:
-        return self.scorer.score(self.scan, poses)
-
-
-class _FreeSpaceFocus:
+class _FreeSpaceFocus(WrappedFocus):
     """The base's focus for the surfaces, the raster for the deep returns."""
-
-    def __init__(self, scorer: FreeSpaceScorer, scan: PreparedScan, base: Any) -> None:
-        self.scorer, self.scan, self.base = scorer, scan, base
-        self.pose, self.slack = base.pose, base.slack
-
-    def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
-        return bool(self.base.covers(pose, step_xy, step_theta))
 
     def values(self, poses: FloatArray) -> FloatArray:
         poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
         deep = self.scorer.space.deep_at(self.scan.samples, poses)  # (P, S)
         return self.scorer.penalize(np.asarray(self.base.values(poses)), deep)
-
-    def score(self, poses: FloatArray) -> FloatArray:
-        return np.asarray(self.values(poses) @ self.scan.weights, dtype=np.float64)
 
 
 def with_free_space(

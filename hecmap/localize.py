@@ -507,6 +507,54 @@ class _Focus:
         return np.asarray(values, dtype=np.float64)
 
 
+class WrapperScorer(_FieldScorer):
+    """A scorer built on another, ``base``: the base prepares the scan and counts the nodes;
+    the wrapper's own per-point :meth:`field` (and ``explained``) is what :meth:`score` sums."""
+
+    base: Any
+
+    @property
+    def n_nodes(self) -> int:
+        return int(getattr(self.base, "n_nodes", 0))
+
+    def prepare(self, points: FloatArray) -> PreparedScan:
+        scan: PreparedScan = self.base.prepare(points)
+        return scan
+
+
+class WholeFocus:
+    """The focus cache of a scorer that has none: valid at every pose, scoring through the
+    scorer's own ``score`` (what a wrapper scorer hands the climb over such a base)."""
+
+    def __init__(self, scorer: Any, scan: PreparedScan, pose: FloatArray, slack: float) -> None:
+        self.scorer, self.scan, self.pose, self.slack = scorer, scan, pose, slack
+
+    def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
+        return True
+
+    def score(self, poses: FloatArray) -> FloatArray:
+        return np.asarray(self.scorer.score(self.scan, poses), dtype=np.float64)
+
+
+class WrappedFocus:
+    """A wrapper scorer's focus cache over its base's (``base``, with per-sample ``values``):
+    valid where the base's is; a subclass's :meth:`values` turns the base's fields into the
+    wrapper's, and :meth:`score` weighs them."""
+
+    def __init__(self, scorer: Any, scan: PreparedScan, base: Any) -> None:
+        self.scorer, self.scan, self.base = scorer, scan, base
+        self.pose, self.slack = base.pose, base.slack
+
+    def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
+        return bool(self.base.covers(pose, step_xy, step_theta))
+
+    def values(self, poses: FloatArray) -> FloatArray:
+        raise NotImplementedError
+
+    def score(self, poses: FloatArray) -> FloatArray:
+        return np.asarray(self.values(poses) @ self.scan.weights, dtype=np.float64)
+
+
 @dataclass(frozen=True, eq=False)
 class PointMap:
     """A raw point map: the world points a map was built from, scored through a KD-tree.

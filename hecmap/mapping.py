@@ -27,7 +27,16 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
-from hecmap.localize import GridScorer, HECScorer, PointMapScorer, PreparedScan, robot_to_world
+from hecmap.localize import (
+    GridScorer,
+    HECScorer,
+    PointMapScorer,
+    PreparedScan,
+    WholeFocus,
+    WrappedFocus,
+    WrapperScorer,
+    robot_to_world,
+)
 
 __all__ = [
     "KNOWN_REACH",
@@ -98,7 +107,7 @@ class LearnedPoints:
         return int(idx.size)
 
 
-class UnionScorer:
+class UnionScorer(WrapperScorer):
     """A scorer of ``base`` (a :class:`~hecmap.localize.HECScorer` or any scorer that scores
     the scan's points alone) together with a point map of ``points``: each sample's field is the
     larger of the two, a point is explained when either explains it."""
@@ -112,22 +121,8 @@ class UnionScorer:
         s = getattr(base, "start_bounds", base.bounds)
         self.start_bounds = (min(s[0], e[0]), min(s[1], e[1]), max(s[2], e[2]), max(s[3], e[3]))
 
-    @property
-    def n_nodes(self) -> int:
-        return int(getattr(self.base, "n_nodes", 0))
-
-    def prepare(self, points: FloatArray) -> PreparedScan:
-        scan: PreparedScan = self.base.prepare(points)
-        return scan
-
     def field(self, world: FloatArray) -> FloatArray:
         return np.maximum(self.base.field(world), self.extra.field(world))
-
-    def score(self, scan: PreparedScan, poses: FloatArray) -> FloatArray:
-        poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
-        world = robot_to_world(scan.samples, poses).reshape(-1, 2)
-        values = self.field(world).reshape(poses.shape[0], -1)
-        return np.asarray(values @ scan.weights, dtype=np.float64)
 
     def explained(self, world: FloatArray) -> BoolArray:
         if world.shape[0] == 0:
@@ -138,32 +133,12 @@ class UnionScorer:
         """The base scorer's focus cache (when it has one) with the learned points beside it."""
         make = getattr(self.base, "focus", None)
         if make is None:
-            return _Plain(self, scan, pose, slack)
+            return WholeFocus(self, scan, pose, slack)
         return _UnionFocus(self, scan, make(scan, pose, slack))
 
 
-class _Plain:
-    """A focus for a base without one: valid everywhere, scores through :meth:`score`."""
-
-    def __init__(self, scorer: UnionScorer, scan: PreparedScan, pose: FloatArray, slack: float):
-        self.scorer, self.scan, self.pose, self.slack = scorer, scan, pose, slack
-
-    def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
-        return True
-
-    def score(self, poses: FloatArray) -> FloatArray:
-        return self.scorer.score(self.scan, poses)
-
-
-class _UnionFocus:
+class _UnionFocus(WrappedFocus):
     """The base's focus for the nodes, the KD-tree for the learned points."""
-
-    def __init__(self, scorer: UnionScorer, scan: PreparedScan, base: Any) -> None:
-        self.scorer, self.scan, self.base = scorer, scan, base
-        self.pose, self.slack = base.pose, base.slack
-
-    def covers(self, pose: FloatArray, step_xy: float, step_theta: float) -> bool:
-        return bool(self.base.covers(pose, step_xy, step_theta))
 
     def values(self, poses: FloatArray) -> FloatArray:
         """Per-sample fields ``(P, S)``: the larger of the nodes' and the learned points'."""
@@ -172,9 +147,6 @@ class _UnionFocus:
         world = robot_to_world(self.scan.samples, poses).reshape(-1, 2)
         learned = self.scorer.extra.field(world).reshape(node.shape)
         return np.asarray(np.maximum(node, learned), dtype=np.float64)
-
-    def score(self, poses: FloatArray) -> FloatArray:
-        return np.asarray(self.values(poses) @ self.scan.weights, dtype=np.float64)
 
 
 def with_points(scorer: Any, points: npt.ArrayLike) -> Any:
