@@ -1294,6 +1294,18 @@ def _add_track(sub: argparse._SubParsersAction) -> None:
         "again against the map's explored space at the pose found and climb again (slower; "
         "keeps a run whose windows' own fans carve them badly: README, Follow a robot)",
     )  # fmt: skip
+    p.add_argument(
+        "--bias-state", action="store_true", help="carry the odometry's bias in the Kalman "
+        "state, corrected by every fused match (off by default: README, Follow a robot)",
+    )  # fmt: skip
+    p.add_argument(
+        "--void", action="store_true", help="do not climb a window with fewer than 8 of its "
+        "returns in the map's known space at the prediction",
+    )  # fmt: skip
+    p.add_argument(
+        "--free-space", action="store_true", help="score returns deep in the map's explored "
+        "space (where its beams saw free) as unlikely (needs a map with an explored space)",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the run as one JSON object")
     _add_topic_args(p)
     p.set_defaults(run=_run_track)
@@ -1319,8 +1331,12 @@ def _run_track(args: argparse.Namespace) -> int:
     )
     model = load_map(args.map)  # a map of carved returns says so: the tracker carves (arcs)
     log = load_log(args.log, **_topics(args))
-    options = {"update": args.update, "learn": args.learn, "recarve": args.recarve}
-    run = track(model, log, start=start, window=args.window, **options)
+    names = ("update", "learn", "recarve", "bias_state", "void", "free_space")
+    options = {name: bool(getattr(args, name)) for name in names}
+    try:
+        run = track(model, log, start=start, window=args.window, **options)
+    except ValueError as exc:  # an option the map cannot serve (free space without explored space)
+        raise CLIError(f"{args.map}: {exc}") from None
     if args.tum is not None:
         write_tum(args.tum, run.times, run.poses, comment=f"hecmap track {args.map} {args.log}")
     if args.update and run.model is not None:

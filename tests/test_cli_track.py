@@ -112,6 +112,27 @@ def test_track_recarve_climbs_twice_on_a_carved_map(room_files, tmp_path, capsys
     assert errors[True] < 0.15 and errors[True] <= errors[False] + 0.05, errors
 
 
+def test_track_options_bias_state_void_free_space(room_files, tmp_path, capsys) -> None:
+    """The tracker's measured options reach it from the command line (the JSON records them)
+    and follow the room run; free space on a map without an explored space is a one-line
+    error naming the map."""
+    map_path, log_path, truth = room_files
+    carved = tmp_path / "room-carved.map"
+    assert _run(["train", "room", "--out", str(carved)], capsys)[0] == 0
+    start = ",".join(f"{v:.6f}" for v in truth[0])
+    flags = ["--bias-state", "--void", "--free-space"]
+    code, out, err = _run(["track", str(carved), str(log_path), "--start", start, "--json", *flags],
+                          capsys)  # fmt: skip
+    assert code == 0, err
+    run = json.loads(out)
+    assert all(run["options"][k] for k in ("bias_state", "void", "free_space"))
+    poses = np.array([w["pose"] for w in run["windows"]])
+    refs = np.array([w["ref"] for w in run["windows"]])
+    assert float(np.sqrt(np.mean(np.sum((poses[:, :2] - truth[refs, :2]) ** 2, 1)))) < 0.15
+    code, out, err = _run(["track", str(map_path), str(log_path), "--free-space"], capsys)
+    assert code != 0 and str(map_path) in err and err.count("\n") == 1
+
+
 def test_update_leaves_a_map_that_loads_and_plans(tmp_path, capsys) -> None:
     world = changed_world()
     added = world.added[0]
