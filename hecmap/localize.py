@@ -457,7 +457,7 @@ class _Focus:
         logc: FloatArray,
     ) -> None:
         self.scorer, self.scan, self.pose, self.slack, self.reach = scorer, scan, pose, slack, reach
-        self._rows, self._starts = rows, starts
+        self._starts = starts
         self._px, self._py = scan.samples[rows, 0].copy(), scan.samples[rows, 1].copy()
         self._mx, self._my = means[:, 0].copy(), means[:, 1].copy()
         ux, uy, inv1, inv2 = (frames[:, i] for i in range(4))
