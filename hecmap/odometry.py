@@ -198,7 +198,7 @@ class OdometryCalibrator:
         #: The kept segments: increments ``(M, 3)``, measured end ``(3,)``, residual sigmas.
         self.segments: deque[tuple[FloatArray, FloatArray, FloatArray]] = deque(maxlen=int(memory))
         self._theta = np.zeros(2)
-        self._cov = np.diag(self.prior**2)
+        self._cov = self.prior_covariance
 
     @property
     def bias(self) -> OdometryBias:
@@ -277,7 +277,7 @@ class OdometryCalibrator:
             h_mat = prior_info + np.einsum("sik,si,sil->kl", jac, w, jac)
             g = -prior_info @ theta + np.einsum("sik,si,si->k", jac, w, r)
             step = np.linalg.solve(h_mat, g)
-            theta = np.clip(theta + step, -self.bound, self.bound)
+            theta = self.clip(theta + step)
             info = h_mat
             if np.all(np.abs(step) < [1e-5, 1e-6]):
                 break
