@@ -38,6 +38,7 @@ from hecmap.localize import (
     WrappedFocus,
     WrapperScorer,
 )
+from hecmap.occupancy import cells_inside
 
 __all__ = ["FACTOR", "MARGIN", "RESOLUTION", "FreeSpace", "FreeSpaceScorer", "with_free_space"]
 
@@ -82,14 +83,12 @@ class FreeSpace:
         h = max(1, math.ceil((y1 - y0) / res))
         self.shape = (h, w)
         mask = np.zeros((h, w), dtype=bool)
-        if not shapely.is_empty(deep):
-            cx = x0 + res * (np.arange(w) + 0.5)
-            cy = y0 + res * (np.arange(h) + 0.5)
-            shapely.prepare(deep)
-            for r0 in range(0, h, max(1, 1_000_000 // w)):  # rows in blocks: bounded memory
-                rows = cy[r0 : r0 + max(1, 1_000_000 // w)]
-                gx, gy = np.meshgrid(cx, rows)
-                mask[r0 : r0 + rows.size] = shapely.contains_xy(deep, gx, gy)
+        cx = x0 + res * (np.arange(w) + 0.5)
+        cy = y0 + res * (np.arange(h) + 0.5)
+        block = max(1, 1_000_000 // w)
+        for r0 in range(0, h, block):  # rows in blocks: bounded memory
+            rows = cy[r0 : r0 + block]
+            mask[r0 : r0 + rows.size] = cells_inside(deep, cx, rows)
         # One cell of False all round: every point off the raster looks up a False cell.
         self._mask = np.pad(mask, 1).ravel()
         self._w = w + 2

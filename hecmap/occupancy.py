@@ -32,6 +32,7 @@ __all__ = [
     "UNKNOWN",
     "OccupancyGrid",
     "beam_cells",
+    "cells_inside",
     "keepout_grid",
     "occupancy_grid",
 ]
@@ -91,7 +92,7 @@ def _grid_frame(
     return np.array([ox, oy]), (h, w)
 
 
-def _inside(geometry: Any, x: FloatArray, y: FloatArray) -> BoolArray:
+def cells_inside(geometry: Any, x: FloatArray, y: FloatArray) -> BoolArray:
     """(H, W) mask of the cell centres inside ``geometry`` (one vectorized shapely call)."""
     if geometry is None or shapely.is_empty(geometry):
         return np.zeros((y.size, x.size), dtype=bool)
@@ -210,14 +211,14 @@ def occupancy_grid(
     grid = OccupancyGrid(np.full(shape, UNKNOWN, dtype=np.int8), float(resolution), origin)
     x, y = grid.centers()
     if explored is not None:
-        free = _inside(explored, x, y)
+        free = cells_inside(explored, x, y)
     elif log is not None:
         free = beam_cells(log, origin, shape, resolution)
     else:
         free = np.zeros(shape, dtype=bool)
     cells = grid.cells.copy()
     cells[free] = FREE
-    cells[_inside(obstacles, x, y)] = OCCUPIED
+    cells[cells_inside(obstacles, x, y)] = OCCUPIED
     cells.setflags(write=False)
     return OccupancyGrid(cells, grid.resolution, origin)
 
@@ -228,7 +229,7 @@ def keepout_grid(model: Any, grid: OccupancyGrid, *, p: float = 0.9) -> Occupanc
 
     polygons = path_polygons(model, p, 0.0)
     x, y = grid.centers()
-    inside = _inside(shapely.union_all(polygons) if polygons else None, x, y)
+    inside = cells_inside(shapely.union_all(polygons) if polygons else None, x, y)
     cells = np.where(inside, OCCUPIED, FREE).astype(np.int8)
     cells.setflags(write=False)
     return OccupancyGrid(cells, grid.resolution, grid.origin)
