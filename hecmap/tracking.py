@@ -777,9 +777,9 @@ class Tracker:
                     "train` keeps one; hecmap.explored.attach sets it); this map has none"
                 )
             self._free = FreeSpace(region)
-        self.scorer = self._matching(self._base_scorer)
         self.learn = bool(learn)
         self.learned = LearnedPoints()
+        self.scorer = self._matching()
         if self.learn:
             with_points(self._base_scorer, np.zeros((1, 2)))  # raises for maps that cannot learn
         if known is not None and not 0.0 <= known <= 1.0:
@@ -852,9 +852,11 @@ class Tracker:
         self.seconds = self.cpu_seconds = 0.0
         self._valid = log.valid()
 
-    def _matching(self, scorer: Any) -> Any:
-        """The scorer the climbs use: ``scorer``, with ``free_space`` its deep returns lowered
-        (:func:`hecmap.freespace.with_free_space`)."""
+    def _matching(self) -> Any:
+        """The scorer the climbs use: the map's, with the learned points beside it
+        (:func:`~hecmap.mapping.with_points`; none: the map's own) and, with ``free_space``,
+        its deep returns lowered (:func:`hecmap.freespace.with_free_space`)."""
+        scorer = with_points(self._base_scorer, self.learned.points)
         return scorer if self._free is None else with_free_space(scorer, self._free)
 
     def _nodes(self) -> Nodes | None:
@@ -1332,7 +1334,7 @@ class Tracker:
             return
         pts = pts[~np.asarray(self._base_scorer.explained(pts), dtype=bool)]
         if self.learned.add(pts):
-            self.scorer = self._matching(with_points(self._base_scorer, self.learned.points))
+            self.scorer = self._matching()
             if self._known is not None:
                 self._known.add(self.learned.points)
 
@@ -1382,7 +1384,7 @@ class Tracker:
         if self._free is not None:  # the updated map's explored space has grown
             region = explored_space(self.map)
             self._free = FreeSpace(region) if region is not None else self._free
-        self.scorer = self._matching(with_points(self._base_scorer, self.learned.points))
+        self.scorer = self._matching()
         if self._known is not None:
             self._known = KnownSpace(self._base_scorer)
             self._known.add(self.learned.points)
