@@ -1256,6 +1256,22 @@ _register(_add_export)
 # --- track (owner: TRACK) ---------------------------------------------------------------------
 
 
+#: The tracker's switches `hecmap track` offers, each a ``track()`` option of the same name.
+_TRACK_FLAGS = (
+    ("learn", "map while tracking: where the map is silent, the returns it does not explain "
+     "are matched by the next windows too"),
+    ("recarve", "on a map of carved returns, carve each window again against the map's "
+     "explored space at the pose found and climb again (slower; keeps a run whose windows' own "
+     "fans carve them badly: README, Follow a robot)"),
+    ("bias_state", "carry the odometry's bias in the Kalman state, corrected by every fused "
+     "match (off by default: README, Follow a robot)"),
+    ("void", "do not climb a window with fewer than 8 of its returns in the map's known space "
+     "at the prediction"),
+    ("free_space", "score returns deep in the map's explored space (where its beams saw free) "
+     "as unlikely (needs a map with an explored space)"),
+)  # fmt: skip
+
+
 def _add_track(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "track",
@@ -1285,27 +1301,8 @@ def _add_track(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out-map", default=None, metavar="NEW.map", help="save the updated map (implies --update)"
     )
-    p.add_argument(
-        "--learn", action="store_true", help="map while tracking: where the map is silent, "
-        "the returns it does not explain are matched by the next windows too",
-    )  # fmt: skip
-    p.add_argument(
-        "--recarve", action="store_true", help="on a map of carved returns, carve each window "
-        "again against the map's explored space at the pose found and climb again (slower; "
-        "keeps a run whose windows' own fans carve them badly: README, Follow a robot)",
-    )  # fmt: skip
-    p.add_argument(
-        "--bias-state", action="store_true", help="carry the odometry's bias in the Kalman "
-        "state, corrected by every fused match (off by default: README, Follow a robot)",
-    )  # fmt: skip
-    p.add_argument(
-        "--void", action="store_true", help="do not climb a window with fewer than 8 of its "
-        "returns in the map's known space at the prediction",
-    )  # fmt: skip
-    p.add_argument(
-        "--free-space", action="store_true", help="score returns deep in the map's explored "
-        "space (where its beams saw free) as unlikely (needs a map with an explored space)",
-    )  # fmt: skip
+    for name, text in _TRACK_FLAGS:
+        p.add_argument("--" + name.replace("_", "-"), action="store_true", help=text)
     p.add_argument("--json", action="store_true", help="print the run as one JSON object")
     _add_topic_args(p)
     p.set_defaults(run=_run_track)
@@ -1331,8 +1328,7 @@ def _run_track(args: argparse.Namespace) -> int:
     )
     model = load_map(args.map)  # a map of carved returns says so: the tracker carves (arcs)
     log = load_log(args.log, **_topics(args))
-    names = ("update", "learn", "recarve", "bias_state", "void", "free_space")
-    options = {name: bool(getattr(args, name)) for name in names}
+    options = {name: bool(getattr(args, name)) for name in ("update", *dict(_TRACK_FLAGS))}
     try:
         run = track(model, log, start=start, window=args.window, **options)
     except ValueError as exc:  # an option the map cannot serve (free space without explored space)
