@@ -835,6 +835,23 @@ def _combo_rows(
     return rows
 
 
+def _track_combos(
+    model: Any,
+    run: Any,
+    truth: np.ndarray,
+    ates: dict[str, list[float]],
+    speed: dict[str, list[float]],
+) -> None:
+    """Track ``run`` through ``model`` from its true first pose with each of :data:`COMBOS`,
+    adding each one's ATE (m) and windows/s to ``ates`` and ``speed``."""
+    from hecmap.tracking import track
+
+    for what, opts in COMBOS:
+        r = track(model, run, start=truth[0], **opts)
+        ates.setdefault(what, []).append(ate(r, truth)[0])
+        speed.setdefault(what, []).append(r.windows_per_second)
+
+
 def combos_table(
     data: Path,
     seeds: Sequence[int] = COMBO_SEEDS,
@@ -850,7 +867,6 @@ def combos_table(
     from benchmarks.bench_localize import _sonar
     from hecmap.io import load_log
     from hecmap.simulate import changed_world
-    from hecmap.tracking import track
 
     t = Table(
         f"Option combinations over {len(seeds)} seeds, default map (ATE, m)",
@@ -874,10 +890,7 @@ def combos_table(
             for seed in seeds:
                 model = default_map(first, seed)
                 run = second if odo == "true" else with_poses(second, drifted(truth, seed))
-                for what, opts in COMBOS:
-                    r = track(model, run, start=truth[0], **opts)
-                    ates.setdefault(what, []).append(ate(r, truth)[0])
-                    speed.setdefault(what, []).append(r.windows_per_second)
+                _track_combos(model, run, truth, ates, speed)
             for row in _combo_rows(label, ates, seeds, speed):
                 t.add(name, *row)
     if changed:
@@ -887,10 +900,7 @@ def combos_table(
             model = default_map(world.log)
             truth = world.new_log.pose.copy()
             run = with_poses(world.new_log, drifted(truth, seed))
-            for what, opts in COMBOS:
-                r = track(model, run, start=truth[0], **opts)
-                ates.setdefault(what, []).append(ate(r, truth)[0])
-                speed.setdefault(what, []).append(r.windows_per_second)
+            _track_combos(model, run, truth, ates, speed)
         for row in _combo_rows("changed world, drifting (track only)", ates, seeds, speed):
             t.add("floor (simulated)", *row)
     t.notes.append(
