@@ -477,14 +477,19 @@ class NodeInspector:
         levels, drawn = self.training.shown_levels()
         if not levels or self.training.state.playing or self._changing:
             return None
-        m = self._members
-        if m is not None and m[0] is levels[drawn] and m[1] is self.session.data.points:
+        if self._sorted_for(levels[drawn]):
             return None
         rest = HIGHLIGHT_DELAY - (time.perf_counter() - self._map_at)
         if rest > 0:
             return rest
         self._membership(levels, drawn)
         return None
+
+    def _sorted_for(self, nodes: Any) -> bool:
+        """Whether the points are sorted (:meth:`_membership`) for ``nodes`` and the log's
+        current points."""
+        m = self._members
+        return m is not None and m[0] is nodes and m[1] is self.session.data.points
 
     def _points_of(self, levels: Any, level: int, k: int) -> FloatArray:
         """The log's points node ``k`` of ``level`` wins (the model's own assignment)."""
@@ -499,7 +504,7 @@ class NodeInspector:
         level's nodes and log (one pass of the points over the nodes)."""
         s = self.session
         pts, nodes = s.data.points, levels[level]
-        if self._members is not None and self._members[0] is nodes and self._members[1] is pts:
+        if self._members is not None and self._sorted_for(nodes):
             return self._members[2], self._members[3]
         if pts.shape[0] == 0:
             win = np.zeros(0, dtype=np.intp)
